@@ -1,0 +1,167 @@
+"""The cells as arrays, their noise, and the kernel H they impose on the field.
+
+``CellSystem`` owns the (N, d) arrays x, q, zeta and advances them with the
+compiled ``cell_step``; it also keeps H and its support (the grid points within
+the cut-off radius of a cell), which the field solvers reuse.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..params import interaction_radii
+from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step
+from .field_kernels import support_stencil, update_h
+
+
+def h_cutoff_radius(a5: float, n_cells: int, h_tol: float) -> float:
+    """Radius beyond which the omitted part of H = sum exp(-r/a5) is below h_tol.
+
+    Each cell omits at most exp(-R/a5) = h_tol / N, so the total is at most h_tol.
+    """
+    return a5 * math.log(max(n_cells, 1) / h_tol)
+
+
+@dataclass
+class GridGeometry:
+    """A cell-centred Cartesian grid, padded to 3 axes for the kernels."""
+
+    shape: np.ndarray  # (3,) int64
+    lo: np.ndarray  # (3,) lower domain edges
+    dx: np.ndarray  # (3,) spacings
+    dim: int
+
+    @classmethod
+    def from_bounds(cls, domain, shape) -> "GridGeometry":
+        d = len(shape)
+        lo = np.zeros(3)
+        dx = np.ones(3)
+        sh = np.ones(3, np.int64)
+        for a, ((lo_a, hi_a), n) in enumerate(zip(domain, shape)):
+            lo[a], dx[a], sh[a] = lo_a, (hi_a - lo_a) / n, n
+        return cls(sh, lo, dx, d)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def inv_dx2(self) -> np.ndarray:
+        inv = 1.0 / self.dx**2
+        inv[self.dim :] = 0.0  # padded axes carry no neighbours anyway
+        return inv
+
+    @property
+    def cell_volume(self) -> float:
+        return float(np.prod(self.dx[: self.dim]))
+
+    @property
+    def hi(self) -> np.ndarray:
+        return self.lo + self.dx * self.shape
+
+
+def as3d(arr: np.ndarray) -> np.ndarray:
+    """View of a 1-, 2- or 3-D field as 3-D (trailing unit axes), never a copy."""
+    view = arr.reshape(arr.shape + (1,) * (3 - arr.ndim))
+    if not np.shares_memory(view, arr):  # pragma: no cover - numpy adds unit axes as views
+        raise RuntimeError("could not view the field as 3-D without copying")
+    return view
+
+
+class NoiseSource:
+    """Persistent noise zeta: ``zeta <- decay * zeta + scale * xi`` each step.
+
+    ``paper`` (eq 3.5): decay = 1 - alpha, scale = sqrt(dt), xi ~ N(0, 1) per step.
+    ``ou``: Euler-Maruyama of d zeta = -theta zeta dt + dW with theta = alpha/dt_ref;
+    xi is the increment of one Brownian path sampled on a lattice of ``dt_path``
+    (drawn in time order), so every dt that is a multiple of dt_path sees the same
+    path. Both are multiplied by the ``noise`` amplitude; amplitude 0 draws nothing.
+    """
+
+    def __init__(self, kind, amplitude, alpha, dt, rng, shape, dt_ref=0.002, dt_path=0.0005):
+        self.rng = rng
+        self.shape = shape
+        self.off = amplitude == 0
+        if kind == "paper":
+            self.decay = 1.0 - alpha
+            self.scale = amplitude * math.sqrt(dt)
+            self.substeps = 1
+            self.sub_scale = 1.0
+        elif kind == "ou":
+            ratio = dt / dt_path
+            if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+                raise ValueError(f"noise kind 'ou': dt = {dt} must be a whole multiple of noise.dt_path = {dt_path}")
+            self.decay = 1.0 - alpha * dt / dt_ref
+            self.scale = amplitude
+            self.substeps = int(round(ratio))
+            self.sub_scale = math.sqrt(dt_path)
+        else:
+            raise ValueError(f"unknown noise kind {kind!r}")
+        self._zero = np.zeros(shape)
+
+    def draw(self) -> np.ndarray:
+        if self.off:
+            return self._zero
+        if self.substeps == 1:
+            return self.rng.standard_normal(self.shape) * self.sub_scale
+        return self.rng.standard_normal((self.substeps, *self.shape)).sum(axis=0) * self.sub_scale
+
+
+class CellSystem:
+    """Cells (x, q, zeta as (N, d) arrays) coupled to a grid through H."""
+
+    def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
+                 boundary: str, dt: float, noise: NoiseSource, h_tol: float):
+        self.x = np.array(x, dtype=float)
+        self.q = np.array(q, dtype=float)
+        self.zeta = np.zeros_like(self.x)
+        self.velocity = np.zeros_like(self.x)
+        self.geometry = geometry
+        self.dt = float(dt)
+        self.noise = noise
+        p = dict(params)
+        p["d_core"], p["d_neutral"], p["d_adh"], p["d_reach"] = interaction_radii(params)
+        self.prm = np.array([p[k] for k in CELL_PARAM_ORDER], dtype=float)
+        self.a5 = float(params["a5"])
+        self.vegf_kind = int(vegf_kind)
+        self.vegf_prm = np.asarray(vegf_prm, dtype=float)
+        self.boundary = BOUNDARY_CODES[boundary]
+        self.dom_lo = np.array([a[0] for a in domain], float)
+        self.dom_hi = np.array([a[1] for a in domain], float)
+        self.radius = h_cutoff_radius(self.a5, len(self.x), h_tol)
+        n = geometry.size
+        self.support = np.zeros(n, np.int64)
+        self.n_support = 0
+        self.ring = np.zeros(n, np.int64)
+        self.n_ring = 0
+        self.nb = np.zeros((n, 6), np.int64)
+        self.coords = np.zeros((n, 3), np.int64)
+        self._local = np.zeros(n, np.int64)
+        self._stamp = np.zeros(n, np.int64)
+        self._mark = 0
+        self.steps = 0
+
+    @property
+    def n_cells(self) -> int:
+        return self.x.shape[0]
+
+    def step(self, f3: np.ndarray) -> None:
+        """x, q, zeta from step n to n+1, using f^n (eqs 3.1, 3.2, 3.5)."""
+        xi = self.noise.draw()
+        g = self.geometry
+        cell_step(self.x, self.q, self.zeta, xi, f3, g.shape, g.lo, g.dx, self.dom_lo, self.dom_hi,
+                  self.prm, self.vegf_kind, self.vegf_prm, self.boundary, self.dt, self.noise.decay,
+                  self.noise.scale, self.velocity)
+        self.steps += 1
+
+    def update_h(self, h3: np.ndarray) -> None:
+        """H from the current positions (eq 3.3), in place; refreshes the support."""
+        self._mark += 1
+        g = self.geometry
+        self.n_support = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
+                                  self.support, self.coords, self._stamp, self._mark)
+        self.n_ring = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark, self.ring,
+                                      self._local, self.nb, self.coords)

@@ -1,0 +1,422 @@
+"""Compiled kernels for the fibronectin field: H, the restricted semi-implicit solve.
+
+Every grid is handled as 3-D: a d < 3 grid gets trailing axes of length 1, which
+contribute nothing to a Laplacian. Fields are 3-D arrays of any strides (py-pde
+keeps ghost cells around its data, so its fields are not contiguous); points are
+named by their flat C-order index p, decomposed into (i, j, k) where needed. Neumann
+conditions on f and on the chemical potential come from the cell-centred
+reflection rule (a missing neighbour equals the point itself), which makes the
+discrete Laplacian L symmetric, so that the step matrix below is SPD.
+
+The semi-implicit step of eq. 3.4,
+
+    (f1 - f0)/dt = H1 [ M L(w'(f0) - D L f1) - mu f1 ],
+
+is solved for the increment d = f1 - f0 on the points where H1 > 0 (the
+"support": within the cut-off radius of a cell). Dividing by H1 gives
+
+    (1/H1 + dt (M D L^2 + mu)) d = dt [ M L(w'(f0) - D L f0) - mu f0 ]
+
+which is symmetric positive definite; it is solved by Jacobi-preconditioned
+conjugate gradients with d = 0 off the support.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True, fastmath=False)
+# H is a sum of positive finite terms: reassociation and fast exp are harmless there
+_jit_fast = nb.njit(cache=True, nogil=True, fastmath=True)
+
+
+@_jit
+def _coords(p, n1, n2):
+    k = p % n2
+    j = (p // n2) % n1
+    i = p // (n1 * n2)
+    return i, j, k
+
+
+@_jit
+def laplace_at(u, i, j, k, shape, inv_dx2):
+    """Discrete Neumann Laplacian of 3-D ``u`` at (i, j, k)."""
+    up = u[i, j, k]
+    val = 0.0
+    if i > 0:
+        val += (u[i - 1, j, k] - up) * inv_dx2[0]
+    if i < shape[0] - 1:
+        val += (u[i + 1, j, k] - up) * inv_dx2[0]
+    if j > 0:
+        val += (u[i, j - 1, k] - up) * inv_dx2[1]
+    if j < shape[1] - 1:
+        val += (u[i, j + 1, k] - up) * inv_dx2[1]
+    if k > 0:
+        val += (u[i, j, k - 1] - up) * inv_dx2[2]
+    if k < shape[2] - 1:
+        val += (u[i, j, k + 1] - up) * inv_dx2[2]
+    return val
+
+
+@_jit
+def bilaplace_diagonal_at(p, shape, inv_dx2):
+    """Diagonal entry of L @ L at ``p``: L_pp^2 + sum of squared off-diagonals."""
+    i, j, k = _coords(p, shape[1], shape[2])
+    centre = 0.0
+    off = 0.0
+    idx = (i, j, k)
+    for a in range(3):
+        w = inv_dx2[a]
+        for present in (idx[a] > 0, idx[a] < shape[a] - 1):
+            if present:
+                centre += w
+                off += w * w
+    return centre * centre + off
+
+
+# --- H and its support -------------------------------------------------------------
+
+
+@_jit_fast
+def update_h(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark):
+    """H = sum_i exp(-|x - x_i|/a5), only within ``radius`` of each cell.
+
+    ``h`` (3-D) is zeroed on the previous support (``coords[:n_old]``), then
+    filled. ``support`` and ``coords`` receive the flat indices and (i, j, k)
+    where H > 0; ``stamp``/``mark`` deduplicate points reached from several
+    cells. Returns the support size.
+    """
+    n1, n2 = shape[1], shape[2]
+    for m in range(n_old):
+        h[coords[m, 0], coords[m, 1], coords[m, 2]] = 0.0
+    d = cells.shape[1]
+    count = 0
+    r2max = radius * radius
+    inv_a5 = 1.0 / a5
+    for c in range(cells.shape[0]):
+        lo_idx = np.zeros(3, np.int64)
+        hi_idx = np.zeros(3, np.int64)
+        centre = np.zeros(3)
+        for a in range(3):
+            if a < d:
+                centre[a] = cells[c, a]
+                lo_idx[a] = max(0, int(np.floor((centre[a] - radius - lo[a]) / dx[a] - 0.5)))
+                hi_idx[a] = min(shape[a] - 1, int(np.ceil((centre[a] + radius - lo[a]) / dx[a] - 0.5)))
+            else:
+                lo_idx[a] = 0
+                hi_idx[a] = 0
+        for i in range(lo_idx[0], hi_idx[0] + 1):
+            dxi = lo[0] + (i + 0.5) * dx[0] - centre[0]
+            rest = r2max - dxi * dxi
+            if rest <= 0.0:
+                continue
+            j_lo, j_hi = lo_idx[1], hi_idx[1]
+            if d > 1:  # only the chord of the ball in this row
+                half = np.sqrt(rest)
+                j_lo = max(j_lo, int(np.floor((centre[1] - half - lo[1]) / dx[1] - 0.5)))
+                j_hi = min(j_hi, int(np.ceil((centre[1] + half - lo[1]) / dx[1] - 0.5)))
+            for j in range(j_lo, j_hi + 1):
+                dyj = (lo[1] + (j + 0.5) * dx[1] - centre[1]) if d > 1 else 0.0
+                r2ij = dxi * dxi + dyj * dyj
+                if r2ij >= r2max:
+                    continue
+                for k in range(lo_idx[2], hi_idx[2] + 1):
+                    dzk = (lo[2] + (k + 0.5) * dx[2] - centre[2]) if d > 2 else 0.0
+                    r2 = r2ij + dzk * dzk
+                    if r2 >= r2max:
+                        continue
+                    p = (i * n1 + j) * n2 + k
+                    if stamp[p] != mark:
+                        stamp[p] = mark
+                        h[i, j, k] = 0.0
+                        support[count] = p
+                        coords[count, 0], coords[count, 1], coords[count, 2] = i, j, k
+                        count += 1
+                    h[i, j, k] += np.exp(-np.sqrt(r2) * inv_a5)
+    return count
+
+
+@_jit
+def support_stencil(support, n_support, shape, stamp, mark, ring, local, nb, coords):
+    """The ring (support plus axis neighbours) and its compact 7-point stencil.
+
+    ``ring[:n_support]`` is the support, further entries its neighbours (each
+    once); returns the ring size n_ring. ``nb[m, s]`` is the compact index of
+    neighbour slot s (axis s // 2, side s % 2) of ring point m: its ring index,
+    ``n_ring`` (a padding slot that holds 0) when the neighbour lies off the
+    ring, where increments vanish, or ``m`` itself beyond a wall (Neumann
+    reflection), so that sum_s (u[nb[m, s]] - u[m]) w_s is the Laplacian.
+    ``stamp`` must hold ``mark`` exactly on the support and ``coords[:n_support]``
+    its (i, j, k) (as update_h leaves them); ring extras get ``-mark`` and
+    their coords. Callers use a fresh mark per step.
+    """
+    n1, n2 = shape[1], shape[2]
+    strides = (n1 * n2, n2, 1)
+    count = n_support
+    for m in range(n_support):
+        ring[m] = support[m]
+        local[support[m]] = m
+    for m in range(n_support):
+        p = support[m]
+        for a in range(3):
+            ia = coords[m, a]
+            for side in range(2):
+                if (side == 0 and ia == 0) or (side == 1 and ia == shape[a] - 1):
+                    continue
+                q = p - strides[a] if side == 0 else p + strides[a]
+                if stamp[q] != mark and stamp[q] != -mark:
+                    stamp[q] = -mark
+                    ring[count] = q
+                    local[q] = count
+                    for b in range(3):
+                        coords[count, b] = coords[m, b]
+                    coords[count, a] += -1 if side == 0 else 1
+                    count += 1
+    for m in range(count):
+        p = ring[m]
+        for a in range(3):
+            ia = coords[m, a]
+            for side in range(2):
+                s = 2 * a + side
+                if (side == 0 and ia == 0) or (side == 1 and ia == shape[a] - 1):
+                    nb[m, s] = m
+                    continue
+                q = p - strides[a] if side == 0 else p + strides[a]
+                nb[m, s] = local[q] if (stamp[q] == mark or stamp[q] == -mark) else count
+    return count
+
+
+@_jit
+def _compact_laplace(u, nb, w, m):
+    """Laplacian at ring point m of a compact vector u (u[n_ring] = 0 pads the off-ring)."""
+    um = u[m]
+    return (
+        (u[nb[m, 0]] + u[nb[m, 1]] - 2.0 * um) * w[0]
+        + (u[nb[m, 2]] + u[nb[m, 3]] - 2.0 * um) * w[1]
+        + (u[nb[m, 4]] + u[nb[m, 5]] - 2.0 * um) * w[2]
+    )
+
+
+# --- rates -------------------------------------------------------------------------
+
+
+@_jit
+def w_prime(f):
+    return 2.0 * f * (f - 1.0) * (2.0 * f - 1.0)
+
+
+@_jit
+def rate_without_h(f, n_support, n_ring, nb, coords, shape, inv_dx2, D, M, mu, out):
+    """out[m] = M L(w'(f) - D L f) - mu f at support point m (compact indices)."""
+    chem = np.zeros(n_ring + 1)
+    for m in range(n_ring):
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        chem[m] = w_prime(f[i, j, k]) - D * laplace_at(f, i, j, k, shape, inv_dx2)
+    for m in range(n_support):
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        out[m] = M * _compact_laplace(chem, nb, inv_dx2, m) - mu * f[i, j, k]
+
+
+@_jit
+def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out):
+    """H (M L(w'(f) - D L f) - mu f) on the whole 3-D grid, for explicit use and tests."""
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            for k in range(shape[2]):
+                chem[i, j, k] = w_prime(f[i, j, k]) - D * laplace_at(f, i, j, k, shape, inv_dx2)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            for k in range(shape[2]):
+                out[i, j, k] = h[i, j, k] * (M * laplace_at(chem, i, j, k, shape, inv_dx2) - mu * f[i, j, k])
+
+
+# --- the restricted SPD solve ------------------------------------------------------
+
+
+@_jit
+def _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, w, inv_h, coef_l2, coef_id, lap, out):
+    """out[t] = ((1/H + coef_l2 L^2 + coef_id) u)[implicit[t]]; u is 0 off the implicit set."""
+    for t in range(n_ring_i):
+        m = ring_i[t]
+        lap[m] = _compact_laplace(u, nb, w, m)
+    for t in range(n_implicit):
+        m = implicit[t]
+        out[t] = u[m] * inv_h[m] + coef_l2 * _compact_laplace(lap, nb, w, m) + coef_id * u[m]
+
+
+@_jit
+def semi_implicit_step(f, h, support, n_support, n_ring, nb, coords, shape, inv_dx2, D, M, mu, dt, h_explicit,
+                       rtol, maxiter, forcing):
+    """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
+
+    Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
+    is stable there when h_explicit is below the explicit limit (see
+    ``explicit_h_limit``); elsewhere d solves the SPD system of eq. 3.4 with
+    the explicit increments as known neighbour values. h_explicit = 0 solves
+    eq. 3.4 on the whole support. ``ring``/``nb`` come from support_stencil;
+    ``chem`` is 3-D scratch; ``forcing`` (3-D, or size 0) adds dt S for
+    manufactured solutions. Returns the CG iteration count, or -1 if CG did not
+    reach ``rtol`` (relative residual) within ``maxiter`` iterations.
+    """
+    if n_support == 0:
+        return 0
+    b = np.empty(n_support)
+    rate_without_h(f, n_support, n_ring, nb, coords, shape, inv_dx2, D, M, mu, b)
+    coef_l2 = dt * M * D
+    coef_id = dt * mu
+    inv_h = np.empty(n_support)
+    delta = np.zeros(n_ring + 1)
+    implicit = np.empty(n_support, np.int64)
+    n_implicit = 0
+    for m in range(n_support):
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        hv = h[i, j, k]
+        inv_h[m] = 1.0 / hv
+        b[m] *= dt
+        if forcing.size > 0:
+            b[m] += dt * forcing[i, j, k] * inv_h[m]
+        if hv > h_explicit:
+            implicit[n_implicit] = m
+            n_implicit += 1
+        else:
+            delta[m] = hv * b[m]
+    iterations = 0
+    if n_implicit > 0:
+        iterations = _solve_implicit(delta, b, implicit, n_implicit, support, n_support, n_ring, nb, shape,
+                                     inv_dx2, inv_h, coef_l2, coef_id, rtol, maxiter)
+    for m in range(n_support):
+        f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
+    return iterations
+
+
+@_jit
+def _solve_implicit(delta, b, implicit, n_implicit, support, n_support, n_ring, nb, shape, inv_dx2, inv_h,
+                    coef_l2, coef_id, rtol, maxiter):
+    """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``."""
+    # ring of the implicit set: the points whose Laplacian the operator needs
+    in_ring = np.zeros(n_ring + 1, np.bool_)
+    ring_i = np.empty(min(7 * n_implicit, n_ring), np.int64)
+    n_ring_i = 0
+    for t in range(n_implicit):
+        m = implicit[t]
+        for s in range(7):
+            q = m if s == 6 else nb[m, s]
+            if q < n_ring and not in_ring[q]:
+                in_ring[q] = True
+                ring_i[n_ring_i] = q
+                n_ring_i += 1
+    lap = np.zeros(n_ring + 1)
+    # move the known explicit increments to the right-hand side
+    for t in range(n_ring_i):
+        m = ring_i[t]
+        lap[m] = _compact_laplace(delta, nb, inv_dx2, m)
+    rhs = np.empty(n_implicit)
+    inv_diag = np.empty(n_implicit)
+    bnorm2 = 0.0
+    for t in range(n_implicit):
+        m = implicit[t]
+        rhs[t] = b[m] - coef_l2 * _compact_laplace(lap, nb, inv_dx2, m)
+        bnorm2 += rhs[t] * rhs[t]
+        inv_diag[t] = 1.0 / (inv_h[m] + coef_l2 * bilaplace_diagonal_at(support[m], shape, inv_dx2) + coef_id)
+    if bnorm2 == 0.0:
+        return 0
+    x = np.zeros(n_implicit)
+    r = rhs.copy()
+    z = np.empty(n_implicit)
+    u = np.zeros(n_ring + 1)  # search direction, compact (0 off the implicit set)
+    ap = np.empty(n_implicit)
+    rz = 0.0
+    for t in range(n_implicit):
+        z[t] = inv_diag[t] * r[t]
+        u[implicit[t]] = z[t]
+        rz += r[t] * z[t]
+    tol2 = rtol * rtol * bnorm2
+    iterations = -1
+    for it in range(maxiter):
+        _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, inv_dx2, inv_h, coef_l2, coef_id, lap, ap)
+        pap = 0.0
+        for t in range(n_implicit):
+            pap += u[implicit[t]] * ap[t]
+        alpha = rz / pap
+        rr = 0.0
+        for t in range(n_implicit):
+            x[t] += alpha * u[implicit[t]]
+            r[t] -= alpha * ap[t]
+            rr += r[t] * r[t]
+        if rr <= tol2:
+            iterations = it + 1
+            break
+        rz_new = 0.0
+        for t in range(n_implicit):
+            z[t] = inv_diag[t] * r[t]
+            rz_new += r[t] * z[t]
+        beta = rz_new / rz
+        rz = rz_new
+        for t in range(n_implicit):
+            m = implicit[t]
+            u[m] = z[t] + beta * u[m]
+    for t in range(n_implicit):
+        delta[implicit[t]] = x[t]
+    return iterations
+
+
+@_jit
+def pointwise_exact_step(f, h, n_support, coords, mu, dt):
+    """M = 0: f <- f exp(-mu H dt), the exact solution of df/dt = -mu H f over a step."""
+    for m in range(n_support):
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        f[i, j, k] *= np.exp(-mu * h[i, j, k] * dt)
+
+
+# --- diagnostics and blow-up checks ------------------------------------------------
+
+
+@_jit
+def field_summary(f, shape, inv_dx2, D, cell_volume):
+    """(mass, energy, min, max, all finite) of 3-D ``f``.
+
+    The energy sum_p w(f_p) dV + D/2 sum_faces ((f_q - f_p)/dx)^2 dV is the
+    discrete functional whose variation is dV (w'(f) - D L f), i.e. the
+    Lyapunov functional of the discrete Cahn-Hilliard flow.
+    """
+    mass = 0.0
+    bulk = 0.0
+    grad = 0.0
+    fmin = np.inf
+    fmax = -np.inf
+    finite = True
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            for k in range(shape[2]):
+                v = f[i, j, k]
+                if not np.isfinite(v):
+                    finite = False
+                    continue
+                mass += v
+                bulk += v * v * (1.0 - v) * (1.0 - v)
+                fmin = min(fmin, v)
+                fmax = max(fmax, v)
+                if i < shape[0] - 1:
+                    g = f[i + 1, j, k] - v
+                    grad += g * g * inv_dx2[0]
+                if j < shape[1] - 1:
+                    g = f[i, j + 1, k] - v
+                    grad += g * g * inv_dx2[1]
+                if k < shape[2] - 1:
+                    g = f[i, j, k + 1] - v
+                    grad += g * g * inv_dx2[2]
+    return mass * cell_volume, (bulk + 0.5 * D * grad) * cell_volume, fmin, fmax, finite
+
+
+@_jit
+def check_band(f, lower, upper):
+    """Return -1 if every value is finite and within [lower, upper], else the first bad flat index."""
+    n0, n1, n2 = f.shape
+    for i in range(n0):
+        for j in range(n1):
+            for k in range(n2):
+                v = f[i, j, k]
+                if not (v >= lower and v <= upper):
+                    return (i * n1 + j) * n2 + k
+    return -1

@@ -1,0 +1,172 @@
+"""Field steppers as py-pde solvers.
+
+``SemiImplicitSolver`` (eq. 3.4) and ``PointwiseExactSolver`` (M = 0) are
+``pde.SolverBase`` subclasses, so ``pde.Controller`` drives them exactly like
+py-pde's stock solvers (which stay selectable for comparison). They build their
+stepper from compiled kernels that take every parameter as an argument and are
+cached on disk, so no run recompiles anything.
+
+Both update f only on the support of H (points within the cut-off radius of a
+cell); elsewhere the exact update differs from 1 by at most dt * h_tol * |rate|.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pde.solvers.base import SolverBase
+
+from .cells import CellSystem, GridGeometry, as3d
+from .field_kernels import pointwise_exact_step, semi_implicit_step, support_stencil
+
+
+class SimulationFailed(RuntimeError):
+    """A run blew up or a solve did not converge; carries the step and reason."""
+
+    def __init__(self, reason: str, step: int | None = None, t: float | None = None):
+        self.reason = reason
+        self.step = step
+        self.t = t
+        where = f" at step {step} (t = {t:g})" if step is not None and t is not None else ""
+        super().__init__(f"{reason}{where}")
+
+
+class _StaticSupport:
+    """Support of H > 0 read from the state itself, for use without a CellSystem."""
+
+    def __init__(self, size: int):
+        self._stamp = np.zeros(size, np.int64)
+        self._mark = 0
+        self.ring = np.zeros(size, np.int64)
+        self.nb = np.zeros((size, 6), np.int64)
+        self.coords = np.zeros((size, 3), np.int64)
+        self._local = np.zeros(size, np.int64)
+
+    def refresh(self, h3: np.ndarray, geometry: GridGeometry):
+        self._mark += 1
+        self.support = np.flatnonzero(h3 > 0).astype(np.int64)
+        self.n_support = self.support.size
+        self._stamp[self.support] = self._mark
+        self.coords[: self.n_support] = np.column_stack(np.unravel_index(self.support, h3.shape))
+        self.n_ring = support_stencil(self.support, self.n_support, geometry.shape, self._stamp, self._mark,
+                                      self.ring, self._local, self.nb, self.coords)
+
+
+class _SupportSolverBase(SolverBase):
+    """Shared set-up: geometry, where the support comes from, per-step statistics."""
+
+    def __init__(self, pde, *, cells: CellSystem | None = None, forcing=None, backend: str = "numba"):
+        super().__init__(pde, backend=backend)
+        self.cells = cells
+        self.forcing = forcing  # callable t -> 3-D array (as3d of the field), manufactured solutions only
+
+    def _geometry(self, state) -> GridGeometry:
+        grid = state.grid
+        return GridGeometry.from_bounds([list(a) for a in grid.axes_bounds], list(grid.shape))
+
+    def _support(self, h3, geometry, static):
+        if self.cells is not None:
+            return self.cells
+        static.refresh(h3, geometry)
+        return static
+
+    def make_stepper(self, state, dt=None):
+        if dt is None:
+            raise ValueError(f"{type(self).__name__} needs an explicit dt")
+        self.info["dt"] = float(dt)
+        self.info["steps"] = 0
+        self.info["dt_adaptive"] = False
+        self.info["stochastic"] = False
+        geometry = self._geometry(state)
+        step = self._make_step(state, geometry, float(dt))
+        static = _StaticSupport(geometry.size)
+
+        def stepper(state, t_start: float, t_end: float) -> float:
+            steps = max(1, round((t_end - t_start) / dt))
+            f3 = as3d(state.data[0])
+            h3 = as3d(state.data[1])
+            t = t_start
+            for _ in range(steps):
+                support = self._support(h3, geometry, static)
+                step(f3, h3, support, t + dt)
+                t += dt
+            self.info["steps"] += steps
+            return t
+
+        return stepper
+
+
+def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float = 2.0) -> float:
+    """Largest H for which explicit Euler of the field equation is stable at ``dt``.
+
+    Frozen-coefficient bound: dt H (M D rho^2 + M w2_max rho + mu) <= 2 with
+    rho = 4 sum_a 1/dx_a^2 the spectral radius of the Neumann Laplacian and
+    w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0 this is
+    MODEL.md's dt < dx^4 / (8 d^2 D M H).
+    """
+    rho = 4.0 * sum(1.0 / np.asarray(dx, float) ** 2)
+    denom = dt * (M * D * rho**2 + M * w2_max * rho + mu)
+    return np.inf if denom == 0 else 2.0 / denom
+
+
+class SemiImplicitSolver(_SupportSolverBase):
+    """Eq. 3.4: L^2 and -mu f implicit, w'(f) explicit, all times H^{n+1}.
+
+    The SPD system (1/H + dt(M D L^2 + mu)) d = dt R(f^n) for the increment d is
+    solved by Jacobi-preconditioned CG where H exceeds ``explicit_safety`` times
+    the explicit stability limit; where H is smaller (most of the support: H
+    decays like exp(-r/a5)) explicit Euler is stable and is used instead, its
+    increments entering the implicit solve as known neighbour values. Linearised
+    about f, the implicit part amplifies a Fourier mode by at most
+    1 + dt H M max(-w'')/(4D) per step (the physical spinodal growth), so
+    dt = 0.002 is stable on any grid. ``explicit_safety = 0`` solves eq. 3.4 on
+    the whole support.
+    """
+
+    name = "angio-semi-implicit"
+
+    def __init__(self, pde, *, cells=None, rtol: float = 1e-10, maxiter: int = 2000, explicit_safety: float = 0.5,
+                 forcing=None, backend="numba"):
+        super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
+        self.rtol = float(rtol)
+        self.maxiter = int(maxiter)
+        self.explicit_safety = float(explicit_safety)
+        self.info["cg_iterations_max"] = 0
+        self.info["cg_iterations_total"] = 0
+
+    def _make_step(self, state, geometry: GridGeometry, dt: float):
+        pde = self.pde
+        inv_dx2 = geometry.inv_dx2
+        no_forcing = np.zeros((0, 0, 0))
+        rtol, maxiter = self.rtol, self.maxiter
+        h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu)
+        self.info["h_explicit"] = float(h_explicit)
+
+        def step(f3, h3, support, t_new):
+            forcing = no_forcing if self.forcing is None else self.forcing(t_new)
+            iterations = semi_implicit_step(
+                f3, h3, support.support, support.n_support, support.n_ring, support.nb, support.coords,
+                geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing,
+            )
+            if iterations < 0:
+                raise SimulationFailed(f"conjugate gradients did not reach rtol {rtol:g} in {maxiter} iterations")
+            self.info["cg_iterations_total"] += iterations
+            if iterations > self.info["cg_iterations_max"]:
+                self.info["cg_iterations_max"] = iterations
+
+        return step
+
+
+class PointwiseExactSolver(_SupportSolverBase):
+    """M = 0 (the ODE model): f <- f exp(-mu H^{n+1} dt) where H > 0; nothing is solved."""
+
+    name = "angio-pointwise-exact"
+
+    def _make_step(self, state, geometry: GridGeometry, dt: float):
+        if not self.pde.is_pointwise:
+            raise ValueError(f"PointwiseExactSolver solves M = 0 only, got M = {self.pde.M}")
+        mu = self.pde.mu
+
+        def step(f3, h3, support, t_new):
+            pointwise_exact_step(f3, h3, support.n_support, support.coords, mu, dt)
+
+        return step

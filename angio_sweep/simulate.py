@@ -1,0 +1,124 @@
+"""Run one fully resolved configuration: ``run(config) -> xarray.Dataset``.
+
+Builds the grid, the cells, the py-pde PDE, the chosen solver and the cell
+tracker, runs py-pde's Controller, and returns the labelled dataset. Nothing is
+global: every input is in the RunConfig. A run that blows up returns a dataset
+with ``status = "failed"``, the step, time and reason, and only the snapshots
+recorded before the failure (never non-finite values).
+"""
+
+from __future__ import annotations
+
+import datetime
+import logging
+import time
+import traceback
+
+import numpy as np
+import pde
+
+from .config import PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper
+from .dataset import build_dataset
+from .model.cells import CellSystem, GridGeometry, NoiseSource
+from .model.coupling import CellTracker, Recorder
+from .model.pde import FibronectinPDE, make_state
+from .model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
+from .scenes import initial_cells, rng_streams, vegf_code
+
+_logger = logging.getLogger(__name__)
+
+
+def _steps_per(interval: float, dt: float, key: str) -> int:
+    ratio = interval / dt
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ValueError(f"output.{key} = {interval} must be a whole multiple of time.dt = {dt}")
+    return int(round(ratio))
+
+
+def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
+    init_rng, noise_rng = rng_streams(config.seed)
+    x0, q0 = initial_cells(config, init_rng)
+    p = config.params
+    noise = NoiseSource(config.noise.kind, p.noise, p.alpha, config.time.dt, noise_rng, x0.shape,
+                        dt_ref=config.noise.dt_ref, dt_path=config.noise.dt_path)
+    kind, vprm = vegf_code(config.vegf)
+    h_tol = getattr(config.stepper, "h_tol", 1e-12)
+    return CellSystem(x0, q0, p.model_dump(), geometry, config.grid.domain, kind, vprm, config.cells.boundary,
+                      config.time.dt, noise, h_tol)
+
+
+def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem):
+    """The py-pde solver and its field time step."""
+    stepper = config.stepper
+    dt = config.time.dt
+    if isinstance(stepper, SemiImplicitStepper):
+        return SemiImplicitSolver(field_pde, cells=cells, rtol=stepper.cg_rtol, maxiter=stepper.cg_maxiter,
+                                  explicit_safety=stepper.explicit_safety), dt
+    if isinstance(stepper, PointwiseStepper):
+        return PointwiseExactSolver(field_pde, cells=cells), dt
+    if isinstance(stepper, PyPdeStepper):
+        kwargs = {"backend": stepper.backend}
+        if stepper.adaptive:
+            kwargs["adaptive"] = True
+        return pde.solvers.base.SolverBase.from_name(stepper.solver, field_pde, **kwargs), dt / stepper.substeps
+    raise TypeError(f"unknown stepper {stepper!r}")
+
+
+def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None) -> "xarray.Dataset":  # noqa: F821
+    """Simulate ``config`` and return its labelled dataset (status completed or failed).
+
+    ``initial_field`` replaces f = 1 (an API-only option: the dataset records it
+    as ``initial_field = "custom"``). ``progress(step, n_steps)`` is called every step.
+    """
+    started = datetime.datetime.now(datetime.timezone.utc)
+    wall0 = time.perf_counter()
+    geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
+    grid = pde.CartesianGrid(config.grid.domain, config.grid.shape)
+    n_steps = config.time.steps
+    dt = config.time.dt
+    recorder = Recorder(
+        n_steps,
+        _steps_per(config.output.field_interval, dt, "field_interval"),
+        _steps_per(config.output.cell_interval, dt, "cell_interval"),
+        tuple(config.grid.shape),
+        config.cells.count,
+        config.dim,
+        save_h="H" in config.output.fields,
+    )
+    cells = build_cells(config, geometry)
+    p = config.params
+    field_pde = FibronectinPDE(D=p.D, M=p.M, mu=p.mu)
+    f0 = 1.0 if initial_field is None else np.asarray(initial_field, float)
+    state = make_state(grid, f0, 0.0)
+    tracker = CellTracker(cells, n_steps, recorder, config.checks, p.D, progress=progress)
+    solver, field_dt = make_solver(config, field_pde, cells)
+    status = {"status": "completed", "failure_reason": "", "failure_step": -1, "failure_time": np.nan}
+    controller = pde.Controller(solver, t_range=config.time.t_end, tracker=[tracker])
+    try:
+        with np.errstate(all="ignore"):  # blow-ups are detected by the tracker, not by warnings
+            controller.run(state, dt=field_dt)
+        if cells.steps != n_steps:
+            raise SimulationFailed(f"took {cells.steps} cell steps instead of {n_steps}", cells.steps, cells.steps * dt)
+    except SimulationFailed as err:
+        status.update(status="failed", failure_reason=err.reason,
+                      failure_step=err.step if err.step is not None else cells.steps,
+                      failure_time=err.t if err.t is not None else cells.steps * dt)
+    except Exception as err:  # noqa: BLE001 - any solver error is a failed run, recorded with its reason
+        _logger.debug("run failed", exc_info=True)
+        status.update(status="failed", failure_reason=f"{type(err).__name__}: {err}",
+                      failure_step=cells.steps, failure_time=cells.steps * dt)
+        status["traceback"] = traceback.format_exc(limit=5)
+    wall = time.perf_counter() - wall0
+    profiler = controller.info.get("profiler", {}) if hasattr(controller, "info") else {}
+    run_info = {
+        **status,
+        "started": started.isoformat(),
+        "wall_time": wall,
+        "steps_taken": cells.steps,
+        "solver_time": float(profiler.get("solver", np.nan)),
+        "tracker_time": float(profiler.get("tracker", np.nan)),
+        "compile_time": float(profiler.get("compilation", np.nan)),
+        "solver_info": {k: v for k, v in solver.info.items() if isinstance(v, (int, float, str, bool))},
+        "initial_field": "uniform 1" if initial_field is None else "custom",
+    }
+    return build_dataset(config, recorder, cells, geometry, run_info)
