@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import interaction_radii
-from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step
+from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
 from .field_kernels import support_stencil, update_h
 
 
@@ -156,6 +156,13 @@ class CellSystem:
                   self.prm, self.vegf_kind, self.vegf_prm, self.boundary, self.dt, self.noise.decay,
                   self.noise.scale, self.velocity)
         self.steps += 1
+
+    def velocity_at(self, f3: np.ndarray) -> np.ndarray:
+        """dx/dt of eq. 2.1 at the current x, q and the given f (for snapshots)."""
+        g = self.geometry
+        out = np.empty_like(self.x)
+        cell_velocity(self.x, self.q, f3, g.shape, g.lo, g.dx, self.prm, out)
+        return out
 
     def update_h(self, h3: np.ndarray) -> None:
         """H from the current positions (eq 3.3), in place; refreshes the support."""

@@ -53,9 +53,9 @@ class Recorder:
             self.diag[key][k] = val
         self.n_field += 1
 
-    def record_cells(self, cells: CellSystem):
+    def record_cells(self, cells: CellSystem, f3):
         k = self.n_cell
-        self.x[k], self.q[k], self.v[k] = cells.x, cells.q, cells.velocity
+        self.x[k], self.q[k], self.v[k] = cells.x, cells.q, cells.velocity_at(f3)
         self.n_cell += 1
 
 
@@ -89,7 +89,7 @@ class CellTracker(TrackerBase):
         if self.recorder.due_field(n):
             self._record_field(state, f3, n)
         if self.recorder.due_cells(n):
-            self.recorder.record_cells(self.cells)
+            self.recorder.record_cells(self.cells, f3)
         if self.progress is not None:
             self.progress(n, self.n_steps)
         if n >= self.n_steps:
@@ -106,8 +106,8 @@ class CellTracker(TrackerBase):
         if bad >= 0:
             value = f3.flat[bad]
             what = "non-finite f" if not np.isfinite(value) else f"f = {value:.4g} outside [{self.checks.f_lower}, {self.checks.f_upper}]"
-            raise SimulationFailed(f"{what} at grid point {np.unravel_index(bad, f3.shape)[: f3.ndim]}",
-                                   n, n * self.cells.dt)
+            point = tuple(int(v) for v in np.unravel_index(bad, f3.shape)[: self.cells.geometry.dim])
+            raise SimulationFailed(f"{what} at grid point {point}", n, n * self.cells.dt)
 
     def _record_field(self, state, f3, n):
         summary = field_summary(f3, self.cells.geometry.shape, self._inv_dx2, self.D, self._volume)

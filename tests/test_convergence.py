@@ -1,0 +1,43 @@
+"""Manufactured solutions with a space-varying H: the observed orders of eq. 3.4.
+
+The scheme is first order in time (backward Euler on the linear part, forward on
+w') and second order in space (5-point Laplacian on a cell-centred grid with
+reflection boundaries). Slopes are fitted on log-log data and asserted within
++-0.2 of the theory.
+"""
+
+import numpy as np
+import pytest
+
+from angio_sweep.model.cells import as3d
+from angio_sweep.model.pde import FibronectinPDE
+from angio_sweep.model.solvers import SemiImplicitSolver
+from angio_sweep.model.verification import Manufactured, solve_field
+
+
+def _solve(mms, n, dt, t_end, discrete, explicit_safety=0.0):
+    grid = mms.grid(n)
+    eq = FibronectinPDE(D=mms.D, M=mms.M, mu=mms.mu)
+    solver = SemiImplicitSolver(eq, rtol=1e-13, explicit_safety=explicit_safety,
+                                forcing=lambda t: as3d(mms.source(grid, t, discrete=discrete)))
+    f, _ = solve_field(grid, mms.f(grid, 0.0), mms.h(grid), eq, solver, t_end, dt)
+    return np.sqrt(np.mean((f - mms.f(grid, t_end)) ** 2))
+
+
+@pytest.mark.parametrize("explicit_safety", [0.0, 0.5])
+def test_first_order_in_time(explicit_safety):
+    """Forcing built with the discrete operator: the semi-discrete system is solved exactly in space."""
+    mms = Manufactured()
+    dts = [0.02, 0.01, 0.005, 0.0025]
+    errors = [_solve(mms, 16, dt, 0.4, discrete=True, explicit_safety=explicit_safety) for dt in dts]
+    slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
+    assert abs(slope - 1.0) < 0.2, (errors, slope)
+
+
+def test_second_order_in_space():
+    mms = Manufactured()
+    ns = [8, 16, 32]
+    # dt small enough that the O(dt) error is far below the O(dx^2) one on the finest grid
+    errors = [_solve(mms, n, 2e-5, 0.01, discrete=False) for n in ns]
+    slope = np.polyfit(np.log([4.0 / n for n in ns]), np.log(errors), 1)[0]
+    assert abs(slope - 2.0) < 0.2, (errors, slope)

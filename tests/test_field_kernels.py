@@ -1,0 +1,149 @@
+"""The compiled field kernels against plain numpy and py-pde references."""
+
+import numpy as np
+import pde
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
+from angio_sweep.model.field_kernels import check_band, field_summary, full_rate, semi_implicit_step
+from angio_sweep.model.pde import FibronectinPDE, make_state
+from angio_sweep.model.solvers import _StaticSupport
+from angio_sweep.params import default_params
+
+GRIDS = {
+    1: ([[0.0, 10.0]], [40]),
+    2: ([[0.0, 8.0], [-4.0, 4.0]], [24, 20]),
+    3: ([[0.0, 4.0], [0.0, 3.0], [0.0, 2.0]], [10, 8, 6]),
+}
+
+
+def _random_state(rng, dim):
+    domain, shape = GRIDS[dim]
+    grid = pde.CartesianGrid(domain, shape)
+    f = 0.5 + 0.4 * rng.standard_normal(shape)
+    h = rng.uniform(0.1, 2.0, shape)
+    return grid, f, h
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_numpy_compiled_and_kernel_rates_agree(rng, dim):
+    grid, f, h = _random_state(rng, dim)
+    eq = FibronectinPDE(D=0.7, M=1.3, mu=5.0)
+    state = make_state(grid, f, h)
+    numpy_rate = eq.evolution_rate(state).data
+    compiled = eq.make_pde_rhs(state, backend="numba")(state.data, 0.0)
+    np.testing.assert_allclose(compiled, numpy_rate, rtol=1e-12, atol=1e-12 * np.abs(numpy_rate).max())
+    assert np.all(compiled[1] == 0)  # H has no rate of its own
+    g = GridGeometry.from_bounds(domain := GRIDS[dim][0], GRIDS[dim][1])
+    out = np.zeros_like(as3d(f))
+    full_rate(as3d(f), as3d(h), g.shape, g.inv_dx2, 0.7, 1.3, 5.0, np.zeros_like(out), out)
+    np.testing.assert_allclose(out.reshape(f.shape), numpy_rate[0], rtol=1e-12, atol=1e-12 * np.abs(numpy_rate).max())
+    del domain
+
+
+def _laplacian_matrix(shape, dx):
+    """Neumann (cell-centred reflection) Laplacian as a sparse matrix, by Kronecker sums."""
+    ops = []
+    for n, d in zip(shape, dx):
+        main = -2.0 * np.ones(n)
+        main[0] = main[-1] = -1.0
+        ops.append(sp.diags([np.ones(n - 1), main, np.ones(n - 1)], [-1, 0, 1]) / d**2)
+    total = None
+    for a, op in enumerate(ops):
+        term = 1
+        for b, n in enumerate(shape):
+            term = sp.kron(term, op if a == b else sp.identity(n), format="csr")
+        total = term if total is None else total + term
+    return total.tocsr()
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_semi_implicit_step_solves_eq_3_4(rng, dim):
+    """One step equals a direct sparse solve of (I + dt H (M D L^2 + mu)) f1 = f0 + dt H M L w'(f0)."""
+    grid, f0, h = _random_state(rng, dim)
+    h[h < 0.4] = 0.0  # part of the grid off the support: f must stay there
+    domain, shape = GRIDS[dim]
+    g = GridGeometry.from_bounds(domain, shape)
+    D, M, mu, dt = 0.8, 1.0, 3.0, 0.002
+    L = _laplacian_matrix(shape, g.dx[:dim])
+    on = (h > 0).ravel()
+    w = 2 * f0 * (f0 - 1) * (2 * f0 - 1)
+    H = sp.diags(h.ravel())
+    A = sp.identity(f0.size) + dt * H @ (M * D * (L @ L) + mu * sp.identity(f0.size))
+    rhs = f0.ravel() + dt * H @ (M * (L @ w.ravel()))
+    # off the support the rows are identities, so the direct solve restricts itself
+    expected = spla.spsolve(A.tocsc(), rhs)
+    support = _StaticSupport(g.size)
+    f = as3d(f0.copy())
+    support.refresh(as3d(h), g)
+    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.nb,
+                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)))
+    assert its > 0
+    got = f.ravel()
+    np.testing.assert_allclose(got[~on], f0.ravel()[~on], rtol=0, atol=0)
+    # CG stops at a relative residual of 1e-13; the solution error is at most cond(A) times that
+    assert np.abs(got - expected).max() < 1e-9
+
+
+def test_explicit_region_is_explicit_euler(rng):
+    """With every point below h_explicit the step is exactly f + dt H R(f)."""
+    grid, f0, h = _random_state(rng, 2)
+    domain, shape = GRIDS[2]
+    g = GridGeometry.from_bounds(domain, shape)
+    h *= 1e-3
+    eq = FibronectinPDE(D=1.0, M=1.0, mu=2.0)
+    expected = f0 + 1e-3 * eq.evolution_rate(make_state(grid, f0, h)).data[0]
+    support = _StaticSupport(g.size)
+    f = as3d(f0.copy())
+    support.refresh(as3d(h), g)
+    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.nb,
+                             support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 2.0, 1e-3, np.inf, 1e-12, 100,
+                             np.zeros((0, 0, 0)))
+    assert its == 0
+    np.testing.assert_allclose(f.reshape(shape), expected, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_truncated_h_within_its_bound(rng, dim):
+    domain, shape = GRIDS[dim]
+    g = GridGeometry.from_bounds(domain, shape)
+    params = default_params() | {"a5": 0.3}
+    n = 5
+    lo = np.array([a[0] for a in domain])
+    hi = np.array([a[1] for a in domain])
+    x = lo + (hi - lo) * rng.uniform(0.2, 0.8, (n, dim))
+    h_tol = 1e-6
+    cells = CellSystem(x, np.ones((n, dim)), params, g, domain, 0, np.zeros(1), "reflect", 0.002,
+                       NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)), h_tol)
+    h = np.zeros(tuple(g.shape))
+    cells.update_h(h)
+    axes = [lo[a] + (np.arange(shape[a]) + 0.5) * g.dx[a] for a in range(dim)]
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    full = sum(np.exp(-np.linalg.norm(mesh - xi, axis=-1) / 0.3) for xi in x)
+    diff = np.abs(h.reshape(shape) - full)
+    assert diff.max() <= h_tol
+    assert cells.radius == pytest.approx(h_cutoff_radius(0.3, n, h_tol))
+    # moving the cells updates H everywhere, including where it must fall back to 0
+    cells.x[:] = lo + 0.1 * (hi - lo)
+    cells.update_h(h)
+    full = sum(np.exp(-np.linalg.norm(mesh - xi, axis=-1) / 0.3) for xi in cells.x)
+    assert np.abs(h.reshape(shape) - full).max() <= h_tol
+
+
+def test_field_summary_and_band_check():
+    shape = (6, 5)
+    g = GridGeometry.from_bounds([[0, 3], [0, 2.5]], list(shape))
+    f = np.linspace(0, 1, 30).reshape(shape)
+    mass, energy, fmin, fmax, finite = field_summary(as3d(f), g.shape, g.inv_dx2, 2.0, g.cell_volume)
+    dv = 0.25
+    grad = (np.diff(f, axis=0) ** 2).sum() / 0.5**2 + (np.diff(f, axis=1) ** 2).sum() / 0.5**2
+    assert mass == pytest.approx(f.sum() * dv)
+    assert energy == pytest.approx(((f**2 * (1 - f) ** 2).sum() + 0.5 * 2.0 * grad) * dv)
+    assert (fmin, fmax, finite) == (0.0, 1.0, True)
+    assert check_band(as3d(f), -0.5, 1.5) == -1
+    f[2, 3] = np.nan
+    assert check_band(as3d(f), -0.5, 1.5) == 2 * 5 + 3
+    f[2, 3] = 1.6
+    assert check_band(as3d(f), -0.5, 1.5) == 2 * 5 + 3
