@@ -17,6 +17,7 @@ from pathlib import Path
 
 from . import __version__
 from .config import ConfigError, RunConfig
+from .params import PARAMS
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
 
@@ -73,8 +74,6 @@ def _section_text(data: dict) -> str:
 
 def config_summary(config: RunConfig) -> str:
     """The resolved configuration, one line per section; params list only what differs from Table 1."""
-    from .params import PARAMS
-
     data = config.model_dump(mode="json")
     changed = {k: v for k, v in data["params"].items() if v != PARAMS[k].default}
     params = f"{_section_text(changed)} (others at defaults)" if changed else "all at defaults"
@@ -108,9 +107,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     experiment = load_experiment(args.file)
     failed = 0
-    for outcome in iter_runs(experiment, out_dir=args.out, overwrite=args.overwrite):
-        print(_outcome_line(outcome), flush=True)
-        failed += outcome.status != "completed"
+    try:
+        for outcome in iter_runs(experiment, out_dir=args.out, overwrite=args.overwrite):
+            print(_outcome_line(outcome), flush=True)
+            failed += outcome.status != "completed"
+    except OSError as err:  # an unwritable --out, a full disk: say so instead of a traceback
+        raise InputError(f"cannot write results: {err}") from None
     return EXIT_RUN_FAILED if failed else EXIT_OK
 
 

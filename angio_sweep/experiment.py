@@ -239,8 +239,12 @@ def _run_one(experiment: Experiment, config: RunConfig, folder: Path, overwrite:
 
 
 def iter_runs(experiment: Experiment, out_dir=None, overwrite: bool = False) -> Iterator[RunOutcome]:
-    """Run (or skip, if already complete) each run of ``experiment``, yielding as each finishes."""
+    """Run (or skip, if already complete) each run of ``experiment``, yielding as each finishes.
+
+    The output folder is made first, so that an unwritable one fails before any computing.
+    """
     folder = experiment.output_dir(out_dir)
+    folder.mkdir(parents=True, exist_ok=True)
     for config in experiment.runs:
         yield _run_one(experiment, config, folder, overwrite)
 

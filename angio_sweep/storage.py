@@ -32,7 +32,7 @@ def run_id(config: RunConfig) -> str:
     The version is part of the identity because a new release may change the
     numerics: its results must not be mistaken for (and skipped as) old ones.
     """
-    digest = hashlib.sha256(f"angio-sweep {__version__}\n{config.to_json()}".encode("utf-8"))
+    digest = hashlib.sha256(f"angio-sweep {__version__}\n{config.to_json()}".encode())
     return digest.hexdigest()[:16]
 
 
