@@ -1,0 +1,180 @@
+"""storage: run ids are stable and specific; run files are written atomically and read back exactly."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+
+import netCDF4
+import numpy as np
+import pytest
+import xarray as xr
+
+import angio_sweep
+from angio_sweep import storage
+from angio_sweep.api import resolve_scene
+from angio_sweep.simulate import run
+from angio_sweep.storage import read_run, run_id, write_run
+
+TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
+        "output": {"field_interval": 0.01, "cell_interval": 0.01, "fields": ["f", "H"]}}
+
+
+@pytest.fixture(scope="module")
+def tiny_run() -> xr.Dataset:
+    return run(resolve_scene("tumour", **TINY))
+
+
+def _small_dataset() -> xr.Dataset:
+    """A dataset made without simulating: the write-path tests need a file, not a model."""
+    return xr.Dataset({"f": (("time", "x"), np.ones((2, 4)))}, coords={"time": [0.0, 1.0]},
+                      attrs={"status": "completed"})
+
+
+def _listing(folder) -> dict[str, tuple[int, int]]:
+    return {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in folder.iterdir()}
+
+
+# --- round trip ----------------------------------------------------------------------
+
+
+def test_round_trip_is_identical(tiny_run, tmp_path):
+    path = write_run(tiny_run, tmp_path / "run.nc")
+    back = read_run(path)
+    xr.testing.assert_identical(back, tiny_run)
+    for name, var in tiny_run.variables.items():
+        assert back[name].dtype == var.dtype, name
+
+
+def test_float32_stays_float32(tmp_path):
+    ds = xr.Dataset({"g": (("t", "x"), np.linspace(0, 1, 12, dtype=np.float32).reshape(3, 4))})
+    back = read_run(write_run(ds, tmp_path / "g.nc"))
+    assert back.g.dtype == np.float32
+    np.testing.assert_array_equal(back.g.values, ds.g.values)
+
+
+def test_floats_are_compressed_and_chunked_by_snapshot(tiny_run, tmp_path):
+    path = write_run(tiny_run, tmp_path / "run.nc")
+    with storage.open_run(path) as ds:
+        enc = ds.f.encoding
+        assert (enc["zlib"], enc["shuffle"], enc["complevel"]) == (True, True, 4)
+        assert enc["chunksizes"][1:] == ds.f.shape[1:]  # a chunk holds whole snapshots
+        assert "_FillValue" not in ds.f.attrs
+
+
+def test_large_snapshots_get_one_per_chunk():
+    var = xr.Variable(("time", "x", "y"), np.zeros((5, 512, 512)))
+    assert storage._chunks(var) == (1, 512, 512)
+    small = xr.Variable(("cell_time", "cell", "axis"), np.zeros((300, 20, 2)))
+    assert storage._chunks(small) == (300, 20, 2)
+
+
+def test_read_run_leaves_the_file_closed(tiny_run, tmp_path):
+    path = write_run(tiny_run, tmp_path / "run.nc")
+    back = read_run(path)
+    netCDF4.Dataset(path, "a").close()  # HDF5 refuses to open for writing a file this process still reads
+    path.unlink()
+    assert float(back.f.isel(time=0).mean()) == 1.0  # the data is in memory
+
+
+# --- atomicity -----------------------------------------------------------------------
+
+
+def _failing_to_netcdf(self, path, *args, **kwargs):
+    """Start writing, then fail as a full disk would: a partial file exists when the error comes."""
+    with open(path, "wb") as fh:
+        fh.write(b"\x89HDF\r\n partial")
+    raise OSError(28, "No space left on device")
+
+
+@pytest.mark.parametrize("existing", [False, True], ids=["new", "existing"])
+def test_failed_write_leaves_no_partial_file(tmp_path, monkeypatch, existing):
+    target = tmp_path / "run.nc"
+    if existing:
+        target.write_bytes(b"older complete result")
+        os.utime(target, ns=(1_000_000_000, 1_000_000_000))
+    before = _listing(tmp_path)
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", _failing_to_netcdf)
+    with pytest.raises(OSError, match="No space left"):
+        write_run(_small_dataset(), target)
+    assert _listing(tmp_path) == before  # no temp file, old file (if any) untouched
+    if existing:
+        assert target.read_bytes() == b"older complete result"
+
+
+def test_interrupt_after_writing_removes_the_temp_file(tmp_path, monkeypatch):
+    def interrupted(path):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(storage, "_fsync_path", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_run(_small_dataset(), tmp_path / "run.nc")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_rename_keeps_the_old_file(tmp_path, monkeypatch):
+    target = tmp_path / "run.nc"
+    target.write_bytes(b"old")
+
+    def no_rename(src, dst):
+        raise PermissionError("read-only")
+
+    monkeypatch.setattr(storage.os, "replace", no_rename)
+    with pytest.raises(PermissionError):
+        write_run(_small_dataset(), target)
+    assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]
+    assert target.read_bytes() == b"old"
+
+
+def test_write_replaces_an_older_result(tmp_path):
+    target = tmp_path / "sub" / "run.nc"
+    target.parent.mkdir()
+    target.write_bytes(b"old")
+    write_run(_small_dataset(), target)
+    xr.testing.assert_identical(read_run(target), _small_dataset())
+    assert [p.name for p in target.parent.iterdir()] == ["run.nc"]
+
+
+# --- run ids -------------------------------------------------------------------------
+
+
+def test_run_id_is_sha256_of_version_and_canonical_json():
+    config = resolve_scene("tumour")
+    expected = hashlib.sha256(f"angio-sweep {angio_sweep.__version__}\n{config.to_json()}".encode()).hexdigest()
+    assert run_id(config) == expected[:16]
+    assert len(run_id(config)) == 16 and int(run_id(config), 16) >= 0
+
+
+def test_run_id_is_the_same_in_another_process():
+    code = ("from angio_sweep.api import resolve_scene; from angio_sweep.storage import run_id; "
+            "print(run_id(resolve_scene('tumour', params={'mu': 100.0})))")
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.strip() == run_id(resolve_scene("tumour", params={"mu": 100.0}))
+
+
+@pytest.mark.parametrize("change", [
+    {"params": {"mu": 100.0}},
+    {"params": {"M": 0.0}},
+    {"seed": 1},
+    {"name": "tumour-2"},
+    {"grid": {"shape": [128, 256]}},
+    {"time": {"dt": 0.001}},
+    {"time": {"t_end": 20.0}},
+    {"vegf": {"amplitude": 999.0}},
+    {"cells": {"count": 19}},
+    {"noise": {"kind": "ou"}},
+    {"output": {"fields": ["f", "H"]}},
+    {"stepper": {"name": "semi-implicit", "cg_rtol": 1e-9}},
+], ids=str)
+def test_any_change_gives_a_new_id(change):
+    assert run_id(resolve_scene("tumour", **change)) != run_id(resolve_scene("tumour"))
+
+
+def test_a_new_version_gives_a_new_id(monkeypatch):
+    config = resolve_scene("tumour")
+    before = run_id(config)
+    monkeypatch.setattr(storage, "__version__", "999.0")
+    assert run_id(config) != before
