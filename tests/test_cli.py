@@ -1,0 +1,173 @@
+"""cli: the angio-sweep command's output and exit codes, and that bad input never writes anything."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+
+from angio_sweep import cli, storage
+from angio_sweep.params import PARAMS
+from angio_sweep.scenes import SCENES
+from angio_sweep.storage import read_run
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+HEADER = '[experiment]\nname = "bad"\nscene = "tumour"\n'
+
+
+def test_quick_file_runs_and_reads_back_identical(tmp_path, monkeypatch, capsys):
+    written = {}
+
+    def capture(ds, path):
+        written["ds"] = ds.copy(deep=True)
+        return real_write(ds, path)
+
+    real_write = storage.write_run
+    monkeypatch.setattr("angio_sweep.experiment.write_run", capture)
+    assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(tmp_path)]) == 0
+    (line,) = capsys.readouterr().out.splitlines()
+    (path,) = tmp_path.glob("*.nc")
+    rid, status, wall, unit, out = line.split()
+    assert (rid, status, unit, out) == (path.stem, "completed", "s", str(path))
+    assert float(wall) > 0
+    xr.testing.assert_identical(read_run(path), written["ds"])
+
+    assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(tmp_path)]) == 0
+    assert "already complete, skipped" in capsys.readouterr().out
+
+    assert cli.main(["show", str(path)]) == 0
+    shown = capsys.readouterr().out
+    assert "Dimensions" in shown and "status                completed" in shown
+
+
+def test_failed_run_exits_1_and_says_why(tmp_path, capsys):
+    bad = tmp_path / "fails.toml"
+    bad.write_text(HEADER + "[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n"
+                   "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n"
+                   "[params]\nmu = 100.0\n[checks]\nf_lower = 0.999\n")
+    assert cli.main(["run", str(bad), "--out", str(tmp_path / "out")]) == 1
+    out = capsys.readouterr().out
+    assert " failed " in out and "outside [0.999, 1.5]" in out
+    assert len(list((tmp_path / "out").glob("*.nc"))) == 1
+
+
+def test_validate_prints_runs_and_resolved_config(capsys):
+    assert cli.main(["validate", str(EXPERIMENTS / "tumour.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "valid, 1 run" in out
+    for text in ("shape = [256, 256]", "dt = 0.002", "15000 steps", "kind = gaussian", "semi-implicit"):
+        assert text in out
+
+
+def test_params_and_scenes(capsys):
+    assert cli.main(["params"]) == 0
+    table = capsys.readouterr().out
+    assert all(name in table for name in PARAMS)
+    assert cli.main(["scenes"]) == 0
+    listing = capsys.readouterr().out
+    for name, scene in SCENES.items():
+        assert f"{name}" in listing and scene["description"] in listing
+
+
+@pytest.mark.parametrize("argv", [["--help"], *([name, "--help"] for name in cli.SUBCOMMANDS)], ids=str)
+def test_help_says_what_each_command_does(argv, capsys):
+    assert cli.main(argv) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    description = cli.SUBCOMMANDS[argv[0]].description if len(argv) == 2 else "Simulate a multicellular model"
+    assert description in out
+
+
+def test_usage_error_exits_2(capsys):
+    assert cli.main(["frobnicate"]) == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_show_of_a_non_result_file_exits_2(tmp_path, capsys):
+    junk = tmp_path / "junk.nc"
+    junk.write_text("no")
+    assert cli.main(["show", str(junk)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "junk.nc" in err
+
+
+# --- invalid experiment files --------------------------------------------------------
+
+# (case id, file text or None for a missing file, substrings the error must contain besides the file name)
+MALFORMED = [
+    ("syntax", HEADER + "[time]\ndt = = 0.002\n", ["TOML syntax error", "line 5", "dt = = 0.002"]),
+    ("unknown-section", HEADER + "[parmas]\nmu = 1.0\n", ["unknown section [parmas]", "did you mean [params]?"]),
+    ("param-mue", HEADER + "[params]\nmue = 100\n", ["unknown key 'params.mue'", "did you mean 'mu'?"]),
+    ("param-mu_", HEADER + "[params]\nmu_ = 100\n", ["unknown key 'params.mu_'", "did you mean 'mu'?"]),
+    ("dt-string", HEADER + '[time]\ndt = "0.002"\n', ["'time.dt'", "number", "'0.002'"]),
+    ("dt-negative", HEADER + "[time]\ndt = -0.002\n", ["'time.dt'", "greater than 0", "-0.002"]),
+    ("grid-too-small", HEADER + "[grid]\nshape = [2, 2]\n", ["'grid'", "shape[0]", ">= 4"]),
+    ("grid-float", HEADER + "[grid]\nshape = [256.0, 256]\n", ["'grid.shape[0]'", "integer", "256.0"]),
+    ("unknown-scene", HEADER.replace('"tumour"', '"tumor"'),
+     ["'experiment.scene'", "unknown scene 'tumor'", "did you mean 'tumour'?", "collision, sprouting, tumour"]),
+    ("missing-name", '[experiment]\nscene = "tumour"\n', ["'experiment.name' is required"]),
+    ("name-slash", HEADER.replace('"bad"', '"runs/bad"'), ["'experiment.name'", "'runs/bad'", "no '/'"]),
+    ("cells-count-0", HEADER + "[cells]\ncount = 0\n", ["'cells.count'", "greater than or equal to 1"]),
+    ("vegf-kind", HEADER + '[vegf]\nkind = "exponential"\n', ["'vegf'", "'exponential'", "'gaussian'"]),
+    ("pointwise-with-M1", HEADER + '[params]\nM = 1.0\n[stepper]\nname = "pointwise-exact"\n',
+     ["stepper.name", "pointwise-exact", "params.M = 1.0"]),
+    ("seed-string", HEADER + 'seed = "0"\n', ["'experiment.seed'", "integer", "'0'"]),
+    ("no-experiment", "[params]\nmu = 1.0\n", ["missing section [experiment]"]),
+    ("sweep", HEADER + "[sweep]\nmu = [1.0, 10.0]\n", ["[sweep]", "does not support"]),
+    ("interval", HEADER + "[output]\nfield_interval = 0.003\n", ["'output.field_interval'", "time.dt"]),
+    ("missing-file", None, ["experiment file not found"]),
+]
+
+
+def _tree(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(root)): (p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(root.rglob("*"))}
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch) -> Path:
+    """A current directory with an existing results/ tree, including an older result of 'bad'."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results" / "bad").mkdir(parents=True)
+    (tmp_path / "results" / "README.md").write_text("runs land here")
+    (tmp_path / "results" / "bad" / "0123456789abcdef.nc").write_bytes(b"older result")
+    return tmp_path
+
+
+@pytest.mark.parametrize(("case", "text", "expected"), MALFORMED, ids=[case for case, _, _ in MALFORMED])
+@pytest.mark.parametrize("command", ["run", "validate"])
+def test_malformed_file_exits_2_names_file_and_key_writes_nothing(workdir, capsys, command, case, text, expected):
+    path = workdir / f"{case}.toml"
+    if text is not None:
+        path.write_text(text)
+    before = _tree(workdir / "results")
+    assert cli.main([command, str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith(f"error: {path}: ")
+    assert "Traceback" not in captured.err
+    for piece in expected:
+        assert piece in captured.err, f"{piece!r} not in {captured.err!r}"
+    assert _tree(workdir / "results") == before
+
+
+def test_invalid_file_through_the_installed_command(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(HEADER + "[params]\nmue = 100\n")
+    command = Path(sys.executable).parent / "angio-sweep"
+    done = subprocess.run([str(command), "validate", str(bad)], capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stdout == ""
+    assert done.stderr.startswith(f"error: {bad}: unknown key 'params.mue' (did you mean 'mu'?)")
+    assert "Traceback" not in done.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def test_unwritable_output_folder_exits_2_before_running(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr("angio_sweep.simulate.run", lambda config: pytest.fail("ran despite no output folder"))
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(blocker / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot write results:") and "file/out" in err

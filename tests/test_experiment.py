@@ -1,0 +1,205 @@
+"""experiment: the shipped files validate to the paper's settings; loading is strict; running writes results."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pytest
+
+from angio_sweep import experiment as experiment_mod
+from angio_sweep import simulate
+from angio_sweep.config import ConfigError, GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.experiment import load_experiment, run_experiment_file
+from angio_sweep.storage import read_run, run_id
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]
+
+TINY = """
+[experiment]
+name = "tiny"
+scene = "tumour"
+[grid]
+shape = [16, 16]
+[time]
+t_end = 0.02
+[output]
+field_interval = 0.01
+cell_interval = 0.01
+"""
+FAILING = TINY + "[params]\nmu = 100.0\n[checks]\nf_lower = 0.999\n"  # f drops below 0.999 in the first step
+
+
+def write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+# --- the shipped files ---------------------------------------------------------------
+
+
+def test_every_shipped_file_is_tested():
+    assert sorted(p.stem for p in EXPERIMENTS.glob("*.toml")) == sorted([*PAPER_FILES, "quick"])
+
+
+@pytest.mark.parametrize("stem", PAPER_FILES)
+def test_paper_files_keep_the_paper_setting(stem):
+    exp = load_experiment(EXPERIMENTS / f"{stem}.toml")
+    (config,) = exp.runs
+    assert exp.name == config.name == stem
+    assert exp.text == (EXPERIMENTS / f"{stem}.toml").read_text()
+    assert config.grid.shape == [256, 256]
+    assert config.grid.domain == [[0.0, 50.0], [-25.0, 25.0]]
+    assert config.time.dt == 0.002
+
+
+def test_sprouting_pair_differs_only_in_m_and_stepper():
+    pde, ode = (load_experiment(EXPERIMENTS / f"{s}.toml").runs[0] for s in ("sprouting", "sprouting-ode"))
+    assert (pde.params.M, ode.params.M) == (1.0, 0.0)
+    assert isinstance(pde.stepper, SemiImplicitStepper) and isinstance(ode.stepper, PointwiseStepper)
+    assert (pde.seed, pde.cells, pde.vegf) == (ode.seed, ode.cells, ode.vegf)  # same cells and noise for Fig 8
+
+
+def test_tumour_file():
+    (config,) = load_experiment(EXPERIMENTS / "tumour.toml").runs
+    assert (config.params.mu, config.time.t_end) == (10.0, 30.0)
+    assert isinstance(config.vegf, GaussianVegf) and config.vegf.centre == [50.0, 0.0]
+
+
+def test_quick_file_is_small():
+    exp = load_experiment(EXPERIMENTS / "quick.toml")
+    (config,) = exp.runs
+    assert (exp.scene, config.grid.shape, config.time.t_end) == ("tumour", [64, 64], 1.0)
+    assert config.output.field_interval == 0.5
+
+
+# --- loading -------------------------------------------------------------------------
+
+
+def test_sections_override_the_scene(tmp_path):
+    exp = load_experiment(write(tmp_path, TINY + "[params]\nmu = 100.0\n[vegf]\namplitude = 5.0\n"))
+    (config,) = exp.runs
+    assert config.params.mu == 100.0 and config.params.M == 1.0
+    assert config.vegf.amplitude == 5.0 and config.vegf.rate == 0.001  # merged into the scene's profile
+    assert (config.name, config.scene, config.seed) == ("tiny", "tumour", 0)
+
+
+def test_other_vegf_kind_replaces_the_profile(tmp_path):
+    (config,) = load_experiment(write(tmp_path, TINY + '[vegf]\nkind = "linear"\nslope = [1.0, 0.0]\n')).runs
+    assert isinstance(config.vegf, LinearVegf) and config.vegf.slope == [1.0, 0.0]
+
+
+def test_seed_and_description(tmp_path):
+    text = TINY.replace('scene = "tumour"', 'scene = "tumour"\nseed = 7\ndescription = "why"')
+    exp = load_experiment(write(tmp_path, text))
+    assert (exp.runs[0].seed, exp.description) == (7, "why")
+
+
+def _problems(tmp_path, text) -> str:
+    with pytest.raises(ConfigError) as info:
+        load_experiment(write(tmp_path, text))
+    message = str(info.value)
+    assert message.startswith(str(tmp_path / "exp.toml") + ": ")
+    return message
+
+
+def test_all_header_problems_are_reported_together(tmp_path):
+    message = _problems(tmp_path, '[experiment]\nname = "a/b"\nscene = "tumor"\nsede = 1\n[parms]\n')
+    assert "4 problems" in message
+    assert "unknown section [parms] (did you mean [params]?)" in message
+    assert "unknown key 'experiment.sede' (did you mean 'seed'?)" in message
+    assert "'experiment.name'" in message and "'a/b'" in message
+    assert "unknown scene 'tumor' (did you mean 'tumour'?)" in message
+
+
+def test_sweep_section_is_reserved(tmp_path):
+    message = _problems(tmp_path, TINY + "[sweep]\nmu = [1, 10]\n")
+    assert "[sweep]" in message and "not support" in message
+
+
+@pytest.mark.parametrize("name", [".", "..", ".hidden", "a b", "tümour", ""])
+def test_unsafe_names(tmp_path, name):
+    assert "'experiment.name'" in _problems(tmp_path, TINY.replace('name = "tiny"', f'name = "{name}"'))
+
+
+def test_section_must_be_a_table(tmp_path):
+    assert "'params' must be a table" in _problems(tmp_path, "params = 3\n" + TINY)
+
+
+def test_output_interval_must_be_a_multiple_of_dt(tmp_path):
+    message = _problems(tmp_path, TINY.replace("cell_interval = 0.01", "cell_interval = 0.003"))
+    assert "'output.cell_interval' = 0.003" in message and "time.dt = 0.002" in message
+
+
+def test_syntax_error_quotes_the_line(tmp_path):
+    message = _problems(tmp_path, TINY.replace("t_end = 0.02", "t_end = = 0.02"))
+    assert "line 8" in message and "t_end = = 0.02" in message
+
+
+def test_non_utf8_file(tmp_path):
+    path = tmp_path / "exp.toml"
+    path.write_bytes(b"[experiment]\nname = \"\xff\"\n")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_experiment(path)
+
+
+# --- running -------------------------------------------------------------------------
+
+
+def test_run_writes_one_file_per_run_with_the_experiment_text(tmp_path):
+    path = write(tmp_path, TINY)
+    (out,) = run_experiment_file(path, out_dir=tmp_path / "out")
+    config = load_experiment(path).runs[0]
+    assert out == tmp_path / "out" / f"{run_id(config)}.nc"
+    ds = read_run(out)
+    assert ds.attrs["status"] == "completed"
+    assert ds.attrs["experiment_file_text"] == TINY
+    assert ds.attrs["experiment_file_path"] == str(path.resolve())
+    assert ds.attrs["config_json"] == config.to_json()
+
+
+def test_default_output_is_results_name_under_cwd(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (out,) = run_experiment_file(write(tmp_path, TINY))
+    assert out.parent == Path("results") / "tiny" and out.is_file()
+
+
+def _count_runs(monkeypatch) -> list:
+    calls = []
+    real = simulate.run
+    monkeypatch.setattr(simulate, "run", lambda config: calls.append(config) or real(config))
+    return calls
+
+
+def test_completed_results_are_skipped_unless_overwrite(tmp_path, monkeypatch):
+    path = write(tmp_path, TINY)
+    (out,) = run_experiment_file(path, out_dir=tmp_path)
+    stamp = out.stat().st_mtime_ns
+    calls = _count_runs(monkeypatch)
+    run_experiment_file(path, out_dir=tmp_path)
+    assert calls == [] and out.stat().st_mtime_ns == stamp
+    run_experiment_file(path, out_dir=tmp_path, overwrite=True)
+    assert len(calls) == 1
+
+
+def test_unreadable_result_is_run_again(tmp_path, monkeypatch):
+    path = write(tmp_path, TINY)
+    out = tmp_path / f"{run_id(load_experiment(path).runs[0])}.nc"
+    out.write_bytes(b"not netCDF")
+    calls = _count_runs(monkeypatch)
+    run_experiment_file(path, out_dir=tmp_path)
+    assert len(calls) == 1 and read_run(out).attrs["status"] == "completed"
+
+
+def test_failed_run_is_written_reported_and_run_again(tmp_path, monkeypatch, caplog):
+    path = write(tmp_path, FAILING)
+    with caplog.at_level(logging.WARNING, logger=experiment_mod.__name__):
+        (out,) = run_experiment_file(path, out_dir=tmp_path)
+    ds = read_run(out)
+    assert ds.attrs["status"] == "failed" and "outside" in ds.attrs["failure_reason"]
+    assert "failed" in caplog.text and out.name[:-3] in caplog.text
+    calls = _count_runs(monkeypatch)
+    run_experiment_file(path, out_dir=tmp_path)
+    assert len(calls) == 1  # a failure may have been transient: not treated as a result to keep
