@@ -25,7 +25,8 @@ def load_experiment(path):
     return _load(path)
 
 
-def run_experiment(path, out_dir=None):
+def run_experiment(path, out_dir=None, overwrite=False):
+    """Run an experiment file; return its result files (see ``experiment.run_experiment_file``)."""
     from .experiment import run_experiment_file
 
-    return run_experiment_file(path, out_dir=out_dir)
+    return run_experiment_file(path, out_dir=out_dir, overwrite=overwrite)
