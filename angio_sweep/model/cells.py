@@ -16,6 +16,8 @@ from ..params import interaction_radii
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
 from .field_kernels import support_stencil, update_h
 
+STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
+
 
 def h_cutoff_radius(a5: float, n_cells: int, h_tol: float) -> float:
     """Radius beyond which the omitted part of H = sum exp(-r/a5) is below h_tol.
@@ -137,6 +139,7 @@ class CellSystem:
         self.n_support = 0
         self.ring = np.zeros(n, np.int64)
         self.n_ring = 0
+        self.n_halo = 0
         self.nb = np.zeros((n, 6), np.int64)
         self.coords = np.zeros((n, 3), np.int64)
         self._local = np.zeros(n, np.int64)
@@ -170,5 +173,5 @@ class CellSystem:
         g = self.geometry
         self.n_support = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
                                   self.support, self.coords, self._stamp, self._mark)
-        self.n_ring = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark, self.ring,
-                                      self._local, self.nb, self.coords)
+        self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark,
+                                                   STAMP_LAYER2, self.ring, self._local, self.nb, self.coords)

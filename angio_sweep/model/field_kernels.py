@@ -138,42 +138,51 @@ def update_h(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp,
 
 
 @_jit
-def support_stencil(support, n_support, shape, stamp, mark, ring, local, nb, coords):
-    """The ring (support plus axis neighbours) and its compact 7-point stencil.
-
-    ``ring[:n_support]`` is the support, further entries its neighbours (each
-    once); returns the ring size n_ring. ``nb[m, s]`` is the compact index of
-    neighbour slot s (axis s // 2, side s % 2) of ring point m: its ring index,
-    ``n_ring`` (a padding slot that holds 0) when the neighbour lies off the
-    ring, where increments vanish, or ``m`` itself beyond a wall (Neumann
-    reflection), so that sum_s (u[nb[m, s]] - u[m]) w_s is the Laplacian.
-    ``stamp`` must hold ``mark`` exactly on the support and ``coords[:n_support]``
-    its (i, j, k) (as update_h leaves them); ring extras get ``-mark`` and
-    their coords. Callers use a fresh mark per step.
-    """
-    n1, n2 = shape[1], shape[2]
-    strides = (n1 * n2, n2, 1)
-    count = n_support
-    for m in range(n_support):
-        ring[m] = support[m]
-        local[support[m]] = m
-    for m in range(n_support):
-        p = support[m]
+def _add_layer(start, stop, count, shape, strides, stamp, tag, mark, ring, local, coords):
+    """Append the unseen axis neighbours of ring[start:stop], stamped ``tag``; return the new count."""
+    for m in range(start, stop):
+        p = ring[m]
         for a in range(3):
             ia = coords[m, a]
             for side in range(2):
                 if (side == 0 and ia == 0) or (side == 1 and ia == shape[a] - 1):
                     continue
                 q = p - strides[a] if side == 0 else p + strides[a]
-                if stamp[q] != mark and stamp[q] != -mark:
-                    stamp[q] = -mark
+                sq = stamp[q]
+                if sq != mark and sq != -mark and sq != tag:
+                    stamp[q] = tag
                     ring[count] = q
                     local[q] = count
                     for b in range(3):
                         coords[count, b] = coords[m, b]
                     coords[count, a] += -1 if side == 0 else 1
                     count += 1
-    for m in range(count):
+    return count
+
+
+@_jit
+def support_stencil(support, n_support, shape, stamp, mark, big, ring, local, nb, coords):
+    """Compact numbering of the support and two layers of neighbours, with its stencil.
+
+    ``ring`` lists the support (``[:n_support]``), then its axis neighbours
+    (``[n_support:n_ring]``), then theirs (``[n_ring:n_halo]``); returns
+    (n_ring, n_halo). For m < n_ring, ``nb[m, s]`` is the compact index of
+    neighbour slot s (axis s // 2, side s % 2), or ``m`` itself beyond a wall
+    (Neumann reflection), so that sum_s (u[nb[m, s]] - u[m]) w_s is the
+    Laplacian of any compact vector u at every point of the support and its
+    first layer. ``stamp`` must hold ``mark`` exactly on the support and
+    ``coords[:n_support]`` its (i, j, k) (as update_h leaves them); the layers
+    get ``-mark`` and ``big + mark``, and their coords. Callers use a fresh
+    mark per step and ``big`` above any mark.
+    """
+    n1, n2 = shape[1], shape[2]
+    strides = (n1 * n2, n2, 1)
+    for m in range(n_support):
+        ring[m] = support[m]
+        local[support[m]] = m
+    n_ring = _add_layer(0, n_support, n_support, shape, strides, stamp, -mark, mark, ring, local, coords)
+    n_halo = _add_layer(n_support, n_ring, n_ring, shape, strides, stamp, big + mark, mark, ring, local, coords)
+    for m in range(n_ring):
         p = ring[m]
         for a in range(3):
             ia = coords[m, a]
@@ -181,15 +190,14 @@ def support_stencil(support, n_support, shape, stamp, mark, ring, local, nb, coo
                 s = 2 * a + side
                 if (side == 0 and ia == 0) or (side == 1 and ia == shape[a] - 1):
                     nb[m, s] = m
-                    continue
-                q = p - strides[a] if side == 0 else p + strides[a]
-                nb[m, s] = local[q] if (stamp[q] == mark or stamp[q] == -mark) else count
-    return count
+                else:
+                    nb[m, s] = local[p - strides[a] if side == 0 else p + strides[a]]
+    return n_ring, n_halo
 
 
 @_jit
 def _compact_laplace(u, nb, w, m):
-    """Laplacian at ring point m of a compact vector u (u[n_ring] = 0 pads the off-ring)."""
+    """Laplacian at compact point m (support or first layer) of a compact vector u."""
     um = u[m]
     return (
         (u[nb[m, 0]] + u[nb[m, 1]] - 2.0 * um) * w[0]
@@ -207,15 +215,16 @@ def w_prime(f):
 
 
 @_jit
-def rate_without_h(f, n_support, n_ring, nb, coords, shape, inv_dx2, D, M, mu, out):
+def rate_without_h(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, out):
     """out[m] = M L(w'(f) - D L f) - mu f at support point m (compact indices)."""
-    chem = np.zeros(n_ring + 1)
+    fc = np.empty(n_halo)
+    for m in range(n_halo):
+        fc[m] = f[coords[m, 0], coords[m, 1], coords[m, 2]]
+    chem = np.zeros(n_halo)
     for m in range(n_ring):
-        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
-        chem[m] = w_prime(f[i, j, k]) - D * laplace_at(f, i, j, k, shape, inv_dx2)
+        chem[m] = w_prime(fc[m]) - D * _compact_laplace(fc, nb, inv_dx2, m)
     for m in range(n_support):
-        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
-        out[m] = M * _compact_laplace(chem, nb, inv_dx2, m) - mu * f[i, j, k]
+        out[m] = M * _compact_laplace(chem, nb, inv_dx2, m) - mu * fc[m]
 
 
 @_jit
@@ -246,8 +255,8 @@ def _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, w, inv_h, 
 
 
 @_jit
-def semi_implicit_step(f, h, support, n_support, n_ring, nb, coords, shape, inv_dx2, D, M, mu, dt, h_explicit,
-                       rtol, maxiter, forcing):
+def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
+                       h_explicit, rtol, maxiter, forcing):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
@@ -262,11 +271,11 @@ def semi_implicit_step(f, h, support, n_support, n_ring, nb, coords, shape, inv_
     if n_support == 0:
         return 0
     b = np.empty(n_support)
-    rate_without_h(f, n_support, n_ring, nb, coords, shape, inv_dx2, D, M, mu, b)
+    rate_without_h(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, b)
     coef_l2 = dt * M * D
     coef_id = dt * mu
     inv_h = np.empty(n_support)
-    delta = np.zeros(n_ring + 1)
+    delta = np.zeros(n_halo)
     implicit = np.empty(n_support, np.int64)
     n_implicit = 0
     for m in range(n_support):
@@ -283,7 +292,7 @@ def semi_implicit_step(f, h, support, n_support, n_ring, nb, coords, shape, inv_
             delta[m] = hv * b[m]
     iterations = 0
     if n_implicit > 0:
-        iterations = _solve_implicit(delta, b, implicit, n_implicit, support, n_support, n_ring, nb, shape,
+        iterations = _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, shape,
                                      inv_dx2, inv_h, coef_l2, coef_id, rtol, maxiter)
     for m in range(n_support):
         f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
@@ -291,22 +300,22 @@ def semi_implicit_step(f, h, support, n_support, n_ring, nb, coords, shape, inv_
 
 
 @_jit
-def _solve_implicit(delta, b, implicit, n_implicit, support, n_support, n_ring, nb, shape, inv_dx2, inv_h,
+def _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h,
                     coef_l2, coef_id, rtol, maxiter):
     """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``."""
     # ring of the implicit set: the points whose Laplacian the operator needs
-    in_ring = np.zeros(n_ring + 1, np.bool_)
-    ring_i = np.empty(min(7 * n_implicit, n_ring), np.int64)
+    in_ring = np.zeros(n_halo, np.bool_)
+    ring_i = np.empty(7 * n_implicit, np.int64)
     n_ring_i = 0
     for t in range(n_implicit):
         m = implicit[t]
         for s in range(7):
             q = m if s == 6 else nb[m, s]
-            if q < n_ring and not in_ring[q]:
+            if not in_ring[q]:
                 in_ring[q] = True
                 ring_i[n_ring_i] = q
                 n_ring_i += 1
-    lap = np.zeros(n_ring + 1)
+    lap = np.zeros(n_halo)
     # move the known explicit increments to the right-hand side
     for t in range(n_ring_i):
         m = ring_i[t]
@@ -324,7 +333,7 @@ def _solve_implicit(delta, b, implicit, n_implicit, support, n_support, n_ring, 
     x = np.zeros(n_implicit)
     r = rhs.copy()
     z = np.empty(n_implicit)
-    u = np.zeros(n_ring + 1)  # search direction, compact (0 off the implicit set)
+    u = np.zeros(n_halo)  # search direction, compact (0 off the implicit set)
     ap = np.empty(n_implicit)
     rz = 0.0
     for t in range(n_implicit):

@@ -16,6 +16,7 @@ import numpy as np
 from pde.solvers.base import SolverBase
 
 from .cells import CellSystem, GridGeometry, as3d
+from .cells import STAMP_LAYER2
 from .field_kernels import pointwise_exact_step, semi_implicit_step, support_stencil
 
 
@@ -47,8 +48,9 @@ class _StaticSupport:
         self.n_support = self.support.size
         self._stamp[self.support] = self._mark
         self.coords[: self.n_support] = np.column_stack(np.unravel_index(self.support, h3.shape))
-        self.n_ring = support_stencil(self.support, self.n_support, geometry.shape, self._stamp, self._mark,
-                                      self.ring, self._local, self.nb, self.coords)
+        self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, geometry.shape, self._stamp,
+                                                   self._mark, STAMP_LAYER2, self.ring, self._local, self.nb,
+                                                   self.coords)
 
 
 class _SupportSolverBase(SolverBase):
@@ -144,7 +146,8 @@ class SemiImplicitSolver(_SupportSolverBase):
         def step(f3, h3, support, t_new):
             forcing = no_forcing if self.forcing is None else self.forcing(t_new)
             iterations = semi_implicit_step(
-                f3, h3, support.support, support.n_support, support.n_ring, support.nb, support.coords,
+                f3, h3, support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
+                support.coords,
                 geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing,
             )
             if iterations < 0:
