@@ -44,7 +44,7 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
     kind, vprm = vegf_code(config.vegf)
     h_tol = getattr(config.stepper, "h_tol", 1e-12)
     return CellSystem(x0, q0, p.model_dump(), geometry, config.grid.domain, kind, vprm, config.cells.boundary,
-                      config.time.dt, noise, h_tol)
+                      config.time.dt, noise, h_tol, stencil=not isinstance(config.stepper, PointwiseStepper))
 
 
 def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem):
@@ -90,8 +90,9 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
     field_pde = FibronectinPDE(D=p.D, M=p.M, mu=p.mu)
     f0 = 1.0 if initial_field is None else np.asarray(initial_field, float)
     state = make_state(grid, f0, 0.0)
-    tracker = CellTracker(cells, n_steps, recorder, config.checks, p.D, progress=progress)
     solver, field_dt = make_solver(config, field_pde, cells)
+    tracker = CellTracker(cells, n_steps, recorder, config.checks, p.D, progress=progress,
+                          support_only=isinstance(solver, (SemiImplicitSolver, PointwiseExactSolver)))
     status = {"status": "completed", "failure_reason": "", "failure_step": -1, "failure_time": np.nan}
     controller = pde.Controller(solver, t_range=config.time.t_end, tracker=[tracker])
     try:

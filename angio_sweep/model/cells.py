@@ -116,7 +116,9 @@ class CellSystem:
     """Cells (x, q, zeta as (N, d) arrays) coupled to a grid through H."""
 
     def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
-                 boundary: str, dt: float, noise: NoiseSource, h_tol: float):
+                 boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True):
+        """``stencil = False`` skips the neighbour layers and stencil of the support,
+        which only the semi-implicit solver needs (M = 0 has no spatial coupling)."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
@@ -134,6 +136,7 @@ class CellSystem:
         self.dom_lo = np.array([a[0] for a in domain], float)
         self.dom_hi = np.array([a[1] for a in domain], float)
         self.radius = h_cutoff_radius(self.a5, len(self.x), h_tol)
+        self.stencil = stencil
         n = geometry.size
         self.support = np.zeros(n, np.int64)
         self.n_support = 0
@@ -173,5 +176,7 @@ class CellSystem:
         g = self.geometry
         self.n_support = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
                                   self.support, self.coords, self._stamp, self._mark)
+        if not self.stencil:
+            return
         self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark,
                                                    STAMP_LAYER2, self.ring, self._local, self.nb, self.coords)

@@ -15,7 +15,7 @@ from pde.trackers.base import TrackerBase
 from pde.trackers.interrupts import ConstantInterrupts
 
 from .cells import CellSystem, as3d
-from .field_kernels import check_band, field_summary
+from .field_kernels import check_band, check_band_at, field_summary
 from .solvers import SimulationFailed
 
 
@@ -64,8 +64,12 @@ class CellTracker(TrackerBase):
 
     name = "angio-cells"
 
-    def __init__(self, cells: CellSystem, n_steps: int, recorder: Recorder, checks, D: float, progress=None):
+    def __init__(self, cells: CellSystem, n_steps: int, recorder: Recorder, checks, D: float, progress=None,
+                 support_only: bool = False):
+        """``support_only``: the solver changes f only on the support of H (the
+        project's solvers), so the per-step blow-up check can look there alone."""
         super().__init__(interrupts=ConstantInterrupts(cells.dt))
+        self.support_only = support_only
         self.cells = cells
         self.n_steps = n_steps
         self.recorder = recorder
@@ -102,7 +106,12 @@ class CellTracker(TrackerBase):
     def _check(self, f3, n):
         if n % self.checks.check_every and n != self.n_steps:
             return
-        bad = check_band(f3, self.checks.f_lower, self.checks.f_upper)
+        lower, upper = self.checks.f_lower, self.checks.f_upper
+        if self.support_only and n != self.n_steps:
+            # the last step changed f only where H^n > 0: cells.coords still lists those points
+            bad = check_band_at(f3, self.cells.coords, self.cells.n_support, lower, upper)
+        else:
+            bad = check_band(f3, lower, upper)
         if bad >= 0:
             value = f3.flat[bad]
             what = "non-finite f" if not np.isfinite(value) else f"f = {value:.4g} outside [{self.checks.f_lower}, {self.checks.f_upper}]"

@@ -429,3 +429,16 @@ def check_band(f, lower, upper):
                 if not (v >= lower and v <= upper):
                     return (i * n1 + j) * n2 + k
     return -1
+
+
+
+@_jit
+def check_band_at(f, coords, n, lower, upper):
+    """check_band on the points coords[:n] only (where a support-only solver changed f)."""
+    n1, n2 = f.shape[1], f.shape[2]
+    for m in range(n):
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        v = f[i, j, k]
+        if not (v >= lower and v <= upper):
+            return (i * n1 + j) * n2 + k
+    return -1

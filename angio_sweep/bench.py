@@ -1,0 +1,150 @@
+"""Speed benchmark of the simulator: ``angio-sweep bench`` (or ``python -m angio_sweep.bench``).
+
+For the ``tumour`` scene (mu = 10, M = 1, dt = 0.002, t = 30: 15,000 steps) on
+each grid it prints, side by side:
+
+- this project's semi-implicit stepper: compile time (cold, in a fresh process
+  with an empty numba cache; and warm, from the on-disk cache), wall time of
+  the whole run including everything, steps per second, and the overhead a
+  second run with other parameters adds in the same process;
+- the straightforward implementation: py-pde's explicit Euler at its stable
+  field dt (20 and 380 substeps per cell step at 256 and 512, from
+  PYPDE_NOTES.md, scaled as dx^4 elsewhere) with a tracker advancing the cells,
+  timed on a short run and extrapolated to 15,000 steps (said in the output);
+- the M = 0 model: its wall time against the cost of its parts (cell update,
+  H, pointwise field update).
+
+The ratio of the two paths is measured in the same process, which makes it
+robust to the machine's noise; absolute times are not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+from .api import resolve_scene
+from .simulate import run
+
+PAPER_STEPS = 15_000
+# measured stable explicit field dt on the paper's domain (PYPDE_NOTES.md)
+MEASURED_STABLE_DT = {256: 1.3e-4, 512: 6.6e-6}
+
+
+def _tumour(n: int, t_end: float, **overrides):
+    return resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": t_end},
+                         params={"mu": 10.0, "M": 1.0, **overrides.pop("params", {})}, **overrides)
+
+
+def _timed_run(config):
+    t0 = time.perf_counter()
+    ds = run(config)
+    wall = time.perf_counter() - t0
+    a = ds.attrs
+    return {
+        "status": a["status"],
+        "failure": a["failure_reason"],
+        "wall": wall,
+        "steps": int(a["steps_taken"]),
+        "solver": float(a["solver_time"]),
+        "tracker": float(a["tracker_time"]),
+        "compile": float(a["compile_time"]),
+    }
+
+
+def cold_compile_time(n: int = 32) -> float:
+    """Seconds the first tiny run spends compiling, in a fresh process with an empty numba cache."""
+    code = (
+        "import time; from angio_sweep.bench import _tumour; from angio_sweep.simulate import run;"
+        f"c = _tumour({n}, 0.004); t = time.perf_counter(); run(c); print(time.perf_counter() - t)"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def baseline_substeps(n: int) -> int:
+    if n in MEASURED_STABLE_DT:
+        dt_stable = MEASURED_STABLE_DT[n]
+    else:  # the explicit limit scales as dx^4
+        dt_stable = MEASURED_STABLE_DT[256] * (256 / n) ** 4
+    return max(1, math.ceil(0.002 / dt_stable))
+
+
+def bench_grid(n: int, t_end: float, baseline_steps: int, skip_baseline: bool) -> dict:
+    steps = int(round(t_end / 0.002))
+    out = {"grid": n, "steps": steps}
+    warm = _timed_run(_tumour(n, 0.004))  # loads the cached kernels
+    out["warm_compile"] = warm["wall"]
+    first = _timed_run(_tumour(n, t_end))
+    out["ours"] = first
+    out["ours"]["steps_per_s"] = first["steps"] / (first["solver"] + first["tracker"])
+    second = _timed_run(_tumour(n, min(t_end, 1.0), params={"mu": 1.0}))
+    out["second_run_overhead"] = second["wall"] - second["solver"] - second["tracker"]
+    ode = _timed_run(_tumour(n, t_end, params={"M": 0.0}))
+    out["ode"] = ode
+    if not skip_baseline:
+        substeps = baseline_substeps(n)
+        short = baseline_steps * 0.002
+        base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps}))
+        while base["status"] != "completed" and substeps < 10_000:  # not stable after all: refine
+            substeps *= 2
+            base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps}))
+        per_step = (base["solver"] + base["tracker"]) / base["steps"]
+        base.update(substeps=substeps, per_step=per_step, steps_per_s=1 / per_step,
+                    extrapolated_wall=base["compile"] + per_step * steps)
+        out["baseline"] = base
+    return out
+
+
+def _report(r: dict, cold: float) -> str:
+    n, steps, ours, ode = r["grid"], r["steps"], r["ours"], r["ode"]
+    lines = [f"== tumour, mu = 10, M = 1, dt = 0.002, {steps} steps, grid {n} x {n} =="]
+    lines.append(f"  semi-implicit (this project): wall {ours['wall']:.1f} s incl. set-up and output "
+                 f"[{ours['status']}], {ours['steps_per_s']:.0f} steps/s")
+    lines.append(f"    compile: {cold:.1f} s cold (empty numba cache, once per machine); "
+                 f"{r['warm_compile']:.2f} s warm (tiny run loading the cache)")
+    lines.append(f"    a second run in the same process (mu = 1) adds {r['second_run_overhead']:.2f} s of overhead")
+    parts = ode["solver"] + ode["tracker"]
+    lines.append(f"  M = 0 (pointwise exact): wall {ode['wall']:.1f} s; cells + H {ode['tracker']:.1f} s, "
+                 f"field update {ode['solver']:.1f} s, everything else {ode['wall'] - parts:.2f} s")
+    if "baseline" in r:
+        b = r["baseline"]
+        lines.append(f"  py-pde explicit Euler, {b['substeps']} substeps per cell step (field dt "
+                     f"{0.002 / b['substeps']:.3g}): {b['steps_per_s']:.2f} cell steps/s, compile {b['compile']:.1f} s")
+        lines.append(f"    whole run EXTRAPOLATED from {b['steps']} steps: {b['extrapolated_wall'] / 60:.1f} min "
+                     f"[{b['status']}]")
+        lines.append(f"  => speed-up at equal steps: {ours['steps_per_s'] / b['steps_per_s']:.0f}x; "
+                     f"whole run: {b['extrapolated_wall'] / ours['wall']:.0f}x")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="angio-sweep bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--grids", type=int, nargs="+", default=[256, 512])
+    parser.add_argument("--t-end", type=float, default=30.0)
+    parser.add_argument("--baseline-steps", type=int, default=20, help="cell steps of the timed py-pde run")
+    parser.add_argument("--skip-baseline", action="store_true")
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    args = parser.parse_args(argv)
+    cold = cold_compile_time()
+    results = []
+    for n in args.grids:
+        r = bench_grid(n, args.t_end, args.baseline_steps, args.skip_baseline)
+        results.append(r)
+        print(_report(r, cold), flush=True)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"cold_compile": cold, "grids": results}, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
