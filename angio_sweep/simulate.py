@@ -9,6 +9,7 @@ recorded before the failure (never non-finite values).
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import logging
 import time
@@ -26,6 +27,19 @@ from .model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationF
 from .scenes import initial_cells, rng_streams, vegf_code
 
 _logger = logging.getLogger(__name__)
+
+
+@contextlib.contextmanager
+def _quiet_pypde_controller():
+    """py-pde warns when trackers take longer than the solver; here the tracker
+    advancing the cells and H is meant to do much of the work."""
+    logger = logging.getLogger("pde.solvers.controller")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _steps_per(interval: float, dt: float, key: str) -> int:
@@ -96,7 +110,8 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
     status = {"status": "completed", "failure_reason": "", "failure_step": -1, "failure_time": np.nan}
     controller = pde.Controller(solver, t_range=config.time.t_end, tracker=[tracker])
     try:
-        with np.errstate(all="ignore"):  # blow-ups are detected by the tracker, not by warnings
+        # blow-ups are detected by the tracker, not by warnings
+        with np.errstate(all="ignore"), _quiet_pypde_controller():
             controller.run(state, dt=field_dt)
         if cells.steps != n_steps:
             raise SimulationFailed(f"took {cells.steps} cell steps instead of {n_steps}", cells.steps, cells.steps * dt)

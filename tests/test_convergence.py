@@ -11,7 +11,7 @@ import pytest
 
 from angio_sweep.model.cells import as3d
 from angio_sweep.model.pde import FibronectinPDE
-from angio_sweep.model.solvers import SemiImplicitSolver
+from angio_sweep.model.solvers import SemiImplicitSolver, explicit_h_limit
 from angio_sweep.model.verification import Manufactured, solve_field
 
 
@@ -24,11 +24,20 @@ def _solve(mms, n, dt, t_end, discrete, explicit_safety=0.0):
     return np.sqrt(np.mean((f - mms.f(grid, t_end)) ** 2))
 
 
-@pytest.mark.parametrize("explicit_safety", [0.0, 0.5])
-def test_first_order_in_time(explicit_safety):
-    """Forcing built with the discrete operator: the semi-discrete system is solved exactly in space."""
-    mms = Manufactured()
+@pytest.mark.parametrize(("explicit_safety", "peaked"), [(0.0, False), (0.5, True)])
+def test_first_order_in_time(explicit_safety, peaked):
+    """Forcing built with the discrete operator: the semi-discrete system is solved exactly in space.
+
+    The peaked H puts part of the grid below the explicit limit at every dt, so
+    the explicit/implicit split of the production stepper is what is measured.
+    """
+    mms = Manufactured(peaked=peaked)
     dts = [0.02, 0.01, 0.005, 0.0025]
+    if peaked:
+        h = mms.h(mms.grid(16))
+        for dt in (dts[0], dts[-1]):
+            limit = explicit_safety * explicit_h_limit([0.25, 0.25], dt, mms.D, mms.M, mms.mu)
+            assert 0.2 < np.mean(h <= limit) < 0.9
     errors = [_solve(mms, 16, dt, 0.4, discrete=True, explicit_safety=explicit_safety) for dt in dts]
     slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     assert abs(slope - 1.0) < 0.2, (errors, slope)

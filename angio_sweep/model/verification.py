@@ -40,7 +40,9 @@ def discrete_rate(f: np.ndarray, h: np.ndarray, dx, D: float, M: float, mu: floa
 @dataclass
 class Manufactured:
     """f_e(x, y, t) = a + b exp(-t) cos(kx x) cos(ky y) on [0, Lx] x [0, Ly], with
-    H(x, y) = 1 + 0.5 cos(pi x / Lx) sin(pi y / (2 Ly))^2 (space-varying, > 0)."""
+    H(x, y) = 1 + 0.5 cos(pi x / Lx) sin(pi y / (2 Ly))^2 (space-varying, > 0), or,
+    with ``peaked``, H = 1e-4 + exp(-|x - (1, 1)| / 0.4): like a cell's kernel, so
+    that part of the grid falls below the explicit limit and is stepped explicitly."""
 
     lx: float = 4.0
     ly: float = 4.0
@@ -49,6 +51,7 @@ class Manufactured:
     D: float = 1.0
     M: float = 1.0
     mu: float = 1.0
+    peaked: bool = False
 
     @property
     def kx(self):
@@ -67,6 +70,8 @@ class Manufactured:
 
     def h(self, grid):
         x, y = self.mesh(grid)
+        if self.peaked:
+            return 1e-4 + np.exp(-np.hypot(x - 1.0, y - 1.0) / 0.4)
         return 1.0 + 0.5 * np.cos(np.pi * x / self.lx) * np.sin(np.pi * y / (2 * self.ly)) ** 2
 
     def f(self, grid, t):
