@@ -79,7 +79,7 @@ def test_semi_implicit_step_solves_eq_3_4(rng, dim):
     f = as3d(f0.copy())
     support.refresh(as3d(h), g)
     its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)))
+                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
     assert its > 0
     got = f.ravel()
     np.testing.assert_allclose(got[~on], f0.ravel()[~on], rtol=0, atol=0)
@@ -100,7 +100,7 @@ def test_explicit_region_is_explicit_euler(rng):
     support.refresh(as3d(h), g)
     its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
                              support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 2.0, 1e-3, np.inf, 1e-12, 100,
-                             np.zeros((0, 0, 0)))
+                             np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
     assert its == 0
     np.testing.assert_allclose(f.reshape(shape), expected, rtol=0, atol=1e-13)
 

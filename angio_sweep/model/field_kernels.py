@@ -256,7 +256,7 @@ def _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, w, inv_h, 
 
 @_jit
 def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
-                       h_explicit, rtol, maxiter, forcing):
+                       h_explicit, rtol, maxiter, forcing, guess):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
@@ -265,8 +265,11 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     the explicit increments as known neighbour values. h_explicit = 0 solves
     eq. 3.4 on the whole support. ``ring``/``nb`` come from support_stencil;
     ``chem`` is 3-D scratch; ``forcing`` (3-D, or size 0) adds dt S for
-    manufactured solutions. Returns the CG iteration count, or -1 if CG did not
-    reach ``rtol`` (relative residual) within ``maxiter`` iterations.
+    manufactured solutions. ``guess`` (3-D, or size 0) holds the previous
+    step's implicit increments by grid point: CG starts from them (the
+    increments change little from step to step) and leaves the new ones there.
+    Returns the CG iteration count, or -1 if CG did not reach ``rtol``
+    (relative residual) within ``maxiter`` iterations.
     """
     if n_support == 0:
         return 0
@@ -292,16 +295,16 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
             delta[m] = hv * b[m]
     iterations = 0
     if n_implicit > 0:
-        iterations = _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, shape,
-                                     inv_dx2, inv_h, coef_l2, coef_id, rtol, maxiter)
+        iterations = _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape,
+                                     inv_dx2, inv_h, coef_l2, coef_id, rtol, maxiter, guess)
     for m in range(n_support):
         f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
     return iterations
 
 
 @_jit
-def _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h,
-                    coef_l2, coef_id, rtol, maxiter):
+def _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
+                    coef_l2, coef_id, rtol, maxiter, guess):
     """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``."""
     # ring of the implicit set: the points whose Laplacian the operator needs
     in_ring = np.zeros(n_halo, np.bool_)
@@ -335,6 +338,15 @@ def _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, shape, 
     z = np.empty(n_implicit)
     u = np.zeros(n_halo)  # search direction, compact (0 off the implicit set)
     ap = np.empty(n_implicit)
+    warm = guess.size > 0
+    if warm:
+        for t in range(n_implicit):
+            m = implicit[t]
+            x[t] = guess[coords[m, 0], coords[m, 1], coords[m, 2]]
+            u[m] = x[t]
+        _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, inv_dx2, inv_h, coef_l2, coef_id, lap, ap)
+        for t in range(n_implicit):
+            r[t] -= ap[t]
     rz = 0.0
     for t in range(n_implicit):
         z[t] = inv_diag[t] * r[t]
@@ -366,7 +378,10 @@ def _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, shape, 
             m = implicit[t]
             u[m] = z[t] + beta * u[m]
     for t in range(n_implicit):
-        delta[implicit[t]] = x[t]
+        m = implicit[t]
+        delta[m] = x[t]
+        if warm:
+            guess[coords[m, 0], coords[m, 1], coords[m, 2]] = x[t]
     return iterations
 
 

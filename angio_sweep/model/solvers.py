@@ -127,8 +127,9 @@ class SemiImplicitSolver(_SupportSolverBase):
     name = "angio-semi-implicit"
 
     def __init__(self, pde, *, cells=None, rtol: float = 1e-10, maxiter: int = 2000, explicit_safety: float = 0.5,
-                 forcing=None, backend="numba"):
+                 warm_start: bool = True, forcing=None, backend="numba"):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
+        self.warm_start = bool(warm_start)
         self.rtol = float(rtol)
         self.maxiter = int(maxiter)
         self.explicit_safety = float(explicit_safety)
@@ -139,6 +140,7 @@ class SemiImplicitSolver(_SupportSolverBase):
         pde = self.pde
         inv_dx2 = geometry.inv_dx2
         no_forcing = np.zeros((0, 0, 0))
+        guess = np.zeros(tuple(geometry.shape)) if self.warm_start else no_forcing
         rtol, maxiter = self.rtol, self.maxiter
         h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu)
         self.info["h_explicit"] = float(h_explicit)
@@ -148,7 +150,7 @@ class SemiImplicitSolver(_SupportSolverBase):
             iterations = semi_implicit_step(
                 f3, h3, support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
                 support.coords,
-                geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing,
+                geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing, guess,
             )
             if iterations < 0:
                 raise SimulationFailed(f"conjugate gradients did not reach rtol {rtol:g} in {maxiter} iterations")
