@@ -33,6 +33,16 @@ class ConfigError(ValueError):
             super().__init__(head + f"{len(problems)} problems:\n" + "\n".join(f"  - {p}" for p in problems))
 
 
+def located(problems: list[tuple[str, str]]) -> ValueError:
+    """A ValueError carrying several problems, each at a key path relative to the validated model.
+
+    Pydantic gives a model validator's error the model's own location (e.g.
+    ``grid``); ``format_validation_error`` reads the ``@path<TAB>message`` lines
+    this encodes and reports each at its own key (e.g. ``grid.shape[0]``).
+    """
+    return ValueError("\n".join(f"@{path}\t{message}" for path, message in problems))
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
 
@@ -133,14 +143,18 @@ class GridConfig(_Strict):
 
     @model_validator(mode="after")
     def _consistent(self):
+        problems = []
         if len(self.domain) != len(self.shape):
-            raise ValueError(f"domain has {len(self.domain)} axes but shape has {len(self.shape)}")
+            problems.append(("shape", f"expected one entry per domain axis ({len(self.domain)}), "
+                                      f"got {len(self.shape)}: {self.shape}"))
         for i, axis in enumerate(self.domain):
-            if len(axis) != 2 or not axis[0] < axis[1]:
-                raise ValueError(f"domain[{i}] must be [lo, hi] with lo < hi, got {axis}")
+            if len(axis) != 2 or not axis[0] < axis[1] or not all(map(math.isfinite, axis)):
+                problems.append((f"domain[{i}]", f"expected [lo, hi] with finite lo < hi, got {axis}"))
         for i, n in enumerate(self.shape):
             if n < 4:
-                raise ValueError(f"shape[{i}] must be an integer >= 4, got {n}")
+                problems.append((f"shape[{i}]", f"expected an integer >= 4, got {n}"))
+        if problems:
+            raise located(problems)
         return self
 
     @property
@@ -164,7 +178,8 @@ class TimeConfig(_Strict):
     def _whole_steps(self):
         steps = self.t_end / self.dt
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            raise ValueError(f"t_end / dt must be a whole number of steps, got {steps:.6g}")
+            raise located([("t_end", f"expected a whole number of steps of time.dt = {self.dt}, "
+                                     f"got t_end / dt = {steps:.6g}")])
         return self
 
 
@@ -204,6 +219,12 @@ class PyPdeStepper(_Strict):
     substeps: int = Field(1, ge=1, description="field steps per cell step (field dt = dt / substeps)")
     adaptive: bool = False
     backend: Literal["numba", "numpy"] = "numba"
+    allow_unstable: bool = Field(
+        False, description="accept a field dt past the explicit stability limit (for stability studies)"
+    )
+
+
+EXPLICIT_SOLVERS = ("euler", "runge-kutta", "adams-bashforth")
 
 
 StepperConfig = Annotated[Union[SemiImplicitStepper, PointwiseStepper, PyPdeStepper], Field(discriminator="name")]
@@ -235,6 +256,26 @@ class ChecksConfig(_Strict):
     energy_growth: float = Field(1e6, gt=1, description="fail when E exceeds this factor times max(|E0|, 1)")
 
 
+# Largest |z| on the negative real axis inside each scheme's stability region:
+# Euler |1 + z| <= 1 (2), classic RK4 (2.785), Adams-Bashforth 2 (1).
+_REAL_AXIS_STABILITY = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0}
+
+
+def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
+    """Largest stable field dt at H = 1 for an explicit py-pde solver (inf when nothing limits it).
+
+    ``model.solvers.explicit_h_limit`` gives the Euler bound as an H limit at a
+    given dt, H dt (M D rho^2 + 2 M rho + mu) <= 2, so ``dt * limit`` is the
+    largest dt at H = 1 whatever dt is passed; other schemes scale it by the
+    extent of their stability region on the negative real axis. H exceeds 1
+    only where cells overlap, so this is a necessary condition, not a sufficient one.
+    """
+    from .model.solvers import explicit_h_limit  # deferred: it imports py-pde, which validation rarely needs
+
+    euler = explicit_h_limit(spacing, 1.0, D, M, mu)
+    return float(euler) * _REAL_AXIS_STABILITY[solver] / 2.0
+
+
 class RunConfig(_Strict):
     """Everything one run needs. ``model_dump(mode='json')`` is its identity."""
 
@@ -254,10 +295,17 @@ class RunConfig(_Strict):
     @model_validator(mode="before")
     @classmethod
     def _resolve_auto_stepper(cls, data: Any):
+        """``stepper.name = "auto"``: pointwise-exact for M = 0, semi-implicit otherwise.
+
+        Runs before field validation, so ``params`` may be anything here: a
+        non-table ``params`` resolves with the default M and is then reported by
+        the field validation ("expected a table").
+        """
         if isinstance(data, dict) and isinstance(data.get("stepper"), dict):
             stepper = dict(data["stepper"])
             if stepper.get("name", "auto") == "auto":
-                m = (data.get("params") or {}).get("M", PARAMS["M"].default)
+                params = data.get("params")
+                m = params.get("M", PARAMS["M"].default) if isinstance(params, dict) else PARAMS["M"].default
                 stepper["name"] = "pointwise-exact" if m == 0 else "semi-implicit"
                 if stepper["name"] == "pointwise-exact":
                     stepper = {k: v for k, v in stepper.items() if k in ("name", "h_tol")}
@@ -265,7 +313,18 @@ class RunConfig(_Strict):
         return data
 
     @model_validator(mode="after")
-    def _dimensions_agree(self):
+    def _consistent(self):
+        problems = self._dimension_problems() + self._interval_problems() + self._stability_problems()
+        if isinstance(self.stepper, PointwiseStepper) and self.params.M != 0:
+            problems.append(("stepper.name", f"expected a stepper that solves M != 0 (semi-implicit, pypde), "
+                                             f"got 'pointwise-exact', which solves only M = 0, "
+                                             f"but params.M = {self.params.M}"))
+        if problems:
+            raise located(problems)
+        return self
+
+    def _dimension_problems(self) -> list[tuple[str, str]]:
+        """Every vector has one entry per grid axis; explicit positions lie in the domain."""
         d = self.grid.dim
         problems = []
         vectors = {
@@ -280,21 +339,48 @@ class RunConfig(_Strict):
             vectors["vegf.centre"] = self.vegf.centre
         for key, vec in vectors.items():
             if len(vec) != d:
-                problems.append(f"{key} has {len(vec)} entries but the grid has {d} axes")
+                problems.append((key, f"expected {d} entries (one per grid axis), got {len(vec)}: {vec}"))
         for key in ("positions", "polarities"):
             rows = getattr(self.cells, key)
-            if rows is not None and any(len(r) != d for r in rows):
-                problems.append(f"cells.{key}: every row needs {d} entries (one per axis)")
-        if self.cells.positions is not None:
-            for i, row in enumerate(self.cells.positions):
-                for a, (v, (lo, hi)) in enumerate(zip(row, self.grid.domain)):
-                    if not lo <= v <= hi:
-                        problems.append(f"cells.positions[{i}][{a}] = {v} lies outside the domain [{lo}, {hi}]")
-        if isinstance(self.stepper, PointwiseStepper) and self.params.M != 0:
-            problems.append(f"stepper.name: 'pointwise-exact' solves only M = 0, but params.M = {self.params.M}")
-        if problems:
-            raise ValueError("; ".join(problems))
-        return self
+            for i, row in enumerate(rows or []):
+                if len(row) != d:
+                    problems.append((f"cells.{key}[{i}]", f"expected {d} entries (one per grid axis), got {row}"))
+        for i, row in enumerate(self.cells.positions or []):
+            for a, (v, (lo, hi)) in enumerate(zip(row, self.grid.domain)):
+                if not lo <= v <= hi:
+                    problems.append((f"cells.positions[{i}][{a}]", f"expected a value in the domain [{lo}, {hi}], "
+                                                                   f"got {v}"))
+        return problems
+
+    def _interval_problems(self) -> list[tuple[str, str]]:
+        """Output intervals are whole multiples of dt (snapshots are taken at steps, never between)."""
+        problems = []
+        dt = self.time.dt
+        for key in ("field_interval", "cell_interval"):
+            interval = getattr(self.output, key)
+            ratio = interval / dt
+            if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+                problems.append((f"output.{key}", f"expected a whole multiple of time.dt = {dt}, got {interval}"))
+        return problems
+
+    def _stability_problems(self) -> list[tuple[str, str]]:
+        """An explicit py-pde solver at a field dt past its stability limit would blow up: say so now."""
+        stepper = self.stepper
+        if (not isinstance(stepper, PyPdeStepper) or stepper.solver not in EXPLICIT_SOLVERS or stepper.adaptive
+                or stepper.allow_unstable):
+            return []
+        dt_max = explicit_dt_limit(stepper.solver, self.grid.spacing, self.params.D, self.params.M, self.params.mu)
+        field_dt = self.time.dt / stepper.substeps
+        if field_dt <= dt_max:
+            return []
+        needed = math.ceil(self.time.dt / dt_max * (1 + 1e-12))
+        grid = " x ".join(map(str, self.grid.shape))
+        return [("stepper.substeps", (
+            f"expected a field dt = time.dt / substeps within the stability limit of explicit "
+            f"'{stepper.solver}' on the {grid} grid (dx = {', '.join(f'{h:.4g}' for h in self.grid.spacing)}; "
+            f"largest stable field dt at H = 1: {dt_max:.3g}), got {self.time.dt} / {stepper.substeps} = "
+            f"{field_dt:.3g}; use substeps >= {needed}, a smaller time.dt, a coarser grid, or set "
+            f"stepper.allow_unstable = true"))]
 
     @property
     def dim(self) -> int:
@@ -306,78 +392,151 @@ class RunConfig(_Strict):
 
 # --- error formatting --------------------------------------------------------------
 
-
-def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
-    """Field names of the sub-model that ``loc`` (ending in the bad key) points into."""
-    current: Any = model
-    for part in loc[:-1]:
-        fields = getattr(current, "model_fields", None)
-        if fields is None or part not in fields:
-            # discriminated unions put the tag in loc: match it to a member class
-            members = [m for m in _union_members(current) if _tag(m) == part]
-            if not members:
-                return []
-            current = members[0]
-            continue
-        current = _unwrap(fields[part].annotation)
-    return list(getattr(current, "model_fields", {}))
+_UNION_TAGS = {"kind": ("vegf", VEGF_KINDS), "name": ("stepper", STEPPER_NAMES)}
+_TYPE_WORDS = {"dict_type": "a table", "model_type": "a table", "model_attributes_type": "a table",
+               "list_type": "a list", "float_type": "a number", "int_type": "an integer",
+               "bool_type": "true or false", "string_type": "a string"}
 
 
-def _unwrap(annotation):
-    args = getattr(annotation, "__args__", None)
-    if args:
-        models = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
-        if len(models) == 1:
-            return models[0]
-        return annotation
-    return annotation
+_BOUNDS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"), "less_than": ("<", "lt"),
+           "less_than_equal": ("<=", "le")}
 
 
-def _union_members(annotation) -> list:
-    args = getattr(annotation, "__args__", ()) or ()
+def _members(annotation) -> list[type[BaseModel]]:
+    """The BaseModel classes an annotation allows (through Optional, Union, Annotated)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
     out = []
-    for a in args:
-        if isinstance(a, type) and issubclass(a, BaseModel):
-            out.append(a)
-        else:
-            out.extend(_union_members(a))
+    for a in getattr(annotation, "__args__", ()) or ():
+        out.extend(_members(a))
     return out
 
 
+def _list_item(annotation):
+    """The item annotation of a list[...] (possibly inside Optional), or None."""
+    for a in (annotation, *(getattr(annotation, "__args__", ()) or ())):
+        if getattr(a, "__origin__", None) is list:
+            return a.__args__[0]
+    return None
+
+
 def _tag(model) -> str | None:
-    for key in ("kind", "name"):
+    """The discriminator value of a union member (VEGF ``kind``, stepper ``name``)."""
+    for key in _UNION_TAGS:
         field = model.model_fields.get(key)
         if field is not None:
             return field.default
     return None
 
 
+def _walk(model: type[BaseModel], loc: tuple) -> tuple[list, type[BaseModel] | None]:
+    """The user's key path of a pydantic location, and the model its last key belongs to.
+
+    Discriminated unions put the member's tag into the location
+    (``stepper.semi-implicit.cg_tol``); the user wrote ``stepper.cg_tol``, so tags are dropped.
+    """
+    path: list = []
+    current: Any = model
+    owner = None
+    for part in loc:
+        members = _members(current)
+        if isinstance(part, int):
+            path.append(part)
+            current = _list_item(current)
+            continue
+        if len(members) > 1:
+            tagged = [m for m in members if _tag(m) == part]
+            if tagged:
+                current = tagged[0]
+                continue
+        owner = members[0] if len(members) == 1 else None
+        path.append(part)
+        fields = getattr(owner, "model_fields", {}) if owner is not None else {}
+        current = fields[part].annotation if part in fields else None
+    return path, owner
+
+
+def _path_text(path: list) -> str:
+    return ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in path).replace(".[", "[")
+
+
+def _join(base: str, relative: str) -> str:
+    if not base:
+        return relative
+    return base + relative if relative.startswith("[") else f"{base}.{relative}"
+
+
+def _got(value) -> str:
+    return f", got {value!r}"
+
+
+def _expectation(e: dict) -> str:
+    """pydantic's message as 'expected ...' (without the input)."""
+    message = e["msg"].removeprefix("Value error, ")
+    if e["type"] in _TYPE_WORDS:
+        return f"expected {_TYPE_WORDS[e['type']]}"
+    if e["type"] == "literal_error":
+        return "expected " + message.removeprefix("Input should be ")
+    if e["type"] in _BOUNDS:
+        op, key = _BOUNDS[e["type"]]
+        return f"expected a value {op} {e.get('ctx', {}).get(key)}"
+    if e["type"] in ("too_short", "too_long"):
+        ctx = e.get("ctx", {})
+        bound = "at least" if e["type"] == "too_short" else "at most"
+        limit = ctx.get("min_length" if e["type"] == "too_short" else "max_length")
+        return f"expected {bound} {limit} entr{'y' if limit == 1 else 'ies'}, got {ctx.get('actual_length')}"
+    for prefix in ("Input should be ", "Value should be "):
+        if message.startswith(prefix):
+            return "expected " + message.removeprefix(prefix)
+    return message
+
+
+def _tag_problem(e: dict, path: str) -> str:
+    """An unknown or missing ``vegf.kind`` / ``stepper.name``."""
+    key = e.get("ctx", {}).get("discriminator", "'kind'").strip("'")
+    section, choices = _UNION_TAGS.get(key, ("", ()))
+    where = _join(path, key)
+    if e["type"] == "union_tag_not_found":
+        return f"'{where}' is required but missing; expected one of: {', '.join(choices)}"
+    tag = e.get("ctx", {}).get("tag", "")
+    hint = difflib.get_close_matches(str(tag), choices, n=1, cutoff=0.6)
+    text = f"'{where}': unknown {key} {tag!r}" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+    return text + f"; expected one of: {', '.join(choices)}"
+
+
+def _one_problem(e: dict, model: type[BaseModel]) -> list[str]:
+    loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    path_list, owner = _walk(model, loc)
+    path = _path_text(path_list)
+    if e["type"] == "extra_forbidden":
+        allowed = list(getattr(owner, "model_fields", {}))
+        hint = difflib.get_close_matches(str(path_list[-1]), allowed, n=1, cutoff=0.6)
+        msg = f"unknown key '{path}'" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+        return [msg + (f"; allowed keys here: {', '.join(sorted(allowed))}" if allowed else "")]
+    if e["type"] == "missing":
+        return [f"'{path}' is required but missing"]
+    if e["type"] in ("union_tag_invalid", "union_tag_not_found"):
+        return [_tag_problem(e, path)]
+    message = e["msg"].removeprefix("Value error, ")
+    if message.startswith("@"):  # problems located below this model by ``located``
+        out = []
+        for line in message.splitlines():
+            rel, _, text = line[1:].partition("\t")
+            out.append(f"'{_join(path, rel)}': {text}")
+        return out
+    expectation = _expectation(e)
+    got = "" if ", got " in expectation or isinstance(e.get("input"), dict) and e["type"] != "model_type" \
+        else _got(e.get("input"))
+    return [f"'{path}': {expectation}{got}" if path else f"{expectation}{got}"]
+
+
 def format_validation_error(err: ValidationError, model: type[BaseModel] = RunConfig) -> list[str]:
-    """One readable line per problem: key path, what was expected, and a suggestion."""
+    """One readable line per problem: ``'key.path': expected ..., got ...`` and a suggestion where one helps."""
     problems = []
     for e in err.errors():
-        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-        path = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in loc).replace(".[", "[")
-        if e["type"] == "extra_forbidden":
-            allowed = _allowed_keys(model, loc)
-            hint = difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.6)
-            msg = f"unknown key '{path}'"
-            msg += f" (did you mean '{hint[0]}'?)" if hint else ""
-            if allowed:
-                msg += f"; allowed keys here: {', '.join(sorted(allowed))}"
-            problems.append(msg)
-            continue
-        got = e.get("input")
-        got_text = "" if isinstance(got, dict) else f", got {got!r}"
-        message = e["msg"].removeprefix("Value error, ")
-        if e["type"] in ("float_type", "int_type", "bool_type", "string_type", "list_type"):
-            message = message.replace("Input should be", "expected")
-        if e["type"] == "missing":
-            problems.append(f"'{path}' is required but missing")
-        elif e["type"] == "union_tag_invalid":
-            problems.append(f"'{path}': {message}")
-        else:
-            problems.append(f"'{path}': {message}{got_text}" if path else f"{message}{got_text}")
+        for problem in _one_problem(e, model):
+            if problem not in problems:
+                problems.append(problem)
     return problems
 
 

@@ -9,7 +9,8 @@ from angio_sweep.simulate import run
 
 def test_explicit_euler_beyond_its_limit_fails_with_step_and_reason():
     config = resolve_scene("tumour", grid={"shape": [256, 256]}, time={"t_end": 0.2},
-                           stepper={"name": "pypde", "solver": "euler"}, output={"field_interval": 0.002})
+                           stepper={"name": "pypde", "solver": "euler", "allow_unstable": True},
+                           output={"field_interval": 0.002})
     ds = run(config)
     assert ds.attrs["status"] == "failed"
     assert 0 < ds.attrs["failure_step"] < 100
