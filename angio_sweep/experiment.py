@@ -1,42 +1,38 @@
-"""TOML experiment files: load and validate them into RunConfigs, run them to disk.
+"""TOML experiment files: read and validate them into a planned sweep of RunConfigs.
 
 An experiment file names a scene and overrides parts of it::
 
     [experiment]
     name = "tumour"        # results go to results/<name>/
     scene = "tumour"       # one of scenes.scene_names()
-    seed = 0               # optional
+    seed = 0               # optional (the first seed of sweep.replicates)
     description = "..."    # optional
 
     [params]               # then any RunConfig section, 1:1
     mu = 100
 
+    [sweep]                # optional: axes of a sweep, see ``plan`` for the syntax
+    replicates = 3
+
 Everything is checked before anything runs, and every problem is reported as a
-ConfigError that starts with the file path and names the key path. An
-Experiment holds a list of runs so that sweeps (a future ``[sweep]`` section)
-can expand one file into many RunConfigs without changing the runner.
+ConfigError that starts with the file path and names the key path. Running is
+``execute``'s business; loading never writes anything.
 """
 
 from __future__ import annotations
 
 import difflib
-import logging
 import re
 import tomllib
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
-from .config import ConfigError, RunConfig, validate_run_config
+from .config import ConfigError, RunConfig
+from .plan import Sweep, expand, parse_sweep
 from .scenes import merge_overrides, scene_defaults, scene_names
-from .storage import open_run, run_id, write_run
-
-_logger = logging.getLogger(__name__)
 
 CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "stepper", "noise", "output", "checks")
-SECTIONS = ("experiment", *CONFIG_SECTIONS)
-RESERVED_SECTIONS = ("sweep",)
+SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 RESULTS_ROOT = Path("results")
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
@@ -45,30 +41,25 @@ _TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
 
 @dataclass(frozen=True)
 class Experiment:
-    """A validated experiment file: its text (kept for provenance) and the runs it asks for."""
+    """A validated experiment file: its text (kept for provenance) and the sweep it expands to.
+
+    A file without ``[sweep]`` is a sweep with no axes and one run.
+    """
 
     path: Path
     text: str
     name: str
     description: str
     scene: str
-    runs: list[RunConfig]
+    sweep: Sweep
+
+    @property
+    def runs(self) -> list[RunConfig]:
+        return [run.config for run in self.sweep.runs]
 
     def output_dir(self, out_dir=None) -> Path:
         """``out_dir`` if given, else results/<name>/ under the current directory."""
         return Path(out_dir) if out_dir is not None else RESULTS_ROOT / self.name
-
-
-@dataclass(frozen=True)
-class RunOutcome:
-    """What happened to one run: enough for a one-line report without reopening the file."""
-
-    run_id: str
-    path: Path
-    status: str
-    wall_time: float
-    failure_reason: str = ""
-    skipped: bool = False
 
 
 # --- reading and checking ------------------------------------------------------------
@@ -108,10 +99,7 @@ def _section_problems(document: dict) -> list[str]:
     """Top-level keys must be the known sections, each a table."""
     problems = []
     for key, value in document.items():
-        if key in RESERVED_SECTIONS:
-            problems.append(f"section [{key}] is reserved for parameter sweeps, which angio-sweep "
-                            f"{__version__} does not support yet; remove it and run one configuration per file")
-        elif key not in SECTIONS:
+        if key not in SECTIONS:
             problems.append(f"unknown section [{key}]{_suggest(key, SECTIONS, '[{}]')}; "
                             f"allowed sections: {', '.join(f'[{s}]' for s in SECTIONS)}")
         elif not isinstance(value, dict):
@@ -157,31 +145,18 @@ def _header_problems(header: dict) -> list[str]:
     return problems
 
 
-def _interval_problems(config: RunConfig) -> list[str]:
-    """Output intervals must be whole multiples of dt (simulate.run would otherwise stop mid-experiment)."""
-    problems = []
-    dt = config.time.dt
-    for key in ("field_interval", "cell_interval"):
-        interval = getattr(config.output, key)
-        ratio = interval / dt
-        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
-            problems.append(f"'output.{key}' = {interval}: expected a whole multiple of time.dt = {dt}")
-    return problems
-
-
-def _run_configs(header: dict, document: dict, source: str) -> list[RunConfig]:
-    """The runs of the file: the scene's defaults with the file's sections merged in.
-
-    One run for now; a sweep will expand ``overrides`` into one dict per point here.
-    """
+def _sweep(header: dict, document: dict, source: str) -> Sweep:
+    """The runs of the file: the scene's defaults, the file's sections merged in, then each sweep point."""
     overrides = {key: document[key] for key in CONFIG_SECTIONS if key in document}
     overrides["name"] = header["name"]
     if "seed" in header:
         overrides["seed"] = header["seed"]
-    config = validate_run_config(merge_overrides(scene_defaults(header["scene"]), overrides), source=source)
-    if problems := _interval_problems(config):
-        raise ConfigError(problems, source)
-    return [config]
+    base = merge_overrides(scene_defaults(header["scene"]), overrides)
+    try:
+        axes = parse_sweep(document["sweep"], header.get("seed", 0)) if "sweep" in document else ()
+        return expand(base, axes)
+    except ConfigError as err:
+        raise ConfigError(err.problems, source) from None
 
 
 def load_experiment(path) -> Experiment:
@@ -197,65 +172,4 @@ def load_experiment(path) -> Experiment:
     if problems:
         raise ConfigError(problems, source)
     return Experiment(path=path, text=text, name=header["name"], description=header.get("description", ""),
-                      scene=header["scene"], runs=_run_configs(header, document, source))
-
-
-# --- running -------------------------------------------------------------------------
-
-
-def _outcome(rid: str, path: Path, attrs: dict, skipped: bool) -> RunOutcome:
-    return RunOutcome(run_id=rid, path=path, status=str(attrs.get("status", "unknown")),
-                      wall_time=float(attrs.get("wall_time", float("nan"))),
-                      failure_reason=str(attrs.get("failure_reason", "")), skipped=skipped)
-
-
-def _completed_result(rid: str, path: Path) -> RunOutcome | None:
-    """The outcome recorded in an existing completed file, or None if the run must (re)run.
-
-    A failed or unreadable file is run again: the failure may have been transient.
-    """
-    if not path.is_file():
-        return None
-    try:
-        with open_run(path) as ds:
-            attrs = dict(ds.attrs)
-    except (OSError, ValueError):
-        return None
-    return _outcome(rid, path, attrs, skipped=True) if attrs.get("status") == "completed" else None
-
-
-def _run_one(experiment: Experiment, config: RunConfig, folder: Path, overwrite: bool) -> RunOutcome:
-    from .simulate import run  # deferred: importing py-pde takes a while and validation needs none of it
-
-    rid = run_id(config)
-    path = folder / f"{rid}.nc"
-    if not overwrite and (done := _completed_result(rid, path)):
-        return done
-    ds = run(config)
-    ds.attrs["experiment_file_text"] = experiment.text
-    ds.attrs["experiment_file_path"] = str(experiment.path.resolve())
-    write_run(ds, path)
-    return _outcome(rid, path, ds.attrs, skipped=False)
-
-
-def iter_runs(experiment: Experiment, out_dir=None, overwrite: bool = False) -> Iterator[RunOutcome]:
-    """Run (or skip, if already complete) each run of ``experiment``, yielding as each finishes.
-
-    The output folder is made first, so that an unwritable one fails before any computing.
-    """
-    folder = experiment.output_dir(out_dir)
-    folder.mkdir(parents=True, exist_ok=True)
-    for config in experiment.runs:
-        yield _run_one(experiment, config, folder, overwrite)
-
-
-def run_experiment_file(path, out_dir=None, overwrite: bool = False) -> list[Path]:
-    """Validate, then run an experiment file; return the result files (failed runs included)."""
-    experiment = load_experiment(path)
-    paths = []
-    for outcome in iter_runs(experiment, out_dir, overwrite):
-        if outcome.status != "completed":
-            _logger.warning("run %s %s: %s (recorded in %s)", outcome.run_id, outcome.status,
-                            outcome.failure_reason, outcome.path)
-        paths.append(outcome.path)
-    return paths
+                      scene=header["scene"], sweep=_sweep(header, document, source))

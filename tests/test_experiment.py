@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import pytest
 
-from angio_sweep import experiment as experiment_mod
 from angio_sweep import simulate
 from angio_sweep.config import ConfigError, GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
-from angio_sweep.experiment import load_experiment, run_experiment_file
+from angio_sweep.api import run_experiment as run_experiment_file
+from angio_sweep.experiment import load_experiment
 from angio_sweep.storage import read_run, run_id
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
@@ -114,9 +113,9 @@ def test_all_header_problems_are_reported_together(tmp_path):
     assert "unknown scene 'tumor' (did you mean 'tumour'?)" in message
 
 
-def test_sweep_section_is_reserved(tmp_path):
+def test_sweep_section_must_declare_axes(tmp_path):
     message = _problems(tmp_path, TINY + "[sweep]\nmu = [1, 10]\n")
-    assert "[sweep]" in message and "not support" in message
+    assert "unknown key 'sweep.mu'" in message and "allowed keys here: axes, replicates, seeds" in message
 
 
 @pytest.mark.parametrize("name", [".", "..", ".hidden", "a b", "tümour", ""])
@@ -130,7 +129,7 @@ def test_section_must_be_a_table(tmp_path):
 
 def test_output_interval_must_be_a_multiple_of_dt(tmp_path):
     message = _problems(tmp_path, TINY.replace("cell_interval = 0.01", "cell_interval = 0.003"))
-    assert "'output.cell_interval' = 0.003" in message and "time.dt = 0.002" in message
+    assert "'output.cell_interval': expected a whole multiple of time.dt = 0.002, got 0.003" in message
 
 
 def test_syntax_error_quotes_the_line(tmp_path):
@@ -169,7 +168,7 @@ def test_default_output_is_results_name_under_cwd(tmp_path, monkeypatch):
 def _count_runs(monkeypatch) -> list:
     calls = []
     real = simulate.run
-    monkeypatch.setattr(simulate, "run", lambda config: calls.append(config) or real(config))
+    monkeypatch.setattr(simulate, "run", lambda config, **kw: calls.append(config) or real(config, **kw))
     return calls
 
 
@@ -193,13 +192,14 @@ def test_unreadable_result_is_run_again(tmp_path, monkeypatch):
     assert len(calls) == 1 and read_run(out).attrs["status"] == "completed"
 
 
-def test_failed_run_is_written_reported_and_run_again(tmp_path, monkeypatch, caplog):
+def test_failed_run_is_written_kept_and_retried_only_when_asked(tmp_path, monkeypatch):
     path = write(tmp_path, FAILING)
-    with caplog.at_level(logging.WARNING, logger=experiment_mod.__name__):
-        (out,) = run_experiment_file(path, out_dir=tmp_path)
+    (out,) = run_experiment_file(path, out_dir=tmp_path)
     ds = read_run(out)
     assert ds.attrs["status"] == "failed" and "outside" in ds.attrs["failure_reason"]
-    assert "failed" in caplog.text and out.name[:-3] in caplog.text
+    assert ds.attrs["failure_step"] >= 0
     calls = _count_runs(monkeypatch)
     run_experiment_file(path, out_dir=tmp_path)
-    assert len(calls) == 1  # a failure may have been transient: not treated as a result to keep
+    assert calls == []  # a failure is a result: kept
+    run_experiment_file(path, out_dir=tmp_path, retry_failed=True)
+    assert len(calls) == 1
