@@ -1,6 +1,8 @@
-"""The Python API: run a named scene with overrides, or an experiment file."""
+"""The Python API: run a named scene with overrides, run an experiment file (a sweep), open its results."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from .config import RunConfig, validate_run_config
 from .scenes import merge_overrides, scene_defaults
@@ -20,13 +22,45 @@ def run_scene(scene: str, **overrides):
 
 
 def load_experiment(path):
+    """Read and validate an experiment file (see ``experiment.load_experiment``); nothing runs."""
     from .experiment import load_experiment as _load
 
     return _load(path)
 
 
-def run_experiment(path, out_dir=None, overwrite=False):
-    """Run an experiment file; return its result files (see ``experiment.run_experiment_file``)."""
-    from .experiment import run_experiment_file
+def run_sweep(path, out_dir=None, **options):
+    """Run (or resume) an experiment file's sweep; ``options`` as ``execute.SweepOptions``
+    (mode="auto" | "serial" | "local" | "scheduler", workers, scheduler, retry_failed, overwrite, quiet, ...)."""
+    from .execute import SweepOptions
+    from .execute import run_sweep as _run
 
-    return run_experiment_file(path, out_dir=out_dir, overwrite=overwrite)
+    return _run(load_experiment(path), SweepOptions(out_dir=out_dir, **options))
+
+
+def run_experiment(path, out_dir=None, overwrite=False, **options) -> list[Path]:
+    """Run an experiment file and return its result files in sweep order (failed runs' files included)."""
+    result = run_sweep(path, out_dir=out_dir, overwrite=overwrite, **{"quiet": True, **options})
+    order = {o.run_id: o for o in result.outcomes}
+    experiment = load_experiment(path)
+    return [order[r.run_id].path for r in experiment.sweep.runs if order[r.run_id].status != "error"]
+
+
+def open_sweep(target, out_dir=None):
+    """A whole sweep as one lazily loaded (dask) ``xarray.Dataset`` over the sweep's dimensions.
+
+    ``target`` is a results folder (its ``sweep.json`` says what is in it) or an
+    experiment file (then its output folder, ``out_dir`` or results/<name>/).
+    Dimensions: the sweep axes (e.g. mu, M, vegf, seed), then each run's own
+    (time, x, y, cell_time, cell, axis). The per-run variables ``status``
+    (completed / failed / missing), ``failure_reason``, ``failure_step``,
+    ``wall_time`` and ``run_id`` span the sweep axes; the data of failed and
+    missing runs is NaN (-1 for integer variables), so the combination has no holes.
+    """
+    from .storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
+
+    target = Path(target)
+    if target.is_file() and target.suffix == ".toml":
+        experiment = load_experiment(target)
+        return open_sweep_folder(experiment.output_dir(out_dir), build_manifest(experiment))
+    folder = target.parent if target.name == MANIFEST else target
+    return open_sweep_folder(folder, read_manifest(folder))

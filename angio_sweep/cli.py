@@ -58,7 +58,32 @@ def _experiment_file(parser: argparse.ArgumentParser) -> None:
 def _run_arguments(parser: argparse.ArgumentParser) -> None:
     _experiment_file(parser)
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/<experiment name>/)")
-    parser.add_argument("--overwrite", action="store_true", help="run again even where a completed result exists")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="local dask worker processes (default: all cores; serial when one run is left)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on an existing dask.distributed cluster, e.g. tcp://10.0.0.5:8786")
+    where.add_argument("--serial", action="store_true", help="run in this process, one run after the other")
+    parser.add_argument("--retry-failed", action="store_true",
+                        help="run again the runs whose result is 'failed' (by default a failure is a kept result)")
+    parser.add_argument("--overwrite", action="store_true", help="run everything again, even completed results")
+    parser.add_argument("--claim-timeout", type=float, default=600.0, metavar="SECONDS",
+                        help="a claim whose runner shows no heartbeat for this long is stale (default: 600)")
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def _folder_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("target", type=Path, metavar="DIR|FILE",
+                        help="a results folder written by 'angio-sweep run', or the experiment file")
+    parser.add_argument("--out", type=Path, metavar="DIR", help="with FILE: its output folder, if not the default")
+
+
+def _plan_arguments(parser: argparse.ArgumentParser) -> None:
+    _experiment_file(parser)
+    parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/<experiment name>/)")
+    parser.add_argument("--no-timing", action="store_true",
+                        help="estimate only from earlier results in the folder, without a short timing run")
+    parser.add_argument("--runs", action="store_true", help="list every run with its coordinates and state")
 
 
 def _show_arguments(parser: argparse.ArgumentParser) -> None:
@@ -87,48 +112,154 @@ def config_summary(config: RunConfig) -> str:
     return "\n".join(lines)
 
 
-def _outcome_line(outcome) -> str:
-    line = f"{outcome.run_id}  {outcome.status:<9}  {outcome.wall_time:9.2f} s  {outcome.path}"
-    if outcome.skipped:
-        line += "  (already complete, skipped)"
-    elif outcome.failure_reason:
-        line += "  (" + " ".join(outcome.failure_reason.split()) + ")"
-    return line
-
-
 # --- subcommands ---------------------------------------------------------------------
 
 
-@subcommand("run", "Validate an experiment file, then run each of its runs and write one netCDF file per run "
-            "to results/<name>/<run id>.nc. Completed results are skipped unless --overwrite is given.",
-            _run_arguments)
+@subcommand("run", "Validate an experiment file, then run its runs (serially, on local dask processes or on a "
+            "dask cluster) and write one netCDF file per run to results/<name>/<run id>.nc. Completed results "
+            "are kept and skipped; failed ones are kept unless --retry-failed.", _run_arguments)
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .experiment import iter_runs, load_experiment
+    from .execute import SweepOptions, run_sweep
+    from .experiment import load_experiment
 
     experiment = load_experiment(args.file)
-    failed = 0
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    mode = "serial" if args.serial else "scheduler" if args.scheduler else "local" if args.workers else "auto"
+    options = SweepOptions(out_dir=args.out, mode=mode, workers=args.workers, scheduler=args.scheduler,
+                           retry_failed=args.retry_failed, overwrite=args.overwrite,
+                           stale_after=args.claim_timeout, quiet=args.quiet)
     try:
-        for outcome in iter_runs(experiment, out_dir=args.out, overwrite=args.overwrite):
-            print(_outcome_line(outcome), flush=True)
-            failed += outcome.status != "completed"
+        result = run_sweep(experiment, options)
+    except BrokenPipeError:
+        raise
     except OSError as err:  # an unwritable --out, a full disk: say so instead of a traceback
         raise InputError(f"cannot write results: {err}") from None
-    return EXIT_RUN_FAILED if failed else EXIT_OK
+    if not args.quiet:
+        _print_run_summary(result)
+    return EXIT_RUN_FAILED if result.failed else EXIT_OK
 
 
-@subcommand("validate", "Check an experiment file without running it: print the number of runs and each "
-            "run's resolved configuration.", _experiment_file)
+def _print_run_summary(result) -> None:
+    counts: dict[str, int] = {}
+    for outcome in result.outcomes:
+        counts[outcome.status] = counts.get(outcome.status, 0) + 1
+    text = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+    print(f"{result.folder}/: {text}" + ("" if not result.failed else "; see 'angio-sweep status' for the failures"))
+
+
+@subcommand("validate", "Check an experiment file without running it: every run of its sweep is validated and "
+            "all problems are reported; prints the axes, the number of runs and each run's resolved "
+            "configuration (the first 3 of a sweep unless --all).",
+            lambda parser: (_experiment_file(parser),
+                            parser.add_argument("--all", action="store_true", help="print every run's config")))
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .experiment import load_experiment
-    from .storage import run_id
 
     experiment = load_experiment(args.file)
-    n = len(experiment.runs)
+    runs = experiment.sweep.runs
+    n = len(runs)
     print(f"{args.file}: valid, {n} run{'s' if n != 1 else ''} -> {experiment.output_dir()}/")
-    for i, config in enumerate(experiment.runs, 1):
-        print(f"run {i}/{n}  id {run_id(config)}  name {config.name}")
-        print(config_summary(config))
+    for line in _axes_lines(experiment.sweep):
+        print(line)
+    shown = runs if args.all or n <= 3 else runs[:3]
+    for i, planned in enumerate(shown, 1):
+        print(f"run {i}/{n}  id {planned.run_id}  name {planned.config.name}"
+              + (f"  {planned.label}" if planned.label else ""))
+        print(config_summary(planned.config))
+    if len(shown) < n:
+        print(f"... {n - len(shown)} more (--all prints them)")
     return EXIT_OK
+
+
+def _axes_lines(sweep) -> list[str]:
+    lines = []
+    for axis in sweep.axes:
+        keys = ", ".join(axis.keys)
+        labels = ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in axis.labels)
+        lines.append(f"  axis {axis.name:<8} ({len(axis.labels)}) {keys}: {labels}")
+    return lines
+
+
+@subcommand("plan", "Show what running an experiment file would do: the runs it expands to (count, axes and "
+            "values), which already have results in the output folder, and an estimate of the cost (from "
+            "earlier results there, else from a short timing run).", _plan_arguments)
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .execute import estimate_sweep, sweep_states
+    from .experiment import load_experiment
+
+    experiment = load_experiment(args.file)
+    folder = experiment.output_dir(args.out)
+    sweep = experiment.sweep
+    states = sweep_states(folder, sweep.runs)
+    counts: dict[str, int] = {}
+    for state in states.values():
+        counts[state["state"]] = counts.get(state["state"], 0) + 1
+    print(f"{args.file}: {len(sweep.runs)} runs -> {folder}/")
+    for line in _axes_lines(sweep):
+        print(line)
+    print("  results: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing")))
+    if args.runs:
+        for planned in sweep.runs:
+            print(f"  {planned.run_id}  {states[planned.run_id]['state']:<9}  {planned.label or '-'}")
+    todo = [p for p in sweep.runs if states[p.run_id]["state"] in ("missing",)]
+    estimate = estimate_sweep(folder, sweep.runs, todo, probe=not args.no_timing)
+    for line in estimate.lines():
+        print(line)
+    return EXIT_OK
+
+
+@subcommand("status", "Show the state of a sweep's results folder: runs completed, failed (with their reasons), "
+            "running (claimed by a live runner) and missing, and files that belong to no run of the sweep.",
+            _folder_argument)
+def _cmd_status(args: argparse.Namespace) -> int:
+    from .execute import read_log, sweep_states
+
+    folder, manifest = _sweep_folder(args)
+    states = sweep_states(folder, manifest["runs"])
+    counts: dict[str, int] = {}
+    for state in states.values():
+        counts[state["state"]] = counts.get(state["state"], 0) + 1
+    print(f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} runs over "
+          f"{' x '.join(f'{d} {n}' for d, n in zip(manifest['dims'], manifest['shape'])) or 'no axes'}")
+    print("  " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing")))
+    for run in manifest["runs"]:
+        state = states[run["run_id"]]
+        coords = " ".join(f"{k}={v}" for k, v in run["coords"].items()) or "-"
+        if state["state"] == "failed":
+            reason = " ".join(str(state.get("failure_reason", "")).split())
+            print(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
+        elif state["state"] == "running":
+            holder = state["holder"] or {}
+            print(f"  running  {run['run_id']}  {coords}  (claimed by pid {holder.get('pid')} on "
+                  f"{holder.get('host')} since {holder.get('time')})")
+    known = {f"{r['run_id']}.nc" for r in manifest["runs"]}
+    others = sorted(p.name for p in folder.glob("*.nc") if p.name not in known)
+    if others:
+        print(f"  {len(others)} result file{'s' if len(others) != 1 else ''} not in this sweep (an earlier "
+              f"configuration?): {', '.join(others[:5])}{' ...' if len(others) > 5 else ''}")
+    events = read_log(folder)
+    if events:
+        last = events[-1]
+        print(f"  last event: {last.get('event')} at {last.get('time')} ({len(events)} events in the run log)")
+    return EXIT_OK
+
+
+def _sweep_folder(args) -> tuple[Path, dict]:
+    """(folder, manifest) from a results folder or an experiment file."""
+    from .storage import build_manifest, read_manifest
+
+    target = args.target
+    if target.is_file() and target.suffix == ".toml":
+        from .experiment import load_experiment
+
+        experiment = load_experiment(target)
+        return experiment.output_dir(args.out), build_manifest(experiment)
+    folder = target.parent if target.is_file() else target
+    try:
+        return folder, read_manifest(folder)
+    except (OSError, ValueError) as err:
+        raise InputError(str(err)) from None
 
 
 @subcommand("params", "List the model parameters (Table 1 and ours) with default, unit, range and meaning.")

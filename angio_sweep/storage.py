@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
 import secrets
 from collections.abc import Iterator
@@ -98,3 +99,183 @@ def read_run(path) -> xr.Dataset:
     """The whole run file loaded into memory; the file is closed (and may be replaced) afterwards."""
     with open_run(path) as ds:
         return ds.load()
+
+
+# --- the state of one result, cheaply ------------------------------------------------------
+
+STATUS_ATTRS = ("status", "failure_reason", "failure_step", "wall_time", "steps_taken", "config_json", "started")
+
+
+def read_status(path) -> dict | None:
+    """The status attributes of a result file, or None if it is absent or unreadable.
+
+    Reads only the header (netCDF4 directly: opening through xarray costs ten
+    times more, which matters when a sweep of thousands of runs resumes).
+    """
+    import netCDF4
+
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        with netCDF4.Dataset(path, "r") as nc:
+            names = set(nc.ncattrs())
+            return {key: nc.getncattr(key) for key in STATUS_ATTRS if key in names}
+    except (OSError, RuntimeError, ValueError):
+        return None
+
+
+# --- the sweep manifest ------------------------------------------------------------------
+
+MANIFEST = "sweep.json"
+MANIFEST_FORMAT = "angio-sweep sweep manifest 1"
+
+
+def write_json_atomic(path, data) -> Path:
+    """Write JSON to ``path`` through a temporary file and a rename (readers see old or new, never half)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=1, sort_keys=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def build_manifest(experiment) -> dict:
+    """What ``open_sweep`` needs without the experiment file: axes, labels and the run id at every point."""
+    sweep = experiment.sweep
+    return {
+        "format": MANIFEST_FORMAT,
+        "experiment": experiment.name,
+        "experiment_file": str(Path(experiment.path).resolve()),
+        "angio_sweep_version": __version__,
+        "dims": list(sweep.dims),
+        "shape": list(sweep.shape),
+        "axes": sweep.axes_json(),
+        "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
+    }
+
+
+def read_manifest(folder) -> dict:
+    path = Path(folder) / MANIFEST
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no sweep manifest (is this a folder written by 'angio-sweep run'?)") \
+            from None
+    if manifest.get("format") != MANIFEST_FORMAT:
+        raise ValueError(f"{path}: not a sweep manifest of this version (format {manifest.get('format')!r})")
+    return manifest
+
+
+# --- the whole sweep as one dataset --------------------------------------------------------
+
+SWEEP_VARIABLES = ("status", "failure_reason", "failure_step", "wall_time", "run_id")
+INTEGER_FILL = -1  # integer variables (step) of failed or missing runs; floats are NaN
+
+
+def _placeholder(template: xr.Dataset) -> xr.Dataset:
+    """The template's variables filled with NaN (-1 for integers), lazily: a failed or missing run."""
+    out = template.copy()
+    for name, var in template.data_vars.items():
+        fill = np.nan if var.dtype.kind == "f" else INTEGER_FILL
+        out[name] = xr.full_like(var, fill)
+    out.attrs = {}
+    return out
+
+
+def _nested(runs: dict[tuple, xr.Dataset], shape: tuple[int, ...], prefix: tuple = ()):
+    if len(prefix) == len(shape):
+        return runs[prefix]
+    return [_nested(runs, shape, (*prefix, i)) for i in range(shape[len(prefix)])]
+
+
+def _coordinate(labels: list) -> np.ndarray:
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in labels):
+        return np.asarray(labels, dtype=np.int64)
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in labels):
+        return np.asarray(labels, dtype=float)
+    return np.asarray([str(v) for v in labels], dtype=object)
+
+
+def _run_state(path: Path) -> tuple[dict, xr.Dataset | None]:
+    """(status attributes, lazily opened dataset if completed) of one run file."""
+    status = read_status(path)
+    if status is None:
+        return {"status": "missing"}, None
+    if status.get("status") != "completed":
+        return status, None
+    return status, xr.open_dataset(path, engine=ENGINE, chunks={})
+
+
+def _sweep_variables(manifest: dict, states: dict[tuple, dict]) -> dict[str, xr.DataArray]:
+    dims, shape = manifest["dims"], tuple(manifest["shape"])
+    columns = {
+        "status": (object, ""), "failure_reason": (object, ""), "failure_step": (np.int64, INTEGER_FILL),
+        "wall_time": (float, np.nan), "run_id": (object, ""),
+    }
+    arrays = {k: np.full(shape, fill, dtype=dtype) for k, (dtype, fill) in columns.items()}
+    for run in manifest["runs"]:
+        index = tuple(run["index"])
+        state = states[index]
+        arrays["run_id"][index] = run["run_id"]
+        arrays["status"][index] = state.get("status", "missing") if state.get("status") in (
+            "completed", "failed") else "missing"
+        arrays["failure_reason"][index] = str(state.get("failure_reason", ""))
+        arrays["failure_step"][index] = int(state.get("failure_step", INTEGER_FILL))
+        arrays["wall_time"][index] = float(state.get("wall_time", np.nan))
+    return {k: xr.DataArray(v, dims=dims) for k, v in arrays.items()}
+
+
+def _common_attrs(datasets: list[xr.Dataset]) -> dict:
+    """The attributes every completed run has with the same value (what varies is in the coordinates)."""
+    first, *rest = datasets
+    common = {}
+    for key, value in first.attrs.items():
+        if all(key in ds.attrs and _same(ds.attrs[key], value) for ds in rest):
+            common[key] = value
+    return common
+
+
+def _same(a, b) -> bool:
+    return bool(np.array_equal(a, b)) if isinstance(a, np.ndarray) or isinstance(b, np.ndarray) else a == b
+
+
+def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
+    """All runs of a sweep folder as one dataset over the sweep's dimensions (see ``api.open_sweep``)."""
+    folder = Path(folder)
+    manifest = manifest if manifest is not None else read_manifest(folder)
+    dims, shape = manifest["dims"], tuple(manifest["shape"])
+    states, opened = {}, {}
+    for run in manifest["runs"]:
+        index = tuple(run["index"])
+        states[index], ds = _run_state(folder / f"{run['run_id']}.nc")
+        if ds is not None:
+            opened[index] = ds
+    sweep_vars = _sweep_variables(manifest, states)
+    coords = {axis["name"]: (axis["name"], _coordinate(axis["labels"])) for axis in manifest["axes"]}
+    if opened:
+        template = next(iter(opened.values()))
+        runs = {index: opened[index] if index in opened else _placeholder(template) for index in states}
+        if dims:
+            combined = xr.combine_nested(_nested(runs, shape), concat_dim=list(dims), data_vars="all",
+                                         coords="different", compat="equals", join="outer", combine_attrs="drop")
+            combined = combined.transpose(*dims, ...)
+        else:
+            combined = runs[()].copy()
+        combined.attrs = _common_attrs(list(opened.values()))
+    else:
+        combined = xr.Dataset()
+    for key in ("run_id", "sweep_dims", *(f"sweep_{d}" for d in dims)):
+        combined.attrs.pop(key, None)
+    combined = combined.assign(sweep_vars).assign_coords(coords)
+    combined.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_folder": str(folder.resolve()),
+                           "sweep_dims": " ".join(dims)})
+    return combined

@@ -26,17 +26,19 @@ def test_quick_file_runs_and_reads_back_identical(tmp_path, monkeypatch, capsys)
         return real_write(ds, path)
 
     real_write = storage.write_run
-    monkeypatch.setattr("angio_sweep.experiment.write_run", capture)
+    monkeypatch.setattr("angio_sweep.execute.write_run", capture)
     assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(tmp_path)]) == 0
-    (line,) = capsys.readouterr().out.splitlines()
+    header, line, summary = capsys.readouterr().out.splitlines()
     (path,) = tmp_path.glob("*.nc")
-    rid, status, wall, unit, out = line.split()
-    assert (rid, status, unit, out) == (path.stem, "completed", "s", str(path))
-    assert float(wall) > 0
+    assert header.startswith(f"sweep quick: 1 run (a single run) -> {tmp_path}/; 0 already there; 1 to run serially")
+    counter, status, wall, unit, rid, label, bar = line.split()[:7]
+    assert (counter, status, unit, rid, label, bar) == ("[1/1]", "completed", "s", path.stem, "-", "|")
+    assert float(wall) > 0 and "done 1, failed 0, remaining 0" in line
+    assert summary == f"{tmp_path}/: 1 completed"
     xr.testing.assert_identical(read_run(path), written["ds"])
 
     assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(tmp_path)]) == 0
-    assert "already complete, skipped" in capsys.readouterr().out
+    assert "1 already there; nothing to run" in capsys.readouterr().out
 
     assert cli.main(["show", str(path)]) == 0
     shown = capsys.readouterr().out
@@ -52,6 +54,8 @@ def test_failed_run_exits_1_and_says_why(tmp_path, capsys):
     out = capsys.readouterr().out
     assert " failed " in out and "outside [0.999, 1.5]" in out
     assert len(list((tmp_path / "out").glob("*.nc"))) == 1
+    assert cli.main(["run", str(bad), "--out", str(tmp_path / "out")]) == 1  # kept, still a failed sweep
+    assert "1 already there (1 failed, kept); nothing to run" in capsys.readouterr().out
 
 
 def test_validate_prints_runs_and_resolved_config(capsys):
@@ -102,22 +106,86 @@ MALFORMED = [
     ("param-mue", HEADER + "[params]\nmue = 100\n", ["unknown key 'params.mue'", "did you mean 'mu'?"]),
     ("param-mu_", HEADER + "[params]\nmu_ = 100\n", ["unknown key 'params.mu_'", "did you mean 'mu'?"]),
     ("dt-string", HEADER + '[time]\ndt = "0.002"\n', ["'time.dt'", "number", "'0.002'"]),
-    ("dt-negative", HEADER + "[time]\ndt = -0.002\n", ["'time.dt'", "greater than 0", "-0.002"]),
-    ("grid-too-small", HEADER + "[grid]\nshape = [2, 2]\n", ["'grid'", "shape[0]", ">= 4"]),
+    ("dt-negative", HEADER + "[time]\ndt = -0.002\n", ["'time.dt': expected a value > 0", "got -0.002"]),
+    ("grid-too-small", HEADER + "[grid]\nshape = [2, 2]\n", ["'grid.shape[0]': expected an integer >= 4, got 2"]),
     ("grid-float", HEADER + "[grid]\nshape = [256.0, 256]\n", ["'grid.shape[0]'", "integer", "256.0"]),
     ("unknown-scene", HEADER.replace('"tumour"', '"tumor"'),
      ["'experiment.scene'", "unknown scene 'tumor'", "did you mean 'tumour'?", "collision, sprouting, tumour"]),
     ("missing-name", '[experiment]\nscene = "tumour"\n', ["'experiment.name' is required"]),
     ("name-slash", HEADER.replace('"bad"', '"runs/bad"'), ["'experiment.name'", "'runs/bad'", "no '/'"]),
-    ("cells-count-0", HEADER + "[cells]\ncount = 0\n", ["'cells.count'", "greater than or equal to 1"]),
-    ("vegf-kind", HEADER + '[vegf]\nkind = "exponential"\n', ["'vegf'", "'exponential'", "'gaussian'"]),
+    ("cells-count-0", HEADER + "[cells]\ncount = 0\n", ["'cells.count': expected a value >= 1, got 0"]),
+    ("vegf-kind", HEADER + '[vegf]\nkind = "exponential"\n',
+     ["'vegf.kind': unknown kind 'exponential'; expected one of: none, linear, gaussian"]),
     ("pointwise-with-M1", HEADER + '[params]\nM = 1.0\n[stepper]\nname = "pointwise-exact"\n',
      ["stepper.name", "pointwise-exact", "params.M = 1.0"]),
     ("seed-string", HEADER + 'seed = "0"\n', ["'experiment.seed'", "integer", "'0'"]),
     ("no-experiment", "[params]\nmu = 1.0\n", ["missing section [experiment]"]),
-    ("sweep", HEADER + "[sweep]\nmu = [1.0, 10.0]\n", ["[sweep]", "does not support"]),
-    ("interval", HEADER + "[output]\nfield_interval = 0.003\n", ["'output.field_interval'", "time.dt"]),
+    ("sweep-guessed", HEADER + "[sweep]\nmu = [1.0, 10.0]\n", ["unknown key 'sweep.mu'", "axes, replicates"]),
+    ("interval", HEADER + "[output]\nfield_interval = 0.003\n",
+     ["'output.field_interval': expected a whole multiple of time.dt = 0.002, got 0.003"]),
     ("missing-file", None, ["experiment file not found"]),
+    ("unreadable-path", "<dir>", ["cannot read experiment file"]),
+    ("not-utf8", b'[experiment]\nname = "\xff"\n', ["not UTF-8"]),
+    ("key-in-wrong-table", HEADER + "params = 3\n", ["unknown key 'experiment.params'"]),
+    ("params-scalar", "params = 3\n" + HEADER, ["'params' must be a table"]),
+    ("stepper-tag-path", HEADER + '[stepper]\nname = "semi-implicit"\ncg_tol = 1e-9\n',
+     ["unknown key 'stepper.cg_tol' (did you mean 'cg_rtol'?)"]),
+    ("stepper-name", HEADER + '[stepper]\nname = "implicit"\n',
+     ["'stepper.name': unknown name 'implicit'", "auto, semi-implicit, pointwise-exact, pypde"]),
+    ("vegf-tag-path", HEADER + '[vegf]\namplitude = "big"\n', ["'vegf.amplitude': expected a number, got 'big'"]),
+    ("unstable-dt", HEADER + '[stepper]\nname = "pypde"\nsolver = "euler"\n',
+     ["'stepper.substeps'", "256 x 256 grid", "largest stable field dt at H = 1: 4.5e-05", "substeps >= 45",
+      "allow_unstable"]),
+    ("mu-negative", HEADER + "[params]\nmu = -1.0\n", ["'params.mu': expected a number in [0, inf), got -1.0"]),
+    ("alpha-range", HEADER + "[params]\nalpha = 2.0\n", ["'params.alpha': expected a number in [0, 1], got 2.0"]),
+    ("bool-number", HEADER + "[params]\nmu = true\n", ["'params.mu': expected a number, got True"]),
+    ("domain-reversed", HEADER + "[grid]\ndomain = [[50.0, 0.0], [-25.0, 25.0]]\n",
+     ["'grid.domain[0]': expected [lo, hi] with finite lo < hi, got [50.0, 0.0]"]),
+    ("t-end-steps", HEADER + "[time]\nt_end = 0.003\n", ["'time.t_end': expected a whole number of steps"]),
+    ("slope-dims", HEADER + '[vegf]\nkind = "linear"\nslope = [1.0]\n',
+     ["'vegf.slope': expected 2 entries (one per grid axis), got 1"]),
+    ("sweep-not-table", "sweep = 3\n" + HEADER, ["'sweep' must be a table"]),
+    ("axis-params-not-table", HEADER + '[[sweep.axes]]\nname = "p"\nkey = "params"\nvalues = [3, 4]\n',
+     ["'params': expected a table, got 3 (in the 1 run where p=3)"]),
+    ("sweep-empty", HEADER + "[sweep]\n", ["'sweep': expected at least one axis"]),
+    ("axis-empty-values", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = []\n',
+     ["'sweep.axes[0].values': expected at least one value, got an empty list"]),
+    ("axis-misspelled-key", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mue"\nvalues = [1.0]\n',
+     ["'sweep.axes[0].key': 'params.mue' names no setting", "did you mean 'mu'?"]),
+    ("axis-section-key", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "parms.mu"\nvalues = [1.0]\n',
+     ["'parms.mu' names no setting", "did you mean 'params'?"]),
+    ("axis-unknown-field", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalue = [1.0]\n',
+     ["unknown key 'sweep.axes[0].value' (did you mean 'values'?)"]),
+    ("axis-no-name", HEADER + '[[sweep.axes]]\nkey = "params.mu"\nvalues = [1.0]\n',
+     ["'sweep.axes[0].name' is required"]),
+    ("axis-reserved-name", HEADER + '[[sweep.axes]]\nname = "time"\nkey = "params.mu"\nvalues = [1.0]\n',
+     ["'sweep.axes[0].name': 'time' is taken by the dataset"]),
+    ("axis-duplicate-values", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 1.0]\n',
+     ["'sweep.axes[0].values[1]': expected distinct values", "duplicate runs"]),
+    ("axis-bad-value", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, -5.0]\n',
+     ["'params.mu': expected a number in [0, inf), got -5.0 (in the 1 run where mu=-5.0)"]),
+    ("axis-tables-unlabelled", HEADER + '[[sweep.axes]]\nname = "v"\nkey = "vegf"\n'
+     'values = [{kind = "linear", slope = [1.0, 0.0]}, {kind = "linear", slope = [2.0, 0.0]}]\n',
+     ["'sweep.axes[0].labels' is required"]),
+    ("axis-labels-count", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 2.0]\n'
+     'labels = ["a"]\n', ["'sweep.axes[0].labels': expected 2 labels (one per value), got 1"]),
+    ("axes-conflict", HEADER + '[[sweep.axes]]\nname = "v"\nkey = "vegf"\nvalues = [{kind = "none"}]\n'
+     '[[sweep.axes]]\nname = "amp"\nkey = "vegf.amplitude"\nvalues = [1.0, 2.0]\n',
+     ["axes 'v' and 'amp' conflict: both set 'vegf'"]),
+    ("axes-same-name", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0]\n'
+     '[[sweep.axes]]\nname = "mu"\nkey = "params.M"\nvalues = [1.0]\n',
+     ["'sweep.axes[1].name': expected a name not used by another axis"]),
+    ("zip-length", HEADER + '[[sweep.axes]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
+     'values = [[[32, 32]]]\nlabels = ["a"]\n', ["'sweep.axes[0].values[0]': expected a list of 2 values"]),
+    ("axis-seed-key", HEADER + '[[sweep.axes]]\nname = "s"\nkey = "seed"\nvalues = [1, 2]\n',
+     ["'seed' cannot be swept", "sweep.replicates"]),
+    ("replicates-zero", HEADER + "[sweep]\nreplicates = 0\n", ["'sweep.replicates': expected an integer >= 1, got 0"]),
+    ("replicates-and-seeds", HEADER + "[sweep]\nreplicates = 2\nseeds = [0, 1]\n",
+     ["expected one of 'replicates' or 'seeds', got both"]),
+    ("duplicate-runs", HEADER + '[params]\nM = 0.0\n[[sweep.axes]]\nname = "cg"\nkey = "stepper.cg_rtol"\n'
+     'values = [1e-9, 1e-10]\n', ["duplicate runs: cg=1e-09 and cg=1e-10 resolve to the same configuration"]),
+    ("axis-value-not-a-section", HEADER + '[[sweep.axes]]\nname = "m"\nkey = "params.mu.x"\nvalues = [1.0]\n',
+     ["'params.mu' is a value, not a section"]),
 ]
 
 
@@ -139,7 +207,11 @@ def workdir(tmp_path, monkeypatch) -> Path:
 @pytest.mark.parametrize("command", ["run", "validate"])
 def test_malformed_file_exits_2_names_file_and_key_writes_nothing(workdir, capsys, command, case, text, expected):
     path = workdir / f"{case}.toml"
-    if text is not None:
+    if text == "<dir>":
+        path.mkdir()
+    elif isinstance(text, bytes):
+        path.write_bytes(text)
+    elif text is not None:
         path.write_text(text)
     before = _tree(workdir / "results")
     assert cli.main([command, str(path)]) == 2

@@ -1,0 +1,54 @@
+"""Where a result came from: code version, git commit, experiment file, sweep coordinates.
+
+``dataset.provenance`` already records the library versions and the host of
+the process that simulated; this adds what only the runner knows. Everything
+is a netCDF attribute (numbers and strings only).
+"""
+
+from __future__ import annotations
+
+import functools
+import subprocess
+from pathlib import Path
+
+from . import __version__
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+@functools.lru_cache(maxsize=1)
+def git_info() -> dict[str, str | int]:
+    """The package repository's commit and whether tracked files differ from it ('' / -1 if unknown).
+
+    Guarded: an installed copy has no repository, and git may be missing or slow
+    (network file systems), so failures and timeouts give "unknown", never an error.
+    """
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(["git", "-C", str(PACKAGE_DIR), *args], capture_output=True, text=True,
+                                  timeout=10, check=False)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    if not commit:
+        return {"git_commit": "", "git_dirty": -1}
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"git_commit": commit, "git_dirty": -1 if status is None else int(bool(status))}
+
+
+def sweep_attrs(experiment, planned) -> dict:
+    """Attributes that tie one run file to its experiment file and its place in the sweep."""
+    attrs: dict = {
+        "angio_sweep_version": __version__,
+        **git_info(),
+        "experiment_name": experiment.name,
+        "experiment_file_path": str(Path(experiment.path).resolve()),
+        "experiment_file_text": experiment.text,
+        "run_id": planned.run_id,
+        "sweep_dims": " ".join(planned.coords),
+    }
+    for dim, label in planned.coords.items():
+        attrs[f"sweep_{dim}"] = label
+    return attrs
