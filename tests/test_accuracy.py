@@ -59,3 +59,30 @@ def test_reference_equals_pypde_explicit_euler():
     assert float(ours.f.min()) < 0.95  # the cells did degrade f
     np.testing.assert_allclose(stock.f.values, ours.f.values, rtol=0, atol=1e-12)
     np.testing.assert_allclose(stock.position.values, ours.position.values, rtol=0, atol=1e-12)
+
+
+def test_second_order_in_space_on_a_smooth_scene():
+    """With a5 = 1 the kernel H is resolved on every grid here (dx <= 1.6 = a5 / 0.6),
+    so the coupled model converges at the scheme's second order in space: f (RMS,
+    after linear interpolation of the reference onto each grid) and the cells (RMS).
+    The same dt everywhere: only the spatial error differs between the runs."""
+
+    def smooth(n):
+        ds = run(resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": 0.5},
+                               params={"noise": 0.0, "a5": 1.0}, output={"field_interval": 0.5, "cell_interval": 0.5}))
+        assert ds.attrs["status"] == "completed"
+        return ds
+
+    ref = smooth(256)
+    f_ref = ref.f.isel(time=-1)
+    ns = [32, 64, 128]
+    field, cells = [], []
+    for n in ns:
+        ds = smooth(n)
+        f = ds.f.isel(time=-1)
+        field.append(float(np.sqrt(((f - f_ref.interp(x=f.x, y=f.y)) ** 2).mean())))
+        diff = ds.position.isel(cell_time=-1) - ref.position.isel(cell_time=-1)
+        cells.append(float(np.sqrt((diff**2).sum("axis").mean())))
+    for what, errors in (("field", field), ("cells", cells)):
+        slope = np.polyfit(np.log([50 / n for n in ns]), np.log(errors), 1)[0]
+        assert abs(slope - 2.0) < 0.3, (what, errors, slope)
