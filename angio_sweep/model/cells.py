@@ -116,9 +116,14 @@ class CellSystem:
     """Cells (x, q, zeta as (N, d) arrays) coupled to a grid through H."""
 
     def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
-                 boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True):
+                 boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True,
+                 h_cutoff: bool = True, whole_grid: bool = False):
         """``stencil = False`` skips the neighbour layers and stencil of the support,
-        which only the semi-implicit solver needs (M = 0 has no spatial coupling)."""
+        which only the semi-implicit solver needs (M = 0 has no spatial coupling).
+        ``h_cutoff = False`` sums H over the whole grid (no cut-off radius);
+        ``whole_grid = True`` makes the support (where solvers update f) the whole
+        grid instead of the points where H > 0. Both exist to measure what the
+        reductions cost in accuracy."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
@@ -135,8 +140,11 @@ class CellSystem:
         self.boundary = BOUNDARY_CODES[boundary]
         self.dom_lo = np.array([a[0] for a in domain], float)
         self.dom_hi = np.array([a[1] for a in domain], float)
-        self.radius = h_cutoff_radius(self.a5, len(self.x), h_tol)
+        # without the cut-off, a radius past the domain's diagonal reaches every point
+        whole = 2.0 * float(np.linalg.norm(self.dom_hi - self.dom_lo))
+        self.radius = h_cutoff_radius(self.a5, len(self.x), h_tol) if h_cutoff else whole
         self.stencil = stencil
+        self.whole_grid = whole_grid
         n = geometry.size
         self.support = np.zeros(n, np.int64)
         self.n_support = 0
@@ -163,6 +171,13 @@ class CellSystem:
                   self.noise.scale, self.velocity)
         self.steps += 1
 
+    def _use_whole_grid(self) -> None:
+        n = self.geometry.size
+        self.support[:n] = np.arange(n)
+        self.coords[:n] = np.column_stack(np.unravel_index(np.arange(n), tuple(self.geometry.shape)))
+        self._stamp[:] = self._mark
+        self.n_support = n
+
     def velocity_at(self, f3: np.ndarray) -> np.ndarray:
         """dx/dt of eq. 2.1 at the current x, q and the given f (for snapshots)."""
         g = self.geometry
@@ -176,6 +191,8 @@ class CellSystem:
         g = self.geometry
         self.n_support = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
                                   self.support, self.coords, self._stamp, self._mark)
+        if self.whole_grid:
+            self._use_whole_grid()
         if not self.stencil:
             return
         self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark,

@@ -263,9 +263,9 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     is stable there when h_explicit is below the explicit limit (see
     ``explicit_h_limit``); elsewhere d solves the SPD system of eq. 3.4 with
     the explicit increments as known neighbour values. h_explicit = 0 solves
-    eq. 3.4 on the whole support. ``ring``/``nb`` come from support_stencil;
-    ``chem`` is 3-D scratch; ``forcing`` (3-D, or size 0) adds dt S for
-    manufactured solutions. ``guess`` (3-D, or size 0) holds the previous
+    eq. 3.4 wherever H > 0. ``nb``/``coords`` come from support_stencil; the
+    support may include points with H = 0 (they do not change). ``forcing``
+    (3-D, or size 0) adds dt S where H > 0, for manufactured solutions. ``guess`` (3-D, or size 0) holds the previous
     step's implicit increments by grid point: CG starts from them (the
     increments change little from step to step) and leaves the new ones there.
     Returns the CG iteration count, or -1 if CG did not reach ``rtol``
@@ -284,9 +284,9 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     for m in range(n_support):
         i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
         hv = h[i, j, k]
-        inv_h[m] = 1.0 / hv
+        inv_h[m] = 1.0 / hv if hv > 0.0 else 0.0  # used on the implicit set only, where H > 0
         b[m] *= dt
-        if forcing.size > 0:
+        if forcing.size > 0 and hv > 0.0:
             b[m] += dt * forcing[i, j, k] * inv_h[m]
         if hv > h_explicit:
             implicit[n_implicit] = m
