@@ -49,9 +49,19 @@ def _chunks(var: xr.Variable) -> tuple[int, ...]:
 
 
 def encoding_for(ds: xr.Dataset) -> dict[str, dict]:
-    """netCDF4 encoding: zlib + shuffle for float arrays, stored as-is (no fill value, no packing)."""
+    """netCDF4 encoding: zlib + shuffle for float arrays, stored as-is (no fill value, no packing);
+    strings as fixed-width UTF-8 characters.
+
+    Not as variable-length strings, netCDF4's default: HDF5 crashes (segfault)
+    when a file with a variable-length string variable is opened again while a
+    lazily opened handle on it is alive and another handle has been closed,
+    which is what reading a single run beside an open sweep does.
+    """
     encoding = {}
     for name, var in ds.variables.items():
+        if var.dtype.kind in "US" or (var.dtype.kind == "O" and var.size and isinstance(var.values.flat[0], str)):
+            encoding[name] = {"dtype": "S1"}
+            continue
         if var.dtype.kind != "f" or var.ndim == 0 or 0 in var.shape:
             continue
         encoding[name] = {**COMPRESSION, "chunksizes": _chunks(var), "_FillValue": None}
@@ -109,18 +119,16 @@ STATUS_ATTRS = ("status", "failure_reason", "failure_step", "wall_time", "steps_
 def read_status(path) -> dict | None:
     """The status attributes of a result file, or None if it is absent or unreadable.
 
-    Reads only the header (netCDF4 directly: opening through xarray costs ten
-    times more, which matters when a sweep of thousands of runs resumes).
+    Through xarray, not netCDF4 directly: xarray keeps a process-wide cache of
+    open netCDF4 handles, and a second, independent handle on a file that cache
+    holds open (e.g. while a sweep is open lazily) can crash HDF5 when either is closed.
     """
-    import netCDF4
-
     path = Path(path)
     if not path.is_file():
         return None
     try:
-        with netCDF4.Dataset(path, "r") as nc:
-            names = set(nc.ncattrs())
-            return {key: nc.getncattr(key) for key in STATUS_ATTRS if key in names}
+        with xr.open_dataset(path, engine=ENGINE, decode_cf=False) as ds:
+            return {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
     except (OSError, RuntimeError, ValueError):
         return None
 

@@ -45,7 +45,10 @@ def test_round_trip_is_identical(tiny_run, tmp_path):
     back = read_run(path)
     xr.testing.assert_identical(back, tiny_run)
     for name, var in tiny_run.variables.items():
-        assert back[name].dtype == var.dtype, name
+        if var.dtype.kind == "U":  # stored as UTF-8 characters, read back as Python strings
+            assert back[name].dtype == object and back[name].values.tolist() == var.values.tolist(), name
+        else:
+            assert back[name].dtype == var.dtype, name
 
 
 def test_float32_stays_float32(tmp_path):
@@ -62,6 +65,22 @@ def test_floats_are_compressed_and_chunked_by_snapshot(tiny_run, tmp_path):
         assert (enc["zlib"], enc["shuffle"], enc["complevel"]) == (True, True, 4)
         assert enc["chunksizes"][1:] == ds.f.shape[1:]  # a chunk holds whole snapshots
         assert "_FillValue" not in ds.f.attrs
+
+
+def test_strings_are_fixed_width_characters(tiny_run, tmp_path):
+    path = write_run(tiny_run, tmp_path / "run.nc")
+    with netCDF4.Dataset(path) as nc:
+        assert nc["axis"].dtype == np.dtype("S1") and nc["axis"].shape == (2, 1)
+
+
+def test_reading_a_run_beside_a_lazily_open_one_does_not_crash(tiny_run, tmp_path):
+    """HDF5 segfaulted here with variable-length strings (a subprocess, so that a crash fails only this test)."""
+    path = write_run(tiny_run, tmp_path / "run.nc")
+    code = ("import sys, xarray as xr; from angio_sweep.storage import read_run; p = sys.argv[1]; "
+            "lazy = xr.open_dataset(p, engine='netcdf4', chunks={}); read_run(p); "
+            "again = xr.open_dataset(p, engine='netcdf4', chunks={}); print(float(again.f.mean()))")
+    done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
 
 
 def test_large_snapshots_get_one_per_chunk():
