@@ -159,12 +159,15 @@ def _sweep(header: dict, document: dict, source: str) -> Sweep:
         raise ConfigError(err.problems, source) from None
 
 
-def load_experiment(path) -> Experiment:
-    """Read and fully validate an experiment file (nothing runs, nothing is written)."""
+def experiment_from_document(document: dict, path, text: str = "") -> Experiment:
+    """Validate a parsed TOML document into an Experiment; ConfigError (naming ``path``) otherwise.
+
+    Separate from reading so that property tests can feed it arbitrary documents.
+    """
     path = Path(path)
     source = str(path)
-    text = _read_text(path)
-    document = _parse_toml(text, source)
+    if not isinstance(document, dict):
+        raise ConfigError([f"expected a TOML document (a table), got {type(document).__name__}"], source)
     problems = _section_problems(document)
     header = document.get("experiment")
     if isinstance(header, dict):
@@ -173,3 +176,10 @@ def load_experiment(path) -> Experiment:
         raise ConfigError(problems, source)
     return Experiment(path=path, text=text, name=header["name"], description=header.get("description", ""),
                       scene=header["scene"], sweep=_sweep(header, document, source))
+
+
+def load_experiment(path) -> Experiment:
+    """Read and fully validate an experiment file (nothing runs, nothing is written)."""
+    path = Path(path)
+    text = _read_text(path)
+    return experiment_from_document(_parse_toml(text, str(path)), path, text)

@@ -14,6 +14,7 @@ from angio_sweep.storage import read_run, run_id
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]
+FIGURE_FILES = ["fig-1-4-basic", "fig-5-8-sprouting", "fig-9-13-tumour", "fig-10-tumour-long"]
 
 TINY = """
 [experiment]
@@ -40,7 +41,8 @@ def write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
 
 
 def test_every_shipped_file_is_tested():
-    assert sorted(p.stem for p in EXPERIMENTS.glob("*.toml")) == sorted([*PAPER_FILES, "quick"])
+    assert sorted(p.stem for p in EXPERIMENTS.glob("*.toml")) == sorted([*PAPER_FILES, *FIGURE_FILES, "quick",
+                                                                         "paper-sweep"])
 
 
 @pytest.mark.parametrize("stem", PAPER_FILES)
@@ -65,6 +67,53 @@ def test_tumour_file():
     (config,) = load_experiment(EXPERIMENTS / "tumour.toml").runs
     assert (config.params.mu, config.time.t_end) == (10.0, 30.0)
     assert isinstance(config.vegf, GaussianVegf) and config.vegf.centre == [50.0, 0.0]
+
+
+@pytest.mark.parametrize("stem", FIGURE_FILES + ["paper-sweep"])
+def test_figure_files_use_the_paper_grid_and_dt(stem):
+    exp = load_experiment(EXPERIMENTS / f"{stem}.toml")
+    assert exp.name == stem
+    for config in exp.runs:
+        assert (config.grid.shape, config.grid.domain) == ([256, 256], [[0.0, 50.0], [-25.0, 25.0]])
+        assert config.time.dt == 0.002 and config.output.field_interval == 1.0
+
+
+def _by(exp, **coords):
+    (run,) = [r for r in exp.sweep.runs if all(r.coords[k] == v for k, v in coords.items())]
+    return run.config
+
+
+def test_figure_files_reproduce_the_single_scene_files():
+    """The figure sweeps hold exactly the runs of the single-scene files (up to the experiment name)."""
+    def same(a, b):
+        return a.model_copy(update={"name": "x", "scene": "x"}) == b.model_copy(update={"name": "x", "scene": "x"})
+
+    basic = load_experiment(EXPERIMENTS / "fig-1-4-basic.toml")
+    assert basic.sweep.dims == ("case",) and basic.sweep.axes[0].labels == ("collision", "chemotaxis")
+    for case in ("collision", "chemotaxis"):
+        assert same(_by(basic, case=case), load_experiment(EXPERIMENTS / f"{case}.toml").runs[0])
+    sprouting = load_experiment(EXPERIMENTS / "fig-5-8-sprouting.toml")
+    assert same(_by(sprouting, M=0.0), load_experiment(EXPERIMENTS / "sprouting-ode.toml").runs[0])
+    assert same(_by(sprouting, M=1.0), load_experiment(EXPERIMENTS / "sprouting.toml").runs[0])
+    tumour = load_experiment(EXPERIMENTS / "fig-9-13-tumour.toml")
+    assert [r.coords["mu"] for r in tumour.sweep.runs] == [1.0, 10.0, 100.0]
+    assert same(_by(tumour, mu=10.0), load_experiment(EXPERIMENTS / "tumour.toml").runs[0])
+    (long,) = load_experiment(EXPERIMENTS / "fig-10-tumour-long.toml").runs
+    assert long.time.t_end == 62.0 and same(long.model_copy(update={"time": _by(tumour, mu=10.0).time}),
+                                            _by(tumour, mu=10.0))
+
+
+def test_paper_sweep_axes():
+    exp = load_experiment(EXPERIMENTS / "paper-sweep.toml")
+    sweep = exp.sweep
+    assert sweep.dims == ("mu", "M", "vegf", "seed") and sweep.shape == (3, 2, 3, 3) and len(exp.runs) == 54
+    assert [a.labels for a in sweep.axes] == [(1.0, 10.0, 100.0), (0.0, 1.0), ("none", "linear", "tumour"),
+                                              (0, 1, 2)]
+    tumour = _by(exp, mu=10.0, M=1.0, vegf="tumour", seed=0)
+    assert tumour == load_experiment(EXPERIMENTS / "tumour.toml").runs[0].model_copy(update={"name": "paper-sweep"})
+    assert isinstance(_by(exp, mu=1.0, M=0.0, vegf="none", seed=2).stepper, PointwiseStepper)
+    assert isinstance(_by(exp, mu=1.0, M=0.0, vegf="linear", seed=2).vegf, LinearVegf)
+    assert len({r.run_id for r in sweep.runs}) == 54
 
 
 def test_quick_file_is_small():
