@@ -262,6 +262,24 @@ def _sweep_folder(args) -> tuple[Path, dict]:
         raise InputError(str(err)) from None
 
 
+def _bench_arguments(parser: argparse.ArgumentParser) -> None:
+    from .bench_sweep import add_arguments
+
+    add_arguments(parser)
+
+
+@subcommand("bench-sweep", "Benchmark the sweep runner on the paper sweep (or a reduced copy: --grid, --t-end, "
+            "--replicates, --subset): wall time serial vs local dask, overhead per run, numba caching, size on "
+            "disk per run; a reduced run extrapolates to the full sweep and says how.", _bench_arguments)
+def _cmd_bench_sweep(args: argparse.Namespace) -> int:
+    from .bench_sweep import main as bench
+
+    try:
+        return bench(args)
+    except ValueError as err:
+        raise InputError(str(err)) from None
+
+
 @subcommand("params", "List the model parameters (Table 1 and ours) with default, unit, range and meaning.")
 def _cmd_params(args: argparse.Namespace) -> int:
     from .params import params_table

@@ -693,14 +693,16 @@ class _Runner:
         sweep = self.experiment.sweep
         kept = len(self.result.outcomes)
         shape = " x ".join(f"{a.name} {len(a.labels)}" for a in sweep.axes) or "a single run"
+        self.log.append("sweep-start", experiment=self.experiment.name, runs=len(sweep.runs), kept=kept,
+                        todo=len(todo))
         backend = _backend(self.options, len(todo), self.progress.run_progress) if todo else None
         where = backend.description if backend else ""
+        if backend is not None:
+            self.log.append("backend-ready", backend=where, slots=backend.slots)
         self.progress.print(f"sweep {self.experiment.name}: {len(sweep.runs)} run{'s' * (len(sweep.runs) != 1)} "
                             f"({shape}) -> {self.folder}/; {kept} already there"
                             + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
                             + (f"; {len(todo)} to run {where}" if todo else "; nothing to run"))
-        self.log.append("sweep-start", experiment=self.experiment.name, runs=len(sweep.runs), kept=kept,
-                        todo=len(todo), backend=where)
         heartbeat = self.options.heartbeat or max(1.0, min(30.0, self.options.stale_after / 4))
         try:
             if backend is not None:
