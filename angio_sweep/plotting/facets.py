@@ -1,0 +1,93 @@
+"""Faceted f snapshots across any sweep: rows and columns chosen from the sweep dims, failed runs marked."""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+from matplotlib.figure import Figure
+
+from ._common import (F_LABEL, SEED, colorbar, coord_label, draw_cells, draw_field, fix_dims, fmt, grid_size,
+                      mark_empty, nearest_time, new_figure, parameter_text, sweep_dims)
+
+FACET_WIDTH = 2.6  # inches per facet: a 4 x 4 grid stays on a screen
+
+
+def default_facets(sweep: xr.Dataset, rows: str | None = None, cols: str | None = None) -> tuple:
+    """(rows, cols): the given ones, else mu x M when swept, else the first sweep dims (the seed last)."""
+    dims = sweep_dims(sweep)
+    ranked = [d for d in ("mu", "M") if d in dims] + [d for d in dims if d not in ("mu", "M", SEED)]
+    ranked += [SEED] if SEED in dims else []
+    free = [d for d in ranked if d not in (rows, cols)]
+    if rows is None and cols is None:
+        return (ranked[0], ranked[1]) if len(ranked) > 1 else (None, ranked[0] if ranked else None)
+    if cols is None:
+        return rows, (free[0] if free else None)
+    if rows is None:
+        return (free[0] if free else None), cols
+    return rows, cols
+
+
+def _labels(sweep: xr.Dataset, dim: str | None) -> list:
+    return [None] if dim is None else list(sweep[dim].values)
+
+
+def _why_empty(point: xr.Dataset, f: xr.DataArray | None, t: float) -> str | None:
+    """Text for a panel without a field: 'failed: <reason>', 'missing', or 'no f at t = ...'; None if drawable."""
+    status = str(point["status"].values.item())
+    if status == "failed":
+        return f"failed: {point['failure_reason'].values.item()}"
+    if status != "completed":
+        return status or "missing"
+    if f is None or not np.isfinite(f.values).all():
+        return f"no f saved at t = {t:g}"
+    return None
+
+
+def _panel(ax, sweep: xr.Dataset, point: dict, t: float) -> None:
+    """One facet: f and the cells at time ``t``, or the reason there is none."""
+    at = sweep.sel({k: v for k, v in point.items() if k is not None})
+    f = at["f"].sel(time=t).load() if "f" in at else None
+    ax.set_title(parameter_text({k: v for k, v in point.items() if k is not None}), fontsize=9)
+    reason = _why_empty(at, f, t)
+    if reason is not None:
+        mark_empty(ax, reason)
+        if "x" in sweep.coords:  # the bottom-left panel may be empty: it still carries the grid's labels
+            ax.set_xlabel(coord_label(sweep, "x"))
+            ax.set_ylabel(coord_label(sweep, "y"))
+        return
+    draw_field(ax, f)
+    t_cells = nearest_time(at["position"], t, "cell_time")
+    draw_cells(ax, at["position"].sel(cell_time=t_cells).transpose("cell", "axis").values)
+
+
+def facet_snapshots(sweep: xr.Dataset, rows: str | None = None, cols: str | None = None, time: float | None = None,
+                    select: dict | None = None) -> Figure:
+    """A grid of f snapshots at ``time`` (default: the last saved): one row per ``rows`` label, one column per ``cols``.
+
+    Every other sweep dim is held at ``select[dim]`` or its first label (named in
+    the title). All panels share the colour scale [0, 1]: one colour bar serves all.
+    """
+    rows, cols = default_facets(sweep, rows, cols)
+    for dim in (rows, cols):
+        if dim is not None and dim not in sweep_dims(sweep):
+            raise ValueError(f"'{dim}' is not a sweep dimension; the sweep has: "
+                             f"{', '.join(sweep_dims(sweep)) or 'none'}")
+    sweep, fixed = fix_dims(sweep, sweep_dims(sweep), (rows, cols), select)
+    t = nearest_time(sweep, time if time is not None else float(sweep["time"].values[-1])) if "time" in sweep \
+        else float("nan")
+    row_labels, col_labels = _labels(sweep, rows), _labels(sweep, cols)
+    fig = new_figure(*grid_size(len(col_labels), len(row_labels), FACET_WIDTH))
+    axes = np.array(fig.subplots(len(row_labels), len(col_labels), squeeze=False, sharex=True, sharey=True))
+    for i, r in enumerate(row_labels):
+        for j, c in enumerate(col_labels):
+            _panel(axes[i, j], sweep, {rows: r, cols: c}, t)
+    for ax in axes.ravel():
+        ax.label_outer()
+    image = next((ax.images[0] for ax in axes.ravel() if ax.images), None)
+    if image is not None:
+        colorbar(fig, image, list(axes.ravel()), F_LABEL, len(col_labels))
+    name = sweep.attrs.get("name", sweep.attrs.get("sweep_experiment", "sweep"))
+    held = f"; {parameter_text(fixed)}" if fixed else ""
+    layout = " x ".join(d for d in (rows, cols) if d is not None)
+    fig.suptitle(f"f and cells at t = {fmt(t)} - {name}: {layout}{held}")
+    return fig

@@ -1,0 +1,335 @@
+"""plotting: every figure kind renders from a small real sweep, with its panels, labels and colour bars;
+``angio-sweep plot`` on a folder with a failed and a missing run marks them and exits 0."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from angio_sweep import metrics, simulate, storage
+from angio_sweep.api import resolve_scene
+from angio_sweep.plotting import (animate_run, cell_kernel_field, facet_snapshots, field_snapshots,
+                                  fields_with_trajectories, h_snapshots, load_collection, metric_over_time,
+                                  metric_vs_parameter, paired_difference, plot_folder, plot_main, sweep_metrics,
+                                  vegf_figure, x_trajectories)
+from angio_sweep.plotting.cells import paired_values
+from angio_sweep.plotting.metric_plots import metric_vs_parameter_values
+
+MU, M, SEEDS = (1.0, 100.0), (0.0, 1.0), (0, 1)
+FAILED = {"mu": 100.0, "M": 1.0, "seed": 0}
+REASON = "f left [-0.5, 1.5] at step 120"
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def tiny(scene: str = "tumour", **overrides):
+    """A run of a few hundredths of a second: 24 x 24 grid, t_end 0.4, fields every 0.1."""
+    base = {"grid": {"shape": [24, 24]}, "time": {"t_end": 0.4}, "output": {"field_interval": 0.1}}
+    return resolve_scene(scene, **{**base, **overrides})
+
+
+def as_failed(ds: xr.Dataset) -> xr.Dataset:
+    """A real run turned into a failed one: its first two snapshots kept, status and reason set."""
+    out = ds.isel(time=slice(0, 2), cell_time=slice(0, 2))
+    out.attrs.update(status="failed", failure_reason=REASON, failure_step=120, failure_time=0.24)
+    return out
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    """mu x M x seed = 2 x 2 x 2 runs of the tumour scene in one folder; mu = 100, M = 1, seed 0 failed."""
+    folder = tmp_path_factory.mktemp("sweep")
+    for mu in MU:
+        for m in M:
+            for seed in SEEDS:
+                config = tiny(params={"mu": mu, "M": m}, seed=seed)
+                ds = simulate.run(config)
+                if {"mu": mu, "M": m, "seed": seed} == FAILED:
+                    ds = as_failed(ds)
+                storage.write_run(ds, folder / f"{storage.run_id(config)}.nc")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def collection(sweep_dir):
+    return load_collection(sweep_dir)
+
+
+@pytest.fixture(scope="module")
+def run_h():
+    """One completed run that saved H (the chemotaxis scene: cells drift to +x)."""
+    return simulate.run(tiny("chemotaxis", output={"field_interval": 0.1, "fields": ["f", "H"]}))
+
+
+def data_axes(fig) -> list:
+    """Panels that show data: images, lines or collections; colour-bar axes excluded."""
+    return [ax for ax in fig.axes if ax.get_label() != "<colorbar>" and (ax.images or ax.lines or ax.collections)]
+
+
+def colorbars(fig) -> list:
+    return [ax for ax in fig.axes if ax.get_label() == "<colorbar>"]
+
+
+def labelled(ax, which: str) -> bool:
+    """An axis is labelled if it, or a panel sharing it (label_outer drops inner labels), has a label."""
+    shared = ax.get_shared_x_axes() if which == "x" else ax.get_shared_y_axes()
+    return any((a.get_xlabel() if which == "x" else a.get_ylabel()) for a in shared.get_siblings(ax))
+
+
+def check_figure(fig, tmp_path, panels: int, colorbar: bool) -> None:
+    """Renders to a non-empty PNG, with ``panels`` data panels, each axis labelled, a colour bar if a field."""
+    path = tmp_path / "figure.png"
+    fig.savefig(path, dpi=60)
+    assert path.read_bytes()[:8] == PNG and path.stat().st_size > 2000
+    axes = data_axes(fig)
+    assert len(axes) == panels
+    for ax in axes:
+        assert labelled(ax, "x") and labelled(ax, "y"), ax.get_title()
+    assert bool(colorbars(fig)) == colorbar
+    assert fig.get_suptitle()
+
+
+def all_text(fig) -> str:
+    return "\n".join(t.get_text() for ax in fig.axes for t in [*ax.texts, ax.title])
+
+
+# --- the figure functions ------------------------------------------------------------------
+
+
+def test_field_snapshots_one_panel_per_time_with_cells(run_h, tmp_path):
+    fig = field_snapshots(run_h, times=[0.0, 0.2, 0.4])
+    check_figure(fig, tmp_path, panels=3, colorbar=True)
+    for ax, t in zip(data_axes(fig), (0.0, 0.2, 0.4)):
+        assert ax.images[0].get_clim() == (0.0, 1.0)
+        assert len(ax.collections[0].get_offsets()) == run_h.sizes["cell"]
+        assert ax.get_title() == f"t = {t:g}"
+    assert "chemotaxis" in fig.get_suptitle() and "mu = 10" in fig.get_suptitle()
+
+
+def test_field_snapshots_default_times_spread_over_the_run(run_h, tmp_path):
+    fig = field_snapshots(run_h)
+    assert [ax.get_title() for ax in data_axes(fig)] == ["t = 0", "t = 0.1", "t = 0.3", "t = 0.4"]
+
+
+def test_h_recomputed_from_positions_equals_the_saved_h(run_h):
+    for t in run_h["time"].values:
+        np.testing.assert_allclose(cell_kernel_field(run_h, t), run_h["H"].sel(time=t), atol=1e-9)
+
+
+@pytest.mark.parametrize("saved", [True, False])
+def test_h_snapshots_saved_or_recomputed(run_h, tmp_path, saved):
+    ds = run_h if saved else run_h.drop_vars("H")
+    fig = h_snapshots(ds, times=[0.1, 0.3])
+    check_figure(fig, tmp_path, panels=2, colorbar=True)
+    assert ("saved" if saved else "recomputed") in fig.get_suptitle()
+
+
+def test_x_trajectories_one_line_per_cell_up_to_t_max(run_h, tmp_path):
+    fig = x_trajectories(run_h, t_max=0.3)
+    check_figure(fig, tmp_path, panels=1, colorbar=False)
+    lines = data_axes(fig)[0].lines
+    assert len(lines) == run_h.sizes["cell"]
+    assert max(line.get_xdata().max() for line in lines) == pytest.approx(0.3)
+
+
+def test_paired_difference_is_ode_minus_pde_per_cell(collection, tmp_path):
+    ode, pde = (collection.run(collection.run_at({"mu": 1.0, "M": m, "seed": 1})) for m in M)
+    fig = paired_difference(ode, pde)
+    check_figure(fig, tmp_path, panels=2, colorbar=False)
+    assert all(len(ax.lines) >= ode.sizes["cell"] for ax in data_axes(fig))
+    expected = metrics.paired_difference(ode["position"], pde["position"])
+    xr.testing.assert_allclose(paired_values(ode, pde)["x_difference"], expected["x_difference"])
+    assert "ODE (M = 0) minus PDE (M = 1)" in fig.get_suptitle()
+
+
+def test_paired_difference_refuses_different_seeds(collection):
+    a = collection.run(collection.run_at({"mu": 1.0, "M": 0.0, "seed": 0}))
+    b = collection.run(collection.run_at({"mu": 1.0, "M": 1.0, "seed": 1}))
+    with pytest.raises(ValueError, match="same seed"):
+        paired_difference(a, b)
+
+
+def test_vegf_figure_with_contours(run_h, tmp_path):
+    fig = vegf_figure(run_h)
+    check_figure(fig, tmp_path, panels=1, colorbar=True)
+    assert data_axes(fig)[0].collections  # the contour lines
+    assert "c (VEGF)" in colorbars(fig)[0].get_ylabel()
+
+
+def test_fields_with_trajectories_two_rows_one_column_per_run(collection, tmp_path):
+    runs = [collection.run(collection.run_at({"mu": mu, "M": 1.0, "seed": 1})) for mu in MU]
+    fig = fields_with_trajectories(runs, time=30.0, t_max=20.0)
+    check_figure(fig, tmp_path, panels=4, colorbar=True)
+    titles = [ax.get_title() for ax in data_axes(fig)]
+    assert "mu = 1: f at t = 0.4" in titles and "mu = 100: x of every cell" in titles
+
+
+def test_facets_mark_the_failed_run(collection, tmp_path):
+    fig = facet_snapshots(collection.combined(), rows="mu", cols="M")
+    check_figure(fig, tmp_path, panels=3, colorbar=True)  # 4 facets at seed 0, one of them failed
+    assert len(colorbars(fig)) == 1
+    assert f"failed: {REASON}" in all_text(fig).replace("\n", " ")
+    titles = {ax.get_title() for ax in fig.axes if ax.get_label() != "<colorbar>"}
+    assert titles == {f"mu = {mu:g}, M = {m:g}" for mu in MU for m in M}
+    assert "seed = 0" in fig.get_suptitle() and "t = 0.4" in fig.get_suptitle()
+
+
+def test_facets_other_dims_and_selection(collection, tmp_path):
+    fig = facet_snapshots(collection.combined(), rows="seed", cols="mu", select={"M": 1.0})
+    check_figure(fig, tmp_path, panels=3, colorbar=True)
+    assert "M = 1" in fig.get_suptitle()
+    with pytest.raises(ValueError, match="not a sweep dimension"):
+        facet_snapshots(collection.combined(), rows="alpha")
+
+
+def test_metric_vs_parameter_mean_and_spread_over_seeds(collection, tmp_path):
+    values_ds = sweep_metrics(collection.combined())
+    assert set(values_ds["vessel_area"].dims) == {"mu", "M", "seed", "time"}
+    assert np.isnan(values_ds["vessel_area"].sel(FAILED)).all()  # the failed run is not measured
+    fig = metric_vs_parameter(values_ds, "mean_x", x="mu", hue="M")
+    check_figure(fig, tmp_path, panels=1, colorbar=False)
+    assert [t.get_text() for t in data_axes(fig)[0].get_legend().get_texts()] == ["M = 0", "M = 1"]
+    assert data_axes(fig)[0].get_xscale() == "log"
+    values = metric_vs_parameter_values(values_ds, "mean_x", x="mu", hue="M")
+    direct = metrics.mean_x(collection.run(collection.run_at({"mu": 1.0, "M": 0.0, "seed": 1}))["position"])
+    assert float(values["value"].sel(mu=1.0, M=0.0, seed=1)) == pytest.approx(float(direct[-1]))
+    assert int(values["n"].sel(mu=100.0, M=1.0)) == 1  # one seed left where the other failed
+    with pytest.raises(ValueError, match="unknown metric"):
+        metric_vs_parameter(values_ds, "vessel_volume", x="mu")
+
+
+def test_metric_over_time_coloured_by_a_dim(collection, tmp_path):
+    fig = metric_over_time(sweep_metrics(collection.combined()), "vessel_area", hue="mu")
+    check_figure(fig, tmp_path, panels=1, colorbar=False)
+    ax = data_axes(fig)[0]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["mu = 1", "mu = 100"]
+    assert not np.array_equal(ax.lines[0].get_color(), ax.lines[1].get_color())
+
+
+def test_animation_one_frame_per_field_snapshot(run_h, tmp_path):
+    path = animate_run(run_h, tmp_path / "movie", dpi=40)
+    assert path.stat().st_size > 0
+    if path.suffix == ".gif":
+        from PIL import Image
+
+        with Image.open(path) as movie:
+            assert movie.n_frames == run_h.sizes["time"]
+    else:
+        assert shutil.which("ffmpeg") and path.suffix == ".mp4"
+
+
+def test_no_pyplot_figures_are_left_behind(run_h):
+    field_snapshots(run_h)
+    if "matplotlib.pyplot" in sys.modules:
+        assert sys.modules["matplotlib.pyplot"].get_fignums() == []
+
+
+# --- folders and the command --------------------------------------------------------------
+
+
+def test_plot_main_marks_failed_and_missing_runs(sweep_dir, tmp_path, capsys):
+    folder = tmp_path / "runs"
+    shutil.copytree(sweep_dir, folder)
+    missing = load_collection(sweep_dir).run_at({"mu": 1.0, "M": 0.0, "seed": 0})
+    (folder / f"{missing}.nc").unlink()
+    assert plot_main([str(folder), "--kind", "facets", "metric", "snapshots", "--metric", "vessel_area"]) == 0
+    figures = folder / "figures"
+    written = capsys.readouterr().out.split()
+    assert written and all((figures / p.split("/")[-1]).stat().st_size > 0 for p in written)
+    panels = {(row.mu, row.M): (row.status, row.failure_reason)
+              for row in pd.read_csv(figures / "facets_mu-x-M_seed0.csv").itertuples()}
+    assert panels[(100.0, 1.0)] == ("failed", REASON) and panels[(1.0, 0.0)][0] == "missing"
+    assert (figures / "metric_vessel_area_vs_mu.csv").is_file()
+
+
+def test_plot_folder_default_kinds(sweep_dir, tmp_path):
+    written = plot_folder(sweep_dir, out=tmp_path, kinds=["snapshots", "trajectories", "paired", "mu-comparison",
+                                                          "metric-time"], metrics=["mean_x"])
+    names = {p.name for p in written}
+    assert "snapshots_M0_mu1_seed0.png" in names and "trajectories_M0_mu1_seed0.csv" in names
+    assert "paired_M0-1_mu1_seed0.png" in names and "mu-comparison_M0_seed0.png" in names
+    assert "metric-time_mean_x_by_mu.png" in names
+
+
+def test_plot_main_on_a_lone_failed_run(tmp_path, capsys):
+    storage.write_run(as_failed(simulate.run(tiny())), tmp_path / "failed.nc")
+    assert plot_main([str(tmp_path), "--kind", "snapshots", "facets", "metric"]) == 0
+    captured = capsys.readouterr()
+    assert (tmp_path / "figures" / "snapshots_tumour.png").is_file()
+    assert "skipped facets" in captured.err and "skipped metric" in captured.err
+
+
+def test_pooled_folders_give_the_paired_figure(tmp_path):
+    for m in M:
+        config = tiny("sprouting", params={"M": m})
+        storage.write_run(simulate.run(config), tmp_path / f"M{m:g}" / f"{storage.run_id(config)}.nc")
+    written = plot_folder([tmp_path / "M0", tmp_path / "M1"], kinds=["paired"], out=tmp_path / "figs")
+    assert [p.name for p in written] == ["paired_M0-1.png", "paired_M0-1.csv"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rows", "alpha"], "not a sweep dimension"),
+    (["--run", "0123456789abcdef"], "no run"),
+    (["--metric", "vessel_volume"], "unknown metric"),
+])
+def test_plot_main_invalid_input_exits_2_and_draws_nothing(sweep_dir, tmp_path, capsys, argv, message):
+    assert plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "figs").exists()
+
+
+def test_plot_main_missing_folder(tmp_path, capsys):
+    assert plot_main([str(tmp_path / "nowhere")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+
+
+def test_folder_with_a_sweep_manifest(tmp_path):
+    from angio_sweep.api import open_sweep
+    from angio_sweep.experiment import load_experiment
+
+    text = """
+[experiment]
+name = "tiny"
+scene = "tumour"
+[grid]
+shape = [24, 24]
+[time]
+t_end = 0.2
+[output]
+field_interval = 0.1
+[sweep]
+replicates = 2
+[[sweep.axes]]
+name = "mu"
+key = "params.mu"
+values = [1.0, 100.0]
+"""
+    (tmp_path / "tiny.toml").write_text(text)
+    experiment = load_experiment(tmp_path / "tiny.toml")
+    folder = tmp_path / "results"
+    for run in experiment.sweep.runs:
+        storage.write_run(simulate.run(run.config), folder / f"{run.run_id}.nc")
+    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+    collection = load_collection(folder)
+    assert collection.dims == ["mu", "seed"]
+    fig = facet_snapshots(collection.combined())
+    assert len(data_axes(fig)) == 4 and "tiny" in fig.get_suptitle()
+    assert len(data_axes(facet_snapshots(open_sweep(folder)))) == 4  # the lazy combined dataset draws alike
+    written = plot_folder(folder, kinds=["facets", "metric", "snapshots"], metrics=["vessel_area"])
+    assert {p.name for p in written} >= {"facets_mu-x-seed.png", "metric_vessel_area_vs_mu.png",
+                                         "snapshots_mu1_seed0.png"}
+
+
+def test_plot_main_on_a_1d_run_draws_trajectories_and_skips_fields(tmp_path, capsys):
+    one_d = {"grid": {"domain": [[0.0, 50.0]], "shape": [32]}, "vegf": {"kind": "linear", "slope": [100.0]},
+             "cells": {"count": 4, "position_mean": [0.05], "position_std": [1.0], "polarity_mean": [1.0],
+                       "polarity_std": [0.0]}}
+    storage.write_run(simulate.run(tiny("sprouting", **one_d)), tmp_path / "one.nc")
+    assert plot_main([str(tmp_path), "--kind", "snapshots", "trajectories", "metric-time"]) == 0
+    assert (tmp_path / "figures" / "trajectories_sprouting.png").is_file()
+    err = capsys.readouterr().err
+    assert "skipped snapshots of sprouting: fields are drawn for 2-D runs only" in err and "2-D only" in err
