@@ -25,7 +25,8 @@ its holder and comes back to it later; after claiming it always re-reads the
 result, so a run finished meanwhile is not computed again. A claim is stale,
 and is taken over, when its holder is on this host and its pid is dead (or a
 zombie), or when its mtime is older than ``stale_after`` (default 10 min: a
-holder on another host, or a reused pid). Taking over goes through a
+holder on another host, or a reused pid); an empty claim (its writer died
+between creating and writing it) is stale after a minute. Taking over goes through a
 ``.break`` file, itself created with O_EXCL, so that two runners never both
 delete a claim and then both compute. The folder must be shared by every
 runner (that is what makes two runners, or a runner on each of two machines,
@@ -48,6 +49,7 @@ import secrets
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -182,6 +184,17 @@ class Claims:
             return f"no heartbeat for {age:.0f} s (> {self.stale_after:g} s)"
         return None
 
+    def _why_stale(self, rid: str, holder: dict) -> str | None:
+        """``stale_reason`` for a readable claim; age alone for an empty or unreadable one."""
+        if holder:
+            return self.stale_reason(rid, holder)
+        # empty or unreadable: its writer died between O_EXCL and write (which take microseconds)
+        try:
+            age = time.time() - self.path(rid).stat().st_mtime
+        except FileNotFoundError:
+            return "released"
+        return f"unreadable claim older than {BREAK_STALE_AFTER:g} s" if age > BREAK_STALE_AFTER else None
+
     def _break(self, rid: str, holder: dict) -> bool:
         """Delete a stale claim, at most one runner at a time (through an O_EXCL '.break' file)."""
         breaker = self.dir / f"{rid}.break"
@@ -197,7 +210,7 @@ class Claims:
             again = self.holder(rid)
             if again is None:
                 return True
-            if again.get("token") == holder.get("token") and self.stale_reason(rid, again):
+            if again.get("token") == holder.get("token") and self._why_stale(rid, again):
                 self.path(rid).unlink(missing_ok=True)
                 return True
             return False
@@ -211,11 +224,7 @@ class Claims:
         holder = self.holder(rid)
         if holder is None:
             return self._create(rid), None
-        reason = self.stale_reason(rid, holder) if holder else None
-        if holder == {}:  # unreadable or half written: only age can make it stale
-            with contextlib.suppress(FileNotFoundError):
-                if time.time() - self.path(rid).stat().st_mtime > self.stale_after:
-                    reason = "unreadable claim older than the stale limit"
+        reason = self._why_stale(rid, holder)
         if reason and self._break(rid, holder) and self._create(rid):
             return True, reason
         return False, None
@@ -241,9 +250,9 @@ class Claims:
     def is_claimed(self, rid: str) -> dict | None:
         """The live holder of a run's claim, or None (no claim, or a stale one)."""
         holder = self.holder(rid)
-        if holder is None or (holder and self.stale_reason(rid, holder)):
+        if holder is None or self._why_stale(rid, holder):
             return None
-        return holder
+        return holder or {"unreadable": True}  # being written: held all the same
 
 
 class Heartbeat:
@@ -347,8 +356,10 @@ class DaskBackend:
             self.description = f"on the dask cluster at {scheduler}"
         else:
             n = workers or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+            with warnings.catch_warnings():  # the scheduler's HTTP port: any free one will do
+                warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
             self.description = f"on {n} local dask worker process{'es' if n != 1 else ''}"
         self.slots = max(1, sum(self.client.nthreads().values()))
@@ -569,6 +580,10 @@ class _Runner:
 
     def write_manifest(self) -> None:
         path = self.folder / MANIFEST
+        for tmp in self.folder.glob(f".{MANIFEST}.tmp-*"):  # a killed writer's (a live one takes milliseconds)
+            with contextlib.suppress(FileNotFoundError):
+                if time.time() - tmp.stat().st_mtime > BREAK_STALE_AFTER:
+                    tmp.unlink()
         manifest = build_manifest(self.experiment)
         with contextlib.suppress(OSError, ValueError):
             old = json.loads(path.read_text())

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -125,8 +126,11 @@ def cluster():
     """A real scheduler and two worker processes on loopback, started for these tests."""
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as local:
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+        local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                             dashboard_address=None)
+    with local:
         yield local
 
 
@@ -377,3 +381,13 @@ def test_every_file_says_where_it_came_from(tmp_path):
     commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
     if commit.returncode == 0:
         assert attrs["git_commit"] == commit.stdout.strip() and attrs["git_dirty"] in (0, 1)
+
+
+def test_an_empty_claim_is_stale_after_a_minute(tmp_path):
+    a = Claims(tmp_path)
+    a.path("r1").write_text("")  # created with O_EXCL, then the writer was killed
+    assert a.try_claim("r1") == (False, None)
+    old = time.time() - 61
+    os.utime(a.path("r1"), (old, old))
+    claimed, reason = a.try_claim("r1")
+    assert claimed and "unreadable claim" in reason
