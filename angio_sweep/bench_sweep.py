@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import copy
 import math
+import os
 import statistics
 import tempfile
 import time
@@ -153,6 +154,14 @@ def _cluster_seconds(result) -> float:
     return max(t.get("backend-ready", 0.0) - t.get("sweep-start", 0.0), 0.0)
 
 
+def _load() -> float:
+    """The 1-minute load average (other processes competing for the cores skew every figure)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return float("nan")
+
+
 def _mb(n: float) -> str:
     return f"{n / 1e6:.2f} MB"
 
@@ -194,6 +203,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"  {'REDUCED' if reduced else 'full'} sweep; the paper sweep is {len(full.runs)} runs at "
               f"{full.runs[0].grid.shape} to t = {full.runs[0].time.t_end:g}")
 
+        load_before = _load()
         t_serial, serial = _timed_sweep(experiment, root / "serial", "serial", 1)
         t_dask, dask = _timed_sweep(experiment, root / "dask", "local", args.workers)
         for result, name in ((serial, "serial"), (dask, "dask")):
@@ -207,6 +217,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"  dask x {args.workers:<5}  {t_dask:9.2f} s total, {d_compute:9.2f} s in simulate.run "
               f"(cluster start and shutdown included)")
         print(f"  speed-up      {t_serial / t_dask:.2f}x on {args.workers} workers")
+        print(f"  machine       {os.cpu_count()} cores; load average {load_before} before, {_load()} after"
+              + ("  (other processes were busy: the timings and the speed-up understate)"
+                 if load_before > 0.5 * (os.cpu_count() or 1) else ""))
         print(f"  overhead/run  serial {(t_serial - s_compute) / n:.3f} s, dask "
               f"{(t_dask * args.workers - d_compute) / n:.3f} s (workers x wall - compute, per run: includes "
               f"cluster start, idle tail and the first run's cache loading)")
