@@ -14,19 +14,21 @@ processes, and prints
   arrays, one chunk per snapshot; see ``storage``).
 
 The full sweep (54 runs at 256 x 256 to t = 30) takes a long time on a laptop,
-so ``--grid``, ``--t-end``, ``--replicates`` and ``--subset`` shrink it; a
-reduced benchmark says so and extrapolates to the full sweep, assuming that a
-run's cost per step scales with the number of grid points and its cost with the
-number of steps, and that the file size scales with grid points x field
-snapshots. ``--size-probe`` additionally runs one full-size PDE and one ODE run
-to measure the size per run (and their time) directly.
+so ``--grid``, ``--t-end``, ``--replicates`` and ``--subset`` shrink it. A
+reduced benchmark says so and extrapolates the times to the full sweep: each
+kind of run (stepper, grid, cells) is timed for ``execute.PROBE_STEPS`` steps at
+full size, a run costs that per step times its steps (a reduced grid's per-step
+cost does not scale: fixed costs per step dominate small grids), the runner's
+overheads are the ones measured, and the dask time is the makespan of the runs
+on the workers plus the measured cluster start. Sizes are not extrapolated
+(compression depends on the fields); ``--size-probe`` runs one full-size PDE
+and one ODE run and measures their size and time directly.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
-import math
 import os
 import statistics
 import tempfile
@@ -229,6 +231,8 @@ def main(args: argparse.Namespace) -> int:
         raw = [a["_raw_bytes"] for a in s_attrs]
         print(f"  size/run      mean {_mb(statistics.mean(sizes))} (min {_mb(min(sizes))}, max {_mb(max(sizes))}); "
               f"uncompressed {_mb(statistics.mean(raw))}; zlib 4 + shuffle, a chunk per snapshot")
+        if reduced and not args.size_probe:
+            print("  size at the paper's grid and t: not measured (add --size-probe)")
         if reduced:
             startup = _cluster_seconds(dask)
             _extrapolate(full, (t_serial - s_compute) / n,

@@ -402,13 +402,13 @@ _BOUNDS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"), "les
            "less_than_equal": ("<=", "le")}
 
 
-def _members(annotation) -> list[type[BaseModel]]:
+def model_members(annotation) -> list[type[BaseModel]]:
     """The BaseModel classes an annotation allows (through Optional, Union, Annotated)."""
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return [annotation]
     out = []
     for a in getattr(annotation, "__args__", ()) or ():
-        out.extend(_members(a))
+        out.extend(model_members(a))
     return out
 
 
@@ -439,7 +439,7 @@ def _walk(model: type[BaseModel], loc: tuple) -> tuple[list, type[BaseModel] | N
     current: Any = model
     owner = None
     for part in loc:
-        members = _members(current)
+        members = model_members(current)
         if isinstance(part, int):
             path.append(part)
             current = _list_item(current)

@@ -50,7 +50,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .config import ConfigError, RunConfig, format_validation_error, _members
+from .config import ConfigError, RunConfig, format_validation_error, model_members
 from .scenes import merge_overrides
 from .storage import run_id
 
@@ -162,7 +162,7 @@ def key_problem(key) -> str | None:
             allowed = sorted(k for k in fields if depth or k not in UNSWEEPABLE)
             return (f"{key!r} names no setting: no {part!r} in {where}{_suggest(part, allowed)}; "
                     f"expected one of: {', '.join(allowed)}")
-        models = [m for m in (_members(fields[part].annotation)) if m is not RunConfig]
+        models = [m for m in (model_members(fields[part].annotation)) if m is not RunConfig]
         if not models and depth < len(parts) - 1:
             return f"{key!r} names no setting: {'.'.join(parts[: depth + 1])!r} is a value, not a section"
     return None
