@@ -119,7 +119,7 @@ def config_summary(config: RunConfig) -> str:
             "dask cluster) and write one netCDF file per run to results/<name>/<run id>.nc. Completed results "
             "are kept and skipped; failed ones are kept unless --retry-failed.", _run_arguments)
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .execute import SweepOptions, run_sweep
+    from .execute import BackendError, SweepOptions, run_sweep
     from .experiment import load_experiment
 
     experiment = load_experiment(args.file)
@@ -131,6 +131,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                            stale_after=args.claim_timeout, quiet=args.quiet)
     try:
         result = run_sweep(experiment, options)
+    except BackendError as err:
+        raise InputError(str(err)) from None
     except BrokenPipeError:
         raise
     except OSError as err:  # an unwritable --out, a full disk: say so instead of a traceback

@@ -66,6 +66,11 @@ STALE_AFTER = 600.0
 BREAK_STALE_AFTER = 60.0
 PROGRESS_TOPIC = "angio-sweep-progress"
 HOST = platform.node()
+CONNECT_TIMEOUT = "10s"
+
+
+class BackendError(RuntimeError):
+    """The chosen way of running is not available (e.g. no scheduler at the given address)."""
 
 
 def _now() -> str:
@@ -352,7 +357,10 @@ class DaskBackend:
         # attribute it writes to a run file (~1 ms each, 0.3 s per file); files are written here, locally
         self.cluster = None
         if scheduler:
-            self.client = Client(scheduler, timeout="30s", set_as_default=False)
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise BackendError(f"cannot reach the dask scheduler at {scheduler}: {err}") from None
             self.description = f"on the dask cluster at {scheduler}"
         else:
             n = workers or os.cpu_count() or 1

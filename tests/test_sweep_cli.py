@@ -156,3 +156,13 @@ def test_bench_sweep_runs_reduced_and_says_so(capsys):
     assert "4 runs (mu 1 x M 2 x vegf 2 x seed 1)" in out and "REDUCED sweep" in out
     for piece in ("serial", "dask x 2", "speed-up", "overhead/run", "size/run", "EXTRAPOLATED", "ms/step"):
         assert piece in out
+
+
+@pytest.mark.slow
+def test_unreachable_scheduler_exits_2(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(SWEEP)
+    assert cli.main(["run", str(path), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: cannot reach the dask scheduler at tcp://127.0.0.1:9")
+    assert not list((tmp_path / "o").glob("*.nc"))
