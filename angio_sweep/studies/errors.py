@@ -1,0 +1,115 @@
+"""Error measures of a run against a reference run: what a user of the results cares about.
+
+- ``field_l2`` / ``field_max``: f at a time, RMS over the domain and max norm, after
+  mapping both fields onto a common grid: the finer one is linearly interpolated
+  (``xarray.DataArray.interp``) onto the coarser one's cell centres. Interpolation
+  never refines the coarse field, so the error is not inflated by the interpolant
+  of the coarse solution.
+- ``cells_rms``: the cell positions at a time, sqrt(mean over cells of |x_i - x_i,ref|^2).
+  Cells keep their index from the shared initial draw, so this is well defined.
+- ``vessel_area``: |A - A_ref| / A_ref with A = ``metrics.vessel_area`` (f < 0.5),
+  each on its own grid (an area needs no interpolation).
+
+Missing snapshots (a run that stopped early, or a shorter run) give NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from ..metrics import vessel_area
+
+SPACE = ("x", "y", "z")
+MEASURE_TEXT = {
+    "field_l2": "f, RMS over the domain",
+    "field_max": "f, max norm",
+    "cells_rms": "cell positions, RMS over cells",
+    "vessel_area": "vessel area (f < 0.5), relative",
+}
+MEASURE_UNITS = {"field_l2": "1", "field_max": "1", "cells_rms": "length unit", "vessel_area": "1"}
+
+
+def _space(da: xr.DataArray) -> list[str]:
+    return [d for d in da.dims if d in SPACE]
+
+
+def common_grid(a: xr.DataArray, b: xr.DataArray) -> tuple[xr.DataArray, xr.DataArray]:
+    """``a`` and ``b`` on the coarser of their two grids (per axis), the finer linearly interpolated.
+
+    On identical coordinates nothing is interpolated. Cell centres of a coarser
+    grid on the same domain lie inside the finer grid's centres, so no value is
+    extrapolated.
+    """
+    space = _space(a)
+    if all(a.sizes[d] == b.sizes[d] and np.allclose(a[d].values, b[d].values, rtol=0, atol=1e-12) for d in space):
+        return a, b.assign_coords({d: a[d] for d in space})
+    target = {d: (a[d] if a.sizes[d] <= b.sizes[d] else b[d]) for d in space}
+    return _onto(a, target), _onto(b, target)
+
+
+def _onto(da: xr.DataArray, target: dict) -> xr.DataArray:
+    if all(da.sizes[d] == target[d].size and np.array_equal(da[d].values, target[d].values) for d in target):
+        return da
+    return da.interp({d: target[d].values for d in target}, method="linear")
+
+
+def field_errors(f: xr.DataArray, f_ref: xr.DataArray) -> tuple[float, float]:
+    """(RMS, max) of f - f_ref on the common grid; NaN if either is missing."""
+    if f is None or f_ref is None:
+        return np.nan, np.nan
+    a, b = common_grid(f, f_ref)
+    diff = (a - b).values
+    if diff.size == 0 or not np.all(np.isfinite(diff)):
+        return np.nan, np.nan
+    return float(np.sqrt(np.mean(diff**2))), float(np.max(np.abs(diff)))
+
+
+def cells_rms(position: xr.DataArray, position_ref: xr.DataArray) -> float:
+    """sqrt(mean over cells of |x_i - x_i,ref|^2) of two (cell, axis) arrays; NaN if either is missing."""
+    if position is None or position_ref is None:
+        return np.nan
+    diff = position.values - position_ref.values
+    return float(np.sqrt(np.mean(np.sum(diff**2, axis=-1))))
+
+
+def vessel_area_error(f: xr.DataArray, f_ref: xr.DataArray, threshold: float = 0.5) -> float:
+    """|A - A_ref| / A_ref of the vessel areas; NaN if either is missing or the reference has no vessel."""
+    if f is None or f_ref is None:
+        return np.nan
+    area = float(vessel_area(f, threshold))
+    area_ref = float(vessel_area(f_ref, threshold))
+    if not area_ref > 0:
+        return np.nan
+    return abs(area - area_ref) / area_ref
+
+
+def _at(da: xr.DataArray, dim: str, t: float):
+    """The snapshot of ``da`` at time ``t`` (to a relative 1e-9), or None."""
+    values = da[dim].values
+    if values.size == 0:
+        return None
+    k = int(np.argmin(np.abs(values - t)))
+    if abs(values[k] - t) > 1e-9 * max(1.0, abs(t)):
+        return None
+    frame = da.isel({dim: k})
+    return None if not np.all(np.isfinite(frame.values)) else frame
+
+
+def snapshot_f(ds: xr.Dataset, t: float):
+    return _at(ds["f"], "time", t)
+
+
+def snapshot_cells(ds: xr.Dataset, t: float):
+    return _at(ds["position"], "cell_time", t)
+
+
+def run_errors(ds: xr.Dataset, ref: xr.Dataset, times) -> dict[str, np.ndarray]:
+    """Every measure of ``ds`` against ``ref`` at each of ``times``: {measure: array over times}."""
+    out = {m: np.full(len(times), np.nan) for m in MEASURE_TEXT}
+    for k, t in enumerate(times):
+        f, f_ref = snapshot_f(ds, t), snapshot_f(ref, t)
+        out["field_l2"][k], out["field_max"][k] = field_errors(f, f_ref)
+        out["cells_rms"][k] = cells_rms(snapshot_cells(ds, t), snapshot_cells(ref, t))
+        out["vessel_area"][k] = vessel_area_error(f, f_ref)
+    return out

@@ -1,0 +1,646 @@
+"""Study files (TOML): read, validate, and expand into the runs a study needs.
+
+A study compares numerical methods on one scene. Two kinds:
+
+``work-precision``: a reference (much finer dt and grid), convergence checks
+of that reference, a same-grid reference per grid (the time-discretisation
+error of each method is measured against it), and every method across its
+dt x grid lists. ``stability``: short runs of every method on a (dt, grid)
+map, to see where each stays bounded.
+
+    [study]
+    name = "wp-tumour"          # results go to results/<name>/
+    kind = "work-precision"     # or "stability"
+    scene = "tumour"
+    seed = 0                    # optional
+    description = "..."         # optional
+    times = [2.0, 10.0, 30.0]   # work-precision: error times (default: [time.t_end])
+    steps = 200                 # stability: steps per run (default 200)
+    budget = 1800.0             # seconds of compute per run; past it the run is recorded as failed
+
+    [params]                    # any RunConfig section but grid.shape, time.dt and
+    noise = 0.0                 # [stepper]: those are what a study varies
+
+    [reference]                 # work-precision only
+    stepper = { name = "semi-implicit" }   # default: the scene's automatic stepper
+    dt = 0.000125
+    grid = 512                  # n (n x n on the scene's domain) or [nx, ny]
+    check_dt = 0.00025          # default 2 dt: the reference one level coarser in time
+    check_grid = 256            # default grid / 2: one level coarser in space
+    check_each_grid = true      # also run check_dt on every method grid
+
+    [map]                       # stability only: the default (dt, grid) lists
+    dt = [1e-5, 1e-4, 1e-3]
+    grid = [64, 128, 256]
+
+    [[method]]                  # one per method; the same label twice adds points to one line
+    label = "semi-implicit"
+    stepper = { name = "semi-implicit" }
+    dt = [0.008, 0.004, 0.002]
+    grid = [64, 128, 256]
+    substeps = "stable"         # py-pde explicit solvers: the fewest substeps within the limit
+    t_end = 2.0                 # optional: a shorter run (compared only at times <= t_end)
+    budget = 600.0              # optional: this method's budget
+
+    [charts]
+    times = [30.0, 2.0]         # one work-precision chart per time (default: all times)
+    measures = ["field_l2", "cells_rms"]
+
+Everything is checked before anything runs: every run of the study is built
+and validated as a RunConfig, and every problem is reported as one
+ConfigError naming the file and the key (``method[2].dt[0]``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from ..config import (
+    EXPLICIT_SOLVERS,
+    ConfigError,
+    PyPdeStepper,
+    RunConfig,
+    explicit_dt_limit,
+    format_validation_error,
+    validate_run_config,
+)
+from ..params import PARAMS
+from ..scenes import merge_overrides, scene_defaults, scene_names
+from ..storage import run_id
+
+RESULTS_ROOT = Path("results")
+MEASURES = ("field_l2", "field_max", "cells_rms", "vessel_area")
+KINDS = ("work-precision", "stability")
+DEFAULT_STEPS = 200
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+_TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+def _check_grids(value: list) -> list:
+    """Each grid is an integer n >= 4 (n per axis) or a list of such integers."""
+    for i, entry in enumerate(value):
+        items = entry if isinstance(entry, list) else [entry]
+        if not items or not all(type(n) is int and n >= 4 for n in items):
+            raise ValueError(f"expected grids as integers >= 4 or lists of them ([nx, ny]), got entry {i}: {entry!r}")
+    return value
+
+
+def _check_positive(value: list[float]) -> list[float]:
+    if any(not (math.isfinite(v) and v > 0) for v in value):
+        raise ValueError(f"expected finite values > 0, got {value}")
+    return value
+
+
+class StudyHeader(_Strict):
+    """The [study] table."""
+
+    name: str
+    kind: Literal["work-precision", "stability"]
+    scene: str
+    seed: int = Field(0, ge=0)
+    description: str = ""
+    times: list[float] | None = Field(None, min_length=1)
+    steps: int | None = Field(None, ge=1)
+    budget: float = Field(1800.0, gt=0)
+
+    @field_validator("name")
+    @classmethod
+    def _safe(cls, value: str) -> str:
+        if not _SAFE_NAME.fullmatch(value):
+            raise ValueError(f"expected a folder name of letters, digits, '-', '_' and '.', got {value!r}")
+        return value
+
+    @field_validator("scene")
+    @classmethod
+    def _known_scene(cls, value: str) -> str:
+        if value not in scene_names():
+            raise ValueError(f"expected one of: {', '.join(scene_names())}, got {value!r}")
+        return value
+
+    @field_validator("times")
+    @classmethod
+    def _times(cls, value):
+        return None if value is None else _check_positive(value)
+
+
+class ReferenceSpec(_Strict):
+    """The [reference] table: the finest run, and how it is shown to be converged."""
+
+    stepper: dict[str, Any] = Field(default_factory=lambda: {"name": "auto"})
+    dt: float = Field(gt=0)
+    grid: Any
+    check_dt: float | None = Field(None, gt=0)
+    check_grid: Any = None
+    check_each_grid: bool = True
+    budget: float | None = Field(None, gt=0)
+
+    @field_validator("grid", "check_grid")
+    @classmethod
+    def _grid(cls, value):
+        return value if value is None else _check_grids([value])[0]
+
+
+class MethodSpec(_Strict):
+    """One [[method]] entry: a stepper and the dt x grid points it is run at."""
+
+    label: str = Field(min_length=1)
+    stepper: dict[str, Any]
+    dt: list[float] | None = Field(None, min_length=1)
+    grid: list[Any] | None = Field(None, min_length=1)
+    substeps: Any = None
+    t_end: float | None = Field(None, gt=0)
+    budget: float | None = Field(None, gt=0)
+
+    @field_validator("dt")
+    @classmethod
+    def _dts(cls, value):
+        return None if value is None else _check_positive(value)
+
+    @field_validator("grid")
+    @classmethod
+    def _grids(cls, value):
+        return None if value is None else _check_grids(value)
+
+    @field_validator("substeps")
+    @classmethod
+    def _substeps(cls, value):
+        if value is None or value == "stable" or (type(value) is int and value >= 1):
+            return value
+        raise ValueError(f"expected an integer >= 1 or \"stable\", got {value!r}")
+
+
+class MapSpec(_Strict):
+    """The [map] table of a stability study: the default dt and grid lists."""
+
+    dt: list[float] = Field(min_length=1)
+    grid: list[Any] = Field(min_length=1)
+
+    @field_validator("dt")
+    @classmethod
+    def _dts(cls, value):
+        return _check_positive(value)
+
+    @field_validator("grid")
+    @classmethod
+    def _grids(cls, value):
+        return _check_grids(value)
+
+
+class ChartSpec(_Strict):
+    """The [charts] table."""
+
+    times: list[float] | None = Field(None, min_length=1)
+    measures: list[Literal["field_l2", "field_max", "cells_rms", "vessel_area"]] = Field(
+        default_factory=lambda: ["field_l2", "cells_rms"], min_length=1)
+
+
+class GridSection(_Strict):
+    """[grid] in a study: only the domain (the shapes are what the study varies)."""
+
+    domain: list[list[float]]
+
+
+class StudyFile(_Strict):
+    """The whole document."""
+
+    study: StudyHeader
+    reference: ReferenceSpec | None = None
+    method: list[MethodSpec] = Field(min_length=1)
+    map: MapSpec | None = None
+    charts: ChartSpec = Field(default_factory=ChartSpec)
+    params: dict[str, Any] | None = None
+    vegf: dict[str, Any] | None = None
+    cells: dict[str, Any] | None = None
+    grid: GridSection | None = None
+    time: dict[str, Any] | None = None
+    noise: dict[str, Any] | None = None
+    output: dict[str, Any] | None = None
+    checks: dict[str, Any] | None = None
+
+
+CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "noise", "output", "checks")
+
+
+# --- the expanded study ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of a study: what it is for, and its validated configuration.
+
+    ``role``: reference | reference-dt-check | reference-grid-check |
+    grid-reference | grid-reference-dt-check | method (work-precision), map (stability).
+    Several planned runs may share one configuration (then one run file).
+    """
+
+    role: str
+    method: str
+    dt: float
+    shape: tuple[int, ...]
+    t_end: float
+    budget: float
+    config: RunConfig
+    substeps: int = 1
+
+    @property
+    def run_id(self) -> str:
+        return run_id(self.config)
+
+    @property
+    def field_dt(self) -> float:
+        return self.dt / self.substeps
+
+    @property
+    def dx(self) -> float:
+        return min(self.config.grid.spacing)
+
+    @property
+    def grid_text(self) -> str:
+        return " x ".join(map(str, self.shape))
+
+
+@dataclass(frozen=True)
+class Study:
+    """A validated study file and every run it needs, in the order they run."""
+
+    path: Path
+    text: str
+    kind: str
+    name: str
+    scene: str
+    description: str
+    t_end: float
+    times: tuple[float, ...]
+    chart_times: tuple[float, ...]
+    measures: tuple[str, ...]
+    steps: int
+    runs: tuple[PlannedRun, ...] = field(repr=False)
+    methods: tuple[str, ...] = ()
+
+    def output_dir(self, out_dir=None) -> Path:
+        """``out_dir`` if given, else results/<name>/ under the current directory."""
+        return Path(out_dir) if out_dir is not None else RESULTS_ROOT / self.name
+
+    @property
+    def noise_text(self) -> str:
+        """Which randomness the runs see, for charts and the results file."""
+        config = self.runs[0].config
+        if config.params.noise == 0:
+            return "noise off (params.noise = 0)"
+        if config.noise.kind == "ou":
+            return (f"OU noise (amplitude {config.params.noise:g}), one Brownian path on a lattice of "
+                    f"dt_path = {config.noise.dt_path:g} shared by every dt")
+        return f"paper noise (eq 3.5, amplitude {config.params.noise:g}): depends on dt"
+
+
+# --- reading ---------------------------------------------------------------------------
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(["study file not found"], str(path)) from None
+    except UnicodeDecodeError as err:
+        raise ConfigError([f"not UTF-8 text ({err.reason} at byte {err.start})"], str(path)) from None
+    except OSError as err:
+        raise ConfigError([f"cannot read study file: {err.strerror or err}"], str(path)) from None
+
+
+def _parse_toml(text: str, source: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        problem = f"TOML syntax error: {err}"
+        where = _TOML_POSITION.search(str(err))
+        lines = text.splitlines()
+        if where and 0 < int(where.group(1)) <= len(lines):
+            problem += f"\n    {lines[int(where.group(1)) - 1].strip()}"
+        raise ConfigError([problem], source) from None
+
+
+def _placement_problems(document: dict) -> list[str]:
+    """Keys a study sets per run: a clear word instead of 'unknown key'."""
+    problems = []
+    if isinstance(document.get("grid"), dict) and "shape" in document["grid"]:
+        problems.append("'grid.shape': a study varies the grid: set it per method (method[i].grid) and in "
+                        "[reference] (grid); [grid] takes only domain")
+    if isinstance(document.get("time"), dict) and "dt" in document["time"]:
+        problems.append("'time.dt': a study varies dt: set it per method (method[i].dt) and in [reference] (dt)")
+    if "stepper" in document:
+        problems.append("'stepper': a study compares steppers: set one per [[method]] (method[i].stepper)")
+    return problems
+
+
+def _document(document: dict, source: str) -> StudyFile:
+    if not isinstance(document, dict):
+        raise ConfigError([f"expected a TOML document (a table), got {type(document).__name__}"], source)
+    problems = _placement_problems(document)
+    clean = {k: v for k, v in document.items() if k != "stepper"}
+    if isinstance(clean.get("grid"), dict):
+        clean["grid"] = {k: v for k, v in clean["grid"].items() if k != "shape"}
+    if isinstance(clean.get("time"), dict):
+        clean["time"] = {k: v for k, v in clean["time"].items() if k != "dt"}
+    try:
+        parsed = StudyFile.model_validate(clean)
+    except ValidationError as err:
+        raise ConfigError(problems + format_validation_error(err, StudyFile), source) from None
+    if problems:
+        raise ConfigError(problems, source)
+    return parsed
+
+
+# --- expansion into runs ---------------------------------------------------------------
+
+
+def _shape(grid, dim: int) -> tuple[int, ...]:
+    return tuple(grid) if isinstance(grid, list) else (grid,) * dim
+
+
+def _interval(times) -> float:
+    """The largest interval of which every time is a whole multiple (exact on decimals)."""
+    fractions = [Fraction(repr(float(t))) for t in times]
+    num = 0
+    den = 1
+    for f in fractions:
+        den = den * f.denominator // math.gcd(den, f.denominator)
+    for f in fractions:
+        num = math.gcd(num, int(f * den))
+    return num / den
+
+
+class _Builder:
+    """Builds and validates each run's RunConfig, collecting problems by key."""
+
+    def __init__(self, doc: StudyFile, source: str):
+        self.doc = doc
+        self.source = source
+        self.problems: list[str] = []
+        overrides = {key: getattr(doc, key) for key in CONFIG_SECTIONS if getattr(doc, key) is not None}
+        if "grid" in overrides:
+            overrides["grid"] = overrides["grid"].model_dump()
+        overrides["name"] = doc.study.name
+        overrides["seed"] = doc.study.seed
+        self.base = merge_overrides(scene_defaults(doc.study.scene), overrides)
+        self.dim = len(self.base["grid"]["domain"])
+        self.t_end = float(self.base["time"]["t_end"])
+
+    def config(self, where: str, stepper: dict, dt: float, shape, t_end: float, output=None) -> RunConfig | None:
+        data = merge_overrides(self.base, {"stepper": stepper, "grid": {"shape": list(shape)},
+                                           "time": {"t_end": t_end, "dt": dt}})
+        if output:
+            data = merge_overrides(data, {"output": output})
+        try:
+            config = validate_run_config(data)
+        except ConfigError as err:
+            self.problems.extend(f"{where}: {p}" for p in err.problems)
+            return None
+        if config.noise.kind == "ou" and config.params.noise != 0:
+            ratio = dt / config.noise.dt_path
+            if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
+                self.problems.append(f"{where}: dt = {dt:g} must be a whole multiple of noise.dt_path = "
+                                     f"{config.noise.dt_path:g} (so that every dt sees one Brownian path)")
+                return None
+        return config
+
+    def substeps(self, where: str, spec, stepper: dict, dt: float, shape) -> int:
+        """An integer, or "stable": the fewest substeps that keep an explicit solver within its limit.
+
+        The limit is ``config.explicit_dt_limit`` (the guaranteed bound at H = 1),
+        the same one RunConfig validation enforces without ``allow_unstable``.
+        """
+        if spec is None:
+            return 1
+        if stepper.get("name") != "pypde":
+            self.problems.append(f"'{where}.substeps': applies to py-pde steppers (stepper.name = \"pypde\") only")
+            return 1
+        if spec != "stable":
+            return int(spec)
+        solver = stepper.get("solver", "euler")
+        if solver not in EXPLICIT_SOLVERS or stepper.get("adaptive", False):
+            self.problems.append(f"'{where}.substeps': \"stable\" applies to explicit fixed-step solvers "
+                                 f"({', '.join(EXPLICIT_SOLVERS)}), got solver '{solver}'"
+                                 + (" with adaptive = true" if stepper.get("adaptive") else "")
+                                 + "; give an integer")
+            return 1
+        params = self.base.get("params") or {}
+        get = lambda k: float(params.get(k, PARAMS[k].default))  # noqa: E731
+        spacing = [(hi - lo) / n for (lo, hi), n in zip(self.base["grid"]["domain"], shape)]
+        dt_max = explicit_dt_limit(solver, spacing, get("D"), get("M"), get("mu"))
+        return 1 if not math.isfinite(dt_max) else max(1, math.ceil(dt / dt_max * (1 + 1e-12)))
+
+
+def _method_stepper(spec: MethodSpec, substeps: int, stability: bool) -> dict:
+    stepper = dict(spec.stepper)
+    if stepper.get("name") == "pypde":
+        stepper["substeps"] = substeps
+        if stability:  # a stability map runs explicit solvers past their limit on purpose
+            stepper.setdefault("allow_unstable", True)
+    return stepper
+
+
+def _grid_order(shape) -> int:
+    return math.prod(shape)
+
+
+def _plan_reference(b: _Builder, times, output) -> list[PlannedRun]:
+    doc = b.doc
+    ref = doc.reference
+    budget = ref.budget or doc.study.budget
+    shape = _shape(ref.grid, b.dim)
+    check_dt = ref.check_dt or 2 * ref.dt
+    check_shape = _shape(ref.check_grid, b.dim) if ref.check_grid is not None else tuple(max(4, n // 2) for n in shape)
+    planned = []
+    for role, dt, grid in (("reference", ref.dt, shape), ("reference-dt-check", check_dt, shape),
+                           ("reference-grid-check", ref.dt, check_shape)):
+        config = b.config(f"reference ({role}, dt = {dt:g}, grid {grid})", ref.stepper, dt, grid, b.t_end, output)
+        if config is not None:
+            planned.append(PlannedRun(role, "reference", dt, grid, b.t_end, budget, config))
+    if check_dt <= ref.dt:
+        b.problems.append(f"'reference.check_dt': expected a dt coarser than reference.dt = {ref.dt:g}, got {check_dt:g}")
+    if _grid_order(check_shape) >= _grid_order(shape):
+        b.problems.append(f"'reference.check_grid': expected a grid coarser than reference.grid {list(shape)}, "
+                          f"got {list(check_shape)}")
+    return planned
+
+
+def _plan_grid_references(b: _Builder, method_shapes, output) -> list[PlannedRun]:
+    """A same-grid reference at the reference's dt on every method grid (the reference itself on its own)."""
+    ref = b.doc.reference
+    budget = ref.budget or b.doc.study.budget
+    check_dt = ref.check_dt or 2 * ref.dt
+    planned = []
+    for shape in method_shapes:
+        roles = [("grid-reference", ref.dt)]
+        if ref.check_each_grid:
+            roles.append(("grid-reference-dt-check", check_dt))
+        for role, dt in roles:
+            config = b.config(f"reference ({role} on grid {list(shape)})", ref.stepper, dt, shape, b.t_end, output)
+            if config is not None:
+                planned.append(PlannedRun(role, "reference", dt, shape, b.t_end, budget, config))
+    return planned
+
+
+def _method_points(b: _Builder, i: int, spec: MethodSpec):
+    dts = spec.dt if spec.dt is not None else (b.doc.map.dt if b.doc.map else None)
+    grids = spec.grid if spec.grid is not None else (b.doc.map.grid if b.doc.map else None)
+    where = f"method[{i}] '{spec.label}'"
+    if dts is None:
+        b.problems.append(f"'method[{i}].dt' is required but missing" + (" (or give [map] dt)" if b.doc.study.kind ==
+                                                                         "stability" else ""))
+    if grids is None:
+        b.problems.append(f"'method[{i}].grid' is required but missing" + (" (or give [map] grid)" if
+                                                                           b.doc.study.kind == "stability" else ""))
+    if dts is None or grids is None:
+        return where, []
+    for grid in grids:
+        if isinstance(grid, list) and len(grid) != b.dim:
+            b.problems.append(f"'method[{i}].grid': expected {b.dim} entries per grid (one per domain axis), got {grid}")
+            return where, []
+    return where, [(dt, _shape(g, b.dim)) for g in grids for dt in dts]
+
+
+def _plan_methods(b: _Builder, times, output) -> list[PlannedRun]:
+    doc = b.doc
+    stability = doc.study.kind == "stability"
+    steps = doc.study.steps or DEFAULT_STEPS
+    planned = []
+    seen: dict[str, dict] = {}
+    for i, spec in enumerate(doc.method):
+        if spec.label in seen and seen[spec.label] != spec.stepper:
+            b.problems.append(f"'method[{i}].label': '{spec.label}' is used by another method with a different "
+                              f"stepper ({seen[spec.label]}); one label is one method")
+        seen.setdefault(spec.label, spec.stepper)
+        t_end = spec.t_end if spec.t_end is not None else b.t_end
+        if not stability and t_end > b.t_end:
+            b.problems.append(f"'method[{i}].t_end': expected at most time.t_end = {b.t_end:g}, got {t_end:g}")
+        if not stability and not any(t <= t_end + 1e-12 for t in times):
+            b.problems.append(f"'method[{i}].t_end': expected at least the earliest error time {min(times):g} "
+                              f"(the run is compared at the times it reaches), got {t_end:g}")
+        if stability and spec.t_end is not None:
+            b.problems.append(f"'method[{i}].t_end': a stability study runs study.steps steps; remove t_end")
+        where, points = _method_points(b, i, spec)
+        for dt, shape in points:
+            label = f"{where} at dt = {dt:g}, grid {list(shape)}"
+            substeps = b.substeps(f"method[{i}]", spec.substeps, spec.stepper, dt, shape)
+            run_t_end, run_output = t_end, output
+            if stability:
+                run_t_end = steps * dt
+                every = max(1, steps // 10) * dt  # energy is checked where f is recorded
+                run_output = {"field_interval": every, "cell_interval": every}
+            config = b.config(label, _method_stepper(spec, substeps, stability), dt, shape, run_t_end, run_output)
+            if config is not None:
+                planned.append(PlannedRun("map" if stability else "method", spec.label, dt, shape, run_t_end,
+                                          spec.budget or doc.study.budget, config, substeps))
+    return planned
+
+
+def _work_precision_checks(b: _Builder, times, methods: list[PlannedRun]) -> list[str]:
+    ref = b.doc.reference
+    problems = []
+    if ref is None:
+        return ["missing section [reference] (a work-precision study needs dt and grid of its reference)"]
+    finest_dt = min((m.dt for m in methods), default=math.inf)
+    if ref.dt >= finest_dt:
+        problems.append(f"'reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
+                        f"got {ref.dt:g}")
+    ref_points = _grid_order(_shape(ref.grid, b.dim))
+    coarser = [m for m in methods if _grid_order(m.shape) > ref_points]
+    if coarser:
+        problems.append(f"'reference.grid': expected a grid at least as fine as every method grid, but "
+                        f"method '{coarser[0].method}' uses {list(coarser[0].shape)}")
+    for t in times:
+        if t > b.t_end + 1e-12:
+            problems.append(f"'study.times': expected times <= time.t_end = {b.t_end:g}, got {t:g}")
+    return problems
+
+
+def _output(doc: StudyFile, times) -> dict:
+    """Snapshots at the error times at least: the given [output], or every gcd(times)."""
+    every = _interval(times)
+    out = {"field_interval": every, "cell_interval": every}
+    out.update(doc.output or {})
+    return out
+
+
+def _time_problems(times, output: dict) -> list[str]:
+    problems = []
+    for key in ("field_interval", "cell_interval"):
+        interval = output.get(key)
+        if not isinstance(interval, (int, float)) or interval <= 0:
+            continue
+        for t in times:
+            ratio = t / interval
+            if abs(ratio - round(ratio)) > 1e-6 * max(ratio, 1):
+                problems.append(f"'output.{key}' = {interval:g}: every error time must be a snapshot, but "
+                                f"study.times has {t:g}")
+    return problems
+
+
+def study_from_document(document: dict, path, text: str = "") -> Study:
+    """Validate a parsed document into a Study (every run built and validated); ConfigError otherwise."""
+    path = Path(path)
+    source = str(path)
+    doc = _document(document, source)
+    b = _Builder(doc, source)
+    kind = doc.study.kind
+    times = tuple(sorted(doc.study.times or [b.t_end]))
+    problems = []
+    if kind == "work-precision":
+        for key in ("map",):
+            if getattr(doc, key) is not None:
+                problems.append(f"section [{key}] belongs to a stability study (study.kind = \"stability\")")
+        if doc.study.steps is not None:
+            problems.append("'study.steps' belongs to a stability study; a work-precision study runs to time.t_end")
+        output = _output(doc, times)
+        problems += _time_problems(times, output)
+        methods = _plan_methods(b, times, output)
+        problems += _work_precision_checks(b, times, methods)
+        runs = []
+        if doc.reference is not None and not problems:
+            shapes = sorted({m.shape for m in methods}, key=_grid_order)
+            runs = _plan_reference(b, times, output) + _plan_grid_references(
+                b, [s for s in shapes if s != _shape(doc.reference.grid, b.dim)], output)
+        runs += methods
+    else:
+        for key in ("reference",):
+            if getattr(doc, key) is not None:
+                problems.append(f"section [{key}] belongs to a work-precision study")
+        if doc.study.times is not None:
+            problems.append("'study.times' belongs to a work-precision study; a stability study runs study.steps")
+        runs = _plan_methods(b, times, None)
+    problems += b.problems
+    if problems:
+        raise ConfigError(problems, source)
+    chart_times = tuple(doc.charts.times or sorted(times, reverse=True))
+    bad = [t for t in chart_times if not any(abs(t - s) < 1e-9 for s in times)]
+    if bad and kind == "work-precision":
+        raise ConfigError([f"'charts.times': expected times listed in study.times {list(times)}, got {bad}"], source)
+    labels = tuple(dict.fromkeys(m.label for m in doc.method))
+    return Study(path=path, text=text, kind=kind, name=doc.study.name, scene=doc.study.scene,
+                 description=doc.study.description, t_end=b.t_end, times=times, chart_times=chart_times,
+                 measures=tuple(doc.charts.measures), steps=doc.study.steps or DEFAULT_STEPS, runs=tuple(runs),
+                 methods=labels)
+
+
+def load_study(path) -> Study:
+    """Read and fully validate a study file (nothing runs, nothing is written)."""
+    path = Path(path)
+    text = _read_text(path)
+    return study_from_document(_parse_toml(text, str(path)), path, text)
+
+
+def is_pypde(config: RunConfig) -> bool:
+    return isinstance(config.stepper, PyPdeStepper)
