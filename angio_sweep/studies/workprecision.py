@@ -1,0 +1,510 @@
+"""Work-precision studies: run every planned run (resumable), measure errors, tabulate.
+
+Each run is written by ``storage.write_run`` to ``<out>/runs/<run id>.nc``; a
+run whose file exists (completed or failed) is not run again, so an
+interrupted study resumes where it stopped. A failed run is a result: it is
+recorded with its step and reason and the study goes on.
+
+Cost is measured inside the run: a progress callback stamps the clock at
+every step, and the run file gets ``elapsed(time)``, the compute time from
+step 0 to each field snapshot. That excludes set-up and py-pde's compilation
+(10-30 s per run for its stock solvers, none for this project's cached
+kernels) and gives the cost of reaching an early time from a long run.
+
+The results table (``workprecision.nc``, and the same as ``workprecision.csv``)
+has one row per planned run (dimension ``row``) and the error times
+(dimension ``time``):
+
+    role, method, stepper, solver, dt, field_dt, substeps, grid, points, dx,
+    t_end, run_id, status, failure_kind, failure_reason, failure_step,
+    failure_time, wall_time, solver_time, tracker_time, compile_time   (row)
+    compute_time, field_l2, field_max, cells_rms, vessel_area           (row, time)
+    field_l2_grid, field_max_grid, cells_rms_grid, vessel_area_grid     (row, time)
+
+Errors without a suffix are against the study's reference (finest grid and
+dt: the total error); ``_grid`` ones against the same-grid reference at the
+reference's dt (the time-discretisation error alone). Attributes: study,
+scene, noise, reference, t_end, the convergence evidence of the reference
+(``convergence_summary``) and the study file's text.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..storage import read_run, read_status, write_run
+from .errors import MEASURE_TEXT, MEASURE_UNITS, run_errors
+from .spec import PlannedRun, Study
+
+TABLE_NAME = "workprecision.nc"
+CSV_NAME = "workprecision.csv"
+RUNS_DIR = "runs"
+FORMAT = "angio-sweep work-precision table 1"
+MUCH_LESS = 0.2  # "the last refinement changes the answer by much less than the errors charted"
+
+
+# --- running, with a clock and a budget ------------------------------------------------------
+
+
+class BudgetExceeded(RuntimeError):
+    """A run took more compute than its study allows (recorded as a failure of kind 'budget')."""
+
+
+class RunClock:
+    """Progress callback of ``simulate.run``: stamps the clock at each step, enforces the budget.
+
+    The tracker calls it once per step after compilation and set-up, so
+    ``elapsed(steps)`` is pure stepping cost.
+    """
+
+    def __init__(self, n_steps: int, budget: float):
+        self.stamps = np.full(n_steps + 1, np.nan)
+        self.budget = float(budget)
+        self.start: float | None = None
+
+    def __call__(self, step: int, n_steps: int) -> None:
+        now = time.perf_counter()
+        if self.start is None:
+            self.start = now
+        if 0 <= step < self.stamps.size:
+            self.stamps[step] = now
+        if now - self.start > self.budget:
+            raise BudgetExceeded(f"compute budget of {self.budget:g} s exceeded at step {step} of {n_steps}")
+
+    def elapsed(self, steps) -> np.ndarray:
+        steps = np.asarray(steps, dtype=np.int64)
+        return self.stamps[steps] - (self.start if self.start is not None else np.nan)
+
+
+def failure_kind(status: str, reason: str) -> str:
+    """What a failure was, from the dataset's failure_reason (the detector's wording)."""
+    if status == "completed":
+        return ""
+    text = reason or ""
+    if "BudgetExceeded" in text:
+        return "budget"
+    if "non-finite" in text:
+        return "non-finite"
+    if "outside [" in text:
+        return "band"
+    if "energy" in text and "grew past" in text:
+        return "energy"
+    if "converge" in text or "did not reach" in text:
+        return "no convergence"
+    return "error"
+
+
+def run_one(planned: PlannedRun) -> xr.Dataset:
+    """Simulate one planned run; the dataset carries ``elapsed(time)``."""
+    from ..simulate import run
+
+    clock = RunClock(planned.config.time.steps, planned.budget)
+    ds = run(planned.config, progress=clock)
+    ds["elapsed"] = ("time", clock.elapsed(ds["step"].values),
+                     {"long_name": "compute time from step 0 to this snapshot (no set-up, no compilation)",
+                      "units": "s"})
+    ds.attrs["study_budget"] = planned.budget
+    return ds
+
+
+def execute(runs, runs_dir, log: Callable[[str], None] = print, retry_failed: bool = False) -> dict[str, Path]:
+    """Run every distinct configuration of ``runs`` not already on disk; {run id: path}."""
+    runs_dir = Path(runs_dir)
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    unique: dict[str, PlannedRun] = {}
+    for r in runs:
+        unique.setdefault(r.run_id, r)
+    paths = {}
+    for k, (rid, r) in enumerate(unique.items(), 1):
+        path = runs_dir / f"{rid}.nc"
+        paths[rid] = path
+        what = f"[{k}/{len(unique)}] {r.method} ({r.role}) dt = {r.dt:g}, {r.grid_text}, t_end = {r.t_end:g}"
+        status = read_status(path)
+        if status is not None and not (retry_failed and status.get("status") == "failed"):
+            log(f"{what}: done before ({status.get('status')}), skipped")
+            continue
+        ds = run_one(r)
+        write_run(ds, path)
+        a = ds.attrs
+        tail = "" if a["status"] == "completed" else f" at step {a['failure_step']}: {a['failure_reason']}"
+        log(f"{what}: {a['status']} in {a['wall_time']:.1f} s{tail}")
+    return paths
+
+
+# --- the results table ---------------------------------------------------------------------
+
+
+def _stepper_name(r: PlannedRun) -> tuple[str, str]:
+    stepper = r.config.stepper
+    return stepper.name, getattr(stepper, "solver", "")
+
+
+def _grid_references(runs) -> dict[tuple, tuple[PlannedRun, PlannedRun | None]]:
+    """{shape: (same-grid reference, its dt check)}; the reference itself on its own grid."""
+    out: dict[tuple, list] = {}
+    for r in runs:
+        if r.role in ("reference", "grid-reference"):
+            out.setdefault(r.shape, [None, None])[0] = r
+        if r.role in ("reference-dt-check", "grid-reference-dt-check"):
+            out.setdefault(r.shape, [None, None])[1] = r
+    return {k: (v[0], v[1]) for k, v in out.items() if v[0] is not None}
+
+
+class _Loader:
+    """Run files read once each (the reference and each grid reference serve many rows)."""
+
+    def __init__(self, paths: dict[str, Path], keep: set[str]):
+        self.paths = paths
+        self.keep = keep
+        self.cache: dict[str, xr.Dataset] = {}
+
+    def __call__(self, rid: str) -> xr.Dataset | None:
+        if rid in self.cache:
+            return self.cache[rid]
+        path = self.paths.get(rid)
+        if path is None or not Path(path).is_file():
+            return None
+        ds = read_run(path)
+        if rid in self.keep:
+            self.cache[rid] = ds
+        return ds
+
+
+def _row_columns(r: PlannedRun, ds: xr.Dataset | None) -> dict:
+    name, solver = _stepper_name(r)
+    a = ds.attrs if ds is not None else {}
+    status = str(a.get("status", "missing"))
+    reason = str(a.get("failure_reason", ""))
+    return {
+        "role": r.role, "method": r.method, "stepper": name, "solver": solver,
+        "stepper_json": json.dumps(r.config.stepper.model_dump(mode="json"), sort_keys=True),
+        "dt": r.dt, "field_dt": r.field_dt, "substeps": r.substeps,
+        "grid": "x".join(map(str, r.shape)), "points": math.prod(r.shape), "dx": r.dx, "t_end": r.t_end,
+        "run_id": r.run_id, "status": status, "failure_kind": failure_kind(status, reason) if ds is not None else "",
+        "failure_reason": reason, "failure_step": int(a.get("failure_step", -1)),
+        "failure_time": float(a.get("failure_time", np.nan)),
+        **{k: float(a.get(k, np.nan)) for k in ("wall_time", "solver_time", "tracker_time", "compile_time")},
+    }
+
+
+def _compute_times(ds: xr.Dataset | None, times) -> np.ndarray:
+    out = np.full(len(times), np.nan)
+    if ds is None or "elapsed" not in ds:
+        return out
+    tv = ds["time"].values
+    for k, t in enumerate(times):
+        j = np.flatnonzero(np.abs(tv - t) <= 1e-9 * max(1.0, t))
+        if j.size:
+            out[k] = float(ds["elapsed"].values[j[0]])
+    return out
+
+
+def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
+    """The results table of a work-precision study whose runs are on disk (see the module doc)."""
+    runs = study.runs
+    times = list(study.times)
+    reference = next(r for r in runs if r.role == "reference")
+    grid_refs = _grid_references(runs)
+    keep = {reference.run_id} | {g.run_id for g, _ in grid_refs.values()}
+    load = _Loader(paths, keep)
+    ref_ds = load(reference.run_id)
+    rows, errors = [], {f"{m}{s}": [] for m in MEASURE_TEXT for s in ("", "_grid")}
+    compute = []
+    for r in runs:
+        ds = load(r.run_id)
+        rows.append(_row_columns(r, ds))
+        compute.append(_compute_times(ds, times))
+        usable = ds is not None and ds.attrs.get("status") == "completed"
+        total = run_errors(ds, ref_ds, times) if usable and ref_ds is not None else None
+        grid_ref = grid_refs.get(r.shape, (None, None))[0]
+        grid_ds = load(grid_ref.run_id) if grid_ref is not None else None
+        local = run_errors(ds, grid_ds, times) if usable and grid_ds is not None else None
+        for m in MEASURE_TEXT:
+            errors[m].append(total[m] if total else np.full(len(times), np.nan))
+            errors[f"{m}_grid"].append(local[m] if local else np.full(len(times), np.nan))
+    table = _assemble(rows, compute, errors, times)
+    table.attrs.update(_table_attrs(study, reference))
+    table.attrs["convergence_summary"] = convergence_summary(table)
+    return table
+
+
+def _assemble(rows: list[dict], compute, errors, times) -> xr.Dataset:
+    data = {}
+    for key in rows[0]:
+        values = [row[key] for row in rows]
+        kind = object if isinstance(values[0], str) else None
+        data[key] = ("row", np.asarray(values, dtype=kind))
+    data["compute_time"] = (("row", "time"), np.asarray(compute, float),
+                            {"long_name": "compute time to reach this time (no set-up, no compilation)", "units": "s"})
+    for name, values in errors.items():
+        measure = name.removesuffix("_grid")
+        against = "the same-grid reference (time error)" if name.endswith("_grid") else "the reference (total error)"
+        data[name] = (("row", "time"), np.asarray(values, float),
+                      {"long_name": f"error of {MEASURE_TEXT[measure]} against {against}",
+                       "units": MEASURE_UNITS[measure]})
+    table = xr.Dataset(data, coords={"row": np.arange(len(rows)), "time": ("time", np.asarray(times, float))})
+    table["time"].attrs.update(long_name="error time", units="time unit")
+    return table
+
+
+def _table_attrs(study: Study, reference: PlannedRun) -> dict:
+    name, solver = _stepper_name(reference)
+    return {
+        "format": FORMAT, "study": study.name, "scene": study.scene, "description": study.description,
+        "noise": study.noise_text, "t_end": study.t_end,
+        "reference": f"{name}{' ' + solver if solver else ''}, {reference.grid_text} (dx = {reference.dx:.4g}), "
+                     f"dt = {reference.dt:g}",
+        "reference_grid": reference.grid_text.replace(" ", ""), "reference_points": math.prod(reference.shape),
+        "reference_dt": reference.dt, "a5": reference.config.params.a5,
+        "study_file": str(study.path), "study_text": study.text,
+    }
+
+
+# --- reading the table: selections, fits, fronts, evidence ------------------------------------
+
+
+def rows_where(table: xr.Dataset, **equal) -> np.ndarray:
+    """Indices of the rows whose columns equal the given values."""
+    mask = np.ones(table.sizes["row"], bool)
+    for key, value in equal.items():
+        mask &= table[key].values == value
+    return np.flatnonzero(mask)
+
+
+def charted_total(table: xr.Dataset) -> np.ndarray:
+    """Method rows whose total error is measured: grids coarser than the reference's."""
+    mask = (table["role"].values == "method") & (table["points"].values < table.attrs["reference_points"])
+    return np.flatnonzero(mask)
+
+
+def value_at(table: xr.Dataset, name: str, rows, t: float) -> np.ndarray:
+    k = int(np.argmin(np.abs(table["time"].values - t)))
+    return table[name].values[np.asarray(rows, dtype=np.int64), k]
+
+
+def fit_order(x, y) -> float:
+    """Slope of log y against log x over the finite positive points (NaN with fewer than two)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    if np.count_nonzero(ok) < 2 or np.unique(x[ok]).size < 2:
+        return np.nan
+    return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
+
+
+def pareto_front(cost, error) -> np.ndarray:
+    """Indices of the points no cheaper point beats, by increasing cost (errors then decrease)."""
+    cost, error = np.asarray(cost, float), np.asarray(error, float)
+    ok = np.flatnonzero(np.isfinite(cost) & np.isfinite(error) & (error > 0) & (cost > 0))
+    front, best = [], np.inf
+    for i in ok[np.lexsort((error[ok], cost[ok]))]:
+        if error[i] < best:
+            front.append(i)
+            best = error[i]
+    return np.asarray(front, dtype=np.int64)
+
+
+def time_at_error(cost, error, target: float) -> tuple[float, str]:
+    """Cost at which a method's front first reaches ``target`` (log-log interpolation).
+
+    Returns (cost, flag): flag "" for an interpolated value, "<=" when the
+    cheapest point is already below the target (its cost is an upper bound),
+    "not reached" (cost NaN) when no point reaches it.
+    """
+    front = pareto_front(cost, error)
+    if front.size == 0:
+        return np.nan, "not reached"
+    c, e = np.asarray(cost, float)[front], np.asarray(error, float)[front]
+    if e[0] <= target:
+        return float(c[0]), "<="
+    for i in range(len(front) - 1):
+        if e[i] >= target >= e[i + 1]:
+            w = (math.log(target) - math.log(e[i])) / (math.log(e[i + 1]) - math.log(e[i]))
+            return float(math.exp(math.log(c[i]) + w * (math.log(c[i + 1]) - math.log(c[i])))), ""
+    return np.nan, "not reached"
+
+
+def _spatial_sequence(table: xr.Dataset, measure: str, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """(dx, error) of the reference stepper at the reference dt on each coarser grid, finest first.
+
+    These are the same-grid references (and the reference's grid check): their
+    error against the reference is the spatial error alone.
+    """
+    coarse = table["points"].values < table.attrs["reference_points"]
+    rows = np.flatnonzero(coarse & np.isin(table["role"].values, ["grid-reference", "reference-grid-check"]))
+    rows = rows[np.unique(table["grid"].values[rows], return_index=True)[1]]
+    dx = table["dx"].values[rows]
+    err = value_at(table, measure, rows, t)
+    order = np.argsort(dx)
+    return dx[order], err[order]
+
+
+def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
+    """How much the reference's last refinement changes ``measure`` at ``t``, against the errors charted.
+
+    ``dt_change``: the reference at the check dt (2 dt) against the reference;
+    for a first-order scheme this is about the reference's own time error.
+    ``grid_change``: the reference stepper one grid coarser against the
+    reference: that grid's spatial error. With two or more coarser grids the
+    observed ratio per refinement ``space_ratio`` gives the reference's own
+    spatial error if the rate holds, ``space_estimate = grid_change / (ratio - 1)``
+    (geometric convergence; NaN when the error does not fall).
+    ``grids``: per method grid, the same-grid reference at the check dt
+    against itself at the reference dt (``dt_change``) and the smallest
+    time error charted there (``min_time``). ``min_total``: the smallest
+    total error charted.
+    """
+    def one(role, name):
+        rows = rows_where(table, role=role)
+        return float(value_at(table, name, rows, t)[0]) if rows.size else np.nan
+
+    out = {"measure": measure, "time": t, "dt_change": one("reference-dt-check", measure),
+           "grid_change": one("reference-grid-check", measure)}
+    total = value_at(table, measure, charted_total(table), t)
+    out["min_total"] = float(np.nanmin(total)) if np.any(np.isfinite(total)) else np.nan
+    dx, err = _spatial_sequence(table, measure, t)
+    out["space_dx"], out["space_error"] = [float(v) for v in dx], [float(v) for v in err]
+    ratio = float(err[1] / err[0]) if err.size >= 2 and err[0] > 0 else np.nan
+    out["space_ratio"] = ratio
+    out["space_order"] = float(np.log(ratio) / np.log(dx[1] / dx[0])) if np.isfinite(ratio) and ratio > 0 else np.nan
+    out["space_estimate"] = float(err[0] / (ratio - 1)) if np.isfinite(ratio) and ratio > 1 else np.nan
+    per_grid = {}
+    methods = rows_where(table, role="method")
+    for grid in dict.fromkeys(table["grid"].values[methods]):
+        checks = np.intersect1d(rows_where(table, grid=grid),
+                                np.union1d(rows_where(table, role="grid-reference-dt-check"),
+                                           rows_where(table, role="reference-dt-check")))
+        change = float(value_at(table, f"{measure}_grid", checks, t)[0]) if checks.size else np.nan
+        errs = value_at(table, f"{measure}_grid", np.intersect1d(methods, rows_where(table, grid=grid)), t)
+        per_grid[str(grid)] = {"dt_change": change,
+                               "min_time": float(np.nanmin(errs)) if np.any(np.isfinite(errs)) else np.nan}
+    out["grids"] = per_grid
+    return out
+
+
+def _verdict(change: float, smallest: float) -> str:
+    if not (np.isfinite(change) and np.isfinite(smallest)) or smallest <= 0:
+        return "n/a"
+    ratio = change / smallest
+    word = "converged" if ratio < MUCH_LESS else "marginal" if ratio < 0.5 else "NOT converged"
+    return f"{change:.2g} = {ratio:.2g} x the smallest charted error {smallest:.2g}: {word}"
+
+
+def _space_text(ev: dict) -> str:
+    if not np.isfinite(ev["grid_change"]):
+        return "n/a"
+    text = f"one grid coarser changes it by {ev['grid_change']:.2g}"
+    if not np.isfinite(ev["space_ratio"]):
+        return text + " (one coarser grid only: no rate observed)"
+    text += f", the refinement before by {ev['space_ratio']:.2g} x more (order {ev['space_order']:.2f})"
+    if not np.isfinite(ev["space_estimate"]):
+        return text + ": the spatial error does NOT fall: NOT converged"
+    return text + f"; if that rate holds, the reference's own spatial error is about " \
+                  f"{_verdict(ev['space_estimate'], ev['min_total'])}"
+
+
+def evidence_text(ev: dict, short: bool = False) -> str:
+    """One line (short) or several: the reference's convergence at one measure and time."""
+    dt = _verdict(ev["dt_change"], ev["min_total"])
+    if short:
+        return f"reference at t = {ev['time']:g}: in dt, 2 dt_ref changes it by {dt}\nin space, {_space_text(ev)}"
+    lines = [f"{ev['measure']} at t = {ev['time']:g}:",
+             f"  total error: reference at 2 dt_ref changes it by {dt}",
+             f"  total error: in space, {_space_text(ev)}"]
+    for grid, g in ev["grids"].items():
+        lines.append(f"  time error on {grid}: same-grid reference at 2 dt_ref changes it by "
+                     f"{_verdict(g['dt_change'], g['min_time'])}")
+    return "\n".join(lines)
+
+
+def convergence_summary(table: xr.Dataset) -> str:
+    return "\n".join(evidence_text(convergence_evidence(table, m, float(t)))
+                     for t in table["time"].values for m in MEASURE_TEXT)
+
+
+# --- writing and reading the table -------------------------------------------------------------
+
+
+def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def to_frame(table: xr.Dataset):
+    """The table as one pandas DataFrame, a line per (row, time)."""
+    per_row = [k for k, v in table.data_vars.items() if v.dims == ("row",)]
+    per_time = [k for k, v in table.data_vars.items() if v.dims == ("row", "time")]
+    frame = table[per_time].to_dataframe().reset_index()
+    return frame.merge(table[per_row].to_dataframe().reset_index(), on="row")[["row", *per_row, "time", *per_time]]
+
+
+def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
+    """workprecision.nc and workprecision.csv in ``out_dir``, each written atomically."""
+    out_dir = Path(out_dir)
+    nc = _atomic(out_dir / TABLE_NAME, lambda p: table.to_netcdf(p, engine="netcdf4"))
+    csv = _atomic(out_dir / CSV_NAME, lambda p: to_frame(table).to_csv(p, index=False))
+    return nc, csv
+
+
+def read_table(path) -> xr.Dataset:
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        table = ds.load()
+    if table.attrs.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a work-precision table of this version (format {table.attrs.get('format')!r})")
+    return table
+
+
+def run_study(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):
+    """Run (or resume) a work-precision study and write its table; returns (table, output folder)."""
+    if study.kind != "work-precision":
+        raise ValueError(f"{study.path}: study.kind is '{study.kind}', not 'work-precision'")
+    out = study.output_dir(out_dir)
+    paths = execute(study.runs, out / RUNS_DIR, log=log, retry_failed=retry_failed)
+    table = build_table(study, paths)
+    write_table(table, out)
+    return table, out
+
+
+# --- suggest: the cheapest run that meets a tolerance -------------------------------------------
+
+
+def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float | None = None) -> list[dict]:
+    """Runs whose total error meets ``tol`` at ``t`` (default t_end), cheapest first.
+
+    Only method rows on grids coarser than the reference count (their total
+    error, space and time, is measured); cost is the compute time to reach t.
+    """
+    if measure not in MEASURE_TEXT:
+        raise ValueError(f"unknown measure {measure!r}; expected one of: {', '.join(MEASURE_TEXT)}")
+    times = table["time"].values
+    t = float(times.max()) if t is None else float(t)
+    if not np.any(np.abs(times - t) <= 1e-9 * max(1.0, t)):
+        raise ValueError(f"no errors at t = {t:g} in this table; its times: {', '.join(f'{v:g}' for v in times)}")
+    rows = charted_total(table)
+    rows = rows[table["status"].values[rows] == "completed"]
+    err = value_at(table, measure, rows, t)
+    cost = value_at(table, "compute_time", rows, t)
+    ok = np.isfinite(err) & (err <= tol) & np.isfinite(cost)
+    picks = []
+    for i in np.asarray(rows)[ok][np.argsort(cost[ok], kind="stable")]:
+        picks.append({"method": str(table["method"].values[i]), "grid": str(table["grid"].values[i]),
+                      "points": int(table["points"].values[i]),
+                      "dt": float(table["dt"].values[i]), "dx": float(table["dx"].values[i]),
+                      "error": float(value_at(table, measure, [i], t)[0]),
+                      "compute_time": float(value_at(table, "compute_time", [i], t)[0]),
+                      "wall_time": float(table["wall_time"].values[i]), "time": t, "measure": measure})
+    return picks
