@@ -1,0 +1,303 @@
+"""Benchmark figures from a work-precision study: ``python -m angio_sweep.studies.bench``.
+
+Prints, from ``results/wp-tumour/workprecision.nc`` (or ``--data``):
+
+1. per grid, the compute time at which each method reaches a field error of
+   1e-2 and 1e-3 (``--targets``), interpolated in log-log along the method's
+   work-precision line (its cheapest points). The error is the time error
+   against the same-grid reference (the steppers differ in time stepping; at
+   one grid the spatial error is common to all of them); ``--total`` uses the
+   total error against the study's reference instead;
+2. the ratio of the fastest method to py-pde's best stock solver at equal
+   error, per grid and target;
+3. on grids where py-pde's explicit Euler was not run (too slow), a lower
+   bound of its cost: whatever dt it is given, it needs at least t / dt_max
+   field steps (dt_max its stability limit at H = 1), each timed on a short run
+   (``--lower-bound-grids``);
+4. with ``--fine``: the full scene on 1000 x 1000 (dx = 0.05 = a5 / 2) to
+   t = 30 with this project's stepper, its time and what made it feasible
+   (the support of H, the implicit region, CG iterations), and how much it
+   differs from the 512 x 512 run at the same dt. ``--fine-t-end`` runs a
+   shorter time and extrapolates, said as such in the output.
+
+Not a timed test: absolute times on a shared 2-core machine are noisy (+-50 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .workprecision import TABLE_NAME, read_table, rows_where, time_at_error, value_at
+
+DEFAULT_DATA = Path("results") / "wp-tumour" / TABLE_NAME
+FINE_DIR = Path("results") / "bench-fine"
+
+
+# --- 1-2: time at target error, ratios ---------------------------------------------------------
+
+
+def _methods_on(table, grid: str) -> list[str]:
+    rows = np.intersect1d(rows_where(table, role="method"), rows_where(table, grid=grid))
+    return list(dict.fromkeys(str(m) for m in table["method"].values[rows]))
+
+
+def _is_pypde(table, method: str) -> bool:
+    rows = rows_where(table, method=method)
+    return bool(rows.size) and str(table["stepper"].values[rows[0]]) == "pypde"
+
+
+def method_times(table, grid: str, measure: str, t: float, targets, total: bool = False) -> dict:
+    """{method: {target: (compute time, flag)}} on one grid (flags as ``time_at_error``)."""
+    name = measure if total else f"{measure}_grid"
+    out = {}
+    for method in _methods_on(table, grid):
+        rows = np.intersect1d(rows_where(table, role="method", method=method), rows_where(table, grid=grid))
+        rows = rows[table["status"].values[rows] == "completed"]
+        cost = value_at(table, "compute_time", rows, t)
+        err = value_at(table, name, rows, t)
+        out[method] = {target: time_at_error(cost, err, target) for target in targets}
+        out[method]["_best"] = (float(np.nanmin(err)) if np.any(np.isfinite(err)) else np.nan)
+        out[method]["_failed"] = int(np.count_nonzero(
+            table["status"].values[np.intersect1d(rows_where(table, role="method", method=method),
+                                                  rows_where(table, grid=grid))] != "completed"))
+    return out
+
+
+def ratios(table, times: dict, targets) -> dict:
+    """Per target: the fastest method, py-pde's best, and the ratio of their times (with its bound)."""
+    out = {}
+    for target in targets:
+        reached = {m: v[target] for m, v in times.items() if np.isfinite(v[target][0])}
+        if not reached:
+            out[target] = None
+            continue
+        fastest = min(reached, key=lambda m: reached[m][0])
+        stock = {m: r for m, r in reached.items() if _is_pypde(table, m)}
+        best = min(stock, key=lambda m: stock[m][0]) if stock else None
+        entry = {"fastest": fastest, "fastest_time": reached[fastest][0], "fastest_flag": reached[fastest][1]}
+        if best is not None:
+            ratio = stock[best][0] / reached[fastest][0]
+            # an upper bound ("<=") on the fastest method's time makes the ratio a lower bound, and vice versa
+            bound = ">=" if reached[fastest][1] == "<=" and stock[best][1] != "<=" else \
+                "<=" if stock[best][1] == "<=" and reached[fastest][1] != "<=" else \
+                "~" if stock[best][1] == reached[fastest][1] == "<=" else ""
+            entry.update(pypde=best, pypde_time=stock[best][0], pypde_flag=stock[best][1], ratio=ratio, bound=bound)
+        out[target] = entry
+    return out
+
+
+def _fmt_time(value: float, flag: str) -> str:
+    if not np.isfinite(value):
+        return "not reached"
+    return f"{'<= ' if flag == '<=' else ''}{value:.3g} s"
+
+
+def report_grid(table, grid: str, measure: str, t: float, targets, total: bool) -> tuple[str, dict]:
+    times = method_times(table, grid, measure, t, targets, total)
+    kind = "total error vs the reference" if total else "time error vs the same-grid reference"
+    lines = [f"-- {grid}: compute time to reach a {measure} {kind} at t = {t:g} --"]
+    width = max((len(m) for m in times), default=10)
+    for method, v in times.items():
+        cells = "  ".join(f"{target:g}: {_fmt_time(*v[target]):>14}" for target in targets)
+        extra = f"  (best error {v['_best']:.2g}" + (f"; {v['_failed']} failed run(s)" if v["_failed"] else "") + ")"
+        lines.append(f"  {method:<{width}}  {cells}{extra}")
+    r = ratios(table, times, targets)
+    for target, entry in r.items():
+        if entry is None:
+            lines.append(f"  error {target:g}: no method reaches it")
+        elif "ratio" not in entry:
+            lines.append(f"  error {target:g}: fastest {entry['fastest']}; no py-pde stock solver reaches it")
+        else:
+            lines.append(f"  error {target:g}: fastest {entry['fastest']} ({_fmt_time(entry['fastest_time'], entry['fastest_flag'])}),"
+                         f" py-pde's best {entry['pypde']} ({_fmt_time(entry['pypde_time'], entry['pypde_flag'])}):"
+                         f" ratio {entry['bound']}{entry['ratio']:.3g}x")
+    return "\n".join(lines), {"times": {m: {str(k): v for k, v in d.items()} for m, d in times.items()},
+                              "ratios": {str(k): v for k, v in r.items()}}
+
+
+# --- 3: py-pde explicit Euler's lower bound where it was not run ---------------------------------
+
+
+def euler_lower_bound(n: int, t: float, probe_steps: int = 10) -> dict:
+    """Least compute py-pde's explicit Euler needs to reach t on n x n, whatever its dt.
+
+    Its field dt must stay below dt_max (config.explicit_dt_limit at H = 1), so
+    it takes at least t / dt_max field steps; their cost is timed on a short
+    run at the fewest substeps that pass validation.
+    """
+    from ..api import resolve_scene
+    from ..config import explicit_dt_limit
+    from ..simulate import run
+
+    config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002},
+                           params={"noise": 0.0})
+    p = config.params
+    dt_max = explicit_dt_limit("euler", config.grid.spacing, p.D, p.M, p.mu)
+    substeps = math.ceil(0.002 / dt_max * (1 + 1e-12))
+    config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002},
+                           params={"noise": 0.0}, stepper={"name": "pypde", "solver": "euler", "substeps": substeps})
+    ds = run(config)
+    per_field_step = float(ds.attrs["solver_time"]) / (probe_steps * substeps)
+    return {"grid": n, "dt_max": dt_max, "substeps_at_0.002": substeps, "per_field_step": per_field_step,
+            "field_steps": t / dt_max, "lower_bound": t / dt_max * per_field_step, "status": ds.attrs["status"]}
+
+
+# --- 4: the fine grid ---------------------------------------------------------------------------
+
+
+def _fine_config(n: int, t_end: float, dt: float = 0.002):
+    from ..api import resolve_scene
+
+    return resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": t_end, "dt": dt},
+                         params={"noise": 0.0, "mu": 10.0, "M": 1.0},
+                         output={"field_interval": min(t_end, 1.0), "cell_interval": min(t_end, 0.1)})
+
+
+def _run_saved(config, out_dir: Path, log):
+    from ..storage import read_run, read_status, run_id, write_run
+    from .workprecision import RunClock
+
+    path = out_dir / f"{run_id(config)}.nc"
+    if read_status(path) is not None and read_status(path).get("status") == "completed":
+        log(f"  (reusing {path})")
+        return read_run(path)
+    from ..simulate import run
+
+    clock = RunClock(config.time.steps, math.inf)
+    ds = run(config, progress=clock)
+    ds["elapsed"] = ("time", clock.elapsed(ds["step"].values), {"units": "s"})
+    write_run(ds, path)
+    return ds
+
+
+def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: Path = FINE_DIR,
+             log=print) -> dict:
+    """The full scene on n x n with this project's default stepper: time, and what made it feasible."""
+    from ..model.cells import h_cutoff_radius
+    from .errors import run_errors
+
+    t0 = time.perf_counter()
+    ds = _run_saved(_fine_config(n, t_end), out_dir, log)
+    wall = time.perf_counter() - t0
+    a = ds.attrs
+    info = json.loads(a["solver_info"]) if isinstance(a.get("solver_info"), str) else {}
+    steps = int(a["steps_taken"])
+    support = ds["n_support"].values
+    out = {
+        "grid": n, "t_end": t_end, "status": a["status"], "failure": a["failure_reason"],
+        "wall_time": float(a["wall_time"]), "this_call": wall, "steps": steps,
+        "compute": float(a["solver_time"]) + float(a["tracker_time"]),
+        "cg_per_step": info.get("cg_iterations_total", 0) / max(steps, 1), "cg_max": info.get("cg_iterations_max"),
+        "h_explicit": info.get("h_explicit"), "support_max": float(np.nanmax(support)),
+        "support_mean": float(np.nanmean(support)), "points": n * n,
+        "cutoff_radius": h_cutoff_radius(float(a["param_a5"]), int(ds.sizes["cell"]), float(a.get("stepper_h_tol", 1e-12))),
+        "dx": 50.0 / n,
+    }
+    if "elapsed" in ds:
+        el = ds["elapsed"].values
+        out["elapsed"] = {f"{float(tv):g}": float(e) for tv, e in zip(ds["time"].values, el)}
+    if compare_n:
+        coarse = _run_saved(_fine_config(compare_n, t_end), out_dir, log)
+        errs = run_errors(coarse, ds, [t_end])
+        out["compare"] = {"grid": compare_n, **{k: float(v[0]) for k, v in errs.items()}}
+    return out
+
+
+def report_fine(r: dict) -> str:
+    n, t = r["grid"], r["t_end"]
+    lines = [f"-- tumour on {n} x {n} (dx = {r['dx']:.3g}), dt = 0.002, t = {t:g}: {r['status']} --"]
+    lines.append(f"  wall time {r['wall_time']:.1f} s = {r['wall_time'] / 60:.1f} min (compute {r['compute']:.1f} s, "
+                 f"{r['steps'] / max(r['compute'], 1e-9):.1f} steps/s)")
+    if t < 30:
+        per = r["compute"] / r["steps"]
+        lines.append(f"  EXTRAPOLATED to t = 30 at the mean cost per step so far ({per * 1e3:.1f} ms): "
+                     f"{per * 15000 / 60:.1f} min (the cost per step grows as the cells spread: a lower estimate)")
+    lines.append(f"  feasible because f is updated only on the support of H (points within "
+                 f"{r['cutoff_radius']:.2f} of a cell): at most {r['support_max']:.0f} of {r['points']} points "
+                 f"({100 * r['support_max'] / r['points']:.1f} %), {r['support_mean']:.0f} on average;")
+    lines.append(f"  the fourth-order term is implicit only where H > {r['h_explicit']:.2g} (explicit Euler is stable "
+                 f"below), solved by CG in {r['cg_per_step']:.1f} iterations per step (max {r['cg_max']}); "
+                 f"dt = 0.002 is stable there while explicit Euler would need dt < "
+                 f"{_euler_dt_max(r['dx']):.2g} ({0.002 / _euler_dt_max(r['dx']):.0f} substeps)")
+    if "compare" in r:
+        c = r["compare"]
+        lines.append(f"  change from {c['grid']} x {c['grid']} to {n} x {n} at t = {t:g}: f RMS {c['field_l2']:.3g}, "
+                     f"f max {c['field_max']:.3g}, cells RMS {c['cells_rms']:.3g}, vessel area {c['vessel_area']:.3g}"
+                     f" (relative)")
+    return "\n".join(lines)
+
+
+def _euler_dt_max(dx: float) -> float:
+    from ..config import explicit_dt_limit
+
+    return explicit_dt_limit("euler", [dx, dx], 1.0, 1.0, 10.0)
+
+
+# --- main ---------------------------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m angio_sweep.studies.bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", default=str(DEFAULT_DATA), help=f"work-precision table (default {DEFAULT_DATA})")
+    p.add_argument("--measure", default="field_l2")
+    p.add_argument("--time", type=float, help="error time (default: the study's t_end)")
+    p.add_argument("--targets", type=float, nargs="+", default=[1e-2, 1e-3])
+    p.add_argument("--total", action="store_true", help="total error (vs the study's reference) instead of time error")
+    p.add_argument("--grids", nargs="+", help="grids to report, e.g. 256x256 (default: all method grids)")
+    p.add_argument("--lower-bound-grids", type=int, nargs="*", default=[512],
+                   help="grids for py-pde explicit Euler's lower bound (default 512)")
+    p.add_argument("--fine", action="store_true", help="run the 1000 x 1000 scene (about half an hour)")
+    p.add_argument("--fine-n", type=int, default=1000)
+    p.add_argument("--fine-t-end", type=float, default=30.0)
+    p.add_argument("--json", help="also write the figures to this JSON file")
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    figures: dict = {}
+    path = Path(args.data)
+    if path.is_file():
+        table = read_table(path)
+        t = float(table["time"].values.max()) if args.time is None else args.time
+        print(f"== {table.attrs['study']} ({path}): {table.attrs['scene']}, {table.attrs['noise']}; "
+              f"reference {table.attrs['reference']} ==")
+        grids = args.grids or sorted(dict.fromkeys(str(g) for g in table["grid"].values[rows_where(table, role="method")]),
+                                     key=lambda g: math.prod(int(v) for v in g.split("x")))
+        for grid in grids:
+            text, fig = report_grid(table, grid, args.measure, t, args.targets, args.total)
+            print(text, flush=True)
+            figures[grid] = fig
+        for n in args.lower_bound_grids:
+            lb = euler_lower_bound(n, t)
+            figures[f"euler_lower_bound_{n}"] = lb
+            line = (f"-- py-pde explicit Euler on {n} x {n}: dt_max {lb['dt_max']:.3g} -> at least "
+                    f"{lb['field_steps']:.3g} field steps to t = {t:g} at {lb['per_field_step'] * 1e3:.2f} ms each: "
+                    f">= {lb['lower_bound'] / 60:.0f} min whatever its dt (probe {lb['status']})")
+            grid = f"{n}x{n}"
+            if grid in figures:
+                for target, entry in figures[grid]["ratios"].items():
+                    if entry:
+                        line += (f"\n   error {target}: fastest {entry['fastest']} {entry['fastest_time']:.3g} s -> "
+                                 f"ratio >= {lb['lower_bound'] / entry['fastest_time']:.0f}x")
+            print(line, flush=True)
+    else:
+        print(f"(no work-precision table at {path}: run 'angio-sweep study experiments/wp-tumour.toml')")
+    if args.fine:
+        r = fine_run(args.fine_n, args.fine_t_end)
+        figures["fine"] = r
+        print(report_fine(r), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

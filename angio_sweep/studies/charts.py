@@ -1,0 +1,397 @@
+"""Charts of a study, from its results table alone (matplotlib, Agg canvas, no pyplot state).
+
+- ``workprecision_figure``: error against compute time on log-log axes, in the
+  style of DifferentialEquations.jl's work-precision diagrams. One panel per
+  grid with the time-discretisation error (against the same-grid reference),
+  one line per method through its dt refinements, points labelled with dt and
+  grid; a last panel with the total error against the study's reference, one
+  line per method through its cheapest points over all grids and dts (its
+  Pareto front). The subtitle says which noise the runs used and how converged
+  the reference is; failed and capped runs are listed under the chart.
+- ``dt_order_figure`` / ``dx_order_figure``: error against dt (per grid, time
+  error) and against dx (total error) with the fitted orders written in the legend.
+- ``stability_figure``: per method, the (dx, dt) map marking stable runs and
+  failures by kind, with explicit Euler's limit dt_max(dx) at H = 1 as a line.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+from .errors import MEASURE_TEXT
+from .stability import limit_curve
+from .workprecision import (
+    _spatial_sequence,
+    charted_total,
+    convergence_evidence,
+    evidence_text,
+    fit_order,
+    pareto_front,
+    rows_where,
+    value_at,
+)
+
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
+           "#bcbd22")
+OUTCOME_STYLE = {  # stability outcome: marker, colour, filled
+    "stable": ("o", "#2ca02c", True),
+    "non-finite": ("X", "#d62728", True),
+    "band": ("^", "#ff7f0e", True),
+    "energy": ("s", "#9467bd", True),
+    "no convergence": ("D", "#7f7f7f", True),
+    "budget": ("P", "#000000", False),
+    "error": ("*", "#8c564b", True),
+    "missing": ("o", "#cccccc", False),
+}
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save(fig: Figure, path) -> Path:
+    """Write a figure as PNG (the folder is created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, bbox_inches="tight")
+    return path
+
+
+def method_styles(methods) -> dict[str, dict]:
+    """One colour and marker per method, stable across a study's figures."""
+    return {m: {"color": COLOURS[i % len(COLOURS)], "marker": MARKERS[i % len(MARKERS)]}
+            for i, m in enumerate(methods)}
+
+
+def _methods(table) -> list[str]:
+    rows = rows_where(table, role="method")
+    return list(dict.fromkeys(str(m) for m in table["method"].values[rows]))
+
+
+def _grid_label(grid: str) -> str:
+    n = grid.split("x")
+    return f"{n[0]}²" if len(set(n)) == 1 and len(n) == 2 else grid
+
+
+def _grids(table) -> list[str]:
+    rows = rows_where(table, role="method")
+    grids = dict.fromkeys(str(g) for g in table["grid"].values[rows])
+    return sorted(grids, key=lambda g: np.prod([int(v) for v in g.split("x")]))
+
+
+def _method_rows(table, method: str, grid: str | None = None) -> np.ndarray:
+    rows = np.intersect1d(rows_where(table, role="method"), rows_where(table, method=method))
+    if grid is not None:
+        rows = np.intersect1d(rows, rows_where(table, grid=grid))
+    return rows
+
+
+def _finite(table, rows, name, t):
+    rows = np.asarray(rows, dtype=np.int64)
+    cost = value_at(table, "compute_time", rows, t)
+    err = value_at(table, name, rows, t)
+    ok = np.isfinite(cost) & np.isfinite(err) & (err > 0) & (cost > 0)
+    return rows[ok], cost[ok], err[ok]
+
+
+def _annotate(ax, x, y, text, color):
+    ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 3), fontsize=6.5, color=color, alpha=0.9)
+
+
+def _time_error_panel(ax, table, grid, measure, t, styles):
+    for method in _methods(table):
+        rows, cost, err = _finite(table, _method_rows(table, method, grid), f"{measure}_grid", t)
+        if rows.size == 0:
+            continue
+        order = np.argsort(-table["dt"].values[rows])
+        style = styles[method]
+        ax.plot(cost[order], err[order], label=method, lw=1.4, ms=5, **style)
+        for i, c, e in zip(rows[order], cost[order], err[order]):
+            _annotate(ax, c, e, f"{table['dt'].values[i]:g}, {_grid_label(grid)}", style["color"])
+    ref_dt = table.attrs.get("reference_dt", np.nan)
+    ax.set_title(f"time error on {_grid_label(grid)} (vs {_grid_label(grid)} at dt = {ref_dt:g})", fontsize=9)
+
+
+def _total_error_panel(ax, table, measure, t, styles):
+    total = charted_total(table)
+    for method in _methods(table):
+        rows, cost, err = _finite(table, np.intersect1d(total, _method_rows(table, method)), measure, t)
+        if rows.size == 0:
+            continue
+        style = styles[method]
+        front = pareto_front(cost, err)
+        ax.plot(cost, err, ls="none", ms=4, alpha=0.35, marker=style["marker"], color=style["color"])
+        ax.plot(cost[front], err[front], label=method, lw=1.4, ms=5, **style)
+        for k in front:
+            i = rows[k]
+            _annotate(ax, cost[k], err[k], f"{table['dt'].values[i]:g}, {_grid_label(str(table['grid'].values[i]))}",
+                      style["color"])
+    ax.set_title(f"total error vs the reference ({_grid_label(table.attrs['reference_grid'])}, "
+                 f"dt = {table.attrs.get('reference_dt', np.nan):g})\nline: each method's cheapest points "
+                 f"(faint: the others)", fontsize=9)
+
+
+def _notes(table, t) -> list[str]:
+    """Failed runs, runs that stop before t, methods absent at t: said under the chart."""
+    notes = []
+    methods = rows_where(table, role="method")
+    failed = methods[table["status"].values[methods] != "completed"]
+    seen = set()
+    for i in failed:
+        key = (str(table["method"].values[i]), str(table["grid"].values[i]), float(table["dt"].values[i]))
+        if key in seen:
+            continue
+        seen.add(key)
+        kind = str(table["failure_kind"].values[i]) or str(table["status"].values[i])
+        notes.append(f"FAILED: {key[0]}, {_grid_label(key[1])}, dt = {key[2]:g}: {kind} at step "
+                     f"{int(table['failure_step'].values[i])}")
+    short = {}
+    for i in methods:
+        if table["t_end"].values[i] < t - 1e-9:
+            short.setdefault(str(table["method"].values[i]), float(table["t_end"].values[i]))
+    for method, t_end in short.items():
+        notes.append(f"NOT CHARTED at t = {t:g}: {method} runs only to t = {t_end:g} (cost cap); see the "
+                     f"t <= {t_end:g} chart")
+    return notes
+
+
+def _tick_text(value, _pos=None) -> str:
+    """'2e-04', '0.05', '3': short labels for log axes that may span less than a decade."""
+    if value <= 0:
+        return ""
+    exponent = int(np.floor(np.log10(value)))
+    return f"{value:g}" if -2 <= exponent <= 3 else f"{value / 10**exponent:g}e{exponent}"
+
+
+def _decorate_loglog(ax, xlabel, ylabel):
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0), numticks=12))
+        axis.set_major_formatter(FuncFormatter(_tick_text))
+        axis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel(xlabel, fontsize=8.5)
+    ax.set_ylabel(ylabel, fontsize=8.5)
+    ax.grid(True, which="major", alpha=0.3)
+    ax.grid(True, which="minor", alpha=0.1)
+    ax.tick_params(labelsize=7.5)
+
+
+def _header(fig, table, measure, t, what: str):
+    ev = convergence_evidence(table, measure, t)
+    fig.suptitle(f"{what}: {table.attrs['scene']} scene, {MEASURE_TEXT[measure]} at t = {t:g}", fontsize=12,
+                 fontweight="bold", y=0.995)
+    fig.text(0.5, 0.968, f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n"
+             f"{evidence_text(ev, short=True)}", ha="center", va="top", fontsize=7.5)
+
+
+def _footer(fig, lines):
+    if lines:
+        fig.text(0.01, 0.005, "\n".join(lines[:14]) + ("\n..." if len(lines) > 14 else ""), ha="left",
+                 va="bottom", fontsize=7, family="monospace")
+
+
+def _layout(n_panels: int, ncols: int = 3):
+    nrows = int(np.ceil(n_panels / ncols))
+    return nrows, min(ncols, n_panels)
+
+
+def workprecision_figure(table, measure: str = "field_l2", t: float | None = None) -> Figure:
+    """Error against compute time, log-log: one panel per grid (time error) and one of the total error."""
+    t = float(table["time"].values.max()) if t is None else float(t)
+    styles = method_styles(_methods(table))
+    grids = _grids(table)
+    nrows, ncols = _layout(len(grids) + 1)
+    notes = _notes(table, t)
+    fig = _new_figure(5.4 * ncols, 4.3 * nrows + 1.3 + 0.12 * len(notes[:14]))
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    xlabel = f"compute time to t = {t:g} [s] (no set-up, no compilation)"
+    for ax, grid in zip(axes, grids):
+        _time_error_panel(ax, table, grid, measure, t, styles)
+        _decorate_loglog(ax, xlabel, f"error: {MEASURE_TEXT[measure]}")
+    _total_error_panel(axes[len(grids)], table, measure, t, styles)
+    _decorate_loglog(axes[len(grids)], xlabel, f"error: {MEASURE_TEXT[measure]}")
+    for ax in axes[len(grids) + 1:]:
+        ax.set_visible(False)
+    handles = [Line2D([], [], lw=1.4, **styles[m], label=m) for m in styles]
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.925), ncol=min(4, len(handles)),
+               fontsize=8, frameon=False)
+    fig.subplots_adjust(top=0.84 - 0.02 * nrows, bottom=0.08 + 0.012 * len(notes[:14]) / nrows, hspace=0.45,
+                        wspace=0.28)
+    _header(fig, table, measure, t, "Work-precision")
+    _footer(fig, notes)
+    return fig
+
+
+def _slope_guide(ax, x, y, order: float, label: str):
+    x = np.asarray(x, float)
+    if x.size < 2 or not np.all(np.isfinite(y)):
+        return
+    xs = np.array([x.min(), x.max()])
+    y0 = np.nanmax(y) * 1.6
+    ax.plot(xs, y0 * (xs / xs.max()) ** order, color="0.5", ls="--", lw=0.9, label=label)
+
+
+def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) -> Figure:
+    """Time error against dt per grid, one line per method, fitted order in the legend."""
+    t = float(table["time"].values.max()) if t is None else float(t)
+    styles = method_styles(_methods(table))
+    grids = _grids(table)
+    nrows, ncols = _layout(len(grids))
+    fig = _new_figure(5.2 * ncols, 4.2 * nrows + 1.2)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    for ax, grid in zip(axes, grids):
+        all_dt = []
+        all_err = []
+        for method in _methods(table):
+            rows = _method_rows(table, method, grid)
+            rows = rows[np.isfinite(value_at(table, f"{measure}_grid", rows, t))]
+            if rows.size == 0:
+                continue
+            dt = table["dt"].values[rows]
+            err = value_at(table, f"{measure}_grid", rows, t)
+            order = np.argsort(dt)
+            p = fit_order(dt, err)
+            ax.plot(dt[order], err[order], lw=1.4, ms=5, label=f"{method}: order {p:.2f}", **styles[method])
+            all_dt += list(dt)
+            all_err += list(err)
+        if all_dt:
+            _slope_guide(ax, all_dt, all_err, 1.0, "slope 1")
+        _decorate_loglog(ax, "dt (cell step)", f"time error: {MEASURE_TEXT[measure]}")
+        ax.set_title(f"{_grid_label(grid)} (vs {_grid_label(grid)} at dt = {table.attrs['reference_dt']:g})",
+                     fontsize=9)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes[len(grids):]:
+        ax.set_visible(False)
+    fig.subplots_adjust(top=0.80 if nrows == 1 else 0.88, hspace=0.35, wspace=0.28)
+    _header(fig, table, measure, t, "Error against dt")
+    return fig
+
+
+def _common_dt(table, method: str) -> float | None:
+    """The smallest dt a method was run at on two or more grids coarser than the reference."""
+    rows = np.intersect1d(charted_total(table), _method_rows(table, method))
+    dts, counts = np.unique(table["dt"].values[rows], return_counts=True)
+    shared = dts[counts >= 2]
+    return float(shared.min()) if shared.size else None
+
+
+def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) -> Figure:
+    """Total error against dx: the reference stepper at dt_ref (spatial error alone) and each method."""
+    t = float(table["time"].values.max()) if t is None else float(t)
+    styles = method_styles(_methods(table))
+    fig = _new_figure(7.5, 5.6)
+    ax = fig.subplots()
+    dx, err = _spatial_sequence(table, measure, t)
+    xs = list(dx)
+    if dx.size:
+        ax.plot(dx, err, color="k", marker="o", lw=2,
+                label=f"reference stepper at dt = {table.attrs['reference_dt']:g}: order {fit_order(dx, err):.2f}")
+    for method in _methods(table):
+        dt = _common_dt(table, method)
+        if dt is None:
+            continue
+        rows = np.intersect1d(np.intersect1d(charted_total(table), _method_rows(table, method)),
+                              np.flatnonzero(np.isclose(table["dt"].values, dt)))
+        dx = table["dx"].values[rows]
+        err = value_at(table, measure, rows, t)
+        order = np.argsort(dx)
+        ax.plot(dx[order], err[order], lw=1.2, ms=5, alpha=0.8,
+                label=f"{method}, dt = {dt:g}: order {fit_order(dx, err):.2f}", **styles[method])
+        xs += list(dx)
+    a5 = float(table.attrs.get("a5", np.nan))
+    ref_dx = float(table["dx"].values[rows_where(table, role="reference")][0])
+    for x, text in ((a5, "dx = a5"), (a5 / 2, "a5 / 2"), (ref_dx, "reference")):
+        ax.axvline(x, color="0.6", ls=":", lw=1)
+        ax.text(x, 0.02, f" {text}", transform=ax.get_xaxis_transform(), fontsize=7, color="0.4")
+    if xs:
+        lo, hi = min(xs + [a5 / 2, ref_dx]), max(xs)
+        ax.set_xlim(lo / 1.3, hi * 1.3)
+    _decorate_loglog(ax, "dx (grid spacing)", f"total error: {MEASURE_TEXT[measure]}")
+    ax.legend(fontsize=7, loc="best")
+    fig.subplots_adjust(top=0.80)
+    _header(fig, table, measure, t, "Error against dx")
+    return fig
+
+
+# --- stability maps ------------------------------------------------------------------------
+
+
+def _limits(table, dx, solver: str = "euler") -> np.ndarray:
+    a = table.attrs
+    return limit_curve(dx, float(a["param_D"]), float(a["param_M"]), float(a["param_mu"]), int(a.get("dim", 2)),
+                       solver)
+
+
+def stability_figure(table) -> Figure:
+    """Per method: stable / failed (by kind) on the (dx, dt) map, explicit Euler's limit as a line."""
+    methods = list(dict.fromkeys(str(m) for m in table["method"].values))
+    nrows, ncols = _layout(len(methods), 4)
+    fig = _new_figure(4.4 * ncols, 3.9 * nrows + 1.4)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    dx_all = table["dx"].values.astype(float)
+    dx_line = np.geomspace(dx_all.min() / 1.3, dx_all.max() * 1.3, 100)
+    euler = _limits(table, dx_line)
+    for ax, method in zip(axes, methods):
+        rows = np.flatnonzero(table["method"].values == method)
+        for kind, (marker, colour, filled) in OUTCOME_STYLE.items():
+            sel = rows[np.where(table["stable"].values[rows].astype(bool), "stable",
+                                table["failure_kind"].values[rows].astype(str)) == kind]
+            if sel.size == 0:
+                continue
+            ax.scatter(table["dx"].values[sel], table["field_dt"].values[sel], marker=marker, s=46,
+                       c=colour if filled else "none", edgecolors=colour, linewidths=1.2, zorder=3)
+            if kind != "stable":
+                for i in sel:
+                    ax.annotate(str(int(table["failure_step"].values[i])), (table["dx"].values[i],
+                                table["field_dt"].values[i]), textcoords="offset points", xytext=(5, -3),
+                                fontsize=6, color=colour)
+        ax.plot(dx_line, euler, color="k", lw=1.2)
+        solver = str(table["solver"].values[rows[0]])
+        if solver in ("runge-kutta", "adams-bashforth"):
+            ax.plot(dx_line, _limits(table, dx_line, solver), color="k", lw=1.0, ls="--")
+        _decorate_loglog(ax, "dx", "field dt")
+        ax.set_title(method, fontsize=9)
+    for ax in axes[len(methods):]:
+        ax.set_visible(False)
+    handles = [Line2D([], [], ls="none", marker=m, markersize=7, markerfacecolor=c if f else "none",
+                      markeredgecolor=c, label=k) for k, (m, c, f) in OUTCOME_STYLE.items() if k != "missing"]
+    handles.append(Line2D([], [], color="k", lw=1.2, label="explicit Euler limit at H = 1"))
+    handles.append(Line2D([], [], color="k", lw=1.0, ls="--", label="RK limit at H = 1 (RK panels)"))
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.935), ncol=5, fontsize=8, frameon=False)
+    fig.suptitle(f"Stability maps: {table.attrs['scene']} scene, {int(table.attrs['steps'])} steps per point",
+                 fontsize=12, fontweight="bold", y=0.995)
+    fig.text(0.5, 0.965, f"{table.attrs['noise']}  |  checks: {table.attrs['checks']}  |  number: step at which "
+             f"the failure was detected", ha="center", va="top", fontsize=8)
+    fig.subplots_adjust(top=0.80 if nrows == 1 else 0.86, hspace=0.4, wspace=0.3)
+    return fig
+
+
+# --- everything for a study ------------------------------------------------------------------
+
+
+def chart_study(table, out_dir, measures=("field_l2", "cells_rms"), times=None) -> list[Path]:
+    """Every chart of a work-precision table, as PNGs in ``out_dir``; returns the paths."""
+    out_dir = Path(out_dir)
+    times = list(table["time"].values) if times is None else list(times)
+    paths = []
+    for t in times:
+        for measure in measures:
+            tag = f"{measure}_t{t:g}"
+            paths.append(save(workprecision_figure(table, measure, t), out_dir / f"workprecision_{tag}.png"))
+            paths.append(save(dt_order_figure(table, measure, t), out_dir / f"error_vs_dt_{tag}.png"))
+            paths.append(save(dx_order_figure(table, measure, t), out_dir / f"error_vs_dx_{tag}.png"))
+    return paths
+
+
+def chart_stability(table, out_dir) -> list[Path]:
+    return [save(stability_figure(table), Path(out_dir) / "stability_map.png")]

@@ -1,0 +1,176 @@
+"""Command-line entry points of the studies (wired into ``angio-sweep`` as subcommands).
+
+    angio-sweep study FILE [--out DIR] [--retry-failed] [--charts-only] [--quiet]
+    angio-sweep suggest SCENE --tol 1e-2 [--measure field_l2] [--time T] [--data FILE ...]
+
+``study_main(argv)`` and ``suggest_main(argv)`` take the arguments after the
+subcommand and return the exit status: 0 done, 2 a bad input (the message
+names the file and key; nothing is run or written), 1 nothing meets the
+tolerance (suggest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..config import ConfigError
+
+EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
+
+
+def _study_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="angio-sweep study",
+                                description="Run a study file (work-precision or stability), resuming finished "
+                                            "runs, then write its table and charts under results/<name>/.")
+    p.add_argument("file", help="study file (TOML), e.g. experiments/wp-tumour.toml")
+    p.add_argument("--out", help="output folder (default results/<study name>/)")
+    p.add_argument("--retry-failed", action="store_true", help="run failed runs again (default: a failure is kept)")
+    p.add_argument("--charts-only", action="store_true", help="redraw the charts from the existing table")
+    p.add_argument("--quiet", action="store_true", help="no line per run")
+    return p
+
+
+def _charts(study, table, out: Path) -> list[Path]:
+    from . import charts
+
+    if study.kind == "stability":
+        return charts.chart_stability(table, out)
+    return charts.chart_study(table, out, measures=study.measures, times=study.chart_times)
+
+
+def _read_existing(study, out: Path):
+    if study.kind == "stability":
+        from .stability import TABLE_NAME, read_table
+    else:
+        from .workprecision import TABLE_NAME, read_table
+    path = out / TABLE_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no results table yet (run the study without --charts-only)")
+    return read_table(path)
+
+
+def study_main(argv=None) -> int:
+    """``angio-sweep study FILE [--out DIR]``: run a study, then chart it."""
+    from .spec import load_study
+
+    args = _study_parser().parse_args(argv)
+    try:
+        study = load_study(args.file)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    out = study.output_dir(args.out)
+    log = (lambda _m: None) if args.quiet else (lambda m: print(m, flush=True))
+    try:
+        if args.charts_only:
+            table = _read_existing(study, out)
+        elif study.kind == "stability":
+            from .stability import run_map
+
+            table, out = run_map(study, args.out, log=log, retry_failed=args.retry_failed)
+        else:
+            from .workprecision import run_study
+
+            table, out = run_study(study, args.out, log=log, retry_failed=args.retry_failed)
+    except (FileNotFoundError, PermissionError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    paths = _charts(study, table, out)
+    print(f"{study.name}: table in {out}, {len(paths)} charts:")
+    for path in paths:
+        print(f"  {path}")
+    if study.kind == "work-precision":
+        print(table.attrs["convergence_summary"])
+    return EXIT_OK
+
+
+# --- suggest --------------------------------------------------------------------------------
+
+
+def _suggest_parser() -> argparse.ArgumentParser:
+    from .errors import MEASURE_TEXT
+
+    p = argparse.ArgumentParser(prog="angio-sweep suggest",
+                                description="The cheapest grid and dt (and method) that meet an accuracy, from "
+                                            "work-precision results: total error against the study's reference.")
+    p.add_argument("scene", help="scene name, e.g. tumour")
+    p.add_argument("--tol", type=float, required=True, help="largest acceptable error, e.g. 1e-2")
+    p.add_argument("--measure", default="field_l2", choices=list(MEASURE_TEXT),
+                   help="error measure (default field_l2: f, RMS over the domain)")
+    p.add_argument("--time", type=float, help="time at which the error counts (default: the study's t_end)")
+    p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every results/*/workprecision.nc "
+                                             "of this scene)")
+    p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
+    return p
+
+
+def _tables(scene: str, data) -> list[tuple[Path, object]]:
+    from .spec import RESULTS_ROOT
+    from .workprecision import TABLE_NAME, read_table
+
+    paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{TABLE_NAME}"))
+    out = []
+    for path in paths:
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such results table")
+        table = read_table(path)
+        if table.attrs.get("scene") == scene:
+            out.append((path, table))
+        elif data:
+            raise ValueError(f"{path}: results of scene '{table.attrs.get('scene')}', not '{scene}'")
+    return out
+
+
+def _pick_text(p: dict) -> str:
+    return (f"grid {p['grid']} (dx = {p['dx']:.4g}), dt = {p['dt']:g}, {p['method']}: error {p['error']:.3g}, "
+            f"compute time to t = {p['time']:g}: {p['compute_time']:.3g} s (whole run with set-up: "
+            f"{p['wall_time']:.3g} s)")
+
+
+def suggest_main(argv=None) -> int:
+    """``angio-sweep suggest SCENE --tol TOL``: print the cheapest (grid, dt) meeting TOL and its time."""
+    from ..scenes import scene_names
+    from .errors import MEASURE_TEXT
+    from .workprecision import suggest
+
+    args = _suggest_parser().parse_args(argv)
+    if args.scene not in scene_names():
+        print(f"error: unknown scene '{args.scene}'; expected one of: {', '.join(scene_names())}", file=sys.stderr)
+        return EXIT_INPUT
+    if not args.tol > 0:
+        print(f"error: --tol must be > 0, got {args.tol}", file=sys.stderr)
+        return EXIT_INPUT
+    try:
+        tables = _tables(args.scene, args.data)
+        if not tables:
+            raise FileNotFoundError(f"no work-precision results for scene '{args.scene}' (run e.g. "
+                                    f"'angio-sweep study experiments/wp-{args.scene}.toml', or pass --data)")
+        picks = []
+        for path, table in tables:
+            picks += [{**p, "source": str(path), "reference": table.attrs["reference"], "noise": table.attrs["noise"]}
+                      for p in suggest(table, args.tol, args.measure, args.time)]
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    picks.sort(key=lambda p: p["compute_time"])
+    what = f"{MEASURE_TEXT[args.measure]} within {args.tol:g}"
+    if not picks:
+        print(f"{args.scene}: no run in {', '.join(str(p) for p, _ in tables)} has {what} "
+              f"(total error, space and time, against each study's reference)")
+        return EXIT_NONE
+    best = picks[0]
+    print(f"{args.scene}: {what} at t = {best['time']:g}")
+    print(f"  use {_pick_text(best)}")
+    print(f"  from {best['source']} (reference {best['reference']}; {best['noise']})")
+    coarsest = min(picks, key=lambda p: (p["points"], -p["dt"], p["compute_time"]))
+    if coarsest is not best:
+        print(f"  coarsest grid that meets it: {_pick_text(coarsest)}")
+    for p in picks[1: 1 + args.show]:
+        print(f"  or  {_pick_text(p)}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(study_main())
