@@ -1,0 +1,463 @@
+"""Studies: study files, error measures, work-precision runs and charts, stability maps, suggest.
+
+The numerical claims checked here: the semi-implicit stepper's fitted order in
+dt on a work-precision study is 1 +- 0.25; py-pde's explicit Euler (one field
+step per cell step) fails on a stability map where dt is far beyond its limit
+(explicit_h_limit) and stays bounded below it, while the semi-implicit stepper
+stays bounded everywhere on the map.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import textwrap
+
+import numpy as np
+import pytest
+import xarray as xr
+from matplotlib.lines import Line2D
+
+from angio_sweep.config import ConfigError, explicit_dt_limit
+from angio_sweep.model.solvers import explicit_h_limit
+from angio_sweep.studies import charts
+from angio_sweep.studies.cli import study_main, suggest_main
+from angio_sweep.studies.errors import cells_rms, common_grid, field_errors, run_errors, vessel_area_error
+from angio_sweep.studies.spec import load_study
+from angio_sweep.studies.stability import outcome, read_table as read_stability, run_map
+from angio_sweep.studies.workprecision import (
+    FORMAT,
+    RunClock,
+    BudgetExceeded,
+    fit_order,
+    pareto_front,
+    read_table,
+    rows_where,
+    run_study,
+    suggest,
+    time_at_error,
+    value_at,
+)
+
+EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "experiments")
+
+
+def _write(tmp_path, text: str, name: str = "study.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+# --- study files ------------------------------------------------------------------------------
+
+VALID = """
+[study]
+name = "s"
+kind = "work-precision"
+scene = "tumour"
+times = [0.2, 0.4]
+
+[params]
+noise = 0.0
+
+[time]
+t_end = 0.4
+
+[reference]
+dt = 0.000125
+grid = 128
+
+[[method]]
+label = "semi-implicit"
+stepper = { name = "semi-implicit" }
+dt = [0.004, 0.002]
+grid = [64]
+"""
+
+
+def test_valid_study_file_expands_into_validated_runs(tmp_path):
+    study = load_study(_write(tmp_path, VALID))
+    roles = [r.role for r in study.runs]
+    assert roles[:3] == ["reference", "reference-dt-check", "reference-grid-check"]
+    assert roles.count("method") == 2
+    # the grid check (dt_ref on 64) is also the same-grid reference of the method grid: one run file
+    grid_ref = [r for r in study.runs if r.role == "grid-reference"][0]
+    check = [r for r in study.runs if r.role == "reference-grid-check"][0]
+    assert grid_ref.run_id == check.run_id and grid_ref.shape == (64, 64)
+    assert all(r.config.params.noise == 0 for r in study.runs)
+    assert study.noise_text.startswith("noise off")
+    assert all(r.config.output.field_interval == pytest.approx(0.2) for r in study.runs)
+
+
+@pytest.mark.parametrize(("old", "new", "expected"), [
+    ('kind = "work-precision"', 'kind = "work precision"', "'study.kind': expected 'work-precision' or 'stability'"),
+    ('scene = "tumour"', 'scene = "tumor"', "'study.scene': expected one of"),
+    ("dt = [0.004, 0.002]", "dts = [0.004, 0.002]", "unknown key 'method[0].dts' (did you mean 'dt'?)"),
+    ("dt = [0.004, 0.002]", "dt = [0.004, -0.002]", "'method[0].dt': expected finite values > 0"),
+    ("dt = [0.004, 0.002]", 'dt = [0.004, "a"]', "'method[0].dt[1]': expected a number, got 'a'"),
+    ("grid = [64]", "grid = [64.0]", "'method[0].grid': expected grids as integers >= 4"),
+    ("grid = [64]", "grid = [[64, 64, 64]]", "'method[0].grid': expected 2 entries per grid"),
+    ("[reference]", "[refrence]", "unknown key 'refrence' (did you mean 'reference'?)"),
+    ("dt = 0.000125", "dt = 0.004", "'reference.dt': expected a dt finer than every method dt (finest: 0.002)"),
+    ("grid = 128", "grid = 32", "'reference.grid': expected a grid at least as fine as every method grid"),
+    ("[time]", "[grid]\nshape = [64, 64]\n[time]", "'grid.shape': a study varies the grid"),
+    ("t_end = 0.4", "t_end = 0.4\ndt = 0.002", "'time.dt': a study varies dt"),
+    ("noise = 0.0", "mu = -1.0", "method[0] 'semi-implicit' at dt = 0.004, grid [64, 64]: 'params.mu': expected"),
+    ("times = [0.2, 0.4]", "times = [0.2, 0.5]", "'study.times': expected times <= time.t_end = 0.4"),
+    ('stepper = { name = "semi-implicit" }', 'stepper = { name = "semi-implicit" }\nsubsteps = 3',
+     "'method[0].substeps': applies to py-pde steppers"),
+    ('stepper = { name = "semi-implicit" }', 'stepper = { name = "pypde", solver = "implicit" }\nsubsteps = "stable"',
+     "\"stable\" applies to explicit fixed-step solvers"),
+    ('stepper = { name = "semi-implicit" }\ndt = [0.004, 0.002]\ngrid = [64]',
+     'stepper = { name = "pypde", solver = "euler" }\ndt = [0.004, 0.002]\ngrid = [128]',
+     "'stepper.substeps': expected a field dt = time.dt / substeps within the stability limit"),
+    ("noise = 0.0", "noise = 1.0\n[noise]\nkind = \"ou\"\ndt_path = 0.0005",
+     "dt = 0.000125 must be a whole multiple of noise.dt_path = 0.0005"),
+    ("[study]", "[study]\nsteps = 10", "'study.steps' belongs to a stability study"),
+])
+def test_malformed_study_files_are_rejected_naming_file_and_key(tmp_path, old, new, expected):
+    assert old in VALID
+    path = _write(tmp_path, VALID.replace(old, new, 1))
+    with pytest.raises(ConfigError) as err:
+        load_study(path)
+    message = str(err.value)
+    assert message.startswith(str(path)), message
+    assert expected in message, message
+
+
+def test_missing_reference_syntax_errors_and_missing_files(tmp_path):
+    no_ref = VALID[: VALID.index("[reference]")] + VALID[VALID.index("[[method]]"):]
+    with pytest.raises(ConfigError, match=r"missing section \[reference\]"):
+        load_study(_write(tmp_path, no_ref))
+    with pytest.raises(ConfigError, match="TOML syntax error") as err:
+        load_study(_write(tmp_path, VALID.replace('label = "semi-implicit"', 'label = "semi-implicit'), "bad.toml"))
+    assert 'label = "semi-implicit' in str(err.value) and "line 19" in str(err.value)  # the offending line, quoted
+    with pytest.raises(ConfigError, match="study file not found"):
+        load_study(tmp_path / "absent.toml")
+    twice = VALID + '[[method]]\nlabel = "semi-implicit"\nstepper = { name = "pypde" }\ndt = [0.002]\ngrid = [16]\n'
+    with pytest.raises(ConfigError, match="used by another method with a different stepper"):
+        load_study(_write(tmp_path, twice, "twice.toml"))
+
+
+def test_shipped_study_files_load():
+    for name in ("wp-quick.toml", "wp-tumour.toml", "wp-sprouting.toml", "stability-map.toml"):
+        study = load_study(os.path.join(EXPERIMENTS, name))
+        assert study.runs and all(r.config.params.noise == 0 for r in study.runs), name
+
+
+def test_stable_substeps_keep_explicit_euler_within_its_limit(tmp_path):
+    text = VALID.replace('stepper = { name = "semi-implicit" }',
+                         'stepper = { name = "pypde", solver = "euler" }\nsubsteps = "stable"')
+    text = text.replace("grid = [64]", "grid = [256]").replace("grid = 128", "grid = 512")
+    study = load_study(_write(tmp_path, text))
+    for r in (r for r in study.runs if r.role == "method"):
+        p = r.config.params
+        limit = explicit_dt_limit("euler", r.config.grid.spacing, p.D, p.M, p.mu)
+        assert r.field_dt <= limit < r.dt / (r.substeps - 1)
+
+
+# --- error measures on synthetic datasets ---------------------------------------------------------
+
+
+def _dataset(n: int, f_of_x, positions, times=(0.5, 1.0)) -> xr.Dataset:
+    """A run-like dataset on the paper's domain: f(time, x, y), position(cell_time, cell, axis)."""
+    dx = 50.0 / n
+    x = (np.arange(n) + 0.5) * dx
+    y = -25.0 + (np.arange(n) + 0.5) * dx
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    f = np.stack([f_of_x(X, Y) for _ in times])
+    pos = np.broadcast_to(np.asarray(positions, float), (len(times), *np.shape(positions)))
+    return xr.Dataset({"f": (("time", "x", "y"), f), "position": (("cell_time", "cell", "axis"), pos)},
+                      coords={"time": list(times), "cell_time": list(times), "x": x, "y": y, "axis": ["x", "y"]})
+
+
+def test_identical_runs_have_zero_error():
+    cells = [[1.0, 2.0], [3.0, -4.0]]
+    a = _dataset(64, lambda X, Y: 1 - np.exp(-((X - 20) ** 2 + Y**2) / 4), cells)
+    errors = run_errors(a, a.copy(deep=True), [0.5, 1.0])
+    for name in ("field_l2", "field_max", "cells_rms", "vessel_area"):
+        np.testing.assert_array_equal(errors[name], 0.0, err_msg=name)
+
+
+def test_shifted_field_on_a_finer_grid_gives_the_expected_rms():
+    """A linear field is interpolated exactly: f_ref = f + s/50 everywhere, so RMS = max = s/50."""
+    s = 0.7
+    coarse = _dataset(32, lambda X, Y: X / 50, [[0.0, 0.0]])
+    fine = _dataset(128, lambda X, Y: (X + s) / 50, [[0.0, 0.0]])
+    l2, mx = field_errors(coarse.f.isel(time=0), fine.f.isel(time=0))
+    assert l2 == pytest.approx(s / 50, rel=1e-12) and mx == pytest.approx(s / 50, rel=1e-12)
+    a, b = common_grid(coarse.f.isel(time=0), fine.f.isel(time=0))
+    assert a.shape == b.shape == (32, 32)  # mapped onto the coarser grid's cell centres
+    np.testing.assert_allclose(b.x.values, coarse.x.values)
+
+
+def test_a_localised_difference_gives_rms_by_its_area():
+    """f differs by 1 on k of the N points: RMS = sqrt(k / N), max = 1."""
+    n = 50
+    base = _dataset(n, lambda X, Y: np.ones_like(X), [[0.0, 0.0]])
+    bump = base.copy(deep=True)
+    bump["f"][:, 10:20, 5:10] = 0.0  # 50 of 2500 points
+    l2, mx = field_errors(bump.f.isel(time=1), base.f.isel(time=1))
+    assert l2 == pytest.approx(math.sqrt(50 / 2500)) and mx == 1.0
+
+
+def test_cell_rms_and_vessel_area_errors():
+    ref = _dataset(50, lambda X, Y: np.where(X < 10, 0.0, 1.0), [[1.0, 1.0], [5.0, 5.0]])
+    # cells moved by (3, 4) and (0, 0): RMS = sqrt((25 + 0) / 2)
+    moved = _dataset(50, lambda X, Y: np.where(X < 20, 0.0, 1.0), [[4.0, 5.0], [5.0, 5.0]])
+    assert cells_rms(moved.position.isel(cell_time=0), ref.position.isel(cell_time=0)) == pytest.approx(
+        math.sqrt(12.5))
+    # vessel (f < 0.5): x < 10 in the reference, x < 20 here: twice the area
+    assert vessel_area_error(moved.f.isel(time=0), ref.f.isel(time=0)) == pytest.approx(1.0)
+    # no snapshot at the requested time: NaN, not an error of 0
+    errors = run_errors(moved, ref, [0.75])
+    assert all(np.isnan(v[0]) for v in errors.values())
+
+
+# --- fronts, interpolation, fits ----------------------------------------------------------------------
+
+
+def test_time_at_error_interpolates_in_log_log_along_the_front():
+    cost, err = [1.0, 10.0, 5.0], [1e-1, 1e-3, 2e-1]  # the third point is beaten by a cheaper one
+    np.testing.assert_array_equal(pareto_front(cost, err), [0, 1])
+    t, flag = time_at_error(cost, err, 1e-2)
+    assert flag == "" and t == pytest.approx(10**0.5)
+    assert time_at_error(cost, err, 0.5) == (1.0, "<=")
+    assert np.isnan(time_at_error(cost, err, 1e-4)[0])
+    assert fit_order([1, 2, 4], [3, 6, 12]) == pytest.approx(1.0)
+
+
+def test_the_clock_stamps_steps_and_enforces_the_budget():
+    clock = RunClock(3, budget=1e9)
+    for step in range(4):
+        clock(step, 3)
+    elapsed = clock.elapsed([0, 3])
+    assert elapsed[0] == 0 and elapsed[1] >= 0
+    tight = RunClock(10, budget=0.0)
+    tight(0, 10)
+    with pytest.raises(BudgetExceeded, match="budget of 0 s exceeded at step 1"):
+        tight(1, 10)
+
+
+# --- a tiny work-precision study ------------------------------------------------------------------
+
+TINY = """
+[study]
+name = "tiny"
+kind = "work-precision"
+scene = "tumour"
+times = [0.2, 0.4]
+budget = 120.0
+
+[params]
+noise = 0.0
+
+[time]
+t_end = 0.4
+
+[reference]
+stepper = { name = "semi-implicit" }
+dt = 0.0000625
+grid = 128
+check_grid = 64
+
+[[method]]
+label = "semi-implicit"
+stepper = { name = "semi-implicit" }
+dt = [0.008, 0.004, 0.002, 0.001]
+grid = [32, 64]
+
+[[method]]
+label = "semi-implicit, explicit_safety = 0"
+stepper = { name = "semi-implicit", explicit_safety = 0.0 }
+dt = [0.008, 0.004, 0.002]
+grid = [64]
+
+[[method]]
+label = "starved"          # a budget no run can meet: recorded as failed, the study goes on
+stepper = { name = "semi-implicit", cg_rtol = 1e-9 }
+dt = [0.002]
+grid = [64]
+budget = 1e-9
+
+[charts]
+times = [0.4]
+measures = ["field_l2"]
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tiny")
+    path = folder / "tiny.toml"
+    path.write_text(textwrap.dedent(TINY))
+    out = folder / "out"
+    assert study_main([str(path), "--out", str(out), "--quiet"]) == 0
+    return path, out
+
+
+def test_work_precision_study_writes_its_table(tiny_study):
+    _, out = tiny_study
+    table = read_table(out / "workprecision.nc")
+    assert (out / "workprecision.csv").stat().st_size > 0
+    assert len(list((out / "runs").glob("*.nc"))) == len({str(r) for r in table["run_id"].values})
+    starved = rows_where(table, method="starved")
+    assert table["status"].values[starved].tolist() == ["failed"]
+    assert table["failure_kind"].values[starved].tolist() == ["budget"]
+    assert np.all(np.isnan(table["field_l2"].values[starved]))
+    ok = np.intersect1d(rows_where(table, role="method"), rows_where(table, status="completed"))
+    assert np.all(np.isfinite(table["compute_time"].values[ok]))
+    assert np.all(table["field_l2_grid"].values[ok] > 0)
+    assert "total error: reference at 2 dt_ref changes it by" in table.attrs["convergence_summary"]
+
+
+def test_semi_implicit_is_first_order_in_dt_on_the_study(tiny_study):
+    _, out = tiny_study
+    table = read_table(out / "workprecision.nc")
+    rows = np.intersect1d(rows_where(table, role="method", method="semi-implicit"), rows_where(table, grid="64x64"))
+    for name in ("field_l2_grid", "cells_rms_grid"):
+        order = fit_order(table["dt"].values[rows], value_at(table, name, rows, 0.4))
+        assert abs(order - 1.0) < 0.25, (name, order)
+
+
+def test_charts_are_log_log_with_a_line_per_method_and_labelled_points(tiny_study):
+    _, out = tiny_study
+    png = out / "workprecision_field_l2_t0.4.png"
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert (out / "error_vs_dt_field_l2_t0.4.png").stat().st_size > 10_000
+    assert (out / "error_vs_dx_field_l2_t0.4.png").stat().st_size > 10_000
+    table = read_table(out / "workprecision.nc")
+    fig = charts.workprecision_figure(table, "field_l2", 0.4)
+    panel = next(ax for ax in fig.axes if ax.get_title().startswith("time error on 64²"))
+    assert panel.get_xscale() == panel.get_yscale() == "log"
+    lines = [line.get_label() for line in panel.get_lines() if isinstance(line, Line2D)]
+    assert sorted(lines) == ["semi-implicit", "semi-implicit, explicit_safety = 0"]  # the starved one has no point
+    labels = [t.get_text() for t in panel.texts]
+    assert len(labels) == 4 + 3 and "0.002, 64²" in labels
+    footer = " ".join(t.get_text() for t in fig.texts)
+    assert "FAILED: starved, 64², dt = 0.002: budget" in footer and "noise off" in footer
+    dt_fig = charts.dt_order_figure(table, "field_l2", 0.4)
+    legend = [t.get_text() for ax in dt_fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+    assert any(t.startswith("semi-implicit: order ") for t in legend)
+
+
+def test_rerun_skips_finished_runs(tiny_study):
+    path, out = tiny_study
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.nc")}
+    messages = []
+    table, _ = run_study(load_study(path), out, log=messages.append)
+    assert messages and all("skipped" in m for m in messages)
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.nc")} == before
+    np.testing.assert_array_equal(table["field_l2"].values, read_table(out / "workprecision.nc")["field_l2"].values)
+
+
+# --- stability map ----------------------------------------------------------------------------------
+
+MAP = """
+[study]
+name = "tiny-map"
+kind = "stability"
+scene = "tumour"
+steps = 100
+budget = 60.0
+
+[params]
+noise = 0.0
+
+[map]
+dt = [0.0002, 0.008]
+grid = [64, 128]
+
+[[method]]
+label = "semi-implicit"
+stepper = { name = "semi-implicit" }
+
+[[method]]
+label = "explicit Euler"
+stepper = { name = "pypde", solver = "euler", backend = "numpy" }
+"""
+
+
+def test_stability_map_detects_explicit_euler_beyond_its_limit(tmp_path):
+    # the points, from the explicit limit: dt / dt_max is far below 1 or far above it (H <= ~1 at a cell)
+    ratio = {(n, dt): 1.0 / explicit_h_limit([50 / n] * 2, dt, 1.0, 1.0, 10.0) for n in (64, 128) for dt in (2e-4, 8e-3)}
+    assert ratio[(128, 8e-3)] > 10 and ratio[(64, 2e-4)] < 0.05 and ratio[(128, 2e-4)] < 0.5
+    assert ratio[(64, 8e-3)] < 1
+    study = load_study(_write(tmp_path, MAP))
+    assert all(r.config.stepper.allow_unstable and r.substeps == 1 for r in study.runs if r.method == "explicit Euler")
+    table, out = run_map(study, tmp_path / "out", log=lambda m: None)
+    euler = outcome(table, "explicit Euler")
+    assert euler[("128x128", 0.008)] in ("band", "non-finite", "energy")
+    assert all(euler[k] == "stable" for k in [("64x64", 0.0002), ("64x64", 0.008), ("128x128", 0.0002)])
+    assert set(outcome(table, "semi-implicit").values()) == {"stable"}
+    row = np.flatnonzero((table["method"].values == "explicit Euler") & (table["grid"].values == "128x128")
+                         & (table["dt"].values == 0.008))[0]
+    assert 0 < table["failure_step"].values[row] <= 100 and table["failure_reason"].values[row]
+    assert table["dt_over_limit"].values[row] > 10
+    assert read_stability(out / "stability.nc").sizes["row"] == 8
+    png = charts.chart_stability(table, out)[0]
+    assert png.stat().st_size > 10_000
+    fig = charts.stability_figure(table)
+    assert all(ax.get_xscale() == "log" for ax in fig.axes if ax.get_visible())
+
+
+# --- suggest ----------------------------------------------------------------------------------------
+
+
+def _synthetic_table(tmp_path=None):
+    """A results table: rows (method, grid, dt, error, cost) as a study would write them."""
+    rows = [  # role, method, grid, n, dt, status, field_l2 at t = 1, compute time
+        ("reference", "reference", "256x256", 256, 1e-4, "completed", 0.0, 500.0),
+        ("method", "a", "64x64", 64, 0.004, "completed", 3e-2, 1.0),   # cheapest, too inaccurate
+        ("method", "a", "128x128", 128, 0.004, "completed", 8e-3, 4.0),  # cheapest that meets 1e-2
+        ("method", "a", "128x128", 128, 0.002, "completed", 6e-3, 8.0),
+        ("method", "b", "128x128", 128, 0.004, "completed", 9e-3, 6.0),
+        ("method", "b", "64x64", 64, 0.002, "failed", np.nan, np.nan),
+        ("method", "a", "256x256", 256, 0.004, "completed", 1e-4, 2.0),  # on the reference grid: no total error
+    ]
+    cols = list(zip(*rows))
+    table = xr.Dataset(
+        {"role": ("row", np.array(cols[0], object)), "method": ("row", np.array(cols[1], object)),
+         "grid": ("row", np.array(cols[2], object)), "points": ("row", np.array(cols[3]) ** 2),
+         "dt": ("row", np.array(cols[4])), "dx": ("row", 50.0 / np.array(cols[3])),
+         "status": ("row", np.array(cols[5], object)), "wall_time": ("row", np.array(cols[7]) + 1.0),
+         "field_l2": (("row", "time"), np.array(cols[6])[:, None]),
+         "compute_time": (("row", "time"), np.array(cols[7])[:, None])},
+        coords={"row": np.arange(len(rows)), "time": [1.0]},
+        attrs={"format": FORMAT, "scene": "tumour", "reference_points": 256**2, "reference": "synthetic",
+               "noise": "noise off"})
+    return table
+
+
+def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, capsys):
+    table = _synthetic_table()
+    picks = suggest(table, 1e-2, "field_l2")
+    assert [(p["method"], p["grid"], p["dt"]) for p in picks] == [
+        ("a", "128x128", 0.004), ("b", "128x128", 0.004), ("a", "128x128", 0.002)]
+    assert suggest(table, 1e-1)[0]["grid"] == "64x64"
+    assert suggest(table, 1e-3) == []
+    path = tmp_path / "workprecision.nc"
+    table.to_netcdf(path)
+    assert suggest_main(["tumour", "--tol", "1e-2", "--data", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed
+    assert "4 s" in printed
+    assert suggest_main(["tumour", "--tol", "1e-3", "--data", str(path)]) == 1
+    assert suggest_main(["sprouting", "--tol", "1e-2", "--data", str(path)]) == 2
+
+
+# --- the shipped quick study, end to end ------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_quick_study_runs_end_to_end(tmp_path, capsys):
+    assert study_main([os.path.join(EXPERIMENTS, "wp-quick.toml"), "--out", str(tmp_path)]) == 0
+    table = read_table(tmp_path / "workprecision.nc")
+    assert set(table["status"].values) == {"completed"}
+    euler = np.intersect1d(rows_where(table, method="py-pde explicit Euler"), rows_where(table, grid="64x64"))
+    semi = np.intersect1d(rows_where(table, role="method", method="semi-implicit"), rows_where(table, grid="64x64"))
+    for rows in (euler, semi):
+        order = fit_order(table["dt"].values[rows], value_at(table, "field_l2_grid", rows, 1.0))
+        assert abs(order - 1.0) < 0.25, order
+    assert len(list(tmp_path.glob("*.png"))) == 2 * 2 * 3
+    assert "table in" in capsys.readouterr().out
