@@ -234,6 +234,14 @@ class Claims:
             return True, reason
         return False, None
 
+    def clear_stale(self, rid: str) -> str | None:
+        """Remove a stale claim on ``rid`` (its holder died after writing the result); why, or None."""
+        holder = self.holder(rid)
+        if holder is None:
+            return None
+        reason = self._why_stale(rid, holder)
+        return reason if reason and self._break(rid, holder) else None
+
     def release(self, rid: str) -> None:
         with self._lock:
             mine = rid in self.held
@@ -608,6 +616,8 @@ class _Runner:
             self.seen[planned.run_id] = _signature(path)
             status = read_status(path)
             if _kept(status, planned, self.options):
+                if reason := self.claims.clear_stale(planned.run_id):  # killed between its rename and release
+                    self.log.append("claim-cleared", run_id=planned.run_id, reason=reason)
                 outcome = _outcome(planned, self.folder, status, skipped=True)
                 self.result.outcomes.append(outcome)
                 self.progress.counted(outcome)

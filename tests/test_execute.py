@@ -391,3 +391,17 @@ def test_an_empty_claim_is_stale_after_a_minute(tmp_path):
     os.utime(a.path("r1"), (old, old))
     claimed, reason = a.try_claim("r1")
     assert claimed and "unreadable claim" in reason
+
+
+def test_a_dead_runners_claim_on_a_finished_run_is_cleared(tmp_path):
+    """Killed after renaming its result into place, before releasing the claim."""
+    path = write(tmp_path, SMALL)
+    result = run_sweep(load_experiment(path), quiet(out_dir=tmp_path, mode="serial"))
+    rid = result.outcomes[3].run_id
+    dead = subprocess.Popen([PYTHON, "-c", "pass"])
+    dead.wait()
+    claim = tmp_path / CLAIMS / f"{rid}.claim"
+    claim.write_text(json.dumps({"host": os.uname().nodename, "pid": dead.pid, "token": "dead"}))
+    again = run_sweep(load_experiment(path), quiet(out_dir=tmp_path, mode="serial"))
+    assert all(o.skipped for o in again.outcomes) and not claim.exists()
+    assert [e["run_id"] for e in read_log(tmp_path) if e["event"] == "claim-cleared"] == [rid]

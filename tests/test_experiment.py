@@ -40,9 +40,22 @@ def write(tmp_path: Path, text: str, name: str = "exp.toml") -> Path:
 # --- the shipped files ---------------------------------------------------------------
 
 
-def test_every_shipped_file_is_tested():
-    assert sorted(p.stem for p in EXPERIMENTS.glob("*.toml")) == sorted([*PAPER_FILES, *FIGURE_FILES, "quick",
-                                                                         "paper-sweep"])
+def test_the_paper_files_are_shipped():
+    stems = {p.stem for p in EXPERIMENTS.glob("*.toml")}
+    assert {*PAPER_FILES, *FIGURE_FILES, "quick", "paper-sweep"} <= stems
+
+
+def _experiment_files() -> list[Path]:
+    """The shipped experiment files (experiments/ also holds other kinds, e.g. [study] files)."""
+    import tomllib
+
+    return [p for p in sorted(EXPERIMENTS.glob("*.toml")) if "experiment" in tomllib.loads(p.read_text())]
+
+
+@pytest.mark.parametrize("path", _experiment_files(), ids=lambda p: p.stem)
+def test_every_shipped_experiment_file_validates(path):
+    exp = load_experiment(path)
+    assert exp.runs and exp.name == path.stem
 
 
 @pytest.mark.parametrize("stem", PAPER_FILES)
