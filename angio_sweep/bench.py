@@ -104,6 +104,42 @@ def bench_grid(n: int, t_end: float, baseline_steps: int, skip_baseline: bool) -
     return out
 
 
+REDUCTIONS = ("ode_exact", "h_cutoff", "field_region", "vanishing_terms")
+
+
+def bench_reductions(n: int, t_end: float) -> list[dict]:
+    """Time saved and error cost of each reduction: the run with it off against all on.
+
+    ode_exact is measured on the M = 0 tumour scene (it only acts there), the others
+    on the M = 1 scene. The error is max |f_on - f_off| at t_end and the largest
+    cell displacement between the two runs.
+    """
+    rows = []
+    for name in REDUCTIONS:
+        params = {"M": 0.0} if name == "ode_exact" else {}
+        for reductions in ({}, {name: False}):  # load the compiled kernels before timing
+            run(_tumour(n, 0.004, params=dict(params), reductions=reductions))
+        on = run(_tumour(n, t_end, params=dict(params)))
+        off = run(_tumour(n, t_end, params=dict(params), reductions={name: False}))
+        rows.append({
+            "reduction": name,
+            "wall_on": on.attrs["wall_time"],
+            "wall_off": off.attrs["wall_time"],
+            "field_error": float(abs(on.f.isel(time=-1) - off.f.isel(time=-1)).max()),
+            "cell_error": float(abs(on.position.isel(cell_time=-1) - off.position.isel(cell_time=-1)).max()),
+        })
+    return rows
+
+
+def _report_reductions(n: int, t_end: float, rows: list[dict]) -> str:
+    lines = [f"== reductions, tumour, {n} x {n}, t = {t_end:g} (each turned off alone) =="]
+    for r in rows:
+        lines.append(f"  {r['reduction']:16s} on {r['wall_on']:7.2f} s, off {r['wall_off']:7.2f} s "
+                     f"(saves {r['wall_off'] - r['wall_on']:6.2f} s, x{r['wall_off'] / r['wall_on']:.1f}); "
+                     f"costs max |df| {r['field_error']:.1e}, max |dx_cell| {r['cell_error']:.1e}")
+    return "\n".join(lines)
+
+
 def _report(r: dict, cold: float) -> str:
     n, steps, ours, ode = r["grid"], r["steps"], r["ours"], r["ode"]
     lines = [f"== tumour, mu = 10, M = 1, dt = 0.002, {steps} steps, grid {n} x {n} =="]
@@ -132,8 +168,17 @@ def main(argv=None) -> int:
     parser.add_argument("--t-end", type=float, default=30.0)
     parser.add_argument("--baseline-steps", type=int, default=20, help="cell steps of the timed py-pde run")
     parser.add_argument("--skip-baseline", action="store_true")
+    parser.add_argument("--reductions", type=float, metavar="T_END",
+                        help="instead: time and error of each reduction on runs to T_END (on the first grid)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
+    if args.reductions:
+        rows = bench_reductions(args.grids[0], args.reductions)
+        print(_report_reductions(args.grids[0], args.reductions, rows))
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(rows, fh, indent=2)
+        return 0
     cold = cold_compile_time()
     results = []
     for n in args.grids:

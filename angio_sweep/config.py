@@ -194,7 +194,10 @@ class SemiImplicitStepper(_Strict):
 
     name: Literal["semi-implicit"] = "semi-implicit"
     h_tol: float = Field(1e-12, gt=0, lt=1)
-    cg_rtol: float = Field(1e-10, gt=0, lt=1)
+    cg_rtol: float = Field(
+        1e-8, gt=0, lt=1,
+        description="relative CG residual; the solve error it leaves, 1e-8 |d|, is far below the O(dt^2) local error",
+    )
     cg_maxiter: int = Field(2000, ge=1)
     explicit_safety: float = Field(
         0.5, ge=0, lt=1, description="explicit Euler where H < this times its stability limit; 0: implicit everywhere"
@@ -247,6 +250,24 @@ class OutputConfig(_Strict):
     fields: list[Literal["f", "H"]] = Field(default_factory=lambda: ["f"], min_length=1)
 
 
+class ReductionsConfig(_Strict):
+    """Work the simulator skips because it costs less accuracy than stated; each can be turned off.
+
+    - ``ode_exact``: M = 0 uses the exact update f exp(-mu H dt), no fourth-order solve
+      (off: the semi-implicit step with M = 0, which is backward Euler: local error
+      <= (dt mu H)^2 / 2 per step).
+    - ``h_cutoff``: H summed only within a5 ln(N / h_tol) of each cell, so |H - H_full| <= h_tol.
+    - ``field_region``: f updated only where H > 0 (elsewhere the full update is at most
+      dt h_tol |rate| per step).
+    - ``vanishing_terms``: no noise draws when the noise amplitude is 0, no VEGF work when c = 0.
+    """
+
+    ode_exact: bool = True
+    h_cutoff: bool = True
+    field_region: bool = True
+    vanishing_terms: bool = True
+
+
 class ChecksConfig(_Strict):
     """Blow-up detection, applied every ``check_every`` steps."""
 
@@ -291,11 +312,13 @@ class RunConfig(_Strict):
     noise: NoiseConfig = Field(default_factory=NoiseConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
     checks: ChecksConfig = Field(default_factory=ChecksConfig)
+    reductions: ReductionsConfig = Field(default_factory=ReductionsConfig)
 
     @model_validator(mode="before")
     @classmethod
     def _resolve_auto_stepper(cls, data: Any):
-        """``stepper.name = "auto"``: pointwise-exact for M = 0, semi-implicit otherwise.
+        """``stepper.name = "auto"``: pointwise-exact for M = 0 (unless reductions.ode_exact
+        is off), semi-implicit otherwise.
 
         Runs before field validation, so ``params`` may be anything here: a
         non-table ``params`` resolves with the default M and is then reported by
@@ -306,7 +329,9 @@ class RunConfig(_Strict):
             if stepper.get("name", "auto") == "auto":
                 params = data.get("params")
                 m = params.get("M", PARAMS["M"].default) if isinstance(params, dict) else PARAMS["M"].default
-                stepper["name"] = "pointwise-exact" if m == 0 else "semi-implicit"
+                reductions = data.get("reductions")
+                exact = reductions.get("ode_exact", True) if isinstance(reductions, dict) else True
+                stepper["name"] = "pointwise-exact" if m == 0 and exact is True else "semi-implicit"
                 if stepper["name"] == "pointwise-exact":
                     stepper = {k: v for k, v in stepper.items() if k in ("name", "h_tol")}
                 data = {**data, "stepper": stepper}

@@ -81,7 +81,7 @@ def config_attrs(config: RunConfig) -> dict:
     for key, value in data["params"].items():
         attrs[f"param_{key}"] = value
         attrs[f"param_{key}_units"] = PARAMS[key].unit
-    for section in ("vegf", "cells", "grid", "time", "stepper", "noise", "output", "checks"):
+    for section in ("vegf", "cells", "grid", "time", "stepper", "noise", "output", "checks", "reductions"):
         for key, value in data[section].items():
             if value is None:
                 continue

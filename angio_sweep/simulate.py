@@ -20,6 +20,7 @@ import pde
 
 from .config import PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper
 from .dataset import build_dataset
+from .model.cell_kernels import VEGF_LINEAR, VEGF_NONE
 from .model.cells import CellSystem, GridGeometry, NoiseSource
 from .model.coupling import CellTracker, Recorder
 from .model.pde import FibronectinPDE, make_state
@@ -56,9 +57,15 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
     noise = NoiseSource(config.noise.kind, p.noise, p.alpha, config.time.dt, noise_rng, x0.shape,
                         dt_ref=config.noise.dt_ref, dt_path=config.noise.dt_path)
     kind, vprm = vegf_code(config.vegf)
+    reductions = config.reductions
+    if not reductions.vanishing_terms:
+        noise.off = False  # draw (and multiply by the zero amplitude) even so
+        if kind == VEGF_NONE:  # evaluate c = 0 as a zero linear profile
+            kind, vprm = VEGF_LINEAR, np.zeros(1 + config.dim)
     h_tol = getattr(config.stepper, "h_tol", 1e-12)
     return CellSystem(x0, q0, p.model_dump(), geometry, config.grid.domain, kind, vprm, config.cells.boundary,
-                      config.time.dt, noise, h_tol, stencil=not isinstance(config.stepper, PointwiseStepper))
+                      config.time.dt, noise, h_tol, stencil=not isinstance(config.stepper, PointwiseStepper),
+                      h_cutoff=reductions.h_cutoff, whole_grid=not reductions.field_region)
 
 
 def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem):
