@@ -107,6 +107,13 @@ def _annotate(ax, x, y, text, color):
     ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 3), fontsize=6.5, color=color, alpha=0.9)
 
 
+def _empty_note(ax):
+    """Say so when a panel has nothing to draw (e.g. no vessel yet in the reference at this time)."""
+    if not ax.get_lines():
+        ax.text(0.5, 0.5, "no finite errors here\n(failed runs, or the measure is undefined at this time)",
+                transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.4")
+
+
 def _time_error_panel(ax, table, grid, measure, t, styles):
     for method in _methods(table):
         rows, cost, err = _finite(table, _method_rows(table, method, grid), f"{measure}_grid", t)
@@ -117,6 +124,7 @@ def _time_error_panel(ax, table, grid, measure, t, styles):
         ax.plot(cost[order], err[order], label=method, lw=1.4, ms=5, **style)
         for i, c, e in zip(rows[order], cost[order], err[order]):
             _annotate(ax, c, e, f"{table['dt'].values[i]:g}, {_grid_label(grid)}", style["color"])
+    _empty_note(ax)
     ref_dt = table.attrs.get("reference_dt", np.nan)
     ax.set_title(f"time error on {_grid_label(grid)} (vs {_grid_label(grid)} at dt = {ref_dt:g})", fontsize=9)
 
@@ -135,6 +143,7 @@ def _total_error_panel(ax, table, measure, t, styles):
             i = rows[k]
             _annotate(ax, cost[k], err[k], f"{table['dt'].values[i]:g}, {_grid_label(str(table['grid'].values[i]))}",
                       style["color"])
+    _empty_note(ax)
     ax.set_title(f"total error vs the reference ({_grid_label(table.attrs['reference_grid'])}, "
                  f"dt = {table.attrs.get('reference_dt', np.nan):g})\nline: each method's cheapest points "
                  f"(faint: the others)", fontsize=9)
@@ -144,10 +153,12 @@ def _notes(table, t) -> list[str]:
     """Failed runs, runs that stop before t, methods absent at t: said under the chart."""
     notes = []
     methods = rows_where(table, role="method")
-    failed = methods[table["status"].values[methods] != "completed"]
+    failed = np.flatnonzero(table["status"].values != "completed")
     seen = set()
     for i in failed:
-        key = (str(table["method"].values[i]), str(table["grid"].values[i]), float(table["dt"].values[i]))
+        role = str(table["role"].values[i])
+        name = str(table["method"].values[i]) if role == "method" else role.upper()
+        key = (name, str(table["grid"].values[i]), float(table["dt"].values[i]))
         if key in seen:
             continue
         seen.add(key)
@@ -188,15 +199,16 @@ def _decorate_loglog(ax, xlabel, ylabel):
 
 def _header(fig, table, measure, t, what: str):
     ev = convergence_evidence(table, measure, t)
+    h = fig.get_figheight()
     fig.suptitle(f"{what}: {table.attrs['scene']} scene, {MEASURE_TEXT[measure]} at t = {t:g}", fontsize=12,
-                 fontweight="bold", y=0.995)
-    fig.text(0.5, 0.968, f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n"
+                 fontweight="bold", y=1 - 0.05 / h, va="top")
+    fig.text(0.5, 1 - 0.32 / h, f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n"
              f"{evidence_text(ev, short=True)}", ha="center", va="top", fontsize=7.5)
 
 
 def _footer(fig, lines):
     if lines:
-        fig.text(0.01, 0.005, "\n".join(lines[:14]) + ("\n..." if len(lines) > 14 else ""), ha="left",
+        fig.text(0.01, 0.005, "\n".join(lines[:15]) + ("\n..." if len(lines) > 15 else ""), ha="left",
                  va="bottom", fontsize=7, family="monospace")
 
 
@@ -212,7 +224,7 @@ def workprecision_figure(table, measure: str = "field_l2", t: float | None = Non
     grids = _grids(table)
     nrows, ncols = _layout(len(grids) + 1)
     notes = _notes(table, t)
-    fig = _new_figure(5.4 * ncols, 4.3 * nrows + 1.3 + 0.12 * len(notes[:14]))
+    fig = _new_figure(5.4 * ncols, 4.3 * nrows + 2.0 + 0.15 * len(notes[:15]))
     axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
     xlabel = f"compute time to t = {t:g} [s] (no set-up, no compilation)"
     for ax, grid in zip(axes, grids):
@@ -223,9 +235,11 @@ def workprecision_figure(table, measure: str = "field_l2", t: float | None = Non
     for ax in axes[len(grids) + 1:]:
         ax.set_visible(False)
     handles = [Line2D([], [], lw=1.4, **styles[m], label=m) for m in styles]
-    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.925), ncol=min(4, len(handles)),
+    h = fig.get_figheight()
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.85 / h), ncol=min(4, len(handles)),
                fontsize=8, frameon=False)
-    fig.subplots_adjust(top=0.84 - 0.02 * nrows, bottom=0.08 + 0.012 * len(notes[:14]) / nrows, hspace=0.45,
+    footer = 0.15 * len(notes[:15]) + 0.75
+    fig.subplots_adjust(top=1 - (1.45 + 0.18 * np.ceil(len(handles) / 4)) / h, bottom=footer / h, hspace=0.45,
                         wspace=0.28)
     _header(fig, table, measure, t, "Work-precision")
     _footer(fig, notes)
@@ -272,7 +286,7 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
         ax.legend(fontsize=7, loc="lower right")
     for ax in axes[len(grids):]:
         ax.set_visible(False)
-    fig.subplots_adjust(top=0.80 if nrows == 1 else 0.88, hspace=0.35, wspace=0.28)
+    fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight(), hspace=0.35, wspace=0.28)
     _header(fig, table, measure, t, "Error against dt")
     return fig
 
@@ -318,7 +332,7 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
         ax.set_xlim(lo / 1.3, hi * 1.3)
     _decorate_loglog(ax, "dx (grid spacing)", f"total error: {MEASURE_TEXT[measure]}")
     ax.legend(fontsize=7, loc="best")
-    fig.subplots_adjust(top=0.80)
+    fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight())
     _header(fig, table, measure, t, "Error against dx")
     return fig
 
@@ -330,6 +344,15 @@ def _limits(table, dx, solver: str = "euler") -> np.ndarray:
     a = table.attrs
     return limit_curve(dx, float(a["param_D"]), float(a["param_M"]), float(a["param_mu"]), int(a.get("dim", 2)),
                        solver)
+
+
+def _grid_names(ax, table, rows):
+    """The grid of each dx column, written above the panel (dx alone hides the cost)."""
+    columns = dict(zip(table["dx"].values[rows].astype(float), table["grid"].values[rows].astype(str)))
+    transform = ax.get_xaxis_transform()
+    for dx, grid in columns.items():
+        ax.text(dx, 1.01, _grid_label(grid), transform=transform, ha="center", va="bottom", fontsize=6.5,
+                color="0.35")
 
 
 def stability_figure(table) -> Figure:
@@ -360,7 +383,8 @@ def stability_figure(table) -> Figure:
         if solver in ("runge-kutta", "adams-bashforth"):
             ax.plot(dx_line, _limits(table, dx_line, solver), color="k", lw=1.0, ls="--")
         _decorate_loglog(ax, "dx", "field dt")
-        ax.set_title(method, fontsize=9)
+        ax.set_title(method, fontsize=9, pad=14)
+        _grid_names(ax, table, rows)
     for ax in axes[len(methods):]:
         ax.set_visible(False)
     handles = [Line2D([], [], ls="none", marker=m, markersize=7, markerfacecolor=c if f else "none",
@@ -372,7 +396,7 @@ def stability_figure(table) -> Figure:
                  fontsize=12, fontweight="bold", y=0.995)
     fig.text(0.5, 0.965, f"{table.attrs['noise']}  |  checks: {table.attrs['checks']}  |  number: step at which "
              f"the failure was detected", ha="center", va="top", fontsize=8)
-    fig.subplots_adjust(top=0.80 if nrows == 1 else 0.86, hspace=0.4, wspace=0.3)
+    fig.subplots_adjust(top=1 - 1.5 / fig.get_figheight(), hspace=0.45, wspace=0.3)
     return fig
 
 

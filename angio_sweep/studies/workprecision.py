@@ -179,6 +179,11 @@ class _Loader:
         return ds
 
 
+def _completed(ds: xr.Dataset | None) -> bool:
+    """A reference counts only if it completed (a failed one keeps its early snapshots, never to be used)."""
+    return ds is not None and ds.attrs.get("status") == "completed"
+
+
 def _row_columns(r: PlannedRun, ds: xr.Dataset | None) -> dict:
     name, solver = _stepper_name(r)
     a = ds.attrs if ds is not None else {}
@@ -224,16 +229,21 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
         rows.append(_row_columns(r, ds))
         compute.append(_compute_times(ds, times))
         usable = ds is not None and ds.attrs.get("status") == "completed"
-        total = run_errors(ds, ref_ds, times) if usable and ref_ds is not None else None
+        total = run_errors(ds, ref_ds, times) if usable and _completed(ref_ds) else None
         grid_ref = grid_refs.get(r.shape, (None, None))[0]
         grid_ds = load(grid_ref.run_id) if grid_ref is not None else None
-        local = run_errors(ds, grid_ds, times) if usable and grid_ds is not None else None
+        local = run_errors(ds, grid_ds, times) if usable and _completed(grid_ds) else None
         for m in MEASURE_TEXT:
             errors[m].append(total[m] if total else np.full(len(times), np.nan))
             errors[f"{m}_grid"].append(local[m] if local else np.full(len(times), np.nan))
     table = _assemble(rows, compute, errors, times)
     table.attrs.update(_table_attrs(study, reference))
-    table.attrs["convergence_summary"] = convergence_summary(table)
+    summary = convergence_summary(table)
+    ref_status = ref_ds.attrs.get("status") if ref_ds is not None else "missing"
+    if ref_status != "completed":
+        summary = f"REFERENCE {ref_status.upper()}: no total errors ({reference.grid_text}, dt = {reference.dt:g})\n" \
+                  + summary
+    table.attrs["convergence_summary"] = summary
     return table
 
 
