@@ -334,6 +334,7 @@ class SerialBackend:
 
     def __init__(self, on_progress: Callable[[str, int, int], None]):
         self.slots = 1
+        self.depth = 1
         self.on_progress = on_progress
         self._queue: collections.deque = collections.deque()
 
@@ -379,6 +380,9 @@ class DaskBackend:
             self.client = Client(self.cluster, set_as_default=False)
             self.description = f"on {n} local dask worker process{'es' if n != 1 else ''}"
         self.slots = max(1, sum(self.client.nthreads().values()))
+        # one run more than there are workers: it waits at the scheduler, so that a worker starts its next
+        # run at once instead of idling while the runner writes the last result (claimed all the same)
+        self.depth = self.slots + 1
         self.progress_every = progress_every
         self.on_progress = on_progress
         with contextlib.suppress(Exception):
@@ -705,7 +709,7 @@ class _Runner:
         self.slots = backend.slots
         self.progress.t0 = time.monotonic()  # the ETA counts computing, not starting a cluster
         while pending or in_flight or deferred:
-            while pending and len(in_flight) < backend.slots:
+            while pending and len(in_flight) < backend.depth:
                 planned = pending.popleft()
                 state = self._claim(planned)
                 if state == "mine":

@@ -89,8 +89,9 @@ values = [{name = "auto"}, {name = "pypde", solver = "euler", backend = "numpy",
 labels = ["semi-implicit", "euler"]
 """
 
-# attributes that say when, where and how fast, not what: they differ between any two executions
-VOLATILE = ("wall_time", "solver_time", "tracker_time", "compile_time", "started", "host", "sweep_folder")
+# attributes that say when, where, how fast and from which commit, not what: they differ between executions
+VOLATILE = ("wall_time", "solver_time", "tracker_time", "compile_time", "started", "host", "sweep_folder",
+            "git_commit", "git_dirty")  # others commit to the repository while a test runs
 
 
 def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
