@@ -347,13 +347,13 @@ def test_run_log_survives_a_cut_last_line(tmp_path):
 
 
 def test_two_runners_on_one_folder_compute_each_run_once(tmp_path):
-    path = write(tmp_path, SLOW)
+    path = write(tmp_path, SLOW.replace("replicates = 2", "replicates = 4"))  # 16 runs: long enough to overlap
     folder = tmp_path / "shared"
     procs = [_run_cli(folder, path, "--serial") for _ in range(2)]
     outputs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outputs
     counts = starts(folder)
-    assert len(counts) == 8 and set(counts.values()) == {1}
+    assert len(counts) == 16 and set(counts.values()) == {1}
     runners = {e["runner"] for e in read_log(folder) if e["event"] == "start"}
     assert len(runners) == 2  # both did some of the work
     for nc in folder.glob("*.nc"):
