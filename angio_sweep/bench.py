@@ -162,8 +162,13 @@ def _report(r: dict, cold: float) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="angio-sweep bench", description=__doc__.split("\n\n")[0])
+DESCRIPTION = ("Benchmark the simulator: the tumour scene to t = 30 on 256 x 256 and 512 x 512 with this "
+               "project's stepper beside py-pde's explicit Euler (timed on a short run, extrapolated), compile "
+               "times, the overhead of a second run, the M = 0 model; or (--reductions) the time and error of "
+               "each reduction.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grids", type=int, nargs="+", default=[256, 512])
     parser.add_argument("--t-end", type=float, default=30.0)
     parser.add_argument("--baseline-steps", type=int, default=20, help="cell steps of the timed py-pde run")
@@ -171,7 +176,9 @@ def main(argv=None) -> int:
     parser.add_argument("--reductions", type=float, metavar="T_END",
                         help="instead: time and error of each reduction on runs to T_END (on the first grid)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
-    args = parser.parse_args(argv)
+
+
+def command(args: argparse.Namespace) -> int:
     if args.reductions:
         rows = bench_reductions(args.grids[0], args.reductions)
         print(_report_reductions(args.grids[0], args.reductions, rows))
@@ -189,6 +196,12 @@ def main(argv=None) -> int:
         with open(args.json, "w") as fh:
             json.dump({"cold_compile": cold, "grids": results}, fh, indent=2)
     return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="angio-sweep bench", description=DESCRIPTION)
+    add_arguments(parser)
+    return command(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

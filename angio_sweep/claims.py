@@ -151,12 +151,17 @@ def measure_claims(n: int, t_end: float = 30.0) -> list[Claim]:
             + sprouting_claims(n, t_end) + tumour_claims(n, t_end))
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m angio_sweep.claims", description=__doc__.split("\n\n")[0])
+DESCRIPTION = ("Measure the paper's qualitative claims (MODEL.md) on its scenes, seed 0, at each grid, and "
+               "print which hold, with the numbers.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grids", type=int, nargs="+", default=[128, 256])
     parser.add_argument("--t-end", type=float, default=30.0)
     parser.add_argument("--json", help="also write the table to this JSON file")
-    args = parser.parse_args(argv)
+
+
+def command(args: argparse.Namespace) -> int:
     table = {}
     for n in args.grids:
         claims = measure_claims(n, args.t_end)
@@ -170,6 +175,12 @@ def main(argv=None) -> int:
         with open(args.json, "w") as fh:
             json.dump(table, fh, indent=2, default=float)
     return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="angio-sweep claims", description=DESCRIPTION)
+    add_arguments(parser)
+    return command(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

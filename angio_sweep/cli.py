@@ -282,6 +282,42 @@ def _cmd_bench_sweep(args: argparse.Namespace) -> int:
         raise InputError(str(err)) from None
 
 
+def _delegate(module: str, handler_name: str = "command"):
+    """(arguments, handler) of a subcommand whose parser and command live in ``module``,
+    imported only when that subcommand is used (they pull in the simulator)."""
+    import importlib
+
+    def arguments(parser: argparse.ArgumentParser) -> None:
+        importlib.import_module(module).add_arguments(parser)
+
+    def handler(args: argparse.Namespace) -> int:
+        return getattr(importlib.import_module(module), handler_name)(args)
+
+    return arguments, handler
+
+
+_DELEGATES = (
+    ("bench", "angio_sweep.bench", "command",
+     "Benchmark the simulator: the tumour scene to t = 30 with this project's stepper beside py-pde's explicit "
+     "Euler (extrapolated from a short run), compile times, second-run overhead, the M = 0 model; or "
+     "(--reductions T) the time and error of each reduction."),
+    ("claims", "angio_sweep.claims", "command",
+     "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers."),
+    ("plot", "angio_sweep.plotting.folder", "plot_command",
+     "Draw the figures of result folders into <DIR>/figures/: the paper's figure set, faceted comparisons, "
+     "metric plots, animations (failed runs are marked)."),
+)
+
+
+def _register_delegates() -> None:
+    for name, module, handler_name, description in _DELEGATES:
+        arguments, handler = _delegate(module, handler_name)
+        subcommand(name, description, arguments)(handler)
+
+
+_register_delegates()
+
+
 @subcommand("params", "List the model parameters (Table 1 and ours) with default, unit, range and meaning.")
 def _cmd_params(args: argparse.Namespace) -> int:
     from .params import params_table
