@@ -228,9 +228,10 @@ class StudyFile(_Strict):
     noise: dict[str, Any] | None = None
     output: dict[str, Any] | None = None
     checks: dict[str, Any] | None = None
+    reductions: dict[str, Any] | None = None
 
 
-CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "noise", "output", "checks")
+CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "noise", "output", "checks", "reductions")
 
 
 # --- the expanded study ------------------------------------------------------------------
