@@ -93,6 +93,40 @@ def ratios(table, times: dict, targets) -> dict:
     return out
 
 
+def _line(table, grid: str, method: str, measure: str, t: float, total: bool):
+    """(cost, error) of a method's completed runs on one grid."""
+    name = measure if total else f"{measure}_grid"
+    rows = np.intersect1d(rows_where(table, role="method", method=method), rows_where(table, grid=grid))
+    rows = rows[table["status"].values[rows] == "completed"]
+    return value_at(table, "compute_time", rows, t), value_at(table, name, rows, t)
+
+
+def ratios_along(table, grid: str, measure: str, t: float, total: bool = False) -> dict:
+    """At each point of each py-pde method's front: its cost over the fastest other method's at that error.
+
+    This is the ratio at equal error where py-pde actually gets, whether or not it reaches the targets.
+    """
+    from .workprecision import pareto_front
+
+    methods = _methods_on(table, grid)
+    out = {}
+    for stock in (m for m in methods if _is_pypde(table, m)):
+        cost, err = _line(table, grid, stock, measure, t, total)
+        points = []
+        for k in pareto_front(cost, err):
+            others = {m: time_at_error(*_line(table, grid, m, measure, t, total), err[k])
+                      for m in methods if m != stock}
+            others = {m: v for m, v in others.items() if np.isfinite(v[0])}
+            if not others:
+                continue
+            fastest = min(others, key=lambda m: others[m][0])
+            points.append({"error": float(err[k]), "pypde_time": float(cost[k]), "fastest": fastest,
+                           "fastest_time": others[fastest][0], "fastest_flag": others[fastest][1],
+                           "ratio": float(cost[k] / others[fastest][0])})
+        out[stock] = points
+    return out
+
+
 def _fmt_time(value: float, flag: str) -> str:
     if not np.isfinite(value):
         return "not reached"
@@ -118,8 +152,14 @@ def report_grid(table, grid: str, measure: str, t: float, targets, total: bool) 
             lines.append(f"  error {target:g}: fastest {entry['fastest']} ({_fmt_time(entry['fastest_time'], entry['fastest_flag'])}),"
                          f" py-pde's best {entry['pypde']} ({_fmt_time(entry['pypde_time'], entry['pypde_flag'])}):"
                          f" ratio {entry['bound']}{entry['ratio']:.3g}x")
+    along = ratios_along(table, grid, measure, t, total)
+    for stock, points in along.items():
+        for p in points:
+            bound = ">= " if p["fastest_flag"] == "<=" else ""
+            lines.append(f"  at {stock}'s error {p['error']:.3g} ({p['pypde_time']:.3g} s): fastest {p['fastest']} "
+                         f"{_fmt_time(p['fastest_time'], p['fastest_flag'])}: ratio {bound}{p['ratio']:.3g}x")
     return "\n".join(lines), {"times": {m: {str(k): v for k, v in d.items()} for m, d in times.items()},
-                              "ratios": {str(k): v for k, v in r.items()}}
+                              "ratios": {str(k): v for k, v in r.items()}, "along": along}
 
 
 # --- 3: py-pde explicit Euler's lower bound where it was not run ---------------------------------
