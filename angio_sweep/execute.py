@@ -69,6 +69,12 @@ HOST = platform.node()
 CONNECT_TIMEOUT = "10s"
 
 
+# The environment of local dask workers: dask's default without MALLOC_TRIM_THRESHOLD_=65536, which
+# fixes glibc's trim (and so its mmap) threshold: every large numpy temporary of a step is then mapped
+# and unmapped anew, which makes a run ~35% slower. One thread per worker: no BLAS/OpenMP threads.
+WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+
+
 class BackendError(RuntimeError):
     """The chosen way of running is not available (e.g. no scheduler at the given address)."""
 
@@ -360,6 +366,7 @@ class DaskBackend:
 
     def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
                  progress_every: float = 5.0):
+        import dask
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
@@ -373,7 +380,7 @@ class DaskBackend:
             self.description = f"on the dask cluster at {scheduler}"
         else:
             n = workers or os.cpu_count() or 1
-            with warnings.catch_warnings():  # the scheduler's HTTP port: any free one will do
+            with warnings.catch_warnings(), dask.config.set({"distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, silence_logs=logging.ERROR)

@@ -406,3 +406,16 @@ def test_a_dead_runners_claim_on_a_finished_run_is_cleared(tmp_path):
     again = run_sweep(load_experiment(path), quiet(out_dir=tmp_path, mode="serial"))
     assert all(o.skipped for o in again.outcomes) and not claim.exists()
     assert [e["run_id"] for e in read_log(tmp_path) if e["event"] == "claim-cleared"] == [rid]
+
+
+def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
+    """dask's default MALLOC_TRIM_THRESHOLD_ makes every run ~35% slower (see execute.WORKER_ENVIRON)."""
+    from angio_sweep.execute import DaskBackend
+
+    backend = DaskBackend(lambda *a: None, workers=1)
+    try:
+        environ = backend.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
+                                                                            "OMP_NUM_THREADS")})
+    finally:
+        backend.close()
+    assert list(environ.values()) == [{"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]
