@@ -32,6 +32,14 @@ delete a claim and then both compute. The folder must be shared by every
 runner (that is what makes two runners, or a runner on each of two machines,
 safe); dask workers need not see it: they compute and return the dataset, and
 only the runner (the dask client) writes files.
+
+Dask. Locally (the default, all cores) the runner starts a LocalCluster of
+worker processes with one thread each; given ``--scheduler ADDRESS`` it submits
+to that cluster instead and changes nothing else. Workers there need
+``angio_sweep`` importable (the same version: run ids hash it) and, for speed,
+``distributed.nanny.pre-spawn-environ`` without ``MALLOC_TRIM_THRESHOLD_``
+(see ``WORKER_ENVIRON``). A worker that dies takes its run with it: the run is
+reported as an error, nothing is written, and the next invocation runs it again.
 """
 
 from __future__ import annotations
