@@ -93,10 +93,13 @@ def bench_grid(n: int, t_end: float, baseline_steps: int, skip_baseline: bool) -
     if not skip_baseline:
         substeps = baseline_substeps(n)
         short = baseline_steps * 0.002
-        base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps}))
-        while base["status"] != "completed" and substeps < 10_000:  # not stable after all: refine
+        base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps,
+                                                           "allow_unstable": True}))
+        # the measured limit is a few times the guaranteed one: try it, refine if it blows up
+        while base["status"] != "completed" and substeps < 10_000:
             substeps *= 2
-            base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps}))
+            base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps,
+                                                           "allow_unstable": True}))
         per_step = (base["solver"] + base["tracker"]) / base["steps"]
         base.update(substeps=substeps, per_step=per_step, steps_per_s=1 / per_step,
                     extrapolated_wall=base["compile"] + per_step * steps)
