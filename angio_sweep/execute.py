@@ -83,6 +83,25 @@ CONNECT_TIMEOUT = "10s"
 WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
 
 
+@contextlib.contextmanager
+def _worker_environ():
+    """Spawn local workers with ``WORKER_ENVIRON``.
+
+    A nanny copies its pre-spawn environment into this process's ``os.environ``
+    (children inherit it from there), so one earlier default LocalCluster in the
+    process would pass MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
+    """
+    import dask
+
+    saved = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
+            yield
+    finally:
+        if saved is not None:
+            os.environ["MALLOC_TRIM_THRESHOLD_"] = saved
+
+
 class BackendError(RuntimeError):
     """The chosen way of running is not available (e.g. no scheduler at the given address)."""
 
@@ -374,7 +393,6 @@ class DaskBackend:
 
     def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
                  progress_every: float = 5.0):
-        import dask
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
@@ -388,7 +406,7 @@ class DaskBackend:
             self.description = f"on the dask cluster at {scheduler}"
         else:
             n = workers or os.cpu_count() or 1
-            with warnings.catch_warnings(), dask.config.set({"distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
+            with warnings.catch_warnings(), _worker_environ():
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, silence_logs=logging.ERROR)
