@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import math
 import os
 import statistics
 import tempfile
@@ -225,6 +226,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"  overhead/run  serial {(t_serial - s_compute) / n:.3f} s, dask "
               f"{(t_dask * args.workers - d_compute) / n:.3f} s (workers x wall - compute, per run: includes "
               f"cluster start, idle tail and the first run's cache loading)")
+        s_cpu, d_cpu = (sum(a.get("cpu_time", math.nan) for a in x) for x in (s_attrs, d_attrs))
+        print(f"  cpu           serial {s_cpu:.2f} s, dask {d_cpu:.2f} s of CPU in the computing threads "
+              f"(ratio {d_cpu / s_cpu:.2f}: above 1, the workers do the same work less efficiently)")
         print(f"  numba         {_first_vs_rest(s_attrs)} (serial; a recompile would cost seconds)")
         print(f"  numba (dask)  {_first_vs_rest(d_attrs)}")
         sizes = [a["_bytes"] for a in s_attrs]

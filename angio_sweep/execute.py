@@ -330,8 +330,11 @@ def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None
     """Simulate one configuration and return its dataset with the runner's provenance attributes."""
     from .simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 
+    cpu0 = time.thread_time()
     ds = run(config, progress=progress)
     ds.attrs.update(attrs)
+    # CPU seconds of the computing thread: with wall_time, tells a slow run from one that waited for a core
+    ds.attrs["cpu_time"] = time.thread_time() - cpu0
     return ds
 
 
