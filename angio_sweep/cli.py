@@ -309,10 +309,36 @@ _DELEGATES = (
 )
 
 
+# commands with a parser of their own: main() hands them the rest of the command line
+_PASSTHROUGH = {
+    "study": ("angio_sweep.studies.cli", "study_main",
+              "Run a study file (work-precision or stability map), resuming finished runs, then write its table "
+              "and charts under results/<name>/ (see angio-sweep study --help)."),
+    "suggest": ("angio_sweep.studies.cli", "suggest_main",
+                "The cheapest grid, dt and method that meet an accuracy for a scene, from work-precision results "
+                "(see angio-sweep suggest --help)."),
+}
+
+
+def _passthrough_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of the command")
+
+
 def _register_delegates() -> None:
     for name, module, handler_name, description in _DELEGATES:
         arguments, handler = _delegate(module, handler_name)
         subcommand(name, description, arguments)(handler)
+    for name, (module, function, description) in _PASSTHROUGH.items():
+        subcommand(name, description, _passthrough_arguments)(_passthrough_handler(module, function))
+
+
+def _passthrough_handler(module: str, function: str):
+    def handler(args: argparse.Namespace) -> int:
+        import importlib
+
+        return getattr(importlib.import_module(module), function)(args.rest)
+
+    return handler
 
 
 _register_delegates()
@@ -374,6 +400,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``angio-sweep`` with ``argv`` (default: the command line) and return the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in _PASSTHROUGH:  # its own parser, so that its --help is the full one
+        import importlib
+
+        module, function, _ = _PASSTHROUGH[argv[0]]
+        try:
+            return getattr(importlib.import_module(module), function)(argv[1:])
+        except SystemExit as exit_:  # its --help or a usage error: argparse has printed the message
+            return exit_.code if isinstance(exit_.code, int) else EXIT_INVALID
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exit_:  # --help, --version, usage errors: argparse has printed its message
