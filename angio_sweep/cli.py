@@ -312,11 +312,11 @@ _DELEGATES = (
 # commands with a parser of their own: main() hands them the rest of the command line
 _PASSTHROUGH = {
     "study": ("angio_sweep.studies.cli", "study_main",
-              "Run a study file (work-precision or stability map), resuming finished runs, then write its table "
-              "and charts under results/<name>/ (see angio-sweep study --help)."),
+              "Run a study file (work-precision or stability), resuming finished runs, then write its table and "
+              "charts under results/<name>/."),
     "suggest": ("angio_sweep.studies.cli", "suggest_main",
-                "The cheapest grid, dt and method that meet an accuracy for a scene, from work-precision results "
-                "(see angio-sweep suggest --help)."),
+                "The cheapest grid and dt (and method) that meet an accuracy, from work-precision results: total "
+                "error against the study's reference."),
 }
 
 
