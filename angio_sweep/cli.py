@@ -315,8 +315,7 @@ _PASSTHROUGH = {
               "Run a study file (work-precision or stability), resuming finished runs, then write its table and "
               "charts under results/<name>/."),
     "suggest": ("angio_sweep.studies.cli", "suggest_main",
-                "The cheapest grid and dt (and method) that meet an accuracy, from work-precision results: total "
-                "error against the study's reference."),
+                "The cheapest grid and dt (and method) that meet an accuracy"),
 }
 
 
