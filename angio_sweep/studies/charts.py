@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +115,17 @@ def _empty_note(ax):
                 transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.4")
 
 
+def _time_title(table, grid: str, measure: str, t: float, prefix: str = "time error on ") -> str:
+    """Panel title: the grid, its same-grid reference, and how much that reference moves at 2 dt."""
+    g = convergence_evidence(table, measure, t)["grids"].get(grid, {})
+    change, smallest = g.get("dt_change", np.nan), g.get("min_time", np.nan)
+    check = ""
+    if np.isfinite(change) and np.isfinite(smallest) and smallest > 0:
+        check = f"\nits 2 dt_ref check moves it {change:.2g} ({change / smallest:.2g} x the smallest error here)"
+    return (f"{prefix}{_grid_label(grid)} (vs {_grid_label(grid)} at dt = {table.attrs.get('reference_dt', np.nan):g})"
+            f"{check}")
+
+
 def _time_error_panel(ax, table, grid, measure, t, styles):
     for method in _methods(table):
         rows, cost, err = _finite(table, _method_rows(table, method, grid), f"{measure}_grid", t)
@@ -125,8 +137,7 @@ def _time_error_panel(ax, table, grid, measure, t, styles):
         for i, c, e in zip(rows[order], cost[order], err[order]):
             _annotate(ax, c, e, f"{table['dt'].values[i]:g}, {_grid_label(grid)}", style["color"])
     _empty_note(ax)
-    ref_dt = table.attrs.get("reference_dt", np.nan)
-    ax.set_title(f"time error on {_grid_label(grid)} (vs {_grid_label(grid)} at dt = {ref_dt:g})", fontsize=9)
+    ax.set_title(_time_title(table, grid, measure, t), fontsize=9)
 
 
 def _total_error_panel(ax, table, measure, t, styles):
@@ -202,8 +213,10 @@ def _header(fig, table, measure, t, what: str):
     h = fig.get_figheight()
     fig.suptitle(f"{what}: {table.attrs['scene']} scene, {MEASURE_TEXT[measure]} at t = {t:g}", fontsize=12,
                  fontweight="bold", y=1 - 0.05 / h, va="top")
-    fig.text(0.5, 1 - 0.32 / h, f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n"
-             f"{evidence_text(ev, short=True)}", ha="center", va="top", fontsize=7.5)
+    text = f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}"
+    width = int(fig.get_figwidth() * 17)  # characters of 7.5 pt text per line
+    lines = [part for line in text.splitlines() for part in textwrap.wrap(line, width)]
+    fig.text(0.5, 1 - 0.32 / h, "\n".join(lines), ha="center", va="top", fontsize=7.5)
 
 
 def _footer(fig, lines):
@@ -281,9 +294,9 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
         if all_dt:
             _slope_guide(ax, all_dt, all_err, 1.0, "slope 1")
         _decorate_loglog(ax, "dt (cell step)", f"time error: {MEASURE_TEXT[measure]}")
-        ax.set_title(f"{_grid_label(grid)} (vs {_grid_label(grid)} at dt = {table.attrs['reference_dt']:g})",
-                     fontsize=9)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.set_title(_time_title(table, grid, measure, t, prefix=""), fontsize=9)
+        if ax.get_lines():
+            ax.legend(fontsize=7, loc="lower right")
     for ax in axes[len(grids):]:
         ax.set_visible(False)
     fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight(), hspace=0.35, wspace=0.28)
@@ -324,14 +337,16 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
         xs += list(dx)
     a5 = float(table.attrs.get("a5", np.nan))
     ref_dx = float(table["dx"].values[rows_where(table, role="reference")][0])
-    for x, text in ((a5, "dx = a5"), (a5 / 2, "a5 / 2"), (ref_dx, "reference")):
+    for x, text, y in ((a5, "dx = a5", 0.02), (a5 / 2, "a5 / 2", 0.02), (ref_dx, "reference grid", 0.94)):
         ax.axvline(x, color="0.6", ls=":", lw=1)
-        ax.text(x, 0.02, f" {text}", transform=ax.get_xaxis_transform(), fontsize=7, color="0.4")
+        ax.text(x, y, f" {text}", transform=ax.get_xaxis_transform(), fontsize=7, color="0.4",
+                ha="left" if text != "reference grid" else "right", rotation=0)
     if xs:
         lo, hi = min(xs + [a5 / 2, ref_dx]), max(xs)
         ax.set_xlim(lo / 1.3, hi * 1.3)
     _decorate_loglog(ax, "dx (grid spacing)", f"total error: {MEASURE_TEXT[measure]}")
-    ax.legend(fontsize=7, loc="best")
+    if xs:
+        ax.legend(fontsize=7, loc="best")
     fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight())
     _header(fig, table, measure, t, "Error against dx")
     return fig

@@ -66,7 +66,6 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from ..config import (
     EXPLICIT_SOLVERS,
     ConfigError,
-    PyPdeStepper,
     RunConfig,
     explicit_dt_limit,
     format_validation_error,
@@ -641,7 +640,3 @@ def load_study(path) -> Study:
     path = Path(path)
     text = _read_text(path)
     return study_from_document(_parse_toml(text, str(path)), path, text)
-
-
-def is_pypde(config: RunConfig) -> bool:
-    return isinstance(config.stepper, PyPdeStepper)
