@@ -240,14 +240,29 @@ def main(args: argparse.Namespace) -> int:
         if reduced:
             startup = _cluster_seconds(dask)
             _extrapolate(full, (t_serial - s_compute) / n,
-                         max((t_dask - startup) * args.workers - d_compute, 0.0) / n, startup, args.workers)
+                         max((t_dask - startup) * args.workers - d_compute, 0.0) / n, startup, args.workers,
+                         _measured_per_step(s_attrs, full))
         if args.size_probe:
             for line in _size_probe(document, root):
                 print(line)
     return 0
 
 
-def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: float, workers: int) -> None:
+def _measured_per_step(s_attrs: list[dict], full) -> dict:
+    """Median seconds per step by cost class, of the serial runs that ran at the full sweep's grid."""
+    from .config import RunConfig
+    from .execute import _cost_class
+
+    by_class: dict = {}
+    for a in sorted(s_attrs, key=lambda a: a["started"])[2:]:  # the first runs also load compiled code
+        config = RunConfig.model_validate_json(a["config_json"])
+        by_class.setdefault(_cost_class(config), []).append(a["wall_time"] / max(a["steps_taken"], 1))
+    full_classes = {_cost_class(c) for c in full.runs}
+    return {k: statistics.median(v) for k, v in by_class.items() if k in full_classes}
+
+
+def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: float, workers: int,
+                 measured: dict | None = None) -> None:
     """Print the full sweep's expected times: per-step costs from a short timing run at the full size.
 
     A reduced grid's per-step cost does not scale to the full grid (fixed costs per step dominate small
@@ -260,14 +275,18 @@ def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: fl
     classes: dict = {}
     for config in full.runs:
         classes.setdefault(_cost_class(config), config)
-    per_step = {key: probe_seconds_per_step(config) for key, config in classes.items()}
+    measured = measured or {}
+    per_step = {key: measured.get(key) or probe_seconds_per_step(config) for key, config in classes.items()}
+    source = {key: "median of the runs above" if key in measured else f"a {PROBE_STEPS}-step timing run"
+              for key in classes}
     durations = [per_step[_cost_class(c)] * c.time.steps for c in full.runs]
     serial = sum(durations) + serial_overhead * len(durations)
     dask = _makespan([d + dask_overhead for d in durations], workers) + startup
-    print(f"  EXTRAPOLATED to the full sweep ({len(durations)} runs): per-step cost from a {PROBE_STEPS}-step "
-          f"timing run of each kind of run at full size, times its steps, plus the overheads measured above:")
+    print(f"  EXTRAPOLATED to the full sweep ({len(durations)} runs): per-step cost of each kind of run at full "
+          f"grid (the serial runs above if they ran at it, else a {PROBE_STEPS}-step timing run) times its steps, "
+          f"plus the overheads measured above; the dask time is the makespan on {workers} idle workers:")
     for key, config in classes.items():
-        print(f"    {_class_text(key)}: {per_step[key] * 1e3:.3f} ms/step -> ~{per_step[key] * config.time.steps:.1f} s "
-              f"per run")
+        print(f"    {_class_text(key)}: {per_step[key] * 1e3:.3f} ms/step ({source[key]}) -> "
+              f"~{per_step[key] * config.time.steps:.1f} s per run")
     print(f"    serial ~ {serial / 60:.1f} min, dask x {workers} ~ {dask / 60:.1f} min "
           f"(speed-up ~ {serial / dask:.2f}x)")
