@@ -114,6 +114,7 @@ def test_valid_study_file_expands_into_validated_runs(tmp_path):
     ("noise = 0.0", "noise = 1.0\n[noise]\nkind = \"ou\"\ndt_path = 0.0005",
      "dt = 0.000125 must be a whole multiple of noise.dt_path = 0.0005"),
     ("[study]", "[study]\nsteps = 10", "'study.steps' belongs to a stability study"),
+    ("[study]", "[study]\nvessel_threshold = 1.5", "'study.vessel_threshold': expected a value < 1, got 1.5"),
 ])
 def test_malformed_study_files_are_rejected_naming_file_and_key(tmp_path, old, new, expected):
     assert old in VALID
@@ -209,6 +210,10 @@ def test_cell_rms_and_vessel_area_errors():
         math.sqrt(12.5))
     # vessel (f < 0.5): x < 10 in the reference, x < 20 here: twice the area
     assert vessel_area_error(moved.f.isel(time=0), ref.f.isel(time=0)) == pytest.approx(1.0)
+    # a lower vessel bar (f < 0.9) counts the same areas here; a reference without vessel gives NaN
+    assert vessel_area_error(moved.f.isel(time=0), ref.f.isel(time=0), threshold=0.9) == pytest.approx(1.0)
+    intact = _dataset(50, lambda X, Y: np.full_like(X, 0.95), [[0.0, 0.0]])
+    assert np.isnan(vessel_area_error(moved.f.isel(time=0), intact.f.isel(time=0), threshold=0.9))
     # no snapshot at the requested time: NaN, not an error of 0
     errors = run_errors(moved, ref, [0.75])
     assert all(np.isnan(v[0]) for v in errors.values())

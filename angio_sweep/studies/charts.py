@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from .errors import MEASURE_TEXT
+from .errors import measure_text
 from .stability import limit_curve
 from .workprecision import (
     _spatial_sequence,
@@ -51,6 +51,10 @@ OUTCOME_STYLE = {  # stability outcome: marker, colour, filled
     "error": ("*", "#8c564b", True),
     "missing": ("o", "#cccccc", False),
 }
+
+
+def _measure(table, measure: str) -> str:
+    return measure_text(measure, float(table.attrs.get("vessel_threshold", 0.5)))
 
 
 def _new_figure(width: float, height: float) -> Figure:
@@ -211,7 +215,7 @@ def _decorate_loglog(ax, xlabel, ylabel):
 def _header(fig, table, measure, t, what: str):
     ev = convergence_evidence(table, measure, t)
     h = fig.get_figheight()
-    fig.suptitle(f"{what}: {table.attrs['scene']} scene, {MEASURE_TEXT[measure]} at t = {t:g}", fontsize=12,
+    fig.suptitle(f"{what}: {table.attrs['scene']} scene, {_measure(table, measure)} at t = {t:g}", fontsize=12,
                  fontweight="bold", y=1 - 0.05 / h, va="top")
     text = f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}"
     width = int(fig.get_figwidth() * 17)  # characters of 7.5 pt text per line
@@ -242,9 +246,9 @@ def workprecision_figure(table, measure: str = "field_l2", t: float | None = Non
     xlabel = f"compute time to t = {t:g} [s] (no set-up, no compilation)"
     for ax, grid in zip(axes, grids):
         _time_error_panel(ax, table, grid, measure, t, styles)
-        _decorate_loglog(ax, xlabel, f"error: {MEASURE_TEXT[measure]}")
+        _decorate_loglog(ax, xlabel, f"error: {_measure(table, measure)}")
     _total_error_panel(axes[len(grids)], table, measure, t, styles)
-    _decorate_loglog(axes[len(grids)], xlabel, f"error: {MEASURE_TEXT[measure]}")
+    _decorate_loglog(axes[len(grids)], xlabel, f"error: {_measure(table, measure)}")
     for ax in axes[len(grids) + 1:]:
         ax.set_visible(False)
     handles = [Line2D([], [], lw=1.4, **styles[m], label=m) for m in styles]
@@ -293,7 +297,7 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
             all_err += list(err)
         if all_dt:
             _slope_guide(ax, all_dt, all_err, 1.0, "slope 1")
-        _decorate_loglog(ax, "dt (cell step)", f"time error: {MEASURE_TEXT[measure]}")
+        _decorate_loglog(ax, "dt (cell step)", f"time error: {_measure(table, measure)}")
         ax.set_title(_time_title(table, grid, measure, t, prefix=""), fontsize=9)
         if ax.get_lines():
             ax.legend(fontsize=7, loc="lower right")
@@ -344,7 +348,7 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
     if xs:
         lo, hi = min(xs + [a5 / 2, ref_dx]), max(xs)
         ax.set_xlim(lo / 1.3, hi * 1.3)
-    _decorate_loglog(ax, "dx (grid spacing)", f"total error: {MEASURE_TEXT[measure]}")
+    _decorate_loglog(ax, "dx (grid spacing)", f"total error: {_measure(table, measure)}")
     if xs:
         ax.legend(fontsize=7, loc="best")
     fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight())

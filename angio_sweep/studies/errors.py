@@ -7,7 +7,8 @@
   of the coarse solution.
 - ``cells_rms``: the cell positions at a time, sqrt(mean over cells of |x_i - x_i,ref|^2).
   Cells keep their index from the shared initial draw, so this is well defined.
-- ``vessel_area``: |A - A_ref| / A_ref with A = ``metrics.vessel_area`` (f < 0.5),
+- ``vessel_area``: |A - A_ref| / A_ref with A = ``metrics.vessel_area`` (f below a
+  threshold, 0.5 by default: a study may lower the bar where f never gets that low),
   each on its own grid (an area needs no interpolation).
 
 Missing snapshots (a run that stopped early, or a shorter run) give NaN.
@@ -25,8 +26,15 @@ MEASURE_TEXT = {
     "field_l2": "f, RMS over the domain",
     "field_max": "f, max norm",
     "cells_rms": "cell positions, RMS over cells",
-    "vessel_area": "vessel area (f < 0.5), relative",
+    "vessel_area": "vessel area, relative",
 }
+
+
+def measure_text(measure: str, threshold: float = 0.5) -> str:
+    """The measure in words (with the vessel threshold where it matters)."""
+    if measure == "vessel_area":
+        return f"vessel area (f < {threshold:g}), relative"
+    return MEASURE_TEXT[measure]
 MEASURE_UNITS = {"field_l2": "1", "field_max": "1", "cells_rms": "length unit", "vessel_area": "1"}
 
 
@@ -104,12 +112,15 @@ def snapshot_cells(ds: xr.Dataset, t: float):
     return _at(ds["position"], "cell_time", t)
 
 
-def run_errors(ds: xr.Dataset, ref: xr.Dataset, times) -> dict[str, np.ndarray]:
-    """Every measure of ``ds`` against ``ref`` at each of ``times``: {measure: array over times}."""
+def run_errors(ds: xr.Dataset, ref: xr.Dataset, times, threshold: float = 0.5) -> dict[str, np.ndarray]:
+    """Every measure of ``ds`` against ``ref`` at each of ``times``: {measure: array over times}.
+
+    ``threshold``: the vessel is f < threshold (``vessel_area``).
+    """
     out = {m: np.full(len(times), np.nan) for m in MEASURE_TEXT}
     for k, t in enumerate(times):
         f, f_ref = snapshot_f(ds, t), snapshot_f(ref, t)
         out["field_l2"][k], out["field_max"][k] = field_errors(f, f_ref)
         out["cells_rms"][k] = cells_rms(snapshot_cells(ds, t), snapshot_cells(ref, t))
-        out["vessel_area"][k] = vessel_area_error(f, f_ref)
+        out["vessel_area"][k] = vessel_area_error(f, f_ref, threshold)
     return out

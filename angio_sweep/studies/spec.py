@@ -17,6 +17,7 @@ map, to see where each stays bounded.
     times = [2.0, 10.0, 30.0]   # work-precision: error times (default: [time.t_end])
     steps = 200                 # stability: steps per run (default 200)
     budget = 1800.0             # seconds of compute per run; past it the run is recorded as failed
+    vessel_threshold = 0.5      # the vessel is f < this (vessel_area error measure)
 
     [params]                    # any RunConfig section but grid.shape, time.dt and
     noise = 0.0                 # [stepper]: those are what a study varies
@@ -113,6 +114,7 @@ class StudyHeader(_Strict):
     times: list[float] | None = Field(None, min_length=1)
     steps: int | None = Field(None, ge=1)
     budget: float = Field(1800.0, gt=0)
+    vessel_threshold: float = Field(0.5, gt=0, lt=1)
 
     @field_validator("name")
     @classmethod
@@ -287,6 +289,7 @@ class Study:
     measures: tuple[str, ...]
     steps: int
     runs: tuple[PlannedRun, ...] = field(repr=False)
+    vessel_threshold: float = 0.5
     methods: tuple[str, ...] = ()
 
     def output_dir(self, out_dir=None) -> Path:
@@ -632,7 +635,7 @@ def study_from_document(document: dict, path, text: str = "") -> Study:
     return Study(path=path, text=text, kind=kind, name=doc.study.name, scene=doc.study.scene,
                  description=doc.study.description, t_end=b.t_end, times=times, chart_times=chart_times,
                  measures=tuple(doc.charts.measures), steps=doc.study.steps or DEFAULT_STEPS, runs=tuple(runs),
-                 methods=labels)
+                 methods=labels, vessel_threshold=doc.study.vessel_threshold)
 
 
 def load_study(path) -> Study:

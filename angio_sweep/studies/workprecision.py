@@ -42,7 +42,7 @@ import numpy as np
 import xarray as xr
 
 from ..storage import read_run, read_status, write_run
-from .errors import MEASURE_TEXT, MEASURE_UNITS, run_errors
+from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
 from .spec import PlannedRun, Study
 
 TABLE_NAME = "workprecision.nc"
@@ -229,14 +229,14 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
         rows.append(_row_columns(r, ds))
         compute.append(_compute_times(ds, times))
         usable = ds is not None and ds.attrs.get("status") == "completed"
-        total = run_errors(ds, ref_ds, times) if usable and _completed(ref_ds) else None
+        total = run_errors(ds, ref_ds, times, study.vessel_threshold) if usable and _completed(ref_ds) else None
         grid_ref = grid_refs.get(r.shape, (None, None))[0]
         grid_ds = load(grid_ref.run_id) if grid_ref is not None else None
-        local = run_errors(ds, grid_ds, times) if usable and _completed(grid_ds) else None
+        local = run_errors(ds, grid_ds, times, study.vessel_threshold) if usable and _completed(grid_ds) else None
         for m in MEASURE_TEXT:
             errors[m].append(total[m] if total else np.full(len(times), np.nan))
             errors[f"{m}_grid"].append(local[m] if local else np.full(len(times), np.nan))
-    table = _assemble(rows, compute, errors, times)
+    table = _assemble(rows, compute, errors, times, study.vessel_threshold)
     table.attrs.update(_table_attrs(study, reference))
     summary = convergence_summary(table)
     ref_status = ref_ds.attrs.get("status") if ref_ds is not None else "missing"
@@ -247,7 +247,7 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
     return table
 
 
-def _assemble(rows: list[dict], compute, errors, times) -> xr.Dataset:
+def _assemble(rows: list[dict], compute, errors, times, threshold: float = 0.5) -> xr.Dataset:
     data = {}
     for key in rows[0]:
         values = [row[key] for row in rows]
@@ -259,7 +259,7 @@ def _assemble(rows: list[dict], compute, errors, times) -> xr.Dataset:
         measure = name.removesuffix("_grid")
         against = "the same-grid reference (time error)" if name.endswith("_grid") else "the reference (total error)"
         data[name] = (("row", "time"), np.asarray(values, float),
-                      {"long_name": f"error of {MEASURE_TEXT[measure]} against {against}",
+                      {"long_name": f"error of {measure_text(measure, threshold)} against {against}",
                        "units": MEASURE_UNITS[measure]})
     table = xr.Dataset(data, coords={"row": np.arange(len(rows)), "time": ("time", np.asarray(times, float))})
     table["time"].attrs.update(long_name="error time", units="time unit")
@@ -275,7 +275,7 @@ def _table_attrs(study: Study, reference: PlannedRun) -> dict:
                      f"dt = {reference.dt:g}",
         "reference_grid": reference.grid_text.replace(" ", ""), "reference_points": math.prod(reference.shape),
         "reference_dt": reference.dt, "a5": reference.config.params.a5,
-        "study_file": str(study.path), "study_text": study.text,
+        "study_file": str(study.path), "study_text": study.text, "vessel_threshold": study.vessel_threshold,
     }
 
 
