@@ -114,7 +114,7 @@ def test_valid_study_file_expands_into_validated_runs(tmp_path):
     ("noise = 0.0", "noise = 1.0\n[noise]\nkind = \"ou\"\ndt_path = 0.0005",
      "dt = 0.000125 must be a whole multiple of noise.dt_path = 0.0005"),
     ("[study]", "[study]\nsteps = 10", "'study.steps' belongs to a stability study"),
-    ("[study]", "[study]\nvessel_threshold = 1.5", "'study.vessel_threshold': expected a value < 1, got 1.5"),
+    ("[study]", "[study]\nvessel_threshold = 1.5", "'study.vessel_threshold': expected a value < 1.0, got 1.5"),
 ])
 def test_malformed_study_files_are_rejected_naming_file_and_key(tmp_path, old, new, expected):
     assert old in VALID
