@@ -53,16 +53,25 @@ def _is_pypde(table, method: str) -> bool:
     return bool(rows.size) and str(table["stepper"].values[rows[0]]) == "pypde"
 
 
-def method_times(table, grid: str, measure: str, t: float, targets, total: bool = False) -> dict:
+def cost_of(table, rows, t: float, cost: str = "wall") -> np.ndarray:
+    """Wall-clock compute time to t, or (``cost = "cpu"``) the run's CPU time where the run ends at t."""
+    rows = np.asarray(rows, dtype=np.int64)
+    if cost == "wall":
+        return value_at(table, "compute_time", rows, t)
+    cpu = table["cpu_time"].values[rows].astype(float)
+    return np.where(np.abs(table["t_end"].values[rows] - t) <= 1e-9 * max(1.0, t), cpu, np.nan)
+
+
+def method_times(table, grid: str, measure: str, t: float, targets, total: bool = False, cost: str = "wall") -> dict:
     """{method: {target: (compute time, flag)}} on one grid (flags as ``time_at_error``)."""
     name = measure if total else f"{measure}_grid"
     out = {}
     for method in _methods_on(table, grid):
         rows = np.intersect1d(rows_where(table, role="method", method=method), rows_where(table, grid=grid))
         rows = rows[table["status"].values[rows] == "completed"]
-        cost = value_at(table, "compute_time", rows, t)
+        costs = cost_of(table, rows, t, cost)
         err = value_at(table, name, rows, t)
-        out[method] = {target: time_at_error(cost, err, target) for target in targets}
+        out[method] = {target: time_at_error(costs, err, target) for target in targets}
         out[method]["_best"] = (float(np.nanmin(err)) if np.any(np.isfinite(err)) else np.nan)
         out[method]["_failed"] = int(np.count_nonzero(
             table["status"].values[np.intersect1d(rows_where(table, role="method", method=method),
@@ -93,15 +102,15 @@ def ratios(table, times: dict, targets) -> dict:
     return out
 
 
-def _line(table, grid: str, method: str, measure: str, t: float, total: bool):
+def _line(table, grid: str, method: str, measure: str, t: float, total: bool, cost: str = "wall"):
     """(cost, error) of a method's completed runs on one grid."""
     name = measure if total else f"{measure}_grid"
     rows = np.intersect1d(rows_where(table, role="method", method=method), rows_where(table, grid=grid))
     rows = rows[table["status"].values[rows] == "completed"]
-    return value_at(table, "compute_time", rows, t), value_at(table, name, rows, t)
+    return cost_of(table, rows, t, cost), value_at(table, name, rows, t)
 
 
-def ratios_along(table, grid: str, measure: str, t: float, total: bool = False) -> dict:
+def ratios_along(table, grid: str, measure: str, t: float, total: bool = False, cost: str = "wall") -> dict:
     """At each point of each py-pde method's front: its cost over the fastest other method's at that error.
 
     This is the ratio at equal error where py-pde actually gets, whether or not it reaches the targets.
@@ -111,18 +120,18 @@ def ratios_along(table, grid: str, measure: str, t: float, total: bool = False) 
     methods = _methods_on(table, grid)
     out = {}
     for stock in (m for m in methods if _is_pypde(table, m)):
-        cost, err = _line(table, grid, stock, measure, t, total)
+        costs, err = _line(table, grid, stock, measure, t, total, cost)
         points = []
-        for k in pareto_front(cost, err):
-            others = {m: time_at_error(*_line(table, grid, m, measure, t, total), err[k])
+        for k in pareto_front(costs, err):
+            others = {m: time_at_error(*_line(table, grid, m, measure, t, total, cost), err[k])
                       for m in methods if m != stock}
             others = {m: v for m, v in others.items() if np.isfinite(v[0])}
             if not others:
                 continue
             fastest = min(others, key=lambda m: others[m][0])
-            points.append({"error": float(err[k]), "pypde_time": float(cost[k]), "fastest": fastest,
+            points.append({"error": float(err[k]), "pypde_time": float(costs[k]), "fastest": fastest,
                            "fastest_time": others[fastest][0], "fastest_flag": others[fastest][1],
-                           "ratio": float(cost[k] / others[fastest][0])})
+                           "ratio": float(costs[k] / others[fastest][0])})
         out[stock] = points
     return out
 
@@ -133,10 +142,11 @@ def _fmt_time(value: float, flag: str) -> str:
     return f"{'<= ' if flag == '<=' else ''}{value:.3g} s"
 
 
-def report_grid(table, grid: str, measure: str, t: float, targets, total: bool) -> tuple[str, dict]:
-    times = method_times(table, grid, measure, t, targets, total)
+def report_grid(table, grid: str, measure: str, t: float, targets, total: bool, cost: str = "wall") -> tuple[str, dict]:
+    times = method_times(table, grid, measure, t, targets, total, cost)
     kind = "total error vs the reference" if total else "time error vs the same-grid reference"
-    lines = [f"-- {grid}: compute time to reach a {measure} {kind} at t = {t:g} --"]
+    what = "wall-clock compute time" if cost == "wall" else "CPU time (all threads) of runs ending there"
+    lines = [f"-- {grid}: {what} to reach a {measure} {kind} at t = {t:g} --"]
     width = max((len(m) for m in times), default=10)
     for method, v in times.items():
         cells = "  ".join(f"{target:g}: {_fmt_time(*v[target]):>14}" for target in targets)
@@ -152,7 +162,7 @@ def report_grid(table, grid: str, measure: str, t: float, targets, total: bool) 
             lines.append(f"  error {target:g}: fastest {entry['fastest']} ({_fmt_time(entry['fastest_time'], entry['fastest_flag'])}),"
                          f" py-pde's best {entry['pypde']} ({_fmt_time(entry['pypde_time'], entry['pypde_flag'])}):"
                          f" ratio {entry['bound']}{entry['ratio']:.3g}x")
-    along = ratios_along(table, grid, measure, t, total)
+    along = ratios_along(table, grid, measure, t, total, cost)
     for stock, points in along.items():
         for p in points:
             bound = ">= " if p["fastest_flag"] == "<=" else ""
@@ -218,7 +228,7 @@ def _run_saved(config, out_dir: Path, log):
 
 
 def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: Path = FINE_DIR,
-             log=print) -> dict:
+             log=print, threshold: float = 0.9) -> dict:
     """The full scene on n x n with this project's default stepper: time, and what made it feasible."""
     from ..model.cells import h_cutoff_radius
     from .errors import run_errors
@@ -245,8 +255,8 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
         out["elapsed"] = {f"{float(tv):g}": float(e) for tv, e in zip(ds["time"].values, el)}
     if compare_n:
         coarse = _run_saved(_fine_config(compare_n, t_end), out_dir, log)
-        errs = run_errors(coarse, ds, [t_end])
-        out["compare"] = {"grid": compare_n, **{k: float(v[0]) for k, v in errs.items()}}
+        errs = run_errors(coarse, ds, [t_end], threshold)
+        out["compare"] = {"grid": compare_n, "threshold": threshold, **{k: float(v[0]) for k, v in errs.items()}}
     return out
 
 
@@ -269,8 +279,8 @@ def report_fine(r: dict) -> str:
     if "compare" in r:
         c = r["compare"]
         lines.append(f"  change from {c['grid']} x {c['grid']} to {n} x {n} at t = {t:g}: f RMS {c['field_l2']:.3g}, "
-                     f"f max {c['field_max']:.3g}, cells RMS {c['cells_rms']:.3g}, vessel area {c['vessel_area']:.3g}"
-                     f" (relative)")
+                     f"f max {c['field_max']:.3g}, cells RMS {c['cells_rms']:.3g}, area of f < {c['threshold']:g} "
+                     f"{c['vessel_area']:.3g} (relative)")
     return "\n".join(lines)
 
 
@@ -291,6 +301,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--targets", type=float, nargs="+", default=[1e-2, 1e-3])
     p.add_argument("--total", action="store_true", help="total error (vs the study's reference) instead of time error")
     p.add_argument("--grids", nargs="+", help="grids to report, e.g. 256x256 (default: all method grids)")
+    p.add_argument("--cost", choices=["wall", "cpu", "both"], default="both",
+                   help="wall-clock compute time, CPU time of all threads (runs ending at the error time), or both")
+    p.add_argument("--vessel-threshold", type=float, default=0.9,
+                   help="vessel f < this in the fine-grid comparison (the tumour scene keeps f > 0.63 at mu = 10)")
     p.add_argument("--lower-bound-grids", type=int, nargs="*", default=[512],
                    help="grids for py-pde explicit Euler's lower bound (default 512)")
     p.add_argument("--fine", action="store_true", help="run the 1000 x 1000 scene (about half an hour)")
@@ -312,9 +326,10 @@ def main(argv=None) -> int:
         grids = args.grids or sorted(dict.fromkeys(str(g) for g in table["grid"].values[rows_where(table, role="method")]),
                                      key=lambda g: math.prod(int(v) for v in g.split("x")))
         for grid in grids:
-            text, fig = report_grid(table, grid, args.measure, t, args.targets, args.total)
-            print(text, flush=True)
-            figures[grid] = fig
+            for cost in (["wall", "cpu"] if args.cost == "both" else [args.cost]):
+                text, fig = report_grid(table, grid, args.measure, t, args.targets, args.total, cost)
+                print(text, flush=True)
+                figures[grid if cost == "wall" else f"{grid} cpu"] = fig
         for n in args.lower_bound_grids:
             lb = euler_lower_bound(n, t)
             figures[f"euler_lower_bound_{n}"] = lb
@@ -331,7 +346,7 @@ def main(argv=None) -> int:
     else:
         print(f"(no work-precision table at {path}: run 'angio-sweep study experiments/wp-tumour.toml')")
     if args.fine:
-        r = fine_run(args.fine_n, args.fine_t_end)
+        r = fine_run(args.fine_n, args.fine_t_end, threshold=args.vessel_threshold)
         figures["fine"] = r
         print(report_fine(r), flush=True)
     if args.json:

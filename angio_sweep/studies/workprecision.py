@@ -17,9 +17,16 @@ has one row per planned run (dimension ``row``) and the error times
 
     role, method, stepper, solver, dt, field_dt, substeps, grid, points, dx,
     t_end, run_id, status, failure_kind, failure_reason, failure_step,
-    failure_time, wall_time, solver_time, tracker_time, compile_time   (row)
+    failure_time, wall_time, solver_time, tracker_time, compile_time,
+    cpu_time                                                            (row)
     compute_time, field_l2, field_max, cells_rms, vessel_area           (row, time)
     field_l2_grid, field_max_grid, cells_rms_grid, vessel_area_grid     (row, time)
+
+``compute_time`` is wall-clock time (what a user waits; py-pde's numba
+operators may use both cores on grids of 256 x 256 and more, this project's
+kernels one); ``cpu_time`` is the process CPU time of the whole run's loop
+(py-pde's profiler: solver + tracker), which counts every thread and is less
+sensitive to other load on the machine.
 
 Errors without a suffix are against the study's reference (finest grid and
 dt: the total error); ``_grid`` ones against the same-grid reference at the
@@ -60,29 +67,38 @@ class BudgetExceeded(RuntimeError):
 
 
 class RunClock:
-    """Progress callback of ``simulate.run``: stamps the clock at each step, enforces the budget.
+    """Progress callback of ``simulate.run``: stamps the clocks at each step, enforces the budget.
 
     The tracker calls it once per step after compilation and set-up, so
-    ``elapsed(steps)`` is pure stepping cost.
+    ``elapsed(steps)`` (wall clock) and ``elapsed_cpu(steps)`` (process CPU
+    time, all threads) are pure stepping cost. The budget is wall clock.
     """
 
     def __init__(self, n_steps: int, budget: float):
         self.stamps = np.full(n_steps + 1, np.nan)
+        self.cpu = np.full(n_steps + 1, np.nan)
         self.budget = float(budget)
         self.start: float | None = None
+        self.cpu_start: float | None = None
 
     def __call__(self, step: int, n_steps: int) -> None:
         now = time.perf_counter()
         if self.start is None:
             self.start = now
+            self.cpu_start = time.process_time()
         if 0 <= step < self.stamps.size:
             self.stamps[step] = now
+            self.cpu[step] = time.process_time()
         if now - self.start > self.budget:
             raise BudgetExceeded(f"compute budget of {self.budget:g} s exceeded at step {step} of {n_steps}")
 
     def elapsed(self, steps) -> np.ndarray:
         steps = np.asarray(steps, dtype=np.int64)
         return self.stamps[steps] - (self.start if self.start is not None else np.nan)
+
+    def elapsed_cpu(self, steps) -> np.ndarray:
+        steps = np.asarray(steps, dtype=np.int64)
+        return self.cpu[steps] - (self.cpu_start if self.cpu_start is not None else np.nan)
 
 
 def failure_kind(status: str, reason: str) -> str:
@@ -110,8 +126,10 @@ def run_one(planned: PlannedRun) -> xr.Dataset:
     clock = RunClock(planned.config.time.steps, planned.budget)
     ds = run(planned.config, progress=clock)
     ds["elapsed"] = ("time", clock.elapsed(ds["step"].values),
-                     {"long_name": "compute time from step 0 to this snapshot (no set-up, no compilation)",
+                     {"long_name": "wall-clock time from step 0 to this snapshot (no set-up, no compilation)",
                       "units": "s"})
+    ds["elapsed_cpu"] = ("time", clock.elapsed_cpu(ds["step"].values),
+                         {"long_name": "process CPU time (all threads) from step 0 to this snapshot", "units": "s"})
     ds.attrs["study_budget"] = planned.budget
     return ds
 
@@ -198,6 +216,7 @@ def _row_columns(r: PlannedRun, ds: xr.Dataset | None) -> dict:
         "failure_reason": reason, "failure_step": int(a.get("failure_step", -1)),
         "failure_time": float(a.get("failure_time", np.nan)),
         **{k: float(a.get(k, np.nan)) for k in ("wall_time", "solver_time", "tracker_time", "compile_time")},
+        "cpu_time": float(a.get("solver_time", np.nan)) + float(a.get("tracker_time", np.nan)),
     }
 
 
