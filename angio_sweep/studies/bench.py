@@ -263,8 +263,9 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
 def report_fine(r: dict) -> str:
     n, t = r["grid"], r["t_end"]
     lines = [f"-- tumour on {n} x {n} (dx = {r['dx']:.3g}), dt = 0.002, t = {t:g}: {r['status']} --"]
-    lines.append(f"  wall time {r['wall_time']:.1f} s = {r['wall_time'] / 60:.1f} min (compute {r['compute']:.1f} s, "
-                 f"{r['steps'] / max(r['compute'], 1e-9):.1f} steps/s)")
+    lines.append(f"  wall time {r['wall_time']:.1f} s = {r['wall_time'] / 60:.1f} min, {r['steps'] / r['wall_time']:.1f} "
+                 f"steps/s; CPU time of the stepping loop {r['compute']:.1f} s = {r['compute'] / 60:.1f} min (wall above "
+                 f"CPU: the process waited for a core, i.e. the machine was busy)")
     if t < 30:
         per = r["compute"] / r["steps"]
         lines.append(f"  EXTRAPOLATED to t = 30 at the mean cost per step so far ({per * 1e3:.1f} ms): "
