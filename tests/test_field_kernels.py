@@ -7,7 +7,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
-from angio_sweep.model.field_kernels import check_band, field_summary, full_rate, semi_implicit_step
+from angio_sweep.model.field_kernels import (
+    THREADED_MIN_POINTS,
+    check_band,
+    field_summary,
+    full_rate,
+    semi_implicit_step,
+)
 from angio_sweep.model.pde import FibronectinPDE, make_state
 from angio_sweep.model.solvers import _StaticSupport
 from angio_sweep.params import default_params
@@ -85,6 +91,31 @@ def test_semi_implicit_step_solves_eq_3_4(rng, dim):
     np.testing.assert_allclose(got[~on], f0.ravel()[~on], rtol=0, atol=0)
     # CG stops at a relative residual of 1e-13; the solution error is at most cond(A) times that
     assert np.abs(got - expected).max() < 1e-9
+
+
+def test_threaded_cg_matches_serial(rng):
+    """On an implicit set past THREADED_MIN_POINTS the threaded CG gives the serial step to rounding."""
+    shape = [160, 140]
+    assert shape[0] * shape[1] * 0.8 > THREADED_MIN_POINTS
+    domain = [[0.0, 16.0], [0.0, 14.0]]
+    g = GridGeometry.from_bounds(domain, shape)
+    f0 = 0.5 + 0.4 * rng.standard_normal(shape)
+    h = rng.uniform(0.1, 2.0, shape)
+    h[:, :20] = 0.0  # an edge off the support
+    support = _StaticSupport(g.size)
+    support.refresh(as3d(h), g)
+    results = {}
+    for threaded in (False, True):
+        f = as3d(f0.copy())
+        its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
+                                 support.nb, support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.0, 1e-10,
+                                 5000, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), threaded)
+        results[threaded] = (its, f.copy())
+    (its_s, f_s), (its_t, f_t) = results[False], results[True]
+    assert its_s > 10 and abs(its_t - its_s) <= 1
+    # only the summation order differs: the iterates agree to CG's tolerance times the increment size
+    scale = np.abs(f_s.ravel() - f0.ravel()).max()
+    assert np.abs(f_t - f_s).max() < 1e-8 * scale
 
 
 def test_explicit_region_is_explicit_euler(rng):

@@ -23,10 +23,19 @@ conjugate gradients with d = 0 off the support.
 
 from __future__ import annotations
 
+import types
+
 import numba as nb
 import numpy as np
+from numba import prange
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
+# the same source compiled for numba's thread pool: prange loops split statically over
+# the threads, so a run is reproducible for a given NUMBA_NUM_THREADS
+_jit_threaded = nb.njit(cache=True, nogil=True, fastmath=False, parallel=True)
+# below this many implicit points a CG iteration takes microseconds and waking the
+# thread pool (several times an iteration) costs more than it saves
+THREADED_MIN_POINTS = 16384
 # H is a sum of positive finite terms: reassociation and fast exp are harmless there
 _jit_fast = nb.njit(cache=True, nogil=True, fastmath=True)
 
@@ -243,20 +252,8 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out):
 # --- the restricted SPD solve ------------------------------------------------------
 
 
-@_jit
-def _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, w, inv_h, coef_l2, coef_id, lap, out):
-    """out[t] = ((1/H + coef_l2 L^2 + coef_id) u)[implicit[t]]; u is 0 off the implicit set."""
-    for t in range(n_ring_i):
-        m = ring_i[t]
-        lap[m] = _compact_laplace(u, nb, w, m)
-    for t in range(n_implicit):
-        m = implicit[t]
-        out[t] = u[m] * inv_h[m] + coef_l2 * _compact_laplace(lap, nb, w, m) + coef_id * u[m]
-
-
-@_jit
 def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
-                       h_explicit, rtol, maxiter, forcing, guess):
+                       h_explicit, rtol, maxiter, forcing, guess, threaded=False):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
@@ -268,15 +265,33 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     (3-D, or size 0) adds dt S where H > 0, for manufactured solutions. ``guess`` (3-D, or size 0) holds the previous
     step's implicit increments by grid point: CG starts from them (the
     increments change little from step to step) and leaves the new ones there.
+    ``threaded`` runs CG on numba's threads when the implicit set has at least
+    THREADED_MIN_POINTS points (the same iterates up to summation order).
     Returns the CG iteration count, or -1 if CG did not reach ``rtol``
     (relative residual) within ``maxiter`` iterations.
+
+    Plain Python on purpose: the threaded solver is called from here, not from
+    compiled code, because numba's disk cache can crash loading a cached
+    function that calls a ``parallel=True`` one (seen with numba 0.68).
     """
     if n_support == 0:
         return 0
+    b, inv_h, delta, implicit, n_implicit = _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2,
+                                                           D, M, mu, dt, h_explicit, forcing)
+    iterations = 0
+    if n_implicit > 0:
+        solve = _solve_implicit_threaded if threaded and n_implicit >= THREADED_MIN_POINTS else _solve_implicit
+        iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
+                           dt * M * D, dt * mu, rtol, maxiter, guess)
+    _add_increment(f, delta, n_support, coords)
+    return iterations
+
+
+@_jit
+def _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, dt, h_explicit, forcing):
+    """Right-hand side dt R(f^n) (divided by H), 1/H, the explicit increments and the implicit set."""
     b = np.empty(n_support)
     rate_without_h(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, b)
-    coef_l2 = dt * M * D
-    coef_id = dt * mu
     inv_h = np.empty(n_support)
     delta = np.zeros(n_halo)
     implicit = np.empty(n_support, np.int64)
@@ -293,96 +308,146 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
             n_implicit += 1
         else:
             delta[m] = hv * b[m]
-    iterations = 0
-    if n_implicit > 0:
-        iterations = _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape,
-                                     inv_dx2, inv_h, coef_l2, coef_id, rtol, maxiter, guess)
-    for m in range(n_support):
-        f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
-    return iterations
+    return b, inv_h, delta, implicit, n_implicit
 
 
 @_jit
-def _solve_implicit(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                    coef_l2, coef_id, rtol, maxiter, guess):
-    """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``."""
-    # ring of the implicit set: the points whose Laplacian the operator needs
-    in_ring = np.zeros(n_halo, np.bool_)
-    ring_i = np.empty(7 * n_implicit, np.int64)
-    n_ring_i = 0
+def _add_increment(f, delta, n_support, coords):
+    for m in range(n_support):
+        f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
+
+
+@nb.njit(inline="always")
+def _apply_local(u, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, out):
+    """out = ((1/H + coef_id) + coef_l2 L^2) u on the implicit set, in local numbering; returns u . out.
+
+    u and lap have n_local + 1 entries: the implicit points, the rest of their
+    ring (u = 0 there) and a zero slot for neighbours outside the ring.
+    """
+    for ell in prange(n_local):
+        lap[ell] = _compact_laplace(u, nbl, w, ell)
+    dot = 0.0
+    for t in prange(n_implicit):
+        out[t] = diag_id[t] * u[t] + coef_l2 * _compact_laplace(lap, nbl, w, t)
+        dot += u[t] * out[t]
+    return dot
+
+
+def _local_numbering(implicit, n_implicit, n_halo, nb):
+    """Renumber the implicit set and its ring contiguously (implicit points first).
+
+    Returns (nbl, n_local): nbl[l, s] is the local index of neighbour s of local
+    point l, or n_local (a slot that stays 0) for points off the ring. The CG
+    vectors then live in arrays of about 1.1 n_implicit entries instead of the
+    whole halo, which keeps them in cache.
+    """
+    to_local = np.full(n_halo, -1, np.int64)
+    compact = np.empty(7 * n_implicit, np.int64)
     for t in range(n_implicit):
-        m = implicit[t]
-        for s in range(7):
-            q = m if s == 6 else nb[m, s]
-            if not in_ring[q]:
-                in_ring[q] = True
-                ring_i[n_ring_i] = q
-                n_ring_i += 1
-    lap = np.zeros(n_halo)
-    # move the known explicit increments to the right-hand side
-    for t in range(n_ring_i):
-        m = ring_i[t]
-        lap[m] = _compact_laplace(delta, nb, inv_dx2, m)
+        to_local[implicit[t]] = t
+        compact[t] = implicit[t]
+    n_local = n_implicit
+    for t in range(n_implicit):
+        for s in range(6):
+            q = nb[implicit[t], s]
+            if to_local[q] < 0:
+                to_local[q] = n_local
+                compact[n_local] = q
+                n_local += 1
+    nbl = np.empty((n_local, 6), np.int64)
+    for ell in range(n_local):
+        for s in range(6):
+            q = to_local[nb[compact[ell], s]]
+            nbl[ell, s] = q if q >= 0 else n_local
+    return nbl, n_local, compact
+
+
+def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
+                           coef_l2, coef_id, rtol, maxiter, guess):
+    """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``.
+
+    Compiled twice (serial and threaded, below). ``_apply_local`` is inlined into
+    each (numba IR inlining), so its prange loops run on the threads in the
+    threaded one; no prange loop writes across iterations.
+    """
+    nbl, n_local, compact = _local_numbering(implicit, n_implicit, n_halo, nb)
+    # move the known explicit increments to the right-hand side (compact numbering:
+    # their Laplacian reaches past the ring)
+    lapc = np.empty(n_halo)
+    for ell in range(n_local):
+        m = compact[ell]
+        lapc[m] = _compact_laplace(delta, nb, inv_dx2, m)
     rhs = np.empty(n_implicit)
     inv_diag = np.empty(n_implicit)
+    diag_id = np.empty(n_implicit)
     bnorm2 = 0.0
     for t in range(n_implicit):
         m = implicit[t]
-        rhs[t] = b[m] - coef_l2 * _compact_laplace(lap, nb, inv_dx2, m)
+        rhs[t] = b[m] - coef_l2 * _compact_laplace(lapc, nb, inv_dx2, m)
         bnorm2 += rhs[t] * rhs[t]
-        inv_diag[t] = 1.0 / (inv_h[m] + coef_l2 * bilaplace_diagonal_at(support[m], shape, inv_dx2) + coef_id)
+        diag_id[t] = inv_h[m] + coef_id
+        inv_diag[t] = 1.0 / (diag_id[t] + coef_l2 * bilaplace_diagonal_at(support[m], shape, inv_dx2))
     if bnorm2 == 0.0:
         return 0
     x = np.zeros(n_implicit)
     r = rhs.copy()
     z = np.empty(n_implicit)
-    u = np.zeros(n_halo)  # search direction, compact (0 off the implicit set)
+    u = np.zeros(n_local + 1)  # search direction, local numbering (0 off the implicit set)
+    lap = np.zeros(n_local + 1)
     ap = np.empty(n_implicit)
     warm = guess.size > 0
     if warm:
         for t in range(n_implicit):
             m = implicit[t]
             x[t] = guess[coords[m, 0], coords[m, 1], coords[m, 2]]
-            u[m] = x[t]
-        _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, inv_dx2, inv_h, coef_l2, coef_id, lap, ap)
+            u[t] = x[t]
+        _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         for t in range(n_implicit):
             r[t] -= ap[t]
     rz = 0.0
     for t in range(n_implicit):
         z[t] = inv_diag[t] * r[t]
-        u[implicit[t]] = z[t]
+        u[t] = z[t]
         rz += r[t] * z[t]
     tol2 = rtol * rtol * bnorm2
     iterations = -1
     for it in range(maxiter):
-        _apply_step_matrix(u, implicit, n_implicit, ring_i, n_ring_i, nb, inv_dx2, inv_h, coef_l2, coef_id, lap, ap)
-        pap = 0.0
-        for t in range(n_implicit):
-            pap += u[implicit[t]] * ap[t]
+        pap = _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         alpha = rz / pap
         rr = 0.0
-        for t in range(n_implicit):
-            x[t] += alpha * u[implicit[t]]
+        for t in prange(n_implicit):
+            x[t] += alpha * u[t]
             r[t] -= alpha * ap[t]
             rr += r[t] * r[t]
         if rr <= tol2:
             iterations = it + 1
             break
         rz_new = 0.0
-        for t in range(n_implicit):
+        for t in prange(n_implicit):
             z[t] = inv_diag[t] * r[t]
             rz_new += r[t] * z[t]
         beta = rz_new / rz
         rz = rz_new
-        for t in range(n_implicit):
-            m = implicit[t]
-            u[m] = z[t] + beta * u[m]
+        for t in prange(n_implicit):
+            u[t] = z[t] + beta * u[t]
     for t in range(n_implicit):
         m = implicit[t]
         delta[m] = x[t]
         if warm:
             guess[coords[m, 0], coords[m, 1], coords[m, 2]] = x[t]
     return iterations
+
+
+def _compiled_as(source, name: str, jit):
+    """``source`` compiled by ``jit`` under its own name (numba's disk cache is keyed by name)."""
+    fn = types.FunctionType(source.__code__, source.__globals__, name, source.__defaults__)
+    fn.__qualname__ = name
+    return jit(fn)
+
+
+_local_numbering = _jit(_local_numbering)
+_solve_implicit = _compiled_as(_solve_implicit_source, "_solve_implicit", _jit)
+_solve_implicit_threaded = _compiled_as(_solve_implicit_source, "_solve_implicit_threaded", _jit_threaded)
 
 
 @_jit
