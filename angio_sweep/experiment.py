@@ -35,7 +35,7 @@ CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "stepper", "noise"
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 RESULTS_ROOT = Path("results")
-_SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
 _TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
 
 
@@ -65,28 +65,29 @@ class Experiment:
 # --- reading and checking ------------------------------------------------------------
 
 
-def _read_text(path: Path) -> str:
+def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
+    """The text and TOML document of a ``kind`` file (experiment or study).
+
+    Every failure is a ConfigError naming the file: missing, unreadable, not
+    UTF-8, or a TOML syntax error quoting tomllib's line/column and that line.
+    """
     try:
-        return path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(["experiment file not found"], str(path)) from None
+        raise ConfigError([f"{kind} file not found"], str(path)) from None
     except UnicodeDecodeError as err:
         raise ConfigError([f"not UTF-8 text ({err.reason} at byte {err.start})"], str(path)) from None
     except OSError as err:
-        raise ConfigError([f"cannot read experiment file: {err.strerror or err}"], str(path)) from None
-
-
-def _parse_toml(text: str, source: str) -> dict:
-    """The TOML document; a syntax error quotes tomllib's line/column and the offending line."""
+        raise ConfigError([f"cannot read {kind} file: {err.strerror or err}"], str(path)) from None
     try:
-        return tomllib.loads(text)
+        return text, tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         problem = f"TOML syntax error: {err}"
         where = _TOML_POSITION.search(str(err))
         lines = text.splitlines()
         if where and 0 < int(where.group(1)) <= len(lines):
             problem += f"\n    {lines[int(where.group(1)) - 1].strip()}"
-        raise ConfigError([problem], source) from None
+        raise ConfigError([problem], str(path)) from None
 
 
 def _suggest(word: str, choices, fmt: str = "'{}'") -> str:
@@ -112,7 +113,7 @@ def _section_problems(document: dict) -> list[str]:
 def _name_problem(name) -> str | None:
     if not isinstance(name, str):
         return f"'experiment.name': expected a string, got {name!r}"
-    if not _SAFE_NAME.fullmatch(name):
+    if not SAFE_NAME.fullmatch(name):
         return (f"'experiment.name': expected a folder name of letters, digits, '-', '_' and '.' "
                 f"(no '/', not starting with '.'), got {name!r}")
     return None
@@ -181,5 +182,5 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
 def load_experiment(path) -> Experiment:
     """Read and fully validate an experiment file (nothing runs, nothing is written)."""
     path = Path(path)
-    text = _read_text(path)
-    return experiment_from_document(_parse_toml(text, str(path)), path, text)
+    text, document = read_toml(path, "experiment")
+    return experiment_from_document(document, path, text)

@@ -55,8 +55,6 @@ ConfigError naming the file and the key (``method[2].dt[0]``).
 from __future__ import annotations
 
 import math
-import re
-import tomllib
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -72,6 +70,7 @@ from ..config import (
     format_validation_error,
     validate_run_config,
 )
+from ..experiment import SAFE_NAME, read_toml
 from ..params import PARAMS
 from ..scenes import merge_overrides, scene_defaults, scene_names
 from ..storage import run_id
@@ -80,8 +79,6 @@ RESULTS_ROOT = Path("results")
 MEASURES = ("field_l2", "field_max", "cells_rms", "vessel_area")
 KINDS = ("work-precision", "stability")
 DEFAULT_STEPS = 200
-_SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
-_TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
 
 
 class _Strict(BaseModel):
@@ -119,7 +116,7 @@ class StudyHeader(_Strict):
     @field_validator("name")
     @classmethod
     def _safe(cls, value: str) -> str:
-        if not _SAFE_NAME.fullmatch(value):
+        if not SAFE_NAME.fullmatch(value):
             raise ValueError(f"expected a folder name of letters, digits, '-', '_' and '.', got {value!r}")
         return value
 
@@ -309,29 +306,6 @@ class Study:
 
 
 # --- reading ---------------------------------------------------------------------------
-
-
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(["study file not found"], str(path)) from None
-    except UnicodeDecodeError as err:
-        raise ConfigError([f"not UTF-8 text ({err.reason} at byte {err.start})"], str(path)) from None
-    except OSError as err:
-        raise ConfigError([f"cannot read study file: {err.strerror or err}"], str(path)) from None
-
-
-def _parse_toml(text: str, source: str) -> dict:
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        problem = f"TOML syntax error: {err}"
-        where = _TOML_POSITION.search(str(err))
-        lines = text.splitlines()
-        if where and 0 < int(where.group(1)) <= len(lines):
-            problem += f"\n    {lines[int(where.group(1)) - 1].strip()}"
-        raise ConfigError([problem], source) from None
 
 
 def _placement_problems(document: dict) -> list[str]:
@@ -641,5 +615,5 @@ def study_from_document(document: dict, path, text: str = "") -> Study:
 def load_study(path) -> Study:
     """Read and fully validate a study file (nothing runs, nothing is written)."""
     path = Path(path)
-    text = _read_text(path)
-    return study_from_document(_parse_toml(text, str(path)), path, text)
+    text, document = read_toml(path, "study")
+    return study_from_document(document, path, text)
