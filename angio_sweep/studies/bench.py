@@ -58,6 +58,8 @@ def cost_of(table, rows, t: float, cost: str = "wall") -> np.ndarray:
     rows = np.asarray(rows, dtype=np.int64)
     if cost == "wall":
         return value_at(table, "compute_time", rows, t)
+    if "cpu_time" not in table:  # tables written before CPU time was recorded
+        return np.full(rows.shape, np.nan)
     cpu = table["cpu_time"].values[rows].astype(float)
     return np.where(np.abs(table["t_end"].values[rows] - t) <= 1e-9 * max(1.0, t), cpu, np.nan)
 
@@ -245,7 +247,8 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
         "wall_time": float(a["wall_time"]), "this_call": wall, "steps": steps,
         "compute": float(a["solver_time"]) + float(a["tracker_time"]),
         "cg_per_step": info.get("cg_iterations_total", 0) / max(steps, 1), "cg_max": info.get("cg_iterations_max"),
-        "h_explicit": info.get("h_explicit"), "support_max": float(np.nanmax(support)),
+        "h_explicit": info.get("h_explicit"), "cg_threads": info.get("cg_threads", 1),
+        "support_max": float(np.nanmax(support)),
         "support_mean": float(np.nanmean(support)), "points": n * n,
         "cutoff_radius": h_cutoff_radius(float(a["param_a5"]), int(ds.sizes["cell"]), float(a.get("stepper_h_tol", 1e-12))),
         "dx": 50.0 / n,
@@ -264,8 +267,8 @@ def report_fine(r: dict) -> str:
     n, t = r["grid"], r["t_end"]
     lines = [f"-- tumour on {n} x {n} (dx = {r['dx']:.3g}), dt = 0.002, t = {t:g}: {r['status']} --"]
     lines.append(f"  wall time {r['wall_time']:.1f} s = {r['wall_time'] / 60:.1f} min, {r['steps'] / r['wall_time']:.1f} "
-                 f"steps/s; CPU time of the stepping loop {r['compute']:.1f} s = {r['compute'] / 60:.1f} min (wall above "
-                 f"CPU: the process waited for a core, i.e. the machine was busy)")
+                 f"steps/s; CPU time of the stepping loop {r['compute']:.1f} s = {r['compute'] / 60:.1f} min "
+                 f"({_cpu_versus_wall(r)})")
     if t < 30:
         per = r["compute"] / r["steps"]
         lines.append(f"  EXTRAPOLATED to t = 30 at the mean cost per step so far ({per * 1e3:.1f} ms): "
@@ -283,6 +286,14 @@ def report_fine(r: dict) -> str:
                      f"f max {c['field_max']:.3g}, cells RMS {c['cells_rms']:.3g}, area of f < {c['threshold']:g} "
                      f"{c['vessel_area']:.3g} (relative)")
     return "\n".join(lines)
+
+
+def _cpu_versus_wall(r: dict) -> str:
+    threads = r.get("cg_threads", 1)
+    if r["compute"] > r["wall_time"]:
+        return f"CPU above wall: CG ran on {threads} threads"
+    return (f"wall above CPU: the process waited for a core, i.e. the machine was busy" if threads == 1 else
+            f"CG on {threads} threads, but wall above CPU: the machine was busy")
 
 
 def _euler_dt_max(dx: float) -> float:
