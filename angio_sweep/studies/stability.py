@@ -32,7 +32,7 @@ import xarray as xr
 from ..config import explicit_dt_limit
 from ..storage import read_status
 from .spec import PlannedRun, Study
-from .workprecision import RUNS_DIR, _atomic, execute, failure_kind
+from .workprecision import RUNS_DIR, execute, failure_kind, read_table_file, write_table_files
 
 TABLE_NAME = "stability.nc"
 CSV_NAME = "stability.csv"
@@ -101,18 +101,11 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
 
 
 def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
-    out_dir = Path(out_dir)
-    nc = _atomic(out_dir / TABLE_NAME, lambda p: table.to_netcdf(p, engine="netcdf4"))
-    csv = _atomic(out_dir / CSV_NAME, lambda p: table.to_dataframe().to_csv(p))
-    return nc, csv
+    return write_table_files(table, out_dir, TABLE_NAME, CSV_NAME, lambda t: t.to_dataframe().reset_index())
 
 
 def read_table(path) -> xr.Dataset:
-    with xr.open_dataset(path, engine="netcdf4") as ds:
-        table = ds.load()
-    if table.attrs.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a stability table of this version (format {table.attrs.get('format')!r})")
-    return table
+    return read_table_file(path, FORMAT, "stability")
 
 
 def run_map(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):

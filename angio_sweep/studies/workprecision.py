@@ -481,20 +481,30 @@ def to_frame(table: xr.Dataset):
     return frame.merge(table[per_row].to_dataframe().reset_index(), on="row")[["row", *per_row, "time", *per_time]]
 
 
-def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
-    """workprecision.nc and workprecision.csv in ``out_dir``, each written atomically."""
+def write_table_files(table: xr.Dataset, out_dir, nc_name: str, csv_name: str, frame) -> tuple[Path, Path]:
+    """A study table as netCDF and as CSV (``frame(table)``: a DataFrame) in ``out_dir``, each written atomically."""
     out_dir = Path(out_dir)
-    nc = _atomic(out_dir / TABLE_NAME, lambda p: table.to_netcdf(p, engine="netcdf4"))
-    csv = _atomic(out_dir / CSV_NAME, lambda p: to_frame(table).to_csv(p, index=False))
+    nc = _atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4"))
+    csv = _atomic(out_dir / csv_name, lambda p: frame(table).to_csv(p, index=False))
     return nc, csv
 
 
-def read_table(path) -> xr.Dataset:
+def read_table_file(path, fmt: str, what: str) -> xr.Dataset:
+    """A study table, loaded; a ValueError naming the file if it is not of format ``fmt``."""
     with xr.open_dataset(path, engine="netcdf4") as ds:
         table = ds.load()
-    if table.attrs.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a work-precision table of this version (format {table.attrs.get('format')!r})")
+    if table.attrs.get("format") != fmt:
+        raise ValueError(f"{path}: not a {what} table of this version (format {table.attrs.get('format')!r})")
     return table
+
+
+def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
+    """workprecision.nc and workprecision.csv in ``out_dir``, each written atomically."""
+    return write_table_files(table, out_dir, TABLE_NAME, CSV_NAME, to_frame)
+
+
+def read_table(path) -> xr.Dataset:
+    return read_table_file(path, FORMAT, "work-precision")
 
 
 def run_study(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):
