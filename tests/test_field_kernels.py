@@ -178,3 +178,42 @@ def test_field_summary_and_band_check():
     assert check_band(as3d(f), -0.5, 1.5) == 2 * 5 + 3
     f[2, 3] = 1.6
     assert check_band(as3d(f), -0.5, 1.5) == 2 * 5 + 3
+
+
+_CACHE_SCRIPT = """
+import numpy as np
+from angio_sweep.model.cells import GridGeometry, as3d
+from angio_sweep.model.field_kernels import semi_implicit_step
+from angio_sweep.model.solvers import _StaticSupport
+rng = np.random.default_rng(0)
+g = GridGeometry.from_bounds([[0.0, 16.0], [0.0, 14.0]], [160, 140])
+h = rng.uniform(0.1, 2.0, (160, 140))
+support = _StaticSupport(g.size)
+support.refresh(as3d(h), g)
+empty = np.zeros((0, 0, 0))
+for threaded in (None, False, True):  # None: the default argument, another specialization
+    f = as3d(0.5 + 0.1 * rng.standard_normal((160, 140)))
+    extra = () if threaded is None else (threaded,)
+    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
+                             support.nb, support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.0, 1e-8,
+                             5000, empty, empty, *extra)
+    assert its > 0
+"""
+
+
+@pytest.mark.slow
+def test_cached_kernels_reload_in_a_new_process(tmp_path):
+    """Compile into an empty numba cache, then load it in a second process: both exit cleanly.
+
+    Guards against numba's cache crashing on reload (it segfaulted when a cached
+    jitted function called a parallel one after two specializations were cached).
+    """
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
+    for attempt in ("cold", "warm"):
+        done = subprocess.run([sys.executable, "-c", _CACHE_SCRIPT], env=env, capture_output=True, text=True,
+                              timeout=600)
+        assert done.returncode == 0, f"{attempt} run: exit {done.returncode}\n{done.stderr[-2000:]}"
