@@ -84,18 +84,22 @@ WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THRE
 
 
 @contextlib.contextmanager
-def _worker_environ():
-    """Spawn local workers with ``WORKER_ENVIRON``.
+def _worker_environ(n_workers: int):
+    """Spawn ``n_workers`` local workers with ``WORKER_ENVIRON``, and numba's threads shared out.
 
-    A nanny copies its pre-spawn environment into this process's ``os.environ``
-    (children inherit it from there), so one earlier default LocalCluster in the
-    process would pass MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
+    The semi-implicit CG runs on numba's threads on very large grids
+    (1000 x 1000): each worker gets cores // workers of them, so that workers
+    do not oversubscribe the cores. A nanny copies its pre-spawn environment
+    into this process's ``os.environ`` (children inherit it from there), so one
+    earlier default LocalCluster in the process would pass
+    MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
     """
     import dask
 
+    environ = WORKER_ENVIRON | {"NUMBA_NUM_THREADS": max(1, (os.cpu_count() or 1) // max(1, n_workers))}
     saved = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     try:
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
             yield
     finally:
         if saved is not None:
@@ -409,7 +413,7 @@ class DaskBackend:
             self.description = f"on the dask cluster at {scheduler}"
         else:
             n = workers or os.cpu_count() or 1
-            with warnings.catch_warnings(), _worker_environ():
+            with warnings.catch_warnings(), _worker_environ(n):
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, silence_logs=logging.ERROR)
