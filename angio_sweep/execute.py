@@ -84,22 +84,18 @@ WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THRE
 
 
 @contextlib.contextmanager
-def _worker_environ(n_workers: int):
-    """Spawn ``n_workers`` local workers with ``WORKER_ENVIRON``, and numba's threads shared out.
+def _worker_environ():
+    """Spawn local workers with ``WORKER_ENVIRON``.
 
-    The semi-implicit CG runs on numba's threads on very large grids
-    (1000 x 1000): each worker gets cores // workers of them, so that workers
-    do not oversubscribe the cores. A nanny copies its pre-spawn environment
-    into this process's ``os.environ`` (children inherit it from there), so one
-    earlier default LocalCluster in the process would pass
-    MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
+    A nanny copies its pre-spawn environment into this process's ``os.environ``
+    (children inherit it from there), so one earlier default LocalCluster in the
+    process would pass MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
     """
     import dask
 
-    environ = WORKER_ENVIRON | {"NUMBA_NUM_THREADS": max(1, (os.cpu_count() or 1) // max(1, n_workers))}
     saved = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     try:
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
             yield
     finally:
         if saved is not None:
@@ -342,10 +338,27 @@ def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None
     return ds
 
 
-def _dask_compute(config, attrs: dict, every: float):
+def share_numba_threads(threads: int | None) -> int:
+    """Limit numba's threads in the calling thread to ``threads`` (None: leave them); returns the count.
+
+    The semi-implicit CG runs on numba's threads on very large grids (1000 x
+    1000): local workers each get cores // workers so as not to oversubscribe
+    the cores. Set at run time (numba.set_num_threads), not through
+    NUMBA_NUM_THREADS: a nanny copies its workers' environment into the
+    client process, whose numba has already started its threads.
+    """
+    import numba
+
+    if threads is not None:
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    return numba.get_num_threads()
+
+
+def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None = None):
     """``compute_run`` in a dask worker, reporting progress to the client through worker events."""
     from distributed import get_worker
 
+    share_numba_threads(numba_threads)
     worker = get_worker()
     rid = attrs["run_id"]
     last = [0.0]
@@ -405,6 +418,7 @@ class DaskBackend:
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
         # attribute it writes to a run file (~1 ms each, 0.3 s per file); files are written here, locally
         self.cluster = None
+        self.numba_threads = None  # on a cluster of its own, whoever starts the workers decides
         if scheduler:
             try:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
@@ -413,11 +427,12 @@ class DaskBackend:
             self.description = f"on the dask cluster at {scheduler}"
         else:
             n = workers or os.cpu_count() or 1
-            with warnings.catch_warnings(), _worker_environ(n):
+            with warnings.catch_warnings(), _worker_environ():
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
+            self.numba_threads = max(1, (os.cpu_count() or 1) // n)
             self.description = f"on {n} local dask worker process{'es' if n != 1 else ''}"
         self.slots = max(1, sum(self.client.nthreads().values()))
         # one run more than there are workers: it waits at the scheduler, so that a worker starts its next
@@ -436,7 +451,7 @@ class DaskBackend:
 
     def submit(self, task: Task):
         future = self.client.submit(_dask_compute, task.planned.config, task.attrs, self.progress_every,
-                                    key=f"angio-run-{task.planned.run_id}-{secrets.token_hex(4)}", pure=False)
+                                    self.numba_threads, key=f"angio-run-{task.planned.run_id}-{secrets.token_hex(4)}", pure=False)
         future.add_done_callback(self._done.put)  # not distributed.wait: it needs a default client
         return future
 

@@ -412,13 +412,23 @@ def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
     """dask's default MALLOC_TRIM_THRESHOLD_ makes every run ~35% slower (see execute.WORKER_ENVIRON)."""
     from angio_sweep.execute import DaskBackend
 
-    backend = DaskBackend(lambda *a: None, workers=2)
+    backend = DaskBackend(lambda *a: None, workers=1)
     try:
         environ = backend.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
-                                                                            "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")})
+                                                                            "OMP_NUM_THREADS")})
     finally:
         backend.close()
-    # numba's threads (the CG on 1000 x 1000 grids) shared out: workers do not oversubscribe the cores
-    numba_threads = str(max(1, (os.cpu_count() or 1) // 2))
-    assert list(environ.values()) == [{"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1",
-                                       "NUMBA_NUM_THREADS": numba_threads}] * 2
+    assert list(environ.values()) == [{"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]
+
+
+def test_local_workers_share_numba_threads_out():
+    """Each local worker runs numba (the threaded CG of 1000 x 1000 grids) on cores // workers threads."""
+    from angio_sweep.execute import DaskBackend, share_numba_threads
+
+    backend = DaskBackend(lambda *a: None, workers=2)
+    try:
+        assert backend.numba_threads == max(1, (os.cpu_count() or 1) // 2)
+        got = backend.client.submit(share_numba_threads, backend.numba_threads, pure=False).result()
+    finally:
+        backend.close()
+    assert got == min(backend.numba_threads, __import__("numba").config.NUMBA_NUM_THREADS)

@@ -253,7 +253,7 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out):
 
 
 def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
-                       h_explicit, rtol, maxiter, forcing, guess, threaded=False):
+                       h_explicit, rtol, maxiter, forcing, guess, threaded=False, report=None):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
@@ -266,7 +266,8 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     step's implicit increments by grid point: CG starts from them (the
     increments change little from step to step) and leaves the new ones there.
     ``threaded`` runs CG on numba's threads when the implicit set has at least
-    THREADED_MIN_POINTS points (the same iterates up to summation order).
+    THREADED_MIN_POINTS points (the same iterates up to summation order);
+    ``report`` (a dict, optional) then gets ``threads``, numba's thread count.
     Returns the CG iteration count, or -1 if CG did not reach ``rtol``
     (relative residual) within ``maxiter`` iterations.
 
@@ -280,7 +281,10 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
                                                            D, M, mu, dt, h_explicit, forcing)
     iterations = 0
     if n_implicit > 0:
-        solve = _solve_implicit_threaded if threaded and n_implicit >= THREADED_MIN_POINTS else _solve_implicit
+        on_threads = threaded and n_implicit >= THREADED_MIN_POINTS
+        if on_threads and report is not None:
+            report["threads"] = nb.get_num_threads()
+        solve = _solve_implicit_threaded if on_threads else _solve_implicit
         iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
                            dt * M * D, dt * mu, rtol, maxiter, guess)
     _add_increment(f, delta, n_support, coords)

@@ -12,7 +12,6 @@ cell); elsewhere the exact update differs from 1 by at most dt * h_tol * |rate|.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from pde.solvers.base import SolverBase
 
@@ -124,7 +123,7 @@ class SemiImplicitSolver(_SupportSolverBase):
     dt = 0.002 is stable on any grid. ``explicit_safety = 0`` solves eq. 3.4 on
     the whole support. ``threaded`` spreads CG over numba's threads on implicit
     sets of THREADED_MIN_POINTS or more (grids of about 1000 x 1000); the thread
-    count is numba's (NUMBA_NUM_THREADS, recorded as ``cg_threads``), an execution
+    count is numba's (NUMBA_NUM_THREADS; the most used is recorded as ``cg_threads``), an execution
     setting like OMP_NUM_THREADS, not part of a run's identity: it changes the
     summation order, so results agree to rounding (about 1e-15), not bit for bit.
     """
@@ -136,7 +135,8 @@ class SemiImplicitSolver(_SupportSolverBase):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
         self.warm_start = bool(warm_start)
         self.threaded = bool(threaded)
-        self.info["cg_threads"] = numba.get_num_threads() if self.threaded else 1
+        self.info["cg_threads"] = 1  # threads the CG ran on, at most (more only on large implicit sets)
+        self._report = {}
         self.rtol = float(rtol)
         self.maxiter = int(maxiter)
         self.explicit_safety = float(explicit_safety)
@@ -158,8 +158,9 @@ class SemiImplicitSolver(_SupportSolverBase):
                 f3, h3, support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
                 support.coords,
                 geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing, guess,
-                self.threaded,
+                self.threaded, self._report,
             )
+            self.info["cg_threads"] = max(self.info["cg_threads"], self._report.get("threads", 1))
             if iterations < 0:
                 raise SimulationFailed(f"conjugate gradients did not reach rtol {rtol:g} in {maxiter} iterations")
             self.info["cg_iterations_total"] += iterations
