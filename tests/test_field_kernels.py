@@ -104,18 +104,26 @@ def test_threaded_cg_matches_serial(rng):
     h[:, :20] = 0.0  # an edge off the support
     support = _StaticSupport(g.size)
     support.refresh(as3d(h), g)
+    D, M, mu, dt, rtol = 1.0, 1.0, 10.0, 0.002, 1e-10
     results = {}
     for threaded in (False, True):
         f = as3d(f0.copy())
+        report = {}
         its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
-                                 support.nb, support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.0, 1e-10,
-                                 5000, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), threaded)
-        results[threaded] = (its, f.copy())
-    (its_s, f_s), (its_t, f_t) = results[False], results[True]
+                                 support.nb, support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, rtol,
+                                 5000, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), threaded, report)
+        results[threaded] = (its, f.copy(), report)
+    (its_s, f_s, report_s), (its_t, f_t, report_t) = results[False], results[True]
+    assert "threads" not in report_s and report_t["threads"] >= 1
     assert its_s > 10 and abs(its_t - its_s) <= 1
-    # only the summation order differs: the iterates agree to CG's tolerance times the increment size
-    scale = np.abs(f_s.ravel() - f0.ravel()).max()
-    assert np.abs(f_t - f_s).max() < 1e-8 * scale
+    # both solves stop at a relative residual rtol, so each is within cond(A) rtol |d| of the exact
+    # increment d; cond(A) <= lambda_max / lambda_min from Gershgorin: (1/H + dt mu + dt M D rho^2) over
+    # (1/H + dt mu), rho = 4 sum 1/dx^2 the Laplacian's spectral radius
+    on = h > 0
+    rho = 4.0 * g.inv_dx2[:2].sum()
+    cond = (1 / h[on].min() + dt * mu + dt * M * D * rho**2) / (1 / h[on].max() + dt * mu)
+    d_s = (f_s - as3d(f0)).ravel()
+    assert np.linalg.norm(f_t.ravel() - f_s.ravel()) <= 2 * cond * rtol * np.linalg.norm(d_s)
 
 
 def test_explicit_region_is_explicit_euler(rng):

@@ -27,7 +27,7 @@ import types
 
 import numba as nb
 import numpy as np
-from numba import prange
+from numba import get_num_threads, prange
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 # the same source compiled for numba's thread pool: prange loops split statically over
@@ -283,7 +283,7 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     if n_implicit > 0:
         on_threads = threaded and n_implicit >= THREADED_MIN_POINTS
         if on_threads and report is not None:
-            report["threads"] = nb.get_num_threads()
+            report["threads"] = get_num_threads()
         solve = _solve_implicit_threaded if on_threads else _solve_implicit
         iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
                            dt * M * D, dt * mu, rtol, maxiter, guess)
@@ -337,11 +337,13 @@ def _apply_local(u, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, out):
     return dot
 
 
+@_jit
 def _local_numbering(implicit, n_implicit, n_halo, nb):
     """Renumber the implicit set and its ring contiguously (implicit points first).
 
-    Returns (nbl, n_local): nbl[l, s] is the local index of neighbour s of local
-    point l, or n_local (a slot that stays 0) for points off the ring. The CG
+    Returns (nbl, n_local, compact): nbl[l, s] is the local index of neighbour s
+    of local point l, or n_local (a slot that stays 0) for points off the ring;
+    compact[l] is local point l's compact index. The CG
     vectors then live in arrays of about 1.1 n_implicit entries instead of the
     whole halo, which keeps them in cache.
     """
@@ -449,7 +451,6 @@ def _compiled_as(source, name: str, jit):
     return jit(fn)
 
 
-_local_numbering = _jit(_local_numbering)
 _solve_implicit = _compiled_as(_solve_implicit_source, "_solve_implicit", _jit)
 _solve_implicit_threaded = _compiled_as(_solve_implicit_source, "_solve_implicit_threaded", _jit_threaded)
 
