@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import __version__
-from .config import ConfigError, RunConfig
+from .config import CONFIG_SECTIONS, ConfigError, RunConfig
 from .params import PARAMS
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
@@ -107,8 +107,8 @@ def config_summary(config: RunConfig) -> str:
         f"  params   {params}",
         f"  time     {_section_text(data['time'])} ({config.time.steps} steps)",
     ]
-    lines += [f"  {key:<8} {_section_text(data[key])}" for key in
-              ("grid", "vegf", "cells", "stepper", "noise", "output", "checks")]
+    lines += [f"  {key:<10} {_section_text(data[key])}" for key in
+              (s for s in CONFIG_SECTIONS if s not in ("params", "time"))]
     return "\n".join(lines)
 
 

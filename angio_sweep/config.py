@@ -417,6 +417,11 @@ class RunConfig(_Strict):
 
 # --- error formatting --------------------------------------------------------------
 
+# the sections of a run's configuration (its tables in an experiment file): every RunConfig field
+# that is a model of its own, in declaration order
+CONFIG_SECTIONS = tuple(name for name in RunConfig.model_fields if name not in ("name", "scene", "seed"))
+
+
 _UNION_TAGS = {"kind": ("vegf", VEGF_KINDS), "name": ("stepper", STEPPER_NAMES)}
 _TYPE_WORDS = {"dict_type": "a table", "model_type": "a table", "model_attributes_type": "a table",
                "list_type": "a list", "float_type": "a number", "int_type": "an integer",

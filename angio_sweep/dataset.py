@@ -20,7 +20,7 @@ import sys
 import numpy as np
 import xarray as xr
 
-from .config import RunConfig
+from .config import CONFIG_SECTIONS, RunConfig
 from .params import PARAMS
 from .scenes import vegf_field
 
@@ -81,7 +81,7 @@ def config_attrs(config: RunConfig) -> dict:
     for key, value in data["params"].items():
         attrs[f"param_{key}"] = value
         attrs[f"param_{key}_units"] = PARAMS[key].unit
-    for section in ("vegf", "cells", "grid", "time", "stepper", "noise", "output", "checks", "reductions"):
+    for section in CONFIG_SECTIONS[1:]:  # params are above, with their units
         for key, value in data[section].items():
             if value is None:
                 continue

@@ -27,11 +27,10 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .config import ConfigError, RunConfig
+from .config import CONFIG_SECTIONS, ConfigError, RunConfig
 from .plan import Sweep, expand, parse_sweep
 from .scenes import merge_overrides, scene_defaults, scene_names
 
-CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "stepper", "noise", "output", "checks")
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 RESULTS_ROOT = Path("results")

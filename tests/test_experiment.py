@@ -147,6 +147,15 @@ def test_sections_override_the_scene(tmp_path):
     assert (config.name, config.scene, config.seed) == ("tiny", "tumour", 0)
 
 
+def test_every_config_section_is_an_experiment_section(tmp_path):
+    """[reductions] (and any later RunConfig section) can be set in an experiment file."""
+    exp = load_experiment(write(tmp_path, TINY + "[reductions]\nh_cutoff = false\n"))
+    (config,) = exp.runs
+    assert config.reductions.h_cutoff is False and config.reductions.field_region is True
+    with pytest.raises(ConfigError, match="reductions"):
+        load_experiment(write(tmp_path, TINY + "[reductions]\nh_cutof = false\n", "typo.toml"))
+
+
 def test_other_vegf_kind_replaces_the_profile(tmp_path):
     (config,) = load_experiment(write(tmp_path, TINY + '[vegf]\nkind = "linear"\nslope = [1.0, 0.0]\n')).runs
     assert isinstance(config.vegf, LinearVegf) and config.vegf.slope == [1.0, 0.0]

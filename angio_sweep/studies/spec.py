@@ -63,6 +63,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ..config import (
+    CONFIG_SECTIONS as RUN_CONFIG_SECTIONS,
     EXPLICIT_SOLVERS,
     ConfigError,
     RunConfig,
@@ -229,7 +230,8 @@ class StudyFile(_Strict):
     reductions: dict[str, Any] | None = None
 
 
-CONFIG_SECTIONS = ("params", "vegf", "cells", "grid", "time", "noise", "output", "checks", "reductions")
+# a study sets the stepper per method
+CONFIG_SECTIONS = tuple(s for s in RUN_CONFIG_SECTIONS if s != "stepper")
 
 
 # --- the expanded study ------------------------------------------------------------------
