@@ -32,7 +32,7 @@ import xarray as xr
 from ..config import explicit_dt_limit
 from ..storage import read_status
 from .spec import PlannedRun, Study
-from .workprecision import RUNS_DIR, execute, failure_kind, read_table_file, write_table_files
+from .workprecision import failure_kind, read_table_file, run_and_tabulate, write_table_files
 
 TABLE_NAME = "stability.nc"
 CSV_NAME = "stability.csv"
@@ -114,13 +114,7 @@ def run_map(study: Study, out_dir=None, log: Callable[[str], None] = print, retr
     ``retry_failed`` reruns failed points (e.g. after raising the budget);
     by default a failure is a result and is kept.
     """
-    if study.kind != "stability":
-        raise ValueError(f"{study.path}: study.kind is '{study.kind}', not 'stability'")
-    out = study.output_dir(out_dir)
-    paths = execute(study.runs, out / RUNS_DIR, log=log, retry_failed=retry_failed)
-    table = build_table(study, paths)
-    write_table(table, out)
-    return table, out
+    return run_and_tabulate(study, "stability", build_table, write_table, out_dir, log, retry_failed)
 
 
 def outcome(table: xr.Dataset, method: str) -> dict[tuple[str, float], str]:

@@ -507,15 +507,21 @@ def read_table(path) -> xr.Dataset:
     return read_table_file(path, FORMAT, "work-precision")
 
 
-def run_study(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):
-    """Run (or resume) a work-precision study and write its table; returns (table, output folder)."""
-    if study.kind != "work-precision":
-        raise ValueError(f"{study.path}: study.kind is '{study.kind}', not 'work-precision'")
+def run_and_tabulate(study: Study, kind: str, build, write, out_dir=None, log: Callable[[str], None] = print,
+                     retry_failed: bool = False):
+    """Run (or resume) a ``kind`` study, then ``write(build(study, paths), out)``; returns (table, out)."""
+    if study.kind != kind:
+        raise ValueError(f"{study.path}: study.kind is '{study.kind}', not '{kind}'")
     out = study.output_dir(out_dir)
     paths = execute(study.runs, out / RUNS_DIR, log=log, retry_failed=retry_failed)
-    table = build_table(study, paths)
-    write_table(table, out)
+    table = build(study, paths)
+    write(table, out)
     return table, out
+
+
+def run_study(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):
+    """Run (or resume) a work-precision study and write its table; returns (table, output folder)."""
+    return run_and_tabulate(study, "work-precision", build_table, write_table, out_dir, log, retry_failed)
 
 
 # --- suggest: the cheapest run that meets a tolerance -------------------------------------------
