@@ -466,3 +466,14 @@ def test_quick_study_runs_end_to_end(tmp_path, capsys):
         assert abs(order - 1.0) < 0.25, order
     assert len(list(tmp_path.glob("*.png"))) == 2 * 2 * 3
     assert "table in" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("content", [b"not netCDF at all\n", None])
+def test_charts_only_with_a_bad_table_is_an_input_error(tmp_path, capsys, content):
+    """--charts-only on a file that is no table (or none at all): exit 2 naming the file, nothing written."""
+    table = tmp_path / "workprecision.nc"
+    if content is not None:
+        table.write_bytes(content)
+    assert study_main([os.path.join(EXPERIMENTS, "wp-quick.toml"), "--out", str(tmp_path), "--charts-only"]) == 2
+    assert str(table) in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["workprecision.nc"] if content is not None else [])

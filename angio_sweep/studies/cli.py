@@ -74,7 +74,7 @@ def study_main(argv=None) -> int:
             from .workprecision import run_study
 
             table, out = run_study(study, args.out, log=log, retry_failed=args.retry_failed)
-    except (FileNotFoundError, PermissionError) as err:
+    except (FileNotFoundError, PermissionError, ValueError) as err:  # ValueError: a table of another format
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INPUT
     paths = _charts(study, table, out)
@@ -107,7 +107,7 @@ def _suggest_parser() -> argparse.ArgumentParser:
 
 
 def _tables(scene: str, data) -> list[tuple[Path, object]]:
-    from .spec import RESULTS_ROOT
+    from ..experiment import RESULTS_ROOT
     from .workprecision import TABLE_NAME, read_table
 
     paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{TABLE_NAME}"))

@@ -71,14 +71,11 @@ from ..config import (
     format_validation_error,
     validate_run_config,
 )
-from ..experiment import SAFE_NAME, read_toml
+from ..experiment import RESULTS_ROOT, SAFE_NAME, read_toml
 from ..params import PARAMS
 from ..scenes import merge_overrides, scene_defaults, scene_names
 from ..storage import run_id
 
-RESULTS_ROOT = Path("results")
-MEASURES = ("field_l2", "field_max", "cells_rms", "vessel_area")
-KINDS = ("work-precision", "stability")
 DEFAULT_STEPS = 200
 
 

@@ -37,7 +37,6 @@ from .workprecision import failure_kind, read_table_file, run_and_tabulate, writ
 TABLE_NAME = "stability.nc"
 CSV_NAME = "stability.csv"
 FORMAT = "angio-sweep stability table 1"
-FAILURE_KINDS = ("non-finite", "band", "energy", "no convergence", "budget", "error")
 
 
 def euler_limit(config, dx=None) -> float:

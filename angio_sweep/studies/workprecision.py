@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..storage import read_run, read_status, write_run
+from ..storage import encoding_for, read_run, read_status, write_run
 from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
 from .spec import PlannedRun, Study
 
@@ -484,15 +484,21 @@ def to_frame(table: xr.Dataset):
 def write_table_files(table: xr.Dataset, out_dir, nc_name: str, csv_name: str, frame) -> tuple[Path, Path]:
     """A study table as netCDF and as CSV (``frame(table)``: a DataFrame) in ``out_dir``, each written atomically."""
     out_dir = Path(out_dir)
-    nc = _atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4"))
+    # fixed-width strings, as in run files (storage.encoding_for): variable-length ones can crash HDF5
+    nc = _atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4", encoding=encoding_for(table)))
     csv = _atomic(out_dir / csv_name, lambda p: frame(table).to_csv(p, index=False))
     return nc, csv
 
 
 def read_table_file(path, fmt: str, what: str) -> xr.Dataset:
     """A study table, loaded; a ValueError naming the file if it is not of format ``fmt``."""
-    with xr.open_dataset(path, engine="netcdf4") as ds:
-        table = ds.load()
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            table = ds.load()
+    except FileNotFoundError:
+        raise
+    except OSError as err:  # not netCDF at all
+        raise ValueError(f"{path}: not a {what} table (cannot read it as netCDF: {err.strerror or err})") from None
     if table.attrs.get("format") != fmt:
         raise ValueError(f"{path}: not a {what} table of this version (format {table.attrs.get('format')!r})")
     return table
