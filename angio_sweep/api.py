@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .config import RunConfig, validate_run_config
-from .scenes import merge_overrides, scene_defaults
+from .config.schema import RunConfig, validate_run_config
+from .config.scenes import merge_overrides, scene_defaults
 
 
 def resolve_scene(scene: str, **overrides) -> RunConfig:
@@ -16,14 +16,14 @@ def resolve_scene(scene: str, **overrides) -> RunConfig:
 
 def run_scene(scene: str, **overrides):
     """Run a built-in scene and return its dataset, e.g. ``run_scene("tumour", params={"mu": 1})``."""
-    from .simulate import run
+    from .model.simulate import run
 
     return run(resolve_scene(scene, **overrides))
 
 
 def load_experiment(path):
     """Read and validate an experiment file (see ``experiment.load_experiment``); nothing runs."""
-    from .experiment import load_experiment as _load
+    from .config.experiment import load_experiment as _load
 
     return _load(path)
 
@@ -31,8 +31,8 @@ def load_experiment(path):
 def run_sweep(path, out_dir=None, **options):
     """Run (or resume) an experiment file's sweep; ``options`` as ``execute.SweepOptions``
     (mode="auto" | "serial" | "local" | "scheduler", workers, scheduler, retry_failed, overwrite, quiet, ...)."""
-    from .execute import SweepOptions
-    from .execute import run_sweep as _run
+    from .sweep.runner import SweepOptions
+    from .sweep.runner import run_sweep as _run
 
     return _run(load_experiment(path), SweepOptions(out_dir=out_dir, **options))
 
@@ -56,7 +56,7 @@ def open_sweep(target, out_dir=None):
     ``wall_time`` and ``run_id`` span the sweep axes; the data of failed and
     missing runs is NaN (-1 for integer variables), so the combination has no holes.
     """
-    from .storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
+    from .sweep.storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 
     target = Path(target)
     if target.is_file() and target.suffix == ".toml":

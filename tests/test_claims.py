@@ -1,13 +1,13 @@
 """The paper's qualitative claims, measured on its scenes at 128 x 128 to t = 30.
 
-The README reports the same table at 128 and 256 (``python -m angio_sweep.claims``).
+The README reports the same table at 128 and 256 (``python -m angio_sweep.analysis.claims``).
 Claims that hold at this resolution are asserted here; the others are asserted
 not to hold, so that a change in the model's behaviour shows up either way.
 """
 
 import pytest
 
-from angio_sweep.claims import measure_claims
+from angio_sweep.analysis.claims import measure_claims
 
 EXPECTED_AT_128 = {
     "cells first spread apart by repulsion": True,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.simulate import run
+from angio_sweep.model.simulate import run
 
 ONE_D = {
     "grid": {"domain": [[0.0, 50.0]], "shape": [200]},
@@ -39,7 +39,7 @@ def test_ode_model_exact_in_other_dimensions(layout):
 
 
 def test_dimension_mismatch_is_a_clear_error():
-    from angio_sweep.config import ConfigError
+    from angio_sweep.config.schema import ConfigError
 
     with pytest.raises(ConfigError, match=r"cells.position_mean'?: expected 1 entries"):
         resolve_scene("sprouting", grid=ONE_D["grid"])

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from angio_sweep import simulate
+from angio_sweep.model import simulate
 from angio_sweep.api import open_sweep
-from angio_sweep.execute import CLAIMS, Claims, RunLog, SweepOptions, pid_alive, read_log, run_sweep
-from angio_sweep.experiment import load_experiment
-from angio_sweep.storage import read_run, read_status
+from angio_sweep.sweep.runner import CLAIMS, Claims, RunLog, SweepOptions, pid_alive, read_log, run_sweep
+from angio_sweep.config.experiment import load_experiment
+from angio_sweep.sweep.storage import read_run, read_status
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
@@ -194,7 +194,7 @@ def test_a_changed_configuration_gets_new_files_and_never_mixes(tmp_path):
 
 
 def _run_cli(folder: Path, path: Path, *extra) -> subprocess.Popen:
-    return subprocess.Popen([PYTHON, "-m", "angio_sweep.cli", "run", str(path), "--out", str(folder), *extra],
+    return subprocess.Popen([PYTHON, "-m", "angio_sweep.cli.main", "run", str(path), "--out", str(folder), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                             cwd=ROOT)
 
@@ -325,7 +325,7 @@ def test_an_old_claim_from_another_host_is_stale_a_fresh_one_is_not(tmp_path):
 
 
 def test_a_live_runner_keeps_its_claims_fresh(tmp_path):
-    from angio_sweep.execute import Heartbeat
+    from angio_sweep.sweep.runner import Heartbeat
 
     a = Claims(tmp_path, stale_after=2)
     a.try_claim("r1")
@@ -410,7 +410,7 @@ def test_a_dead_runners_claim_on_a_finished_run_is_cleared(tmp_path):
 
 def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
     """dask's default MALLOC_TRIM_THRESHOLD_ makes every run ~35% slower (see execute.WORKER_ENVIRON)."""
-    from angio_sweep.execute import DaskBackend
+    from angio_sweep.sweep.runner import DaskBackend
 
     backend = DaskBackend(lambda *a: None, workers=1)
     try:
@@ -423,7 +423,7 @@ def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
 
 def test_local_workers_share_numba_threads_out():
     """Each local worker runs numba (the threaded CG of 1000 x 1000 grids) on cores // workers threads."""
-    from angio_sweep.execute import DaskBackend, share_numba_threads
+    from angio_sweep.sweep.runner import DaskBackend, share_numba_threads
 
     backend = DaskBackend(lambda *a: None, workers=2)
     try:

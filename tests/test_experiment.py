@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from angio_sweep import simulate
-from angio_sweep.config import ConfigError, GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.model import simulate
+from angio_sweep.config.schema import ConfigError, GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
 from angio_sweep.api import run_experiment as run_experiment_file
-from angio_sweep.experiment import load_experiment
-from angio_sweep.storage import read_run, run_id
+from angio_sweep.config.experiment import load_experiment
+from angio_sweep.sweep.storage import read_run, run_id
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]

@@ -16,7 +16,7 @@ from angio_sweep.model.field_kernels import (
 )
 from angio_sweep.model.pde import FibronectinPDE, make_state
 from angio_sweep.model.solvers import _StaticSupport
-from angio_sweep.params import default_params
+from angio_sweep.model.params import default_params
 
 GRIDS = {
     1: ([[0.0, 10.0]], [40]),

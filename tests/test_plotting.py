@@ -11,7 +11,9 @@ import pandas as pd
 import pytest
 import xarray as xr
 
-from angio_sweep import metrics, simulate, storage
+from angio_sweep.analysis import metrics
+from angio_sweep.model import simulate
+from angio_sweep.sweep import storage
 from angio_sweep.api import resolve_scene
 from angio_sweep.plotting import (animate_run, cell_kernel_field, facet_snapshots, field_snapshots,
                                   fields_with_trajectories, h_snapshots, load_collection, metric_over_time,
@@ -289,7 +291,7 @@ def test_plot_main_missing_folder(tmp_path, capsys):
 
 def test_folder_with_a_sweep_manifest(tmp_path):
     from angio_sweep.api import open_sweep
-    from angio_sweep.experiment import load_experiment
+    from angio_sweep.config.experiment import load_experiment
 
     text = """
 [experiment]

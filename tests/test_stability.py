@@ -4,7 +4,7 @@ import numpy as np
 
 from angio_sweep.api import resolve_scene
 from angio_sweep.model.solvers import explicit_h_limit
-from angio_sweep.simulate import run
+from angio_sweep.model.simulate import run
 
 
 def test_explicit_euler_beyond_its_limit_fails_with_step_and_reason():

@@ -13,10 +13,10 @@ import pytest
 import xarray as xr
 
 import angio_sweep
-from angio_sweep import storage
+from angio_sweep.sweep import storage
 from angio_sweep.api import resolve_scene
-from angio_sweep.simulate import run
-from angio_sweep.storage import read_run, run_id, write_run
+from angio_sweep.model.simulate import run
+from angio_sweep.sweep.storage import read_run, run_id, write_run
 
 TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
         "output": {"field_interval": 0.01, "cell_interval": 0.01, "fields": ["f", "H"]}}
@@ -76,7 +76,7 @@ def test_strings_are_fixed_width_characters(tiny_run, tmp_path):
 def test_reading_a_run_beside_a_lazily_open_one_does_not_crash(tiny_run, tmp_path):
     """HDF5 segfaulted here with variable-length strings (a subprocess, so that a crash fails only this test)."""
     path = write_run(tiny_run, tmp_path / "run.nc")
-    code = ("import sys, xarray as xr; from angio_sweep.storage import read_run; p = sys.argv[1]; "
+    code = ("import sys, xarray as xr; from angio_sweep.sweep.storage import read_run; p = sys.argv[1]; "
             "lazy = xr.open_dataset(p, engine='netcdf4', chunks={}); read_run(p); "
             "again = xr.open_dataset(p, engine='netcdf4', chunks={}); print(float(again.f.mean()))")
     done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True)
@@ -167,7 +167,7 @@ def test_run_id_is_sha256_of_version_and_canonical_json():
 
 
 def test_run_id_is_the_same_in_another_process():
-    code = ("from angio_sweep.api import resolve_scene; from angio_sweep.storage import run_id; "
+    code = ("from angio_sweep.api import resolve_scene; from angio_sweep.sweep.storage import run_id; "
             "print(run_id(resolve_scene('tumour', params={'mu': 100.0})))")
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)

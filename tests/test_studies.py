@@ -18,14 +18,14 @@ import pytest
 import xarray as xr
 from matplotlib.lines import Line2D
 
-from angio_sweep.config import ConfigError, explicit_dt_limit
+from angio_sweep.config.schema import ConfigError, explicit_dt_limit
 from angio_sweep.model.solvers import explicit_h_limit
-from angio_sweep.studies import charts
-from angio_sweep.studies.cli import study_main, suggest_main
-from angio_sweep.studies.errors import cells_rms, common_grid, field_errors, run_errors, vessel_area_error
-from angio_sweep.studies.spec import load_study
-from angio_sweep.studies.stability import outcome, read_table as read_stability, run_map
-from angio_sweep.studies.workprecision import (
+from angio_sweep.plotting import studies as charts
+from angio_sweep.cli.study import study_main, suggest_main
+from angio_sweep.analysis.errors import cells_rms, common_grid, field_errors, run_errors, vessel_area_error
+from angio_sweep.sweep.study import load_study
+from angio_sweep.analysis.stability import outcome, read_table as read_stability, run_map
+from angio_sweep.analysis.workprecision import (
     FORMAT,
     RunClock,
     BudgetExceeded,

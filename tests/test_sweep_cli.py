@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from angio_sweep import cli
+from angio_sweep.cli import main as cli  # the module
 from angio_sweep.api import open_sweep
-from angio_sweep.storage import read_manifest, read_run
+from angio_sweep.sweep.storage import read_manifest, read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 

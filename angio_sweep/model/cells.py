@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import interaction_radii
+from .params import interaction_radii
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
 from .field_kernels import support_stencil, update_h
 

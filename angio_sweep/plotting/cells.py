@@ -7,7 +7,7 @@ import xarray as xr
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-from .. import metrics
+from ..analysis import metrics
 from ._common import coord_label, new_figure, parameter_text, run_parameters, run_title, units_label
 
 T_MAX = 20.0  # Figs 7 and 11-13 plot the trajectories up to t = 20

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from .. import metrics, storage
+from ..analysis import metrics
+from ..sweep import storage
 from .metric_plots import on_points
 
 RUN_DIM = "run"

@@ -14,7 +14,7 @@ import xarray as xr
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-from .. import metrics
+from ..analysis import metrics
 from ._common import SEED, coord_label, fix_dims, fmt, nearest_time, new_figure, parameter_text, units_label
 
 STATUS_VARIABLES = ("status", "failure_reason")

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from ..metrics import vessel_area
+from .metrics import vessel_area
 
 SPACE = ("x", "y", "z")
 MEASURE_TEXT = {

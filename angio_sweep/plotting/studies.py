@@ -25,9 +25,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from .errors import measure_text
-from .stability import limit_curve
-from .workprecision import (
+from ..analysis.errors import measure_text
+from ..analysis.stability import limit_curve
+from ..analysis.workprecision import (
     _spatial_sequence,
     charted_total,
     convergence_evidence,

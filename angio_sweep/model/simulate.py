@@ -18,14 +18,14 @@ import traceback
 import numpy as np
 import pde
 
-from .config import PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper
+from ..config.schema import PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper
 from .dataset import build_dataset
-from .model.cell_kernels import VEGF_LINEAR, VEGF_NONE
-from .model.cells import CellSystem, GridGeometry, NoiseSource
-from .model.coupling import CellTracker, Recorder
-from .model.pde import FibronectinPDE, make_state
-from .model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
-from .scenes import initial_cells, rng_streams, vegf_code
+from .cell_kernels import VEGF_LINEAR, VEGF_NONE
+from .cells import CellSystem, GridGeometry, NoiseSource
+from .coupling import CellTracker, Recorder
+from .pde import FibronectinPDE, make_state
+from .solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
+from ..config.scenes import initial_cells, rng_streams, vegf_code
 
 _logger = logging.getLogger(__name__)
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from . import __version__
-from .config import RunConfig
+from .. import __version__
+from ..config.schema import RunConfig
 
 ENGINE = "netcdf4"
 COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}

@@ -1,4 +1,4 @@
-"""Speed benchmark of the simulator: ``angio-sweep bench`` (or ``python -m angio_sweep.bench``).
+"""Speed benchmark of the simulator: ``angio-sweep bench`` (or ``python -m angio_sweep.bench.model``).
 
 For the ``tumour`` scene (mu = 10, M = 1, dt = 0.002, t = 30: 15,000 steps) on
 each grid it prints, side by side:
@@ -29,8 +29,8 @@ import sys
 import tempfile
 import time
 
-from .api import resolve_scene
-from .simulate import run
+from ..api import resolve_scene
+from ..model.simulate import run
 
 PAPER_STEPS = 15_000
 # measured stable explicit field dt on the paper's domain (PYPDE_NOTES.md)
@@ -61,7 +61,7 @@ def _timed_run(config):
 def cold_compile_time(n: int = 32) -> float:
     """Seconds the first tiny run spends compiling, in a fresh process with an empty numba cache."""
     code = (
-        "import time; from angio_sweep.bench import _tumour; from angio_sweep.simulate import run;"
+        "import time; from angio_sweep.bench.model import _tumour; from angio_sweep.model.simulate import run;"
         f"c = _tumour({n}, 0.004); t = time.perf_counter(); run(c); print(time.perf_counter() - t)"
     )
     with tempfile.TemporaryDirectory() as cache:

@@ -103,7 +103,7 @@ def reduced_document(document: dict, grid: int | None, t_end: float | None, repl
 
 
 def _timed_sweep(experiment, folder: Path, mode: str, workers: int):
-    from .execute import SweepOptions, run_sweep
+    from ..sweep.runner import SweepOptions, run_sweep
 
     t0 = time.perf_counter()
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode=mode, workers=workers, quiet=True))
@@ -111,7 +111,7 @@ def _timed_sweep(experiment, folder: Path, mode: str, workers: int):
 
 
 def _run_attrs(result) -> list[dict]:
-    from .storage import open_run
+    from ..sweep.storage import open_run
 
     out = []
     for outcome in result.outcomes:
@@ -150,7 +150,7 @@ def _cluster_seconds(result) -> float:
     """Seconds the dask runner took to start its cluster (from its run log)."""
     import datetime
 
-    from .execute import read_log
+    from ..sweep.runner import read_log
 
     events = read_log(result.folder)
     t = {e["event"]: datetime.datetime.fromisoformat(e["time"]).timestamp() for e in reversed(events)}
@@ -171,8 +171,8 @@ def _mb(n: float) -> str:
 
 def _size_probe(document: dict, root: Path) -> list[str]:
     """One full-size PDE run and one ODE run of the sweep: time and bytes per run, measured."""
-    from .experiment import experiment_from_document
-    from .execute import SweepOptions, run_sweep
+    from ..config.experiment import experiment_from_document
+    from ..sweep.runner import SweepOptions, run_sweep
 
     doc = reduced_document(document, None, None, 1, ["mu=10", "vegf=tumour"])
     experiment = experiment_from_document(doc, root / "probe.toml", "")
@@ -186,7 +186,7 @@ def _size_probe(document: dict, root: Path) -> list[str]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from .experiment import experiment_from_document
+    from ..config.experiment import experiment_from_document
 
     text = args.file.read_text()
     document = tomllib.loads(text)
@@ -250,8 +250,8 @@ def main(args: argparse.Namespace) -> int:
 
 def _measured_per_step(s_attrs: list[dict], full) -> dict:
     """Median seconds per step by cost class, of the serial runs that ran at the full sweep's grid."""
-    from .config import RunConfig
-    from .execute import _cost_class
+    from ..config.schema import RunConfig
+    from ..sweep.runner import _cost_class
 
     by_class: dict = {}
     for a in sorted(s_attrs, key=lambda a: a["started"])[2:]:  # the first runs also load compiled code
@@ -270,7 +270,7 @@ def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: fl
     ``execute.PROBE_STEPS`` steps at full size, and a run's cost is that times its number of steps.
     The runner's overheads per run are the reduced sweep's (they grow a little with the file size).
     """
-    from .execute import PROBE_STEPS, _class_text, _cost_class, probe_seconds_per_step
+    from ..sweep.runner import PROBE_STEPS, _class_text, _cost_class, probe_seconds_per_step
 
     classes: dict = {}
     for config in full.runs:

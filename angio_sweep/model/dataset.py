@@ -20,9 +20,9 @@ import sys
 import numpy as np
 import xarray as xr
 
-from .config import CONFIG_SECTIONS, RunConfig
+from ..config.schema import CONFIG_SECTIONS, RunConfig
 from .params import PARAMS
-from .scenes import vegf_field
+from ..config.scenes import vegf_field
 
 AXES = ("x", "y", "z")
 
@@ -45,7 +45,7 @@ def provenance() -> dict[str, str]:
     import numba
     import pde
 
-    from . import __version__
+    from .. import __version__
 
     return {
         "angio_sweep_version": __version__,

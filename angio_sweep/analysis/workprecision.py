@@ -48,9 +48,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..storage import encoding_for, read_run, read_status, write_run
+from ..sweep.storage import encoding_for, read_run, read_status, write_run
 from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
-from .spec import PlannedRun, Study
+from ..sweep.study import PlannedRun, Study
 
 TABLE_NAME = "workprecision.nc"
 CSV_NAME = "workprecision.csv"
@@ -121,7 +121,7 @@ def failure_kind(status: str, reason: str) -> str:
 
 def run_one(planned: PlannedRun) -> xr.Dataset:
     """Simulate one planned run; the dataset carries ``elapsed(time)``."""
-    from ..simulate import run
+    from ..model.simulate import run
 
     clock = RunClock(planned.config.time.steps, planned.budget)
     ds = run(planned.config, progress=clock)

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..config import explicit_dt_limit
-from ..storage import read_status
-from .spec import PlannedRun, Study
+from ..config.schema import explicit_dt_limit
+from ..sweep.storage import read_status
+from ..sweep.study import PlannedRun, Study
 from .workprecision import failure_kind, read_table_file, run_and_tabulate, write_table_files
 
 TABLE_NAME = "stability.nc"
@@ -57,7 +57,7 @@ def _row(r: PlannedRun, path: Path) -> dict:
     reason = str(status.get("failure_reason", ""))
     compute = np.nan
     if st != "missing":
-        from ..storage import open_run
+        from ..sweep.storage import open_run
 
         with open_run(path) as ds:
             if "elapsed" in ds and ds.sizes.get("time", 0):

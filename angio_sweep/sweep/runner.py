@@ -328,7 +328,7 @@ class Heartbeat:
 
 def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None = None):
     """Simulate one configuration and return its dataset with the runner's provenance attributes."""
-    from .simulate import run  # deferred: py-pde is slow to import and planning needs none of it
+    from ..model.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 
     cpu0 = time.thread_time()
     ds = run(config, progress=progress)
@@ -854,7 +854,7 @@ def _class_text(key: tuple) -> str:
 
 def _per_step_from_results(folder: Path) -> dict[tuple, list[float]]:
     """Seconds per step of earlier completed runs in ``folder``, by cost class."""
-    from .config import RunConfig
+    from ..config.schema import RunConfig
 
     out: dict[tuple, list[float]] = {}
     for path in Path(folder).glob("*.nc"):
@@ -875,7 +875,7 @@ def probe_seconds_per_step(config, steps: int = PROBE_STEPS) -> float:
     Early steps cost about what later ones do: the work per step follows the
     number of grid points near cells, which moves but does not grow much.
     """
-    from .simulate import run
+    from ..model.simulate import run
 
     t_probe = steps * config.time.dt
     short = config.model_copy(update={

@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, field_validator, model_validator
 
-from .params import PARAMS
+from ..model.params import PARAMS
 
 
 class ConfigError(ValueError):
@@ -291,7 +291,7 @@ def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> fl
     extent of their stability region on the negative real axis. H exceeds 1
     only where cells overlap, so this is a necessary condition, not a sufficient one.
     """
-    from .model.solvers import explicit_h_limit  # deferred: it imports py-pde, which validation rarely needs
+    from ..model.solvers import explicit_h_limit  # deferred: it imports py-pde, which validation rarely needs
 
     euler = explicit_h_limit(spacing, 1.0, D, M, mu)
     return float(euler) * _REAL_AXIS_STABILITY[solver] / 2.0

@@ -1,6 +1,6 @@
 """Metrics of a run or a sweep: vessel geometry from f, statistics of the cell trajectories.
 
-Inputs are laid out as in :mod:`angio_sweep.dataset`: ``f(..., time, x, y)`` on cell-centred,
+Inputs are laid out as in :mod:`angio_sweep.model.dataset`: ``f(..., time, x, y)`` on cell-centred,
 uniformly spaced ``x``/``y`` coordinates, and ``position``/``velocity(..., cell_time, cell, axis)``.
 Any extra leading dimensions (a combined sweep: mu, M, vegf, seed, ...) are carried through.
 Every metric is a DataArray with ``units`` and ``long_name``; a frame of f holding NaN (a
@@ -41,7 +41,7 @@ from scipy import ndimage
 from skimage.measure import label
 from skimage.morphology import skeletonize
 
-from .storage import read_run, write_run
+from ..sweep.storage import read_run, write_run
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")

@@ -15,9 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
-from .config import CONFIG_SECTIONS, ConfigError, RunConfig
-from .params import PARAMS
+from .. import __version__
+from ..config.schema import CONFIG_SECTIONS, ConfigError, RunConfig
+from ..model.params import PARAMS
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
 
@@ -119,8 +119,8 @@ def config_summary(config: RunConfig) -> str:
             "dask cluster) and write one netCDF file per run to results/<name>/<run id>.nc. Completed results "
             "are kept and skipped; failed ones are kept unless --retry-failed.", _run_arguments)
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .execute import BackendError, SweepOptions, run_sweep
-    from .experiment import load_experiment
+    from ..sweep.runner import BackendError, SweepOptions, run_sweep
+    from ..config.experiment import load_experiment
 
     experiment = load_experiment(args.file)
     if args.workers is not None and args.workers < 1:
@@ -156,7 +156,7 @@ def _print_run_summary(result) -> None:
             lambda parser: (_experiment_file(parser),
                             parser.add_argument("--all", action="store_true", help="print every run's config")))
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .experiment import load_experiment
+    from ..config.experiment import load_experiment
 
     experiment = load_experiment(args.file)
     runs = experiment.sweep.runs
@@ -187,8 +187,8 @@ def _axes_lines(sweep) -> list[str]:
             "values), which already have results in the output folder, and an estimate of the cost (from "
             "earlier results there, else from a short timing run).", _plan_arguments)
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from .execute import estimate_sweep, sweep_states
-    from .experiment import load_experiment
+    from ..sweep.runner import estimate_sweep, sweep_states
+    from ..config.experiment import load_experiment
 
     experiment = load_experiment(args.file)
     folder = experiment.output_dir(args.out)
@@ -215,7 +215,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             "running (claimed by a live runner) and missing, and files that belong to no run of the sweep.",
             _folder_argument)
 def _cmd_status(args: argparse.Namespace) -> int:
-    from .execute import read_log, sweep_states
+    from ..sweep.runner import read_log, sweep_states
 
     folder, manifest = _sweep_folder(args)
     states = sweep_states(folder, manifest["runs"])
@@ -249,11 +249,11 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
 def _sweep_folder(args) -> tuple[Path, dict]:
     """(folder, manifest) from a results folder or an experiment file."""
-    from .storage import build_manifest, read_manifest
+    from ..sweep.storage import build_manifest, read_manifest
 
     target = args.target
     if target.is_file() and target.suffix == ".toml":
-        from .experiment import load_experiment
+        from ..config.experiment import load_experiment
 
         experiment = load_experiment(target)
         return experiment.output_dir(args.out), build_manifest(experiment)
@@ -265,7 +265,7 @@ def _sweep_folder(args) -> tuple[Path, dict]:
 
 
 def _bench_arguments(parser: argparse.ArgumentParser) -> None:
-    from .bench_sweep import add_arguments
+    from ..bench.sweep import add_arguments
 
     add_arguments(parser)
 
@@ -274,7 +274,7 @@ def _bench_arguments(parser: argparse.ArgumentParser) -> None:
             "--replicates, --subset): wall time serial vs local dask, overhead per run, numba caching, size on "
             "disk per run; a reduced run extrapolates to the full sweep and says how.", _bench_arguments)
 def _cmd_bench_sweep(args: argparse.Namespace) -> int:
-    from .bench_sweep import main as bench
+    from ..bench.sweep import main as bench
 
     try:
         return bench(args)
@@ -297,11 +297,11 @@ def _delegate(module: str, handler_name: str = "command"):
 
 
 _DELEGATES = (
-    ("bench", "angio_sweep.bench", "command",
+    ("bench", "angio_sweep.bench.model", "command",
      "Benchmark the simulator: the tumour scene to t = 30 with this project's stepper beside py-pde's explicit "
      "Euler (extrapolated from a short run), compile times, second-run overhead, the M = 0 model; or "
      "(--reductions T) the time and error of each reduction."),
-    ("claims", "angio_sweep.claims", "command",
+    ("claims", "angio_sweep.analysis.claims", "command",
      "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers."),
     ("plot", "angio_sweep.plotting.folder", "plot_command",
      "Draw the figures of result folders into <DIR>/figures/: the paper's figure set, faceted comparisons, "
@@ -311,10 +311,10 @@ _DELEGATES = (
 
 # commands with a parser of their own: main() hands them the rest of the command line
 _PASSTHROUGH = {
-    "study": ("angio_sweep.studies.cli", "study_main",
+    "study": ("angio_sweep.cli.study", "study_main",
               "Run a study file (work-precision or stability), resuming finished runs, then write its table and "
               "charts under results/<name>/."),
-    "suggest": ("angio_sweep.studies.cli", "suggest_main",
+    "suggest": ("angio_sweep.cli.study", "suggest_main",
                 "The cheapest grid and dt (and method) that meet an accuracy"),
 }
 
@@ -345,7 +345,7 @@ _register_delegates()
 
 @subcommand("params", "List the model parameters (Table 1 and ours) with default, unit, range and meaning.")
 def _cmd_params(args: argparse.Namespace) -> int:
-    from .params import params_table
+    from ..model.params import params_table
 
     print(params_table())
     return EXIT_OK
@@ -353,7 +353,7 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 @subcommand("scenes", "List the built-in scenes (the paper's section 4) that experiment files can start from.")
 def _cmd_scenes(args: argparse.Namespace) -> int:
-    from .scenes import SCENES, scene_names
+    from ..config.scenes import SCENES, scene_names
 
     width = max(map(len, scene_names()))
     for name in scene_names():
@@ -364,7 +364,7 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 @subcommand("show", "Print the contents of a result file (variables, coordinates) and its run status.",
             _show_arguments)
 def _cmd_show(args: argparse.Namespace) -> int:
-    from .storage import open_run
+    from ..sweep.storage import open_run
 
     try:
         with open_run(args.file) as ds:

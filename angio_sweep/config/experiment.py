@@ -27,8 +27,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .config import CONFIG_SECTIONS, ConfigError, RunConfig
-from .plan import Sweep, expand, parse_sweep
+from .schema import CONFIG_SECTIONS, ConfigError, RunConfig
+from ..sweep.plan import Sweep, expand, parse_sweep
 from .scenes import merge_overrides, scene_defaults, scene_names
 
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep")

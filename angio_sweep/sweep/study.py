@@ -62,7 +62,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ..config import (
+from ..config.schema import (
     CONFIG_SECTIONS as RUN_CONFIG_SECTIONS,
     EXPLICIT_SOLVERS,
     ConfigError,
@@ -71,10 +71,10 @@ from ..config import (
     format_validation_error,
     validate_run_config,
 )
-from ..experiment import RESULTS_ROOT, SAFE_NAME, read_toml
-from ..params import PARAMS
-from ..scenes import merge_overrides, scene_defaults, scene_names
-from ..storage import run_id
+from ..config.experiment import RESULTS_ROOT, SAFE_NAME, read_toml
+from ..model.params import PARAMS
+from ..config.scenes import merge_overrides, scene_defaults, scene_names
+from .storage import run_id
 
 DEFAULT_STEPS = 200
 

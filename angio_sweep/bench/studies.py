@@ -1,4 +1,4 @@
-"""Benchmark figures from a work-precision study: ``python -m angio_sweep.studies.bench``.
+"""Benchmark figures from a work-precision study: ``python -m angio_sweep.bench.studies``.
 
 Prints, from ``results/wp-tumour/workprecision.nc`` (or ``--data``):
 
@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .workprecision import TABLE_NAME, read_table, rows_where, time_at_error, value_at
+from ..analysis.workprecision import TABLE_NAME, read_table, rows_where, time_at_error, value_at
 
 DEFAULT_DATA = Path("results") / "wp-tumour" / TABLE_NAME
 FINE_DIR = Path("results") / "bench-fine"
@@ -117,7 +117,7 @@ def ratios_along(table, grid: str, measure: str, t: float, total: bool = False, 
 
     This is the ratio at equal error where py-pde actually gets, whether or not it reaches the targets.
     """
-    from .workprecision import pareto_front
+    from ..analysis.workprecision import pareto_front
 
     methods = _methods_on(table, grid)
     out = {}
@@ -185,8 +185,8 @@ def euler_lower_bound(n: int, t: float, probe_steps: int = 10) -> dict:
     run at the fewest substeps that pass validation.
     """
     from ..api import resolve_scene
-    from ..config import explicit_dt_limit
-    from ..simulate import run
+    from ..config.schema import explicit_dt_limit
+    from ..model.simulate import run
 
     config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002},
                            params={"noise": 0.0})
@@ -213,14 +213,14 @@ def _fine_config(n: int, t_end: float, dt: float = 0.002):
 
 
 def _run_saved(config, out_dir: Path, log):
-    from ..storage import read_run, read_status, run_id, write_run
-    from .workprecision import RunClock
+    from ..sweep.storage import read_run, read_status, run_id, write_run
+    from ..analysis.workprecision import RunClock
 
     path = out_dir / f"{run_id(config)}.nc"
     if read_status(path) is not None and read_status(path).get("status") == "completed":
         log(f"  (reusing {path})")
         return read_run(path)
-    from ..simulate import run
+    from ..model.simulate import run
 
     clock = RunClock(config.time.steps, math.inf)
     ds = run(config, progress=clock)
@@ -233,7 +233,7 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
              log=print, threshold: float = 0.9) -> dict:
     """The full scene on n x n with this project's default stepper: time, and what made it feasible."""
     from ..model.cells import h_cutoff_radius
-    from .errors import run_errors
+    from ..analysis.errors import run_errors
 
     t0 = time.perf_counter()
     ds = _run_saved(_fine_config(n, t_end), out_dir, log)
@@ -297,7 +297,7 @@ def _cpu_versus_wall(r: dict) -> str:
 
 
 def _euler_dt_max(dx: float) -> float:
-    from ..config import explicit_dt_limit
+    from ..config.schema import explicit_dt_limit
 
     return explicit_dt_limit("euler", [dx, dx], 1.0, 1.0, 10.0)
 
@@ -306,7 +306,7 @@ def _euler_dt_max(dx: float) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m angio_sweep.studies.bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m angio_sweep.bench.studies", description=__doc__.split("\n\n")[0])
     p.add_argument("--data", default=str(DEFAULT_DATA), help=f"work-precision table (default {DEFAULT_DATA})")
     p.add_argument("--measure", default="field_l2")
     p.add_argument("--time", type=float, help="error time (default: the study's t_end)")

@@ -11,7 +11,7 @@ import functools
 import subprocess
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 

@@ -15,7 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..config import ConfigError
+from ..config.schema import ConfigError
 
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
 
@@ -33,7 +33,7 @@ def _study_parser() -> argparse.ArgumentParser:
 
 
 def _charts(study, table, out: Path) -> list[Path]:
-    from . import charts
+    from ..plotting import studies as charts
 
     if study.kind == "stability":
         return charts.chart_stability(table, out)
@@ -42,9 +42,9 @@ def _charts(study, table, out: Path) -> list[Path]:
 
 def _read_existing(study, out: Path):
     if study.kind == "stability":
-        from .stability import TABLE_NAME, read_table
+        from ..analysis.stability import TABLE_NAME, read_table
     else:
-        from .workprecision import TABLE_NAME, read_table
+        from ..analysis.workprecision import TABLE_NAME, read_table
     path = out / TABLE_NAME
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no results table yet (run the study without --charts-only)")
@@ -53,7 +53,7 @@ def _read_existing(study, out: Path):
 
 def study_main(argv=None) -> int:
     """``angio-sweep study FILE [--out DIR]``: run a study, then chart it."""
-    from .spec import load_study
+    from ..sweep.study import load_study
 
     args = _study_parser().parse_args(argv)
     try:
@@ -67,11 +67,11 @@ def study_main(argv=None) -> int:
         if args.charts_only:
             table = _read_existing(study, out)
         elif study.kind == "stability":
-            from .stability import run_map
+            from ..analysis.stability import run_map
 
             table, out = run_map(study, args.out, log=log, retry_failed=args.retry_failed)
         else:
-            from .workprecision import run_study
+            from ..analysis.workprecision import run_study
 
             table, out = run_study(study, args.out, log=log, retry_failed=args.retry_failed)
     except (FileNotFoundError, PermissionError, ValueError) as err:  # ValueError: a table of another format
@@ -90,7 +90,7 @@ def study_main(argv=None) -> int:
 
 
 def _suggest_parser() -> argparse.ArgumentParser:
-    from .errors import MEASURE_TEXT
+    from ..analysis.errors import MEASURE_TEXT
 
     p = argparse.ArgumentParser(prog="angio-sweep suggest",
                                 description="The cheapest grid and dt (and method) that meet an accuracy, from "
@@ -107,8 +107,8 @@ def _suggest_parser() -> argparse.ArgumentParser:
 
 
 def _tables(scene: str, data) -> list[tuple[Path, object]]:
-    from ..experiment import RESULTS_ROOT
-    from .workprecision import TABLE_NAME, read_table
+    from ..config.experiment import RESULTS_ROOT
+    from ..analysis.workprecision import TABLE_NAME, read_table
 
     paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{TABLE_NAME}"))
     out = []
@@ -131,9 +131,9 @@ def _pick_text(p: dict) -> str:
 
 def suggest_main(argv=None) -> int:
     """``angio-sweep suggest SCENE --tol TOL``: print the cheapest (grid, dt) meeting TOL and its time."""
-    from ..scenes import scene_names
-    from .errors import MEASURE_TEXT
-    from .workprecision import suggest
+    from ..config.scenes import scene_names
+    from ..analysis.errors import MEASURE_TEXT
+    from ..analysis.workprecision import suggest
 
     args = _suggest_parser().parse_args(argv)
     if args.scene not in scene_names():

@@ -2,7 +2,7 @@
 
 ``measure_claims(grid, ...)`` runs the paper's scenes at one resolution and
 returns a table: claim, measured value(s), what "holds" means, and whether it
-holds. ``python -m angio_sweep.claims --grids 128 256`` prints the table for
+holds. ``python -m angio_sweep.analysis.claims --grids 128 256`` prints the table for
 each resolution, which is what the README's "Reproducing the paper" section
 quotes; ``tests/test_claims.py`` asserts the claims that hold.
 
@@ -21,8 +21,8 @@ import numpy as np
 import xarray as xr
 
 from . import metrics
-from .api import resolve_scene
-from .simulate import run
+from ..api import resolve_scene
+from ..model.simulate import run
 
 TUMOUR = (50.0, 0.0)
 

@@ -50,8 +50,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .config import ConfigError, RunConfig, format_validation_error, model_members
-from .scenes import merge_overrides
+from ..config.schema import ConfigError, RunConfig, format_validation_error, model_members
+from ..config.scenes import merge_overrides
 from .storage import run_id
 
 SWEEP_KEYS = ("axes", "replicates", "seeds")

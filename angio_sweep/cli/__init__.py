@@ -1,0 +1,1 @@
+"""The ``angio-sweep`` command, thin over the packages: ``main`` (the subcommands), ``study`` (study and suggest)."""
