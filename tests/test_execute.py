@@ -19,7 +19,9 @@ import xarray as xr
 
 from angio_sweep.model import simulate
 from angio_sweep.api import open_sweep
-from angio_sweep.sweep.runner import CLAIMS, Claims, RunLog, SweepOptions, pid_alive, read_log, run_sweep
+from angio_sweep.sweep.locks import LOCKS_DIR, RunLocks, pid_alive
+from angio_sweep.sweep.runlog import RunLog, read_log
+from angio_sweep.sweep.runner import SweepOptions, run_sweep
 from angio_sweep.config.experiment import load_experiment
 from angio_sweep.sweep.storage import read_run, read_status
 
@@ -159,7 +161,7 @@ def test_local_dask_processes(tmp_path):
     assert [o.status for o in result.outcomes] == ["completed"] * 8
     pids = {e["pid"] for e in read_log(tmp_path / "out")}
     assert pids == {os.getpid()}  # only the runner writes files and log lines
-    assert not list((tmp_path / "out" / CLAIMS).iterdir())
+    assert not list((tmp_path / "out" / LOCKS_DIR).iterdir())
 
 
 # --- resume --------------------------------------------------------------------------------
@@ -226,8 +228,8 @@ def _kill_and_resume(tmp_path: Path, *extra) -> None:
     resumed = starts(folder) - started_before
     assert not set(resumed) & {name[:-3] for name in finished}
     assert set(starts(folder)) == {name[:-3] for name in after} and len(after) == 8
-    assert not [p for p in folder.iterdir() if p.name.startswith(".") and p.name != CLAIMS]  # no temporaries
-    assert not list((folder / CLAIMS).iterdir())
+    assert not [p for p in folder.iterdir() if p.name.startswith(".") and p.name != LOCKS_DIR]  # no temporaries
+    assert not list((folder / LOCKS_DIR).iterdir())
 
     reference = run_sweep(load_experiment(path), quiet(out_dir=tmp_path / "reference", mode="serial"))
     assert sorted(p.name for p in (tmp_path / "reference").glob("*.nc")) == sorted(after)
@@ -291,50 +293,50 @@ def test_missing_runs_open_as_missing(tmp_path):
 
 
 def test_claims_exclude_each_other_and_release(tmp_path):
-    a, b = Claims(tmp_path), Claims(tmp_path)
-    assert a.try_claim("r1") == (True, None)
-    assert b.try_claim("r1") == (False, None)
-    assert b.is_claimed("r1")["token"] == a.token
+    a, b = RunLocks(tmp_path), RunLocks(tmp_path)
+    assert a.try_lock("r1") == (True, None)
+    assert b.try_lock("r1") == (False, None)
+    assert b.is_locked("r1")["token"] == a.token
     b.release("r1")  # not b's: nothing happens
-    assert (tmp_path / CLAIMS / "r1.claim").exists()
+    assert (tmp_path / LOCKS_DIR / "r1.lock").exists()
     a.release("r1")
-    assert b.try_claim("r1") == (True, None)
+    assert b.try_lock("r1") == (True, None)
 
 
 def test_a_dead_holder_on_this_host_is_stale(tmp_path):
     dead = subprocess.Popen([PYTHON, "-c", "pass"])
     dead.wait()
-    a = Claims(tmp_path)
-    a.try_claim("r1")
+    a = RunLocks(tmp_path)
+    a.try_lock("r1")
     record = json.loads(a.path("r1").read_text())
     a.path("r1").write_text(json.dumps({**record, "pid": dead.pid, "token": "dead"}))
-    b = Claims(tmp_path)
-    claimed, reason = b.try_claim("r1")
+    b = RunLocks(tmp_path)
+    claimed, reason = b.try_lock("r1")
     assert claimed and f"pid {dead.pid}" in reason
 
 
 def test_an_old_claim_from_another_host_is_stale_a_fresh_one_is_not(tmp_path):
-    a = Claims(tmp_path, stale_after=60)
+    a = RunLocks(tmp_path, stale_after=60)
     a.path("r1").parent.mkdir(exist_ok=True)
     a.path("r1").write_text(json.dumps({"host": "elsewhere", "pid": 1, "token": "x"}))
-    assert a.try_claim("r1") == (False, None)  # fresh: its holder may be at work
+    assert a.try_lock("r1") == (False, None)  # fresh: its holder may be at work
     old = time.time() - 120
     os.utime(a.path("r1"), (old, old))
-    claimed, reason = a.try_claim("r1")
+    claimed, reason = a.try_lock("r1")
     assert claimed and "no heartbeat" in reason
 
 
 def test_a_live_runner_keeps_its_claims_fresh(tmp_path):
-    from angio_sweep.sweep.runner import Heartbeat
+    from angio_sweep.sweep.locks import Heartbeat
 
-    a = Claims(tmp_path, stale_after=2)
-    a.try_claim("r1")
+    a = RunLocks(tmp_path, stale_after=2)
+    a.try_lock("r1")
     old = time.time() - 100
     os.utime(a.path("r1"), (old, old))
     with Heartbeat(a, every=0.05):
         time.sleep(0.3)
     assert time.time() - a.path("r1").stat().st_mtime < 2
-    assert Claims(tmp_path, stale_after=2).try_claim("r1") == (False, None)
+    assert RunLocks(tmp_path, stale_after=2).try_lock("r1") == (False, None)
 
 
 def test_run_log_survives_a_cut_last_line(tmp_path):
@@ -385,13 +387,13 @@ def test_every_file_says_where_it_came_from(tmp_path):
 
 
 def test_an_empty_claim_is_stale_after_a_minute(tmp_path):
-    a = Claims(tmp_path)
+    a = RunLocks(tmp_path)
     a.path("r1").write_text("")  # created with O_EXCL, then the writer was killed
-    assert a.try_claim("r1") == (False, None)
+    assert a.try_lock("r1") == (False, None)
     old = time.time() - 61
     os.utime(a.path("r1"), (old, old))
-    claimed, reason = a.try_claim("r1")
-    assert claimed and "unreadable claim" in reason
+    claimed, reason = a.try_lock("r1")
+    assert claimed and "unreadable lock" in reason
 
 
 def test_a_dead_runners_claim_on_a_finished_run_is_cleared(tmp_path):
@@ -401,16 +403,16 @@ def test_a_dead_runners_claim_on_a_finished_run_is_cleared(tmp_path):
     rid = result.outcomes[3].run_id
     dead = subprocess.Popen([PYTHON, "-c", "pass"])
     dead.wait()
-    claim = tmp_path / CLAIMS / f"{rid}.claim"
+    claim = tmp_path / LOCKS_DIR / f"{rid}.lock"
     claim.write_text(json.dumps({"host": os.uname().nodename, "pid": dead.pid, "token": "dead"}))
     again = run_sweep(load_experiment(path), quiet(out_dir=tmp_path, mode="serial"))
     assert all(o.skipped for o in again.outcomes) and not claim.exists()
-    assert [e["run_id"] for e in read_log(tmp_path) if e["event"] == "claim-cleared"] == [rid]
+    assert [e["run_id"] for e in read_log(tmp_path) if e["event"] == "lock-cleared"] == [rid]
 
 
 def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
     """dask's default MALLOC_TRIM_THRESHOLD_ makes every run ~35% slower (see execute.WORKER_ENVIRON)."""
-    from angio_sweep.sweep.runner import DaskBackend
+    from angio_sweep.sweep.backends import DaskBackend
 
     backend = DaskBackend(lambda *a: None, workers=1)
     try:
@@ -423,7 +425,7 @@ def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
 
 def test_local_workers_share_numba_threads_out():
     """Each local worker runs numba (the threaded CG of 1000 x 1000 grids) on cores // workers threads."""
-    from angio_sweep.sweep.runner import DaskBackend, share_numba_threads
+    from angio_sweep.sweep.backends import DaskBackend, share_numba_threads
 
     backend = DaskBackend(lambda *a: None, workers=2)
     try:

@@ -10,7 +10,8 @@ from angio_sweep.model import simulate
 from angio_sweep.config.schema import ConfigError, GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
 from angio_sweep.api import run_experiment as run_experiment_file
 from angio_sweep.config.experiment import load_experiment
-from angio_sweep.sweep.storage import read_run, run_id
+from angio_sweep.sweep.plan import run_id
+from angio_sweep.sweep.storage import read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]

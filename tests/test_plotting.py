@@ -14,6 +14,7 @@ import xarray as xr
 from angio_sweep.analysis import metrics
 from angio_sweep.model import simulate
 from angio_sweep.sweep import storage
+from angio_sweep.sweep.plan import run_id
 from angio_sweep.api import resolve_scene
 from angio_sweep.plotting import (animate_run, cell_kernel_field, facet_snapshots, field_snapshots,
                                   fields_with_trajectories, h_snapshots, load_collection, metric_over_time,
@@ -41,19 +42,53 @@ def as_failed(ds: xr.Dataset) -> xr.Dataset:
     return out
 
 
+SWEEP = """
+[experiment]
+name = "tiny-sweep"
+scene = "tumour"
+[grid]
+shape = [24, 24]
+[time]
+t_end = 0.4
+[output]
+field_interval = 0.1
+[sweep]
+replicates = 2
+[[sweep.axes]]
+name = "{mu}"
+key = "params.mu"
+values = [1.0, 100.0]
+[[sweep.axes]]
+name = "{m}"
+key = "params.M"
+values = [0.0, 1.0]
+"""
+
+
+def write_sweep(folder, mu: str = "mu", m: str = "M", failed: dict | None = FAILED):
+    """mu x M x seed = 2 x 2 x 2 runs of the tumour scene with their manifest; the ``failed`` point failed.
+
+    The axes may take any names: figures find them by their keys (params.mu, params.M).
+    """
+    from angio_sweep.config.experiment import load_experiment
+
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "sweep.toml").write_text(SWEEP.format(mu=mu, m=m))
+    experiment = load_experiment(folder / "sweep.toml")
+    for run in experiment.sweep.runs:
+        ds = simulate.run(run.config)
+        point = {"mu": run.config.params.mu, "M": run.config.params.M, "seed": run.config.seed}
+        if point == failed:
+            ds = as_failed(ds)
+        storage.write_run(ds, storage.run_path(folder, run.run_id))
+    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+    return folder
+
+
 @pytest.fixture(scope="module")
 def sweep_dir(tmp_path_factory):
     """mu x M x seed = 2 x 2 x 2 runs of the tumour scene in one folder; mu = 100, M = 1, seed 0 failed."""
-    folder = tmp_path_factory.mktemp("sweep")
-    for mu in MU:
-        for m in M:
-            for seed in SEEDS:
-                config = tiny(params={"mu": mu, "M": m}, seed=seed)
-                ds = simulate.run(config)
-                if {"mu": mu, "M": m, "seed": seed} == FAILED:
-                    ds = as_failed(ds)
-                storage.write_run(ds, folder / f"{storage.run_id(config)}.nc")
-    return folder
+    return write_sweep(tmp_path_factory.mktemp("sweep") / "tiny-sweep")
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +287,7 @@ def test_plot_folder_default_kinds(sweep_dir, tmp_path):
     written = plot_folder(sweep_dir, out=tmp_path, kinds=["snapshots", "trajectories", "paired", "mu-comparison",
                                                           "metric-time"], metrics=["mean_x"])
     names = {p.name for p in written}
-    assert "snapshots_M0_mu1_seed0.png" in names and "trajectories_M0_mu1_seed0.csv" in names
+    assert "snapshots_mu1_M0_seed0.png" in names and "trajectories_mu1_M0_seed0.csv" in names
     assert "paired_M0-1_mu1_seed0.png" in names and "mu-comparison_M0_seed0.png" in names
     assert "metric-time_mean_x_by_mu.png" in names
 
@@ -265,12 +300,22 @@ def test_plot_main_on_a_lone_failed_run(tmp_path, capsys):
     assert "skipped facets" in captured.err and "skipped metric" in captured.err
 
 
-def test_pooled_folders_give_the_paired_figure(tmp_path):
+def test_figures_follow_axis_keys_not_dim_names(tmp_path):
+    """Axes named 'rate' (params.mu) and 'model' (params.M) still give Figs 8 and 11-13 and the facets."""
+    folder = write_sweep(tmp_path / "renamed", mu="rate", m="model", failed=None)
+    written = {p.name for p in plot_folder(folder, kinds=["paired", "mu-comparison", "facets"])}
+    assert "paired_model0-1_rate1_seed0.png" in written
+    assert "mu-comparison_model0_seed0.png" in written
+    assert "facets_rate-x-model_seed0.png" in written
+
+
+def test_a_folder_without_a_manifest_lists_its_runs_and_guesses_no_dims(tmp_path):
     for m in M:
         config = tiny("sprouting", params={"M": m})
-        storage.write_run(simulate.run(config), tmp_path / f"M{m:g}" / f"{storage.run_id(config)}.nc")
-    written = plot_folder([tmp_path / "M0", tmp_path / "M1"], kinds=["paired"], out=tmp_path / "figs")
-    assert [p.name for p in written] == ["paired_M0-1.png", "paired_M0-1.csv"]
+        storage.write_run(simulate.run(config), storage.run_path(tmp_path, run_id(config)))
+    collection = load_collection(tmp_path)
+    assert collection.dims == ["run"] and collection.key_dim("params.M") is None
+    assert plot_folder(tmp_path, kinds=["paired"], out=tmp_path / "figs") == []  # no M axis: not drawn
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -16,7 +16,8 @@ import angio_sweep
 from angio_sweep.sweep import storage
 from angio_sweep.api import resolve_scene
 from angio_sweep.model.simulate import run
-from angio_sweep.sweep.storage import read_run, run_id, write_run
+from angio_sweep.sweep.plan import run_id
+from angio_sweep.sweep.storage import read_run, write_run
 
 TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
         "output": {"field_interval": 0.01, "cell_interval": 0.01, "fields": ["f", "H"]}}
@@ -167,7 +168,7 @@ def test_run_id_is_sha256_of_version_and_canonical_json():
 
 
 def test_run_id_is_the_same_in_another_process():
-    code = ("from angio_sweep.api import resolve_scene; from angio_sweep.sweep.storage import run_id; "
+    code = ("from angio_sweep.api import resolve_scene; from angio_sweep.sweep.plan import run_id; "
             "print(run_id(resolve_scene('tumour', params={'mu': 100.0})))")
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)

@@ -21,25 +21,34 @@ from matplotlib.lines import Line2D
 from angio_sweep.config.schema import ConfigError, explicit_dt_limit
 from angio_sweep.model.solvers import explicit_h_limit
 from angio_sweep.plotting import studies as charts
-from angio_sweep.cli.study import study_main, suggest_main
+from angio_sweep.cli.main import main as cli_main
+from angio_sweep.cli.study import suggest_main
+from angio_sweep.config.experiment import load_experiment
 from angio_sweep.analysis.errors import cells_rms, common_grid, field_errors, run_errors, vessel_area_error
-from angio_sweep.sweep.study import load_study
-from angio_sweep.analysis.stability import outcome, read_table as read_stability, run_map
+from angio_sweep.sweep.backends import BudgetExceeded, RunClock
+from angio_sweep.analysis.stability import outcome, read_table as read_stability
 from angio_sweep.analysis.workprecision import (
     FORMAT,
-    RunClock,
-    BudgetExceeded,
     fit_order,
     pareto_front,
     read_table,
     rows_where,
-    run_study,
     suggest,
     time_at_error,
     value_at,
 )
 
 EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "experiments")
+
+
+def load_study(path):
+    """The study of an experiment file (the one loader: config.experiment)."""
+    return load_experiment(path).study
+
+
+def study_main(argv) -> int:
+    """``angio-sweep study ...``: the runner's command for study files."""
+    return cli_main(["study", *argv])
 
 
 def _write(tmp_path, text: str, name: str = "study.toml"):
@@ -51,10 +60,12 @@ def _write(tmp_path, text: str, name: str = "study.toml"):
 # --- study files ------------------------------------------------------------------------------
 
 VALID = """
-[study]
+[experiment]
 name = "s"
-kind = "work-precision"
 scene = "tumour"
+
+[study]
+kind = "work-precision"
 times = [0.2, 0.4]
 
 [params]
@@ -63,11 +74,11 @@ noise = 0.0
 [time]
 t_end = 0.4
 
-[reference]
+[study.reference]
 dt = 0.000125
 grid = 128
 
-[[method]]
+[[study.method]]
 label = "semi-implicit"
 stepper = { name = "semi-implicit" }
 dt = [0.004, 0.002]
@@ -91,21 +102,21 @@ def test_valid_study_file_expands_into_validated_runs(tmp_path):
 
 @pytest.mark.parametrize(("old", "new", "expected"), [
     ('kind = "work-precision"', 'kind = "work precision"', "'study.kind': expected 'work-precision' or 'stability'"),
-    ('scene = "tumour"', 'scene = "tumor"', "'study.scene': expected one of"),
-    ("dt = [0.004, 0.002]", "dts = [0.004, 0.002]", "unknown key 'method[0].dts' (did you mean 'dt'?)"),
-    ("dt = [0.004, 0.002]", "dt = [0.004, -0.002]", "'method[0].dt': expected finite values > 0"),
-    ("dt = [0.004, 0.002]", 'dt = [0.004, "a"]', "'method[0].dt[1]': expected a number, got 'a'"),
-    ("grid = [64]", "grid = [64.0]", "'method[0].grid': expected grids as integers >= 4"),
-    ("grid = [64]", "grid = [[64, 64, 64]]", "'method[0].grid': expected 2 entries per grid"),
-    ("[reference]", "[refrence]", "unknown key 'refrence' (did you mean 'reference'?)"),
-    ("dt = 0.000125", "dt = 0.004", "'reference.dt': expected a dt finer than every method dt (finest: 0.002)"),
-    ("grid = 128", "grid = 32", "'reference.grid': expected a grid at least as fine as every method grid"),
+    ('scene = "tumour"', 'scene = "tumor"', "'experiment.scene': unknown scene 'tumor'"),
+    ("dt = [0.004, 0.002]", "dts = [0.004, 0.002]", "unknown key 'study.method[0].dts' (did you mean 'dt'?)"),
+    ("dt = [0.004, 0.002]", "dt = [0.004, -0.002]", "'study.method[0].dt': expected finite values > 0"),
+    ("dt = [0.004, 0.002]", 'dt = [0.004, "a"]', "'study.method[0].dt[1]': expected a number, got 'a'"),
+    ("grid = [64]", "grid = [64.0]", "'study.method[0].grid': expected grids as integers >= 4"),
+    ("grid = [64]", "grid = [[64, 64, 64]]", "'study.method[0].grid': expected 2 entries per grid"),
+    ("[study.reference]", "[study.refrence]", "unknown key 'study.refrence' (did you mean 'reference'?)"),
+    ("dt = 0.000125", "dt = 0.004", "'study.reference.dt': expected a dt finer than every method dt (finest: 0.002)"),
+    ("grid = 128", "grid = 32", "'study.reference.grid': expected a grid at least as fine as every method grid"),
     ("[time]", "[grid]\nshape = [64, 64]\n[time]", "'grid.shape': a study varies the grid"),
     ("t_end = 0.4", "t_end = 0.4\ndt = 0.002", "'time.dt': a study varies dt"),
-    ("noise = 0.0", "mu = -1.0", "method[0] 'semi-implicit' at dt = 0.004, grid [64, 64]: 'params.mu': expected"),
+    ("noise = 0.0", "mu = -1.0", "study.method[0] 'semi-implicit' at dt = 0.004, grid [64, 64]: 'params.mu': expected"),
     ("times = [0.2, 0.4]", "times = [0.2, 0.5]", "'study.times': expected times <= time.t_end = 0.4"),
     ('stepper = { name = "semi-implicit" }', 'stepper = { name = "semi-implicit" }\nsubsteps = 3',
-     "'method[0].substeps': applies to py-pde steppers"),
+     "'study.method[0].substeps': applies to py-pde steppers"),
     ('stepper = { name = "semi-implicit" }', 'stepper = { name = "pypde", solver = "implicit" }\nsubsteps = "stable"',
      "\"stable\" applies to explicit fixed-step solvers"),
     ('stepper = { name = "semi-implicit" }\ndt = [0.004, 0.002]\ngrid = [64]',
@@ -127,15 +138,15 @@ def test_malformed_study_files_are_rejected_naming_file_and_key(tmp_path, old, n
 
 
 def test_missing_reference_syntax_errors_and_missing_files(tmp_path):
-    no_ref = VALID[: VALID.index("[reference]")] + VALID[VALID.index("[[method]]"):]
-    with pytest.raises(ConfigError, match=r"missing section \[reference\]"):
+    no_ref = VALID[: VALID.index("[study.reference]")] + VALID[VALID.index("[[study.method]]"):]
+    with pytest.raises(ConfigError, match=r"missing section \[study.reference\]"):
         load_study(_write(tmp_path, no_ref))
     with pytest.raises(ConfigError, match="TOML syntax error") as err:
         load_study(_write(tmp_path, VALID.replace('label = "semi-implicit"', 'label = "semi-implicit'), "bad.toml"))
-    assert 'label = "semi-implicit' in str(err.value) and "line 19" in str(err.value)  # the offending line, quoted
-    with pytest.raises(ConfigError, match="study file not found"):
+    assert 'label = "semi-implicit' in str(err.value) and "line 21" in str(err.value)  # the offending line, quoted
+    with pytest.raises(ConfigError, match="experiment file not found"):
         load_study(tmp_path / "absent.toml")
-    twice = VALID + '[[method]]\nlabel = "semi-implicit"\nstepper = { name = "pypde" }\ndt = [0.002]\ngrid = [16]\n'
+    twice = VALID + '[[study.method]]\nlabel = "semi-implicit"\nstepper = { name = "pypde" }\ndt = [0.002]\ngrid = [16]\n'
     with pytest.raises(ConfigError, match="used by another method with a different stepper"):
         load_study(_write(tmp_path, twice, "twice.toml"))
 
@@ -247,10 +258,12 @@ def test_the_clock_stamps_steps_and_enforces_the_budget():
 # --- a tiny work-precision study ------------------------------------------------------------------
 
 TINY = """
-[study]
+[experiment]
 name = "tiny"
-kind = "work-precision"
 scene = "tumour"
+
+[study]
+kind = "work-precision"
 times = [0.2, 0.4]
 budget = 120.0
 
@@ -260,32 +273,32 @@ noise = 0.0
 [time]
 t_end = 0.4
 
-[reference]
+[study.reference]
 stepper = { name = "semi-implicit" }
 dt = 0.0000625
 grid = 128
 check_grid = 64
 
-[[method]]
+[[study.method]]
 label = "semi-implicit"
 stepper = { name = "semi-implicit" }
 dt = [0.008, 0.004, 0.002, 0.001]
 grid = [32, 64]
 
-[[method]]
+[[study.method]]
 label = "semi-implicit, explicit_safety = 0"
 stepper = { name = "semi-implicit", explicit_safety = 0.0 }
 dt = [0.008, 0.004, 0.002]
 grid = [64]
 
-[[method]]
+[[study.method]]
 label = "starved"          # a budget no run can meet: recorded as failed, the study goes on
 stepper = { name = "semi-implicit", cg_rtol = 1e-9 }
 dt = [0.002]
 grid = [64]
 budget = 1e-9
 
-[charts]
+[study.charts]
 times = [0.4]
 measures = ["field_l2"]
 """
@@ -297,15 +310,15 @@ def tiny_study(tmp_path_factory):
     path = folder / "tiny.toml"
     path.write_text(textwrap.dedent(TINY))
     out = folder / "out"
-    assert study_main([str(path), "--out", str(out), "--quiet"]) == 0
+    assert study_main([str(path), "--out", str(out), "--quiet", "--serial"]) == 0
     return path, out
 
 
 def test_work_precision_study_writes_its_table(tiny_study):
     _, out = tiny_study
-    table = read_table(out / "workprecision.nc")
-    assert (out / "workprecision.csv").stat().st_size > 0
-    assert len(list((out / "runs").glob("*.nc"))) == len({str(r) for r in table["run_id"].values})
+    table = read_table(out / "analysis" / "workprecision.nc")
+    assert (out / "analysis" / "workprecision.csv").stat().st_size > 0
+    assert len(list(out.glob("*.nc"))) == len({str(r) for r in table["run_id"].values})  # runs, not tables
     starved = rows_where(table, method="starved")
     assert table["status"].values[starved].tolist() == ["failed"]
     assert table["failure_kind"].values[starved].tolist() == ["budget"]
@@ -318,7 +331,7 @@ def test_work_precision_study_writes_its_table(tiny_study):
 
 def test_semi_implicit_is_first_order_in_dt_on_the_study(tiny_study):
     _, out = tiny_study
-    table = read_table(out / "workprecision.nc")
+    table = read_table(out / "analysis" / "workprecision.nc")
     rows = np.intersect1d(rows_where(table, role="method", method="semi-implicit"), rows_where(table, grid="64x64"))
     for name in ("field_l2_grid", "cells_rms_grid"):
         order = fit_order(table["dt"].values[rows], value_at(table, name, rows, 0.4))
@@ -327,11 +340,11 @@ def test_semi_implicit_is_first_order_in_dt_on_the_study(tiny_study):
 
 def test_charts_are_log_log_with_a_line_per_method_and_labelled_points(tiny_study):
     _, out = tiny_study
-    png = out / "workprecision_field_l2_t0.4.png"
+    png = out / "figures" / "workprecision_field_l2_t0.4.png"
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
-    assert (out / "error_vs_dt_field_l2_t0.4.png").stat().st_size > 10_000
-    assert (out / "error_vs_dx_field_l2_t0.4.png").stat().st_size > 10_000
-    table = read_table(out / "workprecision.nc")
+    assert (out / "figures" / "error_vs_dt_field_l2_t0.4.png").stat().st_size > 10_000
+    assert (out / "figures" / "error_vs_dx_field_l2_t0.4.png").stat().st_size > 10_000
+    table = read_table(out / "analysis" / "workprecision.nc")
     fig = charts.workprecision_figure(table, "field_l2", 0.4)
     panel = next(ax for ax in fig.axes if ax.get_title().startswith("time error on 64²"))
     assert panel.get_xscale() == panel.get_yscale() == "log"
@@ -346,38 +359,42 @@ def test_charts_are_log_log_with_a_line_per_method_and_labelled_points(tiny_stud
     assert any(t.startswith("semi-implicit: order ") for t in legend)
 
 
-def test_rerun_skips_finished_runs(tiny_study):
+def test_rerun_skips_finished_runs(tiny_study, capsys):
     path, out = tiny_study
-    before = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.nc")}
-    messages = []
-    table, _ = run_study(load_study(path), out, log=messages.append)
-    assert messages and all("skipped" in m for m in messages)
-    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.nc")} == before
-    np.testing.assert_array_equal(table["field_l2"].values, read_table(out / "workprecision.nc")["field_l2"].values)
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("*.nc")}
+    table = read_table(out / "analysis" / "workprecision.nc")
+    capsys.readouterr()
+    assert study_main([str(path), "--out", str(out), "--serial"]) == 0
+    assert "nothing to run" in capsys.readouterr().out
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.nc")} == before
+    again = read_table(out / "analysis" / "workprecision.nc")
+    np.testing.assert_array_equal(table["field_l2"].values, again["field_l2"].values)
 
 
 # --- stability map ----------------------------------------------------------------------------------
 
 MAP = """
-[study]
+[experiment]
 name = "tiny-map"
-kind = "stability"
 scene = "tumour"
+
+[study]
+kind = "stability"
 steps = 100
 budget = 60.0
 
 [params]
 noise = 0.0
 
-[map]
+[study.map]
 dt = [0.0002, 0.008]
 grid = [64, 128]
 
-[[method]]
+[[study.method]]
 label = "semi-implicit"
 stepper = { name = "semi-implicit" }
 
-[[method]]
+[[study.method]]
 label = "explicit Euler"
 stepper = { name = "pypde", solver = "euler", backend = "numpy" }
 """
@@ -390,7 +407,9 @@ def test_stability_map_detects_explicit_euler_beyond_its_limit(tmp_path):
     assert ratio[(64, 8e-3)] < 1
     study = load_study(_write(tmp_path, MAP))
     assert all(r.config.stepper.allow_unstable and r.substeps == 1 for r in study.runs if r.method == "explicit Euler")
-    table, out = run_map(study, tmp_path / "out", log=lambda m: None)
+    out = tmp_path / "out"
+    assert cli_main(["run", str(tmp_path / "study.toml"), "--out", str(out), "--serial", "--quiet"]) == 0
+    table = read_stability(out / "analysis" / "stability.nc")
     euler = outcome(table, "explicit Euler")
     assert euler[("128x128", 0.008)] in ("band", "non-finite", "energy")
     assert all(euler[k] == "stable" for k in [("64x64", 0.0002), ("64x64", 0.008), ("128x128", 0.0002)])
@@ -399,8 +418,8 @@ def test_stability_map_detects_explicit_euler_beyond_its_limit(tmp_path):
                          & (table["dt"].values == 0.008))[0]
     assert 0 < table["failure_step"].values[row] <= 100 and table["failure_reason"].values[row]
     assert table["dt_over_limit"].values[row] > 10
-    assert read_stability(out / "stability.nc").sizes["row"] == 8
-    png = charts.chart_stability(table, out)[0]
+    assert table.sizes["row"] == 8
+    png = out / "figures" / "stability_map.png"
     assert png.stat().st_size > 10_000
     fig = charts.stability_figure(table)
     assert all(ax.get_xscale() == "log" for ax in fig.axes if ax.get_visible())
@@ -457,23 +476,25 @@ def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, 
 @pytest.mark.slow
 def test_quick_study_runs_end_to_end(tmp_path, capsys):
     assert study_main([os.path.join(EXPERIMENTS, "wp-quick.toml"), "--out", str(tmp_path)]) == 0
-    table = read_table(tmp_path / "workprecision.nc")
+    table = read_table(tmp_path / "analysis" / "workprecision.nc")
     assert set(table["status"].values) == {"completed"}
     euler = np.intersect1d(rows_where(table, method="py-pde explicit Euler"), rows_where(table, grid="64x64"))
     semi = np.intersect1d(rows_where(table, role="method", method="semi-implicit"), rows_where(table, grid="64x64"))
     for rows in (euler, semi):
         order = fit_order(table["dt"].values[rows], value_at(table, "field_l2_grid", rows, 1.0))
         assert abs(order - 1.0) < 0.25, order
-    assert len(list(tmp_path.glob("*.png"))) == 2 * 2 * 3
+    assert len(list((tmp_path / "figures").glob("*.png"))) == 2 * 2 * 3
     assert "table in" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("content", [b"not netCDF at all\n", None])
 def test_charts_only_with_a_bad_table_is_an_input_error(tmp_path, capsys, content):
     """--charts-only on a file that is no table (or none at all): exit 2 naming the file, nothing written."""
-    table = tmp_path / "workprecision.nc"
+    table = tmp_path / "analysis" / "workprecision.nc"
     if content is not None:
+        table.parent.mkdir()
         table.write_bytes(content)
     assert study_main([os.path.join(EXPERIMENTS, "wp-quick.toml"), "--out", str(tmp_path), "--charts-only"]) == 2
     assert str(table) in capsys.readouterr().err
-    assert sorted(p.name for p in tmp_path.iterdir()) == (["workprecision.nc"] if content is not None else [])
+    written = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+    assert written == (["analysis", "analysis/workprecision.nc"] if content is not None else [])

@@ -41,7 +41,7 @@ from scipy import ndimage
 from skimage.measure import label
 from skimage.morphology import skeletonize
 
-from ..sweep.storage import read_run, write_run
+from ..sweep.storage import RUN_SUFFIX, analysis_path, read_run, write_run
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")
@@ -316,15 +316,16 @@ def _signature(files, threshold: float, point) -> str:
 def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
     """Metrics of every run file in ``folder`` along a ``run`` dim (the file stems), cached.
 
-    The cache is ``folder/metrics.nc`` (written atomically by ``storage.write_run``); it is
-    recomputed when a run file is added, removed or modified, or the settings change.
+    The cache is ``folder/analysis/metrics.nc`` (beside the runs, not among them;
+    written atomically by ``storage.write_run``); it is recomputed when a run file
+    is added, removed or modified, or the settings change.
     """
     folder = Path(folder)
-    files = sorted(p for p in folder.glob("*.nc") if p.name != CACHE_NAME)
+    files = sorted(p for p in folder.glob(f"*{RUN_SUFFIX}") if not p.name.startswith("."))
     if not files:
         raise FileNotFoundError(f"no run files (*.nc) in {folder}")
     signature = _signature(files, threshold, point)
-    cache = folder / CACHE_NAME
+    cache = analysis_path(folder, CACHE_NAME)
     if cache.exists():
         cached = read_run(cache)
         if cached.attrs.get("signature") == signature:

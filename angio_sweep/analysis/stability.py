@@ -1,7 +1,6 @@
 """Stability maps: short runs of each method over a (dt, grid) map, bounded or failed.
 
-Each point is ``study.steps`` steps of the scene (runs written to
-``<out>/runs/`` like any study run, so a rerun resumes). A run is stable if it
+Each point is ``study.steps`` steps of the scene (runs of the study's sweep, so a rerun resumes). A run is stable if it
 completes: the simulator's checks (``[checks]``: f within a band around
 [0, 1], finite values, energy below a growth factor) held at every step (the
 band) and at every recorded snapshot (energy; snapshots every tenth of the
@@ -23,7 +22,6 @@ dt_over_limit (field dt / dt_limit).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +29,8 @@ import xarray as xr
 
 from ..config.schema import explicit_dt_limit
 from ..sweep.storage import read_status
-from ..sweep.study import PlannedRun, Study
-from .workprecision import failure_kind, read_table_file, run_and_tabulate, write_table_files
+from ..sweep.study import Study, StudyRun
+from .workprecision import failure_kind, read_table_file, write_table_files
 
 TABLE_NAME = "stability.nc"
 CSV_NAME = "stability.csv"
@@ -51,7 +49,7 @@ def limit_curve(dx, D: float, M: float, mu: float, dim: int = 2, solver: str = "
     return np.array([explicit_dt_limit(solver, [h] * dim, D, M, mu) for h in np.asarray(dx, float)])
 
 
-def _row(r: PlannedRun, path: Path) -> dict:
+def _row(r: StudyRun, path: Path) -> dict:
     status = read_status(path) or {"status": "missing"}
     st = str(status.get("status", "missing"))
     reason = str(status.get("failure_reason", ""))
@@ -105,15 +103,6 @@ def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
 
 def read_table(path) -> xr.Dataset:
     return read_table_file(path, FORMAT, "stability")
-
-
-def run_map(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):
-    """Run (or resume) a stability study and write its table; returns (table, output folder).
-
-    ``retry_failed`` reruns failed points (e.g. after raising the budget);
-    by default a failure is a result and is kept.
-    """
-    return run_and_tabulate(study, "stability", build_table, write_table, out_dir, log, retry_failed)
 
 
 def outcome(table: xr.Dataset, method: str) -> dict[tuple[str, float], str]:

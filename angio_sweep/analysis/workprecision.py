@@ -1,12 +1,12 @@
-"""Work-precision studies: run every planned run (resumable), measure errors, tabulate.
+"""Work-precision studies: the table of a finished study's runs, errors against references, ``suggest``.
 
-Each run is written by ``storage.write_run`` to ``<out>/runs/<run id>.nc``; a
-run whose file exists (completed or failed) is not run again, so an
-interrupted study resumes where it stopped. A failed run is a result: it is
-recorded with its step and reason and the study goes on.
+The runs are the study's sweep (``sweep.study``), run by the sweep runner
+like any other: resumable, a failed run kept as a result with its step and
+reason. This module only reads them (``study_tables`` writes the table to the
+folder's ``analysis/``).
 
 Cost is measured inside the run: a progress callback stamps the clock at
-every step, and the run file gets ``elapsed(time)``, the compute time from
+every step (``sweep.backends.RunClock``), and the run file gets ``elapsed(time)``, the compute time from
 step 0 to each field snapshot. That excludes set-up and py-pde's compilation
 (10-30 s per run for its stock solvers, none for this project's cached
 kernels) and gives the cost of reaching an early time from a long run.
@@ -39,66 +39,19 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import secrets
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from ..sweep.storage import encoding_for, read_run, read_status, write_run
+from ..sweep.storage import encoding_for, read_run, write_atomic
+from ..sweep.study import Study, StudyRun
 from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
-from ..sweep.study import PlannedRun, Study
 
 TABLE_NAME = "workprecision.nc"
 CSV_NAME = "workprecision.csv"
-RUNS_DIR = "runs"
 FORMAT = "angio-sweep work-precision table 1"
 MUCH_LESS = 0.2  # "the last refinement changes the answer by much less than the errors charted"
-
-
-# --- running, with a clock and a budget ------------------------------------------------------
-
-
-class BudgetExceeded(RuntimeError):
-    """A run took more compute than its study allows (recorded as a failure of kind 'budget')."""
-
-
-class RunClock:
-    """Progress callback of ``simulate.run``: stamps the clocks at each step, enforces the budget.
-
-    The tracker calls it once per step after compilation and set-up, so
-    ``elapsed(steps)`` (wall clock) and ``elapsed_cpu(steps)`` (process CPU
-    time, all threads) are pure stepping cost. The budget is wall clock.
-    """
-
-    def __init__(self, n_steps: int, budget: float):
-        self.stamps = np.full(n_steps + 1, np.nan)
-        self.cpu = np.full(n_steps + 1, np.nan)
-        self.budget = float(budget)
-        self.start: float | None = None
-        self.cpu_start: float | None = None
-
-    def __call__(self, step: int, n_steps: int) -> None:
-        now = time.perf_counter()
-        if self.start is None:
-            self.start = now
-            self.cpu_start = time.process_time()
-        if 0 <= step < self.stamps.size:
-            self.stamps[step] = now
-            self.cpu[step] = time.process_time()
-        if now - self.start > self.budget:
-            raise BudgetExceeded(f"compute budget of {self.budget:g} s exceeded at step {step} of {n_steps}")
-
-    def elapsed(self, steps) -> np.ndarray:
-        steps = np.asarray(steps, dtype=np.int64)
-        return self.stamps[steps] - (self.start if self.start is not None else np.nan)
-
-    def elapsed_cpu(self, steps) -> np.ndarray:
-        steps = np.asarray(steps, dtype=np.int64)
-        return self.cpu[steps] - (self.cpu_start if self.cpu_start is not None else np.nan)
 
 
 def failure_kind(status: str, reason: str) -> str:
@@ -119,54 +72,15 @@ def failure_kind(status: str, reason: str) -> str:
     return "error"
 
 
-def run_one(planned: PlannedRun) -> xr.Dataset:
-    """Simulate one planned run; the dataset carries ``elapsed(time)``."""
-    from ..model.simulate import run
-
-    clock = RunClock(planned.config.time.steps, planned.budget)
-    ds = run(planned.config, progress=clock)
-    ds["elapsed"] = ("time", clock.elapsed(ds["step"].values),
-                     {"long_name": "wall-clock time from step 0 to this snapshot (no set-up, no compilation)",
-                      "units": "s"})
-    ds["elapsed_cpu"] = ("time", clock.elapsed_cpu(ds["step"].values),
-                         {"long_name": "process CPU time (all threads) from step 0 to this snapshot", "units": "s"})
-    ds.attrs["study_budget"] = planned.budget
-    return ds
-
-
-def execute(runs, runs_dir, log: Callable[[str], None] = print, retry_failed: bool = False) -> dict[str, Path]:
-    """Run every distinct configuration of ``runs`` not already on disk; {run id: path}."""
-    runs_dir = Path(runs_dir)
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    unique: dict[str, PlannedRun] = {}
-    for r in runs:
-        unique.setdefault(r.run_id, r)
-    paths = {}
-    for k, (rid, r) in enumerate(unique.items(), 1):
-        path = runs_dir / f"{rid}.nc"
-        paths[rid] = path
-        what = f"[{k}/{len(unique)}] {r.method} ({r.role}) dt = {r.dt:g}, {r.grid_text}, t_end = {r.t_end:g}"
-        status = read_status(path)
-        if status is not None and not (retry_failed and status.get("status") == "failed"):
-            log(f"{what}: done before ({status.get('status')}), skipped")
-            continue
-        ds = run_one(r)
-        write_run(ds, path)
-        a = ds.attrs
-        tail = "" if a["status"] == "completed" else f" at step {a['failure_step']}: {a['failure_reason']}"
-        log(f"{what}: {a['status']} in {a['wall_time']:.1f} s{tail}")
-    return paths
-
-
 # --- the results table ---------------------------------------------------------------------
 
 
-def _stepper_name(r: PlannedRun) -> tuple[str, str]:
+def _stepper_name(r: StudyRun) -> tuple[str, str]:
     stepper = r.config.stepper
     return stepper.name, getattr(stepper, "solver", "")
 
 
-def _grid_references(runs) -> dict[tuple, tuple[PlannedRun, PlannedRun | None]]:
+def _grid_references(runs) -> dict[tuple, tuple[StudyRun, StudyRun | None]]:
     """{shape: (same-grid reference, its dt check)}; the reference itself on its own grid."""
     out: dict[tuple, list] = {}
     for r in runs:
@@ -202,7 +116,7 @@ def _completed(ds: xr.Dataset | None) -> bool:
     return ds is not None and ds.attrs.get("status") == "completed"
 
 
-def _row_columns(r: PlannedRun, ds: xr.Dataset | None) -> dict:
+def _row_columns(r: StudyRun, ds: xr.Dataset | None) -> dict:
     name, solver = _stepper_name(r)
     a = ds.attrs if ds is not None else {}
     status = str(a.get("status", "missing"))
@@ -285,7 +199,7 @@ def _assemble(rows: list[dict], compute, errors, times, threshold: float = 0.5) 
     return table
 
 
-def _table_attrs(study: Study, reference: PlannedRun) -> dict:
+def _table_attrs(study: Study, reference: StudyRun) -> dict:
     name, solver = _stepper_name(reference)
     return {
         "format": FORMAT, "study": study.name, "scene": study.scene, "description": study.description,
@@ -462,17 +376,6 @@ def convergence_summary(table: xr.Dataset) -> str:
 # --- writing and reading the table -------------------------------------------------------------
 
 
-def _atomic(path: Path, write: Callable[[Path], None]) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
-
-
 def to_frame(table: xr.Dataset):
     """The table as one pandas DataFrame, a line per (row, time)."""
     per_row = [k for k, v in table.data_vars.items() if v.dims == ("row",)]
@@ -485,8 +388,8 @@ def write_table_files(table: xr.Dataset, out_dir, nc_name: str, csv_name: str, f
     """A study table as netCDF and as CSV (``frame(table)``: a DataFrame) in ``out_dir``, each written atomically."""
     out_dir = Path(out_dir)
     # fixed-width strings, as in run files (storage.encoding_for): variable-length ones can crash HDF5
-    nc = _atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4", encoding=encoding_for(table)))
-    csv = _atomic(out_dir / csv_name, lambda p: frame(table).to_csv(p, index=False))
+    nc = write_atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4", encoding=encoding_for(table)))
+    csv = write_atomic(out_dir / csv_name, lambda p: frame(table).to_csv(p, index=False))
     return nc, csv
 
 
@@ -511,23 +414,6 @@ def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
 
 def read_table(path) -> xr.Dataset:
     return read_table_file(path, FORMAT, "work-precision")
-
-
-def run_and_tabulate(study: Study, kind: str, build, write, out_dir=None, log: Callable[[str], None] = print,
-                     retry_failed: bool = False):
-    """Run (or resume) a ``kind`` study, then ``write(build(study, paths), out)``; returns (table, out)."""
-    if study.kind != kind:
-        raise ValueError(f"{study.path}: study.kind is '{study.kind}', not '{kind}'")
-    out = study.output_dir(out_dir)
-    paths = execute(study.runs, out / RUNS_DIR, log=log, retry_failed=retry_failed)
-    table = build(study, paths)
-    write(table, out)
-    return table, out
-
-
-def run_study(study: Study, out_dir=None, log: Callable[[str], None] = print, retry_failed: bool = False):
-    """Run (or resume) a work-precision study and write its table; returns (table, output folder)."""
-    return run_and_tabulate(study, "work-precision", build_table, write_table, out_dir, log, retry_failed)
 
 
 # --- suggest: the cheapest run that meets a tolerance -------------------------------------------

@@ -213,18 +213,16 @@ def _fine_config(n: int, t_end: float, dt: float = 0.002):
 
 
 def _run_saved(config, out_dir: Path, log):
-    from ..sweep.storage import read_run, read_status, run_id, write_run
-    from ..analysis.workprecision import RunClock
+    """A run of ``config`` in ``out_dir``: reused if complete, else computed (with its clock) and saved."""
+    from ..sweep.backends import compute_run
+    from ..sweep.plan import run_id
+    from ..sweep.storage import read_run, read_status, run_path, write_run
 
-    path = out_dir / f"{run_id(config)}.nc"
-    if read_status(path) is not None and read_status(path).get("status") == "completed":
+    path = run_path(out_dir, run_id(config))
+    if (read_status(path) or {}).get("status") == "completed":
         log(f"  (reusing {path})")
         return read_run(path)
-    from ..model.simulate import run
-
-    clock = RunClock(config.time.steps, math.inf)
-    ds = run(config, progress=clock)
-    ds["elapsed"] = ("time", clock.elapsed(ds["step"].values), {"units": "s"})
+    ds = compute_run(config, {})
     write_run(ds, path)
     return ds
 

@@ -16,7 +16,7 @@ processes, and prints
 The full sweep (54 runs at 256 x 256 to t = 30) takes a long time on a laptop,
 so ``--grid``, ``--t-end``, ``--replicates`` and ``--subset`` shrink it. A
 reduced benchmark says so and extrapolates the times to the full sweep: each
-kind of run (stepper, grid, cells) is timed for ``execute.PROBE_STEPS`` steps at
+kind of run (stepper, grid, cells) is timed for ``estimate.PROBE_STEPS`` steps at
 full size, a run costs that per step times its steps (a reduced grid's per-step
 cost does not scale: fixed costs per step dominate small grids), the runner's
 overheads are the ones measured, and the dask time is the makespan of the runs
@@ -150,7 +150,7 @@ def _cluster_seconds(result) -> float:
     """Seconds the dask runner took to start its cluster (from its run log)."""
     import datetime
 
-    from ..sweep.runner import read_log
+    from ..sweep.runlog import read_log
 
     events = read_log(result.folder)
     t = {e["event"]: datetime.datetime.fromisoformat(e["time"]).timestamp() for e in reversed(events)}
@@ -250,15 +250,11 @@ def main(args: argparse.Namespace) -> int:
 
 def _measured_per_step(s_attrs: list[dict], full) -> dict:
     """Median seconds per step by cost class, of the serial runs that ran at the full sweep's grid."""
-    from ..config.schema import RunConfig
-    from ..sweep.runner import _cost_class
+    from ..sweep.estimate import cost_class, per_step_by_class
 
-    by_class: dict = {}
-    for a in sorted(s_attrs, key=lambda a: a["started"])[2:]:  # the first runs also load compiled code
-        config = RunConfig.model_validate_json(a["config_json"])
-        by_class.setdefault(_cost_class(config), []).append(a["wall_time"] / max(a["steps_taken"], 1))
-    full_classes = {_cost_class(c) for c in full.runs}
-    return {k: statistics.median(v) for k, v in by_class.items() if k in full_classes}
+    later = sorted(s_attrs, key=lambda a: a["started"])[2:]  # the first runs also load compiled code
+    full_classes = {cost_class(c) for c in full.runs}
+    return {k: statistics.median(v) for k, v in per_step_by_class(later).items() if k in full_classes}
 
 
 def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: float, workers: int,
@@ -267,26 +263,26 @@ def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: fl
 
     A reduced grid's per-step cost does not scale to the full grid (fixed costs per step dominate small
     grids), so each cost class of the full sweep (stepper, grid, cells) is timed for
-    ``execute.PROBE_STEPS`` steps at full size, and a run's cost is that times its number of steps.
+    ``estimate.PROBE_STEPS`` steps at full size, and a run's cost is that times its number of steps.
     The runner's overheads per run are the reduced sweep's (they grow a little with the file size).
     """
-    from ..sweep.runner import PROBE_STEPS, _class_text, _cost_class, probe_seconds_per_step
+    from ..sweep.estimate import PROBE_STEPS, class_text, cost_class, probe_seconds_per_step
 
     classes: dict = {}
     for config in full.runs:
-        classes.setdefault(_cost_class(config), config)
+        classes.setdefault(cost_class(config), config)
     measured = measured or {}
     per_step = {key: measured.get(key) or probe_seconds_per_step(config) for key, config in classes.items()}
     source = {key: "median of the runs above" if key in measured else f"a {PROBE_STEPS}-step timing run"
               for key in classes}
-    durations = [per_step[_cost_class(c)] * c.time.steps for c in full.runs]
+    durations = [per_step[cost_class(c)] * c.time.steps for c in full.runs]
     serial = sum(durations) + serial_overhead * len(durations)
     dask = _makespan([d + dask_overhead for d in durations], workers) + startup
     print(f"  EXTRAPOLATED to the full sweep ({len(durations)} runs): per-step cost of each kind of run at full "
           f"grid (the serial runs above if they ran at it, else a {PROBE_STEPS}-step timing run) times its steps, "
           f"plus the overheads measured above; the dask time is the makespan on {workers} idle workers:")
     for key, config in classes.items():
-        print(f"    {_class_text(key)}: {per_step[key] * 1e3:.3f} ms/step ({source[key]}) -> "
+        print(f"    {class_text(key)}: {per_step[key] * 1e3:.3f} ms/step ({source[key]}) -> "
               f"~{per_step[key] * config.time.steps:.1f} s per run")
     print(f"    serial ~ {serial / 60:.1f} min, dask x {workers} ~ {dask / 60:.1f} min "
           f"(speed-up ~ {serial / dask:.2f}x)")

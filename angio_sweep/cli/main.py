@@ -119,7 +119,8 @@ def config_summary(config: RunConfig) -> str:
             "dask cluster) and write one netCDF file per run to results/<name>/<run id>.nc. Completed results "
             "are kept and skipped; failed ones are kept unless --retry-failed.", _run_arguments)
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ..sweep.runner import BackendError, SweepOptions, run_sweep
+    from ..sweep.backends import BackendError
+    from ..sweep.runner import SweepOptions, run_sweep
     from ..config.experiment import load_experiment
 
     experiment = load_experiment(args.file)
@@ -139,7 +140,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError(f"cannot write results: {err}") from None
     if not args.quiet:
         _print_run_summary(result)
-    return EXIT_RUN_FAILED if result.failed else EXIT_OK
+    if experiment.study is None:
+        return EXIT_RUN_FAILED if result.failed else EXIT_OK
+    _analyse_study(experiment.study, result.folder, quiet=args.quiet)
+    # in a study a failed run is a measurement (where a method blows up); only a run with no result is a failure
+    return EXIT_RUN_FAILED if any(o.status == "error" for o in result.outcomes) else EXIT_OK
+
+
+def _analyse_study(study, folder: Path, quiet: bool = False, charts_only: bool = False) -> None:
+    """A study's table (built from its runs, or read back with ``charts_only``) and charts, in the folder."""
+    from ..analysis import study_tables
+
+    try:
+        table = study_tables.read(study, folder) if charts_only else study_tables.tabulate(study, folder)[0]
+    except (FileNotFoundError, ValueError) as err:  # ValueError: a table of another format
+        raise InputError(str(err)) from None
+    paths = study_tables.charts(study, table, folder)
+    if quiet:
+        return
+    print(f"{study.name}: table {study_tables.table_path(study, folder)}, {len(paths)} chart"
+          f"{'s' if len(paths) != 1 else ''}:")
+    for path in paths:
+        print(f"  {path}")
+    if study.kind == "work-precision":
+        print(table.attrs["convergence_summary"])
 
 
 def _print_run_summary(result) -> None:
@@ -159,7 +183,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ..config.experiment import load_experiment
 
     experiment = load_experiment(args.file)
-    runs = experiment.sweep.runs
+    runs = experiment.sweep.unique_runs
     n = len(runs)
     print(f"{args.file}: valid, {n} run{'s' if n != 1 else ''} -> {experiment.output_dir()}/")
     for line in _axes_lines(experiment.sweep):
@@ -174,7 +198,19 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _value_text(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def _axes_lines(sweep) -> list[str]:
+    if sweep.coordinates:  # a points design: what varies along its points
+        n, distinct = len(sweep.runs), len(sweep.unique_runs)
+        lines = [f"  {sweep.dims[0]}s: {n}" + (f" ({distinct} distinct runs: some points share one)"
+                                                if distinct != n else "")]
+        for name, values in sweep.coordinates.items():
+            seen = list(dict.fromkeys(map(_value_text, values)))
+            lines.append(f"    {name:<8} ({len(seen)}) {' | '.join(seen[:8])}{' ...' if len(seen) > 8 else ''}")
+        return lines
     lines = []
     for axis in sweep.axes:
         keys = ", ".join(axis.keys)
@@ -187,25 +223,27 @@ def _axes_lines(sweep) -> list[str]:
             "values), which already have results in the output folder, and an estimate of the cost (from "
             "earlier results there, else from a short timing run).", _plan_arguments)
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from ..sweep.runner import estimate_sweep, sweep_states
+    from ..sweep.estimate import estimate_sweep
+    from ..sweep.runner import sweep_states
     from ..config.experiment import load_experiment
 
     experiment = load_experiment(args.file)
     folder = experiment.output_dir(args.out)
     sweep = experiment.sweep
-    states = sweep_states(folder, sweep.runs)
+    runs = sweep.unique_runs
+    states = sweep_states(folder, runs)
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
-    print(f"{args.file}: {len(sweep.runs)} runs -> {folder}/")
+    print(f"{args.file}: {len(runs)} runs -> {folder}/")
     for line in _axes_lines(sweep):
         print(line)
     print("  results: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing")))
     if args.runs:
-        for planned in sweep.runs:
+        for planned in runs:
             print(f"  {planned.run_id}  {states[planned.run_id]['state']:<9}  {planned.label or '-'}")
-    todo = [p for p in sweep.runs if states[p.run_id]["state"] in ("missing",)]
-    estimate = estimate_sweep(folder, sweep.runs, todo, probe=not args.no_timing)
+    todo = [p for p in runs if states[p.run_id]["state"] in ("missing",)]
+    estimate = estimate_sweep(folder, runs, todo, probe=not args.no_timing)
     for line in estimate.lines():
         print(line)
     return EXIT_OK
@@ -215,7 +253,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             "running (claimed by a live runner) and missing, and files that belong to no run of the sweep.",
             _folder_argument)
 def _cmd_status(args: argparse.Namespace) -> int:
-    from ..sweep.runner import read_log, sweep_states
+    from ..sweep.runlog import read_log
+    from ..sweep.runner import sweep_states
 
     folder, manifest = _sweep_folder(args)
     states = sweep_states(folder, manifest["runs"])
@@ -240,11 +279,28 @@ def _cmd_status(args: argparse.Namespace) -> int:
     if others:
         print(f"  {len(others)} result file{'s' if len(others) != 1 else ''} not in this sweep (an earlier "
               f"configuration?): {', '.join(others[:5])}{' ...' if len(others) > 5 else ''}")
+    derived = _derived_files(folder)
+    if derived:
+        print(f"  derived (not runs): {derived}")
     events = read_log(folder)
     if events:
         last = events[-1]
         print(f"  last event: {last.get('event')} at {last.get('time')} ({len(events)} events in the run log)")
     return EXIT_OK
+
+
+def _derived_files(folder: Path) -> str:
+    """What a folder holds beside its runs: the tables in analysis/, the count of figures/."""
+    from ..sweep.storage import ANALYSIS_DIR, FIGURES_DIR
+
+    parts = []
+    tables = sorted(p.name for p in (folder / ANALYSIS_DIR).glob("*") if not p.name.startswith("."))
+    if tables:
+        parts.append(f"{ANALYSIS_DIR}/ ({', '.join(tables)})")
+    figures = [p for p in (folder / FIGURES_DIR).glob("*") if p.is_file()]
+    if figures:
+        parts.append(f"{FIGURES_DIR}/ ({len(figures)} file{'s' if len(figures) != 1 else ''})")
+    return "; ".join(parts)
 
 
 def _sweep_folder(args) -> tuple[Path, dict]:
@@ -311,12 +367,30 @@ _DELEGATES = (
 
 # commands with a parser of their own: main() hands them the rest of the command line
 _PASSTHROUGH = {
-    "study": ("angio_sweep.cli.study", "study_main",
-              "Run a study file (work-precision or stability), resuming finished runs, then write its table and "
-              "charts under results/<name>/."),
     "suggest": ("angio_sweep.cli.study", "suggest_main",
-                "The cheapest grid and dt (and method) that meet an accuracy"),
+                "The cheapest grid, dt and method that meet an accuracy, from work-precision results."),
 }
+
+
+def _study_arguments(parser: argparse.ArgumentParser) -> None:
+    _run_arguments(parser)
+    parser.add_argument("--charts-only", action="store_true",
+                        help="redraw the charts from the study's existing table; run nothing")
+
+
+@subcommand("study", "Run a file with a [study] section: the same as 'run' (its table goes to <DIR>/analysis/, "
+            "its charts to <DIR>/figures/); with --charts-only, redraw the charts from the existing table.",
+            _study_arguments)
+def _cmd_study(args: argparse.Namespace) -> int:
+    from ..config.experiment import load_experiment
+
+    experiment = load_experiment(args.file)
+    if experiment.study is None:
+        raise InputError(f"{args.file}: has no [study] section (use 'angio-sweep run' for a sweep)")
+    if args.charts_only:
+        _analyse_study(experiment.study, experiment.output_dir(args.out), args.quiet, charts_only=True)
+        return EXIT_OK
+    return _cmd_run(args)
 
 
 def _passthrough_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,12 +1,10 @@
-"""Command-line entry points of the studies (wired into ``angio-sweep`` as subcommands).
+"""``angio-sweep suggest``: the cheapest grid, dt and method that meet an accuracy (a parser of its own).
 
-    angio-sweep study FILE [--out DIR] [--retry-failed] [--charts-only] [--quiet]
     angio-sweep suggest SCENE --tol 1e-2 [--measure field_l2] [--time T] [--data FILE ...]
 
-``study_main(argv)`` and ``suggest_main(argv)`` take the arguments after the
-subcommand and return the exit status: 0 done, 2 a bad input (the message
-names the file and key; nothing is run or written), 1 nothing meets the
-tolerance (suggest).
+``suggest_main(argv)`` takes the arguments after the subcommand and returns
+the exit status: 0 done, 2 a bad input, 1 nothing meets the tolerance.
+Studies themselves run through ``angio-sweep run`` (``cli.main``).
 """
 
 from __future__ import annotations
@@ -15,75 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..config.schema import ConfigError
 
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
-
-
-def _study_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="angio-sweep study",
-                                description="Run a study file (work-precision or stability), resuming finished "
-                                            "runs, then write its table and charts under results/<name>/.")
-    p.add_argument("file", help="study file (TOML), e.g. experiments/wp-tumour.toml")
-    p.add_argument("--out", help="output folder (default results/<study name>/)")
-    p.add_argument("--retry-failed", action="store_true", help="run failed runs again (default: a failure is kept)")
-    p.add_argument("--charts-only", action="store_true", help="redraw the charts from the existing table")
-    p.add_argument("--quiet", action="store_true", help="no line per run")
-    return p
-
-
-def _charts(study, table, out: Path) -> list[Path]:
-    from ..plotting import studies as charts
-
-    if study.kind == "stability":
-        return charts.chart_stability(table, out)
-    return charts.chart_study(table, out, measures=study.measures, times=study.chart_times)
-
-
-def _read_existing(study, out: Path):
-    if study.kind == "stability":
-        from ..analysis.stability import TABLE_NAME, read_table
-    else:
-        from ..analysis.workprecision import TABLE_NAME, read_table
-    path = out / TABLE_NAME
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no results table yet (run the study without --charts-only)")
-    return read_table(path)
-
-
-def study_main(argv=None) -> int:
-    """``angio-sweep study FILE [--out DIR]``: run a study, then chart it."""
-    from ..sweep.study import load_study
-
-    args = _study_parser().parse_args(argv)
-    try:
-        study = load_study(args.file)
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_INPUT
-    out = study.output_dir(args.out)
-    log = (lambda _m: None) if args.quiet else (lambda m: print(m, flush=True))
-    try:
-        if args.charts_only:
-            table = _read_existing(study, out)
-        elif study.kind == "stability":
-            from ..analysis.stability import run_map
-
-            table, out = run_map(study, args.out, log=log, retry_failed=args.retry_failed)
-        else:
-            from ..analysis.workprecision import run_study
-
-            table, out = run_study(study, args.out, log=log, retry_failed=args.retry_failed)
-    except (FileNotFoundError, PermissionError, ValueError) as err:  # ValueError: a table of another format
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_INPUT
-    paths = _charts(study, table, out)
-    print(f"{study.name}: table in {out}, {len(paths)} charts:")
-    for path in paths:
-        print(f"  {path}")
-    if study.kind == "work-precision":
-        print(table.attrs["convergence_summary"])
-    return EXIT_OK
 
 
 # --- suggest --------------------------------------------------------------------------------
@@ -107,10 +38,11 @@ def _suggest_parser() -> argparse.ArgumentParser:
 
 
 def _tables(scene: str, data) -> list[tuple[Path, object]]:
-    from ..config.experiment import RESULTS_ROOT
     from ..analysis.workprecision import TABLE_NAME, read_table
+    from ..config.experiment import RESULTS_ROOT
+    from ..sweep.storage import ANALYSIS_DIR
 
-    paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{TABLE_NAME}"))
+    paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{ANALYSIS_DIR}/{TABLE_NAME}"))
     out = []
     for path in paths:
         if not path.is_file():
@@ -146,7 +78,7 @@ def suggest_main(argv=None) -> int:
         tables = _tables(args.scene, args.data)
         if not tables:
             raise FileNotFoundError(f"no work-precision results for scene '{args.scene}' (run e.g. "
-                                    f"'angio-sweep study experiments/wp-{args.scene}.toml', or pass --data)")
+                                    f"'angio-sweep run experiments/wp-{args.scene}.toml', or pass --data)")
         picks = []
         for path, table in tables:
             picks += [{**p, "source": str(path), "reference": table.attrs["reference"], "noise": table.attrs["noise"]}
@@ -173,4 +105,4 @@ def suggest_main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(study_main())
+    sys.exit(suggest_main())

@@ -11,12 +11,15 @@ An experiment file names a scene and overrides parts of it::
     [params]               # then any RunConfig section, 1:1
     mu = 100
 
-    [sweep]                # optional: axes of a sweep, see ``plan`` for the syntax
+    [sweep]                # optional: axes of a sweep, see ``sweep.plan`` for the syntax
     replicates = 3
+
+    [study]                # or: a study of the numerics (methods x dt x grid), see ``sweep.study``
+    kind = "work-precision"
 
 Everything is checked before anything runs, and every problem is reported as a
 ConfigError that starts with the file path and names the key path. Running is
-``execute``'s business; loading never writes anything.
+the runner's business (``sweep.runner``); loading never writes anything.
 """
 
 from __future__ import annotations
@@ -27,11 +30,12 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .schema import CONFIG_SECTIONS, ConfigError, RunConfig
 from ..sweep.plan import Sweep, expand, parse_sweep
+from ..sweep.study import Study, study_from_section
 from .scenes import merge_overrides, scene_defaults, scene_names
+from .schema import CONFIG_SECTIONS, ConfigError, RunConfig
 
-SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep")
+SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 RESULTS_ROOT = Path("results")
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
@@ -42,7 +46,9 @@ _TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
 class Experiment:
     """A validated experiment file: its text (kept for provenance) and the sweep it expands to.
 
-    A file without ``[sweep]`` is a sweep with no axes and one run.
+    A file without ``[sweep]`` is a sweep with no axes and one run; a file with
+    ``[study]`` is a sweep of the study's points, and ``study`` says how to
+    analyse it.
     """
 
     path: Path
@@ -51,6 +57,7 @@ class Experiment:
     description: str
     scene: str
     sweep: Sweep
+    study: Study | None = None
 
     @property
     def runs(self) -> list[RunConfig]:
@@ -145,16 +152,25 @@ def _header_problems(header: dict) -> list[str]:
     return problems
 
 
-def _sweep(header: dict, document: dict, source: str) -> Sweep:
-    """The runs of the file: the scene's defaults, the file's sections merged in, then each sweep point."""
+def _base(header: dict, document: dict) -> dict:
+    """Every run's starting point: the scene's defaults with the file's sections merged in."""
     overrides = {key: document[key] for key in CONFIG_SECTIONS if key in document}
     overrides["name"] = header["name"]
     if "seed" in header:
         overrides["seed"] = header["seed"]
-    base = merge_overrides(scene_defaults(header["scene"]), overrides)
+    if "study" in document:  # a study sets these per run (its placement check says so if the file does)
+        overrides.pop("stepper", None)
+        for section, key in (("grid", "shape"), ("time", "dt")):
+            if isinstance(overrides.get(section), dict):
+                overrides[section] = {k: v for k, v in overrides[section].items() if k != key}
+    return merge_overrides(scene_defaults(header["scene"]), overrides)
+
+
+def _sweep(header: dict, document: dict, source: str) -> Sweep:
+    """The runs of the file: each sweep point merged into the base."""
     try:
         axes = parse_sweep(document["sweep"], header.get("seed", 0)) if "sweep" in document else ()
-        return expand(base, axes)
+        return expand(_base(header, document), axes)
     except ConfigError as err:
         raise ConfigError(err.problems, source) from None
 
@@ -174,8 +190,12 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
         problems += _header_problems(header)
     if problems:
         raise ConfigError(problems, source)
-    return Experiment(path=path, text=text, name=header["name"], description=header.get("description", ""),
-                      scene=header["scene"], sweep=_sweep(header, document, source))
+    common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
+              "scene": header["scene"]}
+    if "study" in document:
+        study = study_from_section(document, _base(header, document), header, path, text)
+        return Experiment(**common, sweep=study.sweep(), study=study)
+    return Experiment(**common, sweep=_sweep(header, document, source))
 
 
 def load_experiment(path) -> Experiment:

@@ -43,7 +43,9 @@ def located(problems: list[tuple[str, str]]) -> ValueError:
     return ValueError("\n".join(f"@{path}\t{message}" for path, message in problems))
 
 
-class _Strict(BaseModel):
+class StrictModel(BaseModel):
+    """The base of every schema model: unknown keys and type coercions are errors."""
+
     model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
 
 
@@ -59,7 +61,7 @@ def _check_param_range(cls, value: float, info):
 
 ModelParams = create_model(
     "ModelParams",
-    __base__=_Strict,
+    __base__=StrictModel,
     __validators__={"range": field_validator(*PARAMS)(_check_param_range)},
     **{name: (float, Field(p.default, description=p.description)) for name, p in PARAMS.items()},
 )
@@ -68,13 +70,13 @@ ModelParams = create_model(
 # --- VEGF profiles -----------------------------------------------------------------
 
 
-class NoVegf(_Strict):
+class NoVegf(StrictModel):
     """c = 0."""
 
     kind: Literal["none"] = "none"
 
 
-class LinearVegf(_Strict):
+class LinearVegf(StrictModel):
     """c = offset + slope . x (slope is the constant gradient, one entry per axis)."""
 
     kind: Literal["linear"] = "linear"
@@ -82,7 +84,7 @@ class LinearVegf(_Strict):
     offset: float = 0.0
 
 
-class GaussianVegf(_Strict):
+class GaussianVegf(StrictModel):
     """c = amplitude exp(-rate |x - centre|^2), a source such as a tumour."""
 
     kind: Literal["gaussian"] = "gaussian"
@@ -98,7 +100,7 @@ VEGF_KINDS = ("none", "linear", "gaussian")
 # --- cells -------------------------------------------------------------------------
 
 
-class CellsConfig(_Strict):
+class CellsConfig(StrictModel):
     """Initial cells: a seeded normal draw, or explicit positions and polarities."""
 
     count: int = Field(ge=1)
@@ -135,7 +137,7 @@ class CellsConfig(_Strict):
 # --- numerics ----------------------------------------------------------------------
 
 
-class GridConfig(_Strict):
+class GridConfig(StrictModel):
     """Cell-centred Cartesian grid: ``shape`` points on ``domain`` = [[lo, hi], ...]."""
 
     domain: list[list[float]] = Field(min_length=1, max_length=3)
@@ -166,7 +168,7 @@ class GridConfig(_Strict):
         return [(hi - lo) / n for (lo, hi), n in zip(self.domain, self.shape)]
 
 
-class TimeConfig(_Strict):
+class TimeConfig(StrictModel):
     t_end: float = Field(gt=0, allow_inf_nan=False)
     dt: float = Field(0.002, gt=0, allow_inf_nan=False)
 
@@ -183,7 +185,7 @@ class TimeConfig(_Strict):
         return self
 
 
-class SemiImplicitStepper(_Strict):
+class SemiImplicitStepper(StrictModel):
     """Eq. 3.4: fourth-order term and -mu f implicit, w'(f) explicit, times H^{n+1}.
 
     Solved on the points where H > h_tol (f is unchanged elsewhere, which
@@ -204,7 +206,7 @@ class SemiImplicitStepper(_Strict):
     )
 
 
-class PointwiseStepper(_Strict):
+class PointwiseStepper(StrictModel):
     """M = 0 only: the exact update f <- f exp(-mu H dt)."""
 
     name: Literal["pointwise-exact"] = "pointwise-exact"
@@ -214,7 +216,7 @@ class PointwiseStepper(_Strict):
 PYPDE_SOLVERS = ("euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy")
 
 
-class PyPdeStepper(_Strict):
+class PyPdeStepper(StrictModel):
     """One of py-pde's stock solvers on the same PDE class, for comparison."""
 
     name: Literal["pypde"] = "pypde"
@@ -234,7 +236,7 @@ StepperConfig = Annotated[Union[SemiImplicitStepper, PointwiseStepper, PyPdeStep
 STEPPER_NAMES = ("auto", "semi-implicit", "pointwise-exact", "pypde")
 
 
-class NoiseConfig(_Strict):
+class NoiseConfig(StrictModel):
     """``paper``: eq 3.5 per step. ``ou``: Ornstein-Uhlenbeck with theta = alpha/dt_ref
     (equal to the paper's rule at dt = dt_ref), driven by one Brownian path sampled
     on a lattice of ``dt_path`` so that every dt that divides into it sees the same path."""
@@ -244,13 +246,13 @@ class NoiseConfig(_Strict):
     dt_path: float = Field(0.0005, gt=0)
 
 
-class OutputConfig(_Strict):
+class OutputConfig(StrictModel):
     field_interval: float = Field(1.0, gt=0, allow_inf_nan=False)
     cell_interval: float = Field(0.1, gt=0, allow_inf_nan=False)
     fields: list[Literal["f", "H"]] = Field(default_factory=lambda: ["f"], min_length=1)
 
 
-class ReductionsConfig(_Strict):
+class ReductionsConfig(StrictModel):
     """Work the simulator skips because it costs less accuracy than stated; each can be turned off.
 
     - ``ode_exact``: M = 0 uses the exact update f exp(-mu H dt), no fourth-order solve
@@ -268,7 +270,7 @@ class ReductionsConfig(_Strict):
     vanishing_terms: bool = True
 
 
-class ChecksConfig(_Strict):
+class ChecksConfig(StrictModel):
     """Blow-up detection, applied every ``check_every`` steps."""
 
     f_lower: float = -0.5
@@ -297,7 +299,7 @@ def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> fl
     return float(euler) * _REAL_AXIS_STABILITY[solver] / 2.0
 
 
-class RunConfig(_Strict):
+class RunConfig(StrictModel):
     """Everything one run needs. ``model_dump(mode='json')`` is its identity."""
 
     name: str = Field(min_length=1)

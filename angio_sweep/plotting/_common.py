@@ -8,6 +8,8 @@ and importing this package selects no backend.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import textwrap
 
 import numpy as np
@@ -57,6 +59,7 @@ def colorbar(fig: Figure, image, axes, label: str, ncols: int = 1):
 
 def save(fig: Figure, path, dpi: int = DPI):
     """Write ``fig`` (format from the suffix) and return the path."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     return path
 

@@ -1,12 +1,12 @@
-"""The runs of one or more result folders, placed on the sweep's dims: status, files, combined data, metrics.
+"""The runs of a result folder, placed on the sweep's dims: status, files, combined data, metrics.
 
-The dims come from the sweep manifest (``sweep.json``, written by ``angio-sweep
-run``) when a single folder has one: the experiment's axes and labels, in its
-order. Otherwise (a folder of run files, or several folders pooled, e.g.
-``sprouting-ode`` and ``sprouting`` for Fig 8) they are inferred from what
-differs between the runs: the model parameters (``param_<name>`` -> ``<name>``),
-the VEGF kind (``vegf``), the grid (``grid``) and, last, ``seed``. If two runs
-agree on all of them, the dim is ``run`` (the file names).
+The dims come from the folder's sweep manifest (``sweep.json``, written by
+``angio-sweep run``) through ``storage.sweep_points``, the reader every part of
+the package uses: the experiment's axes and labels, in its order, and for each
+dim the configuration keys its axis sets (``key_dim("params.mu")`` finds the mu
+axis whatever it is named). Nothing is guessed: a folder without a manifest
+(run files written by hand) lists its runs along one dim, ``run``, labelled by
+run id (no dim at all for a lone run).
 
 Files are read eagerly and closed at once, never held open: reopening a file
 with variable-length strings while xarray holds another handle on it crashes
@@ -20,7 +20,7 @@ lazy dataset works with the figure functions too, for files that are safe.)
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,6 @@ from ..sweep import storage
 from .metric_plots import on_points
 
 RUN_DIM = "run"
-_INFERRED = {"vegf_kind": "vegf", "grid_shape": "grid", "seed": "seed"}  # attribute -> dim, besides param_*
 
 
 @dataclass(frozen=True)
@@ -45,10 +44,15 @@ class Collection:
     points: xr.Dataset
     paths: dict[str, Path]
     headers: dict[str, dict]
+    keys: dict[str, tuple[str, ...]] = field(default_factory=dict)  # dim -> the configuration keys its axis sets
 
     @property
     def dims(self) -> list[str]:
         return list(self.points["status"].dims)
+
+    def key_dim(self, key: str) -> str | None:
+        """The dim whose axis sets configuration key ``key`` (e.g. ``params.mu``), or None."""
+        return next((dim for dim, keys in self.keys.items() if key in keys), None)
 
     @property
     def name(self) -> str:
@@ -117,8 +121,8 @@ class Collection:
 
 
 def run_files(folder: Path) -> list[Path]:
-    """The run files of a folder: *.nc without hidden temporaries and the metrics cache."""
-    return sorted(p for p in folder.glob("*.nc") if not p.name.startswith(".") and p.name != metrics.CACHE_NAME)
+    """The run files of a folder: *.nc without hidden temporaries (derived tables live in analysis/)."""
+    return sorted(p for p in folder.glob(f"*{storage.RUN_SUFFIX}") if not p.name.startswith("."))
 
 
 def _header(path: Path) -> dict | None:
@@ -166,66 +170,40 @@ def _on_points(collection: Collection, read) -> xr.Dataset:
     return combined.assign_coords({d: points[d] for d in collection.dims})
 
 
-def _points(dims: list[str], labels: dict[str, list], at: dict[tuple, str], headers: dict[str, dict],
-            name: str) -> xr.Dataset:
-    """status, failure_reason and run_id over the product of ``labels``; ``at``: label tuple -> run id."""
-    shape = tuple(len(labels[d]) for d in dims)
-    columns = {k: np.full(shape, "", dtype=object) for k in ("status", "failure_reason", "run_id")}
-    for index in itertools.product(*(range(n) for n in shape)):
-        rid = at.get(tuple(labels[d][i] for d, i in zip(dims, index)), "")
-        attrs = headers.get(rid)
-        columns["run_id"][index] = rid
-        columns["status"][index] = str(attrs.get("status", "missing")) if attrs else "missing"
-        columns["failure_reason"][index] = str(attrs.get("failure_reason", "")) if attrs else ""
-    coords = {d: np.asarray(labels[d], dtype=object if any(isinstance(v, str) for v in labels[d]) else None)
-              for d in dims}
-    return xr.Dataset({k: (dims, v) for k, v in columns.items()}, coords=coords, attrs={"name": name})
+def _listed(headers: dict[str, dict]) -> tuple[xr.Dataset, dict]:
+    """A folder without a manifest: its runs along ``run`` (no dims for a lone run); no axis keys."""
+    ids = sorted(headers)
+    dims = [RUN_DIM] if len(ids) > 1 else []
+    shape = (len(ids),) if dims else ()
+    columns = {"status": [], "failure_reason": [], "run_id": []}
+    for rid in ids:
+        columns["run_id"].append(rid)
+        columns["status"].append(str(headers[rid].get("status", "missing")))
+        columns["failure_reason"].append(str(headers[rid].get("failure_reason", "")))
+    data = {k: (dims, np.asarray(v, dtype=object).reshape(shape)) for k, v in columns.items()}
+    coords = {RUN_DIM: np.asarray(ids, dtype=object)} if dims else {}
+    names = " + ".join(sorted({str(h.get("name", "")) for h in headers.values()}))
+    return xr.Dataset(data, coords=coords, attrs={"name": names}), {}
 
 
-def _candidates(attrs: dict) -> dict:
-    """The run's values of everything a sweep might vary, from its attributes."""
-    coords = {key[len("param_"):]: value for key, value in attrs.items()
-              if key.startswith("param_") and not key.endswith("_units")}
-    coords.update({dim: attrs[key] for key, dim in _INFERRED.items() if key in attrs})
-    return coords
-
-
-def _inferred(headers: dict[str, dict]) -> xr.Dataset:
-    """Dims from what differs between the runs (``run`` if that does not tell every run apart)."""
-    values = {rid: _candidates(attrs) for rid, attrs in headers.items()}
-    keys = list(dict.fromkeys(k for v in values.values() for k in v))  # the parameters' own order, seed last
-    dims = [k for k in keys if len({str(v.get(k)) for v in values.values()}) > 1]
-    at = {tuple(v.get(d) for d in dims): rid for rid, v in values.items()}
-    if len(at) < len(values) or any(None in key for key in at):
-        dims, at = [RUN_DIM], {(rid,): rid for rid in headers}
-    labels = {d: sorted({key[i] for key in at}, key=lambda v: (isinstance(v, str), v)) for i, d in enumerate(dims)}
-    names = sorted({str(h.get("name", "")) for h in headers.values()})
-    return _points(dims, labels, at, headers, " + ".join(names))
-
-
-def _from_manifest(folder: Path, headers: dict[str, dict]) -> xr.Dataset:
+def _from_manifest(folder: Path) -> tuple[xr.Dataset, dict]:
     manifest = storage.read_manifest(folder)
-    dims = list(manifest["dims"])
-    labels = {axis["name"]: list(axis["labels"]) for axis in manifest["axes"]}
-    at = {tuple(labels[d][i] for d, i in zip(dims, run["index"])): run["run_id"] for run in manifest["runs"]}
-    return _points(dims, labels, at, headers, manifest["experiment"])
+    points = storage.sweep_points(folder, manifest)
+    points.attrs["name"] = manifest["experiment"]
+    return points, storage.axis_keys(manifest)
 
 
-def load_collection(folders) -> Collection:
-    """The runs of ``folders`` (one path or several) as a :class:`Collection`.
+def load_collection(folder) -> Collection:
+    """The runs of a results folder as a :class:`Collection`.
 
-    Raises FileNotFoundError when a folder is missing or no folder holds a readable run file.
+    Raises FileNotFoundError when the folder is missing or holds no readable run file.
     """
-    folders = [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
-    for folder in folders:
-        if not folder.is_dir():
-            raise FileNotFoundError(f"{folder}: no such folder")
-    paths = {p.stem: p for folder in folders for p in run_files(folder)}
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: no such folder")
+    paths = {p.stem: p for p in run_files(folder)}
     headers = {rid: h for rid, p in paths.items() if (h := _header(p)) is not None}
     if not headers:
-        raise FileNotFoundError(f"no readable run files (*.nc) in {', '.join(map(str, folders))}")
-    if len(folders) == 1 and (folders[0] / storage.MANIFEST).is_file():
-        points = _from_manifest(folders[0], headers)
-    else:
-        points = _inferred(headers)
-    return Collection(points, {rid: paths[rid] for rid in headers}, headers)
+        raise FileNotFoundError(f"no readable run files (*.nc) in {folder}")
+    points, keys = _from_manifest(folder) if (folder / storage.MANIFEST).is_file() else _listed(headers)
+    return Collection(points, {rid: paths[rid] for rid in headers if rid in paths}, headers, keys)

@@ -12,10 +12,12 @@ from ._common import (F_LABEL, SEED, colorbar, coord_label, draw_cells, draw_fie
 FACET_WIDTH = 2.6  # inches per facet: a 4 x 4 grid stays on a screen
 
 
-def default_facets(sweep: xr.Dataset, rows: str | None = None, cols: str | None = None) -> tuple:
-    """(rows, cols): the given ones, else mu x M when swept, else the first sweep dims (the seed last)."""
+def default_facets(sweep: xr.Dataset, rows: str | None = None, cols: str | None = None,
+                   prefer: tuple = ("mu", "M")) -> tuple:
+    """(rows, cols): the given ones, else the ``prefer`` dims (mu x M) when swept, else the first sweep dims
+    (the seed last). A results folder passes the dims of its mu and M axes, whatever their names."""
     dims = sweep_dims(sweep)
-    ranked = [d for d in ("mu", "M") if d in dims] + [d for d in dims if d not in ("mu", "M", SEED)]
+    ranked = [d for d in prefer if d in dims] + [d for d in dims if d not in (*prefer, SEED)]
     ranked += [SEED] if SEED in dims else []
     free = [d for d in ranked if d not in (rows, cols)]
     if rows is None and cols is None:

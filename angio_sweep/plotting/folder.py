@@ -29,6 +29,7 @@ from pathlib import Path
 
 import xarray as xr
 
+from ..sweep.storage import MANIFEST
 from ._common import SEED, fix_dims, save
 from .animation import animate_run
 from .cells import paired_difference, paired_values, trajectory_table, x_trajectories
@@ -118,7 +119,8 @@ class _Job:
         return (done or ids)[:1]
 
     def non_seed_dims(self) -> list[str]:
-        ranked = [d for d in ("mu", "M") if d in self.collection.dims]
+        """The sweep dims but the seed, those over mu and M first (by their keys, whatever their names)."""
+        ranked = [d for d in map(self.collection.key_dim, ("params.mu", "params.M")) if d is not None]
         return ranked + [d for d in self.collection.dims if d not in ranked and d != SEED]
 
 
@@ -168,26 +170,32 @@ def _others(job: _Job, keep: str) -> dict:
     return {d: points[d].values.tolist()[0] for d in job.collection.dims if d != keep}
 
 
+def _dim_of(job: _Job, key: str, what: str) -> str:
+    """The sweep dim whose axis sets ``key`` (any name: the figure follows the key), with two labels or more."""
+    dim = job.collection.key_dim(key)
+    if dim is None or job.collection.points.sizes[dim] < 2:
+        raise NotApplicable(f"needs a sweep axis over {key} with two or more values ({what})")
+    return dim
+
+
 def _paired(job: _Job) -> None:
     """Fig 8 from the two smallest M labels (the ODE model is M = 0) at the first label of the other dims."""
+    dim = _dim_of(job, "params.M", "e.g. experiments/fig-5-8-sprouting.toml")
     points = job.collection.points
-    if "M" not in job.collection.dims or points.sizes["M"] < 2:
-        raise NotApplicable("needs runs at two or more values of M (pool two folders: plot DIR_ODE DIR_PDE)")
-    a, b = sorted(points["M"].values.tolist())[:2]
-    others = _others(job, "M")
-    ds_a, ds_b = _completed_run(job, {**others, "M": a}), _completed_run(job, {**others, "M": b})
+    a, b = sorted(points[dim].values.tolist())[:2]
+    others = _others(job, dim)
+    ds_a, ds_b = _completed_run(job, {**others, dim: a}), _completed_run(job, {**others, dim: b})
     names = ("ODE", "PDE") if a == 0 else ("a", "b")
-    name = "paired_M" + "-".join(f"{m:g}" for m in (a, b)) + "".join(f"_{k}{_short(v)}" for k, v in others.items())
+    name = f"paired_{dim}" + "-".join(f"{m:g}" for m in (a, b)) + "".join(f"_{k}{_short(v)}" for k, v in others.items())
     job.save(paired_difference(ds_a, ds_b, names), _safe(name), paired_values(ds_a, ds_b))
 
 
 def _mu_comparison(job: _Job) -> None:
     """Figs 11-13: a column per mu label that has a run file, the other dims at their first label."""
+    dim = _dim_of(job, "params.mu", "Figs 11-13")
     points = job.collection.points
-    if "mu" not in job.collection.dims or points.sizes["mu"] < 2:
-        raise NotApplicable("needs runs at two or more values of mu")
-    others = _others(job, "mu")
-    ids = [job.collection.run_at({**others, "mu": mu}) for mu in points["mu"].values.tolist()]
+    others = _others(job, dim)
+    ids = [job.collection.run_at({**others, dim: mu}) for mu in points[dim].values.tolist()]
     runs = [job.collection.run(rid) for rid in ids if rid in job.collection.paths]
     time = job.time if job.time is not None else F_TIME
     name = "mu-comparison" + "".join(f"_{k}{_short(v)}" for k, v in others.items())
@@ -202,7 +210,7 @@ def _facets(job: _Job) -> None:
     if not job.two_d:
         raise NotApplicable("fields are drawn for 2-D runs only")
     points = job.collection.points
-    rows, cols = default_facets(points, job.rows, job.cols)
+    rows, cols = default_facets(points, job.rows, job.cols, prefer=tuple(job.non_seed_dims()))
     held = [d for d in job.collection.dims if d not in (rows, cols)]
     sweep = job.collection.combined(time=_facet_time(job))
     layout = "facets_" + "-x-".join(d for d in (rows, cols) if d)
@@ -276,10 +284,10 @@ def _check_metrics(values: xr.Dataset, names) -> None:
         raise ValueError(f"unknown metric(s) {', '.join(unknown)}; expected some of: {', '.join(known)}")
 
 
-def _prepare(folders, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None, times=None) -> tuple:
+def _prepare(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None, times=None) -> tuple:
     """The job and its kinds, after every check of the input (so that bad input draws nothing)."""
-    collection = load_collection(folders)
-    first = Path(folders) if isinstance(folders, (str, Path)) else Path(list(folders)[0])
+    collection = load_collection(folder)
+    first = Path(folder)
     kinds = tuple(kinds) if kinds else KINDS
     unknown = [k for k in kinds if k not in KINDS]
     if unknown:
@@ -316,11 +324,11 @@ def _draw(job: _Job, kinds) -> _Job:
     return job
 
 
-def plot_folder(folders, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None,
+def plot_folder(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None,
                 times=None) -> list[Path]:
-    """Draw the figures ``kinds`` (default: every kind the folder supports) of one or several folders.
+    """Draw the figures ``kinds`` (default: every kind the folder supports) of a results folder.
 
-    Writes to ``out`` (default ``<first folder>/figures/``) and returns the files
+    Writes to ``out`` (default ``<folder>/figures/``) and returns the files
     written. ``rows``/``cols``: sweep dims of the facet grid (default mu x M), also the
     colours (``rows``) and the x axis (``cols``) of the metric plots; ``metrics``:
     names from ``metrics.compute_metrics`` (default ``DEFAULT_METRICS``); ``runs``: run
@@ -329,7 +337,7 @@ def plot_folder(folders, kinds=None, out=None, rows=None, cols=None, metrics=Non
     Raises ValueError for an unknown kind, dim, metric or run, FileNotFoundError for
     a folder without runs.
     """
-    return _draw(*_prepare(folders, kinds, out, rows, cols, metrics, runs, times)).written
+    return _draw(*_prepare(folder, kinds, out, rows, cols, metrics, runs, times)).written
 
 
 DESCRIPTION = "Draw the figures of result folders (failed runs are marked)."
@@ -338,8 +346,8 @@ DESCRIPTION = "Draw the figures of result folders (failed runs are marked)."
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``angio-sweep plot`` (for a CLI's subcommand parser; ``plot_command`` runs them)."""
     parser.add_argument("dirs", type=Path, nargs="+", metavar="DIR",
-                        help="results folder(s); several are pooled into one sweep (e.g. sprouting-ode sprouting)")
-    parser.add_argument("--out", type=Path, metavar="FIGDIR", help="output folder (default: <first DIR>/figures/)")
+                        help="results folder(s), each drawn into its own figures/ (a study folder: its charts)")
+    parser.add_argument("--out", type=Path, metavar="FIGDIR", help="output folder (default: <DIR>/figures/)")
     parser.add_argument("--kind", dest="kinds", action="extend", nargs="+", choices=KINDS, metavar="KIND",
                         help=f"figure kinds (default: all the folder supports): {', '.join(KINDS)}")
     parser.add_argument("--rows", metavar="DIM",
@@ -364,19 +372,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _study_charts(folder: Path) -> list[Path] | None:
+    """A study folder's charts from its table (built from its runs if it has none yet); None for a sweep."""
+    from ..analysis import study_tables
+
+    if not (folder / MANIFEST).is_file():
+        return None
+    study = study_tables.study_of_folder(folder)
+    if study is None:
+        return None
+    try:
+        table = study_tables.read(study, folder)
+    except FileNotFoundError:
+        table = study_tables.tabulate(study, folder)[0]
+    return study_tables.charts(study, table, folder)
+
+
 def plot_command(args: argparse.Namespace) -> int:
     """Run parsed ``add_arguments`` arguments: 0 when the figures are written, 2 for invalid input."""
+    jobs = []
     try:
-        job, kinds = _prepare(args.dirs, args.kinds, args.out, args.rows, args.cols, args.metrics, args.runs,
-                              args.times)
+        for folder in args.dirs:
+            charts = _study_charts(Path(folder)) if folder.is_dir() else None
+            if charts is not None:
+                jobs.append(charts)
+                continue
+            jobs.append(_prepare(folder, args.kinds, args.out, args.rows, args.cols, args.metrics, args.runs,
+                                 args.times))
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
-    _draw(job, kinds)
-    for path in job.written:
-        print(path)
-    for note in job.skipped:
-        print(f"skipped {note}", file=sys.stderr)
+    for job in jobs:
+        if isinstance(job, list):
+            print("\n".join(map(str, job)))
+            continue
+        done = _draw(*job)
+        for path in done.written:
+            print(path)
+        for note in done.skipped:
+            print(f"skipped {note}", file=sys.stderr)
     return EXIT_OK
 
 

@@ -43,16 +43,17 @@ the noise, because both random streams derive from the seed alone
 from __future__ import annotations
 
 import difflib
+import hashlib
 import itertools
 import json
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..config.schema import ConfigError, RunConfig, format_validation_error, model_members
 from ..config.scenes import merge_overrides
-from .storage import run_id
+from .. import __version__
 
 SWEEP_KEYS = ("axes", "replicates", "seeds")
 AXIS_KEYS = ("name", "key", "keys", "values", "labels")
@@ -96,25 +97,42 @@ class Axis:
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """A point of the sweep: its position (index per axis), labels, configuration and id."""
+    """A point of the sweep: its position (index per axis), labels, configuration and id.
+
+    ``budget``: seconds of compute after which the run is stopped and recorded as
+    failed (studies set one; None: no limit). It is how a run is executed, not
+    what it computes, so it is not part of the run id. ``description``: a label
+    for points whose coordinates say little by themselves (a study's point number).
+    """
 
     index: tuple[int, ...]
     coords: dict[str, Any]
     config: RunConfig
     run_id: str
+    budget: float | None = None
+    description: str = ""
 
     @property
     def label(self) -> str:
         """``mu=10 M=1 vegf=tumour seed=0`` (empty for a file without a sweep)."""
+        if self.description:
+            return self.description
         return " ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in self.coords.items())
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """The axes of a sweep and its runs in product order (the last axis fastest)."""
+    """The axes of a sweep and its runs in product order (the last axis fastest).
+
+    A *grid* design is the product of its axes. A *points* design (a study's
+    runs, a sampling design) has one axis whose labels number the points, and
+    ``coordinates`` give each point's values along it (method, dt, grid, ...);
+    several points may share one configuration, and so one run file.
+    """
 
     axes: tuple[Axis, ...]
     runs: tuple[PlannedRun, ...]
+    coordinates: dict[str, tuple] = field(default_factory=dict)
 
     @property
     def dims(self) -> tuple[str, ...]:
@@ -124,8 +142,40 @@ class Sweep:
     def shape(self) -> tuple[int, ...]:
         return tuple(len(a.labels) for a in self.axes)
 
+    @property
+    def unique_runs(self) -> tuple[PlannedRun, ...]:
+        """One planned run per run id (the first point of each), in plan order: what the runner computes."""
+        first: dict[str, PlannedRun] = {}
+        for run in self.runs:
+            first.setdefault(run.run_id, run)
+        return tuple(first.values())
+
     def axes_json(self) -> list[dict]:
         return [a.to_json() for a in self.axes]
+
+
+def points_sweep(dim: str, points: Sequence[tuple[RunConfig, dict[str, Any], str, float | None]]) -> Sweep:
+    """A points design: ``(config, coordinates, description, budget)`` per point, along dimension ``dim``."""
+    labels = tuple(range(len(points)))
+    axis = Axis(dim, (), labels, labels)
+    names = list(dict.fromkeys(k for _, coords, _, _ in points for k in coords))
+    coordinates = {name: tuple(coords.get(name) for _, coords, _, _ in points) for name in names}
+    runs = tuple(PlannedRun((i,), {dim: i}, config, run_id(config), budget, description)
+                 for i, (config, _, description, budget) in enumerate(points))
+    return Sweep((axis,), runs, coordinates)
+
+
+# --- identity ------------------------------------------------------------------------
+
+
+def run_id(config: RunConfig) -> str:
+    """16 hex chars of sha256(package version + canonical config JSON).
+
+    The version is part of the identity because a new release may change the
+    numerics: its results must not be mistaken for (and skipped as) old ones.
+    """
+    digest = hashlib.sha256(f"angio-sweep {__version__}\n{config.to_json()}".encode())
+    return digest.hexdigest()[:16]
 
 
 # --- parsing -------------------------------------------------------------------------

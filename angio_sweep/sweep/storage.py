@@ -9,32 +9,28 @@ later ``run`` would mistake for a finished result.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from .. import __version__
-from ..config.schema import RunConfig
 
 ENGINE = "netcdf4"
 COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}
 CHUNK_BYTES = 1 << 20  # HDF5's default chunk cache per variable is 1 MiB: keep each chunk within it
 
 
-def run_id(config: RunConfig) -> str:
-    """16 hex chars of sha256(package version + canonical config JSON).
+RUN_SUFFIX = ".nc"
 
-    The version is part of the identity because a new release may change the
-    numerics: its results must not be mistaken for (and skipped as) old ones.
-    """
-    digest = hashlib.sha256(f"angio-sweep {__version__}\n{config.to_json()}".encode())
-    return digest.hexdigest()[:16]
+
+def run_path(folder, rid: str) -> Path:
+    """Where run ``rid`` of a results folder lives: the one rule for run-file names."""
+    return Path(folder) / f"{rid}{RUN_SUFFIX}"
 
 
 def _chunks(var: xr.Variable) -> tuple[int, ...]:
@@ -77,25 +73,37 @@ def _fsync_path(path: Path) -> None:
         os.close(fd)
 
 
-def write_run(ds: xr.Dataset, path) -> Path:
-    """Write ``ds`` to ``path`` atomically; return the final path.
+def temporary_name(path: Path) -> Path:
+    """A hidden temporary beside ``path`` (the same file system, so that the rename is atomic)."""
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
 
-    The temporary file lives in the same directory, because ``os.replace`` is
-    only atomic within one file system.
+
+def write_atomic(path, write: Callable[[Path], None], *, durable: bool = True) -> Path:
+    """Write a file through ``write(temporary)`` and a rename: readers see the old file or the new, never half.
+
+    The one atomic writer of the project (run files, the manifest, tables, the
+    metrics cache). ``durable``: fsync the file and the directory, so that the
+    rename itself survives a crash.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    tmp = temporary_name(path)
     try:
-        ds.to_netcdf(tmp, engine=ENGINE, format="NETCDF4", encoding=encoding_for(ds))
-        _fsync_path(tmp)
+        write(tmp)
+        if durable:
+            _fsync_path(tmp)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    if os.name == "posix":
-        _fsync_path(path.parent)  # make the rename itself durable
+    if durable and os.name == "posix":
+        _fsync_path(path.parent)
     return path
+
+
+def write_run(ds: xr.Dataset, path) -> Path:
+    """Write ``ds`` to ``path`` as compressed netCDF4, atomically; return the final path."""
+    return write_atomic(path, lambda tmp: ds.to_netcdf(tmp, engine=ENGINE, format="NETCDF4", encoding=encoding_for(ds)))
 
 
 @contextlib.contextmanager
@@ -140,33 +148,45 @@ MANIFEST_FORMAT = "angio-sweep sweep manifest 1"
 
 
 def write_json_atomic(path, data) -> Path:
-    """Write JSON to ``path`` through a temporary file and a rename (readers see old or new, never half)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
-    try:
+    """Write JSON to ``path`` atomically."""
+    def dump(tmp: Path) -> None:
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(data, fh, indent=1, sort_keys=False)
             fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    return write_atomic(path, dump)
+
+
+# --- what a folder holds besides its runs ------------------------------------------------------
+
+ANALYSIS_DIR = "analysis"  # derived tables: metrics, study tables
+FIGURES_DIR = "figures"
+
+
+def analysis_path(folder, name: str) -> Path:
+    """Where a derived table of a results folder lives: beside the runs, never among them."""
+    return Path(folder) / ANALYSIS_DIR / name
 
 
 def build_manifest(experiment) -> dict:
-    """What ``open_sweep`` needs without the experiment file: axes, labels and the run id at every point."""
+    """What a folder's readers need without the experiment file: the design, labels and the run id at every point.
+
+    ``coordinates``: per-point values of a points design (a study's method, dt,
+    grid...). ``experiment_text``: the file itself, so that an analysis of the
+    folder (a study's table) needs nothing but the folder.
+    """
     sweep = experiment.sweep
     return {
         "format": MANIFEST_FORMAT,
         "experiment": experiment.name,
         "experiment_file": str(Path(experiment.path).resolve()),
+        "experiment_text": experiment.text,
+        "study": experiment.study.kind if experiment.study is not None else None,
         "angio_sweep_version": __version__,
         "dims": list(sweep.dims),
         "shape": list(sweep.shape),
         "axes": sweep.axes_json(),
+        "coordinates": {name: list(values) for name, values in sweep.coordinates.items()},
         "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
     }
 
@@ -213,16 +233,6 @@ def _coordinate(labels: list) -> np.ndarray:
     return np.asarray([str(v) for v in labels], dtype=object)
 
 
-def _run_state(path: Path) -> tuple[dict, xr.Dataset | None]:
-    """(status attributes, lazily opened dataset if completed) of one run file."""
-    status = read_status(path)
-    if status is None:
-        return {"status": "missing"}, None
-    if status.get("status") != "completed":
-        return status, None
-    return status, xr.open_dataset(path, engine=ENGINE, chunks={})
-
-
 def _sweep_variables(manifest: dict, states: dict[tuple, dict]) -> dict[str, xr.DataArray]:
     dims, shape = manifest["dims"], tuple(manifest["shape"])
     columns = {
@@ -256,22 +266,51 @@ def _same(a, b) -> bool:
     return bool(np.array_equal(a, b)) if isinstance(a, np.ndarray) or isinstance(b, np.ndarray) else a == b
 
 
+def _labels(manifest: dict) -> dict:
+    """The coordinates of a sweep: each axis's labels, and a points design's per-point values."""
+    dims = manifest["dims"]
+    coords = {axis["name"]: (axis["name"], _coordinate(axis["labels"])) for axis in manifest["axes"]}
+    coords.update({name: (dims[0], _coordinate(values)) for name, values in (manifest.get("coordinates") or {}).items()})
+    return coords
+
+
+def axis_keys(manifest: dict) -> dict[str, tuple[str, ...]]:
+    """{dimension: the configuration keys its axis sets} (``params.mu`` for a dim named anything)."""
+    return {axis["name"]: tuple(axis["keys"]) for axis in manifest["axes"]}
+
+
+def sweep_points(folder, manifest: dict | None = None) -> xr.Dataset:
+    """Where every run of a sweep folder stands, over the sweep's dimensions: cheap (attributes only).
+
+    ``status`` (completed, failed, missing), ``failure_reason``, ``failure_step``,
+    ``wall_time`` and ``run_id``, with the axis labels (and a points design's
+    values) as coordinates; attrs ``sweep_experiment`` and ``sweep_dims``.
+    """
+    folder = Path(folder)
+    manifest = manifest if manifest is not None else read_manifest(folder)
+    states = {tuple(run["index"]): read_status(run_path(folder, run["run_id"])) or {"status": "missing"}
+              for run in manifest["runs"]}
+    points = xr.Dataset(_sweep_variables(manifest, states)).assign_coords(_labels(manifest))
+    points.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_dims": " ".join(manifest["dims"])})
+    return points
+
+
 def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
     """All runs of a sweep folder as one dataset over the sweep's dimensions (see ``api.open_sweep``)."""
     folder = Path(folder)
     manifest = manifest if manifest is not None else read_manifest(folder)
     dims, shape = manifest["dims"], tuple(manifest["shape"])
-    states, opened = {}, {}
+    points = sweep_points(folder, manifest)
+    opened = {}
     for run in manifest["runs"]:
         index = tuple(run["index"])
-        states[index], ds = _run_state(folder / f"{run['run_id']}.nc")
-        if ds is not None:
-            opened[index] = ds
-    sweep_vars = _sweep_variables(manifest, states)
-    coords = {axis["name"]: (axis["name"], _coordinate(axis["labels"])) for axis in manifest["axes"]}
+        if points["status"].values[index] == "completed":
+            opened[index] = xr.open_dataset(run_path(folder, run["run_id"]), engine=ENGINE, chunks={})
     if opened:
         template = next(iter(opened.values()))
-        runs = {index: opened[index] if index in opened else _placeholder(template) for index in states}
+        filler = _placeholder(template)
+        runs = {tuple(r["index"]): opened[tuple(r["index"])] if tuple(r["index"]) in opened else filler
+                for r in manifest["runs"]}
         if dims:
             combined = xr.combine_nested(_nested(runs, shape), concat_dim=list(dims), data_vars="all",
                                          coords="different", compat="equals", join="outer", combine_attrs="drop")
@@ -283,7 +322,7 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
         combined = xr.Dataset()
     for key in ("run_id", "sweep_dims", *(f"sweep_{d}" for d in dims)):
         combined.attrs.pop(key, None)
-    combined = combined.assign(sweep_vars).assign_coords(coords)
+    combined = combined.assign(points.data_vars).assign_coords(points.coords)
     combined.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_folder": str(folder.resolve()),
                            "sweep_dims": " ".join(dims)})
     return combined

@@ -1,6 +1,10 @@
-"""Study files (TOML): read, validate, and expand into the runs a study needs.
+"""Studies: the ``[study]`` section of an experiment file, a design over methods, dt and grid.
 
-A study compares numerical methods on one scene. Two kinds:
+A study compares numerical methods on one scene; it is a sweep whose points
+are its runs (a *points* design, ``plan.points_sweep``): the runner, resume,
+locks, backends and ``open_sweep`` treat it like any sweep, and its tables are
+analyses of the finished folder (``analysis.workprecision``,
+``analysis.stability``). Two kinds:
 
 ``work-precision``: a reference (much finer dt and grid), convergence checks
 of that reference, a same-grid reference per grid (the time-discretisation
@@ -8,21 +12,23 @@ error of each method is measured against it), and every method across its
 dt x grid lists. ``stability``: short runs of every method on a (dt, grid)
 map, to see where each stays bounded.
 
-    [study]
+    [experiment]
     name = "wp-tumour"          # results go to results/<name>/
-    kind = "work-precision"     # or "stability"
     scene = "tumour"
     seed = 0                    # optional
     description = "..."         # optional
+
+    [params]                    # any configuration section but grid.shape, time.dt and
+    noise = 0.0                 # [stepper]: those are what a study varies
+
+    [study]
+    kind = "work-precision"     # or "stability"
     times = [2.0, 10.0, 30.0]   # work-precision: error times (default: [time.t_end])
     steps = 200                 # stability: steps per run (default 200)
     budget = 1800.0             # seconds of compute per run; past it the run is recorded as failed
     vessel_threshold = 0.5      # the vessel is f < this (vessel_area error measure)
 
-    [params]                    # any RunConfig section but grid.shape, time.dt and
-    noise = 0.0                 # [stepper]: those are what a study varies
-
-    [reference]                 # work-precision only
+    [study.reference]           # work-precision only
     stepper = { name = "semi-implicit" }   # default: the scene's automatic stepper
     dt = 0.000125
     grid = 512                  # n (n x n on the scene's domain) or [nx, ny]
@@ -30,11 +36,11 @@ map, to see where each stays bounded.
     check_grid = 256            # default grid / 2: one level coarser in space
     check_each_grid = true      # also run check_dt on every method grid
 
-    [map]                       # stability only: the default (dt, grid) lists
+    [study.map]                 # stability only: the default (dt, grid) lists
     dt = [1e-5, 1e-4, 1e-3]
     grid = [64, 128, 256]
 
-    [[method]]                  # one per method; the same label twice adds points to one line
+    [[study.method]]            # one per method; the same label twice adds points to one line
     label = "semi-implicit"
     stepper = { name = "semi-implicit" }
     dt = [0.008, 0.004, 0.002]
@@ -43,13 +49,13 @@ map, to see where each stays bounded.
     t_end = 2.0                 # optional: a shorter run (compared only at times <= t_end)
     budget = 600.0              # optional: this method's budget
 
-    [charts]
+    [study.charts]
     times = [30.0, 2.0]         # one work-precision chart per time (default: all times)
     measures = ["field_l2", "cells_rms"]
 
 Everything is checked before anything runs: every run of the study is built
 and validated as a RunConfig, and every problem is reported as one
-ConfigError naming the file and the key (``method[2].dt[0]``).
+ConfigError naming the file and the key (``study.method[2].dt[0]``).
 """
 
 from __future__ import annotations
@@ -60,27 +66,23 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 
 from ..config.schema import (
-    CONFIG_SECTIONS as RUN_CONFIG_SECTIONS,
     EXPLICIT_SOLVERS,
     ConfigError,
     RunConfig,
+    StrictModel,
     explicit_dt_limit,
     format_validation_error,
     validate_run_config,
 )
-from ..config.experiment import RESULTS_ROOT, SAFE_NAME, read_toml
+from ..config.scenes import merge_overrides
 from ..model.params import PARAMS
-from ..config.scenes import merge_overrides, scene_defaults, scene_names
-from .storage import run_id
+from .plan import Sweep, points_sweep, run_id
 
 DEFAULT_STEPS = 200
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
+POINT_DIM = "point"  # the one dimension of a study's points design
 
 
 def _check_grids(value: list) -> list:
@@ -98,32 +100,14 @@ def _check_positive(value: list[float]) -> list[float]:
     return value
 
 
-class StudyHeader(_Strict):
-    """The [study] table."""
+class StudyHeader(StrictModel):
+    """The [study] table's own keys (its sub-tables are StudySection's)."""
 
-    name: str
     kind: Literal["work-precision", "stability"]
-    scene: str
-    seed: int = Field(0, ge=0)
-    description: str = ""
     times: list[float] | None = Field(None, min_length=1)
     steps: int | None = Field(None, ge=1)
     budget: float = Field(1800.0, gt=0)
     vessel_threshold: float = Field(0.5, gt=0, lt=1)
-
-    @field_validator("name")
-    @classmethod
-    def _safe(cls, value: str) -> str:
-        if not SAFE_NAME.fullmatch(value):
-            raise ValueError(f"expected a folder name of letters, digits, '-', '_' and '.', got {value!r}")
-        return value
-
-    @field_validator("scene")
-    @classmethod
-    def _known_scene(cls, value: str) -> str:
-        if value not in scene_names():
-            raise ValueError(f"expected one of: {', '.join(scene_names())}, got {value!r}")
-        return value
 
     @field_validator("times")
     @classmethod
@@ -131,7 +115,7 @@ class StudyHeader(_Strict):
         return None if value is None else _check_positive(value)
 
 
-class ReferenceSpec(_Strict):
+class ReferenceSpec(StrictModel):
     """The [reference] table: the finest run, and how it is shown to be converged."""
 
     stepper: dict[str, Any] = Field(default_factory=lambda: {"name": "auto"})
@@ -148,7 +132,7 @@ class ReferenceSpec(_Strict):
         return value if value is None else _check_grids([value])[0]
 
 
-class MethodSpec(_Strict):
+class MethodSpec(StrictModel):
     """One [[method]] entry: a stepper and the dt x grid points it is run at."""
 
     label: str = Field(min_length=1)
@@ -177,7 +161,7 @@ class MethodSpec(_Strict):
         raise ValueError(f"expected an integer >= 1 or \"stable\", got {value!r}")
 
 
-class MapSpec(_Strict):
+class MapSpec(StrictModel):
     """The [map] table of a stability study: the default dt and grid lists."""
 
     dt: list[float] = Field(min_length=1)
@@ -194,7 +178,7 @@ class MapSpec(_Strict):
         return _check_grids(value)
 
 
-class ChartSpec(_Strict):
+class ChartSpec(StrictModel):
     """The [charts] table."""
 
     times: list[float] | None = Field(None, min_length=1)
@@ -202,41 +186,21 @@ class ChartSpec(_Strict):
         default_factory=lambda: ["field_l2", "cells_rms"], min_length=1)
 
 
-class GridSection(_Strict):
-    """[grid] in a study: only the domain (the shapes are what the study varies)."""
+class StudySection(StudyHeader):
+    """The whole [study] section: its keys, [study.reference], [[study.method]], [study.map], [study.charts]."""
 
-    domain: list[list[float]]
-
-
-class StudyFile(_Strict):
-    """The whole document."""
-
-    study: StudyHeader
     reference: ReferenceSpec | None = None
     method: list[MethodSpec] = Field(min_length=1)
     map: MapSpec | None = None
     charts: ChartSpec = Field(default_factory=ChartSpec)
-    params: dict[str, Any] | None = None
-    vegf: dict[str, Any] | None = None
-    cells: dict[str, Any] | None = None
-    grid: GridSection | None = None
-    time: dict[str, Any] | None = None
-    noise: dict[str, Any] | None = None
-    output: dict[str, Any] | None = None
-    checks: dict[str, Any] | None = None
-    reductions: dict[str, Any] | None = None
-
-
-# a study sets the stepper per method
-CONFIG_SECTIONS = tuple(s for s in RUN_CONFIG_SECTIONS if s != "stepper")
 
 
 # --- the expanded study ------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class PlannedRun:
-    """One run of a study: what it is for, and its validated configuration.
+class StudyRun:
+    """One point of a study: what it is for, and its validated configuration.
 
     ``role``: reference | reference-dt-check | reference-grid-check |
     grid-reference | grid-reference-dt-check | method (work-precision), map (stability).
@@ -268,6 +232,16 @@ class PlannedRun:
     def grid_text(self) -> str:
         return " x ".join(map(str, self.shape))
 
+    @property
+    def coordinates(self) -> dict:
+        """Its coordinates along the study's point dimension (in the manifest and in ``open_sweep``)."""
+        return {"role": self.role, "method": self.method, "dt": self.dt, "grid": "x".join(map(str, self.shape)),
+                "substeps": self.substeps, "t_end": self.t_end}
+
+    @property
+    def description(self) -> str:
+        return f"{self.method} ({self.role}) dt={self.dt:g} grid={self.grid_text}"
+
 
 @dataclass(frozen=True)
 class Study:
@@ -284,13 +258,13 @@ class Study:
     chart_times: tuple[float, ...]
     measures: tuple[str, ...]
     steps: int
-    runs: tuple[PlannedRun, ...] = field(repr=False)
+    runs: tuple[StudyRun, ...] = field(repr=False)
     vessel_threshold: float = 0.5
     methods: tuple[str, ...] = ()
 
-    def output_dir(self, out_dir=None) -> Path:
-        """``out_dir`` if given, else results/<name>/ under the current directory."""
-        return Path(out_dir) if out_dir is not None else RESULTS_ROOT / self.name
+    def sweep(self) -> Sweep:
+        """The study as a points design along ``point``: the runs the runner computes, with their coordinates."""
+        return points_sweep(POINT_DIM, [(r.config, r.coordinates, r.description, r.budget) for r in self.runs])
 
     @property
     def noise_text(self) -> str:
@@ -307,32 +281,35 @@ class Study:
 # --- reading ---------------------------------------------------------------------------
 
 
+class _StudyDocument(StrictModel):
+    """Validates [study] at its place, so that errors name ``study.method[2].dt`` and not ``method[2].dt``."""
+
+    study: StudySection
+
+
 def _placement_problems(document: dict) -> list[str]:
-    """Keys a study sets per run: a clear word instead of 'unknown key'."""
+    """Keys a study sets per run: a clear word instead of a silent override."""
     problems = []
     if isinstance(document.get("grid"), dict) and "shape" in document["grid"]:
-        problems.append("'grid.shape': a study varies the grid: set it per method (method[i].grid) and in "
-                        "[reference] (grid); [grid] takes only domain")
+        problems.append("'grid.shape': a study varies the grid: set it per method (study.method[i].grid) and in "
+                        "[study.reference] (grid); [grid] takes only domain here")
     if isinstance(document.get("time"), dict) and "dt" in document["time"]:
-        problems.append("'time.dt': a study varies dt: set it per method (method[i].dt) and in [reference] (dt)")
+        problems.append("'time.dt': a study varies dt: set it per method (study.method[i].dt) and in "
+                        "[study.reference] (dt)")
     if "stepper" in document:
-        problems.append("'stepper': a study compares steppers: set one per [[method]] (method[i].stepper)")
+        problems.append("'stepper': a study compares steppers: set one per [[study.method]] (study.method[i].stepper)")
+    if "sweep" in document:
+        problems.append("'sweep': a study is a design of its own (its methods, dt and grids); remove [sweep], or "
+                        "put the sweep in a file of its own")
     return problems
 
 
-def _document(document: dict, source: str) -> StudyFile:
-    if not isinstance(document, dict):
-        raise ConfigError([f"expected a TOML document (a table), got {type(document).__name__}"], source)
+def _section(document: dict, source: str) -> StudySection:
     problems = _placement_problems(document)
-    clean = {k: v for k, v in document.items() if k != "stepper"}
-    if isinstance(clean.get("grid"), dict):
-        clean["grid"] = {k: v for k, v in clean["grid"].items() if k != "shape"}
-    if isinstance(clean.get("time"), dict):
-        clean["time"] = {k: v for k, v in clean["time"].items() if k != "dt"}
     try:
-        parsed = StudyFile.model_validate(clean)
+        parsed = _StudyDocument.model_validate({"study": document["study"]}).study
     except ValidationError as err:
-        raise ConfigError(problems + format_validation_error(err, StudyFile), source) from None
+        raise ConfigError(problems + format_validation_error(err, _StudyDocument), source) from None
     if problems:
         raise ConfigError(problems, source)
     return parsed
@@ -360,16 +337,12 @@ def _interval(times) -> float:
 class _Builder:
     """Builds and validates each run's RunConfig, collecting problems by key."""
 
-    def __init__(self, doc: StudyFile, source: str):
+    def __init__(self, doc: StudySection, base: dict, source: str, file_output: dict | None):
         self.doc = doc
         self.source = source
         self.problems: list[str] = []
-        overrides = {key: getattr(doc, key) for key in CONFIG_SECTIONS if getattr(doc, key) is not None}
-        if "grid" in overrides:
-            overrides["grid"] = overrides["grid"].model_dump()
-        overrides["name"] = doc.study.name
-        overrides["seed"] = doc.study.seed
-        self.base = merge_overrides(scene_defaults(doc.study.scene), overrides)
+        self.base = base
+        self.file_output = file_output
         self.dim = len(self.base["grid"]["domain"])
         self.t_end = float(self.base["time"]["t_end"])
 
@@ -431,10 +404,10 @@ def _grid_order(shape) -> int:
     return math.prod(shape)
 
 
-def _plan_reference(b: _Builder, times, output) -> list[PlannedRun]:
+def _plan_reference(b: _Builder, times, output) -> list[StudyRun]:
     doc = b.doc
     ref = doc.reference
-    budget = ref.budget or doc.study.budget
+    budget = ref.budget or doc.budget
     shape = _shape(ref.grid, b.dim)
     check_dt = ref.check_dt or 2 * ref.dt
     check_shape = _shape(ref.check_grid, b.dim) if ref.check_grid is not None else tuple(max(4, n // 2) for n in shape)
@@ -443,19 +416,19 @@ def _plan_reference(b: _Builder, times, output) -> list[PlannedRun]:
                            ("reference-grid-check", ref.dt, check_shape)):
         config = b.config(f"reference ({role}, dt = {dt:g}, grid {grid})", ref.stepper, dt, grid, b.t_end, output)
         if config is not None:
-            planned.append(PlannedRun(role, "reference", dt, grid, b.t_end, budget, config))
+            planned.append(StudyRun(role, "reference", dt, grid, b.t_end, budget, config))
     if check_dt <= ref.dt:
-        b.problems.append(f"'reference.check_dt': expected a dt coarser than reference.dt = {ref.dt:g}, got {check_dt:g}")
+        b.problems.append(f"'study.reference.check_dt': expected a dt coarser than reference.dt = {ref.dt:g}, got {check_dt:g}")
     if _grid_order(check_shape) >= _grid_order(shape):
-        b.problems.append(f"'reference.check_grid': expected a grid coarser than reference.grid {list(shape)}, "
+        b.problems.append(f"'study.reference.check_grid': expected a grid coarser than reference.grid {list(shape)}, "
                           f"got {list(check_shape)}")
     return planned
 
 
-def _plan_grid_references(b: _Builder, method_shapes, output) -> list[PlannedRun]:
+def _plan_grid_references(b: _Builder, method_shapes, output) -> list[StudyRun]:
     """A same-grid reference at the reference's dt on every method grid (the reference itself on its own)."""
     ref = b.doc.reference
-    budget = ref.budget or b.doc.study.budget
+    budget = ref.budget or b.doc.budget
     check_dt = ref.check_dt or 2 * ref.dt
     planned = []
     for shape in method_shapes:
@@ -465,52 +438,52 @@ def _plan_grid_references(b: _Builder, method_shapes, output) -> list[PlannedRun
         for role, dt in roles:
             config = b.config(f"reference ({role} on grid {list(shape)})", ref.stepper, dt, shape, b.t_end, output)
             if config is not None:
-                planned.append(PlannedRun(role, "reference", dt, shape, b.t_end, budget, config))
+                planned.append(StudyRun(role, "reference", dt, shape, b.t_end, budget, config))
     return planned
 
 
 def _method_points(b: _Builder, i: int, spec: MethodSpec):
     dts = spec.dt if spec.dt is not None else (b.doc.map.dt if b.doc.map else None)
     grids = spec.grid if spec.grid is not None else (b.doc.map.grid if b.doc.map else None)
-    where = f"method[{i}] '{spec.label}'"
+    where = f"study.method[{i}] '{spec.label}'"
     if dts is None:
-        b.problems.append(f"'method[{i}].dt' is required but missing" + (" (or give [map] dt)" if b.doc.study.kind ==
+        b.problems.append(f"'study.method[{i}].dt' is required but missing" + (" (or give [study.map] dt)" if b.doc.kind ==
                                                                          "stability" else ""))
     if grids is None:
-        b.problems.append(f"'method[{i}].grid' is required but missing" + (" (or give [map] grid)" if
-                                                                           b.doc.study.kind == "stability" else ""))
+        b.problems.append(f"'study.method[{i}].grid' is required but missing" + (" (or give [study.map] grid)" if
+                                                                           b.doc.kind == "stability" else ""))
     if dts is None or grids is None:
         return where, []
     for grid in grids:
         if isinstance(grid, list) and len(grid) != b.dim:
-            b.problems.append(f"'method[{i}].grid': expected {b.dim} entries per grid (one per domain axis), got {grid}")
+            b.problems.append(f"'study.method[{i}].grid': expected {b.dim} entries per grid (one per domain axis), got {grid}")
             return where, []
     return where, [(dt, _shape(g, b.dim)) for g in grids for dt in dts]
 
 
-def _plan_methods(b: _Builder, times, output) -> list[PlannedRun]:
+def _plan_methods(b: _Builder, times, output) -> list[StudyRun]:
     doc = b.doc
-    stability = doc.study.kind == "stability"
-    steps = doc.study.steps or DEFAULT_STEPS
+    stability = doc.kind == "stability"
+    steps = doc.steps or DEFAULT_STEPS
     planned = []
     seen: dict[str, dict] = {}
     for i, spec in enumerate(doc.method):
         if spec.label in seen and seen[spec.label] != spec.stepper:
-            b.problems.append(f"'method[{i}].label': '{spec.label}' is used by another method with a different "
+            b.problems.append(f"'study.method[{i}].label': '{spec.label}' is used by another method with a different "
                               f"stepper ({seen[spec.label]}); one label is one method")
         seen.setdefault(spec.label, spec.stepper)
         t_end = spec.t_end if spec.t_end is not None else b.t_end
         if not stability and t_end > b.t_end:
-            b.problems.append(f"'method[{i}].t_end': expected at most time.t_end = {b.t_end:g}, got {t_end:g}")
+            b.problems.append(f"'study.method[{i}].t_end': expected at most time.t_end = {b.t_end:g}, got {t_end:g}")
         if not stability and not any(t <= t_end + 1e-12 for t in times):
-            b.problems.append(f"'method[{i}].t_end': expected at least the earliest error time {min(times):g} "
+            b.problems.append(f"'study.method[{i}].t_end': expected at least the earliest error time {min(times):g} "
                               f"(the run is compared at the times it reaches), got {t_end:g}")
         if stability and spec.t_end is not None:
-            b.problems.append(f"'method[{i}].t_end': a stability study runs study.steps steps; remove t_end")
+            b.problems.append(f"'study.method[{i}].t_end': a stability study runs study.steps steps; remove t_end")
         where, points = _method_points(b, i, spec)
         for dt, shape in points:
             label = f"{where} at dt = {dt:g}, grid {list(shape)}"
-            substeps = b.substeps(f"method[{i}]", spec.substeps, spec.stepper, dt, shape)
+            substeps = b.substeps(f"study.method[{i}]", spec.substeps, spec.stepper, dt, shape)
             run_t_end, run_output = t_end, output
             if stability:
                 run_t_end = steps * dt
@@ -518,24 +491,24 @@ def _plan_methods(b: _Builder, times, output) -> list[PlannedRun]:
                 run_output = {"field_interval": every, "cell_interval": every}
             config = b.config(label, _method_stepper(spec, substeps, stability), dt, shape, run_t_end, run_output)
             if config is not None:
-                planned.append(PlannedRun("map" if stability else "method", spec.label, dt, shape, run_t_end,
-                                          spec.budget or doc.study.budget, config, substeps))
+                planned.append(StudyRun("map" if stability else "method", spec.label, dt, shape, run_t_end,
+                                          spec.budget or doc.budget, config, substeps))
     return planned
 
 
-def _work_precision_checks(b: _Builder, times, methods: list[PlannedRun]) -> list[str]:
+def _work_precision_checks(b: _Builder, times, methods: list[StudyRun]) -> list[str]:
     ref = b.doc.reference
     problems = []
     if ref is None:
-        return ["missing section [reference] (a work-precision study needs dt and grid of its reference)"]
+        return ["missing section [study.reference] (a work-precision study needs dt and grid of its reference)"]
     finest_dt = min((m.dt for m in methods), default=math.inf)
     if ref.dt >= finest_dt:
-        problems.append(f"'reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
+        problems.append(f"'study.reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
                         f"got {ref.dt:g}")
     ref_points = _grid_order(_shape(ref.grid, b.dim))
     coarser = [m for m in methods if _grid_order(m.shape) > ref_points]
     if coarser:
-        problems.append(f"'reference.grid': expected a grid at least as fine as every method grid, but "
+        problems.append(f"'study.reference.grid': expected a grid at least as fine as every method grid, but "
                         f"method '{coarser[0].method}' uses {list(coarser[0].shape)}")
     for t in times:
         if t > b.t_end + 1e-12:
@@ -543,11 +516,11 @@ def _work_precision_checks(b: _Builder, times, methods: list[PlannedRun]) -> lis
     return problems
 
 
-def _output(doc: StudyFile, times) -> dict:
-    """Snapshots at the error times at least: the given [output], or every gcd(times)."""
+def _output(file_output: dict | None, times) -> dict:
+    """Snapshots at the error times at least: the file's [output], or every gcd(times)."""
     every = _interval(times)
     out = {"field_interval": every, "cell_interval": every}
-    out.update(doc.output or {})
+    out.update(file_output or {})
     return out
 
 
@@ -565,22 +538,26 @@ def _time_problems(times, output: dict) -> list[str]:
     return problems
 
 
-def study_from_document(document: dict, path, text: str = "") -> Study:
-    """Validate a parsed document into a Study (every run built and validated); ConfigError otherwise."""
+def study_from_section(document: dict, base: dict, header: dict, path, text: str = "") -> Study:
+    """Validate the [study] section of an experiment document into a Study (every run built and validated).
+
+    ``base`` is the run configuration every point starts from (the scene's
+    defaults with the file's sections merged in); ConfigError otherwise.
+    """
     path = Path(path)
     source = str(path)
-    doc = _document(document, source)
-    b = _Builder(doc, source)
-    kind = doc.study.kind
-    times = tuple(sorted(doc.study.times or [b.t_end]))
+    doc = _section(document, source)
+    b = _Builder(doc, base, source, document.get("output"))
+    kind = doc.kind
+    times = tuple(sorted(doc.times or [b.t_end]))
     problems = []
     if kind == "work-precision":
         for key in ("map",):
             if getattr(doc, key) is not None:
-                problems.append(f"section [{key}] belongs to a stability study (study.kind = \"stability\")")
-        if doc.study.steps is not None:
+                problems.append(f"section [study.{key}] belongs to a stability study (study.kind = \"stability\")")
+        if doc.steps is not None:
             problems.append("'study.steps' belongs to a stability study; a work-precision study runs to time.t_end")
-        output = _output(doc, times)
+        output = _output(b.file_output, times)
         problems += _time_problems(times, output)
         methods = _plan_methods(b, times, output)
         problems += _work_precision_checks(b, times, methods)
@@ -593,8 +570,8 @@ def study_from_document(document: dict, path, text: str = "") -> Study:
     else:
         for key in ("reference",):
             if getattr(doc, key) is not None:
-                problems.append(f"section [{key}] belongs to a work-precision study")
-        if doc.study.times is not None:
+                problems.append(f"section [study.{key}] belongs to a work-precision study")
+        if doc.times is not None:
             problems.append("'study.times' belongs to a work-precision study; a stability study runs study.steps")
         runs = _plan_methods(b, times, None)
     problems += b.problems
@@ -603,16 +580,10 @@ def study_from_document(document: dict, path, text: str = "") -> Study:
     chart_times = tuple(doc.charts.times or sorted(times, reverse=True))
     bad = [t for t in chart_times if not any(abs(t - s) < 1e-9 for s in times)]
     if bad and kind == "work-precision":
-        raise ConfigError([f"'charts.times': expected times listed in study.times {list(times)}, got {bad}"], source)
+        raise ConfigError([f"'study.charts.times': expected times listed in study.times {list(times)}, got {bad}"],
+                          source)
     labels = tuple(dict.fromkeys(m.label for m in doc.method))
-    return Study(path=path, text=text, kind=kind, name=doc.study.name, scene=doc.study.scene,
-                 description=doc.study.description, t_end=b.t_end, times=times, chart_times=chart_times,
-                 measures=tuple(doc.charts.measures), steps=doc.study.steps or DEFAULT_STEPS, runs=tuple(runs),
-                 methods=labels, vessel_threshold=doc.study.vessel_threshold)
-
-
-def load_study(path) -> Study:
-    """Read and fully validate a study file (nothing runs, nothing is written)."""
-    path = Path(path)
-    text, document = read_toml(path, "study")
-    return study_from_document(document, path, text)
+    return Study(path=path, text=text, kind=kind, name=header["name"], scene=header["scene"],
+                 description=header.get("description", ""), t_end=b.t_end, times=times, chart_times=chart_times,
+                 measures=tuple(doc.charts.measures), steps=doc.steps or DEFAULT_STEPS, runs=tuple(runs),
+                 methods=labels, vessel_threshold=doc.vessel_threshold)

@@ -1,0 +1,76 @@
+"""A study's table: built from the run files of its finished (or partly finished) sweep folder.
+
+The work-precision table (``analysis.workprecision``) or the stability table
+(``analysis.stability``), by the study's kind, written to the folder's
+``analysis/`` (netCDF and CSV, atomically) and read back from there.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import xarray as xr
+
+from ..sweep.storage import analysis_path, run_path
+from ..sweep.study import Study
+from . import stability, workprecision
+
+_KINDS = {"work-precision": workprecision, "stability": stability}
+
+
+def _module(study: Study):
+    return _KINDS[study.kind]
+
+
+def table_path(study: Study, folder) -> Path:
+    return analysis_path(folder, _module(study).TABLE_NAME)
+
+
+def build(study: Study, folder) -> xr.Dataset:
+    """The study's table from the run files in ``folder`` (missing runs are rows marked 'missing')."""
+    paths = {r.run_id: run_path(folder, r.run_id) for r in study.runs}
+    return _module(study).build_table(study, paths)
+
+
+def write(study: Study, table: xr.Dataset, folder) -> tuple[Path, Path]:
+    return _module(study).write_table(table, analysis_path(folder, ""))
+
+
+def tabulate(study: Study, folder) -> tuple[xr.Dataset, tuple[Path, Path]]:
+    """Build and write the table of ``study`` from ``folder``; (table, (nc path, csv path))."""
+    table = build(study, folder)
+    return table, write(study, table, folder)
+
+
+def read(study: Study, folder) -> xr.Dataset:
+    """The table written by ``tabulate``; FileNotFoundError naming it if there is none yet."""
+    path = table_path(study, folder)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no study table yet (run the study: angio-sweep run FILE)")
+    return _module(study).read_table(path)
+
+
+def study_of_folder(folder, manifest: dict | None = None) -> Study | None:
+    """The study a results folder holds (from the experiment text its manifest keeps), or None for a sweep."""
+    import tomllib
+
+    from ..config.experiment import experiment_from_document
+    from ..sweep.storage import read_manifest
+
+    manifest = manifest if manifest is not None else read_manifest(folder)
+    if not manifest.get("study"):
+        return None
+    text = manifest.get("experiment_text", "")
+    experiment = experiment_from_document(tomllib.loads(text), manifest.get("experiment_file", str(folder)), text)
+    return experiment.study
+
+
+def charts(study: Study, table: xr.Dataset, folder) -> list[Path]:
+    """The study's charts from its table, into the folder's ``figures/``."""
+    from ..plotting import studies as study_charts
+    from ..sweep.storage import FIGURES_DIR
+
+    out = Path(folder) / FIGURES_DIR
+    if study.kind == "stability":
+        return study_charts.chart_stability(table, out)
+    return study_charts.chart_study(table, out, measures=study.measures, times=study.chart_times)

@@ -1,0 +1,291 @@
+"""Where runs compute: serially in this process, on a local dask cluster, or on a remote scheduler.
+
+Locally (dask) the runner starts a LocalCluster of worker processes with one
+thread each; given ``--scheduler ADDRESS`` it submits to that cluster instead
+and changes nothing else. Workers there need ``angio_sweep`` importable (the
+same version: run ids hash it) and, for speed,
+``distributed.nanny.pre-spawn-environ`` without ``MALLOC_TRIM_THRESHOLD_``
+(see ``WORKER_ENVIRON``). A worker that dies takes its run with it: the run is
+reported as an error, nothing is written, and the next invocation runs it
+again. Workers compute and return the dataset; only the runner writes files.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import math
+import os
+import queue
+import secrets
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .plan import PlannedRun
+
+PROGRESS_TOPIC = "angio-sweep-progress"
+CONNECT_TIMEOUT = "10s"
+
+
+
+
+# The environment of local dask workers: dask's default without MALLOC_TRIM_THRESHOLD_=65536, which
+# fixes glibc's trim (and so its mmap) threshold: every large numpy temporary of a step is then mapped
+# and unmapped anew, which makes a run ~35% slower. One thread per worker: no BLAS/OpenMP threads.
+WORKER_ENVIRON = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+
+
+@contextlib.contextmanager
+def _worker_environ():
+    """Spawn local workers with ``WORKER_ENVIRON``.
+
+    A nanny copies its pre-spawn environment into this process's ``os.environ``
+    (children inherit it from there), so one earlier default LocalCluster in the
+    process would pass MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
+    """
+    import dask
+
+    saved = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": WORKER_ENVIRON}):
+            yield
+    finally:
+        if saved is not None:
+            os.environ["MALLOC_TRIM_THRESHOLD_"] = saved
+
+
+class BackendError(RuntimeError):
+    """The chosen way of running is not available (e.g. no scheduler at the given address)."""
+
+
+# --- computing one run (in this process or in a dask worker) ----------------------------
+
+
+class BudgetExceeded(RuntimeError):
+    """A run took more compute than its budget allows (recorded as a failure; studies call its kind 'budget')."""
+
+
+class RunClock:
+    """Progress callback of ``simulate.run``: stamps the clocks at each step, enforces the budget.
+
+    The tracker calls it once per step after compilation and set-up, so
+    ``elapsed(steps)`` (wall clock) and ``elapsed_cpu(steps)`` (process CPU
+    time, all threads) are pure stepping cost. The budget is wall clock.
+    ``forward`` (optional) gets every call too (the runner's progress).
+    """
+
+    def __init__(self, n_steps: int, budget: float | None = None, forward: Callable[[int, int], None] | None = None):
+        self.stamps = np.full(n_steps + 1, np.nan)
+        self.cpu = np.full(n_steps + 1, np.nan)
+        self.budget = math.inf if budget is None else float(budget)
+        self.forward = forward
+        self.start: float | None = None
+        self.cpu_start: float | None = None
+
+    def __call__(self, step: int, n_steps: int) -> None:
+        now = time.perf_counter()
+        if self.start is None:
+            self.start = now
+            self.cpu_start = time.process_time()
+        if 0 <= step < self.stamps.size:
+            self.stamps[step] = now
+            self.cpu[step] = time.process_time()
+        if now - self.start > self.budget:
+            raise BudgetExceeded(f"compute budget of {self.budget:g} s exceeded at step {step} of {n_steps}")
+        if self.forward is not None:
+            self.forward(step, n_steps)
+
+    def elapsed(self, steps) -> np.ndarray:
+        steps = np.asarray(steps, dtype=np.int64)
+        return self.stamps[steps] - (self.start if self.start is not None else np.nan)
+
+    def elapsed_cpu(self, steps) -> np.ndarray:
+        steps = np.asarray(steps, dtype=np.int64)
+        return self.cpu[steps] - (self.cpu_start if self.cpu_start is not None else np.nan)
+
+    def annotate(self, ds) -> None:
+        """Add ``elapsed`` and ``elapsed_cpu`` over the field snapshots of a run's dataset."""
+        steps = ds["step"].values
+        ds["elapsed"] = ("time", self.elapsed(steps),
+                         {"long_name": "wall-clock time from step 0 to this snapshot (no set-up, no compilation)",
+                          "units": "s"})
+        ds["elapsed_cpu"] = ("time", self.elapsed_cpu(steps),
+                             {"long_name": "process CPU time (all threads) from step 0 to this snapshot",
+                              "units": "s"})
+        if math.isfinite(self.budget):
+            ds.attrs["budget"] = self.budget
+
+
+def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None = None,
+                budget: float | None = None):
+    """Simulate one configuration and return its dataset with the runner's provenance attributes.
+
+    Every run file gets the compute time to each snapshot (``elapsed``); past
+    ``budget`` seconds the run stops and is recorded as failed.
+    """
+    from ..model.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
+
+    cpu0 = time.thread_time()
+    clock = RunClock(config.time.steps, budget, progress)
+    ds = run(config, progress=clock)
+    clock.annotate(ds)
+    ds.attrs.update(attrs)
+    # CPU seconds of the computing thread: with wall_time, tells a slow run from one that waited for a core
+    ds.attrs["cpu_time"] = time.thread_time() - cpu0
+    return ds
+
+
+def share_numba_threads(threads: int | None) -> int:
+    """Limit numba's threads in the calling thread to ``threads`` (None: leave them); returns the count.
+
+    The semi-implicit CG runs on numba's threads on very large grids (1000 x
+    1000): local workers each get cores // workers so as not to oversubscribe
+    the cores. Set at run time (numba.set_num_threads), not through
+    NUMBA_NUM_THREADS: a nanny copies its workers' environment into the
+    client process, whose numba has already started its threads.
+    """
+    import numba
+
+    if threads is not None:
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    return numba.get_num_threads()
+
+
+def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None = None,
+                  budget: float | None = None):
+    """``compute_run`` in a dask worker, reporting progress to the client through worker events."""
+    from distributed import get_worker
+
+    share_numba_threads(numba_threads)
+    worker = get_worker()
+    rid = attrs["run_id"]
+    last = [0.0]
+
+    def progress(step: int, n: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= every:
+            last[0] = now
+            with contextlib.suppress(Exception):  # progress is a nicety: never let it fail a run
+                worker.log_event(PROGRESS_TOPIC, {"run_id": rid, "step": step, "n": n})
+
+    return compute_run(config, attrs, progress, budget)
+
+
+@dataclass(eq=False)  # hashed by identity: the serial backend's handle is the task itself
+class Task:
+    planned: PlannedRun
+    attrs: dict
+    started: float = 0.0
+
+
+class SerialBackend:
+    """Runs each task in this process when it is waited for."""
+
+    description = "serially in this process"
+
+    def __init__(self, on_progress: Callable[[str, int, int], None]):
+        self.slots = 1
+        self.depth = 1
+        self.on_progress = on_progress
+        self._queue: collections.deque = collections.deque()
+
+    def submit(self, task: Task):
+        self._queue.append(task)
+        return task
+
+    def wait(self, handles, timeout: float):
+        task = self._queue.popleft()
+        rid = task.planned.run_id
+        try:
+            return [(task, compute_run(task.planned.config, task.attrs,
+                                       lambda step, n: self.on_progress(rid, step, n), task.planned.budget), None)]
+        except Exception as err:  # noqa: BLE001 - recorded as an error of this run; the sweep goes on
+            return [(task, None, err)]
+
+    def close(self):
+        pass
+
+
+class DaskBackend:
+    """Tasks on a dask.distributed cluster: a LocalCluster of processes, or an existing scheduler."""
+
+    def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
+                 progress_every: float = 5.0):
+        from distributed import Client, LocalCluster
+
+        # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
+        # attribute it writes to a run file (~1 ms each, 0.3 s per file); files are written here, locally
+        self.cluster = None
+        self.numba_threads = None  # on a cluster of its own, whoever starts the workers decides
+        if scheduler:
+            try:
+                self.client = Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise BackendError(f"cannot reach the dask scheduler at {scheduler}: {err}") from None
+            self.description = f"on the dask cluster at {scheduler}"
+        else:
+            n = workers or os.cpu_count() or 1
+            with warnings.catch_warnings(), _worker_environ():
+                warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster, set_as_default=False)
+            self.numba_threads = max(1, (os.cpu_count() or 1) // n)
+            self.description = f"on {n} local dask worker process{'es' if n != 1 else ''}"
+        self.slots = max(1, sum(self.client.nthreads().values()))
+        # one run more than there are workers: it waits at the scheduler, so that a worker starts its next
+        # run at once instead of idling while the runner writes the last result (claimed all the same)
+        self.depth = self.slots + 1
+        self.progress_every = progress_every
+        self.on_progress = on_progress
+        with contextlib.suppress(Exception):
+            self.client.subscribe_topic(PROGRESS_TOPIC, self._progress_event)
+        self._done: queue.Queue = queue.Queue()
+
+    def _progress_event(self, event):
+        message = event[1] if isinstance(event, tuple) else event
+        with contextlib.suppress(Exception):
+            self.on_progress(message["run_id"], message["step"], message["n"])
+
+    def submit(self, task: Task):
+        planned = task.planned
+        future = self.client.submit(_dask_compute, planned.config, task.attrs, self.progress_every,
+                                    self.numba_threads, planned.budget,
+                                    key=f"angio-run-{planned.run_id}-{secrets.token_hex(4)}", pure=False)
+        future.add_done_callback(self._done.put)  # not distributed.wait: it needs a default client
+        return future
+
+    def wait(self, handles, timeout: float):
+        try:
+            future = self._done.get(timeout=timeout)
+        except queue.Empty:
+            return []
+        try:
+            return [(future, future.result(), None)]
+        except Exception as err:  # noqa: BLE001 - a worker died or the task raised: an error of this run
+            return [(future, None, err)]
+
+    def close(self):
+        with contextlib.suppress(Exception):
+            self.client.close()
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.cluster.close()
+
+
+
+def choose_backend(mode: str, n_todo: int, on_progress, *, workers: int | None = None,
+                   scheduler: str | None = None, progress_every: float = 10.0):
+    """The backend for ``mode`` (auto: local dask if more than one run is left and more than one core)."""
+    if mode == "auto":
+        mode = "serial" if n_todo <= 1 or workers == 1 or (os.cpu_count() or 1) == 1 and not workers else "local"
+    if mode == "serial":
+        return SerialBackend(on_progress)
+    if mode == "scheduler":
+        return DaskBackend(on_progress, scheduler=scheduler, progress_every=progress_every / 2)
+    return DaskBackend(on_progress, workers=workers, progress_every=progress_every / 2)
