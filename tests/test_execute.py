@@ -108,7 +108,7 @@ def quiet(**kw) -> SweepOptions:
 
 def stable(ds: xr.Dataset) -> xr.Dataset:
     """``ds`` without what legitimately differs between executions (timings, host, folder)."""
-    ds = ds.drop_vars([v for v in ("wall_time",) if v in ds.data_vars]).copy()
+    ds = ds.drop_vars([v for v in ("wall_time", "elapsed", "elapsed_cpu") if v in ds.data_vars]).copy()
     ds.attrs = {k: v for k, v in ds.attrs.items() if k not in VOLATILE}
     return ds
 

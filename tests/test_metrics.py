@@ -309,7 +309,7 @@ def test_cached_metrics(tmp_path):
     for i in range(2):
         write_run(data.isel(mu=i, M=0, seed=0, drop=True), tmp_path / f"run{i}.nc")
     first = m.cached_metrics(tmp_path)
-    cache = tmp_path / m.CACHE_NAME
+    cache = tmp_path / "analysis" / m.CACHE_NAME  # beside the runs, not among them
     np.testing.assert_allclose(first.vessel_area.transpose("run", "time"), expected_area()[:2, 0, 0])
     assert list(first.run.values) == ["run0", "run1"]
     written = cache.stat().st_mtime_ns

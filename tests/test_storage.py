@@ -13,7 +13,7 @@ import pytest
 import xarray as xr
 
 import angio_sweep
-from angio_sweep.sweep import storage
+from angio_sweep.sweep import plan, storage
 from angio_sweep.api import resolve_scene
 from angio_sweep.model.simulate import run
 from angio_sweep.sweep.plan import run_id
@@ -196,5 +196,5 @@ def test_any_change_gives_a_new_id(change):
 def test_a_new_version_gives_a_new_id(monkeypatch):
     config = resolve_scene("tumour")
     before = run_id(config)
-    monkeypatch.setattr(storage, "__version__", "999.0")
+    monkeypatch.setattr(plan, "__version__", "999.0")
     assert run_id(config) != before

@@ -18,6 +18,7 @@ from pathlib import Path
 from .. import __version__
 from ..config.schema import CONFIG_SECTIONS, ConfigError, RunConfig
 from ..model.params import PARAMS
+from .study import DESCRIPTION as SUGGEST_DESCRIPTION
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
 
@@ -367,8 +368,7 @@ _DELEGATES = (
 
 # commands with a parser of their own: main() hands them the rest of the command line
 _PASSTHROUGH = {
-    "suggest": ("angio_sweep.cli.study", "suggest_main",
-                "The cheapest grid, dt and method that meet an accuracy, from work-precision results."),
+    "suggest": ("angio_sweep.cli.study", "suggest_main", SUGGEST_DESCRIPTION),
 }
 
 

@@ -15,6 +15,8 @@ from pathlib import Path
 
 
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
+DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from work-precision results: the total "
+               "error against each study's reference.")
 
 
 # --- suggest --------------------------------------------------------------------------------
@@ -23,9 +25,7 @@ EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
 def _suggest_parser() -> argparse.ArgumentParser:
     from ..analysis.errors import MEASURE_TEXT
 
-    p = argparse.ArgumentParser(prog="angio-sweep suggest",
-                                description="The cheapest grid and dt (and method) that meet an accuracy, from "
-                                            "work-precision results: total error against the study's reference.")
+    p = argparse.ArgumentParser(prog="angio-sweep suggest", description=DESCRIPTION)
     p.add_argument("scene", help="scene name, e.g. tumour")
     p.add_argument("--tol", type=float, required=True, help="largest acceptable error, e.g. 1e-2")
     p.add_argument("--measure", default="field_l2", choices=list(MEASURE_TEXT),
