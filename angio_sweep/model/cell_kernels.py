@@ -163,28 +163,47 @@ def cell_velocity(x, q, f, shape, lo, dx, prm, velocity):
 
 
 @_jit
-def keep_in_domain(x, dom_lo, dom_hi, boundary):
-    """Reflect (0), clamp (1) or leave (2) positions outside the domain box."""
+def wall(v, lo, hi, boundary):
+    """One coordinate through the wall rule (erratum 6): reflect (0), clamp (1) or leave (2).
+
+    reflect mirrors a coordinate past a wall at that wall (and clips what is still
+    outside, a step longer than the domain); clamp puts it on the wall.
+    """
     if boundary == 2:
-        return
+        return v
+    if boundary == 0:
+        if v < lo:
+            v = 2.0 * lo - v
+        elif v > hi:
+            v = 2.0 * hi - v
+    return min(max(v, lo), hi)
+
+
+@_jit
+def keep_in_domain(x, dom_lo, dom_hi, boundary):
+    """Reflect (0), clamp (1) or leave (2) positions outside the domain box, in place."""
     n, d = x.shape
     for i in range(n):
         for a in range(d):
-            v = x[i, a]
-            if boundary == 0:
-                if v < dom_lo[a]:
-                    v = 2.0 * dom_lo[a] - v
-                elif v > dom_hi[a]:
-                    v = 2.0 * dom_hi[a] - v
-            x[i, a] = min(max(v, dom_lo[a]), dom_hi[a])
+            x[i, a] = wall(x[i, a], dom_lo[a], dom_hi[a], boundary)
 
 
 @_jit
 def cell_step(x, q, zeta, xi, f, shape, lo, dx, dom_lo, dom_hi, prm, vkind, vprm, boundary, dt, decay, scale, velocity):
     """One step of eqs 3.1-3.3 (with erratum 2: a3 on grad c, a4 on dx/dt), in place.
 
-    zeta <- decay * zeta + scale * xi is the noise update (3.5 or its OU form);
-    ``velocity`` receives dx/dt of eq. 2.1 at the old state.
+    In MODEL.md's order, for each cell (all right-hand sides at the old state n):
+
+    1. x^{n+1} = wall(x^n + dt * v), v = dx/dt of eq. 2.1 at (x^n, q^n, f^n);
+    2. zeta^n = decay * zeta^{n-1} + scale * xi (3.5 or its OU form);
+    3. q^{n+1} = q^n + dt (M_q (q0^2 - |q^n|^2) q^n + a3 grad c(x^n) + zeta^n) + a4 (x^{n+1} - x^n).
+
+    Alignment convention: x^{n+1} in step 3 is the position *after* the wall rule,
+    so the a4 term aligns the polarity with the cell's actual displacement (a cell
+    pushed into a clamping wall does not move, and gets no alignment along the
+    wall normal; a reflected cell aligns with its reflected motion). Away from the
+    walls this is a4 * dt * v. ``velocity`` receives v (eq. 2.1 at the old state,
+    before any wall correction).
     """
     n, d = x.shape
     a3, a4, m_q, q0 = prm[2], prm[3], prm[4], prm[5]
@@ -197,7 +216,7 @@ def cell_step(x, q, zeta, xi, f, shape, lo, dx, dom_lo, dom_hi, prm, vkind, vprm
             q2 += q[i, a] * q[i, a]
         relax = m_q * (q0 * q0 - q2)
         for a in range(d):
+            x_new = wall(x[i, a] + dt * velocity[i, a], dom_lo[a], dom_hi[a], boundary)
             zeta[i, a] = decay * zeta[i, a] + scale * xi[i, a]
-            q[i, a] += dt * (relax * q[i, a] + a3 * grad_c[a] + zeta[i, a]) + a4 * dt * velocity[i, a]
-            x[i, a] += dt * velocity[i, a]
-    keep_in_domain(x, dom_lo, dom_hi, boundary)
+            q[i, a] += dt * (relax * q[i, a] + a3 * grad_c[a] + zeta[i, a]) + a4 * (x_new - x[i, a])
+            x[i, a] = x_new
