@@ -129,8 +129,8 @@ def test_cell_step_on_random_states(rng, dim, boundary, vkind):
     outside = 0
     for _ in range(15):
         xi = rng.normal(size=x.shape)
-        outside += np.sum((x + dt * ref.velocity(x, q, f, geo.lo, geo.dx, prm) < lo)
-                          | (x + dt * ref.velocity(x, q, f, geo.lo, geo.dx, prm) > hi))
+        unconstrained = x + dt * ref.velocity(x, q, f, geo.lo, geo.dx, prm)
+        outside += np.sum((unconstrained < lo) | (unconstrained > hi))
         x, q, zeta, v = ref.step(x, q, zeta, xi, f, geo.lo, geo.dx, lo, hi, prm, vkind, vprm, boundary, dt,
                                  decay, scale)
         cell_step(xk, qk, zk, xi, as3d(f), geo.shape, geo.lo, geo.dx, lo, hi, arr, vkind, vprm,
