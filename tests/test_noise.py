@@ -1,4 +1,4 @@
-"""The persistent noise zeta (MODEL.md 3.5 and erratum 5), statistically and exactly.
+"""The persistent noise zeta (eq 3.5; docs/model.md, departure 5), statistically and exactly.
 
 ``NoiseSource`` gives (decay, scale, draw); ``cell_step`` applies
 zeta <- decay zeta + scale xi (its algebra is checked exactly in test_cell_terms).

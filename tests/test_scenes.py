@@ -43,7 +43,7 @@ def test_sprouting_cells_advance_in_x(model):
     ds = _run("sprouting", params={"M": model})
     x = ds.position.sel(axis="x").mean("cell")
     assert float(x.sel(cell_time=6.0) - x.sel(cell_time=1.0)) > 2.0
-    assert float(ds.mass[-1]) < float(ds.mass[0])  # the cells degrade the matrix (how much depends on dx: MODEL.md 8)
+    assert float(ds.mass[-1]) < float(ds.mass[0])  # the cells degrade the matrix (how much depends on dx: docs/model.md, departure 8)
 
 
 def test_tumour_cells_approach_the_source():

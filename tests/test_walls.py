@@ -1,4 +1,4 @@
-"""The wall rule (MODEL.md erratum 6) at each wall, in each dimension, for each boundary kind,
+"""The wall rule (docs/model.md, departure 6) at each wall, in each dimension, for each boundary kind,
 and the alignment term of a cell at a wall (a4 times the displacement after the wall rule)."""
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""The paper's qualitative claims (MODEL.md), each measured as a number.
+"""The paper's qualitative claims (section 4; docs/model.md, section 5), each measured as a number.
 
 ``measure_claims(grid, ...)`` runs the paper's scenes at one resolution and
 returns a table: claim, measured value(s), what "holds" means, and whether it
@@ -7,7 +7,7 @@ each resolution, which is what the README's "Reproducing the paper" section
 quotes; ``tests/test_claims.py`` asserts the claims that hold.
 
 Nothing here is tuned towards the paper's pictures: the scenes run with the
-paper's parameters (Table 1, MODEL.md defaults), seed 0.
+paper's parameters (Table 1 and the defaults of docs/model.md, section 4), seed 0.
 """
 
 from __future__ import annotations
@@ -151,7 +151,7 @@ def measure_claims(n: int, t_end: float = 30.0) -> list[Claim]:
             + sprouting_claims(n, t_end) + tumour_claims(n, t_end))
 
 
-DESCRIPTION = ("Measure the paper's qualitative claims (MODEL.md) on its scenes, seed 0, at each grid, and "
+DESCRIPTION = ("Measure the paper's qualitative claims (section 4) on its scenes, seed 0, at each grid, and "
                "print which hold, with the numbers.")
 
 

@@ -9,7 +9,7 @@ each grid it prints, side by side:
   second run with other parameters adds in the same process;
 - the straightforward implementation: py-pde's explicit Euler at its stable
   field dt (20 and 380 substeps per cell step at 256 and 512, from
-  PYPDE_NOTES.md, scaled as dx^4 elsewhere) with a tracker advancing the cells,
+  first guesses, scaled as dx^4 elsewhere, doubled until stable) with a tracker advancing the cells,
   timed on a short run and extrapolated to 15,000 steps (said in the output);
 - the M = 0 model: its wall time against the cost of its parts (cell update,
   H, pointwise field update).
@@ -33,7 +33,7 @@ from ..api import resolve_scene
 from ..model.simulate import run
 
 PAPER_STEPS = 15_000
-# measured stable explicit field dt on the paper's domain (PYPDE_NOTES.md)
+# first guesses of the stable explicit field dt on the paper's domain (1.3e-4 at 256 blew up: doubled)
 MEASURED_STABLE_DT = {256: 1.3e-4, 512: 6.6e-6}
 
 

@@ -192,7 +192,7 @@ def keep_in_domain(x, dom_lo, dom_hi, boundary):
 def cell_step(x, q, zeta, xi, f, shape, lo, dx, dom_lo, dom_hi, prm, vkind, vprm, boundary, dt, decay, scale, velocity):
     """One step of eqs 3.1-3.3 (with erratum 2: a3 on grad c, a4 on dx/dt), in place.
 
-    In MODEL.md's order, for each cell (all right-hand sides at the old state n):
+    In the order of docs/model.md, section 2, for each cell (all right-hand sides at the old state n):
 
     1. x^{n+1} = wall(x^n + dt * v), v = dx/dt of eq. 2.1 at (x^n, q^n, f^n);
     2. zeta^n = decay * zeta^{n-1} + scale * xi (3.5 or its OU form);

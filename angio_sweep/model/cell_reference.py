@@ -1,12 +1,12 @@
 """A plain numpy reference of the cell model, for tests only.
 
-Written from MODEL.md (eqs 2.1-2.7, time steps 3.1-3.3, noise 3.5 and erratum 5,
+Written from the specification (docs/model.md; eqs 2.1-2.7, time steps 3.1-3.3, noise 3.5 and erratum 5,
 walls erratum 6), not from ``cell_kernels``: vectorised over cells, named
 parameters (a dict) instead of a positional array, no shared helpers. It is slow
 and meant to be obvious; the tests hold the compiled kernels and ``NoiseSource``
 to it on random states.
 
-The one thing MODEL.md leaves to the implementation is how f and grad f are taken
+The one thing the specification leaves to the implementation is how f and grad f are taken
 at a cell (gap 7: "interpolate"). The convention this project uses, restated here
 independently:
 
@@ -136,7 +136,7 @@ def walls(x, dom_lo, dom_hi, boundary):
 
 
 def step(x, q, zeta, xi, f, lo, dx, dom_lo, dom_hi, prm, vegf_kind, vprm, boundary, dt, decay, scale):
-    """One step of MODEL.md 3.1-3.3; returns (x, q, zeta, velocity) at n+1 (velocity at n).
+    """One step of eqs 3.1-3.3 (docs/model.md, section 2); returns (x, q, zeta, velocity) at n+1 (velocity at n).
 
     1. x^{n+1} = walls(x^n + dt v(x^n, q^n, f^n))
     2. zeta^n  = decay zeta^{n-1} + scale xi

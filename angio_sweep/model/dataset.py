@@ -128,6 +128,6 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
     attrs.update({k: _attr_value(v) for k, v in run_info.items()})
     attrs["h_cutoff_radius"] = cells.radius
     attrs.update(provenance())
-    attrs["model"] = "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), MODEL.md errata applied"
+    attrs["model"] = "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
     ds.attrs = attrs
     return ds

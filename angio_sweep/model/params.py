@@ -3,7 +3,7 @@
 Each parameter carries its default, unit, bounds and a one-line description. The
 same declaration drives validation of experiment files, ``angio-sweep params``
 and the netCDF attributes of every run. Values follow Table 1 of the paper;
-``M_q`` (no value in the paper) and ``noise`` are ours, see MODEL.md.
+``M_q`` (no value in the paper) and ``noise`` are ours, see docs/model.md (departure 4).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
 
 with Neumann conditions on f and on the chemical potential w'(f) - D lap f.
 The sign of the fourth-order term is the thermodynamically consistent one
-(erratum 1 of MODEL.md; the paper's ``D lap f + w'`` is anti-diffusive).
+(docs/model.md, departure 1; the paper's ``D lap f + w'`` is anti-diffusive).
 
 The state is a FieldCollection [f, H]. H is carried in the state, with zero
 rate, so that compiled right-hand sides see the H the cell tracker writes every

@@ -103,7 +103,7 @@ def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float
     Frozen-coefficient bound: dt H (M D rho^2 + M w2_max rho + mu) <= 2 with
     rho = 4 sum_a 1/dx_a^2 the spectral radius of the Neumann Laplacian and
     w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0 this is
-    MODEL.md's dt < dx^4 / (8 d^2 D M H).
+    the bound dt < dx^4 / (8 d^2 D M H) of docs/model.md (section 6.4), with the w'' term.
     """
     rho = 4.0 * sum(1.0 / np.asarray(dx, float) ** 2)
     denom = dt * (M * D * rho**2 + M * w2_max * rho + mu)
