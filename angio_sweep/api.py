@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .config.schema import RunConfig, validate_run_config
+from .config.schema import RunConfig
+
+from .config.messages import validate_run_config
 from .config.scenes import merge_overrides, scene_defaults
 
 

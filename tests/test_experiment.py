@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from angio_sweep.model import simulate
-from angio_sweep.config.schema import ConfigError, GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.config.schema import GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.config.messages import ConfigError
 from angio_sweep.api import run_experiment as run_experiment_file
 from angio_sweep.config.experiment import load_experiment
 from angio_sweep.sweep.plan import run_id

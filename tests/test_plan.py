@@ -15,7 +15,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from angio_sweep.config.schema import ConfigError, GaussianVegf, LinearVegf, NoVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf, PointwiseStepper, SemiImplicitStepper
+
+from angio_sweep.config.messages import ConfigError
 from angio_sweep.config.experiment import experiment_from_document, load_experiment
 from angio_sweep.model.cells import GridGeometry
 from angio_sweep.sweep.plan import key_problem

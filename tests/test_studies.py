@@ -18,7 +18,9 @@ import pytest
 import xarray as xr
 from matplotlib.lines import Line2D
 
-from angio_sweep.config.schema import ConfigError, explicit_dt_limit
+from angio_sweep.config.schema import explicit_dt_limit
+
+from angio_sweep.config.messages import ConfigError
 from angio_sweep.model.solvers import explicit_h_limit
 from angio_sweep.plotting import studies as charts
 from angio_sweep.cli.main import main as cli_main

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__
-from ..config.schema import CONFIG_SECTIONS, ConfigError, RunConfig
+from ..config.schema import CONFIG_SECTIONS, RunConfig
+from ..config.messages import ConfigError
 from ..model.params import PARAMS
 from .study import DESCRIPTION as SUGGEST_DESCRIPTION
 

@@ -33,7 +33,8 @@ from pathlib import Path
 from ..sweep.plan import Sweep, expand, parse_sweep
 from ..sweep.study import Study, study_from_section
 from .scenes import merge_overrides, scene_defaults, scene_names
-from .schema import CONFIG_SECTIONS, ConfigError, RunConfig
+from .schema import CONFIG_SECTIONS, RunConfig
+from .messages import ConfigError
 
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")

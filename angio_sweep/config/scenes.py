@@ -10,7 +10,9 @@ import copy
 
 import numpy as np
 
-from .schema import ConfigError, GaussianVegf, LinearVegf, NoVegf, RunConfig
+from .schema import GaussianVegf, LinearVegf, NoVegf, RunConfig
+
+from .messages import ConfigError
 from ..model.cell_kernels import VEGF_GAUSSIAN, VEGF_LINEAR, VEGF_NONE, vegf_many
 
 PAPER_DOMAIN = [[0.0, 50.0], [-25.0, 25.0]]  # eq. 4.1

@@ -51,7 +51,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config.schema import ConfigError, RunConfig, format_validation_error, model_members
+from ..config.schema import RunConfig
+
+from ..config.messages import ConfigError, format_validation_error, model_members
 from ..config.scenes import merge_overrides
 from .. import __version__
 

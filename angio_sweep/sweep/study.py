@@ -68,15 +68,8 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationError, field_validator
 
-from ..config.schema import (
-    EXPLICIT_SOLVERS,
-    ConfigError,
-    RunConfig,
-    StrictModel,
-    explicit_dt_limit,
-    format_validation_error,
-    validate_run_config,
-)
+from ..config.schema import EXPLICIT_SOLVERS, RunConfig, StrictModel, explicit_dt_limit
+from ..config.messages import ConfigError, format_validation_error, validate_run_config
 from ..config.scenes import merge_overrides
 from ..model.params import PARAMS
 from .plan import Sweep, points_sweep, run_id
