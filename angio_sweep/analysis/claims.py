@@ -4,7 +4,7 @@
 returns a table: claim, measured value(s), what "holds" means, and whether it
 holds. ``python -m angio_sweep.analysis.claims --grids 128 256`` prints the table for
 each resolution, which is what the README's "Reproducing the paper" section
-quotes; ``tests/test_claims.py`` asserts the claims that hold.
+quotes; ``tests/analysis/test_claims.py`` asserts the claims that hold.
 
 Nothing here is tuned towards the paper's pictures: the scenes run with the
 paper's parameters (Table 1 and the defaults of docs/model.md, section 4), seed 0.

@@ -14,7 +14,7 @@ from angio_sweep.config.experiment import load_experiment
 from angio_sweep.sweep.plan import run_id
 from angio_sweep.sweep.storage import read_run
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]
 FIGURE_FILES = ["fig-1-4-basic", "fig-5-8-sprouting", "fig-9-13-tumour", "fig-10-tumour-long"]
 

@@ -13,7 +13,7 @@ from angio_sweep.cli import main as cli  # the module
 from angio_sweep.api import open_sweep
 from angio_sweep.sweep.storage import read_manifest, read_run
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 
 SWEEP = """
 [experiment]

@@ -40,7 +40,7 @@ from angio_sweep.analysis.workprecision import (
     value_at,
 )
 
-EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "experiments")
+EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "..", "experiments")
 
 
 def load_study(path):

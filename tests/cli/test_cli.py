@@ -15,7 +15,7 @@ from angio_sweep.model.params import PARAMS
 from angio_sweep.config.scenes import SCENES
 from angio_sweep.sweep.storage import read_run
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 HEADER = '[experiment]\nname = "bad"\nscene = "tumour"\n'
 
 

@@ -25,7 +25,7 @@ from angio_sweep.sweep.runner import SweepOptions, run_sweep
 from angio_sweep.config.experiment import load_experiment
 from angio_sweep.sweep.storage import read_run, read_status
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PYTHON = sys.executable
 
 SMALL = """
