@@ -434,3 +434,47 @@ def test_local_workers_share_numba_threads_out():
     finally:
         backend.close()
     assert got == min(backend.numba_threads, __import__("numba").config.NUMBA_NUM_THREADS)
+
+
+# a stability study of 8 points of ~0.4 s each: a study is a sweep, killed and resumed like one
+SLOW_STUDY = """
+[experiment]
+name = "slow-study"
+scene = "tumour"
+[params]
+noise = 0.0
+[study]
+kind = "stability"
+steps = 2000
+[study.map]
+dt = [0.004, 0.002]
+grid = [32, 40]
+[[study.method]]
+label = "semi-implicit"
+stepper = { name = "semi-implicit" }
+[[study.method]]
+label = "semi-implicit, implicit everywhere"
+stepper = { name = "semi-implicit", explicit_safety = 0.0 }
+"""
+
+
+def test_kill_9_mid_study_then_resume_recomputes_nothing(tmp_path):
+    path = write(tmp_path, SLOW_STUDY)
+    folder = tmp_path / "killed"
+    proc = _run_cli(folder, path, "--serial")
+    _wait_for_results(folder, 2, proc)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = listing(folder)
+    assert 2 <= len(finished) < 8, "killed too late to test anything"
+    started_before = starts(folder)
+    done = subprocess.run([PYTHON, "-m", "angio_sweep.cli.main", "run", str(path), "--out", str(folder), "--serial",
+                           "--quiet"], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    after = listing(folder)
+    assert len(after) == 8 and {k: after[k] for k in finished} == finished  # nothing finished was redone
+    assert not set(starts(folder) - started_before) & {name[:-3] for name in finished}
+    assert (folder / "analysis" / "stability.nc").is_file() and (folder / "figures" / "stability_map.png").is_file()
+    ds = open_sweep(folder)
+    assert ds.sizes["point"] == 8 and set(ds["status"].values) == {"completed"}
+    assert sorted(set(ds["method"].values)) == ["semi-implicit", "semi-implicit, implicit everywhere"]
