@@ -33,6 +33,8 @@ dt: the total error); ``_grid`` ones against the same-grid reference at the
 reference's dt (the time-discretisation error alone). Attributes: study,
 scene, noise, reference, t_end, the convergence evidence of the reference
 (``convergence_summary``) and the study file's text.
+
+Why one module of ~450 lines: the table, its fitted orders, the convergence evidence and ``suggest`` all read the one table format defined here; the format is one concept.
 """
 
 from __future__ import annotations

@@ -4,6 +4,8 @@ Subcommands register themselves with ``@subcommand`` (name, one-line
 description, argument setup), so later ones (plan, status, plot, bench) are a
 function each. Exit codes: 0 success, 1 a run failed, 2 invalid input (a
 one-line ``error: ...`` on stderr, never a traceback).
+
+Why one module of ~500 lines: the subcommand table, a short handler each; the commands with much behaviour delegate (plotting.folder, bench, analysis.claims, cli.study).
 """
 
 from __future__ import annotations

@@ -19,6 +19,8 @@ is solved for the increment d = f1 - f0 on the points where H1 > 0 (the
 
 which is symmetric positive definite; it is solved by Jacobi-preconditioned
 conjugate gradients with d = 0 off the support.
+
+Why one module of ~530 lines: numba inlines the small stencil helpers only within a module's compilation, and its disk cache is per module; the kernels that share them stay together.
 """
 
 from __future__ import annotations

@@ -12,6 +12,8 @@
   error) and against dx (total error) with the fitted orders written in the legend.
 - ``stability_figure``: per method, the (dx, dt) map marking stable runs and
   failures by kind, with explicit Euler's limit dt_max(dx) at H = 1 as a line.
+
+Why one module of ~440 lines: every chart here reads the same table columns and shares one legend and labelling scheme; split, the charts would each restate it.
 """
 
 from __future__ import annotations

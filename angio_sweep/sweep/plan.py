@@ -38,6 +38,8 @@ same configuration.
 Runs that differ only in deterministic settings share the initial cells and
 the noise, because both random streams derive from the seed alone
 (``scenes.rng_streams``): pairs like M = 0 / M = 1 are paired comparisons.
+
+Why one module of ~460 lines: parsing a ``[sweep]`` section and expanding it are one contract (every message names a key the parser read); what is long is the per-key error messages.
 """
 
 from __future__ import annotations

@@ -1,0 +1,131 @@
+"""The schema of the ``[study]`` section of an experiment file (what ``sweep.study`` expands into runs).
+
+Strict models like the run's own (``config.schema``): unknown keys, wrong types
+and out-of-range values are errors naming ``study.method[2].dt`` and so on.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import Field, field_validator
+
+from .schema import StrictModel
+
+
+def _check_grids(value: list) -> list:
+    """Each grid is an integer n >= 4 (n per axis) or a list of such integers."""
+    for i, entry in enumerate(value):
+        items = entry if isinstance(entry, list) else [entry]
+        if not items or not all(type(n) is int and n >= 4 for n in items):
+            raise ValueError(f"expected grids as integers >= 4 or lists of them ([nx, ny]), got entry {i}: {entry!r}")
+    return value
+
+
+def _check_positive(value: list[float]) -> list[float]:
+    if any(not (math.isfinite(v) and v > 0) for v in value):
+        raise ValueError(f"expected finite values > 0, got {value}")
+    return value
+
+
+class StudyHeader(StrictModel):
+    """The [study] table's own keys (its sub-tables are StudySection's)."""
+
+    kind: Literal["work-precision", "stability"]
+    times: list[float] | None = Field(None, min_length=1)
+    steps: int | None = Field(None, ge=1)
+    budget: float = Field(1800.0, gt=0)
+    vessel_threshold: float = Field(0.5, gt=0, lt=1)
+
+    @field_validator("times")
+    @classmethod
+    def _times(cls, value):
+        return None if value is None else _check_positive(value)
+
+
+class ReferenceSpec(StrictModel):
+    """The [reference] table: the finest run, and how it is shown to be converged."""
+
+    stepper: dict[str, Any] = Field(default_factory=lambda: {"name": "auto"})
+    dt: float = Field(gt=0)
+    grid: Any
+    check_dt: float | None = Field(None, gt=0)
+    check_grid: Any = None
+    check_each_grid: bool = True
+    budget: float | None = Field(None, gt=0)
+
+    @field_validator("grid", "check_grid")
+    @classmethod
+    def _grid(cls, value):
+        return value if value is None else _check_grids([value])[0]
+
+
+class MethodSpec(StrictModel):
+    """One [[method]] entry: a stepper and the dt x grid points it is run at."""
+
+    label: str = Field(min_length=1)
+    stepper: dict[str, Any]
+    dt: list[float] | None = Field(None, min_length=1)
+    grid: list[Any] | None = Field(None, min_length=1)
+    substeps: Any = None
+    t_end: float | None = Field(None, gt=0)
+    budget: float | None = Field(None, gt=0)
+
+    @field_validator("dt")
+    @classmethod
+    def _dts(cls, value):
+        return None if value is None else _check_positive(value)
+
+    @field_validator("grid")
+    @classmethod
+    def _grids(cls, value):
+        return None if value is None else _check_grids(value)
+
+    @field_validator("substeps")
+    @classmethod
+    def _substeps(cls, value):
+        if value is None or value == "stable" or (type(value) is int and value >= 1):
+            return value
+        raise ValueError(f"expected an integer >= 1 or \"stable\", got {value!r}")
+
+
+class MapSpec(StrictModel):
+    """The [map] table of a stability study: the default dt and grid lists."""
+
+    dt: list[float] = Field(min_length=1)
+    grid: list[Any] = Field(min_length=1)
+
+    @field_validator("dt")
+    @classmethod
+    def _dts(cls, value):
+        return _check_positive(value)
+
+    @field_validator("grid")
+    @classmethod
+    def _grids(cls, value):
+        return _check_grids(value)
+
+
+class ChartSpec(StrictModel):
+    """The [charts] table."""
+
+    times: list[float] | None = Field(None, min_length=1)
+    measures: list[Literal["field_l2", "field_max", "cells_rms", "vessel_area"]] = Field(
+        default_factory=lambda: ["field_l2", "cells_rms"], min_length=1)
+
+
+class StudySection(StudyHeader):
+    """The whole [study] section: its keys, [study.reference], [[study.method]], [study.map], [study.charts]."""
+
+    reference: ReferenceSpec | None = None
+    method: list[MethodSpec] = Field(min_length=1)
+    map: MapSpec | None = None
+    charts: ChartSpec = Field(default_factory=ChartSpec)
+
+
+
+class StudyDocument(StrictModel):
+    """Validates [study] at its place, so that errors name ``study.method[2].dt`` and not ``method[2].dt``."""
+
+    study: StudySection
