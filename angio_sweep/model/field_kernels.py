@@ -20,7 +20,8 @@ is solved for the increment d = f1 - f0 on the points where H1 > 0 (the
 which is symmetric positive definite; it is solved by Jacobi-preconditioned
 conjugate gradients with d = 0 off the support.
 
-Why one module of ~530 lines: numba inlines the small stencil helpers only within a module's compilation, and its disk cache is per module; the kernels that share them stay together.
+Why one module of ~530 lines: H, the support stencil and the restricted CG solve are one algorithm on one set of
+array conventions (3-D views, flat indices, the compact neighbour table); split, each part would restate them.
 """
 
 from __future__ import annotations
