@@ -24,12 +24,14 @@ the runner's business (``sweep.runner``); loading never writes anything.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..sweep.designs import expand_design, parse_design
 from ..sweep.plan import Sweep, expand, parse_sweep
 from ..sweep.study import Study, study_from_section
 from .scenes import merge_overrides, scene_defaults, scene_names
@@ -170,7 +172,11 @@ def _base(header: dict, document: dict) -> dict:
 def _sweep(header: dict, document: dict, source: str) -> Sweep:
     """The runs of the file: each sweep point merged into the base."""
     try:
-        axes = parse_sweep(document["sweep"], header.get("seed", 0)) if "sweep" in document else ()
+        section = document.get("sweep")
+        if isinstance(section, dict) and "design" in section:  # a sampling design (sweep.designs)
+            sweep, record = expand_design(_base(header, document), parse_design(section, header.get("seed", 0)))
+            return dataclasses.replace(sweep, design=record)
+        axes = parse_sweep(section, header.get("seed", 0)) if "sweep" in document else ()
         return expand(_base(header, document), axes)
     except ConfigError as err:
         raise ConfigError(err.problems, source) from None

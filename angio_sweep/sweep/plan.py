@@ -137,6 +137,7 @@ class Sweep:
     axes: tuple[Axis, ...]
     runs: tuple[PlannedRun, ...]
     coordinates: dict[str, tuple] = field(default_factory=dict)
+    design: dict | None = None  # a sampling design's record (sweep.designs), kept in the manifest
 
     @property
     def dims(self) -> tuple[str, ...]:

@@ -187,6 +187,7 @@ def build_manifest(experiment) -> dict:
         "shape": list(sweep.shape),
         "axes": sweep.axes_json(),
         "coordinates": {name: list(values) for name, values in sweep.coordinates.items()},
+        "design": sweep.design,
         "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
     }
 

@@ -1,0 +1,143 @@
+"""Sensitivity indices of a finished sampling design: Morris mu*/sigma, Sobol S1/ST, with confidence intervals.
+
+The folder's manifest keeps the design (``sweep.designs``: the SALib problem
+and its sampled rows), so the indices need nothing but the folder. The
+estimators are SALib's (``SALib.analyze.morris`` and ``.sobol``, bootstrap
+confidence intervals at ``conf_level``), applied to one scalar per run and
+time: a metric of ``analysis.metrics`` (vessel area, length, branch points,
+front, mean x, spread, distance to the source) or a per-snapshot variable of
+the run files (``mass``, ``energy``, ``f_min``...). The result is a labelled
+dataset over (metric, time, parameter), written to ``analysis/sensitivity.nc``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..sweep.storage import analysis_path, open_run, read_manifest, run_path, write_run
+
+DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "leading_x", "mean_x", "radius_of_gyration",
+                   "mean_distance_to")
+TABLE_NAME = "sensitivity.nc"
+INDEX_TEXT = {
+    "mu_star": "Morris mu*: mean absolute elementary effect", "mu_star_conf": "bootstrap half-width of mu*",
+    "sigma": "Morris sigma: spread of the elementary effects (interactions, non-linearity)",
+    "mu": "Morris mu: mean elementary effect (signed)",
+    "S1": "Sobol first-order index", "S1_conf": "bootstrap half-width of S1",
+    "ST": "Sobol total-order index", "ST_conf": "bootstrap half-width of ST",
+}
+
+
+def _design(manifest: dict, folder) -> dict:
+    design = manifest.get("design")
+    if not design:
+        raise ValueError(f"{folder}: not a sampling design (sweep.design = \"morris\" or \"sobol\")")
+    if design["kind"] not in ("morris", "sobol"):
+        raise ValueError(f"{folder}: design '{design['kind']}' has no sensitivity estimator here (Latin hypercube "
+                         f"samples explore; indices need design = \"morris\" or \"sobol\")")
+    return design
+
+
+def _at(da: xr.DataArray, t: float) -> float:
+    tdim = next(d for d in da.dims if d in ("time", "cell_time"))
+    times = da[tdim].values
+    k = int(np.argmin(np.abs(times - t)))
+    if abs(times[k] - t) > 1e-6 * max(1.0, abs(t)):
+        raise ValueError(f"no snapshot at t = {t:g} (saved times from {times[0]:g} to {times[-1]:g})")
+    return float(da.isel({tdim: k}).values)
+
+
+def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
+    """One value per (metric, time, sample): NaN where the run failed or is missing."""
+    from . import metrics as metric_defs
+
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    ids = [run["run_id"] for run in sorted(manifest["runs"], key=lambda r: r["index"])]
+    out = np.full((len(names), len(times), len(ids)), np.nan)
+    cache = None
+    for s, rid in enumerate(ids):
+        path = run_path(folder, rid)
+        if not path.is_file():
+            continue
+        with open_run(path) as ds:
+            if ds.attrs.get("status") != "completed":
+                continue
+            for m, name in enumerate(names):
+                if name in ds.data_vars:
+                    da = ds[name].load()
+                else:
+                    if cache is None:
+                        cache = metric_defs.cached_metrics(folder, threshold)
+                    if name not in cache:
+                        raise ValueError(f"unknown metric {name!r}; expected a metric ({', '.join(cache.data_vars)}) "
+                                         f"or a variable of the run files")
+                    da = cache[name].sel(run=rid)
+                for k, t in enumerate(times):
+                    out[m, k, s] = _at(da, t)
+    return xr.DataArray(out, dims=("metric", "time", "sample"),
+                        coords={"metric": list(names), "time": np.asarray(times, float), "sample": np.arange(len(ids))})
+
+
+def indices(design: dict, y: np.ndarray, *, conf_level: float = 0.95, num_resamples: int = 1000,
+            seed: int = 0) -> dict[str, np.ndarray]:
+    """SALib's indices of one output ``y`` (one value per sample, in design order)."""
+    from SALib.analyze import morris, sobol  # deferred: SALib imports pandas and matplotlib
+
+    problem = design["problem"]
+    if design["kind"] == "morris":
+        rows = np.asarray(design["rows"], float)
+        si = morris.analyze(problem, rows, y, num_levels=design["levels"], conf_level=conf_level,
+                            num_resamples=num_resamples, seed=seed)
+        return {k: np.asarray(si[k], float) for k in ("mu_star", "mu_star_conf", "sigma", "mu")}
+    si = sobol.analyze(problem, y, calc_second_order=False, conf_level=conf_level, num_resamples=num_resamples,
+                       seed=seed)
+    return {k: np.asarray(si[k], float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+
+
+def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0.5, conf_level: float = 0.95,
+            num_resamples: int = 1000, seed: int = 0) -> xr.Dataset:
+    """The indices of every metric at every time (default: the last saved time) over the design's parameters.
+
+    A metric with a failed or missing run is left NaN for that time (the
+    estimators need every sample); ``n_failed`` says how many runs were missing.
+    """
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    design = _design(manifest, folder)
+    if times is None:
+        first = next(r for r in manifest["runs"] if run_path(folder, r["run_id"]).is_file())
+        with open_run(run_path(folder, first["run_id"])) as ds:
+            times = [float(ds["time"].values[-1])]
+    values = sample_values(folder, list(metrics), list(times), threshold)
+    names = design["problem"]["names"]
+    kinds = ("mu_star", "mu_star_conf", "sigma", "mu") if design["kind"] == "morris" else ("S1", "S1_conf", "ST",
+                                                                                        "ST_conf")
+    data = {k: np.full((len(metrics), len(times), len(names)), np.nan) for k in kinds}
+    n_failed = np.zeros((len(metrics), len(times)), int)
+    for m in range(len(metrics)):
+        for k in range(len(times)):
+            y = values.values[m, k]
+            n_failed[m, k] = int(np.count_nonzero(~np.isfinite(y)))
+            if n_failed[m, k]:
+                continue
+            for name, v in indices(design, y, conf_level=conf_level, num_resamples=num_resamples, seed=seed).items():
+                data[name][m, k] = v
+    coords = {"metric": list(metrics), "time": np.asarray(times, float), "parameter": names}
+    ds = xr.Dataset({k: (("metric", "time", "parameter"), v, {"long_name": INDEX_TEXT[k]}) for k, v in data.items()},
+                    coords=coords)
+    ds["n_failed"] = (("metric", "time"), n_failed, {"long_name": "samples without a value (failed or missing runs)"})
+    ds["value"] = values.assign_attrs(long_name="the metric per sample")
+    ds.attrs.update({"design": design["kind"], "samples": design["samples"], "conf_level": conf_level,
+                     "num_resamples": num_resamples, "experiment": manifest["experiment"],
+                     "bounds": str(dict(zip(names, design["problem"]["bounds"]))),
+                     "scales": " ".join(r["scale"] for r in design["ranges"])})
+    return ds
+
+
+def write(ds: xr.Dataset, folder) -> Path:
+    """``analysis/sensitivity.nc`` in the folder, atomically."""
+    return write_run(ds, analysis_path(folder, TABLE_NAME))

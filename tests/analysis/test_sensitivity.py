@@ -1,0 +1,207 @@
+"""Sampling designs end to end: reproducible designs, clean errors, and SALib's indices through the runner.
+
+A test-only fake model (``simulate.run`` replaced) makes each run's output an
+analytic function of its sampled parameters, so the indices have exact or
+known values: a linear function's Morris mu* is |coefficient| x range with
+sigma = 0 exactly; the Ishigami function's Sobol indices are known in closed form.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from angio_sweep.analysis import sensitivity
+from angio_sweep.api import open_sweep
+from angio_sweep.config.experiment import load_experiment
+from angio_sweep.config.messages import ConfigError
+from angio_sweep.sweep.runner import SweepOptions, run_sweep
+
+HEAD = """
+[experiment]
+name = "design"
+scene = "tumour"
+seed = 3
+[grid]
+shape = [16, 16]
+[time]
+t_end = 0.004
+"""
+
+
+def write(tmp_path, sweep: str, name: str = "design.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(HEAD + sweep))
+    return path
+
+
+MORRIS = """
+[sweep]
+design = "morris"
+samples = 6
+[[sweep.ranges]]
+key = "params.a1"
+bounds = [0.0, 2.0]
+[[sweep.ranges]]
+key = "params.a2"
+bounds = [0.0, 10.0]
+[[sweep.ranges]]
+key = "params.a3"
+bounds = [1.0, 3.0]
+"""
+
+
+def fake_model(function):
+    """A ``simulate.run`` stand-in whose 'mass' is ``function(a1, a2, a3)`` at every snapshot."""
+
+    def run(config, progress=None):
+        n = config.time.steps
+        for step in range(n):
+            if progress is not None:
+                progress(step, n)
+        p = config.params
+        y = float(function(p.a1, p.a2, p.a3))
+        ds = xr.Dataset({"mass": ("time", [y, y]), "step": ("time", np.array([0, n]))},
+                        coords={"time": [0.0, config.time.t_end]})
+        ds.attrs.update(status="completed", config_json=config.to_json(), wall_time=0.0, steps_taken=n,
+                        name=config.name)
+        return ds
+
+    return run
+
+
+def run_design(path, out, monkeypatch, function):
+    monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(function))
+    return run_sweep(load_experiment(path), SweepOptions(out_dir=out, mode="serial", quiet=True))
+
+
+def test_a_design_reproduces_with_its_seed_and_changes_with_another(tmp_path):
+    first = load_experiment(write(tmp_path, MORRIS)).sweep
+    again = load_experiment(write(tmp_path, MORRIS, "again.toml")).sweep
+    other = load_experiment(write(tmp_path, MORRIS.replace('design = "morris"', 'design = "morris"\nseed = 9'),
+                                  "other.toml")).sweep
+    assert first.design["rows"] == again.design["rows"]
+    assert [r.run_id for r in first.runs] == [r.run_id for r in again.runs]
+    assert first.design["rows"] != other.design["rows"]
+    assert len(first.runs) == 6 * (3 + 1) and first.dims == ("sample",)
+    assert set(first.coordinates) == {"a1", "a2", "a3"}
+    assert all(r.config.seed == 3 for r in first.runs)  # common random numbers: one seed for every sample
+
+
+def test_a_log_range_samples_in_log_space_and_defaults_come_from_the_parameter_table(tmp_path):
+    text = """
+[sweep]
+design = "lhs"
+samples = 40
+[[sweep.ranges]]
+key = "params.mu"
+scale = "log"
+"""
+    sweep = load_experiment(write(tmp_path, text)).sweep
+    mu = np.array(sweep.coordinates["mu"])
+    assert mu.min() >= 1.0 and mu.max() <= 100.0  # the table's sampling range of mu
+    # Latin hypercube in log10(mu): exactly one sample in each of the 40 equal log strata
+    strata = np.floor(np.log10(mu) / 2 * 40).astype(int)
+    assert sorted(strata.tolist()) == list(range(40))
+
+
+@pytest.mark.parametrize(("sweep", "expected"), [
+    ('[sweep]\ndesign = "morris"\nsamples = 4\n', "'sweep.ranges': expected at least one [[sweep.ranges]]"),
+    ('[sweep]\ndesign = "morriss"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\n',
+     "'sweep.design': expected one of lhs, morris, sobol, got 'morriss'"),
+    ('[sweep]\ndesign = "morris"\nsamples = 0\n[[sweep.ranges]]\nkey = "params.mu"\n',
+     "'sweep.samples': expected an integer >= 1, got 0"),
+    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.muu"\n',
+     "did you mean 'mu'?"),
+    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [5.0, 1.0]\n',
+     "'sweep.ranges[0].bounds': expected low < high, got [5.0, 1.0]"),
+    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [0.0, 1.0]\n'
+     'scale = "log"\n', "a log scale needs low > 0"),
+    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "vegf.amplitude"\n',
+     "'sweep.ranges[0].bounds' is required for 'vegf.amplitude'"),
+    ('[sweep]\ndesign = "sobol"\nsamples = 6\n[[sweep.ranges]]\nkey = "params.mu"\n',
+     "wants a power of 2"),
+    ('[sweep]\ndesign = "morris"\nsamples = 4\nreplicates = 2\n[[sweep.ranges]]\nkey = "params.mu"\n',
+     "unknown key 'sweep.replicates'"),
+    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\n[[sweep.ranges]]\n'
+     'key = "params.mu"\n', "conflicts with 'params.mu'"),
+    ('[sweep]\ndesign = "lhs"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.alpha"\nbounds = [0.5, 2.0]\n',
+     "'params.alpha': expected a number in [0, 1]"),
+])
+def test_bad_designs_are_clean_errors_naming_the_file_and_key(tmp_path, sweep, expected):
+    path = write(tmp_path, sweep)
+    with pytest.raises(ConfigError) as err:
+        load_experiment(path)
+    assert str(err.value).startswith(str(path)) and expected in str(err.value), str(err.value)
+
+
+def test_morris_through_the_pipeline_gives_exact_effects_of_a_linear_model(tmp_path, monkeypatch):
+    """y = 3 a1 - a2 + 0 a3: every elementary effect is exact, so mu* = |c| (hi - lo) and sigma = 0."""
+    path = write(tmp_path, MORRIS)
+    result = run_design(path, tmp_path / "out", monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    assert {o.status for o in result.outcomes} == {"completed"}
+    ds = open_sweep(tmp_path / "out")
+    assert ds.sizes["sample"] == 24 and {"a1", "a2", "a3"} <= set(ds.coords)
+    np.testing.assert_allclose(ds["mass"].isel(time=-1), 3 * ds["a1"] - ds["a2"], rtol=1e-12)
+    table = sensitivity.analyse(tmp_path / "out", metrics=["mass"])
+    mu_star = table["mu_star"].sel(metric="mass").isel(time=0)
+    np.testing.assert_allclose(mu_star.sel(parameter=["a1", "a2", "a3"]), [3 * 2.0, 1 * 10.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(table["sigma"].sel(metric="mass").isel(time=0), 0.0, atol=1e-9)
+    np.testing.assert_allclose(table["mu"].sel(metric="mass", parameter="a2").isel(time=0), -10.0, atol=1e-9)
+    sensitivity.write(table, tmp_path / "out")
+    assert (tmp_path / "out" / "analysis" / "sensitivity.nc").is_file()
+
+
+def test_a_design_without_an_estimator_says_so(tmp_path, monkeypatch):
+    path = write(tmp_path, MORRIS.replace('design = "morris"', 'design = "lhs"'))
+    run_design(path, tmp_path / "out", monkeypatch, lambda a1, a2, a3: a1)
+    with pytest.raises(ValueError, match="Latin hypercube samples explore"):
+        sensitivity.analyse(tmp_path / "out", metrics=["mass"])
+
+
+ISHIGAMI = """
+[sweep]
+design = "sobol"
+samples = 128
+[[sweep.ranges]]
+key = "params.a1"
+bounds = [0.0, 6.283185307179586]
+[[sweep.ranges]]
+key = "params.a2"
+bounds = [0.0, 6.283185307179586]
+[[sweep.ranges]]
+key = "params.a3"
+bounds = [0.0, 6.283185307179586]
+"""
+
+
+def ishigami(a1, a2, a3, a=7.0, b=0.1):
+    x1, x2, x3 = a1 - math.pi, a2 - math.pi, a3 - math.pi  # sampled on [0, 2 pi]: the function's [-pi, pi]
+    return math.sin(x1) + a * math.sin(x2) ** 2 + b * x3**4 * math.sin(x1)
+
+
+def ishigami_indices(a=7.0, b=0.1):
+    """The closed-form first- and total-order indices of the Ishigami function."""
+    pi = math.pi
+    v1 = 0.5 * (1 + b * pi**4 / 5) ** 2
+    v2 = a**2 / 8
+    v13 = b**2 * pi**8 * 8 / 225
+    var = v1 + v2 + v13
+    return np.array([v1, v2, 0.0]) / var, np.array([v1 + v13, v2, v13]) / var
+
+
+@pytest.mark.slow
+def test_sobol_indices_of_the_ishigami_function_through_the_pipeline(tmp_path, monkeypatch):
+    path = write(tmp_path, ISHIGAMI)
+    result = run_design(path, tmp_path / "out", monkeypatch, ishigami)
+    assert len(result.outcomes) == 128 * (3 + 2)
+    table = sensitivity.analyse(tmp_path / "out", metrics=["mass"], num_resamples=500).sel(metric="mass").isel(time=0)
+    s1, st = ishigami_indices()
+    # the bootstrap half-widths are 1.96 standard errors: 3 of them leave a false failure below 1e-8 per index
+    for name, exact in (("S1", s1), ("ST", st)):
+        error = np.abs(table[name].values - exact)
+        assert np.all(error <= 3 * table[f"{name}_conf"].values + 1e-3), (name, table[name].values, exact)
