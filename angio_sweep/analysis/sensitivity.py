@@ -19,8 +19,12 @@ import xarray as xr
 
 from ..sweep.storage import analysis_path, open_run, read_manifest, run_path, write_run
 
+# the scalar metrics of analysis.metrics.compute_metrics (one value per run and time)
+SCALAR_METRICS = ("vessel_area", "vessel_area_growth", "vessel_length", "branch_points", "vessel_segments",
+                  "leading_x", "mean_x", "path_speed", "mean_pairwise_distance", "radius_of_gyration",
+                  "mean_distance_to_point", "mean_speed")
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "leading_x", "mean_x", "radius_of_gyration",
-                   "mean_distance_to")
+                   "mean_distance_to_point")
 TABLE_NAME = "sensitivity.nc"
 INDEX_TEXT = {
     "mu_star": "Morris mu*: mean absolute elementary effect", "mu_star_conf": "bootstrap half-width of mu*",
@@ -66,15 +70,16 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
         with open_run(path) as ds:
             if ds.attrs.get("status") != "completed":
                 continue
+            unknown = [n for n in names if n not in ds.data_vars and n not in SCALAR_METRICS]
+            if unknown:
+                raise ValueError(f"unknown metric {unknown[0]!r}; expected one of {', '.join(SCALAR_METRICS)}, or a "
+                                 f"per-snapshot variable of the run files ({', '.join(map(str, ds.data_vars))})")
             for m, name in enumerate(names):
                 if name in ds.data_vars:
                     da = ds[name].load()
                 else:
                     if cache is None:
                         cache = metric_defs.cached_metrics(folder, threshold)
-                    if name not in cache:
-                        raise ValueError(f"unknown metric {name!r}; expected a metric ({', '.join(cache.data_vars)}) "
-                                         f"or a variable of the run files")
                     da = cache[name].sel(run=rid)
                 for k, t in enumerate(times):
                     out[m, k, s] = _at(da, t)

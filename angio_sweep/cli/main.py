@@ -396,6 +396,52 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return _cmd_run(args)
 
 
+def _sensitivity_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..analysis.sensitivity import DEFAULT_METRICS
+
+    parser.add_argument("target", type=Path, metavar="DIR", help="the results folder of a morris or sobol design")
+    parser.add_argument("--metric", dest="metrics", action="extend", nargs="+", metavar="NAME",
+                        help=f"metrics or per-snapshot run variables (default: {', '.join(DEFAULT_METRICS)})")
+    parser.add_argument("--time", dest="times", type=float, action="extend", nargs="+", metavar="T",
+                        help="saved times at which to take them (default: the last saved time)")
+    parser.add_argument("--resamples", type=int, default=1000, metavar="N",
+                        help="bootstrap resamples of the confidence intervals (default 1000)")
+
+
+@subcommand("sensitivity", "Sensitivity indices of a finished sampling design (Morris mu*/sigma or Sobol S1/ST, "
+            "with bootstrap confidence intervals) for each metric: a table in <DIR>/analysis/sensitivity.nc, "
+            "charts in <DIR>/figures/, and the parameters ranked.", _sensitivity_arguments)
+def _cmd_sensitivity(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..analysis import sensitivity
+    from ..plotting.sensitivity import chart_sensitivity
+    from ..sweep.storage import FIGURES_DIR
+
+    try:
+        table = sensitivity.analyse(args.target, metrics=args.metrics or sensitivity.DEFAULT_METRICS,
+                                    times=args.times, num_resamples=args.resamples)
+    except (FileNotFoundError, ValueError) as err:
+        raise InputError(str(err)) from None
+    path = sensitivity.write(table, args.target)
+    charts = chart_sensitivity(table, args.target / FIGURES_DIR)
+    key, conf = ("mu_star", "mu_star_conf") if table.attrs["design"] == "morris" else ("ST", "ST_conf")
+    print(f"{args.target}/: {table.attrs['design']} design, {table.sizes['sample']} samples -> {path}")
+    for metric in table["metric"].values.tolist():
+        for t in table["time"].values.tolist():
+            sel = table.sel(metric=metric, time=t)
+            if int(sel["n_failed"]) or not np.isfinite(sel[key].values).any():
+                print(f"  {metric} at t = {t:g}: no indices ({int(sel['n_failed'])} runs without a value)")
+                continue
+            order = np.argsort(-sel[key].values)
+            ranked = ", ".join(f"{sel['parameter'].values[i]} {sel[key].values[i]:.3g} +- {sel[conf].values[i]:.2g}"
+                               for i in order)
+            print(f"  {metric} at t = {t:g}, by {key}: {ranked}")
+    for chart in charts:
+        print(f"  {chart}")
+    return EXIT_OK
+
+
 def _passthrough_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of the command")
 

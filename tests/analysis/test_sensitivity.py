@@ -205,3 +205,16 @@ def test_sobol_indices_of_the_ishigami_function_through_the_pipeline(tmp_path, m
     for name, exact in (("S1", s1), ("ST", st)):
         error = np.abs(table[name].values - exact)
         assert np.all(error <= 3 * table[f"{name}_conf"].values + 1e-3), (name, table[name].values, exact)
+
+
+def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_path, monkeypatch, capsys):
+    from angio_sweep.cli import main as cli
+
+    run_design(write(tmp_path, MORRIS), tmp_path / "out", monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    assert cli.main(["sensitivity", str(tmp_path / "out"), "--metric", "mass"]) == 0
+    out = capsys.readouterr().out
+    assert "mass at t = 0.004, by mu_star: a2 10 +- 0, a1 6 +- 0, a3 0 +- 0" in out
+    png = tmp_path / "out" / "figures" / "sensitivity_mass_t0.004.png"
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert cli.main(["sensitivity", str(tmp_path / "out"), "--metric", "vessel_areaa"]) == 2
+    assert "unknown metric 'vessel_areaa'" in capsys.readouterr().err
