@@ -12,7 +12,7 @@ from ._common import new_figure, save
 
 def _title(table: xr.Dataset, metric: str, t: float) -> str:
     n = table.sizes.get("sample", 0)
-    return (f"{metric} at t = {t:g}: {table.attrs["design"]} design, {n} samples, {table.attrs["experiment"]}\n"
+    return (f"{metric} at t = {t:g}: {table.attrs['design']} design, {n} samples, {table.attrs['experiment']}\n"
             f"bars: {100 * table.attrs['conf_level']:g} % bootstrap intervals ({table.attrs['num_resamples']} "
             f"resamples)")
 
