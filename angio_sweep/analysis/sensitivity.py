@@ -18,11 +18,8 @@ import numpy as np
 import xarray as xr
 
 from ..sweep.storage import analysis_path, open_run, read_manifest, run_path, write_run
+from .scalars import check_names, value_at
 
-# the scalar metrics of analysis.metrics.compute_metrics (one value per run and time)
-SCALAR_METRICS = ("vessel_area", "vessel_area_growth", "vessel_length", "branch_points", "vessel_segments",
-                  "leading_x", "mean_x", "path_speed", "mean_pairwise_distance", "radius_of_gyration",
-                  "mean_distance_to_point", "mean_speed")
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "leading_x", "mean_x", "radius_of_gyration",
                    "mean_distance_to_point")
 TABLE_NAME = "sensitivity.nc"
@@ -45,15 +42,6 @@ def _design(manifest: dict, folder) -> dict:
     return design
 
 
-def _at(da: xr.DataArray, t: float) -> float:
-    tdim = next(d for d in da.dims if d in ("time", "cell_time"))
-    times = da[tdim].values
-    k = int(np.argmin(np.abs(times - t)))
-    if abs(times[k] - t) > 1e-6 * max(1.0, abs(t)):
-        raise ValueError(f"no snapshot at t = {t:g} (saved times from {times[0]:g} to {times[-1]:g})")
-    return float(da.isel({tdim: k}).values)
-
-
 def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
     """One value per (metric, time, sample): NaN where the run failed or is missing."""
     from . import metrics as metric_defs
@@ -70,10 +58,7 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
         with open_run(path) as ds:
             if ds.attrs.get("status") != "completed":
                 continue
-            unknown = [n for n in names if n not in ds.data_vars and n not in SCALAR_METRICS]
-            if unknown:
-                raise ValueError(f"unknown metric {unknown[0]!r}; expected one of {', '.join(SCALAR_METRICS)}, or a "
-                                 f"per-snapshot variable of the run files ({', '.join(map(str, ds.data_vars))})")
+            check_names(names, ds.data_vars)
             for m, name in enumerate(names):
                 if name in ds.data_vars:
                     da = ds[name].load()
@@ -82,7 +67,7 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
                         cache = metric_defs.cached_metrics(folder, threshold)
                     da = cache[name].sel(run=rid)
                 for k, t in enumerate(times):
-                    out[m, k, s] = _at(da, t)
+                    out[m, k, s] = value_at(da, t)
     return xr.DataArray(out, dims=("metric", "time", "sample"),
                         coords={"metric": list(names), "time": np.asarray(times, float), "sample": np.arange(len(ids))})
 

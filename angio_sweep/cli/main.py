@@ -134,6 +134,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     options = SweepOptions(out_dir=args.out, mode=mode, workers=args.workers, scheduler=args.scheduler,
                            retry_failed=args.retry_failed, overwrite=args.overwrite,
                            stale_after=args.claim_timeout, quiet=args.quiet)
+    if experiment.explore is not None:
+        return _explore(experiment, options, args.quiet)
     try:
         result = run_sweep(experiment, options)
     except BackendError as err:
@@ -149,6 +151,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _analyse_study(experiment.study, result.folder, quiet=args.quiet)
     # in a study a failed run is a measurement (where a method blows up); only a run with no result is a failure
     return EXIT_RUN_FAILED if any(o.status == "error" for o in result.outcomes) else EXIT_OK
+
+
+def _explore(experiment, options, quiet: bool) -> int:
+    """An [explore] file: rounds of probes through the runner until every search has converged or stopped."""
+    from ..analysis.scalars import run_values
+    from ..sweep.backends import BackendError
+    from ..sweep.explore import explore
+    from ..sweep.runner import run_sweep
+
+    search = experiment.explore
+
+    def values_of(folder, run_id):
+        values = run_values(folder, run_id, [search.metric], [search.time])
+        return None if values is None else float(values[0, 0])
+
+    try:
+        table, path = explore(experiment, options, run_sweep, values_of)
+    except BackendError as err:
+        raise InputError(str(err)) from None
+    except ValueError as err:  # an unknown metric or time, found at the first probe
+        raise InputError(f"{experiment.path}: 'explore': {err}") from None
+    if not quiet:
+        print(f"{experiment.name}: {search.key} where {search.metric} at t = {search.time:g} crosses "
+              f"{search.level:g} -> {path}")
+        for i, label in enumerate(table["search"].values.tolist()):
+            row = table.isel(search=i)
+            where = f"{search.over_key} = {label}: " if search.over_key else ""
+            if str(row["outcome"].values) == "converged":
+                print(f"  {where}{float(row['threshold']):.4g} (bracket [{float(row['low']):.4g}, "
+                      f"{float(row['high']):.4g}], {int(row['probes'])} probes)")
+            else:
+                print(f"  {where}{row['outcome'].values} (bracket [{float(row['low']):.4g}, {float(row['high']):.4g}],"
+                      f" {int(row['probes'])} probes)")
+    return EXIT_OK
 
 
 def _analyse_study(study, folder: Path, quiet: bool = False, charts_only: bool = False) -> None:

@@ -32,13 +32,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..sweep.designs import expand_design, parse_design
+from ..sweep.explore import Explorer, Search, check_probes, parse_explore
 from ..sweep.plan import Sweep, expand, parse_sweep
 from ..sweep.study import Study, study_from_section
 from .scenes import merge_overrides, scene_defaults, scene_names
 from .schema import CONFIG_SECTIONS, RunConfig
 from .messages import ConfigError
 
-SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study")
+SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study", "explore")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 RESULTS_ROOT = Path("results")
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
@@ -61,6 +62,7 @@ class Experiment:
     scene: str
     sweep: Sweep
     study: Study | None = None
+    explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
 
     @property
     def runs(self) -> list[RunConfig]:
@@ -199,9 +201,27 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
         raise ConfigError(problems, source)
     common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
               "scene": header["scene"]}
+    designs = [s for s in ("sweep", "study", "explore") if s in document]
+    if len(designs) > 1:
+        raise ConfigError([f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
+                           f"study or a search; put the others in files of their own"], source)
     if "study" in document:
         study = study_from_section(document, _base(header, document), header, path, text)
         return Experiment(**common, sweep=study.sweep(), study=study)
+    if "explore" in document:
+        try:
+            search = parse_explore(document["explore"], _base(header, document), header.get("seed", 0))
+            check_probes(search)
+        except ConfigError as err:
+            raise ConfigError(err.problems, source) from None
+        first = Explorer(None, search, None, None, None)
+        for i in range(len(search.over_values)):
+            for value in search.bracket:
+                for rep in range(search.replicates):
+                    first._point(i, search.to_scale(value), rep)
+        from ..sweep.plan import points_sweep
+
+        return Experiment(**common, sweep=points_sweep("probe", first.points), explore=search)
     return Experiment(**common, sweep=_sweep(header, document, source))
 
 

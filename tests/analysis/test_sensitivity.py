@@ -218,3 +218,69 @@ def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_pa
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert cli.main(["sensitivity", str(tmp_path / "out"), "--metric", "vessel_areaa"]) == 2
     assert "unknown metric 'vessel_areaa'" in capsys.readouterr().err
+
+
+EXPLORE = """
+[explore]
+metric = "mass"
+level = 4.0
+key = "params.a1"
+bracket = [1.0, 100.0]
+scale = "log"
+tol = 0.01
+replicates = 2
+[[explore.over]]
+key = "params.a2"
+values = [1.0, 2.0]
+"""
+
+
+def test_bisection_finds_a_known_threshold_and_refining_reuses_every_probe(tmp_path, monkeypatch, capsys):
+    """mass = a1 * a2: the level 4 is crossed at a1 = 4 / a2, i.e. 4 and 2; found within the log tolerance."""
+    from angio_sweep.cli import main as cli
+    from angio_sweep.sweep.runlog import read_log
+
+    monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
+    path = write(tmp_path, EXPLORE)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out), "--serial", "--quiet"]) == 0
+    table = xr.open_dataset(out / "analysis" / "explore.nc").load()
+    assert table["outcome"].values.tolist() == ["converged", "converged"]
+    for threshold, low, high, exact in zip(table["threshold"].values, table["low"].values, table["high"].values,
+                                           (4.0, 2.0)):
+        assert low <= exact <= high and math.log10(high / low) <= 0.01
+        assert abs(math.log10(threshold / exact)) <= 0.005  # the bracket's midpoint: half the tolerance
+    started = sum(e["event"] == "start" for e in read_log(out))
+    # refining the tolerance walks the same midpoints first: only the new ones run
+    refined = tmp_path / "refined.toml"
+    refined.write_text(path.read_text().replace("tol = 0.01", "tol = 0.002"))
+    assert cli.main(["run", str(refined), "--out", str(out), "--serial", "--quiet"]) == 0
+    new = sum(e["event"] == "start" for e in read_log(out)) - started
+    assert 0 < new <= 2 * 2 * 3  # 2 searches x 2 replicates x at most 3 more halvings (log2(0.01/0.002) < 3)
+
+
+def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
+    from angio_sweep.cli import main as cli
+
+    monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
+    path = write(tmp_path, EXPLORE.replace("level = 4.0", "level = 1000.0"))
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--serial", "--quiet"]) == 0
+    table = xr.open_dataset(tmp_path / "out" / "analysis" / "explore.nc").load()
+    assert table["outcome"].values.tolist() == ["no crossing", "no crossing"]
+
+
+@pytest.mark.parametrize(("old", "new", "expected"), [
+    ('key = "params.a1"', 'key = "params.a11"', "'explore.key'"),
+    ("bracket = [1.0, 100.0]", "bracket = [100.0, 1.0]", "'explore.bracket': expected [low, high] with low < high"),
+    ("bracket = [1.0, 100.0]", "bracket = [0.0, 100.0]", "a log scale needs low > 0"),
+    ("tol = 0.01", "tol = -1", "'explore.tol': expected a number > 0"),
+    ('metric = "mass"', 'metric = "mass"\nlevels = 3', "unknown key 'explore.levels' (did you mean 'level'?)"),
+    ('key = "params.a2"', 'key = "params.a1"', "conflicts with explore.key 'params.a1'"),
+    ('bracket = [1.0, 100.0]\nscale = "log"', 'bracket = [-5.0, 100.0]\nscale = "linear"',
+     "'params.a1': expected a number in [0, inf), got -5.0 (probe params.a1 = -5"),
+])
+def test_bad_searches_are_clean_errors(tmp_path, old, new, expected):
+    path = write(tmp_path, EXPLORE.replace(old, new))
+    with pytest.raises(ConfigError) as err:
+        load_experiment(path)
+    assert str(err.value).startswith(str(path)) and expected in str(err.value), str(err.value)
