@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, __file__.rsplit('/', 1)[0])
-from angio_sweep import simulate
+from angio_sweep.model import simulate
 from angio_sweep.api import resolve_scene
-from angio_sweep.metrics import vessel_area
-from angio_sweep.storage import read_run, write_run
-from angio_sweep.studies.errors import common_grid
+from angio_sweep.analysis.metrics import vessel_area
+from angio_sweep.sweep.storage import read_run, write_run
+from angio_sweep.analysis.errors import common_grid
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "disc"
 PARAM_KEYS = {"M", "mu", "a2", "a1", "D", "a5"}
