@@ -156,8 +156,10 @@ DESCRIPTION = ("Measure the paper's qualitative claims (section 4) on its scenes
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grids", type=int, nargs="+", default=[128, 256])
-    parser.add_argument("--t-end", type=float, default=30.0)
+    parser.add_argument("--grids", type=int, nargs="+", default=[128, 256], metavar="N",
+                        help="grid sizes n (n x n on the paper's domain) at which to measure (default: 128 256)")
+    parser.add_argument("--t-end", type=float, default=30.0, metavar="T",
+                        help="end time of the scenes' runs (default 30, the paper's)")
     parser.add_argument("--json", help="also write the table to this JSON file")
 
 

@@ -172,10 +172,13 @@ DESCRIPTION = ("Benchmark the simulator: the tumour scene to t = 30 on 256 x 256
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grids", type=int, nargs="+", default=[256, 512])
-    parser.add_argument("--t-end", type=float, default=30.0)
-    parser.add_argument("--baseline-steps", type=int, default=20, help="cell steps of the timed py-pde run")
-    parser.add_argument("--skip-baseline", action="store_true")
+    parser.add_argument("--grids", type=int, nargs="+", default=[256, 512], metavar="N",
+                        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512)")
+    parser.add_argument("--t-end", type=float, default=30.0, metavar="T",
+                        help="end time of the timed runs (default 30, the paper's)")
+    parser.add_argument("--baseline-steps", type=int, default=20, metavar="STEPS",
+                        help="cell steps of the timed py-pde run, extrapolated to the whole run (default 20)")
+    parser.add_argument("--skip-baseline", action="store_true", help="time this project's stepper only")
     parser.add_argument("--reductions", type=float, metavar="T_END",
                         help="instead: time and error of each reduction on runs to T_END (on the first grid)")
     parser.add_argument("--json", help="also write the figures to this JSON file")

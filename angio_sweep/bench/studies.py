@@ -35,8 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.workprecision import TABLE_NAME, read_table, rows_where, time_at_error, value_at
+from ..sweep.storage import ANALYSIS_DIR
 
-DEFAULT_DATA = Path("results") / "wp-tumour" / TABLE_NAME
+DEFAULT_DATA = Path("results") / "wp-tumour" / ANALYSIS_DIR / TABLE_NAME
 FINE_DIR = Path("results") / "bench-fine"
 
 
@@ -304,11 +305,15 @@ def _euler_dt_max(dx: float) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m angio_sweep.bench.studies", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m angio_sweep.bench.studies",
+                                description="Benchmark figures from a work-precision study's table: the time each "
+                                            "method needs to reach an error, the ratios at equal error, and "
+                                            "(--fine) the 1000 x 1000 run.")
     p.add_argument("--data", default=str(DEFAULT_DATA), help=f"work-precision table (default {DEFAULT_DATA})")
-    p.add_argument("--measure", default="field_l2")
+    p.add_argument("--measure", default="field_l2", help="error measure (default field_l2: f, RMS)")
     p.add_argument("--time", type=float, help="error time (default: the study's t_end)")
-    p.add_argument("--targets", type=float, nargs="+", default=[1e-2, 1e-3])
+    p.add_argument("--targets", type=float, nargs="+", default=[1e-2, 1e-3], metavar="ERR",
+                   help="error levels at which to compare the methods (default: 1e-2 1e-3)")
     p.add_argument("--total", action="store_true", help="total error (vs the study's reference) instead of time error")
     p.add_argument("--grids", nargs="+", help="grids to report, e.g. 256x256 (default: all method grids)")
     p.add_argument("--cost", choices=["wall", "cpu", "both"], default="both",
@@ -318,8 +323,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lower-bound-grids", type=int, nargs="*", default=[512],
                    help="grids for py-pde explicit Euler's lower bound (default 512)")
     p.add_argument("--fine", action="store_true", help="run the 1000 x 1000 scene (about half an hour)")
-    p.add_argument("--fine-n", type=int, default=1000)
-    p.add_argument("--fine-t-end", type=float, default=30.0)
+    p.add_argument("--fine-n", type=int, default=1000, metavar="N", help="grid of the --fine run (default 1000)")
+    p.add_argument("--fine-t-end", type=float, default=30.0, metavar="T", help="end time of the --fine run")
     p.add_argument("--json", help="also write the figures to this JSON file")
     return p
 
