@@ -160,8 +160,12 @@ def _report(r: dict, cold: float) -> str:
                      f"{0.002 / b['substeps']:.3g}): {b['steps_per_s']:.2f} cell steps/s, compile {b['compile']:.1f} s")
         lines.append(f"    whole run EXTRAPOLATED from {b['steps']} steps: {b['extrapolated_wall'] / 60:.1f} min "
                      f"[{b['status']}]")
+        ours_stepping = ours["solver"] + ours["tracker"]
         lines.append(f"  => speed-up at equal steps: {ours['steps_per_s'] / b['steps_per_s']:.0f}x; "
-                     f"whole run: {b['extrapolated_wall'] / ours['wall']:.0f}x")
+                     f"whole run, stepping only (no compilation on either side): "
+                     f"{b['per_step'] * steps / ours_stepping:.0f}x; "
+                     f"with each side's compilation (ours cold, {cold:.1f} s): "
+                     f"{b['extrapolated_wall'] / (ours['wall'] + cold):.0f}x")
     return "\n".join(lines)
 
 
