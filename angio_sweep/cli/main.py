@@ -525,6 +525,9 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 def _cmd_show(args: argparse.Namespace) -> int:
     from ..sweep.storage import open_run
 
+    if args.file.is_dir():
+        raise InputError(f"{args.file}: a folder, not a result file; 'angio-sweep status {args.file}' shows a "
+                         f"results folder, 'angio-sweep show {args.file}/<run id>.nc' one of its runs")
     try:
         with open_run(args.file) as ds:
             print(ds)
