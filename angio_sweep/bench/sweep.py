@@ -37,7 +37,7 @@ import time
 import tomllib
 from pathlib import Path
 
-PAPER_SWEEP = Path(__file__).resolve().parents[1] / "experiments" / "paper-sweep.toml"
+PAPER_SWEEP = Path(__file__).resolve().parents[2] / "experiments" / "paper-sweep.toml"
 PAPER_GRID, PAPER_T_END, PAPER_REPLICATES = 256, 30.0, 3
 
 
