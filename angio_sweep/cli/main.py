@@ -185,12 +185,15 @@ def _print_run_summary(result) -> None:
                             parser.add_argument("--all", action="store_true", help="print every run's config")))
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ..config.experiment import load_experiment
+    from ..config.resources import memory_lines
 
     experiment = load_experiment(args.file)
     runs = experiment.sweep.unique_runs
     n = len(runs)
     print(f"{args.file}: valid, {n} run{'s' if n != 1 else ''} -> {experiment.output_dir()}/")
     for line in _axes_lines(experiment.sweep):
+        print(line)
+    for line in memory_lines(planned.config for planned in runs):
         print(line)
     shown = runs if args.all or n <= 3 else runs[:3]
     for i, planned in enumerate(shown, 1):

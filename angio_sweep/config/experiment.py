@@ -33,11 +33,17 @@ from pathlib import Path
 from ..sweep.plan import Sweep, expand, parse_sweep
 from ..sweep.study import Study, study_from_section
 from .scenes import merge_overrides, scene_defaults, scene_names
-from .schema import CONFIG_SECTIONS, RunConfig
+from .schema import CONFIG_SECTIONS, SEED_LIMIT, SEED_RANGE_TEXT, RunConfig
 from .messages import ConfigError
+from .resources import memory_problems
 
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
+# Reading limits, checked before parsing (size) and before validation (depth): an experiment file holds
+# settings, never data, and no setting nests deeper than a zipped axis of tables (~6 levels).
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 32
+MAX_DESCRIPTION = 2000
 RESULTS_ROOT = Path("results")
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
 _TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
@@ -76,10 +82,15 @@ def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
     """The text and TOML document of a ``kind`` file (experiment or study).
 
     Every failure is a ConfigError naming the file: missing, unreadable, not
-    UTF-8, or a TOML syntax error quoting tomllib's line/column and that line.
+    UTF-8, larger than MAX_FILE_BYTES (checked before parsing), nested deeper than
+    MAX_DEPTH, or a TOML syntax error quoting tomllib's line/column and that line.
     """
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as handle:  # read at most one byte past the limit: a huge file is never loaded
+            data = handle.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise ConfigError([_size_problem(path, kind)], str(path))
+        text = data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as read_text's universal newlines
     except FileNotFoundError:
         raise ConfigError([f"{kind} file not found"], str(path)) from None
     except UnicodeDecodeError as err:
@@ -87,7 +98,9 @@ def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
     except OSError as err:
         raise ConfigError([f"cannot read {kind} file: {err.strerror or err}"], str(path)) from None
     try:
-        return text, tomllib.loads(text)
+        document = tomllib.loads(text)
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ConfigError([_depth_text(kind)], str(path)) from None
     except tomllib.TOMLDecodeError as err:
         problem = f"TOML syntax error: {err}"
         where = _TOML_POSITION.search(str(err))
@@ -95,6 +108,40 @@ def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
         if where and 0 < int(where.group(1)) <= len(lines):
             problem += f"\n    {lines[int(where.group(1)) - 1].strip()}"
         raise ConfigError([problem], str(path)) from None
+    if problem := depth_problem(document, kind):
+        raise ConfigError([problem], str(path))
+    return text, document
+
+
+def _size_problem(path: Path, kind: str) -> str:
+    try:
+        size = f"{path.stat().st_size} bytes"
+    except OSError:
+        size = "more than that"
+    return (f"{kind} file too large: {size}; the limit is {MAX_FILE_BYTES} bytes (1 MiB), checked before "
+            f"parsing ({kind} files hold settings, not data)")
+
+
+def _depth_text(kind: str) -> str:
+    return (f"{kind} file nests arrays or tables more than {MAX_DEPTH} levels deep; the limit is {MAX_DEPTH} "
+            f"(no setting needs more than about 6)")
+
+
+def depth_problem(document, kind: str = "experiment") -> str | None:
+    """Why ``document`` nests too deeply (more than MAX_DEPTH tables/lists), or None; iterative, never recursing."""
+    stack = [(document, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, dict):
+            children = value.values()
+        elif isinstance(value, list):
+            children = value
+        else:
+            continue
+        if depth >= MAX_DEPTH:
+            return _depth_text(kind)
+        stack.extend((child, depth + 1) for child in children)
+    return None
 
 
 def _suggest(word: str, choices, fmt: str = "'{}'") -> str:
@@ -146,10 +193,14 @@ def _header_problems(header: dict) -> list[str]:
         elif problem := check(header[key]):
             problems.append(problem)
     seed = header.get("seed", 0)
-    if type(seed) is not int or seed < 0:
-        problems.append(f"'experiment.seed': expected an integer >= 0, got {seed!r}")
-    if not isinstance(header.get("description", ""), str):
-        problems.append(f"'experiment.description': expected a string, got {header['description']!r}")
+    if type(seed) is not int or not 0 <= seed < SEED_LIMIT:
+        problems.append(f"'experiment.seed': expected {SEED_RANGE_TEXT}, got {seed!r}")
+    description = header.get("description", "")
+    if not isinstance(description, str):
+        problems.append(f"'experiment.description': expected a string, got {description!r}")
+    elif len(description) > MAX_DESCRIPTION:
+        problems.append(f"'experiment.description': expected at most {MAX_DESCRIPTION} characters, got "
+                        f"{len(description)} (notes longer than that belong in a file next to the experiment)")
     return problems
 
 
@@ -185,6 +236,8 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     source = str(path)
     if not isinstance(document, dict):
         raise ConfigError([f"expected a TOML document (a table), got {type(document).__name__}"], source)
+    if problem := depth_problem(document):
+        raise ConfigError([problem], source)
     problems = _section_problems(document)
     header = document.get("experiment")
     if isinstance(header, dict):
@@ -200,7 +253,15 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
 
 
 def load_experiment(path) -> Experiment:
-    """Read and fully validate an experiment file (nothing runs, nothing is written)."""
+    """Read and fully validate an experiment file (nothing runs, nothing is written).
+
+    Also refuses runs that need more memory than this machine has (``resources``):
+    a check of where the file is loaded, so not part of ``experiment_from_document``,
+    which also reads back the experiments of results made elsewhere.
+    """
     path = Path(path)
     text, document = read_toml(path, "experiment")
-    return experiment_from_document(document, path, text)
+    experiment = experiment_from_document(document, path, text)
+    if problems := memory_problems(run.config for run in experiment.sweep.unique_runs):
+        raise ConfigError(problems, str(path))
+    return experiment

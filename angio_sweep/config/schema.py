@@ -19,6 +19,12 @@ from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
 from ..model.params import PARAMS
 
 
+# Seeds: numpy's SeedSequence takes any integer >= 0, but every result records its seed as a netCDF
+# attribute, which is a signed 64-bit integer at most.
+SEED_LIMIT = 2**63
+SEED_RANGE_TEXT = "an integer with 0 <= seed < 2**63 = 9223372036854775808 (results store it as a 64-bit integer)"
+
+
 def located(problems: list[tuple[str, str]]) -> ValueError:
     """A ValueError carrying several problems, each at a key path relative to the validated model.
 
@@ -263,6 +269,9 @@ class ChecksConfig(StrictModel):
     f_upper: float = 1.5
     check_every: int = Field(1, ge=1)
     energy_growth: float = Field(1e6, gt=1, description="fail when E exceeds this factor times max(|E0|, 1)")
+    q_max: float | None = Field(
+        None, gt=0, description="fail when a cell's |q| exceeds this; unset: 1000 times the largest |q| the model "
+                                "allows with these parameters (coupling.polarity_scale); inf: never")
 
 
 # Largest |z| on the negative real axis inside each scheme's stability region:
@@ -290,7 +299,7 @@ class RunConfig(StrictModel):
 
     name: str = Field(min_length=1)
     scene: str
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, description="0 <= seed < 2**63")
     params: ModelParams = Field(default_factory=ModelParams)  # type: ignore[valid-type]
     vegf: VegfConfig
     cells: CellsConfig
@@ -301,6 +310,13 @@ class RunConfig(StrictModel):
     output: OutputConfig = Field(default_factory=OutputConfig)
     checks: ChecksConfig = Field(default_factory=ChecksConfig)
     reductions: ReductionsConfig = Field(default_factory=ReductionsConfig)
+
+    @field_validator("seed")
+    @classmethod
+    def _seed_range(cls, value: int):
+        if not 0 <= value < SEED_LIMIT:
+            raise ValueError(f"expected {SEED_RANGE_TEXT}, got {value!r}")
+        return value
 
     @model_validator(mode="before")
     @classmethod

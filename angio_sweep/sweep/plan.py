@@ -53,7 +53,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config.schema import RunConfig
+from ..config.schema import SEED_LIMIT, RunConfig
 
 from ..config.messages import ConfigError, format_validation_error, model_members
 from ..config.scenes import merge_overrides
@@ -72,6 +72,8 @@ UNSWEEPABLE = {"name": "the experiment name is fixed by [experiment] name",
                "scene": "a scene sets many defaults; use one experiment file per scene",
                "seed": "use sweep.replicates or sweep.seeds for the seed axis"}
 MAX_RUNS = 100_000
+ZIP_HINT = ("; zipped axes are [[sweep.axes]] with keys = [...] (several keys varying together, "
+            "one list of values per point), not [[sweep.zip]]")
 _DIM_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
@@ -188,6 +190,12 @@ def run_id(config: RunConfig) -> str:
 def _suggest(word, choices) -> str:
     hint = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
     return f" (did you mean '{hint[0]}'?)" if hint else ""
+
+
+def _short(value, limit: int = 200) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a message never quotes a whole huge list)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 4] + " ..."
 
 
 def _canonical(value) -> str:
@@ -337,13 +345,18 @@ def _seed_axis(section: dict, base_seed: int) -> tuple[Axis | None, list[str]]:
         return None, ["'sweep': expected one of 'replicates' or 'seeds', got both"]
     if "replicates" in section:
         n = section["replicates"]
-        if type(n) is not int or n < 1:
-            return None, [f"'sweep.replicates': expected an integer >= 1, got {n!r}"]
+        if type(n) is not int or not 1 <= n <= MAX_RUNS:
+            return None, [f"'sweep.replicates': expected an integer in [1, {MAX_RUNS}], got {n!r}"]
+        if base_seed + n > SEED_LIMIT:
+            return None, [f"'sweep.replicates': the seeds experiment.seed + 0 .. {n - 1} = {base_seed} .. "
+                          f"{base_seed + n - 1} must stay below 2**63 (results store the seed as a 64-bit integer)"]
         seeds = [base_seed + i for i in range(n)]
     elif "seeds" in section:
         seeds = section["seeds"]
-        if not isinstance(seeds, list) or not seeds or any(type(s) is not int or s < 0 for s in seeds):
-            return None, [f"'sweep.seeds': expected a non-empty list of integers >= 0, got {seeds!r}"]
+        if not isinstance(seeds, list) or not seeds or any(type(s) is not int or not 0 <= s < SEED_LIMIT
+                                                           for s in seeds):
+            return None, [f"'sweep.seeds': expected a non-empty list of integers with 0 <= seed < 2**63 "
+                          f"(results store the seed as a 64-bit integer), got {_short(seeds)}"]
         if len(set(seeds)) != len(seeds):
             return None, [f"'sweep.seeds': expected distinct seeds, got {seeds}"]
     else:
@@ -367,7 +380,7 @@ def parse_sweep(section, base_seed: int = 0) -> tuple[Axis, ...]:
     if not isinstance(section, dict):
         raise ConfigError([f"'sweep' must be a table (a [sweep] section), got {section!r}"])
     problems = [f"unknown key 'sweep.{k}'{_suggest(k, SWEEP_KEYS)}; allowed keys here: {', '.join(SWEEP_KEYS)}"
-                for k in section if k not in SWEEP_KEYS]
+                + (ZIP_HINT if k == "zip" else "") for k in section if k not in SWEEP_KEYS]
     raw_axes = section.get("axes", [])
     if not isinstance(raw_axes, list):
         problems.append(f"'sweep.axes': expected a list of tables ([[sweep.axes]] sections), got {raw_axes!r}")

@@ -67,6 +67,17 @@ def test_validate_prints_runs_and_resolved_config(capsys):
         assert text in out
 
 
+def test_validate_prints_the_memory_estimate_of_each_run_class(tmp_path, capsys):
+    path = tmp_path / "grids.toml"
+    path.write_text(HEADER + '[[sweep.axes]]\nname = "n"\nkey = "grid.shape"\nvalues = [[64, 64], [512, 512]]\n'
+                    'labels = [64, 512]\n[sweep]\nreplicates = 2\n')
+    assert cli.main(["validate", str(path)]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  memory")]
+    assert len(lines) == 2  # one per grid, not one per run
+    assert lines[0].startswith("  memory   about 0.344 GiB per run (64 x 64 grid, 31 snapshots of f); this machine has")
+    assert lines[1].startswith("  memory   about 0.491 GiB per run (512 x 512 grid, 31 snapshots of f)")
+
+
 def test_params_and_scenes(capsys):
     assert cli.main(["params"]) == 0
     table = capsys.readouterr().out
@@ -180,13 +191,40 @@ MALFORMED = [
      'values = [[[32, 32]]]\nlabels = ["a"]\n', ["'sweep.axes[0].values[0]': expected a list of 2 values"]),
     ("axis-seed-key", HEADER + '[[sweep.axes]]\nname = "s"\nkey = "seed"\nvalues = [1, 2]\n',
      ["'seed' cannot be swept", "sweep.replicates"]),
-    ("replicates-zero", HEADER + "[sweep]\nreplicates = 0\n", ["'sweep.replicates': expected an integer >= 1, got 0"]),
+    ("replicates-zero", HEADER + "[sweep]\nreplicates = 0\n", ["'sweep.replicates': expected an integer in [1, 100000], got 0"]),
     ("replicates-and-seeds", HEADER + "[sweep]\nreplicates = 2\nseeds = [0, 1]\n",
      ["expected one of 'replicates' or 'seeds', got both"]),
     ("duplicate-runs", HEADER + '[params]\nM = 0.0\n[[sweep.axes]]\nname = "cg"\nkey = "stepper.cg_rtol"\n'
      'values = [1e-9, 1e-10]\n', ["duplicate runs: cg=1e-09 and cg=1e-10 resolve to the same configuration"]),
     ("axis-value-not-a-section", HEADER + '[[sweep.axes]]\nname = "m"\nkey = "params.mu.x"\nvalues = [1.0]\n',
      ["'params.mu' is a value, not a section"]),
+    # issue 11, inputs and faults: limits on what a file may hold, checked before parsing or validation
+    ("nested-arrays-recursion", HEADER + "[params]\nmu = " + "[" * 3000 + "]" * 3000 + "\n",
+     ["experiment file nests arrays or tables more than 32 levels deep; the limit is 32"]),
+    ("nested-inline-tables-recursion", HEADER + "[params]\nmu = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n",
+     ["experiment file nests arrays or tables more than 32 levels deep"]),
+    ("nested-arrays-40", HEADER + "[params]\nmu = " + "[" * 40 + "]" * 40 + "\n",
+     ["experiment file nests arrays or tables more than 32 levels deep"]),
+    ("file-too-large", HEADER + "[params]\n" + "".join(f"junk{i} = {i}\n" for i in range(90_000)),
+     ["experiment file too large: ", " bytes; the limit is 1048576 bytes (1 MiB), checked before parsing"]),
+    ("description-too-long", HEADER + 'description = "' + "x" * 2001 + '"\n',
+     ["'experiment.description': expected at most 2000 characters, got 2001"]),
+    ("seed-past-int64", HEADER + "seed = 9223372036854775808\n",
+     ["'experiment.seed': expected an integer with 0 <= seed < 2**63", "got 9223372036854775808"]),
+    ("seed-huge", HEADER + "seed = 123456789012345678901234567890\n", ["'experiment.seed'", "2**63"]),
+    ("sweep-seeds-past-int64", HEADER + "[sweep]\nseeds = [0, 9223372036854775808]\n",
+     ["'sweep.seeds': expected a non-empty list of integers with 0 <= seed < 2**63"]),
+    ("replicates-past-int64", HEADER + "seed = 9223372036854775806\n[sweep]\nreplicates = 3\n",
+     ["'sweep.replicates': the seeds experiment.seed + 0 .. 2 = 9223372036854775806 .. 9223372036854775808 "
+      "must stay below 2**63"]),
+    ("replicates-huge", HEADER + "[sweep]\nreplicates = 1000000000000000000\n",
+     ["'sweep.replicates': expected an integer in [1, 100000], got 1000000000000000000"]),
+    ("grid-beyond-memory", HEADER + "[grid]\nshape = [100000, 100000]\n",
+     ["'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 5.53 TiB of memory, "
+      "this machine has ", "GiB"]),
+    ("sweep-zip", HEADER + '[[sweep.zip]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
+     'values = [[[32, 32], 0.002]]\nlabels = ["a"]\n',
+     ["unknown key 'sweep.zip'", "zipped axes are [[sweep.axes]] with keys = [...]"]),
 ]
 
 
