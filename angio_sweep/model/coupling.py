@@ -10,10 +10,13 @@ The extra call at the end time only records: it never takes a step.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pde.trackers.base import TrackerBase
 from pde.trackers.interrupts import ConstantInterrupts
 
+from .cell_kernels import CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR
 from .cells import CellSystem, as3d
 from .field_kernels import check_band, check_band_at, field_summary
 from .solvers import SimulationFailed
@@ -59,6 +62,58 @@ class Recorder:
         self.n_cell += 1
 
 
+Q_GROWTH = 1000.0  # the default bound on |q|: this factor times polarity_scale
+NOISE_SIGMAS = 10.0  # |zeta| is bounded by this many standard deviations per component
+
+
+def polarity_scale(cells: CellSystem, n_steps: int, checks) -> float:
+    """The largest |q| eq. 2.7 allows with these parameters (docs/model.md 6.6): a bound no correct run exceeds.
+
+    |q| obeys d|q|/dt <= M_q (q0^2 - |q|^2) |q| + F, with F a bound on the forcing
+    a3 |grad c| + |zeta| + a4 |dx/dt|:
+
+    - |grad c| <= |slope| (linear), |A| sqrt(2 k / e) (Gaussian), 0 (none);
+    - |dx/dt| <= phi_max (1 + (N - 1) max(F_rep, F_att)) + a2 sqrt(d) (f_upper - f_lower) / min dx,
+      phi_max = a1 exp(-4 f_lower): the largest speed while f stays in [f_lower, f_upper], which the
+      f check enforces; so a bound on the speed is implied by it and needs no check of its own;
+    - |zeta| <= NOISE_SIGMAS standard deviations per component (its variance is
+      s^2 sum_k decay^(2k) over the run's steps).
+
+    For M_q > 0, |q| then never exceeds max(|q(0)|, q0, s*), s* the root of
+    M_q (s^2 - q0^2) s = F; for M_q = 0 it grows at most linearly, |q(0)| + F t_end.
+    """
+    p = dict(zip(CELL_PARAM_ORDER, cells.prm))
+    d = cells.geometry.dim
+    if cells.vegf_kind == VEGF_LINEAR:
+        grad_c = float(np.linalg.norm(cells.vegf_prm[1:]))
+    elif cells.vegf_kind == VEGF_GAUSSIAN:
+        grad_c = abs(float(cells.vegf_prm[0])) * math.sqrt(2.0 * float(cells.vegf_prm[1]) / math.e)
+    else:
+        grad_c = 0.0
+    phi_max = p["a1"] * math.exp(-4.0 * min(checks.f_lower, 1.0))
+    forces = 1.0 + (cells.n_cells - 1) * max(p["F_rep"], p["F_att"])
+    spread = max(checks.f_upper - checks.f_lower, 1.0)
+    speed = phi_max * forces + p["a2"] * math.sqrt(d) * spread / float(np.min(cells.geometry.dx[:d]))
+    noise = cells.noise
+    if noise.off:
+        zeta = 0.0
+    else:
+        step = noise.scale * noise.sub_scale * math.sqrt(noise.substeps)
+        r = noise.decay**2
+        try:
+            total = float(n_steps) if r == 1 else (1.0 - r**n_steps) / (1.0 - r)
+        except OverflowError:
+            total = math.inf
+        zeta = NOISE_SIGMAS * step * math.sqrt(d * max(total, 1.0))
+    forcing = p["a3"] * grad_c + zeta + p["a4"] * speed
+    q_start = float(np.sqrt(np.max(np.sum(cells.q**2, axis=1)))) if cells.n_cells else 0.0
+    if p["M_q"] > 0:
+        roots = np.roots([p["M_q"], 0.0, -p["M_q"] * p["q0"] ** 2, -forcing])
+        s_star = float(max(r.real for r in roots if abs(r.imag) < 1e-9 * max(1.0, abs(r))))
+        return max(q_start, p["q0"], s_star, 1.0)
+    return max(q_start + forcing * n_steps * cells.dt, p["q0"], 1.0)
+
+
 class CellTracker(TrackerBase):
     """Advances the cells one step per dt and keeps H in the state current."""
 
@@ -77,6 +132,14 @@ class CellTracker(TrackerBase):
         self.D = D
         self.progress = progress
         self.energy_limit = None
+        if checks.q_max is None:
+            scale = polarity_scale(cells, n_steps, checks)
+            self.q_limit = Q_GROWTH * scale
+            self.q_limit_text = (f"the bound {self.q_limit:.3g} (checks.q_max unset: {Q_GROWTH:g} x {scale:.4g}, "
+                                 f"the largest |q| these parameters allow)")
+        else:
+            self.q_limit = checks.q_max
+            self.q_limit_text = f"checks.q_max = {checks.q_max:g}"
         g = cells.geometry
         self._inv_dx2 = g.inv_dx2
         self._volume = g.cell_volume
@@ -101,6 +164,11 @@ class CellTracker(TrackerBase):
         self.cells.step(f3)
         if not np.all(np.isfinite(self.cells.x)) or not np.all(np.isfinite(self.cells.q)):
             raise SimulationFailed("non-finite cell position or polarity", n + 1, (n + 1) * self.cells.dt)
+        norms = np.hypot.reduce(self.cells.q, axis=1)  # no overflow to inf for finite q
+        if norms.size and norms.max() > self.q_limit:
+            i = int(np.argmax(norms))
+            raise SimulationFailed(f"|q| = {norms[i]:.3g} of cell {i} exceeds {self.q_limit_text}",
+                                   n + 1, (n + 1) * self.cells.dt)
         self.cells.update_h(h3)
 
     def _check(self, f3, n):

@@ -34,3 +34,47 @@ def test_explicit_euler_below_its_limit_is_stable():
     ds = run(resolve_scene("tumour", grid={"shape": [64, 64]}, time={"t_end": 0.2},
                            stepper={"name": "pypde", "solver": "euler"}))
     assert ds.attrs["status"] == "completed"
+
+
+# --- the polarity bound (issue 11): non-physical growth of |q| is a recorded blow-up ----------------
+
+# dt = 0.05 is past the polarity's explicit limit dt < 1 / (M_q q0^2) = 0.01 (docs/model.md 6.4): |q| runs
+# 1 -> 6 -> 25 -> 649 -> 1.7e7 -> 1e20 -> 1e59 -> inf, cubically, in eight steps
+DIVERGING = dict(grid={"shape": [24, 24]}, time={"t_end": 1.0, "dt": 0.05},
+                 output={"field_interval": 0.05, "cell_interval": 0.05})
+
+
+def test_diverging_polarity_fails_when_it_passes_the_bound_long_before_non_finite():
+    from angio_sweep.model.coupling import Q_GROWTH
+
+    bounded = run(resolve_scene("tumour", **DIVERGING))
+    unbounded = run(resolve_scene("tumour", **DIVERGING, checks={"q_max": float("inf")}))
+    assert bounded.attrs["status"] == unbounded.attrs["status"] == "failed"
+    assert "non-finite" in unbounded.attrs["failure_reason"]
+    reason = bounded.attrs["failure_reason"]
+    assert reason.startswith("|q| = ") and "exceeds the bound 1.26e+04 (checks.q_max unset: 1000 x 12.6" in reason
+    q_at_failure = float(reason.split()[2])
+    assert 1.26e4 < q_at_failure < 1e10  # finite, and caught at the first step past the bound
+    assert bounded.attrs["failure_step"] == 4 and unbounded.attrs["failure_step"] == 8
+    # the last recorded polarity (step 3) is below the bound: the step that failed is the first past it
+    last = float(np.sqrt((bounded.polarity.isel(cell_time=-1) ** 2).sum("axis")).max())
+    assert last < Q_GROWTH * 12.61
+    explicit = run(resolve_scene("tumour", **DIVERGING, checks={"q_max": 500.0}))
+    assert explicit.attrs["failure_reason"].endswith("exceeds checks.q_max = 500")
+    assert explicit.attrs["failure_step"] == 3  # |q| = 649 at step 3
+
+
+def test_the_tumour_scene_stays_far_below_the_bound():
+    """64^2, t = 5: |q| stays near q0 = 10 (its fixed point), a thousandth of the bound."""
+    from angio_sweep.model.cells import GridGeometry
+    from angio_sweep.model.coupling import Q_GROWTH, polarity_scale
+    from angio_sweep.model.simulate import build_cells
+
+    config = resolve_scene("tumour", grid={"shape": [64, 64]}, time={"t_end": 5.0})
+    ds = run(config)
+    assert ds.attrs["status"] == "completed"
+    largest = float(np.sqrt((ds.polarity**2).sum("axis")).max())
+    cells = build_cells(config, GridGeometry.from_bounds(config.grid.domain, config.grid.shape))
+    scale = polarity_scale(cells, config.time.steps, config.checks)
+    assert 9.0 < largest < 11.0 and largest <= scale  # the derived scale bounds the real run
+    assert largest < 1e-3 * Q_GROWTH * scale
