@@ -8,12 +8,24 @@ is a netCDF attribute (numbers and strings only).
 from __future__ import annotations
 
 import functools
+import hashlib
 import subprocess
 from pathlib import Path
 
 from .. import __version__
 
 PACKAGE_DIR = Path(__file__).resolve().parent
+# Every result carries the experiment file's text; past this many bytes (of UTF-8) only the start is copied,
+# with the sha256 and length of the whole, so that a large file does not multiply into every result.
+MAX_TEXT_BYTES = 64 * 1024
+
+
+def experiment_text_attrs(text: str) -> dict:
+    """The file's text (cut at MAX_TEXT_BYTES) with the sha256 and byte length of the whole text."""
+    data = text.encode("utf-8")
+    kept = data[:MAX_TEXT_BYTES].decode("utf-8", errors="ignore")  # never cut inside a character
+    return {"experiment_file_text": kept, "experiment_file_sha256": hashlib.sha256(data).hexdigest(),
+            "experiment_file_bytes": len(data), "experiment_file_text_truncated": int(len(data) > MAX_TEXT_BYTES)}
 
 
 @functools.lru_cache(maxsize=1)
@@ -45,7 +57,7 @@ def sweep_attrs(experiment, planned) -> dict:
         **git_info(),
         "experiment_name": experiment.name,
         "experiment_file_path": str(Path(experiment.path).resolve()),
-        "experiment_file_text": experiment.text,
+        **experiment_text_attrs(experiment.text),
         "run_id": planned.run_id,
         "sweep_dims": " ".join(planned.coords),
     }

@@ -276,3 +276,158 @@ def test_failed_run_is_written_kept_and_retried_only_when_asked(tmp_path, monkey
     assert calls == []  # a failure is a result: kept
     run_experiment_file(path, out_dir=tmp_path, retry_failed=True)
     assert len(calls) == 1
+
+
+# --- limits (issue 11: inputs and faults) ----------------------------------------------
+
+
+def test_size_limit_is_checked_before_parsing(tmp_path, monkeypatch):
+    import angio_sweep.config.experiment as experiment
+
+    at_limit = TINY + "#" * (experiment.MAX_FILE_BYTES - len(TINY.encode()) - 1) + "\n"
+    assert len(at_limit.encode()) == experiment.MAX_FILE_BYTES
+    assert load_experiment(write(tmp_path, at_limit, "at-limit.toml")).name == "tiny"
+    monkeypatch.setattr(experiment.tomllib, "loads", lambda text: pytest.fail("parsed a file past the limit"))
+    path = write(tmp_path, at_limit + "#", "past-limit.toml")
+    with pytest.raises(ConfigError) as info:
+        load_experiment(path)
+    assert str(info.value) == (f"{path}: experiment file too large: {experiment.MAX_FILE_BYTES + 1} bytes; the limit "
+                               f"is 1048576 bytes (1 MiB), checked before parsing (experiment files hold settings, "
+                               f"not data)")
+
+
+def test_crlf_files_keep_the_text_read_text_gives(tmp_path):
+    path = tmp_path / "exp.toml"
+    path.write_bytes(TINY.replace("\n", "\r\n").encode())
+    assert load_experiment(path).text == TINY
+
+
+def _nested(depth: int):
+    value: object = 1.0
+    for _ in range(depth):
+        value = [value]
+    return value
+
+
+def test_depth_limit(tmp_path):
+    from angio_sweep.config.experiment import MAX_DEPTH, experiment_from_document
+
+    # the document's top level is depth 0, [params] 1, its value's lists 2..: 32 levels pass the reader
+    ok = TINY + "[params]\nmu = " + "[" * (MAX_DEPTH - 1) + "]" * (MAX_DEPTH - 1) + "\n"
+    message = _problems(tmp_path, ok)
+    assert "'params.mu': expected a number" in message and "levels deep" not in message
+    deep = TINY + "[params]\nmu = " + "[" * MAX_DEPTH + "]" * MAX_DEPTH + "\n"
+    assert "nests arrays or tables more than 32 levels deep" in _problems(tmp_path, deep)
+    # a document from elsewhere (the API, a property test) too, however deep: no RecursionError
+    with pytest.raises(ConfigError, match="more than 32 levels deep"):
+        experiment_from_document({"experiment": {"name": "x", "scene": "tumour"}, "params": {"mu": _nested(100_000)}},
+                                 "doc.toml")
+
+
+@pytest.mark.parametrize(("seed", "ok"), [(2**63 - 1, True), (2**63, False), (10**40, False)])
+def test_seed_bounds(tmp_path, seed, ok):
+    from pydantic import ValidationError
+
+    from angio_sweep.api import resolve_scene
+
+    text = TINY.replace('scene = "tumour"', f'scene = "tumour"\nseed = {seed}')
+    if ok:
+        assert load_experiment(write(tmp_path, text)).runs[0].seed == seed
+        assert resolve_scene("tumour", seed=seed).seed == seed
+        return
+    assert f"'experiment.seed': expected an integer with 0 <= seed < 2**63" in _problems(tmp_path, text)
+    with pytest.raises((ConfigError, ValidationError), match="0 <= seed < 2\\*\\*63"):
+        resolve_scene("tumour", seed=seed)
+
+
+def test_largest_seed_runs_and_is_written(tmp_path):
+    """The seed that main accepted and then failed to write: 2**63 - 1 is the largest that round-trips."""
+    path = write(tmp_path, TINY.replace('scene = "tumour"', f'scene = "tumour"\nseed = {2**63 - 1}'))
+    (out,) = run_experiment_file(path, out_dir=tmp_path / "out")
+    assert read_run(out).attrs["seed"] == 2**63 - 1
+
+
+def test_description_limit(tmp_path):
+    text = TINY.replace('scene = "tumour"', 'scene = "tumour"\ndescription = "' + "d" * 2000 + '"')
+    assert len(load_experiment(write(tmp_path, text)).description) == 2000
+    message = _problems(tmp_path, text.replace('"' + "d" * 2000, '"' + "d" * 2001))
+    assert "'experiment.description': expected at most 2000 characters, got 2001" in message
+
+
+def test_results_keep_a_bounded_copy_of_the_file(tmp_path):
+    import hashlib
+
+    from angio_sweep.sweep.provenance import MAX_TEXT_BYTES
+
+    text = TINY + "".join(f"# note {i:06d} é\n" for i in range(10_000))  # 170 kB, non-ASCII
+    path = write(tmp_path, text)
+    (out,) = run_experiment_file(path, out_dir=tmp_path / "out")
+    attrs = read_run(out).attrs
+    assert len(attrs["experiment_file_text"].encode()) <= MAX_TEXT_BYTES
+    assert text.startswith(attrs["experiment_file_text"]) and len(attrs["experiment_file_text"]) > 60_000
+    assert attrs["experiment_file_sha256"] == hashlib.sha256(text.encode()).hexdigest()
+    assert (attrs["experiment_file_bytes"], attrs["experiment_file_text_truncated"]) == (len(text.encode()), 1)
+    assert out.stat().st_size < len(text.encode())  # the result does not carry the whole file
+    small = tmp_path / "small"
+    (out,) = run_experiment_file(write(tmp_path, TINY, "small.toml"), out_dir=small)
+    attrs = read_run(out).attrs
+    assert (attrs["experiment_file_text"], attrs["experiment_file_text_truncated"]) == (TINY, 0)
+
+
+# --- memory -------------------------------------------------------------------------
+
+
+def test_memory_estimate_covers_a_measured_run():
+    """The estimate is above what a run allocates (tracemalloc peak), and not far above it."""
+    import tracemalloc
+
+    from angio_sweep.api import resolve_scene
+    from angio_sweep.config import resources
+
+    config = resolve_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 0.04},
+                           output={"field_interval": 0.002, "cell_interval": 0.002, "fields": ["f", "H"]})
+    simulate.run(resolve_scene("tumour", grid={"shape": [16, 16]}, time={"t_end": 0.004}))  # compiled kernels
+    tracemalloc.start()
+    try:
+        ds = simulate.run(config)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert ds.attrs["status"] == "completed"
+    estimate = resources.run_bytes(config) - resources.PROCESS_BYTES
+    assert resources.field_snapshots(config) == 21
+    assert peak < estimate < 2 * peak, (peak, estimate)
+
+
+def test_runs_beyond_the_memory_are_refused_with_the_numbers(tmp_path, monkeypatch):
+    from angio_sweep.config.resources import MEMORY_ENV
+
+    text = (TINY.replace("shape = [16, 16]", "shape = [2048, 2048]")
+            + '[[sweep.axes]]\nname = "g"\nkey = "grid.shape"\nvalues = [[16, 16], [2048, 2048]]\nlabels = [16, 2048]\n')
+    text = text.replace("[grid]\nshape = [2048, 2048]\n", "")
+    monkeypatch.setenv(MEMORY_ENV, "1")
+    message = _problems(tmp_path, text)
+    assert message == (f"{tmp_path / 'exp.toml'}: 'grid.shape': a run on a 2048 x 2048 grid, 3 snapshots of f needs "
+                       f"about 1.84 GiB of memory, ANGIO_SWEEP_MEMORY_GIB = 1 has 1 GiB (about 360 bytes per grid "
+                       f"point, plus 8 per point per kept field snapshot); use a smaller grid, a longer "
+                       f"output.field_interval, or set ANGIO_SWEEP_MEMORY_GIB if the runs execute on machines with "
+                       f"more memory")
+    monkeypatch.setenv(MEMORY_ENV, "4")
+    assert len(load_experiment(write(tmp_path, text)).runs) == 2
+    monkeypatch.setenv(MEMORY_ENV, "lots")
+    with pytest.raises(ConfigError) as info:  # the setting's fault, not the file's: no file named
+        load_experiment(write(tmp_path, text))
+    assert str(info.value) == "ANGIO_SWEEP_MEMORY_GIB: expected a number of GiB > 0, got 'lots'"
+
+
+def test_machine_memory_is_the_physical_memory_or_a_smaller_cgroup_limit(monkeypatch):
+    import os
+
+    from angio_sweep.config import resources
+
+    monkeypatch.delenv(resources.MEMORY_ENV, raising=False)
+    physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    monkeypatch.setattr(resources, "_cgroup_limit", lambda: None)
+    assert resources.machine_bytes() == (physical, "this machine")
+    monkeypatch.setattr(resources, "_cgroup_limit", lambda: physical // 4)
+    assert resources.machine_bytes() == (physical // 4, "this machine's memory limit (cgroup)")
