@@ -138,7 +138,7 @@ def depth_problem(document, kind: str = "experiment") -> str | None:
             children = value
         else:
             continue
-        if depth >= MAX_DEPTH:
+        if depth > MAX_DEPTH:  # the document is depth 0, a section 1, a list in it 2, ...
             return _depth_text(kind)
         stack.extend((child, depth + 1) for child in children)
     return None
