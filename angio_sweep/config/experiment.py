@@ -115,9 +115,10 @@ def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
 
 def _size_problem(path: Path, kind: str) -> str:
     try:
-        size = f"{path.stat().st_size} bytes"
+        size = path.stat().st_size
     except OSError:
-        size = "more than that"
+        size = 0
+    size = f"{size} bytes" if size > MAX_FILE_BYTES else f"more than {MAX_FILE_BYTES} bytes"  # e.g. a device
     return (f"{kind} file too large: {size}; the limit is {MAX_FILE_BYTES} bytes (1 MiB), checked before "
             f"parsing ({kind} files hold settings, not data)")
 

@@ -431,3 +431,9 @@ def test_machine_memory_is_the_physical_memory_or_a_smaller_cgroup_limit(monkeyp
     assert resources.machine_bytes() == (physical, "this machine")
     monkeypatch.setattr(resources, "_cgroup_limit", lambda: physical // 4)
     assert resources.machine_bytes() == (physical // 4, "this machine's memory limit (cgroup)")
+
+
+def test_a_device_that_never_ends_is_refused_at_the_limit():
+    with pytest.raises(ConfigError) as info:
+        load_experiment("/dev/zero")
+    assert str(info.value).startswith("/dev/zero: experiment file too large: more than 1048576 bytes; the limit")
