@@ -211,30 +211,61 @@ class SerialBackend:
         pass
 
 
+LOST_WORKER_AFTER = 60.0  # seconds without a worker before the runner says so (it keeps waiting for one)
+DASHBOARD_ADDRESS = "127.0.0.1:0"  # a free port on loopback only: never reachable from another machine
+
+
+def _dashboard_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
 class DaskBackend:
-    """Tasks on a dask.distributed cluster: a LocalCluster of processes, or an existing scheduler."""
+    """Tasks on a dask.distributed cluster: a LocalCluster of processes, or an existing scheduler.
+
+    A local cluster serves its dashboard on a free port of 127.0.0.1 (``dashboard``;
+    it needs bokeh), whose address ``dashboard_link`` holds. With no worker for
+    ``lost_after`` seconds while runs are in flight, ``on_warning`` is told which
+    (once; again when a worker is back), and the runner keeps waiting: a worker that
+    returns (a restarted nanny, a new worker of the scheduler) takes the runs up.
+    """
 
     def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
-                 progress_every: float = 5.0):
+                 progress_every: float = 5.0, dashboard: bool = True, on_warning=None,
+                 lost_after: float = LOST_WORKER_AFTER):
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
         # attribute it writes to a run file (~1 ms each, 0.3 s per file); files are written here, locally
         self.cluster = None
         self.numba_threads = None  # on a cluster of its own, whoever starts the workers decides
+        self.dashboard_link = ""
+        self.dashboard_note = ""
         if scheduler:
             try:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
             except (OSError, TimeoutError, ValueError) as err:
                 raise BackendError(f"cannot reach the dask scheduler at {scheduler}: {err}") from None
             self.description = f"on the dask cluster at {scheduler}"
+            if dashboard:
+                with contextlib.suppress(Exception):
+                    self.dashboard_link = self.client.dashboard_link or ""
         else:
             n = workers or os.cpu_count() or 1
+            address = None
+            if dashboard and _dashboard_available():
+                address = DASHBOARD_ADDRESS
+            elif dashboard:
+                self.dashboard_note = "no dask dashboard: it needs bokeh >= 3.1 (pip install bokeh)"
             with warnings.catch_warnings(), _worker_environ():
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=None, silence_logs=logging.ERROR)
+                                            dashboard_address=address, silence_logs=logging.ERROR)
             self.client = Client(self.cluster, set_as_default=False)
+            if address is not None:
+                with contextlib.suppress(Exception):
+                    self.dashboard_link = self.cluster.dashboard_link or ""
             self.numba_threads = max(1, (os.cpu_count() or 1) // n)
             self.description = f"on {n} local dask worker process{'es' if n != 1 else ''}"
         self.slots = max(1, sum(self.client.nthreads().values()))
@@ -243,6 +274,10 @@ class DaskBackend:
         self.depth = self.slots + 1
         self.progress_every = progress_every
         self.on_progress = on_progress
+        self.on_warning = on_warning or (lambda text: None)
+        self.lost_after = lost_after
+        self._no_worker_since: float | None = None
+        self._warned = False
         with contextlib.suppress(Exception):
             self.client.subscribe_topic(PROGRESS_TOPIC, self._progress_event)
         self._done: queue.Queue = queue.Queue()
@@ -260,10 +295,34 @@ class DaskBackend:
         future.add_done_callback(self._done.put)  # not distributed.wait: it needs a default client
         return future
 
+    def n_workers(self) -> int:
+        try:
+            return len(self.client.nthreads())
+        except Exception:  # noqa: BLE001 - a scheduler that does not answer has no worker for us
+            return 0
+
+    def watch_workers(self, handles, now: float | None = None) -> None:
+        """Warn (``on_warning``) once no worker has been there for ``lost_after`` s while runs wait; once back, say so."""
+        now = time.monotonic() if now is None else now
+        if self.n_workers():
+            if self._warned:
+                self.on_warning(f"a dask worker is back ({self.n_workers()} now): the sweep goes on")
+            self._no_worker_since, self._warned = None, False
+            return
+        if self._no_worker_since is None:
+            self._no_worker_since = now
+        if not self._warned and now - self._no_worker_since >= self.lost_after:
+            self._warned = True
+            tasks = handles.values() if isinstance(handles, dict) else handles
+            names = ", ".join(f"{t.planned.run_id} ({t.planned.label or '-'})" for t in tasks) or "none"
+            self.on_warning(f"warning: no dask worker for {now - self._no_worker_since:.0f} s (lost, or none "
+                            f"started); waiting for one to return. Runs in flight: {names}")
+
     def wait(self, handles, timeout: float):
         try:
             future = self._done.get(timeout=timeout)
         except queue.Empty:
+            self.watch_workers(handles)
             return []
         try:
             return [(future, future.result(), None)]
@@ -278,14 +337,43 @@ class DaskBackend:
                 self.cluster.close()
 
 
+# Start-up of a LocalCluster of 2 worker processes on this 2-core machine (shared, loaded), measured with
+# the DaskBackend: 13-17 s to start, 3 s to close. Below this much compute, serial is sooner.
+CLUSTER_STARTUP = 15.0
+
+
+def auto_mode(n_todo: int, workers: int | None = None, estimated_seconds: float | None = None,
+              startup: float = CLUSTER_STARTUP) -> tuple[str, str]:
+    """(mode, reason) for mode auto: serial unless local dask ends sooner.
+
+    With ``n`` workers a sweep of total compute ``T`` takes about ``T`` serially
+    and ``startup + T / n`` on dask, so dask pays off when ``T > startup * n / (n - 1)``.
+    Without an estimate (nan / None) more than one run goes to dask, as before.
+    """
+    n = workers or os.cpu_count() or 1
+    if n_todo <= 1:
+        return "serial", "one run to compute"
+    if n == 1:
+        return "serial", "one core"
+    n = min(n, n_todo)
+    if estimated_seconds is None or not math.isfinite(estimated_seconds):
+        return "local", "no cost estimate"
+    threshold = startup * n / (n - 1)
+    if estimated_seconds < threshold:
+        return "serial", (f"about {estimated_seconds:.3g} s of compute: less than a local dask cluster's start-up "
+                          f"pays back ({threshold:.3g} s)")
+    return "local", f"about {estimated_seconds:.3g} s of compute over {n} workers"
+
 
 def choose_backend(mode: str, n_todo: int, on_progress, *, workers: int | None = None,
-                   scheduler: str | None = None, progress_every: float = 10.0):
-    """The backend for ``mode`` (auto: local dask if more than one run is left and more than one core)."""
+                   scheduler: str | None = None, progress_every: float = 10.0, dashboard: bool = True,
+                   on_warning=None, estimated_seconds: float | None = None, lost_after: float = LOST_WORKER_AFTER):
+    """The backend for ``mode`` (auto: see ``auto_mode``)."""
     if mode == "auto":
-        mode = "serial" if n_todo <= 1 or workers == 1 or (os.cpu_count() or 1) == 1 and not workers else "local"
+        mode, _ = auto_mode(n_todo, workers, estimated_seconds)
     if mode == "serial":
         return SerialBackend(on_progress)
+    common = dict(progress_every=progress_every, dashboard=dashboard, on_warning=on_warning, lost_after=lost_after)
     if mode == "scheduler":
-        return DaskBackend(on_progress, scheduler=scheduler, progress_every=progress_every / 2)
-    return DaskBackend(on_progress, workers=workers, progress_every=progress_every / 2)
+        return DaskBackend(on_progress, scheduler=scheduler, **common)
+    return DaskBackend(on_progress, workers=workers, **common)

@@ -67,7 +67,7 @@ class SweepOptions:
     """How to run: where to, on what, and what to do with existing results."""
 
     out_dir: Path | None = None
-    mode: str = "auto"  # auto (local dask if more than one run to compute, else serial), serial, local, scheduler
+    mode: str = "auto"  # auto (serial unless local dask is sooner: backends.auto_mode), serial, local, scheduler
     workers: int | None = None
     scheduler: str | None = None
     retry_failed: bool = False
@@ -75,9 +75,13 @@ class SweepOptions:
     stale_after: float = STALE_AFTER
     heartbeat: float | None = None
     poll: float = 0.5
-    progress_every: float = 10.0
+    progress_every: float = 10.0  # plain progress lines (not a terminal): at most one per run this often
     stream: object = None
     quiet: bool = False
+    live: bool | None = None  # live bars (default: when the stream is a terminal)
+    dashboard: bool = True  # a local dask cluster's dashboard on a free port of 127.0.0.1
+    lost_after: float = 60.0  # no dask worker this long: say so (and keep waiting)
+    estimate: bool = True  # mode auto: estimate the cost (earlier results, else a timing run) to pick serial or dask
 
 
 @dataclass
@@ -127,7 +131,8 @@ class _Runner:
         self.seen: dict[str, tuple | None] = {}
         self.result = SweepResult(self.folder)
         runs = experiment.sweep.unique_runs
-        self.progress = Progress(options.stream or sys.stdout, len(runs), options.progress_every, options.quiet)
+        self.progress = Progress(options.stream or sys.stdout, len(runs), options.progress_every, options.quiet,
+                                 live=options.live, name=experiment.name)
 
     # -- the manifest and what is already there
 
@@ -219,7 +224,7 @@ class _Runner:
         attrs = sweep_attrs(self.experiment, planned)
         task = Task(planned, attrs, time.time())
         self.log.append("start", run_id=planned.run_id, coords=planned.coords)
-        self.progress.started(planned.run_id, planned.label)
+        self.progress.started(planned.run_id, planned.label, planned.config.time.steps, planned.config.time.dt)
         in_flight[backend.submit(task)] = task
 
     def _revisit(self, deferred: list[PlannedRun]) -> list[PlannedRun]:
@@ -240,6 +245,7 @@ class _Runner:
         deferred: list[PlannedRun] = []
         in_flight: dict = {}
         self.slots = backend.slots
+        self.progress.slots = backend.slots
         self.progress.t0 = time.monotonic()  # the ETA counts computing, not starting a cluster
         while pending or in_flight or deferred:
             while pending and len(in_flight) < backend.depth:
@@ -257,6 +263,34 @@ class _Runner:
             if deferred and (not pending or not in_flight):
                 pending.extend(self._revisit(deferred))
 
+    def _backend(self, todo: list[PlannedRun]):
+        """The backend to compute ``todo`` on; in mode auto serial or local dask by the estimated cost."""
+        from .backends import auto_mode
+        from .estimate import estimate_sweep
+
+        o = self.options
+        mode, reason = o.mode, ""
+        if mode == "auto":
+            seconds = None
+            if o.estimate and len(todo) > 1 and (o.workers or 2) > 1:
+                seconds = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo).seconds
+            mode, reason = auto_mode(len(todo), o.workers, seconds)
+        # live bars want frequent steps from the workers; plain lines need one per progress_every
+        every = 1.0 if self.progress.live else o.progress_every / 2
+        backend = choose_backend(mode, len(todo), self.progress.run_progress, workers=o.workers,
+                                 scheduler=o.scheduler, progress_every=every, dashboard=o.dashboard,
+                                 on_warning=self._warn, lost_after=o.lost_after)
+        self.log.append("backend-ready", backend=backend.description, slots=backend.slots, reason=reason,
+                        dashboard=getattr(backend, "dashboard_link", ""))
+        self.backend_reason = reason
+        return backend
+
+    def _warn(self, text: str) -> None:
+        self.log.append("backend-warning", message=text)
+        if self.options.quiet:  # a lost worker is worth saying even then
+            print(text, file=sys.stderr, flush=True)
+        self.progress.print(text)
+
     def run(self) -> SweepResult:
         self.write_manifest()
         todo = self.triage()
@@ -264,17 +298,22 @@ class _Runner:
         n_runs = len(sweep.unique_runs)
         kept = len(self.result.outcomes)
         shape = " x ".join(f"{a.name} {len(a.labels)}" for a in sweep.axes) or "a single run"
-        self.log.append("sweep-start", experiment=self.experiment.name, runs=n_runs, kept=kept, todo=len(todo))
+        overrides = getattr(self.experiment, "overrides", ())
+        self.log.append("sweep-start", experiment=self.experiment.name, runs=n_runs, kept=kept, todo=len(todo),
+                        **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}))
         backend = None
+        self.backend_reason = ""
         if todo:
-            o = self.options
-            backend = choose_backend(o.mode, len(todo), self.progress.run_progress, workers=o.workers,
-                                     scheduler=o.scheduler, progress_every=o.progress_every)
-            self.log.append("backend-ready", backend=backend.description, slots=backend.slots)
+            backend = self._backend(todo)
         self.progress.print(f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
                             f"({shape}) -> {self.folder}/; {kept} already there"
                             + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
-                            + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run"))
+                            + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run")
+                            + (f" ({self.backend_reason})" if todo and self.backend_reason else ""))
+        if getattr(backend, "dashboard_link", ""):
+            self.progress.print(f"dask dashboard: {backend.dashboard_link}")
+        elif getattr(backend, "dashboard_note", ""):
+            self.progress.print(backend.dashboard_note)
         heartbeat = self.options.heartbeat or max(1.0, min(30.0, self.options.stale_after / 4))
         try:
             if backend is not None:
@@ -284,6 +323,7 @@ class _Runner:
             self.log.append("sweep-interrupted", reason=f"{type(err).__name__}: {err}")
             raise
         finally:
+            self.progress.close()
             self.locks.release_all()
             if backend is not None:
                 backend.close()
