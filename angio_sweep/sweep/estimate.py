@@ -1,10 +1,21 @@
-"""What a sweep will cost: seconds per step from earlier results in the folder, else from a short timing run."""
+"""What a sweep will cost: seconds per step from earlier results in the folder, else from a short timing run.
+
+The timing run skips its first ``WARMUP_STEPS`` steps: a fresh process compiles
+the cell kernels lazily in them (0.2 s per step then, against 1 ms after), which
+made the old 100-step probe overstate small runs 2-10x. Later steps cost more
+than early ones where the support of H dominates a step (large grids: 1 ms per
+step at 1000 support points, 3.5 ms at 2400, 128 x 128) because cells spread;
+``Probe.upper`` gives the figure with the cost following the support, shown beside
+the estimate by ``plan``.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from .progress import format_duration
 from .storage import RUN_SUFFIX, read_status
@@ -43,23 +54,81 @@ def _per_step_from_results(folder: Path) -> dict[tuple, list[float]]:
     return per_step_by_class(read_status(path) for path in Path(folder).glob(f"*{RUN_SUFFIX}"))
 
 
-def probe_seconds_per_step(config, steps: int = PROBE_STEPS) -> float:
-    """Seconds per step of ``config`` from a short run of ``steps`` steps (compilation excluded).
+WARMUP_STEPS = 20  # the first steps of a process compile the cell kernels lazily: never timed
+PROBE_SNAPSHOTS = 5
 
-    Early steps cost about what later ones do: the work per step follows the
-    number of grid points near cells, which moves but does not grow much.
+
+def support_bound(config) -> float:
+    """Grid points within the cut-off radius of some cell when no two cells' discs overlap (capped by the grid).
+
+    The cost of a step follows the support of H; cells start clustered (their discs
+    overlap) and spread, so the support grows toward this bound.
     """
+    from ..model.cells import h_cutoff_radius
+
+    h_tol = getattr(config.stepper, "h_tol", 1e-12)
+    radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol)
+    (x0, x1), (y0, y1) = config.grid.domain[:2]
+    nx, ny = config.grid.shape[:2]
+    cell_area = (x1 - x0) / nx * (y1 - y0) / ny
+    return min(float(nx * ny), config.cells.count * math.pi * radius ** 2 / cell_area)
+
+
+@dataclass
+class Probe:
+    """A short timing run: seconds per step over its window and the support of H at its ends."""
+
+    per_step: float
+    steps: int
+    n_support_start: float
+    n_support_end: float
+    bound: float
+
+    def seconds(self, n_steps: int) -> float:
+        """Compute time of ``n_steps`` steps at the probe's cost per step (the estimate)."""
+        return self.per_step * n_steps
+
+    def upper(self, n_steps: int) -> float:
+        """An upper figure: cost per step proportional to the support of H, which grows from the probe's
+        value at the probe's rate (linear in steps) up to ``bound``. It overstates runs whose cost per step
+        is mostly fixed (small grids: measured 2x there); large grids, whose steps cost the support, lie between."""
+        n0, n1 = max(self.n_support_start, 1.0), max(self.n_support_end, 1.0)
+        growth = max(n1 - n0, 0.0) / max(self.steps, 1)  # points per step
+        support = np.minimum(n1 + growth * np.arange(n_steps), max(self.bound, n1))
+        return float(self.per_step * support.sum() / ((n0 + n1) / 2))
+
+
+def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS) -> Probe:
+    """Time ``steps`` steps of ``config`` after ``warmup`` (compilation, lazy or not, excluded)."""
+    from .backends import RunClock
     from ..model.simulate import run
 
-    t_probe = steps * config.time.dt
+    total = warmup + steps
+    dt = config.time.dt
+    t_probe = total * dt
+    every = max(1, steps // PROBE_SNAPSHOTS)
     short = config.model_copy(update={
         "time": config.time.model_copy(update={"t_end": t_probe}),
-        "output": config.output.model_copy(update={"field_interval": t_probe, "cell_interval": t_probe}),
+        "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": t_probe}),
     })
-    ds = run(short)
-    timed = ds.attrs.get("solver_time", math.nan) + ds.attrs.get("tracker_time", math.nan)
-    seconds = timed if math.isfinite(timed) and timed > 0 else ds.attrs["wall_time"]
-    return seconds / max(int(ds.attrs["steps_taken"]), 1)
+    clock = RunClock(short.time.steps)
+    ds = run(short, progress=clock)
+    recorded = ds["step"].values
+    taken = int(ds.attrs["steps_taken"])
+    window = [int(s) for s in recorded if warmup <= s <= taken]
+    if len(window) < 2:  # a blow-up within the probe: the whole thing, warm-up included
+        window = [0, taken]
+    first, last = window[0], window[-1]
+    seconds = float(clock.elapsed([last])[0] - clock.elapsed([first])[0])
+    support = dict(zip(recorded.tolist(), ds["n_support"].values.tolist()))
+    return Probe(per_step=seconds / max(last - first, 1), steps=max(last - first, 1),
+                 n_support_start=float(support.get(first, np.nan)), n_support_end=float(support.get(last, np.nan)),
+                 bound=support_bound(config))
+
+
+def probe_seconds_per_step(config, steps: int = PROBE_STEPS) -> float:
+    """Seconds per step of ``config`` from a short timing run (warm-up excluded)."""
+    return probe(config, steps).per_step
 
 
 @dataclass
@@ -67,6 +136,7 @@ class Estimate:
     """Expected compute time of the runs still to do, by cost class, and where each figure came from."""
 
     rows: list[tuple[str, int, float, str]] = field(default_factory=list)  # class, runs, s per run, source
+    upper: dict[int, float] = field(default_factory=dict)  # row index -> upper figure of s per run (probes)
 
     @property
     def seconds(self) -> float:
@@ -77,8 +147,9 @@ class Estimate:
             return ["  cost: nothing to run"]
         out = [f"  cost: about {format_duration(self.seconds)} of compute for {sum(n for _, n, _, _ in self.rows)} "
                f"runs (divide by the number of workers)"]
-        for text, n, s, source in self.rows:
-            out.append(f"    {n:>5} x {format_duration(s):>7}  {text}  ({source})")
+        for i, (text, n, s, source) in enumerate(self.rows):
+            more = f", up to {format_duration(self.upper[i])} per run as cells spread" if i in self.upper else ""
+            out.append(f"    {n:>5} x {format_duration(s):>7}  {text}  ({source}{more})")
         return out
 
 
@@ -90,16 +161,20 @@ def estimate_sweep(folder, runs, todo, probe: bool = True) -> Estimate:
         classes.setdefault(cost_class(planned.config), []).append(planned)
     estimate = Estimate()
     for key, members in classes.items():
-        steps = sum(p.config.time.steps for p in members) / len(members)
+        steps = round(sum(p.config.time.steps for p in members) / len(members))
         if key in earlier:
             per_step = sorted(earlier[key])[len(earlier[key]) // 2]
             source = f"median of {len(earlier[key])} earlier runs"
         elif probe:
-            per_step = probe_seconds_per_step(members[0].config)
-            source = f"timing run of {PROBE_STEPS} steps"
+            timed = _probe(members[0].config)
+            per_step = timed.per_step
+            estimate.upper[len(estimate.rows)] = timed.upper(steps)
+            source = f"timing run of {PROBE_STEPS} steps after {WARMUP_STEPS}"
         else:
             estimate.rows.append((class_text(key), len(members), math.nan, "no earlier runs; timing skipped"))
             continue
         estimate.rows.append((class_text(key), len(members), per_step * steps, source))
     return estimate
 
+
+_probe = probe  # estimate_sweep's argument ``probe`` hides the function
