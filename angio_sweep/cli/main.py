@@ -57,6 +57,9 @@ def subcommand(name: str, description: str, arguments=_no_arguments):
 
 def _experiment_file(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, metavar="FILE", help="experiment file (TOML), e.g. experiments/quick.toml")
+    parser.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                        help="override a key of the file, e.g. --set params.mu=100 --set grid.shape=[128,128] "
+                             "(VALUE is a TOML value; checked like the file; recorded in each result; new run ids)")
 
 
 def _run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,6 +77,9 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--claim-timeout", type=float, default=600.0, metavar="SECONDS",
                         help="a claim whose runner shows no heartbeat for this long is stale (default: 600)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.add_argument("--no-dashboard", action="store_true",
+                        help="start a local dask cluster without its dashboard (by default on a free port of 127.0.0.1)")
+    parser.add_argument("--dry-run", action="store_true", help="show what would run ('angio-sweep plan'); write nothing")
 
 
 def _folder_argument(parser: argparse.ArgumentParser) -> None:
@@ -119,6 +125,18 @@ def config_summary(config: RunConfig) -> str:
 # --- subcommands ---------------------------------------------------------------------
 
 
+def _not_a_result_file(path: Path) -> None:
+    """A result file (netCDF / HDF5) given where an experiment file belongs: say what to do with it."""
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError:
+        return  # load_experiment says why
+    if path.suffix == ".nc" or magic[:3] == b"CDF" or magic == b"\x89HDF":
+        raise InputError(f"{path}: this is a result file, not an experiment file; "
+                         f"use 'angio-sweep rerun {path}' to run it again, 'angio-sweep show {path}' to see it")
+
+
 @subcommand("run", "Validate an experiment file, then run its runs (serially, on local dask processes or on a "
             "dask cluster) and write one netCDF file per run to results/<name>/<run id>.nc. Completed results "
             "are kept and skipped; failed ones are kept unless --retry-failed.", _run_arguments)
@@ -127,13 +145,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..sweep.runner import SweepOptions, run_sweep
     from ..config.experiment import load_experiment
 
-    experiment = load_experiment(args.file)
+    _not_a_result_file(args.file)
+    if getattr(args, "dry_run", False):
+        args.no_timing, args.runs = False, False
+        return _cmd_plan(args)
+    experiment = load_experiment(args.file, args.overrides)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
     mode = "serial" if args.serial else "scheduler" if args.scheduler else "local" if args.workers else "auto"
     options = SweepOptions(out_dir=args.out, mode=mode, workers=args.workers, scheduler=args.scheduler,
                            retry_failed=args.retry_failed, overwrite=args.overwrite,
-                           stale_after=args.claim_timeout, quiet=args.quiet)
+                           stale_after=args.claim_timeout, quiet=args.quiet,
+                           dashboard=not getattr(args, "no_dashboard", False))
     try:
         result = run_sweep(experiment, options)
     except BackendError as err:
@@ -186,7 +209,8 @@ def _print_run_summary(result) -> None:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ..config.experiment import load_experiment
 
-    experiment = load_experiment(args.file)
+    _not_a_result_file(args.file)
+    experiment = load_experiment(args.file, args.overrides)
     runs = experiment.sweep.unique_runs
     n = len(runs)
     print(f"{args.file}: valid, {n} run{'s' if n != 1 else ''} -> {experiment.output_dir()}/")
@@ -231,7 +255,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from ..sweep.runner import sweep_states
     from ..config.experiment import load_experiment
 
-    experiment = load_experiment(args.file)
+    _not_a_result_file(args.file)
+    experiment = load_experiment(args.file, args.overrides)
     folder = experiment.output_dir(args.out)
     sweep = experiment.sweep
     runs = sweep.unique_runs
@@ -387,7 +412,8 @@ def _study_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_study(args: argparse.Namespace) -> int:
     from ..config.experiment import load_experiment
 
-    experiment = load_experiment(args.file)
+    _not_a_result_file(args.file)
+    experiment = load_experiment(args.file, args.overrides)
     if experiment.study is None:
         raise InputError(f"{args.file}: has no [study] section (use 'angio-sweep run' for a sweep)")
     if args.charts_only:

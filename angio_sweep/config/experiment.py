@@ -59,6 +59,7 @@ class Experiment:
     scene: str
     sweep: Sweep
     study: Study | None = None
+    overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
 
     @property
     def runs(self) -> list[RunConfig]:
@@ -199,8 +200,24 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     return Experiment(**common, sweep=_sweep(header, document, source))
 
 
-def load_experiment(path) -> Experiment:
-    """Read and fully validate an experiment file (nothing runs, nothing is written)."""
+def load_experiment(path, overrides=()) -> Experiment:
+    """Read and fully validate an experiment file (nothing runs, nothing is written).
+
+    ``overrides``: ``["params.mu=100", ...]`` or (key, value) pairs, applied to the
+    document before validation (``config.overrides``); problems they cause name them.
+    """
+    import dataclasses
+
+    from .overrides import apply_overrides, blame, parse_overrides
+
     path = Path(path)
     text, document = read_toml(path, "experiment")
-    return experiment_from_document(document, path, text)
+    if not overrides:
+        return experiment_from_document(document, path, text)
+    pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
+    document = apply_overrides(document, pairs, SECTIONS)
+    try:
+        experiment = experiment_from_document(document, path, text)
+    except ConfigError as err:
+        raise blame(err, pairs) from None
+    return dataclasses.replace(experiment, overrides=pairs)

@@ -51,4 +51,8 @@ def sweep_attrs(experiment, planned) -> dict:
     }
     for dim, label in planned.coords.items():
         attrs[f"sweep_{dim}"] = label
+    if getattr(experiment, "overrides", ()):  # --set on the command line: the file alone is not the configuration
+        from ..config.overrides import override_text
+
+        attrs["overrides"] = override_text(experiment.overrides)
     return attrs

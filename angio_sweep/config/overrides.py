@@ -1,0 +1,110 @@
+"""Command-line overrides of an experiment file: ``--set params.mu=100 --set grid.shape=[128,128]``.
+
+Each override is ``KEY=VALUE`` (Hydra style): KEY a dotted path into the
+file's document (``params.mu``, ``experiment.seed``, ``time.t_end``), VALUE a
+TOML value (``100``, ``1e-3``, ``true``, ``[128, 128]``, ``"linear"``; a bare
+word such as ``linear`` is taken as a string). They are applied to the parsed
+document before it is validated, so they are checked exactly like the file,
+and a problem at an overridden key is reported as ``--set KEY=VALUE: ...``.
+The overridden experiment is another configuration: its runs get new ids, and
+each result records the overrides (attribute ``overrides``).
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+import tomllib
+
+from .messages import ConfigError
+
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*(\.[A-Za-z_][A-Za-z0-9_-]*)*")
+_BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*")
+
+
+def parse_value(text: str):
+    """A TOML value from its text (a bare word is a string); ValueError if it is neither."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError as err:
+        if _BARE_WORD.fullmatch(text.strip()) and text.strip() not in ("true", "false", "inf", "nan"):
+            return text.strip()
+        raise ValueError(f"not a TOML value ({err})") from None
+
+
+def parse_overrides(items) -> list[tuple[str, object]]:
+    """``["params.mu=100", ...]`` -> ``[("params.mu", 100), ...]``; ConfigError naming each bad one."""
+    out, problems = [], []
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not _KEY.fullmatch(key):
+            problems.append(f"--set {item}: expected KEY=VALUE with KEY a dotted path such as params.mu")
+            continue
+        try:
+            out.append((key, parse_value(text)))
+        except ValueError as err:
+            problems.append(f"--set {key}: {err}; expected a TOML value such as 100, 1e-3, true, "
+                            f"[128, 128] or \"linear\"")
+    if problems:
+        raise ConfigError(problems, "command line")
+    return out
+
+
+def apply_overrides(document: dict, overrides, sections) -> dict:
+    """A copy of ``document`` with each (key, value) set; the first key part must be one of ``sections``."""
+    document = copy.deepcopy(document)
+    problems = []
+    for key, value in overrides:
+        parts = key.split(".")
+        if parts[0] not in sections:
+            problems.append(f"--set {key}: unknown section '{parts[0]}'; expected one of: {', '.join(sections)}")
+            continue
+        if len(parts) == 1:
+            problems.append(f"--set {key}: expected a key inside the section, e.g. {parts[0]}.<key>")
+            continue
+        table = document
+        for i, part in enumerate(parts[:-1]):
+            table = table.setdefault(part, {})
+            if not isinstance(table, dict):
+                problems.append(f"--set {key}: '{'.'.join(parts[:i + 1])}' is not a table in the file")
+                break
+        else:
+            table[parts[-1]] = value
+    if problems:
+        raise ConfigError(problems, "command line")
+    return document
+
+
+def override_text(overrides) -> str:
+    """What results record: one ``key = value`` per override, in TOML syntax, joined by '; '."""
+    return "; ".join(f"{key} = {_text(value)}" for key, value in overrides)
+
+
+def blame(err: ConfigError, overrides) -> ConfigError:
+    """``err`` with each problem at an overridden key (or below it) said to come from ``--set``."""
+    if not overrides:
+        return err
+    keys = {key: value for key, value in overrides}
+    problems = []
+    for problem in err.problems:
+        for key in sorted(keys, key=len, reverse=True):
+            if re.search(rf"'{re.escape(key)}(\.[^']*)?'", problem) or problem.startswith(f"{key}:"):
+                problem = f"--set {key}={_text(keys[key])}: {problem}"
+                break
+        else:  # a key beside an overridden one (e.g. vegf.slope, needed after --set vegf.kind=linear)
+            near = [k for k in keys if "." in k and f"'{k.rsplit('.', 1)[0]}." in problem]
+            if near:
+                problem += " (after " + ", ".join(f"--set {k}={_text(keys[k])}" for k in near) + ")"
+        problems.append(problem)
+    return ConfigError(problems, err.source)
+
+
+def _text(value) -> str:
+    """A value in TOML syntax (JSON's numbers, strings, booleans and arrays are TOML's too)."""
+    import json
+
+    try:
+        return json.dumps(value, separators=(", ", " = "))
+    except (TypeError, ValueError):
+        return repr(value)
