@@ -16,11 +16,28 @@ def resolve_scene(scene: str, **overrides) -> RunConfig:
     return validate_run_config(data, source=f"scene '{scene}'")
 
 
-def run_scene(scene: str, **overrides):
-    """Run a built-in scene and return its dataset, e.g. ``run_scene("tumour", params={"mu": 1})``."""
+def run_scene(scene: str, progress=False, **overrides):
+    """Run a built-in scene and return its dataset, e.g. ``run_scene("tumour", params={"mu": 1})``.
+
+    ``progress``: False (nothing), True (a tqdm bar on stderr: 'compiling' until the
+    first step, then step, simulated time t = 3.2/30, steps/s and ETA; plain lines
+    every 10 s when stderr is not a terminal), a stream to draw it on, or a callable
+    ``progress(step, n_steps)`` called every step.
+    """
     from .model.simulate import run
 
-    return run(resolve_scene(scene, **overrides))
+    config = resolve_scene(scene, **overrides)
+    if progress is False or progress is None:
+        return run(config)
+    if callable(progress) and not hasattr(progress, "write"):
+        return run(config, progress=progress)
+    from .sweep.progress import run_display
+
+    callback, close = run_display(config, None if progress is True else progress, label=scene)
+    try:
+        return run(config, progress=callback)
+    finally:
+        close()
 
 
 def load_experiment(path):

@@ -41,6 +41,13 @@ def _g(x: float) -> str:
     return f"{x:.3g}"
 
 
+def _width() -> dict:
+    """tqdm's size: the terminal's as it changes, or 100 x 40 where it says 0 x 0 (a bare pty shows no bar)."""
+    import shutil
+
+    return {"dynamic_ncols": True} if shutil.get_terminal_size((0, 0)).columns > 0 else {"ncols": 100, "nrows": 40}
+
+
 @dataclass
 class RunState:
     """One run in flight, as the progress display knows it."""
@@ -114,7 +121,7 @@ class Progress:
         self.slots = 1
         self.durations: list[float] = []  # compute time (first step to result) of the runs finished here
         self.running: dict[str, RunState] = {}
-        self._last_lines = -math.inf
+        self._last_lines = clock()  # the first plain progress line after ``every`` s: short runs get none
         self._last_draw = -math.inf
         self._bar = None
         self._lock = threading.RLock()
@@ -137,8 +144,8 @@ class Progress:
             from tqdm import tqdm
 
             self._bar = tqdm(total=self.total, initial=self.done + self.failed, desc=self.name, unit="run",
-                             file=self.stream, position=0, dynamic_ncols=True, leave=True,
-                             bar_format="{desc}: {n_fmt}/{total_fmt} runs |{bar}| {postfix}")
+                             file=self.stream, position=0, leave=True, **_width(),
+                             bar_format="{desc}: {n_fmt}/{total_fmt} runs |{bar}|{postfix}")
         return self._bar
 
     def _run_bar(self, rid: str, state: RunState):
@@ -146,10 +153,10 @@ class Progress:
 
         # the sweep bar first (position 0); run bars take the next free positions
         self._sweep_bar()
-        return tqdm(total=state.n_steps, desc=f"{rid[:8]} {state.label}".strip(), unit="step", file=self.stream,
-                    leave=False, dynamic_ncols=True, mininterval=0.2,
-                    bar_format="{desc} |{bar}| {n_fmt}/{total_fmt} {postfix} "
-                               "[{elapsed}<{remaining}, {rate_fmt}]")
+        desc = state.label if not self.show_sweep_bar else f"{rid[:8]} {state.label}".strip()
+        return tqdm(total=state.n_steps, desc=desc, unit="step", file=self.stream, leave=not self.show_sweep_bar,
+                    mininterval=0, miniters=1, **_width(),  # drawn when run_progress says (every 0.2 s)
+                    bar_format="{desc} |{bar}| {n_fmt}/{total_fmt}{postfix} [{elapsed}<{remaining}, {rate_fmt}]")
 
     def _sweep_postfix(self, now: float) -> str:
         remaining = self.total - self.done - self.failed
@@ -237,7 +244,8 @@ class Progress:
                 self._last_lines = now
                 for other, s in self.running.items():
                     self.print(f"      running  {other}  {s.label or '-'}  {s.text(now)}")
-                self.print(f"      {self.name}: {self._sweep_postfix(now)}")
+                if self.show_sweep_bar:
+                    self.print(f"      {self.name}: {self._sweep_postfix(now)}")
 
     def finished(self, outcome, slots: int | None = None) -> None:
         with self._lock:
