@@ -12,6 +12,7 @@ the estimate by ``plan``.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,7 +56,8 @@ def _per_step_from_results(folder: Path) -> dict[tuple, list[float]]:
 
 
 WARMUP_STEPS = 20  # the first steps of a process compile the cell kernels lazily: never timed
-PROBE_SNAPSHOTS = 5
+PROBE_SECONDS = 1.0  # time steps for this long (after the first PROBE_STEPS): 100 steps of a small grid are 0.1 s, noise
+PROBE_MAX_STEPS = 2000
 
 
 def support_bound(config) -> float:
@@ -98,31 +100,50 @@ class Probe:
         return float(self.per_step * support.sum() / ((n0 + n1) / 2))
 
 
-def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS) -> Probe:
-    """Time ``steps`` steps of ``config`` after ``warmup`` (compilation, lazy or not, excluded)."""
-    from .backends import RunClock
+class _ProbeStop(Exception):
+    """Ends a timing run once it has timed enough (the run then reports 'failed': it is not kept)."""
+
+
+def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS, seconds: float = PROBE_SECONDS,
+          max_steps: int = PROBE_MAX_STEPS) -> Probe:
+    """Time ``config``'s steps after ``warmup`` (compilation, lazy or not, excluded): at least ``steps``, then
+    on until ``seconds`` of stepping (at most ``max_steps``, never past the run's end).
+
+    The cost per step is the window's mean, rare slow steps included: on a 48 x 48
+    grid the median step is 0.14 ms and the mean 0.5-0.6 ms in every window, the
+    rest in steps of 10-16 ms, so a median (or clipping) would understate runs 4x.
+    """
     from ..model.simulate import run
 
-    total = warmup + steps
     dt = config.time.dt
-    t_probe = total * dt
-    every = max(1, steps // PROBE_SNAPSHOTS)
+    total = min(config.time.steps, warmup + max(steps, max_steps))
+    every = max(1, total // 20)
     short = config.model_copy(update={
-        "time": config.time.model_copy(update={"t_end": t_probe}),
-        "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": t_probe}),
+        "time": config.time.model_copy(update={"t_end": total * dt}),
+        "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": total * dt}),
     })
-    clock = RunClock(short.time.steps)
+    stamps = np.full(total + 1, np.nan)
+
+    def clock(step: int, n: int) -> None:
+        now = time.perf_counter()
+        stamps[step] = now
+        if step >= warmup + steps and now - stamps[warmup] > seconds:
+            raise _ProbeStop(step)
+
     ds = run(short, progress=clock)
+    taken = int(np.flatnonzero(np.isfinite(stamps))[-1]) if np.isfinite(stamps).any() else 0
+    first = min(warmup, max(taken - 1, 0))
+    durations = np.diff(stamps[first:taken + 1])
+    if durations.size == 0 or not np.isfinite(durations).all():
+        raise RuntimeError(f"the timing run of {config.name} took no steps ({ds.attrs.get('failure_reason', '')})")
+    per_step = float(durations.mean())
     recorded = ds["step"].values
-    taken = int(ds.attrs["steps_taken"])
-    window = [int(s) for s in recorded if warmup <= s <= taken]
-    if len(window) < 2:  # a blow-up within the probe: the whole thing, warm-up included
-        window = [0, taken]
-    first, last = window[0], window[-1]
-    seconds = float(clock.elapsed([last])[0] - clock.elapsed([first])[0])
-    support = dict(zip(recorded.tolist(), ds["n_support"].values.tolist()))
-    return Probe(per_step=seconds / max(last - first, 1), steps=max(last - first, 1),
-                 n_support_start=float(support.get(first, np.nan)), n_support_end=float(support.get(last, np.nan)),
+    support = ds["n_support"].values
+    inside = (recorded >= first) & (recorded <= taken) & np.isfinite(support)
+    n_start = float(support[inside][0]) if inside.any() else float("nan")
+    n_end = float(support[inside][-1]) if inside.any() else float("nan")
+    window = int(recorded[inside][-1] - recorded[inside][0]) if inside.sum() > 1 else taken - first
+    return Probe(per_step=per_step, steps=max(window, 1), n_support_start=n_start, n_support_end=n_end,
                  bound=support_bound(config))
 
 
@@ -169,7 +190,7 @@ def estimate_sweep(folder, runs, todo, probe: bool = True) -> Estimate:
             timed = _probe(members[0].config)
             per_step = timed.per_step
             estimate.upper[len(estimate.rows)] = timed.upper(steps)
-            source = f"timing run of {PROBE_STEPS} steps after {WARMUP_STEPS}"
+            source = f"timing run of {PROBE_STEPS}+ steps (up to {PROBE_SECONDS:g} s) after {WARMUP_STEPS}"
         else:
             estimate.rows.append((class_text(key), len(members), math.nan, "no earlier runs; timing skipped"))
             continue

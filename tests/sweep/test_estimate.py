@@ -1,0 +1,74 @@
+"""The cost estimate against finished runs, and the choice of serial or dask from it."""
+
+from __future__ import annotations
+
+import pytest
+
+from angio_sweep.api import resolve_scene
+from angio_sweep.sweep.backends import CLUSTER_STARTUP, auto_mode, compute_run
+from angio_sweep.sweep.estimate import Probe, probe, support_bound
+
+
+def _config(shape, t_end, M):
+    return resolve_scene("tumour", grid={"shape": list(shape)}, time={"t_end": t_end}, params={"M": M},
+                         output={"field_interval": t_end / 5, "cell_interval": t_end / 5})
+
+
+# runs of >= 1 s of stepping each (tiny runs are noisy), PDE and ODE, three grids
+CASES = [((48, 48), 3.0, 1.0), ((128, 128), 2.0, 0.0), ((96, 96), 3.0, 1.0)]
+
+
+@pytest.mark.slow
+def test_the_estimate_is_within_30_percent_of_finished_runs():
+    # compile once here: the probe of the first case would otherwise be this process's first run (both skip
+    # compilation anyway: the probe its warm-up steps, the measure below the set-up before step 0)
+    compute_run(_config((24, 24), 0.05, 1.0), {})
+    report = []
+    for shape, t_end, M in CASES:
+        config = _config(shape, t_end, M)
+        estimate = probe(config).seconds(config.time.steps)
+        ds = compute_run(config, {})
+        measured = float(ds["elapsed"].values[-1])  # compute: step 0 to the last step, no set-up
+        assert measured >= 0.8, f"{shape}: {measured:.2f} s is too short to compare"
+        report.append(f"{shape} M={M}: estimate {estimate:.2f} s, measured {measured:.2f} s")
+        print(report[-1])
+        assert abs(estimate / measured - 1) <= 0.30, "; ".join(report)
+
+
+def test_a_probe_skips_the_warm_up_and_reads_the_support():
+    config = _config((24, 24), 0.4, 1.0)
+    timed = probe(config, steps=40, warmup=10, seconds=0.0)  # 200 steps in the run: the first 50 timed
+    assert 40 <= timed.steps <= 50 and timed.per_step > 0
+    assert 0 < timed.n_support_start <= timed.n_support_end <= 24 * 24
+    assert timed.n_support_end <= timed.bound <= 24 * 24
+
+
+def test_the_upper_figure_follows_the_support_up_to_its_bound():
+    timed = Probe(per_step=1e-3, steps=100, n_support_start=900, n_support_end=1100, bound=2000)
+    assert timed.seconds(1000) == pytest.approx(1.0)
+    # support 1100 + 2 per step, capped at 2000 after 450 steps; the probe's steps belong to support 1000
+    expected = sum(min(1100 + 2 * k, 2000) for k in range(1000)) * 1e-3 / 1000
+    assert timed.upper(1000) == pytest.approx(expected)
+    assert timed.upper(1000) > timed.seconds(1000)
+
+
+def test_support_bound_is_the_cells_discs_apart_capped_by_the_grid():
+    import math
+
+    config = _config((16, 16), 0.1, 1.0)  # the tumour domain: 50 x 50, 20 cells
+    radius = config.params.a5 * math.log(20 / 1e-12)  # h_cutoff_radius with the default h_tol
+    assert support_bound(config) == pytest.approx(20 * math.pi * radius ** 2 / (50 / 16) ** 2)
+    assert support_bound(_config((1024, 1024), 0.1, 1.0)) < 1024 ** 2
+    assert support_bound(config.model_copy(update={"cells": config.cells.model_copy(update={"count": 10 ** 4})})) \
+        == 256
+
+
+def test_auto_mode_picks_serial_below_the_cluster_start_up():
+    # 12 runs at 64^2 took 1.19 s serially and 6.11 s on dask: serial
+    assert auto_mode(12, 2, 1.19)[0] == "serial"
+    assert auto_mode(54, 2, 54 * 10.0)[0] == "local"
+    n = 4
+    threshold = CLUSTER_STARTUP * n / (n - 1)
+    assert auto_mode(10, n, threshold * 0.99)[0] == "serial" and auto_mode(10, n, threshold * 1.01)[0] == "local"
+    assert auto_mode(1, 4, 1e6)[0] == "serial" and auto_mode(5, 1, 1e6)[0] == "serial"
+    assert auto_mode(5, 4, None) == ("local", "no cost estimate")
