@@ -78,26 +78,62 @@ def support_bound(config) -> float:
 
 @dataclass
 class Probe:
-    """A short timing run: seconds per step over its window and the support of H at its ends."""
+    """A short timing run: seconds per step over its window and the support of H at its ends; with
+    ``spread_per_step`` the same from a second one whose cells start apart (the state cells spread to)."""
 
     per_step: float
     steps: int
     n_support_start: float
     n_support_end: float
     bound: float
+    spread_per_step: float = math.nan
+    spread_support: float = math.nan
 
-    def seconds(self, n_steps: int) -> float:
-        """Compute time of ``n_steps`` steps at the probe's cost per step (the estimate)."""
-        return self.per_step * n_steps
+    def seconds(self, n_steps: int, dt: float | None = None) -> float:
+        """Compute time of ``n_steps`` steps of ``dt``.
+
+        Without a spread probe (or ``dt``): the probe's cost per step. With one: the cost per
+        step moves from the clustered start's to the spread state's as ``g(t) = sqrt(t / T_SPREAD)``
+        (capped at 1), i.e. by the mean of g over the run. Calibrated on the tumour scene, whose
+        support of H, as a fraction of the spread state's, went 0.2 -> 0.44 (t = 1.5), 0.54 (t = 3),
+        0.92 (t = 30): the cells spread about like sqrt(t), fully over the paper's t = 30.
+        """
+        if dt is None or not math.isfinite(self.spread_per_step):
+            return self.per_step * n_steps
+        t_end = n_steps * dt
+        mean_g = (2 / 3) * math.sqrt(t_end / T_SPREAD) if t_end <= T_SPREAD \
+            else 1 - T_SPREAD / (3 * t_end)  # mean of min(1, sqrt(t / T)) over [0, t_end]
+        extra = max(self.spread_per_step - self.per_step, 0.0)
+        return (self.per_step + extra * mean_g) * n_steps
 
     def upper(self, n_steps: int) -> float:
-        """An upper figure: cost per step proportional to the support of H, which grows from the probe's
-        value at the probe's rate (linear in steps) up to ``bound``. It overstates runs whose cost per step
-        is mostly fixed (small grids: measured 2x there); large grids, whose steps cost the support, lie between."""
+        """The cost if every step cost what the spread state's does (or, without that probe, with the cost
+        proportional to the support of H, growing at the probe's rate up to ``bound``)."""
+        if math.isfinite(self.spread_per_step):
+            return max(self.spread_per_step, self.per_step) * n_steps
         n0, n1 = max(self.n_support_start, 1.0), max(self.n_support_end, 1.0)
         growth = max(n1 - n0, 0.0) / max(self.steps, 1)  # points per step
         support = np.minimum(n1 + growth * np.arange(n_steps), max(self.bound, n1))
         return float(self.per_step * support.sum() / ((n0 + n1) / 2))
+
+
+T_SPREAD = 30.0  # model time over which cells spread from their cluster (see Probe.seconds)
+
+
+def spread_config(config):
+    """``config`` with its cells placed apart on a lattice over the domain (polarities as drawn): the state
+    cells spread to, whose support of H costs a step most. None if the cells are given explicitly."""
+    from ..config.schema import RunConfig
+
+    n = config.cells.count
+    domain = [list(map(float, axis)) for axis in config.grid.domain]
+    dim = len(domain)
+    k = math.ceil(n ** (1 / dim))
+    axes = [[lo + (i + 0.5) * (hi - lo) / k for i in range(k)] for lo, hi in domain]
+    lattice = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)[:n]
+    data = config.model_dump(mode="json")
+    data["cells"]["positions"] = lattice.tolist()  # polarities stay the draw's
+    return RunConfig.model_validate(data)
 
 
 class _ProbeStop(Exception):
@@ -105,9 +141,21 @@ class _ProbeStop(Exception):
 
 
 def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS, seconds: float = PROBE_SECONDS,
-          max_steps: int = PROBE_MAX_STEPS) -> Probe:
-    """Time ``config``'s steps after ``warmup`` (compilation, lazy or not, excluded): at least ``steps``, then
-    on until ``seconds`` of stepping (at most ``max_steps``, never past the run's end).
+          max_steps: int = PROBE_MAX_STEPS, spread: bool = True) -> Probe:
+    """Time ``config`` (``_time_steps``), and (``spread``) the same with its cells apart (``spread_config``)."""
+    per_step, window, n_start, n_end = _time_steps(config, steps, warmup, seconds, max_steps)
+    timed = Probe(per_step=per_step, steps=window, n_support_start=n_start, n_support_end=n_end,
+                  bound=support_bound(config))
+    if spread:
+        timed.spread_per_step, _, timed.spread_support, _ = _time_steps(spread_config(config), steps, warmup,
+                                                                        seconds, max_steps)
+    return timed
+
+
+def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int) -> tuple[float, int, float, float]:
+    """(s per step, steps timed, support of H at the window's start and end) of ``config``'s steps after
+    ``warmup`` (compilation, lazy or not, excluded): at least ``steps``, then on until ``seconds`` of
+    stepping (at most ``max_steps``, never past the run's end).
 
     The cost per step is the window's mean, rare slow steps included: on a 48 x 48
     grid the median step is 0.14 ms and the mean 0.5-0.6 ms in every window, the
@@ -143,8 +191,7 @@ def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS, seconds:
     n_start = float(support[inside][0]) if inside.any() else float("nan")
     n_end = float(support[inside][-1]) if inside.any() else float("nan")
     window = int(recorded[inside][-1] - recorded[inside][0]) if inside.sum() > 1 else taken - first
-    return Probe(per_step=per_step, steps=max(window, 1), n_support_start=n_start, n_support_end=n_end,
-                 bound=support_bound(config))
+    return per_step, max(window, 1), n_start, n_end
 
 
 def probe_seconds_per_step(config, steps: int = PROBE_STEPS) -> float:
@@ -187,10 +234,12 @@ def estimate_sweep(folder, runs, todo, probe: bool = True) -> Estimate:
             per_step = sorted(earlier[key])[len(earlier[key]) // 2]
             source = f"median of {len(earlier[key])} earlier runs"
         elif probe:
-            timed = _probe(members[0].config)
-            per_step = timed.per_step
+            config = members[0].config
+            timed = _probe(config)
+            per_step = timed.seconds(steps, config.time.dt) / max(steps, 1)
             estimate.upper[len(estimate.rows)] = timed.upper(steps)
-            source = f"timing run of {PROBE_STEPS}+ steps (up to {PROBE_SECONDS:g} s) after {WARMUP_STEPS}"
+            source = (f"timing runs of {PROBE_STEPS}+ steps (up to {PROBE_SECONDS:g} s) after {WARMUP_STEPS}, "
+                      f"cells as drawn and spread apart")
         else:
             estimate.rows.append((class_text(key), len(members), math.nan, "no earlier runs; timing skipped"))
             continue

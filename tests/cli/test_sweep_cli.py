@@ -72,7 +72,7 @@ def test_plan_run_status_cycle(tmp_path, capsys):
     assert cli.main(["plan", str(path), "--out", str(out_dir), "--runs"]) == 0
     plan = capsys.readouterr().out
     assert "4 runs" in plan and "0 completed, 0 failed, 0 running, 4 missing" in plan
-    assert "timing run of 100+ steps" in plan and "cost: about" in plan
+    assert "timing runs of 100+ steps" in plan and "cost: about" in plan
     assert len(re.findall(r"missing\s+mu=", plan)) == 4
     assert not out_dir.exists()  # planning writes nothing
 

@@ -15,7 +15,7 @@ def _config(shape, t_end, M):
 
 
 # runs of >= 1 s of stepping each (tiny runs are noisy), PDE and ODE, three grids
-CASES = [((48, 48), 3.0, 1.0), ((128, 128), 2.0, 0.0), ((96, 96), 3.0, 1.0)]
+CASES = [((48, 48), 5.0, 1.0), ((128, 128), 4.0, 0.0), ((96, 96), 3.0, 1.0)]
 
 
 @pytest.mark.slow
@@ -26,10 +26,10 @@ def test_the_estimate_is_within_30_percent_of_finished_runs():
     report = []
     for shape, t_end, M in CASES:
         config = _config(shape, t_end, M)
-        estimate = probe(config).seconds(config.time.steps)
+        estimate = probe(config).seconds(config.time.steps, config.time.dt)
         ds = compute_run(config, {})
         measured = float(ds["elapsed"].values[-1])  # compute: step 0 to the last step, no set-up
-        assert measured >= 0.8, f"{shape}: {measured:.2f} s is too short to compare"
+        assert measured >= 1.0, f"{shape}: {measured:.2f} s is too short to compare"
         report.append(f"{shape} M={M}: estimate {estimate:.2f} s, measured {measured:.2f} s")
         print(report[-1])
         assert abs(estimate / measured - 1) <= 0.30, "; ".join(report)
@@ -37,7 +37,7 @@ def test_the_estimate_is_within_30_percent_of_finished_runs():
 
 def test_a_probe_skips_the_warm_up_and_reads_the_support():
     config = _config((24, 24), 0.4, 1.0)
-    timed = probe(config, steps=40, warmup=10, seconds=0.0)  # 200 steps in the run: the first 50 timed
+    timed = probe(config, steps=40, warmup=10, seconds=0.0, spread=False)  # 200 steps: the first 50 timed
     assert 40 <= timed.steps <= 50 and timed.per_step > 0
     assert 0 < timed.n_support_start <= timed.n_support_end <= 24 * 24
     assert timed.n_support_end <= timed.bound <= 24 * 24
@@ -72,3 +72,30 @@ def test_auto_mode_picks_serial_below_the_cluster_start_up():
     assert auto_mode(10, n, threshold * 0.99)[0] == "serial" and auto_mode(10, n, threshold * 1.01)[0] == "local"
     assert auto_mode(1, 4, 1e6)[0] == "serial" and auto_mode(5, 1, 1e6)[0] == "serial"
     assert auto_mode(5, 4, None) == ("local", "no cost estimate")
+
+
+def test_the_estimate_moves_to_the_spread_cost_like_sqrt_t():
+    timed = Probe(per_step=1e-3, steps=100, n_support_start=100, n_support_end=100, bound=500,
+                  spread_per_step=3e-3, spread_support=480)
+    assert timed.seconds(1000) == pytest.approx(1.0)  # no dt: the probe's cost per step
+    # t_end = 30 = T_SPREAD: mean of sqrt(t / 30) over [0, 30] = 2/3
+    assert timed.seconds(15000, 0.002) == pytest.approx(15000 * (1e-3 + 2e-3 * 2 / 3))
+    # t_end = 120: sqrt up to 30, then 1: mean 1 - 30 / (3 * 120)
+    assert timed.seconds(60000, 0.002) == pytest.approx(60000 * (1e-3 + 2e-3 * (1 - 30 / 360)))
+    assert timed.upper(1000) == pytest.approx(3.0)
+
+
+def test_spread_config_places_the_cells_apart_inside_the_domain():
+    import numpy as np
+
+    from angio_sweep.sweep.estimate import spread_config
+
+    config = _config((32, 32), 0.1, 1.0)
+    spread = spread_config(config)
+    x = np.array(spread.cells.positions)
+    assert x.shape == (20, 2) and spread.cells.count == 20
+    (x0, x1), (y0, y1) = config.grid.domain
+    assert (x[:, 0] > x0).all() and (x[:, 0] < x1).all() and (x[:, 1] > y0).all() and (x[:, 1] < y1).all()
+    gaps = np.linalg.norm(x[:, None] - x[None], axis=-1)[~np.eye(20, dtype=bool)]
+    assert gaps.min() == pytest.approx(10.0)  # a 5 x 5 lattice over 50 x 50
+    assert spread.grid == config.grid and spread.params == config.params

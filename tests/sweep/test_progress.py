@@ -133,3 +133,23 @@ def test_quiet_prints_nothing():
 @pytest.mark.parametrize("seconds, text", [(3.25, "3.2s"), (65, "1m05s"), (7300, "2h01m"), (math.nan, "?")])
 def test_format_duration(seconds, text):
     assert format_duration(seconds) == text
+
+
+def test_run_scene_takes_progress():
+    from angio_sweep.api import run_scene
+
+    tiny = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.01},
+            "output": {"field_interval": 0.01, "cell_interval": 0.01}}
+    steps = []
+    ds = run_scene("tumour", progress=lambda step, n: steps.append((step, n)), **tiny)
+    assert ds.attrs["status"] == "completed" and steps == [(k, 5) for k in range(6)]
+    assert run_scene("tumour", progress=True, **tiny).attrs["status"] == "completed"  # a bar on stderr
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    run_scene("tumour", progress=stream, **tiny)
+    text = stream.getvalue()
+    assert "compiling" in text and "5/5, t = 0.01/0.01" in text and "step/s" in text
