@@ -221,13 +221,16 @@ class Estimate:
         return out
 
 
-def estimate_sweep(folder, runs, todo, probe: bool = True) -> Estimate:
-    """Cost of ``todo``: from earlier results in ``folder``, else (``probe``) a short timing run per class."""
+def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | None = None) -> Estimate:
+    """Cost of ``todo``: from earlier results in ``folder``, else (``probe``) short timing runs per class;
+    with more than ``max_probes`` classes to time, none is timed (their cost is nan)."""
     earlier = _per_step_from_results(folder) if Path(folder).is_dir() else {}
     classes: dict[tuple, list] = {}
     for planned in todo:
         classes.setdefault(cost_class(planned.config), []).append(planned)
     estimate = Estimate()
+    if max_probes is not None and sum(key not in earlier for key in classes) > max_probes:
+        probe = False
     for key, members in classes.items():
         steps = round(sum(p.config.time.steps for p in members) / len(members))
         if key in earlier:

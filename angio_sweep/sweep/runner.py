@@ -61,6 +61,8 @@ class RunOutcome:
 
 # --- the runner ----------------------------------------------------------------------------
 
+AUTO_MAX_PROBES = 3  # mode auto times at most this many cost classes (a study has many): else no estimate
+
 
 @dataclass
 class SweepOptions:
@@ -246,7 +248,6 @@ class _Runner:
         in_flight: dict = {}
         self.slots = backend.slots
         self.progress.slots = backend.slots
-        self.progress.t0 = time.monotonic()  # the ETA counts computing, not starting a cluster
         while pending or in_flight or deferred:
             while pending and len(in_flight) < backend.depth:
                 planned = pending.popleft()
@@ -273,7 +274,13 @@ class _Runner:
         if mode == "auto":
             seconds = None
             if o.estimate and len(todo) > 1 and (o.workers or 2) > 1:
-                seconds = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo).seconds
+                self.progress.print(f"{self.experiment.name}: estimating the cost of {len(todo)} runs "
+                                    "(earlier results, else short timing runs) to choose serial or dask ...")
+                try:
+                    seconds = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo,
+                                             max_probes=AUTO_MAX_PROBES).seconds
+                except Exception as err:  # noqa: BLE001 - a probe that fails (blows up) leaves no estimate
+                    self.log.append("estimate-failed", reason=f"{type(err).__name__}: {err}")
             mode, reason = auto_mode(len(todo), o.workers, seconds)
         # live bars want frequent steps from the workers; plain lines need one per progress_every
         every = 1.0 if self.progress.live else o.progress_every / 2

@@ -139,7 +139,10 @@ def test_rerun_reproduces_a_result_bitwise_and_never_overwrites(tiny, tmp_path, 
 
 def test_auto_mode_runs_a_small_sweep_serially_and_says_why(tiny, tmp_path, capsys):
     assert cli.main(["run", str(tiny), "--out", str(tmp_path / "out")]) == 0
-    first = capsys.readouterr().out.splitlines()[0]
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "ux: estimating the cost of 2 runs (earlier results, else short timing runs) to choose " \
+                       "serial or dask ..."
+    first = lines[1]
     assert "2 to run serially in this process (about" in first
     assert "less than a local dask cluster's start-up pays back" in first
 
