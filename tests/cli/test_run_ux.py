@@ -87,7 +87,7 @@ def test_run_dry_run_is_plan_and_writes_nothing(tiny, tmp_path, capsys):
     plan = capsys.readouterr().out
     assert cli.main(["run", str(tiny), "--out", str(out_dir), "--dry-run", "--set", "params.mu=3"]) == 0
     dry = capsys.readouterr().out
-    strip = lambda text: re.sub(r"[\d.]+s|[\d.]+ms", "T", text)  # the timing run's figures vary
+    strip = lambda text: re.sub(r"\s+", " ", re.sub(r"[\d.]+m?s", "T", text))  # timings vary, and their widths
     assert strip(dry) == strip(plan) and "2 missing" in dry and "cost: about" in dry
     assert not out_dir.exists()
 
