@@ -1,12 +1,15 @@
-"""What a sweep will cost: seconds per step from earlier results in the folder, else from a short timing run.
+"""What a sweep will cost: seconds per step from earlier results in the folder, else from short timing runs.
 
-The timing run skips its first ``WARMUP_STEPS`` steps: a fresh process compiles
-the cell kernels lazily in them (0.2 s per step then, against 1 ms after), which
-made the old 100-step probe overstate small runs 2-10x. Later steps cost more
-than early ones where the support of H dominates a step (large grids: 1 ms per
-step at 1000 support points, 3.5 ms at 2400, 128 x 128) because cells spread;
-``Probe.upper`` gives the figure with the cost following the support, shown beside
-the estimate by ``plan``.
+The timing runs skip their first ``WARMUP_STEPS`` steps: a fresh process
+compiles the cell kernels lazily in them (0.2 s per step then, against 1 ms
+after), which made the old 100-step probe overstate small runs 2-10x; then they
+time every step for at least ``PROBE_STEPS`` steps and ``PROBE_SECONDS``.
+Later steps cost more than early ones because cells spread and the support of H
+grows (256 x 256: 3.7 ms per step as drawn, 9-20 ms with the cells apart, on a
+loaded machine), so a second timing run starts with the cells spread apart on a
+lattice (``spread_config``) and the estimate moves from the first cost to the
+second like sqrt(t / T_SPREAD) (``Probe.seconds``). ``plan`` shows the spread
+cost for the whole run as an upper figure.
 """
 
 from __future__ import annotations
@@ -216,7 +219,7 @@ class Estimate:
         out = [f"  cost: about {format_duration(self.seconds)} of compute for {sum(n for _, n, _, _ in self.rows)} "
                f"runs (divide by the number of workers)"]
         for i, (text, n, s, source) in enumerate(self.rows):
-            more = f", up to {format_duration(self.upper[i])} per run as cells spread" if i in self.upper else ""
+            more = f"; at most {format_duration(self.upper[i])}" if i in self.upper else ""
             out.append(f"    {n:>5} x {format_duration(s):>7}  {text}  ({source}{more})")
         return out
 
@@ -241,8 +244,7 @@ def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | Non
             timed = _probe(config)
             per_step = timed.seconds(steps, config.time.dt) / max(steps, 1)
             estimate.upper[len(estimate.rows)] = timed.upper(steps)
-            source = (f"timing runs of {PROBE_STEPS}+ steps (up to {PROBE_SECONDS:g} s) after {WARMUP_STEPS}, "
-                      f"cells as drawn and spread apart")
+            source = f"timing runs of {PROBE_STEPS}+ steps, cells as drawn and spread apart"
         else:
             estimate.rows.append((class_text(key), len(members), math.nan, "no earlier runs; timing skipped"))
             continue
