@@ -176,7 +176,9 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     stamps = np.full(total + 1, np.nan)
 
     def clock(step: int, n: int) -> None:
-        now = time.perf_counter()
+        # CPU time of this process: what a step costs on a core of its own, whatever else shares the machine
+        # (wall time here swung 2x with the load of other processes); a run on numba's threads counts them all
+        now = time.process_time()
         stamps[step] = now
         if step >= warmup + steps and now - stamps[warmup] > seconds:
             raise _ProbeStop(step)

@@ -15,7 +15,7 @@ def _config(shape, t_end, M):
 
 
 # runs of >= 1 s of stepping each (tiny runs are noisy), PDE and ODE, three grids
-CASES = [((48, 48), 5.0, 1.0), ((128, 128), 4.0, 0.0), ((96, 96), 3.0, 1.0)]
+CASES = [((48, 48), 12.0, 1.0), ((128, 128), 10.0, 0.0), ((96, 96), 8.0, 1.0)]
 
 
 @pytest.mark.slow
@@ -28,9 +28,12 @@ def test_the_estimate_is_within_30_percent_of_finished_runs():
         config = _config(shape, t_end, M)
         estimate = probe(config).seconds(config.time.steps, config.time.dt)
         ds = compute_run(config, {})
-        measured = float(ds["elapsed"].values[-1])  # compute: step 0 to the last step, no set-up
+        # compute: step 0 to the last step, no set-up; CPU time, as the probe's (load of other processes on this
+        # shared machine swings wall time 2x, so wall times would test the machine, not the estimate)
+        measured = float(ds["elapsed_cpu"].values[-1])
         assert measured >= 1.0, f"{shape}: {measured:.2f} s is too short to compare"
-        report.append(f"{shape} M={M}: estimate {estimate:.2f} s, measured {measured:.2f} s")
+        report.append(f"{shape} M={M}: estimate {estimate:.2f} s, measured {measured:.2f} s CPU "
+                      f"({float(ds['elapsed'].values[-1]):.2f} s wall)")
         print(report[-1])
         assert abs(estimate / measured - 1) <= 0.30, "; ".join(report)
 
