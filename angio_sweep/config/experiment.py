@@ -69,6 +69,7 @@ class Experiment:
     sweep: Sweep
     study: Study | None = None
     explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
+    overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
 
     @property
     def runs(self) -> list[RunConfig]:
@@ -279,16 +280,29 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     return Experiment(**common, sweep=_sweep(header, document, source))
 
 
-def load_experiment(path) -> Experiment:
+
+
+def load_experiment(path, overrides=()) -> Experiment:
     """Read and fully validate an experiment file (nothing runs, nothing is written).
 
+    ``overrides``: ``["params.mu=100", ...]`` or (key, value) pairs, applied to the
+    document before validation (``config.overrides``); problems they cause name them.
     Also refuses runs that need more memory than this machine has (``resources``):
     a check of where the file is loaded, so not part of ``experiment_from_document``,
     which also reads back the experiments of results made elsewhere.
     """
+    from .overrides import apply_overrides, blame, parse_overrides
+
     path = Path(path)
     text, document = read_toml(path, "experiment")
-    experiment = experiment_from_document(document, path, text)
+    pairs = ()
+    if overrides:
+        pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
+        document = apply_overrides(document, pairs, SECTIONS)
+    try:
+        experiment = experiment_from_document(document, path, text)
+    except ConfigError as err:
+        raise (blame(err, pairs) if pairs else err) from None
     if problems := memory_problems(run.config for run in experiment.sweep.unique_runs):
         raise ConfigError(problems, str(path))
-    return experiment
+    return dataclasses.replace(experiment, overrides=pairs) if pairs else experiment
