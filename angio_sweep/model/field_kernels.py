@@ -29,6 +29,8 @@ import numba as nb
 import numpy as np
 from numba import get_num_threads, prange
 
+from .multigrid import CHEB_RATIO, fine_prolongation
+
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 # the same source compiled for numba's thread pool: prange loops split statically over
 # the threads, so a run is reproducible for a given NUMBA_NUM_THREADS
@@ -252,8 +254,12 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out):
 # --- the restricted SPD solve ------------------------------------------------------
 
 
+_EMPTY3 = np.zeros((0, 0, 0))
+
+
 def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
-                       h_explicit, rtol, maxiter, forcing, guess, threaded=False, report=None):
+                       h_explicit, rtol, maxiter, forcing, guess, threaded=False, report=None, guess_prev=None,
+                       preconditioner=None):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
@@ -265,9 +271,15 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     (3-D, or size 0) adds dt S where H > 0, for manufactured solutions. ``guess`` (3-D, or size 0) holds the previous
     step's implicit increments by grid point: CG starts from them (the
     increments change little from step to step) and leaves the new ones there.
+    ``guess_prev`` (3-D, optional, with ``guess``) holds the increments of the step
+    before: CG then starts from the linear extrapolation 2 guess - guess_prev.
     ``threaded`` runs CG on numba's threads when the implicit set has at least
     THREADED_MIN_POINTS points (the same iterates up to summation order);
     ``report`` (a dict, optional) then gets ``threads``, numba's thread count.
+    ``preconditioner``: None for Jacobi, or a ``multigrid.MultigridPreconditioner``
+    (a V-cycle per CG iteration; it keeps its coarse levels between steps and
+    falls back to Jacobi on implicit sets below its ``min_points``); ``report``
+    then also gets ``preconditioner`` ("jacobi" or "multigrid", for this step).
     Returns the CG iteration count, or -1 if CG did not reach ``rtol``
     (relative residual) within ``maxiter`` iterations.
 
@@ -279,14 +291,27 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
         return 0
     b, inv_h, delta, implicit, n_implicit = _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2,
                                                            D, M, mu, dt, h_explicit, forcing)
+    if guess_prev is None or guess.size == 0:
+        guess_prev = _EMPTY3
     iterations = 0
     if n_implicit > 0:
         on_threads = threaded and n_implicit >= THREADED_MIN_POINTS
         if on_threads and report is not None:
             report["threads"] = get_num_threads()
-        solve = _solve_implicit_threaded if on_threads else _solve_implicit
-        iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                           dt * M * D, dt * mu, rtol, maxiter, guess)
+        hier = None
+        if preconditioner is not None:
+            hier = preconditioner.hierarchy(implicit, n_implicit, coords, inv_h, dt * mu, shape, inv_dx2, dt * M * D)
+        if report is not None:
+            report["preconditioner"] = "jacobi" if hier is None else "multigrid"
+        if hier is None:
+            solve = _solve_implicit_threaded if on_threads else _solve_implicit
+            iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
+                               dt * M * D, dt * mu, rtol, maxiter, guess, guess_prev)
+        else:
+            solve = _solve_implicit_mg_threaded if on_threads else _solve_implicit_mg
+            iterations, orphans = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2,
+                                        inv_h, dt * M * D, dt * mu, rtol, maxiter, guess, guess_prev, hier)
+            preconditioner.observe(n_implicit, orphans, iterations)
     _add_increment(f, delta, n_support, coords)
     return iterations
 
@@ -369,30 +394,15 @@ def _local_numbering(implicit, n_implicit, n_halo, nb):
 
 
 def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                           coef_l2, coef_id, rtol, maxiter, guess):
+                           coef_l2, coef_id, rtol, maxiter, guess, guess_prev):
     """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``.
 
     Compiled twice (serial and threaded, below). ``_apply_local`` is inlined into
     each (numba IR inlining), so its prange loops run on the threads in the
     threaded one; no prange loop writes across iterations.
     """
-    nbl, n_local, compact = _local_numbering(implicit, n_implicit, n_halo, nb)
-    # move the known explicit increments to the right-hand side (compact numbering:
-    # their Laplacian reaches past the ring)
-    lapc = np.empty(n_halo)
-    for ell in range(n_local):
-        m = compact[ell]
-        lapc[m] = _compact_laplace(delta, nb, inv_dx2, m)
-    rhs = np.empty(n_implicit)
-    inv_diag = np.empty(n_implicit)
-    diag_id = np.empty(n_implicit)
-    bnorm2 = 0.0
-    for t in range(n_implicit):
-        m = implicit[t]
-        rhs[t] = b[m] - coef_l2 * _compact_laplace(lapc, nb, inv_dx2, m)
-        bnorm2 += rhs[t] * rhs[t]
-        diag_id[t] = inv_h[m] + coef_id
-        inv_diag[t] = 1.0 / (diag_id[t] + coef_l2 * bilaplace_diagonal_at(support[m], shape, inv_dx2))
+    nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = _system(
+        delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h, coef_l2, coef_id)
     if bnorm2 == 0.0:
         return 0
     x = np.zeros(n_implicit)
@@ -401,12 +411,8 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     u = np.zeros(n_local + 1)  # search direction, local numbering (0 off the implicit set)
     lap = np.zeros(n_local + 1)
     ap = np.empty(n_implicit)
-    warm = guess.size > 0
+    warm = _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev)
     if warm:
-        for t in range(n_implicit):
-            m = implicit[t]
-            x[t] = guess[coords[m, 0], coords[m, 1], coords[m, 2]]
-            u[t] = x[t]
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         for t in range(n_implicit):
             r[t] -= ap[t]
@@ -437,11 +443,340 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
         for t in prange(n_implicit):
             u[t] = z[t] + beta * u[t]
     for t in range(n_implicit):
-        m = implicit[t]
-        delta[m] = x[t]
-        if warm:
-            guess[coords[m, 0], coords[m, 1], coords[m, 2]] = x[t]
+        delta[implicit[t]] = x[t]
+    if warm:
+        _store_guess(x, implicit, n_implicit, coords, guess, guess_prev)
     return iterations
+
+
+@_jit
+def bilaplace_abs_rowsum_at(p, shape, inv_dx2):
+    """sum_r |L_pr| sum_q |L_rq| at ``p``: a bound of the absolute row sum of L @ L (for Gershgorin).
+
+    sum_q |L_rq| = 2 |L_rr|, and |L_rr| is the sum of the weights of r's neighbours.
+    """
+    i, j, k = _coords(p, shape[1], shape[2])
+    idx = (i, j, k)
+    lpp = 0.0
+    for a in range(3):
+        if idx[a] > 0:
+            lpp += inv_dx2[a]
+        if idx[a] < shape[a] - 1:
+            lpp += inv_dx2[a]
+    acc = 2.0 * lpp * lpp
+    for a in range(3):
+        for side in range(2):
+            if (side == 0 and idx[a] > 0) or (side == 1 and idx[a] < shape[a] - 1):
+                # |L_rr| of the neighbour r = p -/+ e_a: lpp with the wall terms along axis a redone
+                ra = idx[a] - 1 if side == 0 else idx[a] + 1
+                lrr = lpp
+                if idx[a] > 0:
+                    lrr -= inv_dx2[a]
+                if idx[a] < shape[a] - 1:
+                    lrr -= inv_dx2[a]
+                if ra > 0:
+                    lrr += inv_dx2[a]
+                if ra < shape[a] - 1:
+                    lrr += inv_dx2[a]
+                acc += inv_dx2[a] * 2.0 * lrr
+    return acc
+
+
+@nb.njit(inline="always")
+def _cheb_coefs(lam_max, degree):
+    hi = lam_max
+    lo = lam_max / CHEB_RATIO
+    theta = 0.5 * (hi + lo)
+    delta = 0.5 * (hi - lo)
+    return theta, delta
+
+
+@nb.njit(inline="always")
+def _fine_smooth(b, x, res, dvec, ad, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam, degree,
+                 want_residual):
+    """x = q(D^{-1}A) D^{-1} b (Chebyshev, from x = 0) on the fine level; res = b - A x if asked.
+
+    ``dvec`` (n_local + 1 entries, zero past n_implicit) is the vector A is applied to.
+    """
+    theta, delta = _cheb_coefs(lam, degree)
+    sigma = theta / delta
+    rho = 1.0 / sigma
+    for t in prange(n_implicit):
+        res[t] = b[t]
+        x[t] = 0.0
+        dvec[t] = inv_diag[t] * b[t] / theta
+    for it in range(degree):
+        for t in prange(n_implicit):
+            x[t] += dvec[t]
+        if it == degree - 1 and not want_residual:
+            break
+        _apply_local(dvec, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, ad)
+        for t in prange(n_implicit):
+            res[t] -= ad[t]
+        if it == degree - 1:
+            break
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        c1 = rho_new * rho
+        c2 = 2.0 * rho_new / delta
+        for t in prange(n_implicit):
+            dvec[t] = c1 * dvec[t] + c2 * inv_diag[t] * res[t]
+        rho = rho_new
+
+
+@nb.njit(inline="always")
+def _csr_apply(hier, lev, x, y):
+    """y = A_lev x on the rows of coarse level ``lev`` (vectors of all coarse levels, concatenated).
+
+    The arrays are taken out of the record first: numba otherwise counts references
+    to them on every access inside the loop.
+    """
+    a_ptr, a_idx, a_val = hier.a_ptr, hier.a_idx, hier.a_val
+    r0 = hier.row_off[lev]
+    n = hier.row_off[lev + 1] - r0
+    base = r0 + lev
+    for i in prange(n):
+        acc = 0.0
+        for e in range(a_ptr[base + i], a_ptr[base + i + 1]):
+            acc += a_val[e] * x[r0 + a_idx[e]]
+        y[r0 + i] = acc
+
+
+@nb.njit(inline="always")
+def _coarse_smooth(hier, lev, b, x, res, dvec, ad, want_residual, accumulate):
+    """Chebyshev on coarse level ``lev``: x (+)= q(D^{-1}A) D^{-1} b; res = b - A (the correction) if asked."""
+    r0 = hier.row_off[lev]
+    n = hier.row_off[lev + 1] - r0
+    degree = hier.degree
+    theta, delta = _cheb_coefs(hier.lam_max[lev], degree)
+    sigma = theta / delta
+    rho = 1.0 / sigma
+    inv_diag = hier.inv_diag
+    for i in prange(n):
+        g = r0 + i
+        res[g] = b[g]
+        if not accumulate:
+            x[g] = 0.0
+        dvec[g] = inv_diag[g] * b[g] / theta
+    for it in range(degree):
+        for i in prange(n):
+            x[r0 + i] += dvec[r0 + i]
+        if it == degree - 1 and not want_residual:
+            break
+        _csr_apply(hier, lev, dvec, ad)
+        for i in prange(n):
+            res[r0 + i] -= ad[r0 + i]
+        if it == degree - 1:
+            break
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        c1 = rho_new * rho
+        c2 = 2.0 * rho_new / delta
+        for i in prange(n):
+            g = r0 + i
+            dvec[g] = c1 * dvec[g] + c2 * inv_diag[g] * res[g]
+        rho = rho_new
+
+
+@_jit
+def _vcycle(r, z, hier, fine, p0_idx, p0_val, work):
+    """z = B r: one symmetric V-cycle (fine level current and matrix-free, coarse levels from ``hier``)."""
+    lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0 = fine
+    res0, dvec0, ad0, bc, xc, resc, dc, adc, tmp = work
+    L = hier.n_levels
+    row_off, ch = hier.row_off, hier.chol
+    p_ptr, p_idx, p_val, pt_ptr, pt_idx, pt_val = hier.p_ptr, hier.p_idx, hier.p_val, hier.pt_ptr, hier.pt_idx, hier.pt_val
+    # fine pre-smoothing, restriction of its residual to level 1 (serial: a scatter)
+    _fine_smooth(r, z, res0, dvec0, ad0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0,
+                 hier.degree, True)
+    n1 = row_off[1]
+    for i in range(n1):
+        bc[i] = 0.0
+    for t in range(n_implicit):
+        for s in range(p0_idx.shape[1]):
+            q = p0_idx[t, s]
+            if q >= 0:
+                bc[q] += p0_val[t, s] * res0[t]
+    # down the coarse levels
+    for lev in range(L - 1):
+        _coarse_smooth(hier, lev, bc, xc, resc, dc, adc, True, False)
+        r0n = row_off[lev + 1]
+        nn = row_off[lev + 2] - r0n
+        base_t = r0n - row_off[1]
+        for j in prange(nn):
+            acc = 0.0
+            for e in range(pt_ptr[base_t + j], pt_ptr[base_t + j + 1]):
+                acc += pt_val[e] * resc[row_off[lev] + pt_idx[e]]
+            bc[r0n + j] = acc
+    # coarsest: dense Cholesky
+    r0 = row_off[L - 1]
+    n = row_off[L] - r0
+    for i in range(n):
+        acc = bc[r0 + i]
+        for j in range(i):
+            acc -= ch[i, j] * tmp[j]
+        tmp[i] = acc / ch[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = tmp[i]
+        for j in range(i + 1, n):
+            acc -= ch[j, i] * xc[r0 + j]
+        xc[r0 + i] = acc / ch[i, i]
+    # up: prolong, then post-smooth with the same polynomial
+    for lev in range(L - 2, -1, -1):
+        rl = row_off[lev]
+        nl = row_off[lev + 1] - rl
+        for i in prange(nl):
+            acc = 0.0
+            for e in range(p_ptr[rl + i], p_ptr[rl + i + 1]):
+                acc += p_val[e] * xc[row_off[lev + 1] + p_idx[e]]
+            xc[rl + i] += acc
+        _csr_apply(hier, lev, xc, adc)
+        for i in prange(nl):
+            resc[rl + i] = bc[rl + i] - adc[rl + i]
+        _coarse_smooth(hier, lev, resc, xc, resc, dc, adc, False, True)
+    for t in prange(n_implicit):
+        acc = 0.0
+        for s in range(p0_idx.shape[1]):
+            q = p0_idx[t, s]
+            if q >= 0:
+                acc += p0_val[t, s] * xc[q]
+        z[t] += acc
+    # fine post-smoothing: res = r - A z, z += q(D^{-1}A) D^{-1} res
+    for t in prange(n_implicit):
+        dvec0[t] = z[t]
+    _apply_local(dvec0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, ad0)
+    for t in prange(n_implicit):
+        ad0[t] = r[t] - ad0[t]
+    _fine_smooth(ad0, res0, tmp, dvec0, ad0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0,
+                 hier.degree, False)
+    for t in prange(n_implicit):
+        z[t] += res0[t]
+
+
+@nb.njit(inline="always")
+def _system(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h, coef_l2, coef_id):
+    """Local numbering, right-hand side (known explicit increments moved over), diagonal parts, |rhs|^2."""
+    nbl, n_local, compact = _local_numbering(implicit, n_implicit, n_halo, nb)
+    lapc = np.empty(n_halo)
+    for ell in range(n_local):
+        m = compact[ell]
+        lapc[m] = _compact_laplace(delta, nb, inv_dx2, m)
+    rhs = np.empty(n_implicit)
+    inv_diag = np.empty(n_implicit)
+    diag_id = np.empty(n_implicit)
+    bnorm2 = 0.0
+    for t in range(n_implicit):
+        m = implicit[t]
+        rhs[t] = b[m] - coef_l2 * _compact_laplace(lapc, nb, inv_dx2, m)
+        bnorm2 += rhs[t] * rhs[t]
+        diag_id[t] = inv_h[m] + coef_id
+        inv_diag[t] = 1.0 / (diag_id[t] + coef_l2 * bilaplace_diagonal_at(support[m], shape, inv_dx2))
+    return nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2
+
+
+@nb.njit(inline="always")
+def _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev):
+    """x = the previous increments (or their linear extrapolation 2 d^n - d^{n-1}); u = x. Returns whether warm."""
+    warm = guess.size > 0
+    if not warm:
+        return False
+    extrapolate = guess_prev.size > 0
+    for t in range(n_implicit):
+        m = implicit[t]
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        x[t] = 2.0 * guess[i, j, k] - guess_prev[i, j, k] if extrapolate else guess[i, j, k]
+        u[t] = x[t]
+    return True
+
+
+@nb.njit(inline="always")
+def _store_guess(x, implicit, n_implicit, coords, guess, guess_prev):
+    extrapolate = guess_prev.size > 0
+    for t in range(n_implicit):
+        m = implicit[t]
+        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        if extrapolate:
+            guess_prev[i, j, k] = guess[i, j, k]
+        guess[i, j, k] = x[t]
+
+
+def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
+                              coef_l2, coef_id, rtol, maxiter, guess, guess_prev, hier):
+    """CG preconditioned by one multigrid V-cycle per iteration (see ``multigrid``); like _solve_implicit.
+
+    Returns (iterations or -1, points of the implicit set without a level-1 parent in ``hier``).
+    """
+    nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = _system(
+        delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h, coef_l2, coef_id)
+    # fine-level prolongation from the (possibly older) level 1, and a Gershgorin bound of D^{-1} A
+    p0_idx = np.empty((n_implicit, 8), np.int64)
+    p0_val = np.empty((n_implicit, 8))
+    fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
+    orphans = 0
+    lam0 = 0.0
+    for t in range(n_implicit):
+        has = False
+        for s in range(8):
+            if p0_idx[t, s] >= 0:
+                has = True
+        if not has:
+            orphans += 1
+        m = implicit[t]
+        g = (diag_id[t] + coef_l2 * bilaplace_abs_rowsum_at(support[m], shape, inv_dx2)) * inv_diag[t]
+        lam0 = max(lam0, g)
+    if bnorm2 == 0.0:
+        return 0, orphans
+    n_coarse = hier.row_off[hier.n_levels]
+    n_tmp = max(n_implicit, n_coarse)
+    work = (np.empty(n_implicit), np.zeros(n_local + 1), np.empty(n_implicit), np.zeros(n_coarse),
+            np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.empty(n_tmp))
+    x = np.zeros(n_implicit)
+    r = rhs.copy()
+    z = np.empty(n_implicit)
+    u = np.zeros(n_local + 1)
+    lap = np.zeros(n_local + 1)
+    ap = np.empty(n_implicit)
+    fine = (lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, inv_diag, lam0)
+    warm = _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev)
+    if warm:
+        _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
+        for t in range(n_implicit):
+            r[t] -= ap[t]
+    tol2 = rtol * rtol * bnorm2
+    rr = 0.0
+    for t in range(n_implicit):
+        rr += r[t] * r[t]
+    iterations = -1
+    if rr <= tol2:
+        iterations = 0
+    else:
+        _vcycle(r, z, hier, fine, p0_idx, p0_val, work)
+        rz = 0.0
+        for t in prange(n_implicit):
+            u[t] = z[t]
+            rz += r[t] * z[t]
+        for it in range(maxiter):
+            pap = _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
+            alpha = rz / pap
+            rr = 0.0
+            for t in prange(n_implicit):
+                x[t] += alpha * u[t]
+                r[t] -= alpha * ap[t]
+                rr += r[t] * r[t]
+            if rr <= tol2:
+                iterations = it + 1
+                break
+            _vcycle(r, z, hier, fine, p0_idx, p0_val, work)
+            rz_new = 0.0
+            for t in prange(n_implicit):
+                rz_new += r[t] * z[t]
+            beta = rz_new / rz
+            rz = rz_new
+            for t in prange(n_implicit):
+                u[t] = z[t] + beta * u[t]
+    for t in range(n_implicit):
+        delta[implicit[t]] = x[t]
+    if warm:
+        _store_guess(x, implicit, n_implicit, coords, guess, guess_prev)
+    return iterations, orphans
 
 
 def _compiled_as(source, name: str, jit):
@@ -453,6 +788,8 @@ def _compiled_as(source, name: str, jit):
 
 _solve_implicit = _compiled_as(_solve_implicit_source, "_solve_implicit", _jit)
 _solve_implicit_threaded = _compiled_as(_solve_implicit_source, "_solve_implicit_threaded", _jit_threaded)
+_solve_implicit_mg = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg", _jit)
+_solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded)
 
 
 @_jit

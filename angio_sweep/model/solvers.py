@@ -18,6 +18,9 @@ from pde.solvers.base import SolverBase
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
 from .field_kernels import pointwise_exact_step, semi_implicit_step, support_stencil
+from .multigrid import MultigridPreconditioner
+
+PRECONDITIONERS = ("jacobi", "multigrid")
 
 
 class SimulationFailed(RuntimeError):
@@ -131,8 +134,18 @@ class SemiImplicitSolver(_SupportSolverBase):
     name = "angio-semi-implicit"
 
     def __init__(self, pde, *, cells=None, rtol: float = 1e-10, maxiter: int = 2000, explicit_safety: float = 0.5,
-                 warm_start: bool = True, threaded: bool = True, forcing=None, backend="numba"):
+                 warm_start: bool = True, threaded: bool = True, forcing=None, backend="numba",
+                 preconditioner: str = "jacobi", extrapolate: bool = False, mg_rebuild_every: int = 20,
+                 mg_degree: int = 3):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}")
+        self.preconditioner = preconditioner
+        self.extrapolate = bool(extrapolate) and bool(warm_start)
+        self.mg_rebuild_every = int(mg_rebuild_every)
+        self.mg_degree = int(mg_degree)
+        self.info["preconditioner"] = preconditioner
+        self.info["initial_guess"] = ("extrapolated" if self.extrapolate else "previous") if warm_start else "zero"
         self.warm_start = bool(warm_start)
         self.threaded = bool(threaded)
         self.info["cg_threads"] = 1  # threads the CG ran on, at most (more only on large implicit sets)
@@ -148,6 +161,13 @@ class SemiImplicitSolver(_SupportSolverBase):
         inv_dx2 = geometry.inv_dx2
         no_forcing = np.zeros((0, 0, 0))
         guess = np.zeros(tuple(geometry.shape)) if self.warm_start else no_forcing
+        guess_prev = np.zeros(tuple(geometry.shape)) if self.extrapolate else None
+        mg = (MultigridPreconditioner(rebuild_every=self.mg_rebuild_every, degree=self.mg_degree)
+              if self.preconditioner == "multigrid" else None)
+        info = self.info
+        if mg is not None:
+            info.update(mg_rebuild_every=mg.rebuild_every, mg_degree=mg.degree, mg_builds=0, mg_build_time=0.0,
+                        mg_levels=0, mg_steps=0)
         rtol, maxiter = self.rtol, self.maxiter
         h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu)
         self.info["h_explicit"] = float(h_explicit)
@@ -158,14 +178,19 @@ class SemiImplicitSolver(_SupportSolverBase):
                 f3, h3, support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
                 support.coords,
                 geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing, guess,
-                self.threaded, self._report,
+                self.threaded, self._report, guess_prev=guess_prev, preconditioner=mg,
             )
-            self.info["cg_threads"] = max(self.info["cg_threads"], self._report.get("threads", 1))
+            info["cg_threads"] = max(info["cg_threads"], self._report.get("threads", 1))
             if iterations < 0:
                 raise SimulationFailed(f"conjugate gradients did not reach rtol {rtol:g} in {maxiter} iterations")
-            self.info["cg_iterations_total"] += iterations
-            if iterations > self.info["cg_iterations_max"]:
-                self.info["cg_iterations_max"] = iterations
+            info["cg_iterations_total"] += iterations
+            info["cg_steps"] = info.get("cg_steps", 0) + 1
+            info["cg_iterations_mean"] = info["cg_iterations_total"] / info["cg_steps"]
+            if iterations > info["cg_iterations_max"]:
+                info["cg_iterations_max"] = iterations
+            if mg is not None:
+                info["mg_steps"] += self._report.get("preconditioner") == "multigrid"
+                info.update(mg_builds=mg.builds, mg_build_time=mg.build_time, mg_levels=max(info["mg_levels"], mg.levels))
 
         return step
 

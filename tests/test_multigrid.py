@@ -1,0 +1,221 @@
+"""The multigrid-preconditioned CG and the extrapolated initial guess against direct solves and Jacobi-CG."""
+
+import numba as nb
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from angio_sweep.model import field_kernels as fk
+from angio_sweep.model.cells import GridGeometry, as3d
+from angio_sweep.model.field_kernels import THREADED_MIN_POINTS, semi_implicit_step
+from angio_sweep.model.multigrid import MultigridPreconditioner, build_hierarchy
+from angio_sweep.model.solvers import _StaticSupport, explicit_h_limit
+
+from test_field_kernels import GRIDS, _laplacian_matrix
+
+EMPTY = np.zeros((0, 0, 0))
+D, M, MU, DT = 1.0, 1.0, 10.0, 0.002
+
+
+def _cell_like_h(g, shape, centres, a5):
+    """H = sum exp(-r/a5) within 3 of each centre: a small implicit core in a wide explicit support."""
+    axes = [g.lo[a] + (np.arange(shape[a]) + 0.5) * g.dx[a] for a in range(len(shape))]
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    h = np.zeros(shape)
+    for c in centres:
+        r = np.linalg.norm(mesh - np.asarray(c), axis=-1)
+        h += np.where(r < 3.0, np.exp(-r / a5), 0.0)
+    return h
+
+
+def _step(f0, h, g, h_explicit, rtol, preconditioner=None, threaded=False, guess=EMPTY, guess_prev=None, report=None):
+    support = _StaticSupport(g.size)
+    support.refresh(as3d(h), g)
+    f = as3d(f0.copy())
+    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
+                             support.nb, support.coords, g.shape, g.inv_dx2, D, M, MU, DT, h_explicit, rtol, 5000,
+                             EMPTY, guess, threaded, report, guess_prev=guess_prev, preconditioner=preconditioner)
+    return its, f.reshape(f0.shape)
+
+
+def _cond_bound(h, h_explicit, g, dim):
+    """lambda_max / lambda_min of the implicit system by Gershgorin (as test_threaded_cg_matches_serial)."""
+    on = h > h_explicit
+    rho = 4.0 * g.inv_dx2[:dim].sum()
+    return (1 / h[on].min() + DT * MU + DT * M * D * rho**2) / (1 / h[on].max() + DT * MU)
+
+
+def _direct(f0, h, g, h_explicit):
+    """The step by a sparse direct solve: explicit Euler where 0 < H <= h_explicit, eq. 3.4 elsewhere."""
+    dim = f0.ndim
+    L = _laplacian_matrix(f0.shape, g.dx[:dim])
+    n = f0.size
+    fv, hv = f0.ravel(), h.ravel()
+    w = 2 * fv * (fv - 1) * (2 * fv - 1)
+    rate = M * (L @ (w - D * (L @ fv))) - MU * fv
+    d = np.where((hv > 0) & (hv <= h_explicit), DT * hv * rate, 0.0)
+    imp = np.flatnonzero(hv > h_explicit)
+    LI = L[:, imp]
+    A = sp.diags(1.0 / hv[imp] + DT * MU) + DT * M * D * (LI.T @ LI)
+    rhs = DT * rate[imp] - DT * M * D * (L @ (L @ d))[imp]
+    d[imp] = spla.spsolve(A.tocsc(), rhs)
+    return (fv + d).reshape(f0.shape), d
+
+
+def _scene(rng, dim):
+    if dim == 2:
+        domain, shape = [[0.0, 10.0], [0.0, 9.0]], [200, 180]
+        centres = [(3.0, 3.0), (7.0, 5.2), (2.0, 8.0), (0.3, 4.0)]  # one at a wall
+        a5 = 0.1
+    else:
+        domain, shape = GRIDS[dim]
+        centres = [tuple(0.5 * (lo + hi) for lo, hi in domain), tuple(lo + 0.3 for lo, _ in domain)]
+        a5 = 1.0
+    g = GridGeometry.from_bounds(domain, shape)
+    h = _cell_like_h(g, shape, centres, a5)
+    f0 = 0.8 + 0.1 * rng.standard_normal(shape)
+    h_explicit = 0.5 * explicit_h_limit(g.dx[:dim], DT, D, M, MU) if dim == 2 else 0.05
+    return g, h, f0, h_explicit
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_multigrid_step_matches_direct_solve(rng, dim):
+    g, h, f0, h_explicit = _scene(rng, dim)
+    expected, d = _direct(f0, h, g, h_explicit)
+    mg = MultigridPreconditioner(min_points=1)
+    report = {}
+    rtol = 1e-12
+    its, got = _step(f0, h, g, h_explicit, rtol, mg, report=report)
+    assert report["preconditioner"] == "multigrid" and mg.levels >= 2
+    assert 0 < its < 60
+    # CG stops at relative residual rtol: the error is at most cond(A) rtol |d| (Gershgorin cond bound)
+    bound = _cond_bound(h, h_explicit, g, dim) * rtol * np.linalg.norm(d)
+    assert np.linalg.norm(got - expected) <= 2 * bound + 1e-15
+
+
+def test_multigrid_needs_far_fewer_iterations_and_agrees_with_jacobi(rng):
+    g, h, f0, h_explicit = _scene(rng, 2)
+    rtol = 1e-10
+    its_j, f_j = _step(f0, h, g, h_explicit, rtol)
+    its_m, f_m = _step(f0, h, g, h_explicit, rtol, MultigridPreconditioner(min_points=1))
+    assert its_m * 10 < its_j
+    d = np.linalg.norm((f_j - f0).ravel())
+    assert np.linalg.norm(f_m - f_j) <= 2 * _cond_bound(h, h_explicit, g, 2) * rtol * d
+
+
+def test_stale_hierarchy_is_still_a_valid_preconditioner(rng):
+    """Coarse levels built for cells elsewhere (another implicit set, another H): same answer, more iterations."""
+    g, h, f0, h_explicit = _scene(rng, 2)
+    shape = list(f0.shape)
+    moved = _cell_like_h(g, shape, [(3.3, 2.8), (7.0, 5.6), (2.2, 7.7), (0.3, 4.4)], 0.1)
+    mg = MultigridPreconditioner(min_points=1, rebuild_every=10**6, max_orphans=1.0)
+    _step(f0, moved, g, h_explicit, 1e-8, mg)  # builds the hierarchy on the moved cells
+    assert mg.builds == 1
+    rtol = 1e-11
+    its, got = _step(f0, h, g, h_explicit, rtol, mg)
+    assert mg.builds == 1  # reused, stale
+    expected, d = _direct(f0, h, g, h_explicit)
+    assert np.linalg.norm(got - expected) <= 2 * _cond_bound(h, h_explicit, g, 2) * rtol * np.linalg.norm(d)
+    assert its < 200
+
+
+def test_threaded_multigrid_matches_serial(rng):
+    shape = [200, 180]
+    g = GridGeometry.from_bounds([[0.0, 10.0], [0.0, 9.0]], shape)
+    h = _cell_like_h(g, shape, [(2.0 + 2.0 * i, 2.0 + 2.5 * j) for i in range(4) for j in range(3)], 0.3)
+    f0 = 0.8 + 0.1 * rng.standard_normal(shape)
+    h_explicit = 0.5 * explicit_h_limit(g.dx[:2], DT, D, M, MU)
+    assert (h > h_explicit).sum() >= THREADED_MIN_POINTS
+    rtol = 1e-10
+    out = {}
+    for threaded in (False, True):
+        report = {}
+        out[threaded] = _step(f0, h, g, h_explicit, rtol, MultigridPreconditioner(), threaded, report=report)
+        assert report["preconditioner"] == "multigrid"
+        assert ("threads" in report) == threaded
+    (its_s, f_s), (its_t, f_t) = out[False], out[True]
+    assert abs(its_s - its_t) <= 1
+    d = np.linalg.norm((f_s - f0).ravel())
+    assert np.linalg.norm(f_t - f_s) <= 2 * _cond_bound(h, h_explicit, g, 2) * rtol * d
+
+
+def test_small_implicit_sets_fall_back_to_jacobi(rng):
+    g, h, f0, h_explicit = _scene(rng, 2)
+    report = {}
+    mg = MultigridPreconditioner(min_points=10**7)
+    its, got = _step(f0, h, g, h_explicit, 1e-10, mg, report=report)
+    assert report["preconditioner"] == "jacobi" and mg.builds == 0
+    its_j, f_j = _step(f0, h, g, h_explicit, 1e-10)
+    assert its == its_j and np.array_equal(got, f_j)
+
+
+@pytest.mark.parametrize("preconditioner", [None, "multigrid"])
+def test_extrapolated_guess_gives_the_same_step(rng, preconditioner):
+    """Starting CG from 2 d^n - d^{n-1} changes the iterate only within the stopping tolerance."""
+    g, h, f0, h_explicit = _scene(rng, 2)
+    rtol = 1e-10
+    _, d_exact = _direct(f0, h, g, h_explicit)
+    shape = f0.shape
+    results = {}
+    for extrapolate in (False, True):
+        guess = as3d(0.9 * d_exact.reshape(shape))
+        prev = as3d(0.8 * d_exact.reshape(shape)) if extrapolate else None
+        pc = MultigridPreconditioner(min_points=1) if preconditioner else None
+        its, f = _step(f0, h, g, h_explicit, rtol, pc, guess=guess.copy(), guess_prev=None if prev is None else prev.copy())
+        results[extrapolate] = (its, f)
+    bound = 2 * _cond_bound(h, h_explicit, g, 2) * rtol * np.linalg.norm(d_exact)
+    assert np.linalg.norm(results[True][1] - results[False][1]) <= bound
+    # the extrapolation 2 (0.9 d) - 0.8 d = d is exact here: CG starts at the answer
+    assert results[True][0] <= results[False][0]
+
+
+@nb.njit
+def _vcycle_columns(hier, delta, b, implicit, n_implicit, support, n_halo, nbr, coords, shape, inv_dx2, inv_h,
+                    coef_l2, coef_id, lam0):
+    nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = fk._system(
+        delta, b, implicit, n_implicit, support, n_halo, nbr, shape, inv_dx2, inv_h, coef_l2, coef_id)
+    p0_idx = np.empty((n_implicit, 8), np.int64)
+    p0_val = np.empty((n_implicit, 8))
+    fk.fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
+    n_coarse = hier.row_off[hier.n_levels]
+    work = (np.empty(n_implicit), np.zeros(n_local + 1), np.empty(n_implicit), np.zeros(n_coarse),
+            np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse),
+            np.empty(max(n_implicit, n_coarse)))
+    fine = (np.zeros(n_local + 1), nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, inv_diag, lam0)
+    out = np.empty((n_implicit, n_implicit))
+    e = np.zeros(n_implicit)
+    z = np.empty(n_implicit)
+    for c in range(n_implicit):
+        e[:] = 0.0
+        e[c] = 1.0
+        fk._vcycle(e, z, hier, fine, p0_idx, p0_val, work)
+        out[:, c] = z
+    return out
+
+
+def test_vcycle_is_symmetric_positive_definite(rng):
+    """B (one V-cycle as an operator) is SPD, also with coarse levels from other cells: CG's requirement."""
+    domain, shape = [[0.0, 4.0], [0.0, 3.6]], [48, 40]
+    g = GridGeometry.from_bounds(domain, shape)
+    h = _cell_like_h(g, shape, [(2.0, 1.8)], 0.4)
+    other = _cell_like_h(g, shape, [(2.3, 1.5)], 0.3)
+    f0 = 0.8 + 0.1 * rng.standard_normal(shape)
+    h_explicit = 0.05
+    support = _StaticSupport(g.size)
+    support.refresh(as3d(h), g)
+    b, inv_h, delta, implicit, n_implicit = fk._explicit_part(
+        as3d(f0), as3d(h), support.n_support, support.n_ring, support.n_halo, support.nb, support.coords, g.inv_dx2,
+        D, M, MU, DT, h_explicit, EMPTY)
+    coef_l2, coef_id = DT * M * D, DT * MU
+    for source in (h, other):  # a current and a stale hierarchy
+        sel = np.flatnonzero(source.ravel() > h_explicit)
+        coords = np.column_stack(np.unravel_index(sel, shape) + (np.zeros(sel.size, np.int64),)).astype(np.int64)
+        hier, _ = build_hierarchy(coords, 1.0 / source.ravel()[sel] + coef_id, g.shape, g.inv_dx2, coef_l2,
+                                  degree=2, coarsest_max=20)
+        assert hier is not None and hier.n_levels >= 2
+        lam0 = 4.0  # an upper bound of D^-1 A (Gershgorin gives <= 3.2 in 2-D)
+        B = _vcycle_columns(hier, delta, b, implicit, n_implicit, support.support, support.n_halo, support.nb,
+                            support.coords, g.shape, g.inv_dx2, inv_h, coef_l2, coef_id, lam0)
+        assert np.abs(B - B.T).max() <= 1e-12 * np.abs(B).max()
+        assert np.linalg.eigvalsh(0.5 * (B + B.T)).min() > 0
