@@ -25,8 +25,8 @@ def run(state, steps, variant):
     solver_kw = dict(threaded="threaded" in kw)
     if name.startswith("mg"):
         solver_kw["preconditioner"] = "multigrid"
-        solver_kw["mg_rebuild_every"] = int(kw.get("K", 20))
-        solver_kw["mg_degree"] = int(kw.get("deg", 3))
+        solver_kw["mg_rebuild_every"] = int(kw.get("K", 100))
+        solver_kw["mg_degree"] = int(kw.get("deg", 1))
     solver_kw["extrapolate"] = name.endswith("-x")
     config, geometry, cells, solver, step, f3, h3 = setup(state=state, **solver_kw)
     if "rtol" in kw:
@@ -39,9 +39,10 @@ def run(state, steps, variant):
     t0 = time.perf_counter(); c0 = time.process_time()
     ts, tc = advance(cells, step, f3, h3, steps)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     its = (solver.info["cg_iterations_total"] - i0) / steps
     extra = {k: v for k, v in solver.info.items() if k.startswith("mg_")}
-    print(f"{variant:28s} wall {wall:7.2f}s solve {ts:7.2f}s cells+H {tc:6.2f}s  cg mean {its:6.1f} max "
+    print(f"{variant:28s} wall {wall:7.2f}s cpu {cpu:7.2f}s solve {ts:7.2f}s cells+H {tc:6.2f}s  cg mean {its:6.1f} max "
           f"{solver.info['cg_iterations_max']:4d} {extra}", flush=True)
     return f3.copy(), cells.x.copy()
 

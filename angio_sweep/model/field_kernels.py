@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 from numba import get_num_threads, prange
 
-from .multigrid import CHEB_RATIO, fine_prolongation
+from .multigrid import fine_prolongation
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 # the same source compiled for numba's thread pool: prange loops split statically over
@@ -293,6 +293,8 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
                                                            D, M, mu, dt, h_explicit, forcing)
     if guess_prev is None or guess.size == 0:
         guess_prev = _EMPTY3
+    if report is not None:
+        report.pop("preconditioner", None)  # set again below if this step solves anything
     iterations = 0
     if n_implicit > 0:
         on_threads = threaded and n_implicit >= THREADED_MIN_POINTS
@@ -483,9 +485,9 @@ def bilaplace_abs_rowsum_at(p, shape, inv_dx2):
 
 
 @nb.njit(inline="always")
-def _cheb_coefs(lam_max, degree):
+def _cheb_coefs(lam_max, ratio):
     hi = lam_max
-    lo = lam_max / CHEB_RATIO
+    lo = lam_max / ratio
     theta = 0.5 * (hi + lo)
     delta = 0.5 * (hi - lo)
     return theta, delta
@@ -493,12 +495,12 @@ def _cheb_coefs(lam_max, degree):
 
 @nb.njit(inline="always")
 def _fine_smooth(b, x, res, dvec, ad, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam, degree,
-                 want_residual):
+                 ratio, want_residual):
     """x = q(D^{-1}A) D^{-1} b (Chebyshev, from x = 0) on the fine level; res = b - A x if asked.
 
     ``dvec`` (n_local + 1 entries, zero past n_implicit) is the vector A is applied to.
     """
-    theta, delta = _cheb_coefs(lam, degree)
+    theta, delta = _cheb_coefs(lam, ratio)
     sigma = theta / delta
     rho = 1.0 / sigma
     for t in prange(n_implicit):
@@ -547,7 +549,7 @@ def _coarse_smooth(hier, lev, b, x, res, dvec, ad, want_residual, accumulate):
     r0 = hier.row_off[lev]
     n = hier.row_off[lev + 1] - r0
     degree = hier.degree
-    theta, delta = _cheb_coefs(hier.lam_max[lev], degree)
+    theta, delta = _cheb_coefs(hier.lam_max[lev], hier.cheb_ratio)
     sigma = theta / delta
     rho = 1.0 / sigma
     inv_diag = hier.inv_diag
@@ -576,9 +578,14 @@ def _coarse_smooth(hier, lev, b, x, res, dvec, ad, want_residual, accumulate):
         rho = rho_new
 
 
-@_jit
-def _vcycle(r, z, hier, fine, p0_idx, p0_val, work):
-    """z = B r: one symmetric V-cycle (fine level current and matrix-free, coarse levels from ``hier``)."""
+def _vcycle_source(r, z, hier, fine, p0_idx, p0_val, work):
+    """z = B r: one symmetric V-cycle (fine level current and matrix-free, coarse levels from ``hier``).
+
+    Compiled as a function of its own for the serial solver (_vcycle) and inlined
+    into the threaded one (_vcycle_inline: its prange loops then run on the threads;
+    calling a parallel=True function from cached compiled code is what crashed
+    numba's cache). Restriction from the finest level is a serial scatter.
+    """
     lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0 = fine
     res0, dvec0, ad0, bc, xc, resc, dc, adc, tmp = work
     L = hier.n_levels
@@ -586,7 +593,7 @@ def _vcycle(r, z, hier, fine, p0_idx, p0_val, work):
     p_ptr, p_idx, p_val, pt_ptr, pt_idx, pt_val = hier.p_ptr, hier.p_idx, hier.p_val, hier.pt_ptr, hier.pt_idx, hier.pt_val
     # fine pre-smoothing, restriction of its residual to level 1 (serial: a scatter)
     _fine_smooth(r, z, res0, dvec0, ad0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0,
-                 hier.degree, True)
+                 hier.degree, hier.cheb_ratio, True)
     n1 = row_off[1]
     for i in range(n1):
         bc[i] = 0.0
@@ -614,11 +621,12 @@ def _vcycle(r, z, hier, fine, p0_idx, p0_val, work):
         for j in range(i):
             acc -= ch[i, j] * tmp[j]
         tmp[i] = acc / ch[i, i]
+    cht = hier.chol_t  # the transpose, so that the backward substitution also reads rows
     for i in range(n - 1, -1, -1):
         acc = tmp[i]
         for j in range(i + 1, n):
-            acc -= ch[j, i] * xc[r0 + j]
-        xc[r0 + i] = acc / ch[i, i]
+            acc -= cht[i, j] * xc[r0 + j]
+        xc[r0 + i] = acc / cht[i, i]
     # up: prolong, then post-smooth with the same polynomial
     for lev in range(L - 2, -1, -1):
         rl = row_off[lev]
@@ -646,7 +654,7 @@ def _vcycle(r, z, hier, fine, p0_idx, p0_val, work):
     for t in prange(n_implicit):
         ad0[t] = r[t] - ad0[t]
     _fine_smooth(ad0, res0, tmp, dvec0, ad0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0,
-                 hier.degree, False)
+                 hier.degree, hier.cheb_ratio, False)
     for t in prange(n_implicit):
         z[t] += res0[t]
 
@@ -779,17 +787,25 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
     return iterations, orphans
 
 
-def _compiled_as(source, name: str, jit):
-    """``source`` compiled by ``jit`` under its own name (numba's disk cache is keyed by name)."""
-    fn = types.FunctionType(source.__code__, source.__globals__, name, source.__defaults__)
+def _compiled_as(source, name: str, jit, replace=None):
+    """``source`` compiled by ``jit`` under its own name (numba's disk cache is keyed by name).
+
+    ``replace`` maps global names to other objects for this copy only (e.g. an
+    inlined variant of a callee).
+    """
+    namespace = source.__globals__ if not replace else {**source.__globals__, **replace}
+    fn = types.FunctionType(source.__code__, namespace, name, source.__defaults__)
     fn.__qualname__ = name
     return jit(fn)
 
 
 _solve_implicit = _compiled_as(_solve_implicit_source, "_solve_implicit", _jit)
 _solve_implicit_threaded = _compiled_as(_solve_implicit_source, "_solve_implicit_threaded", _jit_threaded)
+_vcycle = _compiled_as(_vcycle_source, "_vcycle", _jit)
+_vcycle_inline = _compiled_as(_vcycle_source, "_vcycle_inline", nb.njit(inline="always"))
 _solve_implicit_mg = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg", _jit)
-_solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded)
+_solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded,
+                                           {"_vcycle": _vcycle_inline})
 
 
 @_jit

@@ -49,7 +49,7 @@ import scipy.sparse as sp
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 
 CHEB_RATIO = 16.0  # lower end of the smoothed interval: the modes that survive factor-2 coarsening of L^2
-COARSEST_MAX = 400  # a level this small is solved by dense Cholesky
+COARSEST_MAX = 200  # a level this small is solved by dense Cholesky
 MAX_LEVELS = 8
 
 
@@ -79,9 +79,11 @@ class Hierarchy(NamedTuple):
     pt_idx: np.ndarray
     pt_val: np.ndarray
     chol: np.ndarray
+    chol_t: np.ndarray  # its transpose, C-contiguous
     level1_map: np.ndarray  # flat index on the 2x-coarser grid -> level-1 index, or -1
     shape1: np.ndarray  # shape of that grid
     degree: int  # Chebyshev degree
+    cheb_ratio: float  # smoothed interval [lambda_max / cheb_ratio, lambda_max]
 
 
 # --- set-up helpers (compiled) -----------------------------------------------------------
@@ -287,7 +289,7 @@ def _gershgorin(a):
 
 
 def build_hierarchy(coords, diag, shape, inv_dx2, coef_l2, degree=3, coarsest_max=COARSEST_MAX,
-                    max_levels=MAX_LEVELS):
+                    max_levels=MAX_LEVELS, cheb_ratio=CHEB_RATIO):
     """The coarse levels for the implicit set ``coords`` (n x 3) with diagonal ``diag`` (1/H + dt mu).
 
     Returns (Hierarchy, fine CSR A_U) or (None, A_U) if the set is already small
@@ -359,7 +361,7 @@ def build_hierarchy(coords, diag, shape, inv_dx2, coef_l2, degree=3, coarsest_ma
         np.concatenate(p_val) if p_val else empty_f,
         np.concatenate(pt_ptr).astype(np.int64), np.concatenate(pt_idx) if pt_idx else empty_i,
         np.concatenate(pt_val) if pt_val else empty_f,
-        np.ascontiguousarray(chol), level1_map, shape1, int(degree),
+        np.ascontiguousarray(chol), np.ascontiguousarray(chol.T), level1_map, shape1, int(degree), float(cheb_ratio),
     )
     return h, a
 
@@ -374,7 +376,7 @@ class MultigridPreconditioner:
     their time, for ``solver_info``.
     """
 
-    def __init__(self, rebuild_every: int = 20, max_orphans: float = 0.01, degree: int = 3, min_points: int = 1024):
+    def __init__(self, rebuild_every: int = 100, max_orphans: float = 0.01, degree: int = 1, min_points: int = 1024):
         self.rebuild_every = int(rebuild_every)
         self.max_orphans = float(max_orphans)
         self.degree = int(degree)

@@ -129,14 +129,23 @@ class SemiImplicitSolver(_SupportSolverBase):
     count is numba's (NUMBA_NUM_THREADS; the most used is recorded as ``cg_threads``), an execution
     setting like OMP_NUM_THREADS, not part of a run's identity: it changes the
     summation order, so results agree to rounding (about 1e-15), not bit for bit.
+
+    ``preconditioner``: "jacobi" (the original) or "multigrid" (one V-cycle per
+    CG iteration, ``multigrid.MultigridPreconditioner``: coarse levels rebuilt
+    every ``mg_rebuild_every`` steps or when the cells have moved off them,
+    Chebyshev smoothing of degree ``mg_degree``; implicit sets under 1024 points
+    still use Jacobi). ``extrapolate`` starts CG from 2 d^n - d^{n-1} instead of
+    d^n. Both change the answer only within the CG tolerance ``rtol``; both are
+    recorded in ``info`` (``preconditioner``, ``initial_guess``, ``mg_*``), with
+    ``cg_iterations_mean`` and ``cg_iterations_max``.
     """
 
     name = "angio-semi-implicit"
 
     def __init__(self, pde, *, cells=None, rtol: float = 1e-10, maxiter: int = 2000, explicit_safety: float = 0.5,
                  warm_start: bool = True, threaded: bool = True, forcing=None, backend="numba",
-                 preconditioner: str = "jacobi", extrapolate: bool = False, mg_rebuild_every: int = 20,
-                 mg_degree: int = 3):
+                 preconditioner: str = "jacobi", extrapolate: bool = False, mg_rebuild_every: int = 100,
+                 mg_degree: int = 1):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}")
