@@ -196,6 +196,14 @@ class SemiImplicitStepper(StrictModel):
     explicit_safety: float = Field(
         0.5, ge=0, lt=1, description="explicit Euler where H < this times its stability limit; 0: implicit everywhere"
     )
+    preconditioner: Literal["jacobi", "multigrid"] = Field(
+        "jacobi", description="of the CG solve: multigrid takes ~15 iterations a step at 1000^2 where Jacobi takes ~210"
+    )
+    cg_initial_guess: Literal["previous", "extrapolated"] = Field(
+        "previous", description="CG starts from the last step's increments, or extrapolates the last two"
+    )
+    mg_rebuild_every: int = Field(100, ge=1, description="multigrid: steps between rebuilds of the coarse levels")
+    mg_degree: int = Field(1, ge=1, le=8, description="multigrid: degree of the Chebyshev smoother")
 
 
 class PointwiseStepper(StrictModel):

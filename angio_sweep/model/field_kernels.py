@@ -20,8 +20,9 @@ is solved for the increment d = f1 - f0 on the points where H1 > 0 (the
 which is symmetric positive definite; it is solved by Jacobi-preconditioned
 conjugate gradients with d = 0 off the support.
 
-Why one module of ~530 lines: H, the support stencil and the restricted CG solve are one algorithm on one set of
-array conventions (3-D views, flat indices, the compact neighbour table); split, each part would restate them.
+Why one module of ~890 lines: H, the support stencil and the restricted CG solves (Jacobi and multigrid
+preconditioned, serial and threaded) are one algorithm on one set of array conventions (3-D views, flat
+indices, the compact neighbour table) and share their set-up; split, each part would restate them.
 """
 
 from __future__ import annotations

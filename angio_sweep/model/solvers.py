@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from pde.solvers.base import SolverBase
 
+from ..config.schema import SemiImplicitStepper
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
 from .field_kernels import pointwise_exact_step, semi_implicit_step, support_stencil
@@ -113,6 +114,10 @@ def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float
     return np.inf if denom == 0 else 2.0 / denom
 
 
+# the solver's defaults are the configuration's (one place: config.schema.SemiImplicitStepper)
+_DEFAULTS = SemiImplicitStepper().model_dump()
+
+
 class SemiImplicitSolver(_SupportSolverBase):
     """Eq. 3.4: L^2 and -mu f implicit, w'(f) explicit, all times H^{n+1}.
 
@@ -142,10 +147,11 @@ class SemiImplicitSolver(_SupportSolverBase):
 
     name = "angio-semi-implicit"
 
-    def __init__(self, pde, *, cells=None, rtol: float = 1e-10, maxiter: int = 2000, explicit_safety: float = 0.5,
-                 warm_start: bool = True, threaded: bool = True, forcing=None, backend="numba",
-                 preconditioner: str = "jacobi", extrapolate: bool = False, mg_rebuild_every: int = 100,
-                 mg_degree: int = 1):
+    def __init__(self, pde, *, cells=None, rtol: float = _DEFAULTS["cg_rtol"], maxiter: int = _DEFAULTS["cg_maxiter"],
+                 explicit_safety: float = _DEFAULTS["explicit_safety"], warm_start: bool = True, threaded: bool = True,
+                 forcing=None, backend="numba", preconditioner: str = _DEFAULTS["preconditioner"],
+                 extrapolate: bool = _DEFAULTS["cg_initial_guess"] == "extrapolated",
+                 mg_rebuild_every: int = _DEFAULTS["mg_rebuild_every"], mg_degree: int = _DEFAULTS["mg_degree"]):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}")

@@ -30,7 +30,7 @@ def test_mass_conserved_to_round_off_and_energy_never_increases(rng):
     mass0 = f.sum()
     energies = [_energy(f, geometry)]
     for _ in range(40):  # 40 x 25 steps of the paper's dt = 0.002, through spinodal decomposition
-        f, _info = solve_field(grid, f, 1.0, eq, SemiImplicitSolver(eq, explicit_safety=0.0), 0.05, 0.002)
+        f, _info = solve_field(grid, f, 1.0, eq, SemiImplicitSolver(eq, explicit_safety=0.0, rtol=1e-10), 0.05, 0.002)
         energies.append(_energy(f, geometry))
         # every CG iterate lies in the Krylov space of zero-sum vectors: the sum moves only by round-off
         assert abs(f.sum() - mass0) <= 1e-12 * mass0 * 1000

@@ -9,8 +9,8 @@ import numpy as np
 from angio_sweep.model.cells import GridGeometry
 from angio_sweep.model.pde import FibronectinPDE
 from angio_sweep.model.solvers import SemiImplicitSolver
-from angio_sweep.simulate import build_cells
-from angio_sweep.studies.bench import _fine_config
+from angio_sweep.model.simulate import build_cells
+from angio_sweep.bench.studies import _fine_config
 
 
 def setup(n=1000, t_end=30.0, state=None, **solver_kw):
@@ -54,7 +54,7 @@ def save(path, cells, f3):
 
 
 if __name__ == "__main__":
-    # python benchmarks/harness.py OUT_PREFIX T1 T2 ... : baseline run from t=0 saving states at each T
+    # python scripts/multigrid/harness.py OUT_PREFIX T1 T2 ... : baseline run from t=0 saving states at each T
     # --state FILE starts there; --mg uses the multigrid preconditioner (extrapolated guess)
     args = sys.argv[1:]
     state = None

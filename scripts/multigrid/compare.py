@@ -1,6 +1,6 @@
 """Baseline (Jacobi-CG) against the alternatives from one saved 1000^2 state, in one process.
 
-python benchmarks/compare.py STATE.npz STEPS variant [variant ...]
+python scripts/multigrid/compare.py STATE.npz STEPS variant [variant ...]
 variants: jacobi, jacobi-x (extrapolated guess), mg, mg-x, with optional :rtol=..,:K=..,:deg=..,:threaded
 """
 import sys
