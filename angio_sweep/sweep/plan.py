@@ -273,6 +273,13 @@ def _axis_keys(axis: dict, where: str) -> tuple[tuple[str, ...], list[str]]:
     problems = [f"'{n}': {p}" for n, k in zip(names, keys) if (p := key_problem(k))]
     if not problems and len(set(keys)) != len(keys):
         problems.append(f"'{where}.keys': expected distinct keys, got {keys}")
+    elif not problems:  # one key a part of another, in either order: one value would overwrite the other
+        for pair in itertools.combinations(keys, 2):
+            parent, child = sorted(pair, key=len)
+            if child.startswith(parent + "."):
+                problems.append(f"'{where}.keys': '{child}' is part of '{parent}'; expected keys that do not "
+                                f"overlap (set '{child}' inside the values of '{parent}')")
+                break
     return tuple(keys), problems
 
 

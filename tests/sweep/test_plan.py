@@ -282,3 +282,86 @@ def test_junk_bytes_raise_only_config_error(tmp_path_factory, data):
     path.write_bytes(data)
     with pytest.raises(ConfigError):
         load_experiment(path)
+
+
+# --- conflicts and duplicates: rejected in every order, with the first conflict's message ---------
+
+VEGF_AXIS = axis("v", "vegf", '[{kind = "none"}, {kind = "gaussian", amplitude = 1.0}]')
+AMP_AXIS = axis("amp", "vegf.amplitude", "[10.0, 20.0]")
+MU_AXIS = axis("mu", "params.mu", "[1.0, 10.0]")
+MU2_AXIS = axis("mu2", "params.mu", "[3.0, 30.0]")
+
+
+def problems_of(tmp_path, text) -> list[str]:
+    with pytest.raises(ConfigError) as err:
+        sweep(tmp_path, text)
+    return err.value.problems
+
+
+@pytest.mark.parametrize("order", [("v", "amp"), ("amp", "v")], ids=["parent-first", "child-first"])
+def test_a_parent_key_and_its_child_on_two_axes_conflict_in_either_order(tmp_path, order):
+    texts = {"v": VEGF_AXIS, "amp": AMP_AXIS}
+    problems = problems_of(tmp_path, texts[order[0]] + texts[order[1]])
+    assert problems[0] == (f"axes '{order[0]}' and '{order[1]}' conflict: both set 'vegf' "
+                           "('vegf.amplitude' is part of it)"), \
+        f"rule: a key and a part of it on two axes conflict, whichever comes first ({order}); got {problems}"
+
+
+@pytest.mark.parametrize("order", [("mu", "mu2"), ("mu2", "mu")])
+def test_one_key_on_two_axes_conflicts_in_either_order(tmp_path, order):
+    texts = {"mu": MU_AXIS, "mu2": MU2_AXIS}
+    problems = problems_of(tmp_path, texts[order[0]] + texts[order[1]])
+    assert problems == [f"axes '{order[0]}' and '{order[1]}' conflict: both set 'params.mu'"], \
+        f"rule: two axes may not set one key ({order}); got {problems}"
+
+
+@pytest.mark.parametrize("keys", [["vegf", "vegf.amplitude"], ["vegf.amplitude", "vegf"]],
+                         ids=["parent-first", "child-first"])
+def test_a_parent_key_and_its_child_zipped_in_one_axis_conflict_in_either_order(tmp_path, keys):
+    text = (f'[[sweep.axes]]\nname = "zz"\nkeys = {json.dumps(keys)}\n'
+            'values = [[{kind = "gaussian"}, 1.0], [{kind = "gaussian"}, 2.0]]\nlabels = ["a", "b"]\n')
+    if keys[0] != "vegf":
+        text = text.replace('[{kind = "gaussian"}, 1.0]', '[1.0, {kind = "gaussian"}]')
+        text = text.replace('[{kind = "gaussian"}, 2.0]', '[2.0, {kind = "gaussian"}]')
+    problems = problems_of(tmp_path, text)
+    assert problems[0].startswith("'sweep.axes[0].keys': 'vegf.amplitude' is part of 'vegf'"), \
+        f"rule: the keys zipped in one axis may not overlap, in either order ({keys}); got {problems}"
+
+
+def test_one_key_twice_in_one_axis_is_rejected(tmp_path):
+    text = ('[[sweep.axes]]\nname = "zz"\nkeys = ["params.mu", "params.mu"]\n'
+            'values = [[1.0, 2.0], [3.0, 4.0]]\nlabels = ["a", "b"]\n')
+    assert problems_of(tmp_path, text)[0] == "'sweep.axes[0].keys': expected distinct keys, got ['params.mu', 'params.mu']", \
+        "rule: one axis may not set one key twice"
+
+
+@pytest.mark.parametrize("first,second", [(MU_AXIS, AMP_AXIS), (AMP_AXIS, MU_AXIS)], ids=["mu-first", "amp-first"])
+def test_two_axes_of_one_name_are_rejected_at_the_second(tmp_path, first, second):
+    second = second.replace('name = "amp"', 'name = "mu"') if 'name = "amp"' in second else second
+    first = first.replace('name = "amp"', 'name = "mu"')
+    problems = problems_of(tmp_path, first + second)
+    assert problems[0] == "'sweep.axes[1].name': expected a name not used by another axis, got 'mu' again", \
+        f"rule: axis names are unique, the repeat is named; got {problems}"
+
+
+@pytest.mark.parametrize("order", [("cg", "mu"), ("mu", "cg")])
+def test_duplicate_runs_across_axes_are_rejected_with_the_first_pair(tmp_path, order):
+    texts = {"cg": axis("cg", "stepper.cg_rtol", "[1e-9, 1e-10]"), "mu": MU_AXIS}  # cg_rtol is unused when M = 0
+    problems = problems_of(tmp_path, "[params]\nM = 0.0\n" + texts[order[0]] + texts[order[1]])
+    labels = {"cg": ("cg=1e-09", "cg=1e-10"), "mu": ("mu=1", "mu=1")}
+    a, b = (" ".join(labels[name][i] for name in order) for i in (0, 1))
+    assert problems[0].startswith(f"duplicate runs: {a} and {b} resolve to the same configuration"), \
+        f"rule: points of different axes that resolve to one configuration are rejected ({order}); got {problems}"
+    assert sum(p.startswith("duplicate runs") for p in problems) == 2, problems
+
+
+@pytest.mark.parametrize("order", list(itertools.permutations(["mu", "v", "amp", "mu2"])))
+def test_the_first_conflict_in_file_order_comes_first_whatever_the_order(tmp_path, order):
+    texts = {"mu": MU_AXIS, "mu2": MU2_AXIS, "v": VEGF_AXIS, "amp": AMP_AXIS}
+    problems = problems_of(tmp_path, "".join(texts[n] for n in order))
+    pos = {n: i for i, n in enumerate(order)}
+    expected = sorted([("mu", "mu2", "'params.mu'"), ("v", "amp", "'vegf' ('vegf.amplitude' is part of it)")],
+                      key=lambda c: min(pos[c[0]], pos[c[1]]))
+    want = [f"axes '{x}' and '{y}' conflict: both set {what}"
+            for a, b, what in expected for x, y in [sorted((a, b), key=pos.get)]]
+    assert problems == want, f"rule: every conflict is reported, the first in file order first ({order}); got {problems}"
