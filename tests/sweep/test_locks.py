@@ -140,6 +140,18 @@ def test_a_takeover_deletes_only_the_lock_it_judged_stale(tmp_path):
     assert not (tmp_path / LOCKS_DIR / "r.break").exists(), "rule: a breaker removes its .break file"
 
 
+def test_a_lock_refreshed_after_it_was_judged_stale_is_not_broken(tmp_path):
+    """B judged A's lock stale (no heartbeat); A's heartbeat comes back before B breaks it: A is alive."""
+    a, b = RunLocks(tmp_path), RunLocks(tmp_path, stale_after=60)
+    a.try_lock("r")
+    age(a.path("r"), 120)
+    judged = b.holder("r")
+    assert b._why_stale("r", judged)
+    a.heartbeat()
+    assert b._break("r", judged) is False, "rule: a lock is broken only if it is still stale when broken"
+    assert token_of(a, "r") == a.token, "rule: a lock is broken only if it is still stale when broken"
+
+
 def test_a_dead_breaker_does_not_block_takeover_forever(tmp_path):
     a, b = RunLocks(tmp_path), RunLocks(tmp_path, stale_after=60)
     a.try_lock("r")
@@ -198,8 +210,12 @@ def test_an_own_lock_is_not_judged_by_pid(tmp_path):
     assert "no heartbeat" in a.stale_reason("r", record), "rule: any lock without a heartbeat is stale"
 
 
-def test_a_zombie_holder_counts_as_dead():
-    child = subprocess.Popen([sys.executable, "-c", "pass"])
+ZOMBIE_NAMES = ["python", "a) b) c"]  # /proc/<pid>/stat puts the name in parentheses: it may hold ')' itself
+
+
+@pytest.mark.parametrize("name", ZOMBIE_NAMES)
+def test_a_zombie_holder_counts_as_dead(name):
+    child = subprocess.Popen([sys.executable, "-c", f"open('/proc/self/comm', 'w').write({name!r})"])
     stat = Path(f"/proc/{child.pid}/stat")
     deadline = time.time() + 30
     while stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z" and time.time() < deadline:
