@@ -32,10 +32,12 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import json
 import os
 import random
 import re
+import resource
 import shlex
 import shutil
 import subprocess
@@ -165,6 +167,11 @@ def environ(scratch: Path, key: str) -> dict:
     return env
 
 
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def cosmic_ray(*args, cwd: Path, env: dict) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("cosmic-ray")
     return subprocess.run([str(exe), *args], cwd=cwd, env=env, capture_output=True, text=True)
@@ -210,9 +217,9 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
             items = sorted(random.Random(args.seed).sample(items, args.max_mutants), key=lambda w: w.job_id)
         db.clear()
         db.add_work_items(items)
-    t0 = time.monotonic()
+    t0, cpu0 = time.monotonic(), _children_cpu()
     done = cosmic_ray("exec", str(config), str(session), cwd=scratch, env=env)
-    exec_s = time.monotonic() - t0
+    exec_s, cpu_s = time.monotonic() - t0, _children_cpu() - cpu0  # CPU time: what a loaded machine hides
     if done.returncode != 0:
         raise SystemExit(f"cosmic-ray exec failed for {module}:\n{done.stderr[-3000:]}")
     source = (scratch / module).read_text().splitlines()
@@ -247,22 +254,41 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
     return {"module": module, "tests": tests, "generated": generated, "selected": selected,
             "annotations": in_annotations, "run": n, **counts, "score": score,
             "baseline_s": round(baseline_s, 1), "exec_s": round(exec_s, 1),
-            "s_per_mutant": round(exec_s / n, 2) if n else 0.0, "survivors": survivors, "equivalents": equivalent,
+            "s_per_mutant": round(exec_s / n, 2) if n else 0.0,
+            "cpu_s_per_mutant": round(cpu_s / n, 2) if n else 0.0, "survivors": survivors, "equivalents": equivalent,
             "sampled": bool(args.max_mutants and generated > n)}
 
 
 def markdown(results: list[dict]) -> str:
-    lines = ["| module | mutants | killed | timeout | equivalent | survived | score | s/mutant |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = ["| module | mutants | killed | timeout | equivalent | survived | score | s/mutant | CPU s/mutant |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in results:
         lines.append(f"| {r['module']}{' (sample)' if r['sampled'] else ''} | {r['run']} | {r['killed']} | "
-                     f"{r['timeout']} | {r['equivalent']} | {r['survived']} | {r['score']:.1%} | {r['s_per_mutant']} |")
+                     f"{r['timeout']} | {r['equivalent']} | {r['survived']} | {r['score']:.1%} | {r['s_per_mutant']} | "
+                     f"{r.get('cpu_s_per_mutant', '')} |")
     for r in results:
         for s in r["survivors"]:
             lines.append(f"- SURVIVED {r['module']}:{s['line']} {s['operator']} #{s['occurrence']}: `{s['source']}`")
         for s in r["equivalents"]:
             lines.append(f"- equivalent {r['module']}:{s['line']} {s['operator']}: `{s['source']}` - {s['reason']}")
     return "\n".join(lines) + "\n"
+
+
+def parallel(keys: list[str], args) -> int:
+    """``args.jobs`` runs of this script side by side, the modules dealt out in turn; one merged report."""
+    shares = [keys[i::args.jobs] for i in range(args.jobs)]
+    passed = ["--max-mutants", str(args.max_mutants), "--seed", str(args.seed), "--timeout", str(args.timeout)]
+    procs = [subprocess.Popen([sys.executable, __file__, *share, *passed, "--out", str(args.out / f"job{i}")])
+             for i, share in enumerate(shares) if share]
+    codes = [p.wait() for p in procs]
+    results = []
+    for i in range(len(procs)):
+        with contextlib.suppress(FileNotFoundError):
+            results += json.loads((args.out / f"job{i}" / "report.json").read_text())
+    (args.out / "report.json").write_text(json.dumps(results, indent=1))
+    (args.out / "report.md").write_text(markdown(results))
+    print(f"report: {args.out}/report.md")
+    return max(codes)
 
 
 def main(argv=None) -> int:
@@ -275,12 +301,15 @@ def main(argv=None) -> int:
     parser.add_argument("--keep", action="store_true", help="keep the scratch copy (to re-run a mutant)")
     parser.add_argument("--list", action="store_true", help="print the module -> tests map and exit")
     parser.add_argument("--count", action="store_true", help="count each module's mutants, run none")
+    parser.add_argument("--jobs", type=int, default=1, help="modules mutated in parallel, each in its own copy")
     args = parser.parse_args(argv)
     if args.list:
         for key, tests in TESTS.items():
             print(f"{PKG}/{key}: {' '.join(tests)}")
         return 0
     keys = [module_key(m) for m in args.modules] or list(TESTS)
+    if args.jobs > 1 and len(keys) > 1 and not args.count:
+        return parallel(keys, args)
     equivalents = load_equivalents()
     scratch = Path(tempfile.mkdtemp(prefix="angio-mutation-"))
     results = []
@@ -295,7 +324,7 @@ def main(argv=None) -> int:
                 continue
             print(f"   {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated), killed {r['killed']} + timeout "
                   f"{r['timeout']}, equivalent {r['equivalent']}, incompetent {r['incompetent']}, SURVIVED "
-                  f"{r['survived']}: score {r['score']:.1%}; {r['exec_s']:.0f} s ({r['s_per_mutant']} s/mutant; "
+                  f"{r['survived']}: score {r['score']:.1%}; {r['exec_s']:.0f} s ({r['s_per_mutant']} s/mutant, {r['cpu_s_per_mutant']} CPU s/mutant; "
                   f"baseline {r['baseline_s']} s)", flush=True)
             for s in r["survivors"]:
                 print(f"   SURVIVED line {s['line']} {s['operator']} #{s['occurrence']}: {s['source']}", flush=True)

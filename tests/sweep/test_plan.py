@@ -365,3 +365,41 @@ def test_the_first_conflict_in_file_order_comes_first_whatever_the_order(tmp_pat
     want = [f"axes '{x}' and '{y}' conflict: both set {what}"
             for a, b, what in expected for x, y in [sorted((a, b), key=pos.get)]]
     assert problems == want, f"rule: every conflict is reported, the first in file order first ({order}); got {problems}"
+
+
+# --- where a problem occurs, and the size limits ----------------------------------------------------
+
+SHAPE = {"a": 2, "b": 3}
+
+
+@pytest.mark.parametrize("failing,where", [
+    ([{"a": i, "b": j} for i in range(2) for j in range(3)], ""),
+    ([{"a": 1, "b": 0}, {"a": 1, "b": 1}, {"a": 1, "b": 2}], " (in the 3 runs where a=1)"),
+    ([{"a": 0, "b": 1}], " (in the 1 run where a=0 b=1)"),
+    ([{"a": 1, "b": 0}, {"a": 1, "b": 1}], " (in 2 of 6 runs: a=1 b=0; a=1 b=1)"),
+    ([{"a": 0, "b": 0}, {"a": 1, "b": 1}], " (in 2 of 6 runs: a=0 b=0; a=1 b=1)"),
+    ([{"a": 0, "b": 0}, {"a": 1, "b": 1}, {"a": 0, "b": 2}], " (in 3 of 6 runs: a=0 b=0; a=1 b=1 and 1 more)"),
+])
+def test_a_problem_names_the_runs_it_occurs_in(failing, where):
+    from angio_sweep.sweep.plan import _where
+
+    assert _where(failing, SHAPE, 6) == where, \
+        "rule: a problem names its runs: none if all, the sub-grid if exactly one, else two of them and a count"
+
+
+def test_a_sweep_of_more_than_max_runs_is_rejected_before_expansion(tmp_path):
+    from angio_sweep.sweep.plan import MAX_RUNS
+
+    n = 317  # 317 * 316 = 100172 > MAX_RUNS
+    text = (axis("a", "params.mu", [float(i + 1) for i in range(n)])
+            + axis("b", "params.M", [float(i) for i in range(n - 1)]))
+    assert MAX_RUNS == 100_000
+    assert problems_of(tmp_path, text) == [f"'sweep': expected at most {MAX_RUNS} runs, got {n * (n - 1)}"], \
+        "rule: a sweep larger than MAX_RUNS is rejected, with its size"
+
+
+def test_more_than_ten_duplicate_runs_are_counted_not_listed(tmp_path):
+    values = [10.0 ** -(6 + i) for i in range(12)]  # cg_rtol is unused when M = 0: 11 duplicates of the first
+    problems = problems_of(tmp_path, "[params]\nM = 0.0\n" + axis("cg", "stepper.cg_rtol", values))
+    assert sum(p.startswith("duplicate runs:") for p in problems) == 10, "rule: at most ten duplicates are listed"
+    assert problems[-1] == "... and 1 more duplicate runs", "rule: the duplicates past ten are counted"
