@@ -448,3 +448,18 @@ def test_a_stale_lock_on_a_missing_run_is_taken_over_and_logged(tmp_path, two_ru
     assert [e["run_id"] for e in taken] == [runs[1].run_id] and f"pid {dead.pid}" in taken[0]["reason"], \
         "rule: a dead holder's lock is taken over, and the takeover logged with its reason"
     assert not lock.exists(), "rule: the taker's lock is released at the end"
+
+
+def test_an_interrupted_runner_logs_it_and_leaves_no_lock(tmp_path, two_runs, monkeypatch):
+    experiment, runs = two_runs
+    folder = tmp_path / "out"
+
+    def model(config, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(simulate, "run", model)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
+    assert [e["event"] for e in read_log(folder)][-1] == "sweep-interrupted", \
+        "rule: an interrupted sweep says so in its log"
+    assert not list((folder / LOCKS_DIR).glob("*.lock")), "rule: an interrupted runner releases its locks"
