@@ -92,6 +92,29 @@ def wrap(text: str, width: int = 40) -> str:
     return "\n".join(textwrap.wrap(text, width)) or text
 
 
+def fit_lines(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` wrapped, line by line, to ``width_in`` inches of ``fontsize``-pt text.
+
+    A figure title wider than its figure is clipped at both edges (constrained
+    layout does not shrink it): titles go through this. The average glyph of
+    DejaVu Sans is about 0.55 em wide; 0.6 em keeps a margin.
+    """
+    chars = max(12, int(width_in * 72 / (0.6 * fontsize)))
+    return "\n".join(part for line in text.splitlines() for part in (textwrap.wrap(line, chars) or [""]))
+
+
+def suptitle(fig: Figure, text: str, fontsize: float = 12):
+    """The figure's title, wrapped so that it never runs past the figure's edges."""
+    return fig.suptitle(fit_lines(text, 0.96 * fig.get_figwidth(), fontsize), fontsize=fontsize)
+
+
+def panel_title(ax, text: str, fontsize: float = 9) -> None:
+    """An axes title wrapped to the axes' width (in inches, from its position in the figure)."""
+    fig = ax.get_figure()
+    width = ax.get_position().width * fig.get_figwidth()
+    ax.set_title(fit_lines(text, max(width, 1.2), fontsize), fontsize=fontsize)
+
+
 # --- what a dataset shows ----------------------------------------------------------------
 
 
@@ -114,14 +137,23 @@ def parameter_text(params: dict) -> str:
     return ", ".join(f"{k} = {fmt(v)}" for k, v in params.items())
 
 
+def failure_text(status: str, failure_time=None, reason: str = "") -> str:
+    """'failed at t = 3.2: f left [-0.5, 1.5]' (no time when it is unknown), '' for a completed run."""
+    if status == "completed":
+        return ""
+    try:
+        when = float(failure_time)
+    except (TypeError, ValueError):
+        when = float("nan")
+    at = f" at t = {when:g}" if np.isfinite(when) else ""
+    return f"{status or 'missing'}{at}" + (f": {reason}" if reason else "")
+
+
 def status_text(ds: xr.Dataset) -> str:
     """'' for a completed run, else e.g. 'FAILED at t = 3.2: f left [-0.5, 1.5]'."""
     status = str(ds.attrs.get("status", "completed"))
-    if status == "completed":
-        return ""
-    when = ds.attrs.get("failure_time")
-    at = f" at t = {float(when):g}" if when is not None and np.isfinite(float(when)) else ""
-    return f"{status.upper()}{at}: {ds.attrs.get('failure_reason', '')}"
+    text = failure_text(status, ds.attrs.get("failure_time"), str(ds.attrs.get("failure_reason", "")))
+    return text[:len(status)].upper() + text[len(status):] if text else ""
 
 
 def run_title(ds: xr.Dataset, what: str) -> str:
@@ -140,6 +172,24 @@ def nearest_time(da: xr.DataArray, t: float, dim: str = "time") -> float:
     """The coordinate value of ``dim`` nearest to ``t``."""
     values = da[dim].values
     return float(values[np.abs(values - t).argmin()])
+
+
+def is_saved(values, t: float) -> bool:
+    """Whether ``t`` is one of the saved times ``values`` (to a relative 1e-6)."""
+    values = np.asarray(values, dtype=float)
+    return bool(values.size) and bool(np.any(np.abs(values - t) <= 1e-6 * max(1.0, abs(t))))
+
+
+def unsaved_note(values, requested) -> str:
+    """'' when every requested time is saved, else e.g. 'no snapshot at t = 99: the nearest saved (t = 5) is shown'."""
+    values = np.asarray(values, dtype=float)
+    if requested is None or not values.size:
+        return ""
+    missing = [float(t) for t in np.atleast_1d(requested) if not is_saved(values, float(t))]
+    if not missing:
+        return ""
+    pairs = ", ".join(f"t = {t:g} -> {float(values[np.abs(values - t).argmin()]):g}" for t in missing)
+    return f"NOT SAVED, nearest saved time shown: {pairs}"
 
 
 def default_times(ds: xr.Dataset, n: int = 4) -> list[float]:

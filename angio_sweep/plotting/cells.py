@@ -8,7 +8,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from ..analysis import metrics
-from ._common import coord_label, new_figure, parameter_text, run_parameters, run_title, units_label
+from ._common import coord_label, new_figure, parameter_text, run_parameters, run_title, suptitle, units_label
 
 T_MAX = 20.0  # Figs 7 and 11-13 plot the trajectories up to t = 20
 
@@ -26,16 +26,38 @@ def cell_x(ds: xr.Dataset, t_max: float | None = T_MAX) -> xr.DataArray:
     return x.rename("x").assign_attrs(ds["position"].attrs)
 
 
+WALL_MARGIN = 0.04  # share of the domain's x range left free beyond each wall
+
+
+def domain_x(ds: xr.Dataset) -> tuple[float, float]:
+    """The domain's x range: the outer edges of the first and last grid cells."""
+    c = ds["x"].values
+    half = 0.5 * (c[1] - c[0]) if c.size > 1 else 0.5
+    return float(c[0] - half), float(c[-1] + half)
+
+
+def plotted_until(ds: xr.Dataset, t_max: float | None = T_MAX) -> float:
+    """The last cell time a trajectory plot up to ``t_max`` shows: t_max, or the run's end if it ended before."""
+    return float(cell_x(ds, t_max)["cell_time"].values[-1])
+
+
 def draw_x_trajectories(ax, ds: xr.Dataset, t_max: float | None = T_MAX) -> None:
-    """One line per cell: x against time; y limits are the domain's x range, so runs compare."""
+    """One line per cell: x against time; y limits are the domain's x range, so runs compare.
+
+    The limits leave ``WALL_MARGIN`` of the range beyond each wall, shaded grey: a
+    cell held at a wall is a line at the edge of the white band, not on the frame.
+    """
     x = cell_x(ds, t_max)
     for colour, cell in zip(cell_colours(x.sizes["cell"]), x["cell"].values):
         ax.plot(x["cell_time"].values, x.sel(cell=cell).values, color=colour, linewidth=1.0)
     ax.set_xlabel(coord_label(x, "cell_time"))
     ax.set_ylabel(units_label("x", x.attrs))
-    lo, hi = float(ds["x"].values[0]), float(ds["x"].values[-1])
-    pad = 0.5 * (hi - lo) / max(ds.sizes["x"] - 1, 1)
+    lo, hi = domain_x(ds)
+    pad = WALL_MARGIN * (hi - lo)
+    ax.axhspan(lo - pad, lo, color="0.88", zorder=0, linewidth=0)  # outside the domain: grey
+    ax.axhspan(hi, hi + pad, color="0.88", zorder=0, linewidth=0)
     ax.set_ylim(lo - pad, hi + pad)
+    ax.margins(x=0.02)
     ax.grid(alpha=0.3)
 
 
@@ -44,9 +66,9 @@ def x_trajectories(ds: xr.Dataset, t_max: float | None = T_MAX) -> Figure:
     fig = new_figure(6.4, 4.2)
     ax = fig.subplots()
     draw_x_trajectories(ax, ds, t_max)
-    upto = f" up to t = {t_max:g}" if t_max is not None else ""
-    ax.set_title(f"{ds.sizes['cell']} cells, one line each{upto}", fontsize=9)
-    fig.suptitle(run_title(ds, "x of every cell"), fontsize=10)
+    until = plotted_until(ds, t_max)
+    ax.set_title(f"{ds.sizes['cell']} cells, one line each, t = 0 to {until:g} (grey: beyond the walls)", fontsize=9)
+    suptitle(fig, run_title(ds, "x of every cell"), fontsize=10)
     return fig
 
 
@@ -89,8 +111,8 @@ def paired_difference(ds_a: xr.Dataset, ds_b: xr.Dataset, names=("ODE", "PDE"), 
     params_a, params_b = run_parameters(ds_a), run_parameters(ds_b)
     shared = {k: v for k, v in params_a.items() if params_b.get(k) == v}
     only = [parameter_text({k: v for k, v in p.items() if k not in shared}) for p in (params_a, params_b)]
-    fig.suptitle(f"{a} ({only[0]}) minus {b} ({only[1]}), same initial cells and noise: {parameter_text(shared)}",
-                 fontsize=10)
+    suptitle(fig, f"{a} ({only[0]}) minus {b} ({only[1]}), same initial cells and noise: {parameter_text(shared)}",
+             fontsize=10)
     return fig
 
 

@@ -108,9 +108,19 @@ class Collection:
         units = {dim: {h.get(f"param_{dim}_units") for h in self.headers.values()} for dim in self.dims}
         return on_points(values, self.points, {d: u.pop() for d, u in units.items() if len(u) == 1})
 
-    def field_times(self) -> np.ndarray:
-        """The field snapshot times of the first completed run (empty if none completed)."""
+    def failure_times(self) -> xr.DataArray:
+        """``failure_time`` of each run over the sweep dims (its attribute; NaN for completed and missing runs)."""
+        ids = self.points["run_id"]
+        values = [float(self.headers.get(str(rid), {}).get("failure_time", np.nan)) for rid in ids.values.ravel()]
+        return xr.DataArray(np.asarray(values).reshape(ids.shape), dims=ids.dims, coords=ids.coords,
+                            name="failure_time")
+
+    def field_times(self, completed_only: bool = True) -> np.ndarray:
+        """The field snapshot times of the first completed run (empty if none completed); with
+        ``completed_only=False``, of the first run file when none completed (a failed run's snapshots)."""
         done = [rid for rid in self.run_ids() if self.status(rid) == "completed"]
+        if not done and not completed_only:
+            done = self.run_ids()
         if not done:
             return np.array([])
         with storage.open_run(self.paths[done[0]]) as ds:
@@ -152,9 +162,13 @@ def _on_points(collection: Collection, read) -> xr.Dataset:
         rid = str(points["run_id"].values[index])
         if points["status"].values[index] == "completed" and rid in collection.paths:
             parts[index] = read(collection.paths[rid])
-    if not parts:
-        return xr.Dataset()
-    template = next(iter(parts.values()))
+    if not parts:  # no completed run: the grid and times of any run file, so empty panels keep their axes
+        ids = [str(r) for r in points["run_id"].values.ravel() if str(r) in collection.paths]
+        if not ids:
+            return xr.Dataset()
+        template = _placeholder(read(collection.paths[ids[0]]))
+    else:
+        template = next(iter(parts.values()))
     filled = {i: parts[i] if i in parts else _placeholder(template)
               for i in itertools.product(*(range(n) for n in shape))}
     if not shape:

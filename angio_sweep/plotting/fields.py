@@ -7,8 +7,8 @@ import xarray as xr
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
-from ._common import (C_CMAP, F_LABEL, H_CMAP, PANEL_WIDTH, cells_at, colorbar, default_times, draw_cells, draw_field,
-                      grid_size, nearest_time, new_figure, run_title, units_label)
+from ._common import (C_CMAP, fit_lines, F_LABEL, H_CMAP, PANEL_WIDTH, cells_at, colorbar, default_times, draw_cells, draw_field,
+                      grid_size, nearest_time, new_figure, run_title, suptitle, units_label, unsaved_note)
 
 H_FLOOR = 1e-4  # lowest H on the colour scale: r = a5 ln(1e4) = 0.92 length units from a lone cell
 
@@ -26,13 +26,19 @@ def _times(ds: xr.Dataset, times) -> list[float]:
     return sorted({nearest_time(ds["f"], float(t)) for t in times})
 
 
+def _title(ds: xr.Dataset, what: str, times) -> str:
+    """The run's title, and a line when a requested time was not saved (the figure shows the nearest)."""
+    note = unsaved_note(ds["time"].values, times)
+    return run_title(ds, what) + (f"\n{note}" if note else "")
+
+
 def field_snapshots(ds: xr.Dataset, times=None) -> Figure:
     """f at ``times`` with the cells on top, on the fixed scale [0, 1] so panels and runs compare.
 
     The cells are drawn at the cell_time nearest to each field time (cells are
     usually saved more often than fields, so that is the same time).
     """
-    times = _times(ds, times)
+    requested, times = times, _times(ds, times)
     fig, axes = _panel_row(len(times))
     for ax, t in zip(axes, times):
         image = draw_field(ax, ds["f"].sel(time=t))
@@ -41,7 +47,7 @@ def field_snapshots(ds: xr.Dataset, times=None) -> Figure:
         ax.set_title(f"t = {t:g}" + ("" if np.isclose(t_cells, t) else f" (cells at t = {t_cells:g})"))
         ax.label_outer()
     colorbar(fig, image, axes, F_LABEL, len(axes))
-    fig.suptitle(run_title(ds, "f and cells over time"))
+    suptitle(fig, _title(ds, "f and cells over time", requested))
     return fig
 
 
@@ -70,7 +76,7 @@ def h_snapshots(ds: xr.Dataset, times=None) -> Figure:
     and the figure shows nothing; on the log scale each cell is a disc whose radius
     is where H = H_FLOOR, and overlapping cells (H > 1) still read brighter.
     """
-    times = _times(ds, times)
+    requested, times = times, _times(ds, times)
     saved = "H" in ds
     fields = [ds["H"].sel(time=t) if saved else cell_kernel_field(ds, t) for t in times]
     vmax = max(float(np.nanmax(h.values)) for h in fields)
@@ -82,7 +88,7 @@ def h_snapshots(ds: xr.Dataset, times=None) -> Figure:
         ax.label_outer()
     colorbar(fig, image, axes, "H = sum_i exp(-|x - x_i| / a5), log scale", len(axes))
     source = "saved" if saved else "recomputed from the cell positions"
-    fig.suptitle(run_title(ds, f"cell kernel H over time ({source})"))
+    suptitle(fig, _title(ds, f"cell kernel H over time ({source})", requested))
     return fig
 
 
@@ -112,6 +118,6 @@ def vegf_figure(ds: xr.Dataset) -> Figure:
     else:
         ax.text(0.5, 0.5, f"c = {lo:g} everywhere", transform=ax.transAxes, ha="center", color="white")
     colorbar(fig, image, ax, units_label("c (VEGF)", c.attrs))
-    ax.set_title(_vegf_text(ds), fontsize=8)
-    fig.suptitle(run_title(ds, "VEGF c"), fontsize=9)
+    ax.set_title(fit_lines(_vegf_text(ds), PANEL_WIDTH, 8), fontsize=8)
+    suptitle(fig, run_title(ds, "VEGF c"), fontsize=9)
     return fig

@@ -3,11 +3,18 @@
 Figure kinds come in three groups:
 
 * per run (``snapshots``, ``H``, ``trajectories``, ``vegf``, ``animation``): for the
-  runs named by ``runs`` (``"all"`` for every run), by default the first
-  completed run in sweep order (the only run of a paper experiment);
+  runs named by ``runs`` (``"all"`` for every run); by default every run of a
+  sweep of up to ``SMALL_SWEEP`` runs (each paper experiment: Figs 1-4 are two
+  runs, 5-8 two, 9-13 three), else the first completed run in sweep order, with
+  a note saying so; ``vegf`` is skipped (with a note) for a run without VEGF (c = 0);
 * across runs of the paper (``paired``: Fig 8, M = 0 minus M = 1 at the same
   seed; ``mu-comparison``: Figs 11-13, a column per mu);
-* across any sweep (``facets``, ``metric``, ``metric-time``).
+* across any sweep (``facets``, ``metric``, ``metric-time``); the metric plots are
+  drawn once per label of every swept parameter that is neither their x axis nor
+  their colour (e.g. per VEGF profile of the paper sweep), the replicates pooled.
+
+Times: ``times`` not saved in the runs are drawn at the nearest saved time, with
+a warning on stderr (``job.warnings``) and a line in the figure's title.
 
 A kind the folder cannot support (no M dim for ``paired``, a partner run that
 failed, no completed run for the metrics) is skipped with a note, never an
@@ -22,6 +29,7 @@ import itertools
 import logging
 import re
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -30,7 +38,7 @@ from pathlib import Path
 import xarray as xr
 
 from ..sweep.storage import MANIFEST
-from ._common import SEED, fix_dims, save
+from ._common import SEED, fix_dims, is_saved, save, unsaved_note
 from .animation import animate_run
 from .cells import paired_difference, paired_values, trajectory_table, x_trajectories
 from .collection import Collection, load_collection
@@ -45,6 +53,7 @@ _logger = logging.getLogger(__name__)
 RUN_KINDS = ("snapshots", "H", "trajectories", "vegf", "animation")
 KINDS = (*RUN_KINDS, "paired", "mu-comparison", "facets", "metric", "metric-time")
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "mean_x")
+SMALL_SWEEP = 6  # sweeps of up to this many runs get the per-run figures of every run by default
 FIGURES = "figures"
 EXIT_OK, EXIT_INVALID = 0, 2
 
@@ -66,6 +75,7 @@ class _Job:
     times: tuple[float, ...] | None = None
     written: list[Path] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def time(self) -> float | None:
@@ -105,9 +115,10 @@ class _Job:
         return _safe("_".join(f"{k}{_short(v)}" for k, v in coords.items()))
 
     def selected_runs(self) -> list[str]:
-        """``runs``, "all", or by default the first completed run (the first run if none completed)."""
+        """``runs``, "all", or by default every run of a small sweep (up to ``SMALL_SWEEP``), else the first
+        completed run (the first run if none completed)."""
         ids = self.collection.run_ids()
-        if "all" in self.runs:
+        if "all" in self.runs or (not self.runs and len(ids) <= SMALL_SWEEP):
             return ids
         for rid in self.runs:
             if rid not in ids:
@@ -148,6 +159,9 @@ def _trajectories(job: _Job, ds: xr.Dataset, slug: str) -> None:
 
 
 def _vegf(job: _Job, ds: xr.Dataset, slug: str) -> None:
+    if ds.attrs.get("vegf_kind") == "none" or ("c" in ds and float(abs(ds["c"]).max()) == 0.0):
+        job.skipped.append(f"vegf of {slug}: no VEGF in this run (c = 0 everywhere)")
+        return
     job.save(vegf_figure(ds), f"vegf_{slug}")
 
 
@@ -197,7 +211,11 @@ def _mu_comparison(job: _Job) -> None:
     others = _others(job, dim)
     ids = [job.collection.run_at({**others, dim: mu}) for mu in points[dim].values.tolist()]
     runs = [job.collection.run(rid) for rid in ids if rid in job.collection.paths]
-    time = job.time if job.time is not None else F_TIME
+    if not runs:
+        raise NotApplicable("no run file for any mu label")
+    # default: the paper's t = 30 when every run saved it, else each run's last snapshot
+    time = job.time if job.time is not None else (
+        F_TIME if all(is_saved(ds["time"].values, F_TIME) for ds in runs) else None)
     name = "mu-comparison" + "".join(f"_{k}{_short(v)}" for k, v in others.items())
     job.save(fields_with_trajectories(runs, time=time), _safe(name))
 
@@ -213,17 +231,19 @@ def _facets(job: _Job) -> None:
     rows, cols = default_facets(points, job.rows, job.cols, prefer=tuple(job.non_seed_dims()))
     held = [d for d in job.collection.dims if d not in (rows, cols)]
     sweep = job.collection.combined(time=_facet_time(job))
+    failure_times = job.collection.failure_times()
     layout = "facets_" + "-x-".join(d for d in (rows, cols) if d)
     for labels in itertools.product(*(points[d].values.tolist() for d in held)):
         select = dict(zip(held, labels))
         panels, _ = fix_dims(points, job.collection.dims, (rows, cols), select)
         name = layout + "".join(f"_{k}{_short(v)}" for k, v in select.items())
-        job.save(facet_snapshots(sweep, rows, cols, select=select), _safe(name), panels.to_dataframe())
+        job.save(facet_snapshots(sweep, rows, cols, select=select, requested=job.time, failure_times=failure_times),
+                 _safe(name), panels.to_dataframe())
 
 
 def _facet_time(job: _Job) -> float | None:
     """The saved field time nearest to --time (default: the last saved), None if no run completed."""
-    times = job.collection.field_times()
+    times = job.collection.field_times(completed_only=False)
     if not times.size:
         return None
     target = job.time if job.time is not None else times[-1]
@@ -238,24 +258,38 @@ def _metric_axes(job: _Job) -> tuple[str | None, str | None]:
     return x, hue
 
 
+def _held(job: _Job, *shown) -> list[dict]:
+    """One {dim: label} per combination of the non-seed sweep dims not in ``shown`` (the replicates are
+    pooled): a metric plot per VEGF profile, not of the first one only."""
+    held = [d for d in job.non_seed_dims() if d not in shown]
+    points = job.collection.points
+    return [dict(zip(held, labels)) for labels in itertools.product(*(points[d].values.tolist() for d in held))]
+
+
+def _held_suffix(select: dict) -> str:
+    return "".join(f"_{k}{_short(v)}" for k, v in select.items())
+
+
 def _metric(job: _Job) -> None:
     x, hue = _metric_axes(job)
     if x is None:
         raise NotApplicable("needs a swept parameter (a sweep dim other than the seed)")
-    for name in job.metrics:
-        values = metric_vs_parameter_values(job.metric_values, name, x, hue, job.time)
-        job.save(metric_vs_parameter(job.metric_values, name, x, hue, job.time), f"metric_{name}_vs_{x}",
-                 values.to_dataframe())
+    for select in _held(job, x, hue):
+        for name in job.metrics:
+            values = metric_vs_parameter_values(job.metric_values, name, x, hue, job.time, select=select)
+            job.save(metric_vs_parameter(job.metric_values, name, x, hue, job.time, select=select),
+                     _safe(f"metric_{name}_vs_{x}{_held_suffix(select)}"), values.to_dataframe())
 
 
 def _metric_time(job: _Job) -> None:
     """Each metric over time, coloured by --rows, else by the first non-seed sweep dim (none for one run)."""
     hue = job.rows or next(iter(job.non_seed_dims()), None)
-    for name in job.metrics:
-        values = metric_over_time_values(job.metric_values, name, hue)
-        suffix = f"_by_{hue}" if hue else ""
-        job.save(metric_over_time(job.metric_values, name, hue), f"metric-time_{name}{suffix}",
-                 values[["mean", "std", "n"]].to_dataframe())
+    for select in _held(job, hue):
+        for name in job.metrics:
+            values = metric_over_time_values(job.metric_values, name, hue, select=select)
+            suffix = (f"_by_{hue}" if hue else "") + _held_suffix(select)
+            job.save(metric_over_time(job.metric_values, name, hue, select=select),
+                     _safe(f"metric-time_{name}{suffix}"), values[["mean", "std", "n"]].to_dataframe())
 
 
 _RUN_KINDS: dict[str, Callable[[_Job, xr.Dataset, str], None]] = {
@@ -297,9 +331,18 @@ def _prepare(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, r
                tuple(metrics) if metrics else DEFAULT_METRICS, tuple(runs or ()),
                tuple(float(t) for t in times) if times else None)
     job.selected_runs()  # raises for an unknown run id
+    saved = collection.field_times()
+    note = unsaved_note(saved, job.times) if job.times else ""
+    if note:
+        job.warnings.append(f"--time: {note} (saved field times: {_time_list(saved)})")
     if metrics and {"metric", "metric-time"} & set(kinds) and job.any_completed:
         _check_metrics(job.metric_values, metrics)
     return job, kinds
+
+
+def _time_list(values) -> str:
+    values = [f"{float(v):g}" for v in values]
+    return ", ".join(values) if len(values) <= 8 else f"{', '.join(values[:3])}, ..., {', '.join(values[-2:])}"
 
 
 def _draw(job: _Job, kinds) -> _Job:
@@ -307,6 +350,11 @@ def _draw(job: _Job, kinds) -> _Job:
     folder cannot support are noted in ``job.skipped``."""
     job.out.mkdir(parents=True, exist_ok=True)
     per_run = [k for k in kinds if k in _RUN_KINDS]
+    ids = job.collection.run_ids()
+    if per_run and not job.runs and len(ids) > SMALL_SWEEP:
+        job.skipped.append(f"{', '.join(per_run)} of {len(ids) - 1} of the {len(ids)} runs: a sweep of more than "
+                           f"{SMALL_SWEEP} runs gets the per-run figures of its first completed run only "
+                           f"(--run all for every run, --run ID for one)")
     for rid in job.selected_runs() if per_run else ():
         ds, slug = job.collection.run(rid), job.slug(rid)
         for kind in per_run:
@@ -321,6 +369,8 @@ def _draw(job: _Job, kinds) -> _Job:
             job.skipped.append(f"{kind}: {why}")
     for note in job.skipped:
         _logger.info("skipped %s", note)
+    for note in job.warnings:
+        _logger.info("warning: %s", note)
     return job
 
 
@@ -337,7 +387,10 @@ def plot_folder(folder, kinds=None, out=None, rows=None, cols=None, metrics=None
     Raises ValueError for an unknown kind, dim, metric or run, FileNotFoundError for
     a folder without runs.
     """
-    return _draw(*_prepare(folder, kinds, out, rows, cols, metrics, runs, times)).written
+    job = _draw(*_prepare(folder, kinds, out, rows, cols, metrics, runs, times))
+    for note in job.warnings:
+        warnings.warn(note, stacklevel=2)
+    return job.written
 
 
 DESCRIPTION = "Draw the figures of result folders (failed runs are marked)."
@@ -360,10 +413,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"metrics to plot (default: {', '.join(DEFAULT_METRICS)})")
     parser.add_argument("--run", dest="runs", action="extend", nargs="+", metavar="ID",
                         help="run ids (file names without .nc) for the per-run kinds, or 'all' "
-                             "(default: the first completed run)")
+                             f"(default: every run of a sweep of up to {SMALL_SWEEP} runs, else the first completed)")
     parser.add_argument("--time", dest="times", type=float, nargs="+", metavar="T",
                         help="snapshot times; the last is also the time of facets, metric plots and Figs 11-13 "
-                             "(default: spread over the run; the last saved; t = 30 for Figs 11-13)")
+                             "(default: spread over the run; the last saved; t = 30 for Figs 11-13 if saved). A time "
+                             "that is not saved is drawn at the nearest saved one, with a warning")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -407,6 +461,8 @@ def plot_command(args: argparse.Namespace) -> int:
             print("\n".join(map(str, job)))
             continue
         done = _draw(*job)
+        for note in done.warnings:
+            print(f"warning: {note}", file=sys.stderr)
         for path in done.written:
             print(path)
         for note in done.skipped:

@@ -9,13 +9,15 @@ writes as a CSV sidecar: the numbers behind a curve are one file away.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import xarray as xr
 from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from ..analysis import metrics
-from ._common import SEED, coord_label, fix_dims, fmt, nearest_time, new_figure, parameter_text, units_label
+from ._common import SEED, coord_label, fix_dims, fmt, nearest_time, new_figure, parameter_text, suptitle, units_label
 
 STATUS_VARIABLES = ("status", "failure_reason")
 LINESTYLES = ("-", "--", ":", "-.")
@@ -114,6 +116,34 @@ def _styles(n: int) -> list[tuple]:
     return [(c, LINESTYLES[i % len(LINESTYLES)]) for i, c in enumerate(colours)]
 
 
+VESSEL_METRICS = ("vessel_area", "vessel_area_growth", "vessel_length", "branch_points", "vessel_segments")
+
+
+def _threshold(metrics_ds: xr.Dataset) -> str:
+    """The vessel threshold the metrics used, from vessel_area's long name ('vessel area (f < 0.5)')."""
+    match = re.search(r"f < ([0-9.eE+-]+)", metrics_ds["vessel_area"].attrs.get("long_name", ""))
+    return match.group(1) if match else "0.5"
+
+
+def no_vessels(metrics_ds: xr.Dataset, metric: str, area: xr.Dataset | None) -> bool:
+    """Whether ``metric`` is a vessel metric and the vessel area is zero in every run and time shown
+    (``area``: the vessel_area values of the same selection): f never fell below the threshold."""
+    if metric not in VESSEL_METRICS or area is None:
+        return False
+    v = area["value"].values
+    finite = np.isfinite(v)
+    return bool(finite.any()) and bool((v[finite] == 0).all())
+
+
+def _no_vessel_note(ax, metrics_ds: xr.Dataset, metric: str, area: xr.Dataset | None) -> None:
+    """Say why a vessel metric is a flat zero, on a readable axis (not matplotlib's ±0.04 around 0)."""
+    if not no_vessels(metrics_ds, metric, area):
+        return
+    ax.set_ylim(-0.05, 1.0)
+    ax.text(0.5, 0.55, f"no vessels (f never below {_threshold(metrics_ds)})", transform=ax.transAxes,
+            ha="center", va="center", fontsize=11, color="#b00020")
+
+
 def _metric_label(values: xr.Dataset) -> str:
     """The y label: the metric's name in words with its units (its long name goes in the title)."""
     return units_label(values.attrs["metric"].replace("_", " "), values.attrs)
@@ -158,7 +188,10 @@ def metric_vs_parameter(metrics_ds: xr.Dataset, metric: str, x: str, hue: str | 
         ax.legend(fontsize=8)
     held = f"; {values.attrs['fixed']}" if values.attrs["fixed"] else ""
     ax.set_title(f"{values.attrs['long_name']} at t = {fmt(values.attrs['time'])}\n{_spread_text(values)}", fontsize=8)
-    fig.suptitle(f"{metric} vs {x} - {values.attrs['name']}{held}", fontsize=10)
+    area = (metric_vs_parameter_values(metrics_ds, "vessel_area", x, hue, time, replicate, select)
+            if "vessel_area" in metrics_ds else None)
+    _no_vessel_note(ax, metrics_ds, metric, area)
+    suptitle(fig, f"{metric} vs {x} - {values.attrs['name']}{held}", fontsize=10)
     return fig
 
 
@@ -193,6 +226,9 @@ def metric_over_time(metrics_ds: xr.Dataset, metric: str, hue: str | None = None
         ax.legend(fontsize=8)
     held = f"; {values.attrs['fixed']}" if values.attrs["fixed"] else ""
     ax.set_title(f"{values.attrs['long_name']}\n{_spread_text(values).replace(' (dots: single runs)', '')}", fontsize=8)
-    fig.suptitle(f"{metric} over time" + (f" by {hue}" if hue else "") + f" - {values.attrs['name']}{held}",
-                 fontsize=10)
+    area = metric_over_time_values(metrics_ds, "vessel_area", hue, replicate, select) \
+        if "vessel_area" in metrics_ds else None
+    _no_vessel_note(ax, metrics_ds, metric, area)
+    suptitle(fig, f"{metric} over time" + (f" by {hue}" if hue else "") + f" - {values.attrs['name']}{held}",
+             fontsize=10)
     return fig

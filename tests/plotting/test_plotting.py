@@ -202,14 +202,24 @@ def test_fields_with_trajectories_two_rows_one_column_per_run(collection, tmp_pa
     fig = fields_with_trajectories(runs, time=30.0, t_max=20.0)
     check_figure(fig, tmp_path, panels=4, colorbar=True)
     titles = [ax.get_title() for ax in data_axes(fig)]
-    assert "mu = 1: f at t = 0.4" in titles and "mu = 100: x of every cell" in titles
+    assert "mu = 1: f at t = 0.4" in titles and "mu = 100: x of every cell to t = 0.4" in titles
+    # the runs end at t = 0.4: the title gives the times shown, and says that t = 30 was not saved
+    title = fig.get_suptitle().replace("\n", " ")
+    assert "f at t = 0.4 and x(t) up to t = 0.4" in title and "t = 20" not in title
+    assert "NOT SAVED" in title and "t = 30 -> 0.4" in title
+
+
+def test_fields_with_trajectories_default_time_is_each_runs_last(collection):
+    runs = [collection.run(collection.run_at({"mu": mu, "M": 1.0, "seed": 1})) for mu in MU]
+    fig = fields_with_trajectories(runs, time=None)
+    assert "f at t = 0.4" in fig.get_suptitle() and "NOT SAVED" not in fig.get_suptitle()
 
 
 def test_facets_mark_the_failed_run(collection, tmp_path):
     fig = facet_snapshots(collection.combined(), rows="mu", cols="M")
     check_figure(fig, tmp_path, panels=3, colorbar=True)  # 4 facets at seed 0, one of them failed
     assert len(colorbars(fig)) == 1
-    assert f"failed: {REASON}" in all_text(fig).replace("\n", " ")
+    assert "failed" in all_text(fig) and REASON in all_text(fig).replace("\n", " ")
     titles = {ax.get_title() for ax in fig.axes if ax.get_label() != "<colorbar>"}
     assert titles == {f"mu = {mu:g}, M = {m:g}" for mu in MU for m in M}
     assert "seed = 0" in fig.get_suptitle() and "t = 0.4" in fig.get_suptitle()
@@ -380,3 +390,154 @@ def test_plot_main_on_a_1d_run_draws_trajectories_and_skips_fields(tmp_path, cap
     assert (tmp_path / "figures" / "trajectories_sprouting.png").is_file()
     err = capsys.readouterr().err
     assert "skipped snapshots of sprouting: fields are drawn for 2-D runs only" in err and "2-D only" in err
+
+
+# --- issue 11: times from the data, failed runs, unsaved times, clipping, defaults -----------
+
+
+def inside(fig) -> list[str]:
+    """Texts (titles, suptitle, notes, labels) that run past the figure's edges once drawn: clipped."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.bbox.width, fig.bbox.height
+    texts = [fig._suptitle] if fig._suptitle is not None else []
+    texts += list(fig.texts)
+    for ax in fig.axes:
+        texts += [ax.title, ax.xaxis.label, ax.yaxis.label, *ax.texts]
+    out = []
+    for text in texts:
+        if not text.get_text() or not text.get_visible():
+            continue
+        box = text.get_window_extent(renderer)
+        if box.x0 < -1 or box.x1 > width + 1 or box.y0 < -1 or box.y1 > height + 1:
+            out.append(text.get_text())
+    return out
+
+
+def test_titles_are_never_clipped(run_h, collection):
+    long = run_h.assign_attrs(name="a-rather-long-experiment-name-as-users-write-them-for-sweeps",
+                              status="failed", failure_time=0.3, failure_reason="f left [-0.5, 1.5] at step 150")
+    values_ds = sweep_metrics(collection.combined())
+    figures = [x_trajectories(long), vegf_figure(long), field_snapshots(long, times=[0.1]),
+               h_snapshots(long, times=[0.1]), metric_vs_parameter(values_ds, "mean_x", x="mu", hue="M"),
+               metric_over_time(values_ds, "mean_x", hue="mu")]
+    for fig in figures:
+        assert inside(fig) == [], fig.get_suptitle()
+
+
+def test_failed_run_is_marked_with_its_failure_time(collection, tmp_path):
+    fig = facet_snapshots(collection.combined(), rows="mu", cols="M", failure_times=collection.failure_times())
+    assert f"failed at t = 0.24: {REASON}" in all_text(fig).replace("\n", " ")
+
+
+def test_a_folder_of_failed_runs_keeps_domain_axes_and_failure_times(tmp_path):
+    folder = write_sweep(tmp_path / "all-failed", failed=None)
+    for path in folder.glob("*.nc"):
+        ds = storage.read_run(path)
+        storage.write_run(as_failed(ds), path)
+    written = plot_folder(folder, kinds=["facets"], out=tmp_path / "figs")
+    assert written
+    collection = load_collection(folder)
+    sweep = collection.combined(time=0.1)
+    fig = facet_snapshots(sweep, "mu", "M", select={"seed": 0}, failure_times=collection.failure_times())
+    assert "nan" not in fig.get_suptitle() and "no run completed" in fig.get_suptitle()
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert all("failed at t = 0.24" in " ".join(t.get_text() for t in ax.texts).replace("\n", " ") for ax in panels)
+    corner = panels[-len(M)]  # bottom left: carries the labels
+    assert "length" in corner.get_xlabel() and corner.get_xlim() == pytest.approx((0.0, 50.0))
+
+
+def test_time_not_saved_warns_on_stderr_and_in_the_figure(sweep_dir, tmp_path, capsys):
+    assert plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), "--kind", "snapshots", "facets",
+                      "--time", "99"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: --time" in err and "t = 99 -> 0.4" in err
+    collection = load_collection(sweep_dir)
+    run = collection.run(collection.run_ids()[0])
+    assert "NOT SAVED" in field_snapshots(run, times=[99.0]).get_suptitle()
+    assert "NOT SAVED" not in field_snapshots(run, times=[0.4]).get_suptitle()
+    with pytest.warns(UserWarning, match="t = 99"):
+        plot_folder(sweep_dir, kinds=["facets"], out=tmp_path / "api", times=[99.0])
+
+
+def test_trajectories_leave_a_margin_beyond_the_walls(run_h):
+    ds = run_h.copy(deep=True)
+    ds["position"].loc[{"axis": "x", "cell": ds["cell"].values[0]}] = 0.0  # one cell held at the left wall
+    ax = data_axes(x_trajectories(ds))[0]
+    lo, hi = ax.get_ylim()
+    assert lo < -0.03 * 50.0 and hi > 50.0 * 1.03  # the wall cell's line is drawn inside the frame
+    assert f"t = 0 to {float(ds['cell_time'].values[-1]):g}" in ax.get_title()
+
+
+def test_x_trajectories_title_gives_the_time_plotted(run_h):
+    ax = data_axes(x_trajectories(run_h))[0]  # default t_max 20; the run ends at 0.4
+    assert "to 0.4" in ax.get_title() and "20" not in ax.get_title()
+
+
+VEGF_SWEEP = """
+[experiment]
+name = "tiny-vegf"
+scene = "tumour"
+[grid]
+shape = [24, 24]
+[time]
+t_end = 0.4
+[output]
+field_interval = 0.1
+[[sweep.axes]]
+name = "mu"
+key = "params.mu"
+values = [1.0, 100.0]
+[[sweep.axes]]
+name = "vegf"
+key = "vegf"
+values = [{ kind = "none" }, { kind = "linear", slope = [100.0, 0.0] }]
+labels = ["none", "linear"]
+"""
+
+
+@pytest.fixture(scope="module")
+def vegf_dir(tmp_path_factory):
+    from angio_sweep.config.experiment import load_experiment
+
+    folder = tmp_path_factory.mktemp("vegf") / "tiny-vegf"
+    folder.mkdir()
+    (folder / "sweep.toml").write_text(VEGF_SWEEP)
+    experiment = load_experiment(folder / "sweep.toml")
+    for run in experiment.sweep.runs:
+        storage.write_run(simulate.run(run.config), storage.run_path(folder, run.run_id))
+    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+    return folder
+
+
+def test_small_sweep_default_draws_every_run_and_no_c0_panel(vegf_dir, tmp_path, capsys):
+    assert plot_main([str(vegf_dir), "--out", str(tmp_path), "--kind", "snapshots", "vegf", "metric",
+                      "metric-time", "--metric", "vessel_area"]) == 0
+    names = {p.name for p in tmp_path.iterdir()}
+    err = capsys.readouterr().err
+    assert {f"snapshots_mu{mu:g}_vegf{v}.png" for mu in MU for v in ("none", "linear")} <= names
+    assert {"vegf_mu1_vegflinear.png", "vegf_mu100_vegflinear.png"} <= names
+    assert not any(n.startswith("vegf_") and "vegfnone" in n for n in names)
+    assert "no VEGF in this run (c = 0 everywhere)" in err
+    # metric plots: one per VEGF profile, not of the first profile only
+    assert {"metric_vessel_area_vs_mu_vegfnone.png", "metric_vessel_area_vs_mu_vegflinear.png"} <= names
+    assert {"metric-time_vessel_area_by_mu_vegfnone.png", "metric-time_vessel_area_by_mu_vegflinear.png"} <= names
+
+
+def test_a_large_sweep_draws_the_first_run_and_says_so(sweep_dir, tmp_path, capsys):
+    assert plot_main([str(sweep_dir), "--out", str(tmp_path), "--kind", "snapshots"]) == 0
+    assert len(list(tmp_path.glob("snapshots_*.png"))) == 1
+    assert "--run all for every run" in capsys.readouterr().err
+
+
+def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(collection):
+    values_ds = sweep_metrics(collection.combined())
+    assert float(values_ds["vessel_area"].max()) == 0.0  # t = 0.4 on 24 x 24: no vessel yet
+    for fig in (metric_vs_parameter(values_ds, "vessel_length", x="mu", hue="M"),
+                metric_over_time(values_ds, "vessel_area", hue="mu")):
+        ax = data_axes(fig)[0]
+        assert "no vessels (f never below 0.5)" in all_text(fig)
+        assert ax.get_ylim()[1] - ax.get_ylim()[0] > 0.5
+    grown = values_ds.assign(vessel_area=values_ds["vessel_area"] + 1.0)
+    assert "no vessels" not in all_text(metric_over_time(grown, "vessel_area", hue="mu"))
+    assert "no vessels" not in all_text(metric_vs_parameter(values_ds, "mean_x", x="mu"))
