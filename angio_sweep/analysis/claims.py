@@ -4,7 +4,14 @@
 returns a table: claim, measured value(s), what "holds" means, and whether it
 holds. ``python -m angio_sweep.analysis.claims --grids 128 256`` prints the table for
 each resolution, which is what the README's "Reproducing the paper" section
-quotes; ``tests/analysis/test_claims.py`` asserts the claims that hold.
+quotes; ``tests/analysis/test_claims.py`` asserts the outcomes, and that models
+with a term switched off (no repulsion, no chemotaxis) fail the claims that term makes.
+
+Each claim's ``criterion`` is one sentence, printed with it. The criteria compare
+against the run itself (initial positions, the earlier phase's rate) with a
+physical margin (a cell radius, d_core / 2), so that a criterion cannot hold by
+the initial condition alone; every time in the table is a saved time of the runs
+(their end, and the end of the paper's first phase, t = 2 or t = 1).
 
 Nothing here is tuned towards the paper's pictures: the scenes run with the
 paper's parameters (Table 1 and the defaults of docs/model.md, section 4), seed 0.
@@ -25,10 +32,15 @@ from ..api import resolve_scene
 from ..model.simulate import run
 
 TUMOUR = (50.0, 0.0)
+SPREAD_END = 2.0   # the paper's first phase (repulsive spreading) is over by t = 2 (section 4.1, Figs 1, 3)
+SPROUT_SPREAD_END = 1.0  # sprouting cells spread within the first time unit (section 4.2, Fig 7)
+MU_MARGIN = 0.05   # "more vessel": each mu step adds at least 5 % of the smaller value
 
 
 @dataclass
 class Claim:
+    """One claim: ``criterion`` is the one-sentence test, ``holds`` its outcome, ``values`` the numbers."""
+
     scene: str
     claim: str
     measured: str
@@ -37,16 +49,36 @@ class Claim:
     values: dict
 
 
-def _run(scene: str, n: int, t_end: float, **overrides) -> xr.Dataset:
+def _run(scene: str, n: int, t_end: float, model: dict | None = None, params: dict | None = None) -> xr.Dataset:
+    """The scene at n x n to ``t_end``; ``model`` (a changed model, all scenes) and ``params`` (this run's)
+    override the paper's parameters."""
     ds = run(resolve_scene(scene, grid={"shape": [n, n]}, time={"t_end": t_end},
-                           output={"field_interval": 1.0, "cell_interval": 0.1}, **overrides))
+                           output={"field_interval": 1.0, "cell_interval": 0.1},
+                           params={**(model or {}), **(params or {})}))
     if ds.attrs["status"] != "completed":
         raise RuntimeError(f"{scene} at {n} x {n} failed: {ds.attrs['failure_reason']}")
     return ds
 
 
+def _end(ds: xr.Dataset) -> float:
+    """The run's last saved cell time: the 't_end' every claim compares against (from the data)."""
+    return float(ds["cell_time"].values[-1])
+
+
+def _after(ds: xr.Dataset, t: float, what: str) -> float:
+    """The saved cell time nearest to ``t``; an error when the run does not go past it."""
+    if _end(ds) <= t:
+        raise ValueError(f"{what} needs a run beyond t = {t:g}; this one ends at t = {_end(ds):g}")
+    return float(ds["cell_time"].sel(cell_time=t, method="nearest"))
+
+
 def _at(da: xr.DataArray, t: float) -> float:
     return float(da.sel(cell_time=t, method="nearest"))
+
+
+def _radius(ds: xr.Dataset) -> float:
+    """A cell's radius, d_core / 2, in length units: the margin of the motion claims."""
+    return 0.5 * float(ds.attrs["param_d_core"])
 
 
 def intermediate_fraction(f: xr.DataArray, low: float = 0.1, high: float = 0.9) -> float:
@@ -60,84 +92,130 @@ def intermediate_fraction(f: xr.DataArray, low: float = 0.1, high: float = 0.9) 
     return float(((f > low) & degraded).sum()) / n if n else float("nan")
 
 
-def collision_claims(n: int, t_end: float) -> list[Claim]:
-    ds = _run("collision", n, t_end)
+def collision_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
+    ds = _run("collision", n, t_end, params)
     spread = metrics.mean_pairwise_distance(ds.position)
-    s0, s2, s_end = _at(spread, 0.0), _at(spread, 2.0), _at(spread, t_end)
+    t2, te = _after(ds, SPREAD_END, "the collision claims"), _end(ds)
+    s0, s2, s_end = _at(spread, 0.0), _at(spread, t2), _at(spread, te)
+    early, late = (s2 - s0) / t2, (s_end - s2) / (te - t2)
     return [
         Claim("collision", "cells first spread apart by repulsion",
-              f"mean pairwise distance {s0:.2f} -> {s2:.2f} at t = 2", "x5 or more by t = 2",
-              s2 > 5 * s0, {"t0": s0, "t2": s2}),
+              f"mean pairwise distance {s0:.2f} -> {s2:.2f} at t = {t2:g}",
+              f"the mean pairwise distance at t = {t2:g} is at least 5 times its initial value",
+              s2 >= 5 * s0, {"t0": s0, "t_spread": s2, "t_spread_time": t2}),
         Claim("collision", "then drift slowly outwards",
-              f"mean pairwise distance {s2:.2f} at t = 2 -> {s_end:.2f} at t = {t_end:g}: "
-              f"{(s_end - s2) / (t_end - 2):.2f} per time unit after t = 2, {(s2 - s0) / 2:.2f} before",
-              "grows after t = 2, at under a fifth of the first spread's rate",
-              s2 < s_end and (s_end - s2) / (t_end - 2) < 0.2 * (s2 - s0) / 2,
-              {"t2": s2, "t_end": s_end}),
+              f"mean pairwise distance {s2:.2f} at t = {t2:g} -> {s_end:.2f} at t = {te:g}: "
+              f"{late:.2f} per time unit after t = {t2:g}, {early:.2f} before",
+              f"the mean pairwise distance grows from t = {t2:g} to t = {te:g}, at a positive rate under a fifth "
+              f"of the first spread's",
+              0 < late < 0.2 * early, {"t_spread": s2, "t_end": s_end, "late_rate": late, "early_rate": early}),
     ]
 
 
-def chemotaxis_claims(n: int, t_end: float) -> list[Claim]:
-    ds = _run("chemotaxis", n, t_end)
+def chemotaxis_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
+    ds = _run("chemotaxis", n, t_end, params)
+    t2, te = _after(ds, SPREAD_END, "the chemotaxis claim"), _end(ds)
     x = ds.position.sel(axis="x")
-    x2, x_end = x.sel(cell_time=2.0, method="nearest"), x.isel(cell_time=-1)
+    x2, x_end = x.sel(cell_time=t2), x.sel(cell_time=te)
     share = float((x_end > x2).mean())
     mean_gain = float((x_end - x2).mean())
     return [Claim("chemotaxis", "after the first spread, all cells move towards larger x",
-                  f"mean x gain {mean_gain:.2f} from t = 2 to {t_end:g}; {share:.0%} of cells gained x",
-                  "every cell gains x", share == 1.0, {"mean_gain": mean_gain, "share": share})]
+                  f"mean x gain {mean_gain:.2f} from t = {t2:g} to {te:g}; {share:.0%} of cells gained x",
+                  f"every cell has a larger x at t = {te:g} than at t = {t2:g}",
+                  share == 1.0, {"mean_gain": mean_gain, "share": share})]
 
 
-def sprouting_claims(n: int, t_end: float) -> list[Claim]:
-    ode = _run("sprouting", n, t_end, params={"M": 0.0})
-    pde = _run("sprouting", n, t_end, params={"M": 1.0})
+def sprouting_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
+    ode = _run("sprouting", n, t_end, params, params={"M": 0.0})
+    pde = _run("sprouting", n, t_end, params, params={"M": 1.0})
     claims = []
     for label, ds in (("ODE", ode), ("PDE", pde)):
+        t1, te = _after(ds, SPROUT_SPREAD_END, "the sprouting claims"), _end(ds)
         mx = metrics.mean_x(ds.position)
-        m1, m20 = _at(mx, 1.0), _at(mx, min(20.0, t_end))
+        m0, m1, m_end = _at(mx, 0.0), _at(mx, t1), _at(mx, te)
+        early, late = (m1 - m0) / t1, (m_end - m1) / (te - t1)
+        radius = _radius(ds)
         claims.append(Claim("sprouting", f"{label}: fast spreading, then slow motion in +x",
-                            f"mean x {_at(mx, 0.0):.2f} -> {m1:.2f} (t = 1) -> {m20:.2f} (t = 20)",
-                            "mean x grows after t = 1", m20 > m1, {"t1": m1, "t20": m20}))
+                            f"mean x {m0:.2f} -> {m1:.2f} (t = {t1:g}) -> {m_end:.2f} (t = {te:g}): "
+                            f"{early:.2f} per time unit before t = {t1:g}, {late:.2f} after",
+                            f"mean x gains more than a cell radius (d_core / 2 = {radius:g}) from t = {t1:g} to "
+                            f"t = {te:g}, at a slower rate than before t = {t1:g}",
+                            m_end - m1 > radius and late < early,
+                            {"t0": m0, "t_spread": m1, "t_end": m_end, "early_rate": early, "late_rate": late}))
     f_ode, f_pde = ode.f.isel(time=-1), pde.f.isel(time=-1)
     i_ode, i_pde = intermediate_fraction(f_ode), intermediate_fraction(f_pde)
+    te_f = float(pde["time"].values[-1])
     claims.append(Claim("sprouting", "the PDE model gives sharper vessels than the ODE model",
-                        f"intermediate share of degraded area (0.1 < f < 0.9 within f < 0.9): "
+                        f"intermediate share of degraded area (0.1 < f < 0.9 within f < 0.9) at t = {te_f:g}: "
                         f"ODE {i_ode:.2f}, PDE {i_pde:.2f}; f range ODE [{float(f_ode.min()):.2f}, 1], "
                         f"PDE [{float(f_pde.min()):.2f}, {float(f_pde.max()):.2f}]",
-                        "PDE share < ODE share", i_pde < i_ode, {"ode": i_ode, "pde": i_pde}))
+                        f"at t = {te_f:g} the PDE model's share of intermediate f (0.1 < f < 0.9) in its degraded "
+                        f"area (f < 0.9) is smaller than the ODE model's",
+                        i_pde < i_ode, {"ode": i_ode, "pde": i_pde}))
+    te = min(_end(ode), _end(pde))
     diff = metrics.paired_difference(ode.position, pde.position)["position_difference"]
-    d20 = diff.sel(cell_time=min(20.0, t_end), method="nearest")
+    d_end = diff.sel(cell_time=te, method="nearest")
+    radius = _radius(pde)
     claims.append(Claim("sprouting", "some cells move very differently between M = 0 and M = 1",
-                        f"|x_ODE - x_PDE| at t = 20 (same cells, same noise): median {float(d20.median()):.2f}, "
-                        f"max {float(d20.max()):.2f} length units",
-                        "some cell differs by more than half a cell diameter (d_core / 2 = 6)",
-                        float(d20.max()) > 6.0, {"median": float(d20.median()), "max": float(d20.max())}))
+                        f"|X_ODE - X_PDE| at t = {te:g} (same cells, same noise): median "
+                        f"{float(d_end.median()):.2f}, max {float(d_end.max()):.2f} length units",
+                        f"at t = {te:g} some cell is more than a cell radius (d_core / 2 = {radius:g}) away from "
+                        f"itself in the other model",
+                        float(d_end.max()) > radius, {"median": float(d_end.median()), "max": float(d_end.max())}))
     return claims
 
 
-def tumour_claims(n: int, t_end: float) -> list[Claim]:
-    runs = {mu: _run("tumour", n, t_end, params={"mu": mu}) for mu in (1.0, 10.0, 100.0)}
+def tumour_claims(n: int, t_end: float, params: dict | None = None, mus=(1.0, 10.0, 100.0)) -> list[Claim]:
+    runs = {mu: _run("tumour", n, t_end, params, params={"mu": mu}) for mu in mus}
     claims = []
     ds = runs[10.0]
+    te, radius = _end(ds), _radius(ds)
     dist = metrics.mean_distance_to(ds.position, TUMOUR)
-    d0, d_end = _at(dist, 0.0), float(dist.isel(cell_time=-1))
+    d0, d_end = _at(dist, 0.0), _at(dist, te)
+    # the control: the same run (seed, cells, noise) without chemotaxis; cells that leave the wall with
+    # their initial +x polarity also get nearer to (50, 0), and only the difference is the tumour's pull
+    control = _run("tumour", n, t_end, {**(params or {}), "a3": 0.0}, params={"mu": 10.0})
+    d_control = _at(metrics.mean_distance_to(control.position, TUMOUR), _end(control))
     claims.append(Claim("tumour", "cells head for (50, 0)",
-                        f"mean distance to (50, 0) at mu = 10: {d0:.1f} -> {d_end:.1f}",
-                        "decreases", d_end < d0, {"t0": d0, "t_end": d_end}))
-    y_end = ds.position.sel(axis="y").isel(cell_time=-1)
-    lower = int((y_end < -2.0).sum())
+                        f"mean distance to (50, 0) at mu = 10: {d0:.2f} at t = 0 -> {d_end:.2f} at t = {te:g}; "
+                        f"{d_control:.2f} in the same run without chemotaxis (a3 = 0)",
+                        f"at mu = 10 the cells' mean distance to (50, 0) at t = {te:g} is more than a cell radius "
+                        f"(d_core / 2 = {radius:g}) below both its initial value and its value in the same run "
+                        f"without chemotaxis (a3 = 0, same seed and noise)",
+                        d0 - d_end > radius and d_control - d_end > radius,
+                        {"t0": d0, "t_end": d_end, "no_chemotaxis": d_control}))
+    start, end = ds.position.sel(cell_time=0.0, method="nearest"), ds.position.sel(cell_time=te)
+    dx, dy = (end - start).sel(axis="x"), (end - start).sel(axis="y")
+    lower_right = int(((dx > radius) & (dy < -radius)).sum())
     claims.append(Claim("tumour", "some cells go to the lower right (adhesion keeps followers behind a leader)",
-                        f"{lower} of {y_end.size} cells end at y < -2 (mu = 10)", "at least one",
-                        lower >= 1, {"lower": lower}))
+                        f"{lower_right} of {dx.size} cells moved more than {radius:g} to larger x and more than "
+                        f"{radius:g} to lower y from t = 0 to t = {te:g} (mu = 10)",
+                        f"at mu = 10 at least one cell ends more than a cell radius (d_core / 2 = {radius:g}) to "
+                        f"the right of and below its own initial position",
+                        lower_right >= 1, {"lower_right": lower_right}))
+    if len(runs) < 3:
+        return claims
+    tf = float(ds["time"].values[-1])
     area = {mu: float(metrics.vessel_area(r.f.isel(time=-1))) for mu, r in runs.items()}
     deficit = {mu: degraded_amount(r.f.isel(time=-1)) for mu, r in runs.items()}
-    ordered = area[1.0] <= area[10.0] <= area[100.0] and area[100.0] > area[1.0]
-    claims.append(Claim("tumour", "a larger mu gives more vessel (mu = 1 least, mu = 100 most) at t = 30",
-                        "vessel area (f < 0.5): " + ", ".join(f"mu {m:g}: {a:.1f}" for m, a in area.items())
+
+    def rising(v: dict) -> bool:
+        vals = [v[mu] for mu in sorted(v)]
+        return all(b > a + MU_MARGIN * abs(a) and b > a for a, b in zip(vals, vals[1:]))
+
+    def not_falling(v: dict) -> bool:
+        vals = [v[mu] for mu in sorted(v)]
+        return all(b >= a for a, b in zip(vals, vals[1:]))
+
+    claims.append(Claim("tumour", "a larger mu gives more vessel (mu = 1 least, mu = 100 most)",
+                        f"at t = {tf:g}: vessel area (f < 0.5): " + ", ".join(f"mu {m:g}: {a:.1f}" for m, a in area.items())
                         + "; degraded amount int(1 - f): " + ", ".join(f"{d:.1f}" for d in deficit.values()),
-                        "area and int(1 - f) non-decreasing in mu, strictly from 1 to 100",
-                        ordered and deficit[1.0] < deficit[10.0] < deficit[100.0],
-                        {"area": area, "deficit": deficit}))
+                        f"at t = {tf:g} the degraded amount int(1 - f) rises from mu = 1 to 10 to 100, each step by "
+                        f"more than {MU_MARGIN:.0%} of the smaller value, and the vessel area (f < 0.5) never falls "
+                        f"and is larger at mu = 100 than at mu = 1 (it is 0 for every run without a vessel, so "
+                        f"it alone cannot order them)",
+                        rising(deficit) and not_falling(area) and area[max(area)] > area[min(area)],
+                        {"area": area, "deficit": deficit, "time": tf}))
     return claims
 
 
@@ -146,9 +224,11 @@ def degraded_amount(f: xr.DataArray) -> float:
     return float((1 - f).sum()) * float(f.x[1] - f.x[0]) * float(f.y[1] - f.y[0])
 
 
-def measure_claims(n: int, t_end: float = 30.0) -> list[Claim]:
-    return (collision_claims(n, t_end) + chemotaxis_claims(n, t_end)
-            + sprouting_claims(n, t_end) + tumour_claims(n, t_end))
+def measure_claims(n: int, t_end: float = 30.0, params: dict | None = None) -> list[Claim]:
+    """Every claim at an n x n grid to ``t_end``; ``params`` override the paper's parameters in every scene
+    (e.g. ``{"a3": 0.0}``, a model without chemotaxis, to see which claims it breaks)."""
+    return (collision_claims(n, t_end, params) + chemotaxis_claims(n, t_end, params)
+            + sprouting_claims(n, t_end, params) + tumour_claims(n, t_end, params))
 
 
 DESCRIPTION = ("Measure the paper's qualitative claims (section 4) on its scenes, seed 0, at each grid, and "
@@ -166,7 +246,7 @@ def command(args: argparse.Namespace) -> int:
     for n in args.grids:
         claims = measure_claims(n, args.t_end)
         table[n] = [asdict(c) for c in claims]
-        print(f"== {n} x {n}, t = {args.t_end:g}, seed 0 ==")
+        print(f"== {n} x {n}, to t = {args.t_end:g}, seed 0 (each claim's times are the runs' saved times) ==")
         for c in claims:
             print(f"  [{'holds' if c.holds else 'DOES NOT HOLD'}] {c.scene}: {c.claim}\n      {c.measured} "
                   f"(criterion: {c.criterion})")

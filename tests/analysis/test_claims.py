@@ -1,13 +1,21 @@
 """The paper's qualitative claims, measured on its scenes at 128 x 128 to t = 30.
 
 The README reports the same table at 128 and 256 (``python -m angio_sweep.analysis.claims``).
-Claims that hold at this resolution are asserted here; the others are asserted
+Claims that hold at this resolution are asserted to hold; the others are asserted
 not to hold, so that a change in the model's behaviour shows up either way.
+
+A test that a correct model passes proves little unless a wrong model fails it:
+the same criteria are measured on models with one term switched off (no
+intercellular repulsion, F_rep = 0; no chemotaxis, a3 = 0) at the same grid, and
+the claims that term is responsible for must come out false there.
 """
 
 import pytest
 
+from angio_sweep.analysis import claims as C
 from angio_sweep.analysis.claims import measure_claims
+
+N, T_END = 128, 30.0
 
 EXPECTED_AT_128 = {
     "cells first spread apart by repulsion": True,
@@ -17,15 +25,50 @@ EXPECTED_AT_128 = {
     "PDE: fast spreading, then slow motion in +x": True,
     "the PDE model gives sharper vessels than the ODE model": False,  # at 128: CH smooths f to > 0.5
     "some cells move very differently between M = 0 and M = 1": True,
-    "cells head for (50, 0)": True,
-    "some cells go to the lower right (adhesion keeps followers behind a leader)": True,
-    "a larger mu gives more vessel (mu = 1 least, mu = 100 most) at t = 30": True,
+    # 49.6 -> 41.4, but 41.4 without chemotaxis too: at 128 to t = 30 the cells' initial +x polarity,
+    # not the tumour's VEGF, brings them nearer
+    "cells head for (50, 0)": False,
+    "some cells go to the lower right (adhesion keeps followers behind a leader)": True,  # 3 of 20
+    "a larger mu gives more vessel (mu = 1 least, mu = 100 most)": True,  # int(1 - f) 3.3, 33, 364
 }
 
 
 @pytest.mark.slow
 def test_paper_claims_at_128():
-    claims = {c.claim: c for c in measure_claims(128, 30.0)}
+    claims = {c.claim: c for c in measure_claims(N, T_END)}
     assert set(claims) == set(EXPECTED_AT_128)
     for text, expected in EXPECTED_AT_128.items():
         assert claims[text].holds == expected, (text, claims[text].measured)
+    for c in claims.values():  # every time named is a time of the runs, the end one among them
+        assert "t = 30" in c.measured + c.criterion, c.claim
+        assert "t = 20" not in c.measured + c.criterion, c.claim
+
+
+@pytest.mark.slow
+def test_without_repulsion_cells_do_not_spread():
+    """F_rep = 0: nothing pushes the ten cells of the collision scene apart."""
+    claims = {c.claim: c for c in C.collision_claims(N, T_END, {"F_rep": 0.0})}
+    assert not claims["cells first spread apart by repulsion"].holds, claims  # 1.26 -> 1.54 by t = 2
+    assert not claims["then drift slowly outwards"].holds  # its slow drift is faster than its "spread"
+
+
+@pytest.mark.slow
+def test_without_chemotaxis_sprouts_do_not_advance():
+    """a3 = 0: the VEGF gradient no longer steers the sprouting cells: after their spread they do not
+    advance in +x (the claim that the paper's model passes above), nor head for the tumour."""
+    no_chemotaxis = {"a3": 0.0}
+    claims = {c.claim: c for c in C.sprouting_claims(N, T_END, no_chemotaxis)
+              + C.tumour_claims(N, T_END, no_chemotaxis, mus=(10.0,))}
+    for label in ("ODE", "PDE"):
+        claim = claims[f"{label}: fast spreading, then slow motion in +x"]
+        assert not claim.holds, claim.measured
+    assert not claims["cells head for (50, 0)"].holds
+
+
+def test_claim_times_come_from_the_runs():
+    """A run shorter than the paper's first phase is refused, not measured at a time it never reached."""
+    claims = C.collision_claims(24, 2.5)
+    assert all("t = 2.5" in c.measured + c.criterion for c in claims)
+    assert "t = 30" not in " ".join(c.measured + c.criterion for c in claims)
+    with pytest.raises(ValueError, match="beyond t = 2"):
+        C.collision_claims(24, 1.0)
