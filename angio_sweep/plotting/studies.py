@@ -37,8 +37,13 @@ from ..analysis.workprecision import (
     fit_order,
     pareto_front,
     rows_where,
+    time_at_error,
     value_at,
 )
+
+# error levels tried for the headline ratio, in order: the decades from 1e-3, then their halves and fifths
+HEADLINE_LEVELS = (1e-3, 1e-2, 1e-4, 1e-1, 1e-5, 1e-6, 5e-4, 2e-4, 5e-3, 2e-3, 5e-5, 2e-5, 5e-2, 2e-2)
+STOCK = "pypde"  # the stepper name of py-pde's own solvers
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
@@ -111,14 +116,14 @@ def _finite(table, rows, name, t):
 
 
 def _annotate(ax, x, y, text, color):
-    ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 3), fontsize=6.5, color=color, alpha=0.9)
+    ax.annotate(text, (x, y), textcoords="offset points", xytext=(5, 3), fontsize=7.5, color=color, alpha=0.95)
 
 
 def _empty_note(ax):
     """Say so when a panel has nothing to draw (e.g. no vessel yet in the reference at this time)."""
     if not ax.get_lines():
         ax.text(0.5, 0.5, "no finite errors here\n(failed runs, or the measure is undefined at this time)",
-                transform=ax.transAxes, ha="center", va="center", fontsize=8, color="0.4")
+                transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.4")
 
 
 def _time_title(table, grid: str, measure: str, t: float, prefix: str = "time error on ") -> str:
@@ -214,54 +219,184 @@ def _decorate_loglog(ax, xlabel, ylabel):
     ax.tick_params(labelsize=7.5)
 
 
-def _header(fig, table, measure, t, what: str):
+def _header(fig, table, measure, t, what: str, headline: str | None = None):
     ev = convergence_evidence(table, measure, t)
     h = fig.get_figheight()
-    fig.suptitle(f"{what}: {table.attrs['scene']} scene, {_measure(table, measure)} at t = {t:g}", fontsize=12,
-                 fontweight="bold", y=1 - 0.05 / h, va="top")
+    fig.suptitle(f"{what}: {table.attrs['scene']} scene, {_measure(table, measure)} at t = {t:g}", fontsize=16,
+                 fontweight="bold", y=1 - 0.08 / h, va="top")
+    top = 0.45
+    if headline:
+        wrapped = fill(headline, 0.8 * fig.get_figwidth(), 14)
+        fig.text(0.5, 1 - top / h, wrapped, ha="center", va="top", fontsize=12.5, color="#0b4f9c", fontweight="bold")
+        top += 0.24 * (1 + wrapped.count("\n")) + 0.06
     text = f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}"
-    width = int(fig.get_figwidth() * 17)  # characters of 7.5 pt text per line
-    lines = [part for line in text.splitlines() for part in textwrap.wrap(line, width)]
-    fig.text(0.5, 1 - 0.32 / h, "\n".join(lines), ha="center", va="top", fontsize=7.5)
+    fig.text(0.5, 1 - top / h, fill(text, fig.get_figwidth(), 9), ha="center", va="top", fontsize=9,
+             color="0.2")
+
+
+def fill(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` wrapped line by line to ``width_in`` inches of ``fontsize``-pt text."""
+    chars = max(20, int(width_in * 72 / (0.6 * fontsize)))
+    return "\n".join(part for line in text.splitlines() for part in (textwrap.wrap(line, chars) or [""]))
 
 
 def _footer(fig, lines):
     if lines:
         fig.text(0.01, 0.005, "\n".join(lines[:15]) + ("\n..." if len(lines) > 15 else ""), ha="left",
-                 va="bottom", fontsize=7, family="monospace")
+                 va="bottom", fontsize=8.5, family="monospace")
 
 
 def _layout(n_panels: int, ncols: int = 3):
+    if n_panels == 4:
+        ncols = 2  # 2 x 2, not 3 + 1 with two empty slots
     nrows = int(np.ceil(n_panels / ncols))
     return nrows, min(ncols, n_panels)
 
 
-def workprecision_figure(table, measure: str = "field_l2", t: float | None = None) -> Figure:
-    """Error against compute time, log-log: one panel per grid (time error) and one of the total error."""
+def _method_times(table, grid: str, measure: str, t: float, level: float) -> dict[str, tuple[float, str]]:
+    """{method: (compute time to reach ``level`` of the time error on ``grid``, flag)} of the methods that reach it
+    (``time_at_error``: flag '<=' when its cheapest point is already below, the time an upper bound)."""
+    out = {}
+    for method in _methods(table):
+        _, cost, err = _finite(table, _method_rows(table, method, grid), f"{measure}_grid", t)
+        if cost.size:
+            c, flag = time_at_error(cost, err, level)
+            if np.isfinite(c):
+                out[method] = (c, flag)
+    return out
+
+
+def _is_stock(table, method: str) -> bool:
+    rows = _method_rows(table, method)
+    return rows.size > 0 and str(table["stepper"].values[rows[0]]) == STOCK if "stepper" in table else \
+        method.startswith("py-pde")
+
+
+def headline_ratio(table, measure: str = "field_l2", t: float | None = None, level: float | None = None):
+    """The work-precision headline: the fastest method's time over py-pde's best stock solver's, at one error level.
+
+    On each grid, the compute time at which each method's time error (against the
+    same-grid reference) first reaches ``level`` (log-log interpolation along its
+    front); the fastest of all methods and the fastest py-pde stock solver
+    (stepper "pypde"). Returned for the finest grid where both reach the level:
+    ``level`` if given, else the first of ``HEADLINE_LEVELS`` that some grid's two
+    reach. ``bound`` is '>=' when the fastest's time is an upper bound (its cheapest
+    run is already below the level), '<=' when the stock solver's is, '' when both
+    are interpolated, '?' when both are bounds. None when no grid has both.
+    """
+    t = float(table["time"].values.max()) if t is None else float(t)
+    stock = [m for m in _methods(table) if _is_stock(table, m)]
+    if not stock:
+        return None
+    fallback = None
+    for lvl in ([level] if level is not None else HEADLINE_LEVELS):
+        for grid in reversed(_grids(table)):
+            times = _method_times(table, grid, measure, t, lvl)
+            best_stock = min((m for m in times if m in stock), key=lambda m: times[m][0], default=None)
+            if best_stock is None:
+                continue
+            fastest = min(times, key=lambda m: times[m][0])
+            (tf, ff), (ts, fs) = times[fastest], times[best_stock]
+            bound = {("<=", ""): ">=", ("", "<="): "<=", ("", ""): "", ("<=", "<="): "?"}[(ff, fs)]
+            found = {"grid": grid, "level": lvl, "fastest": fastest, "fastest_time": tf, "stock": best_stock,
+                     "stock_time": ts, "ratio": ts / tf, "bound": bound, "time": t, "measure": measure}
+            if bound != "?":
+                return found
+            fallback = fallback or found
+    return fallback
+
+
+def headline_text(h: dict) -> str:
+    """'semi-implicit is 55x faster than py-pde explicit Euler at time error 1e-3 on 256² (7.5 s vs 415 s)'."""
+    if h["fastest"] == h["stock"]:
+        return (f"py-pde's {h['stock']} is the fastest method to reach time error {h['level']:g} on "
+                f"{_grid_label(h['grid'])}")
+    bound = {">=": "at least ", "<=": "at most ", "?": "~", "": ""}[h["bound"]]
+    return (f"{h['fastest']} is {bound}{h['ratio']:.3g}x faster than py-pde's best stock solver "
+            f"({h['stock']}) at time error {h['level']:g} on {_grid_label(h['grid'])}: "
+            f"{h['fastest_time']:.3g} s vs {h['stock_time']:.3g} s")
+
+
+def _mark_headline(ax, h: dict, styles) -> None:
+    """The headline on its panel: the error level as a line, the two methods' times on it, the ratio."""
+    ax.axhline(h["level"], color="0.25", lw=0.9, ls=":", zorder=1)
+    for method, when in ((h["fastest"], h["fastest_time"]), (h["stock"], h["stock_time"])):
+        ax.plot([when], [h["level"]], marker="o", ms=11, mfc="none", mec=styles[method]["color"], mew=2.0,
+                ls="none", zorder=5, label="_headline")
+    if h["fastest"] != h["stock"]:
+        ax.annotate("", xy=(h["fastest_time"], h["level"]), xytext=(h["stock_time"], h["level"]),
+                    arrowprops={"arrowstyle": "<->", "color": "0.15", "lw": 1.4}, zorder=4)
+        mid = np.sqrt(h["fastest_time"] * h["stock_time"])
+        bound = {">=": "≥", "<=": "≤", "?": "~", "": ""}[h["bound"]]
+        ax.text(mid, h["level"] / 1.12, f"{bound}{h['ratio']:.3g}x at {h['level']:g}", ha="center", va="top",
+                fontsize=11, fontweight="bold", color="0.1", zorder=6,
+                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.6", "alpha": 0.9})
+
+
+def _declutter(fig) -> None:
+    """Hide point labels that would overlap an earlier label of the same panel (drawn once to measure):
+    each kept label is readable; a hidden one's point keeps its marker and is in the table."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        kept = [t.get_window_extent(renderer) for t in ax.texts if t.get_fontsize() > 8 and t.get_visible()]
+        for text in ax.texts:
+            if text.get_fontsize() > 8 or not text.get_visible():  # notes and the headline stay
+                continue
+            box = text.get_window_extent(renderer).expanded(1.05, 1.15)
+            if any(box.overlaps(other) for other in kept) or not ax.bbox.contains(box.x0, box.y0):
+                text.set_visible(False)
+            else:
+                kept.append(box)
+
+
+def workprecision_figure(table, measure: str = "field_l2", t: float | None = None,
+                         headline_level: float | None = None) -> Figure:
+    """Error against compute time, log-log: one panel per grid (time error) and one of the total error.
+
+    The headline (``headline_ratio``: the fastest method over py-pde's best stock
+    solver at one error level) is written under the title and marked on its panel;
+    a free panel slot holds the legend. Point labels that would overlap are hidden.
+    """
     t = float(table["time"].values.max()) if t is None else float(t)
     styles = method_styles(_methods(table))
     grids = _grids(table)
     nrows, ncols = _layout(len(grids) + 1)
+    spare = nrows * ncols > len(grids) + 1  # a free slot: the legend goes there, not above the panels
     notes = _notes(table, t)
-    fig = _new_figure(5.4 * ncols, 4.3 * nrows + 2.0 + 0.15 * len(notes[:15]))
+    head = 2.3 + (0 if spare else 0.35)
+    fig = _new_figure(5.6 * ncols, 4.6 * nrows + head + 0.2 * len(notes[:15]) + 0.4)
     axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
     xlabel = f"compute time to t = {t:g} [s] (no set-up, no compilation)"
     for ax, grid in zip(axes, grids):
         _time_error_panel(ax, table, grid, measure, t, styles)
-        _decorate_loglog(ax, xlabel, f"error: {_measure(table, measure)}")
+        _decorate_loglog(ax, xlabel, f"time error: {_measure(table, measure)}")
     _total_error_panel(axes[len(grids)], table, measure, t, styles)
-    _decorate_loglog(axes[len(grids)], xlabel, f"error: {_measure(table, measure)}")
+    _decorate_loglog(axes[len(grids)], xlabel, f"total error: {_measure(table, measure)}")
+    headline = headline_ratio(table, measure, t, headline_level)
+    if headline is not None:
+        _mark_headline(axes[grids.index(headline["grid"])], headline, styles)
     for ax in axes[len(grids) + 1:]:
         ax.set_visible(False)
-    handles = [Line2D([], [], lw=1.4, **styles[m], label=m) for m in styles]
+    handles = [Line2D([], [], lw=1.8, ms=7, **styles[m], label=m) for m in styles]
     h = fig.get_figheight()
-    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.85 / h), ncol=min(4, len(handles)),
-               fontsize=8, frameon=False)
-    footer = 0.15 * len(notes[:15]) + 0.75
-    fig.subplots_adjust(top=1 - (1.45 + 0.18 * np.ceil(len(handles) / 4)) / h, bottom=footer / h, hspace=0.45,
-                        wspace=0.28)
-    _header(fig, table, measure, t, "Work-precision")
+    if spare:
+        slot = axes[len(grids) + 1]
+        legend_ax = fig.add_axes(slot.get_position())
+        legend_ax.axis("off")
+        legend_ax.legend(handles=handles, loc="center", fontsize=10, frameon=True, title="method",
+                         title_fontsize=10)
+    else:
+        fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 1.6 / h),
+                   ncol=min(4, len(handles)), fontsize=9.5, frameon=False)
+    footer = 0.2 * len(notes[:15]) + 0.8
+    fig.subplots_adjust(top=1 - head / h, bottom=footer / h, hspace=0.5, wspace=0.3)
+    if spare:
+        legend_ax.set_position(axes[len(grids) + 1].get_position())
+    _header(fig, table, measure, t, "Work-precision", headline_text(headline) if headline else
+            "headline: no grid where py-pde's best stock solver and the fastest method reach one error level")
     _footer(fig, notes)
+    _declutter(fig)
     return fig
 
 
@@ -325,6 +460,8 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
     fig = _new_figure(7.5, 5.6)
     ax = fig.subplots()
     dx, err = _spatial_sequence(table, measure, t)
+    ok = np.isfinite(err) & (err > 0)
+    dx, err = dx[ok], err[ok]
     xs = list(dx)
     if dx.size:
         ax.plot(dx, err, color="k", marker="o", lw=2,
@@ -337,6 +474,10 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
                               np.flatnonzero(np.isclose(table["dt"].values, dt)))
         dx = table["dx"].values[rows]
         err = value_at(table, measure, rows, t)
+        ok = np.isfinite(err) & (err > 0)  # no total error where the reference failed: nothing to draw
+        if not ok.any():
+            continue
+        dx, err = dx[ok], err[ok]
         order = np.argsort(dx)
         ax.plot(dx[order], err[order], lw=1.2, ms=5, alpha=0.8,
                 label=f"{method}, dt = {dt:g}: order {fit_order(dx, err):.2f}", **styles[method])
@@ -350,8 +491,13 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
     if xs:
         lo, hi = min(xs + [a5 / 2, ref_dx]), max(xs)
         ax.set_xlim(lo / 1.3, hi * 1.3)
+    drawn = bool(ax.get_legend_handles_labels()[0])  # the dx markers are lines too, but unlabelled
+    if not drawn:
+        ax.set_ylim(1e-3, 1.0)  # an empty log axis needs positive limits
+        ax.text(0.5, 0.5, "no finite total errors\n(the reference failed, or no method ran on two grids)",
+                transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.4")
     _decorate_loglog(ax, "dx (grid spacing)", f"total error: {_measure(table, measure)}")
-    if xs:
+    if drawn:
         ax.legend(fontsize=7, loc="best")
     fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight())
     _header(fig, table, measure, t, "Error against dx")

@@ -53,22 +53,29 @@ def test_without_repulsion_cells_do_not_spread():
 
 
 @pytest.mark.slow
-def test_without_chemotaxis_sprouts_do_not_advance():
-    """a3 = 0: the VEGF gradient no longer steers the sprouting cells: after their spread they do not
-    advance in +x (the claim that the paper's model passes above), nor head for the tumour."""
-    no_chemotaxis = {"a3": 0.0}
-    claims = {c.claim: c for c in C.sprouting_claims(N, T_END, no_chemotaxis)
-              + C.tumour_claims(N, T_END, no_chemotaxis, mus=(10.0,))}
-    for label in ("ODE", "PDE"):
-        claim = claims[f"{label}: fast spreading, then slow motion in +x"]
-        assert not claim.holds, claim.measured
-    assert not claims["cells head for (50, 0)"].holds
+def test_without_chemotaxis_cells_neither_follow_the_gradient_nor_head_for_the_tumour():
+    """a3 = 0: in the chemotaxis scene the cells' gain in x after the spread collapses (at 128: 90 % of the
+    cells gain 5.8 on average with chemotaxis, 60 % gain 2.0 without), and the tumour claim, whose
+    criterion compares with exactly this model, fails.
+
+    Measured, and so not asserted as broken: without chemotaxis the sprouting cells still advance in +x
+    (mean x 2.6 -> 19.9 at t = 30 against 20.6; their initial +x polarity persists) and the tumour cells
+    still get nearer to (50, 0) (41.4 both): at 128 to t = 30 those two claims measure motion, not its cause.
+    """
+    paper = C.chemotaxis_claims(N, T_END)[0]
+    blind = C.chemotaxis_claims(N, T_END, {"a3": 0.0})[0]
+    assert not blind.holds
+    assert blind.values["share"] < paper.values["share"] - 0.2, (paper.measured, blind.measured)
+    assert blind.values["mean_gain"] < 0.5 * paper.values["mean_gain"], (paper.measured, blind.measured)
+    heading = {c.claim: c for c in C.tumour_claims(N, T_END, {"a3": 0.0}, mus=(10.0,))}["cells head for (50, 0)"]
+    assert not heading.holds and heading.values["no_chemotaxis"] == pytest.approx(heading.values["t_end"])
 
 
 def test_claim_times_come_from_the_runs():
     """A run shorter than the paper's first phase is refused, not measured at a time it never reached."""
-    claims = C.collision_claims(24, 2.5)
-    assert all("t = 2.5" in c.measured + c.criterion for c in claims)
+    spread, drift = C.collision_claims(24, 2.5)
+    assert "t = 2 " in spread.measured + " " and "t = 2.5" in drift.measured and "t = 2.5" in drift.criterion
+    claims = (spread, drift)
     assert "t = 30" not in " ".join(c.measured + c.criterion for c in claims)
     with pytest.raises(ValueError, match="beyond t = 2"):
         C.collision_claims(24, 1.0)

@@ -299,7 +299,7 @@ def test_plot_folder_default_kinds(sweep_dir, tmp_path):
     names = {p.name for p in written}
     assert "snapshots_mu1_M0_seed0.png" in names and "trajectories_mu1_M0_seed0.csv" in names
     assert "paired_M0-1_mu1_seed0.png" in names and "mu-comparison_M0_seed0.png" in names
-    assert "metric-time_mean_x_by_mu.png" in names
+    assert {"metric-time_mean_x_by_mu_M0.png", "metric-time_mean_x_by_mu_M1.png"} <= names  # one per M
 
 
 def test_plot_main_on_a_lone_failed_run(tmp_path, capsys):
