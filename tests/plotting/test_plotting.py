@@ -541,3 +541,32 @@ def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(coll
     grown = values_ds.assign(vessel_area=values_ds["vessel_area"] + 1.0)
     assert "no vessels" not in all_text(metric_over_time(grown, "vessel_area", hue="mu"))
     assert "no vessels" not in all_text(metric_vs_parameter(values_ds, "mean_x", x="mu"))
+
+
+def _wp_table(stock: bool = True):
+    """A work-precision table on one grid: a fast method and (optionally) a py-pde stock solver."""
+    rows = [("fast", "semi-implicit", 0.004, 2e-3, 1.0), ("fast", "semi-implicit", 0.002, 5e-4, 2.0),
+            ("py-pde explicit Euler", "pypde", 0.004, 4e-3, 10.0), ("py-pde explicit Euler", "pypde", 0.002, 1e-4, 100.0)]
+    rows = rows if stock else rows[:2]
+    method, stepper, dt, err, cost = (np.array(c, dtype=object if i < 2 else float) for i, c in enumerate(zip(*rows)))
+    n = len(rows)
+    return xr.Dataset({"role": ("row", np.array(["method"] * n, object)), "method": ("row", method),
+                       "stepper": ("row", stepper), "grid": ("row", np.array(["64x64"] * n, object)),
+                       "dt": ("row", dt), "field_l2_grid": (("row", "time"), err[:, None]),
+                       "compute_time": (("row", "time"), cost[:, None])},
+                      coords={"row": np.arange(n), "time": [1.0]})
+
+
+def test_work_precision_headline_is_the_ratio_at_a_stated_error_level():
+    from angio_sweep.analysis.workprecision import time_at_error
+    from angio_sweep.plotting.studies import headline_ratio, headline_text
+
+    h = headline_ratio(_wp_table(), "field_l2", 1.0)
+    fast = time_at_error([1.0, 2.0], [2e-3, 5e-4], 1e-3)[0]
+    stock = time_at_error([10.0, 100.0], [4e-3, 1e-4], 1e-3)[0]
+    assert h["level"] == 1e-3 and h["fastest"] == "fast" and h["stock"] == "py-pde explicit Euler"
+    assert h["ratio"] == pytest.approx(stock / fast) and h["bound"] == ""
+    assert fast == pytest.approx(np.sqrt(2.0))  # halfway in log error between (1, 2e-3) and (2, 5e-4)
+    assert f"{stock / fast:.3g}x faster" in headline_text(h) and "0.001 on 64²" in headline_text(h)
+    assert headline_ratio(_wp_table(), "field_l2", 1.0, level=1e-5) is None  # nobody reaches it
+    assert headline_ratio(_wp_table(stock=False), "field_l2", 1.0) is None  # no py-pde solver to compare with
