@@ -237,14 +237,20 @@ DESCRIPTION = ("Measure the paper's qualitative claims (section 4) on its scenes
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grids", type=int, nargs="+", default=[128, 256])
-    parser.add_argument("--t-end", type=float, default=30.0)
+    parser.add_argument("--t-end", type=float, default=30.0,
+                        help="end time of every run (default 30, the paper's); must exceed t = 2, the end of the "
+                             "first phase; the table's times are the runs' saved times")
     parser.add_argument("--json", help="also write the table to this JSON file")
 
 
 def command(args: argparse.Namespace) -> int:
     table = {}
     for n in args.grids:
-        claims = measure_claims(n, args.t_end)
+        try:
+            claims = measure_claims(n, args.t_end)
+        except ValueError as err:  # e.g. --t-end before the end of the paper's first phase
+            print(f"error: {err}", file=sys.stderr)
+            return 2
         table[n] = [asdict(c) for c in claims]
         print(f"== {n} x {n}, to t = {args.t_end:g}, seed 0 (each claim's times are the runs' saved times) ==")
         for c in claims:
