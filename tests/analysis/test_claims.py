@@ -39,9 +39,10 @@ def test_paper_claims_at_128():
     assert set(claims) == set(EXPECTED_AT_128)
     for text, expected in EXPECTED_AT_128.items():
         assert claims[text].holds == expected, (text, claims[text].measured)
-    for c in claims.values():  # every time named is a time of the runs, the end one among them
-        assert "t = 30" in c.measured + c.criterion, c.claim
-        assert "t = 20" not in c.measured + c.criterion, c.claim
+    for c in claims.values():  # every time named is a time of the runs: their end, or the first phase's
+        text = c.measured + c.criterion
+        assert "t = 20" not in text, c.claim
+        assert ("t = 30" in text) == (c.claim != "cells first spread apart by repulsion"), c.claim
 
 
 @pytest.mark.slow
