@@ -76,6 +76,7 @@ class _Job:
     written: list[Path] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    vegf_drawn: dict = field(default_factory=dict)  # VEGF profile -> the slug of the run it was drawn for
 
     @property
     def time(self) -> float | None:
@@ -162,6 +163,12 @@ def _vegf(job: _Job, ds: xr.Dataset, slug: str) -> None:
     if ds.attrs.get("vegf_kind") == "none" or ("c" in ds and float(abs(ds["c"]).max()) == 0.0):
         job.skipped.append(f"vegf of {slug}: no VEGF in this run (c = 0 everywhere)")
         return
+    profile = tuple(sorted((k, str(v)) for k, v in ds.attrs.items() if k.startswith("vegf_"))) + \
+        (tuple(ds.sizes.items()),)
+    if profile in job.vegf_drawn:  # Fig 9 once per profile, not once per run of a mu sweep
+        job.skipped.append(f"vegf of {slug}: the same VEGF as vegf_{job.vegf_drawn[profile]}")
+        return
+    job.vegf_drawn[profile] = slug
     job.save(vegf_figure(ds), f"vegf_{slug}")
 
 

@@ -516,7 +516,8 @@ def test_small_sweep_default_draws_every_run_and_no_c0_panel(vegf_dir, tmp_path,
     names = {p.name for p in tmp_path.iterdir()}
     err = capsys.readouterr().err
     assert {f"snapshots_mu{mu:g}_vegf{v}.png" for mu in MU for v in ("none", "linear")} <= names
-    assert {"vegf_mu1_vegflinear.png", "vegf_mu100_vegflinear.png"} <= names
+    assert "vegf_mu1_vegflinear.png" in names and "vegf_mu100_vegflinear.png" not in names  # once per profile
+    assert "the same VEGF as vegf_mu1_vegflinear" in err
     assert not any(n.startswith("vegf_") and "vegfnone" in n for n in names)
     assert "no VEGF in this run (c = 0 everywhere)" in err
     # metric plots: one per VEGF profile, not of the first profile only
