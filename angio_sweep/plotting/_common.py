@@ -181,15 +181,15 @@ def is_saved(values, t: float) -> bool:
 
 
 def unsaved_note(values, requested) -> str:
-    """'' when every requested time is saved, else e.g. 'no snapshot at t = 99: the nearest saved (t = 5) is shown'."""
+    """'' when every requested time is saved, else e.g. 'NOT SAVED: t = 99 (shown: t = 5)', the nearest saved."""
     values = np.asarray(values, dtype=float)
     if requested is None or not values.size:
         return ""
     missing = [float(t) for t in np.atleast_1d(requested) if not is_saved(values, float(t))]
     if not missing:
         return ""
-    pairs = ", ".join(f"t = {t:g} -> {float(values[np.abs(values - t).argmin()]):g}" for t in missing)
-    return f"NOT SAVED, nearest saved time shown: {pairs}"
+    pairs = ", ".join(f"t = {t:g} (shown: t = {float(values[np.abs(values - t).argmin()]):g})" for t in missing)
+    return f"NOT SAVED: {pairs}"
 
 
 def default_times(ds: xr.Dataset, n: int = 4) -> list[float]:

@@ -206,7 +206,7 @@ def test_fields_with_trajectories_two_rows_one_column_per_run(collection, tmp_pa
     # the runs end at t = 0.4: the title gives the times shown, and says that t = 30 was not saved
     title = fig.get_suptitle().replace("\n", " ")
     assert "f at t = 0.4 and x(t) up to t = 0.4" in title and "t = 20" not in title
-    assert "NOT SAVED" in title and "t = 30 -> 0.4" in title
+    assert "NOT SAVED" in title and "t = 30 (shown: t = 0.4)" in title
 
 
 def test_fields_with_trajectories_default_time_is_each_runs_last(collection):
@@ -451,7 +451,7 @@ def test_time_not_saved_warns_on_stderr_and_in_the_figure(sweep_dir, tmp_path, c
     assert plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), "--kind", "snapshots", "facets",
                       "--time", "99"]) == 0
     err = capsys.readouterr().err
-    assert "warning: --time" in err and "t = 99 -> 0.4" in err
+    assert "warning: --time" in err and "t = 99 (shown: t = 0.4)" in err
     collection = load_collection(sweep_dir)
     run = collection.run(collection.run_ids()[0])
     assert "NOT SAVED" in field_snapshots(run, times=[99.0]).get_suptitle()
