@@ -440,7 +440,8 @@ def test_a_folder_of_failed_runs_keeps_domain_axes_and_failure_times(tmp_path):
     collection = load_collection(folder)
     sweep = collection.combined(time=0.1)
     fig = facet_snapshots(sweep, "mu", "M", select={"seed": 0}, failure_times=collection.failure_times())
-    assert "nan" not in fig.get_suptitle() and "no run completed" in fig.get_suptitle()
+    title = fig.get_suptitle().replace("\n", " ")
+    assert "nan" not in title and "no run completed" in title
     panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
     assert all("failed at t = 0.24" in " ".join(t.get_text() for t in ax.texts).replace("\n", " ") for ax in panels)
     corner = panels[-len(M)]  # bottom left: carries the labels
@@ -520,8 +521,10 @@ def test_small_sweep_default_draws_every_run_and_no_c0_panel(vegf_dir, tmp_path,
     assert "the same VEGF as vegf_mu1_vegflinear" in err
     assert not any(n.startswith("vegf_") and "vegfnone" in n for n in names)
     assert "no VEGF in this run (c = 0 everywhere)" in err
-    # metric plots: one per VEGF profile, not of the first profile only
-    assert {"metric_vessel_area_vs_mu_vegfnone.png", "metric_vessel_area_vs_mu_vegflinear.png"} <= names
+    # metric plots cover every VEGF profile: a colour each against mu, a file each over time (coloured by mu)
+    assert "metric_vessel_area_vs_mu.png" in names
+    table = pd.read_csv(tmp_path / "metric_vessel_area_vs_mu.csv")
+    assert set(table["vegf"]) == {"none", "linear"}
     assert {"metric-time_vessel_area_by_mu_vegfnone.png", "metric-time_vessel_area_by_mu_vegflinear.png"} <= names
 
 
@@ -533,15 +536,15 @@ def test_a_large_sweep_draws_the_first_run_and_says_so(sweep_dir, tmp_path, caps
 
 def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(collection):
     values_ds = sweep_metrics(collection.combined())
-    assert float(values_ds["vessel_area"].max()) == 0.0  # t = 0.4 on 24 x 24: no vessel yet
-    for fig in (metric_vs_parameter(values_ds, "vessel_length", x="mu", hue="M"),
-                metric_over_time(values_ds, "vessel_area", hue="mu")):
+    assert float(values_ds["vessel_area"].max()) > 0.0  # mu = 100 degrades a few grid cells below 0.5
+    flat = values_ds.assign({k: values_ds[k] * 0.0 for k in ("vessel_area", "vessel_length")})  # a scene without
+    for fig in (metric_vs_parameter(flat, "vessel_length", x="mu", hue="M"),
+                metric_over_time(flat, "vessel_area", hue="mu")):
         ax = data_axes(fig)[0]
         assert "no vessels (f never below 0.5)" in all_text(fig)
-        assert ax.get_ylim()[1] - ax.get_ylim()[0] > 0.5
-    grown = values_ds.assign(vessel_area=values_ds["vessel_area"] + 1.0)
-    assert "no vessels" not in all_text(metric_over_time(grown, "vessel_area", hue="mu"))
-    assert "no vessels" not in all_text(metric_vs_parameter(values_ds, "mean_x", x="mu"))
+        assert ax.get_ylim()[1] - ax.get_ylim()[0] > 0.5  # not a ±0.04 axis around zero
+    assert "no vessels" not in all_text(metric_over_time(values_ds, "vessel_area", hue="mu"))
+    assert "no vessels" not in all_text(metric_vs_parameter(flat, "mean_x", x="mu"))  # not a vessel metric
 
 
 def _wp_table(stock: bool = True):
