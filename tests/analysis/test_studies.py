@@ -486,7 +486,7 @@ def test_quick_study_runs_end_to_end(tmp_path, capsys):
         order = fit_order(table["dt"].values[rows], value_at(table, "field_l2_grid", rows, 1.0))
         assert abs(order - 1.0) < 0.25, order
     assert len(list((tmp_path / "figures").glob("*.png"))) == 2 * 2 * 3
-    assert "table in" in capsys.readouterr().out
+    assert "analysis/workprecision.nc" in capsys.readouterr().out  # where the table went
 
 
 @pytest.mark.parametrize("content", [b"not netCDF at all\n", None])

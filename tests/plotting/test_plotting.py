@@ -202,14 +202,24 @@ def test_fields_with_trajectories_two_rows_one_column_per_run(collection, tmp_pa
     fig = fields_with_trajectories(runs, time=30.0, t_max=20.0)
     check_figure(fig, tmp_path, panels=4, colorbar=True)
     titles = [ax.get_title() for ax in data_axes(fig)]
-    assert "mu = 1: f at t = 0.4" in titles and "mu = 100: x of every cell" in titles
+    assert "mu = 1: f at t = 0.4" in titles and "mu = 100: x of every cell to t = 0.4" in titles
+    # the runs end at t = 0.4: the title gives the times shown, and says that t = 30 was not saved
+    title = fig.get_suptitle().replace("\n", " ")
+    assert "f at t = 0.4 and x(t) up to t = 0.4" in title and "t = 20" not in title
+    assert "NOT SAVED" in title and "t = 30 (shown: t = 0.4)" in title
+
+
+def test_fields_with_trajectories_default_time_is_each_runs_last(collection):
+    runs = [collection.run(collection.run_at({"mu": mu, "M": 1.0, "seed": 1})) for mu in MU]
+    fig = fields_with_trajectories(runs, time=None)
+    assert "f at t = 0.4" in fig.get_suptitle() and "NOT SAVED" not in fig.get_suptitle()
 
 
 def test_facets_mark_the_failed_run(collection, tmp_path):
     fig = facet_snapshots(collection.combined(), rows="mu", cols="M")
     check_figure(fig, tmp_path, panels=3, colorbar=True)  # 4 facets at seed 0, one of them failed
     assert len(colorbars(fig)) == 1
-    assert f"failed: {REASON}" in all_text(fig).replace("\n", " ")
+    assert "failed" in all_text(fig) and REASON in all_text(fig).replace("\n", " ")
     titles = {ax.get_title() for ax in fig.axes if ax.get_label() != "<colorbar>"}
     assert titles == {f"mu = {mu:g}, M = {m:g}" for mu in MU for m in M}
     assert "seed = 0" in fig.get_suptitle() and "t = 0.4" in fig.get_suptitle()
@@ -289,7 +299,7 @@ def test_plot_folder_default_kinds(sweep_dir, tmp_path):
     names = {p.name for p in written}
     assert "snapshots_mu1_M0_seed0.png" in names and "trajectories_mu1_M0_seed0.csv" in names
     assert "paired_M0-1_mu1_seed0.png" in names and "mu-comparison_M0_seed0.png" in names
-    assert "metric-time_mean_x_by_mu.png" in names
+    assert {"metric-time_mean_x_by_mu_M0.png", "metric-time_mean_x_by_mu_M1.png"} <= names  # one per M
 
 
 def test_plot_main_on_a_lone_failed_run(tmp_path, capsys):
@@ -380,3 +390,187 @@ def test_plot_main_on_a_1d_run_draws_trajectories_and_skips_fields(tmp_path, cap
     assert (tmp_path / "figures" / "trajectories_sprouting.png").is_file()
     err = capsys.readouterr().err
     assert "skipped snapshots of sprouting: fields are drawn for 2-D runs only" in err and "2-D only" in err
+
+
+# --- issue 11: times from the data, failed runs, unsaved times, clipping, defaults -----------
+
+
+def inside(fig) -> list[str]:
+    """Texts (titles, suptitle, notes, labels) that run past the figure's edges once drawn: clipped."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.bbox.width, fig.bbox.height
+    texts = [fig._suptitle] if fig._suptitle is not None else []
+    texts += list(fig.texts)
+    for ax in fig.axes:
+        texts += [ax.title, ax.xaxis.label, ax.yaxis.label, *ax.texts]
+    out = []
+    for text in texts:
+        if not text.get_text() or not text.get_visible():
+            continue
+        box = text.get_window_extent(renderer)
+        if box.x0 < -1 or box.x1 > width + 1 or box.y0 < -1 or box.y1 > height + 1:
+            out.append(text.get_text())
+    return out
+
+
+def test_titles_are_never_clipped(run_h, collection):
+    long = run_h.assign_attrs(name="a-rather-long-experiment-name-as-users-write-them-for-sweeps",
+                              status="failed", failure_time=0.3, failure_reason="f left [-0.5, 1.5] at step 150")
+    values_ds = sweep_metrics(collection.combined())
+    figures = [x_trajectories(long), vegf_figure(long), field_snapshots(long, times=[0.1]),
+               h_snapshots(long, times=[0.1]), metric_vs_parameter(values_ds, "mean_x", x="mu", hue="M"),
+               metric_over_time(values_ds, "mean_x", hue="mu")]
+    for fig in figures:
+        assert inside(fig) == [], fig.get_suptitle()
+
+
+def test_failed_run_is_marked_with_its_failure_time(collection, tmp_path):
+    fig = facet_snapshots(collection.combined(), rows="mu", cols="M", failure_times=collection.failure_times())
+    assert f"failed at t = 0.24: {REASON}" in all_text(fig).replace("\n", " ")
+
+
+def test_a_folder_of_failed_runs_keeps_domain_axes_and_failure_times(tmp_path):
+    folder = write_sweep(tmp_path / "all-failed", failed=None)
+    for path in folder.glob("*.nc"):
+        ds = storage.read_run(path)
+        storage.write_run(as_failed(ds), path)
+    written = plot_folder(folder, kinds=["facets"], out=tmp_path / "figs")
+    assert written
+    collection = load_collection(folder)
+    sweep = collection.combined(time=0.1)
+    fig = facet_snapshots(sweep, "mu", "M", select={"seed": 0}, failure_times=collection.failure_times())
+    title = fig.get_suptitle().replace("\n", " ")
+    assert "nan" not in title and "no run completed" in title
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert all("failed at t = 0.24" in " ".join(t.get_text() for t in ax.texts).replace("\n", " ") for ax in panels)
+    corner = panels[-len(M)]  # bottom left: carries the labels
+    assert "length" in corner.get_xlabel() and corner.get_xlim() == pytest.approx((0.0, 50.0))
+
+
+def test_time_not_saved_warns_on_stderr_and_in_the_figure(sweep_dir, tmp_path, capsys):
+    assert plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), "--kind", "snapshots", "facets",
+                      "--time", "99"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: --time" in err and "t = 99 (shown: t = 0.4)" in err
+    collection = load_collection(sweep_dir)
+    run = collection.run(collection.run_ids()[0])
+    assert "NOT SAVED" in field_snapshots(run, times=[99.0]).get_suptitle()
+    assert "NOT SAVED" not in field_snapshots(run, times=[0.4]).get_suptitle()
+    with pytest.warns(UserWarning, match="t = 99"):
+        plot_folder(sweep_dir, kinds=["facets"], out=tmp_path / "api", times=[99.0])
+
+
+def test_trajectories_leave_a_margin_beyond_the_walls(run_h):
+    ds = run_h.copy(deep=True)
+    ds["position"].loc[{"axis": "x", "cell": ds["cell"].values[0]}] = 0.0  # one cell held at the left wall
+    ax = data_axes(x_trajectories(ds))[0]
+    lo, hi = ax.get_ylim()
+    assert lo < -0.03 * 50.0 and hi > 50.0 * 1.03  # the wall cell's line is drawn inside the frame
+    assert f"t = 0 to {float(ds['cell_time'].values[-1]):g}" in ax.get_title()
+
+
+def test_x_trajectories_title_gives_the_time_plotted(run_h):
+    ax = data_axes(x_trajectories(run_h))[0]  # default t_max 20; the run ends at 0.4
+    assert "to 0.4" in ax.get_title() and "20" not in ax.get_title()
+
+
+VEGF_SWEEP = """
+[experiment]
+name = "tiny-vegf"
+scene = "tumour"
+[grid]
+shape = [24, 24]
+[time]
+t_end = 0.4
+[output]
+field_interval = 0.1
+[[sweep.axes]]
+name = "mu"
+key = "params.mu"
+values = [1.0, 100.0]
+[[sweep.axes]]
+name = "vegf"
+key = "vegf"
+values = [{ kind = "none" }, { kind = "linear", slope = [100.0, 0.0] }]
+labels = ["none", "linear"]
+"""
+
+
+@pytest.fixture(scope="module")
+def vegf_dir(tmp_path_factory):
+    from angio_sweep.config.experiment import load_experiment
+
+    folder = tmp_path_factory.mktemp("vegf") / "tiny-vegf"
+    folder.mkdir()
+    (folder / "sweep.toml").write_text(VEGF_SWEEP)
+    experiment = load_experiment(folder / "sweep.toml")
+    for run in experiment.sweep.runs:
+        storage.write_run(simulate.run(run.config), storage.run_path(folder, run.run_id))
+    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+    return folder
+
+
+def test_small_sweep_default_draws_every_run_and_no_c0_panel(vegf_dir, tmp_path, capsys):
+    assert plot_main([str(vegf_dir), "--out", str(tmp_path), "--kind", "snapshots", "vegf", "metric",
+                      "metric-time", "--metric", "vessel_area"]) == 0
+    names = {p.name for p in tmp_path.iterdir()}
+    err = capsys.readouterr().err
+    assert {f"snapshots_mu{mu:g}_vegf{v}.png" for mu in MU for v in ("none", "linear")} <= names
+    assert "vegf_mu1_vegflinear.png" in names and "vegf_mu100_vegflinear.png" not in names  # once per profile
+    assert "the same VEGF as vegf_mu1_vegflinear" in err
+    assert not any(n.startswith("vegf_") and "vegfnone" in n for n in names)
+    assert "no VEGF in this run (c = 0 everywhere)" in err
+    # metric plots cover every VEGF profile: a colour each against mu, a file each over time (coloured by mu)
+    assert "metric_vessel_area_vs_mu.png" in names
+    table = pd.read_csv(tmp_path / "metric_vessel_area_vs_mu.csv")
+    assert set(table["vegf"]) == {"none", "linear"}
+    assert {"metric-time_vessel_area_by_mu_vegfnone.png", "metric-time_vessel_area_by_mu_vegflinear.png"} <= names
+
+
+def test_a_large_sweep_draws_the_first_run_and_says_so(sweep_dir, tmp_path, capsys):
+    assert plot_main([str(sweep_dir), "--out", str(tmp_path), "--kind", "snapshots"]) == 0
+    assert len(list(tmp_path.glob("snapshots_*.png"))) == 1
+    assert "--run all for every run" in capsys.readouterr().err
+
+
+def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(collection):
+    values_ds = sweep_metrics(collection.combined())
+    assert float(values_ds["vessel_area"].max()) > 0.0  # mu = 100 degrades a few grid cells below 0.5
+    flat = values_ds.assign({k: values_ds[k] * 0.0 for k in ("vessel_area", "vessel_length")})  # a scene without
+    for fig in (metric_vs_parameter(flat, "vessel_length", x="mu", hue="M"),
+                metric_over_time(flat, "vessel_area", hue="mu")):
+        ax = data_axes(fig)[0]
+        assert "no vessels (f never below 0.5)" in all_text(fig)
+        assert ax.get_ylim()[1] - ax.get_ylim()[0] > 0.5  # not a ±0.04 axis around zero
+    assert "no vessels" not in all_text(metric_over_time(values_ds, "vessel_area", hue="mu"))
+    assert "no vessels" not in all_text(metric_vs_parameter(flat, "mean_x", x="mu"))  # not a vessel metric
+
+
+def _wp_table(stock: bool = True):
+    """A work-precision table on one grid: a fast method and (optionally) a py-pde stock solver."""
+    rows = [("fast", "semi-implicit", 0.004, 2e-3, 1.0), ("fast", "semi-implicit", 0.002, 5e-4, 2.0),
+            ("py-pde explicit Euler", "pypde", 0.004, 4e-3, 10.0), ("py-pde explicit Euler", "pypde", 0.002, 1e-4, 100.0)]
+    rows = rows if stock else rows[:2]
+    method, stepper, dt, err, cost = (np.array(c, dtype=object if i < 2 else float) for i, c in enumerate(zip(*rows)))
+    n = len(rows)
+    return xr.Dataset({"role": ("row", np.array(["method"] * n, object)), "method": ("row", method),
+                       "stepper": ("row", stepper), "grid": ("row", np.array(["64x64"] * n, object)),
+                       "dt": ("row", dt), "field_l2_grid": (("row", "time"), err[:, None]),
+                       "compute_time": (("row", "time"), cost[:, None])},
+                      coords={"row": np.arange(n), "time": [1.0]})
+
+
+def test_work_precision_headline_is_the_ratio_at_a_stated_error_level():
+    from angio_sweep.analysis.workprecision import time_at_error
+    from angio_sweep.plotting.studies import headline_ratio, headline_text
+
+    h = headline_ratio(_wp_table(), "field_l2", 1.0)
+    fast = time_at_error([1.0, 2.0], [2e-3, 5e-4], 1e-3)[0]
+    stock = time_at_error([10.0, 100.0], [4e-3, 1e-4], 1e-3)[0]
+    assert h["level"] == 1e-3 and h["fastest"] == "fast" and h["stock"] == "py-pde explicit Euler"
+    assert h["ratio"] == pytest.approx(stock / fast) and h["bound"] == ""
+    assert fast == pytest.approx(np.sqrt(2.0))  # halfway in log error between (1, 2e-3) and (2, 5e-4)
+    assert f"{stock / fast:.3g}x faster" in headline_text(h) and "0.001 on 64²" in headline_text(h)
+    assert headline_ratio(_wp_table(), "field_l2", 1.0, level=1e-5) is None  # nobody reaches it
+    assert headline_ratio(_wp_table(stock=False), "field_l2", 1.0) is None  # no py-pde solver to compare with
