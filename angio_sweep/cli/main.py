@@ -140,8 +140,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError(str(err)) from None
     except BrokenPipeError:
         raise
-    except OSError as err:  # an unwritable --out, a full disk: say so instead of a traceback
-        raise InputError(f"cannot write results: {err}") from None
+    except OSError as err:  # an unwritable --out, a full disk: one line naming the folder, exit 2
+        from ..sweep.storage import ResultsWriteError
+
+        raise InputError(str(err) if isinstance(err, ResultsWriteError) else f"cannot write results: {err}") from None
     if not args.quiet:
         _print_run_summary(result)
     if experiment.study is None:
@@ -254,24 +256,28 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 @subcommand("status", "Show the state of a sweep's results folder: runs completed, failed (with their reasons), "
-            "running (claimed by a live runner) and missing, and files that belong to no run of the sweep.",
+            "running (claimed by a live runner), missing and corrupt (a result file whose data does not read back: "
+            "every file is read once), and files that belong to no run of the sweep.",
             _folder_argument)
 def _cmd_status(args: argparse.Namespace) -> int:
     from ..sweep.runlog import read_log
     from ..sweep.runner import sweep_states
 
     folder, manifest = _sweep_folder(args)
-    states = sweep_states(folder, manifest["runs"])
+    states = sweep_states(folder, manifest["runs"], verify=True)  # reads every result back: finds damaged files
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
     print(f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} runs over "
           f"{' x '.join(f'{d} {n}' for d, n in zip(manifest['dims'], manifest['shape'])) or 'no axes'}")
-    print("  " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing")))
+    print("  " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing"))
+          + (f", {counts['corrupt']} corrupt ('run' computes them again)" if counts.get("corrupt") else ""))
     for run in manifest["runs"]:
         state = states[run["run_id"]]
         coords = " ".join(f"{k}={v}" for k, v in run["coords"].items()) or "-"
-        if state["state"] == "failed":
+        if state["state"] == "corrupt":
+            print(f"  corrupt  {run['run_id']}  {coords}  {state.get('corrupt_reason', '')}")
+        elif state["state"] == "failed":
             reason = " ".join(str(state.get("failure_reason", "")).split())
             print(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
         elif state["state"] == "running":

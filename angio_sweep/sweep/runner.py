@@ -19,6 +19,18 @@ and are named by their configuration, a sweep killed at any moment (kill -9 of
 every process) and run again ends with the same files as an uninterrupted one;
 stray temporary files of the killed writer are removed when the run is next locked.
 
+Integrity. Every existing result is read back once (``storage.check_run``: each
+variable's Fletcher-32 checksum); a corrupt or truncated file is logged
+("corrupt") and computed again (the new file replaces it atomically). A
+result without a finish line in the run log (a runner killed between its rename
+and its log write) gets a "reconciled" line. Nothing is created (folder,
+manifest, log, locks) before the backend is ready, so an unreachable scheduler
+leaves no trace; a sweep with nothing to compute writes nothing but what the
+folder lacks (a changed manifest, reconciled lines), so a complete read-only
+folder can be "run". A failed write (full disk, lost permission) stops the sweep
+with ``storage.ResultsWriteError`` naming the folder: the results written before
+stay, no partial file is left.
+
 The folder must be shared by every runner (that is what makes two runners, or
 a runner on each of two machines, safe: ``locks``); dask workers need not see
 it: they compute and return the dataset, and only the runner writes files
@@ -29,8 +41,11 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import errno
 import json
 import math
+import os
+import secrets
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,8 +56,9 @@ from .locks import BREAK_STALE_AFTER, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLock
 from .plan import PlannedRun
 from .progress import Progress
 from .provenance import sweep_attrs
-from .runlog import RunLog
-from .storage import MANIFEST, build_manifest, read_status, run_path, write_json_atomic, write_run
+from .runlog import HOST, RunLog, read_log
+from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, ResultsWriteError, build_manifest, check_run, read_status,
+                      run_path, write_json_atomic, write_run)
 
 
 @dataclass(frozen=True)
@@ -120,41 +136,82 @@ class _Runner:
     def __init__(self, experiment, options: SweepOptions):
         self.experiment = experiment
         self.options = options
-        self.folder = experiment.output_dir(options.out_dir)
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.locks = RunLocks(self.folder, options.stale_after)
-        self.log = RunLog(self.folder, self.locks.runner)
+        self.folder = experiment.output_dir(options.out_dir)  # created only once there is something to write
+        self._locks: RunLocks | None = None
+        self.log = RunLog(self.folder, self.runner_id())
+        self.notes: list[tuple[str, dict]] = []  # log events of triage, written once the backend is ready
         self.seen: dict[str, tuple | None] = {}
         self.result = SweepResult(self.folder)
         runs = experiment.sweep.unique_runs
         self.progress = Progress(options.stream or sys.stdout, len(runs), options.progress_every, options.quiet)
 
+    @staticmethod
+    def runner_id() -> str:
+        """This runner in the log and on its locks: host, pid and a random token."""
+        return f"{HOST}:{os.getpid()}:{secrets.token_hex(8)}"
+
+    @property
+    def locks(self) -> RunLocks:
+        """The folder's run locks; ``.locks/`` is created on first use (a sweep with nothing to do never does)."""
+        if self._locks is None:
+            self._locks = RunLocks(self.folder, self.options.stale_after, runner=self.log.runner)
+        return self._locks
+
+    def _writing(self, what: str, write, *args, **kwargs):
+        """``write(*args, **kwargs)``, an OSError of which (full disk, no permission) is a ResultsWriteError."""
+        try:
+            return write(*args, **kwargs)
+        except ResultsWriteError:
+            raise
+        except OSError as err:
+            raise ResultsWriteError(self.folder, what, err) from err
+
     # -- the manifest and what is already there
 
     def write_manifest(self) -> None:
+        """Write sweep.json, unless it holds this manifest already (a read-only complete folder stays untouched)."""
         path = self.folder / MANIFEST
         for tmp in self.folder.glob(f".{MANIFEST}.tmp-*"):  # a killed writer's (a live one takes milliseconds)
-            with contextlib.suppress(FileNotFoundError):
+            with contextlib.suppress(OSError):  # gone meanwhile, or a read-only folder
                 if time.time() - tmp.stat().st_mtime > BREAK_STALE_AFTER:
                     tmp.unlink()
         manifest = build_manifest(self.experiment)
+        old = None
         with contextlib.suppress(OSError, ValueError):
             old = json.loads(path.read_text())
-            if [r["run_id"] for r in old.get("runs", [])] != [r["run_id"] for r in manifest["runs"]]:
-                self.log.append("manifest-replaced", previous_experiment=old.get("experiment"),
-                                previous_runs=len(old.get("runs", [])))
-        write_json_atomic(path, manifest)
+        if old == manifest:
+            return
+        if old is not None and [r["run_id"] for r in old.get("runs", [])] != [r["run_id"] for r in manifest["runs"]]:
+            self._writing("runlog.jsonl", self.log.append, "manifest-replaced",
+                          previous_experiment=old.get("experiment"), previous_runs=len(old.get("runs", [])))
+        self._writing(MANIFEST, write_json_atomic, path, manifest)
 
     def triage(self) -> list[PlannedRun]:
-        """Count the results that stand; return the runs to compute."""
+        """Count the results that stand (read back whole: ``check_run``); return the runs to compute.
+
+        Writes nothing (but for clearing a dead runner's lock on a finished run):
+        its log events wait in ``notes`` until the backend is ready.
+        """
         todo = []
+        logged = {e.get("run_id") for e in read_log(self.folder) if e.get("event") in ("finish", "fail", "reconciled")}
+        has_locks = (self.folder / LOCKS_DIR).is_dir()
         for planned in self.experiment.sweep.unique_runs:
             path = run_path(self.folder, planned.run_id)
             self.seen[planned.run_id] = _signature(path)
-            status = read_status(path)
+            status = check_run(path)
+            if status is not None and status.get("status") == CORRUPT:
+                self.notes.append(("corrupt", {"run_id": planned.run_id, "coords": planned.coords,
+                                               "reason": status[CORRUPT_KEY]}))
+                self.progress.print(f"corrupt result {path.name} ({status[CORRUPT_KEY]}): it will be computed again")
             if _kept(status, planned, self.options):
-                if reason := self.locks.clear_stale(planned.run_id):  # killed between its rename and release
-                    self.log.append("lock-cleared", run_id=planned.run_id, reason=reason)
+                if has_locks and (reason := self.locks.clear_stale(planned.run_id)):  # killed after its rename
+                    self.notes.append(("lock-cleared", {"run_id": planned.run_id, "reason": reason}))
+                if planned.run_id not in logged:  # killed between its rename and its log line
+                    self.notes.append(("reconciled", {
+                        "run_id": planned.run_id, "coords": planned.coords, "status": status.get("status"),
+                        "wall_time": status.get("wall_time"), "failure_reason": status.get("failure_reason", ""),
+                        "failure_step": status.get("failure_step", -1),
+                        "reason": "a result in the folder without a finish line in the run log"}))
                 outcome = _outcome(planned, self.folder, status, skipped=True)
                 self.result.outcomes.append(outcome)
                 self.progress.counted(outcome)
@@ -169,7 +226,7 @@ class _Runner:
         if status is None or status.get("config_json") != planned.config.to_json():
             return None
         fresh = _signature(path) != self.seen.get(planned.run_id)  # written since triage: by another runner
-        if fresh or _kept(status, planned, self.options):
+        if fresh:  # unchanged since triage: triage's verdict (e.g. corrupt, or failed with retry_failed) stands
             return _outcome(planned, self.folder, status, by_other=True)
         return None
 
@@ -181,7 +238,7 @@ class _Runner:
         if not got:
             return "busy"
         if stale:
-            self.log.append("lock-taken-over", run_id=planned.run_id, reason=stale)
+            self._writing("runlog.jsonl", self.log.append, "lock-taken-over", run_id=planned.run_id, reason=stale)
         if (outcome := self._done_meanwhile(planned)) is not None:
             self.locks.release(planned.run_id)
             self._record(outcome)
@@ -204,12 +261,14 @@ class _Runner:
                 outcome = RunOutcome(rid, run_path(self.folder, rid), "error", time.time() - task.started,
                                      planned.label, reason)
             else:
-                write_run(ds, run_path(self.folder, rid))
+                path = run_path(self.folder, rid)
+                self._writing(path.name, write_run, ds, path)  # a full disk: no partial file, the sweep stops
                 attrs = ds.attrs
                 event = "finish" if attrs.get("status") == "completed" else "fail"
-                self.log.append(event, run_id=rid, coords=planned.coords, status=attrs.get("status"),
-                                wall_time=attrs.get("wall_time"), failure_reason=attrs.get("failure_reason", ""),
-                                failure_step=attrs.get("failure_step", -1))
+                self._writing("runlog.jsonl", self.log.append, event, run_id=rid, coords=planned.coords,
+                              status=attrs.get("status"), wall_time=attrs.get("wall_time"),
+                              failure_reason=attrs.get("failure_reason", ""),
+                              failure_step=attrs.get("failure_step", -1))
                 outcome = _outcome(planned, self.folder, attrs)
         finally:
             self.locks.release(rid)
@@ -218,7 +277,7 @@ class _Runner:
     def _submit(self, backend, planned: PlannedRun, in_flight: dict) -> None:
         attrs = sweep_attrs(self.experiment, planned)
         task = Task(planned, attrs, time.time())
-        self.log.append("start", run_id=planned.run_id, coords=planned.coords)
+        self._writing("runlog.jsonl", self.log.append, "start", run_id=planned.run_id, coords=planned.coords)
         self.progress.started(planned.run_id, planned.label)
         in_flight[backend.submit(task)] = task
 
@@ -257,39 +316,81 @@ class _Runner:
             if deferred and (not pending or not in_flight):
                 pending.extend(self._revisit(deferred))
 
+    def _flush_notes(self, best_effort: bool) -> None:
+        """Write triage's log events; ``best_effort`` (nothing to compute): a read-only folder keeps without them."""
+        for event, fields in self.notes:
+            try:
+                self._writing("runlog.jsonl", self.log.append, event, **fields)
+            except ResultsWriteError as err:
+                if not best_effort:
+                    raise
+                self.progress.print(f"note: {err.reason}: the run log is not updated ({event} events)")
+                break
+        self.notes.clear()
+
     def run(self) -> SweepResult:
-        self.write_manifest()
-        todo = self.triage()
+        todo = self.triage()  # reads only: nothing is created before the backend is ready
         sweep = self.experiment.sweep
         n_runs = len(sweep.unique_runs)
         kept = len(self.result.outcomes)
         shape = " x ".join(f"{a.name} {len(a.labels)}" for a in sweep.axes) or "a single run"
-        self.log.append("sweep-start", experiment=self.experiment.name, runs=n_runs, kept=kept, todo=len(todo))
         backend = None
         if todo:
+            _check_writable(self.folder)  # before starting a cluster: an unwritable --out fails at once
             o = self.options
             backend = choose_backend(o.mode, len(todo), self.progress.run_progress, workers=o.workers,
                                      scheduler=o.scheduler, progress_every=o.progress_every)
-            self.log.append("backend-ready", backend=backend.description, slots=backend.slots)
-        self.progress.print(f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
-                            f"({shape}) -> {self.folder}/; {kept} already there"
-                            + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
-                            + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run"))
         heartbeat = self.options.heartbeat or max(1.0, min(30.0, self.options.stale_after / 4))
         try:
+            if todo:
+                self._writing(f"{self.folder}/", self.folder.mkdir, parents=True, exist_ok=True)
+                self.write_manifest()
+                self._flush_notes(best_effort=False)
+                self._writing("runlog.jsonl", self.log.append, "sweep-start", experiment=self.experiment.name,
+                              runs=n_runs, kept=kept, todo=len(todo))
+                self._writing("runlog.jsonl", self.log.append, "backend-ready", backend=backend.description,
+                              slots=backend.slots)
+            else:  # a complete folder (perhaps read-only): only what it lacks
+                try:
+                    self.write_manifest()  # unchanged: not written
+                except ResultsWriteError as err:
+                    if not (self.folder / MANIFEST).is_file():
+                        raise
+                    self.progress.print(f"note: {err.reason}: sweep.json is not updated")  # read-only: keep it
+                self._flush_notes(best_effort=True)
+            self.progress.print(f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
+                                f"({shape}) -> {self.folder}/; {kept} already there"
+                                + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
+                                + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run"))
             if backend is not None:
                 with Heartbeat(self.locks, heartbeat):
                     self.loop(backend, todo)
         except BaseException as err:
-            self.log.append("sweep-interrupted", reason=f"{type(err).__name__}: {err}")
+            if todo and (self.folder / "runlog.jsonl").exists():
+                with contextlib.suppress(OSError):  # on a full disk this line may not fit either
+                    self.log.append("sweep-interrupted", reason=f"{type(err).__name__}: {err}")
             raise
         finally:
-            self.locks.release_all()
+            if self._locks is not None:
+                self._locks.release_all()
             if backend is not None:
                 backend.close()
-        counts = collections.Counter(o.status for o in self.result.outcomes)
-        self.log.append("sweep-end", **{k: counts.get(k, 0) for k in ("completed", "failed", "error")})
+        if todo:
+            counts = collections.Counter(o.status for o in self.result.outcomes)
+            self._writing("runlog.jsonl", self.log.append, "sweep-end",
+                          **{k: counts.get(k, 0) for k in ("completed", "failed", "error")})
         return self.result
+
+
+def _check_writable(folder: Path) -> None:
+    """Raise the OSError that writing into ``folder`` would (not a directory, no permission); create nothing."""
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(folder))
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(folder))
 
 
 def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
@@ -300,18 +401,25 @@ def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
 # --- what a folder holds -------------------------------------------------------------------
 
 
-def sweep_states(folder, runs, stale_after: float = STALE_AFTER) -> dict[str, dict]:
-    """Per run id: {"state": completed | failed | running | missing, ...status attributes, "holder"}."""
+def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False) -> dict[str, dict]:
+    """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
+
+    ``verify``: read every result's data back (``storage.check_run``), so that a
+    damaged or truncated file is "corrupt"; else attributes only (cheap), and a
+    file that cannot be opened counts as missing.
+    """
     folder = Path(folder)
     locks_dir = folder / LOCKS_DIR
     locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
+    read = check_run if verify else read_status
+    states = ("completed", "failed", CORRUPT) if verify else ("completed", "failed")
     out = {}
     for run in runs:
         rid = run["run_id"] if isinstance(run, dict) else run.run_id
-        status = read_status(run_path(folder, rid)) or {}
-        state = status.get("status") if status.get("status") in ("completed", "failed") else "missing"
+        status = read(run_path(folder, rid)) or {}
+        state = status.get("status") if status.get("status") in states else "missing"
         holder = locks.is_locked(rid) if locks is not None else None
-        if state == "missing" and holder is not None:
+        if state in ("missing", CORRUPT) and holder is not None:  # being computed (again)
             state = "running"
         out[rid] = {**status, "state": state, "holder": holder}
     return out

@@ -9,6 +9,7 @@ later ``run`` would mistake for a finished result.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import secrets
@@ -22,6 +23,7 @@ from .. import __version__
 
 ENGINE = "netcdf4"
 COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}
+CHECKSUM = {"fletcher32": True}  # on every array variable: see encoding_for
 CHUNK_BYTES = 1 << 20  # HDF5's default chunk cache per variable is 1 MiB: keep each chunk within it
 
 
@@ -45,22 +47,31 @@ def _chunks(var: xr.Variable) -> tuple[int, ...]:
 
 
 def encoding_for(ds: xr.Dataset) -> dict[str, dict]:
-    """netCDF4 encoding: zlib + shuffle for float arrays, stored as-is (no fill value, no packing);
-    strings as fixed-width UTF-8 characters.
+    """netCDF4 encoding: a Fletcher-32 checksum on every array variable; zlib + shuffle for float arrays,
+    stored as-is (no fill value, no packing); strings as fixed-width UTF-8 characters.
 
-    Not as variable-length strings, netCDF4's default: HDF5 crashes (segfault)
+    The checksum (HDF5's fletcher32 filter, which needs chunked storage: float
+    arrays get ``_chunks``, the others netCDF's default chunks) makes a flipped
+    or lost byte in the data an error when it is read, instead of a wrong
+    number: ``check_run`` reads every variable once to find such files.
+
+    Strings not as variable-length strings, netCDF4's default: HDF5 crashes (segfault)
     when a file with a variable-length string variable is opened again while a
     lazily opened handle on it is alive and another handle has been closed,
     which is what reading a single run beside an open sweep does.
     """
     encoding = {}
     for name, var in ds.variables.items():
-        if var.dtype.kind in "US" or (var.dtype.kind == "O" and var.size and isinstance(var.values.flat[0], str)):
-            encoding[name] = {"dtype": "S1"}
+        if var.ndim == 0 or 0 in var.shape:  # HDF5 cannot chunk (nor so checksum) a scalar or an empty array
+            if var.dtype.kind in "USO":
+                encoding[name] = {"dtype": "S1"}
             continue
-        if var.dtype.kind != "f" or var.ndim == 0 or 0 in var.shape:
-            continue
-        encoding[name] = {**COMPRESSION, "chunksizes": _chunks(var), "_FillValue": None}
+        if var.dtype.kind in "US" or (var.dtype.kind == "O" and isinstance(var.values.flat[0], str)):
+            encoding[name] = {"dtype": "S1", **CHECKSUM}
+        elif var.dtype.kind == "f":
+            encoding[name] = {**COMPRESSION, **CHECKSUM, "chunksizes": _chunks(var), "_FillValue": None}
+        else:
+            encoding[name] = dict(CHECKSUM)
     return encoding
 
 
@@ -94,6 +105,8 @@ def write_atomic(path, write: Callable[[Path], None], *, durable: bool = True) -
             _fsync_path(tmp)
         os.replace(tmp, path)
     except BaseException:
+        with contextlib.suppress(OSError):  # frees the space even if a writer left a handle open (HDF5 on ENOSPC)
+            os.truncate(tmp, 0)
         tmp.unlink(missing_ok=True)
         raise
     if durable and os.name == "posix":
@@ -101,9 +114,47 @@ def write_atomic(path, write: Callable[[Path], None], *, durable: bool = True) -
     return path
 
 
+class ResultsWriteError(OSError):
+    """A write into a results folder failed (full disk, no permission): the message names the folder.
+
+    Raised by the sweep runner, which stops: a full disk fails every later write
+    too. What was written before is intact; the failed file was never renamed
+    into place (``write_atomic`` removes its temporary).
+    """
+
+    def __init__(self, folder, what: str, error: BaseException):
+        self.folder, self.what, self.error = Path(folder), what, error
+        cause = getattr(error, "strerror", None) or str(error)
+        self.reason = f"cannot write {what} in the results folder {self.folder}/: {cause}"
+        super().__init__(getattr(error, "errno", None), self.reason)
+
+    def __str__(self) -> str:
+        return f"{self.reason}; the sweep stopped (the results written before are intact, no partial file is left)"
+
+
 def write_run(ds: xr.Dataset, path) -> Path:
-    """Write ``ds`` to ``path`` as compressed netCDF4, atomically; return the final path."""
-    return write_atomic(path, lambda tmp: ds.to_netcdf(tmp, engine=ENGINE, format="NETCDF4", encoding=encoding_for(ds)))
+    """Write ``ds`` to ``path`` as compressed netCDF4, atomically; return the final path.
+
+    A full disk is an ``OSError`` (ENOSPC) like any other write error, although
+    HDF5 reports it as a bare ``RuntimeError: NetCDF: HDF error``.
+    """
+    def write(tmp: Path) -> None:
+        try:
+            ds.to_netcdf(tmp, engine=ENGINE, format="NETCDF4", encoding=encoding_for(ds))
+        except RuntimeError as err:
+            if _free_bytes(tmp.parent) < ds.nbytes + CHUNK_BYTES:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp.parent)) from err  # HDF5 says no more
+            raise
+
+    return write_atomic(path, write)
+
+
+def _free_bytes(folder: Path) -> int:
+    try:
+        st = os.statvfs(folder)
+    except (OSError, AttributeError):  # AttributeError: no statvfs (Windows)
+        return 1 << 62
+    return st.f_bavail * st.f_frsize
 
 
 @contextlib.contextmanager
@@ -130,6 +181,7 @@ def read_status(path) -> dict | None:
     Through xarray, not netCDF4 directly: xarray keeps a process-wide cache of
     open netCDF4 handles, and a second, independent handle on a file that cache
     holds open (e.g. while a sweep is open lazily) can crash HDF5 when either is closed.
+    Cheap (attributes only): ``check_run`` also reads the data.
     """
     path = Path(path)
     if not path.is_file():
@@ -139,6 +191,46 @@ def read_status(path) -> dict | None:
             return {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
     except (OSError, RuntimeError, ValueError):
         return None
+
+
+CORRUPT = "corrupt"
+
+
+def check_run(path) -> dict | None:
+    """A result file's status attributes after reading all of its data once; None if it is absent.
+
+    A file that cannot be opened (truncated, not netCDF) or whose data fails to
+    read (a Fletcher-32 checksum mismatch, a damaged chunk) comes back as
+    ``{"status": "corrupt", "corrupt_reason": ...}``: it is no result, and
+    ``run`` computes it again. The cost is one read of the file (a decompression),
+    one variable at a time; files written before checksums (angio-sweep < 0.2)
+    are only checked for readability.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        with xr.open_dataset(path, engine=ENGINE, decode_cf=False, cache=False) as ds:
+            status = {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
+            for name, var in ds.variables.items():
+                try:
+                    np.asarray(var.values)
+                except Exception as err:  # HDF5 reports a failed checksum as RuntimeError or OSError
+                    raise _Unreadable(f"variable {name!r} does not read back ({type(err).__name__}: {err})") from err
+    except _Unreadable as err:
+        return {CORRUPT_KEY: str(err), "status": CORRUPT}
+    except (OSError, RuntimeError, ValueError, KeyError) as err:
+        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file ({type(err).__name__}: {err})"}
+    if "status" not in status:
+        return {"status": CORRUPT, CORRUPT_KEY: "no status attribute (not a run file of angio-sweep?)"}
+    return status
+
+
+CORRUPT_KEY = "corrupt_reason"
+
+
+class _Unreadable(Exception):
+    pass
 
 
 # --- the sweep manifest ------------------------------------------------------------------

@@ -165,4 +165,4 @@ def test_unreachable_scheduler_exits_2(tmp_path, capsys):
     assert cli.main(["run", str(path), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: cannot reach the dask scheduler at tcp://127.0.0.1:9")
-    assert not list((tmp_path / "o").glob("*.nc"))
+    assert not (tmp_path / "o").exists()  # nothing created: no folder, manifest or run log
