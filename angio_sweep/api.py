@@ -57,6 +57,15 @@ def open_sweep(target, out_dir=None):
     (completed / failed / missing), ``failure_reason``, ``failure_step``,
     ``wall_time`` and ``run_id`` span the sweep axes; the data of failed and
     missing runs is NaN (-1 for integer variables), so the combination has no holes.
+
+    Every variable keeps its attributes (long_name, units, axis: the run files'
+    CF-1.10 layout, see ``model.dataset``); the sweep coordinates carry a
+    long_name (a parameter's description from ``model.params``, "VEGF profile",
+    "random seed", ...) and units. Which runs count as completed is read from
+    the files' attributes (cheap); their data is checksummed, so a damaged file
+    raises when its data is read instead of giving wrong numbers:
+    ``angio-sweep status`` reads every file and names the corrupt ones, and
+    ``angio-sweep run`` computes them again.
     """
     from .sweep.storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 

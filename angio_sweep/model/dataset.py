@@ -1,18 +1,32 @@
 """One run's labelled xarray.Dataset: fields, cells, diagnostics, status, provenance.
 
-Layout (d = 2 shown; d = 1, 3 drop or add the spatial axis):
+Layout (d = 2 shown; d = 1 drops y, d = 3 adds z in front: (time, z, y, x)):
 
-    f(time, x, y), H(time, x, y) if saved, c(x, y)            fields
+    f(time, y, x), H(time, y, x) if saved, c(y, x)            fields
     mass, energy, f_min, f_max, h_max, n_support, step (time)  per-snapshot diagnostics
     position, polarity, velocity (cell_time, cell, axis)       cells
     attrs: status, failure_*, wall_time, steps_taken, every resolved parameter
            (param_<name>), config_json (the whole RunConfig), provenance
+
+Fields are stored (y, x), the order of CF and of xarray's plotting: ``ds.f.sel(time=30).plot()``
+draws x horizontally. Readers select dimensions by name (``f.transpose("y", "x")``),
+never by position.
+
+CF-1.10 (``Conventions``): ``title``, ``history``, ``axis`` (X, Y, Z on the grid
+coordinates, T on time and cell_time), a ``long_name`` on every variable and
+coordinate and a UDUNITS-parsable ``units``. The units scheme: the model is
+nondimensional, so every quantity has ``units = "1"``; a quantity with a model
+dimension (a length, a time, a rate) says it in ``comment`` and, machine-readable,
+in ``model_units`` (e.g. "length unit", "1/time unit", the parameter table's
+spelling). No ``standard_name``: CF's standard names (time, projection_x_coordinate...)
+require physical units, which a nondimensional model does not have.
 
 Attributes are numbers or strings only (netCDF has no bool, None or dict).
 """
 
 from __future__ import annotations
 
+import datetime
 import json
 import platform
 import sys
@@ -25,15 +39,33 @@ from .params import PARAMS
 from ..config.scenes import vegf_field
 
 AXES = ("x", "y", "z")
+CF_AXIS = {"x": "X", "y": "Y", "z": "Z"}
+CONVENTIONS = "CF-1.10"
+LENGTH, TIME = "length unit", "time unit"
+
+
+def model_units(unit: str, what: str = "", d_core: float = PARAMS["d_core"].default) -> dict[str, str]:
+    """CF attributes of a quantity in the model's unit ``unit`` (the parameter table's spelling).
+
+    ``{"units": "1"}`` for a pure number; else units "1" (the model is
+    nondimensional) with ``model_units`` and a ``comment`` saying which model unit.
+    """
+    if unit in ("", "1"):
+        return {"units": "1"}
+    scale = f" (a cell diameter, d_core, is {d_core:g} length units)" if LENGTH in unit else ""
+    return {"units": "1", "model_units": unit,
+            "comment": f"{what or 'value'} in the model's nondimensional units: {unit}{scale}"}
+
 
 _FIELD_ATTRS = {
     "f": {"long_name": "fibronectin concentration (1 intact matrix, 0 vessel)", "units": "1"},
     "H": {"long_name": "cell kernel H = sum_i exp(-|x - x_i|/a5)", "units": "1"},
-    "c": {"long_name": "VEGF concentration", "units": "arbitrary concentration unit"},
+    "c": {"long_name": "VEGF concentration", "units": "1",
+          "comment": "VEGF concentration on an arbitrary scale (the model is linear in its gradient)"},
 }
 _DIAG_ATTRS = {
-    "mass": ("integral of f over the domain", "length unit^d"),
-    "energy": ("Cahn-Hilliard energy int D/2 |grad f|^2 + f^2 (1-f)^2", "length unit^d"),
+    "mass": ("integral of f over the domain", f"{LENGTH}^d"),
+    "energy": ("Cahn-Hilliard energy int D/2 |grad f|^2 + f^2 (1-f)^2", f"{LENGTH}^d"),
     "f_min": ("minimum of f", "1"),
     "f_max": ("maximum of f", "1"),
     "h_max": ("maximum of H", "1"),
@@ -90,44 +122,67 @@ def config_attrs(config: RunConfig) -> dict:
     return attrs
 
 
+def _yx(values: np.ndarray, d: int, lead: int) -> np.ndarray:
+    """An array indexed [lead dims..., x, y, z] reordered to [lead dims..., z, y, x] (the stored order)."""
+    order = (*range(lead), *reversed(range(lead, lead + d)))
+    return np.ascontiguousarray(np.transpose(values, order))
+
+
 def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) -> xr.Dataset:
     d = config.dim
     space = AXES[:d]
+    stored = tuple(reversed(space))  # (y, x): see the module docstring
     coords = grid_coords(config)
     dt = config.time.dt
     nf, nc = recorder.n_field, recorder.n_cell
     field_steps = recorder.field_steps[:nf]
     cell_steps = recorder.cell_steps[:nc]
+    spatial = f"^{d}"
+    d_core = config.params.d_core
+
+    def units(unit: str, what: str) -> dict[str, str]:
+        return model_units(unit, what, d_core)
+
     data_vars = {}
-    data_vars["f"] = (("time", *space), recorder.f[:nf], _FIELD_ATTRS["f"])
+    data_vars["f"] = (("time", *stored), _yx(recorder.f[:nf], d, 1), _FIELD_ATTRS["f"])
     if recorder.h is not None:
-        data_vars["H"] = (("time", *space), recorder.h[:nf], _FIELD_ATTRS["H"])
+        data_vars["H"] = (("time", *stored), _yx(recorder.h[:nf], d, 1), _FIELD_ATTRS["H"])
     mesh = np.stack(np.meshgrid(*[coords[a] for a in space], indexing="ij"), axis=-1).reshape(-1, d)
     c_values, _ = vegf_field(config.vegf, mesh)
-    data_vars["c"] = (space, c_values.reshape(config.grid.shape), _FIELD_ATTRS["c"])
-    for key, (long_name, units) in _DIAG_ATTRS.items():
-        data_vars[key] = (("time",), recorder.diag[key][:nf], {"long_name": long_name, "units": units})
+    data_vars["c"] = (stored, _yx(c_values.reshape(config.grid.shape), d, 0), _FIELD_ATTRS["c"])
+    for key, (long_name, unit) in _DIAG_ATTRS.items():
+        unit = unit.replace("^d", spatial if d > 1 else "")
+        data_vars[key] = (("time",), recorder.diag[key][:nf], {"long_name": long_name, **units(unit, long_name)})
     data_vars["step"] = (("time",), field_steps.astype(np.int64), {"long_name": "steps taken", "units": "1"})
-    for key, arr, long_name, units in (
-        ("position", recorder.x, "cell position", "length unit"),
+    for key, arr, long_name, unit in (
+        ("position", recorder.x, "cell position", LENGTH),
         ("polarity", recorder.q, "cell polarity q", "1"),
-        ("velocity", recorder.v, "cell velocity dx/dt (eq 2.1) at this time", "length unit/time unit"),
+        ("velocity", recorder.v, "cell velocity dx/dt (eq 2.1) at this time", f"{LENGTH}/{TIME}"),
     ):
-        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": long_name, "units": units})
+        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": long_name,
+                                                                    **units(unit, long_name)})
+    time_attrs = {"axis": "T", **units(TIME, "time")}
     ds = xr.Dataset(
         data_vars,
         coords={
-            "time": ("time", field_steps * dt, {"long_name": "time of field snapshot", "units": "time unit"}),
-            "cell_time": ("cell_time", cell_steps * dt, {"long_name": "time of cell snapshot", "units": "time unit"}),
+            "time": ("time", field_steps * dt, {"long_name": "time of field snapshot", **time_attrs}),
+            "cell_time": ("cell_time", cell_steps * dt, {"long_name": "time of cell snapshot", **time_attrs}),
             "cell": ("cell", np.arange(config.cells.count), {"long_name": "cell index"}),
-            "axis": ("axis", list(space), {"long_name": "spatial component"}),
-            **{a: (a, coords[a], {"long_name": f"{a} coordinate (cell centre)", "units": "length unit"}) for a in space},
+            "axis": ("axis", list(space), {"long_name": "spatial component (of position, polarity, velocity)"}),
+            **{a: (a, coords[a], {"long_name": f"{a} coordinate (cell centre)", "axis": CF_AXIS[a],
+                                  **units(LENGTH, f"{a} coordinate")}) for a in space},
         },
     )
-    attrs = config_attrs(config)
+    attrs = {"Conventions": CONVENTIONS}
+    attrs.update(config_attrs(config))
     attrs.update({k: _attr_value(v) for k, v in run_info.items()})
     attrs["h_cutoff_radius"] = cells.radius
     attrs.update(provenance())
     attrs["model"] = "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
+    attrs["title"] = (f"angio-sweep run {config.name}: scene {config.scene}, seed {config.seed}, "
+                      f"{'x'.join(map(str, config.grid.shape))} grid, t_end {config.time.t_end:g}")
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    attrs["history"] = f"{now} angio-sweep {attrs['angio_sweep_version']} run"
+    attrs["source"] = f"angio-sweep {attrs['angio_sweep_version']} (py-pde {attrs['py_pde_version']})"
     ds.attrs = attrs
     return ds

@@ -358,11 +358,59 @@ def _same(a, b) -> bool:
     return bool(np.array_equal(a, b)) if isinstance(a, np.ndarray) or isinstance(b, np.ndarray) else a == b
 
 
+# long_name (and units) of the sweep coordinates that are no parameter (those come from model.params)
+_KEY_ATTRS = {
+    "seed": {"long_name": "random seed"},
+    "vegf": {"long_name": "VEGF profile"},
+    "scene": {"long_name": "scene (initial condition and geometry)"},
+    "time.dt": {"long_name": "time step", "model_unit": "time unit"},
+    "time.t_end": {"long_name": "end time", "model_unit": "time unit"},
+    "grid.shape": {"long_name": "grid shape (points per axis)"},
+    "cells.count": {"long_name": "number of cells", "units": "1"},
+}
+_POINT_ATTRS = {  # a study's point coordinates (sweep.study.StudyRun.coordinates)
+    "point": {"long_name": "point of the study's design"},
+    "role": {"long_name": "role of the run in the study"},
+    "method": {"long_name": "time-stepping method"},
+    "dt": _KEY_ATTRS["time.dt"],
+    "grid": _KEY_ATTRS["grid.shape"],
+    "substeps": {"long_name": "substeps per time step", "units": "1"},
+    "t_end": _KEY_ATTRS["time.t_end"],
+}
+
+
+def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
+    """long_name and (for numbers in a model unit) CF units of a sweep coordinate, from its axis keys.
+
+    ``params.<p>``: the parameter table's description and unit (units "1" with
+    the model unit in ``model_units``: see model.dataset); seed, vegf, ...:
+    ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
+    """
+    from ..model.dataset import model_units
+    from ..model.params import PARAMS
+
+    keys = tuple(keys) or (name,)
+    parts = []
+    for key in keys:
+        param = PARAMS.get(key.removeprefix("params.")) if key.startswith("params.") else None
+        if param is not None:
+            parts.append({"long_name": f"{param.name}: {param.description}", **model_units(param.unit, param.name)})
+        else:
+            known = dict(_KEY_ATTRS.get(key) or _POINT_ATTRS.get(name) or {"long_name": f"value of {key}"})
+            unit = known.pop("model_unit", None)
+            parts.append({**known, **(model_units(unit, known["long_name"]) if unit else {})})
+    if len(parts) == 1:
+        return parts[0]
+    return {"long_name": "; ".join(p["long_name"] for p in parts), "comment": f"a zipped axis: {', '.join(keys)}"}
+
+
 def _labels(manifest: dict) -> dict:
     """The coordinates of a sweep: each axis's labels, and a points design's per-point values."""
     dims = manifest["dims"]
-    coords = {axis["name"]: (axis["name"], _coordinate(axis["labels"])) for axis in manifest["axes"]}
-    coords.update({name: (dims[0], _coordinate(values)) for name, values in (manifest.get("coordinates") or {}).items()})
+    coords = {axis["name"]: (axis["name"], _coordinate(axis["labels"]), coordinate_attrs(axis["name"], axis["keys"]))
+              for axis in manifest["axes"]}
+    coords.update({name: (dims[0], _coordinate(values), coordinate_attrs(name))
+                   for name, values in (manifest.get("coordinates") or {}).items()})
     return coords
 
 
@@ -405,7 +453,8 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
                 for r in manifest["runs"]}
         if dims:
             combined = xr.combine_nested(_nested(runs, shape), concat_dim=list(dims), data_vars="all",
-                                         coords="different", compat="equals", join="outer", combine_attrs="drop")
+                                         coords="different", compat="equals", join="outer",
+                                         combine_attrs="drop_conflicts")  # variables keep units, long_name...
             combined = combined.transpose(*dims, ...)
         else:
             combined = runs[()].copy()

@@ -93,7 +93,7 @@ labels = ["semi-implicit", "euler"]
 
 # attributes that say when, where, how fast and from which commit, not what: they differ between executions
 VOLATILE = ("wall_time", "cpu_time", "solver_time", "tracker_time", "compile_time", "started", "host", "sweep_folder",
-            "git_commit", "git_dirty")  # others commit to the repository while a test runs
+            "git_commit", "git_dirty", "history")  # others commit to the repository while a test runs
 
 
 def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 import os
 import subprocess
 import sys
@@ -198,3 +199,84 @@ def test_a_new_version_gives_a_new_id(monkeypatch):
     before = run_id(config)
     monkeypatch.setattr(plan, "__version__", "999.0")
     assert run_id(config) != before
+
+
+# --- the layout of a run file: CF-1.10 ---------------------------------------------------------
+
+
+def test_run_files_follow_cf(tiny_run, tmp_path):
+    import cf_xarray  # noqa: F401  (registers ds.cf)
+
+    ds = read_run(write_run(tiny_run, tmp_path / "run.nc"))
+    assert ds.attrs["Conventions"] == "CF-1.10"
+    assert ds.attrs["title"].startswith("angio-sweep run tumour: scene tumour, seed 0, 16x16 grid")
+    assert re.fullmatch(rf"\d{{4}}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00 angio-sweep {angio_sweep.__version__} run",
+                        ds.attrs["history"])
+    axes = ds.cf.axes
+    assert axes["X"] == ["x"] and axes["Y"] == ["y"] and sorted(axes["T"]) == ["cell_time", "time"]
+    assert ds.f.cf["X"].name == "x" and ds.position.cf["T"].name == "cell_time"
+    for name, var in ds.variables.items():
+        assert var.attrs.get("long_name"), name
+        if name not in ("cell", "axis"):  # an index and labels: no units
+            assert var.attrs["units"] == "1", (name, var.attrs["units"])  # the model is nondimensional
+    assert ds.x.attrs["model_units"] == "length unit" and "d_core, is 12 length units" in ds.x.attrs["comment"]
+    assert ds.velocity.attrs["model_units"] == "length unit/time unit"
+    assert ds.mass.attrs["model_units"] == "length unit^2" and ds.time.attrs["model_units"] == "time unit"
+
+
+def test_fields_are_stored_y_then_x_so_that_plot_puts_x_horizontal(tmp_path):
+    """The linear VEGF profile c = 100 x on a 12 x 8 grid: c varies along x, is constant along y."""
+    config = resolve_scene("chemotaxis", **{**TINY, "grid": {"shape": [12, 8]}})
+    ds = read_run(write_run(run(config), tmp_path / "run.nc"))
+    assert ds.f.dims == ("time", "y", "x") and ds.f.shape[1:] == (8, 12) and ds.H.dims == ("time", "y", "x")
+    assert ds.c.dims == ("y", "x") and ds.c.shape == (8, 12)
+    assert np.all(np.diff(ds.c.values, axis=1) > 0) and np.allclose(np.diff(ds.c.values, axis=0), 0)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    mesh = ds.f.isel(time=-1).plot()
+    assert mesh.axes.get_xlabel().startswith("x coordinate") and mesh.axes.get_ylabel().startswith("y coordinate")
+
+
+def test_open_sweep_keeps_variable_attributes_and_labels_the_sweep_coordinates(tmp_path):
+    from angio_sweep.api import open_sweep
+    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.runner import SweepOptions, run_sweep
+
+    path = tmp_path / "s.toml"
+    path.write_text("""
+[experiment]
+name = "attrs"
+scene = "tumour"
+[grid]
+shape = [16, 16]
+[time]
+t_end = 0.02
+[output]
+field_interval = 0.01
+cell_interval = 0.01
+[sweep]
+replicates = 2
+[[sweep.axes]]
+name = "mu"
+key = "params.mu"
+values = [1.0, 10.0]
+""")
+    run_sweep(load_experiment(path), SweepOptions(out_dir=tmp_path / "out", mode="serial", quiet=True))
+    ds = open_sweep(tmp_path / "out")
+    assert ds.f.attrs["long_name"].startswith("fibronectin concentration") and ds.f.attrs["units"] == "1"
+    assert ds.x.attrs["axis"] == "X" and ds.time.attrs["axis"] == "T"
+    assert ds.mu.attrs == {"long_name": "mu: fibronectin degradation rate by the cells (paper: 1, 10, 100)",
+                           "units": "1", "model_units": "1/time unit",
+                           "comment": ds.mu.attrs["comment"]} and "1/time unit" in ds.mu.attrs["comment"]
+    assert ds.seed.attrs == {"long_name": "random seed"}
+    assert ds.attrs["Conventions"] == "CF-1.10"
+
+
+@pytest.mark.parametrize("name, keys, long_name", [
+    ("vegf", ("vegf",), "VEGF profile"), ("seed", ("seed",), "random seed"),
+    ("M", ("params.M",), "M: mobility of fibronectin; 0 gives the pointwise ODE model"),
+    ("method", (), "time-stepping method"), ("dt", (), "time step"),
+])
+def test_sweep_coordinate_attrs(name, keys, long_name):
+    assert storage.coordinate_attrs(name, keys)["long_name"] == long_name
