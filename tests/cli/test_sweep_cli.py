@@ -130,10 +130,13 @@ def test_paper_sweep_opens_labelled_and_selects_the_single_run(tmp_path, capsys)
     assert manifest["dims"] == ["mu", "M", "vegf", "seed"] and manifest["shape"] == [3, 2, 3, 3]
 
     ds = open_sweep(out_dir)
-    assert ds.f.dims == ("mu", "M", "vegf", "seed", "time", "x", "y")
+    assert ds.f.dims == ("mu", "M", "vegf", "seed", "time", "y", "x")
     assert ds.position.dims == ("mu", "M", "vegf", "seed", "cell_time", "cell", "axis")
     assert ds.status.dims == ("mu", "M", "vegf", "seed") and bool((ds.status == "completed").all())
     assert list(ds.vegf.values) == ["none", "linear", "tumour"] and list(ds.seed.values) == [0, 1, 2]
+    assert (ds.vegf.attrs["long_name"], ds.seed.attrs["long_name"]) == ("VEGF profile", "random seed")
+    assert ds.M.attrs["long_name"].startswith("M: mobility of fibronectin") and ds.M.attrs["units"] == "1"
+    assert ds.M.attrs["model_units"] == "length unit^2/time unit" and ds.f.attrs["units"] == "1"
     assert ds.f.chunks is not None  # lazily read through dask
 
     point = ds.sel(mu=10, M=1, vegf="tumour", seed=0)

@@ -20,7 +20,7 @@ THREE_D = {
 }
 
 
-@pytest.mark.parametrize(("layout", "dims"), [(ONE_D, ("time", "x")), (THREE_D, ("time", "x", "y", "z"))])
+@pytest.mark.parametrize(("layout", "dims"), [(ONE_D, ("time", "x")), (THREE_D, ("time", "z", "y", "x"))])
 def test_runs_in_other_dimensions(layout, dims):
     ds = run(resolve_scene("sprouting", time={"t_end": 1.0}, **layout))
     assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
