@@ -54,11 +54,11 @@ def cell_kernel_field(ds: xr.Dataset, t: float) -> xr.DataArray:
     """
     positions, _ = cells_at(ds, t)
     a5 = float(ds.attrs["param_a5"])
-    x, y = ds["x"].values[:, None], ds["y"].values[None, :]
-    values = np.zeros((x.size, y.size))
+    x, y = ds["x"].values[None, :], ds["y"].values[:, None]  # (y, x): the layout of the run's fields
+    values = np.zeros((y.size, x.size))
     for px, py in positions[:, :2]:  # a cell at a time: memory of one field, whatever the number of cells
         values += np.exp(-np.hypot(x - px, y - py) / a5)
-    return xr.DataArray(values, dims=("x", "y"), coords={"x": ds["x"], "y": ds["y"]},
+    return xr.DataArray(values, dims=("y", "x"), coords={"y": ds["y"], "x": ds["x"]},
                         attrs={"long_name": "cell kernel H", "units": "1"})
 
 
