@@ -216,11 +216,12 @@ def check_run(path) -> dict | None:
                 try:
                     np.asarray(var.values)
                 except Exception as err:  # HDF5 reports a failed checksum as RuntimeError or OSError
-                    raise _Unreadable(f"variable {name!r} does not read back ({type(err).__name__}: {err})") from err
+                    raise _Unreadable(f"variable {name!r} does not read back: a checksum mismatch or damaged data "
+                                      f"[{type(err).__name__}: {err}]") from err
     except _Unreadable as err:
         return {CORRUPT_KEY: str(err), "status": CORRUPT}
     except (OSError, RuntimeError, ValueError, KeyError) as err:
-        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file ({type(err).__name__}: {err})"}
+        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]"}
     if "status" not in status:
         return {"status": CORRUPT, CORRUPT_KEY: "no status attribute (not a run file of angio-sweep?)"}
     return status
