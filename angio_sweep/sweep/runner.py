@@ -56,7 +56,7 @@ from .locks import BREAK_STALE_AFTER, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLock
 from .plan import PlannedRun
 from .progress import Progress
 from .provenance import sweep_attrs
-from .runlog import HOST, RunLog, read_log
+from .runlog import HOST, RunLog, read_log, utc_now
 from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, ResultsWriteError, build_manifest, check_run, read_status,
                       run_path, write_json_atomic, write_run)
 
@@ -335,6 +335,7 @@ class _Runner:
         kept = len(self.result.outcomes)
         shape = " x ".join(f"{a.name} {len(a.labels)}" for a in sweep.axes) or "a single run"
         backend = None
+        requested = utc_now()  # sweep-start is logged (with this time) once the backend is ready
         if todo:
             _check_writable(self.folder)  # before starting a cluster: an unwritable --out fails at once
             o = self.options
@@ -347,7 +348,7 @@ class _Runner:
                 self.write_manifest()
                 self._flush_notes(best_effort=False)
                 self._writing("runlog.jsonl", self.log.append, "sweep-start", experiment=self.experiment.name,
-                              runs=n_runs, kept=kept, todo=len(todo))
+                              runs=n_runs, kept=kept, todo=len(todo), time=requested)  # backend-ready - this: startup
                 self._writing("runlog.jsonl", self.log.append, "backend-ready", backend=backend.description,
                               slots=backend.slots)
             else:  # a complete folder (perhaps read-only): only what it lacks
