@@ -72,13 +72,6 @@ def race(contenders: list[RunLocks], rid: str) -> list[bool]:
 # --- the lock files alone --------------------------------------------------------------------------
 
 
-RUNNER_WRITES_AFTER_LOSING_ITS_LOCK = pytest.mark.xfail(
-    strict=True,
-    reason="runner bug (issue 13): _Runner._finish writes the run file without checking it still holds the lock, "
-           "so a runner whose stale lock was taken over writes over the new holder's result; fix: check the lock's "
-           "token before write_run, else take the new holder's result (_done_meanwhile) or revisit the run")
-
-
 def test_two_locks_on_one_run_exactly_one_wins(tmp_path):
     for round_ in range(20):
         rid = f"r{round_}"
@@ -251,7 +244,6 @@ def written_by(folder: Path, rid: str) -> str | None:
     return read_run(run_path(folder, rid)).attrs.get("written_by")
 
 
-@RUNNER_WRITES_AFTER_LOSING_ITS_LOCK
 def test_a_run_taken_over_while_its_first_owner_computes_keeps_the_new_holders_result(
         tmp_path, two_runs, monkeypatch):
     """A's lock on run 0 goes stale mid-run (a stalled NFS client, a suspended process); B takes it over,
@@ -280,7 +272,6 @@ def test_a_run_taken_over_while_its_first_owner_computes_keeps_the_new_holders_r
     assert written_by(folder, runs[1].run_id) is None, "rule: the runs A kept are A's own"
 
 
-@RUNNER_WRITES_AFTER_LOSING_ITS_LOCK
 def test_a_runner_that_lost_its_lock_leaves_the_new_holder_alone(tmp_path, two_runs, monkeypatch):
     """As above, but B still computes when A finishes: A must neither release B's lock nor write the
     run (B will); once B's result is there, A takes it."""
