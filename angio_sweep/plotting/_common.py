@@ -68,8 +68,9 @@ def save(fig: Figure, path, dpi: int = DPI):
 
 
 def units_label(name: str, attrs: dict) -> str:
-    """``name [units]``; a dimensionless quantity (units "1") gets no brackets."""
-    units = attrs.get("units", "")
+    """``name [units]``: the model's unit where the file names one (``model_units``: CF units are "1" for the
+    nondimensional model), else ``units``; a dimensionless quantity gets no brackets."""
+    units = attrs.get("model_units") or attrs.get("units", "")
     return f"{name} [{units}]" if units and units != "1" else name
 
 
