@@ -9,9 +9,11 @@ scene, version 0.x, 128^2 and 256^2, fitted ``a * points + b``):
 
 - semi-implicit / pointwise-exact: 258 bytes per grid point with 2 snapshots of f;
 - py-pde explicit Euler: 348 bytes per grid point with 2 snapshots of f;
-- each further snapshot: 8 bytes per grid point per saved field (f, H).
+- each further snapshot: 8 bytes per grid point per saved field (f, H) in the recorder, and as much again
+  while the dataset is built (fields are stored (y, x): the transposed copy); measured again after that
+  change at 128^2 and 256^2 (21 snapshots, f or f and H): 186 + 15.7 per snapshot and field per point.
 
-The estimate is ``PROCESS_BYTES + points * (BYTES_PER_POINT + 8 * snapshots * fields)`` plus the
+The estimate is ``PROCESS_BYTES + points * (BYTES_PER_POINT + 16 * snapshots * fields)`` plus the
 cell snapshots, with BYTES_PER_POINT = 360 (above both measurements) and the
 process's own footprint (Python, numba, py-pde: 0.34 GB resident measured).
 It is an estimate of one run; a local dask sweep runs one per worker.
@@ -29,7 +31,7 @@ import os
 from pathlib import Path
 
 BYTES_PER_POINT = 360
-BYTES_PER_SNAPSHOT_POINT = 8  # one float64 per saved field per snapshot
+BYTES_PER_SNAPSHOT_POINT = 16  # a float64 per saved field per snapshot, twice: the recorder and the dataset
 PROCESS_BYTES = 350 * 2**20
 MEMORY_ENV = "ANGIO_SWEEP_MEMORY_GIB"
 GIB = 2**30

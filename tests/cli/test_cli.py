@@ -74,8 +74,8 @@ def test_validate_prints_the_memory_estimate_of_each_run_class(tmp_path, capsys)
     assert cli.main(["validate", str(path)]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  memory")]
     assert len(lines) == 2  # one per grid, not one per run
-    assert lines[0].startswith("  memory   about 0.344 GiB per run (64 x 64 grid, 31 snapshots of f); this machine has")
-    assert lines[1].startswith("  memory   about 0.491 GiB per run (512 x 512 grid, 31 snapshots of f)")
+    assert lines[0].startswith("  memory   about 0.345 GiB per run (64 x 64 grid, 31 snapshots of f); this machine has")
+    assert lines[1].startswith("  memory   about 0.551 GiB per run (512 x 512 grid, 31 snapshots of f)")
 
 
 def test_params_and_scenes(capsys):
@@ -220,7 +220,7 @@ MALFORMED = [
     ("replicates-huge", HEADER + "[sweep]\nreplicates = 1000000000000000000\n",
      ["'sweep.replicates': expected an integer in [1, 100000], got 1000000000000000000"]),
     ("grid-beyond-memory", HEADER + "[grid]\nshape = [100000, 100000]\n",
-     ["'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 5.53 TiB of memory, "
+     ["'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 7.79 TiB of memory, "
       "this machine has ", "GiB"]),
     ("sweep-zip", HEADER + '[[sweep.zip]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
      'values = [[[32, 32], 0.002]]\nlabels = ["a"]\n',

@@ -408,8 +408,8 @@ def test_runs_beyond_the_memory_are_refused_with_the_numbers(tmp_path, monkeypat
     monkeypatch.setenv(MEMORY_ENV, "1")
     message = _problems(tmp_path, text)
     assert message == (f"{tmp_path / 'exp.toml'}: 'grid.shape': a run on a 2048 x 2048 grid, 3 snapshots of f needs "
-                       f"about 1.84 GiB of memory, ANGIO_SWEEP_MEMORY_GIB = 1 has 1 GiB (about 360 bytes per grid "
-                       f"point, plus 8 per point per kept field snapshot); use a smaller grid, a longer "
+                       f"about 1.94 GiB of memory, ANGIO_SWEEP_MEMORY_GIB = 1 has 1 GiB (about 360 bytes per grid "
+                       f"point, plus 16 per point per kept field snapshot); use a smaller grid, a longer "
                        f"output.field_interval, or set ANGIO_SWEEP_MEMORY_GIB if the runs execute on machines with "
                        f"more memory")
     monkeypatch.setenv(MEMORY_ENV, "4")
