@@ -90,6 +90,24 @@ class Hierarchy(NamedTuple):
 
 
 @_jit
+def _laplace_row(p, i, j, k, shape, strides, inv_dx2, nbr, wgt):
+    """Row p = (i, j, k) of the Neumann Laplacian L: its columns into ``nbr``, weights into ``wgt``; the count."""
+    c = 0
+    diag = 0.0
+    idx = (i, j, k)
+    for a in range(3):
+        for side in range(2):
+            if (side == 0 and idx[a] > 0) or (side == 1 and idx[a] < shape[a] - 1):
+                nbr[c] = p - strides[a] if side == 0 else p + strides[a]
+                wgt[c] = inv_dx2[a]
+                diag -= inv_dx2[a]
+                c += 1
+    nbr[c] = p
+    wgt[c] = diag
+    return c + 1
+
+
+@_jit
 def bilaplace_coo(coords, n, shape, inv_dx2, index_of, rows, cols, vals):
     """COO entries of (L^2)_UU for the points coords[:n] (``index_of``: flat index -> local or -1).
 
@@ -106,38 +124,10 @@ def bilaplace_coo(coords, n, shape, inv_dx2, index_of, rows, cols, vals):
     for m in range(n):
         i0, j0, k0 = coords[m, 0], coords[m, 1], coords[m, 2]
         p = (i0 * n1 + j0) * n2 + k0
-        # row p of L: neighbours r with weights
-        c = 0
-        diag = 0.0
-        idx = (i0, j0, k0)
-        for a in range(3):
-            for side in range(2):
-                if (side == 0 and idx[a] > 0) or (side == 1 and idx[a] < shape[a] - 1):
-                    nbr[c] = p - strides[a] if side == 0 else p + strides[a]
-                    wgt[c] = inv_dx2[a]
-                    diag -= inv_dx2[a]
-                    c += 1
-        nbr[c] = p
-        wgt[c] = diag
-        c += 1
+        c = _laplace_row(p, i0, j0, k0, shape, strides, inv_dx2, nbr, wgt)  # row p of L
         for s in range(c):
             r = nbr[s]
-            kr = r % n2
-            jr = (r // n2) % n1
-            ir = r // (n1 * n2)
-            ridx = (ir, jr, kr)
-            c2 = 0
-            d2 = 0.0
-            for a in range(3):
-                for side in range(2):
-                    if (side == 0 and ridx[a] > 0) or (side == 1 and ridx[a] < shape[a] - 1):
-                        nbr2[c2] = r - strides[a] if side == 0 else r + strides[a]
-                        wgt2[c2] = inv_dx2[a]
-                        d2 -= inv_dx2[a]
-                        c2 += 1
-            nbr2[c2] = r
-            wgt2[c2] = d2
-            c2 += 1
+            c2 = _laplace_row(r, r // (n1 * n2), (r // n2) % n1, r % n2, shape, strides, inv_dx2, nbr2, wgt2)
             for s2 in range(c2):
                 q = index_of[nbr2[s2]]
                 if q >= 0:
