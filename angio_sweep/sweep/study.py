@@ -381,10 +381,13 @@ def _work_precision_checks(b: _Builder, times, methods: list[StudyRun]) -> list[
     if ref is None:
         return ["missing section [study.reference] (a work-precision study needs dt and grid of its reference)"]
     finest_dt = min((m.dt for m in methods), default=math.inf)
-    if ref.dt >= finest_dt:
-        problems.append(f"'study.reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
-                        f"got {ref.dt:g}")
     ref_points = _grid_order(_shape(ref.grid, b.dim))
+    # a reference at the finest method dt still measures space (and the coarser dts) if it is finer in space
+    # than every method run at that dt: a space-resolved reference (the resolved-kernel studies)
+    same_dt_same_grid = [m for m in methods if m.dt == ref.dt and _grid_order(m.shape) >= ref_points]
+    if ref.dt > finest_dt or same_dt_same_grid:
+        problems.append(f"'study.reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
+                        f"or equal to it with a grid finer than every method grid at that dt, got {ref.dt:g}")
     coarser = [m for m in methods if _grid_order(m.shape) > ref_points]
     if coarser:
         problems.append(f"'study.reference.grid': expected a grid at least as fine as every method grid, but "
