@@ -5,6 +5,9 @@
   (``xarray.DataArray.interp``) onto the coarser one's cell centres. Interpolation
   never refines the coarse field, so the error is not inflated by the interpolant
   of the coarse solution.
+- ``field_l2_degraded``: f, RMS over the degraded region only (the common-grid
+  nodes where the reference's f < 0.99). The whole-domain RMS is mostly untouched
+  matrix (f = 1 in both) and hides the error where the cells have been.
 - ``cells_rms``: the cell positions at a time, sqrt(mean over cells of |x_i - x_i,ref|^2).
   Cells keep their index from the shared initial draw, so this is well defined.
 - ``vessel_area``: |A - A_ref| / A_ref with A = ``metrics.vessel_area`` (f below a
@@ -22,9 +25,11 @@ import xarray as xr
 from .metrics import vessel_area
 
 SPACE = ("x", "y", "z")
+DEGRADED_BELOW = 0.99  # the degraded region of field_l2_degraded: where the reference's f < this
 MEASURE_TEXT = {
     "field_l2": "f, RMS over the domain",
     "field_max": "f, max norm",
+    "field_l2_degraded": f"f, RMS where the reference's f < {DEGRADED_BELOW:g}",
     "cells_rms": "cell positions, RMS over cells",
     "vessel_area": "vessel area, relative",
 }
@@ -35,7 +40,7 @@ def measure_text(measure: str, threshold: float = 0.5) -> str:
     if measure == "vessel_area":
         return f"vessel area (f < {threshold:g}), relative"
     return MEASURE_TEXT[measure]
-MEASURE_UNITS = {"field_l2": "1", "field_max": "1", "cells_rms": "length unit", "vessel_area": "1"}
+MEASURE_UNITS = {"field_l2": "1", "field_max": "1", "field_l2_degraded": "1", "cells_rms": "length unit", "vessel_area": "1"}
 
 
 def _space(da: xr.DataArray) -> list[str]:
@@ -62,15 +67,20 @@ def _onto(da: xr.DataArray, target: dict) -> xr.DataArray:
     return da.interp({d: target[d].values for d in target}, method="linear")
 
 
-def field_errors(f: xr.DataArray, f_ref: xr.DataArray) -> tuple[float, float]:
-    """(RMS, max) of f - f_ref on the common grid; NaN if either is missing."""
+def field_errors(f: xr.DataArray, f_ref: xr.DataArray) -> tuple[float, float, float]:
+    """(RMS, max, RMS where f_ref < DEGRADED_BELOW) of f - f_ref on the common grid; NaN if either is missing.
+
+    The degraded RMS is NaN where the reference has no degraded node.
+    """
     if f is None or f_ref is None:
-        return np.nan, np.nan
+        return np.nan, np.nan, np.nan
     a, b = common_grid(f, f_ref)
     diff = (a - b).values
     if diff.size == 0 or not np.all(np.isfinite(diff)):
-        return np.nan, np.nan
-    return float(np.sqrt(np.mean(diff**2))), float(np.max(np.abs(diff)))
+        return np.nan, np.nan, np.nan
+    degraded = b.values < DEGRADED_BELOW
+    rms_degraded = float(np.sqrt(np.mean(diff[degraded] ** 2))) if degraded.any() else np.nan
+    return float(np.sqrt(np.mean(diff**2))), float(np.max(np.abs(diff))), rms_degraded
 
 
 def cells_rms(position: xr.DataArray, position_ref: xr.DataArray) -> float:
@@ -120,7 +130,7 @@ def run_errors(ds: xr.Dataset, ref: xr.Dataset, times, threshold: float = 0.5) -
     out = {m: np.full(len(times), np.nan) for m in MEASURE_TEXT}
     for k, t in enumerate(times):
         f, f_ref = snapshot_f(ds, t), snapshot_f(ref, t)
-        out["field_l2"][k], out["field_max"][k] = field_errors(f, f_ref)
+        out["field_l2"][k], out["field_max"][k], out["field_l2_degraded"][k] = field_errors(f, f_ref)
         out["cells_rms"][k] = cells_rms(snapshot_cells(ds, t), snapshot_cells(ref, t))
         out["vessel_area"][k] = vessel_area_error(f, f_ref, threshold)
     return out

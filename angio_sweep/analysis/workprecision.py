@@ -210,6 +210,8 @@ def _table_attrs(study: Study, reference: StudyRun) -> dict:
                      f"dt = {reference.dt:g}",
         "reference_grid": reference.grid_text.replace(" ", ""), "reference_points": math.prod(reference.shape),
         "reference_dt": reference.dt, "a5": reference.config.params.a5,
+        # the model parameters: suggest answers per parameter set, never mixing mu = 10 with mu = 100
+        "params_json": json.dumps(reference.config.params.model_dump(mode="json"), sort_keys=True),
         "study_file": str(study.path), "study_text": study.text, "vessel_threshold": study.vessel_threshold,
     }
 

@@ -111,7 +111,7 @@ class ChartSpec(StrictModel):
     """The [charts] table."""
 
     times: list[float] | None = Field(None, min_length=1)
-    measures: list[Literal["field_l2", "field_max", "cells_rms", "vessel_area"]] = Field(
+    measures: list[Literal["field_l2", "field_max", "field_l2_degraded", "cells_rms", "vessel_area"]] = Field(
         default_factory=lambda: ["field_l2", "cells_rms"], min_length=1)
 
 

@@ -9,6 +9,7 @@ stays bounded everywhere on the map.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import textwrap
@@ -189,7 +190,7 @@ def test_identical_runs_have_zero_error():
     cells = [[1.0, 2.0], [3.0, -4.0]]
     a = _dataset(64, lambda X, Y: 1 - np.exp(-((X - 20) ** 2 + Y**2) / 4), cells)
     errors = run_errors(a, a.copy(deep=True), [0.5, 1.0])
-    for name in ("field_l2", "field_max", "cells_rms", "vessel_area"):
+    for name in ("field_l2", "field_max", "field_l2_degraded", "cells_rms", "vessel_area"):
         np.testing.assert_array_equal(errors[name], 0.0, err_msg=name)
 
 
@@ -198,7 +199,7 @@ def test_shifted_field_on_a_finer_grid_gives_the_expected_rms():
     s = 0.7
     coarse = _dataset(32, lambda X, Y: X / 50, [[0.0, 0.0]])
     fine = _dataset(128, lambda X, Y: (X + s) / 50, [[0.0, 0.0]])
-    l2, mx = field_errors(coarse.f.isel(time=0), fine.f.isel(time=0))
+    l2, mx, _ = field_errors(coarse.f.isel(time=0), fine.f.isel(time=0))
     assert l2 == pytest.approx(s / 50, rel=1e-12) and mx == pytest.approx(s / 50, rel=1e-12)
     a, b = common_grid(coarse.f.isel(time=0), fine.f.isel(time=0))
     assert a.shape == b.shape == (32, 32)  # mapped onto the coarser grid's cell centres
@@ -211,8 +212,23 @@ def test_a_localised_difference_gives_rms_by_its_area():
     base = _dataset(n, lambda X, Y: np.ones_like(X), [[0.0, 0.0]])
     bump = base.copy(deep=True)
     bump["f"][:, 10:20, 5:10] = 0.0  # 50 of 2500 points
-    l2, mx = field_errors(bump.f.isel(time=1), base.f.isel(time=1))
+    l2, mx, degraded = field_errors(bump.f.isel(time=1), base.f.isel(time=1))
     assert l2 == pytest.approx(math.sqrt(50 / 2500)) and mx == 1.0
+    assert np.isnan(degraded)  # the reference (f = 1) has no degraded node
+
+
+def test_degraded_rms_counts_only_where_the_reference_is_degraded():
+    """The reference is degraded (f = 0.5) on 100 of 2500 nodes; f is off by 0.1 on 50 of them and by 1e-3
+    on 1000 untouched ones: the degraded RMS is sqrt(50 * 0.1^2 / 100); the whole-domain RMS is far smaller."""
+    n = 50
+    ref = _dataset(n, lambda X, Y: np.ones_like(X), [[0.0, 0.0]])
+    ref["f"][:, 0:10, 0:10] = 0.5
+    run = ref.copy(deep=True)
+    run["f"][:, 0:5, 0:10] += 0.1
+    run["f"][:, 20:40, 0:50] += 1e-3
+    l2, mx, degraded = field_errors(run.f.isel(time=0), ref.f.isel(time=0))
+    assert degraded == pytest.approx(math.sqrt(50 * 0.1**2 / 100))
+    assert l2 == pytest.approx(math.sqrt((50 * 0.1**2 + 1000 * 1e-6) / 2500))
 
 
 def test_cell_rms_and_vessel_area_errors():
@@ -470,6 +486,29 @@ def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, 
     assert "4 s" in printed
     assert suggest_main(["tumour", "--tol", "1e-3", "--data", str(path)]) == 1
     assert suggest_main(["sprouting", "--tol", "1e-2", "--data", str(path)]) == 2
+
+
+def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, capsys):
+    """Tables of mu = 10 and mu = 100 are never mixed; of two mu = 10 tables the finer reference answers."""
+    def save(name, mu, reference_points, scale):
+        table = _synthetic_table()
+        table["field_l2"] = table["field_l2"] * scale
+        table.attrs.update(params_json=json.dumps({"M": 1.0, "mu": mu}), reference_points=reference_points,
+                           reference=f"ref {name}")
+        path = tmp_path / f"{name}.nc"
+        table.to_netcdf(path)
+        return str(path)
+
+    coarse10 = save("coarse10", 10.0, 128**2, 0.1)   # its errors look small against a coarse reference
+    fine10 = save("fine10", 10.0, 256**2, 1.0)
+    fine100 = save("fine100", 100.0, 256**2, 10.0)  # nothing meets 1e-2 at mu = 100
+    assert suggest_main(["tumour", "--tol", "1e-2", "--data", coarse10, fine10, fine100]) == 0
+    printed = capsys.readouterr().out
+    assert f"tumour (mu = 10.0): not used: {coarse10}" in printed
+    assert "tumour (mu = 10.0): f, RMS over the domain within 0.01" in printed
+    assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed  # the fine table's row
+    assert f"tumour (mu = 100.0): no run in {fine100}" in printed
+    assert suggest_main(["tumour", "--tol", "1e-2", "--data", fine100]) == 1
 
 
 # --- the shipped quick study, end to end ------------------------------------------------------------
