@@ -25,7 +25,6 @@ the runner's business (``sweep.runner``); loading never writes anything.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import re
 import tomllib
 from dataclasses import dataclass
@@ -37,7 +36,7 @@ from ..sweep.plan import Sweep, expand, parse_sweep
 from ..sweep.study import Study, study_from_section
 from .scenes import merge_overrides, scene_defaults, scene_names
 from .schema import CONFIG_SECTIONS, SEED_LIMIT, SEED_RANGE_TEXT, RunConfig
-from .messages import ConfigError
+from .messages import ConfigError, did_you_mean
 from .resources import memory_problems
 
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study", "explore")
@@ -150,18 +149,12 @@ def depth_problem(document, kind: str = "experiment") -> str | None:
     return None
 
 
-def _suggest(word: str, choices, fmt: str = "'{}'") -> str:
-    """' (did you mean ...?)' for the closest choice, or ''."""
-    hint = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {fmt.format(hint[0])}?)" if hint else ""
-
-
 def _section_problems(document: dict) -> list[str]:
     """Top-level keys must be the known sections, each a table."""
     problems = []
     for key, value in document.items():
         if key not in SECTIONS:
-            problems.append(f"unknown section [{key}]{_suggest(key, SECTIONS, '[{}]')}; "
+            problems.append(f"unknown section [{key}]{did_you_mean(key, SECTIONS, '[{}]')}; "
                             f"allowed sections: {', '.join(f'[{s}]' for s in SECTIONS)}")
         elif not isinstance(value, dict):
             problems.append(f"'{key}' must be a table (a [{key}] section), got {value!r}")
@@ -183,14 +176,14 @@ def _scene_problem(scene) -> str | None:
     if not isinstance(scene, str):
         return f"'experiment.scene': expected a string, got {scene!r}"
     if scene not in scene_names():
-        return (f"'experiment.scene': unknown scene {scene!r}{_suggest(scene, scene_names())}; "
+        return (f"'experiment.scene': unknown scene {scene!r}{did_you_mean(scene, scene_names())}; "
                 f"expected one of: {', '.join(scene_names())}")
     return None
 
 
 def _header_problems(header: dict) -> list[str]:
     """Check [experiment] here: RunConfig would name its keys 'name', 'seed' without the section."""
-    problems = [f"unknown key 'experiment.{key}'{_suggest(key, EXPERIMENT_KEYS)}; "
+    problems = [f"unknown key 'experiment.{key}'{did_you_mean(key, EXPERIMENT_KEYS)}; "
                 f"allowed keys here: {', '.join(EXPERIMENT_KEYS)}"
                 for key in header if key not in EXPERIMENT_KEYS]
     for key, check in (("name", _name_problem), ("scene", _scene_problem)):

@@ -132,6 +132,12 @@ def _expectation(e: dict) -> str:
     return message
 
 
+def did_you_mean(word, choices, fmt: str = "'{}'") -> str:
+    """' (did you mean ...?)' for the closest of ``choices`` to ``word``, or ''."""
+    hint = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {fmt.format(hint[0])}?)" if hint else ""
+
+
 def _tag_problem(e: dict, path: str) -> str:
     """An unknown or missing ``vegf.kind`` / ``stepper.name``."""
     key = e.get("ctx", {}).get("discriminator", "'kind'").strip("'")
@@ -140,8 +146,7 @@ def _tag_problem(e: dict, path: str) -> str:
     if e["type"] == "union_tag_not_found":
         return f"'{where}' is required but missing; expected one of: {', '.join(choices)}"
     tag = e.get("ctx", {}).get("tag", "")
-    hint = difflib.get_close_matches(str(tag), choices, n=1, cutoff=0.6)
-    text = f"'{where}': unknown {key} {tag!r}" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+    text = f"'{where}': unknown {key} {tag!r}" + did_you_mean(tag, choices)
     return text + f"; expected one of: {', '.join(choices)}"
 
 
@@ -151,8 +156,7 @@ def _one_problem(e: dict, model: type[BaseModel]) -> list[str]:
     path = _path_text(path_list)
     if e["type"] == "extra_forbidden":
         allowed = list(getattr(owner, "model_fields", {}))
-        hint = difflib.get_close_matches(str(path_list[-1]), allowed, n=1, cutoff=0.6)
-        msg = f"unknown key '{path}'" + (f" (did you mean '{hint[0]}'?)" if hint else "")
+        msg = f"unknown key '{path}'" + did_you_mean(path_list[-1], allowed)
         return [msg + (f"; allowed keys here: {', '.join(sorted(allowed))}" if allowed else "")]
     if e["type"] == "missing":
         return [f"'{path}' is required but missing"]

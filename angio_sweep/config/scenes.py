@@ -81,6 +81,14 @@ def scene_defaults(name: str) -> dict:
     return data
 
 
+def nested(key: str, value) -> dict:
+    """``{"params": {"mu": value}}`` for the dotted key ``params.mu``."""
+    out = value
+    for part in reversed(key.split(".")):
+        out = {part: out}
+    return out
+
+
 def merge_overrides(base: dict, overrides: dict) -> dict:
     """Deep-merge ``overrides`` into a copy of ``base``.
 

@@ -35,9 +35,10 @@ import numpy as np
 
 from ..config.messages import ConfigError, format_validation_error
 from ..config.schema import RunConfig
-from ..config.scenes import merge_overrides
+from ..config.messages import did_you_mean
+from ..config.scenes import merge_overrides, nested
 from ..model.params import PARAMS
-from .plan import Sweep, _overrides, _suggest, key_problem, points_sweep
+from .plan import Sweep, key_problem, points_sweep
 
 DESIGNS = ("lhs", "morris", "sobol")
 DESIGN_KEYS = ("design", "samples", "levels", "seed", "ranges")
@@ -58,7 +59,7 @@ def _range_problems(raw, i: int) -> tuple[dict | None, list[str]]:
     where = f"sweep.ranges[{i}]"
     if not isinstance(raw, dict):
         return None, [f"'{where}': expected a table with key (and bounds, scale), got {raw!r}"]
-    problems = [f"unknown key '{where}.{k}'{_suggest(k, RANGE_KEYS)}; allowed keys here: {', '.join(RANGE_KEYS)}"
+    problems = [f"unknown key '{where}.{k}'{did_you_mean(k, RANGE_KEYS)}; allowed keys here: {', '.join(RANGE_KEYS)}"
                 for k in raw if k not in RANGE_KEYS]
     key = raw.get("key")
     if key is None:
@@ -94,7 +95,7 @@ def _count(section: dict, name: str, default: int | None, lo: int) -> tuple[int 
 
 def parse_design(section: dict, base_seed: int = 0) -> dict:
     """The design of a ``[sweep]`` section with ``design = ...``; ConfigError (without source) listing all problems."""
-    problems = [f"unknown key 'sweep.{k}'{_suggest(k, DESIGN_KEYS)}; a sampling design takes: {', '.join(DESIGN_KEYS)}"
+    problems = [f"unknown key 'sweep.{k}'{did_you_mean(k, DESIGN_KEYS)}; a sampling design takes: {', '.join(DESIGN_KEYS)}"
                 for k in section if k not in DESIGN_KEYS]
     kind = section.get("design")
     if kind not in DESIGNS:
@@ -184,7 +185,7 @@ def expand_design(base: dict, design: dict) -> tuple[Sweep, dict]:
     for i, row in enumerate(vals):
         data = base
         for key, value in zip(keys, row):
-            data = merge_overrides(data, _overrides(key, float(value)))
+            data = merge_overrides(data, nested(key, float(value)))
         coords = dict(zip(names, map(float, row)))
         try:
             config = RunConfig.model_validate(data)

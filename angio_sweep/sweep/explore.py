@@ -37,8 +37,9 @@ import xarray as xr
 
 from ..config.messages import ConfigError, format_validation_error
 from ..config.schema import RunConfig
-from ..config.scenes import merge_overrides
-from .plan import _overrides, _suggest, key_problem, points_sweep
+from ..config.messages import did_you_mean
+from ..config.scenes import merge_overrides, nested
+from .plan import key_problem, points_sweep
 
 EXPLORE_KEYS = ("metric", "time", "level", "key", "bracket", "scale", "tol", "replicates", "max_probes", "over")
 OVER_KEYS = ("key", "values", "labels")
@@ -87,7 +88,7 @@ def parse_explore(section, base: dict, seed: int) -> Search:
     """The search of an ``[explore]`` section; ConfigError (without source) listing all problems."""
     if not isinstance(section, dict):
         raise ConfigError([f"'explore' must be a table, got {section!r}"])
-    problems = [f"unknown key 'explore.{k}'{_suggest(k, EXPLORE_KEYS)}; allowed keys here: {', '.join(EXPLORE_KEYS)}"
+    problems = [f"unknown key 'explore.{k}'{did_you_mean(k, EXPLORE_KEYS)}; allowed keys here: {', '.join(EXPLORE_KEYS)}"
                 for k in section if k not in EXPLORE_KEYS]
     metric = section.get("metric")
     if not isinstance(metric, str) or not metric:
@@ -129,7 +130,7 @@ def parse_explore(section, base: dict, seed: int) -> Search:
             problems.append("'explore.over': expected one [[explore.over]] table (key, values)")
         else:
             o = over[0]
-            problems += [f"unknown key 'explore.over[0].{k}'{_suggest(k, OVER_KEYS)}; allowed keys here: "
+            problems += [f"unknown key 'explore.over[0].{k}'{did_you_mean(k, OVER_KEYS)}; allowed keys here: "
                          f"{', '.join(OVER_KEYS)}" for k in o if k not in OVER_KEYS]
             over_key = o.get("key")
             if over_key is None or (why := key_problem(over_key)) is not None:
@@ -157,9 +158,9 @@ def parse_explore(section, base: dict, seed: int) -> Search:
 
 def probe_config(search: Search, over_index: int, value: float, replicate: int) -> RunConfig:
     """The run of one probe: the base with the searched value, the other setting, and the replicate's seed."""
-    data = merge_overrides(search.base, _overrides(search.key, float(value)))
+    data = merge_overrides(search.base, nested(search.key, float(value)))
     if search.over_key is not None:
-        data = merge_overrides(data, _overrides(search.over_key, search.over_values[over_index]))
+        data = merge_overrides(data, nested(search.over_key, search.over_values[over_index]))
     data = {**data, "seed": search.seed + replicate}
     try:
         return RunConfig.model_validate(data)

@@ -44,7 +44,6 @@ Why one module of ~460 lines: parsing a ``[sweep]`` section and expanding it are
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import itertools
 import json
@@ -55,8 +54,8 @@ from typing import Any
 
 from ..config.schema import SEED_LIMIT, RunConfig
 
-from ..config.messages import ConfigError, format_validation_error, model_members
-from ..config.scenes import merge_overrides
+from ..config.messages import ConfigError, did_you_mean, format_validation_error, model_members
+from ..config.scenes import merge_overrides, nested
 from .. import __version__
 
 SWEEP_KEYS = ("axes", "replicates", "seeds")
@@ -188,11 +187,6 @@ def run_id(config: RunConfig) -> str:
 # --- parsing -------------------------------------------------------------------------
 
 
-def _suggest(word, choices) -> str:
-    hint = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
-    return f" (did you mean '{hint[0]}'?)" if hint else ""
-
-
 def _short(value, limit: int = 200) -> str:
     """``repr(value)``, cut to ``limit`` characters (a message never quotes a whole huge list)."""
     text = repr(value)
@@ -223,20 +217,12 @@ def key_problem(key) -> str | None:
         if part not in fields:
             where = ".".join(parts[:depth]) or "the top level"
             allowed = sorted(k for k in fields if depth or k not in UNSWEEPABLE)
-            return (f"{key!r} names no setting: no {part!r} in {where}{_suggest(part, allowed)}; "
+            return (f"{key!r} names no setting: no {part!r} in {where}{did_you_mean(part, allowed)}; "
                     f"expected one of: {', '.join(allowed)}")
         models = [m for m in (model_members(fields[part].annotation)) if m is not RunConfig]
         if not models and depth < len(parts) - 1:
             return f"{key!r} names no setting: {'.'.join(parts[: depth + 1])!r} is a value, not a section"
     return None
-
-
-def _overrides(key: str, value) -> dict:
-    """``{"params": {"mu": value}}`` for key ``params.mu``."""
-    out: Any = value
-    for part in reversed(key.split(".")):
-        out = {part: out}
-    return out
 
 
 def _default_labels(keys: tuple[str, ...], values: list, where: str) -> tuple[list | None, list[str]]:
@@ -320,7 +306,7 @@ def _parse_axis(axis, i: int, names: set[str]) -> tuple[Axis | None, list[str]]:
     where = f"sweep.axes[{i}]"
     if not isinstance(axis, dict):
         return None, [f"'{where}': expected a table ([[sweep.axes]] with name, key and values), got {axis!r}"]
-    problems = [f"unknown key '{where}.{k}'{_suggest(k, AXIS_KEYS)}; allowed keys here: {', '.join(AXIS_KEYS)}"
+    problems = [f"unknown key '{where}.{k}'{did_you_mean(k, AXIS_KEYS)}; allowed keys here: {', '.join(AXIS_KEYS)}"
                 for k in axis if k not in AXIS_KEYS]
     name = axis.get("name")
     if name is None:
@@ -387,7 +373,7 @@ def parse_sweep(section, base_seed: int = 0) -> tuple[Axis, ...]:
     """The axes of a ``[sweep]`` section, seed axis last; ConfigError (without source) listing all problems."""
     if not isinstance(section, dict):
         raise ConfigError([f"'sweep' must be a table (a [sweep] section), got {section!r}"])
-    problems = [f"unknown key 'sweep.{k}'{_suggest(k, SWEEP_KEYS)}; allowed keys here: {', '.join(SWEEP_KEYS)}"
+    problems = [f"unknown key 'sweep.{k}'{did_you_mean(k, SWEEP_KEYS)}; allowed keys here: {', '.join(SWEEP_KEYS)}"
                 + (ZIP_HINT if k == "zip" else "") for k in section if k not in SWEEP_KEYS]
     raw_axes = section.get("axes", [])
     if not isinstance(raw_axes, list):
@@ -424,7 +410,7 @@ def _point_data(base: dict, axes: Sequence[Axis], index: tuple[int, ...]) -> dic
     data = base
     for axis, i in zip(axes, index):
         for key, value in axis.settings(i):
-            data = merge_overrides(data, _overrides(key, value))
+            data = merge_overrides(data, nested(key, value))
     return data
 
 
