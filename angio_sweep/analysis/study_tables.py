@@ -33,6 +33,9 @@ def build(study: Study, folder) -> xr.Dataset:
 
 
 def write(study: Study, table: xr.Dataset, folder) -> tuple[Path, Path]:
+    """The table (netCDF, CSV); a work-precision study also gets its total-error table (Markdown)."""
+    if study.kind == "work-precision":
+        workprecision.write_total_error(table, analysis_path(folder, ""))
     return _module(study).write_table(table, analysis_path(folder, ""))
 
 

@@ -52,6 +52,8 @@ from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
 
 TABLE_NAME = "workprecision.nc"
 CSV_NAME = "workprecision.csv"
+TOTAL_NAME = "total-error.md"
+TOTAL_LEVELS = (1e-2, 1e-3)
 FORMAT = "angio-sweep work-precision table 1"
 MUCH_LESS = 0.2  # "the last refinement changes the answer by much less than the errors charted"
 
@@ -418,6 +420,50 @@ def write_table(table: xr.Dataset, out_dir) -> tuple[Path, Path]:
 
 def read_table(path) -> xr.Dataset:
     return read_table_file(path, FORMAT, "work-precision")
+
+
+# --- the total-error table: every method, grid and dt against the reference --------------------
+
+
+def _cell(value: float) -> str:
+    return "-" if not np.isfinite(value) else f"{value:.2g}"
+
+
+def total_error_text(table: xr.Dataset, measures=None) -> str:
+    """Markdown: per error time, one line per method row on a grid coarser than the reference (its total
+    error, space and time, in each measure, and its compute time to that time), then which (grid, dt)
+    reach each of TOTAL_LEVELS in each measure."""
+    measures = [m for m in (measures or MEASURE_TEXT) if m in table]
+    rows = charted_total(table)
+    rows = rows[np.lexsort((table["dt"].values[rows], table["points"].values[rows],
+                            table["method"].values[rows].astype(str)))]
+    threshold = table.attrs.get("vessel_threshold", 0.5)
+    lines = [f"Total error against the reference: {table.attrs.get('reference', '?')}; "
+             f"{table.attrs.get('noise', '')}."]
+    for t in table["time"].values:
+        lines += ["", f"t = {t:g}", "",
+                  "| method | grid | dt | " + " | ".join(measure_text(m, threshold) for m in measures)
+                  + " | compute time (s) | status |",
+                  "|---|---|---|" + "---|" * len(measures) + "---|---|"]
+        for i in rows:
+            errs = [_cell(value_at(table, m, [i], t)[0]) for m in measures]
+            cost = value_at(table, "compute_time", [i], t)[0]
+            lines.append(f"| {table['method'].values[i]} | {table['grid'].values[i]} | {table['dt'].values[i]:g} | "
+                         + " | ".join(errs) + f" | {_cell(cost)} | {table['status'].values[i]} |")
+        lines.append("")
+        for m in measures:
+            for level in TOTAL_LEVELS:
+                err = value_at(table, m, rows, t)
+                ok = [f"{table['grid'].values[i]} dt {table['dt'].values[i]:g} ({table['method'].values[i]})"
+                      for i, e in zip(rows, err) if np.isfinite(e) and e <= level]
+                lines.append(f"- {measure_text(m, threshold)} <= {level:g}: {', '.join(ok) if ok else 'none'}")
+    return "\n".join(lines) + "\n"
+
+
+def write_total_error(table: xr.Dataset, out_dir, measures=None) -> Path:
+    """``total-error.md`` in ``out_dir``, written atomically."""
+    text = total_error_text(table, measures)
+    return write_atomic(Path(out_dir) / TOTAL_NAME, lambda p: Path(p).write_text(text))
 
 
 # --- suggest: the cheapest run that meets a tolerance -------------------------------------------

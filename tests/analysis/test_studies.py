@@ -511,6 +511,21 @@ def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, c
     assert suggest_main(["tumour", "--tol", "1e-2", "--data", fine100]) == 1
 
 
+def test_total_error_table_lists_every_coarser_method_row_and_the_levels_each_reaches(tmp_path):
+    from angio_sweep.analysis.workprecision import total_error_text, write_total_error
+
+    table = _synthetic_table()
+    text = total_error_text(table, ["field_l2"])
+    lines = text.splitlines()
+    assert "| a | 128x128 | 0.004 | 0.008 | 4 | completed |" in lines
+    assert "| b | 64x64 | 0.002 | - | - | failed |" in lines  # a failure is a row, not a gap
+    assert not any("256x256" in line for line in lines if line.startswith("|"))  # the reference grid: no total error
+    assert "- f, RMS over the domain <= 0.01: 128x128 dt 0.002 (a), 128x128 dt 0.004 (a), 128x128 dt 0.004 (b)" in lines
+    assert "- f, RMS over the domain <= 0.001: none" in lines
+    path = write_total_error(table, tmp_path, ["field_l2"])
+    assert path.read_text() == text
+
+
 # --- the shipped quick study, end to end ------------------------------------------------------------
 
 
