@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..config.schema import explicit_dt_limit
+from ..config.schema import explicit_dt_limit, field_dt_limit
 from ..sweep.storage import read_status
 from ..sweep.study import Study, StudyRun
 from .workprecision import failure_kind, read_table_file, write_table_files
@@ -45,8 +45,8 @@ def euler_limit(config, dx=None) -> float:
 
 
 def limit_curve(dx, D: float, M: float, mu: float, dim: int = 2, solver: str = "euler") -> np.ndarray:
-    """dt_max(dx) of an explicit solver at H = 1 (equal spacing on every axis), for the map's line."""
-    return np.array([explicit_dt_limit(solver, [h] * dim, D, M, mu) for h in np.asarray(dx, float)])
+    """dt_max(dx) of a py-pde solver (config.LIMITED_SOLVERS) at H = 1 (equal spacing on every axis), for the map's line."""
+    return np.array([field_dt_limit(solver, [h] * dim, D, M, mu) for h in np.asarray(dx, float)])
 
 
 def _row(r: StudyRun, path: Path) -> dict:

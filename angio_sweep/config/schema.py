@@ -227,9 +227,22 @@ class PyPdeStepper(StrictModel):
     allow_unstable: bool = Field(
         False, description="accept a field dt past the explicit stability limit (for stability studies)"
     )
+    maxiter: int = Field(
+        100, ge=1, description="implicit, crank-nicolson: fixed-point iterations allowed per field step (py-pde's default)"
+    )
+    maxerror: float = Field(
+        1e-4, gt=0, description="implicit, crank-nicolson: the iteration stops when one iteration changes the state "
+                                "(f and H, every grid point) by less than this, RMS (py-pde's default)"
+    )
 
 
 EXPLICIT_SOLVERS = ("euler", "runge-kutta", "adams-bashforth")
+# py-pde's implicit solvers iterate y <- y_n + dt (theta F(y) + (1 - theta) F(y_n)) to a fixed point
+# (pde/solvers/implicit.py, crank_nicolson.py): no linear solve, so their dt is limited like an explicit one's
+FIXED_POINT_SOLVERS = ("implicit", "crank-nicolson")
+LIMITED_SOLVERS = EXPLICIT_SOLVERS + FIXED_POINT_SOLVERS
+SOLVER_TEXT = {"euler": "explicit Euler", "runge-kutta": "Runge-Kutta 4", "adams-bashforth": "Adams-Bashforth 2",
+               "implicit": "implicit Euler", "crank-nicolson": "Crank-Nicolson", "scipy": "scipy solve_ivp"}
 
 
 StepperConfig = Annotated[Union[SemiImplicitStepper, PointwiseStepper, PyPdeStepper], Field(discriminator="name")]
@@ -282,24 +295,37 @@ class ChecksConfig(StrictModel):
                                 "allows with these parameters (coupling.polarity_scale); inf: never")
 
 
-# Largest |z| on the negative real axis inside each scheme's stability region:
-# Euler |1 + z| <= 1 (2), classic RK4 (2.785), Adams-Bashforth 2 (1).
-_REAL_AXIS_STABILITY = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0}
+# Largest dt |lambda| for a real negative eigenvalue lambda of the linearised rate (H L^2 and the
+# rest: real and <= 0 for H >= 0, w'' > 0). Explicit: the extent of the stability region on the
+# negative real axis, Euler |1 + z| <= 1 (2), classic RK4 (2.785), Adams-Bashforth 2 (1: its region
+# is [-1, 0] there, half Euler's). Fixed point: the iteration contracts, dt theta |lambda| < 1:
+# implicit Euler (theta = 1: 1, half Euler's), Crank-Nicolson (theta = 1/2: 2, Euler's own).
+_REAL_AXIS_EXTENT = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0, "implicit": 1.0,
+                     "crank-nicolson": 2.0}
 
 
-def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
-    """Largest stable field dt at H = 1 for an explicit py-pde solver (inf when nothing limits it).
+def field_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
+    """Largest field dt at H = 1 for a py-pde solver of LIMITED_SOLVERS (inf when nothing limits it).
 
+    Explicit solvers are stable below it; the fixed-point iteration of
+    implicit and Crank-Nicolson converges below it.
     ``model.solvers.explicit_h_limit`` gives the Euler bound as an H limit at a
     given dt, H dt (M D rho^2 + 2 M rho + mu) <= 2, so ``dt * limit`` is the
-    largest dt at H = 1 whatever dt is passed; other schemes scale it by the
-    extent of their stability region on the negative real axis. H exceeds 1
+    largest dt at H = 1 whatever dt is passed; other schemes scale it by their
+    extent on the negative real axis (``_REAL_AXIS_EXTENT``). H exceeds 1
     only where cells overlap, so this is a necessary condition, not a sufficient one.
     """
     from ..model.solvers import explicit_h_limit  # deferred: it imports py-pde, which validation rarely needs
 
     euler = explicit_h_limit(spacing, 1.0, D, M, mu)
-    return float(euler) * _REAL_AXIS_STABILITY[solver] / 2.0
+    return float(euler) * _REAL_AXIS_EXTENT[solver] / 2.0
+
+
+def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
+    """``field_dt_limit`` of an explicit solver (EXPLICIT_SOLVERS): its stability limit at H = 1."""
+    if solver not in EXPLICIT_SOLVERS:
+        raise ValueError(f"expected an explicit solver ({', '.join(EXPLICIT_SOLVERS)}), got {solver!r}")
+    return field_dt_limit(solver, spacing, D, M, mu)
 
 
 class RunConfig(StrictModel):

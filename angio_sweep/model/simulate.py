@@ -18,7 +18,8 @@ import traceback
 import numpy as np
 import pde
 
-from ..config.schema import PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper
+from ..config.schema import (EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT, PointwiseStepper,
+                             PyPdeStepper, RunConfig, SemiImplicitStepper, field_dt_limit)
 from .dataset import build_dataset
 from .cell_kernels import VEGF_LINEAR, VEGF_NONE
 from .cells import CellSystem, GridGeometry, NoiseSource
@@ -83,8 +84,37 @@ def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem)
         kwargs = {"backend": stepper.backend}
         if stepper.adaptive:
             kwargs["adaptive"] = True
+        if stepper.solver in FIXED_POINT_SOLVERS:
+            kwargs.update(maxiter=stepper.maxiter, maxerror=stepper.maxerror)
         return pde.solvers.base.SolverBase.from_name(stepper.solver, field_pde, **kwargs), dt / stepper.substeps
     raise TypeError(f"unknown stepper {stepper!r}")
+
+
+def pypde_limit_text(config: RunConfig) -> str:
+    """Where a py-pde solver's field dt stands against its limit at H = 1 (``config.field_dt_limit``)."""
+    stepper = config.stepper
+    field_dt = config.time.dt / stepper.substeps
+    text = f"field dt = {field_dt:.3g}" + (f" ({config.time.dt:g} / {stepper.substeps} substeps)"
+                                           if stepper.substeps > 1 else "")
+    if stepper.solver not in LIMITED_SOLVERS or stepper.adaptive:
+        return text
+    p = config.params
+    limit = field_dt_limit(stepper.solver, config.grid.spacing, p.D, p.M, p.mu)
+    if not np.isfinite(limit):
+        return text
+    what = "stability limit" if stepper.solver in EXPLICIT_SOLVERS else "fixed-point limit"
+    return text + f", {field_dt / limit:.3g} x its {what} {limit:.3g} at H = 1"
+
+
+def _pypde_failure(config: RunConfig, err: Exception, step: int) -> SimulationFailed:
+    """A py-pde fixed-point solver's ConvergenceError as a failure saying which solver, where and at what dt."""
+    stepper = config.stepper
+    dt = config.time.dt
+    within = f" within the {stepper.substeps} field steps of" if stepper.substeps > 1 else " at"
+    return SimulationFailed(
+        f"{SOLVER_TEXT[stepper.solver]}: fixed-point iteration did not converge in {stepper.maxiter} iterations "
+        f"(maxerror {stepper.maxerror:g}){within} step {step} ({pypde_limit_text(config)}; py-pde: {err})",
+        step, step * dt)
 
 
 def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None) -> "xarray.Dataset":  # noqa: F821
@@ -124,6 +154,10 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
             controller.run(state, dt=field_dt)
         if cells.steps != n_steps:
             raise SimulationFailed(f"took {cells.steps} cell steps instead of {n_steps}", cells.steps, cells.steps * dt)
+    except pde.solvers.base.ConvergenceError as err:
+        failure = _pypde_failure(config, err, cells.steps)  # the field steps that failed lead to this cell step
+        status.update(status="failed", failure_reason=failure.reason, failure_step=failure.step,
+                      failure_time=failure.t)
     except SimulationFailed as err:
         status.update(status="failed", failure_reason=err.reason,
                       failure_step=err.step if err.step is not None else cells.steps,
@@ -133,6 +167,9 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
         status.update(status="failed", failure_reason=f"{type(err).__name__}: {err}",
                       failure_step=cells.steps, failure_time=cells.steps * dt)
         status["traceback"] = traceback.format_exc(limit=5)
+    if status["status"] == "failed" and isinstance(config.stepper, PyPdeStepper) and "fixed-point" not in \
+            status["failure_reason"]:
+        status["failure_reason"] += f" (py-pde {SOLVER_TEXT[config.stepper.solver]}, {pypde_limit_text(config)})"
     wall = time.perf_counter() - wall0
     profiler = controller.info.get("profiler", {}) if hasattr(controller, "info") else {}
     run_info = {

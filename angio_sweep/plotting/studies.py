@@ -29,6 +29,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..analysis.errors import measure_text
 from ..analysis.stability import limit_curve
+from ..config.schema import LIMITED_SOLVERS
 from ..analysis.workprecision import (
     _spatial_sequence,
     charted_total,
@@ -547,7 +548,7 @@ def stability_figure(table) -> Figure:
                                 fontsize=6, color=colour)
         ax.plot(dx_line, euler, color="k", lw=1.2)
         solver = str(table["solver"].values[rows[0]])
-        if solver in ("runge-kutta", "adams-bashforth"):
+        if solver in LIMITED_SOLVERS and solver not in ("euler", "crank-nicolson"):  # CN's line is Euler's
             ax.plot(dx_line, _limits(table, dx_line, solver), color="k", lw=1.0, ls="--")
         _decorate_loglog(ax, "dx", "field dt")
         ax.set_title(method, fontsize=9, pad=14)
@@ -557,7 +558,8 @@ def stability_figure(table) -> Figure:
     handles = [Line2D([], [], ls="none", marker=m, markersize=7, markerfacecolor=c if f else "none",
                       markeredgecolor=c, label=k) for k, (m, c, f) in OUTCOME_STYLE.items() if k != "missing"]
     handles.append(Line2D([], [], color="k", lw=1.2, label="explicit Euler limit at H = 1"))
-    handles.append(Line2D([], [], color="k", lw=1.0, ls="--", label="RK limit at H = 1 (RK panels)"))
+    handles.append(Line2D([], [], color="k", lw=1.0, ls="--",
+                          label="the solver's own limit at H = 1 (RK4, AB2; implicit Euler's fixed point)"))
     fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.935), ncol=5, fontsize=8, frameon=False)
     fig.suptitle(f"Stability maps: {table.attrs['scene']} scene, {int(table.attrs['steps'])} steps per point",
                  fontsize=12, fontweight="bold", y=0.995)

@@ -45,7 +45,7 @@ map, to see where each stays bounded.
     stepper = { name = "semi-implicit" }
     dt = [0.008, 0.004, 0.002]
     grid = [64, 128, 256]
-    substeps = "stable"         # py-pde explicit solvers: the fewest substeps within the limit
+    substeps = "stable"         # py-pde explicit and fixed-point solvers: the fewest substeps within the limit
     t_end = 2.0                 # optional: a shorter run (compared only at times <= t_end)
     budget = 600.0              # optional: this method's budget
 
@@ -69,7 +69,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from ..config.schema import EXPLICIT_SOLVERS, RunConfig, explicit_dt_limit
+from ..config.schema import LIMITED_SOLVERS, RunConfig, field_dt_limit
 from ..config.study import MethodSpec, StudyDocument, StudySection
 from ..config.messages import ConfigError, format_validation_error, validate_run_config
 from ..config.scenes import merge_overrides
@@ -244,10 +244,12 @@ class _Builder:
         return config
 
     def substeps(self, where: str, spec, stepper: dict, dt: float, shape) -> int:
-        """An integer, or "stable": the fewest substeps that keep an explicit solver within its limit.
+        """An integer, or "stable": the fewest substeps that keep a py-pde solver within its limit.
 
-        The limit is ``config.explicit_dt_limit`` (the guaranteed bound at H = 1),
-        the same one RunConfig validation enforces without ``allow_unstable``.
+        The limit is ``config.field_dt_limit`` (the guaranteed bound at H = 1):
+        for explicit solvers the one RunConfig validation enforces without
+        ``allow_unstable``, for implicit and Crank-Nicolson where their
+        fixed-point iteration converges.
         """
         if spec is None:
             return 1
@@ -257,16 +259,16 @@ class _Builder:
         if spec != "stable":
             return int(spec)
         solver = stepper.get("solver", "euler")
-        if solver not in EXPLICIT_SOLVERS or stepper.get("adaptive", False):
-            self.problems.append(f"'{where}.substeps': \"stable\" applies to explicit fixed-step solvers "
-                                 f"({', '.join(EXPLICIT_SOLVERS)}), got solver '{solver}'"
+        if solver not in LIMITED_SOLVERS or stepper.get("adaptive", False):
+            self.problems.append(f"'{where}.substeps': \"stable\" applies to fixed-step solvers with a dt limit "
+                                 f"({', '.join(LIMITED_SOLVERS)}), got solver '{solver}'"
                                  + (" with adaptive = true" if stepper.get("adaptive") else "")
                                  + "; give an integer")
             return 1
         params = self.base.get("params") or {}
         get = lambda k: float(params.get(k, PARAMS[k].default))  # noqa: E731
         spacing = [(hi - lo) / n for (lo, hi), n in zip(self.base["grid"]["domain"], shape)]
-        dt_max = explicit_dt_limit(solver, spacing, get("D"), get("M"), get("mu"))
+        dt_max = field_dt_limit(solver, spacing, get("D"), get("M"), get("mu"))
         return 1 if not math.isfinite(dt_max) else max(1, math.ceil(dt / dt_max * (1 + 1e-12)))
 
 
