@@ -235,6 +235,15 @@ class PyPdeStepper(StrictModel):
                                 "(f and H, every grid point) by less than this, RMS (py-pde's default)"
     )
 
+    @model_validator(mode="after")
+    def _fixed_point_options(self):
+        """maxiter and maxerror belong to the fixed-point solvers: elsewhere they would be silently ignored."""
+        changed = [k for k in ("maxiter", "maxerror") if getattr(self, k) != type(self).model_fields[k].default]
+        if changed and self.solver not in FIXED_POINT_SOLVERS:
+            raise ValueError(f"{' and '.join(changed)} apply to the fixed-point solvers ({', '.join(FIXED_POINT_SOLVERS)}) "
+                             f"only, got solver '{self.solver}'")
+        return self
+
 
 EXPLICIT_SOLVERS = ("euler", "runge-kutta", "adams-bashforth")
 # py-pde's implicit solvers iterate y <- y_n + dt (theta F(y) + (1 - theta) F(y_n)) to a fixed point

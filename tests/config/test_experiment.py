@@ -437,3 +437,12 @@ def test_a_device_that_never_ends_is_refused_at_the_limit():
     with pytest.raises(ConfigError) as info:
         load_experiment("/dev/zero")
     assert str(info.value).startswith("/dev/zero: experiment file too large: more than 1048576 bytes; the limit")
+
+
+def test_fixed_point_options_are_rejected_for_other_pypde_solvers():
+    from angio_sweep.api import resolve_scene
+
+    config = resolve_scene("tumour", stepper={"name": "pypde", "solver": "crank-nicolson", "maxerror": 1e-10})
+    assert config.stepper.maxerror == 1e-10 and config.stepper.maxiter == 100
+    with pytest.raises(ConfigError, match="maxerror apply to the fixed-point solvers .* got solver 'euler'"):
+        resolve_scene("tumour", stepper={"name": "pypde", "solver": "euler", "maxerror": 1e-10})
