@@ -5,6 +5,7 @@ A results folder holds::
     <run id>.nc     one file per run, written atomically (storage.write_run): complete or absent
     sweep.json      the manifest: design, labels and the run id at every point (storage.build_manifest)
     runlog.jsonl    one JSON line per event (runlog)
+    index.jsonl     one JSON line per run file: its status and signature (index), a cache of what the files say
     .locks/         <run id>.lock while a runner computes that run (locks)
     analysis/       derived tables (metrics, study tables): beside the runs, never among them
     figures/        derived figures
@@ -20,8 +21,10 @@ every process) and run again ends with the same files as an uninterrupted one;
 stray temporary files of the killed writer are removed when the run is next locked.
 
 Integrity. Every existing result is read back once (``storage.check_run``: each
-variable's Fletcher-32 checksum); a corrupt or truncated file is logged
-("corrupt") and computed again (the new file replaces it atomically). A
+variable's Fletcher-32 checksum) unless the run index has it, from the same
+file (inode, mtime, size), as written or read back whole before; a corrupt or
+truncated file is logged ("corrupt") and computed again (the new file replaces
+it atomically). A
 result without a finish line in the run log (a runner killed between its rename
 and its log write) gets a "reconciled" line. Nothing is created (folder,
 manifest, log, locks) before the backend is ready, so an unreachable scheduler
@@ -52,12 +55,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .backends import Task, choose_backend
-from .locks import BREAK_STALE_AFTER, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks
+from .locks import BREAK_STALE_AFTER, LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks
 from .plan import PlannedRun
 from .progress import Progress
 from .provenance import sweep_attrs
 from .runlog import HOST, RunLog, read_log, utc_now
-from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, ResultsWriteError, build_manifest, check_run, read_status,
+from .index import INDEX, RunIndex, same_config
+from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, ResultsWriteError, build_manifest, file_signature, read_status,
                       run_path, write_json_atomic, write_run)
 
 
@@ -115,18 +119,9 @@ class SweepResult:
 
 def _kept(status: dict | None, planned: PlannedRun, options: SweepOptions) -> bool:
     """Whether an existing result stands (it is this configuration's, and not to be redone)."""
-    if status is None or status.get("config_json") != planned.config.to_json() or options.overwrite:
+    if status is None or not same_config(status, planned.config.to_json()) or options.overwrite:
         return False
     return status.get("status") == "completed" or (status.get("status") == "failed" and not options.retry_failed)
-
-
-def _signature(path: Path) -> tuple | None:
-    """Identity of a file's current version (a rename into place changes the inode)."""
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        return None
-    return (st.st_ino, st.st_mtime_ns, st.st_size)
 
 
 def _outcome(planned: PlannedRun, folder: Path, status: dict, **extra) -> RunOutcome:
@@ -147,6 +142,7 @@ class _Runner:
         self.log = RunLog(self.folder, self.runner_id())
         self.notes: list[tuple[str, dict]] = []  # log events of triage, written once the backend is ready
         self.seen: dict[str, tuple | None] = {}
+        self._index: RunIndex | None = None
         self.result = SweepResult(self.folder)
         runs = experiment.sweep.unique_runs
         self.progress = Progress(options.stream or sys.stdout, len(runs), options.progress_every, options.quiet,
@@ -163,6 +159,13 @@ class _Runner:
         if self._locks is None:
             self._locks = RunLocks(self.folder, self.options.stale_after, runner=self.log.runner)
         return self._locks
+
+    @property
+    def index(self) -> RunIndex:
+        """The folder's run index, read on first use (``index``)."""
+        if self._index is None:
+            self._index = RunIndex(self.folder)
+        return self._index
 
     def _writing(self, what: str, write, *args, **kwargs):
         """``write(*args, **kwargs)``, an OSError of which (full disk, no permission) is a ResultsWriteError."""
@@ -194,7 +197,7 @@ class _Runner:
         self._writing(MANIFEST, write_json_atomic, path, manifest)
 
     def triage(self) -> list[PlannedRun]:
-        """Count the results that stand (read back whole: ``check_run``); return the runs to compute.
+        """Count the results that stand (the index, else read back whole: ``check_run``); return the runs to compute.
 
         Writes nothing (but for clearing a dead runner's lock on a finished run):
         its log events wait in ``notes`` until the backend is ready.
@@ -204,8 +207,8 @@ class _Runner:
         has_locks = (self.folder / LOCKS_DIR).is_dir()
         for planned in self.experiment.sweep.unique_runs:
             path = run_path(self.folder, planned.run_id)
-            self.seen[planned.run_id] = _signature(path)
-            status = check_run(path)
+            self.seen[planned.run_id] = file_signature(path)
+            status = self.index.status(planned.run_id, verify=True)  # the index, else the file read back whole
             if status is not None and status.get("status") == CORRUPT:
                 self.notes.append(("corrupt", {"run_id": planned.run_id, "coords": planned.coords,
                                                "reason": status[CORRUPT_KEY]}))
@@ -230,9 +233,9 @@ class _Runner:
         """A result that appeared since this sweep started (another runner's), or that stands anyway."""
         path = run_path(self.folder, planned.run_id)
         status = read_status(path)
-        if status is None or status.get("config_json") != planned.config.to_json():
+        if status is None or not same_config(status, planned.config.to_json()):
             return None
-        fresh = _signature(path) != self.seen.get(planned.run_id)  # written since triage: by another runner
+        fresh = file_signature(path) != self.seen.get(planned.run_id)  # written since triage: by another runner
         if fresh:  # unchanged since triage: triage's verdict (e.g. corrupt, or failed with retry_failed) stands
             return _outcome(planned, self.folder, status, by_other=True)
         return None
@@ -282,6 +285,8 @@ class _Runner:
             else:
                 path = run_path(self.folder, rid)
                 self._writing(path.name, write_run, ds, path)  # a full disk: no partial file, the sweep stops
+                self.index.record(rid, ds)  # after the rename: a kill -9 in between leaves a file to re-index
+                self._writing(INDEX, self.index.flush)
                 attrs = ds.attrs
                 event = "finish" if attrs.get("status") == "completed" else "fail"
                 self._writing("runlog.jsonl", self.log.append, event, run_id=rid, coords=planned.coords,
@@ -400,6 +405,7 @@ class _Runner:
                 self._writing(f"{self.folder}/", self.folder.mkdir, parents=True, exist_ok=True)
                 self.write_manifest()
                 self._flush_notes(best_effort=False)
+                self._writing(INDEX, self.index.flush)  # entries of files triage had to read
                 self._writing("runlog.jsonl", self.log.append, "sweep-start", experiment=self.experiment.name,
                               runs=n_runs, kept=kept, todo=len(todo), time=requested,  # backend-ready - this: startup
                               **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}))
@@ -414,6 +420,7 @@ class _Runner:
                         raise
                     self.progress.print(f"note: {err.reason}: sweep.json is not updated")  # read-only: keep it
                 self._flush_notes(best_effort=True)
+                self.index.try_flush()  # a read-only folder: the next reader reads the files again
             self.progress.print(f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
                                 f"({shape}) -> {self.folder}/; {kept} already there"
                                 + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
@@ -466,23 +473,26 @@ def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
 def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False) -> dict[str, dict]:
     """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
 
-    ``verify``: read every result's data back (``storage.check_run``), so that a
-    damaged or truncated file is "corrupt"; else attributes only (cheap), and a
-    file that cannot be opened counts as missing.
+    From the run index where it describes the files there (``index``), else from
+    the files, which are then indexed (best effort). ``verify``: a result not read
+    back whole before is read back now (``storage.check_run``), so that a damaged
+    or truncated file is "corrupt"; else attributes only, and a file that cannot
+    be opened counts as missing.
     """
     folder = Path(folder)
     locks_dir = folder / LOCKS_DIR
     locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
-    read = check_run if verify else read_status
+    claimed = {p.name[:-len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
+    index = RunIndex(folder)
     states = ("completed", "failed", CORRUPT) if verify else ("completed", "failed")
     out = {}
     for run in runs:
         rid = run["run_id"] if isinstance(run, dict) else run.run_id
-        status = read(run_path(folder, rid)) or {}
+        status = index.status(rid, verify=verify) or {}
         state = status.get("status") if status.get("status") in states else "missing"
-        holder = locks.is_locked(rid) if locks is not None else None
+        holder = locks.is_locked(rid) if rid in claimed else None  # one listing, not a lookup per run
         if state in ("missing", CORRUPT) and holder is not None:  # being computed (again)
             state = "running"
         out[rid] = {**status, "state": state, "holder": holder}
+    index.try_flush()
     return out
-

@@ -13,6 +13,7 @@ import errno
 import json
 import os
 import secrets
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -206,25 +207,55 @@ def check_run(path) -> dict | None:
     one variable at a time; files written before checksums (angio-sweep < 0.2)
     are only checked for readability.
     """
+    return inspect_run(path, verify=True, decode_cf=False)[0]
+
+
+def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.Dataset], object] | None = None):
+    """(status attributes, ``look(ds)``) of a result file opened once: (None, None) if it is absent.
+
+    ``verify``: read every variable back as ``check_run`` does (a file that
+    fails is ``{"status": "corrupt", ...}``, and ``look`` is not called); else
+    attributes only and an unreadable file is also "corrupt". ``look``: what
+    else a caller wants of the open dataset (the run index's description of it).
+    """
     path = Path(path)
     if not path.is_file():
-        return None
+        return None, None
+    seen = None
     try:
-        with xr.open_dataset(path, engine=ENGINE, decode_cf=False, cache=False) as ds:
+        with xr.open_dataset(path, engine=ENGINE, decode_cf=decode_cf, cache=False) as ds:
             status = {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
-            for name, var in ds.variables.items():
-                try:
-                    np.asarray(var.values)
-                except Exception as err:  # HDF5 reports a failed checksum as RuntimeError or OSError
-                    raise _Unreadable(f"variable {name!r} does not read back: a checksum mismatch or damaged data "
-                                      f"[{type(err).__name__}: {err}]") from err
+            if verify:
+                _read_every_variable(ds)
+            if "status" in status and look is not None:
+                seen = look(ds)
     except _Unreadable as err:
-        return {CORRUPT_KEY: str(err), "status": CORRUPT}
+        return {CORRUPT_KEY: str(err), "status": CORRUPT}, None
     except (OSError, RuntimeError, ValueError, KeyError) as err:
-        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]"}
+        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) "
+                                               f"[{type(err).__name__}: {err}]"}, None
     if "status" not in status:
-        return {"status": CORRUPT, CORRUPT_KEY: "no status attribute (not a run file of angio-sweep?)"}
-    return status
+        return {"status": CORRUPT, CORRUPT_KEY: "no status attribute (not a run file of angio-sweep?)"}, None
+    return status, seen
+
+
+def _read_every_variable(ds: xr.Dataset) -> None:
+    for name, var in ds.variables.items():
+        try:
+            np.asarray(var.values)
+        except Exception as err:  # HDF5 reports a failed checksum as RuntimeError or OSError
+            raise _Unreadable(f"variable {name!r} does not read back: a checksum mismatch or damaged data "
+                              f"[{type(err).__name__}: {err}]") from err
+
+
+def file_signature(path) -> tuple[int, int, int] | None:
+    """(inode, mtime_ns, size) of a file's current version, None if absent: a rename into place or a
+    rewrite changes it (the runner's "written meanwhile" test, the run index's "changed behind my back")."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
 
 
 CORRUPT_KEY = "corrupt_reason"
@@ -421,51 +452,125 @@ def axis_keys(manifest: dict) -> dict[str, tuple[str, ...]]:
     return {axis["name"]: tuple(axis["keys"]) for axis in manifest["axes"]}
 
 
-def sweep_points(folder, manifest: dict | None = None) -> xr.Dataset:
-    """Where every run of a sweep folder stands, over the sweep's dimensions: cheap (attributes only).
+def sweep_points(folder, manifest: dict | None = None, index=None) -> xr.Dataset:
+    """Where every run of a sweep folder stands, over the sweep's dimensions: cheap (the run index, else
+    attributes only).
 
     ``status`` (completed, failed, missing), ``failure_reason``, ``failure_step``,
     ``wall_time`` and ``run_id``, with the axis labels (and a points design's
     values) as coordinates; attrs ``sweep_experiment`` and ``sweep_dims``.
     """
+    from .index import RunIndex
+
     folder = Path(folder)
     manifest = manifest if manifest is not None else read_manifest(folder)
-    states = {tuple(run["index"]): read_status(run_path(folder, run["run_id"])) or {"status": "missing"}
-              for run in manifest["runs"]}
+    index = index if index is not None else RunIndex(folder)
+    states = {tuple(run["index"]): index.status(run["run_id"]) or {"status": "missing"} for run in manifest["runs"]}
+    index.try_flush()  # files it had to open are indexed for the next reader (a read-only folder: not)
     points = xr.Dataset(_sweep_variables(manifest, states)).assign_coords(_labels(manifest))
     points.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_dims": " ".join(manifest["dims"])})
     return points
 
 
 def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
-    """All runs of a sweep folder as one dataset over the sweep's dimensions (see ``api.open_sweep``)."""
+    """All runs of a sweep folder as one dataset over the sweep's dimensions (see ``api.open_sweep``).
+
+    Runs that share one layout (the run index says so) are stacked without being
+    opened: one run is opened as the template, and each run's data is a dask
+    block read from its file when computed, so opening costs neither time nor
+    memory per run. Runs of different layouts (a sweep over the grid or the end
+    time) are aligned by ``xarray.combine_nested`` over every file, opened lazily.
+    """
+    from .index import RunIndex
+
     folder = Path(folder)
     manifest = manifest if manifest is not None else read_manifest(folder)
-    dims, shape = manifest["dims"], tuple(manifest["shape"])
-    points = sweep_points(folder, manifest)
-    opened = {}
-    for run in manifest["runs"]:
-        index = tuple(run["index"])
-        if points["status"].values[index] == "completed":
-            opened[index] = xr.open_dataset(run_path(folder, run["run_id"]), engine=ENGINE, chunks={})
-    if opened:
-        template = next(iter(opened.values()))
-        filler = _placeholder(template)
-        runs = {tuple(r["index"]): opened[tuple(r["index"])] if tuple(r["index"]) in opened else filler
-                for r in manifest["runs"]}
-        if dims:
-            combined = xr.combine_nested(_nested(runs, shape), concat_dim=list(dims), data_vars="all",
-                                         coords="different", compat="equals", join="outer",
-                                         combine_attrs="drop_conflicts")  # variables keep units, long_name...
-            combined = combined.transpose(*dims, ...)
-        else:
-            combined = runs[()].copy()
-        combined.attrs = _common_attrs(list(opened.values()))
-    else:
+    dims = manifest["dims"]
+    index = RunIndex(folder)
+    points = sweep_points(folder, manifest, index)
+    completed = [(tuple(r["index"]), r["run_id"]) for r in manifest["runs"]
+                 if points["status"].values[tuple(r["index"])] == "completed"]
+    if not completed:
         combined = xr.Dataset()
+    else:
+        entries = [index.entry(rid) for _, rid in completed]
+        if all(e is not None for e in entries) and len({e["layout"] for e in entries}) == 1:
+            combined = _stacked(folder, manifest, completed, entries)
+        else:
+            combined = _aligned(folder, manifest, completed)
     for key in ("run_id", "sweep_dims", *(f"sweep_{d}" for d in dims)):
         combined.attrs.pop(key, None)
     combined = combined.assign(points.data_vars).assign_coords(points.coords)
     combined.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_folder": str(folder.resolve()),
                            "sweep_dims": " ".join(dims)})
     return combined
+
+
+def _aligned(folder: Path, manifest: dict, completed: list[tuple[tuple, str]]) -> xr.Dataset:
+    """Every completed run opened lazily and combined with alignment (runs of different layouts)."""
+    dims, shape = manifest["dims"], tuple(manifest["shape"])
+    opened = {index: xr.open_dataset(run_path(folder, rid), engine=ENGINE, chunks={}) for index, rid in completed}
+    template = next(iter(opened.values()))
+    filler = _placeholder(template)
+    runs = {tuple(r["index"]): opened.get(tuple(r["index"]), filler) for r in manifest["runs"]}
+    if dims:
+        combined = xr.combine_nested(_nested(runs, shape), concat_dim=list(dims), data_vars="all",
+                                     coords="different", compat="equals", join="outer",
+                                     combine_attrs="drop_conflicts")  # variables keep units, long_name...
+        combined = combined.transpose(*dims, ...)
+    else:
+        combined = runs[()].copy()
+    combined.attrs = _common_attrs(list(opened.values()))
+    return combined
+
+
+def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], entries: list[dict]) -> xr.Dataset:
+    """Completed runs of one layout stacked over the sweep's dimensions, each a dask block per variable
+    (and per netCDF chunk of it) read from its file on compute; failed and missing runs are fills."""
+    import dask.array as da
+
+    dims, shape = list(manifest["dims"]), tuple(manifest["shape"])
+    paths = {index: str(run_path(folder, rid)) for index, rid in completed}
+    with xr.open_dataset(paths[completed[0][0]], engine=ENGINE, chunks={}) as template:
+        coords = template.coords.to_dataset().load().coords
+        layout = {name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
+                  for name, var in template.data_vars.items()}
+        attrs = dict(template.attrs)
+    first = entries[0]["attrs"]
+    attrs = {k: v for k, v in attrs.items() if all(e["attrs"].get(k) == first.get(k) for e in entries)}
+    data_vars = {}
+    for name, (var_dims, var_shape, dtype, var_attrs, chunks) in layout.items():
+        graph, token = _block_graph(name, shape, paths, chunks, var_shape, dtype)
+        array = da.Array(graph, token, chunks=tuple((1,) * n for n in shape) + tuple(chunks), dtype=dtype)
+        data_vars[name] = ((*dims, *var_dims), array, var_attrs)
+    return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+
+def _block_graph(name: str, shape: tuple, paths: dict, chunks: tuple, var_shape: tuple, dtype):
+    """A dask graph of one variable over the sweep: block (sweep index, chunk index) -> its read (or fill)."""
+    import itertools
+
+    from dask.base import tokenize
+
+    token = f"sweep-{name}-" + tokenize(name, sorted(paths.items()), chunks)
+    fill = np.nan if dtype.kind == "f" else INTEGER_FILL
+    starts = [np.cumsum((0, *c[:-1])) for c in chunks]
+    graph = {}
+    for sweep_index in itertools.product(*(range(n) for n in shape)):
+        path = paths.get(sweep_index)
+        for block in itertools.product(*(range(len(c)) for c in chunks)):
+            region = tuple(slice(int(s[b]), int(s[b]) + c[b]) for s, c, b in zip(starts, chunks, block))
+            block_shape = (1,) * len(shape) + tuple(c[b] for c, b in zip(chunks, block))
+            graph[(token, *sweep_index, *block)] = (
+                (_read_block, path, name, region, block_shape) if path is not None
+                else (np.full, block_shape, fill, dtype))
+    return graph, token
+
+
+_READ_LOCK = threading.Lock()  # HDF5 is not thread-safe: dask's threads open and read one file at a time
+
+
+def _read_block(path: str, name: str, region: tuple, block_shape: tuple) -> np.ndarray:
+    """One chunk of one variable of one run file, as open_dataset decodes it."""
+    with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
+        return np.asarray(ds.variables[name][region].values).reshape(block_shape)

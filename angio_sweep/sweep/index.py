@@ -1,0 +1,202 @@
+"""The run index: ``index.jsonl`` beside the runs, so that status, resume and open_sweep need not open every file.
+
+One JSON line per indexed run file: its id, its stamp (mtime_ns and size,
+not the inode: a folder copied with its times, ``cp -a``, keeps its index), its status attributes, whether its data was
+read back whole (``verified``), and digests of its layout (variables, shapes,
+coordinates) and of each attribute (what ``open_sweep`` needs to combine runs
+without opening them). The runner appends a run's line right after renaming
+its file into place; a reader that had to open a file the index did not cover
+appends one too (best effort: a read-only folder keeps working, only slower).
+
+The run files stay the source of truth. An entry counts only while its
+stamp matches the file, so a file replaced, rewritten, truncated or
+deleted behind the index's back is opened again; a missing, cut or garbled
+index costs reading the files again, never a wrong answer. That is why
+appends need no fsync and no lock: each line is one ``write`` on an O_APPEND
+descriptor (whole among concurrent runners, like the run log); kill -9 between
+a file's rename and its line leaves a file without an entry, which the next
+reader indexes. Superseded lines are compacted away (``write_atomic``) when
+they outnumber the live ones; a line another runner appends during the
+compaction may be lost, and is rebuilt the same way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import secrets
+from pathlib import Path
+
+import numpy as np
+
+from .storage import CORRUPT, STATUS_ATTRS, file_signature, inspect_run, run_path, write_atomic
+
+INDEX = "index.jsonl"
+INDEX_VERSION = 1
+COMPACT_SLACK = 64  # compact once dead lines exceed the live ones by this many
+
+# what an entry keeps of the status attributes (config_json only as its digest: it is long)
+ENTRY_STATUS = tuple(k for k in STATUS_ATTRS if k != "config_json")
+
+
+def _plain(value):
+    """An attribute or coordinate value as the JSON netCDF gives back: 1-element arrays are scalars, bools ints."""
+    arr = np.asarray(value)
+    if arr.dtype.kind in "USO":
+        items = [str(v) for v in arr.ravel()]
+        return items[0] if arr.ndim == 0 or arr.size == 1 else items
+    if arr.dtype.kind == "b":
+        arr = arr.astype(np.int64)
+    return arr.item() if arr.size == 1 else arr.tolist()
+
+
+def digest(value) -> str:
+    """A short digest of a value, equal for a value in memory and the same value read back from a run file."""
+    text = json.dumps(_plain(value), sort_keys=True, default=str)
+    return hashlib.blake2b(text.encode(), digest_size=8).hexdigest()
+
+
+def layout_digest(ds) -> str:
+    """Variables (names, dims, shape, kind, attributes) and coordinate values: equal digests mean runs
+    that stack into a sweep with no alignment (``storage.open_sweep_folder``'s fast path)."""
+    parts = []
+    for name in sorted(ds.variables):
+        var = ds.variables[name]
+        kind = "str" if var.dtype.kind in "USO" else var.dtype.str
+        part = [name, name in ds.coords, list(var.dims), list(var.shape), kind,
+                {k: digest(v) for k, v in sorted(var.attrs.items())}]
+        if name in ds.coords:
+            part.append(digest(var.values))
+        parts.append(part)
+    return hashlib.blake2b(json.dumps(parts).encode(), digest_size=8).hexdigest()
+
+
+def attr_digest(value) -> str:
+    """``digest``, but unique for a value holding NaN: it equals nothing, not even itself, as in
+    ``storage._common_attrs`` (an attribute like failure_time = NaN is common to no two runs)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind == "f" and np.isnan(arr).any():
+        return "nan-" + secrets.token_hex(8)
+    return digest(value)
+
+
+def describe(ds) -> dict:
+    """What an entry records of a run's dataset (in memory as written, or as read back: the same)."""
+    return {"status": {k: _plain(ds.attrs[k]) for k in ENTRY_STATUS if k in ds.attrs},
+            "layout": layout_digest(ds), "attrs": {k: attr_digest(v) for k, v in ds.attrs.items()}}
+
+
+def same_config(status: dict, config_json: str) -> bool:
+    """Whether a status (a file's attributes or an index entry's) is of this configuration."""
+    if "config_json" in status:
+        return status["config_json"] == config_json
+    return status.get("config_digest") == digest(config_json)
+
+
+def _entry_status(entry: dict) -> dict:
+    return {**entry["status"], "config_digest": entry["attrs"].get("config_json")}
+
+
+class RunIndex:
+    """A folder's index, read once; ``status`` answers from it or from the file, ``flush`` appends new entries."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.path = self.folder / INDEX
+        self.entries: dict[str, dict] = {}
+        self.lines = 0
+        self.pending: list[dict] = []
+        self._read()
+
+    def _read(self) -> None:
+        try:
+            text = self.path.read_text(encoding="utf-8", errors="replace")
+        except FileNotFoundError:
+            return
+        except OSError:  # unreadable: as good as absent, the files answer
+            return
+        for line in text.splitlines():
+            self.lines += 1
+            with contextlib.suppress(ValueError, TypeError, KeyError):
+                entry = json.loads(line)
+                if entry["v"] == INDEX_VERSION and isinstance(entry["run_id"], str):
+                    entry["sig"] = tuple(entry["sig"])
+                    self.entries[entry["run_id"]] = entry  # the last line of a run wins
+
+    def entry(self, rid: str) -> dict | None:
+        """The run's entry if it describes the file there now (same mtime and size), else None."""
+        entry = self.entries.get(rid)
+        if entry is None or entry["sig"] != _stamp(run_path(self.folder, rid)):
+            return None
+        return entry
+
+    def status(self, rid: str, verify: bool = False) -> dict | None:
+        """A run's status: from its entry if current (and, with ``verify``, read back whole when indexed),
+        else from its file (``storage.inspect_run``; the file is then indexed). None: no file."""
+        entry = self.entry(rid)
+        if entry is not None and (entry["verified"] or not verify):
+            return _entry_status(entry)
+        path = run_path(self.folder, rid)
+        signature = _stamp(path)
+        status, described = inspect_run(path, verify=verify, look=describe)
+        if described is not None and signature == _stamp(path):  # not replaced while being read
+            self._add(rid, signature, described, verified=verify)
+        elif status is not None and status.get("status") == CORRUPT:
+            self.entries.pop(rid, None)
+        return status
+
+    def record(self, rid: str, ds) -> dict:
+        """The entry of a run file just written from ``ds`` (its data is as in memory: verified)."""
+        return self._add(rid, _stamp(run_path(self.folder, rid)), describe(ds), verified=True)
+
+    def _add(self, rid: str, signature, described: dict, verified: bool) -> dict:
+        entry = {"v": INDEX_VERSION, "run_id": rid, "sig": signature, "verified": verified, **described}
+        self.entries[rid] = entry
+        self.pending.append(entry)
+        return entry
+
+    def flush(self) -> None:
+        """Append the new entries (one write); compact instead when dead lines outnumber the live ones.
+
+        Raises the OSError of a failed write (the caller decides whether that matters)."""
+        if not self.pending:
+            return
+        if self.lines + len(self.pending) > 2 * len(self.entries) + COMPACT_SLACK:
+            self.compact()
+            return
+        data = "".join(_line(e) for e in self.pending).encode()
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, data)
+        finally:
+            os.close(fd)
+        self.lines += len(self.pending)
+        self.pending.clear()
+
+    def try_flush(self) -> None:
+        """``flush`` for readers: a folder they cannot write to keeps working (without an index)."""
+        with contextlib.suppress(OSError):
+            self.flush()
+
+    def compact(self) -> None:
+        """Rewrite the index with the entries that still describe their files (atomically)."""
+        live = [e for rid, e in self.entries.items() if self.entry(rid) is not None]
+
+        def dump(tmp: Path) -> None:
+            tmp.write_text("".join(_line(e) for e in live), encoding="utf-8")
+
+        write_atomic(self.path, dump, durable=False)  # a cache: a crash loses at most work, never truth
+        self.lines = len(live)
+        self.pending.clear()
+
+
+def _stamp(path) -> tuple[int, int] | None:
+    """(mtime_ns, size) of a run file, None if absent: what tells the version an entry describes."""
+    signature = file_signature(path)
+    return None if signature is None else signature[1:]
+
+
+def _line(entry: dict) -> str:
+    return json.dumps({**entry, "sig": list(entry["sig"])}, separators=(",", ":"), default=str) + "\n"
