@@ -411,16 +411,25 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _status_arguments(parser: argparse.ArgumentParser) -> None:
+    _folder_argument(parser)
+    parser.add_argument("--verify", action="store_true",
+                        help="read every result file back whole, even those the run index has (a damage that kept "
+                             "a file's size and mtime)")
+
+
 @subcommand("status", "Show the state of a sweep's results folder: runs completed, failed (with their reasons), "
             "running (claimed by a live runner), missing and corrupt (a result file whose data does not read back: "
-            "every file is read once), and files that belong to no run of the sweep.",
-            _folder_argument)
+            "each file is read once, then answered from the run index while its size and mtime stay; --verify "
+            "reads them all again), and files that belong to no run of the sweep.",
+            _status_arguments)
 def _cmd_status(args: argparse.Namespace) -> int:
     from ..sweep.runlog import read_log
     from ..sweep.runner import sweep_states
 
     folder, manifest = _sweep_folder(args)
-    states = sweep_states(folder, manifest["runs"], verify=True)  # reads every result back: finds damaged files
+    # every result read back once (damaged files are found), then from the index while unchanged
+    states = sweep_states(folder, manifest["runs"], verify=True, reread=args.verify)
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
@@ -523,6 +532,10 @@ _DELEGATES = (
      "Benchmark the simulator: the tumour scene to t = 30 with this project's stepper beside py-pde's explicit "
      "Euler (extrapolated from a short run), compile times, second-run overhead, the M = 0 model; or "
      "(--reductions T) the time and error of each reduction."),
+    ("bench-scale", "angio_sweep.bench.scale", "command",
+     "Benchmark the orchestration on a design of thousands of tiny runs (--runs, default 5000): runner overhead "
+     "per run, serial run, re-run, status and open_sweep (time and memory), each beside its goal and beside the "
+     "code path without the run index."),
     ("claims", "angio_sweep.analysis.claims", "command",
      "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers."),
     ("plot", "angio_sweep.plotting.folder", "plot_command",

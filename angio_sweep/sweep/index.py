@@ -31,10 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .storage import CORRUPT, STATUS_ATTRS, file_signature, inspect_run, run_path, write_atomic
+from .storage import (CORRUPT, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path,
+                      write_atomic)
 
 INDEX = "index.jsonl"
 INDEX_VERSION = 1
+ENABLED = True  # False: read every file as before the index (the benchmark's baseline in the same process)
 COMPACT_SLACK = 64  # compact once dead lines exceed the live ones by this many
 
 # what an entry keeps of the status attributes (config_json only as its digest: it is long)
@@ -43,6 +45,10 @@ ENTRY_STATUS = tuple(k for k in STATUS_ATTRS if k != "config_json")
 
 def _plain(value):
     """An attribute or coordinate value as the JSON netCDF gives back: 1-element arrays are scalars, bools ints."""
+    if isinstance(value, str) or (isinstance(value, (int, float)) and not isinstance(value, bool)):
+        return value  # most attributes: no numpy on the runner's path
+    if isinstance(value, np.generic) and value.dtype.kind in "iuf":
+        return value.item()
     arr = np.asarray(value)
     if arr.dtype.kind in "USO":
         items = [str(v) for v in arr.ravel()]
@@ -76,6 +82,8 @@ def layout_digest(ds) -> str:
 def attr_digest(value) -> str:
     """``digest``, but unique for a value holding NaN: it equals nothing, not even itself, as in
     ``storage._common_attrs`` (an attribute like failure_time = NaN is common to no two runs)."""
+    if isinstance(value, str):
+        return digest(value)
     arr = np.asarray(value)
     if arr.dtype.kind == "f" and np.isnan(arr).any():
         return "nan-" + secrets.token_hex(8)
@@ -108,7 +116,9 @@ class RunIndex:
         self.entries: dict[str, dict] = {}
         self.lines = 0
         self.pending: list[dict] = []
-        self._read()
+        self.enabled = ENABLED
+        if self.enabled:
+            self._read()
 
     def _read(self) -> None:
         try:
@@ -135,10 +145,12 @@ class RunIndex:
     def status(self, rid: str, verify: bool = False) -> dict | None:
         """A run's status: from its entry if current (and, with ``verify``, read back whole when indexed),
         else from its file (``storage.inspect_run``; the file is then indexed). None: no file."""
+        path = run_path(self.folder, rid)
+        if not self.enabled:
+            return check_run(path) if verify else read_status(path)
         entry = self.entry(rid)
         if entry is not None and (entry["verified"] or not verify):
             return _entry_status(entry)
-        path = run_path(self.folder, rid)
         signature = _stamp(path)
         status, described = inspect_run(path, verify=verify, look=describe)
         if described is not None and signature == _stamp(path):  # not replaced while being read
@@ -161,7 +173,8 @@ class RunIndex:
         """Append the new entries (one write); compact instead when dead lines outnumber the live ones.
 
         Raises the OSError of a failed write (the caller decides whether that matters)."""
-        if not self.pending:
+        if not self.pending or not self.enabled:
+            self.pending.clear()
             return
         if self.lines + len(self.pending) > 2 * len(self.entries) + COMPACT_SLACK:
             self.compact()

@@ -76,8 +76,8 @@ class RunLocks:
             return False
         try:
             record = {"host": HOST, "pid": os.getpid(), "token": self.token, "runner": self.runner, "time": utc_now()}
-            os.write(fd, json.dumps(record).encode())
-            os.fsync(fd)
+            os.write(fd, json.dumps(record).encode())  # no fsync: other runners read it from the page cache (or,
+            # over NFS, after close); a lock a host crash empties is stale after BREAK_STALE_AFTER
         finally:
             os.close(fd)
         with self._lock:

@@ -1,4 +1,4 @@
-"""The run log: ``runlog.jsonl`` in a results folder, one JSON line per event, fsynced.
+"""The run log: ``runlog.jsonl`` in a results folder, one JSON line per event, fsynced (but for "start").
 
 Events: sweep-start / sweep-end / sweep-interrupted, backend-ready, start, finish
 (completed), fail (the model failed: recorded in the run file), error (nothing
@@ -33,13 +33,15 @@ class RunLog:
         self.path = Path(folder) / RUN_LOG
         self.runner = runner
 
-    def append(self, event: str, **fields) -> None:
+    def append(self, event: str, *, durable: bool = True, **fields) -> None:
+        """Append one event; ``durable`` False: no fsync (a line whose loss in a host crash changes nothing)."""
         record = {"time": utc_now(), "event": event, "runner": self.runner, "host": HOST, "pid": os.getpid(), **fields}
         line = (json.dumps(record, default=str) + "\n").encode()
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
             os.write(fd, line)
-            os.fsync(fd)
+            if durable:
+                os.fsync(fd)
         finally:
             os.close(fd)
 

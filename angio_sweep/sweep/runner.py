@@ -302,7 +302,9 @@ class _Runner:
     def _submit(self, backend, planned: PlannedRun, in_flight: dict) -> None:
         attrs = sweep_attrs(self.experiment, planned)
         task = Task(planned, attrs, time.time())
-        self._writing("runlog.jsonl", self.log.append, "start", run_id=planned.run_id, coords=planned.coords)
+        # not fsynced: a start line lost in a host crash is a run not started, which resume computes anyway
+        self._writing("runlog.jsonl", self.log.append, "start", durable=False, run_id=planned.run_id,
+                      coords=planned.coords)
         self.progress.started(planned.run_id, planned.label, planned.config.time.steps, planned.config.time.dt)
         in_flight[backend.submit(task)] = task
 
@@ -470,20 +472,23 @@ def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
 # --- what a folder holds -------------------------------------------------------------------
 
 
-def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False) -> dict[str, dict]:
+def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False,
+                 reread: bool = False) -> dict[str, dict]:
     """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
 
     From the run index where it describes the files there (``index``), else from
     the files, which are then indexed (best effort). ``verify``: a result not read
     back whole before is read back now (``storage.check_run``), so that a damaged
     or truncated file is "corrupt"; else attributes only, and a file that cannot
-    be opened counts as missing.
+    be opened counts as missing. ``reread``: ignore the index (every file read again, then re-indexed).
     """
     folder = Path(folder)
     locks_dir = folder / LOCKS_DIR
     locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
     claimed = {p.name[:-len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
     index = RunIndex(folder)
+    if reread:
+        index.entries.clear()
     states = ("completed", "failed", CORRUPT) if verify else ("completed", "failed")
     out = {}
     for run in runs:

@@ -19,6 +19,7 @@ import xarray as xr
 
 from angio_sweep.model import simulate
 from angio_sweep.api import open_sweep
+from angio_sweep.sweep.index import INDEX, RunIndex
 from angio_sweep.sweep.locks import LOCKS_DIR, RunLocks, pid_alive
 from angio_sweep.sweep.runlog import RunLog, read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
@@ -230,6 +231,10 @@ def _kill_and_resume(tmp_path: Path, *extra) -> None:
     assert set(starts(folder)) == {name[:-3] for name in after} and len(after) == 8
     assert not [p for p in folder.iterdir() if p.name.startswith(".") and p.name != LOCKS_DIR]  # no temporaries
     assert not list((folder / LOCKS_DIR).iterdir())
+    index = RunIndex(folder)  # every result indexed, the killed runner's included, and as its file says
+    for name in after:
+        entry = index.entry(name[:-3])
+        assert entry is not None and entry["status"]["status"] == read_status(folder / name)["status"]
 
     reference = run_sweep(load_experiment(path), quiet(out_dir=tmp_path / "reference", mode="serial"))
     assert sorted(p.name for p in (tmp_path / "reference").glob("*.nc")) == sorted(after)
@@ -358,8 +363,11 @@ def test_two_runners_on_one_folder_compute_each_run_once(tmp_path):
     assert len(counts) == 16 and set(counts.values()) == {1}
     runners = {e["runner"] for e in read_log(folder) if e["event"] == "start"}
     assert len(runners) == 2  # both did some of the work
+    index = RunIndex(folder)  # both appended to one index: an entry per file, none lost or cut
+    assert {json.loads(line)["run_id"] for line in (folder / INDEX).read_text().splitlines()} == set(counts)
     for nc in folder.glob("*.nc"):
         assert read_status(nc)["status"] == "completed"
+        assert index.entry(nc.stem)["status"]["wall_time"] == read_status(nc)["wall_time"]
         read_run(nc)
     ds = open_sweep(folder)
     assert bool((ds.status == "completed").all())

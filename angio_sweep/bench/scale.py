@@ -1,0 +1,200 @@
+"""``angio-sweep bench-scale``: what the orchestration costs on a design of thousands of tiny runs.
+
+Builds a sweep of ``--runs`` tiny runs (the tumour scene on 16 x 16 for 10
+steps: the compute is milliseconds, so what is measured is the runner, the
+index and the readers), all computed for real by the serial runner, and prints
+each figure beside its goal (issue 12, item 5) and beside the old code path:
+
+* runner overhead per run: wall time minus the ``wall_time`` each run's
+  ``simulate.run`` reports, on the first ``--real`` runs (their own folder);
+* serial run of the whole design, and re-running it once complete;
+* ``status`` (in this process, the whole command);
+* ``open_sweep`` in a fresh process: seconds and the growth of its peak RSS
+  over the imports (so that memory per run shows), at ``--real`` and at
+  ``--runs`` runs: a figure that does not grow with the runs is the goal;
+* the baseline: ``status``, re-run and ``open_sweep`` with the run index
+  disabled (``index.ENABLED = False``: every file is read, as before the
+  index), on the ``--real``-run folder, since at thousands of runs it takes
+  minutes and gigabytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .sweep import _load
+
+TINY = """\
+[experiment]
+name = "scale"
+description = "bench-scale: tiny runs, so that the orchestration is what costs"
+scene = "tumour"
+[grid]
+shape = [16, 16]
+[time]
+t_end = 0.02
+dt = 0.002
+[output]
+field_interval = 0.01
+cell_interval = 0.01
+[sweep]
+replicates = {runs}
+"""
+
+GOALS = {"overhead": 5e-3, "status": 2.0, "open": 5.0}
+# measured on main before the index (issue 12, item 5): 500 tiny runs on 2 cores
+ISSUE_500 = {"serial": 11.6, "overhead": 20e-3, "status": 4.9, "open": 12.7, "open_rss": 0.6e9, "rerun": 5.0}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--runs", type=int, default=5000, help="runs in the design (default: 5000)")
+    parser.add_argument("--real", type=int, default=500,
+                        help="runs of the overhead measurement and of the baseline (default: 500)")
+    parser.add_argument("--out", type=Path, help="keep the folders here (default: a temporary folder, removed)")
+
+
+def _experiment(root: Path, runs: int):
+    from ..config.experiment import load_experiment
+
+    path = root / f"scale-{runs}.toml"
+    path.write_text(TINY.format(runs=runs))
+    return load_experiment(path)
+
+
+def _sweep(experiment, folder: Path) -> tuple[float, float, int, float]:
+    """(wall seconds, seconds inside simulate.run, runs computed, CPU seconds outside the runs' compute)
+    of a serial sweep into ``folder``. The CPU figure is what a loaded machine does not inflate: wall time
+    waits for a core whenever other processes hold both."""
+    from ..sweep.runner import SweepOptions, run_sweep
+    from ..sweep.storage import read_status
+
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    computed = [o for o in result.outcomes if not o.skipped]
+    bad = [o for o in result.outcomes if o.status != "completed"]
+    if bad:
+        print(f"  warning: {len(bad)} runs did not complete, e.g. {bad[0].failure_reason}")
+    compute_cpu = sum(float((read_status(o.path) or {}).get("cpu_time", 0.0)) for o in computed)
+    return wall, sum(o.wall_time for o in computed), len(computed), cpu - compute_cpu
+
+
+def _status(folder: Path) -> float:
+    from ..cli.main import main as cli
+
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = cli(["status", str(folder)])
+    if code != 0:
+        raise RuntimeError(f"angio-sweep status {folder} exited with {code}")
+    return time.perf_counter() - t0
+
+
+def _open_probe(folder: Path, index: bool) -> dict:
+    """open_sweep in a fresh process: seconds, resident memory after the imports and after opening."""
+    script = ("import json, resource, sys, time\n"
+              "from angio_sweep.sweep import index\n"
+              "import angio_sweep.api as api, dask.array, xarray\n"
+              f"index.ENABLED = {index!r}\n"
+              "rss = lambda: int(open('/proc/self/statm').read().split()[1]) * resource.getpagesize()\n"
+              "before = rss(); t0 = time.perf_counter()\n"
+              f"ds = api.open_sweep({str(folder)!r})\n"
+              "seconds = time.perf_counter() - t0\n"
+              "print(json.dumps({'seconds': seconds, 'before': before, 'after': rss(), 'runs': int(ds.run_id.size)}))\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(Path(__file__).resolve().parents[2]),
+                                                                       os.environ.get("PYTHONPATH")]))}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"open_sweep probe failed: {done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _disabled_index():
+    from ..sweep import index
+
+    @contextlib.contextmanager
+    def disabled():
+        index.ENABLED = False
+        try:
+            yield
+        finally:
+            index.ENABLED = True
+
+    return disabled()
+
+
+def _row(what: str, value: str, goal: str, baseline: str) -> None:
+    print(f"  {what:<34} {value:>14}   goal {goal:<12} baseline {baseline}")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.real < 2 or args.runs < args.real:
+        raise ValueError("need 2 <= --real <= --runs")
+    with tempfile.TemporaryDirectory(prefix="angio-scale-") as tmp:
+        root = Path(args.out) if args.out else Path(tmp)
+        root.mkdir(parents=True, exist_ok=True)
+        small, big = _experiment(root, args.real), _experiment(root, args.runs)
+        print(f"bench-scale: {args.runs} runs of the tumour scene on {big.runs[0].grid.shape}, "
+              f"{big.runs[0].time.steps} steps each; overhead and baseline on {args.real} runs; "
+              f"{os.cpu_count()} cores, load average {_load()} before")
+        _sweep(_experiment(root, 1), root / "warm-up")  # numba's compilation (or cache loading): not the runner's
+
+        wall, compute, n, cpu_outside = _sweep(small, root / "real")
+        overhead = (wall - compute) / n
+        with _disabled_index():
+            rerun_old = _sweep(small, root / "real")[0]
+            status_old = _status(root / "real")
+        open_old = _open_probe(root / "real", index=False)
+        rerun_small = _sweep(small, root / "real")[0]
+        status_small = _status(root / "real")
+        open_small = _open_probe(root / "real", index=True)
+
+        big_wall, big_compute, big_n, big_cpu_outside = _sweep(big, root / "design")
+        rerun = _sweep(big, root / "design")[0]
+        status = _status(root / "design")
+        opened = _open_probe(root / "design", index=True)
+        print(f"  (issue 12's figures on main, 500 runs: serial {ISSUE_500['serial']} s, "
+              f"{ISSUE_500['overhead'] * 1e3:.0f} ms/run overhead, status {ISSUE_500['status']} s, "
+              f"open_sweep {ISSUE_500['open']} s and {ISSUE_500['open_rss'] / 1e9:.1f} GB, "
+              f"re-run {ISSUE_500['rerun']} s)")
+        r, N = args.real, args.runs
+        _row(f"runner overhead per run ({r})", f"{overhead * 1e3:.1f} ms", "<= 5 ms",
+             f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
+        _row(f"  of which CPU ({r})", f"{cpu_outside / n * 1e3:.1f} ms", "-", "")
+        _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{ISSUE_500['serial']} s (issue, main, 500)")
+        _row(f"serial run ({N}, {big_n} computed)", f"{big_wall:.1f} s",
+             "-", f"{(big_wall - big_compute) / max(big_n, 1) * 1e3:.1f} ms/run overhead "
+             f"({big_cpu_outside / max(big_n, 1) * 1e3:.1f} ms CPU)")
+        _row(f"re-run complete ({r})", f"{rerun_small:.2f} s", "-", f"{rerun_old:.2f} s (no index, {r})")
+        _row(f"re-run complete ({N})", f"{rerun:.2f} s", "-", "")
+        _row(f"status ({r})", f"{status_small:.2f} s", "-", f"{status_old:.2f} s (no index, {r})")
+        _row(f"status ({N})", f"{status:.2f} s", "<= 2 s", "")
+        _row(f"open_sweep ({r})", f"{open_small['seconds']:.2f} s", "-",
+             f"{open_old['seconds']:.2f} s (no index, {r})")
+        _row(f"open_sweep ({N})", f"{opened['seconds']:.2f} s", "<= 5 s", "")
+        for label, probe in ((f"open_sweep RSS growth ({r})", open_small), (f"open_sweep RSS growth ({N})", opened)):
+            base = f"{(open_old['after'] - open_old['before']) / 1e6:.0f} MB (no index, {r})" if str(r) in label \
+                else ""
+            _row(label, f"{(probe['after'] - probe['before']) / 1e6:.0f} MB", "flat in runs", base)
+        print(f"  resident memory of the open_sweep process ({N}): {opened['after'] / 1e6:.0f} MB "
+              f"({opened['before'] / 1e6:.0f} MB after the imports); load average {_load()} after")
+    return 0
+
+
+def command(args: argparse.Namespace) -> int:
+    return main(args)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    raise SystemExit(main(parser.parse_args()))
