@@ -79,7 +79,10 @@ def open_sweep(target, out_dir=None):
     CF-1.10 layout, see ``model.dataset``); the sweep coordinates carry a
     long_name (a parameter's description from ``model.params``, "VEGF profile",
     "random seed", ...) and units. Which runs count as completed is read from
-    the files' attributes (cheap); their data is checksummed, so a damaged file
+    the run index (``index.jsonl``, where it matches the files' size and mtime)
+    or else from the files' attributes (cheap); runs of one layout are not even
+    opened until their data is computed (``storage.open_sweep_folder``), so
+    opening costs about the same at 50 or 5,000 runs. Their data is checksummed, so a damaged file
     raises when its data is read instead of giving wrong numbers:
     ``angio-sweep status`` reads every file and names the corrupt ones, and
     ``angio-sweep run`` computes them again.

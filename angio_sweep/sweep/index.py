@@ -27,6 +27,7 @@ import hashlib
 import json
 import os
 import secrets
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,7 @@ INDEX = "index.jsonl"
 INDEX_VERSION = 1
 ENABLED = True  # False: read every file as before the index (the benchmark's baseline in the same process)
 COMPACT_SLACK = 64  # compact once dead lines exceed the live ones by this many
+STALE_TEMPORARY = 60.0  # seconds: an older temporary of a compaction is a killed writer's
 
 # what an entry keeps of the status attributes (config_json only as its digest: it is long)
 ENTRY_STATUS = tuple(k for k in STATUS_ATTRS if k != "config_json")
@@ -196,6 +198,10 @@ class RunIndex:
     def compact(self) -> None:
         """Rewrite the index with the entries that still describe their files (atomically)."""
         live = [e for rid, e in self.entries.items() if self.entry(rid) is not None]
+        for tmp in self.folder.glob(f".{INDEX}.tmp-*"):  # a compaction killed mid-way (a live one takes ms)
+            with contextlib.suppress(OSError):
+                if time.time() - tmp.stat().st_mtime > STALE_TEMPORARY:
+                    tmp.unlink()
 
         def dump(tmp: Path) -> None:
             tmp.write_text("".join(_line(e) for e in live), encoding="utf-8")
