@@ -133,58 +133,56 @@ def _disabled_index():
 
 
 def _row(what: str, value: str, goal: str, baseline: str) -> None:
-    print(f"  {what:<34} {value:>14}   goal {goal:<12} baseline {baseline}")
+    print(f"  {what:<34} {value:>14}   goal {goal:<12} baseline {baseline}", flush=True)
+
+
+def _rss_growth(probe: dict) -> str:
+    return f"{(probe['after'] - probe['before']) / 1e6:.0f} MB"
 
 
 def main(args: argparse.Namespace) -> int:
+    """Each figure is printed as soon as it is measured (at thousands of runs on a busy machine this takes long)."""
     if args.real < 2 or args.runs < args.real:
         raise ValueError("need 2 <= --real <= --runs")
     with tempfile.TemporaryDirectory(prefix="angio-scale-") as tmp:
         root = Path(args.out) if args.out else Path(tmp)
         root.mkdir(parents=True, exist_ok=True)
         small, big = _experiment(root, args.real), _experiment(root, args.runs)
-        print(f"bench-scale: {args.runs} runs of the tumour scene on {big.runs[0].grid.shape}, "
-              f"{big.runs[0].time.steps} steps each; overhead and baseline on {args.real} runs; "
-              f"{os.cpu_count()} cores, load average {_load()} before")
+        r, N = args.real, args.runs
+        print(f"bench-scale: {N} runs of the tumour scene on {big.runs[0].grid.shape}, "
+              f"{big.runs[0].time.steps} steps each; overhead and baseline on {r} runs; "
+              f"{os.cpu_count()} cores, load average {_load()} before", flush=True)
+        print(f"  (issue 12's figures on main, 500 runs: serial {ISSUE_500['serial']} s, "
+              f"{ISSUE_500['overhead'] * 1e3:.0f} ms/run overhead, status {ISSUE_500['status']} s, "
+              f"open_sweep {ISSUE_500['open']} s and {ISSUE_500['open_rss'] / 1e9:.1f} GB, "
+              f"re-run {ISSUE_500['rerun']} s)", flush=True)
         _sweep(_experiment(root, 1), root / "warm-up")  # numba's compilation (or cache loading): not the runner's
 
         wall, compute, n, cpu_outside = _sweep(small, root / "real")
-        overhead = (wall - compute) / n
+        _row(f"runner overhead per run ({r})", f"{(wall - compute) / n * 1e3:.1f} ms", "<= 5 ms",
+             f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
+        _row(f"  of which CPU ({r})", f"{cpu_outside / n * 1e3:.1f} ms", "-", "")
+        _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{ISSUE_500['serial']} s (issue, main, 500)")
         with _disabled_index():
             rerun_old = _sweep(small, root / "real")[0]
             status_old = _status(root / "real")
         open_old = _open_probe(root / "real", index=False)
-        rerun_small = _sweep(small, root / "real")[0]
-        status_small = _status(root / "real")
-        open_small = _open_probe(root / "real", index=True)
+        _row(f"re-run complete ({r})", f"{_sweep(small, root / 'real')[0]:.2f} s", "-",
+             f"{rerun_old:.2f} s (no index, {r})")
+        _row(f"status ({r})", f"{_status(root / 'real'):.2f} s", "-", f"{status_old:.2f} s (no index, {r})")
+        opened = _open_probe(root / "real", index=True)
+        _row(f"open_sweep ({r})", f"{opened['seconds']:.2f} s", "-", f"{open_old['seconds']:.2f} s (no index, {r})")
+        _row(f"open_sweep RSS growth ({r})", _rss_growth(opened), "flat in runs", f"{_rss_growth(open_old)} (no index, {r})")
 
         big_wall, big_compute, big_n, big_cpu_outside = _sweep(big, root / "design")
-        rerun = _sweep(big, root / "design")[0]
-        status = _status(root / "design")
-        opened = _open_probe(root / "design", index=True)
-        print(f"  (issue 12's figures on main, 500 runs: serial {ISSUE_500['serial']} s, "
-              f"{ISSUE_500['overhead'] * 1e3:.0f} ms/run overhead, status {ISSUE_500['status']} s, "
-              f"open_sweep {ISSUE_500['open']} s and {ISSUE_500['open_rss'] / 1e9:.1f} GB, "
-              f"re-run {ISSUE_500['rerun']} s)")
-        r, N = args.real, args.runs
-        _row(f"runner overhead per run ({r})", f"{overhead * 1e3:.1f} ms", "<= 5 ms",
-             f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
-        _row(f"  of which CPU ({r})", f"{cpu_outside / n * 1e3:.1f} ms", "-", "")
-        _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{ISSUE_500['serial']} s (issue, main, 500)")
-        _row(f"serial run ({N}, {big_n} computed)", f"{big_wall:.1f} s",
-             "-", f"{(big_wall - big_compute) / max(big_n, 1) * 1e3:.1f} ms/run overhead "
+        _row(f"serial run ({N}, {big_n} computed)", f"{big_wall:.1f} s", "-",
+             f"{(big_wall - big_compute) / max(big_n, 1) * 1e3:.1f} ms/run overhead "
              f"({big_cpu_outside / max(big_n, 1) * 1e3:.1f} ms CPU)")
-        _row(f"re-run complete ({r})", f"{rerun_small:.2f} s", "-", f"{rerun_old:.2f} s (no index, {r})")
-        _row(f"re-run complete ({N})", f"{rerun:.2f} s", "-", "")
-        _row(f"status ({r})", f"{status_small:.2f} s", "-", f"{status_old:.2f} s (no index, {r})")
-        _row(f"status ({N})", f"{status:.2f} s", "<= 2 s", "")
-        _row(f"open_sweep ({r})", f"{open_small['seconds']:.2f} s", "-",
-             f"{open_old['seconds']:.2f} s (no index, {r})")
+        _row(f"re-run complete ({N})", f"{_sweep(big, root / 'design')[0]:.2f} s", "-", "")
+        _row(f"status ({N})", f"{_status(root / 'design'):.2f} s", "<= 2 s", "")
+        opened = _open_probe(root / "design", index=True)
         _row(f"open_sweep ({N})", f"{opened['seconds']:.2f} s", "<= 5 s", "")
-        for label, probe in ((f"open_sweep RSS growth ({r})", open_small), (f"open_sweep RSS growth ({N})", opened)):
-            base = f"{(open_old['after'] - open_old['before']) / 1e6:.0f} MB (no index, {r})" if str(r) in label \
-                else ""
-            _row(label, f"{(probe['after'] - probe['before']) / 1e6:.0f} MB", "flat in runs", base)
+        _row(f"open_sweep RSS growth ({N})", _rss_growth(opened), "flat in runs", "")
         print(f"  resident memory of the open_sweep process ({N}): {opened['after'] / 1e6:.0f} MB "
               f"({opened['before'] / 1e6:.0f} MB after the imports); load average {_load()} after")
     return 0
