@@ -14,9 +14,13 @@ import numpy as np
 
 from .params import interaction_radii
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
-from .field_kernels import support_stencil, update_h
+from .field_kernels import count_positive, refresh_h, support_stencil, update_h
 
 STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
+# padding of the support (a length, like the cut-off radius): the support and its stencil are rebuilt
+# only once a cell has moved this far since the last build. Cells move 4e-4 to ~0.02 a step at
+# dt = 0.002; the padding adds ((R + m)/R)^2 - 1 (about 10 % at R = 3.06) to the points updated.
+SUPPORT_MARGIN = 0.15
 
 
 def h_cutoff_radius(a5: float, n_cells: int, h_tol: float) -> float:
@@ -117,13 +121,15 @@ class CellSystem:
 
     def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
                  boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True,
-                 h_cutoff: bool = True, whole_grid: bool = False):
+                 h_cutoff: bool = True, whole_grid: bool = False, support_margin: float | None = None):
         """``stencil = False`` skips the neighbour layers and stencil of the support,
         which only the semi-implicit solver needs (M = 0 has no spatial coupling).
         ``h_cutoff = False`` sums H over the whole grid (no cut-off radius);
         ``whole_grid = True`` makes the support (where solvers update f) the whole
         grid instead of the points where H > 0. Both exist to measure what the
-        reductions cost in accuracy."""
+        reductions cost in accuracy. ``support_margin`` pads the support so that it
+        and its stencil are rebuilt only when a cell has moved that far (0: every
+        step, the original path); H itself is recomputed every step either way."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
@@ -147,7 +153,13 @@ class CellSystem:
         self.whole_grid = whole_grid
         n = geometry.size
         self.support = np.zeros(n, np.int64)
-        self.n_support = 0
+        self.n_support = 0  # points the solvers update (H > 0 there, or a padding point with H = 0)
+        self._positive = 0  # points where H > 0 at the last build (see n_positive)
+        self._h3 = None
+        margin = SUPPORT_MARGIN if support_margin is None else support_margin
+        self.support_margin = float(margin) if (h_cutoff and not whole_grid) else 0.0
+        self._built_at = None  # positions at the last support build
+        self.support_builds = 0
         self.ring = np.zeros(n, np.int64)
         self.n_ring = 0
         self.n_halo = 0
@@ -186,14 +198,37 @@ class CellSystem:
         return out
 
     def update_h(self, h3: np.ndarray) -> None:
-        """H from the current positions (eq 3.3), in place; refreshes the support."""
-        self._mark += 1
+        """H from the current positions (eq 3.3), in place; refreshes the support when the cells have left it."""
         g = self.geometry
-        self.n_support = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
-                                  self.support, self.coords, self._stamp, self._mark)
+        self._h3 = h3
+        if self._built_at is not None and self._within_margin():
+            refresh_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support, self.coords)
+            self._positive = -1  # counted when asked
+            return
+        self._mark += 1
+        self.n_support, self._positive = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3,
+                                                   self.n_support, self.support, self.coords, self._stamp,
+                                                   self._mark, self.radius + self.support_margin)
+        self.support_builds += 1
+        if self.support_margin > 0:
+            self._built_at = self.x.copy()
         if self.whole_grid:
             self._use_whole_grid()
         if not self.stencil:
             return
         self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark,
                                                    STAMP_LAYER2, self.ring, self._local, self.nb, self.coords)
+
+    @property
+    def n_positive(self) -> int:
+        """Points where H > 0 (the support may also hold padding points where H = 0)."""
+        if self._positive < 0:
+            self._positive = int(count_positive(self._h3, self.coords, self.n_support))
+        return self._positive
+
+    def _within_margin(self) -> bool:
+        """Whether every cell is within support_margin of where it was at the last build (then the support holds)."""
+        if self.x.shape != self._built_at.shape:
+            return False
+        moved2 = np.einsum("ij,ij->i", self.x - self._built_at, self.x - self._built_at)
+        return bool(moved2.max(initial=0.0) <= self.support_margin**2)

@@ -193,7 +193,7 @@ class CellTracker(TrackerBase):
             self.energy_limit = self.checks.energy_growth * max(abs(energy), 1.0)
         elif energy > self.energy_limit:
             raise SimulationFailed(f"energy {energy:.4g} grew past {self.energy_limit:.4g}", n, n * self.cells.dt)
-        self.recorder.record_field(state.data[0], state.data[1], summary, self.cells.n_support)
+        self.recorder.record_field(state.data[0], state.data[1], summary, self.cells.n_positive)
 
     def finalize(self, info=None) -> None:
         pass

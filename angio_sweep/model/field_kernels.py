@@ -94,52 +94,71 @@ def bilaplace_diagonal_at(p, shape, inv_dx2):
 
 
 @_jit_fast
-def update_h(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark):
+def _cell_box(cells, c, lo, dx, shape, radius, lo_idx, hi_idx, centre):
+    """Grid index range (inclusive) of the box of half-width ``radius`` around cell c, clipped to the grid."""
+    d = cells.shape[1]
+    for a in range(3):
+        if a < d:
+            centre[a] = cells[c, a]
+            lo_idx[a] = max(0, int(np.floor((centre[a] - radius - lo[a]) / dx[a] - 0.5)))
+            hi_idx[a] = min(shape[a] - 1, int(np.ceil((centre[a] + radius - lo[a]) / dx[a] - 0.5)))
+        else:
+            centre[a] = 0.0
+            lo_idx[a] = 0
+            hi_idx[a] = 0
+
+
+@_jit_fast
+def _row_chord(centre, rest, lo, dx, j_lo, j_hi, d):
+    """The j range of a row of the ball: only the chord of half-width sqrt(rest)."""
+    if d > 1:
+        half = np.sqrt(rest)
+        j_lo = max(j_lo, int(np.floor((centre[1] - half - lo[1]) / dx[1] - 0.5)))
+        j_hi = min(j_hi, int(np.ceil((centre[1] + half - lo[1]) / dx[1] - 0.5)))
+    return j_lo, j_hi
+
+
+@_jit_fast
+def update_h(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark, support_radius=0.0):
     """H = sum_i exp(-|x - x_i|/a5), only within ``radius`` of each cell.
 
     ``h`` (3-D) is zeroed on the previous support (``coords[:n_old]``), then
     filled. ``support`` and ``coords`` receive the flat indices and (i, j, k)
-    where H > 0; ``stamp``/``mark`` deduplicate points reached from several
-    cells. Returns the support size.
+    of every point within ``max(radius, support_radius)`` of a cell (a larger
+    support radius pads the support with points where H = 0, for
+    ``refresh_h``); ``stamp``/``mark`` deduplicate points reached from several
+    cells. Returns (support size, number of points where H > 0).
     """
     n1, n2 = shape[1], shape[2]
     for m in range(n_old):
         h[coords[m, 0], coords[m, 1], coords[m, 2]] = 0.0
     d = cells.shape[1]
     count = 0
+    positive = 0
     r2max = radius * radius
+    reach = max(radius, support_radius)
+    r2reach = reach * reach
     inv_a5 = 1.0 / a5
+    lo_idx = np.zeros(3, np.int64)
+    hi_idx = np.zeros(3, np.int64)
+    centre = np.zeros(3)
     for c in range(cells.shape[0]):
-        lo_idx = np.zeros(3, np.int64)
-        hi_idx = np.zeros(3, np.int64)
-        centre = np.zeros(3)
-        for a in range(3):
-            if a < d:
-                centre[a] = cells[c, a]
-                lo_idx[a] = max(0, int(np.floor((centre[a] - radius - lo[a]) / dx[a] - 0.5)))
-                hi_idx[a] = min(shape[a] - 1, int(np.ceil((centre[a] + radius - lo[a]) / dx[a] - 0.5)))
-            else:
-                lo_idx[a] = 0
-                hi_idx[a] = 0
+        _cell_box(cells, c, lo, dx, shape, reach, lo_idx, hi_idx, centre)
         for i in range(lo_idx[0], hi_idx[0] + 1):
             dxi = lo[0] + (i + 0.5) * dx[0] - centre[0]
-            rest = r2max - dxi * dxi
+            rest = r2reach - dxi * dxi
             if rest <= 0.0:
                 continue
-            j_lo, j_hi = lo_idx[1], hi_idx[1]
-            if d > 1:  # only the chord of the ball in this row
-                half = np.sqrt(rest)
-                j_lo = max(j_lo, int(np.floor((centre[1] - half - lo[1]) / dx[1] - 0.5)))
-                j_hi = min(j_hi, int(np.ceil((centre[1] + half - lo[1]) / dx[1] - 0.5)))
+            j_lo, j_hi = _row_chord(centre, rest, lo, dx, lo_idx[1], hi_idx[1], d)
             for j in range(j_lo, j_hi + 1):
                 dyj = (lo[1] + (j + 0.5) * dx[1] - centre[1]) if d > 1 else 0.0
                 r2ij = dxi * dxi + dyj * dyj
-                if r2ij >= r2max:
+                if r2ij >= r2reach:
                     continue
                 for k in range(lo_idx[2], hi_idx[2] + 1):
                     dzk = (lo[2] + (k + 0.5) * dx[2] - centre[2]) if d > 2 else 0.0
                     r2 = r2ij + dzk * dzk
-                    if r2 >= r2max:
+                    if r2 >= r2reach:
                         continue
                     p = (i * n1 + j) * n2 + k
                     if stamp[p] != mark:
@@ -148,7 +167,63 @@ def update_h(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp,
                         support[count] = p
                         coords[count, 0], coords[count, 1], coords[count, 2] = i, j, k
                         count += 1
-                    h[i, j, k] += np.exp(-np.sqrt(r2) * inv_a5)
+                    if r2 < r2max:
+                        was_zero = h[i, j, k] == 0.0
+                        h[i, j, k] += np.exp(-np.sqrt(r2) * inv_a5)
+                        positive += was_zero and h[i, j, k] > 0.0
+    return count, positive
+
+
+@_jit_fast
+def refresh_h(cells, lo, dx, shape, a5, radius, h, n_support, coords):
+    """H again from the current positions, on a support known to contain every point within ``radius`` of a cell.
+
+    The support (``coords[:n_support]``, from update_h with a support radius
+    padded by the largest displacement since) is kept: no deduplication, no new
+    stencil. The terms are added in the same order as update_h adds them, so H
+    agrees with update_h's to rounding (both are compiled with fastmath).
+    """
+    for m in range(n_support):
+        h[coords[m, 0], coords[m, 1], coords[m, 2]] = 0.0
+    d = cells.shape[1]
+    r2max = radius * radius
+    inv_a5 = 1.0 / a5
+    lo_idx = np.zeros(3, np.int64)
+    hi_idx = np.zeros(3, np.int64)
+    centre = np.zeros(3)
+    for c in range(cells.shape[0]):
+        _cell_box(cells, c, lo, dx, shape, radius, lo_idx, hi_idx, centre)
+        for i in range(lo_idx[0], hi_idx[0] + 1):
+            dxi = lo[0] + (i + 0.5) * dx[0] - centre[0]
+            rest = r2max - dxi * dxi
+            if rest <= 0.0:
+                continue
+            j_lo, j_hi = _row_chord(centre, rest, lo, dx, lo_idx[1], hi_idx[1], d)
+            if d == 2:  # the common case, without the third axis in the inner loop
+                for j in range(j_lo, j_hi + 1):
+                    dyj = lo[1] + (j + 0.5) * dx[1] - centre[1]
+                    r2 = dxi * dxi + dyj * dyj
+                    if r2 < r2max:
+                        h[i, j, 0] += np.exp(-np.sqrt(r2) * inv_a5)
+                continue
+            for j in range(j_lo, j_hi + 1):
+                dyj = (lo[1] + (j + 0.5) * dx[1] - centre[1]) if d > 1 else 0.0
+                r2ij = dxi * dxi + dyj * dyj
+                if r2ij >= r2max:
+                    continue
+                for k in range(lo_idx[2], hi_idx[2] + 1):
+                    dzk = (lo[2] + (k + 0.5) * dx[2] - centre[2]) if d > 2 else 0.0
+                    r2 = r2ij + dzk * dzk
+                    if r2 < r2max:
+                        h[i, j, k] += np.exp(-np.sqrt(r2) * inv_a5)
+
+
+@_jit
+def count_positive(h, coords, n):
+    """Number of the points coords[:n] where H > 0."""
+    count = 0
+    for m in range(n):
+        count += h[coords[m, 0], coords[m, 1], coords[m, 2]] > 0.0
     return count
 
 

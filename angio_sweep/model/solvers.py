@@ -96,6 +96,9 @@ class _SupportSolverBase(SolverBase):
                 step(f3, h3, support, t + dt)
                 t += dt
             self.info["steps"] += steps
+            if self.cells is not None:  # how often the padded support was rebuilt (cells.SUPPORT_MARGIN)
+                self.info["support_margin"] = self.cells.support_margin
+                self.info["support_builds"] = self.cells.support_builds
             return t
 
         return stepper

@@ -25,6 +25,7 @@ def deposition(kind: str):
         g = self.geometry
         self.n_support = self._dep_update(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
                                           self.support, self.coords, self._stamp, self._mark)
+        self._positive = self.n_support
         if self.whole_grid:
             self._use_whole_grid()
         if not self.stencil:
