@@ -196,8 +196,10 @@ class SemiImplicitStepper(StrictModel):
     explicit_safety: float = Field(
         0.5, ge=0, lt=1, description="explicit Euler where H < this times its stability limit; 0: implicit everywhere"
     )
-    preconditioner: Literal["jacobi", "multigrid"] = Field(
-        "jacobi", description="of the CG solve: multigrid takes ~15 iterations a step at 1000^2 where Jacobi takes ~210"
+    preconditioner: Literal["auto", "jacobi", "multigrid"] = Field(
+        "auto", description="of the CG solve: multigrid takes ~12-16 iterations a step at 1000^2 where Jacobi takes "
+        "~210; 'auto' uses multigrid on implicit sets of solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below "
+        "(256^2, 512^2: there Jacobi-CG is the cheaper solve)"
     )
     cg_initial_guess: Literal["previous", "extrapolated"] = Field(
         "previous", description="CG starts from the last step's increments, or extrapolates the last two"

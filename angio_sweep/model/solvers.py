@@ -21,7 +21,11 @@ from .cells import STAMP_LAYER2
 from .field_kernels import pointwise_exact_step, semi_implicit_step, support_stencil
 from .multigrid import MultigridPreconditioner
 
-PRECONDITIONERS = ("jacobi", "multigrid")
+PRECONDITIONERS = ("auto", "jacobi", "multigrid")
+# "auto": multigrid from this many implicit points. Measured (tumour, CPU per solve): at 512^2 (2,500
+# implicit points) Jacobi-CG took 4.5 ms against multigrid's 8.3 ms; at 1000^2 (18,500) multigrid took
+# 44 ms against Jacobi's ~85-125 ms. The threshold sits between the two.
+AUTO_MG_MIN_POINTS = 8192
 
 
 class SimulationFailed(RuntimeError):
@@ -138,7 +142,9 @@ class SemiImplicitSolver(_SupportSolverBase):
     setting like OMP_NUM_THREADS, not part of a run's identity: it changes the
     summation order, so results agree to rounding (about 1e-15), not bit for bit.
 
-    ``preconditioner``: "jacobi" (the original) or "multigrid" (one V-cycle per
+    ``preconditioner``: "jacobi" (the original), "auto" (multigrid on implicit sets of
+    AUTO_MG_MIN_POINTS or more, Jacobi below: the step's choice is counted in
+    ``mg_steps``) or "multigrid" (one V-cycle per
     CG iteration, ``multigrid.MultigridPreconditioner``: coarse levels rebuilt
     every ``mg_rebuild_every`` steps or when the cells have moved off them,
     Chebyshev smoothing of degree ``mg_degree``; implicit sets under 1024 points
@@ -180,12 +186,15 @@ class SemiImplicitSolver(_SupportSolverBase):
         no_forcing = np.zeros((0, 0, 0))
         guess = np.zeros(tuple(geometry.shape)) if self.warm_start else no_forcing
         guess_prev = np.zeros(tuple(geometry.shape)) if self.extrapolate else None
-        mg = (MultigridPreconditioner(rebuild_every=self.mg_rebuild_every, degree=self.mg_degree)
-              if self.preconditioner == "multigrid" else None)
+        mg = None
+        if self.preconditioner != "jacobi":
+            min_points = AUTO_MG_MIN_POINTS if self.preconditioner == "auto" else MultigridPreconditioner().min_points
+            mg = MultigridPreconditioner(rebuild_every=self.mg_rebuild_every, degree=self.mg_degree,
+                                         min_points=min_points)
         info = self.info
         if mg is not None:
             info.update(mg_rebuild_every=mg.rebuild_every, mg_degree=mg.degree, mg_builds=0, mg_build_time=0.0,
-                        mg_levels=0, mg_steps=0)
+                        mg_levels=0, mg_steps=0, mg_min_points=mg.min_points)
         rtol, maxiter = self.rtol, self.maxiter
         h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu)
         self.info["h_explicit"] = float(h_explicit)

@@ -219,3 +219,32 @@ def test_vcycle_is_symmetric_positive_definite(rng):
                             support.coords, g.shape, g.inv_dx2, inv_h, coef_l2, coef_id, lam0)
         assert np.abs(B - B.T).max() <= 1e-12 * np.abs(B).max()
         assert np.linalg.eigvalsh(0.5 * (B + B.T)).min() > 0
+
+
+def test_auto_preconditioner_is_jacobi_below_its_threshold_and_multigrid_above(monkeypatch):
+    """'auto' is exactly one of the two solvers, chosen by the implicit set's size, and says which."""
+    import json
+
+    from angio_sweep.api import resolve_scene
+    from angio_sweep.model import solvers
+    from angio_sweep.model.simulate import run
+
+    def once(preconditioner):
+        config = resolve_scene("tumour", grid={"shape": [192, 192]}, time={"t_end": 0.02},
+                               params={"noise": 0.0, "mu": 10.0, "M": 1.0},
+                               stepper={"name": "semi-implicit", "explicit_safety": 0.0,
+                                        "preconditioner": preconditioner})
+        ds = run(config)
+        assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
+        return ds.f.values, json.loads(ds.attrs["solver_info"])
+
+    f_jac, _ = once("jacobi")
+    f_mg, info_mg = once("multigrid")
+    f_auto, info = once("auto")  # implicit sets of a few thousand points: below AUTO_MG_MIN_POINTS
+    assert info["preconditioner"] == "auto" and info["mg_steps"] == 0
+    np.testing.assert_array_equal(f_auto, f_jac)
+    monkeypatch.setattr(solvers, "AUTO_MG_MIN_POINTS", 1024)  # multigrid's own floor
+    f_auto, info = once("auto")
+    assert info["mg_steps"] == info_mg["mg_steps"] > 0 and info["mg_min_points"] == 1024
+    np.testing.assert_array_equal(f_auto, f_mg)
+    assert np.abs(f_mg - f_jac).max() < 1e-9  # both solve to cg_rtol
