@@ -186,9 +186,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reductions", type=float, metavar="T_END",
                         help="instead: time and error of each reduction on runs to T_END (on the first grid)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
+    res = parser.add_argument_group("resolved run (issue 9): --resolved")
+    res.add_argument("--resolved", action="store_true",
+                     help="instead: 1000 x 1000 over a window of steps (extrapolated, labelled) and the --grids runs "
+                          "to --t-end, each with the previous code path (Jacobi-CG, support rebuilt every step) "
+                          "beside the current default, in one process")
+    res.add_argument("--resolved-steps", type=int, default=100, metavar="STEPS",
+                     help="steps of the 1000 x 1000 window (default 100; 0: no window)")
+    res.add_argument("--state", metavar="NPZ", help="start the window from this saved state "
+                     "(scripts/multigrid/harness.py format) instead of stepping to --state-t first")
+    res.add_argument("--state-t", type=float, default=2.0, metavar="T",
+                     help="time of the window's starting state when no --state is given (default 2)")
+    res.add_argument("--resolved-full", action="store_true", help="also the whole 1000 x 1000 run to t = 30 (long)")
+    res.add_argument("--serial", action="store_true", help="CG on one thread (default: numba's threads)")
 
 
 def command(args: argparse.Namespace) -> int:
+    if args.resolved:
+        from .resolved import command as resolved
+
+        return resolved(args)
     if args.reductions:
         rows = bench_reductions(args.grids[0], args.reductions)
         print(_report_reductions(args.grids[0], args.reductions, rows))

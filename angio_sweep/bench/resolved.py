@@ -1,0 +1,209 @@
+"""The resolved run's cost: ``angio-sweep bench --resolved`` (issue 9, item 2).
+
+Prints, in one process and from the same state:
+
+- the 1000 x 1000 tumour scene (mu = 10, M = 1, noise off, dt = 0.002) over a window
+  of steps from a realistic state (``--state`` a saved one, else the run is stepped
+  from t = 0 to ``--state-t`` first), with the previous code path (Jacobi-CG, the
+  support rebuilt every step) beside the current default (``preconditioner =
+  "auto"``, the padded support): wall and CPU time per step, CG iterations per step,
+  both EXTRAPOLATED to the whole run (15,000 steps) and labelled so; the change in f
+  and in the cells between the two;
+- (``--resolved-full``) the whole 1000 x 1000 run with the current default, measured;
+- the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
+  both code paths.
+
+The window is hand-stepped in the tracker's order (cells, H, then the field), like
+``scripts/multigrid/harness.py``, so that a saved state can be restarted. CPU time
+(``time.process_time``, all threads) is printed beside wall time because this
+machine is shared: compare ratios within one run of the bench.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+
+import numpy as np
+
+from ..model import cells as cells_mod
+from ..model.cells import GridGeometry
+from ..model.pde import FibronectinPDE
+from ..model.simulate import build_cells, run
+from ..model.solvers import SemiImplicitSolver
+from .studies import _fine_config
+
+PAPER_STEPS = 15_000
+PREVIOUS = {"preconditioner": "jacobi", "cg_initial_guess": "previous"}  # with the support rebuilt every step
+
+
+@contextlib.contextmanager
+def previous_support():
+    """The support and its stencil rebuilt every step, as before the padded support."""
+    saved = cells_mod.SUPPORT_MARGIN
+    cells_mod.SUPPORT_MARGIN = 0.0
+    try:
+        yield
+    finally:
+        cells_mod.SUPPORT_MARGIN = saved
+
+
+def _stepper(config, previous: bool) -> dict:
+    base = config.stepper.model_dump()
+    return {**base, **PREVIOUS} if previous else base
+
+
+def _hand_stepper(config, state, previous: bool, threaded: bool):
+    """Cells, H and a solver's step for ``config`` from ``state`` (a dict of f, x, q, zeta, steps, or None)."""
+    geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
+    ctx = previous_support() if previous else contextlib.nullcontext()
+    with ctx:
+        cells = build_cells(config, geometry)
+    p = config.params
+    f3 = np.ones(tuple(geometry.shape))
+    h3 = np.zeros(tuple(geometry.shape))
+    if state is not None:
+        f3[...] = state["f"]
+        cells.x[...] = state["x"]
+        cells.q[...] = state["q"]
+        cells.zeta[...] = state["zeta"]
+        cells.steps = int(state["steps"])
+    cells.update_h(h3)
+    st = _stepper(config, previous)
+    solver = SemiImplicitSolver(FibronectinPDE(D=p.D, M=p.M, mu=p.mu), cells=cells, rtol=st["cg_rtol"],
+                                maxiter=st["cg_maxiter"], explicit_safety=st["explicit_safety"], threaded=threaded,
+                                preconditioner=st["preconditioner"],
+                                extrapolate=st["cg_initial_guess"] == "extrapolated",
+                                mg_rebuild_every=st["mg_rebuild_every"], mg_degree=st["mg_degree"])
+    step = solver._make_step(None, geometry, config.time.dt)
+    return cells, solver, step, f3, h3
+
+
+def _advance(cells, step, f3, h3, n: int) -> None:
+    for _ in range(n):
+        step(f3, h3, cells, 0.0)  # f^{n+1} from H^{n+1}, then the cells move (the tracker's order)
+        cells.step(f3)
+        cells.update_h(h3)
+
+
+def _state_of(cells, f3) -> dict:
+    return {"f": f3.copy(), "x": cells.x.copy(), "q": cells.q.copy(), "zeta": cells.zeta.copy(),
+            "steps": cells.steps}
+
+
+def realistic_state(n: int, t_state: float, path: str | None, threaded: bool, log=print) -> dict:
+    """A state at t = t_state: loaded from ``path`` (harness format) or stepped from t = 0 with the default."""
+    if path:
+        z = np.load(path)
+        return {k: z[k] for k in ("f", "x", "q", "zeta", "steps")}
+    config = _fine_config(n, 30.0)
+    cells, _, step, f3, h3 = _hand_stepper(config, None, False, threaded)
+    steps = int(round(t_state / config.time.dt))
+    t0 = time.perf_counter()
+    _advance(cells, step, f3, h3, steps)
+    log(f"  (state: {steps} steps from t = 0 to t = {t_state:g} with the default path, "
+        f"{time.perf_counter() - t0:.0f} s wall)")
+    return _state_of(cells, f3)
+
+
+def window(n: int, state: dict, steps: int, previous: bool, threaded: bool) -> dict:
+    """``steps`` steps from ``state``: time, CG iterations, and the end state."""
+    config = _fine_config(n, 30.0)
+    cells, solver, step, f3, h3 = _hand_stepper(config, state, previous, threaded)
+    _advance(cells, step, f3, h3, 1)  # compiles / loads the cached kernels: not timed (both paths take it)
+    info = solver.info
+    i0, s0 = info["cg_iterations_total"], info.get("cg_steps", 0)
+    info["cg_iterations_max"] = 0
+    b0 = cells.support_builds
+    w0, c0 = time.perf_counter(), time.process_time()
+    _advance(cells, step, f3, h3, steps)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    return {
+        "path": "previous" if previous else "current", "steps": steps, "wall": wall, "cpu": cpu,
+        "wall_per_step": wall / steps, "cpu_per_step": cpu / steps,
+        "cg_mean": (info["cg_iterations_total"] - i0) / max(info.get("cg_steps", 0) - s0, 1),
+        "cg_max": info["cg_iterations_max"], "support": cells.n_support, "support_builds": cells.support_builds - b0,
+        "solver_info": {k: v for k, v in info.items() if isinstance(v, (int, float, str, bool))},
+        "end": _state_of(cells, f3),
+    }
+
+
+def full_run(n: int, t_end: float, previous: bool) -> dict:
+    """The whole run through ``simulate.run`` (py-pde's Controller), its wall time and iterations."""
+    config = _fine_config(n, t_end)
+    config = config.model_copy(update={"stepper": config.stepper.model_copy(update=_stepper(config, previous))})
+    ctx = previous_support() if previous else contextlib.nullcontext()
+    with ctx:
+        run(_fine_config(16, 0.004))  # loads the cached kernels
+        ds = run(config)
+    info = json.loads(ds.attrs["solver_info"])
+    return {"path": "previous" if previous else "current", "grid": n, "t_end": t_end, "status": ds.attrs["status"],
+            "wall": float(ds.attrs["wall_time"]), "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
+            "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
+            "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
+            "mg_steps": info.get("mg_steps", 0), "f_end": ds.f.isel(time=-1).values}
+
+
+def _line(r: dict, extrapolate: bool) -> str:
+    text = (f"    {r['path']:8s}: {r['cpu_per_step'] * 1e3:7.1f} ms CPU/step, {r['wall_per_step'] * 1e3:7.1f} ms "
+            f"wall/step; CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}); support {r['support']}, "
+            f"{r['support_builds']} support builds")
+    if extrapolate:
+        text += (f"\n              -> whole run EXTRAPOLATED ({PAPER_STEPS} steps): "
+                 f"{r['wall_per_step'] * PAPER_STEPS / 60:.1f} min wall, {r['cpu_per_step'] * PAPER_STEPS / 60:.1f} min CPU")
+    return text
+
+
+def report_window(n: int, t_state: float, prev: dict, cur: dict) -> str:
+    lines = [f"== resolved run: tumour, {n} x {n}, mu = 10, M = 1, noise off; {cur['steps']} steps from "
+             f"t = {t_state:g} (same state, same process) =="]
+    lines += [_line(prev, True), _line(cur, True)]
+    df = np.abs(prev["end"]["f"] - cur["end"]["f"]).max()
+    dx = np.abs(prev["end"]["x"] - cur["end"]["x"]).max()
+    lines.append(f"    current / previous: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
+                 f"max |df| {df:.1e}, max |dx_cell| {dx:.1e}; current preconditioner "
+                 f"{cur['solver_info'].get('preconditioner')} (multigrid on {cur['solver_info'].get('mg_steps', 0)} "
+                 f"of the steps), goals: <= 3 min wall, <= 20 CG its/step")
+    return "\n".join(lines)
+
+
+def report_full(prev: dict | None, cur: dict) -> str:
+    n, t = cur["grid"], cur["t_end"]
+    lines = [f"== whole run: tumour, {n} x {n}, t = {t:g} ({cur['steps']} steps), simulate.run =="]
+    for r in (prev, cur):
+        if r is None:
+            continue
+        lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s (stepping {r['compute']:.1f} s) [{r['status']}], "
+                     f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
+                     f"multigrid on {r['mg_steps']} steps")
+    if prev is not None:
+        lines.append(f"    current / previous: wall x{prev['wall'] / cur['wall']:.2f} faster; "
+                     f"max |df| at t = {t:g}: {np.abs(prev['f_end'] - cur['f_end']).max():.1e}")
+    return "\n".join(lines)
+
+
+def command(args) -> int:
+    log = print
+    n = 1000
+    out = {}
+    if args.resolved_steps > 0:
+        state = realistic_state(n, args.state_t, args.state, not args.serial, log)
+        t_state = float(state["steps"]) * 0.002
+        prev = window(n, state, args.resolved_steps, True, not args.serial)
+        cur = window(n, state, args.resolved_steps, False, not args.serial)
+        print(report_window(n, t_state, prev, cur), flush=True)
+        out["window"] = {k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))}
+    if args.resolved_full:
+        cur = full_run(n, 30.0, False)
+        print(report_full(None, cur), flush=True)
+        out["full_1000"] = {k: v for k, v in cur.items() if k != "f_end"}
+    for g in args.grids:
+        prev = full_run(g, args.t_end, True)
+        cur = full_run(g, args.t_end, False)
+        print(report_full(prev, cur), flush=True)
+        out[f"full_{g}"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (prev, cur)}
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2, default=float)
+    return 0
