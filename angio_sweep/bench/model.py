@@ -190,7 +190,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     res.add_argument("--resolved", action="store_true",
                      help="instead: 1000 x 1000 over a window of steps (extrapolated, labelled) and the --grids runs "
                           "to --t-end, each with the previous code path (Jacobi-CG, support rebuilt every step) "
-                          "beside the current default, in one process")
+                          "beside the current default, in one process (--grids 0: the window only)")
     res.add_argument("--resolved-steps", type=int, default=100, metavar="STEPS",
                      help="steps of the 1000 x 1000 window (default 100; 0: no window)")
     res.add_argument("--state", metavar="NPZ", help="start the window from this saved state "

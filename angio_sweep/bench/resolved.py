@@ -35,7 +35,8 @@ from ..model.solvers import SemiImplicitSolver
 from .studies import _fine_config
 
 PAPER_STEPS = 15_000
-PREVIOUS = {"preconditioner": "jacobi", "cg_initial_guess": "previous"}  # with the support rebuilt every step
+# with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass)
+PREVIOUS = {"preconditioner": "jacobi", "cg_initial_guess": "previous"}
 
 
 @contextlib.contextmanager
@@ -136,10 +137,12 @@ def full_run(n: int, t_end: float, previous: bool) -> dict:
     ctx = previous_support() if previous else contextlib.nullcontext()
     with ctx:
         run(_fine_config(16, 0.004))  # loads the cached kernels
+        c0 = time.process_time()
         ds = run(config)
+        cpu = time.process_time() - c0
     info = json.loads(ds.attrs["solver_info"])
     return {"path": "previous" if previous else "current", "grid": n, "t_end": t_end, "status": ds.attrs["status"],
-            "wall": float(ds.attrs["wall_time"]), "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
+            "wall": float(ds.attrs["wall_time"]), "cpu": cpu, "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
             "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
             "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
             "mg_steps": info.get("mg_steps", 0), "f_end": ds.f.isel(time=-1).values}
@@ -174,11 +177,12 @@ def report_full(prev: dict | None, cur: dict) -> str:
     for r in (prev, cur):
         if r is None:
             continue
-        lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s (stepping {r['compute']:.1f} s) [{r['status']}], "
+        lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s (stepping {r['compute']:.1f} s), CPU {r['cpu']:.1f} s "
+                     f"[{r['status']}], "
                      f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
                      f"multigrid on {r['mg_steps']} steps")
     if prev is not None:
-        lines.append(f"    current / previous: wall x{prev['wall'] / cur['wall']:.2f} faster; "
+        lines.append(f"    current / previous: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
                      f"max |df| at t = {t:g}: {np.abs(prev['f_end'] - cur['f_end']).max():.1e}")
     return "\n".join(lines)
 
@@ -198,7 +202,7 @@ def command(args) -> int:
         cur = full_run(n, 30.0, False)
         print(report_full(None, cur), flush=True)
         out["full_1000"] = {k: v for k, v in cur.items() if k != "f_end"}
-    for g in args.grids:
+    for g in (g for g in args.grids if g > 0):  # --grids 0: the window only
         prev = full_run(g, args.t_end, True)
         cur = full_run(g, args.t_end, False)
         print(report_full(prev, cur), flush=True)

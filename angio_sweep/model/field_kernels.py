@@ -393,13 +393,16 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
             iterations, orphans = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2,
                                         inv_h, dt * M * D, dt * mu, rtol, maxiter, guess, guess_prev, hier)
             preconditioner.observe(n_implicit, orphans, iterations)
-    _add_increment(f, delta, n_support, coords)
+    _add_implicit_increment(f, delta, implicit, n_implicit, coords)
     return iterations
 
 
 @_jit
 def _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, dt, h_explicit, forcing):
-    """Right-hand side dt R(f^n) (divided by H), 1/H, the explicit increments and the implicit set."""
+    """Right-hand side dt R(f^n) (divided by H), 1/H, the explicit increments and the implicit set.
+
+    Also adds the explicit increments to ``f`` (the implicit ones follow the solve).
+    """
     b = np.empty(n_support)
     rate_without_h(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, b)
     inv_h = np.empty(n_support)
@@ -418,12 +421,15 @@ def _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, m
             n_implicit += 1
         else:
             delta[m] = hv * b[m]
+            f[i, j, k] += delta[m]  # f^n is no longer read (the rates are computed): saves a pass later
     return b, inv_h, delta, implicit, n_implicit
 
 
 @_jit
-def _add_increment(f, delta, n_support, coords):
-    for m in range(n_support):
+def _add_implicit_increment(f, delta, implicit, n_implicit, coords):
+    """f += d on the implicit set (_explicit_part has added the explicit increments)."""
+    for t in range(n_implicit):
+        m = implicit[t]
         f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
 
 

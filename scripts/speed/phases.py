@@ -1,6 +1,6 @@
 """Per-phase CPU time of one semi-implicit step (tumour scene, hand-stepped like scripts/multigrid/harness.py).
 
-python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--threaded]
+python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--threaded] [--margin M] [--h-tol TOL]
 
 Phases are timed by calling the kernels semi_implicit_step calls, in its order; the
 solve's set-up (_system, fine prolongation) and one V-cycle are timed again on
@@ -50,6 +50,11 @@ def main(argv):
     guess = np.zeros(tuple(g.shape))
     guess_prev = np.zeros(tuple(g.shape))
     n_imp = n_sup = 0
+    if "--h-tol" in argv:  # a larger h_tol: a smaller cut-off radius (and support)
+        from angio_sweep.model.cells import h_cutoff_radius
+        c.radius = h_cutoff_radius(c.a5, c.n_cells, float(argv[argv.index("--h-tol") + 1]))
+        c._built_at = None
+        c.update_h(h3)
     if "--margin" in argv:
         c.support_margin = float(argv[argv.index("--margin") + 1])
         c._built_at = None
@@ -75,7 +80,7 @@ def main(argv):
             mgp.observe(n_implicit, orph, its)
         t3 = T(); acc["solve(total)"] += t3 - t2
         its_total += its
-        fk._add_increment(f3, delta, c.n_support, c.coords)
+        fk._add_implicit_increment(f3, delta, implicit, n_implicit, c.coords)
         t4 = T(); acc["add_increment"] += t4 - t3
         # the solve's parts, again, on their own
         s = fk._system(delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, g.shape, g.inv_dx2, inv_h,
