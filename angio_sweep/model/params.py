@@ -98,11 +98,13 @@ def interaction_radii(params: dict[str, float]) -> tuple[float, float, float, fl
 
 def params_table() -> str:
     """Plain-text table of all parameters, for ``angio-sweep params``."""
-    rows = [("name", "default", "unit", "range", "source", "description")]
+    rows = [("name", "default", "unit", "range", "sampling", "source", "description")]
     for p in PARAMS.values():
-        rows.append((p.name, f"{p.default:g}", p.unit, p.range_text(), p.source, p.description))
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+        sampling = "-" if p.sample_range is None else f"{p.sample_range[0]:g}..{p.sample_range[1]:g}"
+        rows.append((p.name, f"{p.default:g}", p.unit, p.range_text(), sampling, p.source, p.description))
+    widths = [max(len(r[i]) for r in rows) for i in range(6)]
     lines = []
     for r in rows:
-        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
+        lines.append("  ".join(c.ljust(w) for c, w in zip(r[:6], widths)) + "  " + r[6])
+    lines.append("(sampling: the default range of a sampling design, [[sweep.ranges]] without bounds)")
     return "\n".join(lines)

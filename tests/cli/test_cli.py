@@ -82,6 +82,9 @@ def test_params_and_scenes(capsys):
     assert cli.main(["params"]) == 0
     table = capsys.readouterr().out
     assert all(name in table for name in PARAMS)
+    # the default ranges of sampling designs are listed (the README points here for them)
+    rows = {line.split()[0]: line for line in table.splitlines()}
+    assert "sampling" in rows["name"] and " 1..100 " in rows["mu"] and " 5..20 " in rows["a1"]
     assert cli.main(["scenes"]) == 0
     listing = capsys.readouterr().out
     for name, scene in SCENES.items():
