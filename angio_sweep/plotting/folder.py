@@ -11,7 +11,10 @@ Figure kinds come in three groups:
   seed; ``mu-comparison``: Figs 11-13, a column per mu);
 * across any sweep (``facets``, ``metric``, ``metric-time``); the metric plots are
   drawn once per label of every swept parameter that is neither their x axis nor
-  their colour (e.g. per VEGF profile of the paper sweep), the replicates pooled.
+  their colour (e.g. per VEGF profile of the paper sweep), the replicates pooled;
+* from the folder's analysis tables (``sensitivity``: the mu*-sigma or S1/ST charts of
+  ``analysis/sensitivity.nc``, written by ``angio-sweep sensitivity``; ``explore``: the
+  metric at every probe of an ``[explore]`` search and the thresholds, ``analysis/explore.nc``).
 
 Times: ``times`` not saved in the runs are drawn at the nearest saved time, with
 a warning on stderr (``job.warnings``) and a line in the figure's title.
@@ -51,7 +54,7 @@ from .paper import F_TIME, fields_with_trajectories
 _logger = logging.getLogger(__name__)
 
 RUN_KINDS = ("snapshots", "H", "trajectories", "vegf", "animation")
-KINDS = (*RUN_KINDS, "paired", "mu-comparison", "facets", "metric", "metric-time")
+KINDS = (*RUN_KINDS, "paired", "mu-comparison", "facets", "metric", "metric-time", "sensitivity", "explore")
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "mean_x")
 SMALL_SWEEP = 6  # sweeps of up to this many runs get the per-run figures of every run by default
 FIGURES = "figures"
@@ -68,6 +71,7 @@ class _Job:
 
     collection: Collection
     out: Path
+    folder: Path | None = None  # the results folder (its analysis/ tables: sensitivity, explore)
     rows: str | None = None
     cols: str | None = None
     metrics: tuple[str, ...] = DEFAULT_METRICS
@@ -299,12 +303,40 @@ def _metric_time(job: _Job) -> None:
                      _safe(f"metric-time_{name}{suffix}"), values[["mean", "std", "n"]].to_dataframe())
 
 
+def _analysis_table(job: _Job, name: str, command: str) -> xr.Dataset:
+    from ..sweep.storage import analysis_path
+
+    path = analysis_path(job.folder, name) if job.folder is not None else None
+    if path is None or not path.is_file():
+        raise NotApplicable(f"no analysis/{name} in the folder ({command})")
+    with xr.open_dataset(path) as table:
+        return table.load()
+
+
+def _sensitivity(job: _Job) -> None:
+    """The charts of ``angio-sweep sensitivity``, redrawn from the folder's analysis/sensitivity.nc."""
+    from .sensitivity import chart_sensitivity
+
+    table = _analysis_table(job, "sensitivity.nc", "a morris or sobol design: run 'angio-sweep sensitivity DIR'")
+    job.written.extend(chart_sensitivity(table, job.out))
+
+
+def _explore(job: _Job) -> None:
+    """The metric at every probe of an [explore] search, and the thresholds found."""
+    from .explore import explore_figure
+
+    table = _analysis_table(job, "explore.nc", "written by 'angio-sweep run' of a file with an [explore] section")
+    frame = table[["probe_search", "probe_value", "probe_metric", "probe_spread"]].to_dataframe()
+    frame["search"] = [str(table["search"].values[i]) for i in frame["probe_search"]]
+    job.save(explore_figure(table), "explore", frame.drop(columns="probe_search"))
+
+
 _RUN_KINDS: dict[str, Callable[[_Job, xr.Dataset, str], None]] = {
     "snapshots": _snapshots, "H": _h, "trajectories": _trajectories, "vegf": _vegf, "animation": _animation,
 }
 _SWEEP_KINDS: dict[str, Callable[[_Job], None]] = {
     "paired": _paired, "mu-comparison": _mu_comparison, "facets": _facets, "metric": _metric,
-    "metric-time": _metric_time,
+    "metric-time": _metric_time, "sensitivity": _sensitivity, "explore": _explore,
 }
 FIELD_KINDS = ("snapshots", "H", "vegf", "animation")  # draw (x, y) fields: 2-D runs only
 
@@ -334,7 +366,7 @@ def _prepare(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, r
     if unknown:
         raise ValueError(f"unknown figure kind(s) {', '.join(unknown)}; expected some of: {', '.join(KINDS)}")
     _check_dims(collection, rows, cols)
-    job = _Job(collection, Path(out) if out is not None else first / FIGURES, rows, cols,
+    job = _Job(collection, Path(out) if out is not None else first / FIGURES, first, rows, cols,
                tuple(metrics) if metrics else DEFAULT_METRICS, tuple(runs or ()),
                tuple(float(t) for t in times) if times else None)
     job.selected_runs()  # raises for an unknown run id

@@ -220,6 +220,21 @@ def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_pa
     assert "unknown metric 'vessel_areaa'" in capsys.readouterr().err
 
 
+def test_plot_kind_sensitivity_redraws_the_charts_from_the_table(tmp_path, monkeypatch, capsys):
+    from angio_sweep.cli import main as cli
+
+    out = tmp_path / "out"
+    run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    assert cli.main(["plot", str(out), "--kind", "sensitivity"]) == 0
+    assert "skipped sensitivity: no analysis/sensitivity.nc" in capsys.readouterr().err  # not analysed yet
+    assert cli.main(["sensitivity", str(out), "--metric", "mass"]) == 0
+    png = out / "figures" / "sensitivity_mass_t0.004.png"
+    png.unlink()
+    capsys.readouterr()
+    assert cli.main(["plot", str(out), "--kind", "sensitivity"]) == 0
+    assert str(png) in capsys.readouterr().out and png.read_bytes()[:4] == b"\x89PNG"
+
+
 EXPLORE = """
 [explore]
 metric = "mass"
@@ -257,6 +272,13 @@ def test_bisection_finds_a_known_threshold_and_refining_reuses_every_probe(tmp_p
     assert cli.main(["run", str(refined), "--out", str(out), "--serial", "--quiet"]) == 0
     new = sum(e["event"] == "start" for e in read_log(out)) - started
     assert 0 < new <= 2 * 2 * 3  # 2 searches x 2 replicates x at most 3 more halvings (log2(0.01/0.002) < 3)
+    # the chart of the probes and thresholds, and its table
+    capsys.readouterr()
+    assert cli.main(["plot", str(out), "--kind", "explore"]) == 0
+    assert (out / "figures" / "explore.png").read_bytes()[:4] == b"\x89PNG"
+    probes = (out / "figures" / "explore.csv").read_text().splitlines()
+    refined_table = xr.open_dataset(out / "analysis" / "explore.nc").load()
+    assert probes[0].split(",")[-1] == "search" and len(probes) == 1 + refined_table.sizes["probe"]
 
 
 def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
