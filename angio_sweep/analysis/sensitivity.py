@@ -88,12 +88,32 @@ def indices(design: dict, y: np.ndarray, *, conf_level: float = 0.95, num_resamp
     return {k: np.asarray(si[k], float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
 
 
+def complete_trajectories(design: dict, y: np.ndarray) -> np.ndarray:
+    """Indices of the Morris trajectories (k + 1 consecutive samples each) whose every sample has a value."""
+    k = design["problem"]["num_vars"]
+    ok = np.isfinite(np.asarray(y, float)).reshape(-1, k + 1).all(axis=1)
+    return np.flatnonzero(ok)
+
+
+def _partial_morris(design: dict, y: np.ndarray) -> tuple[dict, np.ndarray]:
+    """The design and output restricted to the complete trajectories: itself a Morris design with fewer of them."""
+    keep = complete_trajectories(design, y)
+    k1 = design["problem"]["num_vars"] + 1
+    samples = (keep[:, None] * k1 + np.arange(k1)).ravel()
+    rows = np.asarray(design["rows"], float)[samples]
+    return {**design, "rows": rows.tolist(), "samples": len(keep)}, np.asarray(y, float)[samples]
+
+
 def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0.5, conf_level: float = 0.95,
-            num_resamples: int = 1000, seed: int = 0) -> xr.Dataset:
+            num_resamples: int = 1000, seed: int = 0, partial: bool = False) -> xr.Dataset:
     """The indices of every metric at every time (default: the last saved time) over the design's parameters.
 
     A metric with a failed or missing run is left NaN for that time (the
     estimators need every sample); ``n_failed`` says how many runs were missing.
+    ``partial`` (Morris only): use the trajectories whose runs all have a value
+    (a design still running, or one with failed runs); each is an elementary-effect
+    path of its own, so the complete ones are a Morris design with fewer
+    trajectories (``n_trajectories``; at least 2 are needed).
     """
     folder = Path(folder)
     manifest = read_manifest(folder)
@@ -106,20 +126,32 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
     names = design["problem"]["names"]
     kinds = ("mu_star", "mu_star_conf", "sigma", "mu") if design["kind"] == "morris" else ("S1", "S1_conf", "ST",
                                                                                         "ST_conf")
+    if partial and design["kind"] != "morris":
+        raise ValueError(f"{folder}: partial analysis is for Morris designs (Sobol's estimators need every sample)")
     data = {k: np.full((len(metrics), len(times), len(names)), np.nan) for k in kinds}
     n_failed = np.zeros((len(metrics), len(times)), int)
+    n_traj = np.zeros((len(metrics), len(times)), int)
     for m in range(len(metrics)):
         for k in range(len(times)):
             y = values.values[m, k]
             n_failed[m, k] = int(np.count_nonzero(~np.isfinite(y)))
-            if n_failed[m, k]:
+            used = design
+            if n_failed[m, k] and partial:
+                used, y = _partial_morris(design, y)
+                if used["samples"] < 2:
+                    continue
+            elif n_failed[m, k]:
                 continue
-            for name, v in indices(design, y, conf_level=conf_level, num_resamples=num_resamples, seed=seed).items():
+            n_traj[m, k] = used["samples"] if design["kind"] == "morris" else 0
+            for name, v in indices(used, y, conf_level=conf_level, num_resamples=num_resamples, seed=seed).items():
                 data[name][m, k] = v
     coords = {"metric": list(metrics), "time": np.asarray(times, float), "parameter": names}
     ds = xr.Dataset({k: (("metric", "time", "parameter"), v, {"long_name": INDEX_TEXT[k]}) for k, v in data.items()},
                     coords=coords)
     ds["n_failed"] = (("metric", "time"), n_failed, {"long_name": "samples without a value (failed or missing runs)"})
+    if design["kind"] == "morris":
+        ds["n_trajectories"] = (("metric", "time"), n_traj,
+                                {"long_name": f"Morris trajectories the indices use (of {design['samples']})"})
     ds["value"] = values.assign_attrs(long_name="the metric per sample")
     ds.attrs.update({"design": design["kind"], "samples": design["samples"], "conf_level": conf_level,
                      "num_resamples": num_resamples, "experiment": manifest["experiment"],

@@ -569,6 +569,9 @@ def _sensitivity_arguments(parser: argparse.ArgumentParser) -> None:
                         help="saved times at which to take them (default: the last saved time)")
     parser.add_argument("--resamples", type=int, default=1000, metavar="N",
                         help="bootstrap resamples of the confidence intervals (default 1000)")
+    parser.add_argument("--partial", action="store_true",
+                        help="Morris: use the trajectories whose runs all completed (a design still running, or "
+                             "with failed runs); the table and charts say how many")
 
 
 @subcommand("sensitivity", "Sensitivity indices of a finished sampling design (Morris mu*/sigma or Sobol S1/ST, "
@@ -583,7 +586,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
     try:
         table = sensitivity.analyse(args.target, metrics=args.metrics or sensitivity.DEFAULT_METRICS,
-                                    times=args.times, num_resamples=args.resamples)
+                                    times=args.times, num_resamples=args.resamples, partial=args.partial)
     except (FileNotFoundError, ValueError) as err:
         raise InputError(str(err)) from None
     path = sensitivity.write(table, args.target)
@@ -593,13 +596,16 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
     for metric in table["metric"].values.tolist():
         for t in table["time"].values.tolist():
             sel = table.sel(metric=metric, time=t)
-            if int(sel["n_failed"]) or not np.isfinite(sel[key].values).any():
-                print(f"  {metric} at t = {t:g}: no indices ({int(sel['n_failed'])} runs without a value)")
+            if not np.isfinite(sel[key].values).any():
+                print(f"  {metric} at t = {t:g}: no indices ({int(sel['n_failed'])} runs without a value"
+                      + (")" if args.partial else "; --partial uses the complete trajectories)"))
                 continue
             order = np.argsort(-sel[key].values)
             ranked = ", ".join(f"{sel['parameter'].values[i]} {sel[key].values[i]:.3g} +- {sel[conf].values[i]:.2g}"
                                for i in order)
-            print(f"  {metric} at t = {t:g}, by {key}: {ranked}")
+            used = (f" ({int(sel['n_trajectories'])} of {table.attrs['samples']} trajectories)"
+                    if int(sel["n_failed"]) else "")
+            print(f"  {metric} at t = {t:g}, by {key}{used}: {ranked}")
     for chart in charts:
         print(f"  {chart}")
     return EXIT_OK

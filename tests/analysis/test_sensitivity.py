@@ -156,6 +156,36 @@ def test_morris_through_the_pipeline_gives_exact_effects_of_a_linear_model(tmp_p
     assert (tmp_path / "out" / "analysis" / "sensitivity.nc").is_file()
 
 
+def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkeypatch, capsys):
+    """Runs missing from 2 of 6 trajectories: the other 4 are a Morris design of their own (exact for a linear
+    model); without --partial there are no indices, and the command says how to get them."""
+    from angio_sweep.cli import main as cli
+    from angio_sweep.sweep.storage import read_manifest, run_path
+
+    out = tmp_path / "out"
+    run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    ids = [r["run_id"] for r in sorted(read_manifest(out)["runs"], key=lambda r: r["index"])]
+    for sample in (1, 9):  # in trajectories 0 and 2 (4 samples each: k + 1 = 4)
+        run_path(out, ids[sample]).unlink()
+    # a point that two trajectories share is one run: its deletion takes a sample from each
+    missing = [i for i, rid in enumerate(ids) if rid in (ids[1], ids[9])]
+    complete = 6 - len({i // 4 for i in missing})
+    assert complete >= 2
+    whole = sensitivity.analyse(out, metrics=["mass"])
+    assert np.isnan(whole["mu_star"]).all() and int(whole["n_failed"].sum()) == len(missing)
+    assert int(whole["n_trajectories"].sum()) == 0
+    table = sensitivity.analyse(out, metrics=["mass"], partial=True).sel(metric="mass").isel(time=0)
+    assert int(table["n_trajectories"]) == complete
+    np.testing.assert_allclose(table["mu_star"].sel(parameter=["a1", "a2", "a3"]), [6.0, 10.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(table["sigma"], 0.0, atol=1e-9)
+    assert cli.main(["sensitivity", str(out), "--metric", "mass"]) == 0
+    assert (f"no indices ({len(missing)} runs without a value; --partial uses the complete trajectories)"
+            in capsys.readouterr().out)
+    assert cli.main(["sensitivity", str(out), "--metric", "mass", "--partial"]) == 0
+    assert (f"mass at t = 0.004, by mu_star ({complete} of 6 trajectories): a2 10 +- 0, a1 6 +- 0"
+            in capsys.readouterr().out)
+
+
 def test_a_design_without_an_estimator_says_so(tmp_path, monkeypatch):
     path = write(tmp_path, MORRIS.replace('design = "morris"', 'design = "lhs"'))
     run_design(path, tmp_path / "out", monkeypatch, lambda a1, a2, a3: a1)
