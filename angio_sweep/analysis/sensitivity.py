@@ -50,7 +50,7 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
     manifest = read_manifest(folder)
     ids = [run["run_id"] for run in sorted(manifest["runs"], key=lambda r: r["index"])]
     out = np.full((len(names), len(times), len(ids)), np.nan)
-    cache = None
+    cache, late = None, {}
     for s, rid in enumerate(ids):
         path = run_path(folder, rid)
         if not path.is_file():
@@ -65,7 +65,12 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
                 else:
                     if cache is None:
                         cache = metric_defs.cached_metrics(folder, threshold)
-                    da = cache[name].sel(run=rid)
+                    if rid in cache.indexes["run"]:
+                        da = cache[name].sel(run=rid)
+                    else:  # written after the cache was (a design still running): this run's own metrics
+                        if rid not in late:
+                            late[rid] = metric_defs.compute_metrics(ds.load(), threshold)
+                        da = late[rid][name]
                 for k, t in enumerate(times):
                     out[m, k, s] = value_at(da, t)
     return xr.DataArray(out, dims=("metric", "time", "sample"),

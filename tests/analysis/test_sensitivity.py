@@ -186,6 +186,27 @@ def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkey
             in capsys.readouterr().out)
 
 
+def test_a_run_written_after_the_metrics_cache_gets_its_own_metrics(tmp_path, monkeypatch):
+    """A design still running: the folder's metrics cache predates the last runs; they are measured alone,
+    not looked up (a KeyError on the 'run' index before)."""
+    from angio_sweep.analysis import metrics as metric_defs
+
+    out = tmp_path / "out"
+    run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    stems = sorted(p.stem for p in out.glob("*.nc"))
+    stale = xr.Dataset({"score": (("run", "time"), np.zeros((len(stems) - 1, 2)))},
+                       coords={"run": stems[:-1], "time": [0.0, 0.004]})
+    monkeypatch.setattr(metric_defs, "cached_metrics", lambda folder, threshold=0.5: stale)
+    monkeypatch.setattr(metric_defs, "compute_metrics", lambda ds, threshold=0.5: xr.Dataset(
+        {"score": ("time", np.ones(ds.sizes["time"]))}, coords={"time": ds["time"]}))
+    monkeypatch.setattr(sensitivity, "check_names", lambda names, variables: None)
+    from angio_sweep.sweep.storage import read_manifest
+
+    values = sensitivity.sample_values(out, ["score"], [0.004]).sel(metric="score").isel(time=0).values
+    ids = [r["run_id"] for r in sorted(read_manifest(out)["runs"], key=lambda r: r["index"])]
+    np.testing.assert_array_equal(values, [1.0 if rid == stems[-1] else 0.0 for rid in ids])
+
+
 def test_a_design_without_an_estimator_says_so(tmp_path, monkeypatch):
     path = write(tmp_path, MORRIS.replace('design = "morris"', 'design = "lhs"'))
     run_design(path, tmp_path / "out", monkeypatch, lambda a1, a2, a3: a1)
