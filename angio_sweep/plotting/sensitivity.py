@@ -23,14 +23,28 @@ def _title(table: xr.Dataset, metric: str, t: float) -> str:
 
 
 def morris_figure(table: xr.Dataset, metric: str, t: float):
-    """mu* against sigma, a point per parameter: far right matters, high up interacts or is non-linear."""
+    """Left: the parameters ranked by mu* with its interval, sigma beside it (every label legible however close
+    the values). Right: mu* against sigma, a point per parameter: far right matters, high up interacts or is
+    non-linear."""
     sel = table.sel(metric=metric).sel(time=t, method="nearest")
-    fig = new_figure(6.4, 4.8)
-    ax = fig.subplots()
+    fig = new_figure(10.5, 4.8)
+    bars, ax = fig.subplots(1, 2, width_ratios=[1, 1.3])
     mu_star, conf, sigma = sel["mu_star"].values, sel["mu_star_conf"].values, sel["sigma"].values
+    names = [str(p) for p in sel["parameter"].values]
+    order = np.argsort(np.nan_to_num(mu_star, nan=-np.inf))  # the largest at the top
+    y = np.arange(len(names))
+    bars.barh(y, mu_star[order], xerr=conf[order], capsize=3, color="tab:blue", alpha=0.8, label="mu* (95 % CI)")
+    bars.plot(sigma[order], y, "D", color="tab:red", markersize=5, linestyle="none", label="sigma")
+    bars.set_yticks(y, [names[i] for i in order])
+    bars.set_xlim(left=0)
+    bars.set_xlabel("mu* (mean |elementary effect|, per unit range)")
+    bars.grid(alpha=0.3, axis="x")
+    bars.legend(fontsize=8, loc="lower right")
     ax.errorbar(mu_star, sigma, xerr=conf, linestyle="none", marker="o", capsize=3)
-    for name, x, y in zip(sel["parameter"].values, mu_star, sigma):
-        ax.annotate(str(name), (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    big = mu_star >= 0.05 * np.nanmax(mu_star) if np.isfinite(mu_star).any() else np.zeros(len(names), bool)
+    for name, x, yy, show in zip(names, mu_star, sigma, big):
+        if show:  # the small ones crowd the origin: the ranked bars name them
+            ax.annotate(name, (x, yy), textcoords="offset points", xytext=(5, 4), fontsize=8)
     top = np.nanmax(np.concatenate([mu_star + conf, sigma])) if np.isfinite(mu_star).any() else 1.0
     ax.plot([0, top], [0, top], color="0.7", linewidth=0.8, label="sigma = mu*")
     ax.set_xlabel("mu* (mean |elementary effect|, per unit range)")
@@ -39,7 +53,7 @@ def morris_figure(table: xr.Dataset, metric: str, t: float):
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
-    ax.set_title(_title(table, metric, float(sel["time"])), fontsize=8)
+    fig.suptitle(_title(table, metric, float(sel["time"])), fontsize=9)
     return fig
 
 
