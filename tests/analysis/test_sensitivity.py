@@ -156,6 +156,57 @@ def test_morris_through_the_pipeline_gives_exact_effects_of_a_linear_model(tmp_p
     assert (tmp_path / "out" / "analysis" / "sensitivity.nc").is_file()
 
 
+def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkeypatch, capsys):
+    """Runs missing from 2 of 6 trajectories: the other 4 are a Morris design of their own (exact for a linear
+    model); without --partial there are no indices, and the command says how to get them."""
+    from angio_sweep.cli import main as cli
+    from angio_sweep.sweep.storage import read_manifest, run_path
+
+    out = tmp_path / "out"
+    run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    ids = [r["run_id"] for r in sorted(read_manifest(out)["runs"], key=lambda r: r["index"])]
+    for sample in (1, 9):  # in trajectories 0 and 2 (4 samples each: k + 1 = 4)
+        run_path(out, ids[sample]).unlink()
+    # a point that two trajectories share is one run: its deletion takes a sample from each
+    missing = [i for i, rid in enumerate(ids) if rid in (ids[1], ids[9])]
+    complete = 6 - len({i // 4 for i in missing})
+    assert complete >= 2
+    whole = sensitivity.analyse(out, metrics=["mass"])
+    assert np.isnan(whole["mu_star"]).all() and int(whole["n_failed"].sum()) == len(missing)
+    assert int(whole["n_trajectories"].sum()) == 0
+    table = sensitivity.analyse(out, metrics=["mass"], partial=True).sel(metric="mass").isel(time=0)
+    assert int(table["n_trajectories"]) == complete
+    np.testing.assert_allclose(table["mu_star"].sel(parameter=["a1", "a2", "a3"]), [6.0, 10.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(table["sigma"], 0.0, atol=1e-9)
+    assert cli.main(["sensitivity", str(out), "--metric", "mass"]) == 0
+    assert (f"no indices ({len(missing)} runs without a value; --partial uses the complete trajectories)"
+            in capsys.readouterr().out)
+    assert cli.main(["sensitivity", str(out), "--metric", "mass", "--partial"]) == 0
+    assert (f"mass at t = 0.004, by mu_star ({complete} of 6 trajectories): a2 10 +- 0, a1 6 +- 0"
+            in capsys.readouterr().out)
+
+
+def test_a_run_written_after_the_metrics_cache_gets_its_own_metrics(tmp_path, monkeypatch):
+    """A design still running: the folder's metrics cache predates the last runs; they are measured alone,
+    not looked up (a KeyError on the 'run' index before)."""
+    from angio_sweep.analysis import metrics as metric_defs
+
+    out = tmp_path / "out"
+    run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    stems = sorted(p.stem for p in out.glob("*.nc"))
+    stale = xr.Dataset({"score": (("run", "time"), np.zeros((len(stems) - 1, 2)))},
+                       coords={"run": stems[:-1], "time": [0.0, 0.004]})
+    monkeypatch.setattr(metric_defs, "cached_metrics", lambda folder, threshold=0.5: stale)
+    monkeypatch.setattr(metric_defs, "compute_metrics", lambda ds, threshold=0.5: xr.Dataset(
+        {"score": ("time", np.ones(ds.sizes["time"]))}, coords={"time": ds["time"]}))
+    monkeypatch.setattr(sensitivity, "check_names", lambda names, variables: None)
+    from angio_sweep.sweep.storage import read_manifest
+
+    values = sensitivity.sample_values(out, ["score"], [0.004]).sel(metric="score").isel(time=0).values
+    ids = [r["run_id"] for r in sorted(read_manifest(out)["runs"], key=lambda r: r["index"])]
+    np.testing.assert_array_equal(values, [1.0 if rid == stems[-1] else 0.0 for rid in ids])
+
+
 def test_a_design_without_an_estimator_says_so(tmp_path, monkeypatch):
     path = write(tmp_path, MORRIS.replace('design = "morris"', 'design = "lhs"'))
     run_design(path, tmp_path / "out", monkeypatch, lambda a1, a2, a3: a1)
@@ -220,6 +271,21 @@ def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_pa
     assert "unknown metric 'vessel_areaa'" in capsys.readouterr().err
 
 
+def test_plot_kind_sensitivity_redraws_the_charts_from_the_table(tmp_path, monkeypatch, capsys):
+    from angio_sweep.cli import main as cli
+
+    out = tmp_path / "out"
+    run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    assert cli.main(["plot", str(out), "--kind", "sensitivity"]) == 0
+    assert "skipped sensitivity: no analysis/sensitivity.nc" in capsys.readouterr().err  # not analysed yet
+    assert cli.main(["sensitivity", str(out), "--metric", "mass"]) == 0
+    png = out / "figures" / "sensitivity_mass_t0.004.png"
+    png.unlink()
+    capsys.readouterr()
+    assert cli.main(["plot", str(out), "--kind", "sensitivity"]) == 0
+    assert str(png) in capsys.readouterr().out and png.read_bytes()[:4] == b"\x89PNG"
+
+
 EXPLORE = """
 [explore]
 metric = "mass"
@@ -257,6 +323,13 @@ def test_bisection_finds_a_known_threshold_and_refining_reuses_every_probe(tmp_p
     assert cli.main(["run", str(refined), "--out", str(out), "--serial", "--quiet"]) == 0
     new = sum(e["event"] == "start" for e in read_log(out)) - started
     assert 0 < new <= 2 * 2 * 3  # 2 searches x 2 replicates x at most 3 more halvings (log2(0.01/0.002) < 3)
+    # the chart of the probes and thresholds, and its table
+    capsys.readouterr()
+    assert cli.main(["plot", str(out), "--kind", "explore"]) == 0
+    assert (out / "figures" / "explore.png").read_bytes()[:4] == b"\x89PNG"
+    probes = (out / "figures" / "explore.csv").read_text().splitlines()
+    refined_table = xr.open_dataset(out / "analysis" / "explore.nc").load()
+    assert probes[0].split(",")[-1] == "search" and len(probes) == 1 + refined_table.sizes["probe"]
 
 
 def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
