@@ -17,6 +17,7 @@ from matplotlib import colormaps
 from matplotlib.figure import Figure
 
 from ..analysis import metrics
+from ..analysis.ensemble import replicate_stats
 from ._common import SEED, coord_label, fix_dims, fmt, nearest_time, new_figure, parameter_text, suptitle, units_label
 
 STATUS_VARIABLES = ("status", "failure_reason")
@@ -68,9 +69,8 @@ def _spread(da: xr.DataArray, replicate: str) -> xr.Dataset:
     """value, and its mean, std (ddof 1) and n over the replicate dim (mean = value, std NaN without one)."""
     if replicate not in da.dims:
         return xr.Dataset({"value": da, "mean": da, "std": xr.full_like(da, np.nan), "n": da.notnull().astype(int)})
-    n = da.count(replicate)
-    return xr.Dataset({"value": da, "mean": da.mean(replicate), "std": da.std(replicate, ddof=1).where(n > 1),
-                       "n": n})
+    stats = replicate_stats(da, replicate)
+    return xr.Dataset({"value": da, "mean": stats["mean"], "std": stats["std"], "n": stats["n"]})
 
 
 def metric_vs_parameter_values(metrics_ds: xr.Dataset, metric: str, x: str, hue: str | None = None,
