@@ -47,6 +47,7 @@ def ensemble_differences(da: xr.DataArray, dim: str, reference, replicate: str =
     and ``se_paired``: mean and standard error of the per-replicate differences
     over the replicates present in both (``n_pairs``). Where every replicate is
     present in both, ``difference_paired`` equals ``difference``.
+    ``relative_difference``: difference / mean(da at reference).
     """
     ref = da.sel({dim: reference}, drop=True)
     stats, ref_stats = replicate_stats(da, replicate), replicate_stats(ref, replicate)
@@ -57,6 +58,7 @@ def ensemble_differences(da: xr.DataArray, dim: str, reference, replicate: str =
         "difference_paired": paired["mean"],
         "se_paired": paired["sem"],
         "n_pairs": paired["n"],
+        "relative_difference": (stats["mean"] - ref_stats["mean"]) / ref_stats["mean"],
     })
 
 
@@ -106,8 +108,9 @@ def format_table(table: xr.Dataset) -> str:
     """The table as Markdown: one row per metric, time and label."""
     by, has_ref = table.attrs.get("by") or None, "difference" in table
     head = ["metric", "t"] + ([by] if by else []) + ["n", "mean", "s.e."]
+    reference = table.attrs.get("reference", "")
     if has_ref:
-        head += [f"mean - {by} {table.attrs['reference']}", "s.e. (unpaired)", "s.e. (paired)"]
+        head += [f"mean - {by} {reference}", "s.e. (unpaired)", "s.e. (paired)", "relative"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     labels = table[by].values.tolist() if by else [None]
     for metric in table["metric"].values.tolist():
@@ -117,8 +120,10 @@ def format_table(table: xr.Dataset) -> str:
                 row = table.sel(sel)
                 cells = [metric, f"{t:g}"] + ([str(label)] if by else [])
                 cells += [str(int(row["n"])), f"{float(row['mean']):.4g}", f"{float(row['sem']):.2g}"]
-                if has_ref:
+                if has_ref and str(label) == reference:
+                    cells += ["(reference)", "", "", ""]
+                elif has_ref:
                     cells += [f"{float(row['difference']):+.3g}", f"{float(row['se_unpaired']):.2g}",
-                              f"{float(row['se_paired']):.2g}"]
+                              f"{float(row['se_paired']):.2g}", f"{100 * float(row['relative_difference']):+.1f} %"]
                 lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

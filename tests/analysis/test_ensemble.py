@@ -41,6 +41,7 @@ def test_paired_se_is_the_se_of_per_seed_differences(rng):
     assert float(diff["se_unpaired"]) == pytest.approx(np.hypot(se_a, se_b), rel=1e-12)
     assert float(diff["se_paired"]) < 0.05 * float(diff["se_unpaired"])
     assert int(diff["n_pairs"]) == 6
+    assert float(diff["relative_difference"]) == pytest.approx((2.0 + jitter.mean()) / shared.mean())
 
 
 def test_paired_difference_uses_only_seeds_present_in_both():
@@ -108,6 +109,8 @@ def test_cli_ensemble_prints_the_statistics_of_the_runs(tiny_sweep, capsys):
     d = lead[0] - lead[1]
     assert float(cells[6]) == pytest.approx(d.mean(), rel=2e-2, abs=1e-3)
     assert float(cells[8]) == pytest.approx(d.std(ddof=1) / np.sqrt(3), rel=2e-2, abs=1e-3)
+    reference_row = [c.strip() for c in rows[("leading_x", "0.2", "24")].strip("|").split("|")]
+    assert reference_row[6] == "(reference)"
 
 
 def test_cli_ensemble_rejects_an_unknown_dim_or_label(tiny_sweep, capsys):
