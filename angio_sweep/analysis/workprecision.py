@@ -296,6 +296,31 @@ def _spatial_sequence(table: xr.Dataset, measure: str, t: float) -> tuple[np.nda
     return dx[order], err[order]
 
 
+def reference_relative_order(a: float, b: float, ratio: float) -> float:
+    """The order p of e(dx) = C dx^p from errors measured against a finer reference run.
+
+    Two grids at a = dx_1 / dx_ref > b = dx_0 / dx_ref > 1 have errors against
+    the reference C (dx^p - dx_ref^p), whose ratio is (a^p - 1) / (b^p - 1): p
+    solves that for the observed ``ratio`` (bisection; it rises monotonically
+    from ln a / ln b at p -> 0). NaN when the ratio is not above that limit
+    (the error does not fall with dx) or any input is not finite.
+    """
+    if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(ratio)) or not a > b > 1:
+        return np.nan
+    excess = lambda p: (a**p - 1) / (b**p - 1) - ratio  # noqa: E731
+    low, high = 1e-6, 1.0
+    if excess(low) >= 0:
+        return np.nan
+    while excess(high) < 0:
+        high *= 2
+        if high > 64:
+            return np.nan
+    for _ in range(100):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if excess(mid) < 0 else (low, mid)
+    return float(0.5 * (low + high))
+
+
 def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     """How much the reference's last refinement changes ``measure`` at ``t``, against the errors charted.
 
@@ -303,9 +328,10 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     for a first-order scheme this is about the reference's own time error.
     ``grid_change``: the reference stepper one grid coarser against the
     reference: that grid's spatial error. With two or more coarser grids the
-    observed ratio per refinement ``space_ratio`` gives the reference's own
-    spatial error if the rate holds, ``space_estimate = grid_change / (ratio - 1)``
-    (geometric convergence; NaN when the error does not fall).
+    observed ratio ``space_ratio`` of their errors gives the order p
+    (``reference_relative_order``) and, if that order holds, the reference's own
+    spatial error ``space_estimate = grid_change / ((dx_check / dx_ref)^p - 1)``
+    (NaN when the error does not fall).
     ``grids``: per method grid, the same-grid reference at the check dt
     against itself at the reference dt (``dt_change``) and the smallest
     time error charted there (``min_time``). ``min_total``: the smallest
@@ -323,8 +349,11 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     out["space_dx"], out["space_error"] = [float(v) for v in dx], [float(v) for v in err]
     ratio = float(err[1] / err[0]) if err.size >= 2 and err[0] > 0 else np.nan
     out["space_ratio"] = ratio
-    out["space_order"] = float(np.log(ratio) / np.log(dx[1] / dx[0])) if np.isfinite(ratio) and ratio > 0 else np.nan
-    out["space_estimate"] = float(err[0] / (ratio - 1)) if np.isfinite(ratio) and ratio > 1 else np.nan
+    ref_rows = rows_where(table, role="reference")
+    dx_ref = float(table["dx"].values[ref_rows[0]]) if ref_rows.size else np.nan
+    order = reference_relative_order(dx[1] / dx_ref, dx[0] / dx_ref, ratio) if err.size >= 2 else np.nan
+    out["space_order"] = order
+    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** order - 1)) if np.isfinite(order) else np.nan
     per_grid = {}
     methods = rows_where(table, role="method")
     for grid in dict.fromkeys(table["grid"].values[methods]):

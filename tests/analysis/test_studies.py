@@ -526,6 +526,22 @@ def test_total_error_table_lists_every_coarser_method_row_and_the_levels_each_re
     assert path.read_text() == text
 
 
+@pytest.mark.parametrize("p", [1.0, 2.0, 2.7])
+def test_reference_relative_order_recovers_the_order_from_errors_against_a_finer_run(p):
+    """e(dx) = C dx^p measured against a reference at dx_ref: the order comes back whatever the grid ratios,
+    and so does the reference's own error C dx_ref^p (the estimate the convergence summary prints)."""
+    from angio_sweep.analysis.workprecision import reference_relative_order
+
+    c, dx_ref = 3.0, 0.05
+    dx = np.array([50 / 512, 50 / 384])  # the 1000^2 study: ratios 1.95 and 2.60 to the reference
+    measured = c * (dx**p - dx_ref**p)
+    order = reference_relative_order(dx[1] / dx_ref, dx[0] / dx_ref, measured[1] / measured[0])
+    assert order == pytest.approx(p, rel=1e-9)
+    assert measured[0] / ((dx[0] / dx_ref) ** order - 1) == pytest.approx(c * dx_ref**p, rel=1e-8)
+    # errors that do not fall with dx give no order
+    assert np.isnan(reference_relative_order(dx[1] / dx_ref, dx[0] / dx_ref, 1.0))
+
+
 # --- the shipped quick study, end to end ------------------------------------------------------------
 
 
