@@ -228,7 +228,9 @@ def _analyse_study(study, folder: Path, quiet: bool = False, charts_only: bool =
     for path in paths:
         print(f"  {path}")
     if study.kind == "work-precision":
-        print(f"  total errors, every grid and dt: {study_tables.table_path(study, folder).parent / 'total-error.md'}")
+        from ..analysis.workprecision import TOTAL_NAME
+
+        print(f"  total errors, every grid and dt: {study_tables.table_path(study, folder).parent / TOTAL_NAME}")
         print(table.attrs["convergence_summary"])
 
 
