@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from .schema import StrictModel
 
@@ -53,7 +53,14 @@ class ReferenceSpec(StrictModel):
     check_dt: float | None = Field(None, gt=0)
     check_grid: Any = None
     check_each_grid: bool = True
+    check_time: bool = True
     budget: float | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _time_check(self):
+        if not self.check_time and self.check_dt is not None:
+            raise ValueError("check_dt is given but check_time = false: expected one or the other")
+        return self
 
     @field_validator("grid", "check_grid")
     @classmethod

@@ -35,6 +35,8 @@ map, to see where each stays bounded.
     check_dt = 0.00025          # default 2 dt: the reference one level coarser in time
     check_grid = 256            # default grid / 2: one level coarser in space
     check_each_grid = true      # also run check_dt on every method grid
+    check_time = true           # false: no dt check of the reference (its time error is measured
+                                # elsewhere, e.g. a grid-convergence check of a reference)
 
     [study.map]                 # stability only: the default (dt, grid) lists
     dt = [1e-5, 1e-4, 1e-3]
@@ -293,12 +295,15 @@ def _plan_reference(b: _Builder, times, output) -> list[StudyRun]:
     check_dt = ref.check_dt or 2 * ref.dt
     check_shape = _shape(ref.check_grid, b.dim) if ref.check_grid is not None else tuple(max(4, n // 2) for n in shape)
     planned = []
-    for role, dt, grid in (("reference", ref.dt, shape), ("reference-dt-check", check_dt, shape),
-                           ("reference-grid-check", ref.dt, check_shape)):
+    roles = [("reference", ref.dt, shape), ("reference-dt-check", check_dt, shape),
+             ("reference-grid-check", ref.dt, check_shape)]
+    if not ref.check_time:
+        roles.pop(1)
+    for role, dt, grid in roles:
         config = b.config(f"reference ({role}, dt = {dt:g}, grid {grid})", ref.stepper, dt, grid, b.t_end, output)
         if config is not None:
             planned.append(StudyRun(role, "reference", dt, grid, b.t_end, budget, config))
-    if check_dt <= ref.dt:
+    if ref.check_time and check_dt <= ref.dt:
         b.problems.append(f"'study.reference.check_dt': expected a dt coarser than reference.dt = {ref.dt:g}, got {check_dt:g}")
     if _grid_order(check_shape) >= _grid_order(shape):
         b.problems.append(f"'study.reference.check_grid': expected a grid coarser than reference.grid {list(shape)}, "

@@ -103,7 +103,16 @@ def test_valid_study_file_expands_into_validated_runs(tmp_path):
     assert all(r.config.output.field_interval == pytest.approx(0.2) for r in study.runs)
 
 
+def test_check_time_false_plans_no_dt_check_of_the_reference(tmp_path):
+    study = load_study(_write(tmp_path, VALID.replace("grid = 128", "grid = 128\ncheck_time = false", 1)))
+    roles = [r.role for r in study.runs]
+    assert "reference-dt-check" not in roles
+    assert roles[:2] == ["reference", "reference-grid-check"]
+
+
 @pytest.mark.parametrize(("old", "new", "expected"), [
+    ("grid = 128", "grid = 128\ncheck_time = false\ncheck_dt = 0.0005",
+     "'study.reference': check_dt is given but check_time = false: expected one or the other"),
     ('kind = "work-precision"', 'kind = "work precision"', "'study.kind': expected 'work-precision' or 'stability'"),
     ('scene = "tumour"', 'scene = "tumor"', "'experiment.scene': unknown scene 'tumor'"),
     ("dt = [0.004, 0.002]", "dts = [0.004, 0.002]", "unknown key 'study.method[0].dts' (did you mean 'dt'?)"),
@@ -155,7 +164,8 @@ def test_missing_reference_syntax_errors_and_missing_files(tmp_path):
 
 
 def test_shipped_study_files_load():
-    for name in ("wp-quick.toml", "wp-tumour.toml", "wp-sprouting.toml", "stability-map.toml"):
+    for name in ("wp-quick.toml", "wp-tumour.toml", "wp-sprouting.toml", "stability-map.toml",
+                 "wp-resolved-tumour.toml", "wp-resolved-tumour-mu100.toml", "resolved-check-tumour.toml"):
         study = load_study(os.path.join(EXPERIMENTS, name))
         assert study.runs and all(r.config.params.noise == 0 for r in study.runs), name
 
