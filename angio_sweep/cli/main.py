@@ -71,6 +71,10 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run on an existing dask.distributed cluster, e.g. tcp://10.0.0.5:8786")
     where.add_argument("--serial", action="store_true", help="run in this process, one run after the other")
+    parser.add_argument("--threads", type=int, metavar="N",
+                        help="numba threads for each run (the CG solve of very large grids uses them; default: all "
+                             "cores serially, cores / workers on local dask). Give 1 to each of several runners "
+                             "sharing one machine: oversubscribed threads slow a run many times over")
     parser.add_argument("--retry-failed", action="store_true",
                         help="run again the runs whose result is 'failed' (by default a failure is a kept result)")
     parser.add_argument("--overwrite", action="store_true", help="run everything again, even completed results")
@@ -152,9 +156,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     experiment = load_experiment(args.file, args.overrides)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    if args.threads is not None and args.threads < 1:
+        raise InputError(f"--threads: expected an integer >= 1, got {args.threads}")
     mode = "serial" if args.serial else "scheduler" if args.scheduler else "local" if args.workers else "auto"
     options = SweepOptions(out_dir=args.out, mode=mode, workers=args.workers, scheduler=args.scheduler,
-                           retry_failed=args.retry_failed, overwrite=args.overwrite,
+                           threads=args.threads, retry_failed=args.retry_failed, overwrite=args.overwrite,
                            stale_after=args.claim_timeout, quiet=args.quiet,
                            dashboard=not getattr(args, "no_dashboard", False))
     if experiment.explore is not None:

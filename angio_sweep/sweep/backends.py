@@ -188,10 +188,11 @@ class SerialBackend:
 
     description = "serially in this process"
 
-    def __init__(self, on_progress: Callable[[str, int, int], None]):
+    def __init__(self, on_progress: Callable[[str, int, int], None], threads: int | None = None):
         self.slots = 1
         self.depth = 1
         self.on_progress = on_progress
+        self.threads = threads  # numba's threads for each run (None: numba's default, all cores)
         self._queue: collections.deque = collections.deque()
 
     def submit(self, task: Task):
@@ -201,6 +202,7 @@ class SerialBackend:
     def wait(self, handles, timeout: float):
         task = self._queue.popleft()
         rid = task.planned.run_id
+        share_numba_threads(self.threads)
         try:
             return [(task, compute_run(task.planned.config, task.attrs,
                                        lambda step, n: self.on_progress(rid, step, n), task.planned.budget), None)]
@@ -233,13 +235,13 @@ class DaskBackend:
 
     def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
                  progress_every: float = 5.0, dashboard: bool = True, on_warning=None,
-                 lost_after: float = LOST_WORKER_AFTER):
+                 lost_after: float = LOST_WORKER_AFTER, threads: int | None = None):
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
         # attribute it writes to a run file (~1 ms each, 0.3 s per file); files are written here, locally
         self.cluster = None
-        self.numba_threads = None  # on a cluster of its own, whoever starts the workers decides
+        self.numba_threads = threads  # None on a cluster of its own: whoever starts the workers decides
         self.dashboard_link = ""
         self.dashboard_note = ""
         if scheduler:
@@ -266,7 +268,7 @@ class DaskBackend:
             if address is not None:
                 with contextlib.suppress(Exception):
                     self.dashboard_link = self.cluster.dashboard_link or ""
-            self.numba_threads = max(1, (os.cpu_count() or 1) // n)
+            self.numba_threads = threads or max(1, (os.cpu_count() or 1) // n)
             self.description = f"on {n} local dask worker process{'es' if n != 1 else ''}"
         self.slots = max(1, sum(self.client.nthreads().values()))
         # one run more than there are workers: it waits at the scheduler, so that a worker starts its next
@@ -367,13 +369,15 @@ def auto_mode(n_todo: int, workers: int | None = None, estimated_seconds: float 
 
 def choose_backend(mode: str, n_todo: int, on_progress, *, workers: int | None = None,
                    scheduler: str | None = None, progress_every: float = 10.0, dashboard: bool = True,
-                   on_warning=None, estimated_seconds: float | None = None, lost_after: float = LOST_WORKER_AFTER):
-    """The backend for ``mode`` (auto: see ``auto_mode``)."""
+                   on_warning=None, estimated_seconds: float | None = None, lost_after: float = LOST_WORKER_AFTER,
+                   threads: int | None = None):
+    """The backend for ``mode`` (auto: see ``auto_mode``); ``threads``: numba's threads for each run."""
     if mode == "auto":
         mode, _ = auto_mode(n_todo, workers, estimated_seconds)
     if mode == "serial":
-        return SerialBackend(on_progress)
-    common = dict(progress_every=progress_every, dashboard=dashboard, on_warning=on_warning, lost_after=lost_after)
+        return SerialBackend(on_progress, threads)
+    common = dict(progress_every=progress_every, dashboard=dashboard, on_warning=on_warning, lost_after=lost_after,
+                  threads=threads)
     if mode == "scheduler":
         return DaskBackend(on_progress, scheduler=scheduler, **common)
     return DaskBackend(on_progress, workers=workers, **common)

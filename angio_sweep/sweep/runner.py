@@ -92,6 +92,9 @@ class SweepOptions:
     mode: str = "auto"  # auto (serial unless local dask is sooner: backends.auto_mode), serial, local, scheduler
     workers: int | None = None
     scheduler: str | None = None
+    # numba's threads for each run (the CG of 1000 x 1000 grids runs on them); default: all cores serially,
+    # cores // workers on local dask. Two runners on one machine each using all cores slow down many times over
+    threads: int | None = None
     retry_failed: bool = False
     overwrite: bool = False
     stale_after: float = STALE_AFTER
@@ -366,7 +369,7 @@ class _Runner:
         every = 1.0 if self.progress.live else o.progress_every / 2
         backend = choose_backend(mode, len(todo), self.progress.run_progress, workers=o.workers,
                                  scheduler=o.scheduler, progress_every=every, dashboard=o.dashboard,
-                                 on_warning=self._warn, lost_after=o.lost_after)
+                                 on_warning=self._warn, lost_after=o.lost_after, threads=o.threads)
         self.backend_reason = reason  # backend-ready is logged once the folder exists (run)
         return backend
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import types
 from pathlib import Path
 
 import pytest
@@ -120,6 +121,33 @@ def test_run_rejects_zero_workers(tmp_path, capsys):
     path.write_text(SWEEP)
     assert cli.main(["run", str(path), "--workers", "0", "--out", str(tmp_path / "o")]) == 2
     assert "--workers" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_run_rejects_zero_threads(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(SWEEP)
+    assert cli.main(["run", str(path), "--threads", "0", "--out", str(tmp_path / "o")]) == 2
+    assert "--threads: expected an integer >= 1, got 0" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_serial_runs_get_the_numba_threads_asked_for(monkeypatch):
+    import numba
+
+    from angio_sweep.sweep import backends
+
+    seen = []
+    monkeypatch.setattr(backends, "compute_run", lambda *args: seen.append(numba.get_num_threads()))
+    task = backends.Task(planned=types.SimpleNamespace(run_id="r", config=None, budget=None), attrs={})
+    before = numba.get_num_threads()
+    try:
+        most = min(2, numba.config.NUMBA_NUM_THREADS)
+        for threads, expected in ((2, most), (1, 1), (None, 1)):  # None leaves the count as it is
+            backend = backends.SerialBackend(lambda *a: None, threads)
+            backend.submit(task)
+            assert backend.wait([task], 1.0)[0][2] is None
+            assert seen[-1] == expected
+    finally:
+        numba.set_num_threads(before)
 
 
 def test_paper_sweep_opens_labelled_and_selects_the_single_run(tmp_path, capsys):
