@@ -10,11 +10,15 @@ progress line per run in flight at most every ``every`` seconds. Nothing with
 
 The sweep ETA is remaining work / parallel slots, where the remaining work is
 the runs not started x a typical run's compute time plus the unfinished part of
-the runs in flight (from their own step rate). A typical run is the median
-compute time (first step to result) of the runs finished in this sweep, else
-the projection of the runs in flight. Only run times enter it, so starting a
-cluster, compiling and waiting for workers never inflate it. All times come
-from ``clock`` (a fake one in the tests).
+the runs in flight (from their own step rate). When the runner gives each run's
+relative cost (``expect``: steps x grid points, so that a study's 1000 x 1000
+run and its 128 x 128 runs are not taken for one another), a run not started
+costs its share at the seconds per unit of cost of the runs finished here (else
+of those in flight); otherwise a typical run is the median compute time (first
+step to result) of the runs finished here, else the projection of those in
+flight. Only run times enter it, so starting a cluster, compiling and waiting
+for workers never inflate it. All times come from ``clock`` (a fake one in the
+tests).
 """
 
 from __future__ import annotations
@@ -120,6 +124,9 @@ class Progress:
         self.computed = 0
         self.slots = 1
         self.durations: list[float] = []  # compute time (first step to result) of the runs finished here
+        self.costs: dict[str, float] = {}  # relative cost of each run to compute (``expect``)
+        self.not_started: dict[str, float] = {}  # those of them not yet started: their costs
+        self.finished_cost: list[tuple[float, float]] = []  # (compute time, cost) of finished runs
         self.running: dict[str, RunState] = {}
         self._last_lines = clock()  # the first plain progress line after ``every`` s: short runs get none
         self._last_draw = -math.inf
@@ -173,6 +180,30 @@ class Progress:
 
     # -- the ETA
 
+    def expect(self, costs: dict[str, float]) -> None:
+        """The relative cost (any unit, e.g. steps x grid points) of each run this sweep is to compute."""
+        with self._lock:
+            self.costs.update(costs)
+            self.not_started.update(costs)
+
+    def seconds_per_cost(self) -> float:
+        """Compute seconds per unit of cost: the runs finished here, else the projection of those in flight."""
+        if self.finished_cost:
+            return sum(d for d, _ in self.finished_cost) / sum(c for _, c in self.finished_cost)
+        rates = [s.projected() / self.costs[rid] for rid, s in self.running.items() if rid in self.costs]
+        rates = [r for r in rates if math.isfinite(r)]
+        return statistics.median(rates) if rates else math.nan
+
+    def _not_started_work(self, not_started: int) -> float:
+        """Seconds of compute for the runs not started: by their costs when every one is known."""
+        if not_started == 0:
+            return 0.0
+        if len(self.not_started) == not_started:
+            rate = self.seconds_per_cost()
+            if math.isfinite(rate):
+                return rate * sum(self.not_started.values())
+        return not_started * self.typical()
+
     def typical(self) -> float:
         """A typical run's compute time: median of the finished ones, else the projection of those in flight."""
         if self.durations:
@@ -185,16 +216,17 @@ class Progress:
         """Seconds until the sweep ends: remaining work over the parallel slots (see the module docstring)."""
         now = self.clock() if now is None else now
         typical = self.typical()
+        per_cost = self.seconds_per_cost()
         not_started = max(self.total - self.done - self.failed - len(self.running), 0)
         in_flight = []
-        for state in self.running.values():
+        for rid, state in self.running.items():
             left = state.remaining(now)
-            if not math.isfinite(left):  # compiling, or queued at the scheduler: a whole typical run
-                left = typical
+            if not math.isfinite(left):  # compiling, or queued at the scheduler: a whole run
+                left = per_cost * self.costs[rid] if rid in self.costs and math.isfinite(per_cost) else typical
             in_flight.append(left)
         if not_started == 0 and not in_flight:
             return 0.0
-        work = not_started * typical + sum(in_flight)
+        work = self._not_started_work(not_started) + sum(in_flight)
         slots = max(1, min(self.slots, not_started + len(in_flight)))
         # no earlier than the longest run in flight ends
         return max(work / slots, max(in_flight, default=0.0))
@@ -211,6 +243,7 @@ class Progress:
     def started(self, rid: str, label: str, n_steps: int = 0, dt: float = math.nan) -> None:
         with self._lock:
             state = RunState(label, n_steps, dt, self.clock())
+            self.not_started.pop(rid, None)
             if self.live:
                 state.bar = self._run_bar(rid, state)
                 state.bar.set_postfix_str("compiling", refresh=True)
@@ -253,15 +286,21 @@ class Progress:
             if slots is not None:
                 self.slots = slots
             state = self.running.pop(outcome.run_id, None)
+            self.not_started.pop(outcome.run_id, None)
             if state is not None and state.bar is not None:
                 state.bar.close()
             self.counted(outcome)
             if not outcome.by_other:
                 self.computed += 1
+                duration = math.nan
                 if state is not None and state.first_step_at is not None:
-                    self.durations.append(now - state.first_step_at)
+                    duration = now - state.first_step_at
                 elif math.isfinite(outcome.wall_time):
-                    self.durations.append(outcome.wall_time)
+                    duration = outcome.wall_time
+                if math.isfinite(duration):
+                    self.durations.append(duration)
+                    if outcome.status == "completed" and self.costs.get(outcome.run_id, 0) > 0:
+                        self.finished_cost.append((duration, self.costs[outcome.run_id]))
             remaining = self.total - self.done - self.failed
             n = self.done + self.failed
             width = len(str(self.total))

@@ -330,6 +330,7 @@ class _Runner:
         in_flight: dict = {}
         self.slots = backend.slots
         self.progress.slots = backend.slots
+        self.progress.expect({p.run_id: _relative_cost(p) for p in todo})
         while pending or in_flight or deferred:
             while pending and len(in_flight) < backend.depth:
                 planned = pending.popleft()
@@ -465,6 +466,11 @@ def _check_writable(folder: Path) -> None:
         raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(folder))
     if not os.access(existing, os.W_OK | os.X_OK):
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(folder))
+
+
+def _relative_cost(planned: PlannedRun) -> float:
+    """Steps x grid points: the progress display's weight of a run (its ETA of a study's mixed grids)."""
+    return float(planned.config.time.steps) * math.prod(planned.config.grid.shape)
 
 
 def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:

@@ -48,6 +48,38 @@ def test_eta_counts_runs_in_flight_and_not_started_never_the_start_up():
     assert progress.eta() == pytest.approx((2 * 20 + 20 + 20) / 2)
 
 
+def test_eta_weighs_the_runs_not_started_by_their_cost():
+    # a study: one big run (cost 1000) and three small ones (cost 10 each), on one slot
+    clock = FakeClock(0.0)
+    progress = Progress(io.StringIO(), total=4, clock=clock, live=False)
+    progress.expect({"big": 1000.0, "s1": 10.0, "s2": 10.0, "s3": 10.0})
+    progress.started("big", "big", n_steps=100, dt=0.01)
+    progress.run_progress("big", 0, 100)
+    clock.t = 50.0
+    progress.run_progress("big", 50, 100)  # 1 step/s: 100 s in all, 0.1 s per unit of cost
+    # 50 s left + the small ones at 0.1 s a unit (not the median run, 100 s each: 350 s)
+    assert progress.eta() == pytest.approx(50.0 + 3 * 10 * 0.1)
+    clock.t = 100.0
+    progress.finished(outcome("big"), slots=1)
+    progress.started("s1", "s1", n_steps=10, dt=0.01)  # compiling: its share of the cost
+    assert progress.eta() == pytest.approx(3 * 10 * 0.1)
+    # a failed run's time says nothing of the cost of the others
+    progress.finished(outcome("s1", status="failed"), slots=1)
+    assert progress.finished_cost == [(pytest.approx(100.0), 1000.0)]
+    assert progress.eta() == pytest.approx(2 * 10 * 0.1)
+
+
+def test_eta_without_every_cost_falls_back_to_the_median_run():
+    clock = FakeClock(0.0)
+    progress = Progress(io.StringIO(), total=3, clock=clock, live=False)
+    progress.expect({"A": 100.0})  # B and C unknown
+    progress.started("A", "a", n_steps=10, dt=0.01)
+    progress.run_progress("A", 0, 10)
+    clock.t = 20.0
+    progress.finished(outcome("A"), slots=1)
+    assert progress.eta() == pytest.approx(2 * 20.0)
+
+
 def test_eta_is_never_before_the_longest_run_in_flight_ends():
     clock = FakeClock(0.0)
     progress = Progress(io.StringIO(), total=1, clock=clock, live=False)
