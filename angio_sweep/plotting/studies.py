@@ -37,7 +37,9 @@ from ..analysis.workprecision import (
     evidence_text,
     fit_order,
     pareto_front,
+    TOTAL_LEVELS,
     rows_where,
+    suggest,
     time_at_error,
     value_at,
 )
@@ -318,6 +320,28 @@ def headline_text(h: dict) -> str:
             f"{h['fastest_time']:.3g} s vs {h['stock_time']:.3g} s")
 
 
+def total_headline_text(table, measure: str, t: float) -> str:
+    """Without a py-pde stock solver to compare with: the cheapest run whose total error reaches each level.
+
+    'headline, total error: <= 0.01 from 256², dt 0.008 (6.4 s); <= 0.001 from 384², dt 0.008 (35 s)'.
+    """
+    if measure not in table:
+        return "headline: no total error in this table"
+    def run(p: dict) -> str:
+        return f"{_grid_label(p['grid'])}, dt {p['dt']:g} ({p['compute_time']:.3g} s)"
+
+    parts = []
+    for level in TOTAL_LEVELS:
+        picks = suggest(table, level, measure, t)
+        parts.append(f"<= {level:g} from {run(picks[0])}" if picks else f"<= {level:g} by no run")
+    if not picks:  # the finest level missed: how close the best run came
+        reached = suggest(table, np.inf, measure, t)
+        if reached:
+            best = min(reached, key=lambda p: p["error"])
+            parts.append(f"smallest {best['error']:.3g}: {run(best)}")
+    return "headline, total error: " + "; ".join(parts)
+
+
 def _mark_headline(ax, h: dict, styles) -> None:
     """The headline on its panel: the error level as a line, the two methods' times on it, the ratio."""
     ax.axhline(h["level"], color="0.25", lw=0.9, ls=":", zorder=1)
@@ -394,8 +418,13 @@ def workprecision_figure(table, measure: str = "field_l2", t: float | None = Non
     fig.subplots_adjust(top=1 - head / h, bottom=footer / h, hspace=0.5, wspace=0.3)
     if spare:
         legend_ax.set_position(axes[len(grids) + 1].get_position())
-    _header(fig, table, measure, t, "Work-precision", headline_text(headline) if headline else
-            "headline: no grid where py-pde's best stock solver and the fastest method reach one error level")
+    if headline is not None:
+        text = headline_text(headline)
+    elif any(_is_stock(table, m) for m in _methods(table)):
+        text = "headline: no grid where py-pde's best stock solver and the fastest method reach one error level"
+    else:
+        text = total_headline_text(table, measure, t)
+    _header(fig, table, measure, t, "Work-precision", text)
     _footer(fig, notes)
     _declutter(fig)
     return fig

@@ -382,6 +382,11 @@ def test_charts_are_log_log_with_a_line_per_method_and_labelled_points(tiny_stud
     assert len(labels) == 4 + 3 and "0.002, 64²" in labels
     footer = " ".join(t.get_text() for t in fig.texts)
     assert "FAILED: starved, 64², dt = 0.002: budget" in footer and "noise off" in footer
+    # no py-pde solver to compare with: the headline is the cheapest run reaching each total-error level
+    first = {level: suggest(table, level, "field_l2", 0.4) for level in (1e-2, 1e-3)}
+    expected = [f"<= {level:g} from {p[0]['grid'].split('x')[0]}², dt {p[0]['dt']:g}" if p else f"<= {level:g} by no run"
+                for level, p in first.items()]
+    assert "headline, total error: " in footer and all(e in footer for e in expected), footer
     dt_fig = charts.dt_order_figure(table, "field_l2", 0.4)
     legend = [t.get_text() for ax in dt_fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
     assert any(t.startswith("semi-implicit: order ") for t in legend)
