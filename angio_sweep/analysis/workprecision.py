@@ -389,9 +389,15 @@ def _space_text(ev: dict) -> str:
                   f"{_verdict(ev['space_estimate'], ev['min_total'])}"
 
 
+def _dt_verdict(change: float, smallest: float) -> str:
+    if not np.isfinite(change):
+        return "n/a: no completed dt-check run (check_time / check_each_grid = false, or it failed)"
+    return _verdict(change, smallest)
+
+
 def evidence_text(ev: dict, short: bool = False) -> str:
     """One line (short) or several: the reference's convergence at one measure and time."""
-    dt = _verdict(ev["dt_change"], ev["min_total"])
+    dt = _dt_verdict(ev["dt_change"], ev["min_total"])
     if short:
         return f"reference at t = {ev['time']:g}: in dt, 2 dt_ref changes it by {dt}\nin space, {_space_text(ev)}"
     lines = [f"{ev['measure']} at t = {ev['time']:g}:",
@@ -399,7 +405,7 @@ def evidence_text(ev: dict, short: bool = False) -> str:
              f"  total error: in space, {_space_text(ev)}"]
     for grid, g in ev["grids"].items():
         lines.append(f"  time error on {grid}: same-grid reference at 2 dt_ref changes it by "
-                     f"{_verdict(g['dt_change'], g['min_time'])}")
+                     f"{_dt_verdict(g['dt_change'], g['min_time'])}")
     return "\n".join(lines)
 
 
