@@ -32,8 +32,8 @@ def _suggest_parser() -> argparse.ArgumentParser:
     p.add_argument("--measure", default="field_l2", choices=list(MEASURE_TEXT),
                    help="error measure (default field_l2: f, RMS over the domain)")
     p.add_argument("--time", type=float, help="time at which the error counts (default: the study's t_end)")
-    p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every results/*/workprecision.nc "
-                                             "of this scene)")
+    p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every "
+                                             "results/*/analysis/workprecision.nc of this scene)")
     p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
     return p
 
