@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -61,12 +62,10 @@ def _params(table) -> dict:
     return json.loads(text) if text else {}
 
 
-def _by_parameter_set(tables) -> list[tuple[str, list, list]]:
-    """[(label, tables used, tables set aside)]: one group per model parameter set.
+def _by_parameter_set(tables) -> list[tuple[str, list]]:
+    """[(label, tables)]: one group per model parameter set (mu = 10 and mu = 100 are never mixed).
 
-    Within a set only the tables with the finest reference answer (a total error is
-    only as good as its reference); the label names the parameters that differ
-    between the sets ("" when there is one set).
+    The label names the parameters that differ between the sets ("" when there is one set).
     """
     groups: dict[str, list] = {}
     for path, table in tables:
@@ -75,13 +74,45 @@ def _by_parameter_set(tables) -> list[tuple[str, list, list]]:
     differ = sorted({k for p in params for k in p if len({json.dumps(q.get(k)) for q in params}) > 1})
     out = []
     for key, members in groups.items():
-        finest = max(t.attrs.get("reference_points", 0) for _, t in members)
-        used = [(p, t) for p, t in members if t.attrs.get("reference_points", 0) == finest]
-        aside = [(p, t) for p, t in members if t.attrs.get("reference_points", 0) != finest]
         values = json.loads(key)
         label = ", ".join(f"{k} = {values.get(k, '?')}" for k in differ) if differ else ""
-        out.append((label or ("parameters not recorded" if not values and len(groups) > 1 else ""), used, aside))
+        out.append((label or ("parameters not recorded" if not values and len(groups) > 1 else ""), members))
     return out
+
+
+def _has_time(table, t: float) -> bool:
+    return any(abs(float(v) - t) <= 1e-9 * max(1.0, t) for v in table["time"].values)
+
+
+def _answer(members, args) -> tuple[list, list, list[dict]]:
+    """(tables used, [(path, table, why not)], picks cheapest first) for one parameter set.
+
+    Every run (method, grid, dt) is judged against the finest reference that
+    measured it (a total error is only as good as its reference): a table whose
+    runs all have a finer table's measurement, or that has no errors at the time
+    asked (default: the latest time of the set's tables), is set aside, saying why.
+    """
+    from ..analysis.workprecision import suggest
+
+    t = args.time if args.time is not None else max(float(tb["time"].values.max()) for _, tb in members)
+    ranked = sorted(members, key=lambda m: -m[1].attrs.get("reference_points", 0))
+    measured: dict[tuple, dict] = {}
+    used, aside = [], []
+    for path, table in ranked:
+        if not _has_time(table, t):
+            aside.append((path, table, f"no errors at t = {t:g}"))
+            continue
+        fresh = [p for p in suggest(table, math.inf, args.measure, t)
+                 if (p["method"], p["grid"], p["dt"]) not in measured]
+        if not fresh:
+            aside.append((path, table, "each of its runs is measured against a finer reference in another table"))
+            continue
+        used.append((path, table))
+        for p in fresh:
+            measured[(p["method"], p["grid"], p["dt"])] = {
+                **p, "source": str(path), "reference": table.attrs["reference"], "noise": table.attrs["noise"]}
+    picks = sorted((p for p in measured.values() if p["error"] <= args.tol), key=lambda p: p["compute_time"])
+    return used, aside, picks
 
 
 def _pick_text(p: dict) -> str:
@@ -107,7 +138,7 @@ def suggest_main(argv=None) -> int:
         if not tables:
             raise FileNotFoundError(f"no work-precision results for scene '{args.scene}' (run e.g. "
                                     f"'angio-sweep run experiments/wp-{args.scene}.toml', or pass --data)")
-        groups = [(label, used, aside, _picks(used, args)) for label, used, aside in _by_parameter_set(tables)]
+        groups = [(label, *_answer(members, args)) for label, members in _by_parameter_set(tables)]
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INPUT
@@ -118,24 +149,14 @@ def suggest_main(argv=None) -> int:
     return EXIT_OK if found else EXIT_NONE
 
 
-def _picks(used, args) -> list[dict]:
-    from ..analysis.workprecision import suggest
-
-    picks = []
-    for path, table in used:
-        picks += [{**p, "source": str(path), "reference": table.attrs["reference"], "noise": table.attrs["noise"]}
-                  for p in suggest(table, args.tol, args.measure, args.time)]
-    return sorted(picks, key=lambda p: p["compute_time"])
-
-
 def _print_group(args, what: str, label: str, used, aside, picks) -> bool:
     """One parameter set's answer; True if a run meets the tolerance."""
     head = f"{args.scene}{' (' + label + ')' if label else ''}"
-    for path, table in aside:
-        print(f"{head}: not used: {path} (its reference, {table.attrs.get('reference')}, is coarser than "
-              f"{used[0][1].attrs.get('reference')})")
+    for path, table, why in aside:
+        print(f"{head}: not used: {path} (reference {table.attrs.get('reference')}): {why}")
     if not picks:
-        print(f"{head}: no run in {', '.join(str(p) for p, _ in used)} has {what} "
+        where = ", ".join(str(p) for p, _ in used) or "these tables"
+        print(f"{head}: no run in {where} has {what} "
               f"(total error, space and time, against each study's reference)")
         return False
     best = picks[0]

@@ -524,6 +524,25 @@ def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, c
     assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed  # the fine table's row
     assert f"tumour (mu = 100.0): no run in {fine100}" in printed
     assert suggest_main(["tumour", "--tol", "1e-2", "--data", fine100]) == 1
+    capsys.readouterr()
+    # a finer reference that measured only one run (a convergence check of the others' reference) answers for
+    # that run and sets aside nothing else; a table without the time asked is set aside, saying so
+    check = _synthetic_table().isel(row=[0, 6])  # the 256 x 256 run, against 512 x 512
+    check["field_l2"] = check["field_l2"] * 0 + 1e-3
+    check["compute_time"] = check["compute_time"] * 0 + 100.0
+    check.attrs.update(params_json=json.dumps({"M": 1.0, "mu": 10.0}), reference_points=512**2, reference="ref check")
+    check_path = str(tmp_path / "check.nc")
+    check.to_netcdf(check_path)
+    late = _synthetic_table().assign_coords(time=[2.0])
+    late.attrs.update(params_json=json.dumps({"M": 1.0, "mu": 10.0}), reference="ref late")
+    late_path = str(tmp_path / "late.nc")
+    late.to_netcdf(late_path)
+    assert suggest_main(["tumour", "--tol", "1e-2", "--time", "1", "--data", fine10, check_path, late_path]) == 0
+    printed = capsys.readouterr().out
+    assert f"not used: {late_path} (reference ref late): no errors at t = 1" in printed
+    assert f"not used: {fine10}" not in printed and f"not used: {check_path}" not in printed
+    assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed
+    assert "or  grid 256x256 (dx = 0.1953), dt = 0.004, a: error 0.001, compute time to t = 1: 100 s" in printed
 
 
 def test_total_error_table_lists_every_coarser_method_row_and_the_levels_each_reaches(tmp_path):
