@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import h5py
 import netCDF4
 import numpy as np
 import pytest
@@ -100,10 +101,160 @@ def test_read_run_leaves_the_file_closed(tiny_run, tmp_path):
     assert float(back.f.isel(time=0).mean()) == 1.0  # the data is in memory
 
 
+# --- the writer: the file xarray's to_netcdf writes ----------------------------------------------
+
+# netCDF-C's own bookkeeping attributes, invisible through netCDF: their creation order follows the order in which
+# netCDF-C defined things (xarray's to_netcdf defines and writes one variable at a time, write_netcdf defines all
+# first), so they are compared as sets; every other attribute is compared in order, with its HDF5 type.
+_HIDDEN = {"_Netcdf4Dimid", "_Netcdf4Coordinates", "DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME", "_NCProperties"}
+
+
+def _hdf5_contents(path, scale_ids_only: bool = False) -> dict:
+    """Every HDF5 object of a file: type, shape, chunks, filters (incl. the Fletcher-32 checksum), fill value,
+    layout, data, and attributes (HDF5 type, shape, value; dimension-scale references by the name they point to).
+
+    ``scale_ids_only``: leave out ``_Netcdf4Dimid`` on datasets that are no dimension scale, where netCDF-C
+    reads no dimension id. to_netcdf's one-variable-at-a-time writing leaves one there on some variables (those
+    defined before a coordinate variable replaced the dimension's placeholder scale), depending on the order
+    of the variables; in run files both writers leave the same ones (``test_run_files_are_...``)."""
+    out = {}
+    with h5py.File(path, "r") as h5:
+        def attrs_of(obj):
+            shown, hidden = [], set()
+            for key in obj.attrs:
+                value = obj.attrs[key]
+                if key == "DIMENSION_LIST":
+                    value = [[h5[ref].name for ref in refs] for refs in value]
+                elif key == "REFERENCE_LIST":
+                    value = [(h5[ref].name, int(i)) for ref, i in value]
+                elif isinstance(value, np.ndarray):
+                    value = (value.dtype.str, value.shape, value.tolist())
+                item = (key, str(obj.attrs.get_id(key).dtype), obj.attrs.get_id(key).shape, repr(value))
+                (hidden.add if key in _HIDDEN else shown.append)(item)
+            return shown, hidden
+
+        out["/"] = attrs_of(h5)
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                shown, hidden = attrs_of(obj)
+                if scale_ids_only and obj.attrs.get("CLASS") != b"DIMENSION_SCALE":
+                    hidden = {item for item in hidden if item[0] != "_Netcdf4Dimid"}
+                out[name] = (str(obj.dtype), obj.shape, obj.chunks, obj.compression, obj.compression_opts,
+                             obj.shuffle, obj.fletcher32, repr(obj.fillvalue), obj.id.get_create_plist().get_layout(),
+                             repr(obj[()].tolist()) if obj.size else "empty", (shown, hidden))
+            else:
+                out[name] = attrs_of(obj)
+
+        h5.visititems(visit)
+    return out
+
+
+def _netcdf_contents(path) -> dict:
+    """What netCDF shows of a file, in its order: dimensions, attributes, variables with their types,
+    dimensions, chunking, filters, byte order, attributes and raw (unmasked) data."""
+    with netCDF4.Dataset(path) as nc:
+        variables = []
+        for name, var in nc.variables.items():
+            var.set_auto_maskandscale(False)
+            var.set_auto_chartostring(False)
+            variables.append((name, str(var.dtype), var.dimensions, var.chunking(), var.filters(), var.endian(),
+                              [(k, repr(var.getncattr(k))) for k in var.ncattrs()], repr(var[...].tolist())))
+        return {"model": nc.data_model, "dims": [(d.name, d.size, d.isunlimited()) for d in nc.dimensions.values()],
+                "attrs": [(k, repr(nc.getncattr(k))) for k in nc.ncattrs()], "variables": variables}
+
+
+def _same_file_as_to_netcdf(ds: xr.Dataset, tmp_path, scale_ids_only: bool = False) -> None:
+    old, new = tmp_path / "to_netcdf.nc", tmp_path / "write_run.nc"
+    ds.to_netcdf(old, engine="netcdf4", format="NETCDF4", encoding=storage.encoding_for(ds))  # the reference
+    write_run(ds, new)
+    assert _netcdf_contents(new) == _netcdf_contents(old)
+    assert _hdf5_contents(new, scale_ids_only) == _hdf5_contents(old, scale_ids_only)
+
+
+def _sweep_run() -> xr.Dataset:
+    """A run as the sweep runner writes it: with elapsed times and its provenance attributes."""
+    from angio_sweep.sweep.backends import compute_run
+
+    config = resolve_scene("tumour", **TINY)
+    return compute_run(config, {"run_id": "0123456789abcdef", "sweep_dims": "seed", "sweep_seed": 0,
+                                "experiment_name": "tiny", "git_dirty": -1})
+
+
+def test_run_files_are_the_files_to_netcdf_writes(tmp_path):
+    ds = _sweep_run()
+    _same_file_as_to_netcdf(ds, tmp_path)
+    with h5py.File(tmp_path / "write_run.nc", "r") as h5:
+        assert h5["f"].fletcher32 and h5["step"].fletcher32 and h5["axis"].fletcher32
+        assert h5["f"].compression == "gzip" and h5["f"].chunks == h5["f"].shape  # whole snapshots per chunk
+        assert "_FillValue" not in h5["f"].attrs and "_FillValue" not in h5["time"].attrs  # stored as-is
+    assert _netcdf_contents(tmp_path / "write_run.nc")["attrs"][0] == ("Conventions", "'CF-1.10'")
+
+
+# a run file's variables as netCDF shows them (written by angio-sweep 0.2's to_netcdf path and since):
+# name: (dimensions, type, zlib, shuffle, fletcher32, attribute names in order)
+RUN_FILE_VARIABLES = {
+    "f": (('time', 'y', 'x'), "float64", True, True, True, ['long_name', 'units']),
+    "H": (('time', 'y', 'x'), "float64", True, True, True, ['long_name', 'units']),
+    "c": (('y', 'x'), "float64", True, True, True, ['long_name', 'units', 'comment']),
+    "mass": (('time',), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
+    "energy": (('time',), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
+    "f_min": (('time',), "float64", True, True, True, ['long_name', 'units']),
+    "f_max": (('time',), "float64", True, True, True, ['long_name', 'units']),
+    "h_max": (('time',), "float64", True, True, True, ['long_name', 'units']),
+    "n_support": (('time',), "float64", True, True, True, ['long_name', 'units']),
+    "step": (('time',), "int64", False, False, True, ['long_name', 'units']),
+    "position": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
+    "polarity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units']),
+    "velocity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
+    "time": (('time',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
+    "cell_time": (('cell_time',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
+    "cell": (('cell',), "int64", False, False, True, ['long_name']),
+    "axis": (('axis', 'string1'), "|S1", False, False, True, ['long_name', '_Encoding']),
+    "x": (('x',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
+    "y": (('y',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
+    "elapsed": (('time',), "float64", True, True, True, ['long_name', 'units']),
+    "elapsed_cpu": (('time',), "float64", True, True, True, ['long_name', 'units']),
+}
+
+
+def test_a_run_file_holds_the_variables_and_encodings_readers_expect(tmp_path):
+    path = write_run(_sweep_run(), tmp_path / "run.nc")
+    with netCDF4.Dataset(path) as nc:
+        found = {name: (v.dimensions, str(v.dtype), v.filters()["zlib"], v.filters()["shuffle"],
+                        v.filters()["fletcher32"], list(v.ncattrs())) for name, v in nc.variables.items()}
+        assert list(found) == list(RUN_FILE_VARIABLES) and found == RUN_FILE_VARIABLES
+        assert nc["f"].filters()["complevel"] == 4 and nc["f"].chunking() == list(nc["f"].shape)
+        assert nc["step"].chunking() != "contiguous" and nc.data_model == "NETCDF4"
+        assert nc.ncattrs()[0] == "Conventions" and {"status", "wall_time", "config_json", "run_id"} <= set(nc.ncattrs())
+
+
+def test_every_kind_of_variable_is_written_as_to_netcdf_writes_it(tmp_path):
+    ds = xr.Dataset(
+        {"f32": (("t", "x"), np.linspace(0, 1, 12, dtype=np.float32).reshape(3, 4), {"units": "1"}),
+         "big_endian": (("x",), np.arange(4, dtype=">f8")),
+         "count": (("t",), np.array([1, 2, 3], dtype=np.int32)),
+         "words": (("t",), np.array(["a", "bb", "ccc"])),
+         "objects": (("x",), np.array(["α", "b", "", "dd"], dtype=object)),
+         "scalar": ((), 2.5), "label": ((), "a label"), "empty": (("e",), np.zeros(0)),
+         "aux": (("t",), np.array([0.5, 1.5, 2.5]))},
+        coords={"t": ("t", [0.0, 1.0, 2.0], {"axis": "T"}), "x": np.arange(4), "lat": ("x", np.ones(4))},
+        attrs={"status": "completed", "n": 3, "ratio": np.float32(0.5), "list": [1, 2], "names": ["a", "b"],
+               "unicode": "µ = 10", "blob": b"bytes", "nan": np.nan})
+    _same_file_as_to_netcdf(ds, tmp_path, scale_ids_only=True)
+    xr.testing.assert_identical(read_run(tmp_path / "write_run.nc"), xr.load_dataset(tmp_path / "to_netcdf.nc"))
+
+
+def test_an_attribute_netcdf_cannot_hold_is_a_clean_error(tmp_path):
+    with pytest.raises(TypeError, match="attribute 'flag'"):
+        write_run(_small_dataset().assign_attrs(flag=None), tmp_path / "run.nc")
+    assert list(tmp_path.iterdir()) == []
+
+
 # --- atomicity -----------------------------------------------------------------------
 
 
-def _failing_to_netcdf(self, path, *args, **kwargs):
+def _failing_write(ds, path, *args, **kwargs):
     """Start writing, then fail as a full disk would: a partial file exists when the error comes."""
     with open(path, "wb") as fh:
         fh.write(b"\x89HDF\r\n partial")
@@ -117,7 +268,7 @@ def test_failed_write_leaves_no_partial_file(tmp_path, monkeypatch, existing):
         target.write_bytes(b"older complete result")
         os.utime(target, ns=(1_000_000_000, 1_000_000_000))
     before = _listing(tmp_path)
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", _failing_to_netcdf)
+    monkeypatch.setattr(storage, "write_netcdf", _failing_write)
     with pytest.raises(OSError, match="No space left"):
         write_run(_small_dataset(), target)
     assert _listing(tmp_path) == before  # no temp file, old file (if any) untouched
