@@ -61,8 +61,8 @@ from .progress import Progress
 from .provenance import sweep_attrs
 from .runlog import HOST, RunLog, read_log, utc_now
 from .index import INDEX, RunIndex, same_config
-from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, ResultsWriteError, build_manifest, file_signature, read_status,
-                      run_path, write_json_atomic, write_run)
+from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, RUN_SUFFIX, ResultsWriteError, build_manifest, file_signature,
+                      read_status, run_path, write_json_atomic, write_run)
 
 
 @dataclass(frozen=True)
@@ -142,6 +142,7 @@ class _Runner:
         self.log = RunLog(self.folder, self.runner_id())
         self.notes: list[tuple[str, dict]] = []  # log events of triage, written once the backend is ready
         self.seen: dict[str, tuple | None] = {}
+        self.strays: dict[str, list[Path]] = {}  # run id -> temporaries of killed writers found at triage
         self._index: RunIndex | None = None
         self.result = SweepResult(self.folder)
         runs = experiment.sweep.unique_runs
@@ -204,6 +205,7 @@ class _Runner:
         """
         todo = []
         logged = {e.get("run_id") for e in read_log(self.folder) if e.get("event") in ("finish", "fail", "reconciled")}
+        self.strays = _temporaries(self.folder)
         has_locks = (self.folder / LOCKS_DIR).is_dir()
         for planned in self.experiment.sweep.unique_runs:
             path = run_path(self.folder, planned.run_id)
@@ -253,8 +255,14 @@ class _Runner:
             self.locks.release(planned.run_id)
             self._record(outcome)
             return "done"
-        for tmp in self.folder.glob(f".{planned.run_id}.nc.tmp-*"):
-            tmp.unlink(missing_ok=True)  # a killed writer's: nobody else writes this run while we hold its lock
+        # a killed writer's: nobody else writes this run while we hold its lock. Those of writers killed before
+        # this sweep were listed at triage (one listing of the folder, not one per run); one killed since held
+        # the run's lock, which was stale when we took it
+        strays = self.strays.pop(planned.run_id, [])
+        if stale:
+            strays = self.folder.glob(f".{run_path(self.folder, planned.run_id).name}.tmp-*")
+        for tmp in strays:
+            tmp.unlink(missing_ok=True)
         return "mine"
 
     def _record(self, outcome: RunOutcome) -> None:
@@ -451,6 +459,18 @@ class _Runner:
             self._writing("runlog.jsonl", self.log.append, "sweep-end",
                           **{k: counts.get(k, 0) for k in ("completed", "failed", "error")})
         return self.result
+
+
+def _temporaries(folder: Path) -> dict[str, list[Path]]:
+    """{run id: its run files' temporaries in the folder} (``storage.temporary_name``), from one listing."""
+    found: dict[str, list[Path]] = collections.defaultdict(list)
+    marker = f"{RUN_SUFFIX}.tmp-"
+    with contextlib.suppress(OSError):  # no folder yet
+        with os.scandir(folder) as entries:
+            for entry in entries:
+                if entry.name.startswith(".") and marker in entry.name:
+                    found[entry.name[1:entry.name.index(marker)]].append(Path(entry.path))
+    return found
 
 
 def _check_writable(folder: Path) -> None:

@@ -20,7 +20,7 @@ import pytest
 from angio_sweep.cli import main as cli
 from angio_sweep.config.experiment import load_experiment
 from angio_sweep.sweep import runner as runner_module
-from angio_sweep.sweep.runlog import RUN_LOG, read_log
+from angio_sweep.sweep.runlog import HOST, RUN_LOG, read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 from angio_sweep.sweep.storage import MANIFEST, ResultsWriteError, check_run, read_manifest, run_path
 
@@ -141,6 +141,40 @@ def test_status_says_corrupt_and_run_recomputes_only_that_file(complete, tmp_pat
     assert not list(folder.glob(".*.tmp-*"))
     assert cli.main(["status", str(folder)]) == 0
     assert "3 completed, 0 failed, 0 running, 0 missing\n" in capsys.readouterr().out
+
+
+def test_a_killed_writers_temporary_is_removed_when_its_run_is_computed(complete, tmp_path):
+    """Temporaries are found by one listing of the folder at triage (not one per run), and also when a run's
+    lock is taken over from a writer killed after this sweep's triage."""
+    path, folder = copy_of(complete, tmp_path)
+    first, second, kept = rids(folder)
+    for rid in (first, second):
+        run_path(folder, rid).unlink()
+    before = folder / f".{first}.nc.tmp-999999-0badf00d"
+    before.write_bytes(b"\x89HDF\r\n a killed writer's")
+    beside_kept = folder / f".{kept}.nc.tmp-999999-0badf00d"  # a finished run's: not locked, so not touched
+    beside_kept.write_bytes(b"partial")
+    later = folder / f".{second}.nc.tmp-999998-0badf00d"
+    real_triage = runner_module._Runner.triage
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+
+    def triage_then_a_writer_dies(self):
+        todo = real_triage(self)
+        later.write_bytes(b"partial")  # a writer killed after triage, holding the run's lock (stale: pid gone)
+        self.locks.path(second).write_text(json.dumps({"host": HOST, "pid": dead.pid, "token": "x",
+                                                       "runner": f"{HOST}:{dead.pid}:x", "time": "then"}))
+        return todo
+
+    runner_module._Runner.triage = triage_then_a_writer_dies
+    try:
+        result = run_sweep(load_experiment(path), SweepOptions(out_dir=folder, mode="serial", quiet=True))
+    finally:
+        runner_module._Runner.triage = real_triage
+    assert any(e["event"] == "lock-taken-over" and e["run_id"] == second for e in read_log(folder))
+    assert sorted(o.status for o in result.outcomes) == ["completed"] * 3
+    assert not before.exists() and not later.exists() and beside_kept.exists()
 
 
 # --- the run log -----------------------------------------------------------------------------
