@@ -62,6 +62,21 @@ def _plain(value):
 
 def digest(value) -> str:
     """A short digest of a value, equal for a value in memory and the same value read back from a run file."""
+    if type(value) is str and len(value) <= _MEMO_LENGTH:  # most attributes: the same in every run of a sweep
+        known = _MEMO.get(value)
+        if known is None:
+            if len(_MEMO) >= _MEMO_SIZE:
+                _MEMO.clear()
+            known = _MEMO[value] = _digest(value)
+        return known
+    return _digest(value)
+
+
+_MEMO: dict[str, str] = {}
+_MEMO_SIZE, _MEMO_LENGTH = 4096, 256  # at most ~1 MB; long strings (config_json: one per run) are not kept
+
+
+def _digest(value) -> str:
     text = json.dumps(_plain(value), sort_keys=True, default=str)
     return hashlib.blake2b(text.encode(), digest_size=8).hexdigest()
 
@@ -84,7 +99,7 @@ def layout_digest(ds) -> str:
 def attr_digest(value) -> str:
     """``digest``, but unique for a value holding NaN: it equals nothing, not even itself, as in
     ``storage._common_attrs`` (an attribute like failure_time = NaN is common to no two runs)."""
-    if isinstance(value, str):
+    if isinstance(value, (str, int)) or (isinstance(value, float) and value == value):  # no array: most attrs
         return digest(value)
     arr = np.asarray(value)
     if arr.dtype.kind == "f" and np.isnan(arr).any():
