@@ -27,7 +27,9 @@ import hashlib
 import json
 import os
 import secrets
+import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -133,24 +135,42 @@ class RunIndex:
         self.entries: dict[str, dict] = {}
         self.lines = 0
         self.pending: list[dict] = []
+        self._names: dict[tuple, dict[str, int]] = {}  # the attribute names of entries: one mapping per set of names
         self.enabled = ENABLED
         if self.enabled:
             self._read()
 
     def _read(self) -> None:
+        """Read the index line by line, each entry kept compact (``_compact``): a few hundred bytes per run."""
         try:
-            text = self.path.read_text(encoding="utf-8", errors="replace")
-        except FileNotFoundError:
+            fh = open(self.path, encoding="utf-8", errors="replace")
+        except OSError:  # absent or unreadable: as good as absent, the files answer
             return
-        except OSError:  # unreadable: as good as absent, the files answer
-            return
-        for line in text.splitlines():
-            self.lines += 1
-            with contextlib.suppress(ValueError, TypeError, KeyError):
-                entry = json.loads(line)
-                if entry["v"] == INDEX_VERSION and isinstance(entry["run_id"], str):
-                    entry["sig"] = tuple(entry["sig"])
-                    self.entries[entry["run_id"]] = entry  # the last line of a run wins
+        with fh:
+            try:
+                for line in fh:
+                    self.lines += 1
+                    with contextlib.suppress(ValueError, TypeError, KeyError, AttributeError):
+                        entry = json.loads(line)
+                        if entry["v"] == INDEX_VERSION and isinstance(entry["run_id"], str):
+                            self.entries[entry["run_id"]] = self._compact(entry)  # the last line of a run wins
+            except OSError:  # unreadable part-way: what was read stands, the files answer for the rest
+                pass
+
+    def _compact(self, entry: dict) -> dict:
+        """An entry with its names shared and its attribute digests as a ``Digests`` (no per-run key strings)."""
+        out = {sys.intern(k): v for k, v in entry.items()}
+        out["sig"] = tuple(entry["sig"])
+        out["status"] = {sys.intern(k): v for k, v in entry["status"].items()}
+        out["layout"] = sys.intern(entry["layout"])
+        attrs = entry["attrs"]
+        if not isinstance(attrs, Digests):
+            names = tuple(attrs)
+            positions = self._names.get(names)
+            if positions is None:
+                positions = self._names[names] = {sys.intern(k): i for i, k in enumerate(names)}
+            out["attrs"] = Digests(positions, tuple(sys.intern(v) for v in attrs.values()))
+        return out
 
     def entry(self, rid: str) -> dict | None:
         """The run's entry if it describes the file there now (same mtime and size), else None."""
@@ -181,7 +201,7 @@ class RunIndex:
         return self._add(rid, _stamp(run_path(self.folder, rid)), describe(ds), verified=True)
 
     def _add(self, rid: str, signature, described: dict, verified: bool) -> dict:
-        entry = {"v": INDEX_VERSION, "run_id": rid, "sig": signature, "verified": verified, **described}
+        entry = self._compact({"v": INDEX_VERSION, "run_id": rid, "sig": signature, "verified": verified, **described})
         self.entries[rid] = entry
         self.pending.append(entry)
         return entry
@@ -233,4 +253,28 @@ def _stamp(path) -> tuple[int, int] | None:
 
 
 def _line(entry: dict) -> str:
-    return json.dumps({**entry, "sig": list(entry["sig"])}, separators=(",", ":"), default=str) + "\n"
+    return json.dumps({**entry, "sig": list(entry["sig"]), "attrs": dict(entry["attrs"])}, separators=(",", ":"),
+                      default=str) + "\n"
+
+
+class Digests(Mapping):
+    """An entry's attribute digests ({name: digest}, read-only), small: the names are one mapping shared by
+    every entry with the same attribute names, the digests one tuple of interned strings (a digest equal in
+    many runs is one string). What an index of thousands of runs keeps per run is this tuple."""
+
+    __slots__ = ("_positions", "_values")
+
+    def __init__(self, positions: dict[str, int], values: tuple[str, ...]):
+        self._positions, self._values = positions, values
+
+    def __getitem__(self, key: str) -> str:
+        return self._values[self._positions[key]]
+
+    def __iter__(self):
+        return iter(self._positions)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __repr__(self) -> str:
+        return f"Digests({dict(self)!r})"

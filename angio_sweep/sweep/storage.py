@@ -584,10 +584,11 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
     """All runs of a sweep folder as one dataset over the sweep's dimensions (see ``api.open_sweep``).
 
     Runs that share one layout (the run index says so) are stacked without being
-    opened: one run is opened as the template, and each run's data is a dask
-    block read from its file when computed, so opening costs neither time nor
-    memory per run. Runs of different layouts (a sweep over the grid or the end
-    time) are aligned by ``xarray.combine_nested`` over every file, opened lazily.
+    opened: one run is opened as the template, and each variable is one dask array
+    whose blocks (a run each) read their file when computed (``_stacked``), so
+    opening keeps a path per run and no graph. Runs of different layouts (a sweep
+    over the grid or the end time) are aligned by ``xarray.combine_nested`` over
+    every file, opened lazily.
     """
     from .index import RunIndex
 
@@ -633,12 +634,18 @@ def _aligned(folder: Path, manifest: dict, completed: list[tuple[tuple, str]]) -
 
 
 def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], entries: list[dict]) -> xr.Dataset:
-    """Completed runs of one layout stacked over the sweep's dimensions, each a dask block per variable
-    (and per netCDF chunk of it) read from its file on compute; failed and missing runs are fills."""
+    """Completed runs of one layout stacked over the sweep's dimensions; failed and missing runs are fills.
+
+    Each variable is one dask array over a ``_RunStack`` (``dask.array.from_array``: a single graph layer,
+    its blocks (a run and a netCDF chunk of the variable) made only when computed), and all of them share
+    one array of the run files' paths: what opening keeps per run is a path, whatever the variables."""
     import dask.array as da
+    from dask.base import tokenize
 
     dims, shape = list(manifest["dims"]), tuple(manifest["shape"])
-    paths = {index: str(run_path(folder, rid)) for index, rid in completed}
+    paths = np.full(shape, None, dtype=object)
+    for index, rid in completed:
+        paths[index] = str(run_path(folder, rid))
     with xr.open_dataset(paths[completed[0][0]], engine=ENGINE, chunks={}) as template:
         coords = template.coords.to_dataset().load().coords
         layout = {name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
@@ -646,39 +653,47 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
         attrs = dict(template.attrs)
     first = entries[0]["attrs"]
     attrs = {k: v for k, v in attrs.items() if all(e["attrs"].get(k) == first.get(k) for e in entries)}
+    token = tokenize(str(folder), [rid for _, rid in completed], [e["sig"] for e in entries])
     data_vars = {}
     for name, (var_dims, var_shape, dtype, var_attrs, chunks) in layout.items():
-        graph, token = _block_graph(name, shape, paths, chunks, var_shape, dtype)
-        array = da.Array(graph, token, chunks=tuple((1,) * n for n in shape) + tuple(chunks), dtype=dtype)
+        stack = _RunStack(paths, name, var_shape, dtype)
+        array = da.from_array(stack, chunks=tuple((1,) * n for n in shape) + tuple(chunks), name=f"sweep-{name}-{token}",
+                              asarray=False, fancy=False, meta=np.empty((0,) * stack.ndim, dtype=dtype))
         data_vars[name] = ((*dims, *var_dims), array, var_attrs)
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
 
-def _block_graph(name: str, shape: tuple, paths: dict, chunks: tuple, var_shape: tuple, dtype):
-    """A dask graph of one variable over the sweep: block (sweep index, chunk index) -> its read (or fill)."""
-    import itertools
+class _RunStack:
+    """One variable of every run of a sweep as an array (for ``dask.array.from_array``): indexing it with
+    slices reads the runs they cover, each from its file (``_read_block``); a run without a file is its fill
+    (NaN, or INTEGER_FILL for integers)."""
 
-    from dask.base import tokenize
+    def __init__(self, paths: np.ndarray, name: str, var_shape: tuple, dtype):
+        self.paths, self.name, self.dtype = paths, name, np.dtype(dtype)
+        self.shape = (*paths.shape, *var_shape)
+        self.ndim = len(self.shape)
+        self.fill = np.nan if self.dtype.kind == "f" else INTEGER_FILL
 
-    token = f"sweep-{name}-" + tokenize(name, sorted(paths.items()), chunks)
-    fill = np.nan if dtype.kind == "f" else INTEGER_FILL
-    starts = [np.cumsum((0, *c[:-1])) for c in chunks]
-    graph = {}
-    for sweep_index in itertools.product(*(range(n) for n in shape)):
-        path = paths.get(sweep_index)
-        for block in itertools.product(*(range(len(c)) for c in chunks)):
-            region = tuple(slice(int(s[b]), int(s[b]) + c[b]) for s, c, b in zip(starts, chunks, block))
-            block_shape = (1,) * len(shape) + tuple(c[b] for c, b in zip(chunks, block))
-            graph[(token, *sweep_index, *block)] = (
-                (_read_block, path, name, region, block_shape) if path is not None
-                else (np.full, block_shape, fill, dtype))
-    return graph, token
+    def __getitem__(self, key) -> np.ndarray:
+        key = key if isinstance(key, tuple) else (key,)
+        key = (*key, *(slice(None),) * (self.ndim - len(key)))
+        if not all(isinstance(k, slice) for k in key):
+            raise IndexError(f"a sweep's stacked {self.name!r} is read by slices only (got {key!r})")
+        n = self.paths.ndim
+        region = tuple(slice(*k.indices(size)) for k, size in zip(key[n:], self.shape[n:]))
+        paths = self.paths[key[:n]] if n else self.paths  # (a 0-d object array indexed by () is its element)
+        out = np.full(paths.shape + tuple(len(range(r.start, r.stop, r.step)) for r in region), self.fill,
+                      dtype=self.dtype)
+        for index in np.ndindex(paths.shape):
+            if paths[index] is not None:
+                out[index] = _read_block(paths[index], self.name, region)
+        return out
 
 
 _READ_LOCK = threading.Lock()  # HDF5 is not thread-safe: dask's threads open and read one file at a time
 
 
-def _read_block(path: str, name: str, region: tuple, block_shape: tuple) -> np.ndarray:
-    """One chunk of one variable of one run file, as open_dataset decodes it."""
+def _read_block(path: str, name: str, region: tuple) -> np.ndarray:
+    """A region (a netCDF chunk, as dask asks for it) of one variable of one run file, as open_dataset decodes it."""
     with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
-        return np.asarray(ds.variables[name][region].values).reshape(block_shape)
+        return np.asarray(ds.variables[name][region].values)

@@ -188,6 +188,33 @@ def test_open_sweep_from_the_index_equals_opening_every_file_and_reads_nothing_u
     assert np.isnan(lazy.f.values[np.asarray(lazy.status.values) == "missing"]).all()
 
 
+def test_open_sweep_keeps_no_graph_per_run(folder):
+    """Each stacked variable is one dask array over the run files (dask.array.from_array): a layer holding the
+    array object and a blockwise layer whose blocks are made only when computed, whatever the number of runs."""
+    lazy = open_sweep(folder)
+    for name in ("f", "mass", "step", "position"):
+        layers = list(lazy[name].data.dask.layers.values())
+        materialized = [layer for layer in layers if layer.is_materialized()]
+        assert len(layers) == 2 and len(materialized) == 1 and len(materialized[0]) == 1, name
+    stacks = {id(layer[key].paths) for name in lazy.data_vars if lazy[name].chunks
+              for layer in lazy[name].data.dask.layers.values() if layer.is_materialized() for key in layer}
+    assert len(stacks) == 1  # every variable reads the one array of paths
+
+
+def test_index_entries_are_compact_and_read_as_written(folder):
+    index = RunIndex(folder)
+    first, second = (index.entries[rid] for rid in rids(folder)[:2])
+    assert isinstance(first["attrs"], index_module.Digests)
+    assert first["attrs"]._positions is second["attrs"]._positions  # the names: shared by the runs
+    assert first["attrs"]["Conventions"] is second["attrs"]["Conventions"]  # equal digests: one string
+    written = {e["run_id"]: e for e in lines(folder)}
+    for rid, entry in index.entries.items():
+        assert dict(entry["attrs"]) == written[rid]["attrs"] and list(entry["attrs"]) == list(written[rid]["attrs"])
+        assert entry["status"] == written[rid]["status"] and list(entry["sig"]) == written[rid]["sig"]
+    index.compact()  # written back as plain JSON objects
+    assert {e["run_id"]: e for e in lines(folder)} == written
+
+
 def test_runs_of_different_layouts_are_aligned_as_before(tmp_path):
     text = SIX.replace("replicates = 2", "").replace('name = "mu"\nkey = "params.mu"\nvalues = [1.0, 10.0, 100.0]',
                                                       'name = "t_end"\nkey = "time.t_end"\nvalues = [0.02, 0.04]')
