@@ -6,7 +6,10 @@ index and the readers), all computed for real by the serial runner, and prints
 each figure beside its goal (issue 12, item 5) and beside the old code path:
 
 * runner overhead per run: wall time minus the ``wall_time`` each run's
-  ``simulate.run`` reports, on the first ``--real`` runs (their own folder);
+  ``simulate.run`` reports, on the first ``--real`` runs (their own folder),
+  with its CPU time (all of it, and outside ``compute_run``), first with the
+  run writer before ``storage.write_netcdf`` (xarray's ``to_netcdf``, which
+  writes the same file) as the baseline, in another folder;
 * serial run of the whole design, and re-running it once complete;
 * ``status`` (in this process, the whole command);
 * ``open_sweep`` in a fresh process: seconds and the growth of its peak RSS
@@ -70,12 +73,13 @@ def _experiment(root: Path, runs: int):
     return load_experiment(path)
 
 
-def _sweep(experiment, folder: Path) -> tuple[float, float, int, float]:
-    """(wall seconds, seconds inside simulate.run, runs computed, CPU seconds outside the runs' compute)
-    of a serial sweep into ``folder``. The CPU figure is what a loaded machine does not inflate: wall time
-    waits for a core whenever other processes hold both."""
+def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
+    """(wall seconds, seconds inside simulate.run, runs computed, process CPU seconds, CPU seconds of the
+    runs' compute_run: simulating and building each dataset, the ``cpu_time`` attribute) of a serial sweep
+    into ``folder``. CPU figures are what a loaded machine does not inflate: wall time waits for a core
+    whenever other processes hold both."""
     from ..sweep.runner import SweepOptions, run_sweep
-    from ..sweep.storage import read_status
+    from ..sweep.storage import inspect_run
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
@@ -84,19 +88,50 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float]:
     bad = [o for o in result.outcomes if o.status != "completed"]
     if bad:
         print(f"  warning: {len(bad)} runs did not complete, e.g. {bad[0].failure_reason}")
-    compute_cpu = sum(float((read_status(o.path) or {}).get("cpu_time", 0.0)) for o in computed)
-    return wall, sum(o.wall_time for o in computed), len(computed), cpu - compute_cpu
+    compute_cpu = sum(float(inspect_run(o.path, verify=False, look=lambda ds: ds.attrs.get("cpu_time", 0.0))[1]
+                            or 0.0) for o in computed)
+    return wall, sum(o.wall_time for o in computed), len(computed), cpu, compute_cpu
 
 
-def _status(folder: Path) -> float:
+def _to_netcdf_writer():
+    """The run writer before write_netcdf (xarray's to_netcdf, the same file): the writer's baseline."""
+    from ..sweep import storage
+
+    @contextlib.contextmanager
+    def old():
+        lean = storage.write_netcdf
+        storage.write_netcdf = lambda ds, path, encoding: ds.to_netcdf(path, engine=storage.ENGINE, format="NETCDF4",
+                                                                       encoding=encoding)
+        try:
+            yield
+        finally:
+            storage.write_netcdf = lean
+
+    return old()
+
+
+def _overhead_rows(label: str, r: int, measured: tuple, baseline: str = "") -> None:
+    wall, compute, n, cpu, compute_cpu = measured
+    _row(f"runner overhead per run ({label})", f"{(wall - compute) / n * 1e3:.1f} ms", "<= 5 ms", baseline)
+    _row("  CPU per run, all", f"{cpu / n * 1e3:.1f} ms", "-", "")
+    _row("  CPU per run outside compute_run", f"{(cpu - compute_cpu) / n * 1e3:.1f} ms", "-",
+         "(writing the file, index, log, locks)")
+
+
+def _status(folder: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of ``angio-sweep status`` in this process."""
     from ..cli.main import main as cli
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     with contextlib.redirect_stdout(io.StringIO()):
         code = cli(["status", str(folder)])
     if code != 0:
         raise RuntimeError(f"angio-sweep status {folder} exited with {code}")
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - cpu0
+
+
+def _secs(wall: float, cpu: float) -> str:
+    return f"{wall:.2f} s (CPU {cpu:.2f})"
 
 
 def _open_probe(folder: Path, index: bool) -> dict:
@@ -106,10 +141,11 @@ def _open_probe(folder: Path, index: bool) -> dict:
               "import angio_sweep.api as api, dask.array, xarray\n"
               f"index.ENABLED = {index!r}\n"
               "rss = lambda: int(open('/proc/self/statm').read().split()[1]) * resource.getpagesize()\n"
-              "before = rss(); t0 = time.perf_counter()\n"
+              "before = rss(); t0 = time.perf_counter(); cpu0 = time.process_time()\n"
               f"ds = api.open_sweep({str(folder)!r})\n"
-              "seconds = time.perf_counter() - t0\n"
-              "print(json.dumps({'seconds': seconds, 'before': before, 'after': rss(), 'runs': int(ds.run_id.size)}))\n")
+              "seconds, cpu = time.perf_counter() - t0, time.process_time() - cpu0\n"
+              "print(json.dumps({'seconds': seconds, 'cpu': cpu, 'before': before, 'after': rss(),\n"
+              "                  'runs': int(ds.run_id.size)}))\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(Path(__file__).resolve().parents[2]),
                                                                        os.environ.get("PYTHONPATH")]))}
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=False)
@@ -133,7 +169,7 @@ def _disabled_index():
 
 
 def _row(what: str, value: str, goal: str, baseline: str) -> None:
-    print(f"  {what:<34} {value:>14}   goal {goal:<12} baseline {baseline}", flush=True)
+    print(f"  {what:<46} {value:>20}   goal {goal:<12} baseline {baseline}", flush=True)
 
 
 def _rss_growth(probe: dict) -> str:
@@ -158,30 +194,37 @@ def main(args: argparse.Namespace) -> int:
               f"re-run {ISSUE_500['rerun']} s)", flush=True)
         _sweep(_experiment(root, 1), root / "warm-up")  # numba's compilation (or cache loading): not the runner's
 
-        wall, compute, n, cpu_outside = _sweep(small, root / "real")
-        _row(f"runner overhead per run ({r})", f"{(wall - compute) / n * 1e3:.1f} ms", "<= 5 ms",
-             f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
-        _row(f"  of which CPU ({r})", f"{cpu_outside / n * 1e3:.1f} ms", "-", "")
-        _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{ISSUE_500['serial']} s (issue, main, 500)")
+        with _to_netcdf_writer():
+            old = _sweep(small, root / "real-to_netcdf")
+        _overhead_rows(f"{r}, baseline: to_netcdf writer", r, old)
+        measured = _sweep(small, root / "real")
+        wall = measured[0]
+        _overhead_rows(f"{r}", r, measured, f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
+        _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{old[0]:.1f} s (to_netcdf writer); "
+             f"{ISSUE_500['serial']} s (issue, main, 500)")
         with _disabled_index():
-            rerun_old = _sweep(small, root / "real")[0]
+            rerun_old = _sweep(small, root / "real")
             status_old = _status(root / "real")
         open_old = _open_probe(root / "real", index=False)
-        _row(f"re-run complete ({r})", f"{_sweep(small, root / 'real')[0]:.2f} s", "-",
-             f"{rerun_old:.2f} s (no index, {r})")
-        _row(f"status ({r})", f"{_status(root / 'real'):.2f} s", "-", f"{status_old:.2f} s (no index, {r})")
+        rerun = _sweep(small, root / "real")
+        _row(f"re-run complete ({r})", _secs(rerun[0], rerun[3]), "-",
+             f"{_secs(rerun_old[0], rerun_old[3])} (no index, {r})")
+        _row(f"status ({r})", _secs(*_status(root / "real")), "-", f"{_secs(*status_old)} (no index, {r})")
         opened = _open_probe(root / "real", index=True)
-        _row(f"open_sweep ({r})", f"{opened['seconds']:.2f} s", "-", f"{open_old['seconds']:.2f} s (no index, {r})")
+        _row(f"open_sweep ({r})", _secs(opened["seconds"], opened["cpu"]), "-",
+             f"{_secs(open_old['seconds'], open_old['cpu'])} (no index, {r})")
         _row(f"open_sweep RSS growth ({r})", _rss_growth(opened), "flat in runs", f"{_rss_growth(open_old)} (no index, {r})")
 
-        big_wall, big_compute, big_n, big_cpu_outside = _sweep(big, root / "design")
+        big_wall, big_compute, big_n, big_cpu, big_compute_cpu = _sweep(big, root / "design")
         _row(f"serial run ({N}, {big_n} computed)", f"{big_wall:.1f} s", "-",
              f"{(big_wall - big_compute) / max(big_n, 1) * 1e3:.1f} ms/run overhead "
-             f"({big_cpu_outside / max(big_n, 1) * 1e3:.1f} ms CPU)")
-        _row(f"re-run complete ({N})", f"{_sweep(big, root / 'design')[0]:.2f} s", "-", "")
-        _row(f"status ({N})", f"{_status(root / 'design'):.2f} s", "<= 2 s", "")
+             f"(CPU {big_cpu / max(big_n, 1) * 1e3:.1f} ms/run, "
+             f"{(big_cpu - big_compute_cpu) / max(big_n, 1) * 1e3:.1f} outside compute_run)")
+        rerun = _sweep(big, root / "design")
+        _row(f"re-run complete ({N})", _secs(rerun[0], rerun[3]), "-", "")
+        _row(f"status ({N})", _secs(*_status(root / "design")), "<= 2 s", "")
         opened = _open_probe(root / "design", index=True)
-        _row(f"open_sweep ({N})", f"{opened['seconds']:.2f} s", "<= 5 s", "")
+        _row(f"open_sweep ({N})", _secs(opened["seconds"], opened["cpu"]), "<= 5 s", "")
         _row(f"open_sweep RSS growth ({N})", _rss_growth(opened), "flat in runs", "")
         print(f"  resident memory of the open_sweep process ({N}): {opened['after'] / 1e6:.0f} MB "
               f"({opened['before'] / 1e6:.0f} MB after the imports); load average {_load()} after")
