@@ -15,7 +15,9 @@ index costs reading the files again, never a wrong answer. That is why
 appends need no fsync and no lock: each line is one ``write`` on an O_APPEND
 descriptor (whole among concurrent runners, like the run log); kill -9 between
 a file's rename and its line leaves a file without an entry, which the next
-reader indexes. Superseded lines are compacted away (``write_atomic``) when
+reader indexes. In memory an entry is small (``RunIndex._compact``: attribute
+names shared by the entries, digests interned), so that an index of thousands of
+runs costs a few MB. Superseded lines are compacted away (``write_atomic``) when
 they outnumber the live ones; a line another runner appends during the
 compaction may be lost, and is rebuilt the same way.
 """
