@@ -15,7 +15,9 @@ index costs reading the files again, never a wrong answer. That is why
 appends need no fsync and no lock: each line is one ``write`` on an O_APPEND
 descriptor (whole among concurrent runners, like the run log); kill -9 between
 a file's rename and its line leaves a file without an entry, which the next
-reader indexes. Superseded lines are compacted away (``write_atomic``) when
+reader indexes. In memory an entry is small (``RunIndex._compact``: attribute
+names shared by the entries, digests interned), so that an index of thousands of
+runs costs a few MB. Superseded lines are compacted away (``write_atomic``) when
 they outnumber the live ones; a line another runner appends during the
 compaction may be lost, and is rebuilt the same way.
 """
@@ -27,7 +29,9 @@ import hashlib
 import json
 import os
 import secrets
+import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +66,21 @@ def _plain(value):
 
 def digest(value) -> str:
     """A short digest of a value, equal for a value in memory and the same value read back from a run file."""
+    if type(value) is str and len(value) <= _MEMO_LENGTH:  # most attributes: the same in every run of a sweep
+        known = _MEMO.get(value)
+        if known is None:
+            if len(_MEMO) >= _MEMO_SIZE:
+                _MEMO.clear()
+            known = _MEMO[value] = _digest(value)
+        return known
+    return _digest(value)
+
+
+_MEMO: dict[str, str] = {}
+_MEMO_SIZE, _MEMO_LENGTH = 4096, 256  # at most ~1 MB; long strings (config_json: one per run) are not kept
+
+
+def _digest(value) -> str:
     text = json.dumps(_plain(value), sort_keys=True, default=str)
     return hashlib.blake2b(text.encode(), digest_size=8).hexdigest()
 
@@ -84,7 +103,7 @@ def layout_digest(ds) -> str:
 def attr_digest(value) -> str:
     """``digest``, but unique for a value holding NaN: it equals nothing, not even itself, as in
     ``storage._common_attrs`` (an attribute like failure_time = NaN is common to no two runs)."""
-    if isinstance(value, str):
+    if isinstance(value, (str, int)) or (isinstance(value, float) and value == value):  # no array: most attrs
         return digest(value)
     arr = np.asarray(value)
     if arr.dtype.kind == "f" and np.isnan(arr).any():
@@ -118,24 +137,42 @@ class RunIndex:
         self.entries: dict[str, dict] = {}
         self.lines = 0
         self.pending: list[dict] = []
+        self._names: dict[tuple, dict[str, int]] = {}  # the attribute names of entries: one mapping per set of names
         self.enabled = ENABLED
         if self.enabled:
             self._read()
 
     def _read(self) -> None:
+        """Read the index line by line, each entry kept compact (``_compact``): a few hundred bytes per run."""
         try:
-            text = self.path.read_text(encoding="utf-8", errors="replace")
-        except FileNotFoundError:
+            fh = open(self.path, encoding="utf-8", errors="replace")
+        except OSError:  # absent or unreadable: as good as absent, the files answer
             return
-        except OSError:  # unreadable: as good as absent, the files answer
-            return
-        for line in text.splitlines():
-            self.lines += 1
-            with contextlib.suppress(ValueError, TypeError, KeyError):
-                entry = json.loads(line)
-                if entry["v"] == INDEX_VERSION and isinstance(entry["run_id"], str):
-                    entry["sig"] = tuple(entry["sig"])
-                    self.entries[entry["run_id"]] = entry  # the last line of a run wins
+        with fh:
+            try:
+                for line in fh:
+                    self.lines += 1
+                    with contextlib.suppress(ValueError, TypeError, KeyError, AttributeError):
+                        entry = json.loads(line)
+                        if entry["v"] == INDEX_VERSION and isinstance(entry["run_id"], str):
+                            self.entries[entry["run_id"]] = self._compact(entry)  # the last line of a run wins
+            except OSError:  # unreadable part-way: what was read stands, the files answer for the rest
+                pass
+
+    def _compact(self, entry: dict) -> dict:
+        """An entry with its names shared and its attribute digests as a ``Digests`` (no per-run key strings)."""
+        out = {sys.intern(k): v for k, v in entry.items()}
+        out["sig"] = tuple(entry["sig"])
+        out["status"] = {sys.intern(k): v for k, v in entry["status"].items()}
+        out["layout"] = sys.intern(entry["layout"])
+        attrs = entry["attrs"]
+        if not isinstance(attrs, Digests):
+            names = tuple(attrs)
+            positions = self._names.get(names)
+            if positions is None:
+                positions = self._names[names] = {sys.intern(k): i for i, k in enumerate(names)}
+            out["attrs"] = Digests(positions, tuple(sys.intern(v) for v in attrs.values()))
+        return out
 
     def entry(self, rid: str) -> dict | None:
         """The run's entry if it describes the file there now (same mtime and size), else None."""
@@ -166,7 +203,7 @@ class RunIndex:
         return self._add(rid, _stamp(run_path(self.folder, rid)), describe(ds), verified=True)
 
     def _add(self, rid: str, signature, described: dict, verified: bool) -> dict:
-        entry = {"v": INDEX_VERSION, "run_id": rid, "sig": signature, "verified": verified, **described}
+        entry = self._compact({"v": INDEX_VERSION, "run_id": rid, "sig": signature, "verified": verified, **described})
         self.entries[rid] = entry
         self.pending.append(entry)
         return entry
@@ -218,4 +255,28 @@ def _stamp(path) -> tuple[int, int] | None:
 
 
 def _line(entry: dict) -> str:
-    return json.dumps({**entry, "sig": list(entry["sig"])}, separators=(",", ":"), default=str) + "\n"
+    return json.dumps({**entry, "sig": list(entry["sig"]), "attrs": dict(entry["attrs"])}, separators=(",", ":"),
+                      default=str) + "\n"
+
+
+class Digests(Mapping):
+    """An entry's attribute digests ({name: digest}, read-only), small: the names are one mapping shared by
+    every entry with the same attribute names, the digests one tuple of interned strings (a digest equal in
+    many runs is one string). What an index of thousands of runs keeps per run is this tuple."""
+
+    __slots__ = ("_positions", "_values")
+
+    def __init__(self, positions: dict[str, int], values: tuple[str, ...]):
+        self._positions, self._values = positions, values
+
+    def __getitem__(self, key: str) -> str:
+        return self._values[self._positions[key]]
+
+    def __iter__(self):
+        return iter(self._positions)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __repr__(self) -> str:
+        return f"Digests({dict(self)!r})"
