@@ -85,7 +85,7 @@ def _has_time(table, t: float) -> bool:
 
 
 def _answer(members, args) -> tuple[list, list, list[dict]]:
-    """(tables used, [(path, table, why not)], picks cheapest first) for one parameter set.
+    """(tables used, [(path, table, why not)], every run measured, cheapest first) for one parameter set.
 
     Every run (method, grid, dt) is judged against the finest reference that
     measured it (a total error is only as good as its reference): a table whose
@@ -111,8 +111,7 @@ def _answer(members, args) -> tuple[list, list, list[dict]]:
         for p in fresh:
             measured[(p["method"], p["grid"], p["dt"])] = {
                 **p, "source": str(path), "reference": table.attrs["reference"], "noise": table.attrs["noise"]}
-    picks = sorted((p for p in measured.values() if p["error"] <= args.tol), key=lambda p: p["compute_time"])
-    return used, aside, picks
+    return used, aside, sorted(measured.values(), key=lambda p: p["compute_time"])
 
 
 def _pick_text(p: dict) -> str:
@@ -149,15 +148,18 @@ def suggest_main(argv=None) -> int:
     return EXIT_OK if found else EXIT_NONE
 
 
-def _print_group(args, what: str, label: str, used, aside, picks) -> bool:
+def _print_group(args, what: str, label: str, used, aside, measured) -> bool:
     """One parameter set's answer; True if a run meets the tolerance."""
     head = f"{args.scene}{' (' + label + ')' if label else ''}"
     for path, table, why in aside:
         print(f"{head}: not used: {path} (reference {table.attrs.get('reference')}): {why}")
+    picks = [p for p in measured if p["error"] <= args.tol]
     if not picks:
         where = ", ".join(str(p) for p, _ in used) or "these tables"
         print(f"{head}: no run in {where} has {what} "
               f"(total error, space and time, against each study's reference)")
+        if measured:
+            print(f"  the closest: {_pick_text(min(measured, key=lambda p: p['error']))}")
         return False
     best = picks[0]
     print(f"{head}: {what} at t = {best['time']:g}")

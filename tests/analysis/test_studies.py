@@ -499,7 +499,9 @@ def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, 
     printed = capsys.readouterr().out
     assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed
     assert "4 s" in printed
+    capsys.readouterr()
     assert suggest_main(["tumour", "--tol", "1e-3", "--data", str(path)]) == 1
+    assert "the closest: grid 128x128 (dx = 0.3906), dt = 0.002, a: error 0.006" in capsys.readouterr().out
     assert suggest_main(["sprouting", "--tol", "1e-2", "--data", str(path)]) == 2
 
 
