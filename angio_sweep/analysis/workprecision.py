@@ -504,6 +504,11 @@ def write_total_error(table: xr.Dataset, out_dir, measures=None) -> Path:
 # --- suggest: the cheapest run that meets a tolerance -------------------------------------------
 
 
+def has_time(table: xr.Dataset, t: float) -> bool:
+    """Whether the table has errors at time ``t`` (to rounding)."""
+    return bool(np.any(np.abs(table["time"].values - t) <= 1e-9 * max(1.0, t)))
+
+
 def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float | None = None) -> list[dict]:
     """Runs whose total error meets ``tol`` at ``t`` (default t_end), cheapest first.
 
@@ -514,7 +519,7 @@ def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float |
         raise ValueError(f"unknown measure {measure!r}; expected one of: {', '.join(MEASURE_TEXT)}")
     times = table["time"].values
     t = float(times.max()) if t is None else float(t)
-    if not np.any(np.abs(times - t) <= 1e-9 * max(1.0, t)):
+    if not has_time(table, t):
         raise ValueError(f"no errors at t = {t:g} in this table; its times: {', '.join(f'{v:g}' for v in times)}")
     rows = charted_total(table)
     rows = rows[table["status"].values[rows] == "completed"]

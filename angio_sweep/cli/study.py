@@ -80,10 +80,6 @@ def _by_parameter_set(tables) -> list[tuple[str, list]]:
     return out
 
 
-def _has_time(table, t: float) -> bool:
-    return any(abs(float(v) - t) <= 1e-9 * max(1.0, t) for v in table["time"].values)
-
-
 def _answer(members, args) -> tuple[list, list, list[dict]]:
     """(tables used, [(path, table, why not)], every run measured, cheapest first) for one parameter set.
 
@@ -92,14 +88,14 @@ def _answer(members, args) -> tuple[list, list, list[dict]]:
     runs all have a finer table's measurement, or that has no errors at the time
     asked (default: the latest time of the set's tables), is set aside, saying why.
     """
-    from ..analysis.workprecision import suggest
+    from ..analysis.workprecision import has_time, suggest
 
     t = args.time if args.time is not None else max(float(tb["time"].values.max()) for _, tb in members)
     ranked = sorted(members, key=lambda m: -m[1].attrs.get("reference_points", 0))
     measured: dict[tuple, dict] = {}
     used, aside = [], []
     for path, table in ranked:
-        if not _has_time(table, t):
+        if not has_time(table, t):
             aside.append((path, table, f"no errors at t = {t:g}"))
             continue
         fresh = [p for p in suggest(table, math.inf, args.measure, t)

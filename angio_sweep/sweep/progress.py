@@ -194,15 +194,13 @@ class Progress:
         rates = [r for r in rates if math.isfinite(r)]
         return statistics.median(rates) if rates else math.nan
 
-    def _not_started_work(self, not_started: int) -> float:
+    def _not_started_work(self, not_started: int, per_cost: float, typical: float) -> float:
         """Seconds of compute for the runs not started: by their costs when every one is known."""
         if not_started == 0:
             return 0.0
-        if len(self.not_started) == not_started:
-            rate = self.seconds_per_cost()
-            if math.isfinite(rate):
-                return rate * sum(self.not_started.values())
-        return not_started * self.typical()
+        if len(self.not_started) == not_started and math.isfinite(per_cost):
+            return per_cost * sum(self.not_started.values())
+        return not_started * typical
 
     def typical(self) -> float:
         """A typical run's compute time: median of the finished ones, else the projection of those in flight."""
@@ -226,7 +224,7 @@ class Progress:
             in_flight.append(left)
         if not_started == 0 and not in_flight:
             return 0.0
-        work = self._not_started_work(not_started) + sum(in_flight)
+        work = self._not_started_work(not_started, per_cost, typical) + sum(in_flight)
         slots = max(1, min(self.slots, not_started + len(in_flight)))
         # no earlier than the longest run in flight ends
         return max(work / slots, max(in_flight, default=0.0))
