@@ -321,6 +321,54 @@ def reference_relative_order(a: float, b: float, ratio: float) -> float:
     return float(0.5 * (low + high))
 
 
+def _reference_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
+    """The reference's own checks of ``convergence_evidence``: dt_change, grid_change and the space_* estimates."""
+    def one(role):
+        rows = rows_where(table, role=role)
+        return float(value_at(table, measure, rows, t)[0]) if rows.size and measure in table else np.nan
+
+    out = {"measure": measure, "time": t, "dt_change": one("reference-dt-check"),
+           "grid_change": one("reference-grid-check")}
+    dx, err = _spatial_sequence(table, measure, t) if measure in table else (np.array([]), np.array([]))
+    out["space_dx"], out["space_error"] = [float(v) for v in dx], [float(v) for v in err]
+    ratio = float(err[1] / err[0]) if err.size >= 2 and err[0] > 0 else np.nan
+    out["space_ratio"] = ratio
+    ref_rows = rows_where(table, role="reference")
+    dx_ref = float(table["dx"].values[ref_rows[0]]) if ref_rows.size else np.nan
+    order = reference_relative_order(dx[1] / dx_ref, dx[0] / dx_ref, ratio) if err.size >= 2 else np.nan
+    out["space_order"] = order
+    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** order - 1)) if np.isfinite(order) else np.nan
+    return out
+
+
+def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, str]:
+    """The reference's own error in ``measure`` at ``t``, as far as the study measured it; (estimate, what it holds).
+
+    A total error is measured against the reference, so the true one can be
+    larger or smaller by the reference's own error. The estimate adds the two
+    parts the study measures: the dt check's change (about the reference's time
+    error, the scheme being first order in dt) and the spatial estimate from the
+    coarser grids' rate (``convergence_evidence``). A part not measured is
+    named in the text; NaN when neither is.
+    """
+    ev = _reference_evidence(table, measure, t)
+    parts, missing = [], []
+    if np.isfinite(ev["dt_change"]):
+        parts.append(("dt check", ev["dt_change"]))
+    else:
+        missing.append("time (no dt check)")
+    if np.isfinite(ev["space_estimate"]):
+        parts.append(("space", ev["space_estimate"]))
+    elif len(ev["space_error"]) >= 2:
+        missing.append("space (the error does not fall with dx)")
+    else:
+        missing.append("space (no rate: fewer than two coarser grids)")
+    text = " + ".join(f"{name} {value:.2g}" for name, value in parts) or "not measured"
+    if missing:
+        text += f"; not measured: {', '.join(missing)}"
+    return (float(sum(v for _, v in parts)) if parts else np.nan), text
+
+
 def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     """How much the reference's last refinement changes ``measure`` at ``t``, against the errors charted.
 
@@ -337,23 +385,9 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     time error charted there (``min_time``). ``min_total``: the smallest
     total error charted.
     """
-    def one(role, name):
-        rows = rows_where(table, role=role)
-        return float(value_at(table, name, rows, t)[0]) if rows.size else np.nan
-
-    out = {"measure": measure, "time": t, "dt_change": one("reference-dt-check", measure),
-           "grid_change": one("reference-grid-check", measure)}
+    out = _reference_evidence(table, measure, t)
     total = value_at(table, measure, charted_total(table), t)
     out["min_total"] = float(np.nanmin(total)) if np.any(np.isfinite(total)) else np.nan
-    dx, err = _spatial_sequence(table, measure, t)
-    out["space_dx"], out["space_error"] = [float(v) for v in dx], [float(v) for v in err]
-    ratio = float(err[1] / err[0]) if err.size >= 2 and err[0] > 0 else np.nan
-    out["space_ratio"] = ratio
-    ref_rows = rows_where(table, role="reference")
-    dx_ref = float(table["dx"].values[ref_rows[0]]) if ref_rows.size else np.nan
-    order = reference_relative_order(dx[1] / dx_ref, dx[0] / dx_ref, ratio) if err.size >= 2 else np.nan
-    out["space_order"] = order
-    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** order - 1)) if np.isfinite(order) else np.nan
     per_grid = {}
     methods = rows_where(table, role="method")
     for grid in dict.fromkeys(table["grid"].values[methods]):
@@ -466,8 +500,8 @@ def _cell(value: float) -> str:
 
 def total_error_text(table: xr.Dataset, measures=None) -> str:
     """Markdown: per error time, one line per method row on a grid coarser than the reference (its total
-    error, space and time, in each measure, and its compute time to that time), then which (grid, dt)
-    reach each of TOTAL_LEVELS in each measure."""
+    error, space and time, in each measure, and its compute time to that time), the reference's own error
+    (``reference_error``), then which (grid, dt) reach each of TOTAL_LEVELS in each measure with it added."""
     measures = [m for m in (measures or MEASURE_TEXT) if m in table]
     rows = charted_total(table)
     rows = rows[np.lexsort((table["dt"].values[rows], table["points"].values[rows],
@@ -485,10 +519,14 @@ def total_error_text(table: xr.Dataset, measures=None) -> str:
             cost = value_at(table, "compute_time", [i], t)[0]
             lines.append(f"| {table['method'].values[i]} | {table['grid'].values[i]} | {table['dt'].values[i]:g} | "
                          + " | ".join(errs) + f" | {_cell(cost)} | {table['status'].values[i]} |")
-        lines.append("")
+        lines += ["", "The reference's own error (the true error of each row above may differ by it):", ""]
+        floors = {m: reference_error(table, m, float(t)) for m in measures}
+        lines += [f"- {measure_text(m, threshold)}: {text}" for m, (_, text) in floors.items()]
+        lines += ["", "Which runs reach each level, counting the reference's own error where measured:", ""]
         for m in measures:
+            floor = floors[m][0] if np.isfinite(floors[m][0]) else 0.0
             for level in TOTAL_LEVELS:
-                err = value_at(table, m, rows, t)
+                err = value_at(table, m, rows, t) + floor
                 ok = [f"{table['grid'].values[i]} dt {table['dt'].values[i]:g} ({table['method'].values[i]})"
                       for i, e in zip(rows, err) if np.isfinite(e) and e <= level]
                 lines.append(f"- {measure_text(m, threshold)} <= {level:g}: {', '.join(ok) if ok else 'none'}")
@@ -514,6 +552,9 @@ def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float |
 
     Only method rows on grids coarser than the reference count (their total
     error, space and time, is measured); cost is the compute time to reach t.
+    A run meets ``tol`` by its ``bound``: its error against the reference plus
+    the reference's own error where the study measured it (``reference_error``),
+    so an error that lies below the reference's own is never taken at its word.
     """
     if measure not in MEASURE_TEXT:
         raise ValueError(f"unknown measure {measure!r}; expected one of: {', '.join(MEASURE_TEXT)}")
@@ -525,13 +566,16 @@ def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float |
     rows = rows[table["status"].values[rows] == "completed"]
     err = value_at(table, measure, rows, t)
     cost = value_at(table, "compute_time", rows, t)
-    ok = np.isfinite(err) & (err <= tol) & np.isfinite(cost)
+    floor, floor_text = reference_error(table, measure, t)
+    bound = err + floor if np.isfinite(floor) else err
+    ok = np.isfinite(bound) & (bound <= tol) & np.isfinite(cost)
     picks = []
-    for i in np.asarray(rows)[ok][np.argsort(cost[ok], kind="stable")]:
+    for i, e, b in zip(np.asarray(rows)[ok], err[ok], bound[ok]):
         picks.append({"method": str(table["method"].values[i]), "grid": str(table["grid"].values[i]),
                       "points": int(table["points"].values[i]),
                       "dt": float(table["dt"].values[i]), "dx": float(table["dx"].values[i]),
-                      "error": float(value_at(table, measure, [i], t)[0]),
+                      "error": float(e), "bound": float(b), "reference_error": floor,
+                      "reference_error_text": floor_text,
                       "compute_time": float(value_at(table, "compute_time", [i], t)[0]),
                       "wall_time": float(table["wall_time"].values[i]), "time": t, "measure": measure})
-    return picks
+    return sorted(picks, key=lambda p: p["compute_time"])

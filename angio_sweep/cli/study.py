@@ -110,8 +110,17 @@ def _answer(members, args) -> tuple[list, list, list[dict]]:
     return used, aside, sorted(measured.values(), key=lambda p: p["compute_time"])
 
 
+def _error_text(p: dict) -> str:
+    """The run's error against the reference, and what the reference's own error makes of it."""
+    text = f"error {p['error']:.3g}"
+    if not math.isfinite(p["reference_error"]):
+        return text + " (the reference's own error is not measured)"
+    below = "; below the reference's own error, so not resolved by it" if p["error"] < p["reference_error"] else ""
+    return text + f" (at most {p['bound']:.3g} with the reference's own error {p['reference_error']:.2g}{below})"
+
+
 def _pick_text(p: dict) -> str:
-    return (f"grid {p['grid']} (dx = {p['dx']:.4g}), dt = {p['dt']:g}, {p['method']}: error {p['error']:.3g}, "
+    return (f"grid {p['grid']} (dx = {p['dx']:.4g}), dt = {p['dt']:g}, {p['method']}: {_error_text(p)}, "
             f"compute time to t = {p['time']:g}: {p['compute_time']:.3g} s (whole run with set-up: "
             f"{p['wall_time']:.3g} s)")
 
@@ -149,18 +158,19 @@ def _print_group(args, what: str, label: str, used, aside, measured) -> bool:
     head = f"{args.scene}{' (' + label + ')' if label else ''}"
     for path, table, why in aside:
         print(f"{head}: not used: {path} (reference {table.attrs.get('reference')}): {why}")
-    picks = [p for p in measured if p["error"] <= args.tol]
+    picks = [p for p in measured if p["bound"] <= args.tol]
     if not picks:
         where = ", ".join(str(p) for p, _ in used) or "these tables"
         print(f"{head}: no run in {where} has {what} "
               f"(total error, space and time, against each study's reference)")
         if measured:
-            print(f"  the closest: {_pick_text(min(measured, key=lambda p: p['error']))}")
+            print(f"  the closest: {_pick_text(min(measured, key=lambda p: p['bound']))}")
         return False
     best = picks[0]
     print(f"{head}: {what} at t = {best['time']:g}")
     print(f"  use {_pick_text(best)}")
-    print(f"  from {best['source']} (reference {best['reference']}; {best['noise']})")
+    print(f"  from {best['source']} (reference {best['reference']}; {best['noise']}; "
+          f"its own error: {best['reference_error_text']})")
     coarsest = min(picks, key=lambda p: (p["points"], -p["dt"], p["compute_time"]))
     if coarsest is not best:
         print(f"  coarsest grid that meets it: {_pick_text(coarsest)}")

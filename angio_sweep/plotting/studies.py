@@ -323,7 +323,8 @@ def headline_text(h: dict) -> str:
 def total_headline_text(table, measure: str, t: float) -> str:
     """Without a py-pde stock solver to compare with: the cheapest run whose total error reaches each level.
 
-    'headline, total error: <= 0.01 from 256², dt 0.008 (6.4 s); <= 0.001 from 384², dt 0.008 (35 s)'.
+    'headline, total error: <= 0.01 from 256², dt 0.008 (6.4 s); <= 0.001 from 384², dt 0.008 (35 s)';
+    a run's error counts with the reference's own added (``suggest``), which the headline then states.
     """
     if measure not in table:
         return "headline: no total error in this table"
@@ -334,11 +335,13 @@ def total_headline_text(table, measure: str, t: float) -> str:
     for level in TOTAL_LEVELS:
         picks = suggest(table, level, measure, t)
         parts.append(f"<= {level:g} from {run(picks[0])}" if picks else f"<= {level:g} by no run")
-    if not picks:  # the finest level missed: how close the best run came
-        reached = suggest(table, np.inf, measure, t)
-        if reached:
-            best = min(reached, key=lambda p: p["error"])
-            parts.append(f"smallest {best['error']:.3g}: {run(best)}")
+    reached = suggest(table, np.inf, measure, t)
+    if not picks and reached:  # the finest level missed: how close the best run came
+        best = min(reached, key=lambda p: p["bound"])
+        parts.append(f"smallest {best['bound']:.3g}: {run(best)}")
+    floor = reached[0]["reference_error"] if reached else np.nan
+    if np.isfinite(floor):  # suggest counts it: an error below the reference's own is not taken at its word
+        parts.append(f"each error plus the reference's own, {floor:.2g}")
     return "headline, total error: " + "; ".join(parts)
 
 

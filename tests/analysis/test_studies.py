@@ -27,7 +27,7 @@ from angio_sweep.plotting import studies as charts
 from angio_sweep.cli.main import main as cli_main
 from angio_sweep.cli.study import suggest_main
 from angio_sweep.config.experiment import load_experiment
-from angio_sweep.analysis.errors import cells_rms, common_grid, field_errors, run_errors, vessel_area_error
+from angio_sweep.analysis.errors import measure_text, cells_rms, common_grid, field_errors, run_errors, vessel_area_error
 from angio_sweep.sweep.backends import BudgetExceeded, RunClock
 from angio_sweep.analysis.stability import outcome, read_table as read_stability
 from angio_sweep.analysis.workprecision import (
@@ -35,9 +35,11 @@ from angio_sweep.analysis.workprecision import (
     fit_order,
     pareto_front,
     read_table,
+    reference_error,
     rows_where,
     suggest,
     time_at_error,
+    total_error_text,
     value_at,
 )
 
@@ -461,8 +463,8 @@ def test_stability_map_detects_explicit_euler_beyond_its_limit(tmp_path):
 # --- suggest ----------------------------------------------------------------------------------------
 
 
-def _synthetic_table(tmp_path=None):
-    """A results table: rows (method, grid, dt, error, cost) as a study would write them."""
+def _synthetic_table(extra=()):
+    """A results table: rows (method, grid, dt, error, cost) as a study would write them, then ``extra`` rows."""
     rows = [  # role, method, grid, n, dt, status, field_l2 at t = 1, compute time
         ("reference", "reference", "256x256", 256, 1e-4, "completed", 0.0, 500.0),
         ("method", "a", "64x64", 64, 0.004, "completed", 3e-2, 1.0),   # cheapest, too inaccurate
@@ -471,6 +473,7 @@ def _synthetic_table(tmp_path=None):
         ("method", "b", "128x128", 128, 0.004, "completed", 9e-3, 6.0),
         ("method", "b", "64x64", 64, 0.002, "failed", np.nan, np.nan),
         ("method", "a", "256x256", 256, 0.004, "completed", 1e-4, 2.0),  # on the reference grid: no total error
+        *extra,
     ]
     cols = list(zip(*rows))
     table = xr.Dataset(
@@ -503,6 +506,32 @@ def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, 
     assert suggest_main(["tumour", "--tol", "1e-3", "--data", str(path)]) == 1
     assert "the closest: grid 128x128 (dx = 0.3906), dt = 0.002, a: error 0.006" in capsys.readouterr().out
     assert suggest_main(["sprouting", "--tol", "1e-2", "--data", str(path)]) == 2
+
+
+def test_suggest_counts_the_reference_own_error(tmp_path, capsys):
+    """An error is only as good as its reference: the reference's dt check adds to each error before it meets a tol."""
+    table = _synthetic_table(extra=[
+        ("reference-dt-check", "reference", "256x256", 256, 2e-4, "completed", 3e-3, 900.0),
+        ("method", "a", "192x192", 192, 0.004, "completed", 1e-3, 30.0),  # below the reference's own error
+    ])
+    assert reference_error(table, "field_l2", 1.0) == (
+        3e-3, "dt check 0.003; not measured: space (no rate: fewer than two coarser grids)")
+    # 8e-3 and 9e-3 no longer meet 1e-2 once the reference's 3e-3 is added; 6e-3 and 1e-3 do
+    picks = suggest(table, 1e-2, "field_l2")
+    assert [(p["grid"], p["dt"]) for p in picks] == [("128x128", 0.002), ("192x192", 0.004)]
+    assert picks[1]["error"] == 1e-3 and picks[1]["bound"] == pytest.approx(4e-3)
+    assert suggest(table, 3.5e-3, "field_l2") == []  # 1e-3 measured, but it may be as large as 4e-3
+    path = tmp_path / "workprecision.nc"
+    table.to_netcdf(path)
+    assert suggest_main(["tumour", "--tol", "5e-3", "--data", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert ("use grid 192x192 (dx = 0.2604), dt = 0.004, a: error 0.001 (at most 0.004 with the reference's own "
+            "error 0.003; below the reference's own error, so not resolved by it)") in printed
+    assert "its own error: dt check 0.003; not measured: space" in printed
+    text = total_error_text(table)
+    assert "- f RMS: dt check 0.003; not measured: space" in text.replace(measure_text("field_l2", 0.5), "f RMS")
+    assert "<= 0.01: 128x128 dt 0.002 (a), 192x192 dt 0.004 (a)" in text
+    assert "each error plus the reference's own, 0.003" in charts.total_headline_text(table, "field_l2", 1.0)
 
 
 def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, capsys):
@@ -544,7 +573,7 @@ def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, c
     assert f"not used: {late_path} (reference ref late): no errors at t = 1" in printed
     assert f"not used: {fine10}" not in printed and f"not used: {check_path}" not in printed
     assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed
-    assert "or  grid 256x256 (dx = 0.1953), dt = 0.004, a: error 0.001, compute time to t = 1: 100 s" in printed
+    assert "or  grid 256x256 (dx = 0.1953), dt = 0.004, a: error 0.001 (the reference's own error is not measured), compute time to t = 1: 100 s" in printed
 
 
 def test_total_error_table_lists_every_coarser_method_row_and_the_levels_each_reaches(tmp_path):
