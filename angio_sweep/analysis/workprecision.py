@@ -363,9 +363,9 @@ def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, s
         missing.append("space (the error does not fall with dx)")
     else:
         missing.append("space (no rate: fewer than two coarser grids)")
-    text = " + ".join(f"{name} {value:.2g}" for name, value in parts) or "not measured"
+    text = " + ".join(f"{name} {value:.2g}" for name, value in parts)
     if missing:
-        text += f"; not measured: {', '.join(missing)}"
+        text += ("; " if text else "") + f"not measured: {', '.join(missing)}"
     return (float(sum(v for _, v in parts)) if parts else np.nan), text
 
 

@@ -18,7 +18,9 @@ from pathlib import Path
 
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
 DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from work-precision results: the total "
-               "error against each study's reference.")
+               "error against each study's reference, plus that reference's own error where the study measured it "
+               "(its dt check and its spatial estimate), so that no run is credited with an error below its "
+               "reference's.")
 
 
 # --- suggest --------------------------------------------------------------------------------

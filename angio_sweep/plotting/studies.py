@@ -338,10 +338,10 @@ def total_headline_text(table, measure: str, t: float) -> str:
     reached = suggest(table, np.inf, measure, t)
     if not picks and reached:  # the finest level missed: how close the best run came
         best = min(reached, key=lambda p: p["bound"])
-        parts.append(f"smallest {best['bound']:.3g}: {run(best)}")
+        parts.append(f"smallest {best['error']:.3g}: {run(best)}")
     floor = reached[0]["reference_error"] if reached else np.nan
     if np.isfinite(floor):  # suggest counts it: an error below the reference's own is not taken at its word
-        parts.append(f"each error plus the reference's own, {floor:.2g}")
+        parts.append(f"a level counts each error plus the reference's own error, {floor:.2g}")
     return "headline, total error: " + "; ".join(parts)
 
 

@@ -531,7 +531,7 @@ def test_suggest_counts_the_reference_own_error(tmp_path, capsys):
     text = total_error_text(table)
     assert "- f RMS: dt check 0.003; not measured: space" in text.replace(measure_text("field_l2", 0.5), "f RMS")
     assert "<= 0.01: 128x128 dt 0.002 (a), 192x192 dt 0.004 (a)" in text
-    assert "each error plus the reference's own, 0.003" in charts.total_headline_text(table, "field_l2", 1.0)
+    assert "a level counts each error plus the reference's own error, 0.003" in charts.total_headline_text(table, "field_l2", 1.0)
 
 
 def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, capsys):
