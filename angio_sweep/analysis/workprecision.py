@@ -360,7 +360,7 @@ def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, s
     if np.isfinite(ev["space_estimate"]):
         parts.append(("space", ev["space_estimate"]))
     elif len(ev["space_error"]) >= 2:
-        missing.append("space (the error does not fall with dx)")
+        missing.append("space (no positive order fits the coarser grids' errors)")
     else:
         missing.append("space (no rate: fewer than two coarser grids)")
     text = " + ".join(f"{name} {value:.2g}" for name, value in parts)

@@ -455,7 +455,8 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
         all_err = []
         for method in _methods(table):
             rows = _method_rows(table, method, grid)
-            rows = rows[np.isfinite(value_at(table, f"{measure}_grid", rows, t))]
+            err = value_at(table, f"{measure}_grid", rows, t)
+            rows = rows[np.isfinite(err) & (err > 0)]  # 0: the same-grid reference itself
             if rows.size == 0:
                 continue
             dt = table["dt"].values[rows]
@@ -467,6 +468,7 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
             all_err += list(err)
         if all_dt:
             _slope_guide(ax, all_dt, all_err, 1.0, "slope 1")
+        _empty_note(ax)
         _decorate_loglog(ax, "dt (cell step)", f"time error: {_measure(table, measure)}")
         ax.set_title(_time_title(table, grid, measure, t, prefix=""), fontsize=9)
         if ax.get_lines():
