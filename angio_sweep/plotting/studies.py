@@ -38,6 +38,7 @@ from ..analysis.workprecision import (
     fit_order,
     pareto_front,
     TOTAL_LEVELS,
+    reference_error,
     rows_where,
     suggest,
     time_at_error,
@@ -169,6 +170,11 @@ def _total_error_panel(ax, table, measure, t, styles):
             _annotate(ax, cost[k], err[k], f"{table['dt'].values[i]:g}, {_grid_label(str(table['grid'].values[i]))}",
                       style["color"])
     _empty_note(ax)
+    floor, _ = reference_error(table, measure, t)
+    if np.isfinite(floor) and floor > 0 and ax.get_lines():  # below this line an error is not resolved
+        ax.axhline(floor, color="0.35", ls="--", lw=1.0)
+        ax.text(0.98, floor, "the reference's own error", transform=ax.get_yaxis_transform(), ha="right",
+                va="bottom", fontsize=7.5, color="0.35")
     ax.set_title(f"total error vs the reference ({_grid_label(table.attrs['reference_grid'])}, "
                  f"dt = {table.attrs.get('reference_dt', np.nan):g})\nline: each method's cheapest points "
                  f"(faint: the others)", fontsize=9)
@@ -338,7 +344,8 @@ def total_headline_text(table, measure: str, t: float) -> str:
     reached = suggest(table, np.inf, measure, t)
     if not picks and reached:  # the finest level missed: how close the best run came
         best = min(reached, key=lambda p: p["bound"])
-        parts.append(f"smallest {best['error']:.3g}: {run(best)}")
+        below = " (below the reference's own error)" if best["error"] < best["reference_error"] else ""
+        parts.append(f"smallest {best['error']:.3g}{below}: {run(best)}")
     floor = reached[0]["reference_error"] if reached else np.nan
     if np.isfinite(floor):  # suggest counts it: an error below the reference's own is not taken at its word
         parts.append(f"a level counts each error plus the reference's own error, {floor:.2g}")

@@ -389,6 +389,11 @@ def test_charts_are_log_log_with_a_line_per_method_and_labelled_points(tiny_stud
     expected = [f"<= {level:g} from {p[0]['grid'].split('x')[0]}², dt {p[0]['dt']:g}" if p else f"<= {level:g} by no run"
                 for level, p in first.items()]
     assert "headline, total error: " in footer and all(e in footer for e in expected), footer
+    # the total-error panel draws the reference's own error: below it an error is not resolved
+    floor, _ = reference_error(table, "field_l2", 0.4)
+    total_panel = next(ax for ax in fig.axes if ax.get_title().startswith("total error vs the reference"))
+    assert np.isfinite(floor) and any(t.get_text() == "the reference's own error" for t in total_panel.texts)
+    assert any(np.allclose(line.get_ydata(), floor) for line in total_panel.get_lines())
     dt_fig = charts.dt_order_figure(table, "field_l2", 0.4)
     legend = [t.get_text() for ax in dt_fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
     assert any(t.startswith("semi-implicit: order ") for t in legend)
