@@ -177,7 +177,8 @@ def report_full(prev: dict | None, cur: dict) -> str:
     for r in (prev, cur):
         if r is None:
             continue
-        lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s (stepping {r['compute']:.1f} s), CPU {r['cpu']:.1f} s "
+        lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s (solver + tracker, py-pde's "
+                     f"profiler, all threads: {r['compute']:.1f} s) "
                      f"[{r['status']}], "
                      f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
                      f"multigrid on {r['mg_steps']} steps")
