@@ -34,7 +34,7 @@ reference's dt (the time-discretisation error alone). Attributes: study,
 scene, noise, reference, t_end, the convergence evidence of the reference
 (``convergence_summary``) and the study file's text.
 
-Why one module of ~450 lines: the table, its fitted orders, the convergence evidence and ``suggest`` all read the one table format defined here; the format is one concept.
+Why one module of ~580 lines: the table, its fitted orders, the convergence evidence and ``suggest`` all read the one table format defined here; the format is one concept.
 """
 
 from __future__ import annotations
