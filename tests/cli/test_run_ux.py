@@ -208,10 +208,12 @@ def test_no_worker_for_the_stated_time_is_reported_once_with_the_runs_in_flight(
 
 @pytest.mark.slow
 def test_a_killed_worker_is_reported_and_its_run_finishes_when_one_returns(tiny):
-    experiment, planned = _planned(tiny, **{"time.t_end": 2.0, "output.field_interval": 0.5,
-                                            "output.cell_interval": 0.5})
+    # a run of a few seconds (about 3 s on a fast core), so that it is still stepping when its worker is killed
+    experiment, planned = _planned(tiny, **{"grid.shape": "[96,96]", "time.t_end": 30.0,
+                                            "output.field_interval": 5.0, "output.cell_interval": 5.0})
     said: list[str] = []
-    backend = DaskBackend(lambda *a: None, workers=1, dashboard=False, on_warning=said.append, lost_after=0.5)
+    # the nanny restarts a killed worker within about 0.5 s on a fast machine: a shorter threshold still sees the gap
+    backend = DaskBackend(lambda *a: None, workers=1, dashboard=False, on_warning=said.append, lost_after=0.05)
     try:
         # compile in the worker first, so that the run is stepping when its worker is killed
         backend.client.submit(lambda: __import__("angio_sweep.model.simulate"), pure=False).result()
