@@ -15,8 +15,8 @@ def _config(shape, t_end, M):
 
 
 # runs of >= 1 s of stepping each (tiny runs are noisy), PDE and ODE, three grids; sized for a fast core
-# (1.2-2.4 s of CPU each on a core 2.5x faster than the first one; the first sizes ran 0.3-0.5 s there)
-CASES = [((64, 64), 30.0, 1.0), ((256, 256), 15.0, 0.0), ((128, 128), 30.0, 1.0)]
+# (1.6-2.7 s of CPU each on a core 2.5x faster than the first one, where the first sizes ran 0.3-0.5 s)
+CASES = [((96, 96), 30.0, 1.0), ((256, 256), 15.0, 0.0), ((128, 128), 30.0, 1.0)]
 
 
 @pytest.mark.slow
