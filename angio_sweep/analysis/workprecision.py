@@ -570,12 +570,11 @@ def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float |
     bound = err + floor if np.isfinite(floor) else err
     ok = np.isfinite(bound) & (bound <= tol) & np.isfinite(cost)
     picks = []
-    for i, e, b in zip(np.asarray(rows)[ok], err[ok], bound[ok]):
+    for i, e, b, c in zip(np.asarray(rows)[ok], err[ok], bound[ok], cost[ok]):
         picks.append({"method": str(table["method"].values[i]), "grid": str(table["grid"].values[i]),
                       "points": int(table["points"].values[i]),
                       "dt": float(table["dt"].values[i]), "dx": float(table["dx"].values[i]),
                       "error": float(e), "bound": float(b), "reference_error": floor,
-                      "reference_error_text": floor_text,
-                      "compute_time": float(value_at(table, "compute_time", [i], t)[0]),
+                      "reference_error_text": floor_text, "compute_time": float(c),
                       "wall_time": float(table["wall_time"].values[i]), "time": t, "measure": measure})
     return sorted(picks, key=lambda p: p["compute_time"])
