@@ -15,6 +15,9 @@ each figure beside its goal (issue 12, item 5) and beside the old code path:
 * ``open_sweep`` in a fresh process: seconds and the growth of its peak RSS
   over the imports (so that memory per run shows), at ``--real`` and at
   ``--runs`` runs: a figure that does not grow with the runs is the goal;
+* the floor of one netCDF4 file per run: a run's dataset written as the runner writes it
+  (``storage.write_run``: atomic, fsync) beside the same variables with no attributes,
+  compression or checksums, in CPU time: what no runner writing a file per run can go below;
 * the baseline: ``status``, re-run and ``open_sweep`` with the run index
   disabled (``index.ENABLED = False``: every file is read, as before the
   index), on the ``--real``-run folder, since at thousands of runs it takes
@@ -130,6 +133,31 @@ def _status(folder: Path) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - cpu0
 
 
+def _file_floor(folder: Path, repeats: int = 50) -> tuple[float, float, int]:
+    """CPU seconds per file of (the runner's write of a run of ``folder``, the bare netCDF4 file of its
+    variables: no attributes, filters or chunking) and the number of variables."""
+    from ..sweep import storage
+
+    ds = storage.read_run(next(folder.glob("*.nc")))
+    bare = ds.copy()
+    bare.attrs = {}
+    for var in bare.variables.values():
+        var.attrs = {}
+    bare_encoding = {name: {**enc, "zlib": False, "fletcher32": False, "shuffle": False, "contiguous": True,
+                            "chunksizes": None} for name, enc in storage.encoding_for(bare).items()}
+    with tempfile.TemporaryDirectory(prefix="angio-floor-") as tmp:
+        def per_file(write) -> float:
+            write(Path(tmp) / "warm-up.nc")
+            cpu0 = time.process_time()
+            for i in range(repeats):
+                write(Path(tmp) / f"{i}.nc")
+            return (time.process_time() - cpu0) / repeats
+
+        as_written = per_file(lambda path: storage.write_run(ds, path))
+        floor = per_file(lambda path: storage.write_netcdf(bare, path, bare_encoding))
+    return as_written, floor, len(ds.variables)
+
+
 def _secs(wall: float, cpu: float) -> str:
     return f"{wall:.2f} s (CPU {cpu:.2f})"
 
@@ -202,6 +230,10 @@ def main(args: argparse.Namespace) -> int:
         _overhead_rows(f"{r}", r, measured, f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
         _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{old[0]:.1f} s (to_netcdf writer); "
              f"{ISSUE_500['serial']} s (issue, main, 500)")
+        as_written, floor, n_vars = _file_floor(root / "real")
+        _row("  CPU per run file, as written", f"{as_written * 1e3:.1f} ms", "-", "(write_run: atomic, fsync)")
+        _row("  CPU per bare netCDF4 file", f"{floor * 1e3:.1f} ms", "-",
+             f"(the same {n_vars} variables, no attributes, filters or chunks: a file-per-run runner's floor)")
         with _disabled_index():
             rerun_old = _sweep(small, root / "real")
             status_old = _status(root / "real")

@@ -190,6 +190,18 @@ def test_bench_sweep_runs_reduced_and_says_so(capsys):
 
 
 @pytest.mark.slow
+def test_bench_scale_prints_every_figure_beside_its_baseline(capsys):
+    assert cli.main(["bench-scale", "--runs", "4", "--real", "2"]) == 0
+    out = capsys.readouterr().out
+    for piece in ("runner overhead per run (2, baseline: to_netcdf writer)", "runner overhead per run (2)",
+                  "CPU per run file, as written", "CPU per bare netCDF4 file", "status (4)", "open_sweep (4)",
+                  "open_sweep RSS growth (4)", "re-run complete (4)"):
+        assert piece in out
+    floor = float(out.split("CPU per bare netCDF4 file")[1].split("ms")[0])
+    assert floor > 0.0
+
+
+@pytest.mark.slow
 def test_unreachable_scheduler_exits_2(tmp_path, capsys):
     path = tmp_path / "s.toml"
     path.write_text(SWEEP)
