@@ -568,7 +568,7 @@ def stability_figure(table) -> Figure:
     """Per method: stable / failed (by kind) on the (dx, dt) map, explicit Euler's limit as a line."""
     methods = list(dict.fromkeys(str(m) for m in table["method"].values))
     nrows, ncols = _layout(len(methods), 4)
-    fig = _new_figure(4.4 * ncols, 3.9 * nrows + 1.4)
+    fig = _new_figure(4.4 * ncols, 3.9 * nrows + 1.75)
     axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
     dx_all = table["dx"].values.astype(float)
     dx_line = np.geomspace(dx_all.min() / 1.3, dx_all.max() * 1.3, 100)
@@ -601,12 +601,14 @@ def stability_figure(table) -> Figure:
     handles.append(Line2D([], [], color="k", lw=1.2, label="explicit Euler limit at H = 1"))
     handles.append(Line2D([], [], color="k", lw=1.0, ls="--",
                           label="the solver's own limit at H = 1 (RK4, AB2; implicit Euler's fixed point)"))
-    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.935), ncol=5, fontsize=8, frameon=False)
+    h = fig.get_figheight()  # the heading is laid out in inches: it must not depend on the number of rows
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.62 / h), ncol=5, fontsize=8,
+               frameon=False)
     fig.suptitle(f"Stability maps: {table.attrs['scene']} scene, {int(table.attrs['steps'])} steps per point",
-                 fontsize=12, fontweight="bold", y=0.995)
-    fig.text(0.5, 0.965, f"{table.attrs['noise']}  |  checks: {table.attrs['checks']}  |  number: step at which "
-             f"the failure was detected", ha="center", va="top", fontsize=8)
-    fig.subplots_adjust(top=1 - 1.5 / fig.get_figheight(), hspace=0.45, wspace=0.3)
+                 fontsize=12, fontweight="bold", y=1 - 0.06 / h)
+    fig.text(0.5, 1 - 0.38 / h, f"{table.attrs['noise']}  |  checks: {table.attrs['checks']}  |  number: step at "
+             f"which the failure was detected", ha="center", va="top", fontsize=8)
+    fig.subplots_adjust(top=1 - 1.75 / h, hspace=0.45, wspace=0.3)
     return fig
 
 
