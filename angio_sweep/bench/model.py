@@ -197,7 +197,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      "(scripts/multigrid/harness.py format) instead of stepping to --state-t first")
     res.add_argument("--state-t", type=float, default=2.0, metavar="T",
                      help="time of the window's starting state when no --state is given (default 2)")
-    res.add_argument("--resolved-full", action="store_true", help="also the whole 1000 x 1000 run to t = 30 (long)")
+    res.add_argument("--resolved-full", action="store_true",
+                     help="also the whole 1000 x 1000 run to t = 30, with 0.2.0's CG settings and with the "
+                     "current default (long: about 12 min on an idle 2-core machine)")
     res.add_argument("--serial", action="store_true", help="CG on one thread (default: numba's threads)")
 
 

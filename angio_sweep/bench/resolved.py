@@ -9,7 +9,9 @@ Prints, in one process and from the same state:
   "auto"``, the padded support): wall and CPU time per step, CG iterations per step,
   both EXTRAPOLATED to the whole run (15,000 steps) and labelled so; the change in f
   and in the cells between the two;
-- (``--resolved-full``) the whole 1000 x 1000 run with the current default, measured;
+- (``--resolved-full``) the whole 1000 x 1000 run, measured, with 0.2.0's solver settings
+  (``RELEASE_0_2``: the same multigrid CG at rtol 1e-8, started from the previous increments)
+  and with the current default, and their ratio;
 - the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
   both code paths.
 
@@ -35,8 +37,11 @@ from ..model.solvers import SemiImplicitSolver
 from .studies import _fine_config
 
 PAPER_STEPS = 15_000
-# with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass)
-PREVIOUS = {"preconditioner": "jacobi", "cg_initial_guess": "previous"}
+# with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass);
+# the CG tolerance and initial guess of 0.2.0
+PREVIOUS = {"preconditioner": "jacobi", "cg_initial_guess": "previous", "cg_rtol": 1e-8}
+# 0.2.0's CG settings with today's preconditioner: the baseline of the whole 1000 x 1000 run
+RELEASE_0_2 = {"cg_initial_guess": "previous", "cg_rtol": 1e-8}
 
 
 @contextlib.contextmanager
@@ -50,9 +55,9 @@ def previous_support():
         cells_mod.SUPPORT_MARGIN = saved
 
 
-def _stepper(config, previous: bool) -> dict:
+def _stepper(config, previous: bool, overrides: dict | None = None) -> dict:
     base = config.stepper.model_dump()
-    return {**base, **PREVIOUS} if previous else base
+    return {**base, **(PREVIOUS if previous else {}), **(overrides or {})}
 
 
 def _hand_stepper(config, state, previous: bool, threaded: bool):
@@ -130,10 +135,14 @@ def window(n: int, state: dict, steps: int, previous: bool, threaded: bool) -> d
     }
 
 
-def full_run(n: int, t_end: float, previous: bool) -> dict:
-    """The whole run through ``simulate.run`` (py-pde's Controller), its wall time and iterations."""
+def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None, label: str | None = None) -> dict:
+    """The whole run through ``simulate.run`` (py-pde's Controller), its wall time and iterations.
+
+    ``previous``: the previous code path (``PREVIOUS``, the support rebuilt every step); ``overrides``:
+    stepper settings on top (e.g. ``RELEASE_0_2``), with ``label`` naming the row."""
     config = _fine_config(n, t_end)
-    config = config.model_copy(update={"stepper": config.stepper.model_copy(update=_stepper(config, previous))})
+    stepper = _stepper(config, previous, overrides)
+    config = config.model_copy(update={"stepper": config.stepper.model_copy(update=stepper)})
     ctx = previous_support() if previous else contextlib.nullcontext()
     with ctx:
         run(_fine_config(16, 0.004))  # loads the cached kernels
@@ -141,7 +150,8 @@ def full_run(n: int, t_end: float, previous: bool) -> dict:
         ds = run(config)
         cpu = time.process_time() - c0
     info = json.loads(ds.attrs["solver_info"])
-    return {"path": "previous" if previous else "current", "grid": n, "t_end": t_end, "status": ds.attrs["status"],
+    return {"path": label or ("previous" if previous else "current"), "grid": n, "t_end": t_end,
+            "status": ds.attrs["status"], "cg_rtol": stepper["cg_rtol"], "initial_guess": stepper["cg_initial_guess"],
             "wall": float(ds.attrs["wall_time"]), "cpu": cpu, "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
             "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
             "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
@@ -181,9 +191,9 @@ def report_full(prev: dict | None, cur: dict) -> str:
                      f"profiler, all threads: {r['compute']:.1f} s) "
                      f"[{r['status']}], "
                      f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
-                     f"multigrid on {r['mg_steps']} steps")
+                     f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess")
     if prev is not None:
-        lines.append(f"    current / previous: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
+        lines.append(f"    current / {prev['path']}: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
                      f"max |df| at t = {t:g}: {np.abs(prev['f_end'] - cur['f_end']).max():.1e}")
     return "\n".join(lines)
 
@@ -200,9 +210,10 @@ def command(args) -> int:
         print(report_window(n, t_state, prev, cur), flush=True)
         out["window"] = {k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))}
     if args.resolved_full:
+        base = full_run(n, 30.0, False, RELEASE_0_2, "0.2.0")
         cur = full_run(n, 30.0, False)
-        print(report_full(None, cur), flush=True)
-        out["full_1000"] = {k: v for k, v in cur.items() if k != "f_end"}
+        print(report_full(base, cur), flush=True)
+        out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (base, cur)}
     for g in (g for g in args.grids if g > 0):  # --grids 0: the window only
         prev = full_run(g, args.t_end, True)
         cur = full_run(g, args.t_end, False)

@@ -189,8 +189,10 @@ class SemiImplicitStepper(StrictModel):
     name: Literal["semi-implicit"] = "semi-implicit"
     h_tol: float = Field(1e-12, gt=0, lt=1)
     cg_rtol: float = Field(
-        1e-8, gt=0, lt=1,
-        description="relative CG residual; the solve error it leaves, 1e-8 |d|, is far below the O(dt^2) local error",
+        1e-6, gt=0, lt=1,
+        description="relative CG residual (1e-8 before 0.3.0); at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
+        "and the cells by 5e-8 at most, 10^5 times below the time error (tests/model/test_convergence.py, "
+        "README 'The resolved run')",
     )
     cg_maxiter: int = Field(2000, ge=1)
     explicit_safety: float = Field(
@@ -202,7 +204,8 @@ class SemiImplicitStepper(StrictModel):
         "(256^2, 512^2: there Jacobi-CG is the cheaper solve)"
     )
     cg_initial_guess: Literal["previous", "extrapolated"] = Field(
-        "previous", description="CG starts from the last step's increments, or extrapolates the last two"
+        "extrapolated", description="CG starts from the linear extrapolation of the last two steps' increments "
+        "(the default since 0.3.0: 7-20 % fewer iterations at rtol 1e-6), or from the last step's"
     )
     mg_rebuild_every: int = Field(100, ge=1, description="multigrid: steps between rebuilds of the coarse levels")
     mg_degree: int = Field(1, ge=1, le=8, description="multigrid: degree of the Chebyshev smoother")

@@ -50,3 +50,35 @@ def test_second_order_in_space():
     errors = [_solve(mms, n, 2e-5, 0.01, discrete=False) for n in ns]
     slope = np.polyfit(np.log([4.0 / n for n in ns]), np.log(errors), 1)[0]
     assert abs(slope - 2.0) < 0.2, (errors, slope)
+
+
+@pytest.mark.parametrize(("preconditioner", "explicit_safety"), [("jacobi", 0.5), ("multigrid", 0.0)])
+def test_default_cg_tolerance_is_negligible_beside_the_time_error(preconditioner, explicit_safety):
+    """The default ``cg_rtol`` and extrapolated start must leave the first-order scheme's answer unchanged.
+
+    The tumour scene coupled to the cells (128 x 128, dt = 0.002, to t = 2): the default solve's change
+    from a solve at rtol 1e-12 must be 10^3 times below the time error (the change when dt is doubled),
+    in f and in the cells (measured: 2e-8 and 4e-7 of it; rtol 1e-2 fails). At 1000 x 1000 to t = 30 the
+    ratio is about 3e-5 at rtol 1e-5 (README). ``explicit_safety = 0`` makes the implicit set large
+    enough for the multigrid V-cycle (at 128 x 128 the production split leaves under 1024 points).
+    """
+    import json
+
+    from angio_sweep.api import run_scene
+
+    def run(dt, **stepper):
+        ds = run_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 2.0, "dt": dt}, params={"noise": 0.0},
+                       stepper={"name": "semi-implicit", "preconditioner": preconditioner,
+                                "explicit_safety": explicit_safety, **stepper})
+        if preconditioner == "multigrid":
+            assert json.loads(ds.attrs["solver_info"])["mg_steps"] > 0
+        return ds.f.isel(time=-1).values, ds.position.isel(cell_time=-1).values
+
+    tight = {"cg_rtol": 1e-12, "cg_initial_guess": "previous"}
+    f_tight, x_tight = run(0.002, **tight)
+    f_half, x_half = run(0.004, **tight)
+    f_default, x_default = run(0.002)
+    rms = lambda a, b: np.sqrt(np.mean((a - b) ** 2))  # noqa: E731
+    time_error = rms(f_half, f_tight), rms(x_half, x_tight)
+    solve_error = rms(f_default, f_tight), rms(x_default, x_tight)
+    assert all(s < 1e-3 * t for s, t in zip(solve_error, time_error)), (solve_error, time_error)

@@ -247,4 +247,7 @@ def test_auto_preconditioner_is_jacobi_below_its_threshold_and_multigrid_above(m
     f_auto, info = once("auto")
     assert info["mg_steps"] == info_mg["mg_steps"] > 0 and info["mg_min_points"] == 1024
     np.testing.assert_array_equal(f_auto, f_mg)
-    assert np.abs(f_mg - f_jac).max() < 1e-9  # both solve to cg_rtol
+    from angio_sweep.config.schema import SemiImplicitStepper
+
+    rtol = SemiImplicitStepper().cg_rtol
+    assert np.abs(f_mg - f_jac).max() < 0.1 * rtol  # both solve to cg_rtol (the relative residual) in 10 steps
