@@ -199,9 +199,9 @@ class SemiImplicitStepper(StrictModel):
         0.5, ge=0, lt=1, description="explicit Euler where H < this times its stability limit; 0: implicit everywhere"
     )
     preconditioner: Literal["auto", "jacobi", "multigrid"] = Field(
-        "auto", description="of the CG solve: multigrid takes ~12-16 iterations a step at 1000^2 where Jacobi takes "
-        "~210; 'auto' uses multigrid on implicit sets of solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below "
-        "(256^2, 512^2: there Jacobi-CG is the cheaper solve)"
+        "auto", description="of the CG solve: multigrid takes ~8 iterations a step at 1000^2 (15 at rtol 1e-8) "
+        "where Jacobi takes ~210 (at rtol 1e-8); 'auto' uses multigrid on implicit sets of "
+        "solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below (256^2, 512^2: there Jacobi-CG is the cheaper solve)"
     )
     cg_initial_guess: Literal["previous", "extrapolated"] = Field(
         "extrapolated", description="CG starts from the linear extrapolation of the last two steps' increments "
