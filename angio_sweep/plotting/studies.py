@@ -238,9 +238,10 @@ def _header(fig, table, measure, t, what: str, headline: str | None = None):
         wrapped = fill(headline, 0.8 * fig.get_figwidth(), 14)
         fig.text(0.5, 1 - top / h, wrapped, ha="center", va="top", fontsize=12.5, color="#0b4f9c", fontweight="bold")
         top += 0.24 * (1 + wrapped.count("\n")) + 0.06
-    text = f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}"
-    fig.text(0.5, 1 - top / h, fill(text, fig.get_figwidth(), 9), ha="center", va="top", fontsize=9,
-             color="0.2")
+    text = fill(f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}",
+                fig.get_figwidth(), 9)
+    fig.text(0.5, 1 - top / h, text, ha="center", va="top", fontsize=9, color="0.2")
+    return top + 0.16 * (1 + text.count("\n"))  # inches taken from the top: the panels start below
 
 
 def fill(text: str, width_in: float, fontsize: float) -> str:
@@ -455,7 +456,7 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
     styles = method_styles(_methods(table))
     grids = _grids(table)
     nrows, ncols = _layout(len(grids))
-    fig = _new_figure(5.2 * ncols, 4.2 * nrows + 1.2)
+    fig = _new_figure(5.2 * ncols, 4.2 * nrows + 1.7)
     axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
     for ax, grid in zip(axes, grids):
         all_dt = []
@@ -469,8 +470,8 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
             dt = table["dt"].values[rows]
             err = value_at(table, f"{measure}_grid", rows, t)
             order = np.argsort(dt)
-            p = fit_order(dt, err)
-            ax.plot(dt[order], err[order], lw=1.4, ms=5, label=f"{method}: order {p:.2f}", **styles[method])
+            fitted = f"order {fit_order(dt, err):.2f}" if np.unique(dt).size > 1 else f"one dt ({dt[0]:g})"
+            ax.plot(dt[order], err[order], lw=1.4, ms=5, label=f"{method}: {fitted}", **styles[method])
             all_dt += list(dt)
             all_err += list(err)
         if all_dt:
@@ -482,8 +483,8 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
             ax.legend(fontsize=7, loc="lower right")
     for ax in axes[len(grids):]:
         ax.set_visible(False)
-    fig.subplots_adjust(top=1 - 1.3 / fig.get_figheight(), hspace=0.35, wspace=0.28)
-    _header(fig, table, measure, t, "Error against dt")
+    head = _header(fig, table, measure, t, "Error against dt")
+    fig.subplots_adjust(top=1 - (head + 0.45) / fig.get_figheight(), hspace=0.35, wspace=0.28)
     return fig
 
 
