@@ -37,11 +37,10 @@ from ..model.solvers import SemiImplicitSolver
 from .studies import _fine_config
 
 PAPER_STEPS = 15_000
-# with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass);
-# the CG tolerance and initial guess of 0.2.0
-PREVIOUS = {"preconditioner": "jacobi", "cg_initial_guess": "previous", "cg_rtol": 1e-8}
 # 0.2.0's CG settings with today's preconditioner: the baseline of the whole 1000 x 1000 run
 RELEASE_0_2 = {"cg_initial_guess": "previous", "cg_rtol": 1e-8}
+# with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass)
+PREVIOUS = {"preconditioner": "jacobi", **RELEASE_0_2}
 
 
 @contextlib.contextmanager

@@ -6,6 +6,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from angio_sweep.config.schema import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.model.field_kernels import THREADED_MIN_POINTS, semi_implicit_step
@@ -247,7 +248,5 @@ def test_auto_preconditioner_is_jacobi_below_its_threshold_and_multigrid_above(m
     f_auto, info = once("auto")
     assert info["mg_steps"] == info_mg["mg_steps"] > 0 and info["mg_min_points"] == 1024
     np.testing.assert_array_equal(f_auto, f_mg)
-    from angio_sweep.config.schema import SemiImplicitStepper
-
     rtol = SemiImplicitStepper().cg_rtol
     assert np.abs(f_mg - f_jac).max() < 0.1 * rtol  # both solve to cg_rtol (the relative residual) in 10 steps
