@@ -11,7 +11,8 @@ Prints, in one process and from the same state:
   and in the cells between the two;
 - (``--resolved-full``) the whole 1000 x 1000 run, measured, with 0.2.0's solver settings
   (``RELEASE_0_2``: the same multigrid CG at rtol 1e-8, started from the previous increments)
-  and with the current default, and their ratio;
+  and with the current default, and their ratio; with ``--resolved-threads 1 2`` the current
+  default once on each thread count (``numba.set_num_threads``), each ratio against the first;
 - the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
   both code paths.
 
@@ -27,6 +28,7 @@ import contextlib
 import json
 import time
 
+import numba
 import numpy as np
 
 from ..model import cells as cells_mod
@@ -134,16 +136,30 @@ def window(n: int, state: dict, steps: int, previous: bool, threaded: bool) -> d
     }
 
 
-def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None, label: str | None = None) -> dict:
+@contextlib.contextmanager
+def numba_threads(n: int | None):
+    """numba's thread count set to ``n`` (at most NUMBA_NUM_THREADS) for the block; None leaves it."""
+    saved = numba.get_num_threads()
+    if n is not None:
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(saved)
+
+
+def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None, label: str | None = None,
+             threads: int | None = None) -> dict:
     """The whole run through ``simulate.run`` (py-pde's Controller), its wall time and iterations.
 
     ``previous``: the previous code path (``PREVIOUS``, the support rebuilt every step); ``overrides``:
-    stepper settings on top (e.g. ``RELEASE_0_2``), with ``label`` naming the row."""
+    stepper settings on top (e.g. ``RELEASE_0_2``), with ``label`` naming the row; ``threads``:
+    numba's thread count for the run (None: as it is)."""
     config = _fine_config(n, t_end)
     stepper = _stepper(config, previous, overrides)
     config = config.model_copy(update={"stepper": config.stepper.model_copy(update=stepper)})
     ctx = previous_support() if previous else contextlib.nullcontext()
-    with ctx:
+    with ctx, numba_threads(threads):
         run(_fine_config(16, 0.004))  # loads the cached kernels
         c0 = time.process_time()
         ds = run(config)
@@ -154,7 +170,9 @@ def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None
             "wall": float(ds.attrs["wall_time"]), "cpu": cpu, "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
             "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
             "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
-            "mg_steps": info.get("mg_steps", 0), "f_end": ds.f.isel(time=-1).values}
+            "mg_steps": info.get("mg_steps", 0), "threads": numba.get_num_threads() if threads is None else
+            min(threads, numba.config.NUMBA_NUM_THREADS), "cg_threads": info.get("cg_threads"),
+            "f_end": ds.f.isel(time=-1).values}
 
 
 def _line(r: dict, extrapolate: bool) -> str:
@@ -180,20 +198,24 @@ def report_window(n: int, t_state: float, prev: dict, cur: dict) -> str:
     return "\n".join(lines)
 
 
-def report_full(prev: dict | None, cur: dict) -> str:
+def report_full(prev: dict | None, cur: dict, more: tuple = ()) -> str:
+    """Whole runs: ``prev`` (a baseline, or None) and ``cur``, then ``more`` rows (other thread
+    counts of the current default), each ``more`` row's ratio taken against ``cur``."""
     n, t = cur["grid"], cur["t_end"]
     lines = [f"== whole run: tumour, {n} x {n}, t = {t:g} ({cur['steps']} steps), simulate.run =="]
-    for r in (prev, cur):
+    for r in (prev, cur, *more):
         if r is None:
             continue
         lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s (solver + tracker, py-pde's "
                      f"profiler, all threads: {r['compute']:.1f} s) "
-                     f"[{r['status']}], "
+                     f"[{r['status']}], {r['threads']} numba thread(s), "
                      f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
                      f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess")
-    if prev is not None:
-        lines.append(f"    current / {prev['path']}: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
-                     f"max |df| at t = {t:g}: {np.abs(prev['f_end'] - cur['f_end']).max():.1e}")
+    for base, r in ([(prev, cur)] if prev is not None else []) + [(cur, r) for r in more]:
+        lines.append(f"    {r['path']} / {base['path']}: CPU x{base['cpu'] / r['cpu']:.2f} faster, "
+                     f"wall x{base['wall'] / r['wall']:.2f}; max |df| at t = {t:g}: "
+                     f"{np.abs(base['f_end'] - r['f_end']).max():.1e}")
+    lines.append("    goals: <= 3 min (180 s) wall, <= 20 CG its/step")
     return "\n".join(lines)
 
 
@@ -209,10 +231,12 @@ def command(args) -> int:
         print(report_window(n, t_state, prev, cur), flush=True)
         out["window"] = {k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))}
     if args.resolved_full:
-        base = full_run(n, 30.0, False, RELEASE_0_2, "0.2.0")
-        cur = full_run(n, 30.0, False)
-        print(report_full(base, cur), flush=True)
-        out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (base, cur)}
+        threads = args.resolved_threads or [None]
+        base = full_run(n, 30.0, False, RELEASE_0_2, "0.2.0", threads[-1])
+        rows = [full_run(n, 30.0, False, None, "current" if th is None else f"current, {th} thread(s)", th)
+                for th in threads]
+        print(report_full(base, rows[0], tuple(rows[1:])), flush=True)
+        out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (base, *rows)}
     for g in (g for g in args.grids if g > 0):  # --grids 0: the window only
         prev = full_run(g, args.t_end, True)
         cur = full_run(g, args.t_end, False)

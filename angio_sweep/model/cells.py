@@ -121,7 +121,8 @@ class CellSystem:
 
     def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
                  boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True,
-                 h_cutoff: bool = True, whole_grid: bool = False, support_margin: float | None = None):
+                 h_cutoff: bool = True, whole_grid: bool = False, support_margin: float | None = None,
+                 threaded: bool = True):
         """``stencil = False`` skips the neighbour layers and stencil of the support,
         which only the semi-implicit solver needs (M = 0 has no spatial coupling).
         ``h_cutoff = False`` sums H over the whole grid (no cut-off radius);
@@ -129,7 +130,8 @@ class CellSystem:
         grid instead of the points where H > 0. Both exist to measure what the
         reductions cost in accuracy. ``support_margin`` pads the support so that it
         and its stencil are rebuilt only when a cell has moved that far (0: every
-        step, the original path); H itself is recomputed every step either way."""
+        step, the original path); H itself is recomputed every step either way.
+        ``threaded`` recomputes H on numba's threads on large supports (the same H)."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
@@ -151,6 +153,7 @@ class CellSystem:
         self.radius = h_cutoff_radius(self.a5, len(self.x), h_tol) if h_cutoff else whole
         self.stencil = stencil
         self.whole_grid = whole_grid
+        self.threaded = bool(threaded)
         n = geometry.size
         self.support = np.zeros(n, np.int64)
         self.n_support = 0  # points the solvers update (H > 0 there, or a padding point with H = 0)
@@ -202,7 +205,8 @@ class CellSystem:
         g = self.geometry
         self._h3 = h3
         if self._built_at is not None and self._within_margin():
-            refresh_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support, self.coords)
+            refresh_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support, self.coords,
+                      self.threaded)
             self._positive = -1  # counted when asked
             return
         self._mark += 1

@@ -44,6 +44,7 @@ _jit_threaded = nb.njit(cache=True, nogil=True, fastmath=False, parallel=True)
 THREADED_MIN_POINTS = 16384
 # H is a sum of positive finite terms: reassociation and fast exp are harmless there
 _jit_fast = nb.njit(cache=True, nogil=True, fastmath=True)
+_jit_fast_threaded = nb.njit(cache=True, nogil=True, fastmath=True, parallel=True)
 
 
 @_jit
@@ -175,47 +176,60 @@ def update_h(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp,
 
 
 @_jit_fast
-def refresh_h(cells, lo, dx, shape, a5, radius, h, n_support, coords):
+def _add_cell_terms(cells, c, lo, dx, shape, radius, inv_a5, h, first, stride, lo_idx, hi_idx, centre):
+    """h += exp(-|x - x_c|/a5) within ``radius`` of cell c, on the rows i = first (mod stride) only.
+
+    One row set per thread lets threads add to H without races, each point getting its
+    terms in cell order, as the serial loop (stride 1) adds them.
+    """
+    d = cells.shape[1]
+    r2max = radius * radius
+    _cell_box(cells, c, lo, dx, shape, radius, lo_idx, hi_idx, centre)
+    i_start = lo_idx[0] + (first - lo_idx[0]) % stride
+    for i in range(i_start, hi_idx[0] + 1, stride):
+        dxi = lo[0] + (i + 0.5) * dx[0] - centre[0]
+        rest = r2max - dxi * dxi
+        if rest <= 0.0:
+            continue
+        j_lo, j_hi = _row_chord(centre, rest, lo, dx, lo_idx[1], hi_idx[1], d)
+        if d == 2:  # the common case, without the third axis in the inner loop
+            for j in range(j_lo, j_hi + 1):
+                dyj = lo[1] + (j + 0.5) * dx[1] - centre[1]
+                r2 = dxi * dxi + dyj * dyj
+                if r2 < r2max:
+                    h[i, j, 0] += np.exp(-np.sqrt(r2) * inv_a5)
+            continue
+        for j in range(j_lo, j_hi + 1):
+            dyj = (lo[1] + (j + 0.5) * dx[1] - centre[1]) if d > 1 else 0.0
+            r2ij = dxi * dxi + dyj * dyj
+            if r2ij >= r2max:
+                continue
+            for k in range(lo_idx[2], hi_idx[2] + 1):
+                dzk = (lo[2] + (k + 0.5) * dx[2] - centre[2]) if d > 2 else 0.0
+                r2 = r2ij + dzk * dzk
+                if r2 < r2max:
+                    h[i, j, k] += np.exp(-np.sqrt(r2) * inv_a5)
+
+
+def _refresh_h_source(cells, lo, dx, shape, a5, radius, h, n_support, coords, stride):
     """H again from the current positions, on a support known to contain every point within ``radius`` of a cell.
 
     The support (``coords[:n_support]``, from update_h with a support radius
     padded by the largest displacement since) is kept: no deduplication, no new
     stencil. The terms are added in the same order as update_h adds them, so H
     agrees with update_h's to rounding (both are compiled with fastmath).
+    Compiled twice (serial and threaded, below; see ``refresh_h``): the rows are
+    split into ``stride`` sets, i = 0, 1, ..., stride - 1 (mod stride), one per thread.
     """
-    for m in range(n_support):
+    for m in prange(n_support):
         h[coords[m, 0], coords[m, 1], coords[m, 2]] = 0.0
-    d = cells.shape[1]
-    r2max = radius * radius
     inv_a5 = 1.0 / a5
-    lo_idx = np.zeros(3, np.int64)
-    hi_idx = np.zeros(3, np.int64)
-    centre = np.zeros(3)
-    for c in range(cells.shape[0]):
-        _cell_box(cells, c, lo, dx, shape, radius, lo_idx, hi_idx, centre)
-        for i in range(lo_idx[0], hi_idx[0] + 1):
-            dxi = lo[0] + (i + 0.5) * dx[0] - centre[0]
-            rest = r2max - dxi * dxi
-            if rest <= 0.0:
-                continue
-            j_lo, j_hi = _row_chord(centre, rest, lo, dx, lo_idx[1], hi_idx[1], d)
-            if d == 2:  # the common case, without the third axis in the inner loop
-                for j in range(j_lo, j_hi + 1):
-                    dyj = lo[1] + (j + 0.5) * dx[1] - centre[1]
-                    r2 = dxi * dxi + dyj * dyj
-                    if r2 < r2max:
-                        h[i, j, 0] += np.exp(-np.sqrt(r2) * inv_a5)
-                continue
-            for j in range(j_lo, j_hi + 1):
-                dyj = (lo[1] + (j + 0.5) * dx[1] - centre[1]) if d > 1 else 0.0
-                r2ij = dxi * dxi + dyj * dyj
-                if r2ij >= r2max:
-                    continue
-                for k in range(lo_idx[2], hi_idx[2] + 1):
-                    dzk = (lo[2] + (k + 0.5) * dx[2] - centre[2]) if d > 2 else 0.0
-                    r2 = r2ij + dzk * dzk
-                    if r2 < r2max:
-                        h[i, j, k] += np.exp(-np.sqrt(r2) * inv_a5)
+    for first in prange(stride):
+        lo_idx = np.zeros(3, np.int64)
+        hi_idx = np.zeros(3, np.int64)
+        centre = np.zeros(3)
+        for c in range(cells.shape[0]):
+            _add_cell_terms(cells, c, lo, dx, shape, radius, inv_a5, h, first, stride, lo_idx, hi_idx, centre)
 
 
 @_jit
@@ -304,16 +318,15 @@ def w_prime(f):
     return 2.0 * f * (f - 1.0) * (2.0 * f - 1.0)
 
 
-@_jit
-def rate_without_h(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, out):
+def _rate_without_h_source(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, out):
     """out[m] = M L(w'(f) - D L f) - mu f at support point m (compact indices)."""
     fc = np.empty(n_halo)
-    for m in range(n_halo):
+    for m in prange(n_halo):
         fc[m] = f[coords[m, 0], coords[m, 1], coords[m, 2]]
     chem = np.zeros(n_halo)
-    for m in range(n_ring):
+    for m in prange(n_ring):
         chem[m] = w_prime(fc[m]) - D * _compact_laplace(fc, nb, inv_dx2, m)
-    for m in range(n_support):
+    for m in prange(n_support):
         out[m] = M * _compact_laplace(chem, nb, inv_dx2, m) - mu * fc[m]
 
 
@@ -352,8 +365,9 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     increments change little from step to step) and leaves the new ones there.
     ``guess_prev`` (3-D, optional, with ``guess``) holds the increments of the step
     before: CG then starts from the linear extrapolation 2 guess - guess_prev.
-    ``threaded`` runs CG on numba's threads when the implicit set has at least
-    THREADED_MIN_POINTS points (the same iterates up to summation order);
+    ``threaded`` runs CG on numba's threads (when numba has more than one) when the
+    implicit set has at least THREADED_MIN_POINTS points (the same iterates up to
+    summation order), and the explicit part when the support has (the same numbers);
     ``report`` (a dict, optional) then gets ``threads``, numba's thread count.
     ``preconditioner``: None for Jacobi, or a ``multigrid.MultigridPreconditioner``
     (a V-cycle per CG iteration; it keeps its coarse levels between steps and
@@ -368,15 +382,16 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     """
     if n_support == 0:
         return 0
-    b, inv_h, delta, implicit, n_implicit = _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2,
-                                                           D, M, mu, dt, h_explicit, forcing)
+    explicit_part = _explicit_part_threaded if _on_threads(threaded, n_support) > 1 else _explicit_part
+    b, inv_h, delta, implicit, n_implicit = explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2,
+                                                          D, M, mu, dt, h_explicit, forcing)
     if guess_prev is None or guess.size == 0:
         guess_prev = _EMPTY3
     if report is not None:
         report.pop("preconditioner", None)  # set again below if this step solves anything
     iterations = 0
     if n_implicit > 0:
-        on_threads = threaded and n_implicit >= THREADED_MIN_POINTS
+        on_threads = _on_threads(threaded, n_implicit) > 1
         if on_threads and report is not None:
             report["threads"] = get_num_threads()
         hier = None
@@ -397,31 +412,33 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     return iterations
 
 
-@_jit
-def _explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, dt, h_explicit, forcing):
+def _explicit_part_source(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, dt, h_explicit, forcing):
     """Right-hand side dt R(f^n) (divided by H), 1/H, the explicit increments and the implicit set.
 
     Also adds the explicit increments to ``f`` (the implicit ones follow the solve).
+    Compiled twice (serial and threaded, below): every pass but the compaction of
+    the implicit set is a loop over independent points, so both give the same numbers.
     """
     b = np.empty(n_support)
     rate_without_h(f, n_support, n_ring, n_halo, nb, coords, inv_dx2, D, M, mu, b)
     inv_h = np.empty(n_support)
     delta = np.zeros(n_halo)
-    implicit = np.empty(n_support, np.int64)
-    n_implicit = 0
-    for m in range(n_support):
+    for m in prange(n_support):
         i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
         hv = h[i, j, k]
         inv_h[m] = 1.0 / hv if hv > 0.0 else 0.0  # used on the implicit set only, where H > 0
         b[m] *= dt
         if forcing.size > 0 and hv > 0.0:
             b[m] += dt * forcing[i, j, k] * inv_h[m]
-        if hv > h_explicit:
-            implicit[n_implicit] = m
-            n_implicit += 1
-        else:
+        if hv <= h_explicit:
             delta[m] = hv * b[m]
             f[i, j, k] += delta[m]  # f^n is no longer read (the rates are computed): saves a pass later
+    implicit = np.empty(n_support, np.int64)
+    n_implicit = 0
+    for m in range(n_support):
+        if h[coords[m, 0], coords[m, 1], coords[m, 2]] > h_explicit:
+            implicit[n_implicit] = m
+            n_implicit += 1
     return b, inv_h, delta, implicit, n_implicit
 
 
@@ -501,10 +518,10 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     warm = _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev)
     if warm:
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
-        for t in range(n_implicit):
+        for t in prange(n_implicit):
             r[t] -= ap[t]
     rz = 0.0
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         z[t] = inv_diag[t] * r[t]
         u[t] = z[t]
         rz += r[t] * z[t]
@@ -529,7 +546,7 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
         rz = rz_new
         for t in prange(n_implicit):
             u[t] = z[t] + beta * u[t]
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         delta[implicit[t]] = x[t]
     if warm:
         _store_guess(x, implicit, n_implicit, coords, guess, guess_prev)
@@ -749,14 +766,14 @@ def _system(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2,
     """Local numbering, right-hand side (known explicit increments moved over), diagonal parts, |rhs|^2."""
     nbl, n_local, compact = _local_numbering(implicit, n_implicit, n_halo, nb)
     lapc = np.empty(n_halo)
-    for ell in range(n_local):
+    for ell in prange(n_local):
         m = compact[ell]
         lapc[m] = _compact_laplace(delta, nb, inv_dx2, m)
     rhs = np.empty(n_implicit)
     inv_diag = np.empty(n_implicit)
     diag_id = np.empty(n_implicit)
     bnorm2 = 0.0
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         m = implicit[t]
         rhs[t] = b[m] - coef_l2 * _compact_laplace(lapc, nb, inv_dx2, m)
         bnorm2 += rhs[t] * rhs[t]
@@ -772,7 +789,7 @@ def _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev):
     if not warm:
         return False
     extrapolate = guess_prev.size > 0
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         m = implicit[t]
         i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
         x[t] = 2.0 * guess[i, j, k] - guess_prev[i, j, k] if extrapolate else guess[i, j, k]
@@ -783,7 +800,7 @@ def _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev):
 @nb.njit(inline="always")
 def _store_guess(x, implicit, n_implicit, coords, guess, guess_prev):
     extrapolate = guess_prev.size > 0
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         m = implicit[t]
         i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
         if extrapolate:
@@ -805,7 +822,7 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
     fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
     orphans = 0
     lam0 = 0.0
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         has = False
         for s in range(8):
             if p0_idx[t, s] >= 0:
@@ -831,11 +848,11 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
     warm = _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev)
     if warm:
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
-        for t in range(n_implicit):
+        for t in prange(n_implicit):
             r[t] -= ap[t]
     tol2 = rtol * rtol * bnorm2
     rr = 0.0
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         rr += r[t] * r[t]
     iterations = -1
     if rr <= tol2:
@@ -865,7 +882,7 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
             rz = rz_new
             for t in prange(n_implicit):
                 u[t] = z[t] + beta * u[t]
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         delta[implicit[t]] = x[t]
     if warm:
         _store_guess(x, implicit, n_implicit, coords, guess, guess_prev)
@@ -884,6 +901,13 @@ def _compiled_as(source, name: str, jit, replace=None):
     return jit(fn)
 
 
+_refresh_h = _compiled_as(_refresh_h_source, "_refresh_h", _jit_fast)
+_refresh_h_threaded = _compiled_as(_refresh_h_source, "_refresh_h_threaded", _jit_fast_threaded)
+rate_without_h = _compiled_as(_rate_without_h_source, "rate_without_h", _jit)
+_rate_without_h_inline = _compiled_as(_rate_without_h_source, "_rate_without_h_inline", nb.njit(inline="always"))
+_explicit_part = _compiled_as(_explicit_part_source, "_explicit_part", _jit)
+_explicit_part_threaded = _compiled_as(_explicit_part_source, "_explicit_part_threaded", _jit_threaded,
+                                       {"rate_without_h": _rate_without_h_inline})
 _solve_implicit = _compiled_as(_solve_implicit_source, "_solve_implicit", _jit)
 _solve_implicit_threaded = _compiled_as(_solve_implicit_source, "_solve_implicit_threaded", _jit_threaded)
 _vcycle = _compiled_as(_vcycle_source, "_vcycle", _jit)
@@ -891,6 +915,24 @@ _vcycle_inline = _compiled_as(_vcycle_source, "_vcycle_inline", nb.njit(inline="
 _solve_implicit_mg = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg", _jit)
 _solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded,
                                            {"_vcycle": _vcycle_inline})
+
+
+def _on_threads(threaded: bool, n_points: int) -> int:
+    """Threads for a pass over n_points (1: the serial copy), by the rule of semi_implicit_step's ``threaded``."""
+    return get_num_threads() if threaded and n_points >= THREADED_MIN_POINTS else 1
+
+
+def refresh_h(cells, lo, dx, shape, a5, radius, h, n_support, coords, threaded=False):
+    """H on a kept support (see ``_refresh_h_source``); on numba's threads when ``threaded`` and the support is large.
+
+    Both copies add each point's terms in the same order; they agree to rounding (a few ulps: each
+    copy is compiled on its own, with fastmath), and either gives the same H on every call.
+    """
+    threads = min(_on_threads(threaded, n_support), shape[0])
+    if threads > 1:
+        _refresh_h_threaded(cells, lo, dx, shape, a5, radius, h, n_support, coords, threads)
+    else:
+        _refresh_h(cells, lo, dx, shape, a5, radius, h, n_support, coords, 1)
 
 
 @_jit

@@ -45,6 +45,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 import scipy.sparse as sp
+from numba import prange
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 
@@ -183,15 +184,16 @@ def prolongation_coo(coords, n, shape, coarse_shape, coarse_map, rows, cols, val
     return count
 
 
-@_jit
+@nb.njit(inline="always")
 def fine_prolongation(compact, coords, n_implicit, shape, coarse_shape, coarse_map, p_idx, p_val):
     """Per step: the 8 (at most) level-1 parents of each current implicit point and their weights.
 
     ``compact[t]`` is the compact index of local point t and ``coords`` the compact
-    points' grid coordinates; unused slots get index -1.
+    points' grid coordinates; unused slots get index -1. Inlined into the solvers,
+    so that the threaded one runs its loop on the threads.
     """
     c1, c2 = coarse_shape[1], coarse_shape[2]
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         m = compact[t]
         ci = _axis_weights(coords[m, 0], shape[0], coarse_shape[0], shape[0] > 1)
         cj = _axis_weights(coords[m, 1], shape[1], coarse_shape[1], shape[1] > 1)

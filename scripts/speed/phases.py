@@ -4,7 +4,9 @@ python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--t
 
 Phases are timed by calling the kernels semi_implicit_step calls, in its order; the
 solve's set-up (_system, fine prolongation) and one V-cycle are timed again on
-their own to split the solve. CPU time (time.process_time), per step, in ms.
+their own to split the solve. Per step, in ms: CPU time (time.process_time) for the
+serial kernels; wall time with --threaded, which calls the threaded copies (H, the
+explicit part and CG; the set-up parts timed on their own stay serial).
 """
 from __future__ import annotations
 
@@ -26,7 +28,11 @@ def main(argv):
     n, state, steps = int(argv[0]), argv[1], int(argv[2])
     warm = float(argv[argv.index("--warm") + 1]) if "--warm" in argv else 0.0
     mg = "--jacobi" not in argv
-    kw = dict(threaded="--threaded" in argv, extrapolate=True)
+    threaded = "--threaded" in argv
+    global T
+    if threaded:
+        T = time.perf_counter
+    kw = dict(threaded=threaded, extrapolate=True)
     if mg:
         kw.update(preconditioner="multigrid", mg_rebuild_every=100, mg_degree=1)
     config, g, c, solver, step, f3, h3 = setup(n=n, state=None if state == "none" else state, **kw)
@@ -64,7 +70,8 @@ def main(argv):
             its_total = n_imp = n_sup = 0
             builds0 = c.support_builds
         t0 = T()
-        b, inv_h, delta, implicit, n_implicit = fk._explicit_part(f3, h3, c.n_support, c.n_ring, c.n_halo, c.nb,
+        explicit_part = fk._explicit_part_threaded if threaded else fk._explicit_part
+        b, inv_h, delta, implicit, n_implicit = explicit_part(f3, h3, c.n_support, c.n_ring, c.n_halo, c.nb,
                                                                   c.coords, g.inv_dx2, D, M, mu, dt, he, E)
         t1 = T(); acc["explicit_part"] += t1 - t1 + (t1 - t0)
         hier = None
@@ -74,9 +81,9 @@ def main(argv):
         args = (delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, c.coords, g.shape, g.inv_dx2, inv_h,
                 dt * M * D, dt * mu, solver.rtol, solver.maxiter, guess, guess_prev)
         if hier is None:
-            its = fk._solve_implicit(*args)
+            its = (fk._solve_implicit_threaded if threaded else fk._solve_implicit)(*args)
         else:
-            its, orph = fk._solve_implicit_mg(*args, hier)
+            its, orph = (fk._solve_implicit_mg_threaded if threaded else fk._solve_implicit_mg)(*args, hier)
             mgp.observe(n_implicit, orph, its)
         t3 = T(); acc["solve(total)"] += t3 - t2
         its_total += its

@@ -1,5 +1,6 @@
 """The compiled field kernels against plain numpy and py-pde references."""
 
+import numba
 import numpy as np
 import pde
 import pytest
@@ -7,6 +8,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
+from angio_sweep.model import field_kernels as fk
 from angio_sweep.model.field_kernels import (
     THREADED_MIN_POINTS,
     check_band,
@@ -169,6 +171,68 @@ def test_truncated_h_within_its_bound(rng, dim):
     cells.update_h(h)
     full = sum(np.exp(-np.linalg.norm(mesh - xi, axis=-1) / 0.3) for xi in cells.x)
     assert np.abs(h.reshape(shape) - full).max() <= h_tol
+
+
+needs_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one numba thread: no threaded path")
+
+
+@needs_threads
+@pytest.mark.parametrize("dim", [2, 3])
+def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
+    """H recomputed on the threads (each thread every n-th row) is the serial pass's H to rounding,
+    after the build and after the cells have moved; a row left out or added twice would be seen
+    against the full sum."""
+    domain, shape = ([[0.0, 12.0], [0.0, 10.0]], [180, 150]) if dim == 2 else ([[0.0, 4.0]] * 3, [40, 40, 40])
+    g = GridGeometry.from_bounds(domain, shape)
+    lo, hi = np.array([a[0] for a in domain]), np.array([a[1] for a in domain])
+    n, a5, h_tol = 12, 0.3, 1e-6
+    x = lo + (hi - lo) * rng.uniform(0.1, 0.9, (n, dim))
+    cells = CellSystem(x, np.ones((n, dim)), default_params() | {"a5": a5}, g, domain, 0, np.zeros(1), "reflect",
+                       0.002, NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)), h_tol, support_margin=0.3)
+    built = np.zeros(tuple(g.shape))
+    cells.update_h(built)
+    assert cells.n_support >= THREADED_MIN_POINTS  # large enough for the threaded pass
+    axes = [lo[a] + (np.arange(shape[a]) + 0.5) * g.dx[a] for a in range(dim)]
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    # fastmath may round each term's exp and sqrt differently in the two compiled copies: a few ulps
+    # of each of the n terms
+    rounding = 8 * n * np.finfo(float).eps
+    for moved in (0.0, 0.25):
+        cells.x[:] = x + moved * rng.uniform(-1, 1, (n, dim)) / np.sqrt(dim)  # within the margin
+        h = {}
+        for threaded in (False, True):
+            h[threaded] = built.copy()
+            fk.refresh_h(cells.x, g.lo, g.dx, g.shape, a5, cells.radius, h[threaded], cells.n_support, cells.coords,
+                         threaded)
+        np.testing.assert_allclose(h[True], h[False], rtol=rounding, atol=0)
+        if moved == 0.0:
+            np.testing.assert_allclose(h[True], built, rtol=rounding, atol=0)
+        full = sum(np.exp(-np.linalg.norm(mesh - xi, axis=-1) / a5) for xi in cells.x)
+        assert np.abs(h[True].reshape(shape) - full).max() <= h_tol
+
+
+@needs_threads
+def test_threaded_explicit_part_matches_serial(rng):
+    """The explicit part's threaded copy gives the serial one's numbers exactly: every pass is pointwise."""
+    shape = [160, 140]
+    g = GridGeometry.from_bounds([[0.0, 16.0], [0.0, 14.0]], shape)
+    h = rng.uniform(0.1, 2.0, shape)
+    h[:, :20] = 0.0
+    support = _StaticSupport(g.size)
+    support.refresh(as3d(h), g)
+    assert support.n_support >= THREADED_MIN_POINTS
+    f0 = 0.5 + 0.4 * rng.standard_normal(shape)
+    forcing = as3d(rng.standard_normal(shape))
+    out = {}
+    for name, part in (("serial", fk._explicit_part), ("threaded", fk._explicit_part_threaded)):
+        f = as3d(f0.copy())
+        b, inv_h, delta, implicit, n_implicit = part(f, as3d(h), support.n_support, support.n_ring, support.n_halo,
+                                                     support.nb, support.coords, g.inv_dx2, 1.0, 1.0, 10.0, 0.002,
+                                                     1.0, forcing)
+        out[name] = (f, b, inv_h, delta, implicit[:n_implicit])
+    assert 0 < len(out["serial"][4]) < support.n_support  # both an explicit and an implicit set
+    for a, b in zip(out["serial"], out["threaded"]):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_field_summary_and_band_check():
