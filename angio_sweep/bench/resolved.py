@@ -10,7 +10,8 @@ Prints, in one process and from the same state:
   both EXTRAPOLATED to the whole run (15,000 steps) and labelled so; the change in f
   and in the cells between the two;
 - (``--resolved-full``) the whole 1000 x 1000 run, measured, with 0.2.0's solver settings
-  (``RELEASE_0_2``: the same multigrid CG at rtol 1e-8, started from the previous increments)
+  (``RELEASE_0_2``: the same multigrid CG at rtol 1e-8, started from the previous increments,
+  H cut off at h_tol 1e-12)
   and with the current default, and their ratio; with ``--resolved-threads 1 2`` the current
   default once on each thread count (``numba.set_num_threads``), each ratio against the first;
 - the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
@@ -39,8 +40,10 @@ from ..model.solvers import SemiImplicitSolver
 from .studies import _fine_config
 
 PAPER_STEPS = 15_000
-# 0.2.0's CG settings with today's preconditioner: the baseline of the whole 1000 x 1000 run
-RELEASE_0_2 = {"cg_initial_guess": "previous", "cg_rtol": 1e-8}
+# the stepper defaults of earlier releases, with today's kernels and preconditioner
+RELEASE_0_3 = {"h_tol": 1e-12}
+# the baseline of the whole 1000 x 1000 run
+RELEASE_0_2 = {**RELEASE_0_3, "cg_initial_guess": "previous", "cg_rtol": 1e-8}
 # with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass)
 PREVIOUS = {"preconditioner": "jacobi", **RELEASE_0_2}
 
@@ -64,6 +67,8 @@ def _stepper(config, previous: bool, overrides: dict | None = None) -> dict:
 def _hand_stepper(config, state, previous: bool, threaded: bool):
     """Cells, H and a solver's step for ``config`` from ``state`` (a dict of f, x, q, zeta, steps, or None)."""
     geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
+    st = _stepper(config, previous)
+    config = config.model_copy(update={"stepper": config.stepper.model_copy(update=st)})  # h_tol reaches the cells
     ctx = previous_support() if previous else contextlib.nullcontext()
     with ctx:
         cells = build_cells(config, geometry)
@@ -77,7 +82,6 @@ def _hand_stepper(config, state, previous: bool, threaded: bool):
         cells.zeta[...] = state["zeta"]
         cells.steps = int(state["steps"])
     cells.update_h(h3)
-    st = _stepper(config, previous)
     solver = SemiImplicitSolver(FibronectinPDE(D=p.D, M=p.M, mu=p.mu), cells=cells, rtol=st["cg_rtol"],
                                 maxiter=st["cg_maxiter"], explicit_safety=st["explicit_safety"], threaded=threaded,
                                 preconditioner=st["preconditioner"],
@@ -198,6 +202,15 @@ def report_window(n: int, t_state: float, prev: dict, cur: dict) -> str:
     return "\n".join(lines)
 
 
+def _thread_label(threads: int | None) -> str:
+    return "current" if threads is None else f"current, {threads} thread{'' if threads == 1 else 's'}"
+
+
+def _ratio(value: float, base: float) -> str:
+    """'1.30x less' or '1.51x more': value beside base."""
+    return f"{base / value:.2f}x less" if value <= base else f"{value / base:.2f}x more"
+
+
 def report_full(prev: dict | None, cur: dict, more: tuple = ()) -> str:
     """Whole runs: ``prev`` (a baseline, or None) and ``cur``, then ``more`` rows (other thread
     counts of the current default), each ``more`` row's ratio taken against ``cur``."""
@@ -208,12 +221,12 @@ def report_full(prev: dict | None, cur: dict, more: tuple = ()) -> str:
             continue
         lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s (solver + tracker, py-pde's "
                      f"profiler, all threads: {r['compute']:.1f} s) "
-                     f"[{r['status']}], {r['threads']} numba thread(s), "
+                     f"[{r['status']}], numba threads {r['threads']}, "
                      f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
                      f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess")
     for base, r in ([(prev, cur)] if prev is not None else []) + [(cur, r) for r in more]:
-        lines.append(f"    {r['path']} / {base['path']}: CPU x{base['cpu'] / r['cpu']:.2f} faster, "
-                     f"wall x{base['wall'] / r['wall']:.2f}; max |df| at t = {t:g}: "
+        lines.append(f"    {r['path']} against {base['path']}: wall {_ratio(r['wall'], base['wall'])}, "
+                     f"CPU {_ratio(r['cpu'], base['cpu'])}; max |df| at t = {t:g}: "
                      f"{np.abs(base['f_end'] - r['f_end']).max():.1e}")
     lines.append("    goals: <= 3 min (180 s) wall, <= 20 CG its/step")
     return "\n".join(lines)
@@ -233,8 +246,7 @@ def command(args) -> int:
     if args.resolved_full:
         threads = args.resolved_threads or [None]
         base = full_run(n, 30.0, False, RELEASE_0_2, "0.2.0", threads[-1])
-        rows = [full_run(n, 30.0, False, None, "current" if th is None else f"current, {th} thread(s)", th)
-                for th in threads]
+        rows = [full_run(n, 30.0, False, None, _thread_label(th), th) for th in threads]
         print(report_full(base, rows[0], tuple(rows[1:])), flush=True)
         out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (base, *rows)}
     for g in (g for g in args.grids if g > 0):  # --grids 0: the window only

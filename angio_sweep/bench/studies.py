@@ -234,6 +234,8 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
     from ..model.cells import h_cutoff_radius
     from ..analysis.errors import run_errors
 
+    from ..config.schema import DEFAULT_H_TOL
+
     t0 = time.perf_counter()
     ds = _run_saved(_fine_config(n, t_end), out_dir, log)
     wall = time.perf_counter() - t0
@@ -249,7 +251,8 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
         "h_explicit": info.get("h_explicit"), "cg_threads": info.get("cg_threads", 1),
         "support_max": float(np.nanmax(support)),
         "support_mean": float(np.nanmean(support)), "points": n * n,
-        "cutoff_radius": h_cutoff_radius(float(a["param_a5"]), int(ds.sizes["cell"]), float(a.get("stepper_h_tol", 1e-12))),
+        "cutoff_radius": h_cutoff_radius(float(a["param_a5"]), int(ds.sizes["cell"]),
+                                         float(a.get("stepper_h_tol", DEFAULT_H_TOL))),
         "dx": 50.0 / n,
     }
     if "elapsed" in ds:

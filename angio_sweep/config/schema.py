@@ -22,6 +22,10 @@ from ..model.params import PARAMS
 # Seeds: numpy's SeedSequence takes any integer >= 0, but every result records its seed as a netCDF
 # attribute, which is a signed 64-bit integer at most.
 SEED_LIMIT = 2**63
+# bound on the omitted part of H, which sets the support's radius a5 ln(N / h_tol) (1e-12 before 0.4.0):
+# at 1e-8 it moves the tumour scene's answer 10^5 times less than the time error at dt = 0.002
+# (tests/model/test_convergence.py, README "The resolved run"); the py-pde solvers use it too
+DEFAULT_H_TOL = 1e-8
 SEED_RANGE_TEXT = "an integer with 0 <= seed < 2**63 = 9223372036854775808 (results store it as a 64-bit integer)"
 
 
@@ -187,7 +191,7 @@ class SemiImplicitStepper(StrictModel):
     """
 
     name: Literal["semi-implicit"] = "semi-implicit"
-    h_tol: float = Field(1e-12, gt=0, lt=1)
+    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
     cg_rtol: float = Field(
         1e-6, gt=0, lt=1,
         description="relative CG residual (1e-8 before 0.3.0); at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
@@ -215,7 +219,7 @@ class PointwiseStepper(StrictModel):
     """M = 0 only: the exact update f <- f exp(-mu H dt)."""
 
     name: Literal["pointwise-exact"] = "pointwise-exact"
-    h_tol: float = Field(1e-12, gt=0, lt=1)
+    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
 
 
 PYPDE_SOLVERS = ("euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy")

@@ -52,6 +52,36 @@ def test_second_order_in_space():
     assert abs(slope - 2.0) < 0.2, (errors, slope)
 
 
+@pytest.mark.parametrize("M", [1.0, 0.0])
+def test_default_h_tol_is_negligible_beside_the_time_error(M):
+    """The default ``h_tol`` (which cuts H off at a5 ln(N / h_tol) from each cell) must leave the answer unchanged.
+
+    The tumour scene coupled to the cells (128 x 128, dt = 0.002, to t = 2), with the PDE (M = 1) and the
+    ODE model (M = 0, the pointwise-exact update): the change from H cut off at h_tol 1e-14 must be 10^3
+    times below the time error (the change when dt is doubled), in f and in the cells. Measured: 6e-6 and
+    2e-6 of it (M = 1), 6e-7 and 1.2e-4 (M = 0); h_tol 1e-4 fails it (3e-2 and 3e-3 of it). At 256 x 256
+    to t = 30 (M = 1) the default moves f by 8.7e-8 at most and the cells by 8.2e-8, against a time error
+    of 2.4e-2 and 1.5e-2 (README, "The resolved run").
+    """
+    from angio_sweep.api import run_scene
+    from angio_sweep.config.schema import DEFAULT_H_TOL
+
+    stepper = "semi-implicit" if M else "pointwise-exact"
+
+    def run(dt, h_tol):
+        ds = run_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 2.0, "dt": dt},
+                       params={"noise": 0.0, "M": M}, stepper={"name": stepper, "h_tol": h_tol})
+        return ds.f.isel(time=-1).values, ds.position.isel(cell_time=-1).values
+
+    f_tight, x_tight = run(0.002, 1e-14)
+    f_half, x_half = run(0.004, 1e-14)
+    f_default, x_default = run(0.002, DEFAULT_H_TOL)
+    rms = lambda a, b: np.sqrt(np.mean((a - b) ** 2))  # noqa: E731
+    time_error = rms(f_half, f_tight), rms(x_half, x_tight)
+    cutoff_error = rms(f_default, f_tight), rms(x_default, x_tight)
+    assert all(c < 1e-3 * t for c, t in zip(cutoff_error, time_error)), (cutoff_error, time_error)
+
+
 @pytest.mark.parametrize(("preconditioner", "explicit_safety"), [("jacobi", 0.5), ("multigrid", 0.0)])
 def test_default_cg_tolerance_is_negligible_beside_the_time_error(preconditioner, explicit_safety):
     """The default ``cg_rtol`` and extrapolated start must leave the first-order scheme's answer unchanged.

@@ -33,7 +33,7 @@ def _cutoff_bound(ds):
     rho = 4 * 2 / dx**2
     a = ds.attrs
     rate = a["param_M"] * rho * (2 + a["param_D"] * rho) + a["param_mu"]
-    return T * 1e-12 * rate
+    return T * a["stepper_h_tol"] * rate
 
 
 @pytest.mark.parametrize("scene", ["collision", "chemotaxis", "sprouting", "tumour"])

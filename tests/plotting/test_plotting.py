@@ -153,8 +153,9 @@ def test_field_snapshots_default_times_spread_over_the_run(run_h, tmp_path):
 
 
 def test_h_recomputed_from_positions_equals_the_saved_h(run_h):
+    h_tol = float(run_h.attrs["stepper_h_tol"])  # the solver's H omits at most h_tol of the full sum
     for t in run_h["time"].values:
-        np.testing.assert_allclose(cell_kernel_field(run_h, t), run_h["H"].sel(time=t), atol=1e-9)
+        np.testing.assert_allclose(cell_kernel_field(run_h, t), run_h["H"].sel(time=t), rtol=0, atol=h_tol)
 
 
 @pytest.mark.parametrize("saved", [True, False])

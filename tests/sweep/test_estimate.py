@@ -65,8 +65,10 @@ def test_the_upper_figure_follows_the_support_up_to_its_bound():
 def test_support_bound_is_the_cells_discs_apart_capped_by_the_grid():
     import math
 
+    from angio_sweep.config.schema import DEFAULT_H_TOL
+
     config = _config((16, 16), 0.1, 1.0)  # the tumour domain: 50 x 50, 20 cells
-    radius = config.params.a5 * math.log(20 / 1e-12)  # h_cutoff_radius with the default h_tol
+    radius = config.params.a5 * math.log(20 / DEFAULT_H_TOL)  # h_cutoff_radius with the default h_tol
     assert support_bound(config) == pytest.approx(20 * math.pi * radius ** 2 / (50 / 16) ** 2)
     assert support_bound(_config((1024, 1024), 0.1, 1.0)) < 1024 ** 2
     assert support_bound(config.model_copy(update={"cells": config.cells.model_copy(update={"count": 10 ** 4})})) \
