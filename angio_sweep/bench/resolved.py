@@ -12,8 +12,9 @@ Prints, in one process and from the same state:
 - (``--resolved-full``) the whole 1000 x 1000 run, measured, with 0.2.0's solver settings
   (``RELEASE_0_2``: the same multigrid CG at rtol 1e-8, started from the previous increments,
   H cut off at h_tol 1e-12)
-  and with the current default, and their ratio; with ``--resolved-threads 1 2`` the current
-  default once on each thread count (``numba.set_num_threads``), each ratio against the first;
+  and with 0.3.0's (``RELEASE_0_3``: H cut off at 1e-12), and with the current default, and
+  their ratios; with ``--resolved-threads 1 2`` the current default once on each thread count
+  (``numba.set_num_threads``; the releases' settings on the last), each ratio against the first;
 - the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
   both code paths.
 
@@ -171,6 +172,7 @@ def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None
     info = json.loads(ds.attrs["solver_info"])
     return {"path": label or ("previous" if previous else "current"), "grid": n, "t_end": t_end,
             "status": ds.attrs["status"], "cg_rtol": stepper["cg_rtol"], "initial_guess": stepper["cg_initial_guess"],
+            "h_tol": stepper["h_tol"],
             "wall": float(ds.attrs["wall_time"]), "cpu": cpu, "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
             "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
             "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
@@ -211,20 +213,19 @@ def _ratio(value: float, base: float) -> str:
     return f"{base / value:.2f}x less" if value <= base else f"{value / base:.2f}x more"
 
 
-def report_full(prev: dict | None, cur: dict, more: tuple = ()) -> str:
-    """Whole runs: ``prev`` (a baseline, or None) and ``cur``, then ``more`` rows (other thread
-    counts of the current default), each ``more`` row's ratio taken against ``cur``."""
-    n, t = cur["grid"], cur["t_end"]
-    lines = [f"== whole run: tumour, {n} x {n}, t = {t:g} ({cur['steps']} steps), simulate.run =="]
-    for r in (prev, cur, *more):
-        if r is None:
-            continue
+def report_full(rows: list, pairs: list) -> str:
+    """Whole runs (``rows``), then each (base, row) index pair of ``pairs`` as a ratio."""
+    n, t, steps = rows[0]["grid"], rows[0]["t_end"], rows[0]["steps"]
+    lines = [f"== whole run: tumour, {n} x {n}, t = {t:g} ({steps} steps), simulate.run =="]
+    for r in rows:
         lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s (solver + tracker, py-pde's "
                      f"profiler, all threads: {r['compute']:.1f} s) "
                      f"[{r['status']}], numba threads {r['threads']}, "
                      f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
-                     f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess")
-    for base, r in ([(prev, cur)] if prev is not None else []) + [(cur, r) for r in more]:
+                     f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess, "
+                     f"h_tol {r['h_tol']:g}")
+    for b, k in pairs:
+        base, r = rows[b], rows[k]
         lines.append(f"    {r['path']} against {base['path']}: wall {_ratio(r['wall'], base['wall'])}, "
                      f"CPU {_ratio(r['cpu'], base['cpu'])}; max |df| at t = {t:g}: "
                      f"{np.abs(base['f_end'] - r['f_end']).max():.1e}")
@@ -245,14 +246,17 @@ def command(args) -> int:
         out["window"] = {k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))}
     if args.resolved_full:
         threads = args.resolved_threads or [None]
-        base = full_run(n, 30.0, False, RELEASE_0_2, "0.2.0", threads[-1])
-        rows = [full_run(n, 30.0, False, None, _thread_label(th), th) for th in threads]
-        print(report_full(base, rows[0], tuple(rows[1:])), flush=True)
-        out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (base, *rows)}
+        rows = [full_run(n, 30.0, False, RELEASE_0_2, "0.2.0", threads[-1]),
+                full_run(n, 30.0, False, RELEASE_0_3, "0.3.0", threads[-1])]
+        rows += [full_run(n, 30.0, False, None, _thread_label(th), th) for th in threads]
+        last = len(rows) - 1  # the current default on the releases' thread count
+        pairs = [(0, last), (1, last)] + [(2, k) for k in range(3, len(rows))]
+        print(report_full(rows, pairs), flush=True)
+        out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in rows}
     for g in (g for g in args.grids if g > 0):  # --grids 0: the window only
         prev = full_run(g, args.t_end, True)
         cur = full_run(g, args.t_end, False)
-        print(report_full(prev, cur), flush=True)
+        print(report_full([prev, cur], [(0, 1)]), flush=True)
         out[f"full_{g}"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in (prev, cur)}
     if args.json:
         with open(args.json, "w") as fh:
