@@ -14,7 +14,8 @@ import numpy as np
 
 from .params import interaction_radii
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
-from .field_kernels import count_positive, refresh_h, support_stencil, update_h
+from .field_kernels import support_stencil
+from .kernel_h import count_positive, refresh_h, update_h
 
 STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
 # padding of the support (a length, like the cut-off radius): the support and its stencil are rebuilt

@@ -1,6 +1,6 @@
 """Alternative depositions of H = sum_i exp(-|x - x_i|/a5) on a coarse grid (issue 9 study; NOT wired into the package).
 
-``point`` (the default everywhere, ``field_kernels.update_h``) samples the kernel at the
+``point`` (the default everywhere, ``kernel_h.update_h``) samples the kernel at the
 nodes. On a grid with dx ~ 2 a5 the nodal sum of one cell's kernel, times the cell
 volume, is between 0.93 and 1.25 times the continuous integral 2 pi a5^2 (2-D),
 depending on where the cell sits between nodes.
@@ -79,7 +79,7 @@ def _kernel_mass(centre, d, a5, dom_lo, dom_hi, gz, gv):
 @_jit
 def update_h_mass(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark, dom_lo, dom_hi,
                   gz, gv):
-    """As ``field_kernels.update_h``, each cell's kernel scaled to its continuous integral."""
+    """As ``kernel_h.update_h``, each cell's kernel scaled to its continuous integral."""
     n1, n2 = shape[1], shape[2]
     for m in range(n_old):
         h[coords[m, 0], coords[m, 1], coords[m, 2]] = 0.0
@@ -135,8 +135,8 @@ DEPOSITIONS = ("point", "mass")
 
 
 def make_update_h(kind: str, dom_lo, dom_hi):
-    """A callable with ``field_kernels.update_h``'s signature for deposition ``kind``."""
-    from angio_sweep.model.field_kernels import update_h
+    """A callable with ``kernel_h.update_h``'s signature for deposition ``kind``."""
+    from angio_sweep.model.kernel_h import update_h
 
     if kind == "point":
         return update_h

@@ -59,6 +59,7 @@ TESTS: dict[str, list[str]] = {
     "model/cells.py": ["tests/model/test_cell_terms.py", "tests/model/test_noise.py", "tests/model/test_walls.py",
                        "tests/model/test_cell_reference.py", "tests/model/test_cells.py"],
     "model/field_kernels.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py"],
+    "model/kernel_h.py": ["tests/model/test_field_kernels.py", "tests/model/test_support.py"],
     "model/pde.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py"],
     "model/solvers.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py",
                          "tests/model/test_stability.py"],

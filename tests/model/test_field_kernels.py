@@ -1,6 +1,5 @@
 """The compiled field kernels against plain numpy and py-pde references."""
 
-import numba
 import numpy as np
 import pde
 import pytest
@@ -9,6 +8,7 @@ import scipy.sparse.linalg as spla
 
 from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
 from angio_sweep.model import field_kernels as fk
+from angio_sweep.model import kernel_h
 from angio_sweep.model.field_kernels import (
     THREADED_MIN_POINTS,
     check_band,
@@ -95,6 +95,7 @@ def test_semi_implicit_step_solves_eq_3_4(rng, dim):
     assert np.abs(got - expected).max() < 1e-9
 
 
+@pytest.mark.threads
 def test_threaded_cg_matches_serial(rng):
     """On an implicit set past THREADED_MIN_POINTS the threaded CG gives the serial step to rounding."""
     shape = [160, 140]
@@ -173,10 +174,7 @@ def test_truncated_h_within_its_bound(rng, dim):
     assert np.abs(h.reshape(shape) - full).max() <= h_tol
 
 
-needs_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one numba thread: no threaded path")
-
-
-@needs_threads
+@pytest.mark.threads
 @pytest.mark.parametrize("dim", [2, 3])
 def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
     """H recomputed on the threads (each thread every n-th row) is the serial pass's H to rounding,
@@ -202,7 +200,7 @@ def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
         h = {}
         for threaded in (False, True):
             h[threaded] = built.copy()
-            fk.refresh_h(cells.x, g.lo, g.dx, g.shape, a5, cells.radius, h[threaded], cells.n_support, cells.coords,
+            kernel_h.refresh_h(cells.x, g.lo, g.dx, g.shape, a5, cells.radius, h[threaded], cells.n_support, cells.coords,
                          threaded)
         np.testing.assert_allclose(h[True], h[False], rtol=rounding, atol=0)
         if moved == 0.0:
@@ -211,7 +209,7 @@ def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
         assert np.abs(h[True].reshape(shape) - full).max() <= h_tol
 
 
-@needs_threads
+@pytest.mark.threads
 def test_threaded_explicit_part_matches_serial(rng):
     """The explicit part's threaded copy gives the serial one's numbers exactly: every pass is pointwise."""
     shape = [160, 140]

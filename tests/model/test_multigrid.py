@@ -121,6 +121,7 @@ def test_stale_hierarchy_is_still_a_valid_preconditioner(rng):
     assert its < 200
 
 
+@pytest.mark.threads
 def test_threaded_multigrid_matches_serial(rng):
     shape = [200, 180]
     g = GridGeometry.from_bounds([[0.0, 10.0], [0.0, 9.0]], shape)
