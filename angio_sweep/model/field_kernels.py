@@ -750,6 +750,7 @@ _solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_im
                                            {"_vcycle": _vcycle_inline})
 
 
+@_jit
 def pointwise_exact_step(f, h, n_support, coords, mu, dt):
     """M = 0: f <- f exp(-mu H dt), the exact solution of df/dt = -mu H f over a step."""
     for m in range(n_support):

@@ -287,3 +287,25 @@ def test_cached_kernels_reload_in_a_new_process(tmp_path):
         done = subprocess.run([sys.executable, "-c", _CACHE_SCRIPT], env=env, capture_output=True, text=True,
                               timeout=600)
         assert done.returncode == 0, f"{attempt} run: exit {done.returncode}\n{done.stderr[-2000:]}"
+
+
+# the plain-Python functions of the kernel modules: entry points that pick a compiled copy, and
+# set-up on scipy; everything else there must be compiled
+PYTHON_LEVEL = {
+    "angio_sweep.model.field_kernels": {"semi_implicit_step"},
+    "angio_sweep.model.kernel_h": {"refresh_h"},
+    "angio_sweep.model.multigrid": {"_coarser", "fine_matrix", "_gershgorin", "build_hierarchy"},
+    "angio_sweep.model.cell_kernels": set(),
+}
+
+
+def test_every_kernel_is_compiled():
+    """A kernel that loses its decorator gives the same numbers, only 100x slower: no other test sees it."""
+    import importlib
+    import inspect
+
+    for module_name, python_level in PYTHON_LEVEL.items():
+        module = importlib.import_module(module_name)
+        plain = {name for name, obj in vars(module).items()
+                 if inspect.isfunction(obj) and obj.__module__ == module_name and not name.endswith("_source")}
+        assert plain == python_level, (module_name, plain - python_level)
