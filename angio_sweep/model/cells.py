@@ -132,7 +132,7 @@ class CellSystem:
         reductions cost in accuracy. ``support_margin`` pads the support so that it
         and its stencil are rebuilt only when a cell has moved that far (0: every
         step, the original path); H itself is recomputed every step either way.
-        ``threaded`` recomputes H on numba's threads on large supports (the same H)."""
+        ``threaded`` recomputes H on numba's threads on large supports (the serial H to a few ulps)."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
