@@ -169,6 +169,7 @@ def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None
         c0 = time.process_time()
         ds = run(config)
         cpu = time.process_time() - c0
+        used_threads = numba.get_num_threads()
     info = json.loads(ds.attrs["solver_info"])
     return {"path": label or ("previous" if previous else "current"), "grid": n, "t_end": t_end,
             "status": ds.attrs["status"], "cg_rtol": stepper["cg_rtol"], "initial_guess": stepper["cg_initial_guess"],
@@ -176,8 +177,7 @@ def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None
             "wall": float(ds.attrs["wall_time"]), "cpu": cpu, "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
             "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
             "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
-            "mg_steps": info.get("mg_steps", 0), "threads": numba.get_num_threads() if threads is None else
-            min(threads, numba.config.NUMBA_NUM_THREADS), "cg_threads": info.get("cg_threads"),
+            "mg_steps": info.get("mg_steps", 0), "threads": used_threads, "cg_threads": info.get("cg_threads"),
             "f_end": ds.f.isel(time=-1).values}
 
 

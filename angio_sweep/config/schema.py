@@ -26,6 +26,11 @@ SEED_LIMIT = 2**63
 # at 1e-8 it moves the tumour scene's answer 10^5 times less than the time error at dt = 0.002
 # (tests/model/test_convergence.py, README "The resolved run"); the py-pde solvers use it too
 DEFAULT_H_TOL = 1e-8
+
+
+def h_tol_of(stepper) -> float:
+    """The cut-off of H a stepper runs with (py-pde's solvers have no h_tol of their own: the default)."""
+    return getattr(stepper, "h_tol", DEFAULT_H_TOL)
 SEED_RANGE_TEXT = "an integer with 0 <= seed < 2**63 = 9223372036854775808 (results store it as a 64-bit integer)"
 
 

@@ -18,8 +18,8 @@ import traceback
 import numpy as np
 import pde
 
-from ..config.schema import (DEFAULT_H_TOL, EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT,
-                             PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper, field_dt_limit)
+from ..config.schema import (EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT,
+                             PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper, field_dt_limit, h_tol_of)
 from .dataset import build_dataset
 from .cell_kernels import VEGF_LINEAR, VEGF_NONE
 from .cells import CellSystem, GridGeometry, NoiseSource
@@ -63,7 +63,7 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
         noise.off = False  # draw (and multiply by the zero amplitude) even so
         if kind == VEGF_NONE:  # evaluate c = 0 as a zero linear profile
             kind, vprm = VEGF_LINEAR, np.zeros(1 + config.dim)
-    h_tol = getattr(config.stepper, "h_tol", DEFAULT_H_TOL)  # the py-pde solvers have no h_tol of their own
+    h_tol = h_tol_of(config.stepper)
     return CellSystem(x0, q0, p.model_dump(), geometry, config.grid.domain, kind, vprm, config.cells.boundary,
                       config.time.dt, noise, h_tol, stencil=not isinstance(config.stepper, PointwiseStepper),
                       h_cutoff=reductions.h_cutoff, whole_grid=not reductions.field_region)

@@ -69,11 +69,10 @@ def support_bound(config) -> float:
     The cost of a step follows the support of H; cells start clustered (their discs
     overlap) and spread, so the support grows toward this bound.
     """
-    from ..config.schema import DEFAULT_H_TOL
+    from ..config.schema import h_tol_of
     from ..model.cells import h_cutoff_radius
 
-    h_tol = getattr(config.stepper, "h_tol", DEFAULT_H_TOL)  # the py-pde solvers have no h_tol of their own
-    radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol)
+    radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol_of(config.stepper))
     (x0, x1), (y0, y1) = config.grid.domain[:2]
     nx, ny = config.grid.shape[:2]
     cell_area = (x1 - x0) / nx * (y1 - y0) / ny

@@ -36,6 +36,7 @@ def main(argv):
     if mg:
         kw.update(preconditioner="multigrid", mg_rebuild_every=100, mg_degree=1)
     config, g, c, solver, step, f3, h3 = setup(n=n, state=None if state == "none" else state, **kw)
+    c.threaded = threaded  # H on the threads only with --threaded
     if warm:
         w0 = T()
         advance(c, step, f3, h3, int(round(warm / 0.002)))
@@ -130,7 +131,7 @@ def main(argv):
           + f", support builds {c.support_builds - builds0} (margin {c.support_margin:g})")
     for k, v in acc.items():
         print(f"  {k:18s} {v / steps * 1e3:8.3f} ms/step" + ("" if k.startswith(" ") else f"  {100 * v / total:5.1f} %"))
-    print(f"  {'TOTAL':18s} {total / steps * 1e3:8.3f} ms/step -> {total / steps * 15000 / 60:.1f} min CPU for 15,000 steps")
+    print(f"  {'TOTAL':18s} {total / steps * 1e3:8.3f} ms/step -> {total / steps * 15000 / 60:.1f} min {'wall' if threaded else 'CPU'} for 15,000 steps")
 
 
 if __name__ == "__main__":
