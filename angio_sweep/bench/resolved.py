@@ -12,7 +12,8 @@ Prints, in one process and from the same state:
 - (``--resolved-full``) the whole 1000 x 1000 run, measured, with 0.2.0's solver settings
   (``RELEASE_0_2``: the same multigrid CG at rtol 1e-8, started from the previous increments,
   H cut off at h_tol 1e-12)
-  and with 0.3.0's (``RELEASE_0_3``: H cut off at 1e-12), and with the current default, and
+  with 0.3.0's (``RELEASE_0_3``: H cut off at 1e-12, CG started from the linear extrapolation),
+  with 0.4.0's (``RELEASE_0_4``: that start), and with the current default, and
   their ratios; with ``--resolved-threads 1 2`` the current default once on each thread count
   (``numba.set_num_threads``; the releases' settings on the last), each ratio against the first;
 - the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
@@ -42,7 +43,8 @@ from .studies import _fine_config
 
 PAPER_STEPS = 15_000
 # the stepper defaults of earlier releases, with today's kernels and preconditioner
-RELEASE_0_3 = {"h_tol": 1e-12}
+RELEASE_0_4 = {"cg_initial_guess": "extrapolated"}
+RELEASE_0_3 = {**RELEASE_0_4, "h_tol": 1e-12}
 # the baseline of the whole 1000 x 1000 run
 RELEASE_0_2 = {**RELEASE_0_3, "cg_initial_guess": "previous", "cg_rtol": 1e-8}
 # with the support rebuilt every step; the kernels are today's (the explicit increments added in the explicit pass)
@@ -86,7 +88,7 @@ def _hand_stepper(config, state, previous: bool, threaded: bool):
     solver = SemiImplicitSolver(FibronectinPDE(D=p.D, M=p.M, mu=p.mu), cells=cells, rtol=st["cg_rtol"],
                                 maxiter=st["cg_maxiter"], explicit_safety=st["explicit_safety"], threaded=threaded,
                                 preconditioner=st["preconditioner"],
-                                extrapolate=st["cg_initial_guess"] == "extrapolated",
+                                initial_guess=st["cg_initial_guess"],
                                 mg_rebuild_every=st["mg_rebuild_every"], mg_degree=st["mg_degree"])
     step = solver._make_step(None, geometry, config.time.dt)
     return cells, solver, step, f3, h3
@@ -246,11 +248,12 @@ def command(args) -> int:
         out["window"] = {k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))}
     if args.resolved_full:
         threads = args.resolved_threads or [None]
-        rows = [full_run(n, 30.0, False, RELEASE_0_2, "0.2.0", threads[-1]),
-                full_run(n, 30.0, False, RELEASE_0_3, "0.3.0", threads[-1])]
+        releases = [(RELEASE_0_2, "0.2.0"), (RELEASE_0_3, "0.3.0"), (RELEASE_0_4, "0.4.0")]
+        rows = [full_run(n, 30.0, False, settings, label, threads[-1]) for settings, label in releases]
+        first = len(rows)
         rows += [full_run(n, 30.0, False, None, _thread_label(th), th) for th in threads]
         last = len(rows) - 1  # the current default on the releases' thread count
-        pairs = [(0, last), (1, last)] + [(2, k) for k in range(3, len(rows))]
+        pairs = [(k, last) for k in range(first)] + [(first, k) for k in range(first + 1, len(rows))]
         print(report_full(rows, pairs), flush=True)
         out["full_1000"] = {r["path"]: {k: v for k, v in r.items() if k != "f_end"} for r in rows}
     for g in (g for g in args.grids if g > 0):  # --grids 0: the window only

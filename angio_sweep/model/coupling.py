@@ -177,7 +177,7 @@ class CellTracker(TrackerBase):
         lower, upper = self.checks.f_lower, self.checks.f_upper
         if self.support_only and n != self.n_steps:
             # the last step changed f only where H^n > 0: cells.coords still lists those points
-            bad = check_band_at(f3, self.cells.coords, self.cells.n_support, lower, upper)
+            bad = check_band_at(f3, self.cells.coords, self.cells.n_support, lower, upper, self.cells.threaded)
         else:
             bad = check_band(f3, lower, upper)
         if bad >= 0:

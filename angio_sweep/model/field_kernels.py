@@ -193,12 +193,17 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out):
 # --- the restricted SPD solve ------------------------------------------------------
 
 
-_EMPTY3 = np.zeros((0, 0, 0))
+# CG's initial guess from the increments of earlier steps: how many it keeps, by name. The
+# predictions: d^n ("previous"), 2 d^n - d^{n-1} ("extrapolated", exact for a linear trend),
+# d^n + d^{n-1} - d^{n-2} ("three-step", exact for a linear trend plus a period-2 part). The
+# period-2 part is there because a cell that its drift pushes into a reflecting wall bounces
+# between two positions, one step each, and H with it.
+GUESS_DEPTH = {"zero": 0, "previous": 1, "extrapolated": 2, "three-step": 3}
+NO_HISTORY = np.zeros((0, 1, 1, 1))
 
 
 def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
-                       h_explicit, rtol, maxiter, forcing, guess, threaded=False, report=None, guess_prev=None,
-                       preconditioner=None):
+                       h_explicit, rtol, maxiter, forcing, history, threaded=False, report=None, preconditioner=None):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     Where H <= ``h_explicit`` the step is explicit Euler, d = dt H R(f^n), which
@@ -207,11 +212,11 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     the explicit increments as known neighbour values. h_explicit = 0 solves
     eq. 3.4 wherever H > 0. ``nb``/``coords`` come from support_stencil; the
     support may include points with H = 0 (they do not change). ``forcing``
-    (3-D, or size 0) adds dt S where H > 0, for manufactured solutions. ``guess`` (3-D, or size 0) holds the previous
-    step's implicit increments by grid point: CG starts from them (the
-    increments change little from step to step) and leaves the new ones there.
-    ``guess_prev`` (3-D, optional, with ``guess``) holds the increments of the step
-    before: CG then starts from the linear extrapolation 2 guess - guess_prev.
+    (3-D, or size 0) adds dt S where H > 0, for manufactured solutions. ``history``
+    (4-D, ``(depth, *f.shape)``, or size 0 for a cold start) holds the implicit
+    increments of the last ``depth`` steps by grid point, newest first: CG starts
+    from their prediction (see ``GUESS_DEPTH``); this step's increments on the whole
+    support are shifted in.
     ``threaded`` runs CG on numba's threads (when numba has more than one) when the
     implicit set has at least THREADED_MIN_POINTS points (the same iterates up to
     summation order), and the explicit part when the support has (the same numbers);
@@ -232,8 +237,6 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     explicit_part = _explicit_part_threaded if _on_threads(threaded, n_support) > 1 else _explicit_part
     b, inv_h, delta, implicit, n_implicit = explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2,
                                                           D, M, mu, dt, h_explicit, forcing)
-    if guess_prev is None or guess.size == 0:
-        guess_prev = _EMPTY3
     if report is not None:
         report.pop("preconditioner", None)  # set again below if this step solves anything
     iterations = 0
@@ -249,13 +252,17 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
         if hier is None:
             solve = _solve_implicit_threaded if on_threads else _solve_implicit
             iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                               dt * M * D, dt * mu, rtol, maxiter, guess, guess_prev)
+                               dt * M * D, dt * mu, rtol, maxiter, history)
         else:
             solve = _solve_implicit_mg_threaded if on_threads else _solve_implicit_mg
             iterations, orphans = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2,
-                                        inv_h, dt * M * D, dt * mu, rtol, maxiter, guess, guess_prev, hier)
+                                        inv_h, dt * M * D, dt * mu, rtol, maxiter, history, hier)
             preconditioner.observe(n_implicit, orphans, iterations)
-    _add_implicit_increment(f, delta, implicit, n_implicit, coords)
+    add = _add_implicit_increment_threaded if _on_threads(threaded, n_implicit) > 1 else _add_implicit_increment
+    add(f, delta, implicit, n_implicit, coords)
+    if history.shape[0] > 0:
+        store = _store_history_threaded if _on_threads(threaded, n_support) > 1 else _store_history
+        store(delta, n_support, coords, history)
     return iterations
 
 
@@ -289,10 +296,9 @@ def _explicit_part_source(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, 
     return b, inv_h, delta, implicit, n_implicit
 
 
-@_jit
-def _add_implicit_increment(f, delta, implicit, n_implicit, coords):
+def _add_implicit_increment_source(f, delta, implicit, n_implicit, coords):
     """f += d on the implicit set (_explicit_part has added the explicit increments)."""
-    for t in range(n_implicit):
+    for t in prange(n_implicit):
         m = implicit[t]
         f[coords[m, 0], coords[m, 1], coords[m, 2]] += delta[m]
 
@@ -345,7 +351,7 @@ def _local_numbering(implicit, n_implicit, n_halo, nb):
 
 
 def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                           coef_l2, coef_id, rtol, maxiter, guess, guess_prev):
+                           coef_l2, coef_id, rtol, maxiter, history):
     """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``.
 
     Compiled twice (serial and threaded, below). ``_apply_local`` is inlined into
@@ -362,7 +368,7 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     u = np.zeros(n_local + 1)  # search direction, local numbering (0 off the implicit set)
     lap = np.zeros(n_local + 1)
     ap = np.empty(n_implicit)
-    warm = _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev)
+    warm = _start_from_guess(x, u, implicit, n_implicit, coords, history)
     if warm:
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         for t in prange(n_implicit):
@@ -395,8 +401,6 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
             u[t] = z[t] + beta * u[t]
     for t in prange(n_implicit):
         delta[implicit[t]] = x[t]
-    if warm:
-        _store_guess(x, implicit, n_implicit, coords, guess, guess_prev)
     return iterations
 
 
@@ -630,33 +634,40 @@ def _system(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2,
 
 
 @nb.njit(inline="always")
-def _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev):
-    """x = the previous increments (or their linear extrapolation 2 d^n - d^{n-1}); u = x. Returns whether warm."""
-    warm = guess.size > 0
-    if not warm:
+def _start_from_guess(x, u, implicit, n_implicit, coords, history):
+    """x = the prediction of this step's increments from ``history`` (GUESS_DEPTH); u = x. Returns whether warm."""
+    depth = history.shape[0]
+    if depth == 0:
         return False
-    extrapolate = guess_prev.size > 0
     for t in prange(n_implicit):
         m = implicit[t]
         i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
-        x[t] = 2.0 * guess[i, j, k] - guess_prev[i, j, k] if extrapolate else guess[i, j, k]
+        if depth == 1:
+            x[t] = history[0, i, j, k]
+        elif depth == 2:
+            x[t] = 2.0 * history[0, i, j, k] - history[1, i, j, k]
+        else:
+            x[t] = history[0, i, j, k] + history[1, i, j, k] - history[2, i, j, k]
         u[t] = x[t]
     return True
 
 
-@nb.njit(inline="always")
-def _store_guess(x, implicit, n_implicit, coords, guess, guess_prev):
-    extrapolate = guess_prev.size > 0
-    for t in prange(n_implicit):
-        m = implicit[t]
+def _store_history_source(delta, n_support, coords, history):
+    """Shift this step's increments (explicit and implicit, all of the support) into ``history``.
+
+    The explicit ones too: a point near the edge of the implicit set can cross it every
+    step (a cell bouncing on a wall), and its guess would otherwise be several steps old.
+    """
+    depth = history.shape[0]
+    for m in prange(n_support):
         i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
-        if extrapolate:
-            guess_prev[i, j, k] = guess[i, j, k]
-        guess[i, j, k] = x[t]
+        for s in range(depth - 1, 0, -1):
+            history[s, i, j, k] = history[s - 1, i, j, k]
+        history[0, i, j, k] = delta[m]
 
 
 def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                              coef_l2, coef_id, rtol, maxiter, guess, guess_prev, hier):
+                              coef_l2, coef_id, rtol, maxiter, history, hier):
     """CG preconditioned by one multigrid V-cycle per iteration (see ``multigrid``); like _solve_implicit.
 
     Returns (iterations or -1, points of the implicit set without a level-1 parent in ``hier``).
@@ -692,7 +703,7 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
     lap = np.zeros(n_local + 1)
     ap = np.empty(n_implicit)
     fine = (lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, inv_diag, lam0)
-    warm = _start_from_guess(x, u, implicit, n_implicit, coords, guess, guess_prev)
+    warm = _start_from_guess(x, u, implicit, n_implicit, coords, history)
     if warm:
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         for t in prange(n_implicit):
@@ -731,8 +742,6 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
                 u[t] = z[t] + beta * u[t]
     for t in prange(n_implicit):
         delta[implicit[t]] = x[t]
-    if warm:
-        _store_guess(x, implicit, n_implicit, coords, guess, guess_prev)
     return iterations, orphans
 
 
@@ -745,6 +754,11 @@ _solve_implicit = _compiled_as(_solve_implicit_source, "_solve_implicit", _jit)
 _solve_implicit_threaded = _compiled_as(_solve_implicit_source, "_solve_implicit_threaded", _jit_threaded)
 _vcycle = _compiled_as(_vcycle_source, "_vcycle", _jit)
 _vcycle_inline = _compiled_as(_vcycle_source, "_vcycle_inline", nb.njit(inline="always"))
+_add_implicit_increment = _compiled_as(_add_implicit_increment_source, "_add_implicit_increment", _jit)
+_add_implicit_increment_threaded = _compiled_as(_add_implicit_increment_source, "_add_implicit_increment_threaded",
+                                                _jit_threaded)
+_store_history = _compiled_as(_store_history_source, "_store_history", _jit)
+_store_history_threaded = _compiled_as(_store_history_source, "_store_history_threaded", _jit_threaded)
 _solve_implicit_mg = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg", _jit)
 _solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded,
                                            {"_vcycle": _vcycle_inline})
@@ -812,13 +826,26 @@ def check_band(f, lower, upper):
 
 
 
-@_jit
-def check_band_at(f, coords, n, lower, upper):
-    """check_band on the points coords[:n] only (where a support-only solver changed f)."""
-    n1, n2 = f.shape[1], f.shape[2]
-    for m in range(n):
-        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
-        v = f[i, j, k]
+def _check_band_at_source(f, coords, n, lower, upper):
+    """check_band on the points coords[:n] only (where a support-only solver changed f).
+
+    The first bad point in the order of coords, also on the threads (a min reduction).
+    """
+    first = n
+    for m in prange(n):
+        v = f[coords[m, 0], coords[m, 1], coords[m, 2]]
         if not (v >= lower and v <= upper):
-            return (i * n1 + j) * n2 + k
-    return -1
+            first = min(first, m)
+    if first == n:
+        return -1
+    return (coords[first, 0] * f.shape[1] + coords[first, 1]) * f.shape[2] + coords[first, 2]
+
+
+check_band_at_serial = _compiled_as(_check_band_at_source, "check_band_at_serial", _jit)
+_check_band_at_threaded = _compiled_as(_check_band_at_source, "_check_band_at_threaded", _jit_threaded)
+
+
+def check_band_at(f, coords, n, lower, upper, threaded=False):
+    """check_band on the points coords[:n]; on numba's threads when ``threaded`` and n is large."""
+    check = _check_band_at_threaded if _on_threads(threaded, n) > 1 else check_band_at_serial
+    return check(f, coords, n, lower, upper)

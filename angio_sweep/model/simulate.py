@@ -76,7 +76,7 @@ def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem)
     if isinstance(stepper, SemiImplicitStepper):
         return SemiImplicitSolver(field_pde, cells=cells, rtol=stepper.cg_rtol, maxiter=stepper.cg_maxiter,
                                   explicit_safety=stepper.explicit_safety, preconditioner=stepper.preconditioner,
-                                  extrapolate=stepper.cg_initial_guess == "extrapolated",
+                                  initial_guess=stepper.cg_initial_guess,
                                   mg_rebuild_every=stepper.mg_rebuild_every, mg_degree=stepper.mg_degree), dt
     if isinstance(stepper, PointwiseStepper):
         return PointwiseExactSolver(field_pde, cells=cells), dt

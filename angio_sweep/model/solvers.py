@@ -18,7 +18,7 @@ from pde.solvers.base import SolverBase
 from ..config.schema import SemiImplicitStepper
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
-from .field_kernels import pointwise_exact_step, semi_implicit_step, support_stencil
+from .field_kernels import GUESS_DEPTH, NO_HISTORY, pointwise_exact_step, semi_implicit_step, support_stencil
 from .multigrid import MultigridPreconditioner
 
 PRECONDITIONERS = ("auto", "jacobi", "multigrid")
@@ -148,8 +148,9 @@ class SemiImplicitSolver(_SupportSolverBase):
     CG iteration, ``multigrid.MultigridPreconditioner``: coarse levels rebuilt
     every ``mg_rebuild_every`` steps or when the cells have moved off them,
     Chebyshev smoothing of degree ``mg_degree``; implicit sets under 1024 points
-    still use Jacobi). ``extrapolate`` starts CG from 2 d^n - d^{n-1} instead of
-    d^n. Both change the answer only within the CG tolerance ``rtol``; both are
+    still use Jacobi). ``initial_guess`` names CG's start, a prediction from the
+    increments of earlier steps (``field_kernels.GUESS_DEPTH``: "zero", "previous",
+    "extrapolated" or "three-step"). Both change the answer only within the CG tolerance ``rtol``; both are
     recorded in ``info`` (``preconditioner``, ``initial_guess``, ``mg_*``), with
     ``cg_iterations_mean`` and ``cg_iterations_max``.
     """
@@ -157,20 +158,21 @@ class SemiImplicitSolver(_SupportSolverBase):
     name = "angio-semi-implicit"
 
     def __init__(self, pde, *, cells=None, rtol: float = _DEFAULTS["cg_rtol"], maxiter: int = _DEFAULTS["cg_maxiter"],
-                 explicit_safety: float = _DEFAULTS["explicit_safety"], warm_start: bool = True, threaded: bool = True,
+                 explicit_safety: float = _DEFAULTS["explicit_safety"], threaded: bool = True,
                  forcing=None, backend="numba", preconditioner: str = _DEFAULTS["preconditioner"],
-                 extrapolate: bool = _DEFAULTS["cg_initial_guess"] == "extrapolated",
+                 initial_guess: str = _DEFAULTS["cg_initial_guess"],
                  mg_rebuild_every: int = _DEFAULTS["mg_rebuild_every"], mg_degree: int = _DEFAULTS["mg_degree"]):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}")
         self.preconditioner = preconditioner
-        self.extrapolate = bool(extrapolate) and bool(warm_start)
+        if initial_guess not in GUESS_DEPTH:
+            raise ValueError(f"initial_guess must be one of {tuple(GUESS_DEPTH)}, got {initial_guess!r}")
+        self.initial_guess = initial_guess
         self.mg_rebuild_every = int(mg_rebuild_every)
         self.mg_degree = int(mg_degree)
         self.info["preconditioner"] = preconditioner
-        self.info["initial_guess"] = ("extrapolated" if self.extrapolate else "previous") if warm_start else "zero"
-        self.warm_start = bool(warm_start)
+        self.info["initial_guess"] = initial_guess
         self.threaded = bool(threaded)
         self.info["cg_threads"] = 1  # threads the CG ran on, at most (more only on large implicit sets)
         self._report = {}
@@ -184,8 +186,8 @@ class SemiImplicitSolver(_SupportSolverBase):
         pde = self.pde
         inv_dx2 = geometry.inv_dx2
         no_forcing = np.zeros((0, 0, 0))
-        guess = np.zeros(tuple(geometry.shape)) if self.warm_start else no_forcing
-        guess_prev = np.zeros(tuple(geometry.shape)) if self.extrapolate else None
+        depth = GUESS_DEPTH[self.initial_guess]
+        history = np.zeros((depth, *geometry.shape)) if depth else NO_HISTORY
         mg = None
         if self.preconditioner != "jacobi":
             min_points = AUTO_MG_MIN_POINTS if self.preconditioner == "auto" else MultigridPreconditioner().min_points
@@ -204,8 +206,8 @@ class SemiImplicitSolver(_SupportSolverBase):
             iterations = semi_implicit_step(
                 f3, h3, support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
                 support.coords,
-                geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing, guess,
-                self.threaded, self._report, guess_prev=guess_prev, preconditioner=mg,
+                geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing, history,
+                self.threaded, self._report, preconditioner=mg,
             )
             info["cg_threads"] = max(info["cg_threads"], self._report.get("threads", 1))
             if iterations < 0:

@@ -1,14 +1,15 @@
 """Baseline (Jacobi-CG) against the alternatives from one saved 1000^2 state, in one process.
 
 python scripts/multigrid/compare.py STATE.npz STEPS variant [variant ...]
-variants: jacobi, jacobi-x (extrapolated guess), mg, mg-x, with optional :rtol=..,:K=..,:deg=..,:threaded
+variants: jacobi, jacobi-x (extrapolated guess), jacobi-3 (three-step guess), mg, mg-x, mg-3, with optional
+:rtol=..,:K=..,:deg=..,:threaded
 """
 import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, "benchmarks")
+sys.path.insert(0, "scripts/multigrid")
 from harness import advance, setup  # noqa: E402
 
 from angio_sweep.model.multigrid import MultigridPreconditioner  # noqa: E402
@@ -27,7 +28,7 @@ def run(state, steps, variant):
         solver_kw["preconditioner"] = "multigrid"
         solver_kw["mg_rebuild_every"] = int(kw.get("K", 100))
         solver_kw["mg_degree"] = int(kw.get("deg", 1))
-    solver_kw["extrapolate"] = name.endswith("-x")
+    solver_kw["initial_guess"] = {"x": "extrapolated", "3": "three-step"}.get(name.rsplit("-", 1)[-1], "previous")
     config, geometry, cells, solver, step, f3, h3 = setup(state=state, **solver_kw)
     if "rtol" in kw:
         solver.rtol = float(kw["rtol"])

@@ -62,7 +62,7 @@ if __name__ == "__main__":
     if "--state" in args:
         k = args.index("--state"); state = args[k + 1]; del args[k:k + 2]
     if "--mg" in args:
-        args.remove("--mg"); kw.update(preconditioner="multigrid", extrapolate=True, mg_rebuild_every=100, mg_degree=1)
+        args.remove("--mg"); kw.update(preconditioner="multigrid", initial_guess="extrapolated", mg_rebuild_every=100, mg_degree=1)
     prefix = args[0]
     marks = [float(a) for a in args[1:]]
     config, geometry, cells, solver, step, f3, h3 = setup(state=state, **kw)

@@ -1,6 +1,7 @@
 """Per-phase CPU time of one semi-implicit step (tumour scene, hand-stepped like scripts/multigrid/harness.py).
 
-python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--threaded] [--margin M] [--h-tol TOL]
+python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--threaded] [--three-step] [--margin M]
+    [--h-tol TOL]
 
 Phases are timed by calling the kernels semi_implicit_step calls, in its order; the
 solve's set-up (_system, fine prolongation) and one V-cycle are timed again on
@@ -32,7 +33,7 @@ def main(argv):
     global T
     if threaded:
         T = time.perf_counter
-    kw = dict(threaded=threaded, extrapolate=True)
+    kw = dict(threaded=threaded, initial_guess="three-step" if "--three-step" in argv else "extrapolated")
     if mg:
         kw.update(preconditioner="multigrid", mg_rebuild_every=100, mg_degree=1)
     config, g, c, solver, step, f3, h3 = setup(n=n, state=None if state == "none" else state, **kw)
@@ -47,15 +48,15 @@ def main(argv):
     he = solver.info["h_explicit"]
     E = np.zeros((0, 0, 0))
     acc = dict.fromkeys(["cells.step", "update_h", "explicit_part", "mg_hierarchy",
-                         "solve(total)", "  system", "  fine_prolong", "  1 V-cycle", "  1 matvec", "add_increment"], 0.0)
+                         "solve(total)", "  system", "  fine_prolong", "  1 V-cycle", "  1 matvec", "add_increment+history"], 0.0)
     its_total = 0
     pre = step.__closure__  # noqa: F841 (the solver's own step is bypassed: its pieces are called below)
     mgp = None
     if mg:
         from angio_sweep.model.multigrid import MultigridPreconditioner
         mgp = MultigridPreconditioner(rebuild_every=100, degree=1)
-    guess = np.zeros(tuple(g.shape))
-    guess_prev = np.zeros(tuple(g.shape))
+    from angio_sweep.model.field_kernels import GUESS_DEPTH
+    history = np.zeros((GUESS_DEPTH[kw["initial_guess"]], *g.shape))
     n_imp = n_sup = 0
     if "--h-tol" in argv:  # a larger h_tol: a smaller cut-off radius (and support)
         from angio_sweep.model.cells import h_cutoff_radius
@@ -80,7 +81,7 @@ def main(argv):
             hier = mgp.hierarchy(implicit, n_implicit, c.coords, inv_h, dt * mu, g.shape, g.inv_dx2, dt * M * D)
         t2 = T(); acc["mg_hierarchy"] += t2 - t1
         args = (delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, c.coords, g.shape, g.inv_dx2, inv_h,
-                dt * M * D, dt * mu, solver.rtol, solver.maxiter, guess, guess_prev)
+                dt * M * D, dt * mu, solver.rtol, solver.maxiter, history)
         if hier is None:
             its = (fk._solve_implicit_threaded if threaded else fk._solve_implicit)(*args)
         else:
@@ -89,7 +90,8 @@ def main(argv):
         t3 = T(); acc["solve(total)"] += t3 - t2
         its_total += its
         fk._add_implicit_increment(f3, delta, implicit, n_implicit, c.coords)
-        t4 = T(); acc["add_increment"] += t4 - t3
+        (fk._store_history_threaded if threaded else fk._store_history)(delta, c.n_support, c.coords, history)
+        t4 = T(); acc["add_increment+history"] += t4 - t3
         # the solve's parts, again, on their own
         s = fk._system(delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, g.shape, g.inv_dx2, inv_h,
                        dt * M * D, dt * mu)
@@ -123,7 +125,7 @@ def main(argv):
         t11 = T()
         n_imp += n_implicit; n_sup += c.n_support
     main_phases = ["cells.step", "update_h", "explicit_part", "mg_hierarchy", "solve(total)",
-                   "add_increment"]
+                   "add_increment+history"]
     total = sum(acc[k] for k in main_phases)
     print(f"grid {n}^2, {steps} steps from t = {c.steps * dt:.3f}, {'multigrid' if mg else 'jacobi'}: "
           f"support {n_sup / steps:.0f}, implicit {n_imp / steps:.0f}, CG {its_total / steps:.1f} its/step"

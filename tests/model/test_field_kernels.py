@@ -10,8 +10,11 @@ from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d,
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model import kernel_h
 from angio_sweep.model.field_kernels import (
+    NO_HISTORY,
     THREADED_MIN_POINTS,
     check_band,
+    check_band_at,
+    check_band_at_serial,
     field_summary,
     full_rate,
     semi_implicit_step,
@@ -87,7 +90,7 @@ def test_semi_implicit_step_solves_eq_3_4(rng, dim):
     f = as3d(f0.copy())
     support.refresh(as3d(h), g)
     its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
+                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)), NO_HISTORY)
     assert its > 0
     got = f.ravel()
     np.testing.assert_allclose(got[~on], f0.ravel()[~on], rtol=0, atol=0)
@@ -114,7 +117,7 @@ def test_threaded_cg_matches_serial(rng):
         report = {}
         its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
                                  support.nb, support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, rtol,
-                                 5000, np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), threaded, report)
+                                 5000, np.zeros((0, 0, 0)), NO_HISTORY, threaded, report)
         results[threaded] = (its, f.copy(), report)
     (its_s, f_s, report_s), (its_t, f_t, report_t) = results[False], results[True]
     assert "threads" not in report_s and report_t["threads"] >= 1
@@ -142,7 +145,7 @@ def test_explicit_region_is_explicit_euler(rng):
     support.refresh(as3d(h), g)
     its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
                              support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 2.0, 1e-3, np.inf, 1e-12, 100,
-                             np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
+                             np.zeros((0, 0, 0)), NO_HISTORY)
     assert its == 0
     np.testing.assert_allclose(f.reshape(shape), expected, rtol=0, atol=1e-13)
 
@@ -233,6 +236,42 @@ def test_threaded_explicit_part_matches_serial(rng):
         np.testing.assert_array_equal(a, b)
 
 
+def test_threaded_pointwise_passes_match_serial(rng):
+    """The band check, the implicit increment and the guess history: threaded copies give the serial results.
+
+    The band check is a min reduction on the threads: it must still name the first bad point in support order.
+    """
+    shape = (160, 140)
+    g = GridGeometry.from_bounds([[0.0, 16.0], [0.0, 14.0]], list(shape))
+    h = rng.uniform(0.1, 2.0, shape)
+    support = _StaticSupport(g.size)
+    support.refresh(as3d(h), g)
+    n, coords = support.n_support, support.coords
+    assert n >= THREADED_MIN_POINTS
+    f = as3d(rng.uniform(0.0, 1.0, shape))
+    for bad_points in ([], [(3, 7)], [(150, 2), (3, 7), (90, 90)]):
+        g3 = f.copy()
+        for i, j in bad_points:
+            g3[i, j, 0] = np.nan if i == 90 else 1.5
+        got = [check_band_at(g3, coords, n, 0.0, 1.0, threaded) for threaded in (False, True)]
+        expected = check_band_at_serial(g3, coords, n, 0.0, 1.0)
+        first = min((int(np.flatnonzero((coords[:n, 0] == i) & (coords[:n, 1] == j))[0]) for i, j in bad_points),
+                    default=None)
+        assert expected == (-1 if first is None else int(coords[first, 0] * shape[1] + coords[first, 1]))
+        assert got == [expected, expected]
+    delta = rng.standard_normal(support.n_halo)
+    implicit = rng.permutation(n)[: n // 2].astype(np.int64)
+    results = []
+    for add, store in ((fk._add_implicit_increment, fk._store_history),
+                       (fk._add_implicit_increment_threaded, fk._store_history_threaded)):
+        f1, history = f.copy(), np.stack([f, 2 * f, 3 * f])
+        add(f1, delta, implicit, implicit.size, coords)
+        store(delta, n, coords, history)
+        results.append((f1, history))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])
+
+
 def test_field_summary_and_band_check():
     shape = (6, 5)
     g = GridGeometry.from_bounds([[0, 3], [0, 2.5]], list(shape))
@@ -253,7 +292,7 @@ def test_field_summary_and_band_check():
 _CACHE_SCRIPT = """
 import numpy as np
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.field_kernels import semi_implicit_step
+from angio_sweep.model.field_kernels import NO_HISTORY, semi_implicit_step
 from angio_sweep.model.solvers import _StaticSupport
 rng = np.random.default_rng(0)
 g = GridGeometry.from_bounds([[0.0, 16.0], [0.0, 14.0]], [160, 140])
@@ -266,7 +305,7 @@ for threaded in (None, False, True):  # None: the default argument, another spec
     extra = () if threaded is None else (threaded,)
     its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
                              support.nb, support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.0, 1e-8,
-                             5000, empty, empty, *extra)
+                             5000, empty, NO_HISTORY, *extra)
     assert its > 0
 """
 
@@ -292,7 +331,7 @@ def test_cached_kernels_reload_in_a_new_process(tmp_path):
 # the plain-Python functions of the kernel modules: entry points that pick a compiled copy, and
 # set-up on scipy; everything else there must be compiled
 PYTHON_LEVEL = {
-    "angio_sweep.model.field_kernels": {"semi_implicit_step"},
+    "angio_sweep.model.field_kernels": {"semi_implicit_step", "check_band_at"},
     "angio_sweep.model.kernel_h": {"refresh_h"},
     "angio_sweep.model.multigrid": {"_coarser", "fine_matrix", "_gershgorin", "build_hierarchy"},
     "angio_sweep.model.cell_kernels": set(),

@@ -1,4 +1,4 @@
-"""The multigrid-preconditioned CG and the extrapolated initial guess against direct solves and Jacobi-CG."""
+"""The multigrid-preconditioned CG and CG's predicted initial guess against direct solves and Jacobi-CG."""
 
 import numba as nb
 import numpy as np
@@ -9,7 +9,7 @@ import scipy.sparse.linalg as spla
 from angio_sweep.config.schema import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.field_kernels import THREADED_MIN_POINTS, semi_implicit_step
+from angio_sweep.model.field_kernels import GUESS_DEPTH, NO_HISTORY, THREADED_MIN_POINTS, semi_implicit_step
 from angio_sweep.model.multigrid import MultigridPreconditioner, build_hierarchy
 from angio_sweep.model.solvers import _StaticSupport, explicit_h_limit
 
@@ -30,13 +30,13 @@ def _cell_like_h(g, shape, centres, a5):
     return h
 
 
-def _step(f0, h, g, h_explicit, rtol, preconditioner=None, threaded=False, guess=EMPTY, guess_prev=None, report=None):
+def _step(f0, h, g, h_explicit, rtol, preconditioner=None, threaded=False, history=NO_HISTORY, report=None):
     support = _StaticSupport(g.size)
     support.refresh(as3d(h), g)
     f = as3d(f0.copy())
     its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
                              support.nb, support.coords, g.shape, g.inv_dx2, D, M, MU, DT, h_explicit, rtol, 5000,
-                             EMPTY, guess, threaded, report, guess_prev=guess_prev, preconditioner=preconditioner)
+                             EMPTY, history, threaded, report, preconditioner=preconditioner)
     return its, f.reshape(f0.shape)
 
 
@@ -152,24 +152,49 @@ def test_small_implicit_sets_fall_back_to_jacobi(rng):
     assert its == its_j and np.array_equal(got, f_j)
 
 
+# earlier increments, newest first, as multiples of this step's: "extrapolated" (2 d^n - d^{n-1}) and
+# "three-step" (d^n + d^{n-1} - d^{n-2}) predict it exactly, "previous" (d^n) does not
+_HISTORIES = {"previous": [0.9], "extrapolated": [0.9, 0.8], "three-step": [0.9, 0.6, 0.5]}
+
+
 @pytest.mark.parametrize("preconditioner", [None, "multigrid"])
-def test_extrapolated_guess_gives_the_same_step(rng, preconditioner):
-    """Starting CG from 2 d^n - d^{n-1} changes the iterate only within the stopping tolerance."""
+def test_predicted_guess_gives_the_same_step(rng, preconditioner):
+    """Starting CG from a prediction of the increments changes the iterate only within the stopping tolerance."""
     g, h, f0, h_explicit = _scene(rng, 2)
     rtol = 1e-10
     _, d_exact = _direct(f0, h, g, h_explicit)
     shape = f0.shape
     results = {}
-    for extrapolate in (False, True):
-        guess = as3d(0.9 * d_exact.reshape(shape))
-        prev = as3d(0.8 * d_exact.reshape(shape)) if extrapolate else None
+    for name, multiples in _HISTORIES.items():
+        assert len(multiples) == GUESS_DEPTH[name]
+        history = np.stack([as3d(a * d_exact.reshape(shape)) for a in multiples])
         pc = MultigridPreconditioner(min_points=1) if preconditioner else None
-        its, f = _step(f0, h, g, h_explicit, rtol, pc, guess=guess.copy(), guess_prev=None if prev is None else prev.copy())
-        results[extrapolate] = (its, f)
+        results[name] = _step(f0, h, g, h_explicit, rtol, pc, history=history)
     bound = 2 * _cond_bound(h, h_explicit, g, 2) * rtol * np.linalg.norm(d_exact)
-    assert np.linalg.norm(results[True][1] - results[False][1]) <= bound
-    # the extrapolation 2 (0.9 d) - 0.8 d = d is exact here: CG starts at the answer
-    assert results[True][0] <= results[False][0]
+    for name in ("extrapolated", "three-step"):
+        assert np.linalg.norm(results[name][1] - results["previous"][1]) <= bound
+        # an exact prediction: CG starts at the answer
+        assert results[name][0] <= results["previous"][0]
+
+
+def test_history_keeps_every_increment_of_the_support(rng):
+    """After a step the history holds f1 - f0 on the whole support, explicit points too, the older steps shifted down.
+
+    A point that crosses the edge of the implicit set every step (a cell bouncing on a wall) then still gets a
+    guess from the step before, not from the last step it was implicit.
+    """
+    g, h, f0, h_explicit = _scene(rng, 2)
+    on_support, implicit = h.ravel() > 0, h.ravel() > h_explicit
+    assert (on_support & ~implicit).any() and implicit.any()
+    older = rng.standard_normal((3, *as3d(f0).shape))
+    history = older.copy()
+    its, f1 = _step(f0, h, g, h_explicit, 1e-10, history=history)
+    increment = (f1 - f0).ravel()
+    # f1 = f0 + d rounds: (f0 + d) - f0 is d to within an ulp of f (about 1e-16 here, |f| < 2)
+    np.testing.assert_allclose(history[0].ravel()[on_support], increment[on_support], rtol=0, atol=4.5e-16)
+    np.testing.assert_array_equal(history[1:].reshape(2, -1)[:, on_support], older[:2].reshape(2, -1)[:, on_support])
+    # off the support nothing moves
+    np.testing.assert_array_equal(history.reshape(3, -1)[:, ~on_support], older.reshape(3, -1)[:, ~on_support])
 
 
 @nb.njit
