@@ -199,7 +199,30 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out):
 # period-2 part is there because a cell that its drift pushes into a reflecting wall bounces
 # between two positions, one step each, and H with it.
 GUESS_DEPTH = {"zero": 0, "previous": 1, "extrapolated": 2, "three-step": 3}
-NO_HISTORY = np.zeros((0, 1, 1, 1))
+
+
+class GuessHistory:
+    """The increments of the last ``depth`` steps at every grid point (flat index), for CG's start.
+
+    A ring of planes: ``planes[order[0]]`` is the newest step, ``planes[order[1]]`` the one
+    before. A step writes its increments into the oldest plane, which then becomes the
+    newest: one write per support point, where shifting would copy every plane.
+    """
+
+    def __init__(self, depth: int, size: int):
+        self.planes = np.zeros((depth, size if depth else 0))
+        self.order = np.arange(depth, dtype=np.int64)
+
+    @property
+    def depth(self) -> int:
+        return self.order.size
+
+    def rotate(self) -> None:
+        """The oldest plane becomes the newest (to be written by this step)."""
+        self.order = np.roll(self.order, 1)
+
+
+NO_HISTORY = GuessHistory(0, 0)
 
 
 def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, shape, inv_dx2, D, M, mu, dt,
@@ -213,10 +236,9 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
     eq. 3.4 wherever H > 0. ``nb``/``coords`` come from support_stencil; the
     support may include points with H = 0 (they do not change). ``forcing``
     (3-D, or size 0) adds dt S where H > 0, for manufactured solutions. ``history``
-    (4-D, ``(depth, *f.shape)``, or size 0 for a cold start) holds the implicit
-    increments of the last ``depth`` steps by grid point, newest first: CG starts
-    from their prediction (see ``GUESS_DEPTH``); this step's increments on the whole
-    support are shifted in.
+    (a ``GuessHistory``, or ``NO_HISTORY`` for a cold start) holds the increments
+    of the last steps: CG starts from their prediction (see ``GUESS_DEPTH``), and
+    this step's increments (on the whole support, explicit and implicit) replace the oldest.
     ``threaded`` runs CG on numba's threads (when numba has more than one) when the
     implicit set has at least THREADED_MIN_POINTS points (the same iterates up to
     summation order), and the explicit part when the support has (the same numbers);
@@ -252,17 +274,18 @@ def semi_implicit_step(f, h, support, n_support, n_ring, n_halo, nb, coords, sha
         if hier is None:
             solve = _solve_implicit_threaded if on_threads else _solve_implicit
             iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                               dt * M * D, dt * mu, rtol, maxiter, history)
+                               dt * M * D, dt * mu, rtol, maxiter, history.planes, history.order)
         else:
             solve = _solve_implicit_mg_threaded if on_threads else _solve_implicit_mg
             iterations, orphans = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2,
-                                        inv_h, dt * M * D, dt * mu, rtol, maxiter, history, hier)
+                                        inv_h, dt * M * D, dt * mu, rtol, maxiter, history.planes, history.order, hier)
             preconditioner.observe(n_implicit, orphans, iterations)
     add = _add_implicit_increment_threaded if _on_threads(threaded, n_implicit) > 1 else _add_implicit_increment
     add(f, delta, implicit, n_implicit, coords)
-    if history.shape[0] > 0:
+    if history.depth > 0:
+        history.rotate()
         store = _store_history_threaded if _on_threads(threaded, n_support) > 1 else _store_history
-        store(delta, n_support, coords, history)
+        store(delta, support, n_support, history.planes[history.order[0]])
     return iterations
 
 
@@ -351,7 +374,7 @@ def _local_numbering(implicit, n_implicit, n_halo, nb):
 
 
 def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                           coef_l2, coef_id, rtol, maxiter, history):
+                           coef_l2, coef_id, rtol, maxiter, planes, order):
     """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``.
 
     Compiled twice (serial and threaded, below). ``_apply_local`` is inlined into
@@ -368,7 +391,7 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     u = np.zeros(n_local + 1)  # search direction, local numbering (0 off the implicit set)
     lap = np.zeros(n_local + 1)
     ap = np.empty(n_implicit)
-    warm = _start_from_guess(x, u, implicit, n_implicit, coords, history)
+    warm = _start_from_guess(x, u, implicit, n_implicit, support, planes, order)
     if warm:
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         for t in prange(n_implicit):
@@ -634,40 +657,36 @@ def _system(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2,
 
 
 @nb.njit(inline="always")
-def _start_from_guess(x, u, implicit, n_implicit, coords, history):
-    """x = the prediction of this step's increments from ``history`` (GUESS_DEPTH); u = x. Returns whether warm."""
-    depth = history.shape[0]
+def _start_from_guess(x, u, implicit, n_implicit, support, planes, order):
+    """x = the prediction of this step's increments (GUESS_DEPTH; ``GuessHistory``'s planes, newest first
+    in ``order``); u = x. Returns whether warm."""
+    depth = order.size
     if depth == 0:
         return False
     for t in prange(n_implicit):
-        m = implicit[t]
-        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
+        p = support[implicit[t]]
         if depth == 1:
-            x[t] = history[0, i, j, k]
+            x[t] = planes[order[0], p]
         elif depth == 2:
-            x[t] = 2.0 * history[0, i, j, k] - history[1, i, j, k]
+            x[t] = 2.0 * planes[order[0], p] - planes[order[1], p]
         else:
-            x[t] = history[0, i, j, k] + history[1, i, j, k] - history[2, i, j, k]
+            x[t] = planes[order[0], p] + planes[order[1], p] - planes[order[2], p]
         u[t] = x[t]
     return True
 
 
-def _store_history_source(delta, n_support, coords, history):
-    """Shift this step's increments (explicit and implicit, all of the support) into ``history``.
+def _store_history_source(delta, support, n_support, newest):
+    """This step's increments (explicit and implicit, all of the support) into the plane ``newest``.
 
     The explicit ones too: a point near the edge of the implicit set can cross it every
     step (a cell bouncing on a wall), and its guess would otherwise be several steps old.
     """
-    depth = history.shape[0]
     for m in prange(n_support):
-        i, j, k = coords[m, 0], coords[m, 1], coords[m, 2]
-        for s in range(depth - 1, 0, -1):
-            history[s, i, j, k] = history[s - 1, i, j, k]
-        history[0, i, j, k] = delta[m]
+        newest[support[m]] = delta[m]
 
 
 def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                              coef_l2, coef_id, rtol, maxiter, history, hier):
+                              coef_l2, coef_id, rtol, maxiter, planes, order, hier):
     """CG preconditioned by one multigrid V-cycle per iteration (see ``multigrid``); like _solve_implicit.
 
     Returns (iterations or -1, points of the implicit set without a level-1 parent in ``hier``).
@@ -703,7 +722,7 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
     lap = np.zeros(n_local + 1)
     ap = np.empty(n_implicit)
     fine = (lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, inv_diag, lam0)
-    warm = _start_from_guess(x, u, implicit, n_implicit, coords, history)
+    warm = _start_from_guess(x, u, implicit, n_implicit, support, planes, order)
     if warm:
         _apply_local(u, lap, nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, ap)
         for t in prange(n_implicit):

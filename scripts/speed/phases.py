@@ -55,8 +55,8 @@ def main(argv):
     if mg:
         from angio_sweep.model.multigrid import MultigridPreconditioner
         mgp = MultigridPreconditioner(rebuild_every=100, degree=1)
-    from angio_sweep.model.field_kernels import GUESS_DEPTH
-    history = np.zeros((GUESS_DEPTH[kw["initial_guess"]], *g.shape))
+    from angio_sweep.model.field_kernels import GUESS_DEPTH, GuessHistory
+    history = GuessHistory(GUESS_DEPTH[kw["initial_guess"]], g.size)
     n_imp = n_sup = 0
     if "--h-tol" in argv:  # a larger h_tol: a smaller cut-off radius (and support)
         from angio_sweep.model.cells import h_cutoff_radius
@@ -81,7 +81,7 @@ def main(argv):
             hier = mgp.hierarchy(implicit, n_implicit, c.coords, inv_h, dt * mu, g.shape, g.inv_dx2, dt * M * D)
         t2 = T(); acc["mg_hierarchy"] += t2 - t1
         args = (delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, c.coords, g.shape, g.inv_dx2, inv_h,
-                dt * M * D, dt * mu, solver.rtol, solver.maxiter, history)
+                dt * M * D, dt * mu, solver.rtol, solver.maxiter, history.planes, history.order)
         if hier is None:
             its = (fk._solve_implicit_threaded if threaded else fk._solve_implicit)(*args)
         else:
@@ -90,7 +90,9 @@ def main(argv):
         t3 = T(); acc["solve(total)"] += t3 - t2
         its_total += its
         fk._add_implicit_increment(f3, delta, implicit, n_implicit, c.coords)
-        (fk._store_history_threaded if threaded else fk._store_history)(delta, c.n_support, c.coords, history)
+        history.rotate()
+        (fk._store_history_threaded if threaded else fk._store_history)(delta, c.support, c.n_support,
+                                                                         history.planes[history.order[0]])
         t4 = T(); acc["add_increment+history"] += t4 - t3
         # the solve's parts, again, on their own
         s = fk._system(delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, g.shape, g.inv_dx2, inv_h,

@@ -264,10 +264,10 @@ def test_threaded_pointwise_passes_match_serial(rng):
     results = []
     for add, store in ((fk._add_implicit_increment, fk._store_history),
                        (fk._add_implicit_increment_threaded, fk._store_history_threaded)):
-        f1, history = f.copy(), np.stack([f, 2 * f, 3 * f])
+        f1, plane = f.copy(), f.ravel().copy()
         add(f1, delta, implicit, implicit.size, coords)
-        store(delta, n, coords, history)
-        results.append((f1, history))
+        store(delta, support.support, n, plane)
+        results.append((f1, plane))
     np.testing.assert_array_equal(results[0][0], results[1][0])
     np.testing.assert_array_equal(results[0][1], results[1][1])
 

@@ -9,7 +9,7 @@ import scipy.sparse.linalg as spla
 from angio_sweep.config.schema import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.field_kernels import GUESS_DEPTH, NO_HISTORY, THREADED_MIN_POINTS, semi_implicit_step
+from angio_sweep.model.field_kernels import GUESS_DEPTH, NO_HISTORY, THREADED_MIN_POINTS, GuessHistory, semi_implicit_step
 from angio_sweep.model.multigrid import MultigridPreconditioner, build_hierarchy
 from angio_sweep.model.solvers import _StaticSupport, explicit_h_limit
 
@@ -167,7 +167,8 @@ def test_predicted_guess_gives_the_same_step(rng, preconditioner):
     results = {}
     for name, multiples in _HISTORIES.items():
         assert len(multiples) == GUESS_DEPTH[name]
-        history = np.stack([as3d(a * d_exact.reshape(shape)) for a in multiples])
+        history = GuessHistory(len(multiples), f0.size)
+        history.planes[:] = [a * d_exact.ravel() for a in multiples]  # order: newest first
         pc = MultigridPreconditioner(min_points=1) if preconditioner else None
         results[name] = _step(f0, h, g, h_explicit, rtol, pc, history=history)
     bound = 2 * _cond_bound(h, h_explicit, g, 2) * rtol * np.linalg.norm(d_exact)
@@ -186,15 +187,16 @@ def test_history_keeps_every_increment_of_the_support(rng):
     g, h, f0, h_explicit = _scene(rng, 2)
     on_support, implicit = h.ravel() > 0, h.ravel() > h_explicit
     assert (on_support & ~implicit).any() and implicit.any()
-    older = rng.standard_normal((3, *as3d(f0).shape))
-    history = older.copy()
+    history = GuessHistory(3, f0.size)
+    older = rng.standard_normal((3, f0.size))  # newest first
+    history.planes[:] = older
     its, f1 = _step(f0, h, g, h_explicit, 1e-10, history=history)
     increment = (f1 - f0).ravel()
+    by_step = history.planes[history.order]  # newest first
     # f1 = f0 + d rounds: (f0 + d) - f0 is d to within an ulp of f (about 1e-16 here, |f| < 2)
-    np.testing.assert_allclose(history[0].ravel()[on_support], increment[on_support], rtol=0, atol=4.5e-16)
-    np.testing.assert_array_equal(history[1:].reshape(2, -1)[:, on_support], older[:2].reshape(2, -1)[:, on_support])
-    # off the support nothing moves
-    np.testing.assert_array_equal(history.reshape(3, -1)[:, ~on_support], older.reshape(3, -1)[:, ~on_support])
+    np.testing.assert_allclose(by_step[0, on_support], increment[on_support], rtol=0, atol=4.5e-16)
+    np.testing.assert_array_equal(by_step[1:], older[:2])  # the older steps, one place down
+    np.testing.assert_array_equal(by_step[0, ~on_support], older[2, ~on_support])  # off the support: untouched
 
 
 @nb.njit
