@@ -1,6 +1,7 @@
-"""What a solver tolerance (cg_rtol or h_tol) costs and changes on a whole run, beside the time error.
+"""What a solver setting (cg_rtol, h_tol, cg_initial_guess) costs and changes on a whole run, beside the time error.
 
-python scripts/speed/tolerance.py REFERENCE.nc DT_CHECK.nc VALUE [VALUE ...] [--key cg_rtol|h_tol] [--out DIR]
+python scripts/speed/tolerance.py REFERENCE.nc DT_CHECK.nc VALUE [VALUE ...] [--key cg_rtol|h_tol|cg_initial_guess]
+    [--out DIR]
 python scripts/speed/tolerance.py --tumour N VALUE [VALUE ...] [--key ...] [--out DIR]
 
 REFERENCE.nc is a finished run (e.g. the 1000 x 1000 reference of
@@ -9,8 +10,9 @@ same run at twice its dt (that study's dt check), whose change measures the
 time error. ``--tumour N`` makes both instead: the tumour scene on N x N (mu =
 10, M = 1, noise off, t = 30, dt = 0.002 and 0.004) with today's defaults. Each
 VALUE reruns REFERENCE's configuration with that ``--key`` (default cg_rtol,
-which also starts CG from the extrapolated guess; h_tol: the bound on the
-omitted part of H, which sets the support's radius), prints its CG iterations,
+which also starts CG from today's default guess; h_tol: the bound on the
+omitted part of H, which sets the support's radius; cg_initial_guess: a name,
+e.g. extrapolated three-step), prints its CG iterations,
 support and CPU time, and its change from REFERENCE in f (RMS, max) and in the
 cells (RMS) at t = 10 (or earlier, if the run ends before) and at the last
 time, beside the time error. Runs go to DIR (default: a temporary folder). Set
@@ -26,7 +28,7 @@ from pathlib import Path
 
 from angio_sweep.analysis.errors import run_errors
 from angio_sweep.bench.studies import _fine_config
-from angio_sweep.config.schema import RunConfig
+from angio_sweep.config.schema import RunConfig, SemiImplicitStepper
 from angio_sweep.model.simulate import run
 from angio_sweep.sweep import storage
 
@@ -67,13 +69,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", nargs="*", help="REFERENCE.nc DT_CHECK.nc (unless --tumour), then the values")
     parser.add_argument("--tumour", type=int, metavar="N", help="make the reference and dt check on N x N")
-    parser.add_argument("--key", choices=("cg_rtol", "h_tol"), default="cg_rtol")
+    parser.add_argument("--key", choices=("cg_rtol", "h_tol", "cg_initial_guess"), default="cg_rtol")
     parser.add_argument("--out", type=Path, help="where the runs go (default: a temporary folder)")
     args = parser.parse_intermixed_args()
     n_files = 0 if args.tumour else 2
     if len(args.files) <= n_files:
         parser.error("expected " + ("REFERENCE.nc DT_CHECK.nc and " if n_files else "") + "at least one value")
-    values = [float(v) for v in args.files[n_files:]]
+    values = [v if args.key == "cg_initial_guess" else float(v) for v in args.files[n_files:]]
     out = args.out or Path(tempfile.mkdtemp(prefix="tolerance-"))
     if args.tumour:
         reference, check = _made_pair(args.tumour, out)
@@ -89,9 +91,9 @@ def main() -> int:
     for value in values:
         config["stepper"][args.key] = value
         if args.key == "cg_rtol":
-            config["stepper"]["cg_initial_guess"] = "extrapolated"
-        ds, cpu = _timed_run(RunConfig.model_validate(config), out / f"{args.key}-{value:g}.nc")
-        _describe(f"{args.key} {value:g}", ds, cpu)
+            config["stepper"]["cg_initial_guess"] = SemiImplicitStepper().cg_initial_guess
+        ds, cpu = _timed_run(RunConfig.model_validate(config), out / f"{args.key}-{value}.nc")
+        _describe(f"{args.key} {value}", ds, cpu)
         _rows("change from the reference", ds, reference, times)
     return 0
 
