@@ -53,7 +53,7 @@ def test_support_margin_changes_a_run_only_within_the_cg_tolerance(monkeypatch):
         monkeypatch.setattr(cells_mod, "SUPPORT_MARGIN", margin)
         config = resolve_scene("tumour", grid={"shape": [96, 96]}, time={"t_end": 1.0},
                                params={"noise": 0.0, "mu": 10.0, "M": 1.0},
-                               stepper={"name": "semi-implicit", "explicit_safety": 0.0})
+                               stepper={"name": "semi-implicit", "explicit_safety": 0.0, "cg_rtol": 1e-10})
         ds = run(config)
         assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
         return ds
@@ -61,5 +61,8 @@ def test_support_margin_changes_a_run_only_within_the_cg_tolerance(monkeypatch):
     eager, lazy = once(0.0), once(0.3)
     # the same points with H > 0 are recorded; the solver works on a padded set
     np.testing.assert_array_equal(eager.n_support.values, lazy.n_support.values)
-    assert abs(eager.f.isel(time=-1) - lazy.f.isel(time=-1)).max() < 1e-9
-    assert abs(eager.position - lazy.position).max() < 1e-9
+    # The padding changes CG's start (its points keep zero increments, where a point that left the unpadded
+    # support keeps an old one), so the two runs differ by the CG tolerance: at rtol 1e-10 by 1.1e-13 in f and
+    # 4.1e-13 in the cells (measured; ~1e-9 at the default rtol 1e-6).
+    assert abs(eager.f.isel(time=-1) - lazy.f.isel(time=-1)).max() < 1e-11
+    assert abs(eager.position - lazy.position).max() < 1e-11
