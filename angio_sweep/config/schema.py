@@ -212,8 +212,8 @@ class SemiImplicitStepper(StrictModel):
         "where Jacobi takes ~210 (at rtol 1e-8); 'auto' uses multigrid on implicit sets of "
         "solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below (256^2, 512^2: there Jacobi-CG is the cheaper solve)"
     )
-    cg_initial_guess: Literal["previous", "extrapolated", "three-step"] = Field(
-        "three-step", description="CG's start, predicted from the last steps' increments: d^n ('previous'), "
+    cg_initial_guess: Literal["zero", "previous", "extrapolated", "three-step"] = Field(
+        "three-step", description="CG's start, predicted from the last steps' increments: 0 ('zero'), d^n ('previous'), "
         "2 d^n - d^{n-1} ('extrapolated', the default of 0.3.0-0.4.0), d^n + d^{n-1} - d^{n-2} ('three-step', the "
         "default since 0.5.0: also exact for a period-2 part, as of a cell bouncing on a reflecting wall; "
         "tumour scene, t = 30: 5.4 iterations a step at 1000^2 where 'extrapolated' takes 6.5, 12.9 at 512^2 for 27.1)"

@@ -178,6 +178,15 @@ def test_predicted_guess_gives_the_same_step(rng, preconditioner):
         assert results[name][0] <= results["previous"][0]
 
 
+def test_every_configurable_guess_is_a_predictor():
+    """The experiment file's ``cg_initial_guess`` values are exactly the solver's predictors."""
+    import typing
+
+    field = SemiImplicitStepper.model_fields["cg_initial_guess"]
+    assert set(typing.get_args(field.annotation)) == set(GUESS_DEPTH)
+    assert field.default in GUESS_DEPTH
+
+
 def test_history_keeps_every_increment_of_the_support(rng):
     """After a step the history holds f1 - f0 on the whole support, explicit points too, the older steps shifted down.
 
