@@ -198,8 +198,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     res.add_argument("--state-t", type=float, default=2.0, metavar="T",
                      help="time of the window's starting state when no --state is given (default 2)")
     res.add_argument("--resolved-full", action="store_true",
-                     help="also the whole 1000 x 1000 run to t = 30, with 0.2.0's and 0.3.0's stepper settings "
-                     "and with the current default (long: about 16 min on an idle 2-core machine)")
+                     help="also the whole 1000 x 1000 run to t = 30, with 0.2.0's, 0.3.0's and 0.4.0's stepper "
+                     "settings and with the current default (long: about 22 min on an idle 2-core machine)")
     res.add_argument("--resolved-threads", type=_thread_count, nargs="+", metavar="N",
                      help="with --resolved-full: run the current default once on each of these numba thread counts "
                      "(e.g. 1 2: one thread, then two, in one process; the releases' settings run on the last); "

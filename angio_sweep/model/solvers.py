@@ -18,7 +18,7 @@ from pde.solvers.base import SolverBase
 from ..config.schema import SemiImplicitStepper
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
-from .field_kernels import GUESS_DEPTH, NO_HISTORY, GuessHistory, pointwise_exact_step, semi_implicit_step, support_stencil
+from .field_kernels import GUESS_DEPTH, GuessHistory, pointwise_exact_step, semi_implicit_step, support_stencil
 from .multigrid import MultigridPreconditioner
 
 PRECONDITIONERS = ("auto", "jacobi", "multigrid")
@@ -186,8 +186,7 @@ class SemiImplicitSolver(_SupportSolverBase):
         pde = self.pde
         inv_dx2 = geometry.inv_dx2
         no_forcing = np.zeros((0, 0, 0))
-        depth = GUESS_DEPTH[self.initial_guess]
-        history = GuessHistory(depth, geometry.size) if depth else NO_HISTORY
+        history = GuessHistory(GUESS_DEPTH[self.initial_guess], geometry.size)  # depth 0 ("zero"): no planes
         mg = None
         if self.preconditioner != "jacobi":
             min_points = AUTO_MG_MIN_POINTS if self.preconditioner == "auto" else MultigridPreconditioner().min_points

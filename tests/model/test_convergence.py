@@ -84,13 +84,14 @@ def test_default_h_tol_is_negligible_beside_the_time_error(M):
 
 @pytest.mark.parametrize(("preconditioner", "explicit_safety"), [("jacobi", 0.5), ("multigrid", 0.0)])
 def test_default_cg_tolerance_is_negligible_beside_the_time_error(preconditioner, explicit_safety):
-    """The default ``cg_rtol`` and extrapolated start must leave the first-order scheme's answer unchanged.
+    """The default ``cg_rtol`` and initial guess must leave the first-order scheme's answer unchanged.
 
     The tumour scene coupled to the cells (128 x 128, dt = 0.002, to t = 2): the default solve's change
     from a solve at rtol 1e-12 must be 10^3 times below the time error (the change when dt is doubled),
     in f and in the cells (measured at 0.5.0: 2.5e-8 and 6.6e-7 of it with Jacobi, 5.8e-6 and 2.6e-5 with multigrid;
     at rtol 1e-5 the multigrid case's cells reach 4.8e-4, which is why the default stays 1e-6; with Jacobi, rtol 1e-2
-    fails). At 1000 x 1000 to t = 30 rtol 1e-5 moves f by 3.5e-7 against a time error of 6.5e-3 (README). ``explicit_safety = 0`` makes the implicit set large
+    fails). At 1000 x 1000 to t = 30 rtol 1e-5 moves f by 3.5e-7 against a time error of 6.5e-3 (README).
+    ``explicit_safety = 0`` makes the implicit set large
     enough for the multigrid V-cycle (at 128 x 128 the production split leaves under 1024 points).
     """
     import json
