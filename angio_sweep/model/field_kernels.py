@@ -42,14 +42,6 @@ from .multigrid import fine_prolongation
 
 
 @_jit
-def _coords(p, n1, n2):
-    k = p % n2
-    j = (p // n2) % n1
-    i = p // (n1 * n2)
-    return i, j, k
-
-
-@_jit
 def laplace_at(u, i, j, k, shape, inv_dx2):
     """Discrete Neumann Laplacian of 3-D ``u`` at (i, j, k)."""
     up = u[i, j, k]
@@ -70,9 +62,12 @@ def laplace_at(u, i, j, k, shape, inv_dx2):
 
 
 @_jit
-def bilaplace_diagonal_at(p, shape, inv_dx2):
-    """Diagonal entry of L @ L at ``p``: L_pp^2 + sum of squared off-diagonals."""
-    i, j, k = _coords(p, shape[1], shape[2])
+def bilaplace_diagonal_at(i, j, k, shape, inv_dx2):
+    """Diagonal entry of L @ L at (i, j, k): L_pp^2 + sum of squared off-diagonals.
+
+    Takes grid coordinates, not a flat index: the solves call it once per implicit
+    point a step, and decomposing a flat index costs three integer divisions.
+    """
     centre = 0.0
     off = 0.0
     idx = (i, j, k)
@@ -382,7 +377,7 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     threaded one; no prange loop writes across iterations.
     """
     nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = _system(
-        delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h, coef_l2, coef_id)
+        delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
     if bnorm2 == 0.0:
         return 0
     x = np.zeros(n_implicit)
@@ -428,12 +423,11 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
 
 
 @_jit
-def bilaplace_abs_rowsum_at(p, shape, inv_dx2):
-    """sum_r |L_pr| sum_q |L_rq| at ``p``: a bound of the absolute row sum of L @ L (for Gershgorin).
+def bilaplace_abs_rowsum_at(i, j, k, shape, inv_dx2):
+    """sum_r |L_pr| sum_q |L_rq| at p = (i, j, k): a bound of the absolute row sum of L @ L (for Gershgorin).
 
     sum_q |L_rq| = 2 |L_rr|, and |L_rr| is the sum of the weights of r's neighbours.
     """
-    i, j, k = _coords(p, shape[1], shape[2])
     idx = (i, j, k)
     lpp = 0.0
     for a in range(3):
@@ -636,7 +630,7 @@ def _vcycle_source(r, z, hier, fine, p0_idx, p0_val, work):
 
 
 @nb.njit(inline="always")
-def _system(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h, coef_l2, coef_id):
+def _system(delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id):
     """Local numbering, right-hand side (known explicit increments moved over), diagonal parts, |rhs|^2."""
     nbl, n_local, compact = _local_numbering(implicit, n_implicit, n_halo, nb)
     lapc = np.empty(n_halo)
@@ -652,7 +646,8 @@ def _system(delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2,
         rhs[t] = b[m] - coef_l2 * _compact_laplace(lapc, nb, inv_dx2, m)
         bnorm2 += rhs[t] * rhs[t]
         diag_id[t] = inv_h[m] + coef_id
-        inv_diag[t] = 1.0 / (diag_id[t] + coef_l2 * bilaplace_diagonal_at(support[m], shape, inv_dx2))
+        bl_diag = bilaplace_diagonal_at(coords[m, 0], coords[m, 1], coords[m, 2], shape, inv_dx2)
+        inv_diag[t] = 1.0 / (diag_id[t] + coef_l2 * bl_diag)
     return nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2
 
 
@@ -692,7 +687,7 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
     Returns (iterations or -1, points of the implicit set without a level-1 parent in ``hier``).
     """
     nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = _system(
-        delta, b, implicit, n_implicit, support, n_halo, nb, shape, inv_dx2, inv_h, coef_l2, coef_id)
+        delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
     # fine-level prolongation from the (possibly older) level 1, and a Gershgorin bound of D^{-1} A
     p0_idx = np.empty((n_implicit, 8), np.int64)
     p0_val = np.empty((n_implicit, 8))
@@ -707,7 +702,8 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
         if not has:
             orphans += 1
         m = implicit[t]
-        g = (diag_id[t] + coef_l2 * bilaplace_abs_rowsum_at(support[m], shape, inv_dx2)) * inv_diag[t]
+        rowsum = bilaplace_abs_rowsum_at(coords[m, 0], coords[m, 1], coords[m, 2], shape, inv_dx2)
+        g = (diag_id[t] + coef_l2 * rowsum) * inv_diag[t]
         lam0 = max(lam0, g)
     if bnorm2 == 0.0:
         return 0, orphans

@@ -95,7 +95,7 @@ def main(argv):
                                                                          history.planes[history.order[0]])
         t4 = T(); acc["add_increment+history"] += t4 - t3
         # the solve's parts, again, on their own
-        s = fk._system(delta, b, implicit, n_implicit, c.support, c.n_halo, c.nb, g.shape, g.inv_dx2, inv_h,
+        s = fk._system(delta, b, implicit, n_implicit, c.n_halo, c.nb, c.coords, g.shape, g.inv_dx2, inv_h,
                        dt * M * D, dt * mu)
         t5 = T(); acc["  system"] += t5 - t4
         nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = s

@@ -212,7 +212,7 @@ def test_history_keeps_every_increment_of_the_support(rng):
 def _vcycle_columns(hier, delta, b, implicit, n_implicit, support, n_halo, nbr, coords, shape, inv_dx2, inv_h,
                     coef_l2, coef_id, lam0):
     nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = fk._system(
-        delta, b, implicit, n_implicit, support, n_halo, nbr, shape, inv_dx2, inv_h, coef_l2, coef_id)
+        delta, b, implicit, n_implicit, n_halo, nbr, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
     p0_idx = np.empty((n_implicit, 8), np.int64)
     p0_val = np.empty((n_implicit, 8))
     fk.fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
