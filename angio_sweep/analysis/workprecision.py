@@ -437,9 +437,14 @@ def evidence_text(ev: dict, short: bool = False) -> str:
     lines = [f"{ev['measure']} at t = {ev['time']:g}:",
              f"  total error: reference at 2 dt_ref changes it by {dt}",
              f"  total error: in space, {_space_text(ev)}"]
+    unchecked = [grid for grid, g in ev["grids"].items() if not np.isfinite(g["dt_change"])]
     for grid, g in ev["grids"].items():
-        lines.append(f"  time error on {grid}: same-grid reference at 2 dt_ref changes it by "
-                     f"{_dt_verdict(g['dt_change'], g['min_time'])}")
+        if grid not in unchecked:
+            lines.append(f"  time error on {grid}: same-grid reference at 2 dt_ref changes it by "
+                         f"{_dt_verdict(g['dt_change'], g['min_time'])}")
+    if unchecked:  # one line for all of them: a study without dt checks would otherwise repeat it per grid
+        lines.append(f"  time error on {', '.join(unchecked)}: same-grid reference at 2 dt_ref changes it by "
+                     f"{_dt_verdict(np.nan, np.nan)}")
     return "\n".join(lines)
 
 

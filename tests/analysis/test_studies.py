@@ -32,6 +32,7 @@ from angio_sweep.sweep.backends import BudgetExceeded, RunClock
 from angio_sweep.analysis.stability import outcome, read_table as read_stability
 from angio_sweep.analysis.workprecision import (
     FORMAT,
+    evidence_text,
     fit_order,
     pareto_front,
     read_table,
@@ -492,6 +493,20 @@ def _synthetic_table(extra=()):
         attrs={"format": FORMAT, "scene": "tumour", "reference_points": 256**2, "reference": "synthetic",
                "noise": "noise off"})
     return table
+
+
+def test_evidence_names_the_grids_without_a_dt_check_once():
+    """A study without per-grid dt checks says so in one line, not once per grid; checked grids keep their own."""
+    ev = {"measure": "field_l2", "time": 10.0, "dt_change": 1e-4, "min_total": 1e-3, "grid_change": np.nan,
+          "grids": {"128x128": {"dt_change": np.nan, "min_time": np.nan},
+                    "256x256": {"dt_change": 2e-4, "min_time": 1e-2},
+                    "512x512": {"dt_change": np.nan, "min_time": np.nan}}}
+    lines = evidence_text(ev).splitlines()
+    unchecked = [line for line in lines if "no completed dt-check run" in line]
+    assert unchecked == ["  time error on 128x128, 512x512: same-grid reference at 2 dt_ref changes it by n/a: no "
+                         "completed dt-check run (check_time / check_each_grid = false, or it failed)"]
+    assert "  time error on 256x256: same-grid reference at 2 dt_ref changes it by 0.0002 = 0.02 x the smallest "\
+           "charted error 0.01: converged" in lines
 
 
 def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, capsys):
