@@ -206,7 +206,10 @@ class GuessHistory:
 
     def __init__(self, depth: int, size: int):
         self.planes = np.zeros((depth, size if depth else 0))
-        self.order = np.arange(depth, dtype=np.int64)
+        # the depth orders the ring passes through, made once: rotate() runs every step
+        self._orders = [np.roll(np.arange(depth, dtype=np.int64), k) for k in range(max(depth, 1))]
+        self._turn = 0
+        self.order = self._orders[0]
 
     @property
     def depth(self) -> int:
@@ -214,7 +217,8 @@ class GuessHistory:
 
     def rotate(self) -> None:
         """The oldest plane becomes the newest (to be written by this step)."""
-        self.order = np.roll(self.order, 1)
+        self._turn = (self._turn + 1) % len(self._orders)
+        self.order = self._orders[self._turn]
 
 
 NO_HISTORY = GuessHistory(0, 0)

@@ -4,8 +4,9 @@ python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--t
     [--h-tol TOL]
 
 Phases are timed by calling the kernels semi_implicit_step calls, in its order; the
-solve's set-up (_system, fine prolongation) and one V-cycle are timed again on
-their own to split the solve. Per step, in ms: CPU time (time.process_time) for the
+solve is timed again without its iterations (infinite tolerance: the set-up, the
+start from the guess and its residual), and its set-up parts (_system, fine
+prolongation), one V-cycle and one matrix-vector product on their own, to split it. Per step, in ms: CPU time (time.process_time) for the
 serial kernels; wall time with --threaded, which calls the threaded copies (H, the
 explicit part and CG; the set-up parts timed on their own stay serial).
 """
@@ -48,7 +49,7 @@ def main(argv):
     he = solver.info["h_explicit"]
     E = np.zeros((0, 0, 0))
     acc = dict.fromkeys(["cells.step", "update_h", "explicit_part", "mg_hierarchy",
-                         "solve(total)", "  system", "  fine_prolong", "  1 V-cycle", "  1 matvec", "add_increment+history"], 0.0)
+                         "solve(total)", "  set-up (0 its)", "  system", "  fine_prolong", "  1 V-cycle", "  1 matvec", "add_increment+history"], 0.0)
     its_total = 0
     pre = step.__closure__  # noqa: F841 (the solver's own step is bypassed: its pieces are called below)
     mgp = None
@@ -94,7 +95,16 @@ def main(argv):
         (fk._store_history_threaded if threaded else fk._store_history)(delta, c.support, c.n_support,
                                                                          history.planes[history.order[0]])
         t4 = T(); acc["add_increment+history"] += t4 - t3
-        # the solve's parts, again, on their own
+        # the solve's parts, again, on their own; first all of it but the iterations (tolerance infinite)
+        scratch = delta.copy()
+        set_up_args = (scratch, *args[1:13], np.inf, *args[14:])
+        t4 = T()
+        if hier is None:
+            (fk._solve_implicit_threaded if threaded else fk._solve_implicit)(*set_up_args)
+        else:
+            (fk._solve_implicit_mg_threaded if threaded else fk._solve_implicit_mg)(*set_up_args, hier)
+        t4b = T(); acc["  set-up (0 its)"] += t4b - t4
+        t4 = t4b
         s = fk._system(delta, b, implicit, n_implicit, c.n_halo, c.nb, c.coords, g.shape, g.inv_dx2, inv_h,
                        dt * M * D, dt * mu)
         t5 = T(); acc["  system"] += t5 - t4
