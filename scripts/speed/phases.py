@@ -6,8 +6,8 @@ python scripts/speed/phases.py N STATE.npz|none STEPS [--warm T] [--jacobi] [--t
 Phases are timed by calling the kernels semi_implicit_step calls, in its order; the
 solve is timed again without its iterations (infinite tolerance: the set-up, the
 start from the guess and its residual), and its set-up parts (_system, fine
-prolongation), one V-cycle and one matrix-vector product on their own, to split it. Per step, in ms: CPU time (time.process_time) for the
-serial kernels; wall time with --threaded, which calls the threaded copies (H, the
+prolongation), one V-cycle and one matrix-vector product on their own, to split
+it. Per step, in ms: CPU time (time.process_time) for the serial kernels; wall time with --threaded, which calls the threaded copies (H, the
 explicit part and CG; the set-up parts timed on their own stay serial).
 """
 from __future__ import annotations
