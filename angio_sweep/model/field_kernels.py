@@ -209,7 +209,11 @@ class GuessHistory:
         # the depth orders the ring passes through, made once: rotate() runs every step
         self._orders = [np.roll(np.arange(depth, dtype=np.int64), k) for k in range(max(depth, 1))]
         self._turn = 0
-        self.order = self._orders[0]
+
+    @property
+    def order(self) -> np.ndarray:
+        """Plane indices, newest step first."""
+        return self._orders[self._turn]
 
     @property
     def depth(self) -> int:
@@ -218,7 +222,6 @@ class GuessHistory:
     def rotate(self) -> None:
         """The oldest plane becomes the newest (to be written by this step)."""
         self._turn = (self._turn + 1) % len(self._orders)
-        self.order = self._orders[self._turn]
 
 
 NO_HISTORY = GuessHistory(0, 0)

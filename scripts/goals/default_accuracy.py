@@ -1,6 +1,6 @@
 """How far each grid and dt is from the default-accuracy goal: error against cost, with the goal drawn in.
 
-python scripts/goals/default_accuracy.py [--mu10 DIR] [--mu100 DIR] [--out FIG.png]
+python scripts/goals/default_accuracy.py [--mu10 DIR] [--mu100 DIR] [--out PNG]
 
 DIR is the results folder of experiments/wp-resolved-tumour.toml (mu = 10,
 default results/wp-resolved-tumour) and of wp-resolved-tumour-mu100.toml
@@ -60,8 +60,8 @@ def _run_cost(table, rows):
     return value_at(table, "compute_time", rows, float(table["time"].values[-1]))
 
 
-def _order_and_cost(table, measure, t, goal):
-    """(order in dx, N that meets goal, its cost) from the two finest grids at the finest dt; NaN if none fits.
+def _extrapolate(table, measure, t, goal):
+    """(dt, order in dx, N that meets goal, its cost) from the two finest grids at the finest dt, or None.
 
     Their errors are against the reference, C (dx^p - dx_ref^p): p from their ratio
     (``reference_relative_order``), then the true error C dx^p is set to the goal. The
@@ -72,18 +72,30 @@ def _order_and_cost(table, measure, t, goal):
     rows = [r for r in methods if math.isclose(table["dt"].values[r], finest_dt)]
     rows = sorted(rows, key=lambda r: table["points"].values[r])[-2:]
     if len(rows) < 2:
-        return (np.nan,) * 3
+        return None
     e = _errors(table, measure, rows, t)
     c = _run_cost(table, rows)
     n = np.sqrt(table["points"].values[rows].astype(float))
     n_ref = math.sqrt(float(table.attrs["reference_points"]))
     order = reference_relative_order(n_ref / n[0], n_ref / n[1], e[0] / e[1]) if e[1] > 0 else np.nan
     if not np.isfinite(order):
-        return (np.nan,) * 3
+        return None
     scale = e[1] / ((1.0 / n[1]) ** order - (1.0 / n_ref) ** order)  # C, with dx in units of the domain / N
     n_goal = (scale / goal) ** (1.0 / order)
     growth = math.log(c[1] / c[0]) / math.log(n[1] / n[0])
-    return order, n_goal, c[1] * (n_goal / n[1]) ** growth
+    return finest_dt, order, n_goal, c[1] * (n_goal / n[1]) ** growth
+
+
+def assess(table, measure, t, goal) -> dict:
+    """One goal at one time: the runs' errors and costs, the reference's own error, which runs meet it
+    (error plus that own error), and the extrapolation where none does (else None)."""
+    rows = _method_rows(table)
+    own, _ = reference_error(table, measure, t)
+    own = abs(own) if np.isfinite(own) else 0.0
+    err = _errors(table, measure, rows, t)
+    meets = np.flatnonzero(err + own <= goal)
+    return {"rows": rows, "own": own, "err": err, "cost": _run_cost(table, rows), "meets": meets,
+            "extrapolated": None if meets.size else _extrapolate(table, measure, t, goal)}
 
 
 def _measure(table, measure):
@@ -95,17 +107,13 @@ def _label(table, r):
 
 
 def report(case: str, table) -> list[tuple]:
-    """Print the case's lines; return the panels to draw: (case, t, measure, goal, own error)."""
+    """Print the case's lines; return the panels to draw: (case, t, measure, goal, assessment)."""
     panels = []
-    rows = _method_rows(table)
     print(f"\n{case} ({table.attrs['study']}), goal per run <= {COST_GOAL:g} s:")
     for t in TIMES:
         for measure, goal in GOALS[case].items():
-            own, _ = reference_error(table, measure, t)
-            own = abs(own) if np.isfinite(own) else 0.0
-            err = _errors(table, measure, rows, t)
-            cost = _run_cost(table, rows)
-            meets = np.flatnonzero(err + own <= goal)
+            a = assess(table, measure, t, goal)
+            rows, own, err, cost, meets = a["rows"], a["own"], a["err"], a["cost"], a["meets"]
             line = f"  t = {t:g}, {_measure(table, measure)} <= {goal:g} (reference's own error {own:.2g}"
             line += ", above the goal: not checkable here)" if own >= goal else ")"
             print(line)
@@ -119,19 +127,16 @@ def report(case: str, table) -> list[tuple]:
                 near = within[np.argmin(err[within])]
                 print(f"    nearest within {COST_GOAL:g} s: {_label(table, rows[near])}, {err[near]:.2g} "
                       f"({err[near] / goal:.2g} x the goal), {cost[near]:.3g} s")
-            order, n_goal, c_goal = _order_and_cost(table, measure, t, goal)
-            if np.isfinite(n_goal) and not meets.size:  # only where no measured run answers it
-                print(f"    EXTRAPOLATED at dt {float(table['dt'].values[rows].min()):g}: order {order:.2g} in dx -> "
-                      f"about {n_goal:.0f}² meets it, at about {c_goal:.2g} s "
-                      f"({c_goal / COST_GOAL:.2g} x the cost goal)")
-            panels.append((case, t, measure, goal, own))
+            if a["extrapolated"] is not None:
+                dt, order, n_goal, c_goal = a["extrapolated"]
+                print(f"    EXTRAPOLATED at dt {dt:g}: order {order:.2g} in dx -> about {n_goal:.0f}² meets it, "
+                      f"at about {c_goal:.2g} s ({c_goal / COST_GOAL:.2g} x the cost goal)")
+            panels.append((case, t, measure, goal, a))
     return panels
 
 
-def _panel(ax, table, t, measure, goal, own):
-    rows = _method_rows(table)
-    err = _errors(table, measure, rows, t)
-    cost = _run_cost(table, rows)
+def _panel(ax, table, t, measure, goal, a):
+    rows, own, err, cost = a["rows"], a["own"], a["err"], a["cost"]
     ok = np.isfinite(err) & np.isfinite(cost) & (err > 0)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -145,12 +150,11 @@ def _panel(ax, table, t, measure, goal, own):
             ax.plot(cost[k], err[k], DT_MARKERS.get(float(table["dt"].values[rows[k]]), "o"), color=colour, ms=5)
         ax.annotate(f"{grid.split('x')[0]}²", (cost[mine[0]], err[mine[0]]), textcoords="offset points",
                     xytext=(-4, 5), fontsize=7, color=colour, ha="right")
-    order, n_goal, c_goal = _order_and_cost(table, measure, t, goal)
-    if np.any(err[ok] + own <= goal):  # a measured run meets it: no extrapolation drawn
-        c_goal = n_goal = np.nan
     lo_x = 0.5 * cost[ok].min()
-    hi_x = 2.0 * max(cost[ok].max(), COST_GOAL, c_goal if np.isfinite(c_goal) else 0.0)
-    if np.isfinite(c_goal):
+    hi_x = 2.0 * max(cost[ok].max(), COST_GOAL)
+    if a["extrapolated"] is not None:
+        _, _, n_goal, c_goal = a["extrapolated"]
+        hi_x = max(hi_x, 2.0 * c_goal)
         ax.plot(c_goal, goal, "*", mfc="none", color="k", ms=9)
         ax.annotate(f"~{n_goal:.0f}² (extrapolated)", (c_goal, goal), textcoords="offset points", xytext=(-4, -10),
                     fontsize=6, ha="right")
@@ -191,11 +195,11 @@ def figure(panels, tables) -> Figure:
                  "and dt (tumour scene, M = 1, noise off)", fontsize=10)
     axes = fig.subplots(n_rows, cols, squeeze=False)
     k_row = {}
-    for case, t, measure, goal, own in panels:
+    for case, t, measure, goal, a in panels:
         row = list(tables).index(case) * len(TIMES) + TIMES.index(t)
         col = k_row.get(row, 0)
         k_row[row] = col + 1
-        _panel(axes[row, col], tables[case], t, measure, goal, own)
+        _panel(axes[row, col], tables[case], t, measure, goal, a)
         axes[row, col].set_ylabel(f"{case}: error", fontsize=7)
     _legend(axes[0, 0])
     for row in range(n_rows):
