@@ -31,6 +31,17 @@ DEFAULT_H_TOL = 1e-8
 def h_tol_of(stepper) -> float:
     """The cut-off of H a stepper runs with (py-pde's solvers have no h_tol of their own: the default)."""
     return getattr(stepper, "h_tol", DEFAULT_H_TOL)
+
+
+SPACE_ORDER_TEXT = (
+    "order of the field's Laplacian and of how the cells sense f and grad f: 2 (the 5-point Laplacian, "
+    "multilinear interpolation of central differences) or 4 ((-1, 16, -30, 16, -1) / 12 dx^2 per axis, "
+    "cubic interpolation of fourth-order differences); both with mirror ghosts at the walls"
+)
+
+
+def space_order_field():
+    return Field(2, description=SPACE_ORDER_TEXT)
 SEED_RANGE_TEXT = "an integer with 0 <= seed < 2**63 = 9223372036854775808 (results store it as a 64-bit integer)"
 
 
@@ -220,6 +231,7 @@ class SemiImplicitStepper(StrictModel):
     )
     mg_rebuild_every: int = Field(100, ge=1, description="multigrid: steps between rebuilds of the coarse levels")
     mg_degree: int = Field(1, ge=1, le=8, description="multigrid: degree of the Chebyshev smoother")
+    space_order: Literal[2, 4] = space_order_field()
 
 
 class PointwiseStepper(StrictModel):
@@ -227,6 +239,10 @@ class PointwiseStepper(StrictModel):
 
     name: Literal["pointwise-exact"] = "pointwise-exact"
     h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
+    space_order: Literal[2, 4] = Field(2, description="order of how the cells sense f and grad f (the pointwise "
+                                                      "update has no Laplacian): 2 (multilinear interpolation of "
+                                                      "central differences) or 4 (cubic interpolation of "
+                                                      "fourth-order differences)")
 
 
 PYPDE_SOLVERS = ("euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy")
@@ -250,6 +266,7 @@ class PyPdeStepper(StrictModel):
         1e-4, gt=0, description="implicit, crank-nicolson: the iteration stops when one iteration changes the state "
                                 "(f and H, every grid point) by less than this, RMS (py-pde's default)"
     )
+    space_order: Literal[2, 4] = space_order_field()
 
     @model_validator(mode="after")
     def _fixed_point_options(self):
@@ -329,7 +346,7 @@ _REAL_AXIS_EXTENT = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0,
                      "crank-nicolson": 2.0}
 
 
-def field_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
+def field_dt_limit(solver: str, spacing, D: float, M: float, mu: float, order: int = 2) -> float:
     """Largest field dt at H = 1 for a py-pde solver of LIMITED_SOLVERS (inf when nothing limits it).
 
     Explicit solvers are stable below it; the fixed-point iteration of
@@ -338,19 +355,20 @@ def field_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float
     given dt, H dt (M D rho^2 + 2 M rho + mu) <= 2, so ``dt * limit`` is the
     largest dt at H = 1 whatever dt is passed; other schemes scale it by their
     extent on the negative real axis (``_REAL_AXIS_EXTENT``). H exceeds 1
-    only where cells overlap, so this is a necessary condition, not a sufficient one.
+    only where cells overlap, so this is a necessary condition, not a sufficient one. ``order``: the
+    Laplacian's (a fourth-order one has a spectral radius 4/3 larger, so a limit (3/4)^2 as large).
     """
     from ..model.solvers import explicit_h_limit  # deferred: it imports py-pde, which validation rarely needs
 
-    euler = explicit_h_limit(spacing, 1.0, D, M, mu)
+    euler = explicit_h_limit(spacing, 1.0, D, M, mu, order=order)
     return float(euler) * _REAL_AXIS_EXTENT[solver] / 2.0
 
 
-def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
+def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float, order: int = 2) -> float:
     """``field_dt_limit`` of an explicit solver (EXPLICIT_SOLVERS): its stability limit at H = 1."""
     if solver not in EXPLICIT_SOLVERS:
         raise ValueError(f"expected an explicit solver ({', '.join(EXPLICIT_SOLVERS)}), got {solver!r}")
-    return field_dt_limit(solver, spacing, D, M, mu)
+    return field_dt_limit(solver, spacing, D, M, mu, order)
 
 
 class RunConfig(StrictModel):
@@ -396,7 +414,7 @@ class RunConfig(StrictModel):
                 exact = reductions.get("ode_exact", True) if isinstance(reductions, dict) else True
                 stepper["name"] = "pointwise-exact" if m == 0 and exact is True else "semi-implicit"
                 if stepper["name"] == "pointwise-exact":
-                    stepper = {k: v for k, v in stepper.items() if k in ("name", "h_tol")}
+                    stepper = {k: v for k, v in stepper.items() if k in ("name", "h_tol", "space_order")}
                 data = {**data, "stepper": stepper}
         return data
 
@@ -457,7 +475,8 @@ class RunConfig(StrictModel):
         if (not isinstance(stepper, PyPdeStepper) or stepper.solver not in EXPLICIT_SOLVERS or stepper.adaptive
                 or stepper.allow_unstable):
             return []
-        dt_max = explicit_dt_limit(stepper.solver, self.grid.spacing, self.params.D, self.params.M, self.params.mu)
+        dt_max = explicit_dt_limit(stepper.solver, self.grid.spacing, self.params.D, self.params.M, self.params.mu,
+                                   stepper.space_order)
         field_dt = self.time.dt / stepper.substeps
         if field_dt <= dt_max:
             return []

@@ -19,6 +19,19 @@ independently:
 
 So f is exact for multilinear f (1, x, y, xy, ...) and grad f is exact for
 quadratics, wherever the stencil touches no wall node.
+
+With the fourth-order field (``space_order = 4``) the cells read it at fourth order:
+
+- the field is continued evenly across each wall (the mirror ghosts of its Neumann
+  condition: f[-1 - g] = f[g]), here by numpy's ``symmetric`` padding, four layers;
+- grad f at a node is the fourth-order central difference
+  ``(f[i-2] - 8 f[i-1] + 8 f[i+1] - f[i+2]) / (12 dx)`` of the continued field (at
+  ghost nodes too, where it is the interior value with its sign flipped along that axis);
+- f and grad f at a point are the tensor-product cubic (4-point Lagrange)
+  interpolants of those nodal values, on the nodes around the point; a point
+  beyond a wall is held at the wall.
+
+So f and grad f are exact for tensor cubics away from the walls.
 """
 
 from __future__ import annotations
@@ -104,11 +117,53 @@ def interpolate(f, lo, dx, points):
     return value, grad
 
 
-def velocity(x, q, f, lo, dx, prm):
-    """dx/dt of eq. 2.1 for all cells: phi(f) (qhat + sum_j g1(r_ij) e_ij) - a2 grad f."""
+def _lagrange_cubic(t):
+    """Weights of the nodes -1, 0, 1, 2 at t (P,), as (P, 4)."""
+    nodes = np.array([-1.0, 0.0, 1.0, 2.0])
+    w = np.ones((t.size, 4))
+    for a in range(4):
+        for b in range(4):
+            if a != b:
+                w[:, a] *= (t - nodes[b]) / (nodes[a] - nodes[b])
+    return w
+
+
+def interpolate4(f, lo, dx, points):
+    """f and grad f at ``points`` (P, d) at fourth order (see the module docstring)."""
+    f = np.asarray(f, float)
+    x = np.atleast_2d(np.asarray(points, float))
+    p, d = x.shape
+    assert f.ndim == d
+    lo = np.asarray(lo, float)[:d]
+    dx = np.asarray(dx, float)[:d]
+    pad = 4
+    g = np.pad(f, pad, mode="symmetric")
+    grads = []
+    for a in range(d):
+        up1, dn1 = np.roll(g, -1, axis=a), np.roll(g, 1, axis=a)
+        up2, dn2 = np.roll(g, -2, axis=a), np.roll(g, 2, axis=a)
+        # wrapped-around values are wrong only within 2 of the padded array's ends, which no node below reads
+        grads.append((dn2 - 8 * dn1 + 8 * up1 - up2) / (12.0 * dx[a]))
+    shape = np.array(f.shape)
+    s = np.clip((x - lo) / dx - 0.5, -0.5, shape - 0.5)
+    base = np.floor(s).astype(int) - 1 + pad  # padded index of node -1
+    weights = [_lagrange_cubic(s[:, a] - np.floor(s[:, a])) for a in range(d)]
+    value = np.zeros(p)
+    grad = np.zeros((p, d))
+    for corner in itertools.product(range(4), repeat=d):
+        w = np.prod([weights[a][:, corner[a]] for a in range(d)], axis=0)
+        idx = tuple(base[:, a] + corner[a] for a in range(d))
+        value += w * g[idx]
+        for a in range(d):
+            grad[:, a] += w * grads[a][idx]
+    return value, grad
+
+
+def velocity(x, q, f, lo, dx, prm, order=2):
+    """dx/dt of eq. 2.1 for all cells: phi(f) (qhat + sum_j g1(r_ij) e_ij) - a2 grad f (f sensed at ``order``)."""
     x = np.asarray(x, float)
     q = np.asarray(q, float)
-    f_at, grad_f = interpolate(f, lo, dx, x)
+    f_at, grad_f = (interpolate if order == 2 else interpolate4)(f, lo, dx, x)
     phi = prm["a1"] * np.exp(-4.0 * f_at)
     qn = np.linalg.norm(q, axis=1)
     qhat = np.divide(q, qn[:, None], out=np.zeros_like(q), where=qn[:, None] > 0)
@@ -135,7 +190,7 @@ def walls(x, dom_lo, dom_hi, boundary):
     return np.clip(x, lo, hi)
 
 
-def step(x, q, zeta, xi, f, lo, dx, dom_lo, dom_hi, prm, vegf_kind, vprm, boundary, dt, decay, scale):
+def step(x, q, zeta, xi, f, lo, dx, dom_lo, dom_hi, prm, vegf_kind, vprm, boundary, dt, decay, scale, order=2):
     """One step of eqs 3.1-3.3 (docs/model.md, section 2); returns (x, q, zeta, velocity) at n+1 (velocity at n).
 
     1. x^{n+1} = walls(x^n + dt v(x^n, q^n, f^n))
@@ -147,7 +202,7 @@ def step(x, q, zeta, xi, f, lo, dx, dom_lo, dom_hi, prm, vegf_kind, vprm, bounda
     """
     x = np.asarray(x, float)
     q = np.asarray(q, float)
-    v = velocity(x, q, f, lo, dx, prm)
+    v = velocity(x, q, f, lo, dx, prm, order)
     x_new = walls(x + dt * v, dom_lo, dom_hi, boundary)
     zeta_new = decay * np.asarray(zeta, float) + scale * np.asarray(xi, float)
     _, grad_c = vegf(x, vegf_kind, vprm)

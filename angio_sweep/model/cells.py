@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import interaction_radii
-from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
-from .field_kernels import support_stencil
+from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity, step_arrays
+from .stencil import stencil_width, support_stencil
 from .kernel_h import count_positive, refresh_h, update_h
 
 STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
@@ -123,7 +123,7 @@ class CellSystem:
     def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
                  boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True,
                  h_cutoff: bool = True, whole_grid: bool = False, support_margin: float | None = None,
-                 threaded: bool = True):
+                 threaded: bool = True, space_order: int = 2):
         """``stencil = False`` skips the neighbour layers and stencil of the support,
         which only the semi-implicit solver needs (M = 0 has no spatial coupling).
         ``h_cutoff = False`` sums H over the whole grid (no cut-off radius);
@@ -132,7 +132,9 @@ class CellSystem:
         reductions cost in accuracy. ``support_margin`` pads the support so that it
         and its stencil are rebuilt only when a cell has moved that far (0: every
         step, the original path); H itself is recomputed every step either way.
-        ``threaded`` recomputes H on numba's threads on large supports (the serial H to a few ulps)."""
+        ``threaded`` recomputes H on numba's threads on large supports (the serial H to a few ulps).
+        ``space_order`` (2 or 4) is the field's: the support's stencil reaches that far, and the
+        cells sense f and grad f at that order (``cell_kernels.sense_field``)."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
@@ -167,12 +169,17 @@ class CellSystem:
         self.ring = np.zeros(n, np.int64)
         self.n_ring = 0
         self.n_halo = 0
-        self.nb = np.zeros((n, 6), np.int64)
+        self.space_order = int(space_order)
+        self.nb = np.zeros((n, stencil_width(self.space_order)), np.int64)
         self.coords = np.zeros((n, 3), np.int64)
         self._local = np.zeros(n, np.int64)
         self._stamp = np.zeros(n, np.int64)
         self._mark = 0
         self.steps = 0
+        # cell_step's fixed inputs, packed once (cell_kernels.step_arrays)
+        self._geom, self._codes, self._step_prm = step_arrays(
+            geometry.shape, geometry.lo, geometry.dx, self.dom_lo, self.dom_hi, self.prm, self.vegf_kind,
+            self.boundary, self.dt, noise.decay, noise.scale, self.space_order)
 
     @property
     def n_cells(self) -> int:
@@ -181,10 +188,8 @@ class CellSystem:
     def step(self, f3: np.ndarray) -> None:
         """x, q, zeta from step n to n+1, using f^n (eqs 3.1, 3.2, 3.5)."""
         xi = self.noise.draw()
-        g = self.geometry
-        cell_step(self.x, self.q, self.zeta, xi, f3, g.shape, g.lo, g.dx, self.dom_lo, self.dom_hi,
-                  self.prm, self.vegf_kind, self.vegf_prm, self.boundary, self.dt, self.noise.decay,
-                  self.noise.scale, self.velocity)
+        cell_step(self.x, self.q, self.zeta, xi, self.velocity, f3, self._geom, self._codes, self._step_prm,
+                  self.vegf_prm)
         self.steps += 1
 
     def _use_whole_grid(self) -> None:
@@ -198,7 +203,7 @@ class CellSystem:
         """dx/dt of eq. 2.1 at the current x, q and the given f (for snapshots)."""
         g = self.geometry
         out = np.empty_like(self.x)
-        cell_velocity(self.x, self.q, f3, g.shape, g.lo, g.dx, self.prm, out)
+        cell_velocity(self.x, self.q, f3, g.shape, g.lo, g.dx, self.prm, out, self.space_order)
         return out
 
     def update_h(self, h3: np.ndarray) -> None:

@@ -187,7 +187,8 @@ class CellTracker(TrackerBase):
             raise SimulationFailed(f"{what} at grid point {point}", n, n * self.cells.dt)
 
     def _record_field(self, state, f3, n):
-        summary = field_summary(f3, self.cells.geometry.shape, self._inv_dx2, self.D, self._volume)
+        summary = field_summary(f3, self.cells.geometry.shape, self._inv_dx2, self.D, self._volume,
+                                self.cells.space_order)
         energy = summary[1]
         if self.energy_limit is None:
             self.energy_limit = self.checks.energy_growth * max(abs(energy), 1.0)

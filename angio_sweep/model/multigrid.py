@@ -45,7 +45,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 import scipy.sparse as sp
-from numba import prange
+
+from .stencil import STENCIL_SLOTS, bilaplace_coo
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 
@@ -88,55 +89,6 @@ class Hierarchy(NamedTuple):
 
 
 # --- set-up helpers (compiled) -----------------------------------------------------------
-
-
-@_jit
-def _laplace_row(p, i, j, k, shape, strides, inv_dx2, nbr, wgt):
-    """Row p = (i, j, k) of the Neumann Laplacian L: its columns into ``nbr``, weights into ``wgt``; the count."""
-    c = 0
-    diag = 0.0
-    idx = (i, j, k)
-    for a in range(3):
-        for side in range(2):
-            if (side == 0 and idx[a] > 0) or (side == 1 and idx[a] < shape[a] - 1):
-                nbr[c] = p - strides[a] if side == 0 else p + strides[a]
-                wgt[c] = inv_dx2[a]
-                diag -= inv_dx2[a]
-                c += 1
-    nbr[c] = p
-    wgt[c] = diag
-    return c + 1
-
-
-@_jit
-def bilaplace_coo(coords, n, shape, inv_dx2, index_of, rows, cols, vals):
-    """COO entries of (L^2)_UU for the points coords[:n] (``index_of``: flat index -> local or -1).
-
-    (L^2)_pq = sum_r L_pr L_rq over every grid point r (also off U), with the
-    Neumann Laplacian L. Returns the number of entries written (duplicates summed by scipy).
-    """
-    n1, n2 = shape[1], shape[2]
-    strides = (n1 * n2, n2, 1)
-    count = 0
-    nbr = np.empty(7, np.int64)
-    wgt = np.empty(7)
-    nbr2 = np.empty(7, np.int64)
-    wgt2 = np.empty(7)
-    for m in range(n):
-        i0, j0, k0 = coords[m, 0], coords[m, 1], coords[m, 2]
-        p = (i0 * n1 + j0) * n2 + k0
-        c = _laplace_row(p, i0, j0, k0, shape, strides, inv_dx2, nbr, wgt)  # row p of L
-        for s in range(c):
-            r = nbr[s]
-            c2 = _laplace_row(r, r // (n1 * n2), (r // n2) % n1, r % n2, shape, strides, inv_dx2, nbr2, wgt2)
-            for s2 in range(c2):
-                q = index_of[nbr2[s2]]
-                if q >= 0:
-                    rows[count] = m
-                    cols[count] = q
-                    vals[count] = wgt[s] * wgt2[s2]
-                    count += 1
-    return count
 
 
 @_jit
@@ -184,37 +136,6 @@ def prolongation_coo(coords, n, shape, coarse_shape, coarse_map, rows, cols, val
     return count
 
 
-@nb.njit(inline="always")
-def fine_prolongation(compact, coords, n_implicit, shape, coarse_shape, coarse_map, p_idx, p_val):
-    """Per step: the 8 (at most) level-1 parents of each current implicit point and their weights.
-
-    ``compact[t]`` is the compact index of local point t and ``coords`` the compact
-    points' grid coordinates; unused slots get index -1. Inlined into the solvers,
-    so that the threaded one runs its loop on the threads.
-    """
-    c1, c2 = coarse_shape[1], coarse_shape[2]
-    for t in prange(n_implicit):
-        m = compact[t]
-        ci = _axis_weights(coords[m, 0], shape[0], coarse_shape[0], shape[0] > 1)
-        cj = _axis_weights(coords[m, 1], shape[1], coarse_shape[1], shape[1] > 1)
-        ck = _axis_weights(coords[m, 2], shape[2], coarse_shape[2], shape[2] > 1)
-        s = 0
-        for a in range(2):
-            wa = ci[2] if a == 0 else ci[3]
-            ia = ci[0] if a == 0 else ci[1]
-            for b in range(2):
-                wb = cj[2] if b == 0 else cj[3]
-                jb = cj[0] if b == 0 else cj[1]
-                for g in range(2):
-                    wg = ck[2] if g == 0 else ck[3]
-                    kg = ck[0] if g == 0 else ck[1]
-                    w = wa * wb * wg
-                    q = coarse_map[(ia * c1 + jb) * c2 + kg] if w != 0.0 else -1
-                    p_idx[t, s] = q
-                    p_val[t, s] = w if q >= 0 else 0.0
-                    s += 1
-
-
 @_jit
 def _coarse_coords(coords, n, shape, coarse_shape, coarse_map, out):
     """Unique parents of coords[:n] on the coarse grid: fills coarse_map and out; returns their number."""
@@ -257,18 +178,19 @@ def _coarser(shape):
     return np.array([(n + 1) // 2 if n > 1 else 1 for n in shape], np.int64)
 
 
-def fine_matrix(coords, diag, shape, inv_dx2, coef_l2):
-    """A_U = diag + coef_l2 (L^2)_UU for the points coords (n x 3), as CSR."""
+def fine_matrix(coords, diag, shape, inv_dx2, coef_l2, order=2):
+    """A_U = diag + coef_l2 (L^2)_UU for the points coords (n x 3), as CSR (L the Laplacian of ``order``)."""
     n = coords.shape[0]
     size = int(np.prod(shape))
     index_of = np.full(size, -1, np.int64)
     flat = (coords[:, 0] * shape[1] + coords[:, 1]) * shape[2] + coords[:, 2]
     index_of[flat] = np.arange(n)
-    cap = 49 * n
+    cap = (1 + STENCIL_SLOTS[order]) ** 2 * n
     rows = np.empty(cap, np.int64)
     cols = np.empty(cap, np.int64)
     vals = np.empty(cap)
-    cnt = bilaplace_coo(coords, n, np.asarray(shape, np.int64), np.asarray(inv_dx2, float), index_of, rows, cols, vals)
+    cnt = bilaplace_coo(coords, n, np.asarray(shape, np.int64), np.asarray(inv_dx2, float), index_of, rows, cols, vals,
+                        order)
     a = sp.csr_matrix((coef_l2 * vals[:cnt], (rows[:cnt], cols[:cnt])), shape=(n, n))
     a.sum_duplicates()
     return (a + sp.diags(diag)).tocsr()
@@ -281,14 +203,14 @@ def _gershgorin(a):
 
 
 def build_hierarchy(coords, diag, shape, inv_dx2, coef_l2, degree=3, coarsest_max=COARSEST_MAX,
-                    max_levels=MAX_LEVELS, cheb_ratio=CHEB_RATIO):
+                    max_levels=MAX_LEVELS, cheb_ratio=CHEB_RATIO, order=2):
     """The coarse levels for the implicit set ``coords`` (n x 3) with diagonal ``diag`` (1/H + dt mu).
 
     Returns (Hierarchy, fine CSR A_U) or (None, A_U) if the set is already small
     enough to need no coarse level (then plain Jacobi-CG is used).
     """
     shape = np.asarray(shape, np.int64)
-    a = fine_matrix(coords, diag, shape, inv_dx2, coef_l2)
+    a = fine_matrix(coords, diag, shape, inv_dx2, coef_l2, order)
     mats, prolongs = [], []
     fine_coords, fine_shape, cur = coords, shape, a
     level1_map = shape1 = None
@@ -381,18 +303,19 @@ class MultigridPreconditioner:
         self.build_time = 0.0
         self.levels = 0
 
-    def hierarchy(self, implicit, n_implicit, coords, inv_h, coef_id, shape, inv_dx2, coef_l2):
-        """The Hierarchy to precondition this step's solve with, or None (use Jacobi)."""
+    def hierarchy(self, implicit, n_implicit, coords, inv_h, coef_id, shape, inv_dx2, coef_l2, order=2):
+        """The Hierarchy to precondition this step's solve with, or None (use Jacobi); L of ``order``."""
         if n_implicit < self.min_points:
             return None
-        key = (float(coef_id), float(coef_l2), tuple(int(v) for v in shape), tuple(float(v) for v in inv_dx2))
+        key = (float(coef_id), float(coef_l2), tuple(int(v) for v in shape), tuple(float(v) for v in inv_dx2),
+               int(order))
         if self._hier is None or self._stale or self._age >= self.rebuild_every or key != self._key:
             import time
 
             t0 = time.perf_counter()
             sel = implicit[:n_implicit]
             self._hier, _ = build_hierarchy(np.ascontiguousarray(coords[sel]), inv_h[sel] + coef_id, shape, inv_dx2,
-                                            coef_l2, degree=self.degree)
+                                            coef_l2, degree=self.degree, order=order)
             self.build_time += time.perf_counter() - t0
             self.builds += 1
             self._age = 0

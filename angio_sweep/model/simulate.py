@@ -66,7 +66,8 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
     h_tol = h_tol_of(config.stepper)
     return CellSystem(x0, q0, p.model_dump(), geometry, config.grid.domain, kind, vprm, config.cells.boundary,
                       config.time.dt, noise, h_tol, stencil=not isinstance(config.stepper, PointwiseStepper),
-                      h_cutoff=reductions.h_cutoff, whole_grid=not reductions.field_region)
+                      h_cutoff=reductions.h_cutoff, whole_grid=not reductions.field_region,
+                      space_order=config.stepper.space_order)
 
 
 def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem):
@@ -99,7 +100,7 @@ def pypde_limit_text(config: RunConfig) -> str:
     if stepper.solver not in LIMITED_SOLVERS or stepper.adaptive:
         return text
     p = config.params
-    limit = field_dt_limit(stepper.solver, config.grid.spacing, p.D, p.M, p.mu)
+    limit = field_dt_limit(stepper.solver, config.grid.spacing, p.D, p.M, p.mu, stepper.space_order)
     if not np.isfinite(limit):
         return text
     what = "stability limit" if stepper.solver in EXPLICIT_SOLVERS else "fixed-point limit"
@@ -140,7 +141,7 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
     )
     cells = build_cells(config, geometry)
     p = config.params
-    field_pde = FibronectinPDE(D=p.D, M=p.M, mu=p.mu)
+    field_pde = FibronectinPDE(D=p.D, M=p.M, mu=p.mu, space_order=config.stepper.space_order)
     f0 = 1.0 if initial_field is None else np.asarray(initial_field, float)
     state = make_state(grid, f0, 0.0)
     solver, field_dt = make_solver(config, field_pde, cells)

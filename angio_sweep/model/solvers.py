@@ -18,7 +18,9 @@ from pde.solvers.base import SolverBase
 from ..config.schema import SemiImplicitStepper
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
-from .field_kernels import GUESS_DEPTH, GuessHistory, pointwise_exact_step, semi_implicit_step, support_stencil
+from .cg import GUESS_DEPTH, GuessHistory
+from .field_kernels import FieldStep, pointwise_exact_step, semi_implicit_step
+from .stencil import spectral_radius, stencil_width, support_stencil
 from .multigrid import MultigridPreconditioner
 
 PRECONDITIONERS = ("auto", "jacobi", "multigrid")
@@ -42,11 +44,11 @@ class SimulationFailed(RuntimeError):
 class _StaticSupport:
     """Support of H > 0 read from the state itself, for use without a CellSystem."""
 
-    def __init__(self, size: int):
+    def __init__(self, size: int, order: int = 2):
         self._stamp = np.zeros(size, np.int64)
         self._mark = 0
         self.ring = np.zeros(size, np.int64)
-        self.nb = np.zeros((size, 6), np.int64)
+        self.nb = np.zeros((size, stencil_width(order)), np.int64)
         self.coords = np.zeros((size, 3), np.int64)
         self._local = np.zeros(size, np.int64)
 
@@ -88,7 +90,7 @@ class _SupportSolverBase(SolverBase):
         self.info["stochastic"] = False
         geometry = self._geometry(state)
         step = self._make_step(state, geometry, float(dt))
-        static = _StaticSupport(geometry.size)
+        static = _StaticSupport(geometry.size, self.pde.space_order)
 
         def stepper(state, t_start: float, t_end: float) -> float:
             steps = max(1, round((t_end - t_start) / dt))
@@ -108,15 +110,16 @@ class _SupportSolverBase(SolverBase):
         return stepper
 
 
-def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float = 2.0) -> float:
+def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float = 2.0, order: int = 2) -> float:
     """Largest H for which explicit Euler of the field equation is stable at ``dt``.
 
     Frozen-coefficient bound: dt H (M D rho^2 + M w2_max rho + mu) <= 2 with
-    rho = 4 sum_a 1/dx_a^2 the spectral radius of the Neumann Laplacian and
-    w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0 this is
+    rho the spectral radius of the Neumann Laplacian of ``order`` (4 sum_a 1/dx_a^2
+    for order 2, 16/3 sum_a 1/dx_a^2 for order 4: ``stencil.spectral_radius``) and
+    w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0, order 2 this is
     the bound dt < dx^4 / (8 d^2 D M H) of docs/model.md (section 6.4), with the w'' term.
     """
-    rho = 4.0 * sum(1.0 / np.asarray(dx, float) ** 2)
+    rho = spectral_radius(1.0 / np.asarray(dx, float) ** 2, order)
     denom = dt * (M * D * rho**2 + M * w2_max * rho + mu)
     return np.inf if denom == 0 else 2.0 / denom
 
@@ -196,18 +199,20 @@ class SemiImplicitSolver(_SupportSolverBase):
         if mg is not None:
             info.update(mg_rebuild_every=mg.rebuild_every, mg_degree=mg.degree, mg_builds=0, mg_build_time=0.0,
                         mg_levels=0, mg_steps=0, mg_min_points=mg.min_points)
-        rtol, maxiter = self.rtol, self.maxiter
-        h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu)
+        order = pde.space_order
+        if self.cells is not None and self.cells.nb.shape[1] != stencil_width(order):
+            raise ValueError(f"the cells' support stencil is for another order than the PDE's space_order {order}")
+        h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu,
+                                                             order=order)
         self.info["h_explicit"] = float(h_explicit)
+        self.info["space_order"] = order
+        settings = FieldStep(geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, self.rtol, self.maxiter,
+                             self.threaded, mg)
+        rtol, maxiter = self.rtol, self.maxiter
 
         def step(f3, h3, support, t_new):
             forcing = no_forcing if self.forcing is None else self.forcing(t_new)
-            iterations = semi_implicit_step(
-                f3, h3, support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                support.coords,
-                geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, rtol, maxiter, forcing, history,
-                self.threaded, self._report, preconditioner=mg,
-            )
+            iterations = semi_implicit_step(f3, h3, support, settings, history, forcing, self._report)
             info["cg_threads"] = max(info["cg_threads"], self._report.get("threads", 1))
             if iterations < 0:
                 raise SimulationFailed(f"conjugate gradients did not reach rtol {rtol:g} in {maxiter} iterations")
@@ -218,7 +223,8 @@ class SemiImplicitSolver(_SupportSolverBase):
                 info["cg_iterations_max"] = iterations
             if mg is not None:
                 info["mg_steps"] += self._report.get("preconditioner") == "multigrid"
-                info.update(mg_builds=mg.builds, mg_build_time=mg.build_time, mg_levels=max(info["mg_levels"], mg.levels))
+                info.update(mg_builds=mg.builds, mg_build_time=mg.build_time,
+                            mg_levels=max(info["mg_levels"], mg.levels))
 
         return step
 

@@ -270,7 +270,7 @@ class _Builder:
         params = self.base.get("params") or {}
         get = lambda k: float(params.get(k, PARAMS[k].default))  # noqa: E731
         spacing = [(hi - lo) / n for (lo, hi), n in zip(self.base["grid"]["domain"], shape)]
-        dt_max = field_dt_limit(solver, spacing, get("D"), get("M"), get("mu"))
+        dt_max = field_dt_limit(solver, spacing, get("D"), get("M"), get("mu"), int(stepper.get("space_order", 2)))
         return 1 if not math.isfinite(dt_max) else max(1, math.ceil(dt / dt_max * (1 + 1e-12)))
 
 

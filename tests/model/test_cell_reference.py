@@ -1,7 +1,8 @@
 """The compiled cell kernels and NoiseSource against the numpy reference, on random states.
 
 Random (seeded) fields, cells, parameters, noise and VEGF; every boundary kind;
-d = 1, 2, 3. Agreement is required at round-off level (rtol 1e-12).
+d = 1, 2, 3; both orders of sensing f (space_order 2 and 4). Agreement is required at
+round-off level (rtol 1e-12).
 """
 
 import numpy as np
@@ -9,8 +10,8 @@ import pytest
 
 from angio_sweep.model import cell_reference as ref
 from angio_sweep.model.cell_kernels import (BOUNDARY_CODES, CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR,
-                                            VEGF_NONE, cell_step, cell_velocity, g1, interpolate_field,
-                                            keep_in_domain, vegf_at)
+                                            VEGF_NONE, cell_step, cell_velocity, g1, interpolate_field, keep_in_domain,
+                                            sense_field, step_arrays, vegf_at)
 from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d
 
 RTOL = 1e-12
@@ -65,22 +66,26 @@ def test_g1(rng):
     np.testing.assert_allclose([g1(v, *radii) for v in r], expected, rtol=RTOL, atol=1e-14)
 
 
-@pytest.mark.parametrize("shape", [(9,), (7, 6), (5, 4, 6), (6, 1), (1, 5), (4, 1, 3)])
-def test_interpolate_field_on_random_fields(rng, shape):
+@pytest.mark.parametrize("order", [2, 4])
+@pytest.mark.parametrize("shape", [(9,), (7, 6), (5, 4, 6), (6, 1), (1, 5), (4, 1, 3), (4, 4)])
+def test_interpolate_field_on_random_fields(rng, shape, order):
     dim = len(shape)
     geo, domain = _geometry(dim, shape)
     f = rng.uniform(0, 1, shape)
     # inside, near the walls (beyond the outermost centres) and outside the domain
     pts = np.column_stack([rng.uniform(lo - 1, hi + 1, 60) for lo, hi in domain])
-    v_ref, g_ref = ref.interpolate(f, geo.lo, geo.dx, pts)
+    v_ref, g_ref = (ref.interpolate if order == 2 else ref.interpolate4)(f, geo.lo, geo.dx, pts)
     grad = np.empty(dim)
     for p, v, g in zip(pts, v_ref, g_ref):
-        assert interpolate_field(as3d(f), geo.shape, geo.lo, geo.dx, p, grad) == pytest.approx(v, rel=RTOL)
+        assert sense_field(as3d(f), geo.shape, geo.lo, geo.dx, p, grad, order) == pytest.approx(v, rel=RTOL)
         _close(grad, g)
+        if order == 2:
+            assert interpolate_field(as3d(f), geo.shape, geo.lo, geo.dx, p, grad) == pytest.approx(v, rel=RTOL)
 
 
+@pytest.mark.parametrize("order", [2, 4])
 @pytest.mark.parametrize("dim", [1, 2, 3])
-def test_cell_velocity_on_random_states(rng, dim):
+def test_cell_velocity_on_random_states(rng, dim, order):
     geo, domain = _geometry(dim)
     prm, arr = _random_params(rng)
     f = rng.uniform(0, 1, SHAPES[dim])
@@ -89,8 +94,8 @@ def test_cell_velocity_on_random_states(rng, dim):
     q = rng.normal(size=x.shape)
     q[2] = 0.0  # no polarity: qhat = 0
     out = np.empty_like(x)
-    cell_velocity(x, q, as3d(f), geo.shape, geo.lo, geo.dx, arr, out)
-    _close(out, ref.velocity(x, q, f, geo.lo, geo.dx, prm))
+    cell_velocity(x, q, as3d(f), geo.shape, geo.lo, geo.dx, arr, out, order)
+    _close(out, ref.velocity(x, q, f, geo.lo, geo.dx, prm, order))
     # the pair terms are exercised in several branches of g1
     r = np.linalg.norm(x[:, None] - x[None], axis=-1)
     assert np.sum(r < prm["d_core"]) > len(x) and np.any((r > prm["d_neutral"]) & (r < prm["d_reach"]))
@@ -107,10 +112,11 @@ def test_keep_in_domain(rng, dim, boundary):
     np.testing.assert_array_equal(x, expected)
 
 
+@pytest.mark.parametrize("order", [2, 4])
 @pytest.mark.parametrize("boundary", ["reflect", "clamp", "none"])
 @pytest.mark.parametrize("dim", [1, 2, 3])
 @pytest.mark.parametrize("vkind", [VEGF_NONE, VEGF_LINEAR, VEGF_GAUSSIAN])
-def test_cell_step_on_random_states(rng, dim, boundary, vkind):
+def test_cell_step_on_random_states(rng, dim, boundary, vkind, order):
     """Many steps with noise on and a nonuniform f; cells start near the walls and hit them."""
     geo, domain = _geometry(dim)
     lo, hi = np.array(domain).T
@@ -129,12 +135,13 @@ def test_cell_step_on_random_states(rng, dim, boundary, vkind):
     outside = 0
     for _ in range(15):
         xi = rng.normal(size=x.shape)
-        unconstrained = x + dt * ref.velocity(x, q, f, geo.lo, geo.dx, prm)
+        unconstrained = x + dt * ref.velocity(x, q, f, geo.lo, geo.dx, prm, order)
         outside += np.sum((unconstrained < lo) | (unconstrained > hi))
         x, q, zeta, v = ref.step(x, q, zeta, xi, f, geo.lo, geo.dx, lo, hi, prm, vkind, vprm, boundary, dt,
-                                 decay, scale)
-        cell_step(xk, qk, zk, xi, as3d(f), geo.shape, geo.lo, geo.dx, lo, hi, arr, vkind, vprm,
-                  BOUNDARY_CODES[boundary], dt, decay, scale, vk)
+                                 decay, scale, order)
+        geom, codes, step_prm = step_arrays(geo.shape, geo.lo, geo.dx, lo, hi, arr, vkind, BOUNDARY_CODES[boundary],
+                                            dt, decay, scale, order)
+        cell_step(xk, qk, zk, xi, vk, as3d(f), geom, codes, step_prm, vprm)
         _close(vk, v)
         _close(xk, x)
         _close(qk, q)
@@ -156,8 +163,9 @@ def test_noise_source_against_reference_path(kind, dt):
     np.testing.assert_allclose(got, expected, rtol=1e-11, atol=1e-13)
 
 
-def test_cell_system_step_passes_its_state_to_the_kernel(rng):
-    """CellSystem.step (the caller) against the reference: argument order, noise, parameters."""
+@pytest.mark.parametrize("order", [2, 4])
+def test_cell_system_step_passes_its_state_to_the_kernel(rng, order):
+    """CellSystem.step (the caller) against the reference: argument order, noise, parameters, sensing order."""
     dim = 2
     geo, domain = _geometry(dim)
     lo, hi = np.array(domain).T
@@ -171,7 +179,7 @@ def test_cell_system_step_passes_its_state_to_the_kernel(rng):
     dt, alpha, amp = 0.002, 0.2, 0.8
     noise = NoiseSource("paper", amp, alpha, dt, np.random.default_rng(9), x.shape)
     cells = CellSystem(x, q, params, geo, domain, VEGF_GAUSSIAN, vprm, "reflect", dt, noise, 1e-12,
-                       stencil=False)
+                       stencil=False, space_order=order)
     f = rng.uniform(0, 1, SHAPES[dim])
     normals = np.random.default_rng(9)
     zeta = np.zeros_like(x)
@@ -179,9 +187,9 @@ def test_cell_system_step_passes_its_state_to_the_kernel(rng):
         cells.step(as3d(f))
         xi = normals.standard_normal(x.shape)
         x, q, zeta, v = ref.step(x, q, zeta, xi, f, geo.lo, geo.dx, lo, hi, prm, "gaussian", vprm, "reflect", dt,
-                                 1 - alpha, amp * np.sqrt(dt))
+                                 1 - alpha, amp * np.sqrt(dt), order)
         _close(cells.x, x)
         _close(cells.q, q)
         _close(cells.zeta, zeta)
         _close(cells.velocity, v)
-    _close(cells.velocity_at(as3d(f)), ref.velocity(x, q, f, geo.lo, geo.dx, prm))
+    _close(cells.velocity_at(as3d(f)), ref.velocity(x, q, f, geo.lo, geo.dx, prm, order))

@@ -11,6 +11,7 @@ from scipy.optimize import minimize_scalar
 
 from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf
 from angio_sweep.model.cell_kernels import (CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR, VEGF_NONE, cell_step,
+                                            step_arrays,
                                             cell_velocity, g1, interpolate_field, vegf_at)
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.config.scenes import vegf_field
@@ -53,8 +54,9 @@ def _step(x, q, f, dt=0.01, vegf=(VEGF_NONE, np.zeros(1)), zeta=None, xi=None, d
     zeta = np.zeros_like(x) if zeta is None else np.array(np.atleast_2d(zeta), float)
     xi = np.zeros_like(x) if xi is None else np.array(np.atleast_2d(xi), float)
     v = np.empty_like(x)
-    cell_step(x, q, zeta, xi, as3d(f), GEO.shape, GEO.lo, GEO.dx, LO, HI, _prm(**changes), vegf[0],
-              np.asarray(vegf[1], float), boundary, dt, decay, scale, v)
+    geom, codes, prm = step_arrays(GEO.shape, GEO.lo, GEO.dx, LO, HI, _prm(**changes), vegf[0], boundary, dt, decay,
+                                   scale)
+    cell_step(x, q, zeta, xi, v, as3d(f), geom, codes, prm, np.asarray(vegf[1], float))
     return x, q, zeta, v
 
 

@@ -7,11 +7,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
+from angio_sweep.model import cg
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model import kernel_h
+from angio_sweep.model.compiled import THREADED_MIN_POINTS
 from angio_sweep.model.field_kernels import (
-    NO_HISTORY,
-    THREADED_MIN_POINTS,
+    FieldStep,
     check_band,
     check_band_at,
     check_band_at_serial,
@@ -38,10 +39,12 @@ def _random_state(rng, dim):
     return grid, f, h
 
 
+@pytest.mark.parametrize("order", [2, 4])
 @pytest.mark.parametrize("dim", [1, 2, 3])
-def test_numpy_compiled_and_kernel_rates_agree(rng, dim):
+def test_numpy_compiled_and_kernel_rates_agree(rng, dim, order):
+    """py-pde's numpy rate (order 2: py-pde's Laplacian; 4: a numpy stencil), its compiled rate and the kernel's."""
     grid, f, h = _random_state(rng, dim)
-    eq = FibronectinPDE(D=0.7, M=1.3, mu=5.0)
+    eq = FibronectinPDE(D=0.7, M=1.3, mu=5.0, space_order=order)
     state = make_state(grid, f, h)
     numpy_rate = eq.evolution_rate(state).data
     compiled = eq.make_pde_rhs(state, backend="numba")(state.data, 0.0)
@@ -49,18 +52,39 @@ def test_numpy_compiled_and_kernel_rates_agree(rng, dim):
     assert np.all(compiled[1] == 0)  # H has no rate of its own
     g = GridGeometry.from_bounds(domain := GRIDS[dim][0], GRIDS[dim][1])
     out = np.zeros_like(as3d(f))
-    full_rate(as3d(f), as3d(h), g.shape, g.inv_dx2, 0.7, 1.3, 5.0, np.zeros_like(out), out)
+    full_rate(as3d(f), as3d(h), g.shape, g.inv_dx2, 0.7, 1.3, 5.0, np.zeros_like(out), out, order)
     np.testing.assert_allclose(out.reshape(f.shape), numpy_rate[0], rtol=1e-12, atol=1e-12 * np.abs(numpy_rate).max())
     del domain
 
 
-def _laplacian_matrix(shape, dx):
-    """Neumann (cell-centred reflection) Laplacian as a sparse matrix, by Kronecker sums."""
+def _axis_laplacian(n, order):
+    """1-D Neumann Laplacian (times dx^2): the stencil applied to the field continued evenly across both walls.
+
+    E extends n values by g = order / 2 mirror ghosts a side (ghost -1 - k = point k), S applies
+    (1, -2, 1) or (-1, 16, -30, 16, -1) / 12 on the extended values: L = S E.
+    """
+    g = order // 2
+    stencil = np.array([1.0, -2.0, 1.0]) if order == 2 else np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / 12.0
+    ext = np.zeros((n + 2 * g, n))
+    for e in range(n + 2 * g):
+        i = e - g
+        ext[e, -1 - i if i < 0 else (2 * n - 1 - i if i >= n else i)] = 1.0
+    apply = np.zeros((n, n + 2 * g))
+    for i in range(n):
+        apply[i, i : i + 2 * g + 1] = stencil
+    return apply @ ext
+
+
+def _laplacian_matrix(shape, dx, order=2):
+    """Neumann (cell-centred reflection) Laplacian of ``order`` as a sparse matrix, by Kronecker sums."""
     ops = []
     for n, d in zip(shape, dx):
-        main = -2.0 * np.ones(n)
-        main[0] = main[-1] = -1.0
-        ops.append(sp.diags([np.ones(n - 1), main, np.ones(n - 1)], [-1, 0, 1]) / d**2)
+        if order == 2:
+            main = -2.0 * np.ones(n)
+            main[0] = main[-1] = -1.0
+            ops.append(sp.diags([np.ones(n - 1), main, np.ones(n - 1)], [-1, 0, 1]) / d**2)
+        else:
+            ops.append(sp.csr_matrix(_axis_laplacian(n, order)) / d**2)
     total = None
     for a, op in enumerate(ops):
         term = 1
@@ -70,15 +94,16 @@ def _laplacian_matrix(shape, dx):
     return total.tocsr()
 
 
+@pytest.mark.parametrize("order", [2, 4])
 @pytest.mark.parametrize("dim", [1, 2, 3])
-def test_semi_implicit_step_solves_eq_3_4(rng, dim):
+def test_semi_implicit_step_solves_eq_3_4(rng, dim, order):
     """One step equals a direct sparse solve of (I + dt H (M D L^2 + mu)) f1 = f0 + dt H M L w'(f0)."""
     grid, f0, h = _random_state(rng, dim)
     h[h < 0.4] = 0.0  # part of the grid off the support: f must stay there
     domain, shape = GRIDS[dim]
     g = GridGeometry.from_bounds(domain, shape)
     D, M, mu, dt = 0.8, 1.0, 3.0, 0.002
-    L = _laplacian_matrix(shape, g.dx[:dim])
+    L = _laplacian_matrix(shape, g.dx[:dim], order)
     on = (h > 0).ravel()
     w = 2 * f0 * (f0 - 1) * (2 * f0 - 1)
     H = sp.diags(h.ravel())
@@ -86,11 +111,10 @@ def test_semi_implicit_step_solves_eq_3_4(rng, dim):
     rhs = f0.ravel() + dt * H @ (M * (L @ w.ravel()))
     # off the support the rows are identities, so the direct solve restricts itself
     expected = spla.spsolve(A.tocsc(), rhs)
-    support = _StaticSupport(g.size)
+    support = _StaticSupport(g.size, order)
     f = as3d(f0.copy())
     support.refresh(as3d(h), g)
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)), NO_HISTORY)
+    its = semi_implicit_step(f, as3d(h), support, FieldStep(g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000))
     assert its > 0
     got = f.ravel()
     np.testing.assert_allclose(got[~on], f0.ravel()[~on], rtol=0, atol=0)
@@ -115,9 +139,8 @@ def test_threaded_cg_matches_serial(rng):
     for threaded in (False, True):
         f = as3d(f0.copy())
         report = {}
-        its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
-                                 support.nb, support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, rtol,
-                                 5000, np.zeros((0, 0, 0)), NO_HISTORY, threaded, report)
+        its = semi_implicit_step(f, as3d(h), support, FieldStep(g.shape, g.inv_dx2, D, M, mu, dt, 0.0, rtol, 5000,
+                                                                threaded), report=report)
         results[threaded] = (its, f.copy(), report)
     (its_s, f_s, report_s), (its_t, f_t, report_t) = results[False], results[True]
     assert "threads" not in report_s and report_t["threads"] >= 1
@@ -132,20 +155,20 @@ def test_threaded_cg_matches_serial(rng):
     assert np.linalg.norm(f_t.ravel() - f_s.ravel()) <= 2 * cond * rtol * np.linalg.norm(d_s)
 
 
-def test_explicit_region_is_explicit_euler(rng):
-    """With every point below h_explicit the step is exactly f + dt H R(f)."""
+@pytest.mark.parametrize("order", [2, 4])
+def test_explicit_region_is_explicit_euler(rng, order):
+    """With every point below h_explicit the step is exactly f + dt H R(f) (the PDE class's numpy rate)."""
     grid, f0, h = _random_state(rng, 2)
     domain, shape = GRIDS[2]
     g = GridGeometry.from_bounds(domain, shape)
     h *= 1e-3
-    eq = FibronectinPDE(D=1.0, M=1.0, mu=2.0)
+    h[3:9, 4:8] = 0.0  # off the support: the restricted rate must not read it as updated
+    eq = FibronectinPDE(D=1.0, M=1.0, mu=2.0, space_order=order)
     expected = f0 + 1e-3 * eq.evolution_rate(make_state(grid, f0, h)).data[0]
-    support = _StaticSupport(g.size)
+    support = _StaticSupport(g.size, order)
     f = as3d(f0.copy())
     support.refresh(as3d(h), g)
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                             support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 2.0, 1e-3, np.inf, 1e-12, 100,
-                             np.zeros((0, 0, 0)), NO_HISTORY)
+    its = semi_implicit_step(f, as3d(h), support, FieldStep(g.shape, g.inv_dx2, 1.0, 1.0, 2.0, 1e-3, np.inf, 1e-12, 100))
     assert its == 0
     np.testing.assert_allclose(f.reshape(shape), expected, rtol=0, atol=1e-13)
 
@@ -262,8 +285,8 @@ def test_threaded_pointwise_passes_match_serial(rng):
     delta = rng.standard_normal(support.n_halo)
     implicit = rng.permutation(n)[: n // 2].astype(np.int64)
     results = []
-    for add, store in ((fk._add_implicit_increment, fk._store_history),
-                       (fk._add_implicit_increment_threaded, fk._store_history_threaded)):
+    for add, store in ((fk._add_implicit_increment, cg._store_history),
+                       (fk._add_implicit_increment_threaded, cg._store_history_threaded)):
         f1, plane = f.copy(), f.ravel().copy()
         add(f1, delta, implicit, implicit.size, coords)
         store(delta, support.support, n, plane)
@@ -289,23 +312,62 @@ def test_field_summary_and_band_check():
     assert check_band(as3d(f), -0.5, 1.5) == 2 * 5 + 3
 
 
+@pytest.mark.parametrize("shape", [(7, 5), (4, 4), (4, 6, 5), (9,)])
+def test_fourth_order_energy_is_the_quadratic_form(rng, shape):
+    """Order 4: energy = (sum w(f) - D/2 f . L f) dV, the functional whose gradient is dV (w'(f) - D L f)."""
+    dim = len(shape)
+    domain = [[0.0, 0.6 * n] for n in shape]
+    g = GridGeometry.from_bounds(domain, list(shape))
+    f = rng.uniform(0, 1, shape)
+    L = _laplacian_matrix(shape, g.dx[:dim], 4)
+    mass, energy, *_ = field_summary(as3d(f), g.shape, g.inv_dx2, 2.0, g.cell_volume, 4)
+    fv = f.ravel()
+    assert mass == pytest.approx(fv.sum() * g.cell_volume, rel=1e-13)
+    expected = ((fv**2 * (1 - fv) ** 2).sum() - 0.5 * 2.0 * fv @ (L @ fv)) * g.cell_volume
+    assert energy == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(9,), (4,), (5,), (7, 4), (4, 5, 6)])
+def test_fourth_order_operator_entries(shape):
+    """The fourth-order L is symmetric, negative semi-definite and within its spectral radius; the stencil
+    helpers give (L^2)'s diagonal and the Gershgorin sum sum_r |L_pr| sum_q |L_rq| of the dense matrix.
+
+    Axes of 4 and 5 points have every row within two points of a wall.
+    """
+    from angio_sweep.model import stencil
+
+    dim = len(shape)
+    g = GridGeometry.from_bounds([[0.0, 0.5 * n + a] for a, n in enumerate(shape)], list(shape))
+    L = _laplacian_matrix(shape, g.dx[:dim], 4).toarray()
+    assert np.abs(L - L.T).max() <= 1e-12 * np.abs(L).max()
+    eig = np.linalg.eigvalsh(L)
+    assert eig.max() <= 1e-10 * np.abs(eig).max()
+    assert -eig.min() <= stencil.spectral_radius(g.inv_dx2, 4) * (1 + 1e-12)
+    L2 = L @ L
+    gersh = np.abs(L) @ np.abs(L).sum(axis=1)
+    for p, idx in enumerate(np.ndindex(*shape)):
+        i, j, k = (tuple(idx) + (0, 0))[:3]
+        assert stencil.bilaplace4_diagonal_at(i, j, k, g.shape, g.inv_dx2) == pytest.approx(L2[p, p], rel=1e-12)
+        got = stencil.bilaplace4_abs_rowsum_at(i, j, k, g.shape, g.inv_dx2)
+        assert got == pytest.approx(gersh[p], rel=1e-12)
+        assert got >= np.abs(L2[p]).sum() * (1 - 1e-12)
+
+
 _CACHE_SCRIPT = """
 import numpy as np
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.field_kernels import NO_HISTORY, semi_implicit_step
+from angio_sweep.model.field_kernels import FieldStep, semi_implicit_step
 from angio_sweep.model.solvers import _StaticSupport
 rng = np.random.default_rng(0)
 g = GridGeometry.from_bounds([[0.0, 16.0], [0.0, 14.0]], [160, 140])
 h = rng.uniform(0.1, 2.0, (160, 140))
 support = _StaticSupport(g.size)
 support.refresh(as3d(h), g)
-empty = np.zeros((0, 0, 0))
 for threaded in (None, False, True):  # None: the default argument, another specialization
     f = as3d(0.5 + 0.1 * rng.standard_normal((160, 140)))
     extra = () if threaded is None else (threaded,)
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
-                             support.nb, support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.0, 1e-8,
-                             5000, empty, NO_HISTORY, *extra)
+    its = semi_implicit_step(f, as3d(h), support, FieldStep(g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.0, 1e-8, 5000,
+                                                            *extra))
     assert its > 0
 """
 
@@ -334,7 +396,11 @@ PYTHON_LEVEL = {
     "angio_sweep.model.field_kernels": {"semi_implicit_step", "check_band_at"},
     "angio_sweep.model.kernel_h": {"refresh_h"},
     "angio_sweep.model.multigrid": {"_coarser", "fine_matrix", "_gershgorin", "build_hierarchy"},
-    "angio_sweep.model.cell_kernels": set(),
+    "angio_sweep.model.cell_kernels": {"step_arrays"},
+    "angio_sweep.model.stencil": {"order_of", "spectral_radius", "stencil_width"},
+    "angio_sweep.model.implicit_system": set(),
+    "angio_sweep.model.vcycle": set(),
+    "angio_sweep.model.cg": set(),
 }
 
 

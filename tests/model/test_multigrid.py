@@ -8,10 +8,14 @@ import scipy.sparse.linalg as spla
 
 from angio_sweep.config.schema import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
+from angio_sweep.model import implicit_system, vcycle
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.field_kernels import GUESS_DEPTH, NO_HISTORY, THREADED_MIN_POINTS, GuessHistory, semi_implicit_step
+from angio_sweep.model.cg import GUESS_DEPTH, NO_HISTORY, GuessHistory
+from angio_sweep.model.compiled import THREADED_MIN_POINTS
+from angio_sweep.model.field_kernels import FieldStep, semi_implicit_step
 from angio_sweep.model.multigrid import MultigridPreconditioner, build_hierarchy
 from angio_sweep.model.solvers import _StaticSupport, explicit_h_limit
+from angio_sweep.model.stencil import spectral_radius
 
 from test_field_kernels import GRIDS, _laplacian_matrix
 
@@ -30,27 +34,26 @@ def _cell_like_h(g, shape, centres, a5):
     return h
 
 
-def _step(f0, h, g, h_explicit, rtol, preconditioner=None, threaded=False, history=NO_HISTORY, report=None):
-    support = _StaticSupport(g.size)
+def _step(f0, h, g, h_explicit, rtol, preconditioner=None, threaded=False, history=NO_HISTORY, report=None, order=2):
+    support = _StaticSupport(g.size, order)
     support.refresh(as3d(h), g)
     f = as3d(f0.copy())
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
-                             support.nb, support.coords, g.shape, g.inv_dx2, D, M, MU, DT, h_explicit, rtol, 5000,
-                             EMPTY, history, threaded, report, preconditioner=preconditioner)
+    step = FieldStep(g.shape, g.inv_dx2, D, M, MU, DT, h_explicit, rtol, 5000, threaded, preconditioner)
+    its = semi_implicit_step(f, as3d(h), support, step, history, report=report)
     return its, f.reshape(f0.shape)
 
 
-def _cond_bound(h, h_explicit, g, dim):
+def _cond_bound(h, h_explicit, g, dim, order=2):
     """lambda_max / lambda_min of the implicit system by Gershgorin (as test_threaded_cg_matches_serial)."""
     on = h > h_explicit
-    rho = 4.0 * g.inv_dx2[:dim].sum()
+    rho = spectral_radius(g.inv_dx2[:dim], order)
     return (1 / h[on].min() + DT * MU + DT * M * D * rho**2) / (1 / h[on].max() + DT * MU)
 
 
-def _direct(f0, h, g, h_explicit):
+def _direct(f0, h, g, h_explicit, order=2):
     """The step by a sparse direct solve: explicit Euler where 0 < H <= h_explicit, eq. 3.4 elsewhere."""
     dim = f0.ndim
-    L = _laplacian_matrix(f0.shape, g.dx[:dim])
+    L = _laplacian_matrix(f0.shape, g.dx[:dim], order)
     n = f0.size
     fv, hv = f0.ravel(), h.ravel()
     w = 2 * fv * (fv - 1) * (2 * fv - 1)
@@ -64,7 +67,7 @@ def _direct(f0, h, g, h_explicit):
     return (fv + d).reshape(f0.shape), d
 
 
-def _scene(rng, dim):
+def _scene(rng, dim, order=2):
     if dim == 2:
         domain, shape = [[0.0, 10.0], [0.0, 9.0]], [200, 180]
         centres = [(3.0, 3.0), (7.0, 5.2), (2.0, 8.0), (0.3, 4.0)]  # one at a wall
@@ -76,33 +79,35 @@ def _scene(rng, dim):
     g = GridGeometry.from_bounds(domain, shape)
     h = _cell_like_h(g, shape, centres, a5)
     f0 = 0.8 + 0.1 * rng.standard_normal(shape)
-    h_explicit = 0.5 * explicit_h_limit(g.dx[:dim], DT, D, M, MU) if dim == 2 else 0.05
+    h_explicit = 0.5 * explicit_h_limit(g.dx[:dim], DT, D, M, MU, order=order) if dim == 2 else 0.05
     return g, h, f0, h_explicit
 
 
+@pytest.mark.parametrize("order", [2, 4])
 @pytest.mark.parametrize("dim", [1, 2, 3])
-def test_multigrid_step_matches_direct_solve(rng, dim):
-    g, h, f0, h_explicit = _scene(rng, dim)
-    expected, d = _direct(f0, h, g, h_explicit)
+def test_multigrid_step_matches_direct_solve(rng, dim, order):
+    g, h, f0, h_explicit = _scene(rng, dim, order)
+    expected, d = _direct(f0, h, g, h_explicit, order)
     mg = MultigridPreconditioner(min_points=1)
     report = {}
     rtol = 1e-12
-    its, got = _step(f0, h, g, h_explicit, rtol, mg, report=report)
+    its, got = _step(f0, h, g, h_explicit, rtol, mg, report=report, order=order)
     assert report["preconditioner"] == "multigrid" and mg.levels >= 2
     assert 0 < its < 60
     # CG stops at relative residual rtol: the error is at most cond(A) rtol |d| (Gershgorin cond bound)
-    bound = _cond_bound(h, h_explicit, g, dim) * rtol * np.linalg.norm(d)
+    bound = _cond_bound(h, h_explicit, g, dim, order) * rtol * np.linalg.norm(d)
     assert np.linalg.norm(got - expected) <= 2 * bound + 1e-15
 
 
-def test_multigrid_needs_far_fewer_iterations_and_agrees_with_jacobi(rng):
-    g, h, f0, h_explicit = _scene(rng, 2)
+@pytest.mark.parametrize("order", [2, 4])
+def test_multigrid_needs_far_fewer_iterations_and_agrees_with_jacobi(rng, order):
+    g, h, f0, h_explicit = _scene(rng, 2, order)
     rtol = 1e-10
-    its_j, f_j = _step(f0, h, g, h_explicit, rtol)
-    its_m, f_m = _step(f0, h, g, h_explicit, rtol, MultigridPreconditioner(min_points=1))
+    its_j, f_j = _step(f0, h, g, h_explicit, rtol, order=order)
+    its_m, f_m = _step(f0, h, g, h_explicit, rtol, MultigridPreconditioner(min_points=1), order=order)
     assert its_m * 10 < its_j
     d = np.linalg.norm((f_j - f0).ravel())
-    assert np.linalg.norm(f_m - f_j) <= 2 * _cond_bound(h, h_explicit, g, 2) * rtol * d
+    assert np.linalg.norm(f_m - f_j) <= 2 * _cond_bound(h, h_explicit, g, 2, order) * rtol * d
 
 
 def test_stale_hierarchy_is_still_a_valid_preconditioner(rng):
@@ -211,11 +216,11 @@ def test_history_keeps_every_increment_of_the_support(rng):
 @nb.njit
 def _vcycle_columns(hier, delta, b, implicit, n_implicit, support, n_halo, nbr, coords, shape, inv_dx2, inv_h,
                     coef_l2, coef_id, lam0):
-    nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = fk._system(
+    nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = implicit_system._system(
         delta, b, implicit, n_implicit, n_halo, nbr, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
     p0_idx = np.empty((n_implicit, 8), np.int64)
     p0_val = np.empty((n_implicit, 8))
-    fk.fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
+    vcycle.fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
     n_coarse = hier.row_off[hier.n_levels]
     work = (np.empty(n_implicit), np.zeros(n_local + 1), np.empty(n_implicit), np.zeros(n_coarse),
             np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse),
@@ -227,12 +232,13 @@ def _vcycle_columns(hier, delta, b, implicit, n_implicit, support, n_halo, nbr, 
     for c in range(n_implicit):
         e[:] = 0.0
         e[c] = 1.0
-        fk._vcycle(e, z, hier, fine, p0_idx, p0_val, work)
+        vcycle._vcycle(e, z, hier, fine, p0_idx, p0_val, work)
         out[:, c] = z
     return out
 
 
-def test_vcycle_is_symmetric_positive_definite(rng):
+@pytest.mark.parametrize("order", [2, 4])
+def test_vcycle_is_symmetric_positive_definite(rng, order):
     """B (one V-cycle as an operator) is SPD, also with coarse levels from other cells: CG's requirement."""
     domain, shape = [[0.0, 4.0], [0.0, 3.6]], [48, 40]
     g = GridGeometry.from_bounds(domain, shape)
@@ -240,7 +246,7 @@ def test_vcycle_is_symmetric_positive_definite(rng):
     other = _cell_like_h(g, shape, [(2.3, 1.5)], 0.3)
     f0 = 0.8 + 0.1 * rng.standard_normal(shape)
     h_explicit = 0.05
-    support = _StaticSupport(g.size)
+    support = _StaticSupport(g.size, order)
     support.refresh(as3d(h), g)
     b, inv_h, delta, implicit, n_implicit = fk._explicit_part(
         as3d(f0), as3d(h), support.n_support, support.n_ring, support.n_halo, support.nb, support.coords, g.inv_dx2,
@@ -250,9 +256,9 @@ def test_vcycle_is_symmetric_positive_definite(rng):
         sel = np.flatnonzero(source.ravel() > h_explicit)
         coords = np.column_stack(np.unravel_index(sel, shape) + (np.zeros(sel.size, np.int64),)).astype(np.int64)
         hier, _ = build_hierarchy(coords, 1.0 / source.ravel()[sel] + coef_id, g.shape, g.inv_dx2, coef_l2,
-                                  degree=2, coarsest_max=20)
+                                  degree=2, coarsest_max=20, order=order)
         assert hier is not None and hier.n_levels >= 2
-        lam0 = 4.0  # an upper bound of D^-1 A (Gershgorin gives <= 3.2 in 2-D)
+        lam0 = 4.0  # an upper bound of D^-1 A (Gershgorin gives <= 3.2 in 2-D, <= 3.75 for order 4)
         B = _vcycle_columns(hier, delta, b, implicit, n_implicit, support.support, support.n_halo, support.nb,
                             support.coords, g.shape, g.inv_dx2, inv_h, coef_l2, coef_id, lam0)
         assert np.abs(B - B.T).max() <= 1e-12 * np.abs(B).max()

@@ -4,7 +4,7 @@ and the alignment term of a cell at a wall (a4 times the displacement after the 
 import numpy as np
 import pytest
 
-from angio_sweep.model.cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, VEGF_NONE, cell_step, keep_in_domain
+from angio_sweep.model.cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, VEGF_NONE, cell_step, keep_in_domain, step_arrays
 from angio_sweep.model.cells import GridGeometry, as3d
 
 DOMAINS = {1: [(0.0, 10.0)], 2: [(0.0, 10.0), (-5.0, 4.0)], 3: [(0.0, 10.0), (-5.0, 4.0), (2.0, 7.0)]}
@@ -59,8 +59,9 @@ def _step_one_cell(dim, x0, q0, kind, dt=0.1):
     geo = GridGeometry.from_bounds(domain, (4,) * dim)
     x, q = np.array([x0], float), np.array([q0], float)
     zeta, v = np.zeros_like(x), np.empty_like(x)
-    cell_step(x, q, zeta, np.zeros_like(x), as3d(np.zeros((4,) * dim)), geo.shape, geo.lo, geo.dx, lo, hi,
-              _params(), VEGF_NONE, np.zeros(1), BOUNDARY_CODES[kind], dt, 0.0, 0.0, v)
+    geom, codes, prm = step_arrays(geo.shape, geo.lo, geo.dx, lo, hi, _params(), VEGF_NONE, BOUNDARY_CODES[kind], dt,
+                                   0.0, 0.0)
+    cell_step(x, q, zeta, np.zeros_like(x), v, as3d(np.zeros((4,) * dim)), geom, codes, prm, np.zeros(1))
     return x[0], q[0], v[0]
 
 
