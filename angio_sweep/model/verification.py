@@ -27,13 +27,13 @@ def solve_field(grid: pde.CartesianGrid, f0, h, field_pde: FibronectinPDE, solve
     return np.array(final.data[0]), solver.info
 
 
-def discrete_rate(f: np.ndarray, h: np.ndarray, dx, D: float, M: float, mu: float) -> np.ndarray:
-    """H (M L(w'(f) - D L f) - mu f) with the project's discrete Neumann Laplacian."""
+def discrete_rate(f: np.ndarray, h: np.ndarray, dx, D: float, M: float, mu: float, order: int = 2) -> np.ndarray:
+    """H (M L(w'(f) - D L f) - mu f) with the project's discrete Neumann Laplacian of ``order``."""
     geometry = GridGeometry.from_bounds([[0.0, n * d] for n, d in zip(f.shape, dx)], list(f.shape))
     f3 = as3d(np.ascontiguousarray(f, float))
     out = np.zeros_like(f3)
     full_rate(f3, as3d(np.ascontiguousarray(h, float)), geometry.shape, geometry.inv_dx2, D, M, mu,
-              np.zeros_like(f3), out)
+              np.zeros_like(f3), out, order)
     return out.reshape(f.shape)
 
 
@@ -78,22 +78,27 @@ class Manufactured:
         x, y = self.mesh(grid)
         return self.a + self.b * np.exp(-t) * np.cos(self.kx * x) * np.cos(self.ky * y)
 
-    def source(self, grid, t, discrete: bool = False):
-        """S = df_e/dt - H R(f_e), with the continuous R or (discrete=True) the grid's own."""
+    def rate(self, grid, t, with_h: bool = True):
+        """The continuous H R(f_e) = H (M lap(w'(f_e) - D lap f_e) - mu f_e) (without H: R(f_e))."""
         x, y = self.mesh(grid)
-        h = self.h(grid)
         fe = self.f(grid, t)
+        g = self.b * np.exp(-t)
+        phi = np.cos(self.kx * x) * np.cos(self.ky * y)
+        kappa = self.kx**2 + self.ky**2
+        grad2 = (self.kx * np.sin(self.kx * x) * np.cos(self.ky * y)) ** 2 + (
+            self.ky * np.cos(self.kx * x) * np.sin(self.ky * y)
+        ) ** 2
+        w2 = 12 * fe**2 - 12 * fe + 2
+        w3 = 24 * fe - 12
+        lap_wprime = w2 * (-kappa * g * phi) + w3 * g**2 * grad2
+        rate = self.M * (lap_wprime - self.D * kappa**2 * g * phi) - self.mu * fe
+        return self.h(grid) * rate if with_h else rate
+
+    def source(self, grid, t, discrete: bool = False, order: int = 2):
+        """S = df_e/dt - H R(f_e), with the continuous R or (discrete=True) the grid's own (of ``order``)."""
+        x, y = self.mesh(grid)
         if discrete:
-            rate = discrete_rate(fe, h, grid.discretization, self.D, self.M, self.mu)
+            rate = discrete_rate(self.f(grid, t), self.h(grid), grid.discretization, self.D, self.M, self.mu, order)
         else:
-            g = self.b * np.exp(-t)
-            phi = np.cos(self.kx * x) * np.cos(self.ky * y)
-            kappa = self.kx**2 + self.ky**2
-            grad2 = (self.kx * np.sin(self.kx * x) * np.cos(self.ky * y)) ** 2 + (
-                self.ky * np.cos(self.kx * x) * np.sin(self.ky * y)
-            ) ** 2
-            w2 = 12 * fe**2 - 12 * fe + 2
-            w3 = 24 * fe - 12
-            lap_wprime = w2 * (-kappa * g * phi) + w3 * g**2 * grad2
-            rate = h * (self.M * (lap_wprime - self.D * kappa**2 * g * phi) - self.mu * fe)
+            rate = self.rate(grid, t)
         return -self.b * np.exp(-t) * np.cos(self.kx * x) * np.cos(self.ky * y) - rate

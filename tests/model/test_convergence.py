@@ -114,3 +114,72 @@ def test_default_cg_tolerance_is_negligible_beside_the_time_error(preconditioner
     time_error = rms(f_half, f_tight), rms(x_half, x_tight)
     solve_error = rms(f_default, f_tight), rms(x_default, x_tight)
     assert all(s < 1e-3 * t for s, t in zip(solve_error, time_error)), (solve_error, time_error)
+
+
+def _operator_error(mms, n, order):
+    """Max error of the discrete rate H R_h(f_e) against the continuous H R(f_e) (the operator alone)."""
+    from angio_sweep.model.verification import discrete_rate
+
+    grid = mms.grid(n)
+    fe = mms.f(grid, 0.0)
+    h = mms.h(grid)
+    exact = mms.rate(grid, 0.0)
+    return np.abs(discrete_rate(fe, h, grid.discretization, mms.D, mms.M, mms.mu, order) - exact).max()
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_operator_alone_converges_at_its_order(order):
+    """H (M L(w'(f) - D L f) - mu f) with L of order 2 or 4 on a smooth Neumann-compatible f (mirror ghosts
+    keep the order up to the walls: f, w'(f) and the chemical potential have zero odd derivatives there)."""
+    mms = Manufactured()
+    ns = [8, 16, 32, 64]
+    errors = [_operator_error(mms, n, order) for n in ns]
+    slope = np.polyfit(np.log([4.0 / n for n in ns]), np.log(errors), 1)[0]
+    assert abs(slope - order) < 0.2, (errors, slope)
+
+
+def _held_steady_error(order, n, moving):
+    """Max error at t = 0.4 of the coupled step on a steady manufactured f_e, H from a prescribed cell.
+
+    The cell (a5 = 0.4, so that H is a smooth bump plus its cusp) moves on a prescribed circle (``moving``) or is
+    held still; the source S = -H R(f_e) (continuous R, H at the step's new time) makes f_e the exact solution
+    whatever H does, so the error is the grid's alone: no time error (the scheme's steady states are the
+    discrete ones at any dt). The support is the cut-off region of the cell, with the production
+    explicit/implicit split (explicit_safety 0.5).
+    """
+    from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource
+    from angio_sweep.model.params import default_params
+    from angio_sweep.model.pde import make_state
+
+    mms = Manufactured(mu=1.0)
+    grid = mms.grid(n)
+    domain = [[0.0, mms.lx], [0.0, mms.ly]]
+    g = GridGeometry.from_bounds(domain, [n, n])
+    rng = np.random.default_rng(0)
+    cells = CellSystem(np.array([[2.0, 1.5]]), np.ones((1, 2)), default_params() | {"a5": 0.4}, g, domain, 0,
+                       np.zeros(1), "reflect", 0.01, NoiseSource("paper", 0.0, 0.1, 0.01, rng, (1, 2)), 1e-10,
+                       space_order=order)
+    eq = FibronectinPDE(D=mms.D, M=mms.M, mu=mms.mu, space_order=order)
+    rate = mms.rate(grid, 0.0, with_h=False)
+    state = make_state(grid, mms.f(grid, 0.0), 0.0)
+    h3 = as3d(state.data[1])
+    solver = SemiImplicitSolver(eq, cells=cells, rtol=1e-13, forcing=lambda t: -h3 * as3d(rate))
+    dt, steps = 0.01, 40
+    stepper = solver.make_stepper(state, dt)
+    t = 0.0
+    for _ in range(steps):
+        if moving:
+            cells.x[0] = [2.0 + 0.8 * np.cos(2 * t), 2.0 + 0.8 * np.sin(2 * t)]
+        cells.update_h(h3)
+        t = stepper(state, t, t + dt)
+    assert solver.info["cg_iterations_total"] > 0
+    return np.abs(state.data[0] - mms.f(grid, 0.0)).max()
+
+
+@pytest.mark.parametrize("moving", [False, True])
+@pytest.mark.parametrize("order", [2, 4])
+def test_coupled_step_with_prescribed_cells_converges_at_its_order(order, moving):
+    ns = [16, 32, 64]
+    errors = [_held_steady_error(order, n, moving) for n in ns]
+    slope = np.polyfit(np.log([4.0 / n for n in ns]), np.log(errors), 1)[0]
+    assert abs(slope - order) < 0.25, (errors, slope)
