@@ -1,6 +1,6 @@
 """angio-sweep: simulate and sweep a multicellular model of angiogenesis on py-pde."""
 
-__version__ = "0.5.0"
+__version__ = "0.6.0"
 
 from .api import load_experiment, open_sweep, run_experiment, run_scene, run_sweep  # noqa: E402
 

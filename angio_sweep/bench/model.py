@@ -186,6 +186,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reductions", type=float, metavar="T_END",
                         help="instead: time and error of each reduction on runs to T_END (on the first grid)")
     parser.add_argument("--json", help="also write the figures to this JSON file")
+    parser.add_argument("--orders", action="store_true",
+                        help="instead: space order 2 against 4 on the goal scene (noise off) on each of --grids "
+                             "(default here 256 384 512) to --t-end, in one process: whole run, time per step, "
+                             "CG iterations, and their ratios")
+    parser.add_argument("--kernel-args", action="store_true",
+                        help="instead: the cost of the kernels' argument forms (cell_step packed against "
+                             "positional; semi_implicit_step's records), in one process")
     res = parser.add_argument_group("resolved run (issue 9): --resolved")
     res.add_argument("--resolved", action="store_true",
                      help="instead: 1000 x 1000 over a window of steps (extrapolated, labelled) and the --grids runs "
@@ -218,6 +225,23 @@ def _thread_count(text: str) -> int:
 
 
 def command(args: argparse.Namespace) -> int:
+    if args.orders:
+        from .orders import bench_orders, report
+
+        grids = args.grids if args.grids != [256, 512] else [256, 384, 512]
+        rows = bench_orders(grids, args.t_end)
+        print(report(rows, args.t_end))
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(rows, fh, indent=2)
+        return 0
+    if args.kernel_args:
+        from .kernel_args import bench_cell_step, bench_step_records, report as args_report
+        from .orders import time_order
+
+        step = time_order(256, 2.0, 2)
+        print(args_report(bench_cell_step(), bench_step_records(), step["ms_per_step"]))
+        return 0
     if args.resolved:
         from .resolved import command as resolved
 

@@ -102,3 +102,29 @@ class Manufactured:
         else:
             rate = self.rate(grid, t)
         return -self.b * np.exp(-t) * np.cos(self.kx * x) * np.cos(self.ky * y) - rate
+
+
+def held_cells_field(domain, shape, positions, t_end: float, dt: float, space_order: int = 2, *, a5: float = 0.1,
+                     D: float = 1.0, M: float = 1.0, mu: float = 10.0, h_tol: float = 1e-8) -> np.ndarray:
+    """f at t_end from f = 1 under cells held still at ``positions`` (N, d): the field step alone, H fixed.
+
+    The production semi-implicit stepper (its defaults) on the cells' cut-off support. The degraded mass
+    int (1 - f) of such runs on several grids measures the field's grid error where a cell acts.
+    """
+    from .cells import CellSystem, NoiseSource
+    from .params import default_params
+    from .solvers import SemiImplicitSolver
+
+    geometry = GridGeometry.from_bounds(domain, list(shape))
+    x = np.atleast_2d(np.asarray(positions, float))
+    noise = NoiseSource("paper", 0.0, 0.1, dt, np.random.default_rng(0), x.shape)
+    cells = CellSystem(x, np.ones_like(x), default_params() | {"a5": a5}, geometry, domain, 0, np.zeros(1),
+                       "reflect", dt, noise, h_tol, space_order=space_order)
+    grid = pde.CartesianGrid(domain, list(shape))
+    state = make_state(grid, 1.0, 0.0)
+    cells.update_h(as3d(state.data[1]))
+    eq = FibronectinPDE(D=D, M=M, mu=mu, space_order=space_order)
+    solver = SemiImplicitSolver(eq, cells=cells)
+    stepper = solver.make_stepper(state, dt)
+    stepper(state, 0.0, t_end)
+    return np.array(state.data[0])

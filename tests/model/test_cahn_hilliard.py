@@ -17,21 +17,24 @@ def _spinodal_field(shape, rng):
     return 0.5 + 0.05 * rng.standard_normal(shape)
 
 
-def _energy(f, geometry, D=1.0):
-    return field_summary(as3d(f), geometry.shape, geometry.inv_dx2, D, geometry.cell_volume)[1]
+def _energy(f, geometry, D=1.0, order=2):
+    return field_summary(as3d(f), geometry.shape, geometry.inv_dx2, D, geometry.cell_volume, order)[1]
 
 
-def test_mass_conserved_to_round_off_and_energy_never_increases(rng):
+@pytest.mark.parametrize("order", [2, 4])
+def test_mass_conserved_to_round_off_and_energy_never_increases(rng, order):
+    """Both Laplacians: L has zero column sums (the mirror ghosts fold the stencil back), so the CG iterates
+    keep the sum; the energy is the discrete functional of that L (``field_summary``)."""
     shape = [64, 64]
     grid = pde.CartesianGrid(DOMAIN, shape)
     geometry = GridGeometry.from_bounds(DOMAIN, shape)
     f = _spinodal_field(shape, rng)
-    eq = FibronectinPDE(D=1.0, M=1.0, mu=0.0)
+    eq = FibronectinPDE(D=1.0, M=1.0, mu=0.0, space_order=order)
     mass0 = f.sum()
-    energies = [_energy(f, geometry)]
+    energies = [_energy(f, geometry, order=order)]
     for _ in range(40):  # 40 x 25 steps of the paper's dt = 0.002, through spinodal decomposition
         f, _info = solve_field(grid, f, 1.0, eq, SemiImplicitSolver(eq, explicit_safety=0.0, rtol=1e-10), 0.05, 0.002)
-        energies.append(_energy(f, geometry))
+        energies.append(_energy(f, geometry, order=order))
         # every CG iterate lies in the Krylov space of zero-sum vectors: the sum moves only by round-off
         assert abs(f.sum() - mass0) <= 1e-12 * mass0 * 1000
     assert np.all(np.diff(energies) <= 1e-12 * abs(energies[0]))

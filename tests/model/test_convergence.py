@@ -183,3 +183,34 @@ def test_coupled_step_with_prescribed_cells_converges_at_its_order(order, moving
     errors = [_held_steady_error(order, n, moving) for n in ns]
     slope = np.polyfit(np.log([4.0 / n for n in ns]), np.log(errors), 1)[0]
     assert abs(slope - order) < 0.25, (errors, slope)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", [2, 4])
+def test_held_cell_degraded_mass_converges_at_the_fields_order(order):
+    """One cell held still (M = 1, mu = 10, D = 1, a5 = 0.1, t = 1.5, dt = 0.002): the degraded mass
+    int (1 - f) on dx = 0.195 (256 x 256's spacing on the paper's domain), 0.098 and 0.049 against
+    dx = 0.024 with the fourth-order field, with the cell on a node of the coarsest grid and at a corner of four.
+    Measured: 3.80 %, 0.92 %, 0.23 % (order 2.01) with the 5-point field, 0.44 %, 0.020 %, 0.0020 % (order 3.89)
+    with the fourth-order one (the cell off the nodes).
+
+    The reference carries (1/2)^p of the finest grid's error, which lowers the last slope by
+    log2(1 / (1 - 2^-p)) (0.4 for p = 2, 0.09 for p = 4): hence the bounds.
+    """
+    from angio_sweep.model.verification import held_cells_field
+
+    side = 6.25  # 32 points at 256 x 256's spacing
+    domain = [[0.0, side], [0.0, side]]
+    dv = lambda n: (side / n) ** 2  # noqa: E731
+    slopes = []
+    for pos in ([16.5 * side / 32] * 2, [16.0 * side / 32] * 2):
+        ref = held_cells_field(domain, (256, 256), [pos], 1.5, 0.002, 4)
+        mass_ref = (1.0 - ref).sum() * dv(256)
+        ns = [32, 64, 128]
+        errors = [abs((1.0 - held_cells_field(domain, (n, n), [pos], 1.5, 0.002, order)).sum() * dv(n) - mass_ref)
+                  / mass_ref for n in ns]
+        slopes.append(np.polyfit(np.log([side / n for n in ns]), np.log(errors), 1)[0])
+        if order == 4:
+            assert errors[0] < 0.01, errors  # under 1 % at 256 x 256's spacing
+    low = {2: 1.6, 4: 3.4}[order]
+    assert all(low < s < order + 0.4 for s in slopes), slopes

@@ -1,6 +1,7 @@
 """A stepper past its stability limit is detected and recorded as failed; nothing non-finite is written."""
 
 import numpy as np
+import pytest
 
 from angio_sweep.api import resolve_scene
 from angio_sweep.model.solvers import explicit_h_limit
@@ -78,3 +79,19 @@ def test_the_tumour_scene_stays_far_below_the_bound():
     scale = polarity_scale(cells, config.time.steps, config.checks)
     assert 9.0 < largest < 11.0 and largest <= scale  # the derived scale bounds the real run
     assert largest < 1e-3 * Q_GROWTH * scale
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["collision", "chemotaxis", "sprouting", "tumour"])
+def test_fourth_order_is_stable_at_the_papers_dt_on_every_scene(scene):
+    """space_order = 4, dt = 0.002, 256 x 256 (the default grid), noise on: every paper scene completes with
+    f within a few 1e-3 of [0, 1] (the semi-implicit step does not keep f in [0, 1] exactly: the fourth-order
+    term overshoots at sharp trails; measured here: at most ...), and for M = 0 exactly in [0, 1]."""
+    for m in ([0.0, 1.0] if scene == "sprouting" else [1.0]):
+        ds = run(resolve_scene(scene, grid={"shape": [256, 256]}, time={"t_end": 6.0},
+                               params={"M": m}, stepper={"name": "auto", "space_order": 4},
+                               output={"field_interval": 0.5, "cell_interval": 0.5}))
+        assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
+        slack = 0.0 if m == 0 else 5e-3
+        assert float(ds.f_max.max()) <= 1.0 + slack and float(ds.f_min.min()) >= -slack, (
+            scene, m, float(ds.f_min.min()), float(ds.f_max.max()))
