@@ -24,9 +24,10 @@ has one row per planned run (dimension ``row``) and the error times
 
 ``compute_time`` is wall-clock time (what a user waits; py-pde's numba
 operators may use both cores on grids of 256 x 256 and more, this project's
-kernels one); ``cpu_time`` is the process CPU time of the whole run's loop
-(py-pde's profiler: solver + tracker), which counts every thread and is less
-sensitive to other load on the machine.
+kernels one); ``cpu_time`` is the process CPU time of the run's steps
+(``compute_cpu_time``; files without it: py-pde's profiler, solver + tracker),
+which counts every thread and is less sensitive to other load on the machine.
+Neither counts numba's compilation.
 
 Errors without a suffix are against the study's reference (finest grid and
 dt: the total error); ``_grid`` ones against the same-grid reference at the
@@ -134,7 +135,8 @@ def _row_columns(r: StudyRun, ds: xr.Dataset | None) -> dict:
         "failure_reason": reason, "failure_step": int(a.get("failure_step", -1)),
         "failure_time": float(a.get("failure_time", np.nan)),
         **{k: float(a.get(k, np.nan)) for k in ("wall_time", "solver_time", "tracker_time", "compile_time")},
-        "cpu_time": float(a.get("solver_time", np.nan)) + float(a.get("tracker_time", np.nan)),
+        "cpu_time": float(a.get("compute_cpu_time", float(a.get("solver_time", np.nan))
+                                 + float(a.get("tracker_time", np.nan)))),
     }
 
 

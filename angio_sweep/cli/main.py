@@ -406,7 +406,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
-    print(f"{args.file}: {len(runs)} runs -> {folder}/")
+    print(f"{args.file}: {len(runs)} run{'s' * (len(runs) != 1)} -> {folder}/")
     for line in _axes_lines(sweep):
         print(line)
     print("  results: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing")))
@@ -442,7 +442,8 @@ def _cmd_status(args: argparse.Namespace) -> int:
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
-    print(f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} runs over "
+    print(f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} "
+          f"run{'s' * (len(manifest['runs']) != 1)} over "
           f"{' x '.join(f'{d} {n}' for d, n in zip(manifest['dims'], manifest['shape'])) or 'no axes'}")
     print("  " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing"))
           + (f", {counts['corrupt']} corrupt ('run' computes them again)" if counts.get("corrupt") else ""))
@@ -786,8 +787,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, InputError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+    except KeyboardInterrupt as err:
+        # a sweep says what it leaves (sweep.progress.SweepInterrupted); running the same command resumes it
+        text = str(err) or "interrupted"
+        if text != "interrupted":
+            import shlex
+
+            text += f"; to resume, run the same command again: angio-sweep {shlex.join(argv)}"
+        print(text, file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into a reader that stopped early, e.g. `| head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when Python flushes

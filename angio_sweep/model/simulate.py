@@ -23,6 +23,7 @@ from ..config.schema import (EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLV
 from .dataset import build_dataset
 from .cell_kernels import VEGF_LINEAR, VEGF_NONE
 from .cells import CellSystem, GridGeometry, NoiseSource
+from .compile_watch import CompileWatch
 from .coupling import CellTracker, Recorder
 from .pde import FibronectinPDE, make_state
 from .solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
@@ -123,6 +124,11 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
     ``initial_field`` replaces f = 1 (an API-only option: the dataset records it
     as ``initial_field = "custom"``). ``progress(step, n_steps)`` is called every step.
     """
+    with CompileWatch() as compilation:
+        return _run(config, initial_field, progress, compilation)
+
+
+def _run(config: RunConfig, initial_field, progress, compilation: CompileWatch):
     started = datetime.datetime.now(datetime.timezone.utc)
     wall0 = time.perf_counter()
     geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
@@ -179,7 +185,10 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
         "steps_taken": cells.steps,
         "solver_time": float(profiler.get("solver", np.nan)),
         "tracker_time": float(profiler.get("tracker", np.nan)),
-        "compile_time": float(profiler.get("compilation", np.nan)),
+        # numba's compilation and cache loads over the whole run, the lazy ones within the steps included
+        "compile_time": compilation.seconds(),
+        # py-pde's set-up before step 0: the trackers' initialisation and the stepper's construction
+        "setup_time": float(profiler.get("compilation", np.nan)),
         "solver_info": {k: v for k, v in solver.info.items() if isinstance(v, (int, float, str, bool))},
         "initial_field": "uniform 1" if initial_field is None else "custom",
     }

@@ -73,32 +73,61 @@ class BudgetExceeded(RuntimeError):
 class RunClock:
     """Progress callback of ``simulate.run``: stamps the clocks at each step, enforces the budget.
 
-    The tracker calls it once per step after compilation and set-up, so
-    ``elapsed(steps)`` (wall clock) and ``elapsed_cpu(steps)`` (process CPU
-    time, all threads) are pure stepping cost. The budget is wall clock.
-    ``forward`` (optional) gets every call too (the runner's progress).
+    The tracker calls it once per step, from step 0 on (after the set-up); the
+    clocks it stamps stand still while numba compiles (``CompileWatch``, installed
+    with ``with clock:``), since numba compiles lazily within the steps too. So
+    ``elapsed(steps)`` (wall clock) and ``elapsed_cpu(steps)`` (process CPU time,
+    all threads) are pure stepping cost, and so is the budget (wall clock).
+    ``forward(step, n_steps, seconds, compiling)`` (optional) gets every call,
+    ``seconds`` being the compute time since step 0, and a call with
+    ``compiling=True`` when numba starts compiling (the runner's progress).
+    ``watch`` (a ``CompileWatch``) is injectable for tests.
     """
 
-    def __init__(self, n_steps: int, budget: float | None = None, forward: Callable[[int, int], None] | None = None):
+    def __init__(self, n_steps: int, budget: float | None = None, forward: Callable[..., None] | None = None,
+                 watch=None):
+        from ..model.compile_watch import CompileWatch
+
         self.stamps = np.full(n_steps + 1, np.nan)
         self.cpu = np.full(n_steps + 1, np.nan)
         self.budget = math.inf if budget is None else float(budget)
         self.forward = forward
         self.start: float | None = None
         self.cpu_start: float | None = None
+        self.step = 0
+        self.n_steps = n_steps
+        self.watch = watch if watch is not None else CompileWatch(on_start=self._compiling)
+
+    def __enter__(self) -> "RunClock":
+        self.watch.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.watch.__exit__(*exc)
+
+    def _compiling(self) -> None:
+        if self.forward is not None and self.start is not None:
+            with contextlib.suppress(Exception):  # progress is a nicety: never let it fail a run
+                self.forward(self.step, self.n_steps, self.seconds(), True)
+
+    def seconds(self) -> float:
+        """Compute time (wall clock, compilation excluded) since step 0."""
+        return self.watch.compute_wall() - self.start if self.start is not None else 0.0
 
     def __call__(self, step: int, n_steps: int) -> None:
-        now = time.perf_counter()
+        now = self.watch.compute_wall()
+        cpu = self.watch.compute_cpu()
         if self.start is None:
             self.start = now
-            self.cpu_start = time.process_time()
+            self.cpu_start = cpu
+        self.step, self.n_steps = step, n_steps
         if 0 <= step < self.stamps.size:
             self.stamps[step] = now
-            self.cpu[step] = time.process_time()
+            self.cpu[step] = cpu
         if now - self.start > self.budget:
             raise BudgetExceeded(f"compute budget of {self.budget:g} s exceeded at step {step} of {n_steps}")
         if self.forward is not None:
-            self.forward(step, n_steps)
+            self.forward(step, n_steps, now - self.start, False)
 
     def elapsed(self, steps) -> np.ndarray:
         steps = np.asarray(steps, dtype=np.int64)
@@ -109,32 +138,39 @@ class RunClock:
         return self.cpu[steps] - (self.cpu_start if self.cpu_start is not None else np.nan)
 
     def annotate(self, ds) -> None:
-        """Add ``elapsed`` and ``elapsed_cpu`` over the field snapshots of a run's dataset."""
+        """Add ``elapsed`` and ``elapsed_cpu`` over the field snapshots of a run's dataset, and their totals
+        as attributes (``compute_time``, ``compute_cpu_time``)."""
         import xarray as xr
 
         steps = ds["step"].values
+        elapsed, elapsed_cpu = self.elapsed(steps), self.elapsed_cpu(steps)
         ds.update({  # one update of two Variables: a third of the time of two ds[name] = (dims, data, attrs)
-            "elapsed": xr.Variable("time", self.elapsed(steps), {
-                "long_name": "wall-clock time from step 0 to this snapshot (no set-up, no compilation)", "units": "s"}),
-            "elapsed_cpu": xr.Variable("time", self.elapsed_cpu(steps), {
-                "long_name": "process CPU time (all threads) from step 0 to this snapshot", "units": "s"}),
+            "elapsed": xr.Variable("time", elapsed, {
+                "long_name": "compute time from step 0 to this snapshot, s (wall clock; no set-up, no compilation)",
+                "units": "s"}),
+            "elapsed_cpu": xr.Variable("time", elapsed_cpu, {
+                "long_name": "process CPU time from step 0 to this snapshot, s (all threads; no set-up, "
+                             "no compilation)", "units": "s"}),
         })
+        ds.attrs["compute_time"] = float(elapsed[-1]) if elapsed.size else math.nan
+        ds.attrs["compute_cpu_time"] = float(elapsed_cpu[-1]) if elapsed_cpu.size else math.nan
         if math.isfinite(self.budget):
             ds.attrs["budget"] = self.budget
 
 
-def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None = None,
+def compute_run(config, attrs: dict, progress: Callable[..., None] | None = None,
                 budget: float | None = None):
     """Simulate one configuration and return its dataset with the runner's provenance attributes.
 
-    Every run file gets the compute time to each snapshot (``elapsed``); past
-    ``budget`` seconds the run stops and is recorded as failed.
+    Every run file gets the compute time to each snapshot (``elapsed``, numba's
+    compilation excluded); past ``budget`` seconds of it the run stops and is
+    recorded as failed. ``progress(step, n_steps, seconds, compiling)``: see ``RunClock``.
     """
     from ..model.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 
     cpu0 = time.thread_time()
-    clock = RunClock(config.time.steps, budget, progress)
-    ds = run(config, progress=clock)
+    with RunClock(config.time.steps, budget, progress) as clock:
+        ds = run(config, progress=clock)
     clock.annotate(ds)
     ds.attrs.update(attrs)
     # CPU seconds of the computing thread: with wall_time, tells a slow run from one that waited for a core
@@ -166,14 +202,15 @@ def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None =
     share_numba_threads(numba_threads)
     worker = get_worker()
     rid = attrs["run_id"]
-    last = [0.0]
+    last = [0.0, False]  # when the last event was sent, and whether it said "compiling"
 
-    def progress(step: int, n: int) -> None:
+    def progress(step: int, n: int, seconds: float, compiling: bool) -> None:
         now = time.monotonic()
-        if now - last[0] >= every:
-            last[0] = now
+        if now - last[0] >= every or (compiling and not last[1]):  # the start of a compilation at once
+            last[0], last[1] = now, compiling
             with contextlib.suppress(Exception):  # progress is a nicety: never let it fail a run
-                worker.log_event(PROGRESS_TOPIC, {"run_id": rid, "step": step, "n": n})
+                worker.log_event(PROGRESS_TOPIC, {"run_id": rid, "step": step, "n": n, "seconds": seconds,
+                                                  "compiling": compiling})
 
     return compute_run(config, attrs, progress, budget)
 
@@ -207,7 +244,7 @@ class SerialBackend:
         share_numba_threads(self.threads)
         try:
             return [(task, compute_run(task.planned.config, task.attrs,
-                                       lambda step, n: self.on_progress(rid, step, n), task.planned.budget), None)]
+                                       lambda *report: self.on_progress(rid, *report), task.planned.budget), None)]
         except Exception as err:  # noqa: BLE001 - recorded as an error of this run; the sweep goes on
             return [(task, None, err)]
 
@@ -289,7 +326,8 @@ class DaskBackend:
     def _progress_event(self, event):
         message = event[1] if isinstance(event, tuple) else event
         with contextlib.suppress(Exception):
-            self.on_progress(message["run_id"], message["step"], message["n"])
+            self.on_progress(message["run_id"], message["step"], message["n"], message.get("seconds"),
+                             message.get("compiling", False))
 
     def submit(self, task: Task):
         planned = task.planned

@@ -45,16 +45,54 @@ def _g(x: float) -> str:
     return f"{x:.3g}"
 
 
-def _width() -> dict:
-    """tqdm's size: the terminal's as it changes, or 100 x 40 where it says 0 x 0 (a bare pty shows no bar)."""
-    import shutil
+def _width(stream=None) -> dict:
+    """tqdm's size: the stream's terminal as it changes, or 100 x 40 where it says 0 x 0 (a bare pty: tqdm
+    would draw nothing). The stream's own size, not COLUMNS: tqdm reads the terminal, whatever COLUMNS says."""
+    import os
 
-    return {"dynamic_ncols": True} if shutil.get_terminal_size((0, 0)).columns > 0 else {"ncols": 100, "nrows": 40}
+    try:
+        columns = os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, ValueError, OSError):  # not a file, or not a terminal
+        columns = 0
+    return {"dynamic_ncols": True} if columns > 0 else {"ncols": 100, "nrows": 40}
+
+
+def _bar_class():
+    """tqdm with a ``stats`` text of ours in its format (``{stats}``): tqdm's own ``{postfix}`` starts with a
+    comma, and its elapsed, remaining and rate count every second, compilation included."""
+    from tqdm import tqdm
+
+    class Bar(tqdm):
+        def __init__(self, *args, stats: str = "", **kwargs):
+            self.stats = stats  # before tqdm's first draw
+            super().__init__(*args, **kwargs)
+
+        @property
+        def format_dict(self):
+            return {**super().format_dict, "stats": self.stats}
+
+    return Bar
+
+
+def _rate_text(rate: float) -> str:
+    return "? steps/s" if not math.isfinite(rate) else f"{rate:.0f} steps/s" if rate >= 100 else f"{rate:.3g} steps/s"
+
+
+def _clock_text(seconds: float) -> str:
+    from tqdm import tqdm
+
+    return tqdm.format_interval(seconds) if math.isfinite(seconds) else "?"
 
 
 @dataclass
 class RunState:
-    """One run in flight, as the progress display knows it."""
+    """One run in flight, as the progress display knows it.
+
+    ``seconds``: the run's compute time at its last reported step, from step 0
+    on, as the run measured it (numba's compilation excluded: ``RunClock``); runs
+    that do not say are timed by the display's clock. ``compiling``: numba
+    compiles in this run now (it said so, and has reported no step since).
+    """
 
     label: str
     n_steps: int
@@ -63,18 +101,28 @@ class RunState:
     first_step_at: float | None = None  # the clock at its first step: compiling / waiting before
     step: int = 0
     step_at: float | None = None
+    seconds: float | None = None
+    compiling: bool = False
     bar: object = None
 
     @property
     def t_end(self) -> float:
         return self.n_steps * self.dt
 
-    def rate(self) -> float:
-        """Steps per second since its first step (nan before two stamps)."""
-        if self.first_step_at is None or self.step_at is None or self.step <= 0:
+    def compute_seconds(self) -> float:
+        """Compute time from its first step to its last reported one."""
+        if self.seconds is not None:
+            return self.seconds
+        if self.first_step_at is None or self.step_at is None:
             return math.nan
-        dt = self.step_at - self.first_step_at
-        return self.step / dt if dt > 0 else math.nan
+        return self.step_at - self.first_step_at
+
+    def rate(self) -> float:
+        """Steps per second of compute since its first step (nan before two stamps)."""
+        seconds = self.compute_seconds()
+        if self.step <= 0 or not seconds > 0:
+            return math.nan
+        return self.step / seconds
 
     def remaining(self, now: float) -> float:
         """Seconds of compute left (nan if not yet known)."""
@@ -82,6 +130,8 @@ class RunState:
         if not math.isfinite(rate):
             return math.nan
         left = (self.n_steps - self.step) / rate
+        if self.compiling:  # the time since its last step went to numba
+            return left
         return max(left - (now - self.step_at), 0.0)  # time since its last reported step is spent too
 
     def projected(self) -> float:
@@ -91,12 +141,23 @@ class RunState:
 
     def text(self, now: float) -> str:
         if self.first_step_at is None:
-            return f"compiling / waiting, {format_duration(now - self.submitted)} so far"
+            what = "compiling" if self.compiling else "compiling / waiting"
+            return f"{what}, {format_duration(now - self.submitted)} so far"
         rate = self.rate()
-        return (f"step {self.step}/{self.n_steps} ({100 * self.step / max(self.n_steps, 1):.0f}%), "
-                f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, "
-                + (f"{rate:.3g} steps/s, ETA {format_duration(self.remaining(now))}" if math.isfinite(rate)
-                   else "starting"))
+        head = (f"step {self.step}/{self.n_steps} ({100 * self.step / max(self.n_steps, 1):.0f}%), "
+                f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, ")
+        if self.compiling:
+            return head + "compiling"
+        return head + (f"{rate:.3g} steps/s, ETA {format_duration(self.remaining(now))}" if math.isfinite(rate)
+                       else "starting")
+
+    def bar_stats(self, now: float) -> str:
+        """The run bar's text after the step count: simulated time, [compute time<left, speed]."""
+        if self.first_step_at is None or self.compiling:
+            return (f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, " if self.first_step_at is not None
+                    else "") + "compiling"
+        return (f"t = {_g(self.step * self.dt)}/{_g(self.t_end)} "
+                f"[{_clock_text(self.compute_seconds())}<{_clock_text(self.remaining(now))}, {_rate_text(self.rate())}]")
 
 
 class Progress:
@@ -148,22 +209,28 @@ class Progress:
 
     def _sweep_bar(self):
         if self._bar is None and self.live and self.show_sweep_bar:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=self.total, initial=self.done + self.failed, desc=self.name, unit="run",
-                             file=self.stream, position=0, leave=True, **_width(),
-                             bar_format="{desc}: {n_fmt}/{total_fmt} runs |{bar}|{postfix}")
+            self._bar = _bar_class()(total=self.total, initial=self.done + self.failed, desc=self.name,
+                                     unit="run", file=self.stream, position=0, leave=True, **_width(self.stream),
+                                     stats=self._sweep_postfix(self.clock()),
+                                     bar_format="{desc}: {n_fmt}/{total_fmt} " + _runs(self.total)
+                                                + " |{bar}| {stats}")
         return self._bar
 
     def _run_bar(self, rid: str, state: RunState):
-        from tqdm import tqdm
-
         # the sweep bar first (position 0); run bars take the next free positions
         self._sweep_bar()
         desc = state.label if not self.show_sweep_bar else f"{rid[:8]} {state.label}".strip()
-        return tqdm(total=state.n_steps, desc=desc, unit="step", file=self.stream, leave=not self.show_sweep_bar,
-                    mininterval=0, miniters=1, **_width(),  # drawn when run_progress says (every 0.2 s)
-                    bar_format="{desc} |{bar}| {n_fmt}/{total_fmt}{postfix} [{elapsed}<{remaining}, {rate_fmt}]")
+        bar = _bar_class()(total=state.n_steps, desc=desc, unit="step", file=self.stream,
+                           leave=not self.show_sweep_bar, mininterval=0, miniters=1,  # drawn when run_progress says
+                           **_width(self.stream), bar_format="{desc} |{bar}| {n_fmt}/{total_fmt} {stats}",
+                           stats=state.bar_stats(state.submitted))
+        return bar
+
+    def _draw_run(self, state: RunState, now: float) -> None:
+        bar = state.bar
+        if bar is not None:
+            bar.stats = state.bar_stats(now)
+            bar.update(state.step - bar.n) if state.step != bar.n else bar.refresh()
 
     def _sweep_postfix(self, now: float) -> str:
         remaining = self.total - self.done - self.failed
@@ -175,7 +242,7 @@ class Progress:
         bar = self._sweep_bar()
         if bar is not None:
             bar.n = self.done + self.failed
-            bar.set_postfix_str(self._sweep_postfix(now), refresh=False)
+            bar.stats = self._sweep_postfix(now)
             bar.refresh()
 
     # -- the ETA
@@ -242,13 +309,16 @@ class Progress:
         with self._lock:
             state = RunState(label, n_steps, dt, self.clock())
             self.not_started.pop(rid, None)
+            self.running[rid] = state
             if self.live:
                 state.bar = self._run_bar(rid, state)
-                state.bar.set_postfix_str("compiling", refresh=True)
-            self.running[rid] = state
 
-    def run_progress(self, rid: str, step: int, n: int) -> None:
-        """Step ``step`` of ``n`` of a run in flight (called from the runner's or dask's thread)."""
+    def run_progress(self, rid: str, step: int, n: int, seconds: float | None = None, compiling: bool = False) -> None:
+        """Step ``step`` of ``n`` of a run in flight (called from the runner's or dask's thread).
+
+        ``seconds``: the run's compute time since step 0 (compilation excluded), if it measures it;
+        ``compiling``: numba starts compiling in the run (after step ``step``).
+        """
         if self.quiet:
             return
         with self._lock:
@@ -256,20 +326,27 @@ class Progress:
             state = self.running.get(rid)
             if state is None:
                 return
+            if compiling:
+                if state.compiling:
+                    return
+                state.compiling = True
+                if self.live:
+                    self._draw_run(state, now)
+                return
+            state.compiling = False
+            state.n_steps = n
+            state.step, state.step_at = step, now
+            state.seconds = seconds
             if state.first_step_at is None:
                 state.first_step_at = now
                 if state.bar is not None:
-                    state.bar.reset(total=n)  # the bar's clock starts at the first step, not at compilation
-            state.n_steps = n
-            state.step, state.step_at = step, now
+                    state.bar.stats = state.bar_stats(now)
+                    state.bar.reset(total=n)
             if self.live:
                 if now - self._last_draw < 0.2 and step < n:
                     return
                 self._last_draw = now
-                bar = state.bar
-                if bar is not None:
-                    bar.set_postfix_str(f"t = {_g(step * state.dt)}/{_g(state.t_end)}", refresh=False)
-                    bar.update(step - bar.n)
+                self._draw_run(state, now)
                 self._redraw_sweep(now)
             elif now - self._last_lines >= self.every:
                 self._last_lines = now
@@ -290,10 +367,10 @@ class Progress:
             self.counted(outcome)
             if not outcome.by_other:
                 self.computed += 1
-                duration = math.nan
-                if state is not None and state.first_step_at is not None:
+                duration = getattr(outcome, "compute_time", math.nan)  # the run's own clock: no compilation
+                if not math.isfinite(duration) and state is not None and state.first_step_at is not None:
                     duration = now - state.first_step_at
-                elif math.isfinite(outcome.wall_time):
+                if not math.isfinite(duration) and math.isfinite(outcome.wall_time):
                     duration = outcome.wall_time
                 if math.isfinite(duration):
                     self.durations.append(duration)
@@ -309,25 +386,76 @@ class Progress:
                 line += "  (computed by another runner)"
             if outcome.failure_reason:
                 line += "  (" + " ".join(outcome.failure_reason.split()) + ")"
+            if self._bar is not None:  # tqdm.write below redraws the bars as they are: the sweep bar up to date
+                self._bar.n = self.done + self.failed
+                self._bar.stats = self._sweep_postfix(now)
             self.print(line)
-            if self.live:
-                self._redraw_sweep(now)
 
     def close(self) -> None:
+        """Close the bars, each drawn once more as it stands (a run that ended is not 'compiling')."""
         with self._lock:
+            now = self.clock()
             for state in self.running.values():
                 if state.bar is not None:
+                    state.compiling = False
+                    state.bar.stats = state.bar_stats(now)
                     state.bar.close()
             if self._bar is not None:
-                self._redraw_sweep(self.clock())
+                self._bar.n = self.done + self.failed
+                self._bar.stats = self._sweep_postfix(now)
                 self._bar.close()
                 self._bar = None
 
 
 def run_display(config, stream=None, label: str = "", live: bool | None = None):
-    """(callback, close) showing one run's progress: a tqdm bar on a terminal (``run_scene(progress=True)``)."""
+    """(callback, close) showing one run's progress: a tqdm bar on a terminal (``run_scene(progress=True)``).
+
+    ``callback(step, n_steps)`` is ``simulate.run``'s progress; given to ``compute_run`` it also gets the
+    run's compute time and its compilations from the run's clock. Until ``close()`` a ``CompileWatch``
+    keeps numba's compilation out of the times shown and says "compiling" while numba compiles.
+    """
     import sys
+
+    from ..model.compile_watch import CompileWatch
 
     display = Progress(stream or sys.stderr, 1, every=10.0, live=live, name=label or config.name, sweep_bar=False)
     display.started("run", label or config.name, config.time.steps, config.time.dt)
-    return (lambda step, n: display.run_progress("run", step, n)), display.close
+    first: list[float] = []
+    watch = CompileWatch(on_start=lambda: display.run_progress("run", 0, config.time.steps, compiling=True))
+
+    def callback(step: int, n: int, seconds: float | None = None, compiling: bool = False) -> None:
+        if seconds is None:  # called by simulate.run: the watch's clock
+            now = watch.compute_wall()
+            first[:] = first or [now]
+            seconds = now - first[0]
+        display.run_progress("run", step, n, seconds, compiling)
+
+    def close() -> None:
+        watch.__exit__(None, None, None)
+        display.close()
+
+    watch.__enter__()
+    return callback, close
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a sweep: the message says what finished, what did not, and where the results are."""
+
+
+def interrupted_text(outcomes, in_flight: list[str], total: int, folder) -> str:
+    """What an interrupted sweep leaves: runs done (computed now or kept), lost in flight, not started."""
+    kept = sum(o.skipped for o in outcomes)
+    computed = [o for o in outcomes if not o.skipped]
+    failed = sum(o.status != "completed" for o in computed)
+    started = len(outcomes) + len(in_flight)
+    parts = [f"{len(outcomes)} of {total} {_runs(total)} done ({len(computed)} computed now"
+             + (f", {failed} of them failed or in error" if failed else "") + f", {kept} kept from before)"]
+    if in_flight:
+        shown = ", ".join(in_flight[:3]) + (" ..." if len(in_flight) > 3 else "")
+        parts.append(f"{len(in_flight)} in flight stopped, not written ({shown})")
+    parts.append(f"{max(total - started, 0)} not started")
+    return f"interrupted: {'; '.join(parts)}. The results so far are in {folder}/"
+
+
+def _runs(n: int) -> str:
+    return "run" if n == 1 else "runs"

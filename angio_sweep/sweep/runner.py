@@ -57,7 +57,7 @@ from pathlib import Path
 from .backends import Task, choose_backend
 from .locks import BREAK_STALE_AFTER, LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks
 from .plan import PlannedRun
-from .progress import Progress
+from .progress import Progress, SweepInterrupted, interrupted_text
 from .provenance import sweep_attrs
 from .runlog import HOST, RunLog, read_log, utc_now
 from .index import INDEX, RunIndex, same_config
@@ -77,6 +77,7 @@ class RunOutcome:
     failure_reason: str = ""
     skipped: bool = False  # an existing result was kept
     by_other: bool = False  # another runner computed it meanwhile
+    compute_time: float = math.nan  # step 0 to the end, without set-up and compilation (nan: not recorded)
 
 
 # --- the runner ----------------------------------------------------------------------------
@@ -130,7 +131,8 @@ def _kept(status: dict | None, planned: PlannedRun, options: SweepOptions) -> bo
 def _outcome(planned: PlannedRun, folder: Path, status: dict, **extra) -> RunOutcome:
     return RunOutcome(run_id=planned.run_id, path=run_path(folder, planned.run_id),
                       status=str(status.get("status", "error")), wall_time=float(status.get("wall_time", math.nan)),
-                      label=planned.label, failure_reason=str(status.get("failure_reason", "")), **extra)
+                      label=planned.label, failure_reason=str(status.get("failure_reason", "")),
+                      compute_time=float(status.get("compute_time", math.nan)), **extra)
 
 
 
@@ -336,6 +338,7 @@ class _Runner:
         pending = collections.deque(todo)
         deferred: list[PlannedRun] = []
         in_flight: dict = {}
+        self.in_flight = in_flight  # what Ctrl-C stops (``run``)
         self.slots = backend.slots
         self.progress.slots = backend.slots
         self.progress.expect({p.run_id: _relative_cost(p) for p in todo})
@@ -451,6 +454,10 @@ class _Runner:
             if todo and (self.folder / "runlog.jsonl").exists():
                 with contextlib.suppress(OSError):  # on a full disk this line may not fit either
                     self.log.append("sweep-interrupted", reason=f"{type(err).__name__}: {err}")
+            if isinstance(err, KeyboardInterrupt) and not isinstance(err, SweepInterrupted):
+                flying = [f"{t.planned.run_id[:8]} {t.planned.label}".strip()
+                          for t in getattr(self, "in_flight", {}).values()]
+                raise SweepInterrupted(interrupted_text(self.result.outcomes, flying, n_runs, self.folder)) from None
             raise
         finally:
             self.progress.close()

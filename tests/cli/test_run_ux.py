@@ -234,3 +234,37 @@ def test_a_killed_worker_is_reported_and_its_run_finishes_when_one_returns(tiny)
     assert said[-1].startswith("a dask worker is back")
     # the run went on on the new worker (or, if the scheduler gave up on it, it is an error of this run)
     assert error is not None or ds.attrs["status"] == "completed"
+
+
+def test_ctrl_c_says_what_finished_what_did_not_and_how_to_resume(tiny, tmp_path, capsys, monkeypatch):
+    from angio_sweep.model import simulate
+
+    real_run, calls = simulate.run, []
+
+    def interrupted_second(config, **kw):
+        calls.append(config)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_run(config, **kw)
+
+    monkeypatch.setattr(simulate, "run", interrupted_second)
+    out_dir = tmp_path / "out"
+    assert cli.main(["run", str(tiny), "--out", str(out_dir), "--serial"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    second = load_experiment(tiny).sweep.unique_runs[1]
+    assert err == (f"interrupted: 1 of 2 runs done (1 computed now, 0 kept from before); 1 in flight stopped, not "
+                   f"written ({second.run_id[:8]} {second.label}); 0 not started. The results so far are in "
+                   f"{out_dir}/; to resume, run the same command again: angio-sweep run {tiny} --out {out_dir} "
+                   f"--serial")
+
+
+def test_one_run_is_one_run_not_1_runs(tiny, tmp_path, capsys):
+    single = tmp_path / "single.toml"
+    single.write_text(TINY.replace("[sweep]\nreplicates = 2\n", ""))
+    out_dir = tmp_path / "single"
+    assert cli.main(["run", str(single), "--out", str(out_dir), "--serial", "--quiet"]) == 0
+    assert cli.main(["status", str(out_dir)]) == 0
+    assert cli.main(["plan", str(single), "--out", str(out_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "experiment ux, 1 run over no axes" in out and f"{single}: 1 run -> {out_dir}/" in out
+    assert "1 runs" not in out

@@ -146,7 +146,7 @@ def test_live_bars_show_compiling_simulated_time_and_speed():
     progress.finished(outcome("abcdef0123456789"), slots=1)
     progress.close()
     text = stream.getvalue()
-    assert "abcdef01 mu=10" in text and "t = 5/5" in text and "step/s" in text
+    assert "abcdef01 mu=10" in text and "t = 5/5" in text and "steps/s" in text
     assert "paper: 1/3 runs" in text and "ETA" in text
     assert "[1/3] completed" in text  # the finished line, written above the bars
 
@@ -184,4 +184,113 @@ def test_run_scene_takes_progress():
     stream = Terminal()
     run_scene("tumour", progress=stream, **tiny)
     text = stream.getvalue()
-    assert "compiling" in text and "5/5, t = 0.01/0.01" in text and "step/s" in text
+    assert "compiling" in text and "5/5 t = 0.01/0.01" in text and "steps/s" in text
+
+
+# --- numba's compilation is out of every clock, and shown as "compiling" -----------------------------
+
+
+class FakeCompiler:
+    """Numba's compiler lock as a CompileWatch sees it, on fake clocks: ``compile(seconds)``."""
+
+    def __init__(self, clock: FakeClock):
+        self.clock = clock
+
+    def compile(self, watch, seconds: float) -> None:
+        watch.on_start(None)
+        watch.on_start(None)  # a callee compiled within: nested, counted once
+        self.clock.t += seconds
+        watch.on_end(None)
+        watch.on_end(None)
+
+
+def test_run_clock_leaves_compilation_out_of_elapsed_the_budget_and_the_progress():
+    from angio_sweep.model.compile_watch import CompileWatch
+    from angio_sweep.sweep.backends import RunClock
+
+    clock = FakeClock(100.0)
+    compiler = FakeCompiler(clock)
+    reports = []
+    watch = CompileWatch(wall=clock, cpu=clock, announce_after=0)
+    run_clock = RunClock(3, budget=5.0, forward=lambda *r: reports.append(r), watch=watch)
+    watch.on_start_callback = run_clock._compiling
+    run_clock(0, 3)  # step 0 at t = 100
+    compiler.compile(watch, 13.0)  # the lazy compilation of the step kernels: 13 s
+    clock.t += 1.0
+    run_clock(1, 3)
+    clock.t += 1.0
+    run_clock(2, 3)
+    compiler.compile(watch, 30.0)  # a kernel's threaded copy, later in the run: not past the 5 s budget
+    clock.t += 1.0
+    run_clock(3, 3)
+    assert list(run_clock.elapsed([0, 1, 2, 3])) == [0.0, 1.0, 2.0, 3.0]
+    assert list(run_clock.elapsed_cpu([0, 1, 2, 3])) == [0.0, 1.0, 2.0, 3.0]
+    assert watch.seconds() == 43.0 and watch.count == 2
+    # the progress gets the compute time and, when numba starts, a "compiling" report
+    assert reports == [(0, 3, 0.0, False), (0, 3, 0.0, True), (1, 3, 1.0, False), (2, 3, 2.0, False),
+                       (2, 3, 2.0, True), (3, 3, 3.0, False)]
+
+
+def test_compile_watch_sees_numba_compile_a_function():
+    import numba
+
+    from angio_sweep.model.compile_watch import CompileWatch
+
+    @numba.njit(cache=False)
+    def fresh(x):
+        return x + 1
+
+    started = []
+    with CompileWatch(on_start=lambda: started.append(1), announce_after=0) as watch:
+        assert fresh(1) == 2
+    assert watch.count == 1 and started == [1] and watch.seconds() > 0 and not watch.compiling
+    assert fresh(2.5) == 3.5 and watch.count == 1  # uninstalled: not seen
+
+
+def test_the_eta_of_a_run_does_not_count_its_compilation():
+    # step 1 came after 13 s of compiling: the run's own clock says 0.01 s of compute; the display's clock 13 s
+    clock = FakeClock(0.0)
+    stream = io.StringIO()
+    progress = Progress(stream, total=1, every=10.0, clock=clock)
+    progress.started("r", "", n_steps=15000, dt=0.002)
+    progress.run_progress("r", 0, 15000, seconds=0.0)
+    progress.run_progress("r", 0, 15000, seconds=0.0, compiling=True)
+    assert progress.running["r"].text(clock.t).endswith("t = 0/30, compiling")
+    clock.t = 13.01
+    progress.run_progress("r", 1, 15000, seconds=0.01)
+    state = progress.running["r"]
+    assert state.rate() == pytest.approx(100.0) and state.remaining(clock.t) == pytest.approx(149.99)
+    assert "ETA 2m30s" in state.text(clock.t)
+
+
+def test_live_bars_say_compiling_while_numba_compiles_and_read_cleanly():
+    clock = FakeClock(0.0)
+    stream = io.StringIO()
+    progress = Progress(stream, total=1, clock=clock, live=True, name="one")
+    progress.started("abcdef0123456789", "mu=10", n_steps=100, dt=0.1)
+    progress.run_progress("abcdef0123456789", 0, 100, seconds=0.0)
+    progress.run_progress("abcdef0123456789", 0, 100, seconds=0.0, compiling=True)
+    assert stream.getvalue().rstrip("\x1b[A").endswith("0/100 t = 0/10, compiling")
+    clock.t = 20.0
+    progress.run_progress("abcdef0123456789", 50, 100, seconds=5.0)
+    assert "50/100 t = 5/10 [00:05<00:05, 10 steps/s]" in stream.getvalue()
+    progress.close()
+    text = stream.getvalue()
+    assert "one: 0/1 run |" in text and "| done 0, failed 0, in flight 1, ETA 5s" in text
+    assert "|, " not in text and "runs" not in text  # no comma after a bar; one run is "1 run"
+
+
+def test_bars_on_a_terminal_of_0_columns_get_a_width_whatever_columns_says(monkeypatch):
+    import os
+    import pty
+
+    from angio_sweep.sweep.progress import _width
+
+    monkeypatch.setenv("COLUMNS", "80")
+    master, slave = pty.openpty()  # a new pty is 0 x 0
+    try:
+        with os.fdopen(slave, "w", closefd=False) as stream:
+            assert _width(stream) == {"ncols": 100, "nrows": 40}
+    finally:
+        os.close(master)
+        os.close(slave)

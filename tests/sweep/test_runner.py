@@ -93,7 +93,8 @@ labels = ["semi-implicit", "euler"]
 """
 
 # attributes that say when, where, how fast and from which commit, not what: they differ between executions
-VOLATILE = ("wall_time", "cpu_time", "solver_time", "tracker_time", "compile_time", "started", "host", "sweep_folder",
+VOLATILE = ("wall_time", "cpu_time", "solver_time", "tracker_time", "compile_time", "setup_time", "compute_time",
+            "compute_cpu_time", "started", "host", "sweep_folder",
             "git_commit", "git_dirty", "history")  # others commit to the repository while a test runs
 
 
