@@ -546,6 +546,9 @@ _DELEGATES = (
      "Benchmark the orchestration on a design of thousands of tiny runs (--runs, default 5000): runner overhead "
      "per run, serial run, re-run, status and open_sweep (time and memory), each beside its goal and beside the "
      "code path without the run index."),
+    ("bench-estimate", "angio_sweep.bench.estimates", "command",
+     "Benchmark the cost estimates: for each experiment file (default: the quick study, and the paper sweep to "
+     "t = 1) the estimate per cost class beside the CPU time its runs took, and the ratio."),
     ("claims", "angio_sweep.analysis.claims", "command",
      "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers."),
     ("plot", "angio_sweep.plotting.folder", "plot_command",

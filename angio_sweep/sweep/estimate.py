@@ -1,19 +1,31 @@
 """What a sweep will cost: seconds per step from earlier results in the folder, else from short timing runs.
 
-The timing runs skip their first ``WARMUP_STEPS`` steps: a fresh process
-compiles the cell kernels lazily in them (0.2 s per step then, against 1 ms
-after), which made the old 100-step probe overstate small runs 2-10x; then they
-time every step for at least ``PROBE_STEPS`` steps and ``PROBE_SECONDS``.
+A cost class is everything that sets the cost of a step: the stepper with all
+its settings (method, py-pde solver and backend, substeps, preconditioner...),
+the grid, the time step, the number of cells, M = 0 or not, and whether H is
+saved (``cost_class``); a study's points differ in exactly these, so each
+point is timed at its own grid, dt, substeps, method and backend. The timing
+runs leave numba's compilation out (``CompileWatch``: it compiles lazily within
+the first steps too, 0.2 s per step then against 1 ms after), skip their first
+``WARMUP_STEPS`` steps (caches warming up), then time every step for at least
+``PROBE_STEPS`` steps and ``PROBE_SECONDS`` of CPU, never past the run's end.
 Later steps cost more than early ones because cells spread and the support of H
 grows (256 x 256: 3.7 ms per step as drawn, 9-20 ms with the cells apart, on a
 loaded machine), so a second timing run starts with the cells spread apart on a
 lattice (``spread_config``) and the estimate moves from the first cost to the
 second like sqrt(t / T_SPREAD) (``Probe.seconds``). ``plan`` shows the spread
-cost for the whole run as an upper figure.
+cost for the whole run as an upper figure. The spread probe is left out where
+it cannot matter: py-pde's solvers step the whole grid whatever the support,
+and runs shorter than ``T_SPREAD / 10`` spread little.
+
+``angio-sweep bench-estimate`` prints the estimate of each shipped study and
+sweep beside the CPU time its runs took.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -28,13 +40,33 @@ PROBE_STEPS = 100
 
 
 def cost_class(config) -> tuple:
-    """Runs of a class cost about the same per step: same stepper, grid and number of cells."""
-    return (config.stepper.name, tuple(config.grid.shape), config.cells.count)
+    """Runs of a class cost about the same per step: the same stepper and settings, grid, dt, cells, M = 0 or not."""
+    stepper = json.dumps(config.stepper.model_dump(mode="json"), sort_keys=True)
+    return (stepper, tuple(config.grid.shape), float(config.time.dt), config.cells.count,
+            float(config.params.M) == 0.0, "H" in config.output.fields)
+
+
+_DEFAULTS = {}  # stepper name -> its default settings (not repeated in a class's text)
 
 
 def class_text(key: tuple) -> str:
-    name, shape, cells = key
-    return f"{name}, {' x '.join(map(str, shape))} grid, {cells} cells"
+    stepper, shape, dt, cells, ode, save_h = key
+    settings = json.loads(stepper)
+    name = settings.pop("name")
+    if name not in _DEFAULTS:
+        import pydantic
+
+        from ..config.schema import StepperConfig
+
+        with contextlib.suppress(Exception):  # a stepper whose settings have no defaults: all shown
+            _DEFAULTS[name] = pydantic.TypeAdapter(StepperConfig).validate_python({"name": name}).model_dump(
+                mode="json")
+    defaults = _DEFAULTS.get(name, {})
+    if "solver" in settings:
+        name = f"{name} {settings.pop('solver')}"
+    changed = ", ".join(f"{k} {v}" for k, v in settings.items() if defaults.get(k) != v or k == "substeps")
+    return (f"{name}{f' ({changed})' if changed else ''}, {' x '.join(map(str, shape))} grid, dt {dt:g}, "
+            f"{cells} cells" + (", M = 0" if ode else "") + (", H saved" if save_h else ""))
 
 
 def per_step_by_class(statuses) -> dict[tuple, list[float]]:
@@ -49,7 +81,9 @@ def per_step_by_class(statuses) -> dict[tuple, list[float]]:
             config = RunConfig.model_validate_json(status["config_json"])
         except Exception:  # noqa: BLE001 - a file of another version: no estimate from it
             continue
-        out.setdefault(cost_class(config), []).append(float(status["wall_time"]) / int(status["steps_taken"]))
+        # the stepping's CPU time (no set-up, no compilation), as the probes measure; older files: wall time
+        seconds = float(status.get("compute_cpu_time", status["wall_time"]))
+        out.setdefault(cost_class(config), []).append(seconds / int(status["steps_taken"]))
     return out
 
 
@@ -58,8 +92,8 @@ def _per_step_from_results(folder: Path) -> dict[tuple, list[float]]:
     return per_step_by_class(read_status(path) for path in Path(folder).glob(f"*{RUN_SUFFIX}"))
 
 
-WARMUP_STEPS = 20  # the first steps of a process compile the cell kernels lazily: never timed
-PROBE_SECONDS = 1.0  # time steps for this long (after the first PROBE_STEPS): 100 steps of a small grid are 0.1 s, noise
+WARMUP_STEPS = 5  # never timed: caches warm up (the compilation within them is left out anyway)
+PROBE_SECONDS = 0.3  # of CPU, after the first PROBE_STEPS: 100 steps of a small grid are 0.01-0.1 s, noise
 PROBE_MAX_STEPS = 2000
 
 
@@ -143,9 +177,18 @@ class _ProbeStop(Exception):
     """Ends a timing run once it has timed enough (the run then reports 'failed': it is not kept)."""
 
 
+def needs_spread_probe(config) -> bool:
+    """Whether the cost of a step follows the support of H and the run is long enough for the cells to spread."""
+    from ..config.schema import PyPdeStepper
+
+    return not isinstance(config.stepper, PyPdeStepper) and config.time.t_end >= T_SPREAD / 10
+
+
 def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS, seconds: float = PROBE_SECONDS,
-          max_steps: int = PROBE_MAX_STEPS, spread: bool = True) -> Probe:
-    """Time ``config`` (``_time_steps``), and (``spread``) the same with its cells apart (``spread_config``)."""
+          max_steps: int = PROBE_MAX_STEPS, spread: bool | None = None) -> Probe:
+    """Time ``config`` (``_time_steps``), and (``spread``; default ``needs_spread_probe``) the same with its
+    cells apart (``spread_config``)."""
+    spread = needs_spread_probe(config) if spread is None else spread
     per_step, window, n_start, n_end = _time_steps(config, steps, warmup, seconds, max_steps)
     timed = Probe(per_step=per_step, steps=window, n_support_start=n_start, n_support_end=n_end,
                   bound=support_bound(config))
@@ -164,6 +207,7 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     grid the median step is 0.14 ms and the mean 0.5-0.6 ms in every window, the
     rest in steps of 10-16 ms, so a median (or clipping) would understate runs 4x.
     """
+    from ..model.compile_watch import CompileWatch
     from ..model.simulate import run
 
     dt = config.time.dt
@@ -174,16 +218,19 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
         "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": total * dt}),
     })
     stamps = np.full(total + 1, np.nan)
+    watch = CompileWatch()
 
     def clock(step: int, n: int) -> None:
         # CPU time of this process: what a step costs on a core of its own, whatever else shares the machine
-        # (wall time here swung 2x with the load of other processes); a run on numba's threads counts them all
-        now = time.process_time()
+        # (wall time here swung 2x with the load of other processes); a run on numba's threads counts them all.
+        # Numba's compilation within the steps is left out
+        now = watch.compute_cpu()
         stamps[step] = now
         if step >= warmup + steps and now - stamps[warmup] > seconds:
             raise _ProbeStop(step)
 
-    ds = run(short, progress=clock)
+    with watch:
+        ds = run(short, progress=clock)
     taken = int(np.flatnonzero(np.isfinite(stamps))[-1]) if np.isfinite(stamps).any() else 0
     first = min(warmup, max(taken - 1, 0))
     durations = np.diff(stamps[first:taken + 1])
@@ -210,10 +257,15 @@ class Estimate:
 
     rows: list[tuple[str, int, float, str]] = field(default_factory=list)  # class, runs, s per run, source
     upper: dict[int, float] = field(default_factory=dict)  # row index -> upper figure of s per run (probes)
+    per_run: dict[str, float] = field(default_factory=dict)  # run id -> its estimated seconds (nan: none)
 
     @property
     def seconds(self) -> float:
-        return sum(n * s for _, n, s, _ in self.rows)
+        """All of it; runs not timed (a spent timing budget) count as the mean of those timed (nan if none was)."""
+        if not self.per_run:
+            return sum(n * s for _, n, s, _ in self.rows)
+        known = [s for s in self.per_run.values() if math.isfinite(s)]
+        return sum(known) * len(self.per_run) / len(known) if known else math.nan
 
     def lines(self) -> list[str]:
         if not self.rows:
@@ -226,9 +278,11 @@ class Estimate:
         return out
 
 
-def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | None = None) -> Estimate:
-    """Cost of ``todo``: from earlier results in ``folder``, else (``probe``) short timing runs per class;
-    with more than ``max_probes`` classes to time, none is timed (their cost is nan)."""
+def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | None = None,
+                   probe_budget: float | None = None) -> Estimate:
+    """Cost of ``todo`` run by run: from earlier results in ``folder``, else (``probe``) short timing runs per
+    class; with more than ``max_probes`` classes to time, none is timed (their cost is nan); past
+    ``probe_budget`` seconds of timing runs, the classes left are not timed either."""
     earlier = _per_step_from_results(folder) if Path(folder).is_dir() else {}
     classes: dict[tuple, list] = {}
     for planned in todo:
@@ -236,21 +290,29 @@ def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | Non
     estimate = Estimate()
     if max_probes is not None and sum(key not in earlier for key in classes) > max_probes:
         probe = False
+    started = time.monotonic()
     for key, members in classes.items():
         steps = round(sum(p.config.time.steps for p in members) / len(members))
+        within = probe_budget is None or time.monotonic() - started < probe_budget
         if key in earlier:
             per_step = sorted(earlier[key])[len(earlier[key]) // 2]
+            cost = {p.run_id: per_step * p.config.time.steps for p in members}
             source = f"median of {len(earlier[key])} earlier runs"
-        elif probe:
+        elif probe and within:
             config = members[0].config
             timed = _probe(config)
-            per_step = timed.seconds(steps, config.time.dt) / max(steps, 1)
-            estimate.upper[len(estimate.rows)] = timed.upper(steps)
-            source = f"timing runs of {PROBE_STEPS}+ steps, cells as drawn and spread apart"
+            cost = {p.run_id: timed.seconds(p.config.time.steps, p.config.time.dt) for p in members}
+            if math.isfinite(timed.spread_per_step):
+                estimate.upper[len(estimate.rows)] = timed.upper(steps)
+            source = f"timing runs of {PROBE_STEPS}+ steps" + (", cells as drawn and spread apart"
+                                                               if math.isfinite(timed.spread_per_step) else "")
         else:
-            estimate.rows.append((class_text(key), len(members), math.nan, "no earlier runs; timing skipped"))
+            estimate.rows.append((class_text(key), len(members), math.nan,
+                                  "no earlier runs; timing skipped" + ("" if within else " (timing budget spent)")))
+            estimate.per_run.update({p.run_id: math.nan for p in members})
             continue
-        estimate.rows.append((class_text(key), len(members), per_step * steps, source))
+        estimate.per_run.update(cost)
+        estimate.rows.append((class_text(key), len(members), sum(cost.values()) / len(members), source))
     return estimate
 
 

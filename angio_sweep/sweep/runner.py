@@ -82,7 +82,7 @@ class RunOutcome:
 
 # --- the runner ----------------------------------------------------------------------------
 
-AUTO_MAX_PROBES = 3  # mode auto times at most this many cost classes (a study has many): else no estimate
+AUTO_PROBE_BUDGET = 60.0  # mode auto: seconds of timing runs at most (classes beyond it have no estimate)
 
 
 @dataclass
@@ -341,7 +341,11 @@ class _Runner:
         self.in_flight = in_flight  # what Ctrl-C stops (``run``)
         self.slots = backend.slots
         self.progress.slots = backend.slots
-        self.progress.expect({p.run_id: _relative_cost(p) for p in todo})
+        estimated = getattr(self, "run_costs", {})  # each run's estimated seconds (mode auto), else steps x points
+        costs = {p.run_id: estimated.get(p.run_id, math.nan) for p in todo}
+        if not all(math.isfinite(c) and c > 0 for c in costs.values()):
+            costs = {p.run_id: _relative_cost(p) for p in todo}
+        self.progress.expect(costs)
         while pending or in_flight or deferred:
             while pending and len(in_flight) < backend.depth:
                 planned = pending.popleft()
@@ -372,8 +376,9 @@ class _Runner:
                 self.progress.print(f"{self.experiment.name}: estimating the cost of {len(todo)} runs "
                                     "(earlier results, else short timing runs) to choose serial or dask ...")
                 try:
-                    seconds = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo,
-                                             max_probes=AUTO_MAX_PROBES).seconds
+                    estimate = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo,
+                                              probe_budget=AUTO_PROBE_BUDGET)
+                    seconds, self.run_costs = estimate.seconds, estimate.per_run
                 except Exception as err:  # noqa: BLE001 - a probe that fails (blows up) leaves no estimate
                     self.notes.append(("estimate-failed", {"reason": f"{type(err).__name__}: {err}"}))
             mode, reason = auto_mode(len(todo), o.workers, seconds)

@@ -111,3 +111,45 @@ def test_spread_config_places_the_cells_apart_inside_the_domain():
     gaps = np.linalg.norm(x[:, None] - x[None], axis=-1)[~np.eye(20, dtype=bool)]
     assert gaps.min() == pytest.approx(10.0)  # a 5 x 5 lattice over 50 x 50
     assert spread.grid == config.grid and spread.params == config.params
+
+
+def test_each_point_of_a_study_is_its_own_cost_class():
+    """A study's points differ in grid, dt, substeps, method and backend: each is timed as itself."""
+    from angio_sweep.sweep.estimate import class_text, cost_class
+
+    base = _config((64, 64), 1.0, 1.0)
+    euler = resolve_scene("tumour", grid={"shape": [64, 64]}, time={"t_end": 1.0},
+                          stepper={"name": "pypde", "solver": "euler", "backend": "numpy"},
+                          output={"field_interval": 0.2, "cell_interval": 0.2})
+    variants = [base, base.model_copy(update={"time": base.time.model_copy(update={"dt": 0.001})}), euler,
+                euler.model_copy(update={"stepper": euler.stepper.model_copy(update={"substeps": 2})}),
+                euler.model_copy(update={"stepper": euler.stepper.model_copy(update={"backend": "numba"})}),
+                euler.model_copy(update={"stepper": euler.stepper.model_copy(update={"solver": "crank-nicolson"})}),
+                _config((128, 128), 1.0, 1.0), _config((64, 64), 1.0, 0.0)]
+    assert len({cost_class(c) for c in variants}) == len(variants)
+    assert cost_class(base) == cost_class(_config((64, 64), 2.0, 1.0))  # t_end is the steps, not the class
+    assert class_text(cost_class(variants[3])) == "pypde euler (backend numpy, substeps 2), 64 x 64 grid, dt 0.002, 20 cells"
+
+
+def test_estimates_are_per_run_and_the_probes_leave_compilation_out(monkeypatch):
+    from angio_sweep.sweep import estimate as est
+    from angio_sweep.sweep.plan import PlannedRun
+
+    timed = []
+
+    def fake_probe(config, **kw):
+        timed.append(config)
+        return Probe(per_step=1e-3 * config.grid.shape[0] / 64, steps=100, n_support_start=1, n_support_end=1,
+                     bound=1)
+
+    monkeypatch.setattr(est, "_probe", fake_probe)
+    runs = [PlannedRun((i,), {}, c, f"r{i}") for i, c in enumerate(
+        [_config((64, 64), 1.0, 1.0), _config((64, 64), 2.0, 1.0), _config((128, 128), 1.0, 1.0)])]
+    estimate = est.estimate_sweep("/nonexistent", runs, runs)
+    assert len(timed) == 2  # two classes: 64 x 64 (two runs of other lengths) and 128 x 128
+    assert estimate.per_run == pytest.approx({"r0": 0.5, "r1": 1.0, "r2": 1.0})  # steps x the class's cost
+    assert estimate.seconds == pytest.approx(2.5)
+    # past the timing budget the classes left are not timed; the total counts them at the mean of the others
+    timed.clear()
+    partial = est.estimate_sweep("/nonexistent", runs, runs, probe_budget=0.0)
+    assert timed == [] and partial.rows[0][3].endswith("(timing budget spent)")
