@@ -16,8 +16,12 @@ def resolve_scene(scene: str, **overrides) -> RunConfig:
     return validate_run_config(data, source=f"scene '{scene}'")
 
 
-def run_scene(scene: str, progress=False, **overrides):
+def run_scene(scene: str, progress=False, trackers=(), **overrides):
     """Run a built-in scene and return its dataset, e.g. ``run_scene("tumour", params={"mu": 1})``.
+
+    ``trackers``: py-pde trackers run after the project's cell tracker, e.g.
+    ``[pde.trackers.SteadyStateTracker(interrupts=0.5)]`` or registered names
+    (``"progress"``); see ``model.pypde_trackers``.
 
     ``progress``: False (nothing), True (a tqdm bar on stderr: 'compiling' until the
     first step, then step, simulated time t = 3.2/30, steps/s and ETA; plain lines
@@ -28,14 +32,14 @@ def run_scene(scene: str, progress=False, **overrides):
 
     config = resolve_scene(scene, **overrides)
     if progress is False or progress is None:
-        return run(config)
+        return run(config, trackers=trackers)
     if callable(progress) and not hasattr(progress, "write"):
-        return run(config, progress=progress)
+        return run(config, progress=progress, trackers=trackers)
     from .sweep.progress import run_display
 
     callback, close = run_display(config, None if progress is True else progress, label=scene)
     try:
-        return run(config, progress=callback)
+        return run(config, progress=callback, trackers=trackers)
     finally:
         close()
 

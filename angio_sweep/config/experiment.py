@@ -39,7 +39,7 @@ from .schema import CONFIG_SECTIONS, SEED_LIMIT, SEED_RANGE_TEXT, RunConfig
 from .messages import ConfigError, did_you_mean
 from .resources import memory_problems
 
-SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study", "explore")
+SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study", "explore", "trackers")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 # Reading limits, checked before parsing (size) and before validation (depth): an experiment file holds
 # settings, never data, and no setting nests deeper than a zipped axis of tables (~6 levels).
@@ -69,6 +69,7 @@ class Experiment:
     study: Study | None = None
     explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
     overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
+    trackers: tuple = ()  # py-pde trackers of every run ([trackers]: model.pypde_trackers), not in the run ids
 
     @property
     def runs(self) -> list[RunConfig]:
@@ -249,6 +250,12 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
         raise ConfigError(problems, source)
     common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
               "scene": header["scene"]}
+    if "trackers" in document:
+        from ..model.pypde_trackers import parse_trackers  # imports py-pde: only for files that name trackers
+
+        common["trackers"], problems = parse_trackers(document["trackers"])
+        if problems:
+            raise ConfigError(problems, source)
     designs = [s for s in ("sweep", "study", "explore") if s in document]
     if len(designs) > 1:
         raise ConfigError([f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "

@@ -26,6 +26,7 @@ from .cells import CellSystem, GridGeometry, NoiseSource
 from .compile_watch import CompileWatch
 from .coupling import CellTracker, Recorder
 from .pde import FibronectinPDE, make_state
+from .pypde_trackers import as_trackers
 from .solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
 from ..config.scenes import initial_cells, rng_streams, vegf_code
 
@@ -118,17 +119,20 @@ def _pypde_failure(config: RunConfig, err: Exception, step: int) -> SimulationFa
         step, step * dt)
 
 
-def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None) -> "xarray.Dataset":  # noqa: F821
+def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None,
+        trackers=()) -> "xarray.Dataset":  # noqa: F821
     """Simulate ``config`` and return its labelled dataset (status completed or failed).
 
     ``initial_field`` replaces f = 1 (an API-only option: the dataset records it
     as ``initial_field = "custom"``). ``progress(step, n_steps)`` is called every step.
+    ``trackers``: py-pde trackers (objects, registered names or ``pypde_trackers.TrackerSpec``)
+    run after the cell tracker (``pypde_trackers``).
     """
     with CompileWatch() as compilation:
-        return _run(config, initial_field, progress, compilation)
+        return _run(config, initial_field, progress, compilation, trackers)
 
 
-def _run(config: RunConfig, initial_field, progress, compilation: CompileWatch):
+def _run(config: RunConfig, initial_field, progress, compilation: CompileWatch, trackers=()):
     started = datetime.datetime.now(datetime.timezone.utc)
     wall0 = time.perf_counter()
     geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
@@ -153,13 +157,17 @@ def _run(config: RunConfig, initial_field, progress, compilation: CompileWatch):
     tracker = CellTracker(cells, n_steps, recorder, config.checks, p.D, progress=progress,
                           support_only=isinstance(solver, (SemiImplicitSolver, PointwiseExactSolver)))
     status = {"status": "completed", "failure_reason": "", "failure_step": -1, "failure_time": np.nan}
-    controller = pde.Controller(solver, t_range=config.time.t_end, tracker=[tracker])
+    extra = as_trackers(trackers)  # after the cell tracker: it steps the cells and keeps H current first
+    controller = pde.Controller(solver, t_range=config.time.t_end, tracker=[tracker, *extra])
     try:
         # blow-ups are detected by the tracker, not by warnings
         with np.errstate(all="ignore"), _quiet_pypde_controller():
             controller.run(state, dt=field_dt)
         if cells.steps != n_steps:
-            raise SimulationFailed(f"took {cells.steps} cell steps instead of {n_steps}", cells.steps, cells.steps * dt)
+            stop = controller.info.get("stop_reason", "") if extra else ""
+            by = f"stopped by a py-pde tracker ({stop}) after {cells.steps} of {n_steps} steps" if stop else \
+                f"took {cells.steps} cell steps instead of {n_steps}"
+            raise SimulationFailed(by, cells.steps, cells.steps * dt)
     except pde.solvers.base.ConvergenceError as err:
         failure = _pypde_failure(config, err, cells.steps)  # the field steps that failed lead to this cell step
         status.update(status="failed", failure_reason=failure.reason, failure_step=failure.step,

@@ -159,20 +159,23 @@ class RunClock:
 
 
 def compute_run(config, attrs: dict, progress: Callable[..., None] | None = None,
-                budget: float | None = None):
+                budget: float | None = None, trackers=()):
     """Simulate one configuration and return its dataset with the runner's provenance attributes.
 
     Every run file gets the compute time to each snapshot (``elapsed``, numba's
     compilation excluded); past ``budget`` seconds of it the run stops and is
-    recorded as failed. ``progress(step, n_steps, seconds, compiling)``: see ``RunClock``.
+    recorded as failed. ``progress(step, n_steps, seconds, compiling)``: see ``RunClock``. ``trackers``:
+    py-pde trackers after the cell tracker (``model.pypde_trackers``), named in the result's ``pypde_trackers``.
     """
     from ..model.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 
     cpu0 = time.thread_time()
     with RunClock(config.time.steps, budget, progress) as clock:
-        ds = run(config, progress=clock)
+        ds = run(config, progress=clock, trackers=trackers)
     clock.annotate(ds)
     ds.attrs.update(attrs)
+    if trackers:
+        ds.attrs["pypde_trackers"] = "; ".join(t.text() if hasattr(t, "text") else str(t) for t in trackers)
     # CPU seconds of the computing thread: with wall_time, tells a slow run from one that waited for a core
     ds.attrs["cpu_time"] = time.thread_time() - cpu0
     return ds
@@ -195,7 +198,7 @@ def share_numba_threads(threads: int | None) -> int:
 
 
 def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None = None,
-                  budget: float | None = None):
+                  budget: float | None = None, trackers=()):
     """``compute_run`` in a dask worker, reporting progress to the client through worker events."""
     from distributed import get_worker
 
@@ -212,7 +215,7 @@ def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None =
                 worker.log_event(PROGRESS_TOPIC, {"run_id": rid, "step": step, "n": n, "seconds": seconds,
                                                   "compiling": compiling})
 
-    return compute_run(config, attrs, progress, budget)
+    return compute_run(config, attrs, progress, budget, trackers)
 
 
 @dataclass(eq=False)  # hashed by identity: the serial backend's handle is the task itself
@@ -220,6 +223,7 @@ class Task:
     planned: PlannedRun
     attrs: dict
     started: float = 0.0
+    trackers: tuple = ()  # py-pde trackers of the run (``pypde_trackers.TrackerSpec``: data, sent to workers)
 
 
 class SerialBackend:
@@ -244,7 +248,8 @@ class SerialBackend:
         share_numba_threads(self.threads)
         try:
             return [(task, compute_run(task.planned.config, task.attrs,
-                                       lambda *report: self.on_progress(rid, *report), task.planned.budget), None)]
+                                       lambda *report: self.on_progress(rid, *report), task.planned.budget,
+                                       task.trackers), None)]
         except Exception as err:  # noqa: BLE001 - recorded as an error of this run; the sweep goes on
             return [(task, None, err)]
 
@@ -332,7 +337,7 @@ class DaskBackend:
     def submit(self, task: Task):
         planned = task.planned
         future = self.client.submit(_dask_compute, planned.config, task.attrs, self.progress_every,
-                                    self.numba_threads, planned.budget,
+                                    self.numba_threads, planned.budget, task.trackers,
                                     key=f"angio-run-{planned.run_id}-{secrets.token_hex(4)}", pure=False)
         future.add_done_callback(self._done.put)  # not distributed.wait: it needs a default client
         return future

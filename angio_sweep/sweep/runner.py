@@ -314,7 +314,7 @@ class _Runner:
 
     def _submit(self, backend, planned: PlannedRun, in_flight: dict) -> None:
         attrs = sweep_attrs(self.experiment, planned)
-        task = Task(planned, attrs, time.time())
+        task = Task(planned, attrs, time.time(), getattr(self.experiment, "trackers", ()))
         # not fsynced: a start line lost in a host crash is a run not started, which resume computes anyway
         self._writing("runlog.jsonl", self.log.append, "start", durable=False, run_id=planned.run_id,
                       coords=planned.coords)
