@@ -134,7 +134,10 @@ def suggest_main(argv=None) -> int:
 
     args = _suggest_parser().parse_args(argv)
     if args.scene not in scene_names():
-        print(f"error: unknown scene '{args.scene}'; expected one of: {', '.join(scene_names())}", file=sys.stderr)
+        from ..config.messages import did_you_mean
+
+        print(f"error: unknown scene '{args.scene}'{did_you_mean(args.scene, scene_names())}; expected one of: "
+              f"{', '.join(scene_names())}", file=sys.stderr)
         return EXIT_INPUT
     if not args.tol > 0:
         print(f"error: --tol must be > 0, got {args.tol}", file=sys.stderr)

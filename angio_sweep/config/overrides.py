@@ -51,6 +51,20 @@ def parse_overrides(items) -> list[tuple[str, object]]:
     return out
 
 
+def _section_hint(parts: list[str]) -> str:
+    """' (did you mean ...?)': the section that has this key (``mu`` -> ``params.mu``), else a close section name."""
+    from ..model.params import PARAMS
+    from .messages import did_you_mean
+
+    if len(parts) == 1 and parts[0] in PARAMS:
+        return f" (did you mean 'params.{parts[0]}'?)"
+    if len(parts) == 1:
+        return did_you_mean(parts[0], PARAMS, "'params.{}'")
+    from .schema import CONFIG_SECTIONS
+
+    return did_you_mean(parts[0], CONFIG_SECTIONS)
+
+
 def apply_overrides(document: dict, overrides, sections) -> dict:
     """A copy of ``document`` with each (key, value) set; the first key part must be one of ``sections``."""
     document = copy.deepcopy(document)
@@ -58,7 +72,8 @@ def apply_overrides(document: dict, overrides, sections) -> dict:
     for key, value in overrides:
         parts = key.split(".")
         if parts[0] not in sections:
-            problems.append(f"--set {key}: unknown section '{parts[0]}'; expected one of: {', '.join(sections)}")
+            problems.append(f"--set {key}: unknown section '{parts[0]}'{_section_hint(parts)}; expected one of: "
+                            f"{', '.join(sections)}")
             continue
         if len(parts) == 1:
             problems.append(f"--set {key}: expected a key inside the section, e.g. {parts[0]}.<key>")

@@ -268,3 +268,12 @@ def test_one_run_is_one_run_not_1_runs(tiny, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "experiment ux, 1 run over no axes" in out and f"{single}: 1 run -> {out_dir}/" in out
     assert "1 runs" not in out
+
+
+def test_did_you_mean_for_a_scene_and_for_a_key_without_its_section(tiny, capsys):
+    assert cli.main(["suggest", "tumor", "--tol", "0.01"]) == 2
+    assert "unknown scene 'tumor' (did you mean 'tumour'?)" in capsys.readouterr().err
+    assert cli.main(["validate", str(tiny), "--set", "mu=5"]) == 2
+    assert "--set mu: unknown section 'mu' (did you mean 'params.mu'?)" in capsys.readouterr().err
+    assert cli.main(["validate", str(tiny), "--set", "parms.mu=5"]) == 2
+    assert "--set parms.mu: unknown section 'parms' (did you mean 'params'?)" in capsys.readouterr().err
