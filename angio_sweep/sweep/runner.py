@@ -501,8 +501,9 @@ def _check_writable(folder: Path) -> None:
 
 
 def _relative_cost(planned: PlannedRun) -> float:
-    """Steps x grid points: the progress display's weight of a run (its ETA of a study's mixed grids)."""
-    return float(planned.config.time.steps) * math.prod(planned.config.grid.shape)
+    """Steps x grid points (x py-pde's substeps): the ETA's weight of a run without an estimate."""
+    return float(planned.config.time.steps) * math.prod(planned.config.grid.shape) * getattr(
+        planned.config.stepper, "substeps", 1)
 
 
 def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
