@@ -57,7 +57,7 @@ from pathlib import Path
 from .backends import Task, choose_backend
 from .locks import BREAK_STALE_AFTER, LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks
 from .plan import PlannedRun
-from .progress import Progress
+from .progress import Progress, SweepInterrupted, interrupted_text
 from .provenance import sweep_attrs
 from .runlog import HOST, RunLog, read_log, utc_now
 from .index import INDEX, RunIndex, same_config
@@ -77,11 +77,12 @@ class RunOutcome:
     failure_reason: str = ""
     skipped: bool = False  # an existing result was kept
     by_other: bool = False  # another runner computed it meanwhile
+    compute_time: float = math.nan  # step 0 to the end, without set-up and compilation (nan: not recorded)
 
 
 # --- the runner ----------------------------------------------------------------------------
 
-AUTO_MAX_PROBES = 3  # mode auto times at most this many cost classes (a study has many): else no estimate
+AUTO_PROBE_BUDGET = 60.0  # mode auto: seconds of timing runs at most (classes beyond it have no estimate)
 
 
 @dataclass
@@ -130,7 +131,8 @@ def _kept(status: dict | None, planned: PlannedRun, options: SweepOptions) -> bo
 def _outcome(planned: PlannedRun, folder: Path, status: dict, **extra) -> RunOutcome:
     return RunOutcome(run_id=planned.run_id, path=run_path(folder, planned.run_id),
                       status=str(status.get("status", "error")), wall_time=float(status.get("wall_time", math.nan)),
-                      label=planned.label, failure_reason=str(status.get("failure_reason", "")), **extra)
+                      label=planned.label, failure_reason=str(status.get("failure_reason", "")),
+                      compute_time=float(status.get("compute_time", math.nan)), **extra)
 
 
 
@@ -312,7 +314,7 @@ class _Runner:
 
     def _submit(self, backend, planned: PlannedRun, in_flight: dict) -> None:
         attrs = sweep_attrs(self.experiment, planned)
-        task = Task(planned, attrs, time.time())
+        task = Task(planned, attrs, time.time(), getattr(self.experiment, "trackers", ()))
         # not fsynced: a start line lost in a host crash is a run not started, which resume computes anyway
         self._writing("runlog.jsonl", self.log.append, "start", durable=False, run_id=planned.run_id,
                       coords=planned.coords)
@@ -336,9 +338,14 @@ class _Runner:
         pending = collections.deque(todo)
         deferred: list[PlannedRun] = []
         in_flight: dict = {}
+        self.in_flight = in_flight  # what Ctrl-C stops (``run``)
         self.slots = backend.slots
         self.progress.slots = backend.slots
-        self.progress.expect({p.run_id: _relative_cost(p) for p in todo})
+        estimated = getattr(self, "run_costs", {})  # each run's estimated seconds (mode auto), else steps x points
+        costs = {p.run_id: estimated.get(p.run_id, math.nan) for p in todo}
+        if not all(math.isfinite(c) and c > 0 for c in costs.values()):
+            costs = {p.run_id: _relative_cost(p) for p in todo}
+        self.progress.expect(costs)
         while pending or in_flight or deferred:
             while pending and len(in_flight) < backend.depth:
                 planned = pending.popleft()
@@ -369,8 +376,9 @@ class _Runner:
                 self.progress.print(f"{self.experiment.name}: estimating the cost of {len(todo)} runs "
                                     "(earlier results, else short timing runs) to choose serial or dask ...")
                 try:
-                    seconds = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo,
-                                             max_probes=AUTO_MAX_PROBES).seconds
+                    estimate = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo,
+                                              probe_budget=AUTO_PROBE_BUDGET)
+                    seconds, self.run_costs = estimate.seconds, estimate.per_run
                 except Exception as err:  # noqa: BLE001 - a probe that fails (blows up) leaves no estimate
                     self.notes.append(("estimate-failed", {"reason": f"{type(err).__name__}: {err}"}))
             mode, reason = auto_mode(len(todo), o.workers, seconds)
@@ -451,6 +459,10 @@ class _Runner:
             if todo and (self.folder / "runlog.jsonl").exists():
                 with contextlib.suppress(OSError):  # on a full disk this line may not fit either
                     self.log.append("sweep-interrupted", reason=f"{type(err).__name__}: {err}")
+            if isinstance(err, KeyboardInterrupt) and not isinstance(err, SweepInterrupted):
+                flying = [f"{t.planned.run_id[:8]} {t.planned.label}".strip()
+                          for t in getattr(self, "in_flight", {}).values()]
+                raise SweepInterrupted(interrupted_text(self.result.outcomes, flying, n_runs, self.folder)) from None
             raise
         finally:
             self.progress.close()
@@ -489,8 +501,9 @@ def _check_writable(folder: Path) -> None:
 
 
 def _relative_cost(planned: PlannedRun) -> float:
-    """Steps x grid points: the progress display's weight of a run (its ETA of a study's mixed grids)."""
-    return float(planned.config.time.steps) * math.prod(planned.config.grid.shape)
+    """Steps x grid points (x py-pde's substeps): the ETA's weight of a run without an estimate."""
+    return float(planned.config.time.steps) * math.prod(planned.config.grid.shape) * getattr(
+        planned.config.stepper, "substeps", 1)
 
 
 def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
