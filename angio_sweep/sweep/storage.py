@@ -425,15 +425,15 @@ def build_manifest(experiment) -> dict:
 
 
 def read_manifest(folder) -> dict:
+    from .manifest_check import parse_manifest
+
     path = Path(folder) / MANIFEST
     try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
+        data = path.read_bytes()
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no sweep manifest (is this a folder written by 'angio-sweep run'?)") \
             from None
-    if manifest.get("format") != MANIFEST_FORMAT:
-        raise ValueError(f"{path}: not a sweep manifest of this version (format {manifest.get('format')!r})")
-    return manifest
+    return parse_manifest(data, path, MANIFEST_FORMAT)  # its structure and run ids checked: ValueError naming it
 
 
 # --- the whole sweep as one dataset --------------------------------------------------------
