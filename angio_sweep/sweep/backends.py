@@ -8,6 +8,9 @@ same version: run ids hash it) and, for speed,
 (see ``WORKER_ENVIRON``). A worker that dies takes its run with it: the run is
 reported as an error, nothing is written, and the next invocation runs it
 again. Workers compute and return the dataset; only the runner writes files.
+A lost scheduler (the client closed, or not reconnected within
+SCHEDULER_LOST_AFTER) stops the sweep with ``SchedulerLost``: the runs in
+flight are left to do, not recorded as errors, and the runner says how many.
 """
 
 from __future__ import annotations
@@ -61,6 +64,10 @@ def _worker_environ():
 
 class BackendError(RuntimeError):
     """The chosen way of running is not available (e.g. no scheduler at the given address)."""
+
+
+class SchedulerLost(BackendError):
+    """The dask scheduler went away mid-sweep: no run of this sweep can finish there (the runner stops)."""
 
 
 # --- computing one run (in this process or in a dask worker) ----------------------------
@@ -216,6 +223,10 @@ class SerialBackend:
 
 
 LOST_WORKER_AFTER = 60.0  # seconds without a worker before the runner says so (it keeps waiting for one)
+# seconds the client may stay disconnected (it reconnects by itself within its connect timeout, then closes)
+# before the sweep stops: a scheduler does not come back with the runs it had, so waiting longer gains nothing
+SCHEDULER_LOST_AFTER = 60.0
+CONNECTION_LOST = "scheduler-connection-lost"  # distributed's reason for the futures a lost connection cancels
 DASHBOARD_ADDRESS = "127.0.0.1:0"  # a free port on loopback only: never reachable from another machine
 
 
@@ -280,6 +291,9 @@ class DaskBackend:
         self.on_progress = on_progress
         self.on_warning = on_warning or (lambda text: None)
         self.lost_after = lost_after
+        self.scheduler_lost_after = SCHEDULER_LOST_AFTER
+        self.scheduler_name = f"at {scheduler}" if scheduler else "of the local dask cluster"
+        self._disconnected_since: float | None = None
         self._no_worker_since: float | None = None
         self._warned = False
         with contextlib.suppress(Exception):
@@ -291,7 +305,23 @@ class DaskBackend:
         with contextlib.suppress(Exception):
             self.on_progress(message["run_id"], message["step"], message["n"])
 
+    def check_scheduler(self, now: float | None = None, cause: str = "") -> None:
+        """Raise SchedulerLost once the client is closed, or disconnected for ``scheduler_lost_after`` s."""
+        now = time.monotonic() if now is None else now
+        status = str(getattr(self.client, "status", "running"))
+        if status == "running" and not cause:
+            self._disconnected_since = None
+            return
+        if self._disconnected_since is None:
+            self._disconnected_since = now
+        waited = now - self._disconnected_since
+        if cause or status in ("closing", "closed", "failed") or waited >= self.scheduler_lost_after:
+            raise SchedulerLost(f"lost the dask scheduler {self.scheduler_name} (client {status}"
+                                + (f" for {waited:.0f} s" if waited >= 1 else "") + (f"; {cause}" if cause else "")
+                                + ")")
+
     def submit(self, task: Task):
+        self.check_scheduler()
         planned = task.planned
         future = self.client.submit(_dask_compute, planned.config, task.attrs, self.progress_every,
                                     self.numba_threads, planned.budget,
@@ -326,16 +356,30 @@ class DaskBackend:
         try:
             future = self._done.get(timeout=timeout)
         except queue.Empty:
+            self.check_scheduler()  # before the workers: a lost scheduler has none, and never gets one back
             self.watch_workers(handles)
             return []
         try:
             return [(future, future.result(), None)]
         except Exception as err:  # noqa: BLE001 - a worker died or the task raised: an error of this run
+            if CONNECTION_LOST in str(getattr(err, "reason", "")) or CONNECTION_LOST in str(err):
+                # not this run's fault: it is left to do, like every run after it
+                self.check_scheduler(cause="the runs in flight were cancelled")
             return [(future, None, err)]
 
     def close(self):
-        with contextlib.suppress(Exception):
-            self.client.close()
+        # a client closed while it reconnects to a lost scheduler logs its cancelled reconnect as a traceback:
+        # SchedulerLost has said what happened, in one line
+        quiet = self._disconnected_since is not None
+        client_log = logging.getLogger("distributed.client")
+        level = client_log.level
+        if quiet:
+            client_log.setLevel(logging.CRITICAL)
+        try:
+            with contextlib.suppress(Exception):
+                self.client.close()
+        finally:
+            client_log.setLevel(level)
         if self.cluster is not None:
             with contextlib.suppress(Exception):
                 self.cluster.close()

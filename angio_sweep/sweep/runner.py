@@ -45,7 +45,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import errno
-import json
 import math
 import os
 import secrets
@@ -54,15 +53,17 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .backends import Task, choose_backend
-from .locks import BREAK_STALE_AFTER, LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks
+from .backends import SchedulerLost, Task, choose_backend
+from .locks import (BREAK_STALE_AFTER, LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks,
+                    checked_stale_after)
 from .plan import PlannedRun
 from .progress import Progress
+from .manifest_check import parse_manifest
 from .provenance import sweep_attrs
 from .runlog import HOST, RunLog, read_log, utc_now
 from .index import INDEX, RunIndex, same_config
-from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, RUN_SUFFIX, ResultsWriteError, build_manifest, file_signature,
-                      read_status, run_path, write_json_atomic, write_run)
+from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, MANIFEST_FORMAT, RUN_SUFFIX, ResultsWriteError, build_manifest,
+                      file_signature, read_status, run_path, write_json_atomic, write_run)
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,7 @@ class RunOutcome:
 
 # --- the runner ----------------------------------------------------------------------------
 
+WAITING_NOTE_EVERY = 60.0  # seconds between "waiting for ..." lines of a runner with nothing else to do
 AUTO_MAX_PROBES = 3  # mode auto times at most this many cost classes (a study has many): else no estimate
 
 
@@ -107,6 +109,9 @@ class SweepOptions:
     dashboard: bool = True  # a local dask cluster's dashboard on a free port of 127.0.0.1
     lost_after: float = 60.0  # no dask worker this long: say so (and keep waiting)
     estimate: bool = True  # mode auto: estimate the cost (earlier results, else a timing run) to pick serial or dask
+
+    def __post_init__(self):  # before anything is written: a bad timeout makes runners take each other's runs
+        checked_stale_after(self.stale_after)
 
 
 @dataclass
@@ -191,8 +196,8 @@ class _Runner:
                     tmp.unlink()
         manifest = build_manifest(self.experiment)
         old = None
-        with contextlib.suppress(OSError, ValueError):
-            old = json.loads(path.read_text())
+        with contextlib.suppress(OSError, ValueError):  # none, or damaged: this run writes it again
+            old = parse_manifest(path.read_bytes(), path, MANIFEST_FORMAT)
         if old == manifest:
             return
         if old is not None and [r["run_id"] for r in old.get("runs", [])] != [r["run_id"] for r in manifest["runs"]]:
@@ -332,6 +337,16 @@ class _Runner:
         deferred[:] = still
         return ready
 
+    def _say_waiting(self, deferred: list[PlannedRun], shown: int = 3) -> None:
+        """With nothing of its own to compute: which locks the runner waits for (at once, then every minute)."""
+        now = time.monotonic()
+        if now - getattr(self, "_said_waiting", -math.inf) < WAITING_NOTE_EVERY:
+            return
+        self._said_waiting = now
+        held = "; ".join(self.locks.waiting_for(p.run_id) for p in deferred[:shown])
+        self.progress.print(f"waiting for {len(deferred)} run{'s' * (len(deferred) != 1)} that other runners "
+                            f"hold: {held}" + (f"; and {len(deferred) - shown} more" if len(deferred) > shown else ""))
+
     def loop(self, backend, todo: list[PlannedRun]) -> None:
         pending = collections.deque(todo)
         deferred: list[PlannedRun] = []
@@ -339,6 +354,14 @@ class _Runner:
         self.slots = backend.slots
         self.progress.slots = backend.slots
         self.progress.expect({p.run_id: _relative_cost(p) for p in todo})
+        try:
+            self._loop(backend, pending, deferred, in_flight)
+        except SchedulerLost as err:  # no run of this sweep can finish there: stop, saying what is left
+            left = len(self.experiment.sweep.unique_runs) - len(self.result.outcomes)
+            raise SchedulerLost(f"{err}: {left} run{'s' * (left != 1)} of this sweep left to do (nothing written "
+                                f"for them; 'angio-sweep run' again computes them)") from None
+
+    def _loop(self, backend, pending: collections.deque, deferred: list, in_flight: dict) -> None:
         while pending or in_flight or deferred:
             while pending and len(in_flight) < backend.depth:
                 planned = pending.popleft()
@@ -352,6 +375,7 @@ class _Runner:
                     if (lost := self._finish(in_flight.pop(handle), ds, error)) is not None:
                         deferred.append(lost)
             elif deferred:
+                self._say_waiting(deferred)
                 time.sleep(self.options.poll)
             if deferred and (not pending or not in_flight):
                 pending.extend(self._revisit(deferred))
