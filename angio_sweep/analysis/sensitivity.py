@@ -109,6 +109,17 @@ def _partial_morris(design: dict, y: np.ndarray) -> tuple[dict, np.ndarray]:
     return {**design, "rows": rows.tolist(), "samples": len(keep)}, np.asarray(y, float)[samples]
 
 
+MIN_RESAMPLES = 2  # a bootstrap interval is the spread of the resampled indices: it needs two at least
+
+
+def resamples_problem(n) -> str | None:
+    """Why ``n`` is no count of bootstrap resamples, or None."""
+    if type(n) is not int or n < MIN_RESAMPLES:
+        return (f"--resamples (num_resamples): expected an integer >= {MIN_RESAMPLES} (bootstrap resamples of "
+                f"the confidence intervals; default 1000), got {n!r}")
+    return None
+
+
 def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0.5, conf_level: float = 0.95,
             num_resamples: int = 1000, seed: int = 0, partial: bool = False) -> xr.Dataset:
     """The indices of every metric at every time (default: the last saved time) over the design's parameters.
@@ -120,6 +131,8 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
     path of its own, so the complete ones are a Morris design with fewer
     trajectories (``n_trajectories``; at least 2 are needed).
     """
+    if problem := resamples_problem(num_resamples):  # before anything is read: SALib divides by it
+        raise ValueError(problem)
     folder = Path(folder)
     manifest = read_manifest(folder)
     design = _design(manifest, folder)

@@ -11,6 +11,7 @@ Why one module of ~500 lines: the subcommand table, a short handler each; the co
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from collections.abc import Callable
@@ -79,7 +80,8 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run again the runs whose result is 'failed' (by default a failure is a kept result)")
     parser.add_argument("--overwrite", action="store_true", help="run everything again, even completed results")
     parser.add_argument("--claim-timeout", type=float, default=600.0, metavar="SECONDS",
-                        help="a claim whose runner shows no heartbeat for this long is stale (default: 600)")
+                        help="a claim whose runner shows no heartbeat for this long is stale and taken over "
+                             "(finite, >= 4; default: 600)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.add_argument("--no-dashboard", action="store_true",
                         help="start a local dask cluster without its dashboard (by default on a free port of 127.0.0.1)")
@@ -131,6 +133,8 @@ def config_summary(config: RunConfig) -> str:
 
 def _not_a_result_file(path: Path) -> None:
     """A result file (netCDF / HDF5) given where an experiment file belongs: say what to do with it."""
+    if not path.is_file():  # a FIFO would block the open: load_experiment refuses what is not a regular file
+        return
     try:
         with open(path, "rb") as fh:
             magic = fh.read(4)
@@ -146,6 +150,7 @@ def _not_a_result_file(path: Path) -> None:
             "are kept and skipped; failed ones are kept unless --retry-failed.", _run_arguments)
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..sweep.backends import BackendError
+    from ..sweep.locks import timeout_problem
     from ..sweep.runner import SweepOptions, run_sweep
     from ..config.experiment import load_experiment
 
@@ -158,6 +163,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
     if args.threads is not None and args.threads < 1:
         raise InputError(f"--threads: expected an integer >= 1, got {args.threads}")
+    if problem := timeout_problem(args.claim_timeout):
+        raise InputError(problem)
     mode = "serial" if args.serial else "scheduler" if args.scheduler else "local" if args.workers else "auto"
     options = SweepOptions(out_dir=args.out, mode=mode, workers=args.workers, scheduler=args.scheduler,
                            threads=args.threads, retry_failed=args.retry_failed, overwrite=args.overwrite,
@@ -215,6 +222,13 @@ def _explore(experiment, options, quiet: bool) -> int:
             else:
                 print(f"  {where}{row['outcome'].values} (bracket [{float(row['low']):.4g}, {float(row['high']):.4g}],"
                       f" {int(row['probes'])} probes)")
+    outcomes = table["outcome"].values.tolist()
+    if "no crossing" in outcomes or "failed runs" in outcomes:  # no threshold found: not a success
+        if "no crossing" in outcomes:
+            print(f"{experiment.path}: 'explore.bracket': {search.metric} at t = {search.time:g} is on one side "
+                  f"of {search.level:g} at both ends of {outcomes.count('no crossing')} search(es): widen the "
+                  f"bracket or change the level", file=sys.stderr)
+        return EXIT_RUN_FAILED
     return EXIT_OK
 
 
@@ -249,8 +263,8 @@ def _print_run_summary(result) -> None:
 
 
 TIMING_VARIABLES = ("elapsed", "elapsed_cpu")  # clock readings: differ between any two runs
-RERUN_KEPT_ATTRS = ("experiment_name", "experiment_file_path", "experiment_file_text", "run_id", "sweep_dims",
-                    "overrides")
+RERUN_KEPT_ATTRS = ("experiment_name", "experiment_file_path", "experiment_file_text", "experiment_file_sha256",
+                    "experiment_file_bytes", "experiment_file_text_truncated", "run_id", "sweep_dims", "overrides")
 
 
 def _rerun_arguments(parser: argparse.ArgumentParser) -> None:
@@ -293,7 +307,7 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
     from .. import __version__ as version
     from ..sweep.backends import compute_run
     from ..sweep.progress import run_display
-    from ..sweep.provenance import git_info
+    from ..sweep.provenance import experiment_text_problem, git_info
     from ..sweep.storage import read_run, write_run
 
     try:
@@ -302,6 +316,8 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
         raise InputError(f"{args.file}: cannot read result file: {err}") from None
     if "config_json" not in original.attrs:
         raise InputError(f"{args.file}: has no config_json attribute: not a run file written by angio-sweep")
+    if problem := experiment_text_problem(original.attrs):
+        raise InputError(f"{args.file}: {problem}; not run again")
     try:
         config = RunConfig.model_validate_json(original.attrs["config_json"])
     except ValidationError as err:
@@ -315,7 +331,13 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
         raise InputError(f"{dest}: is the original result file; choose another --out")
     if dest.exists():
         raise InputError(f"{dest}: exists; remove it or choose another --out")
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    try:  # before computing: a --out that is a file, or on a read-only mount, fails at once
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(dest.parent, os.W_OK | os.X_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(dest.parent))
+    except OSError as err:
+        raise InputError(f"{dest.parent}: cannot write the new result there ({err.strerror or err}); "
+                         f"choose another --out") from None
     attrs = {k: original.attrs[k] for k in original.attrs
              if k in RERUN_KEPT_ATTRS or k.startswith("sweep_")}
     attrs.update({"angio_sweep_version": version, **git_info(), "rerun_of": str(args.file.resolve()),
@@ -328,7 +350,10 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
         ds = compute_run(config, attrs, callback)
     finally:
         close()
-    write_run(ds, dest)
+    try:
+        write_run(ds, dest)  # atomic: a failed write leaves no partial file
+    except OSError as err:
+        raise InputError(f"{dest.parent}: cannot write the new result ({err.strerror or err})") from None
     differ = differing_variables(original, read_run(dest))  # as stored: both read back the same way
     if not args.quiet:
         print(f"{dest}: {ds.attrs['status']} in {ds.attrs['wall_time']:.2f} s; "

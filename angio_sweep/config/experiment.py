@@ -25,7 +25,10 @@ the runner's business (``sweep.runner``); loading never writes anything.
 from __future__ import annotations
 
 import dataclasses
+import errno
+import os
 import re
+import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +51,9 @@ MAX_DEPTH = 32
 MAX_DESCRIPTION = 2000
 RESULTS_ROOT = Path("results")
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+# the name is a folder name (results/<name>/) and a prefix of derived file names: file systems allow 255
+# bytes a name, so a long one would fail only when the folder is made, after validation said "valid"
+MAX_NAME = 100
 _TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
 
 
@@ -90,7 +96,9 @@ def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
     MAX_DEPTH, or a TOML syntax error quoting tomllib's line/column and that line.
     """
     try:
-        with path.open("rb") as handle:  # read at most one byte past the limit: a huge file is never loaded
+        if problem := _not_regular_problem(path, kind):  # a FIFO would block the open itself, a device the read
+            raise ConfigError([problem], str(path))
+        with _open_regular(path) as handle:  # read at most one byte past the limit: a huge file is never loaded
             data = handle.read(MAX_FILE_BYTES + 1)
         if len(data) > MAX_FILE_BYTES:
             raise ConfigError([_size_problem(path, kind)], str(path))
@@ -115,6 +123,38 @@ def read_toml(path: Path, kind: str = "experiment") -> tuple[str, dict]:
     if problem := depth_problem(document, kind):
         raise ConfigError([problem], str(path))
     return text, document
+
+
+def _not_regular_problem(path: Path, kind: str) -> str | None:
+    """Why ``path`` (followed through symlinks) is not a regular file, from its stat alone (nothing is opened)."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        return None  # the open says "not found"
+    except OSError:
+        return None  # the open says why
+    if stat.S_ISDIR(mode):
+        return f"cannot read {kind} file: it is a folder"
+    if not stat.S_ISREG(mode):
+        what = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device" \
+            if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a regular file"
+        return f"expected a regular {kind} file, got {what}"
+    return None
+
+
+def _open_regular(path: Path):
+    """``path`` opened for binary reading, refused if it is not a regular file (swapped in since its stat).
+
+    O_NONBLOCK: the open of a FIFO returns at once instead of waiting for a writer, so fstat can refuse it.
+    """
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file")
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def _size_problem(path: Path, kind: str) -> str:
@@ -166,6 +206,9 @@ def _section_problems(document: dict) -> list[str]:
 def _name_problem(name) -> str | None:
     if not isinstance(name, str):
         return f"'experiment.name': expected a string, got {name!r}"
+    if len(name) > MAX_NAME:
+        return (f"'experiment.name': expected at most {MAX_NAME} characters (it names the results folder), "
+                f"got {len(name)}")
     if not SAFE_NAME.fullmatch(name):
         return (f"'experiment.name': expected a folder name of letters, digits, '-', '_' and '.' "
                 f"(no '/', not starting with '.'), got {name!r}")

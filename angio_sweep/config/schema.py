@@ -45,9 +45,15 @@ def located(problems: list[tuple[str, str]]) -> ValueError:
 
 
 class StrictModel(BaseModel):
-    """The base of every schema model: unknown keys and type coercions are errors."""
+    """The base of every schema model: unknown keys, type coercions and non-finite numbers are errors.
 
-    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
+    ``allow_inf_nan=False`` here is the one rule for every float of every model,
+    in lists and nested lists too (NaN or inf as a setting is a typo or a
+    ``--set`` gone wrong: a run would start, write its folder and blow up); a
+    field where inf means something (``checks.q_max``: never) allows it itself.
+    """
+
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True, allow_inf_nan=False)
 
 
 # --- model parameters (Table 1) ---------------------------------------------------
@@ -316,7 +322,7 @@ class ChecksConfig(StrictModel):
     check_every: int = Field(1, ge=1)
     energy_growth: float = Field(1e6, gt=1, description="fail when E exceeds this factor times max(|E0|, 1)")
     q_max: float | None = Field(
-        None, gt=0, description="fail when a cell's |q| exceeds this; unset: 1000 times the largest |q| the model "
+        None, gt=0, allow_inf_nan=True, description="fail when a cell's |q| exceeds this; unset: 1000 times the largest |q| the model "
                                 "allows with these parameters (coupling.polarity_scale); inf: never")
 
 

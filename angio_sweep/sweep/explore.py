@@ -172,10 +172,18 @@ def probe_config(search: Search, over_index: int, value: float, replicate: int) 
 
 
 def check_probes(search: Search) -> None:
-    """Both ends of every search validate (so that a bad search fails before anything runs)."""
+    """Both ends of every search validate and measure the metric at the time (so a bad search fails before
+    anything runs: an unknown metric, a time that is not saved)."""
+    from ..analysis.scalars import measure_problem
+
     for i in range(len(search.over_values)):
         for v in search.bracket:
-            probe_config(search, i, v, 0)
+            config = probe_config(search, i, v, 0)
+            if problem := measure_problem(search.metric, search.time, config):
+                key, why = problem
+                where = f" (probe {search.key} = {v:g}" + (f", {search.over_key} = {search.over_labels[i]}"
+                                                          if search.over_key else "") + ")"
+                raise ConfigError([f"'explore.{key}': {why}" + (where if key == "time" else "")])
 
 
 @dataclass

@@ -28,6 +28,35 @@ def experiment_text_attrs(text: str) -> dict:
             "experiment_file_bytes": len(data), "experiment_file_text_truncated": int(len(data) > MAX_TEXT_BYTES)}
 
 
+TEXT_ATTRS = ("experiment_file_text", "experiment_file_sha256", "experiment_file_bytes",
+              "experiment_file_text_truncated")
+
+
+def experiment_text_problem(attrs) -> str | None:
+    """Why a result's stored experiment text does not match its stored sha256 and length, or None.
+
+    A text cut at MAX_TEXT_BYTES is checked for its length only (the digest is of the whole file);
+    a result without the text (a table, not a run) has nothing to check.
+    """
+    if "experiment_file_text" not in attrs:
+        return None
+    text = attrs["experiment_file_text"]
+    digest, size = attrs.get("experiment_file_sha256"), attrs.get("experiment_file_bytes")
+    if not isinstance(text, str) or not isinstance(digest, str):
+        return "its experiment_file_text or experiment_file_sha256 attribute is missing or not text"
+    data = text.encode("utf-8", errors="surrogatepass")
+    if int(attrs.get("experiment_file_text_truncated", 0) or 0):
+        if isinstance(size, (int, float)) and size > len(data) and len(data) <= MAX_TEXT_BYTES:
+            return None
+        return (f"its experiment_file_text is marked cut at {MAX_TEXT_BYTES} bytes but holds {len(data)} of "
+                f"experiment_file_bytes = {size}")
+    actual = hashlib.sha256(data).hexdigest()
+    if actual != digest:
+        return (f"its experiment_file_text does not match its experiment_file_sha256 (stored {digest[:16]}..., "
+                f"the text's {actual[:16]}...): the file was changed after it was written")
+    return None
+
+
 @functools.lru_cache(maxsize=1)
 def git_info() -> dict[str, str | int]:
     """The package repository's commit and whether tracked files differ from it ('' / -1 if unknown).

@@ -337,7 +337,7 @@ def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
 
     monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
     path = write(tmp_path, EXPLORE.replace("level = 4.0", "level = 1000.0"))
-    assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--serial", "--quiet"]) == 0
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--serial", "--quiet"]) == 1  # no threshold
     table = xr.open_dataset(tmp_path / "out" / "analysis" / "explore.nc").load()
     assert table["outcome"].values.tolist() == ["no crossing", "no crossing"]
 

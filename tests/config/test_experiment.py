@@ -433,10 +433,10 @@ def test_machine_memory_is_the_physical_memory_or_a_smaller_cgroup_limit(monkeyp
     assert resources.machine_bytes() == (physical // 4, "this machine's memory limit (cgroup)")
 
 
-def test_a_device_that_never_ends_is_refused_at_the_limit():
+def test_a_device_that_never_ends_is_refused_without_reading_it():
     with pytest.raises(ConfigError) as info:
         load_experiment("/dev/zero")
-    assert str(info.value).startswith("/dev/zero: experiment file too large: more than 1048576 bytes; the limit")
+    assert str(info.value) == "/dev/zero: expected a regular experiment file, got a device"
 
 
 def test_fixed_point_options_are_rejected_for_other_pypde_solvers():
