@@ -2,6 +2,6 @@
 
 __version__ = "0.5.0"
 
-from .api import load_experiment, open_sweep, run_experiment, run_scene, run_sweep  # noqa: E402
+from .api import RunConfig, load_experiment, open_sweep, run_experiment, run_scene, run_sweep  # noqa: E402
 
-__all__ = ["__version__", "load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep"]
+__all__ = ["__version__", "RunConfig", "load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep"]

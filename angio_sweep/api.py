@@ -1,28 +1,94 @@
-"""The Python API: run a named scene with overrides, run an experiment file (a sweep), open its results."""
+"""The Python API: run a named scene with overrides, run an experiment file (a sweep), open its results.
+
+Everything here is importable from the package itself::
+
+    from angio_sweep import run_scene, load_experiment, run_sweep, run_experiment, open_sweep
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TextIO
 
 from .config.schema import RunConfig
 
 from .config.messages import validate_run_config
 from .config.scenes import merge_overrides, scene_defaults
 
+if TYPE_CHECKING:
+    import xarray as xr
 
-def resolve_scene(scene: str, **overrides) -> RunConfig:
-    """The RunConfig of ``scene`` with nested ``overrides`` (e.g. params={"mu": 100})."""
+    from .config.experiment import Experiment
+    from .sweep.runner import SweepResult
+
+__all__ = ["RunConfig", "load_experiment", "open_sweep", "resolve_scene", "run_experiment", "run_scene", "run_sweep"]
+
+
+def resolve_scene(scene: str, **overrides: Any) -> RunConfig:
+    """The validated configuration of a built-in scene with overrides.
+
+    Parameters
+    ----------
+    scene : str
+        A scene name (``angio-sweep scenes``): ``"collision"``, ``"chemotaxis"``,
+        ``"sprouting"`` or ``"tumour"``.
+    **overrides
+        Sections of the configuration as nested dictionaries, merged into the
+        scene's defaults, e.g. ``params={"mu": 100.0}``, ``grid={"shape": [64, 64]}``.
+
+    Returns
+    -------
+    RunConfig
+        The fully resolved, validated configuration of one run.
+
+    Raises
+    ------
+    ConfigError
+        If an override names an unknown key or a value of the wrong type or range.
+
+    Examples
+    --------
+    >>> config = resolve_scene("tumour", params={"mu": 100.0}, grid={"shape": [64, 64]})
+    >>> config.params.mu
+    100.0
+    """
     data = merge_overrides(scene_defaults(scene), overrides)
     return validate_run_config(data, source=f"scene '{scene}'")
 
 
-def run_scene(scene: str, progress=False, **overrides):
-    """Run a built-in scene and return its dataset, e.g. ``run_scene("tumour", params={"mu": 1})``.
+def run_scene(scene: str, progress: bool | TextIO | Callable[[int, int], Any] = False,
+              **overrides: Any) -> xr.Dataset:
+    """Run a built-in scene and return its dataset.
 
-    ``progress``: False (nothing), True (a tqdm bar on stderr: 'compiling' until the
-    first step, then step, simulated time t = 3.2/30, steps/s and ETA; plain lines
-    every 10 s when stderr is not a terminal), a stream to draw it on, or a callable
-    ``progress(step, n_steps)`` called every step.
+    Parameters
+    ----------
+    scene : str
+        A scene name (``angio-sweep scenes``).
+    progress : bool, file-like or callable, default False
+        ``False``: nothing. ``True``: a tqdm bar on stderr ("compiling" until the
+        first step, then the step, the simulated time, steps/s and an ETA; plain
+        lines every 10 s when stderr is not a terminal). A stream: the bar drawn
+        on it. A callable: called as ``progress(step, n_steps)`` every step.
+    **overrides
+        Sections of the configuration as nested dictionaries, as in
+        :func:`resolve_scene`.
+
+    Returns
+    -------
+    xarray.Dataset
+        The run: ``f(time, y, x)``, the VEGF field ``c``, the cells'
+        ``position``, ``polarity`` and ``velocity`` over ``(cell_time, cell, axis)``,
+        per-snapshot diagnostics, and as attributes the status (``completed`` or
+        ``failed`` with its step, time and reason), every resolved parameter and
+        the configuration as JSON (``config_json``). See :doc:`/reference/results`.
+
+    Examples
+    --------
+    >>> ds = run_scene("tumour", params={"mu": 100.0}, grid={"shape": [64, 64]}, time={"t_end": 1.0})
+    >>> ds.attrs["status"]
+    'completed'
+    >>> ds.f.isel(time=-1).plot()  # doctest: +SKIP
     """
     from .model.simulate import run
 
@@ -40,52 +106,143 @@ def run_scene(scene: str, progress=False, **overrides):
         close()
 
 
-def load_experiment(path):
-    """Read and validate an experiment file (see ``experiment.load_experiment``); nothing runs."""
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file; nothing runs and nothing is written.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A TOML experiment file (:doc:`/reference/experiment-files`).
+
+    Returns
+    -------
+    Experiment
+        The file's text, name, scene and its sweep expanded into validated runs
+        (``experiment.runs`` is the list of their :class:`RunConfig`).
+
+    Raises
+    ------
+    ConfigError
+        Every problem of the file at once, each naming the file and the key.
+
+    Examples
+    --------
+    >>> experiment = load_experiment("docs/examples/first-sweep.toml")
+    >>> len(experiment.runs)
+    24
+    """
     from .config.experiment import load_experiment as _load
 
     return _load(path)
 
 
-def run_sweep(path, out_dir=None, **options):
-    """Run (or resume) an experiment file's sweep; ``options`` as ``execute.SweepOptions``
-    (mode="auto" | "serial" | "local" | "scheduler", workers, scheduler, retry_failed, overwrite, quiet, ...)."""
+def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: Any) -> SweepResult:
+    """Run (or resume) an experiment file's sweep.
+
+    Complete results are kept, so calling it again finishes a stopped sweep.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A TOML experiment file.
+    out_dir : str or pathlib.Path, optional
+        The results folder; default ``results/<experiment name>/``.
+    **options
+        The fields of ``angio_sweep.sweep.runner.SweepOptions``, among them
+        ``mode`` (``"auto"``, ``"serial"``, ``"local"`` for local dask processes,
+        ``"scheduler"``), ``workers`` (local dask workers), ``scheduler`` (a dask
+        scheduler address), ``threads`` (numba threads a run), ``retry_failed``,
+        ``overwrite``, ``quiet``, ``dashboard``.
+
+    Returns
+    -------
+    SweepResult
+        ``folder`` (the results folder) and ``outcomes``: one per run, with its
+        ``run_id``, ``path``, ``status`` (``completed``, ``failed``, ``error``),
+        ``wall_time``, ``failure_reason`` and whether an existing result was kept
+        (``skipped``); ``failed`` lists the runs that did not complete.
+
+    Examples
+    --------
+    >>> result = run_sweep("docs/examples/first-sweep.toml", mode="serial", quiet=True)  # doctest: +SKIP
+    >>> [o.status for o in result.failed]  # doctest: +SKIP
+    []
+    """
     from .sweep.runner import SweepOptions
     from .sweep.runner import run_sweep as _run
 
     return _run(load_experiment(path), SweepOptions(out_dir=out_dir, **options))
 
 
-def run_experiment(path, out_dir=None, overwrite=False, **options) -> list[Path]:
-    """Run an experiment file and return its result files in sweep order (failed runs' files included)."""
+def run_experiment(path: str | Path, out_dir: str | Path | None = None, overwrite: bool = False,
+                   **options: Any) -> list[Path]:
+    """Run an experiment file quietly and return its result files in sweep order.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A TOML experiment file.
+    out_dir : str or pathlib.Path, optional
+        The results folder; default ``results/<experiment name>/``.
+    overwrite : bool, default False
+        Compute every run again, even those with a complete result.
+    **options
+        As in :func:`run_sweep`.
+
+    Returns
+    -------
+    list of pathlib.Path
+        One netCDF file per run, in the order of the sweep; the files of failed
+        runs are included (their ``status`` attribute says ``failed``).
+
+    Examples
+    --------
+    >>> paths = run_experiment("experiments/quick.toml", out_dir="results/mine")  # doctest: +SKIP
+    """
     result = run_sweep(path, out_dir=out_dir, overwrite=overwrite, **{"quiet": True, **options})
     order = {o.run_id: o for o in result.outcomes}
     experiment = load_experiment(path)
     return [order[r.run_id].path for r in experiment.sweep.runs if order[r.run_id].status != "error"]
 
 
-def open_sweep(target, out_dir=None):
-    """A whole sweep as one lazily loaded (dask) ``xarray.Dataset`` over the sweep's dimensions.
+def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Dataset:
+    """A whole sweep as one lazily loaded (dask) dataset over the sweep's dimensions.
 
-    ``target`` is a results folder (its ``sweep.json`` says what is in it) or an
-    experiment file (then its output folder, ``out_dir`` or results/<name>/).
-    Dimensions: the sweep axes (e.g. mu, M, vegf, seed), then each run's own
-    (time, x, y, cell_time, cell, axis). The per-run variables ``status``
-    (completed / failed / missing), ``failure_reason``, ``failure_step``,
-    ``wall_time`` and ``run_id`` span the sweep axes; the data of failed and
-    missing runs is NaN (-1 for integer variables), so the combination has no holes.
+    Parameters
+    ----------
+    target : str or pathlib.Path
+        A results folder (its ``sweep.json`` says what is in it), that
+        ``sweep.json`` itself, or an experiment file (then its results folder:
+        ``out_dir``, else ``results/<experiment name>/``).
+    out_dir : str or pathlib.Path, optional
+        The results folder of an experiment file given as ``target``.
 
-    Every variable keeps its attributes (long_name, units, axis: the run files'
-    CF-1.10 layout, see ``model.dataset``); the sweep coordinates carry a
-    long_name (a parameter's description from ``model.params``, "VEGF profile",
-    "random seed", ...) and units. Which runs count as completed is read from
-    the run index (``index.jsonl``, where it matches the files' size and mtime)
-    or else from the files' attributes (cheap); runs of one layout are not even
-    opened until their data is computed (``storage.open_sweep_folder``), so
-    opening costs about the same at 50 or 5,000 runs. Their data is checksummed, so a damaged file
-    raises when its data is read instead of giving wrong numbers:
-    ``angio-sweep status`` reads every file and names the corrupt ones, and
-    ``angio-sweep run`` computes them again.
+    Returns
+    -------
+    xarray.Dataset
+        Dimensions: the sweep axes (e.g. ``mu``, ``M``, ``vegf``, ``seed``; a
+        sampling design or a search has ``sample`` or ``probe``), then each run's
+        own (``time``, ``y``, ``x``, ``cell_time``, ``cell``, ``axis``). The
+        per-run variables ``status`` (``completed``, ``failed``, ``missing``),
+        ``failure_reason``, ``failure_step``, ``wall_time`` and ``run_id`` span
+        the sweep axes; the data of failed and missing runs is NaN (-1 for
+        integer variables). Every variable keeps its attributes (``long_name``,
+        ``units``); the sweep coordinates carry a ``long_name``.
+
+    Notes
+    -----
+    Which runs are complete is read from the run index (``index.jsonl``) where
+    it matches the files' size and modification time, else from the files'
+    attributes; the data is read only when computed, so opening costs about the
+    same for 50 or 5,000 runs. The data is checksummed: a damaged file raises
+    when its data is read instead of giving wrong numbers
+    (``angio-sweep status`` names corrupt files, ``angio-sweep run`` computes
+    them again).
+
+    Examples
+    --------
+    >>> sweep = open_sweep("results/first-sweep")  # doctest: +SKIP
+    >>> sweep.f.sel(vegf="tumour", seed=0).isel(time=-1).plot(col="mu", row="M")  # doctest: +SKIP
     """
     from .sweep.storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 

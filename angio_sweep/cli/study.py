@@ -26,7 +26,8 @@ DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from wor
 # --- suggest --------------------------------------------------------------------------------
 
 
-def _suggest_parser() -> argparse.ArgumentParser:
+def suggest_parser() -> argparse.ArgumentParser:
+    """The parser of ``angio-sweep suggest`` (its own: the documentation's CLI reference reads it)."""
     from ..analysis.errors import MEASURE_TEXT
 
     p = argparse.ArgumentParser(prog="angio-sweep suggest", description=DESCRIPTION)
@@ -132,7 +133,7 @@ def suggest_main(argv=None) -> int:
     from ..config.scenes import scene_names
     from ..analysis.errors import MEASURE_TEXT
 
-    args = _suggest_parser().parse_args(argv)
+    args = suggest_parser().parse_args(argv)
     if args.scene not in scene_names():
         print(f"error: unknown scene '{args.scene}'; expected one of: {', '.join(scene_names())}", file=sys.stderr)
         return EXIT_INPUT

@@ -1,0 +1,43 @@
+"""Sphinx configuration of the angio-sweep documentation (built offline: no intersphinx)."""
+
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).parent
+sys.path.insert(0, str(DOCS / "_ext"))
+
+import angio_sweep  # noqa: E402
+
+project = "angio-sweep"
+author = "the angio-sweep developers"
+copyright = "2026, the angio-sweep developers"
+release = angio_sweep.__version__
+version = release
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "sphinxarg.ext",
+    "angio_reference",
+]
+
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+root_doc = "index"
+exclude_patterns = ["_build", "examples/README.md", "Thumbs.db", ".DS_Store"]
+myst_enable_extensions = ["colon_fence", "deflist", "dollarmath"]
+myst_heading_anchors = 3
+suppress_warnings = ["myst.xref_missing"] if False else []
+
+# numpy-style docstrings, with the types from the signatures' hints
+napoleon_google_docstring = False
+napoleon_numpy_docstring = True
+napoleon_use_rtype = False
+autodoc_typehints = "description"
+autodoc_member_order = "bysource"
+autodoc_default_options = {"members": True}
+
+html_theme = "alabaster"
+html_static_path = []
+html_title = f"angio-sweep {release}"

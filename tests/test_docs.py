@@ -1,0 +1,40 @@
+"""The documentation: its example experiment files validate, and no user-facing page narrates machines or sessions."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from angio_sweep import load_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+NARRATION = re.compile(r"load average|this machine|later session|measured here", re.I)
+
+
+def user_pages() -> list[Path]:
+    pages = [ROOT / "README.md", *DOCS.rglob("*.md"), *DOCS.rglob("*.rst")]
+    return sorted(p for p in pages if "_build" not in p.parts)
+
+
+def example_files() -> list[Path]:
+    return sorted(p for p in DOCS.rglob("*.toml") if "_build" not in p.parts)
+
+
+def test_there_are_pages_and_examples():
+    assert len(user_pages()) > 10 and len(example_files()) >= 5
+
+
+@pytest.mark.parametrize("page", user_pages(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_page_narrates_machines_or_sessions(page):
+    hits = [f"{page.name}:{n}: {line.strip()}" for n, line in enumerate(page.read_text().splitlines(), 1)
+            if NARRATION.search(line)]
+    assert not hits, "\n".join(hits)
+
+
+@pytest.mark.parametrize("path", example_files(), ids=lambda p: p.name)
+def test_every_example_experiment_file_validates(path):
+    experiment = load_experiment(path)
+    assert experiment.runs
