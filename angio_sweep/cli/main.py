@@ -596,7 +596,7 @@ def _sensitivity_arguments(parser: argparse.ArgumentParser) -> None:
                              "with failed runs); the table and charts say how many")
 
 
-@subcommand("sensitivity", "Sensitivity indices of a finished sampling design (Morris mu*/sigma or Sobol S1/ST, "
+@subcommand("sensitivity", "Sensitivity indices of a finished sampling design (Morris mu* and sigma, or Sobol S1 and ST, "
             "with bootstrap confidence intervals) for each metric: a table in <DIR>/analysis/sensitivity.nc, "
             "charts in <DIR>/figures/, and the parameters ranked.", _sensitivity_arguments)
 def _cmd_sensitivity(args: argparse.Namespace) -> int:

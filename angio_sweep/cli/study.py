@@ -37,7 +37,7 @@ def suggest_parser() -> argparse.ArgumentParser:
                    help="error measure (default field_l2: f, RMS over the domain)")
     p.add_argument("--time", type=float, help="time at which the error counts (default: the study's t_end)")
     p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every "
-                                             "results/*/analysis/workprecision.nc of this scene)")
+                                             "results/<name>/analysis/workprecision.nc of this scene)")
     p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
     return p
 

@@ -7,30 +7,39 @@ Two directives, so that the reference can never drift from the schema:
     model ``RunConfig.model_fields`` (key, type, default, allowed values or
     range, unit, description); a section that is a union of models told apart
     by a discriminator (``vegf.kind``, ``stepper.name``) gets one table per kind.
+``.. angio-study-keys::``
+    the ``[study]`` section's keys, walked the same way from its schema
+    (``StudySection``: its own keys, ``[study.reference]``, ``[[study.method]]``,
+    ``[study.map]``, ``[study.charts]``).
 ``.. angio-params::``
     the model parameters from ``PARAMS`` (default, unit, valid range, default
     sampling range, source, meaning).
 
-The only imports of the package are the three lines below: when modules move,
+The only imports of the package are the lines below: when modules move,
 only they change.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import types
 import typing
 from typing import Any, Literal, Union, get_args, get_origin
 
 from docutils import nodes
-from docutils.statemachine import StringList
+from docutils.parsers.rst import Parser
+from docutils.utils import new_document
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
+from sphinx.util import logging
 from sphinx.util.docutils import SphinxDirective
-from sphinx.util.nodes import nested_parse_with_titles
 
 from angio_sweep.config.schema import RunConfig  # the schema of one run
+from angio_sweep.config.study import StudySection  # the schema of a [study] section
 from angio_sweep.model.params import PARAMS  # the parameter declarations
+
+logger = logging.getLogger(__name__)
 
 # Units of the keys that carry a model dimension (the parameters' own come from PARAMS). A field may
 # also declare one itself: Field(..., json_schema_extra={"unit": ...}) takes precedence.
@@ -50,6 +59,47 @@ UNITS = {
     "vegf.rate": "1/length unit^2",
 }
 
+# What a key means, for the keys whose schema field has no description of its own (a field's
+# Field(description=...) takes precedence; these belong there, and move there one by one).
+MEANINGS = {
+    "vegf.kind": "the VEGF profile c: none, linear (c = slope . x + offset) or gaussian",
+    "vegf.slope": "linear: the gradient of c, one entry per grid axis (e.g. [100.0, 0.0] for c = 100 x)",
+    "vegf.offset": "linear: the value of c at the origin",
+    "vegf.amplitude": "gaussian: the peak of c = amplitude exp(-rate |x - centre|^2)",
+    "vegf.rate": "gaussian: the decay rate of c with the squared distance to the centre",
+    "vegf.centre": "gaussian: where c peaks, one entry per grid axis (the tumour scene: [50.0, 0.0])",
+    "cells.count": "number of cells",
+    "cells.position_mean": "mean of the normal draw of the initial positions, per axis",
+    "cells.position_std": "standard deviation of that draw, per axis (>= 0)",
+    "cells.polarity_mean": "mean of the normal draw of the initial polarities q, per axis",
+    "cells.polarity_std": "standard deviation of that draw, per axis (>= 0)",
+    "cells.positions": "explicit initial positions, one row per cell (instead of the draw)",
+    "cells.polarities": "explicit initial polarities, one non-zero row per cell",
+    "cells.boundary": "what a cell does at a wall: reflect, clamp to it, or nothing",
+    "grid.domain": "the domain, [[lo, hi]] per axis (one to three axes)",
+    "grid.shape": "grid points per axis, as many entries as the domain has axes",
+    "time.t_end": "when the run ends",
+    "time.dt": "the time step of the cells (and of the field unless a stepper substeps)",
+    "stepper.name": "the field solver: auto, semi-implicit, pointwise-exact (M = 0 only) or pypde",
+    "stepper.cg_maxiter": "semi-implicit: conjugate-gradient iterations allowed per step",
+    "stepper.solver": "pypde: which of py-pde's stock solvers",
+    "stepper.adaptive": "pypde: py-pde's adaptive time stepping",
+    "stepper.backend": "pypde: py-pde's compiled (numba) or numpy operators",
+    "noise.kind": "paper: eq 3.5 at every step; ou: the Ornstein-Uhlenbeck process it discretises",
+    "noise.dt_ref": "ou: the dt at which the OU process equals the paper's rule",
+    "noise.dt_path": "ou: the lattice on which the one Brownian path is sampled",
+    "output.field_interval": "time between saved field snapshots (a whole multiple of time.dt)",
+    "output.cell_interval": "time between saved cell snapshots (a whole multiple of time.dt)",
+    "output.fields": "the fields saved: f, and H if asked",
+    "checks.f_lower": "fail when f falls below this",
+    "checks.f_upper": "fail when f rises above this",
+    "checks.check_every": "steps between blow-up checks",
+    "reductions.ode_exact": "M = 0: the exact pointwise update f exp(-mu H dt), no solve",
+    "reductions.h_cutoff": "H summed only within a5 ln(N / h_tol) of each cell",
+    "reductions.field_region": "f updated only where H > 0",
+    "reductions.vanishing_terms": "no noise draws when the noise is 0, no VEGF work when c = 0",
+}
+
 
 def _type_text(annotation: Any) -> str:
     """A TOML-reader's name for a Python annotation: number, integer, list of ..., one of ..."""
@@ -64,6 +114,10 @@ def _type_text(annotation: Any) -> str:
         return "string"
     if annotation is type(None):
         return "none"
+    if annotation is Any:
+        return "value"
+    if annotation is dict or origin is dict:
+        return "table"
     if origin is Literal:
         return "one of " + ", ".join(f'``"{a}"``' if isinstance(a, str) else f"``{a}``" for a in args)
     if origin in (list, tuple):
@@ -92,7 +146,7 @@ def _constraints(field) -> str:
     return ", ".join(parts)
 
 
-def _default_text(field) -> str:
+def _default_text(field, required: str = "from the scene") -> str:
     if field.default_factory is not None:
         try:
             value = field.default_factory()
@@ -101,7 +155,7 @@ def _default_text(field) -> str:
         if isinstance(value, BaseModel):
             return "(its keys' defaults)"
     elif field.default is PydanticUndefined:
-        return "from the scene"
+        return required
     else:
         value = field.default
     if isinstance(value, str):
@@ -112,7 +166,11 @@ def _default_text(field) -> str:
 
 
 def _cell(text: str) -> str:
-    return " ".join(str(text).split()).replace("|", "\\|") or " "
+    """Text for a table cell: on one line, with reStructuredText's markup characters escaped."""
+    text = " ".join(str(text).split())
+    if "``" not in text:
+        text = text.replace("\\", "\\\\").replace("*", "\\*").replace("`", "\\`").replace("|", "\\|")
+    return text or " "
 
 
 def _models_of(annotation) -> list[type[BaseModel]]:
@@ -150,29 +208,23 @@ def _range(key: str, field) -> str:
     return _constraints(field)
 
 
-def _table(title: str, section: str, model: type[BaseModel], skip: str | None = None) -> list[str]:
+def _table(title: str, section: str, model, skip: str | None = None, required: str = "from the scene") -> list[str]:
     lines = [f".. list-table:: {title}", "   :header-rows: 1", "   :widths: 18 16 12 14 10 30", "",
              "   * - key", "     - type", "     - default", "     - range", "     - unit", "     - meaning"]
     for name, field in model.model_fields.items():
         key = f"{section}.{name}" if section else name
         if name == skip:
             continue
-        meaning = field.description or ""
+        meaning = field.description or MEANINGS.get(key, "")
         lines += [f"   * - ``{key}``", f"     - {_cell(_type_text(field.annotation))}",
-                  f"     - {_cell(_default_text(field))}", f"     - {_cell(_range(key, field))}",
+                  f"     - {_cell(_default_text(field, required))}", f"     - {_cell(_range(key, field))}",
                   f"     - {_cell(_unit(key, field))}", f"     - {_cell(meaning)}"]
     return lines + [""]
 
 
 def config_key_lines() -> list[str]:
     """The reStructuredText of every section's key table, walked from RunConfig."""
-    top = [(n, f) for n, f in RunConfig.model_fields.items() if not _models_of(f.annotation)]
-    lines = [".. list-table:: ``[experiment]`` (the run's own keys)", "   :header-rows: 1", "",
-             "   * - key", "     - type", "     - default", "     - meaning"]
-    for name, field in top:
-        lines += [f"   * - ``experiment.{name}``", f"     - {_cell(_type_text(field.annotation))}",
-                  f"     - {_cell(_default_text(field))}", f"     - {_cell(field.description or '')}"]
-    lines.append("")
+    lines: list[str] = []
     for name, field in RunConfig.model_fields.items():
         models = _models_of(field.annotation)
         if not models:
@@ -187,6 +239,34 @@ def config_key_lines() -> list[str]:
                 lines += _table(title, name, model, skip=None)
             else:
                 lines += _table(f"``[{name}]``", name, model)
+    return lines
+
+
+def _nested_model(annotation) -> tuple[type[BaseModel] | None, bool]:
+    """The model a field holds (directly, optionally, or as a list of them) and whether it is a list."""
+    for candidate in [annotation, *get_args(annotation)]:
+        if isinstance(candidate, type) and issubclass(candidate, BaseModel):
+            return candidate, False
+        if get_origin(candidate) is list:
+            inner = get_args(candidate)[0]
+            if isinstance(inner, type) and issubclass(inner, BaseModel):
+                return inner, True
+    return None, False
+
+
+def study_key_lines() -> list[str]:
+    """One table for ``[study]``'s own keys, then one per sub-table, walked from StudySection."""
+    own = type("StudyKeys", (), {})
+    own.model_fields = {n: f for n, f in StudySection.model_fields.items() if _nested_model(f.annotation)[0] is None}
+    lines = _table("``[study]``", "study", own, required="required")
+    for name, field in StudySection.model_fields.items():
+        model, many = _nested_model(field.annotation)
+        if model is None:
+            continue
+        table = f"[[study.{name}]]" if many else f"[study.{name}]"
+        doc = (model.__doc__ or "").strip().split("\n\n")[0]
+        lines += [f"``{table}``: {doc}" if doc else f"``{table}``", ""]
+        lines += _table(f"``{table}``", f"study.{name}", model, required="required")
     return lines
 
 
@@ -211,14 +291,27 @@ class _Generated(SphinxDirective):
         raise NotImplementedError
 
     def run(self) -> list[nodes.Node]:
-        container = nodes.section() if self.name == "angio-config-keys" else nodes.container()
-        nested_parse_with_titles(self.state, StringList(self.lines(), source="<generated>"), container)
-        return container.children
+        # parsed as reStructuredText whatever the page's own markup (a MyST page would read it as Markdown)
+        # and its problems are reported as Sphinx warnings (so that -W fails on them), not on stderr
+        settings = copy.copy(self.state.document.settings)
+        settings.report_level = 5
+        document = new_document(f"<{self.name}>", settings)
+        Parser().parse("\n".join(self.lines()), document)
+        for message in list(document.findall(nodes.system_message)):
+            if message["level"] >= 2:
+                logger.warning("generated reference: %s", message.astext(), location=self.get_location())
+            message.parent.remove(message)
+        return document.children
 
 
 class ConfigKeys(_Generated):
     def lines(self) -> list[str]:
         return config_key_lines()
+
+
+class StudyKeys(_Generated):
+    def lines(self) -> list[str]:
+        return study_key_lines()
 
 
 class Params(_Generated):
@@ -228,5 +321,6 @@ class Params(_Generated):
 
 def setup(app):
     app.add_directive("angio-config-keys", ConfigKeys)
+    app.add_directive("angio-study-keys", StudyKeys)
     app.add_directive("angio-params", Params)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
