@@ -77,7 +77,7 @@ def test_the_experiment_block_is_the_example_file():
 
 @pytest.mark.slow
 def test_readme_commands_and_python_run(tmp_path):
-    """Set-up's main job, the first run, the first sweep and the Python block, in that order."""
+    """Set-up's main job, the first run, the first sweep, the Python block and the tutorial's analysis."""
     (tmp_path / "experiments").symlink_to(ROOT / "experiments")
     main_job = commands(blocks("bash")[0])[0].split("&& .venv/bin/")[-1]
     run(tiny(main_job), tmp_path)
@@ -101,3 +101,9 @@ def test_readme_commands_and_python_run(tmp_path):
     finally:
         os.chdir(cwd)
     assert (tmp_path / "first-sweep.png").stat().st_size > 0
+
+    # the first-sweep tutorial's analysis script, on the same folder
+    example = ROOT / "docs" / "examples" / "first_sweep_analysis.py"
+    done = subprocess.run([sys.executable, str(example)], cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "completed    24" in done.stdout
