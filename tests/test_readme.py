@@ -107,3 +107,11 @@ def test_readme_commands_and_python_run(tmp_path):
     done = subprocess.run([sys.executable, str(example)], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert "completed    24" in done.stdout
+
+
+def test_every_relative_link_and_image_exists():
+    targets = re.findall(r"\]\(([^)#\s]+)\)", README.read_text())
+    local = [t for t in targets if "://" not in t]
+    assert local, "no links into the docs"
+    missing = [t for t in local if not (ROOT / t).exists()]
+    assert not missing, missing
