@@ -38,3 +38,14 @@ def test_no_page_narrates_machines_or_sessions(page):
 def test_every_example_experiment_file_validates(path):
     experiment = load_experiment(path)
     assert experiment.runs
+
+
+def test_the_api_docstring_examples_run(monkeypatch):
+    """The Examples sections of the public API (the long-running ones are marked +SKIP)."""
+    import doctest
+
+    import angio_sweep.api
+
+    monkeypatch.chdir(ROOT)
+    result = doctest.testmod(angio_sweep.api, optionflags=doctest.ELLIPSIS, verbose=False)
+    assert result.attempted >= 4 and result.failed == 0
