@@ -49,3 +49,28 @@ def test_the_api_docstring_examples_run(monkeypatch):
     monkeypatch.chdir(ROOT)
     result = doctest.testmod(angio_sweep.api, optionflags=doctest.ELLIPSIS, verbose=False)
     assert result.attempted >= 4 and result.failed == 0
+
+
+def test_the_generated_key_reference_lists_every_key():
+    """The Sphinx extension's tables name every key of the run schema, every parameter and every study key."""
+    pytest.importorskip("sphinx")
+    import sys
+
+    sys.path.insert(0, str(DOCS / "_ext"))
+    try:
+        import angio_reference as reference
+    finally:
+        sys.path.remove(str(DOCS / "_ext"))
+    from angio_sweep import RunConfig
+    from angio_sweep.config.study import StudySection
+    from angio_sweep.model.params import PARAMS
+
+    keys = "\n".join(reference.config_key_lines())
+    for section, field in RunConfig.model_fields.items():
+        for model in reference._models_of(field.annotation):
+            for name in model.model_fields:
+                assert f"``{section}.{name}``" in keys, f"{section}.{name}"
+    table = "\n".join(reference.params_lines())
+    assert all(f"``{name}``" in table for name in PARAMS)
+    study = "\n".join(reference.study_key_lines())
+    assert "``study.kind``" in study and "``study.method.stepper``" in study and "``study.reference.dt``" in study

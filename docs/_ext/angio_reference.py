@@ -35,7 +35,7 @@ from pydantic_core import PydanticUndefined
 from sphinx.util import logging
 from sphinx.util.docutils import SphinxDirective
 
-from angio_sweep.config.schema import RunConfig  # the schema of one run
+from angio_sweep import RunConfig  # the schema of one run (public: angio_sweep.config.schema.RunConfig)
 from angio_sweep.config.study import StudySection  # the schema of a [study] section
 from angio_sweep.model.params import PARAMS  # the parameter declarations
 
