@@ -28,7 +28,6 @@ root_doc = "index"
 exclude_patterns = ["_build", "examples/README.md", "Thumbs.db", ".DS_Store"]
 myst_enable_extensions = ["colon_fence", "deflist", "dollarmath"]
 myst_heading_anchors = 3
-suppress_warnings = ["myst.xref_missing"] if False else []
 
 # numpy-style docstrings, with the types from the signatures' hints
 napoleon_google_docstring = False
@@ -38,6 +37,7 @@ autodoc_typehints = "description"
 autodoc_member_order = "bysource"
 autodoc_default_options = {"members": True}
 
+smartquotes = False  # keep "--set" and quotes as typed (command lines are copied from the pages)
 html_theme = "alabaster"
 html_static_path = []
 html_title = f"angio-sweep {release}"
