@@ -26,7 +26,8 @@ DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from wor
 # --- suggest --------------------------------------------------------------------------------
 
 
-def _suggest_parser() -> argparse.ArgumentParser:
+def suggest_parser() -> argparse.ArgumentParser:
+    """The parser of ``angio-sweep suggest`` (its own: the documentation's CLI reference reads it)."""
     from ..analysis.errors import MEASURE_TEXT
 
     p = argparse.ArgumentParser(prog="angio-sweep suggest", description=DESCRIPTION)
@@ -36,7 +37,7 @@ def _suggest_parser() -> argparse.ArgumentParser:
                    help="error measure (default field_l2: f, RMS over the domain)")
     p.add_argument("--time", type=float, help="time at which the error counts (default: the study's t_end)")
     p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every "
-                                             "results/*/analysis/workprecision.nc of this scene)")
+                                             "results/<name>/analysis/workprecision.nc of this scene)")
     p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
     return p
 
@@ -132,7 +133,7 @@ def suggest_main(argv=None) -> int:
     from ..config.scenes import scene_names
     from ..analysis.errors import MEASURE_TEXT
 
-    args = _suggest_parser().parse_args(argv)
+    args = suggest_parser().parse_args(argv)
     if args.scene not in scene_names():
         from ..config.messages import did_you_mean
 

@@ -1,0 +1,76 @@
+"""The documentation: its example experiment files validate, and no user-facing page narrates machines or sessions."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from angio_sweep import load_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+NARRATION = re.compile(r"load average|this machine|later session|measured here", re.I)
+
+
+def user_pages() -> list[Path]:
+    pages = [ROOT / "README.md", *DOCS.rglob("*.md"), *DOCS.rglob("*.rst")]
+    return sorted(p for p in pages if "_build" not in p.parts)
+
+
+def example_files() -> list[Path]:
+    return sorted(p for p in DOCS.rglob("*.toml") if "_build" not in p.parts)
+
+
+def test_there_are_pages_and_examples():
+    assert len(user_pages()) > 10 and len(example_files()) >= 5
+
+
+@pytest.mark.parametrize("page", user_pages(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_page_narrates_machines_or_sessions(page):
+    hits = [f"{page.name}:{n}: {line.strip()}" for n, line in enumerate(page.read_text().splitlines(), 1)
+            if NARRATION.search(line)]
+    assert not hits, "\n".join(hits)
+
+
+@pytest.mark.parametrize("path", example_files(), ids=lambda p: p.name)
+def test_every_example_experiment_file_validates(path):
+    experiment = load_experiment(path)
+    assert experiment.runs
+
+
+def test_the_api_docstring_examples_run(monkeypatch):
+    """The Examples sections of the public API (the long-running ones are marked +SKIP)."""
+    import doctest
+
+    import angio_sweep.api
+
+    monkeypatch.chdir(ROOT)
+    result = doctest.testmod(angio_sweep.api, optionflags=doctest.ELLIPSIS, verbose=False)
+    assert result.attempted >= 4 and result.failed == 0
+
+
+def test_the_generated_key_reference_lists_every_key():
+    """The Sphinx extension's tables name every key of the run schema, every parameter and every study key."""
+    pytest.importorskip("sphinx")
+    import sys
+
+    sys.path.insert(0, str(DOCS / "_ext"))
+    try:
+        import angio_reference as reference
+    finally:
+        sys.path.remove(str(DOCS / "_ext"))
+    from angio_sweep import RunConfig
+    from angio_sweep.config.study import StudySection
+    from angio_sweep.model.params import PARAMS
+
+    keys = "\n".join(reference.config_key_lines())
+    for section, field in RunConfig.model_fields.items():
+        for model in reference._models_of(field.annotation):
+            for name in model.model_fields:
+                assert f"``{section}.{name}``" in keys, f"{section}.{name}"
+    table = "\n".join(reference.params_lines())
+    assert all(f"``{name}``" in table for name in PARAMS)
+    study = "\n".join(reference.study_key_lines())
+    assert "``study.kind``" in study and "``study.method.stepper``" in study and "``study.reference.dt``" in study
