@@ -16,7 +16,7 @@ from .compiled import compiled_as as _compiled_as
 from .compiled import jit as _jit
 from .compiled import jit_threaded as _jit_threaded
 from .implicit_system import _apply_local, _system
-from .stencil import bilaplace4_abs_rowsum_at, bilaplace_abs_rowsum_at
+from .bilaplacian import bilaplace4_abs_rowsum_at, bilaplace_abs_rowsum_at
 from .vcycle import _vcycle, _vcycle_inline, fine_prolongation
 
 

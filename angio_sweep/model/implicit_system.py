@@ -17,7 +17,8 @@ import numpy as np
 from numba import prange
 
 from .compiled import jit as _jit
-from .stencil import _compact_laplace, bilaplace4_diagonal_at, bilaplace_diagonal_at
+from .bilaplacian import bilaplace4_diagonal_at, bilaplace_diagonal_at
+from .stencil import _compact_laplace
 
 
 @nb.njit(inline="always")

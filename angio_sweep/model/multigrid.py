@@ -46,7 +46,8 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from .stencil import STENCIL_SLOTS, bilaplace_coo
+from .bilaplacian import bilaplace_coo
+from .stencil import STENCIL_SLOTS
 
 _jit = nb.njit(cache=True, nogil=True, fastmath=False)
 

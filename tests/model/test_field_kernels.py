@@ -334,7 +334,7 @@ def test_fourth_order_operator_entries(shape):
 
     Axes of 4 and 5 points have every row within two points of a wall.
     """
-    from angio_sweep.model import stencil
+    from angio_sweep.model import bilaplacian, stencil
 
     dim = len(shape)
     g = GridGeometry.from_bounds([[0.0, 0.5 * n + a] for a, n in enumerate(shape)], list(shape))
@@ -347,8 +347,8 @@ def test_fourth_order_operator_entries(shape):
     gersh = np.abs(L) @ np.abs(L).sum(axis=1)
     for p, idx in enumerate(np.ndindex(*shape)):
         i, j, k = (tuple(idx) + (0, 0))[:3]
-        assert stencil.bilaplace4_diagonal_at(i, j, k, g.shape, g.inv_dx2) == pytest.approx(L2[p, p], rel=1e-12)
-        got = stencil.bilaplace4_abs_rowsum_at(i, j, k, g.shape, g.inv_dx2)
+        assert bilaplacian.bilaplace4_diagonal_at(i, j, k, g.shape, g.inv_dx2) == pytest.approx(L2[p, p], rel=1e-12)
+        got = bilaplacian.bilaplace4_abs_rowsum_at(i, j, k, g.shape, g.inv_dx2)
         assert got == pytest.approx(gersh[p], rel=1e-12)
         assert got >= np.abs(L2[p]).sum() * (1 - 1e-12)
 
@@ -398,6 +398,7 @@ PYTHON_LEVEL = {
     "angio_sweep.model.multigrid": {"_coarser", "fine_matrix", "_gershgorin", "build_hierarchy"},
     "angio_sweep.model.cell_kernels": {"step_arrays"},
     "angio_sweep.model.stencil": {"order_of", "spectral_radius", "stencil_width"},
+    "angio_sweep.model.bilaplacian": set(),
     "angio_sweep.model.implicit_system": set(),
     "angio_sweep.model.vcycle": set(),
     "angio_sweep.model.cg": set(),
