@@ -26,7 +26,7 @@ TABLE_NAME = "sensitivity.nc"
 INDEX_TEXT = {
     "mu_star": "Morris mu*: mean absolute elementary effect", "mu_star_conf": "bootstrap half-width of mu*",
     "sigma": "Morris sigma: spread of the elementary effects (interactions, non-linearity)",
-    "mu": "Morris mu: mean elementary effect (signed)",
+    "morris_mu": "Morris mu: mean elementary effect (signed)",
     "S1": "Sobol first-order index", "S1_conf": "bootstrap half-width of S1",
     "ST": "Sobol total-order index", "ST_conf": "bootstrap half-width of ST",
 }
@@ -87,7 +87,9 @@ def indices(design: dict, y: np.ndarray, *, conf_level: float = 0.95, num_resamp
         rows = np.asarray(design["rows"], float)
         si = morris.analyze(problem, rows, y, num_levels=design["levels"], conf_level=conf_level,
                             num_resamples=num_resamples, seed=seed)
-        return {k: np.asarray(si[k], float) for k in ("mu_star", "mu_star_conf", "sigma", "mu")}
+        # SALib's "mu" is named morris_mu: a design's parameter (a coordinate of the sweep) may be called mu
+        return {("morris_mu" if k == "mu" else k): np.asarray(si[k], float)
+                for k in ("mu_star", "mu_star_conf", "sigma", "mu")}
     si = sobol.analyze(problem, y, calc_second_order=False, conf_level=conf_level, num_resamples=num_resamples,
                        seed=seed)
     return {k: np.asarray(si[k], float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
@@ -129,8 +131,8 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
             times = [float(ds["time"].values[-1])]
     values = sample_values(folder, list(metrics), list(times), threshold)
     names = design["problem"]["names"]
-    kinds = ("mu_star", "mu_star_conf", "sigma", "mu") if design["kind"] == "morris" else ("S1", "S1_conf", "ST",
-                                                                                        "ST_conf")
+    kinds = ("mu_star", "mu_star_conf", "sigma", "morris_mu") if design["kind"] == "morris" else (
+        "S1", "S1_conf", "ST", "ST_conf")
     if partial and design["kind"] != "morris":
         raise ValueError(f"{folder}: partial analysis is for Morris designs (Sobol's estimators need every sample)")
     data = {k: np.full((len(metrics), len(times), len(names)), np.nan) for k in kinds}
@@ -150,7 +152,10 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
             n_traj[m, k] = used["samples"] if design["kind"] == "morris" else 0
             for name, v in indices(used, y, conf_level=conf_level, num_resamples=num_resamples, seed=seed).items():
                 data[name][m, k] = v
-    coords = {"metric": list(metrics), "time": np.asarray(times, float), "parameter": names}
+    coords = {"metric": ("metric", list(metrics), {"long_name": "metric"}),
+              "time": ("time", np.asarray(times, float), {"long_name": "time of the metric (time units)",
+                                                          "units": "1", "model_units": "time unit"}),
+              "parameter": ("parameter", names, {"long_name": "parameter varied by the design"})}
     ds = xr.Dataset({k: (("metric", "time", "parameter"), v, {"long_name": INDEX_TEXT[k]}) for k, v in data.items()},
                     coords=coords)
     ds["n_failed"] = (("metric", "time"), n_failed, {"long_name": "samples without a value (failed or missing runs)"})
@@ -158,10 +163,19 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
         ds["n_trajectories"] = (("metric", "time"), n_traj,
                                 {"long_name": f"Morris trajectories the indices use (of {design['samples']})"})
     ds["value"] = values.assign_attrs(long_name="the metric per sample")
+    if "sample" in ds.coords:
+        ds["sample"].attrs.setdefault("long_name", "sample of the design")
     ds.attrs.update({"design": design["kind"], "samples": design["samples"], "conf_level": conf_level,
                      "num_resamples": num_resamples, "experiment": manifest["experiment"],
                      "bounds": str(dict(zip(names, design["problem"]["bounds"]))),
                      "scales": " ".join(r["scale"] for r in design["ranges"])})
+    return ds
+
+
+def upgrade(ds: xr.Dataset) -> xr.Dataset:
+    """A table written before the Morris mean was named ``morris_mu`` (it was ``mu``), as written now."""
+    if "mu" in ds.data_vars and "morris_mu" not in ds.data_vars:
+        ds = ds.rename_vars({"mu": "morris_mu"})
     return ds
 
 

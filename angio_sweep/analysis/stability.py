@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .labels import label_table
+
 from ..config.schema import explicit_dt_limit, field_dt_limit
 from ..sweep.storage import read_status
 from ..sweep.study import Study, StudyRun
@@ -85,6 +87,7 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
     table["dt_limit"].attrs.update(long_name="explicit Euler stability limit at H = 1 (config.explicit_dt_limit)",
                                    units="time unit")
     table["compute_time"].attrs.update(long_name="compute time of the run (no set-up, no compilation)", units="s")
+    label_table(table)  # every column labelled, units in the run files' scheme
     config = study.runs[0].config
     table.attrs.update({
         "format": FORMAT, "study": study.name, "scene": study.scene, "description": study.description,

@@ -47,6 +47,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .labels import label_table
+
 from ..sweep.storage import encoding_for, read_run, write_atomic
 from ..sweep.study import Study, StudyRun
 from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
@@ -202,7 +204,7 @@ def _assemble(rows: list[dict], compute, errors, times, threshold: float = 0.5) 
                        "units": MEASURE_UNITS[measure]})
     table = xr.Dataset(data, coords={"row": np.arange(len(rows)), "time": ("time", np.asarray(times, float))})
     table["time"].attrs.update(long_name="error time", units="time unit")
-    return table
+    return label_table(table)  # every column labelled, units in the run files' scheme (analysis.labels)
 
 
 def _table_attrs(study: Study, reference: StudyRun) -> dict:

@@ -13,13 +13,17 @@ draws x horizontally. Readers select dimensions by name (``f.transpose("y", "x")
 never by position.
 
 CF-1.10 (``Conventions``): ``title``, ``history``, ``axis`` (X, Y, Z on the grid
-coordinates, T on time and cell_time), a ``long_name`` on every variable and
-coordinate and a UDUNITS-parsable ``units``. The units scheme: the model is
-nondimensional, so every quantity has ``units = "1"``; a quantity with a model
-dimension (a length, a time, a rate) says it in ``comment`` and, machine-readable,
-in ``model_units`` (e.g. "length unit", "1/time unit", the parameter table's
-spelling). No ``standard_name``: CF's standard names (time, projection_x_coordinate...)
-require physical units, which a nondimensional model does not have.
+coordinates, T on time and cell_time) and a ``long_name`` on every variable and
+coordinate. The units scheme: the model is nondimensional, so its quantities are
+dimensionless numbers to CF, which need no ``units`` (CF 3.1: a variable without
+one is dimensionless); the time coordinates, which CF requires to have one
+(4.4), get ``units = "1"``. A quantity with a model dimension (a length, a time,
+a rate) says it in its long_name, ``x coordinate (cell centre) [length unit]``,
+so that xarray's plots label it so, in ``comment`` and, machine-readable, in
+``model_units`` (e.g. "length unit", "1/time unit", the parameter table's
+spelling). Timings are in seconds (``units = "s"``). No ``standard_name``: CF's
+standard names (time, projection_x_coordinate...) require physical units, which
+a nondimensional model does not have.
 
 Attributes are numbers or strings only (netCDF has no bool, None or dict).
 """
@@ -47,20 +51,24 @@ LENGTH, TIME = "length unit", "time unit"
 def model_units(unit: str, what: str = "", d_core: float = PARAMS["d_core"].default) -> dict[str, str]:
     """CF attributes of a quantity in the model's unit ``unit`` (the parameter table's spelling).
 
-    ``{"units": "1"}`` for a pure number; else units "1" (the model is
-    nondimensional) with ``model_units`` and a ``comment`` saying which model unit.
+    Nothing for a pure number; else ``model_units`` and a ``comment`` saying which
+    model unit. No ``units``: to CF these are dimensionless (see the module docstring).
     """
     if unit in ("", "1"):
-        return {"units": "1"}
+        return {}
     scale = f" (a cell diameter, d_core, is {d_core:g} length units)" if LENGTH in unit else ""
-    return {"units": "1", "model_units": unit,
-            "comment": f"{what or 'value'} in the model's nondimensional units: {unit}{scale}"}
+    return {"model_units": unit, "comment": f"{what or 'value'} in the model's nondimensional units: {unit}{scale}"}
+
+
+def with_unit(long_name: str, unit: str) -> str:
+    """``long_name [unit]`` for a quantity in a model unit (how xarray's plots show a ``units``), else as is."""
+    return long_name if unit in ("", "1") else f"{long_name} [{unit}]"
 
 
 _FIELD_ATTRS = {
-    "f": {"long_name": "fibronectin concentration (1 intact matrix, 0 vessel)", "units": "1"},
-    "H": {"long_name": "cell kernel H = sum_i exp(-|x - x_i|/a5)", "units": "1"},
-    "c": {"long_name": "VEGF concentration", "units": "1",
+    "f": {"long_name": "fibronectin f (1 intact matrix, 0 vessel)"},
+    "H": {"long_name": "cell kernel H = sum_i exp(-|x - x_i|/a5)"},
+    "c": {"long_name": "VEGF concentration c (arbitrary scale)",
           "comment": "VEGF concentration on an arbitrary scale (the model is linear in its gradient)"},
 }
 _DIAG_ATTRS = {
@@ -152,24 +160,26 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
     data_vars["c"] = (stored, _yx(c_values.reshape(config.grid.shape), d, 0), _FIELD_ATTRS["c"])
     for key, (long_name, unit) in _DIAG_ATTRS.items():
         unit = unit.replace("^d", spatial if d > 1 else "")
-        data_vars[key] = (("time",), recorder.diag[key][:nf], {"long_name": long_name, **units(unit, long_name)})
-    data_vars["step"] = (("time",), field_steps.astype(np.int64), {"long_name": "steps taken", "units": "1"})
+        data_vars[key] = (("time",), recorder.diag[key][:nf], {"long_name": with_unit(long_name, unit),
+                                                                **units(unit, long_name)})
+    data_vars["step"] = (("time",), field_steps.astype(np.int64), {"long_name": "steps taken"})
     for key, arr, long_name, unit in (
         ("position", recorder.x, "cell position", LENGTH),
         ("polarity", recorder.q, "cell polarity q", "1"),
         ("velocity", recorder.v, "cell velocity dx/dt (eq 2.1) at this time", f"{LENGTH}/{TIME}"),
     ):
-        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": long_name,
+        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": with_unit(long_name, unit),
                                                                     **units(unit, long_name)})
-    time_attrs = {"axis": "T", **units(TIME, "time")}
+    time_attrs = {"axis": "T", "units": "1", **units(TIME, "time")}  # CF requires units on a time coordinate
     ds = xr.Dataset(
         data_vars,
         coords={
-            "time": ("time", field_steps * dt, {"long_name": "time of field snapshot", **time_attrs}),
-            "cell_time": ("cell_time", cell_steps * dt, {"long_name": "time of cell snapshot", **time_attrs}),
+            "time": ("time", field_steps * dt, {"long_name": "time of field snapshot, in time units", **time_attrs}),
+            "cell_time": ("cell_time", cell_steps * dt, {"long_name": "time of cell snapshot, in time units",
+                                                         **time_attrs}),
             "cell": ("cell", np.arange(config.cells.count), {"long_name": "cell index"}),
             "axis": ("axis", list(space), {"long_name": "spatial component (of position, polarity, velocity)"}),
-            **{a: (a, coords[a], {"long_name": f"{a} coordinate (cell centre)", "axis": CF_AXIS[a],
+            **{a: (a, coords[a], {"long_name": with_unit(f"{a} coordinate (cell centre)", LENGTH), "axis": CF_AXIS[a],
                                   **units(LENGTH, f"{a} coordinate")}) for a in space},
         },
     )

@@ -270,25 +270,44 @@ class Explorer:
         return self._table(states)
 
     def _table(self, states) -> xr.Dataset:
+        from .storage import coordinate_attrs
+
         s = self.search
         found = [st.done == "converged" for st in states]
         mid = [s.from_scale(0.5 * (st.low + st.high)) if ok else np.nan for st, ok in zip(states, found)]
+        key = coordinate_attrs(s.key.rsplit(".", 1)[-1], (s.key,))  # the searched key's long_name and unit
+        unit = key.get("model_units", "")
+        metric = f"{s.metric} at t = {s.time:g}"
+
+        def of_key(text: str) -> dict:
+            from ..model.dataset import with_unit
+
+            return {"long_name": with_unit(text, unit), **({"model_units": unit} if unit else {})}
+
+        over = s.over_key or ""
+        over_name = over.rsplit(".", 1)[-1] if over else ""
         ds = xr.Dataset({
-            "threshold": ("search", np.asarray(mid, float),
-                          {"long_name": f"{s.key} where {s.metric} at t = {s.time:g} crosses {s.level:g}"}),
+            "threshold": ("search", np.asarray(mid, float), of_key(f"{s.key} where {metric} crosses {s.level:g}")),
             "low": ("search", np.asarray([s.from_scale(st.low) for st in states]),
-                    {"long_name": "the bracket's low end (the metric on the side of the search's low end)"}),
+                    of_key(f"{s.key} at the bracket's low end (the metric on the side of the search's low end)")),
             "high": ("search", np.asarray([s.from_scale(st.high) for st in states]),
-                     {"long_name": "the bracket's high end"}),
+                     of_key(f"{s.key} at the bracket's high end")),
             "probes": ("search", np.asarray([st.probes for st in states]), {"long_name": "probes run"}),
-            "outcome": ("search", np.asarray([st.done for st in states], dtype=object)),
-            "probe_search": ("probe", np.asarray([r["search"] for r in self.records])),
-            "probe_value": ("probe", np.asarray([r["value"] for r in self.records], float)),
+            "outcome": ("search", np.asarray([st.done for st in states], dtype=object),
+                        {"long_name": "how the search ended (converged, no crossing, failed runs, max probes)"}),
+            "probe_search": ("probe", np.asarray([r["search"] for r in self.records]),
+                             {"long_name": "the search of each probe (index along search)"}),
+            "probe_value": ("probe", np.asarray([r["value"] for r in self.records], float),
+                            of_key(f"{s.key} of each probe")),
             "probe_metric": ("probe", np.asarray([r["metric"] for r in self.records], float),
-                             {"long_name": f"mean {s.metric} over {s.replicates} replicate(s)"}),
+                             {"long_name": f"mean {metric} over {s.replicates} replicate(s)"}),
             "probe_spread": ("probe", np.asarray([r["spread"] for r in self.records], float),
-                             {"long_name": "standard deviation over the replicates"}),
-        }, coords={"search": np.asarray([str(v) for v in s.over_labels], dtype=object)})
+                             {"long_name": f"standard deviation of {metric} over the replicates"}),
+        }, coords={"search": ("search", np.asarray([str(v) for v in s.over_labels], dtype=object),
+                              {"long_name": f"search: the label of {over} it holds" if over else "search"})})
+        if over and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in s.over_values):
+            ds = ds.assign_coords({over_name: ("search", np.asarray(s.over_values, float),
+                                               coordinate_attrs(over_name, (over,)))})
         ds.attrs.update({"metric": s.metric, "time": s.time, "level": s.level, "key": s.key, "scale": s.scale,
                          "tol": s.tol, "replicates": s.replicates, "over_key": s.over_key or "",
                          "experiment": self.experiment.name})

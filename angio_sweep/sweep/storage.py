@@ -281,7 +281,8 @@ def read_run(path) -> xr.Dataset:
 
 # --- the state of one result, cheaply ------------------------------------------------------
 
-STATUS_ATTRS = ("status", "failure_reason", "failure_step", "wall_time", "steps_taken", "config_json", "started")
+STATUS_ATTRS = ("status", "failure_reason", "failure_step", "wall_time", "steps_taken", "config_json", "started",
+                "compute_time", "compute_cpu_time")
 
 
 def read_status(path) -> dict | None:
@@ -482,7 +483,16 @@ def _sweep_variables(manifest: dict, states: dict[tuple, dict]) -> dict[str, xr.
         arrays["failure_reason"][index] = str(state.get("failure_reason", ""))
         arrays["failure_step"][index] = int(state.get("failure_step", INTEGER_FILL))
         arrays["wall_time"][index] = float(state.get("wall_time", np.nan))
-    return {k: xr.DataArray(v, dims=dims) for k, v in arrays.items()}
+    return {k: xr.DataArray(v, dims=dims, attrs=SWEEP_VARIABLE_ATTRS[k]) for k, v in arrays.items()}
+
+
+SWEEP_VARIABLE_ATTRS = {
+    "status": {"long_name": "state of the run (completed, failed or missing)"},
+    "failure_reason": {"long_name": "why the run failed (empty if it did not)"},
+    "failure_step": {"long_name": "step at which the run failed (-1 if it did not)"},
+    "wall_time": {"long_name": "wall-clock time of the run, set-up and compilation included", "units": "s"},
+    "run_id": {"long_name": "run id (its result file is <run id>.nc)"},
+}
 
 
 def _common_attrs(datasets: list[xr.Dataset]) -> dict:
@@ -507,7 +517,7 @@ _KEY_ATTRS = {
     "time.dt": {"long_name": "time step", "model_unit": "time unit"},
     "time.t_end": {"long_name": "end time", "model_unit": "time unit"},
     "grid.shape": {"long_name": "grid shape (points per axis)"},
-    "cells.count": {"long_name": "number of cells", "units": "1"},
+    "cells.count": {"long_name": "number of cells"},
 }
 _POINT_ATTRS = {  # a study's point coordinates (sweep.study.StudyRun.coordinates)
     "point": {"long_name": "point of the study's design"},
@@ -515,7 +525,7 @@ _POINT_ATTRS = {  # a study's point coordinates (sweep.study.StudyRun.coordinate
     "method": {"long_name": "time-stepping method"},
     "dt": _KEY_ATTRS["time.dt"],
     "grid": _KEY_ATTRS["grid.shape"],
-    "substeps": {"long_name": "substeps per time step", "units": "1"},
+    "substeps": {"long_name": "substeps per time step"},
     "t_end": _KEY_ATTRS["time.t_end"],
 }
 
@@ -527,7 +537,7 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     the model unit in ``model_units``: see model.dataset); seed, vegf, ...:
     ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
     """
-    from ..model.dataset import model_units
+    from ..model.dataset import model_units, with_unit
     from ..model.params import PARAMS
 
     keys = tuple(keys) or (name,)
@@ -535,11 +545,13 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     for key in keys:
         param = PARAMS.get(key.removeprefix("params.")) if key.startswith("params.") else None
         if param is not None:
-            parts.append({"long_name": f"{param.name}: {param.description}", **model_units(param.unit, param.name)})
+            parts.append({"long_name": with_unit(f"{param.name}: {param.description}", param.unit),
+                          **model_units(param.unit, param.name)})
         else:
             known = dict(_KEY_ATTRS.get(key) or _POINT_ATTRS.get(name) or {"long_name": f"value of {key}"})
             unit = known.pop("model_unit", None)
-            parts.append({**known, **(model_units(unit, known["long_name"]) if unit else {})})
+            parts.append({**known, **({"long_name": with_unit(known["long_name"], unit),
+                                       **model_units(unit, known["long_name"])} if unit else {})})
     if len(parts) == 1:
         return parts[0]
     return {"long_name": "; ".join(p["long_name"] for p in parts), "comment": f"a zipped axis: {', '.join(keys)}"}

@@ -151,9 +151,12 @@ def test_morris_through_the_pipeline_gives_exact_effects_of_a_linear_model(tmp_p
     mu_star = table["mu_star"].sel(metric="mass").isel(time=0)
     np.testing.assert_allclose(mu_star.sel(parameter=["a1", "a2", "a3"]), [3 * 2.0, 1 * 10.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(table["sigma"].sel(metric="mass").isel(time=0), 0.0, atol=1e-9)
-    np.testing.assert_allclose(table["mu"].sel(metric="mass", parameter="a2").isel(time=0), -10.0, atol=1e-9)
+    np.testing.assert_allclose(table["morris_mu"].sel(metric="mass", parameter="a2").isel(time=0), -10.0, atol=1e-9)
+    assert "mu" not in table.variables  # the Morris mean is not named like the parameter mu
     sensitivity.write(table, tmp_path / "out")
     assert (tmp_path / "out" / "analysis" / "sensitivity.nc").is_file()
+    old = table.rename_vars({"morris_mu": "mu"})  # a table written before the rename reads the same
+    xr.testing.assert_identical(sensitivity.upgrade(old), table)
 
 
 def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkeypatch, capsys):
@@ -340,6 +343,13 @@ def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
     assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--serial", "--quiet"]) == 0
     table = xr.open_dataset(tmp_path / "out" / "analysis" / "explore.nc").load()
     assert table["outcome"].values.tolist() == ["no crossing", "no crossing"]
+    # every variable and coordinate has a long_name; the searched key's unit is in it; the search names a2
+    for name, var in table.variables.items():
+        assert var.attrs.get("long_name"), name
+        assert "units" not in var.attrs or var.attrs["units"] != "1", name
+    assert table["threshold"].attrs["long_name"].endswith("[length unit/time unit]")  # a1's unit
+    assert "params.a2" in table["search"].attrs["long_name"]
+    assert table["a2"].values.tolist() == [1.0, 2.0] and table["a2"].dims == ("search",)
 
 
 @pytest.mark.parametrize(("old", "new", "expected"), [

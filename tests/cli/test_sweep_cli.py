@@ -163,8 +163,8 @@ def test_paper_sweep_opens_labelled_and_selects_the_single_run(tmp_path, capsys)
     assert ds.status.dims == ("mu", "M", "vegf", "seed") and bool((ds.status == "completed").all())
     assert list(ds.vegf.values) == ["none", "linear", "tumour"] and list(ds.seed.values) == [0, 1, 2]
     assert (ds.vegf.attrs["long_name"], ds.seed.attrs["long_name"]) == ("VEGF profile", "random seed")
-    assert ds.M.attrs["long_name"].startswith("M: mobility of fibronectin") and ds.M.attrs["units"] == "1"
-    assert ds.M.attrs["model_units"] == "length unit^2/time unit" and ds.f.attrs["units"] == "1"
+    assert ds.M.attrs["long_name"].startswith("M: mobility of fibronectin") and "units" not in ds.M.attrs
+    assert ds.M.attrs["model_units"] == "length unit^2/time unit" and "units" not in ds.f.attrs
     assert ds.f.chunks is not None  # lazily read through dask
 
     point = ds.sel(mu=10, M=1, vegf="tumour", seed=0)

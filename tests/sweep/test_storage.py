@@ -194,28 +194,27 @@ def test_run_files_are_the_files_to_netcdf_writes(tmp_path):
 # a run file's variables as netCDF shows them (written by angio-sweep 0.2's to_netcdf path and since):
 # name: (dimensions, type, zlib, shuffle, fletcher32, attribute names in order)
 RUN_FILE_VARIABLES = {
-    "f": (('time', 'y', 'x'), "float64", True, True, True, ['long_name', 'units']),
-    "H": (('time', 'y', 'x'), "float64", True, True, True, ['long_name', 'units']),
-    "c": (('y', 'x'), "float64", True, True, True, ['long_name', 'units', 'comment']),
-    "mass": (('time',), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "energy": (('time',), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "f_min": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "f_max": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "h_max": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "n_support": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "step": (('time',), "int64", False, False, True, ['long_name', 'units']),
-    "position": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "polarity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units']),
-    "velocity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
+    "f": (('time', 'y', 'x'), "float64", True, True, True, ['long_name']),
+    "H": (('time', 'y', 'x'), "float64", True, True, True, ['long_name']),
+    "c": (('y', 'x'), "float64", True, True, True, ['long_name', 'comment']),
+    "mass": (('time',), "float64", True, True, True, ['long_name', 'model_units', 'comment']),
+    "energy": (('time',), "float64", True, True, True, ['long_name', 'model_units', 'comment']),
+    "f_min": (('time',), "float64", True, True, True, ['long_name']),
+    "f_max": (('time',), "float64", True, True, True, ['long_name']),
+    "h_max": (('time',), "float64", True, True, True, ['long_name']),
+    "n_support": (('time',), "float64", True, True, True, ['long_name']),
+    "step": (('time',), "int64", False, False, True, ['long_name']),
+    "position": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'model_units', 'comment']),
+    "polarity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name']),
+    "velocity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'model_units', 'comment']),
     "time": (('time',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
     "cell_time": (('cell_time',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
     "cell": (('cell',), "int64", False, False, True, ['long_name']),
     "axis": (('axis', 'string1'), "|S1", False, False, True, ['long_name', '_Encoding']),
-    "x": (('x',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
-    "y": (('y',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
+    "x": (('x',), "float64", True, True, True, ['long_name', 'axis', 'model_units', 'comment']),
+    "y": (('y',), "float64", True, True, True, ['long_name', 'axis', 'model_units', 'comment']),
     "elapsed": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "elapsed_cpu": (('time',), "float64", True, True, True, ['long_name', 'units']),
-}
+    "elapsed_cpu": (('time',), "float64", True, True, True, ['long_name', 'units']),}
 
 
 def test_a_run_file_holds_the_variables_and_encodings_readers_expect(tmp_path):
@@ -368,8 +367,16 @@ def test_run_files_follow_cf(tiny_run, tmp_path):
     assert ds.f.cf["X"].name == "x" and ds.position.cf["T"].name == "cell_time"
     for name, var in ds.variables.items():
         assert var.attrs.get("long_name"), name
-        if name not in ("cell", "axis"):  # an index and labels: no units
-            assert var.attrs["units"] == "1", (name, var.attrs["units"])  # the model is nondimensional
+        if name in ("time", "cell_time"):  # CF requires units on a time coordinate: the model's are numbers
+            assert var.attrs["units"] == "1"
+        elif name in ("elapsed", "elapsed_cpu"):
+            assert var.attrs["units"] == "s"
+        else:  # dimensionless to CF (the model is nondimensional); the model's unit is in the long_name
+            assert "units" not in var.attrs, name
+            if "model_units" in var.attrs:
+                assert var.attrs["long_name"].endswith(f"[{var.attrs['model_units']}]"), name
+    assert ds.x.attrs["long_name"] == "x coordinate (cell centre) [length unit]"
+    assert ds.time.attrs["long_name"] == "time of field snapshot, in time units"
     assert ds.x.attrs["model_units"] == "length unit" and "d_core, is 12 length units" in ds.x.attrs["comment"]
     assert ds.velocity.attrs["model_units"] == "length unit/time unit"
     assert ds.mass.attrs["model_units"] == "length unit^2" and ds.time.attrs["model_units"] == "time unit"
@@ -386,7 +393,10 @@ def test_fields_are_stored_y_then_x_so_that_plot_puts_x_horizontal(tmp_path):
 
     matplotlib.use("Agg")
     mesh = ds.f.isel(time=-1).plot()
-    assert mesh.axes.get_xlabel().startswith("x coordinate") and mesh.axes.get_ylabel().startswith("y coordinate")
+    # xarray's own labels: the model's unit, never "[1]"
+    assert mesh.axes.get_xlabel().replace("\n", " ") == "x coordinate (cell centre) [length unit]"
+    assert mesh.axes.get_ylabel().replace("\n", " ") == "y coordinate (cell centre) [length unit]"
+    assert "[1]" not in mesh.colorbar.ax.get_ylabel()
 
 
 def test_open_sweep_keeps_variable_attributes_and_labels_the_sweep_coordinates(tmp_path):
@@ -415,19 +425,23 @@ values = [1.0, 10.0]
 """)
     run_sweep(load_experiment(path), SweepOptions(out_dir=tmp_path / "out", mode="serial", quiet=True))
     ds = open_sweep(tmp_path / "out")
-    assert ds.f.attrs["long_name"].startswith("fibronectin concentration") and ds.f.attrs["units"] == "1"
+    assert ds.f.attrs["long_name"].startswith("fibronectin f") and "units" not in ds.f.attrs
     assert ds.x.attrs["axis"] == "X" and ds.time.attrs["axis"] == "T"
-    assert ds.mu.attrs == {"long_name": "mu: fibronectin degradation rate by the cells (paper: 1, 10, 100)",
-                           "units": "1", "model_units": "1/time unit",
+    assert ds.mu.attrs == {"long_name": "mu: fibronectin degradation rate by the cells (paper: 1, 10, 100) "
+                                        "[1/time unit]",
+                           "model_units": "1/time unit",
                            "comment": ds.mu.attrs["comment"]} and "1/time unit" in ds.mu.attrs["comment"]
+    for name in ("status", "failure_reason", "failure_step", "wall_time", "run_id"):  # open_sweep's own
+        assert ds[name].attrs["long_name"], name
+    assert ds.wall_time.attrs["units"] == "s"
     assert ds.seed.attrs == {"long_name": "random seed"}
     assert ds.attrs["Conventions"] == "CF-1.10"
 
 
 @pytest.mark.parametrize("name, keys, long_name", [
     ("vegf", ("vegf",), "VEGF profile"), ("seed", ("seed",), "random seed"),
-    ("M", ("params.M",), "M: mobility of fibronectin; 0 gives the pointwise ODE model"),
-    ("method", (), "time-stepping method"), ("dt", (), "time step"),
+    ("M", ("params.M",), "M: mobility of fibronectin; 0 gives the pointwise ODE model [length unit^2/time unit]"),
+    ("method", (), "time-stepping method"), ("dt", (), "time step [time unit]"),
 ])
 def test_sweep_coordinate_attrs(name, keys, long_name):
     assert storage.coordinate_attrs(name, keys)["long_name"] == long_name
