@@ -655,3 +655,23 @@ def test_charts_only_with_a_bad_table_is_an_input_error(tmp_path, capsys, conten
     assert str(table) in capsys.readouterr().err
     written = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
     assert written == (["analysis", "analysis/workprecision.nc"] if content is not None else [])
+
+
+def test_analysis_tables_are_labelled_like_the_run_files():
+    import numpy as np
+    import xarray as xr
+
+    from angio_sweep.analysis.labels import label_table
+
+    table = xr.Dataset({"dt": ("row", [0.002]), "status": ("row", np.array(["completed"], dtype=object)),
+                        "compute_time": (("row", "time"), [[1.0]], {"long_name": "compute time", "units": "s"}),
+                        "cells_rms": (("row", "time"), [[0.1]], {"long_name": "error of the cells",
+                                                                 "units": "length unit"}),
+                        "field_l2": (("row", "time"), [[0.1]], {"long_name": "error of f", "units": "1"})},
+                       coords={"row": [0], "time": ("time", [1.0], {"long_name": "error time", "units": "time unit"})})
+    label_table(table)
+    assert table["dt"].attrs == {"long_name": "time step [time unit]", "model_units": "time unit"}
+    assert table["cells_rms"].attrs["long_name"] == "error of the cells [length unit]"
+    assert table["compute_time"].attrs["units"] == "s" and "units" not in table["field_l2"].attrs
+    assert table["time"].attrs["long_name"] == "error time [time unit]" and table["row"].attrs["long_name"]
+    assert all(v.attrs.get("long_name") for v in table.variables.values())
