@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import re
 import textwrap
 
 import numpy as np
@@ -90,7 +91,32 @@ def fmt(value) -> str:
 
 
 def wrap(text: str, width: int = 40) -> str:
-    return "\n".join(textwrap.wrap(text, width)) or text
+    """``text`` in lines of at most ``width`` characters, broken between phrases (``phrase_lines``)."""
+    return "\n".join(part for line in text.splitlines() for part in phrase_lines(line, width)) or text
+
+
+_PHRASE_END = re.compile(r"(?<=[,;:]) |(?<=\)) | (?=- )| (?=\()")  # after , ; : and ), before - and (
+
+
+def phrase_lines(line: str, width: int) -> list[str]:
+    """``line`` packed into lines of at most ``width`` characters, broken after a comma, semicolon, colon or
+    closing parenthesis, or before a dash or an opening one, so that "mu = 10" or "(256x256 grid)" stay
+    whole; a phrase longer than a line is broken between words."""
+    lines: list[str] = []
+    current = ""
+    for phrase in _PHRASE_END.split(line):
+        candidate = f"{current} {phrase}" if current else phrase
+        if len(candidate) <= width or not current:
+            current = candidate
+        else:
+            lines.append(current)
+            current = phrase
+        if len(current) > width:  # a phrase longer than a line
+            *full, current = textwrap.wrap(current, width) or [""]
+            lines.extend(full)
+    if current or not lines:
+        lines.append(current)
+    return lines
 
 
 def fit_lines(text: str, width_in: float, fontsize: float) -> str:
@@ -101,7 +127,7 @@ def fit_lines(text: str, width_in: float, fontsize: float) -> str:
     DejaVu Sans is about 0.55 em wide; 0.6 em keeps a margin.
     """
     chars = max(12, int(width_in * 72 / (0.6 * fontsize)))
-    return "\n".join(part for line in text.splitlines() for part in (textwrap.wrap(line, chars) or [""]))
+    return "\n".join(part for line in text.splitlines() for part in phrase_lines(line, chars))
 
 
 def suptitle(fig: Figure, text: str, fontsize: float = 12):
@@ -194,8 +220,20 @@ def unsaved_note(values, requested) -> str:
 
 
 def default_times(ds: xr.Dataset, n: int = 4) -> list[float]:
-    """``n`` saved field times spread evenly from the first to the last snapshot (fewer if fewer exist)."""
+    """About ``n`` saved field times, evenly spaced from the first snapshot to the last.
+
+    With snapshots at a fixed interval, ``n + 1`` down to 2 of them at a constant
+    stride (the first count of at least 3 whose stride divides the snapshots): 5 snapshots
+    0, 0.5, ..., 2 give all five, not 0, 0.5, 1.5, 2; otherwise the snapshots nearest
+    to ``n`` evenly spaced times.
+    """
     saved = ds["time"].values
+    intervals = len(saved) - 1
+    steps = np.diff(saved)
+    if intervals >= 1 and np.allclose(steps, steps[0], rtol=1e-6):
+        for m in range(min(n + 1, intervals + 1), min(3, intervals + 1) - 1, -1):  # 2 panels only of 2 snapshots
+            if intervals % (m - 1) == 0:
+                return [float(t) for t in saved[:: intervals // (m - 1)]]
     targets = np.linspace(saved[0], saved[-1], n)
     return sorted({float(saved[np.abs(saved - t).argmin()]) for t in targets})
 

@@ -8,20 +8,28 @@ import xarray as xr
 
 from ._common import new_figure
 
+MARKERS = ("o", "s", "^", "D", "v")
+DASHES = ("-", "--", ":", "-.")
+
 
 def explore_figure(table: xr.Dataset):
-    """The mean metric (replicate spread as bars) against the searched value, one colour per search, with the
-    level and each search's final bracket shaded."""
+    """The mean metric (replicate spread as bars) against the searched value, one colour, marker and dash per
+    search (searches that found the same values stay visible: larger hollow markers under smaller full ones),
+    with the level and each search's final bracket shaded."""
     fig = new_figure(6.4, 4.4)
     ax = fig.subplots()
     a = table.attrs
+    n = table.sizes["search"]
     for i, label in enumerate(table["search"].values.tolist()):
         pick = table["probe_search"].values == i
         x, y, s = (table[v].values[pick] for v in ("probe_value", "probe_metric", "probe_spread"))
         order = np.argsort(x)
         name = f"{a['over_key'].split('.')[-1]} = {label}" if a.get("over_key") else "search"
-        line = ax.errorbar(x[order], y[order], yerr=s[order], marker="o", markersize=4, capsize=3, linewidth=1,
-                           label=f"{name}: {table['outcome'].values[i]}")
+        size = 4 + 3 * (n - 1 - i)  # the first search's markers largest: the later ones drawn inside them
+        line = ax.errorbar(x[order], y[order], yerr=s[order], marker=MARKERS[i % len(MARKERS)], markersize=size,
+                           markerfacecolor="none" if i < n - 1 else None, capsize=3, linewidth=1,
+                           linestyle=DASHES[i % len(DASHES)], label=f"{name}: {table['outcome'].values[i]}",
+                           zorder=2 + i)
         low, high = float(table["low"].values[i]), float(table["high"].values[i])
         if table["outcome"].values[i] == "converged":
             ax.axvspan(low, high, color=line[0].get_color(), alpha=0.25, linewidth=0)

@@ -149,7 +149,31 @@ def test_field_snapshots_one_panel_per_time_with_cells(run_h, tmp_path):
 
 def test_field_snapshots_default_times_spread_over_the_run(run_h, tmp_path):
     fig = field_snapshots(run_h)
-    assert [ax.get_title() for ax in data_axes(fig)] == ["t = 0", "t = 0.1", "t = 0.3", "t = 0.4"]
+    # evenly spaced: five snapshots 0, 0.1, ..., 0.4 are all shown, not 0, 0.1, 0.3, 0.4 (0.2 skipped)
+    assert [ax.get_title() for ax in data_axes(fig)] == ["t = 0", "t = 0.1", "t = 0.2", "t = 0.3", "t = 0.4"]
+
+
+@pytest.mark.parametrize("saved, shown", [
+    (np.arange(31.0), [0, 10, 20, 30]), (np.arange(0, 2.01, 0.5), [0, 0.5, 1, 1.5, 2]),
+    (np.arange(9.0), [0, 2, 4, 6, 8]), (np.arange(8.0), [0, 7 / 3, 14 / 3, 7]),  # 7 intervals: nearest to even
+])
+def test_default_times_are_evenly_spaced_snapshots(saved, shown):
+    from angio_sweep.plotting._common import default_times
+
+    times = default_times(xr.Dataset(coords={"time": saved}))
+    if len(saved) == 8:  # no stride divides 7 intervals into 1-4 panels but 1: the nearest snapshots
+        assert times == [0.0, 2.0, 5.0, 7.0]
+    else:
+        assert times == pytest.approx(shown)
+
+
+def test_titles_wrap_between_phrases_never_within_one():
+    from angio_sweep.plotting._common import fit_lines, wrap
+
+    text = "f and cells over time - tumour: mu = 100, M = 1, seed = 0, noise = 0.5 (256 x 256 grid)"
+    for lines in (wrap(text, 30).splitlines(), fit_lines(text, 2.5, 9).splitlines()):
+        assert len(lines) > 1 and " ".join(lines) == text
+        assert not any(line.endswith(("=", "mu", "(256", "x")) for line in lines), lines
 
 
 def test_h_recomputed_from_positions_equals_the_saved_h(run_h):
@@ -258,16 +282,20 @@ def test_metric_over_time_coloured_by_a_dim(collection, tmp_path):
     assert not np.array_equal(ax.lines[0].get_color(), ax.lines[1].get_color())
 
 
-def test_animation_one_frame_per_field_snapshot(run_h, tmp_path):
-    path = animate_run(run_h, tmp_path / "movie", dpi=40)
-    assert path.stat().st_size > 0
-    if path.suffix == ".gif":
-        from PIL import Image
+def test_animation_is_an_mp4_with_a_frame_per_cell_snapshot(run_h, tmp_path):
+    import imageio_ffmpeg
 
-        with Image.open(path) as movie:
-            assert movie.n_frames == run_h.sizes["time"]
-    else:
-        assert shutil.which("ffmpeg") and path.suffix == ".mp4"
+    from angio_sweep.plotting.animation import frame_times, movie_fps
+
+    path = animate_run(run_h, tmp_path / "movie", dpi=40)
+    assert path.suffix == ".mp4" and path.stat().st_size > 0  # imageio-ffmpeg ships the ffmpeg binary
+    frames = frame_times(run_h)
+    assert len(frames) == max(run_h.sizes["cell_time"], run_h.sizes["time"])
+    n_frames, _ = imageio_ffmpeg.count_frames_and_secs(str(path))
+    assert n_frames == len(frames)
+    # a movie lasts 4 to 20 s whatever the snapshots: 5 frames are not a 1 s flash, 3000 not 8 minutes
+    for n in (5, 12, 120, 3000):
+        assert 4.0 <= n / movie_fps(n) <= 20.0 or movie_fps(n) in (1, 24), n
 
 
 def test_no_pyplot_figures_are_left_behind(run_h):
