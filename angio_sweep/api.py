@@ -23,8 +23,8 @@ def run_scene(scene: str, progress=False, trackers=(), **overrides):
     ``[pde.trackers.SteadyStateTracker(interrupts=0.5)]`` or registered names
     (``"progress"``); see ``model.pypde_trackers``.
 
-    ``progress``: False (nothing), True (a tqdm bar on stderr: 'compiling' until the
-    first step, then step, simulated time t = 3.2/30, steps/s and ETA; plain lines
+    ``progress``: False (nothing), True (a tqdm bar on stderr: 'compiling' while numba
+    compiles, else step, simulated time t = 3.2/30, steps/s and ETA, compilation left out; plain lines
     every 10 s when stderr is not a terminal), a stream to draw it on, or a callable
     ``progress(step, n_steps)`` called every step.
     """

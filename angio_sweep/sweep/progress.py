@@ -2,23 +2,28 @@
 
 On a terminal: live tqdm bars, one for the sweep (runs done / total, ETA, runs
 in flight) and one per run in flight, with its step, simulated time
-(``t = 3.2/30``), steps/s and ETA, and the state ``compiling`` until its first
-step (numba compiles the kernels then: 10-20 s the first time in a process).
-Elsewhere (a pipe, a log file): plain lines, one per finished run and a
-progress line per run in flight at most every ``every`` seconds. Nothing with
-``quiet``.
+(``t = 3.2/30``), compute time, time left and steps/s, and the state
+``compiling`` before its first step and whenever numba compiles for more than
+a moment within the steps (kernels compile lazily, on their first call:
+10-20 s the first time on a machine). Elsewhere (a pipe, a log file): plain
+lines, one per finished run and a progress line per run in flight at most
+every ``every`` seconds. Nothing with ``quiet``.
+
+A run's speed and time left come from its own clock, which stands still while
+numba compiles (``backends.RunClock``: each progress report carries the run's
+compute time since step 0), never from the display's.
 
 The sweep ETA is remaining work / parallel slots, where the remaining work is
 the runs not started x a typical run's compute time plus the unfinished part of
 the runs in flight (from their own step rate). When the runner gives each run's
-relative cost (``expect``: steps x grid points, so that a study's 1000 x 1000
-run and its 128 x 128 runs are not taken for one another), a run not started
-costs its share at the seconds per unit of cost of the runs finished here (else
-of those in flight); otherwise a typical run is the median compute time (first
-step to result) of the runs finished here, else the projection of those in
-flight. Only run times enter it, so starting a cluster, compiling and waiting
-for workers never inflate it. All times come from ``clock`` (a fake one in the
-tests).
+relative cost (``expect``: its estimated seconds, or steps x grid points, so
+that a study's 1000 x 1000 run and its 128 x 128 runs are not taken for one
+another), a run not started costs its share at the seconds per unit of cost of
+the runs finished here (else of those in flight); otherwise a typical run is
+the median compute time of the runs finished here, else the projection of
+those in flight. Only run times enter it, so starting a cluster, compiling and
+waiting for workers never inflate it. All times come from ``clock`` (a fake
+one in the tests) or from the runs' own reports.
 """
 
 from __future__ import annotations
