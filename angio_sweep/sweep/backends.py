@@ -171,7 +171,7 @@ def compute_run(config, attrs: dict, progress: Callable[..., None] | None = None
 
     cpu0 = time.thread_time()
     with RunClock(config.time.steps, budget, progress) as clock:
-        ds = run(config, progress=clock, trackers=trackers)
+        ds = run(config, progress=clock, **({"trackers": trackers} if trackers else {}))
     clock.annotate(ds)
     ds.attrs.update(attrs)
     if trackers:
