@@ -35,7 +35,7 @@ napoleon_numpy_docstring = True
 napoleon_use_rtype = False
 autodoc_typehints = "description"
 autodoc_member_order = "bysource"
-autodoc_default_options = {"members": True}
+autodoc_default_options = {}
 
 smartquotes = False  # keep "--set" and quotes as typed (command lines are copied from the pages)
 html_theme = "alabaster"
