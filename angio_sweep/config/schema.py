@@ -24,7 +24,7 @@ from ..model.params import PARAMS
 SEED_LIMIT = 2**63
 # bound on the omitted part of H, which sets the support's radius a5 ln(N / h_tol) (1e-12 before 0.4.0):
 # at 1e-8 it moves the tumour scene's answer 10^5 times less than the time error at dt = 0.002
-# (tests/model/test_convergence.py, README "The resolved run"); the py-pde solvers use it too
+# (tests/model/test_convergence.py, docs/notebook/2026-12-22-resolved-run-multigrid.md); the py-pde solvers use it too
 DEFAULT_H_TOL = 1e-8
 
 
@@ -196,12 +196,11 @@ class SemiImplicitStepper(StrictModel):
     """
 
     name: Literal["semi-implicit"] = "semi-implicit"
-    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
+    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (sets the support's radius)")
     cg_rtol: float = Field(
         1e-6, gt=0, lt=1,
-        description="relative CG residual (1e-8 before 0.3.0); at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
-        "and the cells by 5e-8 at most, 10^5 times below the time error (tests/model/test_convergence.py, "
-        "README 'The resolved run')",
+        description="relative CG residual; at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
+        "and the cells by 5e-8 at most, 10^5 times below the time error (tests/model/test_convergence.py)",
     )
     cg_maxiter: int = Field(2000, ge=1)
     explicit_safety: float = Field(
@@ -214,8 +213,8 @@ class SemiImplicitStepper(StrictModel):
     )
     cg_initial_guess: Literal["zero", "previous", "extrapolated", "three-step"] = Field(
         "three-step", description="CG's start, predicted from the last steps' increments: 0 ('zero'), d^n ('previous'), "
-        "2 d^n - d^{n-1} ('extrapolated', the default of 0.3.0-0.4.0), d^n + d^{n-1} - d^{n-2} ('three-step', the "
-        "default since 0.5.0: also exact for a period-2 part, as of a cell bouncing on a reflecting wall; "
+        "2 d^n - d^{n-1} ('extrapolated'), d^n + d^{n-1} - d^{n-2} ('three-step', the "
+        "default: also exact for a period-2 part, as of a cell bouncing on a reflecting wall; "
         "tumour scene, t = 30: 5.4 iterations a step at 1000^2 where 'extrapolated' takes 6.5, 12.9 at 512^2 for 27.1)"
     )
     mg_rebuild_every: int = Field(100, ge=1, description="multigrid: steps between rebuilds of the coarse levels")
@@ -226,7 +225,7 @@ class PointwiseStepper(StrictModel):
     """M = 0 only: the exact update f <- f exp(-mu H dt)."""
 
     name: Literal["pointwise-exact"] = "pointwise-exact"
-    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
+    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (sets the support's radius)")
 
 
 PYPDE_SOLVERS = ("euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy")
