@@ -66,11 +66,10 @@ def run_scene(scene: str, progress: bool | TextIO | Callable[[int, int], Any] = 
     scene : str
         A scene name (``angio-sweep scenes``).
     progress : bool, file-like or callable, default False
-        ``False``: nothing. ``True``: a tqdm bar on stderr ("compiling" until the
-        first step, then the step, the simulated time, steps/s and an ETA, all
+        ``False``: nothing. ``True``: a tqdm bar on stderr ("compiling" while numba
+        compiles, then the step, the simulated time, steps/s and an ETA, all
         without numba's compilation; plain lines every 10 s when stderr is not a
-        terminal). A stream: the bar drawn
-        on it. A callable: called as ``progress(step, n_steps)`` every step.
+        terminal). A stream: the bar drawn on it. A callable: called as ``progress(step, n_steps)`` every step.
     trackers : sequence of py-pde trackers or tracker names, default ()
         Run after the project's cell tracker, e.g.
         ``[pde.trackers.SteadyStateTracker(interrupts=0.5)]`` or registered
