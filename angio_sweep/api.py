@@ -24,7 +24,7 @@ def run_scene(scene: str, progress=False, **overrides):
     every 10 s when stderr is not a terminal), a stream to draw it on, or a callable
     ``progress(step, n_steps)`` called every step.
     """
-    from .model.simulate import run
+    from .simulation.simulate import run
 
     config = resolve_scene(scene, **overrides)
     if progress is False or progress is None:
@@ -42,7 +42,7 @@ def run_scene(scene: str, progress=False, **overrides):
 
 def load_experiment(path):
     """Read and validate an experiment file (see ``experiment.load_experiment``); nothing runs."""
-    from .config.experiment import load_experiment as _load
+    from .sweep.experiment import load_experiment as _load
 
     return _load(path)
 
@@ -81,13 +81,13 @@ def open_sweep(target, out_dir=None):
     "random seed", ...) and units. Which runs count as completed is read from
     the run index (``index.jsonl``, where it matches the files' size and mtime)
     or else from the files' attributes (cheap); runs of one layout are not even
-    opened until their data is computed (``storage.open_sweep_folder``), so
+    opened until their data is computed (``folder.open_sweep_folder``), so
     opening costs about the same at 50 or 5,000 runs. Their data is checksummed, so a damaged file
     raises when its data is read instead of giving wrong numbers:
     ``angio-sweep status`` reads every file and names the corrupt ones, and
     ``angio-sweep run`` computes them again.
     """
-    from .sweep.storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
+    from .sweep.folder import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 
     target = Path(target)
     if target.is_file() and target.suffix == ".toml":

@@ -29,7 +29,7 @@ import xarray as xr
 
 from . import metrics
 from ..api import resolve_scene
-from ..model.simulate import run
+from ..simulation.simulate import run
 
 TUMOUR = (50.0, 0.0)
 SPREAD_END = 2.0   # the paper's first phase (repulsive spreading) is over by t = 2 (section 4.1, Figs 1, 3)

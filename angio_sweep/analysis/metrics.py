@@ -1,6 +1,6 @@
 """Metrics of a run or a sweep: vessel geometry from f, statistics of the cell trajectories.
 
-Inputs are laid out as in :mod:`angio_sweep.model.dataset`: ``f(..., time, x, y)`` on cell-centred,
+Inputs are laid out as in :mod:`angio_sweep.simulation.dataset`: ``f(..., time, x, y)`` on cell-centred,
 uniformly spaced ``x``/``y`` coordinates, and ``position``/``velocity(..., cell_time, cell, axis)``.
 Any extra leading dimensions (a combined sweep: mu, M, vegf, seed, ...) are carried through.
 Every metric is a DataArray with ``units`` and ``long_name``; a frame of f holding NaN (a
@@ -41,7 +41,8 @@ from scipy import ndimage
 from skimage.measure import label
 from skimage.morphology import skeletonize
 
-from ..sweep.storage import RUN_SUFFIX, analysis_path, read_run, write_run
+from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
+from ..sweep.folder import analysis_path
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")
@@ -317,7 +318,7 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
     """Metrics of every run file in ``folder`` along a ``run`` dim (the file stems), cached.
 
     The cache is ``folder/analysis/metrics.nc`` (beside the runs, not among them;
-    written atomically by ``storage.write_run``); it is recomputed when a run file
+    written atomically by ``runfile.write_run``); it is recomputed when a run file
     is added, removed or modified, or the settings change.
     """
     folder = Path(folder)

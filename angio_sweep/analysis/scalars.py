@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..sweep.storage import open_run, read_run, run_path
+from ..sweep.runfile import open_run, read_run, run_path
 
 # the scalar metrics of analysis.metrics.compute_metrics (one value per run and time)
 SCALAR_METRICS = ("vessel_area", "vessel_area_growth", "vessel_length", "branch_points", "vessel_segments",

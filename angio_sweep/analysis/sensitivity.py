@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..sweep.storage import analysis_path, open_run, read_manifest, run_path, write_run
+from ..sweep.folder import analysis_path, read_manifest
+from ..sweep.runfile import open_run, run_path, write_run
 from .scalars import check_names, value_at
 
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "leading_x", "mean_x", "radius_of_gyration",

@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..config.schema import explicit_dt_limit, field_dt_limit
-from ..sweep.storage import read_status
+from ..config.steppers import explicit_dt_limit, field_dt_limit
+from ..sweep.runfile import read_status
 from ..sweep.study import Study, StudyRun
 from .workprecision import failure_kind, read_table_file, write_table_files
 
@@ -55,7 +55,7 @@ def _row(r: StudyRun, path: Path) -> dict:
     reason = str(status.get("failure_reason", ""))
     compute = np.nan
     if st != "missing":
-        from ..sweep.storage import open_run
+        from ..sweep.runfile import open_run
 
         with open_run(path) as ds:
             if "elapsed" in ds and ds.sizes.get("time", 0):

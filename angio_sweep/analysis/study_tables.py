@@ -11,7 +11,8 @@ from pathlib import Path
 
 import xarray as xr
 
-from ..sweep.storage import analysis_path, run_path
+from ..sweep.folder import analysis_path
+from ..sweep.runfile import run_path
 from ..sweep.study import Study
 from . import stability, workprecision
 
@@ -57,8 +58,8 @@ def study_of_folder(folder, manifest: dict | None = None) -> Study | None:
     """The study a results folder holds (from the experiment text its manifest keeps), or None for a sweep."""
     import tomllib
 
-    from ..config.experiment import experiment_from_document
-    from ..sweep.storage import read_manifest
+    from ..sweep.experiment import experiment_from_document
+    from ..sweep.folder import read_manifest
 
     manifest = manifest if manifest is not None else read_manifest(folder)
     if not manifest.get("study"):
@@ -71,7 +72,7 @@ def study_of_folder(folder, manifest: dict | None = None) -> Study | None:
 def charts(study: Study, table: xr.Dataset, folder) -> list[Path]:
     """The study's charts from its table, into the folder's ``figures/``."""
     from ..plotting import studies as study_charts
-    from ..sweep.storage import FIGURES_DIR
+    from ..sweep.folder import FIGURES_DIR
 
     out = Path(folder) / FIGURES_DIR
     if study.kind == "stability":

@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..sweep.storage import encoding_for, read_run, write_atomic
+from ..sweep.runfile import encoding_for, read_run
+from ..sweep.atomic import write_atomic
 from ..sweep.study import Study, StudyRun
 from .errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
 
@@ -467,7 +468,7 @@ def to_frame(table: xr.Dataset):
 def write_table_files(table: xr.Dataset, out_dir, nc_name: str, csv_name: str, frame) -> tuple[Path, Path]:
     """A study table as netCDF and as CSV (``frame(table)``: a DataFrame) in ``out_dir``, each written atomically."""
     out_dir = Path(out_dir)
-    # fixed-width strings, as in run files (storage.encoding_for): variable-length ones can crash HDF5
+    # fixed-width strings, as in run files (runfile.encoding_for): variable-length ones can crash HDF5
     nc = write_atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4", encoding=encoding_for(table)))
     csv = write_atomic(out_dir / csv_name, lambda p: frame(table).to_csv(p, index=False))
     return nc, csv

@@ -30,7 +30,7 @@ import tempfile
 import time
 
 from ..api import resolve_scene
-from ..model.simulate import run
+from ..simulation.simulate import run
 
 PAPER_STEPS = 15_000
 # first guesses of the stable explicit field dt on the paper's domain (1.3e-4 at 256 blew up: doubled)
@@ -61,7 +61,7 @@ def _timed_run(config):
 def cold_compile_time(n: int = 32) -> float:
     """Seconds the first tiny run spends compiling, in a fresh process with an empty numba cache."""
     code = (
-        "import time; from angio_sweep.bench.model import _tumour; from angio_sweep.model.simulate import run;"
+        "import time; from angio_sweep.bench.model import _tumour; from angio_sweep.simulation.simulate import run;"
         f"c = _tumour({n}, 0.004); t = time.perf_counter(); run(c); print(time.perf_counter() - t)"
     )
     with tempfile.TemporaryDirectory() as cache:

@@ -37,7 +37,7 @@ import numpy as np
 from ..model import cells as cells_mod
 from ..model.cells import GridGeometry
 from ..model.pde import FibronectinPDE
-from ..model.simulate import build_cells, run
+from ..simulation.simulate import build_cells, run
 from ..model.solvers import SemiImplicitSolver
 from .studies import _fine_config
 

@@ -8,7 +8,7 @@ each figure beside its goal (issue 12, item 5) and beside the old code path:
 * runner overhead per run: wall time minus the ``wall_time`` each run's
   ``simulate.run`` reports, on the first ``--real`` runs (their own folder),
   with its CPU time (all of it, and outside ``compute_run``), first with the
-  run writer before ``storage.write_netcdf`` (xarray's ``to_netcdf``, which
+  run writer before ``runfile.write_netcdf`` (xarray's ``to_netcdf``, which
   writes the same file) as the baseline, in another folder;
 * serial run of the whole design, and re-running it once complete;
 * ``status`` (in this process, the whole command);
@@ -16,7 +16,7 @@ each figure beside its goal (issue 12, item 5) and beside the old code path:
   over the imports (so that memory per run shows), at ``--real`` and at
   ``--runs`` runs: a figure that does not grow with the runs is the goal;
 * the floor of one netCDF4 file per run: a run's dataset written as the runner writes it
-  (``storage.write_run``: atomic, fsync) beside the same variables with no attributes,
+  (``runfile.write_run``: atomic, fsync) beside the same variables with no attributes,
   compression or checksums, in CPU time: what no runner writing a file per run can go below;
 * the baseline: ``status``, re-run and ``open_sweep`` with the run index
   disabled (``index.ENABLED = False``: every file is read, as before the
@@ -69,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _experiment(root: Path, runs: int):
-    from ..config.experiment import load_experiment
+    from ..sweep.experiment import load_experiment
 
     path = root / f"scale-{runs}.toml"
     path.write_text(TINY.format(runs=runs))
@@ -82,7 +82,7 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
     into ``folder``. CPU figures are what a loaded machine does not inflate: wall time waits for a core
     whenever other processes hold both."""
     from ..sweep.runner import SweepOptions, run_sweep
-    from ..sweep.storage import inspect_run
+    from ..sweep.runfile import inspect_run
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
@@ -98,17 +98,17 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
 
 def _to_netcdf_writer():
     """The run writer before write_netcdf (xarray's to_netcdf, the same file): the writer's baseline."""
-    from ..sweep import storage
+    from ..sweep import runfile
 
     @contextlib.contextmanager
     def old():
-        lean = storage.write_netcdf
-        storage.write_netcdf = lambda ds, path, encoding: ds.to_netcdf(path, engine=storage.ENGINE, format="NETCDF4",
+        lean = runfile.write_netcdf
+        runfile.write_netcdf = lambda ds, path, encoding: ds.to_netcdf(path, engine=runfile.ENGINE, format="NETCDF4",
                                                                        encoding=encoding)
         try:
             yield
         finally:
-            storage.write_netcdf = lean
+            runfile.write_netcdf = lean
 
     return old()
 
@@ -136,15 +136,15 @@ def _status(folder: Path) -> tuple[float, float]:
 def _file_floor(folder: Path, repeats: int = 50) -> tuple[float, float, int]:
     """CPU seconds per file of (the runner's write of a run of ``folder``, the bare netCDF4 file of its
     variables: no attributes, filters or chunking) and the number of variables."""
-    from ..sweep import storage
+    from ..sweep import runfile
 
-    ds = storage.read_run(next(folder.glob("*.nc")))
+    ds = runfile.read_run(next(folder.glob("*.nc")))
     bare = ds.copy()
     bare.attrs = {}
     for var in bare.variables.values():
         var.attrs = {}
     bare_encoding = {name: {**enc, "zlib": False, "fletcher32": False, "shuffle": False, "contiguous": True,
-                            "chunksizes": None} for name, enc in storage.encoding_for(bare).items()}
+                            "chunksizes": None} for name, enc in runfile.encoding_for(bare).items()}
     with tempfile.TemporaryDirectory(prefix="angio-floor-") as tmp:
         def per_file(write) -> float:
             write(Path(tmp) / "warm-up.nc")
@@ -153,8 +153,8 @@ def _file_floor(folder: Path, repeats: int = 50) -> tuple[float, float, int]:
                 write(Path(tmp) / f"{i}.nc")
             return (time.process_time() - cpu0) / repeats
 
-        as_written = per_file(lambda path: storage.write_run(ds, path))
-        floor = per_file(lambda path: storage.write_netcdf(bare, path, bare_encoding))
+        as_written = per_file(lambda path: runfile.write_run(ds, path))
+        floor = per_file(lambda path: runfile.write_netcdf(bare, path, bare_encoding))
     return as_written, floor, len(ds.variables)
 
 

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.workprecision import TABLE_NAME, read_table, rows_where, time_at_error, value_at
-from ..sweep.storage import ANALYSIS_DIR
+from ..sweep.folder import ANALYSIS_DIR
 
 DEFAULT_DATA = Path("results") / "wp-tumour" / ANALYSIS_DIR / TABLE_NAME
 FINE_DIR = Path("results") / "bench-fine"
@@ -186,8 +186,8 @@ def euler_lower_bound(n: int, t: float, probe_steps: int = 10) -> dict:
     run at the fewest substeps that pass validation.
     """
     from ..api import resolve_scene
-    from ..config.schema import explicit_dt_limit
-    from ..model.simulate import run
+    from ..config.steppers import explicit_dt_limit
+    from ..simulation.simulate import run
 
     config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002},
                            params={"noise": 0.0})
@@ -217,7 +217,7 @@ def _run_saved(config, out_dir: Path, log):
     """A run of ``config`` in ``out_dir``: reused if complete, else computed (with its clock) and saved."""
     from ..sweep.backends import compute_run
     from ..sweep.plan import run_id
-    from ..sweep.storage import read_run, read_status, run_path, write_run
+    from ..sweep.runfile import read_run, read_status, run_path, write_run
 
     path = run_path(out_dir, run_id(config))
     if (read_status(path) or {}).get("status") == "completed":
@@ -234,7 +234,7 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
     from ..model.cells import h_cutoff_radius
     from ..analysis.errors import run_errors
 
-    from ..config.schema import DEFAULT_H_TOL
+    from ..config.steppers import DEFAULT_H_TOL
 
     t0 = time.perf_counter()
     ds = _run_saved(_fine_config(n, t_end), out_dir, log)
@@ -299,7 +299,7 @@ def _cpu_versus_wall(r: dict) -> str:
 
 
 def _euler_dt_max(dx: float) -> float:
-    from ..config.schema import explicit_dt_limit
+    from ..config.steppers import explicit_dt_limit
 
     return explicit_dt_limit("euler", [dx, dx], 1.0, 1.0, 10.0)
 

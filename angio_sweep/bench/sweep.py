@@ -111,7 +111,7 @@ def _timed_sweep(experiment, folder: Path, mode: str, workers: int):
 
 
 def _run_attrs(result) -> list[dict]:
-    from ..sweep.storage import open_run
+    from ..sweep.runfile import open_run
 
     out = []
     for outcome in result.outcomes:
@@ -171,7 +171,7 @@ def _mb(n: float) -> str:
 
 def _size_probe(document: dict, root: Path) -> list[str]:
     """One full-size PDE run and one ODE run of the sweep: time and bytes per run, measured."""
-    from ..config.experiment import experiment_from_document
+    from ..sweep.experiment import experiment_from_document
     from ..sweep.runner import SweepOptions, run_sweep
 
     doc = reduced_document(document, None, None, 1, ["mu=10", "vegf=tumour"])
@@ -186,7 +186,7 @@ def _size_probe(document: dict, root: Path) -> list[str]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..config.experiment import experiment_from_document
+    from ..sweep.experiment import experiment_from_document
 
     text = args.file.read_text()
     document = tomllib.loads(text)

@@ -147,7 +147,7 @@ def _not_a_result_file(path: Path) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..sweep.backends import BackendError
     from ..sweep.runner import SweepOptions, run_sweep
-    from ..config.experiment import load_experiment
+    from ..sweep.experiment import load_experiment
 
     _not_a_result_file(args.file)
     if getattr(args, "dry_run", False):
@@ -172,7 +172,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except BrokenPipeError:
         raise
     except OSError as err:  # an unwritable --out, a full disk: one line naming the folder, exit 2
-        from ..sweep.storage import ResultsWriteError
+        from ..sweep.atomic import ResultsWriteError
 
         raise InputError(str(err) if isinstance(err, ResultsWriteError) else f"cannot write results: {err}") from None
     if not args.quiet:
@@ -294,7 +294,7 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
     from ..sweep.backends import compute_run
     from ..sweep.progress import run_display
     from ..sweep.provenance import git_info
-    from ..sweep.storage import read_run, write_run
+    from ..sweep.runfile import read_run, write_run
 
     try:
         original = read_run(args.file)
@@ -346,7 +346,7 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
             lambda parser: (_experiment_file(parser),
                             parser.add_argument("--all", action="store_true", help="print every run's config")))
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from ..config.experiment import load_experiment
+    from ..sweep.experiment import load_experiment
     from ..config.resources import memory_lines
 
     _not_a_result_file(args.file)
@@ -395,7 +395,7 @@ def _axes_lines(sweep) -> list[str]:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from ..sweep.estimate import estimate_sweep
     from ..sweep.runner import sweep_states
-    from ..config.experiment import load_experiment
+    from ..sweep.experiment import load_experiment
 
     _not_a_result_file(args.file)
     experiment = load_experiment(args.file, args.overrides)
@@ -475,7 +475,7 @@ def _cmd_status(args: argparse.Namespace) -> int:
 
 def _derived_files(folder: Path) -> str:
     """What a folder holds beside its runs: the tables in analysis/, the count of figures/."""
-    from ..sweep.storage import ANALYSIS_DIR, FIGURES_DIR
+    from ..sweep.folder import ANALYSIS_DIR, FIGURES_DIR
 
     parts = []
     tables = sorted(p.name for p in (folder / ANALYSIS_DIR).glob("*") if not p.name.startswith("."))
@@ -489,11 +489,11 @@ def _derived_files(folder: Path) -> str:
 
 def _sweep_folder(args) -> tuple[Path, dict]:
     """(folder, manifest) from a results folder or an experiment file."""
-    from ..sweep.storage import build_manifest, read_manifest
+    from ..sweep.folder import build_manifest, read_manifest
 
     target = args.target
     if target.is_file() and target.suffix == ".toml":
-        from ..config.experiment import load_experiment
+        from ..sweep.experiment import load_experiment
 
         experiment = load_experiment(target)
         return experiment.output_dir(args.out), build_manifest(experiment)
@@ -569,7 +569,7 @@ def _study_arguments(parser: argparse.ArgumentParser) -> None:
             "its charts to <DIR>/figures/); with --charts-only, redraw the charts from the existing table.",
             _study_arguments)
 def _cmd_study(args: argparse.Namespace) -> int:
-    from ..config.experiment import load_experiment
+    from ..sweep.experiment import load_experiment
 
     _not_a_result_file(args.file)
     experiment = load_experiment(args.file, args.overrides)
@@ -604,7 +604,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
     from ..analysis import sensitivity
     from ..plotting.sensitivity import chart_sensitivity
-    from ..sweep.storage import FIGURES_DIR
+    from ..sweep.folder import FIGURES_DIR
 
     try:
         table = sensitivity.analyse(args.target, metrics=args.metrics or sensitivity.DEFAULT_METRICS,
@@ -678,7 +678,7 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 @subcommand("show", "Print the contents of a result file (variables, coordinates) and its run status.",
             _show_arguments)
 def _cmd_show(args: argparse.Namespace) -> int:
-    from ..sweep.storage import open_run
+    from ..sweep.runfile import open_run
 
     if args.file.is_dir():
         raise InputError(f"{args.file}: a folder, not a result file; 'angio-sweep status {args.file}' shows a "

@@ -43,8 +43,8 @@ def _suggest_parser() -> argparse.ArgumentParser:
 
 def _tables(scene: str, data) -> list[tuple[Path, object]]:
     from ..analysis.workprecision import TABLE_NAME, read_table
-    from ..config.experiment import RESULTS_ROOT
-    from ..sweep.storage import ANALYSIS_DIR
+    from ..sweep.experiment import RESULTS_ROOT
+    from ..sweep.folder import ANALYSIS_DIR
 
     paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{ANALYSIS_DIR}/{TABLE_NAME}"))
     out = []

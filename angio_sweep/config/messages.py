@@ -14,7 +14,8 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from .schema import STEPPER_NAMES, VEGF_KINDS, RunConfig
+from .steppers import STEPPER_NAMES
+from .schema import VEGF_KINDS, RunConfig
 
 
 class ConfigError(ValueError):

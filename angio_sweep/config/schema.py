@@ -14,40 +14,17 @@ import json
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+from pydantic import Field, create_model, field_validator, model_validator
 
 from ..model.params import PARAMS
+from .base import StrictModel, located
+from .steppers import EXPLICIT_SOLVERS, PointwiseStepper, PyPdeStepper, StepperConfig, explicit_dt_limit
 
 
 # Seeds: numpy's SeedSequence takes any integer >= 0, but every result records its seed as a netCDF
 # attribute, which is a signed 64-bit integer at most.
 SEED_LIMIT = 2**63
-# bound on the omitted part of H, which sets the support's radius a5 ln(N / h_tol) (1e-12 before 0.4.0):
-# at 1e-8 it moves the tumour scene's answer 10^5 times less than the time error at dt = 0.002
-# (tests/model/test_convergence.py, README "The resolved run"); the py-pde solvers use it too
-DEFAULT_H_TOL = 1e-8
-
-
-def h_tol_of(stepper) -> float:
-    """The cut-off of H a stepper runs with (py-pde's solvers have no h_tol of their own: the default)."""
-    return getattr(stepper, "h_tol", DEFAULT_H_TOL)
 SEED_RANGE_TEXT = "an integer with 0 <= seed < 2**63 = 9223372036854775808 (results store it as a 64-bit integer)"
-
-
-def located(problems: list[tuple[str, str]]) -> ValueError:
-    """A ValueError carrying several problems, each at a key path relative to the validated model.
-
-    Pydantic gives a model validator's error the model's own location (e.g.
-    ``grid``); ``format_validation_error`` reads the ``@path<TAB>message`` lines
-    this encodes and reports each at its own key (e.g. ``grid.shape[0]``).
-    """
-    return ValueError("\n".join(f"@{path}\t{message}" for path, message in problems))
-
-
-class StrictModel(BaseModel):
-    """The base of every schema model: unknown keys and type coercions are errors."""
-
-    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
 
 
 # --- model parameters (Table 1) ---------------------------------------------------
@@ -186,94 +163,6 @@ class TimeConfig(StrictModel):
         return self
 
 
-class SemiImplicitStepper(StrictModel):
-    """Eq. 3.4: fourth-order term and -mu f implicit, w'(f) explicit, times H^{n+1}.
-
-    Solved on the points where H > h_tol (f is unchanged elsewhere, which
-    differs from the full update by at most dt * h_tol * |rate| per step): by
-    preconditioned CG where H is large, by explicit Euler where H is below
-    ``explicit_safety`` times the explicit stability limit.
-    """
-
-    name: Literal["semi-implicit"] = "semi-implicit"
-    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
-    cg_rtol: float = Field(
-        1e-6, gt=0, lt=1,
-        description="relative CG residual (1e-8 before 0.3.0); at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
-        "and the cells by 5e-8 at most, 10^5 times below the time error (tests/model/test_convergence.py, "
-        "README 'The resolved run')",
-    )
-    cg_maxiter: int = Field(2000, ge=1)
-    explicit_safety: float = Field(
-        0.5, ge=0, lt=1, description="explicit Euler where H < this times its stability limit; 0: implicit everywhere"
-    )
-    preconditioner: Literal["auto", "jacobi", "multigrid"] = Field(
-        "auto", description="of the CG solve: multigrid takes ~8 iterations a step at 1000^2 (15 at rtol 1e-8) "
-        "where Jacobi takes ~210 (at rtol 1e-8); 'auto' uses multigrid on implicit sets of "
-        "solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below (256^2, 512^2: there Jacobi-CG is the cheaper solve)"
-    )
-    cg_initial_guess: Literal["zero", "previous", "extrapolated", "three-step"] = Field(
-        "three-step", description="CG's start, predicted from the last steps' increments: 0 ('zero'), d^n ('previous'), "
-        "2 d^n - d^{n-1} ('extrapolated', the default of 0.3.0-0.4.0), d^n + d^{n-1} - d^{n-2} ('three-step', the "
-        "default since 0.5.0: also exact for a period-2 part, as of a cell bouncing on a reflecting wall; "
-        "tumour scene, t = 30: 5.4 iterations a step at 1000^2 where 'extrapolated' takes 6.5, 12.9 at 512^2 for 27.1)"
-    )
-    mg_rebuild_every: int = Field(100, ge=1, description="multigrid: steps between rebuilds of the coarse levels")
-    mg_degree: int = Field(1, ge=1, le=8, description="multigrid: degree of the Chebyshev smoother")
-
-
-class PointwiseStepper(StrictModel):
-    """M = 0 only: the exact update f <- f exp(-mu H dt)."""
-
-    name: Literal["pointwise-exact"] = "pointwise-exact"
-    h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
-
-
-PYPDE_SOLVERS = ("euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy")
-
-
-class PyPdeStepper(StrictModel):
-    """One of py-pde's stock solvers on the same PDE class, for comparison."""
-
-    name: Literal["pypde"] = "pypde"
-    solver: Literal["euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy"] = "euler"
-    substeps: int = Field(1, ge=1, description="field steps per cell step (field dt = dt / substeps)")
-    adaptive: bool = False
-    backend: Literal["numba", "numpy"] = "numba"
-    allow_unstable: bool = Field(
-        False, description="accept a field dt past the explicit stability limit (for stability studies)"
-    )
-    maxiter: int = Field(
-        100, ge=1, description="implicit, crank-nicolson: fixed-point iterations allowed per field step (py-pde's default)"
-    )
-    maxerror: float = Field(
-        1e-4, gt=0, description="implicit, crank-nicolson: the iteration stops when one iteration changes the state "
-                                "(f and H, every grid point) by less than this, RMS (py-pde's default)"
-    )
-
-    @model_validator(mode="after")
-    def _fixed_point_options(self):
-        """maxiter and maxerror belong to the fixed-point solvers: elsewhere they would be silently ignored."""
-        changed = [k for k in ("maxiter", "maxerror") if getattr(self, k) != type(self).model_fields[k].default]
-        if changed and self.solver not in FIXED_POINT_SOLVERS:
-            raise ValueError(f"{' and '.join(changed)} apply to the fixed-point solvers ({', '.join(FIXED_POINT_SOLVERS)}) "
-                             f"only, got solver '{self.solver}'")
-        return self
-
-
-EXPLICIT_SOLVERS = ("euler", "runge-kutta", "adams-bashforth")
-# py-pde's implicit solvers iterate y <- y_n + dt (theta F(y) + (1 - theta) F(y_n)) to a fixed point
-# (pde/solvers/implicit.py, crank_nicolson.py): no linear solve, so their dt is limited like an explicit one's
-FIXED_POINT_SOLVERS = ("implicit", "crank-nicolson")
-LIMITED_SOLVERS = EXPLICIT_SOLVERS + FIXED_POINT_SOLVERS
-SOLVER_TEXT = {"euler": "explicit Euler", "runge-kutta": "Runge-Kutta 4", "adams-bashforth": "Adams-Bashforth 2",
-               "implicit": "implicit Euler", "crank-nicolson": "Crank-Nicolson", "scipy": "scipy solve_ivp"}
-
-
-StepperConfig = Annotated[Union[SemiImplicitStepper, PointwiseStepper, PyPdeStepper], Field(discriminator="name")]
-STEPPER_NAMES = ("auto", "semi-implicit", "pointwise-exact", "pypde")
-
-
 class NoiseConfig(StrictModel):
     """``paper``: eq 3.5 per step. ``ou``: Ornstein-Uhlenbeck with theta = alpha/dt_ref
     (equal to the paper's rule at dt = dt_ref), driven by one Brownian path sampled
@@ -318,39 +207,6 @@ class ChecksConfig(StrictModel):
     q_max: float | None = Field(
         None, gt=0, description="fail when a cell's |q| exceeds this; unset: 1000 times the largest |q| the model "
                                 "allows with these parameters (coupling.polarity_scale); inf: never")
-
-
-# Largest dt |lambda| for a real negative eigenvalue lambda of the linearised rate (H L^2 and the
-# rest: real and <= 0 for H >= 0, w'' > 0). Explicit: the extent of the stability region on the
-# negative real axis, Euler |1 + z| <= 1 (2), classic RK4 (2.785), Adams-Bashforth 2 (1: its region
-# is [-1, 0] there, half Euler's). Fixed point: the iteration contracts, dt theta |lambda| < 1:
-# implicit Euler (theta = 1: 1, half Euler's), Crank-Nicolson (theta = 1/2: 2, Euler's own).
-_REAL_AXIS_EXTENT = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0, "implicit": 1.0,
-                     "crank-nicolson": 2.0}
-
-
-def field_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
-    """Largest field dt at H = 1 for a py-pde solver of LIMITED_SOLVERS (inf when nothing limits it).
-
-    Explicit solvers are stable below it; the fixed-point iteration of
-    implicit and Crank-Nicolson converges below it.
-    ``model.solvers.explicit_h_limit`` gives the Euler bound as an H limit at a
-    given dt, H dt (M D rho^2 + 2 M rho + mu) <= 2, so ``dt * limit`` is the
-    largest dt at H = 1 whatever dt is passed; other schemes scale it by their
-    extent on the negative real axis (``_REAL_AXIS_EXTENT``). H exceeds 1
-    only where cells overlap, so this is a necessary condition, not a sufficient one.
-    """
-    from ..model.solvers import explicit_h_limit  # deferred: it imports py-pde, which validation rarely needs
-
-    euler = explicit_h_limit(spacing, 1.0, D, M, mu)
-    return float(euler) * _REAL_AXIS_EXTENT[solver] / 2.0
-
-
-def explicit_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:
-    """``field_dt_limit`` of an explicit solver (EXPLICIT_SOLVERS): its stability limit at H = 1."""
-    if solver not in EXPLICIT_SOLVERS:
-        raise ValueError(f"expected an explicit solver ({', '.join(EXPLICIT_SOLVERS)}), got {solver!r}")
-    return field_dt_limit(solver, spacing, D, M, mu)
 
 
 class RunConfig(StrictModel):

@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from .schema import StrictModel
+from .base import StrictModel
 
 
 def _check_grids(value: list) -> list:

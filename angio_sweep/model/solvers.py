@@ -15,11 +15,12 @@ from __future__ import annotations
 import numpy as np
 from pde.solvers.base import SolverBase
 
-from ..config.schema import SemiImplicitStepper
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
 from .field_kernels import GUESS_DEPTH, GuessHistory, pointwise_exact_step, semi_implicit_step, support_stencil
 from .multigrid import MultigridPreconditioner
+# the solver's defaults are the configuration's (one place: settings, declared by config.steppers)
+from .settings import SEMI_IMPLICIT_DEFAULTS as _DEFAULTS, explicit_h_limit
 
 PRECONDITIONERS = ("auto", "jacobi", "multigrid")
 # "auto": multigrid from this many implicit points. Measured (tumour, CPU per solve): at 512^2 (2,500
@@ -106,23 +107,6 @@ class _SupportSolverBase(SolverBase):
             return t
 
         return stepper
-
-
-def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float = 2.0) -> float:
-    """Largest H for which explicit Euler of the field equation is stable at ``dt``.
-
-    Frozen-coefficient bound: dt H (M D rho^2 + M w2_max rho + mu) <= 2 with
-    rho = 4 sum_a 1/dx_a^2 the spectral radius of the Neumann Laplacian and
-    w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0 this is
-    the bound dt < dx^4 / (8 d^2 D M H) of docs/model.md (section 6.4), with the w'' term.
-    """
-    rho = 4.0 * sum(1.0 / np.asarray(dx, float) ** 2)
-    denom = dt * (M * D * rho**2 + M * w2_max * rho + mu)
-    return np.inf if denom == 0 else 2.0 / denom
-
-
-# the solver's defaults are the configuration's (one place: config.schema.SemiImplicitStepper)
-_DEFAULTS = SemiImplicitStepper().model_dump()
 
 
 class SemiImplicitSolver(_SupportSolverBase):

@@ -1,6 +1,6 @@
 """Figures of runs and sweeps: the paper's figure set, faceted comparisons, metric plots, animations.
 
-Every figure function takes datasets (a run from ``simulate.run``/``storage.read_run``,
+Every figure function takes datasets (a run from ``simulate.run``/``runfile.read_run``,
 or a combined sweep from :func:`load_collection`) and returns a
 ``matplotlib.figure.Figure`` on its own Agg canvas: nothing touches pyplot's
 global state, so figures can be drawn in threads, tests and notebooks alike.

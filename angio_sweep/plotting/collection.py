@@ -1,7 +1,7 @@
 """The runs of a result folder, placed on the sweep's dims: status, files, combined data, metrics.
 
 The dims come from the folder's sweep manifest (``sweep.json``, written by
-``angio-sweep run``) through ``storage.sweep_points``, the reader every part of
+``angio-sweep run``) through ``sweep_points``, the reader every part of
 the package uses: the experiment's axes and labels, in its order, and for each
 dim the configuration keys its axis sets (``key_dim("params.mu")`` finds the mu
 axis whatever it is named). Nothing is guessed: a folder without a manifest
@@ -10,7 +10,7 @@ run id (no dim at all for a lone run).
 
 Files are read eagerly and closed at once, never held open: reopening a file
 with variable-length strings while xarray holds another handle on it crashes
-HDF5 (pydata/xarray#8289). ``storage`` now writes fixed-width strings, but
+HDF5 (pydata/xarray#8289). ``runfile`` now writes fixed-width strings, but
 result files written before that still have them, and a plot of an old folder
 must not take the process down. A figure asks :meth:`Collection.combined` for
 the time it shows, so memory holds only what is drawn. (``api.open_sweep``'s
@@ -27,7 +27,8 @@ import numpy as np
 import xarray as xr
 
 from ..analysis import metrics
-from ..sweep import storage
+from ..sweep import runfile
+from ..sweep.folder import MANIFEST, axis_keys, read_manifest, sweep_points
 from .metric_plots import on_points
 
 RUN_DIM = "run"
@@ -78,7 +79,7 @@ class Collection:
         """One whole run with its sweep coordinates (a failed run with the snapshots it recorded)."""
         if run_id not in self.paths:
             raise ValueError(f"no run '{run_id}'; runs: {', '.join(self.run_ids())}")
-        return storage.read_run(self.paths[run_id]).assign_coords(self.coords_of(run_id))
+        return runfile.read_run(self.paths[run_id]).assign_coords(self.coords_of(run_id))
 
     def combined(self, time: float | None = None) -> xr.Dataset:
         """f, position and c of the completed runs over the sweep dims, plus ``points``.
@@ -87,7 +88,7 @@ class Collection:
         runs that did not complete are NaN throughout. Attributes: those all runs share.
         """
         def part(path: Path) -> xr.Dataset:
-            with storage.open_run(path) as ds:
+            with runfile.open_run(path) as ds:
                 subset = ds[["f", "position", "c"]]
                 if time is not None:
                     subset = subset.reindex(time=[time], method="nearest", tolerance=1e-6 * max(1.0, abs(time)))
@@ -123,7 +124,7 @@ class Collection:
             done = self.run_ids()
         if not done:
             return np.array([])
-        with storage.open_run(self.paths[done[0]]) as ds:
+        with runfile.open_run(self.paths[done[0]]) as ds:
             return ds["time"].values.copy()
 
 
@@ -132,13 +133,13 @@ class Collection:
 
 def run_files(folder: Path) -> list[Path]:
     """The run files of a folder: *.nc without hidden temporaries (derived tables live in analysis/)."""
-    return sorted(p for p in folder.glob(f"*{storage.RUN_SUFFIX}") if not p.name.startswith("."))
+    return sorted(p for p in folder.glob(f"*{runfile.RUN_SUFFIX}") if not p.name.startswith("."))
 
 
 def _header(path: Path) -> dict | None:
     """A run file's attributes, or None if it cannot be read (e.g. not a netCDF file)."""
     try:
-        with storage.open_run(path) as ds:
+        with runfile.open_run(path) as ds:
             return dict(ds.attrs)
     except (OSError, ValueError, RuntimeError):
         return None
@@ -201,10 +202,10 @@ def _listed(headers: dict[str, dict]) -> tuple[xr.Dataset, dict]:
 
 
 def _from_manifest(folder: Path) -> tuple[xr.Dataset, dict]:
-    manifest = storage.read_manifest(folder)
-    points = storage.sweep_points(folder, manifest)
+    manifest = read_manifest(folder)
+    points = sweep_points(folder, manifest)
     points.attrs["name"] = manifest["experiment"]
-    return points, storage.axis_keys(manifest)
+    return points, axis_keys(manifest)
 
 
 def load_collection(folder) -> Collection:
@@ -219,5 +220,5 @@ def load_collection(folder) -> Collection:
     headers = {rid: h for rid, p in paths.items() if (h := _header(p)) is not None}
     if not headers:
         raise FileNotFoundError(f"no readable run files (*.nc) in {folder}")
-    points, keys = _from_manifest(folder) if (folder / storage.MANIFEST).is_file() else _listed(headers)
+    points, keys = _from_manifest(folder) if (folder / MANIFEST).is_file() else _listed(headers)
     return Collection(points, {rid: paths[rid] for rid in headers if rid in paths}, headers, keys)

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from ..sweep.storage import MANIFEST
+from ..sweep.folder import MANIFEST
 from ._common import SEED, fix_dims, is_saved, save, unsaved_note
 from .animation import animate_run
 from .cells import paired_difference, paired_values, trajectory_table, x_trajectories
@@ -304,7 +304,7 @@ def _metric_time(job: _Job) -> None:
 
 
 def _analysis_table(job: _Job, name: str, command: str) -> xr.Dataset:
-    from ..sweep.storage import analysis_path
+    from ..sweep.folder import analysis_path
 
     path = analysis_path(job.folder, name) if job.folder is not None else None
     if path is None or not path.is_file():

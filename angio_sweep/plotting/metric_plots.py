@@ -40,7 +40,7 @@ def on_points(values: xr.Dataset, points: xr.Dataset, units: dict[str, str]) -> 
 def sweep_metrics(sweep: xr.Dataset, threshold: float = 0.5) -> xr.Dataset:
     """``metrics.compute_metrics`` of a combined sweep dataset (with ``status``), NaN where a run did not complete.
 
-    For a combined dataset in hand (``Collection.combined()``, ``storage.open_sweep_folder``);
+    For a combined dataset in hand (``Collection.combined()``, ``folder.open_sweep_folder``);
     ``Collection.metrics`` gives the same from the folders' metrics caches.
     """
     whole_series = {dim: -1 for dim in ("time", "cell_time") if dim in sweep.dims}  # d/dt needs >= 2 per chunk

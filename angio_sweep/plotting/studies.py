@@ -29,7 +29,7 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ..analysis.errors import measure_text
 from ..analysis.stability import limit_curve
-from ..config.schema import LIMITED_SOLVERS
+from ..config.steppers import LIMITED_SOLVERS
 from ..analysis.workprecision import (
     _spatial_sequence,
     charted_total,

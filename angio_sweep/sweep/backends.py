@@ -130,7 +130,7 @@ def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None
     Every run file gets the compute time to each snapshot (``elapsed``); past
     ``budget`` seconds the run stops and is recorded as failed.
     """
-    from ..model.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
+    from ..simulation.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 
     cpu0 = time.thread_time()
     clock = RunClock(config.time.steps, budget, progress)

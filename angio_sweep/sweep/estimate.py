@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .progress import format_duration
-from .storage import RUN_SUFFIX, read_status
+from .runfile import RUN_SUFFIX, read_status
 
 PROBE_STEPS = 100
 
@@ -69,7 +69,7 @@ def support_bound(config) -> float:
     The cost of a step follows the support of H; cells start clustered (their discs
     overlap) and spread, so the support grows toward this bound.
     """
-    from ..config.schema import h_tol_of
+    from ..config.steppers import h_tol_of
     from ..model.cells import h_cutoff_radius
 
     radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol_of(config.stepper))
@@ -164,7 +164,7 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     grid the median step is 0.14 ms and the mean 0.5-0.6 ms in every window, the
     rest in steps of 10-16 ms, so a median (or clipping) would understate runs 4x.
     """
-    from ..model.simulate import run
+    from ..simulation.simulate import run
 
     dt = config.time.dt
     total = min(config.time.steps, warmup + max(steps, max_steps))

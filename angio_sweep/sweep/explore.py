@@ -297,7 +297,8 @@ class Explorer:
 
 def explore(experiment, options, run_sweep, values_of) -> tuple[xr.Dataset, Path]:
     """Run the experiment's searches; (table, path of analysis/explore.nc)."""
-    from .storage import analysis_path, write_run
+    from .folder import analysis_path
+    from .runfile import write_run
 
     table = Explorer(experiment, experiment.explore, options, run_sweep, values_of).run()
     folder = experiment.output_dir(options.out_dir)

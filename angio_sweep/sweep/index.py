@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .storage import (CORRUPT, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path,
-                      write_atomic)
+from .runfile import CORRUPT, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
+from .atomic import write_atomic
 
 INDEX = "index.jsonl"
 INDEX_VERSION = 1
@@ -87,7 +87,7 @@ def _digest(value) -> str:
 
 def layout_digest(ds) -> str:
     """Variables (names, dims, shape, kind, attributes) and coordinate values: equal digests mean runs
-    that stack into a sweep with no alignment (``storage.open_sweep_folder``'s fast path)."""
+    that stack into a sweep with no alignment (``folder.open_sweep_folder``'s fast path)."""
     parts = []
     for name in sorted(ds.variables):
         var = ds.variables[name]
@@ -102,7 +102,7 @@ def layout_digest(ds) -> str:
 
 def attr_digest(value) -> str:
     """``digest``, but unique for a value holding NaN: it equals nothing, not even itself, as in
-    ``storage._common_attrs`` (an attribute like failure_time = NaN is common to no two runs)."""
+    ``folder._common_attrs`` (an attribute like failure_time = NaN is common to no two runs)."""
     if isinstance(value, (str, int)) or (isinstance(value, float) and value == value):  # no array: most attrs
         return digest(value)
     arr = np.asarray(value)
@@ -183,7 +183,7 @@ class RunIndex:
 
     def status(self, rid: str, verify: bool = False) -> dict | None:
         """A run's status: from its entry if current (and, with ``verify``, read back whole when indexed),
-        else from its file (``storage.inspect_run``; the file is then indexed). None: no file."""
+        else from its file (``runfile.inspect_run``; the file is then indexed). None: no file."""
         path = run_path(self.folder, rid)
         if not self.enabled:
             return check_run(path) if verify else read_status(path)

@@ -2,8 +2,8 @@
 
 A results folder holds::
 
-    <run id>.nc     one file per run, written atomically (storage.write_run): complete or absent
-    sweep.json      the manifest: design, labels and the run id at every point (storage.build_manifest)
+    <run id>.nc     one file per run, written atomically (runfile.write_run): complete or absent
+    sweep.json      the manifest: design, labels and the run id at every point (folder.build_manifest)
     runlog.jsonl    one JSON line per event (runlog)
     index.jsonl     one JSON line per run file: its status and signature (index), a cache of what the files say
     .locks/         <run id>.lock while a runner computes that run (locks)
@@ -20,7 +20,7 @@ and are named by their configuration, a sweep killed at any moment (kill -9 of
 every process) and run again ends with the same files as an uninterrupted one;
 stray temporary files of the killed writer are removed when the run is next locked.
 
-Integrity. Every existing result is read back once (``storage.check_run``: each
+Integrity. Every existing result is read back once (``runfile.check_run``: each
 variable's Fletcher-32 checksum) unless the run index has it, from the same
 file (inode, mtime, size), as written or read back whole before; a corrupt or
 truncated file is logged ("corrupt") and computed again (the new file replaces
@@ -31,7 +31,7 @@ manifest, log, locks) before the backend is ready, so an unreachable scheduler
 leaves no trace; a sweep with nothing to compute writes nothing but what the
 folder lacks (a changed manifest, reconciled lines), so a complete read-only
 folder can be "run". A failed write (full disk, lost permission) stops the sweep
-with ``storage.ResultsWriteError`` naming the folder: the results written before
+with ``atomic.ResultsWriteError`` naming the folder: the results written before
 stay, no partial file is left.
 
 The folder must be shared by every runner (that is what makes two runners, or
@@ -61,8 +61,9 @@ from .progress import Progress
 from .provenance import sweep_attrs
 from .runlog import HOST, RunLog, read_log, utc_now
 from .index import INDEX, RunIndex, same_config
-from .storage import (CORRUPT, CORRUPT_KEY, MANIFEST, RUN_SUFFIX, ResultsWriteError, build_manifest, file_signature,
-                      read_status, run_path, write_json_atomic, write_run)
+from .runfile import CORRUPT, CORRUPT_KEY, RUN_SUFFIX, file_signature, read_status, run_path, write_run
+from .folder import MANIFEST, build_manifest
+from .atomic import ResultsWriteError, write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -466,7 +467,7 @@ class _Runner:
 
 
 def _temporaries(folder: Path) -> dict[str, list[Path]]:
-    """{run id: its run files' temporaries in the folder} (``storage.temporary_name``), from one listing."""
+    """{run id: its run files' temporaries in the folder} (``atomic.temporary_name``), from one listing."""
     found: dict[str, list[Path]] = collections.defaultdict(list)
     marker = f"{RUN_SUFFIX}.tmp-"
     with contextlib.suppress(OSError):  # no folder yet
@@ -507,7 +508,7 @@ def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = 
 
     From the run index where it describes the files there (``index``), else from
     the files, which are then indexed (best effort). ``verify``: a result not read
-    back whole before is read back now (``storage.check_run``), so that a damaged
+    back whole before is read back now (``runfile.check_run``), so that a damaged
     or truncated file is "corrupt"; else attributes only, and a file that cannot
     be opened counts as missing. ``reread``: ignore the index (every file read again, then re-indexed).
     """

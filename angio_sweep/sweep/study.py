@@ -71,7 +71,8 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from ..config.schema import LIMITED_SOLVERS, RunConfig, field_dt_limit
+from ..config.steppers import LIMITED_SOLVERS, field_dt_limit
+from ..config.schema import RunConfig
 from ..config.study import MethodSpec, StudyDocument, StudySection
 from ..config.messages import ConfigError, format_validation_error, validate_run_config
 from ..config.scenes import merge_overrides

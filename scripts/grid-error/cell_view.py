@@ -21,7 +21,7 @@ import numpy as np
 
 from angio_sweep.model.cell_kernels import interpolate_field
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.sweep.storage import read_run
+from angio_sweep.sweep.runfile import read_run
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from grid_error import OUT  # noqa: E402

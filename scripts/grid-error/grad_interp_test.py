@@ -5,7 +5,7 @@ import numpy as np
 from scipy.interpolate import RectBivariateSpline
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from cell_view import sample, restrict, OUT  # noqa
-from angio_sweep.sweep.storage import read_run
+from angio_sweep.sweep.runfile import read_run
 
 ref = read_run(OUT / "ref1000.nc")
 times = [t for t in ref["time"].values if t > 0]

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, __file__.rsplit('/', 1)[0])
-from angio_sweep.model import simulate
+from angio_sweep.simulation import simulate
 from angio_sweep.api import resolve_scene
 from angio_sweep.analysis.metrics import vessel_area
-from angio_sweep.sweep.storage import read_run, write_run
+from angio_sweep.sweep.runfile import read_run, write_run
 from angio_sweep.analysis.errors import common_grid
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "disc"

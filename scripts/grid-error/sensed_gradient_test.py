@@ -9,7 +9,7 @@ import sys
 import numpy as np
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from cell_view import sample, restrict, OUT  # noqa
-from angio_sweep.sweep.storage import read_run
+from angio_sweep.sweep.runfile import read_run
 
 
 def sensed(f, n, xs, kind, s):

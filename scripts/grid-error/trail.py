@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from angio_sweep.model import simulate
+from angio_sweep.simulation import simulate
 from angio_sweep.api import resolve_scene
 from angio_sweep.analysis.metrics import vessel_area
 

@@ -9,7 +9,7 @@ import numpy as np
 from angio_sweep.model.cells import GridGeometry
 from angio_sweep.model.pde import FibronectinPDE
 from angio_sweep.model.solvers import SemiImplicitSolver
-from angio_sweep.model.simulate import build_cells
+from angio_sweep.simulation.simulate import build_cells
 from angio_sweep.bench.studies import _fine_config
 
 

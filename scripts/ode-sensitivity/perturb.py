@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.config.scenes import initial_cells, rng_streams
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.inputs import initial_cells, rng_streams
+from angio_sweep.simulation.simulate import run
 
 OUT = Path("results/ode-sensitivity")
 EPS = 1e-9

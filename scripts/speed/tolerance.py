@@ -28,9 +28,10 @@ from pathlib import Path
 
 from angio_sweep.analysis.errors import run_errors
 from angio_sweep.bench.studies import _fine_config
-from angio_sweep.config.schema import RunConfig, SemiImplicitStepper
-from angio_sweep.model.simulate import run
-from angio_sweep.sweep import storage
+from angio_sweep.config.schema import RunConfig
+from angio_sweep.config.steppers import SemiImplicitStepper
+from angio_sweep.simulation.simulate import run
+from angio_sweep.sweep import runfile
 
 
 def _rows(label: str, ds, reference, times) -> None:
@@ -44,7 +45,7 @@ def _timed_run(config: RunConfig, path: Path):
     cpu0 = time.process_time()
     ds = run(config)
     cpu = time.process_time() - cpu0
-    storage.write_run(ds, path)
+    runfile.write_run(ds, path)
     return ds, cpu
 
 
@@ -80,7 +81,7 @@ def main() -> int:
     if args.tumour:
         reference, check = _made_pair(args.tumour, out)
     else:
-        reference, check = (storage.read_run(Path(p)) for p in args.files[:2])
+        reference, check = (runfile.read_run(Path(p)) for p in args.files[:2])
     last = float(reference.time.values[-1])
     times = sorted({min(10.0, last), last})
     config = json.loads(reference.attrs["config_json"])

@@ -9,7 +9,7 @@ import xarray as xr
 from angio_sweep.analysis import metrics
 from angio_sweep.analysis.ensemble import ensemble_differences, ensemble_table, format_table, replicate_stats
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.storage import read_run
+from angio_sweep.sweep.runfile import read_run
 
 
 def test_replicate_stats_uses_ddof_1_and_skips_nan():

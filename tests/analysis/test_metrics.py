@@ -9,7 +9,7 @@ import pytest
 import xarray as xr
 
 from angio_sweep.analysis import metrics as m
-from angio_sweep.sweep.storage import write_run
+from angio_sweep.sweep.runfile import write_run
 
 N = 200  # grid points per axis: spacing H = 0.25 on the paper's domain
 H = 50.0 / N

@@ -17,7 +17,7 @@ import xarray as xr
 
 from angio_sweep.analysis import sensitivity
 from angio_sweep.api import open_sweep
-from angio_sweep.config.experiment import load_experiment
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.config.messages import ConfigError
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
@@ -75,7 +75,7 @@ def fake_model(function):
 
 
 def run_design(path, out, monkeypatch, function):
-    monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(function))
+    monkeypatch.setattr("angio_sweep.simulation.simulate.run", fake_model(function))
     return run_sweep(load_experiment(path), SweepOptions(out_dir=out, mode="serial", quiet=True))
 
 
@@ -160,7 +160,8 @@ def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkey
     """Runs missing from 2 of 6 trajectories: the other 4 are a Morris design of their own (exact for a linear
     model); without --partial there are no indices, and the command says how to get them."""
     from angio_sweep.cli import main as cli
-    from angio_sweep.sweep.storage import read_manifest, run_path
+    from angio_sweep.sweep.folder import read_manifest
+    from angio_sweep.sweep.runfile import run_path
 
     out = tmp_path / "out"
     run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
@@ -200,7 +201,7 @@ def test_a_run_written_after_the_metrics_cache_gets_its_own_metrics(tmp_path, mo
     monkeypatch.setattr(metric_defs, "compute_metrics", lambda ds, threshold=0.5: xr.Dataset(
         {"score": ("time", np.ones(ds.sizes["time"]))}, coords={"time": ds["time"]}))
     monkeypatch.setattr(sensitivity, "check_names", lambda names, variables: None)
-    from angio_sweep.sweep.storage import read_manifest
+    from angio_sweep.sweep.folder import read_manifest
 
     values = sensitivity.sample_values(out, ["score"], [0.004]).sel(metric="score").isel(time=0).values
     ids = [r["run_id"] for r in sorted(read_manifest(out)["runs"], key=lambda r: r["index"])]
@@ -306,7 +307,7 @@ def test_bisection_finds_a_known_threshold_and_refining_reuses_every_probe(tmp_p
     from angio_sweep.cli import main as cli
     from angio_sweep.sweep.runlog import read_log
 
-    monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
+    monkeypatch.setattr("angio_sweep.simulation.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
     path = write(tmp_path, EXPLORE)
     out = tmp_path / "out"
     assert cli.main(["run", str(path), "--out", str(out), "--serial", "--quiet"]) == 0
@@ -335,7 +336,7 @@ def test_bisection_finds_a_known_threshold_and_refining_reuses_every_probe(tmp_p
 def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
     from angio_sweep.cli import main as cli
 
-    monkeypatch.setattr("angio_sweep.model.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
+    monkeypatch.setattr("angio_sweep.simulation.simulate.run", fake_model(lambda a1, a2, a3: a1 * a2))
     path = write(tmp_path, EXPLORE.replace("level = 4.0", "level = 1000.0"))
     assert cli.main(["run", str(path), "--out", str(tmp_path / "out"), "--serial", "--quiet"]) == 0
     table = xr.open_dataset(tmp_path / "out" / "analysis" / "explore.nc").load()

@@ -10,10 +10,10 @@ import pytest
 import xarray as xr
 
 from angio_sweep.cli import main as cli  # the module
-from angio_sweep.sweep import storage
+from angio_sweep.sweep import runfile
 from angio_sweep.model.params import PARAMS
 from angio_sweep.config.scenes import SCENES
-from angio_sweep.sweep.storage import read_run
+from angio_sweep.sweep.runfile import read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 HEADER = '[experiment]\nname = "bad"\nscene = "tumour"\n'
@@ -26,7 +26,7 @@ def test_quick_file_runs_and_reads_back_identical(tmp_path, monkeypatch, capsys)
         written["ds"] = ds.copy(deep=True)
         return real_write(ds, path)
 
-    real_write = storage.write_run
+    real_write = runfile.write_run
     monkeypatch.setattr("angio_sweep.sweep.runner.write_run", capture)
     assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(tmp_path)]) == 0
     header, line, summary = capsys.readouterr().out.splitlines()
@@ -279,7 +279,7 @@ def test_invalid_file_through_the_installed_command(tmp_path):
 
 
 def test_unwritable_output_folder_exits_2_before_running(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("angio_sweep.model.simulate.run", lambda config: pytest.fail("ran despite no output folder"))
+    monkeypatch.setattr("angio_sweep.simulation.simulate.run", lambda config: pytest.fail("ran despite no output folder"))
     blocker = tmp_path / "file"
     blocker.write_text("a file, not a folder")
     assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(blocker / "out")]) == 2

@@ -15,10 +15,10 @@ import pytest
 import xarray as xr
 
 from angio_sweep.cli import main as cli
-from angio_sweep.config.experiment import load_experiment
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.backends import DaskBackend, Task
 from angio_sweep.sweep.provenance import sweep_attrs
-from angio_sweep.sweep.storage import read_manifest
+from angio_sweep.sweep.folder import read_manifest
 
 TINY = """
 [experiment]
@@ -216,7 +216,7 @@ def test_a_killed_worker_is_reported_and_its_run_finishes_when_one_returns(tiny)
     backend = DaskBackend(lambda *a: None, workers=1, dashboard=False, on_warning=said.append, lost_after=0.05)
     try:
         # compile in the worker first, so that the run is stepping when its worker is killed
-        backend.client.submit(lambda: __import__("angio_sweep.model.simulate"), pure=False).result()
+        backend.client.submit(lambda: __import__("angio_sweep.simulation.simulate"), pure=False).result()
         task = Task(planned, sweep_attrs(experiment, planned))
         handles = {backend.submit(task): task}
         pid = next(iter(backend.client.run(os.getpid).values()))

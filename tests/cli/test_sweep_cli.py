@@ -12,7 +12,8 @@ import xarray as xr
 
 from angio_sweep.cli import main as cli  # the module
 from angio_sweep.api import open_sweep
-from angio_sweep.sweep.storage import read_manifest, read_run
+from angio_sweep.sweep.folder import read_manifest
+from angio_sweep.sweep.runfile import read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 

@@ -6,13 +6,14 @@ from pathlib import Path
 
 import pytest
 
-from angio_sweep.model import simulate
-from angio_sweep.config.schema import GaussianVegf, LinearVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.simulation import simulate
+from angio_sweep.config.schema import GaussianVegf, LinearVegf
+from angio_sweep.config.steppers import PointwiseStepper, SemiImplicitStepper
 from angio_sweep.config.messages import ConfigError
 from angio_sweep.api import run_experiment as run_experiment_file
-from angio_sweep.config.experiment import load_experiment
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.plan import run_id
-from angio_sweep.sweep.storage import read_run
+from angio_sweep.sweep.runfile import read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]
@@ -282,7 +283,7 @@ def test_failed_run_is_written_kept_and_retried_only_when_asked(tmp_path, monkey
 
 
 def test_size_limit_is_checked_before_parsing(tmp_path, monkeypatch):
-    import angio_sweep.config.experiment as experiment
+    import angio_sweep.config.experiment_file as experiment
 
     at_limit = TINY + "#" * (experiment.MAX_FILE_BYTES - len(TINY.encode()) - 1) + "\n"
     assert len(at_limit.encode()) == experiment.MAX_FILE_BYTES
@@ -310,7 +311,8 @@ def _nested(depth: int):
 
 
 def test_depth_limit(tmp_path):
-    from angio_sweep.config.experiment import MAX_DEPTH, experiment_from_document
+    from angio_sweep.config.experiment_file import MAX_DEPTH
+    from angio_sweep.sweep.experiment import experiment_from_document
 
     # the document's top level is depth 0, [params] 1, its value's lists 2..: 32 levels pass the reader
     ok = TINY + "[params]\nmu = " + "[" * (MAX_DEPTH - 1) + "]" * (MAX_DEPTH - 1) + "\n"

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from angio_sweep.cli import main as cli
-from angio_sweep.config.experiment import load_experiment
+from angio_sweep.sweep.experiment import load_experiment
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 SHIPPED = sorted(EXPERIMENTS.glob("*.toml"))

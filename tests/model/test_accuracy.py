@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.simulate import run
 
 T = 0.512  # a whole number of steps for every dt below
 DT_REF = 0.002 / 32

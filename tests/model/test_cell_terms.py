@@ -13,7 +13,7 @@ from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf
 from angio_sweep.model.cell_kernels import (CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR, VEGF_NONE, cell_step,
                                             cell_velocity, g1, interpolate_field, vegf_at)
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.config.scenes import vegf_field
+from angio_sweep.simulation.inputs import vegf_field
 
 EPS = np.finfo(float).eps
 BASE = {"a1": 3.0, "a2": 0.7, "a3": 1.3, "a4": 0.4, "M_q": 0.6, "q0": 2.0, "d_core": 2.0, "d_neutral": 3.0,

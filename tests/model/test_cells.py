@@ -6,7 +6,7 @@ from scipy.optimize import brentq
 
 from angio_sweep.api import resolve_scene
 from angio_sweep.model.cell_kernels import g1
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.simulate import run
 
 PHI1 = 10 * np.exp(-4.0)  # phi(f = 1) = a1 exp(-4)
 
@@ -129,7 +129,7 @@ def test_same_seed_same_numbers_and_pairing_across_models():
 
 def test_initial_draw_follows_the_paper():
     config = resolve_scene("tumour", grid={"shape": [16, 16]})
-    from angio_sweep.config.scenes import initial_cells, rng_streams
+    from angio_sweep.simulation.inputs import initial_cells, rng_streams
 
     x, q = initial_cells(config, rng_streams(0)[0])
     assert x.shape == (20, 2) and np.all(x[:, 0] >= 0)

@@ -11,7 +11,8 @@ import pytest
 
 from angio_sweep.model.cells import as3d
 from angio_sweep.model.pde import FibronectinPDE
-from angio_sweep.model.solvers import SemiImplicitSolver, explicit_h_limit
+from angio_sweep.model.solvers import SemiImplicitSolver
+from angio_sweep.model.settings import explicit_h_limit
 from angio_sweep.model.verification import Manufactured, solve_field
 
 
@@ -64,7 +65,7 @@ def test_default_h_tol_is_negligible_beside_the_time_error(M):
     of 2.4e-2 and 1.5e-2 (README, "The resolved run").
     """
     from angio_sweep.api import run_scene
-    from angio_sweep.config.schema import DEFAULT_H_TOL
+    from angio_sweep.config.steppers import DEFAULT_H_TOL
 
     stepper = "semi-implicit" if M else "pointwise-exact"
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.simulate import run
 
 ONE_D = {
     "grid": {"domain": [[0.0, 50.0]], "shape": [200]},

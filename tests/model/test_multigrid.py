@@ -6,12 +6,13 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from angio_sweep.config.schema import SemiImplicitStepper
+from angio_sweep.config.steppers import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.model.field_kernels import GUESS_DEPTH, NO_HISTORY, THREADED_MIN_POINTS, GuessHistory, semi_implicit_step
 from angio_sweep.model.multigrid import MultigridPreconditioner, build_hierarchy
-from angio_sweep.model.solvers import _StaticSupport, explicit_h_limit
+from angio_sweep.model.solvers import _StaticSupport
+from angio_sweep.model.settings import explicit_h_limit
 
 from test_field_kernels import GRIDS, _laplacian_matrix
 
@@ -265,7 +266,7 @@ def test_auto_preconditioner_is_jacobi_below_its_threshold_and_multigrid_above(m
 
     from angio_sweep.api import resolve_scene
     from angio_sweep.model import solvers
-    from angio_sweep.model.simulate import run
+    from angio_sweep.simulation.simulate import run
 
     def once(preconditioner):
         config = resolve_scene("tumour", grid={"shape": [192, 192]}, time={"t_end": 0.02},

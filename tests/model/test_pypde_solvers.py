@@ -27,8 +27,8 @@ import pytest
 
 from angio_sweep.analysis.workprecision import failure_kind
 from angio_sweep.api import resolve_scene
-from angio_sweep.config.schema import field_dt_limit
-from angio_sweep.model.simulate import run
+from angio_sweep.config.steppers import field_dt_limit
+from angio_sweep.simulation.simulate import run
 
 pytestmark = pytest.mark.slow
 

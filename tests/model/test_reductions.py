@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.simulate import run
 
 ALL_OFF = {"ode_exact": False, "h_cutoff": False, "field_region": False, "vanishing_terms": False}
 N, T = 48, 0.4

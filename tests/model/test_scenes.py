@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.simulate import run
 
 
 def _run(scene, **overrides):

@@ -3,8 +3,8 @@
 import numpy as np
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.model.solvers import explicit_h_limit
-from angio_sweep.model.simulate import run
+from angio_sweep.model.settings import explicit_h_limit
+from angio_sweep.simulation.simulate import run
 
 
 def test_explicit_euler_beyond_its_limit_fails_with_step_and_reason():
@@ -68,7 +68,7 @@ def test_the_tumour_scene_stays_far_below_the_bound():
     """64^2, t = 5: |q| stays near q0 = 10 (its fixed point), a thousandth of the bound."""
     from angio_sweep.model.cells import GridGeometry
     from angio_sweep.model.coupling import Q_GROWTH, polarity_scale
-    from angio_sweep.model.simulate import build_cells
+    from angio_sweep.simulation.simulate import build_cells
 
     config = resolve_scene("tumour", grid={"shape": [64, 64]}, time={"t_end": 5.0})
     ds = run(config)

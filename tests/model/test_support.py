@@ -6,7 +6,7 @@ import pytest
 from angio_sweep.api import resolve_scene
 from angio_sweep.model import cells as cells_mod
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.simulate import build_cells, run
+from angio_sweep.simulation.simulate import build_cells, run
 
 
 from test_dimensions import THREE_D

@@ -12,8 +12,9 @@ import pytest
 import xarray as xr
 
 from angio_sweep.analysis import metrics
-from angio_sweep.model import simulate
-from angio_sweep.sweep import storage
+from angio_sweep.simulation import simulate
+from angio_sweep.sweep import atomic, runfile
+from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.sweep.plan import run_id
 from angio_sweep.api import resolve_scene
 from angio_sweep.plotting import (animate_run, cell_kernel_field, facet_snapshots, field_snapshots,
@@ -70,7 +71,7 @@ def write_sweep(folder, mu: str = "mu", m: str = "M", failed: dict | None = FAIL
 
     The axes may take any names: figures find them by their keys (params.mu, params.M).
     """
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "sweep.toml").write_text(SWEEP.format(mu=mu, m=m))
@@ -80,8 +81,8 @@ def write_sweep(folder, mu: str = "mu", m: str = "M", failed: dict | None = FAIL
         point = {"mu": run.config.params.mu, "M": run.config.params.M, "seed": run.config.seed}
         if point == failed:
             ds = as_failed(ds)
-        storage.write_run(ds, storage.run_path(folder, run.run_id))
-    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+        runfile.write_run(ds, runfile.run_path(folder, run.run_id))
+    atomic.write_json_atomic(folder / sweep_folder.MANIFEST, sweep_folder.build_manifest(experiment))
     return folder
 
 
@@ -304,7 +305,7 @@ def test_plot_folder_default_kinds(sweep_dir, tmp_path):
 
 
 def test_plot_main_on_a_lone_failed_run(tmp_path, capsys):
-    storage.write_run(as_failed(simulate.run(tiny())), tmp_path / "failed.nc")
+    runfile.write_run(as_failed(simulate.run(tiny())), tmp_path / "failed.nc")
     assert plot_main([str(tmp_path), "--kind", "snapshots", "facets", "metric"]) == 0
     captured = capsys.readouterr()
     assert (tmp_path / "figures" / "snapshots_tumour.png").is_file()
@@ -323,7 +324,7 @@ def test_figures_follow_axis_keys_not_dim_names(tmp_path):
 def test_a_folder_without_a_manifest_lists_its_runs_and_guesses_no_dims(tmp_path):
     for m in M:
         config = tiny("sprouting", params={"M": m})
-        storage.write_run(simulate.run(config), storage.run_path(tmp_path, run_id(config)))
+        runfile.write_run(simulate.run(config), runfile.run_path(tmp_path, run_id(config)))
     collection = load_collection(tmp_path)
     assert collection.dims == ["run"] and collection.key_dim("params.M") is None
     assert plot_folder(tmp_path, kinds=["paired"], out=tmp_path / "figs") == []  # no M axis: not drawn
@@ -347,7 +348,7 @@ def test_plot_main_missing_folder(tmp_path, capsys):
 
 def test_folder_with_a_sweep_manifest(tmp_path):
     from angio_sweep.api import open_sweep
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
 
     text = """
 [experiment]
@@ -370,8 +371,8 @@ values = [1.0, 100.0]
     experiment = load_experiment(tmp_path / "tiny.toml")
     folder = tmp_path / "results"
     for run in experiment.sweep.runs:
-        storage.write_run(simulate.run(run.config), folder / f"{run.run_id}.nc")
-    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+        runfile.write_run(simulate.run(run.config), folder / f"{run.run_id}.nc")
+    atomic.write_json_atomic(folder / sweep_folder.MANIFEST, sweep_folder.build_manifest(experiment))
     collection = load_collection(folder)
     assert collection.dims == ["mu", "seed"]
     fig = facet_snapshots(collection.combined())
@@ -386,7 +387,7 @@ def test_plot_main_on_a_1d_run_draws_trajectories_and_skips_fields(tmp_path, cap
     one_d = {"grid": {"domain": [[0.0, 50.0]], "shape": [32]}, "vegf": {"kind": "linear", "slope": [100.0]},
              "cells": {"count": 4, "position_mean": [0.05], "position_std": [1.0], "polarity_mean": [1.0],
                        "polarity_std": [0.0]}}
-    storage.write_run(simulate.run(tiny("sprouting", **one_d)), tmp_path / "one.nc")
+    runfile.write_run(simulate.run(tiny("sprouting", **one_d)), tmp_path / "one.nc")
     assert plot_main([str(tmp_path), "--kind", "snapshots", "trajectories", "metric-time"]) == 0
     assert (tmp_path / "figures" / "trajectories_sprouting.png").is_file()
     err = capsys.readouterr().err
@@ -434,8 +435,8 @@ def test_failed_run_is_marked_with_its_failure_time(collection, tmp_path):
 def test_a_folder_of_failed_runs_keeps_domain_axes_and_failure_times(tmp_path):
     folder = write_sweep(tmp_path / "all-failed", failed=None)
     for path in folder.glob("*.nc"):
-        ds = storage.read_run(path)
-        storage.write_run(as_failed(ds), path)
+        ds = runfile.read_run(path)
+        runfile.write_run(as_failed(ds), path)
     written = plot_folder(folder, kinds=["facets"], out=tmp_path / "figs")
     assert written
     collection = load_collection(folder)
@@ -500,15 +501,15 @@ labels = ["none", "linear"]
 
 @pytest.fixture(scope="module")
 def vegf_dir(tmp_path_factory):
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
 
     folder = tmp_path_factory.mktemp("vegf") / "tiny-vegf"
     folder.mkdir()
     (folder / "sweep.toml").write_text(VEGF_SWEEP)
     experiment = load_experiment(folder / "sweep.toml")
     for run in experiment.sweep.runs:
-        storage.write_run(simulate.run(run.config), storage.run_path(folder, run.run_id))
-    storage.write_json_atomic(folder / storage.MANIFEST, storage.build_manifest(experiment))
+        runfile.write_run(simulate.run(run.config), runfile.run_path(folder, run.run_id))
+    atomic.write_json_atomic(folder / sweep_folder.MANIFEST, sweep_folder.build_manifest(experiment))
     return folder
 
 

@@ -65,7 +65,7 @@ def test_the_upper_figure_follows_the_support_up_to_its_bound():
 def test_support_bound_is_the_cells_discs_apart_capped_by_the_grid():
     import math
 
-    from angio_sweep.config.schema import DEFAULT_H_TOL
+    from angio_sweep.config.steppers import DEFAULT_H_TOL
 
     config = _config((16, 16), 0.1, 1.0)  # the tumour domain: 50 x 50, 20 cells
     radius = config.params.a5 * math.log(20 / DEFAULT_H_TOL)  # h_cutoff_radius with the default h_tol

@@ -15,13 +15,14 @@ import xarray as xr
 
 from angio_sweep.api import open_sweep
 from angio_sweep.cli import main as cli
-from angio_sweep.config.experiment import load_experiment
-from angio_sweep.model import simulate
+from angio_sweep.sweep.experiment import load_experiment
+from angio_sweep.simulation import simulate
 from angio_sweep.sweep import index as index_module
-from angio_sweep.sweep import storage
+from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.sweep.index import INDEX, RunIndex, describe
 from angio_sweep.sweep.runner import SweepOptions, run_sweep, sweep_states
-from angio_sweep.sweep.storage import read_manifest, read_run, read_status, run_path
+from angio_sweep.sweep.folder import read_manifest
+from angio_sweep.sweep.runfile import read_run, read_status, run_path
 
 SIX = """
 [experiment]
@@ -177,8 +178,8 @@ def test_a_run_killed_between_its_file_and_its_index_line_is_indexed_not_recompu
 def test_open_sweep_from_the_index_equals_opening_every_file_and_reads_nothing_until_computed(folder, monkeypatch):
     run_path(folder, rids(folder)[2]).unlink()  # a missing run among them
     reads = []
-    real = storage._read_block
-    monkeypatch.setattr(storage, "_read_block", lambda *a: reads.append(a[0]) or real(*a))
+    real = sweep_folder._read_block
+    monkeypatch.setattr(sweep_folder, "_read_block", lambda *a: reads.append(a[0]) or real(*a))
     lazy = open_sweep(folder)
     assert reads == [] and lazy.f.chunks is not None
     assert float(lazy.f.isel(mu=0, seed=0, time=-1).mean()) > 0 and len(set(reads)) == 1  # one file read

@@ -15,13 +15,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf, PointwiseStepper, SemiImplicitStepper
+from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf
+from angio_sweep.config.steppers import PointwiseStepper, SemiImplicitStepper
 
 from angio_sweep.config.messages import ConfigError
-from angio_sweep.config.experiment import experiment_from_document, load_experiment
+from angio_sweep.sweep.experiment import experiment_from_document, load_experiment
 from angio_sweep.model.cells import GridGeometry
 from angio_sweep.sweep.plan import key_problem
-from angio_sweep.model.simulate import build_cells, run
+from angio_sweep.simulation.simulate import build_cells, run
 
 BASE = """
 [experiment]
@@ -144,7 +145,7 @@ def test_key_paths():
 
 def test_ids_are_the_same_in_another_process(tmp_path):
     exp = sweep(tmp_path, "[sweep]\nreplicates = 2\n" + axis("mu", "params.mu", "[1.0, 10.0]"))
-    code = ("import json, sys; from angio_sweep.config.experiment import load_experiment; "
+    code = ("import json, sys; from angio_sweep.sweep.experiment import load_experiment; "
             "print(json.dumps([r.run_id for r in load_experiment(sys.argv[1]).sweep.runs]))")
     out = subprocess.run([sys.executable, "-c", code, str(exp.path)], capture_output=True, text=True, check=True,
                          env={"PYTHONHASHSEED": "999", "PATH": ""})

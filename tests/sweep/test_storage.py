@@ -15,11 +15,12 @@ import pytest
 import xarray as xr
 
 import angio_sweep
-from angio_sweep.sweep import plan, storage
+from angio_sweep.sweep import atomic, plan, runfile
+from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.api import resolve_scene
-from angio_sweep.model.simulate import run
+from angio_sweep.simulation.simulate import run
 from angio_sweep.sweep.plan import run_id
-from angio_sweep.sweep.storage import read_run, write_run
+from angio_sweep.sweep.runfile import read_run, write_run
 
 TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
         "output": {"field_interval": 0.01, "cell_interval": 0.01, "fields": ["f", "H"]}}
@@ -63,7 +64,7 @@ def test_float32_stays_float32(tmp_path):
 
 def test_floats_are_compressed_and_chunked_by_snapshot(tiny_run, tmp_path):
     path = write_run(tiny_run, tmp_path / "run.nc")
-    with storage.open_run(path) as ds:
+    with runfile.open_run(path) as ds:
         enc = ds.f.encoding
         assert (enc["zlib"], enc["shuffle"], enc["complevel"]) == (True, True, 4)
         assert enc["chunksizes"][1:] == ds.f.shape[1:]  # a chunk holds whole snapshots
@@ -79,7 +80,7 @@ def test_strings_are_fixed_width_characters(tiny_run, tmp_path):
 def test_reading_a_run_beside_a_lazily_open_one_does_not_crash(tiny_run, tmp_path):
     """HDF5 segfaulted here with variable-length strings (a subprocess, so that a crash fails only this test)."""
     path = write_run(tiny_run, tmp_path / "run.nc")
-    code = ("import sys, xarray as xr; from angio_sweep.sweep.storage import read_run; p = sys.argv[1]; "
+    code = ("import sys, xarray as xr; from angio_sweep.sweep.runfile import read_run; p = sys.argv[1]; "
             "lazy = xr.open_dataset(p, engine='netcdf4', chunks={}); read_run(p); "
             "again = xr.open_dataset(p, engine='netcdf4', chunks={}); print(float(again.f.mean()))")
     done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True)
@@ -88,9 +89,9 @@ def test_reading_a_run_beside_a_lazily_open_one_does_not_crash(tiny_run, tmp_pat
 
 def test_large_snapshots_get_one_per_chunk():
     var = xr.Variable(("time", "x", "y"), np.zeros((5, 512, 512)))
-    assert storage._chunks(var) == (1, 512, 512)
+    assert runfile._chunks(var) == (1, 512, 512)
     small = xr.Variable(("cell_time", "cell", "axis"), np.zeros((300, 20, 2)))
-    assert storage._chunks(small) == (300, 20, 2)
+    assert runfile._chunks(small) == (300, 20, 2)
 
 
 def test_read_run_leaves_the_file_closed(tiny_run, tmp_path):
@@ -166,7 +167,7 @@ def _netcdf_contents(path) -> dict:
 
 def _same_file_as_to_netcdf(ds: xr.Dataset, tmp_path, scale_ids_only: bool = False) -> None:
     old, new = tmp_path / "to_netcdf.nc", tmp_path / "write_run.nc"
-    ds.to_netcdf(old, engine="netcdf4", format="NETCDF4", encoding=storage.encoding_for(ds))  # the reference
+    ds.to_netcdf(old, engine="netcdf4", format="NETCDF4", encoding=runfile.encoding_for(ds))  # the reference
     write_run(ds, new)
     assert _netcdf_contents(new) == _netcdf_contents(old)
     assert _hdf5_contents(new, scale_ids_only) == _hdf5_contents(old, scale_ids_only)
@@ -268,7 +269,7 @@ def test_failed_write_leaves_no_partial_file(tmp_path, monkeypatch, existing):
         target.write_bytes(b"older complete result")
         os.utime(target, ns=(1_000_000_000, 1_000_000_000))
     before = _listing(tmp_path)
-    monkeypatch.setattr(storage, "write_netcdf", _failing_write)
+    monkeypatch.setattr(runfile, "write_netcdf", _failing_write)
     with pytest.raises(OSError, match="No space left"):
         write_run(_small_dataset(), target)
     assert _listing(tmp_path) == before  # no temp file, old file (if any) untouched
@@ -280,7 +281,7 @@ def test_interrupt_after_writing_removes_the_temp_file(tmp_path, monkeypatch):
     def interrupted(path):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(storage, "_fsync_path", interrupted)
+    monkeypatch.setattr(atomic, "_fsync_path", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_run(_small_dataset(), tmp_path / "run.nc")
     assert list(tmp_path.iterdir()) == []
@@ -293,7 +294,7 @@ def test_failed_rename_keeps_the_old_file(tmp_path, monkeypatch):
     def no_rename(src, dst):
         raise PermissionError("read-only")
 
-    monkeypatch.setattr(storage.os, "replace", no_rename)
+    monkeypatch.setattr(atomic.os, "replace", no_rename)
     with pytest.raises(PermissionError):
         write_run(_small_dataset(), target)
     assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]
@@ -391,7 +392,7 @@ def test_fields_are_stored_y_then_x_so_that_plot_puts_x_horizontal(tmp_path):
 
 def test_open_sweep_keeps_variable_attributes_and_labels_the_sweep_coordinates(tmp_path):
     from angio_sweep.api import open_sweep
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
     path = tmp_path / "s.toml"
@@ -430,4 +431,4 @@ values = [1.0, 10.0]
     ("method", (), "time-stepping method"), ("dt", (), "time step"),
 ])
 def test_sweep_coordinate_attrs(name, keys, long_name):
-    assert storage.coordinate_attrs(name, keys)["long_name"] == long_name
+    assert sweep_folder.coordinate_attrs(name, keys)["long_name"] == long_name

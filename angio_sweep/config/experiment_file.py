@@ -1,4 +1,4 @@
-"""TOML experiment files: read and validate them into a planned sweep of RunConfigs.
+"""TOML experiment files: read them (with limits) and check their sections and ``[experiment]`` header.
 
 An experiment file names a scene and overrides parts of it::
 
@@ -17,27 +17,20 @@ An experiment file names a scene and overrides parts of it::
     [study]                # or: a study of the numerics (methods x dt x grid), see ``sweep.study``
     kind = "work-precision"
 
-Everything is checked before anything runs, and every problem is reported as a
-ConfigError that starts with the file path and names the key path. Running is
-the runner's business (``sweep.runner``); loading never writes anything.
+Every problem is a ConfigError that starts with the file path and names the
+key path. Turning a checked document into a planned sweep is
+``sweep.experiment``; reading never writes anything.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
-from ..sweep.designs import expand_design, parse_design
-from ..sweep.explore import Explorer, Search, check_probes, parse_explore
-from ..sweep.plan import Sweep, expand, parse_sweep
-from ..sweep.study import Study, study_from_section
-from .scenes import merge_overrides, scene_defaults, scene_names
-from .schema import CONFIG_SECTIONS, SEED_LIMIT, SEED_RANGE_TEXT, RunConfig
 from .messages import ConfigError, did_you_mean
-from .resources import memory_problems
+from .scenes import scene_names
+from .schema import CONFIG_SECTIONS, SEED_LIMIT, SEED_RANGE_TEXT
 
 SECTIONS = ("experiment", *CONFIG_SECTIONS, "sweep", "study", "explore")
 EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
@@ -46,37 +39,8 @@ EXPERIMENT_KEYS = ("name", "description", "scene", "seed")
 MAX_FILE_BYTES = 1 << 20
 MAX_DEPTH = 32
 MAX_DESCRIPTION = 2000
-RESULTS_ROOT = Path("results")
 SAFE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
 _TOML_POSITION = re.compile(r"at line (\d+), column (\d+)")
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """A validated experiment file: its text (kept for provenance) and the sweep it expands to.
-
-    A file without ``[sweep]`` is a sweep with no axes and one run; a file with
-    ``[study]`` is a sweep of the study's points, and ``study`` says how to
-    analyse it.
-    """
-
-    path: Path
-    text: str
-    name: str
-    description: str
-    scene: str
-    sweep: Sweep
-    study: Study | None = None
-    explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
-    overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
-
-    @property
-    def runs(self) -> list[RunConfig]:
-        return [run.config for run in self.sweep.runs]
-
-    def output_dir(self, out_dir=None) -> Path:
-        """``out_dir`` if given, else results/<name>/ under the current directory."""
-        return Path(out_dir) if out_dir is not None else RESULTS_ROOT / self.name
 
 
 # --- reading and checking ------------------------------------------------------------
@@ -203,40 +167,8 @@ def _header_problems(header: dict) -> list[str]:
     return problems
 
 
-def _base(header: dict, document: dict) -> dict:
-    """Every run's starting point: the scene's defaults with the file's sections merged in."""
-    overrides = {key: document[key] for key in CONFIG_SECTIONS if key in document}
-    overrides["name"] = header["name"]
-    if "seed" in header:
-        overrides["seed"] = header["seed"]
-    if "study" in document:  # a study sets these per run (its placement check says so if the file does)
-        overrides.pop("stepper", None)
-        for section, key in (("grid", "shape"), ("time", "dt")):
-            if isinstance(overrides.get(section), dict):
-                overrides[section] = {k: v for k, v in overrides[section].items() if k != key}
-    return merge_overrides(scene_defaults(header["scene"]), overrides)
-
-
-def _sweep(header: dict, document: dict, source: str) -> Sweep:
-    """The runs of the file: each sweep point merged into the base."""
-    try:
-        section = document.get("sweep")
-        if isinstance(section, dict) and "design" in section:  # a sampling design (sweep.designs)
-            sweep, record = expand_design(_base(header, document), parse_design(section, header.get("seed", 0)))
-            return dataclasses.replace(sweep, design=record)
-        axes = parse_sweep(section, header.get("seed", 0)) if "sweep" in document else ()
-        return expand(_base(header, document), axes)
-    except ConfigError as err:
-        raise ConfigError(err.problems, source) from None
-
-
-def experiment_from_document(document: dict, path, text: str = "") -> Experiment:
-    """Validate a parsed TOML document into an Experiment; ConfigError (naming ``path``) otherwise.
-
-    Separate from reading so that property tests can feed it arbitrary documents.
-    """
-    path = Path(path)
-    source = str(path)
+def check_document(document, source: str) -> dict:
+    """The ``[experiment]`` header of a parsed document whose sections and header are valid; ConfigError otherwise."""
     if not isinstance(document, dict):
         raise ConfigError([f"expected a TOML document (a table), got {type(document).__name__}"], source)
     if problem := depth_problem(document):
@@ -247,55 +179,4 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
         problems += _header_problems(header)
     if problems:
         raise ConfigError(problems, source)
-    common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
-              "scene": header["scene"]}
-    designs = [s for s in ("sweep", "study", "explore") if s in document]
-    if len(designs) > 1:
-        raise ConfigError([f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
-                           f"study or a search; put the others in files of their own"], source)
-    if "study" in document:
-        study = study_from_section(document, _base(header, document), header, path, text)
-        return Experiment(**common, sweep=study.sweep(), study=study)
-    if "explore" in document:
-        try:
-            search = parse_explore(document["explore"], _base(header, document), header.get("seed", 0))
-            check_probes(search)
-        except ConfigError as err:
-            raise ConfigError(err.problems, source) from None
-        first = Explorer(None, search, None, None, None)
-        for i in range(len(search.over_values)):
-            for value in search.bracket:
-                for rep in range(search.replicates):
-                    first._point(i, search.to_scale(value), rep)
-        from ..sweep.plan import points_sweep
-
-        return Experiment(**common, sweep=points_sweep("probe", first.points), explore=search)
-    return Experiment(**common, sweep=_sweep(header, document, source))
-
-
-
-
-def load_experiment(path, overrides=()) -> Experiment:
-    """Read and fully validate an experiment file (nothing runs, nothing is written).
-
-    ``overrides``: ``["params.mu=100", ...]`` or (key, value) pairs, applied to the
-    document before validation (``config.overrides``); problems they cause name them.
-    Also refuses runs that need more memory than this machine has (``resources``):
-    a check of where the file is loaded, so not part of ``experiment_from_document``,
-    which also reads back the experiments of results made elsewhere.
-    """
-    from .overrides import apply_overrides, blame, parse_overrides
-
-    path = Path(path)
-    text, document = read_toml(path, "experiment")
-    pairs = ()
-    if overrides:
-        pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
-        document = apply_overrides(document, pairs, SECTIONS)
-    try:
-        experiment = experiment_from_document(document, path, text)
-    except ConfigError as err:
-        raise (blame(err, pairs) if pairs else err) from None
-    if problems := memory_problems(run.config for run in experiment.sweep.unique_runs):
-        raise ConfigError(problems, str(path))
-    return dataclasses.replace(experiment, overrides=pairs) if pairs else experiment
+    return header

@@ -18,15 +18,18 @@ import traceback
 import numpy as np
 import pde
 
-from ..config.schema import (EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT,
-                             PointwiseStepper, PyPdeStepper, RunConfig, SemiImplicitStepper, field_dt_limit, h_tol_of)
+from ..config.steppers import (
+    EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT, PointwiseStepper, PyPdeStepper,
+    SemiImplicitStepper, field_dt_limit, h_tol_of,
+)
+from ..config.schema import RunConfig
 from .dataset import build_dataset
-from .cell_kernels import VEGF_LINEAR, VEGF_NONE
-from .cells import CellSystem, GridGeometry, NoiseSource
-from .coupling import CellTracker, Recorder
-from .pde import FibronectinPDE, make_state
-from .solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
-from ..config.scenes import initial_cells, rng_streams, vegf_code
+from ..model.cell_kernels import VEGF_LINEAR, VEGF_NONE
+from ..model.cells import CellSystem, GridGeometry, NoiseSource
+from ..model.coupling import CellTracker, Recorder
+from ..model.pde import FibronectinPDE, make_state
+from ..model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
+from .inputs import initial_cells, rng_streams, vegf_code
 
 _logger = logging.getLogger(__name__)
 

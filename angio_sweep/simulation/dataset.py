@@ -35,8 +35,8 @@ import numpy as np
 import xarray as xr
 
 from ..config.schema import CONFIG_SECTIONS, RunConfig
-from .params import PARAMS
-from ..config.scenes import vegf_field
+from ..model.params import PARAMS
+from .inputs import vegf_field
 
 AXES = ("x", "y", "z")
 CF_AXIS = {"x": "X", "y": "Y", "z": "Z"}

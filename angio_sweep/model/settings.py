@@ -1,0 +1,34 @@
+"""The field steppers' numerical settings that the schema declares and checks: defaults and the explicit bound.
+
+``solvers.SemiImplicitSolver`` takes its defaults from ``SEMI_IMPLICIT_DEFAULTS``
+and ``config.steppers.SemiImplicitStepper`` declares the same (one place: here).
+Plain Python and numpy, so that validating an experiment file imports neither
+py-pde nor numba.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SEMI_IMPLICIT_DEFAULTS = {
+    "cg_rtol": 1e-6,
+    "cg_maxiter": 2000,
+    "explicit_safety": 0.5,
+    "preconditioner": "auto",
+    "cg_initial_guess": "three-step",
+    "mg_rebuild_every": 100,
+    "mg_degree": 1,
+}
+
+
+def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float = 2.0) -> float:
+    """Largest H for which explicit Euler of the field equation is stable at ``dt``.
+
+    Frozen-coefficient bound: dt H (M D rho^2 + M w2_max rho + mu) <= 2 with
+    rho = 4 sum_a 1/dx_a^2 the spectral radius of the Neumann Laplacian and
+    w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0 this is
+    the bound dt < dx^4 / (8 d^2 D M H) of docs/model.md (section 6.4), with the w'' term.
+    """
+    rho = 4.0 * sum(1.0 / np.asarray(dx, float) ** 2)
+    denom = dt * (M * D * rho**2 + M * w2_max * rho + mu)
+    return np.inf if denom == 0 else 2.0 / denom

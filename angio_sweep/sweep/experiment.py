@@ -1,0 +1,141 @@
+"""An experiment: a checked experiment file turned into a planned sweep of RunConfigs.
+
+``load_experiment(path)`` reads and checks the file (``config.experiment_file``),
+merges it into its scene's defaults (``config.scenes``) and expands its design:
+the axes of ``[sweep]`` (``plan``) or a sampling design (``designs``), the
+methods of a ``[study]`` (``study``) or the first probes of an ``[explore]``
+search (``explore``). Everything is checked before anything runs; running is
+the runner's business (``runner``); loading never writes anything.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..config.experiment_file import SECTIONS, check_document, read_toml
+from ..config.messages import ConfigError
+from ..config.overrides import apply_overrides, blame, parse_overrides
+from ..config.resources import memory_problems
+from ..config.scenes import merge_overrides, scene_defaults
+from ..config.schema import CONFIG_SECTIONS, RunConfig
+from .designs import expand_design, parse_design
+from .explore import Explorer, Search, check_probes, parse_explore
+from .plan import Sweep, expand, parse_sweep, points_sweep
+from .study import Study, study_from_section
+
+RESULTS_ROOT = Path("results")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment file: its text (kept for provenance) and the sweep it expands to.
+
+    A file without ``[sweep]`` is a sweep with no axes and one run; a file with
+    ``[study]`` is a sweep of the study's points, and ``study`` says how to
+    analyse it.
+    """
+
+    path: Path
+    text: str
+    name: str
+    description: str
+    scene: str
+    sweep: Sweep
+    study: Study | None = None
+    explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
+    overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
+
+    @property
+    def runs(self) -> list[RunConfig]:
+        return [run.config for run in self.sweep.runs]
+
+    def output_dir(self, out_dir=None) -> Path:
+        """``out_dir`` if given, else results/<name>/ under the current directory."""
+        return Path(out_dir) if out_dir is not None else RESULTS_ROOT / self.name
+
+
+def _base(header: dict, document: dict) -> dict:
+    """Every run's starting point: the scene's defaults with the file's sections merged in."""
+    overrides = {key: document[key] for key in CONFIG_SECTIONS if key in document}
+    overrides["name"] = header["name"]
+    if "seed" in header:
+        overrides["seed"] = header["seed"]
+    if "study" in document:  # a study sets these per run (its placement check says so if the file does)
+        overrides.pop("stepper", None)
+        for section, key in (("grid", "shape"), ("time", "dt")):
+            if isinstance(overrides.get(section), dict):
+                overrides[section] = {k: v for k, v in overrides[section].items() if k != key}
+    return merge_overrides(scene_defaults(header["scene"]), overrides)
+
+
+def _sweep(header: dict, document: dict, source: str) -> Sweep:
+    """The runs of the file: each sweep point merged into the base."""
+    try:
+        section = document.get("sweep")
+        if isinstance(section, dict) and "design" in section:  # a sampling design (sweep.designs)
+            sweep, record = expand_design(_base(header, document), parse_design(section, header.get("seed", 0)))
+            return dataclasses.replace(sweep, design=record)
+        axes = parse_sweep(section, header.get("seed", 0)) if "sweep" in document else ()
+        return expand(_base(header, document), axes)
+    except ConfigError as err:
+        raise ConfigError(err.problems, source) from None
+
+
+def experiment_from_document(document: dict, path, text: str = "") -> Experiment:
+    """Validate a parsed TOML document into an Experiment; ConfigError (naming ``path``) otherwise.
+
+    Separate from reading so that property tests can feed it arbitrary documents.
+    """
+    path = Path(path)
+    source = str(path)
+    header = check_document(document, source)
+    common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
+              "scene": header["scene"]}
+    designs = [s for s in ("sweep", "study", "explore") if s in document]
+    if len(designs) > 1:
+        raise ConfigError([f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
+                           f"study or a search; put the others in files of their own"], source)
+    if "study" in document:
+        study = study_from_section(document, _base(header, document), header, path, text)
+        return Experiment(**common, sweep=study.sweep(), study=study)
+    if "explore" in document:
+        try:
+            search = parse_explore(document["explore"], _base(header, document), header.get("seed", 0))
+            check_probes(search)
+        except ConfigError as err:
+            raise ConfigError(err.problems, source) from None
+        first = Explorer(None, search, None, None, None)
+        for i in range(len(search.over_values)):
+            for value in search.bracket:
+                for rep in range(search.replicates):
+                    first._point(i, search.to_scale(value), rep)
+        return Experiment(**common, sweep=points_sweep("probe", first.points), explore=search)
+    return Experiment(**common, sweep=_sweep(header, document, source))
+
+
+
+
+def load_experiment(path, overrides=()) -> Experiment:
+    """Read and fully validate an experiment file (nothing runs, nothing is written).
+
+    ``overrides``: ``["params.mu=100", ...]`` or (key, value) pairs, applied to the
+    document before validation (``config.overrides``); problems they cause name them.
+    Also refuses runs that need more memory than this machine has (``resources``):
+    a check of where the file is loaded, so not part of ``experiment_from_document``,
+    which also reads back the experiments of results made elsewhere.
+    """
+    path = Path(path)
+    text, document = read_toml(path, "experiment")
+    pairs = ()
+    if overrides:
+        pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
+        document = apply_overrides(document, pairs, SECTIONS)
+    try:
+        experiment = experiment_from_document(document, path, text)
+    except ConfigError as err:
+        raise (blame(err, pairs) if pairs else err) from None
+    if problems := memory_problems(run.config for run in experiment.sweep.unique_runs):
+        raise ConfigError(problems, str(path))
+    return dataclasses.replace(experiment, overrides=pairs) if pairs else experiment

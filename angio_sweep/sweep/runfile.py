@@ -1,0 +1,313 @@
+"""Run files: one compressed netCDF4 file per run, written atomically, and read back (whole, lazily, its status).
+
+A result file is either absent or complete: ``write_run`` writes to a hidden
+temporary name in the target directory and renames it into place, so an
+interrupted run (crash, Ctrl-C, full disk) never leaves a truncated file that a
+later ``run`` would mistake for a finished result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import numbers
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .atomic import write_atomic
+
+ENGINE = "netcdf4"
+COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}
+CHECKSUM = {"fletcher32": True}  # on every array variable: see encoding_for
+CHUNK_BYTES = 1 << 20  # HDF5's default chunk cache per variable is 1 MiB: keep each chunk within it
+
+
+RUN_SUFFIX = ".nc"
+
+
+def run_path(folder, rid: str) -> Path:
+    """Where run ``rid`` of a results folder lives: the one rule for run-file names."""
+    return Path(folder) / f"{rid}{RUN_SUFFIX}"
+
+
+def _chunks(var: xr.Variable) -> tuple[int, ...]:
+    """Whole trailing dimensions, as many leading records (snapshots) as fit in CHUNK_BYTES.
+
+    Readers mostly want one snapshot at a time (a frame of f, the cells at one
+    time), so a chunk never splits a snapshot and never spans many of them.
+    """
+    record_bytes = var.dtype.itemsize * int(np.prod(var.shape[1:], dtype=np.int64))
+    records = max(1, min(var.shape[0], CHUNK_BYTES // max(record_bytes, 1)))
+    return (records, *var.shape[1:])
+
+
+def encoding_for(ds: xr.Dataset) -> dict[str, dict]:
+    """netCDF4 encoding: a Fletcher-32 checksum on every array variable; zlib + shuffle for float arrays,
+    stored as-is (no fill value, no packing); strings as fixed-width UTF-8 characters.
+
+    The checksum (HDF5's fletcher32 filter, which needs chunked storage: float
+    arrays get ``_chunks``, the others netCDF's default chunks) makes a flipped
+    or lost byte in the data an error when it is read, instead of a wrong
+    number: ``check_run`` reads every variable once to find such files.
+
+    Strings not as variable-length strings, netCDF4's default: HDF5 crashes (segfault)
+    when a file with a variable-length string variable is opened again while a
+    lazily opened handle on it is alive and another handle has been closed,
+    which is what reading a single run beside an open sweep does.
+    """
+    encoding = {}
+    for name, var in ds.variables.items():
+        if var.ndim == 0 or 0 in var.shape:  # HDF5 cannot chunk (nor so checksum) a scalar or an empty array
+            if var.dtype.kind in "USO":
+                encoding[name] = {"dtype": "S1"}
+            continue
+        if var.dtype.kind in "US" or (var.dtype.kind == "O" and isinstance(var.values.flat[0], str)):
+            encoding[name] = {"dtype": "S1", **CHECKSUM}
+        elif var.dtype.kind == "f":
+            encoding[name] = {**COMPRESSION, **CHECKSUM, "chunksizes": _chunks(var), "_FillValue": None}
+        else:
+            encoding[name] = dict(CHECKSUM)
+    return encoding
+
+
+def write_run(ds: xr.Dataset, path) -> Path:
+    """Write ``ds`` to ``path`` as compressed netCDF4, atomically; return the final path.
+
+    A full disk is an ``OSError`` (ENOSPC) like any other write error, although
+    HDF5 reports it as a bare ``RuntimeError: NetCDF: HDF error``.
+    """
+    def write(tmp: Path) -> None:
+        try:
+            write_netcdf(ds, tmp, encoding_for(ds))
+        except RuntimeError as err:
+            if _free_bytes(tmp.parent) < ds.nbytes + CHUNK_BYTES:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp.parent)) from err  # HDF5 says no more
+            raise
+
+    return write_atomic(path, write)
+
+
+def write_netcdf(ds: xr.Dataset, path, encoding: dict[str, dict]) -> None:
+    """Write ``ds`` to ``path`` as ``ds.to_netcdf(path, engine="netcdf4", format="NETCDF4", encoding=encoding)``
+    does (the same variables, dimensions, attributes, types, chunks, filters and fill values), in a third of its time.
+
+    The variables go through xarray's own CF encoding (``_encoded``); what differs is the writing: xarray
+    defines a variable and writes its data before defining the next, so netCDF-C leaves and re-enters
+    define mode, rewriting the HDF5 metadata, once per variable (and goes through its file manager at
+    every call). Here every dimension, variable and attribute is defined first and the data is written
+    after, in one pass. ``tests/sweep/test_storage.py`` compares a file of each writer at the HDF5 level.
+    """
+    import netCDF4
+
+    _check_attrs(ds)
+    variables, attrs = _encoded(ds, encoding)
+    nc = netCDF4.Dataset(path, mode="w", clobber=True, diskless=False, persist=False, format="NETCDF4")
+    try:
+        for key, value in attrs.items():
+            if _is_list_of_strings(value):
+                nc.setncattr_string(key, value)
+            else:
+                nc.setncattr(key, value)
+        sizes: dict[str, int] = {}
+        for var in variables.values():
+            sizes |= var.sizes
+        for dim, size in sizes.items():
+            nc.createDimension(dim, size)
+        pending = []
+        for name, var in variables.items():
+            var_attrs = dict(var.attrs)
+            fill_value = var_attrs.pop("_FillValue", None)
+            nc_var = nc.createVariable(name, _nc4_datatype(var), var.dims, fill_value=fill_value,
+                                       **_create_args(name, var.encoding))
+            nc_var.setncatts(var_attrs)
+            nc_var.set_auto_maskandscale(False)  # the data is encoded already (as xarray writes it)
+            nc_var.set_auto_chartostring(False)
+            pending.append((nc_var, var))
+        for nc_var, var in pending:
+            nc_var[...] = np.asarray(var.values)
+    finally:
+        nc.close()
+
+
+_CREATE_DEFAULTS = {"zlib": False, "complevel": 4, "shuffle": True, "fletcher32": False, "contiguous": False,
+                    "chunksizes": None, "endian": "native", "least_significant_digit": None}
+
+
+def _create_args(name: str, encoding: dict) -> dict:
+    """netCDF4 ``createVariable`` keywords from a variable's encoding, with xarray's defaults."""
+    encoding = {k: v for k, v in encoding.items() if k not in ("source", "original_shape", "_FillValue")}
+    unknown = set(encoding) - set(_CREATE_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unexpected encoding for variable {name!r}: {sorted(unknown)} "
+                         f"(write_netcdf takes {sorted(_CREATE_DEFAULTS)})")
+    return {**_CREATE_DEFAULTS, **encoding}
+
+
+def _nc4_datatype(var: xr.Variable) -> np.dtype:
+    if var.dtype.kind not in "iufcS":
+        raise ValueError(f"unsupported dtype for a netCDF4 variable: {var.dtype}")
+    return var.dtype
+
+
+def _is_list_of_strings(value) -> bool:
+    arr = np.asarray(value)
+    return arr.dtype.kind in "US" and arr.size > 1
+
+
+_ATTR_TYPES = (str, numbers.Number, np.ndarray, np.number, list, tuple, bytes)
+
+
+def _check_attrs(ds: xr.Dataset) -> None:
+    """The attribute names and types netCDF takes (xarray's check before writing: bool is a Number there too)."""
+    for attrs in (ds.attrs, *(var.attrs for var in ds.variables.values())):
+        for key, value in attrs.items():
+            if not isinstance(key, str) or not key:
+                raise ValueError(f"invalid attribute name {key!r}: a non-empty string is needed in a netCDF file")
+            if not isinstance(value, _ATTR_TYPES):
+                raise TypeError(f"invalid value for attribute {key!r}: {value!r} (a netCDF attribute is a number, "
+                                "a string, an array or a list of them)")
+
+
+def _encoded(ds: xr.Dataset, encoding: dict[str, dict]) -> tuple[dict[str, xr.Variable], dict]:
+    """The variables and attributes of ``ds`` encoded as ``to_netcdf`` encodes them for netCDF4: CF (fill
+    values, coordinates attributes, times), no object dtype, native byte order, strings as characters."""
+    from xarray import conventions
+    from xarray.backends.common import ensure_dtype_not_object
+    from xarray.coding.strings import CharacterArrayCoder, EncodedStringCoder
+
+    variables, attrs = conventions.encode_dataset_coordinates(ds)
+    for name, enc in encoding.items():
+        variables[name].encoding = dict(enc)
+    variables, attrs = conventions.cf_encoder(variables, attrs)
+    out = {}
+    for name, var in variables.items():
+        var = ensure_dtype_not_object(var, name=name)
+        if var.dtype.byteorder not in "=|":
+            var = xr.Variable(var.dims, var.values.astype(var.dtype.newbyteorder("=")), var.attrs,
+                              {k: v for k, v in var.encoding.items() if k != "endian"})
+        for coder in (EncodedStringCoder(allows_unicode=True), CharacterArrayCoder()):
+            var = coder.encode(var, name=name)
+        if "dtype" in var.encoding:  # xarray's netCDF4 writer: only str (variable-length strings) is left here
+            raise ValueError(f"variable {name!r}: encoding dtype {var.encoding['dtype']!r} is not written by "
+                             "write_netcdf (strings are written as characters: dtype 'S1')")
+        out[name] = var
+    return out, attrs
+
+
+def _free_bytes(folder: Path) -> int:
+    try:
+        st = os.statvfs(folder)
+    except (OSError, AttributeError):  # AttributeError: no statvfs (Windows)
+        return 1 << 62
+    return st.f_bavail * st.f_frsize
+
+
+@contextlib.contextmanager
+def open_run(path) -> Iterator[xr.Dataset]:
+    """A lazily read run file, closed on exit: for looking at attributes or a slice of a large run."""
+    with xr.open_dataset(Path(path), engine=ENGINE) as ds:
+        yield ds
+
+
+def read_run(path) -> xr.Dataset:
+    """The whole run file loaded into memory; the file is closed (and may be replaced) afterwards."""
+    with open_run(path) as ds:
+        return ds.load()
+
+
+# --- the state of one result, cheaply ------------------------------------------------------
+
+STATUS_ATTRS = ("status", "failure_reason", "failure_step", "wall_time", "steps_taken", "config_json", "started")
+
+
+def read_status(path) -> dict | None:
+    """The status attributes of a result file, or None if it is absent or unreadable.
+
+    Through xarray, not netCDF4 directly: xarray keeps a process-wide cache of
+    open netCDF4 handles, and a second, independent handle on a file that cache
+    holds open (e.g. while a sweep is open lazily) can crash HDF5 when either is closed.
+    Cheap (attributes only): ``check_run`` also reads the data.
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None
+    try:
+        with xr.open_dataset(path, engine=ENGINE, decode_cf=False) as ds:
+            return {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
+    except (OSError, RuntimeError, ValueError):
+        return None
+
+
+CORRUPT = "corrupt"
+
+
+def check_run(path) -> dict | None:
+    """A result file's status attributes after reading all of its data once; None if it is absent.
+
+    A file that cannot be opened (truncated, not netCDF) or whose data fails to
+    read (a Fletcher-32 checksum mismatch, a damaged chunk) comes back as
+    ``{"status": "corrupt", "corrupt_reason": ...}``: it is no result, and
+    ``run`` computes it again. The cost is one read of the file (a decompression),
+    one variable at a time; files written before checksums (angio-sweep < 0.2)
+    are only checked for readability.
+    """
+    return inspect_run(path, verify=True, decode_cf=False)[0]
+
+
+def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.Dataset], object] | None = None):
+    """(status attributes, ``look(ds)``) of a result file opened once: (None, None) if it is absent.
+
+    ``verify``: read every variable back as ``check_run`` does (a file that
+    fails is ``{"status": "corrupt", ...}``, and ``look`` is not called); else
+    attributes only and an unreadable file is also "corrupt". ``look``: what
+    else a caller wants of the open dataset (the run index's description of it).
+    """
+    path = Path(path)
+    if not path.is_file():
+        return None, None
+    seen = None
+    try:
+        with xr.open_dataset(path, engine=ENGINE, decode_cf=decode_cf, cache=False) as ds:
+            status = {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
+            if verify:
+                _read_every_variable(ds)
+            if "status" in status and look is not None:
+                seen = look(ds)
+    except _Unreadable as err:
+        return {CORRUPT_KEY: str(err), "status": CORRUPT}, None
+    except (OSError, RuntimeError, ValueError, KeyError) as err:
+        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) "
+                                               f"[{type(err).__name__}: {err}]"}, None
+    if "status" not in status:
+        return {"status": CORRUPT, CORRUPT_KEY: "no status attribute (not a run file of angio-sweep?)"}, None
+    return status, seen
+
+
+def _read_every_variable(ds: xr.Dataset) -> None:
+    for name, var in ds.variables.items():
+        try:
+            np.asarray(var.values)
+        except Exception as err:  # HDF5 reports a failed checksum as RuntimeError or OSError
+            raise _Unreadable(f"variable {name!r} does not read back: a checksum mismatch or damaged data "
+                              f"[{type(err).__name__}: {err}]") from err
+
+
+def file_signature(path) -> tuple[int, int, int] | None:
+    """(inode, mtime_ns, size) of a file's current version, None if absent: a rename into place or a
+    rewrite changes it (the runner's "written meanwhile" test, the run index's "changed behind my back")."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return (st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+CORRUPT_KEY = "corrupt_reason"
+
+
+class _Unreadable(Exception):
+    pass
