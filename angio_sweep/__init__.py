@@ -2,6 +2,14 @@
 
 __version__ = "0.5.0"
 
-from .api import load_experiment, open_sweep, run_experiment, run_scene, run_sweep  # noqa: E402
+_API = ("load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep")
+__all__ = ["__version__", *_API]
 
-__all__ = ["__version__", "load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep"]
+
+def __getattr__(name: str):
+    """The Python API (``api``), imported on first use: ``import angio_sweep`` alone stays cheap (start-up time)."""
+    if name in _API:
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'angio_sweep' has no attribute {name!r}")

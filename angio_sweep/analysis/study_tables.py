@@ -7,12 +7,15 @@ The work-precision table (``analysis.workprecision``) or the stability table
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import xarray as xr
 
 from ..sweep.folder import analysis_path
 from ..sweep.runfile import run_path
+from ..sweep.experiment import experiment_from_document
+from ..sweep.folder import read_manifest
 from ..sweep.study import Study
 from . import stability, workprecision
 
@@ -56,25 +59,9 @@ def read(study: Study, folder) -> xr.Dataset:
 
 def study_of_folder(folder, manifest: dict | None = None) -> Study | None:
     """The study a results folder holds (from the experiment text its manifest keeps), or None for a sweep."""
-    import tomllib
-
-    from ..sweep.experiment import experiment_from_document
-    from ..sweep.folder import read_manifest
-
     manifest = manifest if manifest is not None else read_manifest(folder)
     if not manifest.get("study"):
         return None
     text = manifest.get("experiment_text", "")
     experiment = experiment_from_document(tomllib.loads(text), manifest.get("experiment_file", str(folder)), text)
     return experiment.study
-
-
-def charts(study: Study, table: xr.Dataset, folder) -> list[Path]:
-    """The study's charts from its table, into the folder's ``figures/``."""
-    from ..plotting import studies as study_charts
-    from ..sweep.folder import FIGURES_DIR
-
-    out = Path(folder) / FIGURES_DIR
-    if study.kind == "stability":
-        return study_charts.chart_stability(table, out)
-    return study_charts.chart_study(table, out, measures=study.measures, times=study.chart_times)

@@ -11,7 +11,7 @@ each figure beside its goal (issue 12, item 5) and beside the old code path:
   run writer before ``runfile.write_netcdf`` (xarray's ``to_netcdf``, which
   writes the same file) as the baseline, in another folder;
 * serial run of the whole design, and re-running it once complete;
-* ``status`` (in this process, the whole command);
+* ``status`` (in this process, the command's work: ``sweep.status.status_lines``);
 * ``open_sweep`` in a fresh process: seconds and the growth of its peak RSS
   over the imports (so that memory per run shows), at ``--real`` and at
   ``--runs`` runs: a figure that does not grow with the runs is the goal;
@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import io
 import json
 import os
 import subprocess
@@ -122,14 +121,13 @@ def _overhead_rows(label: str, r: int, measured: tuple, baseline: str = "") -> N
 
 
 def _status(folder: Path) -> tuple[float, float]:
-    """(wall, CPU) seconds of ``angio-sweep status`` in this process."""
-    from ..cli.main import main as cli
+    """(wall, CPU) seconds of ``angio-sweep status``'s work in this process: the manifest, every run's state
+    (each file read back once, then the run index) and the report (``sweep.status.status_lines``)."""
+    from ..sweep.folder import read_manifest
+    from ..sweep.status import status_lines
 
     t0, cpu0 = time.perf_counter(), time.process_time()
-    with contextlib.redirect_stdout(io.StringIO()):
-        code = cli(["status", str(folder)])
-    if code != 0:
-        raise RuntimeError(f"angio-sweep status {folder} exited with {code}")
+    status_lines(folder, read_manifest(folder))
     return time.perf_counter() - t0, time.process_time() - cpu0
 
 

@@ -28,7 +28,7 @@ import re
 import tomllib
 from pathlib import Path
 
-from .messages import ConfigError, did_you_mean
+from .errors import ConfigError, did_you_mean
 from .scenes import scene_names
 from .schema import CONFIG_SECTIONS, SEED_LIMIT, SEED_RANGE_TEXT
 

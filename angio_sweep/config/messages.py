@@ -9,29 +9,13 @@ with the source, to the command line (exit 2, one message, no traceback).
 
 from __future__ import annotations
 
-import difflib
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from .errors import ConfigError, did_you_mean
 from .steppers import STEPPER_NAMES
 from .schema import VEGF_KINDS, RunConfig
-
-
-class ConfigError(ValueError):
-    """Invalid configuration. ``str(err)`` names the source, key path and expectation."""
-
-    def __init__(self, problems: list[str], source: str | None = None):
-        self.problems = problems
-        self.source = source
-        head = f"{source}: " if source else ""
-        if len(problems) == 1:
-            super().__init__(head + problems[0])
-        else:
-            super().__init__(head + f"{len(problems)} problems:\n" + "\n".join(f"  - {p}" for p in problems))
-
-
-
 
 
 _UNION_TAGS = {"kind": ("vegf", VEGF_KINDS), "name": ("stepper", STEPPER_NAMES)}
@@ -131,12 +115,6 @@ def _expectation(e: dict) -> str:
         if message.startswith(prefix):
             return "expected " + message.removeprefix(prefix)
     return message
-
-
-def did_you_mean(word, choices, fmt: str = "'{}'") -> str:
-    """' (did you mean ...?)' for the closest of ``choices`` to ``word``, or ''."""
-    hint = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {fmt.format(hint[0])}?)" if hint else ""
 
 
 def _tag_problem(e: dict, path: str) -> str:

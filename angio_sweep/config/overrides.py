@@ -16,7 +16,7 @@ import copy
 import re
 import tomllib
 
-from .messages import ConfigError
+from .errors import ConfigError
 
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*(\.[A-Za-z_][A-Za-z0-9_-]*)*")
 _BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*")

@@ -75,7 +75,7 @@ def machine_bytes() -> tuple[int | None, str]:
         except ValueError:
             value = -1.0
         if not value > 0 or not math.isfinite(value):
-            from .messages import ConfigError
+            from .errors import ConfigError
 
             raise ConfigError([f"{MEMORY_ENV}: expected a number of GiB > 0, got {override!r}"])
         return int(value * GIB), f"{MEMORY_ENV} = {override}"

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 
-from .messages import ConfigError
+from .errors import ConfigError
 
 PAPER_DOMAIN = [[0.0, 50.0], [-25.0, 25.0]]  # eq. 4.1
 

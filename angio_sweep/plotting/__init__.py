@@ -4,8 +4,8 @@ Every figure function takes datasets (a run from ``simulate.run``/``runfile.read
 or a combined sweep from :func:`load_collection`) and returns a
 ``matplotlib.figure.Figure`` on its own Agg canvas: nothing touches pyplot's
 global state, so figures can be drawn in threads, tests and notebooks alike.
-``plot_folder`` draws everything a results folder supports; ``plot_main`` is
-``angio-sweep plot``.
+``plot_folder`` draws everything a results folder supports (``angio-sweep plot``,
+``cli.plot``).
 """
 
 from .animation import animate_run
@@ -13,13 +13,13 @@ from .cells import paired_difference, x_trajectories
 from .collection import Collection, load_collection
 from .facets import facet_snapshots
 from .fields import cell_kernel_field, field_snapshots, h_snapshots, vegf_figure
-from .folder import DESCRIPTION, KINDS, add_arguments, plot_command, plot_folder, plot_main
+from .folder import KINDS, plot_folder
 from .metric_plots import metric_over_time, metric_vs_parameter, sweep_metrics
 from .paper import fields_with_trajectories
 
 __all__ = [
-    "DESCRIPTION", "KINDS", "Collection", "add_arguments", "animate_run", "cell_kernel_field", "facet_snapshots",
+    "KINDS", "Collection", "animate_run", "cell_kernel_field", "facet_snapshots",
     "field_snapshots", "fields_with_trajectories", "h_snapshots", "load_collection", "metric_over_time",
-    "metric_vs_parameter", "paired_difference", "plot_command", "plot_folder", "plot_main", "sweep_metrics",
+    "metric_vs_parameter", "paired_difference", "plot_folder", "sweep_metrics",
     "vegf_figure", "x_trajectories",
 ]

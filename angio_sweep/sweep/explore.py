@@ -31,13 +31,17 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
-from ..config.messages import ConfigError, format_validation_error
+if TYPE_CHECKING:
+    import xarray as xr
+
+from ..config.errors import ConfigError
+from ..config.messages import format_validation_error
 from ..config.schema import RunConfig
-from ..config.messages import did_you_mean
+from ..config.errors import did_you_mean
 from ..config.scenes import merge_overrides, nested
 from .plan import key_problem, points_sweep
 
@@ -270,6 +274,8 @@ class Explorer:
         return self._table(states)
 
     def _table(self, states) -> xr.Dataset:
+        import xarray as xr  # here, not at the top: loading an experiment file (validate) imports this module
+
         s = self.search
         found = [st.done == "converged" for st in states]
         mid = [s.from_scale(0.5 * (st.low + st.high)) if ok else np.nan for st, ok in zip(states, found)]
@@ -297,7 +303,7 @@ class Explorer:
 
 def explore(experiment, options, run_sweep, values_of) -> tuple[xr.Dataset, Path]:
     """Run the experiment's searches; (table, path of analysis/explore.nc)."""
-    from .folder import analysis_path
+    from .folder import analysis_path  # start-up: these import xarray, which loading a file does not need
     from .runfile import write_run
 
     table = Explorer(experiment, experiment.explore, options, run_sweep, values_of).run()

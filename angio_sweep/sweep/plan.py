@@ -54,7 +54,8 @@ from typing import Any
 
 from ..config.schema import SEED_LIMIT, RunConfig
 
-from ..config.messages import ConfigError, did_you_mean, format_validation_error, model_members
+from ..config.errors import ConfigError, did_you_mean
+from ..config.messages import format_validation_error, model_members
 from ..config.scenes import merge_overrides, nested
 from .. import __version__
 

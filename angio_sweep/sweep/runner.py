@@ -51,88 +51,24 @@ import os
 import secrets
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from .backends import Task, choose_backend
-from .locks import BREAK_STALE_AFTER, LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, Heartbeat, RunLocks
+from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
 from .plan import PlannedRun
 from .progress import Progress
 from .provenance import sweep_attrs
-from .runlog import HOST, RunLog, read_log, utc_now
-from .index import INDEX, RunIndex, same_config
-from .runfile import CORRUPT, CORRUPT_KEY, RUN_SUFFIX, file_signature, read_status, run_path, write_run
+from .runlog import HOST, RunLog, utc_now
+from .index import INDEX, RunIndex
+from .runfile import run_path, write_run
 from .folder import MANIFEST, build_manifest
 from .atomic import ResultsWriteError, write_json_atomic
+from .options import RunOutcome, SweepOptions, SweepResult
+from .triage import done_meanwhile, triage
+from .triage import outcome as outcome_of
 
-
-@dataclass(frozen=True)
-class RunOutcome:
-    """What happened to one run of the sweep."""
-
-    run_id: str
-    path: Path
-    status: str  # completed, failed (the model failed: recorded in the file), error (nothing written)
-    wall_time: float
-    label: str = ""
-    failure_reason: str = ""
-    skipped: bool = False  # an existing result was kept
-    by_other: bool = False  # another runner computed it meanwhile
-
-
-# --- the runner ----------------------------------------------------------------------------
 
 AUTO_MAX_PROBES = 3  # mode auto times at most this many cost classes (a study has many): else no estimate
-
-
-@dataclass
-class SweepOptions:
-    """How to run: where to, on what, and what to do with existing results."""
-
-    out_dir: Path | None = None
-    mode: str = "auto"  # auto (serial unless local dask is sooner: backends.auto_mode), serial, local, scheduler
-    workers: int | None = None
-    scheduler: str | None = None
-    # numba's threads for each run (the CG of 1000 x 1000 grids runs on them); default: all cores serially,
-    # cores // workers on local dask. Two runners on one machine each using all cores slow down many times over
-    threads: int | None = None
-    retry_failed: bool = False
-    overwrite: bool = False
-    stale_after: float = STALE_AFTER
-    heartbeat: float | None = None
-    poll: float = 0.5
-    progress_every: float = 10.0  # plain progress lines (not a terminal): at most one per run this often
-    stream: object = None
-    quiet: bool = False
-    live: bool | None = None  # live bars (default: when the stream is a terminal)
-    dashboard: bool = True  # a local dask cluster's dashboard on a free port of 127.0.0.1
-    lost_after: float = 60.0  # no dask worker this long: say so (and keep waiting)
-    estimate: bool = True  # mode auto: estimate the cost (earlier results, else a timing run) to pick serial or dask
-
-
-@dataclass
-class SweepResult:
-    folder: Path
-    outcomes: list[RunOutcome] = field(default_factory=list)
-
-    @property
-    def failed(self) -> list[RunOutcome]:
-        return [o for o in self.outcomes if o.status != "completed"]
-
-
-
-def _kept(status: dict | None, planned: PlannedRun, options: SweepOptions) -> bool:
-    """Whether an existing result stands (it is this configuration's, and not to be redone)."""
-    if status is None or not same_config(status, planned.config.to_json()) or options.overwrite:
-        return False
-    return status.get("status") == "completed" or (status.get("status") == "failed" and not options.retry_failed)
-
-
-def _outcome(planned: PlannedRun, folder: Path, status: dict, **extra) -> RunOutcome:
-    return RunOutcome(run_id=planned.run_id, path=run_path(folder, planned.run_id),
-                      status=str(status.get("status", "error")), wall_time=float(status.get("wall_time", math.nan)),
-                      label=planned.label, failure_reason=str(status.get("failure_reason", "")), **extra)
-
 
 
 class _Runner:
@@ -202,49 +138,16 @@ class _Runner:
         self._writing(MANIFEST, write_json_atomic, path, manifest)
 
     def triage(self) -> list[PlannedRun]:
-        """Count the results that stand (the index, else read back whole: ``check_run``); return the runs to compute.
-
-        Writes nothing (but for clearing a dead runner's lock on a finished run):
-        its log events wait in ``notes`` until the backend is ready.
-        """
-        todo = []
-        logged = {e.get("run_id") for e in read_log(self.folder) if e.get("event") in ("finish", "fail", "reconciled")}
-        self.strays = _temporaries(self.folder)
-        has_locks = (self.folder / LOCKS_DIR).is_dir()
-        for planned in self.experiment.sweep.unique_runs:
-            path = run_path(self.folder, planned.run_id)
-            self.seen[planned.run_id] = file_signature(path)
-            status = self.index.status(planned.run_id, verify=True)  # the index, else the file read back whole
-            if status is not None and status.get("status") == CORRUPT:
-                self.notes.append(("corrupt", {"run_id": planned.run_id, "coords": planned.coords,
-                                               "reason": status[CORRUPT_KEY]}))
-                self.progress.print(f"corrupt result {path.name} ({status[CORRUPT_KEY]}): it will be computed again")
-            if _kept(status, planned, self.options):
-                if has_locks and (reason := self.locks.clear_stale(planned.run_id)):  # killed after its rename
-                    self.notes.append(("lock-cleared", {"run_id": planned.run_id, "reason": reason}))
-                if planned.run_id not in logged:  # killed between its rename and its log line
-                    self.notes.append(("reconciled", {
-                        "run_id": planned.run_id, "coords": planned.coords, "status": status.get("status"),
-                        "wall_time": status.get("wall_time"), "failure_reason": status.get("failure_reason", ""),
-                        "failure_step": status.get("failure_step", -1),
-                        "reason": "a result in the folder without a finish line in the run log"}))
-                outcome = _outcome(planned, self.folder, status, skipped=True)
-                self.result.outcomes.append(outcome)
-                self.progress.counted(outcome)
-            else:
-                todo.append(planned)
-        return todo
+        """Count the results that stand (``triage``); return the runs to compute. Writes nothing."""
+        found = triage(self.folder, self.experiment.sweep.unique_runs, self.options, self.index, lambda: self.locks,
+                       self.progress)
+        self.result.outcomes.extend(found.kept)
+        self.notes.extend(found.notes)
+        self.seen, self.strays = found.seen, found.strays
+        return found.todo
 
     def _done_meanwhile(self, planned: PlannedRun) -> RunOutcome | None:
-        """A result that appeared since this sweep started (another runner's), or that stands anyway."""
-        path = run_path(self.folder, planned.run_id)
-        status = read_status(path)
-        if status is None or not same_config(status, planned.config.to_json()):
-            return None
-        fresh = file_signature(path) != self.seen.get(planned.run_id)  # written since triage: by another runner
-        if fresh:  # unchanged since triage: triage's verdict (e.g. corrupt, or failed with retry_failed) stands
-            return _outcome(planned, self.folder, status, by_other=True)
-        return None
+        return done_meanwhile(self.folder, planned, self.seen)
 
     # -- the loop
 
@@ -305,7 +208,7 @@ class _Runner:
                               status=attrs.get("status"), wall_time=attrs.get("wall_time"),
                               failure_reason=attrs.get("failure_reason", ""),
                               failure_step=attrs.get("failure_step", -1))
-                outcome = _outcome(planned, self.folder, attrs)
+                outcome = outcome_of(planned, self.folder, attrs)
         finally:
             self.locks.release(rid)
         self._record(outcome)
@@ -466,18 +369,6 @@ class _Runner:
         return self.result
 
 
-def _temporaries(folder: Path) -> dict[str, list[Path]]:
-    """{run id: its run files' temporaries in the folder} (``atomic.temporary_name``), from one listing."""
-    found: dict[str, list[Path]] = collections.defaultdict(list)
-    marker = f"{RUN_SUFFIX}.tmp-"
-    with contextlib.suppress(OSError):  # no folder yet
-        with os.scandir(folder) as entries:
-            for entry in entries:
-                if entry.name.startswith(".") and marker in entry.name:
-                    found[entry.name[1:entry.name.index(marker)]].append(Path(entry.path))
-    return found
-
-
 def _check_writable(folder: Path) -> None:
     """Raise the OSError that writing into ``folder`` would (not a directory, no permission); create nothing."""
     existing = folder
@@ -497,37 +388,3 @@ def _relative_cost(planned: PlannedRun) -> float:
 def run_sweep(experiment, options: SweepOptions | None = None) -> SweepResult:
     """Run (or resume) every run of ``experiment`` into its results folder; see the module docstring."""
     return _Runner(experiment, options or SweepOptions()).run()
-
-
-# --- what a folder holds -------------------------------------------------------------------
-
-
-def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False,
-                 reread: bool = False) -> dict[str, dict]:
-    """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
-
-    From the run index where it describes the files there (``index``), else from
-    the files, which are then indexed (best effort). ``verify``: a result not read
-    back whole before is read back now (``runfile.check_run``), so that a damaged
-    or truncated file is "corrupt"; else attributes only, and a file that cannot
-    be opened counts as missing. ``reread``: ignore the index (every file read again, then re-indexed).
-    """
-    folder = Path(folder)
-    locks_dir = folder / LOCKS_DIR
-    locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
-    claimed = {p.name[:-len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
-    index = RunIndex(folder)
-    if reread:
-        index.entries.clear()
-    states = ("completed", "failed", CORRUPT) if verify else ("completed", "failed")
-    out = {}
-    for run in runs:
-        rid = run["run_id"] if isinstance(run, dict) else run.run_id
-        status = index.status(rid, verify=verify) or {}
-        state = status.get("status") if status.get("status") in states else "missing"
-        holder = locks.is_locked(rid) if rid in claimed else None  # one listing, not a lookup per run
-        if state in ("missing", CORRUPT) and holder is not None:  # being computed (again)
-            state = "running"
-        out[rid] = {**status, "state": state, "holder": holder}
-    index.try_flush()
-    return out

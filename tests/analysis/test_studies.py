@@ -21,11 +21,11 @@ from matplotlib.lines import Line2D
 
 from angio_sweep.config.steppers import explicit_dt_limit
 
-from angio_sweep.config.messages import ConfigError
+from angio_sweep.config.errors import ConfigError
 from angio_sweep.model.settings import explicit_h_limit
 from angio_sweep.plotting import studies as charts
 from angio_sweep.cli.main import main as cli_main
-from angio_sweep.cli.study import suggest_main
+from angio_sweep.cli.suggest import suggest_main
 from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.analysis.errors import measure_text, cells_rms, common_grid, field_errors, run_errors, vessel_area_error
 from angio_sweep.sweep.backends import BudgetExceeded, RunClock

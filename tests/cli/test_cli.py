@@ -10,6 +10,7 @@ import pytest
 import xarray as xr
 
 from angio_sweep.cli import main as cli  # the module
+from angio_sweep.cli import registry
 from angio_sweep.sweep import runfile
 from angio_sweep.model.params import PARAMS
 from angio_sweep.config.scenes import SCENES
@@ -91,11 +92,11 @@ def test_params_and_scenes(capsys):
         assert f"{name}" in listing and scene["description"] in listing
 
 
-@pytest.mark.parametrize("argv", [["--help"], *([name, "--help"] for name in cli.SUBCOMMANDS)], ids=str)
+@pytest.mark.parametrize("argv", [["--help"], *([name, "--help"] for name in registry.COMMANDS)], ids=str)
 def test_help_says_what_each_command_does(argv, capsys):
     assert cli.main(argv) == 0
     out = " ".join(capsys.readouterr().out.split())
-    description = cli.SUBCOMMANDS[argv[0]].description if len(argv) == 2 else "Simulate a multicellular model"
+    description = registry.COMMANDS[argv[0]].description if len(argv) == 2 else "Simulate a multicellular model"
     assert description in out
 
 

@@ -9,7 +9,7 @@ import pytest
 from angio_sweep.simulation import simulate
 from angio_sweep.config.schema import GaussianVegf, LinearVegf
 from angio_sweep.config.steppers import PointwiseStepper, SemiImplicitStepper
-from angio_sweep.config.messages import ConfigError
+from angio_sweep.config.errors import ConfigError
 from angio_sweep.api import run_experiment as run_experiment_file
 from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.plan import run_id

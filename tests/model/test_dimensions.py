@@ -39,7 +39,7 @@ def test_ode_model_exact_in_other_dimensions(layout):
 
 
 def test_dimension_mismatch_is_a_clear_error():
-    from angio_sweep.config.messages import ConfigError
+    from angio_sweep.config.errors import ConfigError
 
     with pytest.raises(ConfigError, match=r"cells.position_mean'?: expected 1 entries"):
         resolve_scene("sprouting", grid=ONE_D["grid"])

@@ -2,9 +2,9 @@
 
     angio-sweep suggest SCENE --tol 1e-2 [--measure field_l2] [--time T] [--data FILE ...]
 
-``suggest_main(argv)`` takes the arguments after the subcommand and returns
-the exit status: 0 done, 2 a bad input, 1 nothing meets the tolerance.
-Studies themselves run through ``angio-sweep run`` (``cli.main``).
+``command(args)`` runs parsed arguments (``add_arguments``), ``suggest_main(argv)``
+the arguments after the subcommand; both return the exit status: 0 done, 2 a bad
+input, 1 nothing meets the tolerance. Studies themselves run through ``angio-sweep run``.
 """
 
 from __future__ import annotations
@@ -14,6 +14,12 @@ import json
 import math
 import sys
 from pathlib import Path
+
+from ..analysis.errors import MEASURE_TEXT
+from ..analysis.workprecision import TABLE_NAME, has_time, read_table, suggest
+from ..config.scenes import scene_names
+from ..sweep.experiment import RESULTS_ROOT
+from ..sweep.folder import ANALYSIS_DIR
 
 
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
@@ -26,10 +32,8 @@ DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from wor
 # --- suggest --------------------------------------------------------------------------------
 
 
-def _suggest_parser() -> argparse.ArgumentParser:
-    from ..analysis.errors import MEASURE_TEXT
-
-    p = argparse.ArgumentParser(prog="angio-sweep suggest", description=DESCRIPTION)
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The arguments of ``angio-sweep suggest``."""
     p.add_argument("scene", help="scene name, e.g. tumour")
     p.add_argument("--tol", type=float, required=True, help="largest acceptable error, e.g. 1e-2")
     p.add_argument("--measure", default="field_l2", choices=list(MEASURE_TEXT),
@@ -38,13 +42,9 @@ def _suggest_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every "
                                              "results/*/analysis/workprecision.nc of this scene)")
     p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
-    return p
 
 
 def _tables(scene: str, data) -> list[tuple[Path, object]]:
-    from ..analysis.workprecision import TABLE_NAME, read_table
-    from ..sweep.experiment import RESULTS_ROOT
-    from ..sweep.folder import ANALYSIS_DIR
 
     paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{ANALYSIS_DIR}/{TABLE_NAME}"))
     out = []
@@ -90,7 +90,6 @@ def _answer(members, args) -> tuple[list, list, list[dict]]:
     runs all have a finer table's measurement, or that has no errors at the time
     asked (default: the latest time of the set's tables), is set aside, saying why.
     """
-    from ..analysis.workprecision import has_time, suggest
 
     t = args.time if args.time is not None else max(float(tb["time"].values.max()) for _, tb in members)
     ranked = sorted(members, key=lambda m: -m[1].attrs.get("reference_points", 0))
@@ -129,10 +128,13 @@ def _pick_text(p: dict) -> str:
 
 def suggest_main(argv=None) -> int:
     """``angio-sweep suggest SCENE --tol TOL``: print the cheapest (grid, dt) meeting TOL and its time."""
-    from ..config.scenes import scene_names
-    from ..analysis.errors import MEASURE_TEXT
+    parser = argparse.ArgumentParser(prog="angio-sweep suggest", description=DESCRIPTION)
+    add_arguments(parser)
+    return command(parser.parse_args(argv))
 
-    args = _suggest_parser().parse_args(argv)
+
+def command(args: argparse.Namespace) -> int:
+    """Run parsed ``add_arguments`` arguments."""
     if args.scene not in scene_names():
         print(f"error: unknown scene '{args.scene}'; expected one of: {', '.join(scene_names())}", file=sys.stderr)
         return EXIT_INPUT
@@ -180,6 +182,3 @@ def _print_group(args, what: str, label: str, used, aside, measured) -> bool:
         print(f"  or  {_pick_text(p)}")
     return True
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(suggest_main())

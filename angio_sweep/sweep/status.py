@@ -1,0 +1,95 @@
+"""What a results folder holds: each run's state (completed, failed, running, missing, corrupt) and the
+report of ``angio-sweep status``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .folder import ANALYSIS_DIR, FIGURES_DIR
+from .index import RunIndex
+from .locks import LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, RunLocks
+from .runfile import CORRUPT
+from .runlog import read_log
+
+
+def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False,
+                 reread: bool = False) -> dict[str, dict]:
+    """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
+
+    From the run index where it describes the files there (``index``), else from
+    the files, which are then indexed (best effort). ``verify``: a result not read
+    back whole before is read back now (``runfile.check_run``), so that a damaged
+    or truncated file is "corrupt"; else attributes only, and a file that cannot
+    be opened counts as missing. ``reread``: ignore the index (every file read again, then re-indexed).
+    """
+    folder = Path(folder)
+    locks_dir = folder / LOCKS_DIR
+    locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
+    claimed = {p.name[:-len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
+    index = RunIndex(folder)
+    if reread:
+        index.entries.clear()
+    states = ("completed", "failed", CORRUPT) if verify else ("completed", "failed")
+    out = {}
+    for run in runs:
+        rid = run["run_id"] if isinstance(run, dict) else run.run_id
+        status = index.status(rid, verify=verify) or {}
+        state = status.get("status") if status.get("status") in states else "missing"
+        holder = locks.is_locked(rid) if rid in claimed else None  # one listing, not a lookup per run
+        if state in ("missing", CORRUPT) and holder is not None:  # being computed (again)
+            state = "running"
+        out[rid] = {**status, "state": state, "holder": holder}
+    index.try_flush()
+    return out
+
+
+def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str]:
+    """The report of ``angio-sweep status`` on a results folder: counts, the failed, running and corrupt runs,
+    files of no run, derived files, the last event. ``reread``: ignore the run index (``sweep_states``)."""
+    out = []
+    # every result read back once (damaged files are found), then from the index while unchanged
+    states = sweep_states(folder, manifest["runs"], verify=True, reread=reread)
+    counts: dict[str, int] = {}
+    for state in states.values():
+        counts[state["state"]] = counts.get(state["state"], 0) + 1
+    out.append(f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} runs over "
+          f"{' x '.join(f'{d} {n}' for d, n in zip(manifest['dims'], manifest['shape'])) or 'no axes'}")
+    out.append("  " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing"))
+          + (f", {counts['corrupt']} corrupt ('run' computes them again)" if counts.get("corrupt") else ""))
+    for run in manifest["runs"]:
+        state = states[run["run_id"]]
+        coords = " ".join(f"{k}={v}" for k, v in run["coords"].items()) or "-"
+        if state["state"] == "corrupt":
+            out.append(f"  corrupt  {run['run_id']}  {coords}  {state.get('corrupt_reason', '')}")
+        elif state["state"] == "failed":
+            reason = " ".join(str(state.get("failure_reason", "")).split())
+            out.append(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
+        elif state["state"] == "running":
+            holder = state["holder"] or {}
+            out.append(f"  running  {run['run_id']}  {coords}  (claimed by pid {holder.get('pid')} on "
+                  f"{holder.get('host')} since {holder.get('time')})")
+    known = {f"{r['run_id']}.nc" for r in manifest["runs"]}
+    others = sorted(p.name for p in folder.glob("*.nc") if p.name not in known)
+    if others:
+        out.append(f"  {len(others)} result file{'s' if len(others) != 1 else ''} not in this sweep (an earlier "
+              f"configuration?): {', '.join(others[:5])}{' ...' if len(others) > 5 else ''}")
+    derived = _derived_files(folder)
+    if derived:
+        out.append(f"  derived (not runs): {derived}")
+    events = read_log(folder)
+    if events:
+        last = events[-1]
+        out.append(f"  last event: {last.get('event')} at {last.get('time')} ({len(events)} events in the run log)")
+    return out
+
+
+def _derived_files(folder: Path) -> str:
+    """What a folder holds beside its runs: the tables in analysis/, the count of figures/."""
+    parts = []
+    tables = sorted(p.name for p in (folder / ANALYSIS_DIR).glob("*") if not p.name.startswith("."))
+    if tables:
+        parts.append(f"{ANALYSIS_DIR}/ ({', '.join(tables)})")
+    figures = [p for p in (folder / FIGURES_DIR).glob("*") if p.is_file()]
+    if figures:
+        parts.append(f"{FIGURES_DIR}/ ({len(figures)} file{'s' if len(figures) != 1 else ''})")
+    return "; ".join(parts)
