@@ -1,6 +1,6 @@
 """angio-sweep: simulate and sweep a multicellular model of angiogenesis on py-pde."""
 
-__version__ = "0.5.0"
+from ._version import __version__
 
 _API = ("load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep")
 __all__ = ["__version__", *_API]

@@ -1,4 +1,6 @@
-"""The Python API: run a named scene with overrides, run an experiment file (a sweep), open its results."""
+"""The Python API: run a named scene with overrides, run an experiment file (a sweep), open its results.
+
+Layer 5 of 8: above ``sweep``, below ``analysis`` (which may use it to run scenes)."""
 
 from __future__ import annotations
 

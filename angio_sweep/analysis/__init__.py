@@ -1,7 +1,10 @@
-"""Finished runs and sweeps in, labelled datasets out: metrics, the paper's claims, study tables.
+"""Layer 6 of 8 (above ``api``): finished runs and sweeps in, labelled datasets out.
 
 - ``metrics``: vessel area, length, branches, fronts, spread... over any sweep dimensions;
 - ``claims``: the paper's qualitative claims, measured;
 - ``errors``: error measures of a run against a reference run;
-- ``workprecision``, ``stability``: the tables of work-precision and stability studies, and ``suggest``.
+- ``workprecision``, ``stability``, ``study_tables``: the tables of work-precision and stability
+  studies, and ``suggest``; ``sensitivity``, ``scalars``, ``ensemble``: designs and replicates.
+
+Imports the layers below it (``sweep``, ``api``, ...), never ``plotting``, ``bench`` or ``cli``.
 """

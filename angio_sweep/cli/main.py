@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 
-from .. import __version__
+from .._version import __version__
 from ..config.errors import ConfigError
 from .common import EXIT_INVALID, InputError
 from .registry import COMMANDS

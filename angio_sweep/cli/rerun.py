@@ -10,7 +10,7 @@ from ..config.schema import RunConfig
 from .common import EXIT_OK, EXIT_RUN_FAILED, InputError
 import numpy as np
 from pydantic import ValidationError
-from .. import __version__ as version
+from .._version import __version__ as version
 from ..sweep.backends import compute_run
 from ..sweep.progress import run_display
 from ..sweep.provenance import git_info

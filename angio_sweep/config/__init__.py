@@ -1,7 +1,13 @@
-"""What a run is: the schema of a run's configuration, the experiment files that produce them, the scenes.
+"""Layer 2 of 8: what a run is: the schemas of a run and of an experiment file, and the messages
+that translate validation errors into file / key / expected.
 
-- ``schema``: :class:`RunConfig` and its sections (pydantic models, strict);
-- ``messages``: validation errors translated into file / key / expected messages;
-- ``scenes``: the paper's scenes as configuration defaults, VEGF profiles, seeded draws;
-- ``experiment``: TOML experiment files, validated into a planned sweep.
+- ``schema``: :class:`RunConfig` and its sections (strict pydantic models; ``base``, ``steppers``);
+- ``study``: the schema of a ``[study]`` section;
+- ``scenes``: the paper's scenes as configuration defaults;
+- ``experiment_file``: reading an experiment file and checking its sections (``sweep.experiment``
+  turns it into a planned sweep);
+- ``errors``, ``messages``: ``ConfigError`` and the wording of every problem.
+
+Imports only ``model`` (the parameter table, the steppers' defaults), never the compiled kernels,
+py-pde or the I/O stack, so that validating a file is quick.
 """

@@ -1,1 +1,8 @@
-"""Numerics of the model: compiled kernels, the py-pde PDE class, solvers and coupling."""
+"""Layer 1 of 8, the bottom: the model's numerics: parameters, cells and their compiled kernels, the
+fibronectin PDE class, the solvers and the tracker that couples them.
+
+Imports nothing of the package above it (``config``, ``simulation``, ...): no files, no
+configuration objects; every input is a number or an array. Layers, bottom to top:
+model -> config -> simulation -> sweep -> api -> analysis -> plotting | bench -> cli
+(``pyproject.toml``'s import-linter contract checks it).
+"""

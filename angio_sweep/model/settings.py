@@ -8,9 +8,22 @@ py-pde nor numba.
 
 from __future__ import annotations
 
+from typing import Literal, TypedDict
+
 import numpy as np
 
-SEMI_IMPLICIT_DEFAULTS = {
+
+class SemiImplicitDefaults(TypedDict):
+    cg_rtol: float
+    cg_maxiter: int
+    explicit_safety: float
+    preconditioner: Literal["auto", "jacobi", "multigrid"]
+    cg_initial_guess: Literal["zero", "previous", "extrapolated", "three-step"]
+    mg_rebuild_every: int
+    mg_degree: int
+
+
+SEMI_IMPLICIT_DEFAULTS: SemiImplicitDefaults = {
     "cg_rtol": 1e-6,
     "cg_maxiter": 2000,
     "explicit_safety": 0.5,

@@ -5,7 +5,9 @@ or a combined sweep from :func:`load_collection`) and returns a
 ``matplotlib.figure.Figure`` on its own Agg canvas: nothing touches pyplot's
 global state, so figures can be drawn in threads, tests and notebooks alike.
 ``plot_folder`` draws everything a results folder supports (``angio-sweep plot``,
-``cli.plot``).
+``cli.plot``); ``studies`` draws a study's charts from its table.
+
+Layer 7 of 8, beside ``bench``: imports ``analysis`` and the layers below it, never ``bench`` or ``cli``.
 """
 
 from .animation import animate_run

@@ -34,6 +34,7 @@ import sys
 import numpy as np
 import xarray as xr
 
+from .._version import __version__
 from ..config.schema import CONFIG_SECTIONS, RunConfig
 from ..model.params import PARAMS
 from .inputs import vegf_field
@@ -77,7 +78,6 @@ def provenance() -> dict[str, str]:
     import numba
     import pde
 
-    from .. import __version__
 
     return {
         "angio_sweep_version": __version__,

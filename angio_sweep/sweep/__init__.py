@@ -1,8 +1,11 @@
-"""Many runs: planning them, running them resumably, storing and reading them back.
+"""Layer 4 of 8: many runs: planning them, running them resumably, storing and reading them back.
 
-- ``plan``: the ``[sweep]`` section, designs expanded into resolved runs with stable ids;
-- ``study``: the ``[study]`` section, a design over methods, dt and grid (a study is a sweep);
-- ``storage``: one netCDF file per run, written atomically; the folder manifest; the folder as one dataset;
-- ``runner``: the sweep loop, over ``locks``, ``runlog``, ``backends``, ``progress`` and ``estimate``;
+- ``experiment``: an experiment file turned into a planned sweep (``plan``, ``designs``, ``study``, ``explore``);
+- ``runner``: the sweep loop (``options``, ``triage``), over ``locks``, ``runlog``, ``backends``,
+  ``progress`` and ``estimate``;
+- ``atomic``, ``runfile``, ``index``, ``folder``: atomic writes, one netCDF file per run, the run
+  index, the folder's manifest and the folder as one dataset; ``status``: what a folder holds;
 - ``provenance``: what every result file records about how it was made.
+
+Imports ``model``, ``config`` and ``simulation``.
 """

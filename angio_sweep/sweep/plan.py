@@ -39,7 +39,7 @@ Runs that differ only in deterministic settings share the initial cells and
 the noise, because both random streams derive from the seed alone
 (``scenes.rng_streams``): pairs like M = 0 / M = 1 are paired comparisons.
 
-Why one module of ~460 lines: parsing a ``[sweep]`` section and expanding it are one contract (every message names a key the parser read); what is long is the per-key error messages.
+Over 400 lines: parsing a ``[sweep]`` section and expanding it are one contract (every message names a key the parser read); what is long is the per-key error messages.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ from ..config.schema import SEED_LIMIT, RunConfig
 from ..config.errors import ConfigError, did_you_mean
 from ..config.messages import format_validation_error, model_members
 from ..config.scenes import merge_overrides, nested
-from .. import __version__
+from .._version import __version__
 
 SWEEP_KEYS = ("axes", "replicates", "seeds")
 AXIS_KEYS = ("name", "key", "keys", "values", "labels")

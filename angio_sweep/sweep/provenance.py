@@ -12,7 +12,7 @@ import hashlib
 import subprocess
 from pathlib import Path
 
-from .. import __version__
+from .._version import __version__
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 # Every result carries the experiment file's text; past this many bytes (of UTF-8) only the start is copied,

@@ -59,7 +59,7 @@ Everything is checked before anything runs: every run of the study is built
 and validated as a RunConfig, and every problem is reported as one
 ConfigError naming the file and the key (``study.method[2].dt[0]``).
 
-Why one module of ~470 lines: each role of a study's runs (reference, its checks, grid references, methods) is planned by a function here against the same builder and the same messages; the schema is ``config.study``.
+Over 400 lines: each role of a study's runs (reference, its checks, grid references, methods) is planned by a function here against the same builder and the same messages; the schema is ``config.study``.
 """
 
 from __future__ import annotations

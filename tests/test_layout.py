@@ -1,0 +1,48 @@
+"""The package's layout: modules of at most 400 lines, or a reason at the top of the module that says why."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "angio_sweep"
+MAX_LINES = 400
+REASON = "Over 400 lines:"
+# long for a reason given here rather than in their docstrings, which change with their kernels
+LONG_BY_DESIGN = {
+    "model/field_kernels.py": "the field step's compiled kernels (support stencil, rates, CG, explicit region) "
+                              "share one array layout and are compiled together",
+    "model/multigrid.py": "the multigrid preconditioner is one compiled object: its level hierarchy, Chebyshev "
+                          "smoother and V-cycle share their arrays",
+}
+
+
+def _modules() -> dict[str, Path]:
+    return {path.relative_to(PACKAGE).as_posix(): path for path in sorted(PACKAGE.rglob("*.py"))}
+
+
+def _lines(path: Path) -> int:
+    return len(path.read_text(encoding="utf-8").splitlines())
+
+
+def test_every_module_over_400_lines_says_why_at_its_top():
+    unexplained = []
+    for name, path in _modules().items():
+        if _lines(path) <= MAX_LINES or name in LONG_BY_DESIGN:
+            continue
+        doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+        if not any(line.startswith(REASON) for line in doc.splitlines()):
+            unexplained.append(f"{name} ({_lines(path)} lines)")
+    assert not unexplained, (f"modules over {MAX_LINES} lines without a line '{REASON} ...' in their docstring "
+                             f"(split them by concept, or say why not): {', '.join(unexplained)}")
+
+
+def test_a_stated_reason_belongs_to_a_module_that_needs_one():
+    """A reason outlives the length it explained: a module back under the limit drops it (and its list entry)."""
+    modules = _modules()
+    stale = [name for name in LONG_BY_DESIGN if name not in modules or _lines(modules[name]) <= MAX_LINES]
+    for name, path in modules.items():
+        doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+        if _lines(path) <= MAX_LINES and any(line.startswith(REASON) for line in doc.splitlines()):
+            stale.append(name)
+    assert not stale, f"a reason for a length these modules no longer have: {', '.join(stale)}"
