@@ -1,7 +1,15 @@
 """angio-sweep: simulate and sweep a multicellular model of angiogenesis on py-pde."""
 
-__version__ = "0.6.0"
+from ._version import __version__
 
-from .api import RunConfig, load_experiment, open_sweep, run_experiment, run_scene, run_sweep  # noqa: E402
+_API = ("RunConfig", "load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep")
+__all__ = ["__version__", *_API]
 
-__all__ = ["__version__", "RunConfig", "load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep"]
+
+def __getattr__(name: str):
+    """The Python API (``api``), imported on first use: ``import angio_sweep`` alone stays cheap (start-up time)."""
+    if name in _API:
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'angio_sweep' has no attribute {name!r}")

@@ -3,6 +3,8 @@
 Everything here is importable from the package itself::
 
     from angio_sweep import run_scene, load_experiment, run_sweep, run_experiment, open_sweep
+
+Layer 5 of 8: above ``sweep``, below ``analysis`` (which may use it to run scenes).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from .config.scenes import merge_overrides, scene_defaults
 if TYPE_CHECKING:
     import xarray as xr
 
-    from .config.experiment import Experiment
+    from .sweep.experiment import Experiment
     from .sweep.runner import SweepResult
 
 __all__ = ["RunConfig", "load_experiment", "open_sweep", "resolve_scene", "run_experiment", "run_scene", "run_sweep"]
@@ -94,7 +96,7 @@ def run_scene(scene: str, progress: bool | TextIO | Callable[[int, int], Any] = 
     'completed'
     >>> ds.f.isel(time=-1).plot()  # doctest: +SKIP
     """
-    from .model.simulate import run
+    from .simulation.simulate import run
 
     config = resolve_scene(scene, **overrides)
     if progress is False or progress is None:
@@ -135,7 +137,7 @@ def load_experiment(path: str | Path) -> Experiment:
     >>> len(experiment.runs)
     24
     """
-    from .config.experiment import load_experiment as _load
+    from .sweep.experiment import load_experiment as _load
 
     return _load(path)
 
@@ -248,7 +250,7 @@ def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Data
     >>> sweep = open_sweep("results/first-sweep")  # doctest: +SKIP
     >>> sweep.f.sel(vegf="tumour", seed=0).isel(time=-1).plot(col="mu", row="M")  # doctest: +SKIP
     """
-    from .sweep.storage import MANIFEST, build_manifest, open_sweep_folder, read_manifest
+    from .sweep.folder import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 
     target = Path(target)
     if target.is_file() and target.suffix == ".toml":

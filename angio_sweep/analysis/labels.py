@@ -1,4 +1,4 @@
-"""Long names and units of the analysis tables' columns, in the run files' scheme (``model.dataset``).
+"""Long names and units of the analysis tables' columns, in the run files' scheme (``simulation.dataset``).
 
 Every variable and coordinate of a table gets a ``long_name``; a quantity in a
 model unit carries it in the long_name (``dt [time unit]``) and ``model_units``,
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import xarray as xr
 
-from ..model.dataset import with_unit
+from ..simulation.dataset import with_unit
 
 TIME, LENGTH = "time unit", "length unit"
 

@@ -19,7 +19,7 @@ import numpy as np
 from ..api import resolve_scene
 from ..model.cell_kernels import _cell_step_body, cell_step
 from ..model.cells import as3d
-from ..model.simulate import build_cells
+from ..simulation.simulate import build_cells
 from ..model.cells import GridGeometry
 
 

@@ -13,7 +13,7 @@ import json
 import time
 
 from ..api import resolve_scene
-from ..model.simulate import run
+from ..simulation.simulate import run
 
 GRIDS = (256, 384, 512)
 

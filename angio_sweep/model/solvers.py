@@ -15,13 +15,14 @@ from __future__ import annotations
 import numpy as np
 from pde.solvers.base import SolverBase
 
-from ..config.schema import SemiImplicitStepper
 from .cells import CellSystem, GridGeometry, as3d
 from .cells import STAMP_LAYER2
 from .cg import GUESS_DEPTH, GuessHistory
 from .field_kernels import FieldStep, pointwise_exact_step, semi_implicit_step
-from .stencil import spectral_radius, stencil_width, support_stencil
+from .stencil import stencil_width, support_stencil
 from .multigrid import MultigridPreconditioner
+# the solver's defaults are the configuration's (one place: settings, declared by config.steppers)
+from .settings import SEMI_IMPLICIT_DEFAULTS as _DEFAULTS, explicit_h_limit
 
 PRECONDITIONERS = ("auto", "jacobi", "multigrid")
 # "auto": multigrid from this many implicit points. Measured (tumour, CPU per solve): at 512^2 (2,500
@@ -108,24 +109,6 @@ class _SupportSolverBase(SolverBase):
             return t
 
         return stepper
-
-
-def explicit_h_limit(dx, dt: float, D: float, M: float, mu: float, w2_max: float = 2.0, order: int = 2) -> float:
-    """Largest H for which explicit Euler of the field equation is stable at ``dt``.
-
-    Frozen-coefficient bound: dt H (M D rho^2 + M w2_max rho + mu) <= 2 with
-    rho the spectral radius of the Neumann Laplacian of ``order`` (4 sum_a 1/dx_a^2
-    for order 2, 16/3 sum_a 1/dx_a^2 for order 4: ``stencil.spectral_radius``) and
-    w2_max a bound of |w''(f)| (2 on [0, 1]). For D = M = 1, mu = 0, order 2 this is
-    the bound dt < dx^4 / (8 d^2 D M H) of docs/model.md (section 6.4), with the w'' term.
-    """
-    rho = spectral_radius(1.0 / np.asarray(dx, float) ** 2, order)
-    denom = dt * (M * D * rho**2 + M * w2_max * rho + mu)
-    return np.inf if denom == 0 else 2.0 / denom
-
-
-# the solver's defaults are the configuration's (one place: config.schema.SemiImplicitStepper)
-_DEFAULTS = SemiImplicitStepper().model_dump()
 
 
 class SemiImplicitSolver(_SupportSolverBase):

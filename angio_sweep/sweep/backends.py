@@ -174,7 +174,7 @@ def compute_run(config, attrs: dict, progress: Callable[..., None] | None = None
     recorded as failed. ``progress(step, n_steps, seconds, compiling)``: see ``RunClock``. ``trackers``:
     py-pde trackers after the cell tracker (``model.pypde_trackers``), named in the result's ``pypde_trackers``.
     """
-    from ..model.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
+    from ..simulation.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 
     cpu0 = time.thread_time()
     with RunClock(config.time.steps, budget, progress) as clock:

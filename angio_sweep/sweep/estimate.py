@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .progress import format_duration
-from .storage import RUN_SUFFIX, read_status
+from .runfile import RUN_SUFFIX, read_status
 
 PROBE_STEPS = 100
 
@@ -103,7 +103,7 @@ def support_bound(config) -> float:
     The cost of a step follows the support of H; cells start clustered (their discs
     overlap) and spread, so the support grows toward this bound.
     """
-    from ..config.schema import h_tol_of
+    from ..config.steppers import h_tol_of
     from ..model.cells import h_cutoff_radius
 
     radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol_of(config.stepper))
@@ -208,7 +208,7 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     rest in steps of 10-16 ms, so a median (or clipping) would understate runs 4x.
     """
     from ..model.compile_watch import CompileWatch
-    from ..model.simulate import run
+    from ..simulation.simulate import run
 
     dt = config.time.dt
     total = min(config.time.steps, warmup + max(steps, max_steps))

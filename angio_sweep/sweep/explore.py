@@ -31,13 +31,17 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
-from ..config.messages import ConfigError, format_validation_error
+if TYPE_CHECKING:
+    import xarray as xr
+
+from ..config.errors import ConfigError
+from ..config.messages import format_validation_error
 from ..config.schema import RunConfig
-from ..config.messages import did_you_mean
+from ..config.errors import did_you_mean
 from ..config.scenes import merge_overrides, nested
 from .plan import key_problem, points_sweep
 
@@ -278,7 +282,9 @@ class Explorer:
         return self._table(states)
 
     def _table(self, states) -> xr.Dataset:
-        from .storage import coordinate_attrs
+        import xarray as xr  # here, not at the top: loading an experiment file (validate) imports this module
+
+        from .folder import coordinate_attrs
 
         s = self.search
         found = [st.done == "converged" for st in states]
@@ -288,7 +294,7 @@ class Explorer:
         metric = f"{s.metric} at t = {s.time:g}"
 
         def of_key(text: str) -> dict:
-            from ..model.dataset import with_unit
+            from ..simulation.dataset import with_unit
 
             return {"long_name": with_unit(text, unit), **({"model_units": unit} if unit else {})}
 
@@ -324,7 +330,8 @@ class Explorer:
 
 def explore(experiment, options, run_sweep, values_of) -> tuple[xr.Dataset, Path]:
     """Run the experiment's searches; (table, path of analysis/explore.nc)."""
-    from .storage import analysis_path, write_run
+    from .folder import analysis_path  # start-up: these import xarray, which loading a file does not need
+    from .runfile import write_run
 
     table = Explorer(experiment, experiment.explore, options, run_sweep, values_of).run()
     folder = experiment.output_dir(options.out_dir)

@@ -59,7 +59,7 @@ Everything is checked before anything runs: every run of the study is built
 and validated as a RunConfig, and every problem is reported as one
 ConfigError naming the file and the key (``study.method[2].dt[0]``).
 
-Why one module of ~470 lines: each role of a study's runs (reference, its checks, grid references, methods) is planned by a function here against the same builder and the same messages; the schema is ``config.study``.
+Over 400 lines: each role of a study's runs (reference, its checks, grid references, methods) is planned by a function here against the same builder and the same messages; the schema is ``config.study``.
 """
 
 from __future__ import annotations
@@ -71,9 +71,11 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from ..config.schema import LIMITED_SOLVERS, RunConfig, field_dt_limit
+from ..config.steppers import LIMITED_SOLVERS, field_dt_limit
+from ..config.schema import RunConfig
 from ..config.study import MethodSpec, StudyDocument, StudySection
-from ..config.messages import ConfigError, format_validation_error, validate_run_config
+from ..config.errors import ConfigError
+from ..config.messages import format_validation_error, validate_run_config
 from ..config.scenes import merge_overrides
 from ..model.params import PARAMS
 from .plan import Sweep, points_sweep, run_id

@@ -14,9 +14,10 @@ import pytest
 
 from angio_sweep.analysis.scalars import CELL_METRICS, RUN_SCALARS, SCALAR_METRICS, saved_times
 from angio_sweep.cli import main as cli
-from angio_sweep.config.experiment import MAX_NAME, load_experiment
+from angio_sweep.config.experiment_file import MAX_NAME
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.config.messages import ConfigError
-from angio_sweep.sweep.storage import read_run, write_run
+from angio_sweep.sweep.runfile import read_run, write_run
 
 TINY = """
 [experiment]
@@ -251,7 +252,7 @@ def test_rerun_onto_a_read_only_mount_is_a_clean_error(result, tmp_path, capsys,
     def read_only(ds, path):
         raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
 
-    monkeypatch.setattr("angio_sweep.sweep.storage.write_run", read_only)
+    monkeypatch.setattr("angio_sweep.cli.rerun.write_run", read_only)
     assert cli.main(["rerun", str(result), "--out", str(tmp_path / "ro"), "--quiet"]) == 2
     assert f"error: {tmp_path / 'ro'}: cannot write the new result (Read-only file system)" in \
         capsys.readouterr().err

@@ -65,7 +65,7 @@ def test_the_upper_figure_follows_the_support_up_to_its_bound():
 def test_support_bound_is_the_cells_discs_apart_capped_by_the_grid():
     import math
 
-    from angio_sweep.config.schema import DEFAULT_H_TOL
+    from angio_sweep.config.steppers import DEFAULT_H_TOL
 
     config = _config((16, 16), 0.1, 1.0)  # the tumour domain: 50 x 50, 20 cells
     radius = config.params.a5 * math.log(20 / DEFAULT_H_TOL)  # h_cutoff_radius with the default h_tol
@@ -157,7 +157,7 @@ def test_estimates_are_per_run_and_the_probes_leave_compilation_out(monkeypatch)
 
 def test_the_sweep_eta_weighs_each_run_by_its_estimate(tmp_path, monkeypatch):
     """Mode auto: the estimate of each run (not steps x grid points) is the ETA's weight of it."""
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep import estimate as est
     from angio_sweep.sweep.progress import Progress
     from angio_sweep.sweep.runner import SweepOptions, run_sweep

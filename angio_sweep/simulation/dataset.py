@@ -38,9 +38,10 @@ import sys
 import numpy as np
 import xarray as xr
 
+from .._version import __version__
 from ..config.schema import CONFIG_SECTIONS, RunConfig
-from .params import PARAMS
-from ..config.scenes import vegf_field
+from ..model.params import PARAMS
+from .inputs import vegf_field
 
 AXES = ("x", "y", "z")
 CF_AXIS = {"x": "X", "y": "Y", "z": "Z"}
@@ -85,7 +86,6 @@ def provenance() -> dict[str, str]:
     import numba
     import pde
 
-    from .. import __version__
 
     return {
         "angio_sweep_version": __version__,
