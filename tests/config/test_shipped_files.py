@@ -26,5 +26,5 @@ def test_shipped_file_validates_and_plans(path, tmp_path, capsys):
     out = capsys.readouterr().out
     experiment = load_experiment(path)
     n = len(experiment.sweep.unique_runs)
-    assert f": {n} runs -> " in out and f"0 completed, 0 failed, 0 running, {n} missing" in out
+    assert f": {n} run{'s' * (n != 1)} -> " in out and f"0 completed, 0 failed, 0 running, {n} missing" in out
     assert not (tmp_path / "out").exists()  # planning writes nothing
