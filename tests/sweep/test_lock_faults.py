@@ -214,3 +214,25 @@ def test_a_worker_error_is_still_an_error_of_its_run():
     backend._done.put(future)
     [(handle, ds, error)] = backend.wait({future: None}, timeout=0.01)
     assert handle is future and ds is None and "worker died" in str(error)
+
+
+def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_path):
+    import io
+
+    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.runner import run_sweep
+
+    path = tmp_path / "one.toml"
+    path.write_text('[experiment]\nname = "one"\nscene = "tumour"\n[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n'
+                    "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n")
+    experiment = load_experiment(path)
+    rid = experiment.sweep.unique_runs[0].run_id
+    other = RunLocks(tmp_path / "out", runner="elsewhere:1:other")
+    assert other.try_lock(rid) == (True, None)  # alive (this process's pid), never refreshed: stale after 2 s
+    stream = io.StringIO()
+    result = run_sweep(experiment, SweepOptions(out_dir=tmp_path / "out", mode="serial", stale_after=2.0,
+                                                stream=stream, live=False))
+    text = stream.getvalue()
+    assert f"waiting for 1 run that other runners hold: {rid}: held by elsewhere:1:other (last heartbeat " in text
+    assert "taken over after 2 s without one)" in text
+    assert [o.status for o in result.outcomes] == ["completed"]
