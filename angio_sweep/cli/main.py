@@ -481,8 +481,10 @@ def _cmd_status(args: argparse.Namespace) -> int:
             print(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
         elif state["state"] == "running":
             holder = state["holder"] or {}
-            print(f"  running  {run['run_id']}  {coords}  (claimed by pid {holder.get('pid')} on "
-                  f"{holder.get('host')} since {holder.get('time')})")
+            claim = (f"claimed by pid {holder.get('pid')} on {holder.get('host')} since {holder.get('time')}"
+                     if "pid" in holder or "host" in holder else
+                     "an unreadable lock file: being written, or garbage taken over once unchanged for a minute")
+            print(f"  running  {run['run_id']}  {coords}  ({claim})")
     known = {f"{r['run_id']}.nc" for r in manifest["runs"]}
     others = sorted(p.name for p in folder.glob("*.nc") if p.name not in known)
     if others:

@@ -236,3 +236,20 @@ def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_
     assert f"waiting for 1 run that other runners hold: {rid}: held by elsewhere:1:other (last heartbeat " in text
     assert "taken over after 2 s without one)" in text
     assert [o.status for o in result.outcomes] == ["completed"]
+
+
+def test_status_names_an_unreadable_lock_as_such(tmp_path, capsys):
+    from angio_sweep.cli import main as cli
+    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.storage import MANIFEST, build_manifest, write_json_atomic
+
+    path = tmp_path / "one.toml"
+    path.write_text('[experiment]\nname = "one"\nscene = "tumour"\n[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n')
+    experiment = load_experiment(path)
+    out = tmp_path / "out"
+    locks = RunLocks(out)
+    write_json_atomic(out / MANIFEST, build_manifest(experiment))
+    forge(locks, experiment.sweep.unique_runs[0].run_id, b"null")
+    assert cli.main(["status", str(out)]) == 0
+    assert "(an unreadable lock file: being written, or garbage taken over once unchanged for a minute)" in \
+        capsys.readouterr().out
