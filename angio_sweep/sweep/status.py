@@ -67,8 +67,10 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
             out.append(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
         elif state["state"] == "running":
             holder = state["holder"] or {}
-            out.append(f"  running  {run['run_id']}  {coords}  (claimed by pid {holder.get('pid')} on "
-                  f"{holder.get('host')} since {holder.get('time')})")
+            claim = (f"claimed by pid {holder.get('pid')} on {holder.get('host')} since {holder.get('time')}"
+                     if "pid" in holder or "host" in holder else
+                     "an unreadable lock file: being written, or garbage taken over once unchanged for a minute")
+            out.append(f"  running  {run['run_id']}  {coords}  ({claim})")
     known = {f"{r['run_id']}.nc" for r in manifest["runs"]}
     others = sorted(p.name for p in folder.glob("*.nc") if p.name not in known)
     if others:
