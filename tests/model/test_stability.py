@@ -84,9 +84,9 @@ def test_the_tumour_scene_stays_far_below_the_bound():
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", ["collision", "chemotaxis", "sprouting", "tumour"])
 def test_fourth_order_is_stable_at_the_papers_dt_on_every_scene(scene):
-    """space_order = 4, dt = 0.002, 256 x 256 (the default grid), noise on: every paper scene completes with
-    f within a few 1e-3 of [0, 1] (the semi-implicit step does not keep f in [0, 1] exactly: the fourth-order
-    term overshoots at sharp trails; measured here: at most ...), and for M = 0 exactly in [0, 1]."""
+    """space_order = 4, dt = 0.002, 256 x 256 (the default grid), noise on, to t = 6: every paper scene completes,
+    with f within 5e-3 of [0, 1] for M = 1 (the semi-implicit step keeps no maximum principle: the fourth-order
+    term may overshoot beside a sharp trail) and exactly in [0, 1] for M = 0 (the pointwise update)."""
     for m in ([0.0, 1.0] if scene == "sprouting" else [1.0]):
         ds = run(resolve_scene(scene, grid={"shape": [256, 256]}, time={"t_end": 6.0},
                                params={"M": m}, stepper={"name": "auto", "space_order": 4},
