@@ -6,10 +6,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .config.schema import RunConfig
-
 from .config.messages import validate_run_config
 from .config.scenes import merge_overrides, scene_defaults
+from .config.schema import RunConfig
 
 
 def resolve_scene(scene: str, **overrides) -> RunConfig:

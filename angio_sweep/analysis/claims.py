@@ -24,12 +24,11 @@ import json
 import sys
 from dataclasses import asdict, dataclass
 
-import numpy as np
 import xarray as xr
 
-from . import metrics
 from ..api import resolve_scene
 from ..simulation.simulate import run
+from . import metrics
 
 TUMOUR = (50.0, 0.0)
 SPREAD_END = 2.0   # the paper's first phase (repulsive spreading) is over by t = 2 (section 4.1, Figs 1, 3)

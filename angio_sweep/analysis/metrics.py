@@ -41,8 +41,8 @@ from scipy import ndimage
 from skimage.measure import label
 from skimage.morphology import skeletonize
 
-from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
 from ..sweep.folder import analysis_path
+from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")

@@ -12,10 +12,9 @@ from pathlib import Path
 
 import xarray as xr
 
-from ..sweep.folder import analysis_path
-from ..sweep.runfile import run_path
 from ..sweep.experiment import experiment_from_document
-from ..sweep.folder import read_manifest
+from ..sweep.folder import analysis_path, read_manifest
+from ..sweep.runfile import run_path
 from ..sweep.study import Study
 from . import stability, workprecision
 

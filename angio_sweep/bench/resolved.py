@@ -37,8 +37,8 @@ import numpy as np
 from ..model import cells as cells_mod
 from ..model.cells import GridGeometry
 from ..model.pde import FibronectinPDE
-from ..simulation.simulate import build_cells, run
 from ..model.solvers import SemiImplicitSolver
+from ..simulation.simulate import build_cells, run
 from .studies import _fine_config
 
 PAPER_STEPS = 15_000

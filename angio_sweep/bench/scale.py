@@ -80,8 +80,8 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
     runs' compute_run: simulating and building each dataset, the ``cpu_time`` attribute) of a serial sweep
     into ``folder``. CPU figures are what a loaded machine does not inflate: wall time waits for a core
     whenever other processes hold both."""
-    from ..sweep.runner import SweepOptions, run_sweep
     from ..sweep.runfile import inspect_run
+    from ..sweep.runner import SweepOptions, run_sweep
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))

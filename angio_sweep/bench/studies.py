@@ -231,10 +231,9 @@ def _run_saved(config, out_dir: Path, log):
 def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: Path = FINE_DIR,
              log=print, threshold: float = 0.9) -> dict:
     """The full scene on n x n with this project's default stepper: time, and what made it feasible."""
-    from ..model.cells import h_cutoff_radius
     from ..analysis.errors import run_errors
-
     from ..config.steppers import DEFAULT_H_TOL
+    from ..model.cells import h_cutoff_radius
 
     t0 = time.perf_counter()
     ds = _run_saved(_fine_config(n, t_end), out_dir, log)
@@ -294,7 +293,7 @@ def _cpu_versus_wall(r: dict) -> str:
     threads = r.get("cg_threads", 1)
     if r["compute"] > r["wall_time"]:
         return f"CPU above wall: CG ran on {threads} threads"
-    return (f"wall above CPU: the process waited for a core, i.e. the machine was busy" if threads == 1 else
+    return ("wall above CPU: the process waited for a core, i.e. the machine was busy" if threads == 1 else
             f"CG on {threads} threads, but wall above CPU: the machine was busy")
 
 

@@ -6,16 +6,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..config.schema import RunConfig
-from .common import EXIT_OK, EXIT_RUN_FAILED, InputError
 import numpy as np
 from pydantic import ValidationError
+
 from .._version import __version__ as version
+from ..config.schema import RunConfig
 from ..sweep.backends import compute_run
 from ..sweep.progress import run_display
 from ..sweep.provenance import git_info
 from ..sweep.runfile import read_run, write_run
-
+from .common import EXIT_OK, EXIT_RUN_FAILED, InputError
 
 TIMING_VARIABLES = ("elapsed", "elapsed_cpu")  # clock readings: differ between any two runs
 

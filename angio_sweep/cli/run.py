@@ -5,18 +5,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..analysis import study_tables
+from ..analysis.scalars import run_values
+from ..analysis.workprecision import TOTAL_NAME
+from ..plotting.studies import study_charts
+from ..sweep.atomic import ResultsWriteError
 from ..sweep.backends import BackendError
 from ..sweep.experiment import load_experiment
-from ..sweep.runner import SweepOptions, run_sweep
-from .common import EXIT_OK, EXIT_RUN_FAILED, InputError, not_a_result_file, run_arguments
-from . import plan as plan_command
-from ..sweep.atomic import ResultsWriteError
-from ..analysis.scalars import run_values
 from ..sweep.explore import explore
-from ..analysis import study_tables
-from ..plotting.studies import study_charts
-from ..analysis.workprecision import TOTAL_NAME
-
+from ..sweep.runner import SweepOptions, run_sweep
+from . import plan as plan_command
+from .common import EXIT_OK, EXIT_RUN_FAILED, InputError, not_a_result_file, run_arguments
 
 add_arguments = run_arguments
 

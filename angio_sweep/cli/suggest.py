@@ -21,7 +21,6 @@ from ..config.scenes import scene_names
 from ..sweep.experiment import RESULTS_ROOT
 from ..sweep.folder import ANALYSIS_DIR
 
-
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
 DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from work-precision results: the total "
                "error against each study's reference, plus that reference's own error where the study measured it "

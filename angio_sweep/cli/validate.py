@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 
-from ..sweep.experiment import load_experiment
+from ..config.resources import memory_lines
 from ..config.schema import CONFIG_SECTIONS, RunConfig
 from ..model.params import PARAMS
+from ..sweep.experiment import load_experiment
 from .common import EXIT_OK, experiment_file_arguments, not_a_result_file
-from ..config.resources import memory_lines
 
 
 def _section_text(data: dict) -> str:

@@ -14,9 +14,8 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from .errors import ConfigError, did_you_mean
-from .steppers import STEPPER_NAMES
 from .schema import VEGF_KINDS, RunConfig
-
+from .steppers import STEPPER_NAMES
 
 _UNION_TAGS = {"kind": ("vegf", VEGF_KINDS), "name": ("stepper", STEPPER_NAMES)}
 _TYPE_WORDS = {"dict_type": "a table", "model_type": "a table", "model_attributes_type": "a table",
@@ -149,7 +148,7 @@ def _one_problem(e: dict, model: type[BaseModel]) -> list[str]:
             out.append(f"'{_join(path, rel)}': {text}")
         return out
     expectation = _expectation(e)
-    got = "" if ", got " in expectation or isinstance(e.get("input"), dict) and e["type"] != "model_type" \
+    got = "" if ", got " in expectation or (isinstance(e.get("input"), dict) and e["type"] != "model_type") \
         else _got(e.get("input"))
     return [f"'{path}': {expectation}{got}" if path else f"{expectation}{got}"]
 

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, create_model, field_validator, model_validator
 
 from ..model.params import PARAMS
 from .base import StrictModel, located
 from .steppers import EXPLICIT_SOLVERS, PointwiseStepper, PyPdeStepper, StepperConfig, explicit_dt_limit
-
 
 # Seeds: numpy's SeedSequence takes any integer >= 0, but every result records its seed as a netCDF
 # attribute, which is a signed 64-bit integer at most.
@@ -71,7 +70,7 @@ class GaussianVegf(StrictModel):
     centre: list[float]
 
 
-VegfConfig = Annotated[Union[NoVegf, LinearVegf, GaussianVegf], Field(discriminator="kind")]
+VegfConfig = Annotated[NoVegf | LinearVegf | GaussianVegf, Field(discriminator="kind")]
 VEGF_KINDS = ("none", "linear", "gaussian")
 
 

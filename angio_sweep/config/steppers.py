@@ -7,7 +7,7 @@ py-pde's stock solvers on the same PDE class, for comparison.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -109,7 +109,7 @@ SOLVER_TEXT = {"euler": "explicit Euler", "runge-kutta": "Runge-Kutta 4", "adams
                "implicit": "implicit Euler", "crank-nicolson": "Crank-Nicolson", "scipy": "scipy solve_ivp"}
 
 
-StepperConfig = Annotated[Union[SemiImplicitStepper, PointwiseStepper, PyPdeStepper], Field(discriminator="name")]
+StepperConfig = Annotated[SemiImplicitStepper | PointwiseStepper | PyPdeStepper, Field(discriminator="name")]
 STEPPER_NAMES = ("auto", "semi-implicit", "pointwise-exact", "pypde")
 
 

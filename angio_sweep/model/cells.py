@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import interaction_radii
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity
 from .field_kernels import support_stencil
 from .kernel_h import count_positive, refresh_h, update_h
+from .params import interaction_radii
 
 STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
 # padding of the support (a length, like the cut-off radius): the support and its stencil are rebuilt
@@ -42,7 +42,7 @@ class GridGeometry:
     dim: int
 
     @classmethod
-    def from_bounds(cls, domain, shape) -> "GridGeometry":
+    def from_bounds(cls, domain, shape) -> GridGeometry:
         d = len(shape)
         lo = np.zeros(3)
         dx = np.ones(3)

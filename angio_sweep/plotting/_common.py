@@ -8,9 +8,8 @@ and importing this package selects no backend.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import xarray as xr

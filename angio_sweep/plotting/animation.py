@@ -8,8 +8,18 @@ from pathlib import Path
 import xarray as xr
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
-from ._common import (CELL_STYLE, F_LABEL, PANEL_WIDTH, cells_at, colorbar, draw_cells, draw_field, new_figure,
-                      run_title, wrap)
+from ._common import (
+    CELL_STYLE,
+    F_LABEL,
+    PANEL_WIDTH,
+    cells_at,
+    colorbar,
+    draw_cells,
+    draw_field,
+    new_figure,
+    run_title,
+    wrap,
+)
 
 TRAIL = 2.0  # time units of path drawn behind each cell: shows where it is heading
 

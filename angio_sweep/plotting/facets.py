@@ -6,9 +6,26 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from ._common import (F_LABEL, SEED, colorbar, coord_label, draw_cells, draw_field, extent, failure_text, fix_dims, fmt,
-                      grid_size, mark_empty, nearest_time, new_figure, parameter_text, suptitle, sweep_dims,
-                      unsaved_note)
+from ._common import (
+    F_LABEL,
+    SEED,
+    colorbar,
+    coord_label,
+    draw_cells,
+    draw_field,
+    extent,
+    failure_text,
+    fix_dims,
+    fmt,
+    grid_size,
+    mark_empty,
+    nearest_time,
+    new_figure,
+    parameter_text,
+    suptitle,
+    sweep_dims,
+    unsaved_note,
+)
 
 FACET_WIDTH = 2.6  # inches per facet: a 4 x 4 grid stays on a screen
 

@@ -7,8 +7,25 @@ import xarray as xr
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
-from ._common import (C_CMAP, fit_lines, F_LABEL, H_CMAP, PANEL_WIDTH, cells_at, colorbar, default_times, draw_cells, draw_field,
-                      grid_size, nearest_time, new_figure, run_title, suptitle, units_label, unsaved_note)
+from ._common import (
+    C_CMAP,
+    F_LABEL,
+    H_CMAP,
+    PANEL_WIDTH,
+    cells_at,
+    colorbar,
+    default_times,
+    draw_cells,
+    draw_field,
+    fit_lines,
+    grid_size,
+    nearest_time,
+    new_figure,
+    run_title,
+    suptitle,
+    units_label,
+    unsaved_note,
+)
 
 H_FLOOR = 1e-4  # lowest H on the colour scale: r = a5 ln(1e4) = 0.92 length units from a lone cell
 

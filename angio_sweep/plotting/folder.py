@@ -31,12 +31,13 @@ from __future__ import annotations
 import logging
 import warnings
 from pathlib import Path
+
 import xarray as xr
+
 from ._common import unsaved_note
 from .collection import Collection, load_collection
-from .job import DEFAULT_METRICS, FIGURES, NotApplicable, PlotJob, SMALL_SWEEP
+from .job import DEFAULT_METRICS, FIGURES, SMALL_SWEEP, NotApplicable, PlotJob
 from .kinds import FIELD_KINDS, RUN_DRAWERS, SWEEP_DRAWERS
-
 
 _logger = logging.getLogger(__name__)
 

@@ -6,10 +6,11 @@ import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+
 import xarray as xr
+
 from ._common import SEED, save
 from .collection import Collection
-
 
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "mean_x")
 

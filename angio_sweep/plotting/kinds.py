@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
+
 import xarray as xr
+
 from ._common import fix_dims, is_saved
 from .animation import animate_run
 from .cells import paired_difference, paired_values, trajectory_table, x_trajectories
 from .facets import default_facets, facet_snapshots
 from .fields import field_snapshots, h_snapshots, vegf_figure
-from .metric_plots import (metric_over_time, metric_over_time_values, metric_vs_parameter,
-                           metric_vs_parameter_values)
-from .paper import F_TIME, fields_with_trajectories
 from .job import NotApplicable, PlotJob, _safe, _short
+from .metric_plots import metric_over_time, metric_over_time_values, metric_vs_parameter, metric_vs_parameter_values
+from .paper import F_TIME, fields_with_trajectories
 
 
 def _snapshots(job: PlotJob, ds: xr.Dataset, slug: str) -> None:

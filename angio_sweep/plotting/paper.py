@@ -8,8 +8,23 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from ._common import (F_LABEL, PANEL_WIDTH, fit_lines, cells_at, colorbar, draw_cells, draw_field, grid_size, nearest_time, new_figure,
-                      parameter_text, run_parameters, status_text, suptitle, unsaved_note)
+from ._common import (
+    F_LABEL,
+    PANEL_WIDTH,
+    cells_at,
+    colorbar,
+    draw_cells,
+    draw_field,
+    fit_lines,
+    grid_size,
+    nearest_time,
+    new_figure,
+    parameter_text,
+    run_parameters,
+    status_text,
+    suptitle,
+    unsaved_note,
+)
 from .cells import T_MAX, draw_x_trajectories, plotted_until
 
 F_TIME = 30.0  # Figs 11-13 show f at t = 30

@@ -181,7 +181,7 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
     attrs["model"] = "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
     attrs["title"] = (f"angio-sweep run {config.name}: scene {config.scene}, seed {config.seed}, "
                       f"{'x'.join(map(str, config.grid.shape))} grid, t_end {config.time.t_end:g}")
-    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     attrs["history"] = f"{now} angio-sweep {attrs['angio_sweep_version']} run"
     attrs["source"] = f"angio-sweep {attrs['angio_sweep_version']} (py-pde {attrs['py_pde_version']})"
     ds.attrs = attrs

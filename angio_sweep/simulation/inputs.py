@@ -8,7 +8,6 @@ import numpy as np
 from ..config.schema import GaussianVegf, LinearVegf, NoVegf, RunConfig
 from ..model.cell_kernels import VEGF_GAUSSIAN, VEGF_LINEAR, VEGF_NONE, vegf_many
 
-
 # --- VEGF ----------------------------------------------------------------------------
 
 

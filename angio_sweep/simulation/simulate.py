@@ -18,17 +18,24 @@ import traceback
 import numpy as np
 import pde
 
-from ..config.steppers import (
-    EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT, PointwiseStepper, PyPdeStepper,
-    SemiImplicitStepper, field_dt_limit, h_tol_of,
-)
 from ..config.schema import RunConfig
-from .dataset import build_dataset
+from ..config.steppers import (
+    EXPLICIT_SOLVERS,
+    FIXED_POINT_SOLVERS,
+    LIMITED_SOLVERS,
+    SOLVER_TEXT,
+    PointwiseStepper,
+    PyPdeStepper,
+    SemiImplicitStepper,
+    field_dt_limit,
+    h_tol_of,
+)
 from ..model.cell_kernels import VEGF_LINEAR, VEGF_NONE
 from ..model.cells import CellSystem, GridGeometry, NoiseSource
 from ..model.coupling import CellTracker, Recorder
 from ..model.pde import FibronectinPDE, make_state
 from ..model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
+from .dataset import build_dataset
 from .inputs import initial_cells, rng_streams, vegf_code
 
 _logger = logging.getLogger(__name__)
@@ -120,13 +127,13 @@ def _pypde_failure(config: RunConfig, err: Exception, step: int) -> SimulationFa
         step, step * dt)
 
 
-def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None) -> "xarray.Dataset":  # noqa: F821
+def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None) -> xarray.Dataset:  # noqa: F821
     """Simulate ``config`` and return its labelled dataset (status completed or failed).
 
     ``initial_field`` replaces f = 1 (an API-only option: the dataset records it
     as ``initial_field = "custom"``). ``progress(step, n_steps)`` is called every step.
     """
-    started = datetime.datetime.now(datetime.timezone.utc)
+    started = datetime.datetime.now(datetime.UTC)
     wall0 = time.perf_counter()
     geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
     grid = pde.CartesianGrid(config.grid.domain, config.grid.shape)

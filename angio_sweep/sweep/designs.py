@@ -33,11 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from ..config.errors import ConfigError
+from ..config.errors import ConfigError, did_you_mean
 from ..config.messages import format_validation_error
-from ..config.schema import RunConfig
-from ..config.errors import did_you_mean
 from ..config.scenes import merge_overrides, nested
+from ..config.schema import RunConfig
 from ..model.params import PARAMS
 from .plan import Sweep, key_problem, points_sweep
 

@@ -14,8 +14,8 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config.experiment_file import SECTIONS, check_document, read_toml
 from ..config.errors import ConfigError
+from ..config.experiment_file import SECTIONS, check_document, read_toml
 from ..config.overrides import apply_overrides, blame, parse_overrides
 from ..config.resources import memory_problems
 from ..config.scenes import merge_overrides, scene_defaults

@@ -38,11 +38,10 @@ import numpy as np
 if TYPE_CHECKING:
     import xarray as xr
 
-from ..config.errors import ConfigError
+from ..config.errors import ConfigError, did_you_mean
 from ..config.messages import format_validation_error
-from ..config.schema import RunConfig
-from ..config.errors import did_you_mean
 from ..config.scenes import merge_overrides, nested
+from ..config.schema import RunConfig
 from .plan import key_problem, points_sweep
 
 EXPLORE_KEYS = ("metric", "time", "level", "key", "bracket", "scale", "tol", "replicates", "max_probes", "over")

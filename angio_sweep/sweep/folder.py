@@ -160,8 +160,8 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     the model unit in ``model_units``: see model.dataset); seed, vegf, ...:
     ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
     """
-    from ..simulation.dataset import model_units
     from ..model.params import PARAMS
+    from ..simulation.dataset import model_units
 
     keys = tuple(keys) or (name,)
     parts = []

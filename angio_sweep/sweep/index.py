@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .runfile import CORRUPT, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
 from .atomic import write_atomic
+from .runfile import CORRUPT, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
 
 INDEX = "index.jsonl"
 INDEX_VERSION = 1

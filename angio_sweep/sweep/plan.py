@@ -52,12 +52,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..config.schema import SEED_LIMIT, RunConfig
-
+from .._version import __version__
 from ..config.errors import ConfigError, did_you_mean
 from ..config.messages import format_validation_error, model_members
 from ..config.scenes import merge_overrides, nested
-from .._version import __version__
+from ..config.schema import SEED_LIMIT, RunConfig
 
 SWEEP_KEYS = ("axes", "replicates", "seeds")
 AXIS_KEYS = ("name", "key", "keys", "values", "labels")

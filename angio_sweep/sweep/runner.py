@@ -53,20 +53,19 @@ import sys
 import time
 from pathlib import Path
 
+from .atomic import ResultsWriteError, write_json_atomic
 from .backends import Task, choose_backend
+from .folder import MANIFEST, build_manifest
+from .index import INDEX, RunIndex
 from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
+from .options import RunOutcome, SweepOptions, SweepResult
 from .plan import PlannedRun
 from .progress import Progress
 from .provenance import sweep_attrs
-from .runlog import HOST, RunLog, utc_now
-from .index import INDEX, RunIndex
 from .runfile import run_path, write_run
-from .folder import MANIFEST, build_manifest
-from .atomic import ResultsWriteError, write_json_atomic
-from .options import RunOutcome, SweepOptions, SweepResult
+from .runlog import HOST, RunLog, utc_now
 from .triage import done_meanwhile, triage
 from .triage import outcome as outcome_of
-
 
 AUTO_MAX_PROBES = 3  # mode auto times at most this many cost classes (a study has many): else no estimate
 

@@ -71,12 +71,12 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from ..config.steppers import LIMITED_SOLVERS, field_dt_limit
-from ..config.schema import RunConfig
-from ..config.study import MethodSpec, StudyDocument, StudySection
 from ..config.errors import ConfigError
 from ..config.messages import format_validation_error, validate_run_config
 from ..config.scenes import merge_overrides
+from ..config.schema import RunConfig
+from ..config.steppers import LIMITED_SOLVERS, field_dt_limit
+from ..config.study import MethodSpec, StudyDocument, StudySection
 from ..model.params import PARAMS
 from .plan import Sweep, points_sweep, run_id
 

@@ -34,8 +34,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from angio_sweep.analysis.errors import measure_text
-from angio_sweep.analysis.workprecision import (TABLE_NAME, reference_error, reference_relative_order, rows_where,
-                                               value_at)
+from angio_sweep.analysis.workprecision import (
+    TABLE_NAME,
+    reference_error,
+    reference_relative_order,
+    rows_where,
+    value_at,
+)
 
 COST_GOAL = 15.0  # s a run
 TIMES = (10.0, 30.0)

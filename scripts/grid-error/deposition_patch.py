@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import contextlib
 
-from angio_sweep.model import cells as cells_mod
 from deposition import make_update_h
+
+from angio_sweep.model import cells as cells_mod
 
 
 @contextlib.contextmanager

@@ -1,8 +1,10 @@
 """Offline: error of f and grad f at the reference cells for interpolants on a coarse grid,
 the coarse field being the 1000^2 reference restricted to the coarse nodes (exact nodal values)."""
 import sys
+
 import numpy as np
 from scipy.interpolate import RectBivariateSpline
+
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from cell_view import sample, restrict, OUT  # noqa
 from angio_sweep.sweep.runfile import read_run

@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, __file__.rsplit('/', 1)[0])
-from angio_sweep.simulation import simulate
-from angio_sweep.api import resolve_scene
-from angio_sweep.analysis.metrics import vessel_area
-from angio_sweep.sweep.runfile import read_run, write_run
 from angio_sweep.analysis.errors import common_grid
+from angio_sweep.analysis.metrics import vessel_area
+from angio_sweep.api import resolve_scene
+from angio_sweep.simulation import simulate
+from angio_sweep.sweep.runfile import read_run, write_run
 
 OUT = Path(__file__).resolve().parent.parent / "results" / "disc"
 PARAM_KEYS = {"M", "mu", "a2", "a1", "D", "a5"}
@@ -109,8 +109,8 @@ def compare(ds, ref, t, verbose=True):
         "max": float(np.abs(diff).max()),
         "rms_deg": float(np.sqrt(np.mean(diff[mask] ** 2))) if mask.any() else np.nan,
         "area%": 100 * (float(vessel_area(f, 0.9)) / float(vessel_area(fr, 0.9)) - 1),
-        "mass": float(((1 - f).sum() * np.prod([float(f[d][1] - f[d][0]) for d in ("x", "y")]))),
-        "mass_ref": float(((1 - fr).sum() * np.prod([float(fr[d][1] - fr[d][0]) for d in ("x", "y")]))),
+        "mass": float((1 - f).sum() * np.prod([float(f[d][1] - f[d][0]) for d in ("x", "y")])),
+        "mass_ref": float((1 - fr).sum() * np.prod([float(fr[d][1] - fr[d][0]) for d in ("x", "y")])),
     }
     x = ds["position"].sel(cell_time=t, method="nearest").values
     xr_ = ref["position"].sel(cell_time=t, method="nearest").values

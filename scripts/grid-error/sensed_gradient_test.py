@@ -6,7 +6,9 @@ width s. Compared between the 1000^2 reference field and the same field restrict
 coarse nodes (interpolation error alone), and against the point value on 1000^2 (how much
 the sensed quantity differs from the model's point value: the model change)."""
 import sys
+
 import numpy as np
+
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from cell_view import sample, restrict, OUT  # noqa
 from angio_sweep.sweep.runfile import read_run

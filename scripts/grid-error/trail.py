@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from angio_sweep.simulation import simulate
-from angio_sweep.api import resolve_scene
 from angio_sweep.analysis.metrics import vessel_area
+from angio_sweep.api import resolve_scene
+from angio_sweep.simulation import simulate
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 import deposition_patch  # noqa: E402

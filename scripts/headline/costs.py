@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from angio_sweep.sweep.runlog import read_log
 from angio_sweep.sweep.runfile import open_run
+from angio_sweep.sweep.runlog import read_log
 
 
 def _t(event: dict) -> float:

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from angio_sweep.analysis.scalars import value_at
 from angio_sweep.analysis import metrics as metric_defs
+from angio_sweep.analysis.scalars import value_at
 
 
 def _value(ds: xr.Dataset, metric: str, t: float) -> float:

@@ -12,8 +12,6 @@ import numpy as np
 sys.path.insert(0, "scripts/multigrid")
 from harness import advance, setup  # noqa: E402
 
-from angio_sweep.model.multigrid import MultigridPreconditioner  # noqa: E402
-
 
 def parse(v):
     name, *opts = v.split(":")

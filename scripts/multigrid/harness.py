@@ -6,11 +6,11 @@ import time
 
 import numpy as np
 
+from angio_sweep.bench.studies import _fine_config
 from angio_sweep.model.cells import GridGeometry
 from angio_sweep.model.pde import FibronectinPDE
 from angio_sweep.model.solvers import SemiImplicitSolver
 from angio_sweep.simulation.simulate import build_cells
-from angio_sweep.bench.studies import _fine_config
 
 
 def setup(n=1000, t_end=30.0, state=None, **solver_kw):

@@ -36,7 +36,6 @@ import contextlib
 import json
 import os
 import random
-import re
 import resource
 import shlex
 import shutil

@@ -21,7 +21,6 @@ sys.path.insert(0, "scripts/multigrid")
 from harness import advance, setup  # noqa: E402
 
 from angio_sweep.model import field_kernels as fk  # noqa: E402
-from angio_sweep.model.cells import STAMP_LAYER2  # noqa: E402
 
 T = time.process_time
 

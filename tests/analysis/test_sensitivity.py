@@ -17,8 +17,8 @@ import xarray as xr
 
 from angio_sweep.analysis import sensitivity
 from angio_sweep.api import open_sweep
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.config.errors import ConfigError
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
 HEAD = """

@@ -19,17 +19,16 @@ import pytest
 import xarray as xr
 from matplotlib.lines import Line2D
 
-from angio_sweep.config.steppers import explicit_dt_limit
-
-from angio_sweep.config.errors import ConfigError
-from angio_sweep.model.settings import explicit_h_limit
-from angio_sweep.plotting import studies as charts
-from angio_sweep.cli.main import main as cli_main
-from angio_sweep.cli.suggest import suggest_main
-from angio_sweep.sweep.experiment import load_experiment
-from angio_sweep.analysis.errors import measure_text, cells_rms, common_grid, field_errors, run_errors, vessel_area_error
-from angio_sweep.sweep.backends import BudgetExceeded, RunClock
-from angio_sweep.analysis.stability import outcome, read_table as read_stability
+from angio_sweep.analysis.errors import (
+    cells_rms,
+    common_grid,
+    field_errors,
+    measure_text,
+    run_errors,
+    vessel_area_error,
+)
+from angio_sweep.analysis.stability import outcome
+from angio_sweep.analysis.stability import read_table as read_stability
 from angio_sweep.analysis.workprecision import (
     FORMAT,
     evidence_text,
@@ -43,6 +42,14 @@ from angio_sweep.analysis.workprecision import (
     total_error_text,
     value_at,
 )
+from angio_sweep.cli.main import main as cli_main
+from angio_sweep.cli.suggest import suggest_main
+from angio_sweep.config.errors import ConfigError
+from angio_sweep.config.steppers import explicit_dt_limit
+from angio_sweep.model.settings import explicit_h_limit
+from angio_sweep.plotting import studies as charts
+from angio_sweep.sweep.backends import BudgetExceeded, RunClock
+from angio_sweep.sweep.experiment import load_experiment
 
 EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "..", "experiments")
 

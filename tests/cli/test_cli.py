@@ -11,9 +11,9 @@ import xarray as xr
 
 from angio_sweep.cli import main as cli  # the module
 from angio_sweep.cli import registry
-from angio_sweep.sweep import runfile
-from angio_sweep.model.params import PARAMS
 from angio_sweep.config.scenes import SCENES
+from angio_sweep.model.params import PARAMS
+from angio_sweep.sweep import runfile
 from angio_sweep.sweep.runfile import read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"

@@ -15,10 +15,10 @@ import pytest
 import xarray as xr
 
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.backends import DaskBackend, Task
-from angio_sweep.sweep.provenance import sweep_attrs
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.folder import read_manifest
+from angio_sweep.sweep.provenance import sweep_attrs
 
 TINY = """
 [experiment]
@@ -87,7 +87,10 @@ def test_run_dry_run_is_plan_and_writes_nothing(tiny, tmp_path, capsys):
     plan = capsys.readouterr().out
     assert cli.main(["run", str(tiny), "--out", str(out_dir), "--dry-run", "--set", "params.mu=3"]) == 0
     dry = capsys.readouterr().out
-    strip = lambda text: re.sub(r"\s+", " ", re.sub(r"[\d.]+m?s", "T", text))  # timings vary, and their widths
+
+    def strip(text):  # timings vary, and their widths
+        return re.sub(r"\s+", " ", re.sub(r"[\d.]+m?s", "T", text))
+
     assert strip(dry) == strip(plan) and "2 missing" in dry and "cost: about" in dry
     assert not out_dir.exists()
 

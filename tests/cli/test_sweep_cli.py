@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from angio_sweep.cli import main as cli  # the module
 from angio_sweep.api import open_sweep
+from angio_sweep.cli import main as cli  # the module
 from angio_sweep.sweep.folder import read_manifest
 from angio_sweep.sweep.runfile import read_run
 

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from angio_sweep.simulation import simulate
+from angio_sweep.api import run_experiment as run_experiment_file
+from angio_sweep.config.errors import ConfigError
 from angio_sweep.config.schema import GaussianVegf, LinearVegf
 from angio_sweep.config.steppers import PointwiseStepper, SemiImplicitStepper
-from angio_sweep.config.errors import ConfigError
-from angio_sweep.api import run_experiment as run_experiment_file
+from angio_sweep.simulation import simulate
 from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.plan import run_id
 from angio_sweep.sweep.runfile import read_run
@@ -337,7 +337,7 @@ def test_seed_bounds(tmp_path, seed, ok):
         assert load_experiment(write(tmp_path, text)).runs[0].seed == seed
         assert resolve_scene("tumour", seed=seed).seed == seed
         return
-    assert f"'experiment.seed': expected an integer with 0 <= seed < 2**63" in _problems(tmp_path, text)
+    assert "'experiment.seed': expected an integer with 0 <= seed < 2**63" in _problems(tmp_path, text)
     with pytest.raises((ConfigError, ValidationError), match="0 <= seed < 2\\*\\*63"):
         resolve_scene("tumour", seed=seed)
 
@@ -446,5 +446,5 @@ def test_fixed_point_options_are_rejected_for_other_pypde_solvers():
 
     config = resolve_scene("tumour", stepper={"name": "pypde", "solver": "crank-nicolson", "maxerror": 1e-10})
     assert config.stepper.maxerror == 1e-10 and config.stepper.maxiter == 100
-    with pytest.raises(ConfigError, match="maxerror apply to the fixed-point solvers .* got solver 'euler'"):
+    with pytest.raises(ConfigError, match=r"maxerror apply to the fixed-point solvers .* got solver 'euler'"):
         resolve_scene("tumour", stepper={"name": "pypde", "solver": "euler", "maxerror": 1e-10})

@@ -10,8 +10,17 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf
-from angio_sweep.model.cell_kernels import (CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR, VEGF_NONE, cell_step,
-                                            cell_velocity, g1, interpolate_field, vegf_at)
+from angio_sweep.model.cell_kernels import (
+    CELL_PARAM_ORDER,
+    VEGF_GAUSSIAN,
+    VEGF_LINEAR,
+    VEGF_NONE,
+    cell_step,
+    cell_velocity,
+    g1,
+    interpolate_field,
+    vegf_at,
+)
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.simulation.inputs import vegf_field
 
@@ -46,7 +55,10 @@ def _velocity(x, q, f, **changes):
     return out
 
 
-def _step(x, q, f, dt=0.01, vegf=(VEGF_NONE, np.zeros(1)), zeta=None, xi=None, decay=0.0, scale=0.0,
+NO_VEGF = (VEGF_NONE, np.zeros(1))
+
+
+def _step(x, q, f, dt=0.01, vegf=NO_VEGF, zeta=None, xi=None, decay=0.0, scale=0.0,
           boundary=2, **changes):
     """One cell_step; returns (x^{n+1}, q^{n+1}, zeta^n, v^n)."""
     x, q = np.array(np.atleast_2d(x), float), np.array(np.atleast_2d(q), float)

@@ -11,8 +11,8 @@ import pytest
 
 from angio_sweep.model.cells import as3d
 from angio_sweep.model.pde import FibronectinPDE
-from angio_sweep.model.solvers import SemiImplicitSolver
 from angio_sweep.model.settings import explicit_h_limit
+from angio_sweep.model.solvers import SemiImplicitSolver
 from angio_sweep.model.verification import Manufactured, solve_field
 
 

@@ -6,9 +6,9 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model import kernel_h
+from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
 from angio_sweep.model.field_kernels import (
     NO_HISTORY,
     THREADED_MIN_POINTS,
@@ -19,9 +19,9 @@ from angio_sweep.model.field_kernels import (
     full_rate,
     semi_implicit_step,
 )
+from angio_sweep.model.params import default_params
 from angio_sweep.model.pde import FibronectinPDE, make_state
 from angio_sweep.model.solvers import _StaticSupport
-from angio_sweep.model.params import default_params
 
 GRIDS = {
     1: ([[0.0, 10.0]], [40]),

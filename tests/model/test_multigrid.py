@@ -5,16 +5,21 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from test_field_kernels import GRIDS, _laplacian_matrix
 
 from angio_sweep.config.steppers import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
 from angio_sweep.model.cells import GridGeometry, as3d
-from angio_sweep.model.field_kernels import GUESS_DEPTH, NO_HISTORY, THREADED_MIN_POINTS, GuessHistory, semi_implicit_step
+from angio_sweep.model.field_kernels import (
+    GUESS_DEPTH,
+    NO_HISTORY,
+    THREADED_MIN_POINTS,
+    GuessHistory,
+    semi_implicit_step,
+)
 from angio_sweep.model.multigrid import MultigridPreconditioner, build_hierarchy
-from angio_sweep.model.solvers import _StaticSupport
 from angio_sweep.model.settings import explicit_h_limit
-
-from test_field_kernels import GRIDS, _laplacian_matrix
+from angio_sweep.model.solvers import _StaticSupport
 
 EMPTY = np.zeros((0, 0, 0))
 D, M, MU, DT = 1.0, 1.0, 10.0, 0.002
@@ -52,7 +57,6 @@ def _direct(f0, h, g, h_explicit):
     """The step by a sparse direct solve: explicit Euler where 0 < H <= h_explicit, eq. 3.4 elsewhere."""
     dim = f0.ndim
     L = _laplacian_matrix(f0.shape, g.dx[:dim])
-    n = f0.size
     fv, hv = f0.ravel(), h.ravel()
     w = 2 * fv * (fv - 1) * (2 * fv - 1)
     rate = M * (L @ (w - D * (L @ fv))) - MU * fv
@@ -164,7 +168,6 @@ def test_predicted_guess_gives_the_same_step(rng, preconditioner):
     g, h, f0, h_explicit = _scene(rng, 2)
     rtol = 1e-10
     _, d_exact = _direct(f0, h, g, h_explicit)
-    shape = f0.shape
     results = {}
     for name, multiples in _HISTORIES.items():
         assert len(multiples) == GUESS_DEPTH[name]

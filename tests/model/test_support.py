@@ -2,14 +2,12 @@
 
 import numpy as np
 import pytest
+from test_dimensions import THREE_D
 
 from angio_sweep.api import resolve_scene
 from angio_sweep.model import cells as cells_mod
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.simulation.simulate import build_cells, run
-
-
-from test_dimensions import THREE_D
 
 
 def _cells(n, margin, dim=2):

@@ -12,18 +12,30 @@ import pytest
 import xarray as xr
 
 from angio_sweep.analysis import metrics
+from angio_sweep.api import resolve_scene
+from angio_sweep.cli.plot import plot_main
+from angio_sweep.plotting import (
+    animate_run,
+    cell_kernel_field,
+    facet_snapshots,
+    field_snapshots,
+    fields_with_trajectories,
+    h_snapshots,
+    load_collection,
+    metric_over_time,
+    metric_vs_parameter,
+    paired_difference,
+    plot_folder,
+    sweep_metrics,
+    vegf_figure,
+    x_trajectories,
+)
+from angio_sweep.plotting.cells import paired_values
+from angio_sweep.plotting.metric_plots import metric_vs_parameter_values
 from angio_sweep.simulation import simulate
 from angio_sweep.sweep import atomic, runfile
 from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.sweep.plan import run_id
-from angio_sweep.api import resolve_scene
-from angio_sweep.cli.plot import plot_main
-from angio_sweep.plotting import (animate_run, cell_kernel_field, facet_snapshots, field_snapshots,
-                                  fields_with_trajectories, h_snapshots, load_collection, metric_over_time,
-                                  metric_vs_parameter, paired_difference, plot_folder, sweep_metrics,
-                                  vegf_figure, x_trajectories)
-from angio_sweep.plotting.cells import paired_values
-from angio_sweep.plotting.metric_plots import metric_vs_parameter_values
 
 MU, M, SEEDS = (1.0, 100.0), (0.0, 1.0), (0, 1)
 FAILED = {"mu": 100.0, "M": 1.0, "seed": 0}

@@ -15,15 +15,15 @@ import xarray as xr
 
 from angio_sweep.api import open_sweep
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.simulation import simulate
-from angio_sweep.sweep import index as index_module
 from angio_sweep.sweep import folder as sweep_folder
+from angio_sweep.sweep import index as index_module
+from angio_sweep.sweep.experiment import load_experiment
+from angio_sweep.sweep.folder import read_manifest
 from angio_sweep.sweep.index import INDEX, RunIndex, describe
+from angio_sweep.sweep.runfile import read_run, read_status, run_path
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 from angio_sweep.sweep.status import sweep_states
-from angio_sweep.sweep.folder import read_manifest
-from angio_sweep.sweep.runfile import read_run, read_status, run_path
 
 SIX = """
 [experiment]

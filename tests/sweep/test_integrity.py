@@ -18,13 +18,13 @@ import numpy as np
 import pytest
 
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep import runner as runner_module
+from angio_sweep.sweep.atomic import ResultsWriteError
+from angio_sweep.sweep.experiment import load_experiment
+from angio_sweep.sweep.folder import MANIFEST, read_manifest
+from angio_sweep.sweep.runfile import check_run, run_path
 from angio_sweep.sweep.runlog import HOST, RUN_LOG, read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
-from angio_sweep.sweep.folder import MANIFEST, read_manifest
-from angio_sweep.sweep.atomic import ResultsWriteError
-from angio_sweep.sweep.runfile import check_run, run_path
 
 TINY = """
 [experiment]

@@ -18,13 +18,13 @@ from pathlib import Path
 
 import pytest
 
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.simulation import simulate
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.locks import BREAK_STALE_AFTER, LOCKS_DIR, RunLocks, pid_alive
 from angio_sweep.sweep.provenance import sweep_attrs
+from angio_sweep.sweep.runfile import read_run, run_path, write_run
 from angio_sweep.sweep.runlog import read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
-from angio_sweep.sweep.runfile import read_run, run_path, write_run
 
 TWO_RUNS = """
 [experiment]

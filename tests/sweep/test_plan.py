@@ -15,14 +15,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from angio_sweep.config.errors import ConfigError
 from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf
 from angio_sweep.config.steppers import PointwiseStepper, SemiImplicitStepper
-
-from angio_sweep.config.errors import ConfigError
-from angio_sweep.sweep.experiment import experiment_from_document, load_experiment
 from angio_sweep.model.cells import GridGeometry
-from angio_sweep.sweep.plan import key_problem
 from angio_sweep.simulation.simulate import build_cells, run
+from angio_sweep.sweep.experiment import experiment_from_document, load_experiment
+from angio_sweep.sweep.plan import key_problem
 
 BASE = """
 [experiment]

@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from angio_sweep.simulation import simulate
 from angio_sweep.api import open_sweep
+from angio_sweep.simulation import simulate
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.index import INDEX, RunIndex
 from angio_sweep.sweep.locks import LOCKS_DIR, RunLocks, pid_alive
+from angio_sweep.sweep.runfile import read_run, read_status
 from angio_sweep.sweep.runlog import RunLog, read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
-from angio_sweep.sweep.experiment import load_experiment
-from angio_sweep.sweep.runfile import read_run, read_status
 
 ROOT = Path(__file__).resolve().parents[2]
 PYTHON = sys.executable

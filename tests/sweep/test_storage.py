@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import hashlib
-import re
 import os
+import re
 import subprocess
 import sys
 
@@ -15,10 +15,10 @@ import pytest
 import xarray as xr
 
 import angio_sweep
-from angio_sweep.sweep import atomic, plan, runfile
-from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.api import resolve_scene
 from angio_sweep.simulation.simulate import run
+from angio_sweep.sweep import atomic, plan, runfile
+from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.sweep.plan import run_id
 from angio_sweep.sweep.runfile import read_run, write_run
 

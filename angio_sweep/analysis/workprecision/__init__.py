@@ -42,13 +42,31 @@ scene, noise, reference, t_end, the convergence evidence of the reference
 
 from .build import build_table
 from .orders import (
-    spatial_sequence, convergence_evidence, convergence_summary, evidence_text, fit_order, reference_error,
+    convergence_evidence,
+    convergence_summary,
+    evidence_text,
+    fit_order,
+    reference_error,
     reference_relative_order,
+    spatial_sequence,
 )
 from .suggest import has_time, pareto_front, suggest, time_at_error, total_error_text, write_total_error
 from .table import (
-    CSV_NAME, FORMAT, MUCH_LESS, TABLE_NAME, TOTAL_LEVELS, TOTAL_NAME, charted_total, failure_kind, read_table,
-    read_table_file, rows_where, to_frame, value_at, write_table, write_table_files,
+    CSV_NAME,
+    FORMAT,
+    MUCH_LESS,
+    TABLE_NAME,
+    TOTAL_LEVELS,
+    TOTAL_NAME,
+    charted_total,
+    failure_kind,
+    read_table,
+    read_table_file,
+    rows_where,
+    to_frame,
+    value_at,
+    write_table,
+    write_table_files,
 )
 
 __all__ = [

@@ -15,7 +15,6 @@ from ..errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
 from .orders import convergence_summary
 from .table import FORMAT, failure_kind
 
-
 # --- the results table ---------------------------------------------------------------------
 
 

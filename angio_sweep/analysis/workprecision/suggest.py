@@ -13,7 +13,6 @@ from ..errors import MEASURE_TEXT, measure_text
 from .orders import reference_error
 from .table import TOTAL_LEVELS, TOTAL_NAME, charted_total, value_at
 
-
 # --- fronts ---------------------------------------------------------------------------------
 
 

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+
 from ...analysis.workprecision import (
     TOTAL_LEVELS,
     suggest,
     time_at_error,
 )
 from .style import _finite, _grid_label, _grids, _method_rows, _methods
-
 
 # error levels tried for the headline ratio, in order: the decades from 1e-3, then their halves and fifths
 HEADLINE_LEVELS = (1e-3, 1e-2, 1e-4, 1e-1, 1e-5, 1e-6, 5e-4, 2e-4, 5e-3, 2e-3, 5e-5, 2e-5, 5e-2, 2e-2)

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+
 from ...analysis.stability import limit_curve
 from ...config.steppers import LIMITED_SOLVERS
 from .style import _decorate_loglog, _grid_label, _layout, _new_figure, save
-
 
 OUTCOME_STYLE = {  # stability outcome: marker, colour, filled
     "stable": ("o", "#2ca02c", True),

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import textwrap
 from pathlib import Path
+
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
 from ...analysis.errors import measure_text
 from ...analysis.workprecision import (
     rows_where,
     value_at,
 )
-
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
 

@@ -15,11 +15,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+
 from ...analysis.workprecision import (
-    spatial_sequence,
     charted_total,
     convergence_evidence,
     evidence_text,
@@ -27,10 +28,27 @@ from ...analysis.workprecision import (
     pareto_front,
     reference_error,
     rows_where,
+    spatial_sequence,
     value_at,
 )
-from .style import _annotate, _decorate_loglog, _empty_note, _finite, _footer, _grid_label, _grids, _layout, _measure, _method_rows, _methods, _new_figure, fill, method_styles, save
 from .headline import _is_stock, _mark_headline, headline_ratio, headline_text, total_headline_text
+from .style import (
+    _annotate,
+    _decorate_loglog,
+    _empty_note,
+    _finite,
+    _footer,
+    _grid_label,
+    _grids,
+    _layout,
+    _measure,
+    _method_rows,
+    _methods,
+    _new_figure,
+    fill,
+    method_styles,
+    save,
+)
 
 
 def _time_title(table, grid: str, measure: str, t: float, prefix: str = "time error on ") -> str:
