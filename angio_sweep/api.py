@@ -13,10 +13,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
-from .config.schema import RunConfig
-
 from .config.messages import validate_run_config
 from .config.scenes import merge_overrides, scene_defaults
+from .config.schema import RunConfig
 
 if TYPE_CHECKING:
     import xarray as xr

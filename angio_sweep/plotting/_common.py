@@ -12,6 +12,7 @@ from pathlib import Path
 
 import re
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import xarray as xr

@@ -10,8 +10,18 @@ import numpy as np
 import xarray as xr
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 
-from ._common import (CELL_STYLE, F_LABEL, PANEL_WIDTH, cells_at, colorbar, draw_cells, draw_field, new_figure,
-                      run_title, wrap)
+from ._common import (
+    CELL_STYLE,
+    F_LABEL,
+    PANEL_WIDTH,
+    cells_at,
+    colorbar,
+    draw_cells,
+    draw_field,
+    new_figure,
+    run_title,
+    wrap,
+)
 
 TRAIL = 2.0  # time units of path drawn behind each cell: shows where it is heading
 MIN_SECONDS, MAX_SECONDS = 4.0, 20.0  # how long a movie lasts (at most 24 frames/s, at least 1)

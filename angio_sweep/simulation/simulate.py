@@ -18,12 +18,18 @@ import traceback
 import numpy as np
 import pde
 
-from ..config.steppers import (
-    EXPLICIT_SOLVERS, FIXED_POINT_SOLVERS, LIMITED_SOLVERS, SOLVER_TEXT, PointwiseStepper, PyPdeStepper,
-    SemiImplicitStepper, field_dt_limit, h_tol_of,
-)
 from ..config.schema import RunConfig
-from .dataset import build_dataset
+from ..config.steppers import (
+    EXPLICIT_SOLVERS,
+    FIXED_POINT_SOLVERS,
+    LIMITED_SOLVERS,
+    SOLVER_TEXT,
+    PointwiseStepper,
+    PyPdeStepper,
+    SemiImplicitStepper,
+    field_dt_limit,
+    h_tol_of,
+)
 from ..model.cell_kernels import VEGF_LINEAR, VEGF_NONE
 from ..model.cells import CellSystem, GridGeometry, NoiseSource
 from ..model.compile_watch import CompileWatch
@@ -31,6 +37,7 @@ from ..model.coupling import CellTracker, Recorder
 from ..model.pde import FibronectinPDE, make_state
 from ..model.pypde_trackers import as_trackers
 from ..model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
+from .dataset import build_dataset
 from .inputs import initial_cells, rng_streams, vegf_code
 
 _logger = logging.getLogger(__name__)

@@ -169,6 +169,7 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     """
     from ..simulation.dataset import model_units, with_unit
     from ..model.params import PARAMS
+    from ..simulation.dataset import model_units
 
     keys = tuple(keys) or (name,)
     parts = []

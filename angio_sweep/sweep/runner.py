@@ -54,12 +54,11 @@ from pathlib import Path
 
 from .backends import SchedulerLost, Task, choose_backend
 from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
+from .options import RunOutcome, SweepOptions, SweepResult
 from .plan import PlannedRun
 from .progress import Progress, SweepInterrupted, interrupted_text
 from .manifest_check import parse_manifest
 from .provenance import sweep_attrs
-from .runlog import HOST, RunLog, utc_now
-from .index import INDEX, RunIndex
 from .runfile import run_path, write_run
 from .folder import MANIFEST, MANIFEST_FORMAT, build_manifest
 from .atomic import ResultsWriteError, write_json_atomic

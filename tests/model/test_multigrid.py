@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from test_field_kernels import GRIDS, _laplacian_matrix
 
 from angio_sweep.config.steppers import SemiImplicitStepper
 from angio_sweep.model import field_kernels as fk
@@ -169,7 +170,6 @@ def test_predicted_guess_gives_the_same_step(rng, preconditioner):
     g, h, f0, h_explicit = _scene(rng, 2)
     rtol = 1e-10
     _, d_exact = _direct(f0, h, g, h_explicit)
-    shape = f0.shape
     results = {}
     for name, multiples in _HISTORIES.items():
         assert len(multiples) == GUESS_DEPTH[name]
