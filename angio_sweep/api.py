@@ -74,7 +74,7 @@ def run_scene(scene: str, progress: bool | TextIO | Callable[[int, int], Any] = 
     trackers : sequence of py-pde trackers or tracker names, default ()
         Run after the project's cell tracker, e.g.
         ``[pde.trackers.SteadyStateTracker(interrupts=0.5)]`` or registered
-        names such as ``"progress"`` (see ``model.pypde_trackers``).
+        names such as ``"progress"`` (see ``simulation.pypde_trackers``).
     **overrides
         Sections of the configuration as nested dictionaries, as in
         :func:`resolve_scene`.

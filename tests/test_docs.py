@@ -62,7 +62,6 @@ def test_the_generated_key_reference_lists_every_key():
     finally:
         sys.path.remove(str(DOCS / "_ext"))
     from angio_sweep import RunConfig
-    from angio_sweep.config.study import StudySection
     from angio_sweep.model.params import PARAMS
 
     keys = "\n".join(reference.config_key_lines())

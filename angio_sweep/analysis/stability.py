@@ -29,8 +29,8 @@ import xarray as xr
 
 from ..config.steppers import explicit_dt_limit, field_dt_limit
 from ..sweep.runfile import read_status
-from .labels import label_table
 from ..sweep.study import Study, StudyRun
+from .labels import label_table
 from .workprecision import failure_kind, read_table_file, write_table_files
 
 TABLE_NAME = "stability.nc"

@@ -34,10 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bench_file(path: Path, t_end: float | None, out: Path) -> dict:
     """Estimate, run and compare one experiment file; returns the per-class rows and the totals."""
-    from ..sweep.experiment import load_experiment
     from ..sweep.estimate import class_text, cost_class, estimate_sweep
-    from ..sweep.runner import SweepOptions, run_sweep
+    from ..sweep.experiment import load_experiment
     from ..sweep.runfile import read_status, run_path
+    from ..sweep.runner import SweepOptions, run_sweep
 
     overrides = [f"time.t_end={t_end!r}"] if t_end is not None else []
     experiment = load_experiment(path, overrides)

@@ -18,9 +18,8 @@ import numpy as np
 
 from ..api import resolve_scene
 from ..model.cell_kernels import _cell_step_body, cell_step
-from ..model.cells import as3d
+from ..model.cells import GridGeometry, as3d
 from ..simulation.simulate import build_cells
-from ..model.cells import GridGeometry
 
 
 def _per_call(fn, calls: int) -> float:

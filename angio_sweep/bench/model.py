@@ -236,7 +236,8 @@ def command(args: argparse.Namespace) -> int:
                 json.dump(rows, fh, indent=2)
         return 0
     if args.kernel_args:
-        from .kernel_args import bench_cell_step, bench_step_records, report as args_report
+        from .kernel_args import bench_cell_step, bench_step_records
+        from .kernel_args import report as args_report
         from .orders import time_order
 
         step = time_order(256, 2.0, 2)

@@ -12,9 +12,9 @@ from ..analysis.workprecision import TOTAL_NAME
 from ..plotting.studies import study_charts
 from ..sweep.atomic import ResultsWriteError
 from ..sweep.backends import BackendError
-from ..sweep.locks import timeout_problem
 from ..sweep.experiment import load_experiment
 from ..sweep.explore import explore
+from ..sweep.locks import timeout_problem
 from ..sweep.runner import SweepOptions, run_sweep
 from . import plan as plan_command
 from .common import EXIT_OK, EXIT_RUN_FAILED, InputError, not_a_result_file, run_arguments

@@ -12,11 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import interaction_radii
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity, step_arrays
-from .stencil import stencil_width, support_stencil
 from .kernel_h import count_positive, refresh_h, update_h
 from .params import interaction_radii
+from .stencil import stencil_width, support_stencil
 
 STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
 # padding of the support (a length, like the cut-off radius): the support and its stencil are rebuilt

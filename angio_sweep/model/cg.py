@@ -12,13 +12,12 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from .bilaplacian import bilaplace4_abs_rowsum_at, bilaplace_abs_rowsum_at
 from .compiled import compiled_as as _compiled_as
 from .compiled import jit as _jit
 from .compiled import jit_threaded as _jit_threaded
 from .implicit_system import _apply_local, _system
-from .bilaplacian import bilaplace4_abs_rowsum_at, bilaplace_abs_rowsum_at
 from .vcycle import _vcycle, _vcycle_inline, fine_prolongation
-
 
 # CG's initial guess from the increments of earlier steps: how many it keeps, by name. The
 # predictions: d^n ("previous"), 2 d^n - d^{n-1} ("extrapolated", exact for a linear trend),

@@ -104,7 +104,7 @@ class CompileWatch(event.Listener):
 
     # -- installing
 
-    def __enter__(self) -> "CompileWatch":
+    def __enter__(self) -> CompileWatch:
         if self._installed == 0:
             event.register(COMPILER_LOCK, self)
         self._installed += 1

@@ -27,15 +27,21 @@ import numba as nb
 import numpy as np
 from numba import get_num_threads, prange
 
-from .cg import (NO_HISTORY, _solve_implicit, _solve_implicit_mg, _solve_implicit_mg_threaded, _solve_implicit_threaded,
-                 _store_history, _store_history_threaded)
+from .cg import (
+    NO_HISTORY,
+    _solve_implicit,
+    _solve_implicit_mg,
+    _solve_implicit_mg_threaded,
+    _solve_implicit_threaded,
+    _store_history,
+    _store_history_threaded,
+)
 from .compiled import THREADED_MIN_POINTS  # noqa: F401 - where callers look for it
 from .compiled import compiled_as as _compiled_as
 from .compiled import jit as _jit
 from .compiled import jit_threaded as _jit_threaded
 from .compiled import threads_for as _on_threads
 from .stencil import _compact_laplace, laplace4_at, laplace_order_at, order_of
-
 
 # --- rates --------------------------------------------------------------------------
 

@@ -16,8 +16,8 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .compiled import jit as _jit
 from .bilaplacian import bilaplace4_diagonal_at, bilaplace_diagonal_at
+from .compiled import jit as _jit
 from .stencil import _compact_laplace
 
 

@@ -15,16 +15,15 @@ from __future__ import annotations
 import numpy as np
 from pde.solvers.base import SolverBase
 
-from .cells import CellSystem, GridGeometry, as3d
-from .cells import STAMP_LAYER2
+from .cells import STAMP_LAYER2, CellSystem, GridGeometry, as3d
 from .cg import GUESS_DEPTH, GuessHistory
 from .field_kernels import FieldStep, pointwise_exact_step, semi_implicit_step
-from .stencil import stencil_width, support_stencil
 from .multigrid import MultigridPreconditioner
 
 # the solver's defaults are the configuration's (one place: settings, declared by config.steppers)
 from .settings import SEMI_IMPLICIT_DEFAULTS as _DEFAULTS
 from .settings import explicit_h_limit
+from .stencil import stencil_width, support_stencil
 
 PRECONDITIONERS = ("auto", "jacobi", "multigrid")
 # "auto": multigrid from this many implicit points. Measured (tumour, CPU per solve): at 512^2 (2,500

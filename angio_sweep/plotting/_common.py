@@ -8,8 +8,6 @@ and importing this package selects no backend.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import re
 import textwrap
 from pathlib import Path

@@ -35,10 +35,10 @@ from ..model.cells import CellSystem, GridGeometry, NoiseSource
 from ..model.compile_watch import CompileWatch
 from ..model.coupling import CellTracker, Recorder
 from ..model.pde import FibronectinPDE, make_state
-from ..model.pypde_trackers import as_trackers
 from ..model.solvers import PointwiseExactSolver, SemiImplicitSolver, SimulationFailed
 from .dataset import build_dataset
 from .inputs import initial_cells, rng_streams, vegf_code
+from .pypde_trackers import as_trackers
 
 _logger = logging.getLogger(__name__)
 
@@ -131,7 +131,7 @@ def _pypde_failure(config: RunConfig, err: Exception, step: int) -> SimulationFa
 
 
 def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None,
-        trackers=()) -> "xarray.Dataset":  # noqa: F821
+        trackers=()) -> xarray.Dataset:  # noqa: F821
     """Simulate ``config`` and return its labelled dataset (status completed or failed).
 
     ``initial_field`` replaces f = 1 (an API-only option: the dataset records it
@@ -144,7 +144,7 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
 
 
 def _run(config: RunConfig, initial_field, progress, compilation: CompileWatch, trackers=()):
-    started = datetime.datetime.now(datetime.timezone.utc)
+    started = datetime.datetime.now(datetime.UTC)
     wall0 = time.perf_counter()
     geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
     grid = pde.CartesianGrid(config.grid.domain, config.grid.shape)

@@ -105,7 +105,7 @@ class RunClock:
         self.n_steps = n_steps
         self.watch = watch if watch is not None else CompileWatch(on_start=self._compiling)
 
-    def __enter__(self) -> "RunClock":
+    def __enter__(self) -> RunClock:
         self.watch.__enter__()
         return self
 
@@ -172,7 +172,7 @@ def compute_run(config, attrs: dict, progress: Callable[..., None] | None = None
     Every run file gets the compute time to each snapshot (``elapsed``, numba's
     compilation excluded); past ``budget`` seconds of it the run stops and is
     recorded as failed. ``progress(step, n_steps, seconds, compiling)``: see ``RunClock``. ``trackers``:
-    py-pde trackers after the cell tracker (``model.pypde_trackers``), named in the result's ``pypde_trackers``.
+    py-pde trackers after the cell tracker (``simulation.pypde_trackers``), named in the result's ``pypde_trackers``.
     """
     from ..simulation.simulate import run  # deferred: py-pde is slow to import and planning needs none of it
 

@@ -46,7 +46,7 @@ class Experiment:
     study: Study | None = None
     explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
     overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
-    trackers: tuple = ()  # py-pde trackers of every run ([trackers]: model.pypde_trackers), not in the run ids
+    trackers: tuple = ()  # py-pde trackers of every run ([trackers]: simulation.pypde_trackers), not in the run ids
 
     @property
     def runs(self) -> list[RunConfig]:
@@ -95,7 +95,7 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
               "scene": header["scene"]}
     if "trackers" in document:
-        from ..model.pypde_trackers import parse_trackers  # imports py-pde: only for files that name trackers
+        from ..simulation.pypde_trackers import parse_trackers  # imports py-pde: only for files that name trackers
 
         common["trackers"], problems = parse_trackers(document["trackers"])
         if problems:

@@ -42,6 +42,7 @@ from ..config.errors import ConfigError, did_you_mean
 from ..config.messages import format_validation_error
 from ..config.scenes import merge_overrides, nested
 from ..config.schema import RunConfig
+from .measurable import measure_problem
 from .plan import key_problem, points_sweep
 
 EXPLORE_KEYS = ("metric", "time", "level", "key", "bracket", "scale", "tol", "replicates", "max_probes", "over")
@@ -177,8 +178,6 @@ def probe_config(search: Search, over_index: int, value: float, replicate: int) 
 def check_probes(search: Search) -> None:
     """Both ends of every search validate and measure the metric at the time (so a bad search fails before
     anything runs: an unknown metric, a time that is not saved)."""
-    from ..analysis.scalars import measure_problem
-
     for i in range(len(search.over_values)):
         for v in search.bracket:
             config = probe_config(search, i, v, 0)

@@ -167,9 +167,8 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     the model unit in ``model_units``: see simulation.dataset); seed, vegf, ...:
     ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
     """
-    from ..simulation.dataset import model_units, with_unit
     from ..model.params import PARAMS
-    from ..simulation.dataset import model_units
+    from ..simulation.dataset import model_units, with_unit
 
     keys = tuple(keys) or (name,)
     parts = []

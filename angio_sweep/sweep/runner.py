@@ -52,20 +52,20 @@ import sys
 import time
 from pathlib import Path
 
+from .atomic import ResultsWriteError, write_json_atomic
 from .backends import SchedulerLost, Task, choose_backend
+from .folder import MANIFEST, MANIFEST_FORMAT, build_manifest
+from .index import INDEX, RunIndex
 from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
+from .manifest_check import parse_manifest
 from .options import RunOutcome, SweepOptions, SweepResult
 from .plan import PlannedRun
 from .progress import Progress, SweepInterrupted, interrupted_text
-from .manifest_check import parse_manifest
 from .provenance import sweep_attrs
 from .runfile import run_path, write_run
-from .folder import MANIFEST, MANIFEST_FORMAT, build_manifest
-from .atomic import ResultsWriteError, write_json_atomic
-from .options import RunOutcome, SweepOptions, SweepResult
+from .runlog import HOST, RunLog, utc_now
 from .triage import done_meanwhile, triage
 from .triage import outcome as outcome_of
-
 
 AUTO_PROBE_BUDGET = 60.0  # mode auto: seconds of timing runs at most (classes beyond it have no estimate)
 WAITING_NOTE_EVERY = 60.0  # seconds between "waiting for ..." lines of a runner with nothing else to do

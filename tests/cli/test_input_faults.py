@@ -15,8 +15,8 @@ import pytest
 from angio_sweep.analysis.scalars import CELL_METRICS, RUN_SCALARS, SCALAR_METRICS, saved_times
 from angio_sweep.cli import main as cli
 from angio_sweep.config.experiment_file import MAX_NAME
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.config.messages import ConfigError
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.runfile import read_run, write_run
 
 TINY = """
@@ -91,7 +91,7 @@ def test_inf_stays_allowed_where_it_means_something(tmp_path):
     path.write_text(TINY + "[checks]\nq_max = inf\n")
     assert math.isinf(load_experiment(path).runs[0].checks.q_max)
     path.write_text(TINY + "[checks]\nq_max = nan\n")
-    with pytest.raises(ConfigError, match="'checks.q_max'"):
+    with pytest.raises(ConfigError, match=r"'checks\.q_max'"):
         load_experiment(path)
 
 

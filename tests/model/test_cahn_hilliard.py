@@ -2,6 +2,7 @@
 
 import numpy as np
 import pde
+import pytest
 
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.model.field_kernels import field_summary

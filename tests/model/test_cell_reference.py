@@ -9,9 +9,21 @@ import numpy as np
 import pytest
 
 from angio_sweep.model import cell_reference as ref
-from angio_sweep.model.cell_kernels import (BOUNDARY_CODES, CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR,
-                                            VEGF_NONE, cell_step, cell_velocity, g1, interpolate_field, keep_in_domain,
-                                            sense_field, step_arrays, vegf_at)
+from angio_sweep.model.cell_kernels import (
+    BOUNDARY_CODES,
+    CELL_PARAM_ORDER,
+    VEGF_GAUSSIAN,
+    VEGF_LINEAR,
+    VEGF_NONE,
+    cell_step,
+    cell_velocity,
+    g1,
+    interpolate_field,
+    keep_in_domain,
+    sense_field,
+    step_arrays,
+    vegf_at,
+)
 from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d
 
 RTOL = 1e-12

@@ -10,9 +10,18 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from angio_sweep.config.schema import GaussianVegf, LinearVegf, NoVegf
-from angio_sweep.model.cell_kernels import (CELL_PARAM_ORDER, VEGF_GAUSSIAN, VEGF_LINEAR, VEGF_NONE, cell_step,
-                                            step_arrays,
-                                            cell_velocity, g1, interpolate_field, vegf_at)
+from angio_sweep.model.cell_kernels import (
+    CELL_PARAM_ORDER,
+    VEGF_GAUSSIAN,
+    VEGF_LINEAR,
+    VEGF_NONE,
+    cell_step,
+    cell_velocity,
+    g1,
+    interpolate_field,
+    step_arrays,
+    vegf_at,
+)
 from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.simulation.inputs import vegf_field
 

@@ -6,10 +6,9 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
-from angio_sweep.model import cg
+from angio_sweep.model import cg, kernel_h
 from angio_sweep.model import field_kernels as fk
-from angio_sweep.model import kernel_h
+from angio_sweep.model.cells import CellSystem, GridGeometry, NoiseSource, as3d, h_cutoff_radius
 from angio_sweep.model.compiled import THREADED_MIN_POINTS
 from angio_sweep.model.field_kernels import (
     FieldStep,

@@ -19,8 +19,6 @@ from angio_sweep.model.settings import explicit_h_limit
 from angio_sweep.model.solvers import _StaticSupport
 from angio_sweep.model.stencil import spectral_radius
 
-from test_field_kernels import GRIDS, _laplacian_matrix
-
 EMPTY = np.zeros((0, 0, 0))
 D, M, MU, DT = 1.0, 1.0, 10.0, 0.002
 
@@ -56,7 +54,6 @@ def _direct(f0, h, g, h_explicit, order=2):
     """The step by a sparse direct solve: explicit Euler where 0 < H <= h_explicit, eq. 3.4 elsewhere."""
     dim = f0.ndim
     L = _laplacian_matrix(f0.shape, g.dx[:dim], order)
-    n = f0.size
     fv, hv = f0.ravel(), h.ravel()
     w = 2 * fv * (fv - 1) * (2 * fv - 1)
     rate = M * (L @ (w - D * (L @ fv))) - MU * fv

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from angio_sweep.api import run_scene
-from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.config.messages import ConfigError
+from angio_sweep.sweep.experiment import load_experiment
 
 TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
         "output": {"field_interval": 0.01, "cell_interval": 0.01}}
@@ -48,8 +48,8 @@ def test_a_tracker_that_stops_the_run_makes_it_a_failed_run_that_says_so():
 
 
 def test_trackers_named_in_an_experiment_file_run_with_every_run_and_keep_the_run_ids(tmp_path):
-    from angio_sweep.sweep.runner import SweepOptions, run_sweep
     from angio_sweep.sweep.runfile import read_run
+    from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
     plain = tmp_path / "plain.toml"
     plain.write_text(FILE)

@@ -4,7 +4,14 @@ and the alignment term of a cell at a wall (a4 times the displacement after the 
 import numpy as np
 import pytest
 
-from angio_sweep.model.cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, VEGF_NONE, cell_step, keep_in_domain, step_arrays
+from angio_sweep.model.cell_kernels import (
+    BOUNDARY_CODES,
+    CELL_PARAM_ORDER,
+    VEGF_NONE,
+    cell_step,
+    keep_in_domain,
+    step_arrays,
+)
 from angio_sweep.model.cells import GridGeometry, as3d
 
 DOMAINS = {1: [(0.0, 10.0)], 2: [(0.0, 10.0), (-5.0, 4.0)], 3: [(0.0, 10.0), (-5.0, 4.0), (2.0, 7.0)]}

@@ -157,8 +157,8 @@ def test_estimates_are_per_run_and_the_probes_leave_compilation_out(monkeypatch)
 
 def test_the_sweep_eta_weighs_each_run_by_its_estimate(tmp_path, monkeypatch):
     """Mode auto: the estimate of each run (not steps x grid points) is the ETA's weight of it."""
-    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep import estimate as est
+    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.progress import Progress
     from angio_sweep.sweep.runner import SweepOptions, run_sweep
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import time
 
 import pytest
@@ -166,7 +167,7 @@ def fake_backend(status="running") -> DaskBackend:
 
 def test_a_closed_client_is_a_lost_scheduler_at_once():
     backend = fake_backend("closed")
-    with pytest.raises(SchedulerLost, match="lost the dask scheduler at tcp://127.0.0.1:1"):
+    with pytest.raises(SchedulerLost, match=re.escape("lost the dask scheduler at tcp://127.0.0.1:1")):
         backend.wait({}, timeout=0.01)
 
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.experiment import load_experiment
-from angio_sweep.sweep.manifest_check import manifest_problem
 from angio_sweep.sweep.atomic import write_json_atomic
+from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.folder import MANIFEST, build_manifest, read_manifest
+from angio_sweep.sweep.manifest_check import manifest_problem
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 TWO = """

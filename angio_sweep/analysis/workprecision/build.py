@@ -11,8 +11,8 @@ import xarray as xr
 
 from ...sweep.runfile import read_run
 from ...sweep.study import Study, StudyRun
-from ..labels import label_table
 from ..errors import MEASURE_TEXT, MEASURE_UNITS, measure_text, run_errors
+from ..labels import label_table
 from .orders import convergence_summary
 from .table import FORMAT, failure_kind
 

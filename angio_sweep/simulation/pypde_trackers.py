@@ -53,7 +53,7 @@ def registered() -> list[str]:
 def parse_trackers(section) -> tuple[tuple[TrackerSpec, ...], list[str]]:
     """(specs, problems) of a ``[trackers]`` table: each key a registered py-pde tracker, each value a table
     with a positive ``interval`` and the tracker's own arguments (checked by building it once)."""
-    from ..config.messages import did_you_mean
+    from ..config.errors import did_you_mean
 
     if not isinstance(section, dict):
         return (), [f"'trackers': expected a table of py-pde trackers, got {type(section).__name__}"]
