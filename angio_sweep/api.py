@@ -58,8 +58,12 @@ def resolve_scene(scene: str, **overrides: Any) -> RunConfig:
     return validate_run_config(data, source=f"scene '{scene}'")
 
 
-def run_scene(scene: str, progress: bool | TextIO | Callable[[int, int], Any] = False,
-              trackers: Sequence[Any] = (), **overrides: Any) -> xr.Dataset:
+def run_scene(
+    scene: str,
+    progress: bool | TextIO | Callable[[int, int], Any] = False,
+    trackers: Sequence[Any] = (),
+    **overrides: Any,
+) -> xr.Dataset:
     """Run a built-in scene and return its dataset.
 
     Parameters
@@ -179,8 +183,9 @@ def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: An
     return _run(load_experiment(path), SweepOptions(out_dir=out_dir, **options))
 
 
-def run_experiment(path: str | Path, out_dir: str | Path | None = None, overwrite: bool = False,
-                   **options: Any) -> list[Path]:
+def run_experiment(
+    path: str | Path, out_dir: str | Path | None = None, overwrite: bool = False, **options: Any
+) -> list[Path]:
     """Run an experiment file quietly and return its result files in sweep order.
 
     Parameters

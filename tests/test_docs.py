@@ -29,8 +29,11 @@ def test_there_are_pages_and_examples():
 
 @pytest.mark.parametrize("page", user_pages(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_page_narrates_machines_or_sessions(page):
-    hits = [f"{page.name}:{n}: {line.strip()}" for n, line in enumerate(page.read_text().splitlines(), 1)
-            if NARRATION.search(line)]
+    hits = [
+        f"{page.name}:{n}: {line.strip()}"
+        for n, line in enumerate(page.read_text().splitlines(), 1)
+        if NARRATION.search(line)
+    ]
     assert not hits, "\n".join(hits)
 
 

@@ -21,8 +21,10 @@ def check_names(names, variables) -> None:
     """ValueError naming the first name that is neither a scalar metric nor one of ``variables``."""
     unknown = [n for n in names if n not in variables and n not in SCALAR_METRICS]
     if unknown:
-        raise ValueError(f"unknown metric {unknown[0]!r}; expected one of {', '.join(SCALAR_METRICS)}, or a "
-                         f"per-snapshot variable of the run files ({', '.join(map(str, variables))})")
+        raise ValueError(
+            f"unknown metric {unknown[0]!r}; expected one of {', '.join(SCALAR_METRICS)}, or a "
+            f"per-snapshot variable of the run files ({', '.join(map(str, variables))})"
+        )
 
 
 def value_at(da: xr.DataArray, t: float) -> float:

@@ -23,13 +23,23 @@ WITHIN = 0.30  # the goal: every estimate within 30 % of the runs' CPU time
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("files", nargs="*", type=Path, metavar="FILE",
-                        help="experiment files (default: experiments/wp-quick.toml, and "
-                             "experiments/paper-sweep.toml to t = 1)")
-    parser.add_argument("--t-end", type=float, default=None, metavar="T",
-                        help="run each file to this time instead (--set time.t_end=T)")
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
-                        help="where the runs go (default: a temporary folder, removed at the end)")
+    parser.add_argument(
+        "files",
+        nargs="*",
+        type=Path,
+        metavar="FILE",
+        help="experiment files (default: experiments/wp-quick.toml, and experiments/paper-sweep.toml to t = 1)",
+    )
+    parser.add_argument(
+        "--t-end", type=float, default=None, metavar="T", help="run each file to this time instead (--set time.t_end=T)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="where the runs go (default: a temporary folder, removed at the end)",
+    )
 
 
 def bench_file(path: Path, t_end: float | None, out: Path) -> dict:
@@ -56,8 +66,14 @@ def bench_file(path: Path, t_end: float | None, out: Path) -> dict:
         row[1] += measured
         row[2] += 1
     rows = [(class_text(key), n, est, got) for key, (est, got, n) in classes.items()]
-    return {"name": experiment.name, "t_end": t_end, "rows": rows, "probing": probing,
-            "estimated": sum(r[2] for r in rows), "measured": sum(r[3] for r in rows)}
+    return {
+        "name": experiment.name,
+        "t_end": t_end,
+        "rows": rows,
+        "probing": probing,
+        "estimated": sum(r[2] for r in rows),
+        "measured": sum(r[3] for r in rows),
+    }
 
 
 def report(result: dict) -> str:
@@ -65,17 +81,22 @@ def report(result: dict) -> str:
     ratios = [est / got for _, _, est, got in rows if got > 0]
     within = sum(abs(r - 1) <= WITHIN for r in ratios)
     title = result["name"] + (f" (to t = {result['t_end']:g})" if result["t_end"] is not None else "")
-    lines = [f"{title}: estimated {result['estimated']:.3g} s, measured {result['measured']:.3g} s of CPU, "
-             f"ratio {result['estimated'] / result['measured']:.2f}; {within} of {len(ratios)} cost classes within "
-             f"{WITHIN:.0%}; timing runs took {result['probing']:.3g} s"]
+    lines = [
+        f"{title}: estimated {result['estimated']:.3g} s, measured {result['measured']:.3g} s of CPU, "
+        f"ratio {result['estimated'] / result['measured']:.2f}; {within} of {len(ratios)} cost classes within "
+        f"{WITHIN:.0%}; timing runs took {result['probing']:.3g} s"
+    ]
     for text, n, est, got in sorted(rows, key=lambda r: -r[3]):
-        lines.append(f"  {est / got if got > 0 else math.nan:5.2f}  {est:8.3g} s est. {got:8.3g} s CPU  {n:>3} x  {text}")
+        lines.append(
+            f"  {est / got if got > 0 else math.nan:5.2f}  {est:8.3g} s est. {got:8.3g} s CPU  {n:>3} x  {text}"
+        )
     return "\n".join(lines)
 
 
 def command(args: argparse.Namespace) -> int:
-    files = [(f, args.t_end) for f in args.files] or [(Path(f), t if args.t_end is None else args.t_end)
-                                                      for f, t in DEFAULT_FILES]
+    files = [(f, args.t_end) for f in args.files] or [
+        (Path(f), t if args.t_end is None else args.t_end) for f, t in DEFAULT_FILES
+    ]
     with tempfile.TemporaryDirectory(prefix="bench-estimate-") as tmp:
         out = args.out or Path(tmp)
         for path, t_end in files:

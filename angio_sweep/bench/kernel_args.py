@@ -42,9 +42,27 @@ def bench_cell_step(calls: int = 20000, rounds: int = 5) -> dict:
         cell_step(cells.x, cells.q, cells.zeta, xi, cells.velocity, f3, geom, codes, prm, cells.vegf_prm)
 
     def positional():
-        _cell_step_body(cells.x, cells.q, cells.zeta, xi, f3, g.shape, g.lo, g.dx, cells.dom_lo, cells.dom_hi, prm,
-                        cells.vegf_kind, cells.vegf_prm, cells.boundary, cells.dt, cells.noise.decay,
-                        cells.noise.scale, cells.velocity, cells.space_order)
+        _cell_step_body(
+            cells.x,
+            cells.q,
+            cells.zeta,
+            xi,
+            f3,
+            g.shape,
+            g.lo,
+            g.dx,
+            cells.dom_lo,
+            cells.dom_hi,
+            prm,
+            cells.vegf_kind,
+            cells.vegf_prm,
+            cells.boundary,
+            cells.dt,
+            cells.noise.decay,
+            cells.noise.scale,
+            cells.velocity,
+            cells.space_order,
+        )
 
     packed(), positional()  # compiled
     times = {"packed": [], "positional": []}
@@ -66,9 +84,25 @@ def bench_step_records(calls: int = 200000) -> dict:
     step = FieldStep(g.shape, g.inv_dx2, 1.0, 1.0, 10.0, 0.002, 0.1, 1e-6, 2000, True, None)
 
     def reads():
-        _ = (stencil.support, stencil.n_support, stencil.n_ring, stencil.n_halo, stencil.nb, stencil.coords,
-             step.shape, step.inv_dx2, step.dt, step.threaded, step.M, step.D, step.mu, step.h_explicit,
-             step.rtol, step.maxiter, step.preconditioner)
+        _ = (
+            stencil.support,
+            stencil.n_support,
+            stencil.n_ring,
+            stencil.n_halo,
+            stencil.nb,
+            stencil.coords,
+            step.shape,
+            step.inv_dx2,
+            step.dt,
+            step.threaded,
+            step.M,
+            step.D,
+            step.mu,
+            step.h_explicit,
+            step.rtol,
+            step.maxiter,
+            step.preconditioner,
+        )
 
     return {"record_reads": _per_call(reads, calls)}
 
@@ -76,9 +110,12 @@ def bench_step_records(calls: int = 200000) -> dict:
 def report(cell: dict, records: dict, step_ms: float | None = None) -> str:
     lines = ["== kernel argument forms, one process =="]
     diff = cell["positional"] - cell["packed"]
-    lines.append(f"  cell_step, 20 cells: packed (10 arguments) {cell['packed'] * 1e6:.2f} us a call, positional "
-                 f"(19) {cell['positional'] * 1e6:.2f} us: the packed form is {diff * 1e6:+.2f} us a call cheaper")
-    lines.append(f"  semi_implicit_step's records: 17 attribute reads, {records['record_reads'] * 1e6:.2f} us a step"
-                 + (f" ({records['record_reads'] * 1e3 / step_ms * 100:.2f} % of a {step_ms:.2f} ms step)"
-                    if step_ms else ""))
+    lines.append(
+        f"  cell_step, 20 cells: packed (10 arguments) {cell['packed'] * 1e6:.2f} us a call, positional "
+        f"(19) {cell['positional'] * 1e6:.2f} us: the packed form is {diff * 1e6:+.2f} us a call cheaper"
+    )
+    lines.append(
+        f"  semi_implicit_step's records: 17 attribute reads, {records['record_reads'] * 1e6:.2f} us a step"
+        + (f" ({records['record_reads'] * 1e3 / step_ms * 100:.2f} % of a {step_ms:.2f} ms step)" if step_ms else "")
+    )
     return "\n".join(lines)

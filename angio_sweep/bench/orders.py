@@ -20,10 +20,14 @@ GRIDS = (256, 384, 512)
 
 def goal_config(n: int, t_end: float, order: int, dt: float = 0.002, mu: float = 10.0):
     """The accuracy goals' run: tumour, M = 1, noise off, on n x n at ``order``."""
-    return resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": t_end, "dt": dt},
-                         params={"mu": mu, "M": 1.0, "noise": 0.0},
-                         stepper={"name": "semi-implicit", "space_order": order},
-                         output={"field_interval": t_end, "cell_interval": t_end})
+    return resolve_scene(
+        "tumour",
+        grid={"shape": [n, n]},
+        time={"t_end": t_end, "dt": dt},
+        params={"mu": mu, "M": 1.0, "noise": 0.0},
+        stepper={"name": "semi-implicit", "space_order": order},
+        output={"field_interval": t_end, "cell_interval": t_end},
+    )
 
 
 def time_order(n: int, t_end: float, order: int, dt: float = 0.002) -> dict:
@@ -33,9 +37,17 @@ def time_order(n: int, t_end: float, order: int, dt: float = 0.002) -> dict:
     wall = time.perf_counter() - t0
     info = json.loads(ds.attrs["solver_info"])
     steps = int(ds.attrs["steps_taken"])
-    return {"grid": n, "order": order, "status": ds.attrs["status"], "wall": wall, "steps": steps,
-            "ms_per_step": 1e3 * wall / max(steps, 1), "cg_per_step": float(info.get("cg_iterations_mean", 0.0)),
-            "cg_max": int(info.get("cg_iterations_max", 0)), "support": float(ds.n_support.values[-1])}
+    return {
+        "grid": n,
+        "order": order,
+        "status": ds.attrs["status"],
+        "wall": wall,
+        "steps": steps,
+        "ms_per_step": 1e3 * wall / max(steps, 1),
+        "cg_per_step": float(info.get("cg_iterations_mean", 0.0)),
+        "cg_max": int(info.get("cg_iterations_max", 0)),
+        "support": float(ds.n_support.values[-1]),
+    }
 
 
 def bench_orders(grids=GRIDS, t_end: float = 30.0, dt: float = 0.002) -> list[dict]:
@@ -47,16 +59,22 @@ def bench_orders(grids=GRIDS, t_end: float = 30.0, dt: float = 0.002) -> list[di
 
 
 def report(rows: list[dict], t_end: float) -> str:
-    lines = [f"== tumour, mu = 10, M = 1, noise off, to t = {t_end:g}: space order 2 against 4, one process ==",
-             f"  {'grid':>6} {'order':>5} {'whole run':>10} {'per step':>9} {'CG its/step (max)':>18} "
-             f"{'support':>8}  status"]
+    lines = [
+        f"== tumour, mu = 10, M = 1, noise off, to t = {t_end:g}: space order 2 against 4, one process ==",
+        f"  {'grid':>6} {'order':>5} {'whole run':>10} {'per step':>9} {'CG its/step (max)':>18} "
+        f"{'support':>8}  status",
+    ]
     by = {(r["grid"], r["order"]): r for r in rows}
     for r in rows:
-        lines.append(f"  {r['grid']:>6} {r['order']:>5} {r['wall']:>9.1f}s {r['ms_per_step']:>7.3f}ms "
-                     f"{r['cg_per_step']:>11.1f} ({r['cg_max']:>3}) {r['support']:>8.0f}  {r['status']}")
+        lines.append(
+            f"  {r['grid']:>6} {r['order']:>5} {r['wall']:>9.1f}s {r['ms_per_step']:>7.3f}ms "
+            f"{r['cg_per_step']:>11.1f} ({r['cg_max']:>3}) {r['support']:>8.0f}  {r['status']}"
+        )
     for n in sorted({r["grid"] for r in rows}):
         if (n, 2) in by and (n, 4) in by:
-            lines.append(f"  {n} x {n}: fourth order costs {by[n, 4]['wall'] / by[n, 2]['wall']:.2f}x the "
-                         f"second-order run ({by[n, 4]['cg_per_step'] / max(by[n, 2]['cg_per_step'], 1e-9):.2f}x "
-                         f"its CG iterations a step)")
+            lines.append(
+                f"  {n} x {n}: fourth order costs {by[n, 4]['wall'] / by[n, 2]['wall']:.2f}x the "
+                f"second-order run ({by[n, 4]['cg_per_step'] / max(by[n, 2]['cg_per_step'], 1e-9):.2f}x "
+                f"its CG iterations a step)"
+            )
     return "\n".join(lines)

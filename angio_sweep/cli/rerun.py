@@ -22,15 +22,28 @@ from .common import EXIT_OK, EXIT_RUN_FAILED, InputError
 TIMING_VARIABLES = ("elapsed", "elapsed_cpu")  # clock readings: differ between any two runs
 
 
-RERUN_KEPT_ATTRS = ("experiment_name", "experiment_file_path", "experiment_file_text", "experiment_file_sha256",
-                    "experiment_file_bytes", "experiment_file_text_truncated", "run_id", "sweep_dims", "overrides")
+RERUN_KEPT_ATTRS = (
+    "experiment_name",
+    "experiment_file_path",
+    "experiment_file_text",
+    "experiment_file_sha256",
+    "experiment_file_bytes",
+    "experiment_file_text_truncated",
+    "run_id",
+    "sweep_dims",
+    "overrides",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, metavar="RESULT.nc", help="a result file written by 'angio-sweep run'")
-    parser.add_argument("--out", type=Path, metavar="DIR|FILE.nc",
-                        help="where to write the new result: a file, or a folder (then <folder>/<file name>); "
-                             "default: rerun/<file name> beside the original, which is never overwritten")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR|FILE.nc",
+        help="where to write the new result: a file, or a folder (then <folder>/<file name>); "
+        "default: rerun/<file name> beside the original, which is never overwritten",
+    )
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -66,9 +79,11 @@ def command(args: argparse.Namespace) -> int:
     try:
         config = RunConfig.model_validate_json(original.attrs["config_json"])
     except ValidationError as err:
-        raise InputError(f"{args.file}: its configuration does not validate in angio_sweep {version} (written by "
-                         f"{original.attrs.get('angio_sweep_version', 'an unknown version')}): "
-                         f"{err.errors()[0].get('msg', err)}") from None
+        raise InputError(
+            f"{args.file}: its configuration does not validate in angio_sweep {version} (written by "
+            f"{original.attrs.get('angio_sweep_version', 'an unknown version')}): "
+            f"{err.errors()[0].get('msg', err)}"
+        ) from None
     dest = args.out if args.out is not None else args.file.parent / "rerun" / args.file.name
     if dest.suffix != ".nc" or dest.is_dir():
         dest = dest / args.file.name
@@ -81,16 +96,23 @@ def command(args: argparse.Namespace) -> int:
         if not os.access(dest.parent, os.W_OK | os.X_OK):
             raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(dest.parent))
     except OSError as err:
-        raise InputError(f"{dest.parent}: cannot write the new result there ({err.strerror or err}); "
-                         f"choose another --out") from None
-    attrs = {k: original.attrs[k] for k in original.attrs
-             if k in RERUN_KEPT_ATTRS or k.startswith("sweep_")}
-    attrs.update({"angio_sweep_version": version, **git_info(), "rerun_of": str(args.file.resolve()),
-                  "rerun_of_started": str(original.attrs.get("started", ""))})
+        raise InputError(
+            f"{dest.parent}: cannot write the new result there ({err.strerror or err}); choose another --out"
+        ) from None
+    attrs = {k: original.attrs[k] for k in original.attrs if k in RERUN_KEPT_ATTRS or k.startswith("sweep_")}
+    attrs.update(
+        {
+            "angio_sweep_version": version,
+            **git_info(),
+            "rerun_of": str(args.file.resolve()),
+            "rerun_of_started": str(original.attrs.get("started", "")),
+        }
+    )
     if not args.quiet:
         print(f"rerun {args.file} (run {original.attrs.get('run_id', '?')}, {config.time.steps} steps) -> {dest}")
-    callback, close = run_display(config, sys.stdout, original.attrs.get("run_id", "")) if not args.quiet \
-        else (None, lambda: None)
+    callback, close = (
+        run_display(config, sys.stdout, original.attrs.get("run_id", "")) if not args.quiet else (None, lambda: None)
+    )
     try:
         ds = compute_run(config, attrs, callback)
     finally:
@@ -101,9 +123,14 @@ def command(args: argparse.Namespace) -> int:
         raise InputError(f"{dest.parent}: cannot write the new result ({err.strerror or err})") from None
     differ = differing_variables(original, read_run(dest))  # as stored: both read back the same way
     if not args.quiet:
-        print(f"{dest}: {ds.attrs['status']} in {ds.attrs['wall_time']:.2f} s; "
-              + ("every data variable bitwise equal to the original's (timings excluded)" if not differ
-                 else f"differs from the original in {', '.join(differ)}"))
+        print(
+            f"{dest}: {ds.attrs['status']} in {ds.attrs['wall_time']:.2f} s; "
+            + (
+                "every data variable bitwise equal to the original's (timings excluded)"
+                if not differ
+                else f"differs from the original in {', '.join(differ)}"
+            )
+        )
         written_by = original.attrs.get("angio_sweep_version")
         if differ and written_by and written_by != version:
             print(f"  (the original was written by angio_sweep {written_by}, this is {version})")

@@ -87,8 +87,25 @@ def _store_history_source(delta, support, n_support, newest):
         newest[support[m]] = delta[m]
 
 
-def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                           coef_l2, coef_id, rtol, maxiter, planes, order):
+def _solve_implicit_source(
+    delta,
+    b,
+    implicit,
+    n_implicit,
+    support,
+    n_halo,
+    nb,
+    coords,
+    shape,
+    inv_dx2,
+    inv_h,
+    coef_l2,
+    coef_id,
+    rtol,
+    maxiter,
+    planes,
+    order,
+):
     """Jacobi-preconditioned CG for the increments on the implicit set, written into ``delta``.
 
     Compiled twice (serial and threaded, below). ``_apply_local`` is inlined into
@@ -96,7 +113,8 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     threaded one; no prange loop writes across iterations.
     """
     nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = _system(
-        delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
+        delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id
+    )
     if bnorm2 == 0.0:
         return 0
     x = np.zeros(n_implicit)
@@ -141,14 +159,33 @@ def _solve_implicit_source(delta, b, implicit, n_implicit, support, n_halo, nb, 
     return iterations
 
 
-def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                              coef_l2, coef_id, rtol, maxiter, planes, order, hier):
+def _solve_implicit_mg_source(
+    delta,
+    b,
+    implicit,
+    n_implicit,
+    support,
+    n_halo,
+    nb,
+    coords,
+    shape,
+    inv_dx2,
+    inv_h,
+    coef_l2,
+    coef_id,
+    rtol,
+    maxiter,
+    planes,
+    order,
+    hier,
+):
     """CG preconditioned by one multigrid V-cycle per iteration (see ``multigrid``); like _solve_implicit.
 
     Returns (iterations or -1, points of the implicit set without a level-1 parent in ``hier``).
     """
     nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = _system(
-        delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
+        delta, b, implicit, n_implicit, n_halo, nb, coords, shape, inv_dx2, inv_h, coef_l2, coef_id
+    )
     # fine-level prolongation from the (possibly older) level 1, and a Gershgorin bound of D^{-1} A
     p0_idx = np.empty((n_implicit, 8), np.int64)
     p0_val = np.empty((n_implicit, 8))
@@ -173,8 +210,17 @@ def _solve_implicit_mg_source(delta, b, implicit, n_implicit, support, n_halo, n
         return 0, orphans
     n_coarse = hier.row_off[hier.n_levels]
     n_tmp = max(n_implicit, n_coarse)
-    work = (np.empty(n_implicit), np.zeros(n_local + 1), np.empty(n_implicit), np.zeros(n_coarse),
-            np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.empty(n_tmp))
+    work = (
+        np.empty(n_implicit),
+        np.zeros(n_local + 1),
+        np.empty(n_implicit),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.empty(n_tmp),
+    )
     x = np.zeros(n_implicit)
     r = rhs.copy()
     z = np.empty(n_implicit)
@@ -239,5 +285,6 @@ _store_history_threaded = _compiled_as(_store_history_source, "_store_history_th
 _solve_implicit_mg = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg", _jit)
 
 
-_solve_implicit_mg_threaded = _compiled_as(_solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded,
-                                           {"_vcycle": _vcycle_inline})
+_solve_implicit_mg_threaded = _compiled_as(
+    _solve_implicit_mg_source, "_solve_implicit_mg_threaded", _jit_threaded, {"_vcycle": _vcycle_inline}
+)

@@ -34,8 +34,13 @@ class CompileWatch(event.Listener):
     are the clocks it reads (injectable for tests).
     """
 
-    def __init__(self, on_start: Callable[[], None] | None = None, wall=time.perf_counter, cpu=time.process_time,
-                 announce_after: float = ANNOUNCE_AFTER):
+    def __init__(
+        self,
+        on_start: Callable[[], None] | None = None,
+        wall=time.perf_counter,
+        cpu=time.process_time,
+        announce_after: float = ANNOUNCE_AFTER,
+    ):
         self.on_start_callback = on_start
         self.announce_after = announce_after
         self.wall, self.cpu = wall, cpu

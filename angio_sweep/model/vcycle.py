@@ -28,8 +28,9 @@ def _cheb_coefs(lam_max, ratio):
 
 
 @nb.njit(inline="always")
-def _fine_smooth(b, x, res, dvec, ad, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam, degree,
-                 ratio, want_residual):
+def _fine_smooth(
+    b, x, res, dvec, ad, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam, degree, ratio, want_residual
+):
     """x = q(D^{-1}A) D^{-1} b (Chebyshev, from x = 0) on the fine level; res = b - A x if asked.
 
     ``dvec`` (n_local + 1 entries, zero past n_implicit) is the vector A is applied to.
@@ -124,10 +125,34 @@ def _vcycle_source(r, z, hier, fine, p0_idx, p0_val, work):
     res0, dvec0, ad0, bc, xc, resc, dc, adc, tmp = work
     L = hier.n_levels
     row_off, ch = hier.row_off, hier.chol
-    p_ptr, p_idx, p_val, pt_ptr, pt_idx, pt_val = hier.p_ptr, hier.p_idx, hier.p_val, hier.pt_ptr, hier.pt_idx, hier.pt_val
+    p_ptr, p_idx, p_val, pt_ptr, pt_idx, pt_val = (
+        hier.p_ptr,
+        hier.p_idx,
+        hier.p_val,
+        hier.pt_ptr,
+        hier.pt_idx,
+        hier.pt_val,
+    )
     # fine pre-smoothing, restriction of its residual to level 1 (serial: a scatter)
-    _fine_smooth(r, z, res0, dvec0, ad0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0,
-                 hier.degree, hier.cheb_ratio, True)
+    _fine_smooth(
+        r,
+        z,
+        res0,
+        dvec0,
+        ad0,
+        lap,
+        nbl,
+        n_local,
+        n_implicit,
+        w,
+        diag_id,
+        coef_l2,
+        inv_diag,
+        lam0,
+        hier.degree,
+        hier.cheb_ratio,
+        True,
+    )
     n1 = row_off[1]
     for i in range(n1):
         bc[i] = 0.0
@@ -187,8 +212,25 @@ def _vcycle_source(r, z, hier, fine, p0_idx, p0_val, work):
     _apply_local(dvec0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, ad0)
     for t in prange(n_implicit):
         ad0[t] = r[t] - ad0[t]
-    _fine_smooth(ad0, res0, tmp, dvec0, ad0, lap, nbl, n_local, n_implicit, w, diag_id, coef_l2, inv_diag, lam0,
-                 hier.degree, hier.cheb_ratio, False)
+    _fine_smooth(
+        ad0,
+        res0,
+        tmp,
+        dvec0,
+        ad0,
+        lap,
+        nbl,
+        n_local,
+        n_implicit,
+        w,
+        diag_id,
+        coef_l2,
+        inv_diag,
+        lam0,
+        hier.degree,
+        hier.cheb_ratio,
+        False,
+    )
     for t in prange(n_implicit):
         z[t] += res0[t]
 

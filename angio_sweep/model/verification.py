@@ -32,8 +32,18 @@ def discrete_rate(f: np.ndarray, h: np.ndarray, dx, D: float, M: float, mu: floa
     geometry = GridGeometry.from_bounds([[0.0, n * d] for n, d in zip(f.shape, dx)], list(f.shape))
     f3 = as3d(np.ascontiguousarray(f, float))
     out = np.zeros_like(f3)
-    full_rate(f3, as3d(np.ascontiguousarray(h, float)), geometry.shape, geometry.inv_dx2, D, M, mu,
-              np.zeros_like(f3), out, order)
+    full_rate(
+        f3,
+        as3d(np.ascontiguousarray(h, float)),
+        geometry.shape,
+        geometry.inv_dx2,
+        D,
+        M,
+        mu,
+        np.zeros_like(f3),
+        out,
+        order,
+    )
     return out.reshape(f.shape)
 
 
@@ -104,8 +114,20 @@ class Manufactured:
         return -self.b * np.exp(-t) * np.cos(self.kx * x) * np.cos(self.ky * y) - rate
 
 
-def held_cells_field(domain, shape, positions, t_end: float, dt: float, space_order: int = 2, *, a5: float = 0.1,
-                     D: float = 1.0, M: float = 1.0, mu: float = 10.0, h_tol: float = 1e-8) -> np.ndarray:
+def held_cells_field(
+    domain,
+    shape,
+    positions,
+    t_end: float,
+    dt: float,
+    space_order: int = 2,
+    *,
+    a5: float = 0.1,
+    D: float = 1.0,
+    M: float = 1.0,
+    mu: float = 10.0,
+    h_tol: float = 1e-8,
+) -> np.ndarray:
     """f at t_end from f = 1 under cells held still at ``positions`` (N, d): the field step alone, H fixed.
 
     The production semi-implicit stepper (its defaults) on the cells' cut-off support. The degraded mass
@@ -118,8 +140,20 @@ def held_cells_field(domain, shape, positions, t_end: float, dt: float, space_or
     geometry = GridGeometry.from_bounds(domain, list(shape))
     x = np.atleast_2d(np.asarray(positions, float))
     noise = NoiseSource("paper", 0.0, 0.1, dt, np.random.default_rng(0), x.shape)
-    cells = CellSystem(x, np.ones_like(x), default_params() | {"a5": a5}, geometry, domain, 0, np.zeros(1),
-                       "reflect", dt, noise, h_tol, space_order=space_order)
+    cells = CellSystem(
+        x,
+        np.ones_like(x),
+        default_params() | {"a5": a5},
+        geometry,
+        domain,
+        0,
+        np.zeros(1),
+        "reflect",
+        dt,
+        noise,
+        h_tol,
+        space_order=space_order,
+    )
     grid = pde.CartesianGrid(domain, list(shape))
     state = make_state(grid, 1.0, 0.0)
     cells.update_h(as3d(state.data[1]))

@@ -69,8 +69,10 @@ def with_unit(long_name: str, unit: str) -> str:
 _FIELD_ATTRS = {
     "f": {"long_name": "fibronectin f (1 intact matrix, 0 vessel)"},
     "H": {"long_name": "cell kernel H = sum_i exp(-|x - x_i|/a5)"},
-    "c": {"long_name": "VEGF concentration c (arbitrary scale)",
-          "comment": "VEGF concentration on an arbitrary scale (the model is linear in its gradient)"},
+    "c": {
+        "long_name": "VEGF concentration c (arbitrary scale)",
+        "comment": "VEGF concentration on an arbitrary scale (the model is linear in its gradient)",
+    },
 }
 _DIAG_ATTRS = {
     "mass": ("integral of f over the domain", f"{LENGTH}^d"),
@@ -85,7 +87,6 @@ _DIAG_ATTRS = {
 def provenance() -> dict[str, str]:
     import numba
     import pde
-
 
     return {
         "angio_sweep_version": __version__,
@@ -160,27 +161,46 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
     data_vars["c"] = (stored, _yx(c_values.reshape(config.grid.shape), d, 0), _FIELD_ATTRS["c"])
     for key, (long_name, unit) in _DIAG_ATTRS.items():
         unit = unit.replace("^d", spatial if d > 1 else "")
-        data_vars[key] = (("time",), recorder.diag[key][:nf], {"long_name": with_unit(long_name, unit),
-                                                                **units(unit, long_name)})
+        data_vars[key] = (
+            ("time",),
+            recorder.diag[key][:nf],
+            {"long_name": with_unit(long_name, unit), **units(unit, long_name)},
+        )
     data_vars["step"] = (("time",), field_steps.astype(np.int64), {"long_name": "steps taken"})
     for key, arr, long_name, unit in (
         ("position", recorder.x, "cell position", LENGTH),
         ("polarity", recorder.q, "cell polarity q", "1"),
         ("velocity", recorder.v, "cell velocity dx/dt (eq 2.1) at this time", f"{LENGTH}/{TIME}"),
     ):
-        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": with_unit(long_name, unit),
-                                                                    **units(unit, long_name)})
+        data_vars[key] = (
+            ("cell_time", "cell", "axis"),
+            arr[:nc],
+            {"long_name": with_unit(long_name, unit), **units(unit, long_name)},
+        )
     time_attrs = {"axis": "T", "units": "1", **units(TIME, "time")}  # CF requires units on a time coordinate
     ds = xr.Dataset(
         data_vars,
         coords={
             "time": ("time", field_steps * dt, {"long_name": "time of field snapshot, in time units", **time_attrs}),
-            "cell_time": ("cell_time", cell_steps * dt, {"long_name": "time of cell snapshot, in time units",
-                                                         **time_attrs}),
+            "cell_time": (
+                "cell_time",
+                cell_steps * dt,
+                {"long_name": "time of cell snapshot, in time units", **time_attrs},
+            ),
             "cell": ("cell", np.arange(config.cells.count), {"long_name": "cell index"}),
             "axis": ("axis", list(space), {"long_name": "spatial component (of position, polarity, velocity)"}),
-            **{a: (a, coords[a], {"long_name": with_unit(f"{a} coordinate (cell centre)", LENGTH), "axis": CF_AXIS[a],
-                                  **units(LENGTH, f"{a} coordinate")}) for a in space},
+            **{
+                a: (
+                    a,
+                    coords[a],
+                    {
+                        "long_name": with_unit(f"{a} coordinate (cell centre)", LENGTH),
+                        "axis": CF_AXIS[a],
+                        **units(LENGTH, f"{a} coordinate"),
+                    },
+                )
+                for a in space
+            },
         },
     )
     attrs = {"Conventions": CONVENTIONS}
@@ -188,9 +208,13 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
     attrs.update({k: _attr_value(v) for k, v in run_info.items()})
     attrs["h_cutoff_radius"] = cells.radius
     attrs.update(provenance())
-    attrs["model"] = "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
-    attrs["title"] = (f"angio-sweep run {config.name}: scene {config.scene}, seed {config.seed}, "
-                      f"{'x'.join(map(str, config.grid.shape))} grid, t_end {config.time.t_end:g}")
+    attrs["model"] = (
+        "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
+    )
+    attrs["title"] = (
+        f"angio-sweep run {config.name}: scene {config.scene}, seed {config.seed}, "
+        f"{'x'.join(map(str, config.grid.shape))} grid, t_end {config.time.t_end:g}"
+    )
     now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     attrs["history"] = f"{now} angio-sweep {attrs['angio_sweep_version']} run"
     attrs["source"] = f"angio-sweep {attrs['angio_sweep_version']} (py-pde {attrs['py_pde_version']})"

@@ -63,15 +63,21 @@ def parse_trackers(section) -> tuple[tuple[TrackerSpec, ...], list[str]]:
         where = f"'trackers.{name}'"
         where_interval = f"'trackers.{name}.{INTERVAL}'"
         if name not in names:
-            problems.append(f"{where}: not a py-pde tracker{did_you_mean(name, names)}; py-pde's registered "
-                            f"trackers: {', '.join(names)}")
+            problems.append(
+                f"{where}: not a py-pde tracker{did_you_mean(name, names)}; py-pde's registered "
+                f"trackers: {', '.join(names)}"
+            )
             continue
         if not isinstance(value, dict):
             problems.append(f"{where}: expected a table such as {{ {INTERVAL} = 1.0 }}, got {value!r}")
             continue
         interval = value.get(INTERVAL, 1.0)
-        if isinstance(interval, bool) or not isinstance(interval, (int, float)) or not math.isfinite(interval) \
-                or interval <= 0:
+        if (
+            isinstance(interval, bool)
+            or not isinstance(interval, (int, float))
+            or not math.isfinite(interval)
+            or interval <= 0
+        ):
             problems.append(f"{where_interval}: expected a positive number of time units, got {interval!r}")
             continue
         spec = TrackerSpec(name, float(interval), tuple(sorted((k, v) for k, v in value.items() if k != INTERVAL)))

@@ -35,8 +35,6 @@ PROGRESS_TOPIC = "angio-sweep-progress"
 CONNECT_TIMEOUT = "10s"
 
 
-
-
 # The environment of local dask workers: dask's default without MALLOC_TRIM_THRESHOLD_=65536, which
 # fixes glibc's trim (and so its mmap) threshold: every large numpy temporary of a step is then mapped
 # and unmapped anew, which makes a run ~35% slower. One thread per worker: no BLAS/OpenMP threads.
@@ -91,8 +89,9 @@ class RunClock:
     ``watch`` (a ``CompileWatch``) is injectable for tests.
     """
 
-    def __init__(self, n_steps: int, budget: float | None = None, forward: Callable[..., None] | None = None,
-                 watch=None):
+    def __init__(
+        self, n_steps: int, budget: float | None = None, forward: Callable[..., None] | None = None, watch=None
+    ):
         from ..model.compile_watch import CompileWatch
 
         self.stamps = np.full(n_steps + 1, np.nan)
@@ -151,22 +150,36 @@ class RunClock:
 
         steps = ds["step"].values
         elapsed, elapsed_cpu = self.elapsed(steps), self.elapsed_cpu(steps)
-        ds.update({  # one update of two Variables: a third of the time of two ds[name] = (dims, data, attrs)
-            "elapsed": xr.Variable("time", elapsed, {
-                "long_name": "compute time from step 0 to this snapshot, s (wall clock; no set-up, no compilation)",
-                "units": "s"}),
-            "elapsed_cpu": xr.Variable("time", elapsed_cpu, {
-                "long_name": "process CPU time from step 0 to this snapshot, s (all threads; no set-up, "
-                             "no compilation)", "units": "s"}),
-        })
+        ds.update(
+            {  # one update of two Variables: a third of the time of two ds[name] = (dims, data, attrs)
+                "elapsed": xr.Variable(
+                    "time",
+                    elapsed,
+                    {
+                        "long_name": "compute time from step 0 to this snapshot, s (wall clock; no set-up, no compilation)",
+                        "units": "s",
+                    },
+                ),
+                "elapsed_cpu": xr.Variable(
+                    "time",
+                    elapsed_cpu,
+                    {
+                        "long_name": "process CPU time from step 0 to this snapshot, s (all threads; no set-up, "
+                        "no compilation)",
+                        "units": "s",
+                    },
+                ),
+            }
+        )
         ds.attrs["compute_time"] = float(elapsed[-1]) if elapsed.size else math.nan
         ds.attrs["compute_cpu_time"] = float(elapsed_cpu[-1]) if elapsed_cpu.size else math.nan
         if math.isfinite(self.budget):
             ds.attrs["budget"] = self.budget
 
 
-def compute_run(config, attrs: dict, progress: Callable[..., None] | None = None,
-                budget: float | None = None, trackers=()):
+def compute_run(
+    config, attrs: dict, progress: Callable[..., None] | None = None, budget: float | None = None, trackers=()
+):
     """Simulate one configuration and return its dataset with the runner's provenance attributes.
 
     Every run file gets the compute time to each snapshot (``elapsed``, numba's
@@ -204,8 +217,9 @@ def share_numba_threads(threads: int | None) -> int:
     return numba.get_num_threads()
 
 
-def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None = None,
-                  budget: float | None = None, trackers=()):
+def _dask_compute(
+    config, attrs: dict, every: float, numba_threads: int | None = None, budget: float | None = None, trackers=()
+):
     """``compute_run`` in a dask worker, reporting progress to the client through worker events."""
     from distributed import get_worker
 
@@ -219,8 +233,9 @@ def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None =
         if now - last[0] >= every or (compiling and not last[1]):  # the start of a compilation at once
             last[0], last[1] = now, compiling
             with contextlib.suppress(Exception):  # progress is a nicety: never let it fail a run
-                worker.log_event(PROGRESS_TOPIC, {"run_id": rid, "step": step, "n": n, "seconds": seconds,
-                                                  "compiling": compiling})
+                worker.log_event(
+                    PROGRESS_TOPIC, {"run_id": rid, "step": step, "n": n, "seconds": seconds, "compiling": compiling}
+                )
 
     return compute_run(config, attrs, progress, budget, trackers)
 
@@ -254,9 +269,19 @@ class SerialBackend:
         rid = task.planned.run_id
         share_numba_threads(self.threads)
         try:
-            return [(task, compute_run(task.planned.config, task.attrs,
-                                       lambda *report: self.on_progress(rid, *report), task.planned.budget,
-                                       task.trackers), None)]
+            return [
+                (
+                    task,
+                    compute_run(
+                        task.planned.config,
+                        task.attrs,
+                        lambda *report: self.on_progress(rid, *report),
+                        task.planned.budget,
+                        task.trackers,
+                    ),
+                    None,
+                )
+            ]
         except Exception as err:  # noqa: BLE001 - recorded as an error of this run; the sweep goes on
             return [(task, None, err)]
 
@@ -288,9 +313,18 @@ class DaskBackend:
     returns (a restarted nanny, a new worker of the scheduler) takes the runs up.
     """
 
-    def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
-                 progress_every: float = 5.0, dashboard: bool = True, on_warning=None,
-                 lost_after: float = LOST_WORKER_AFTER, threads: int | None = None):
+    def __init__(
+        self,
+        on_progress,
+        *,
+        workers: int | None = None,
+        scheduler: str | None = None,
+        progress_every: float = 5.0,
+        dashboard: bool = True,
+        on_warning=None,
+        lost_after: float = LOST_WORKER_AFTER,
+        threads: int | None = None,
+    ):
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
@@ -317,8 +351,14 @@ class DaskBackend:
                 self.dashboard_note = "no dask dashboard: it needs bokeh >= 3.1 (pip install bokeh)"
             with warnings.catch_warnings(), _worker_environ():
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=address, silence_logs=logging.ERROR)
+                self.cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=address,
+                    silence_logs=logging.ERROR,
+                )
             self.client = Client(self.cluster, set_as_default=False)
             if address is not None:
                 with contextlib.suppress(Exception):
@@ -345,8 +385,13 @@ class DaskBackend:
     def _progress_event(self, event):
         message = event[1] if isinstance(event, tuple) else event
         with contextlib.suppress(Exception):
-            self.on_progress(message["run_id"], message["step"], message["n"], message.get("seconds"),
-                             message.get("compiling", False))
+            self.on_progress(
+                message["run_id"],
+                message["step"],
+                message["n"],
+                message.get("seconds"),
+                message.get("compiling", False),
+            )
 
     def check_scheduler(self, now: float | None = None, cause: str = "") -> None:
         """Raise SchedulerLost once the client is closed, or disconnected for ``scheduler_lost_after`` s."""
@@ -359,16 +404,27 @@ class DaskBackend:
             self._disconnected_since = now
         waited = now - self._disconnected_since
         if cause or status in ("closing", "closed", "failed") or waited >= self.scheduler_lost_after:
-            raise SchedulerLost(f"lost the dask scheduler {self.scheduler_name} (client {status}"
-                                + (f" for {waited:.0f} s" if waited >= 1 else "") + (f"; {cause}" if cause else "")
-                                + ")")
+            raise SchedulerLost(
+                f"lost the dask scheduler {self.scheduler_name} (client {status}"
+                + (f" for {waited:.0f} s" if waited >= 1 else "")
+                + (f"; {cause}" if cause else "")
+                + ")"
+            )
 
     def submit(self, task: Task):
         self.check_scheduler()
         planned = task.planned
-        future = self.client.submit(_dask_compute, planned.config, task.attrs, self.progress_every,
-                                    self.numba_threads, planned.budget, task.trackers,
-                                    key=f"angio-run-{planned.run_id}-{secrets.token_hex(4)}", pure=False)
+        future = self.client.submit(
+            _dask_compute,
+            planned.config,
+            task.attrs,
+            self.progress_every,
+            self.numba_threads,
+            planned.budget,
+            task.trackers,
+            key=f"angio-run-{planned.run_id}-{secrets.token_hex(4)}",
+            pure=False,
+        )
         future.add_done_callback(self._done.put)  # not distributed.wait: it needs a default client
         return future
 
@@ -392,8 +448,10 @@ class DaskBackend:
             self._warned = True
             tasks = handles.values() if isinstance(handles, dict) else handles
             names = ", ".join(f"{t.planned.run_id} ({t.planned.label or '-'})" for t in tasks) or "none"
-            self.on_warning(f"warning: no dask worker for {now - self._no_worker_since:.0f} s (lost, or none "
-                            f"started); waiting for one to return. Runs in flight: {names}")
+            self.on_warning(
+                f"warning: no dask worker for {now - self._no_worker_since:.0f} s (lost, or none "
+                f"started); waiting for one to return. Runs in flight: {names}"
+            )
 
     def wait(self, handles, timeout: float):
         try:
@@ -433,8 +491,9 @@ class DaskBackend:
 CLUSTER_STARTUP = 15.0
 
 
-def auto_mode(n_todo: int, workers: int | None = None, estimated_seconds: float | None = None,
-              startup: float = CLUSTER_STARTUP) -> tuple[str, str]:
+def auto_mode(
+    n_todo: int, workers: int | None = None, estimated_seconds: float | None = None, startup: float = CLUSTER_STARTUP
+) -> tuple[str, str]:
     """(mode, reason) for mode auto: serial unless local dask ends sooner.
 
     With ``n`` workers a sweep of total compute ``T`` takes about ``T`` serially
@@ -451,22 +510,39 @@ def auto_mode(n_todo: int, workers: int | None = None, estimated_seconds: float 
         return "local", "no cost estimate"
     threshold = startup * n / (n - 1)
     if estimated_seconds < threshold:
-        return "serial", (f"about {estimated_seconds:.3g} s of compute: less than a local dask cluster's start-up "
-                          f"pays back ({threshold:.3g} s)")
+        return "serial", (
+            f"about {estimated_seconds:.3g} s of compute: less than a local dask cluster's start-up "
+            f"pays back ({threshold:.3g} s)"
+        )
     return "local", f"about {estimated_seconds:.3g} s of compute over {n} workers"
 
 
-def choose_backend(mode: str, n_todo: int, on_progress, *, workers: int | None = None,
-                   scheduler: str | None = None, progress_every: float = 10.0, dashboard: bool = True,
-                   on_warning=None, estimated_seconds: float | None = None, lost_after: float = LOST_WORKER_AFTER,
-                   threads: int | None = None):
+def choose_backend(
+    mode: str,
+    n_todo: int,
+    on_progress,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress_every: float = 10.0,
+    dashboard: bool = True,
+    on_warning=None,
+    estimated_seconds: float | None = None,
+    lost_after: float = LOST_WORKER_AFTER,
+    threads: int | None = None,
+):
     """The backend for ``mode`` (auto: see ``auto_mode``); ``threads``: numba's threads for each run."""
     if mode == "auto":
         mode, _ = auto_mode(n_todo, workers, estimated_seconds)
     if mode == "serial":
         return SerialBackend(on_progress, threads)
-    common = dict(progress_every=progress_every, dashboard=dashboard, on_warning=on_warning, lost_after=lost_after,
-                  threads=threads)
+    common = dict(
+        progress_every=progress_every,
+        dashboard=dashboard,
+        on_warning=on_warning,
+        lost_after=lost_after,
+        threads=threads,
+    )
     if mode == "scheduler":
         return DaskBackend(on_progress, scheduler=scheduler, **common)
     return DaskBackend(on_progress, workers=workers, **common)

@@ -42,8 +42,14 @@ PROBE_STEPS = 100
 def cost_class(config) -> tuple:
     """Runs of a class cost about the same per step: the same stepper and settings, grid, dt, cells, M = 0 or not."""
     stepper = json.dumps(config.stepper.model_dump(mode="json"), sort_keys=True)
-    return (stepper, tuple(config.grid.shape), float(config.time.dt), config.cells.count,
-            float(config.params.M) == 0.0, "H" in config.output.fields)
+    return (
+        stepper,
+        tuple(config.grid.shape),
+        float(config.time.dt),
+        config.cells.count,
+        float(config.params.M) == 0.0,
+        "H" in config.output.fields,
+    )
 
 
 _DEFAULTS = {}  # stepper name -> its default settings (not repeated in a class's text)
@@ -59,14 +65,17 @@ def class_text(key: tuple) -> str:
         from ..config.schema import StepperConfig
 
         with contextlib.suppress(Exception):  # a stepper whose settings have no defaults: all shown
-            _DEFAULTS[name] = pydantic.TypeAdapter(StepperConfig).validate_python({"name": name}).model_dump(
-                mode="json")
+            _DEFAULTS[name] = (
+                pydantic.TypeAdapter(StepperConfig).validate_python({"name": name}).model_dump(mode="json")
+            )
     defaults = _DEFAULTS.get(name, {})
     if "solver" in settings:
         name = f"{name} {settings.pop('solver')}"
     changed = ", ".join(f"{k} {v}" for k, v in settings.items() if defaults.get(k) != v or k == "substeps")
-    return (f"{name}{f' ({changed})' if changed else ''}, {' x '.join(map(str, shape))} grid, dt {dt:g}, "
-            f"{cells} cells" + (", M = 0" if ode else "") + (", H saved" if save_h else ""))
+    return (
+        f"{name}{f' ({changed})' if changed else ''}, {' x '.join(map(str, shape))} grid, dt {dt:g}, "
+        f"{cells} cells" + (", M = 0" if ode else "") + (", H saved" if save_h else "")
+    )
 
 
 def per_step_by_class(statuses) -> dict[tuple, list[float]]:
@@ -110,7 +119,7 @@ def support_bound(config) -> float:
     (x0, x1), (y0, y1) = config.grid.domain[:2]
     nx, ny = config.grid.shape[:2]
     cell_area = (x1 - x0) / nx * (y1 - y0) / ny
-    return min(float(nx * ny), config.cells.count * math.pi * radius ** 2 / cell_area)
+    return min(float(nx * ny), config.cells.count * math.pi * radius**2 / cell_area)
 
 
 @dataclass
@@ -138,8 +147,9 @@ class Probe:
         if dt is None or not math.isfinite(self.spread_per_step):
             return self.per_step * n_steps
         t_end = n_steps * dt
-        mean_g = (2 / 3) * math.sqrt(t_end / T_SPREAD) if t_end <= T_SPREAD \
-            else 1 - T_SPREAD / (3 * t_end)  # mean of min(1, sqrt(t / T)) over [0, t_end]
+        mean_g = (
+            (2 / 3) * math.sqrt(t_end / T_SPREAD) if t_end <= T_SPREAD else 1 - T_SPREAD / (3 * t_end)
+        )  # mean of min(1, sqrt(t / T)) over [0, t_end]
         extra = max(self.spread_per_step - self.per_step, 0.0)
         return (self.per_step + extra * mean_g) * n_steps
 
@@ -184,17 +194,25 @@ def needs_spread_probe(config) -> bool:
     return not isinstance(config.stepper, PyPdeStepper) and config.time.t_end >= T_SPREAD / 10
 
 
-def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS, seconds: float = PROBE_SECONDS,
-          max_steps: int = PROBE_MAX_STEPS, spread: bool | None = None) -> Probe:
+def probe(
+    config,
+    steps: int = PROBE_STEPS,
+    warmup: int = WARMUP_STEPS,
+    seconds: float = PROBE_SECONDS,
+    max_steps: int = PROBE_MAX_STEPS,
+    spread: bool | None = None,
+) -> Probe:
     """Time ``config`` (``_time_steps``), and (``spread``; default ``needs_spread_probe``) the same with its
     cells apart (``spread_config``)."""
     spread = needs_spread_probe(config) if spread is None else spread
     per_step, window, n_start, n_end = _time_steps(config, steps, warmup, seconds, max_steps)
-    timed = Probe(per_step=per_step, steps=window, n_support_start=n_start, n_support_end=n_end,
-                  bound=support_bound(config))
+    timed = Probe(
+        per_step=per_step, steps=window, n_support_start=n_start, n_support_end=n_end, bound=support_bound(config)
+    )
     if spread:
-        timed.spread_per_step, _, timed.spread_support, _ = _time_steps(spread_config(config), steps, warmup,
-                                                                        seconds, max_steps)
+        timed.spread_per_step, _, timed.spread_support, _ = _time_steps(
+            spread_config(config), steps, warmup, seconds, max_steps
+        )
     return timed
 
 
@@ -213,10 +231,12 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     dt = config.time.dt
     total = min(config.time.steps, warmup + max(steps, max_steps))
     every = max(1, total // 20)
-    short = config.model_copy(update={
-        "time": config.time.model_copy(update={"t_end": total * dt}),
-        "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": total * dt}),
-    })
+    short = config.model_copy(
+        update={
+            "time": config.time.model_copy(update={"t_end": total * dt}),
+            "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": total * dt}),
+        }
+    )
     stamps = np.full(total + 1, np.nan)
     watch = CompileWatch()
 
@@ -233,7 +253,7 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
         ds = run(short, progress=clock)
     taken = int(np.flatnonzero(np.isfinite(stamps))[-1]) if np.isfinite(stamps).any() else 0
     first = min(warmup, max(taken - 1, 0))
-    durations = np.diff(stamps[first:taken + 1])
+    durations = np.diff(stamps[first : taken + 1])
     if durations.size == 0 or not np.isfinite(durations).all():
         raise RuntimeError(f"the timing run of {config.name} took no steps ({ds.attrs.get('failure_reason', '')})")
     per_step = float(durations.mean())
@@ -270,16 +290,19 @@ class Estimate:
     def lines(self) -> list[str]:
         if not self.rows:
             return ["  cost: nothing to run"]
-        out = [f"  cost: about {format_duration(self.seconds)} of compute for {sum(n for _, n, _, _ in self.rows)} "
-               f"runs (divide by the number of workers)"]
+        out = [
+            f"  cost: about {format_duration(self.seconds)} of compute for {sum(n for _, n, _, _ in self.rows)} "
+            f"runs (divide by the number of workers)"
+        ]
         for i, (text, n, s, source) in enumerate(self.rows):
             more = f"; at most {format_duration(self.upper[i])}" if i in self.upper else ""
             out.append(f"    {n:>5} x {format_duration(s):>7}  {text}  ({source}{more})")
         return out
 
 
-def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | None = None,
-                   probe_budget: float | None = None) -> Estimate:
+def estimate_sweep(
+    folder, runs, todo, probe: bool = True, max_probes: int | None = None, probe_budget: float | None = None
+) -> Estimate:
     """Cost of ``todo`` run by run: from earlier results in ``folder``, else (``probe``) short timing runs per
     class; with more than ``max_probes`` classes to time, none is timed (their cost is nan); past
     ``probe_budget`` seconds of timing runs, the classes left are not timed either."""
@@ -304,11 +327,18 @@ def estimate_sweep(folder, runs, todo, probe: bool = True, max_probes: int | Non
             cost = {p.run_id: timed.seconds(p.config.time.steps, p.config.time.dt) for p in members}
             if math.isfinite(timed.spread_per_step):
                 estimate.upper[len(estimate.rows)] = timed.upper(steps)
-            source = f"timing runs of {PROBE_STEPS}+ steps" + (", cells as drawn and spread apart"
-                                                               if math.isfinite(timed.spread_per_step) else "")
+            source = f"timing runs of {PROBE_STEPS}+ steps" + (
+                ", cells as drawn and spread apart" if math.isfinite(timed.spread_per_step) else ""
+            )
         else:
-            estimate.rows.append((class_text(key), len(members), math.nan,
-                                  "no earlier runs; timing skipped" + ("" if within else " (timing budget spent)")))
+            estimate.rows.append(
+                (
+                    class_text(key),
+                    len(members),
+                    math.nan,
+                    "no earlier runs; timing skipped" + ("" if within else " (timing budget spent)"),
+                )
+            )
             estimate.per_run.update({p.run_id: math.nan for p in members})
             continue
         estimate.per_run.update(cost)

@@ -60,8 +60,10 @@ def _finite_number(value) -> bool:
 def timeout_problem(seconds, name: str = "--claim-timeout", minimum: float = MIN_STALE_AFTER) -> str | None:
     """Why ``seconds`` is no claim timeout (not a finite number >= ``minimum``), or None."""
     if not _finite_number(seconds) or seconds < minimum:
-        return (f"{name}: expected a finite number of seconds >= {minimum:g} (a claim without a heartbeat for "
-                f"this long is taken over), got {seconds!r}")
+        return (
+            f"{name}: expected a finite number of seconds >= {minimum:g} (a claim without a heartbeat for "
+            f"this long is taken over), got {seconds!r}"
+        )
     return None
 
 
@@ -197,11 +199,13 @@ class RunLocks:
         age = self.age(self.path(rid))
         if not holder:
             limit = self.unreadable_after
-            return (f"{rid}: an unreadable lock (.locks/{rid}{LOCK_SUFFIX}), taken over once unchanged for "
-                    f"{limit:g} s" + (f" ({max(0.0, limit - age):.0f} s to go)" if age is not None else ""))
+            return (
+                f"{rid}: an unreadable lock (.locks/{rid}{LOCK_SUFFIX}), taken over once unchanged for "
+                f"{limit:g} s" + (f" ({max(0.0, limit - age):.0f} s to go)" if age is not None else "")
+            )
         who = str(holder.get("runner") or f"{holder.get('host', '?')}:{holder.get('pid', '?')}")[:120]
         since = f"last heartbeat {age:.0f} s ago, " if age is not None else ""
-        return (f"{rid}: held by {who} ({since}taken over after {self.stale_after:g} s without one)")
+        return f"{rid}: held by {who} ({since}taken over after {self.stale_after:g} s without one)"
 
     def _break(self, rid: str, holder: dict) -> bool:
         """Delete a stale lock, at most one runner at a time (through an O_EXCL '.break' file)."""
@@ -291,4 +295,3 @@ class Heartbeat:
     def __exit__(self, *exc):
         self._stop.set()
         self._thread.join(timeout=5)
-

@@ -77,8 +77,10 @@ def parse_manifest(data: bytes | str, path: Path, fmt: str) -> dict:
     try:
         manifest = json.loads(data)
     except (ValueError, RecursionError) as err:  # truncated, damaged, not UTF-8, nested past the parser
-        raise ValueError(f"{path}: not a readable sweep manifest (truncated or damaged JSON: {err}); "
-                         f"'angio-sweep run' on the experiment file writes it again") from None
+        raise ValueError(
+            f"{path}: not a readable sweep manifest (truncated or damaged JSON: {err}); "
+            f"'angio-sweep run' on the experiment file writes it again"
+        ) from None
     if isinstance(manifest, dict) and manifest.get("format") != fmt:
         raise ValueError(f"{path}: not a sweep manifest of this version (format {manifest.get('format')!r})")
     return checked_manifest(manifest, path)
@@ -87,6 +89,7 @@ def parse_manifest(data: bytes | str, path: Path, fmt: str) -> dict:
 def checked_manifest(manifest, path: Path) -> dict:
     """``manifest``, if its structure is a manifest's; else ValueError naming ``path`` and the key."""
     if problem := manifest_problem(manifest):
-        raise ValueError(f"{path}: not a valid sweep manifest: {problem}; 'angio-sweep run' on the experiment "
-                         f"file writes it again")
+        raise ValueError(
+            f"{path}: not a valid sweep manifest: {problem}; 'angio-sweep run' on the experiment file writes it again"
+        )
     return manifest

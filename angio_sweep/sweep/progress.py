@@ -149,20 +149,26 @@ class RunState:
             what = "compiling" if self.compiling else "compiling / waiting"
             return f"{what}, {format_duration(now - self.submitted)} so far"
         rate = self.rate()
-        head = (f"step {self.step}/{self.n_steps} ({100 * self.step / max(self.n_steps, 1):.0f}%), "
-                f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, ")
+        head = (
+            f"step {self.step}/{self.n_steps} ({100 * self.step / max(self.n_steps, 1):.0f}%), "
+            f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, "
+        )
         if self.compiling:
             return head + "compiling"
-        return head + (f"{rate:.3g} steps/s, ETA {format_duration(self.remaining(now))}" if math.isfinite(rate)
-                       else "starting")
+        return head + (
+            f"{rate:.3g} steps/s, ETA {format_duration(self.remaining(now))}" if math.isfinite(rate) else "starting"
+        )
 
     def bar_stats(self, now: float) -> str:
         """The run bar's text after the step count: simulated time, [compute time<left, speed]."""
         if self.first_step_at is None or self.compiling:
-            return (f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, " if self.first_step_at is not None
-                    else "") + "compiling"
-        return (f"t = {_g(self.step * self.dt)}/{_g(self.t_end)} "
-                f"[{_clock_text(self.compute_seconds())}<{_clock_text(self.remaining(now))}, {_rate_text(self.rate())}]")
+            return (
+                f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, " if self.first_step_at is not None else ""
+            ) + "compiling"
+        return (
+            f"t = {_g(self.step * self.dt)}/{_g(self.t_end)} "
+            f"[{_clock_text(self.compute_seconds())}<{_clock_text(self.remaining(now))}, {_rate_text(self.rate())}]"
+        )
 
 
 class Progress:
@@ -173,8 +179,18 @@ class Progress:
     ``finished`` and ``close``. ``live`` defaults to ``stream.isatty()``.
     """
 
-    def __init__(self, stream, total: int, every: float = 10.0, quiet: bool = False, *, live: bool | None = None,
-                 clock=time.monotonic, name: str = "sweep", sweep_bar: bool = True):
+    def __init__(
+        self,
+        stream,
+        total: int,
+        every: float = 10.0,
+        quiet: bool = False,
+        *,
+        live: bool | None = None,
+        clock=time.monotonic,
+        name: str = "sweep",
+        sweep_bar: bool = True,
+    ):
         self.stream = stream
         self.total = total
         self.every = every
@@ -214,21 +230,36 @@ class Progress:
 
     def _sweep_bar(self):
         if self._bar is None and self.live and self.show_sweep_bar:
-            self._bar = _bar_class()(total=self.total, initial=self.done + self.failed, desc=self.name,
-                                     unit="run", file=self.stream, position=0, leave=True, **_width(self.stream),
-                                     stats=self._sweep_postfix(self.clock()),
-                                     bar_format="{desc}: {n_fmt}/{total_fmt} " + _runs(self.total)
-                                                + " |{bar}| {stats}")
+            self._bar = _bar_class()(
+                total=self.total,
+                initial=self.done + self.failed,
+                desc=self.name,
+                unit="run",
+                file=self.stream,
+                position=0,
+                leave=True,
+                **_width(self.stream),
+                stats=self._sweep_postfix(self.clock()),
+                bar_format="{desc}: {n_fmt}/{total_fmt} " + _runs(self.total) + " |{bar}| {stats}",
+            )
         return self._bar
 
     def _run_bar(self, rid: str, state: RunState):
         # the sweep bar first (position 0); run bars take the next free positions
         self._sweep_bar()
         desc = state.label if not self.show_sweep_bar else f"{rid[:8]} {state.label}".strip()
-        bar = _bar_class()(total=state.n_steps, desc=desc, unit="step", file=self.stream,
-                           leave=not self.show_sweep_bar, mininterval=0, miniters=1,  # drawn when run_progress says
-                           **_width(self.stream), bar_format="{desc} |{bar}| {n_fmt}/{total_fmt} {stats}",
-                           stats=state.bar_stats(state.submitted))
+        bar = _bar_class()(
+            total=state.n_steps,
+            desc=desc,
+            unit="step",
+            file=self.stream,
+            leave=not self.show_sweep_bar,
+            mininterval=0,
+            miniters=1,  # drawn when run_progress says
+            **_width(self.stream),
+            bar_format="{desc} |{bar}| {n_fmt}/{total_fmt} {stats}",
+            stats=state.bar_stats(state.submitted),
+        )
         return bar
 
     def _draw_run(self, state: RunState, now: float) -> None:
@@ -239,8 +270,12 @@ class Progress:
 
     def _sweep_postfix(self, now: float) -> str:
         remaining = self.total - self.done - self.failed
-        parts = [f"done {self.done}", f"failed {self.failed}", f"in flight {len(self.running)}",
-                 f"ETA {format_duration(self.eta(now)) if remaining else '0s'}"]
+        parts = [
+            f"done {self.done}",
+            f"failed {self.failed}",
+            f"in flight {len(self.running)}",
+            f"ETA {format_duration(self.eta(now)) if remaining else '0s'}",
+        ]
         return ", ".join(parts)
 
     def _redraw_sweep(self, now: float) -> None:
@@ -384,9 +419,11 @@ class Progress:
             remaining = self.total - self.done - self.failed
             n = self.done + self.failed
             width = len(str(self.total))
-            line = (f"[{n:>{width}}/{self.total}] {outcome.status:<9} {outcome.wall_time:8.2f} s  {outcome.run_id}  "
-                    f"{outcome.label or '-'}  | done {self.done}, failed {self.failed}, remaining {remaining}, "
-                    f"ETA {format_duration(self.eta(now)) if remaining else '0s'}")
+            line = (
+                f"[{n:>{width}}/{self.total}] {outcome.status:<9} {outcome.wall_time:8.2f} s  {outcome.run_id}  "
+                f"{outcome.label or '-'}  | done {self.done}, failed {self.failed}, remaining {remaining}, "
+                f"ETA {format_duration(self.eta(now)) if remaining else '0s'}"
+            )
             if outcome.by_other:
                 line += "  (computed by another runner)"
             if outcome.failure_reason:
@@ -453,8 +490,11 @@ def interrupted_text(outcomes, in_flight: list[str], total: int, folder) -> str:
     computed = [o for o in outcomes if not o.skipped]
     failed = sum(o.status != "completed" for o in computed)
     started = len(outcomes) + len(in_flight)
-    parts = [f"{len(outcomes)} of {total} {_runs(total)} done ({len(computed)} computed now"
-             + (f", {failed} of them failed or in error" if failed else "") + f", {kept} kept from before)"]
+    parts = [
+        f"{len(outcomes)} of {total} {_runs(total)} done ({len(computed)} computed now"
+        + (f", {failed} of them failed or in error" if failed else "")
+        + f", {kept} kept from before)"
+    ]
     if in_flight:
         shown = ", ".join(in_flight[:3]) + (" ..." if len(in_flight) > 3 else "")
         parts.append(f"{len(in_flight)} in flight stopped, not written ({shown})")

@@ -24,12 +24,20 @@ def experiment_text_attrs(text: str) -> dict:
     """The file's text (cut at MAX_TEXT_BYTES) with the sha256 and byte length of the whole text."""
     data = text.encode("utf-8")
     kept = data[:MAX_TEXT_BYTES].decode("utf-8", errors="ignore")  # never cut inside a character
-    return {"experiment_file_text": kept, "experiment_file_sha256": hashlib.sha256(data).hexdigest(),
-            "experiment_file_bytes": len(data), "experiment_file_text_truncated": int(len(data) > MAX_TEXT_BYTES)}
+    return {
+        "experiment_file_text": kept,
+        "experiment_file_sha256": hashlib.sha256(data).hexdigest(),
+        "experiment_file_bytes": len(data),
+        "experiment_file_text_truncated": int(len(data) > MAX_TEXT_BYTES),
+    }
 
 
-TEXT_ATTRS = ("experiment_file_text", "experiment_file_sha256", "experiment_file_bytes",
-              "experiment_file_text_truncated")
+TEXT_ATTRS = (
+    "experiment_file_text",
+    "experiment_file_sha256",
+    "experiment_file_bytes",
+    "experiment_file_text_truncated",
+)
 
 
 def experiment_text_problem(attrs) -> str | None:
@@ -48,12 +56,16 @@ def experiment_text_problem(attrs) -> str | None:
     if int(attrs.get("experiment_file_text_truncated", 0) or 0):
         if isinstance(size, (int, float)) and size > len(data) and len(data) <= MAX_TEXT_BYTES:
             return None
-        return (f"its experiment_file_text is marked cut at {MAX_TEXT_BYTES} bytes but holds {len(data)} of "
-                f"experiment_file_bytes = {size}")
+        return (
+            f"its experiment_file_text is marked cut at {MAX_TEXT_BYTES} bytes but holds {len(data)} of "
+            f"experiment_file_bytes = {size}"
+        )
     actual = hashlib.sha256(data).hexdigest()
     if actual != digest:
-        return (f"its experiment_file_text does not match its experiment_file_sha256 (stored {digest[:16]}..., "
-                f"the text's {actual[:16]}...): the file was changed after it was written")
+        return (
+            f"its experiment_file_text does not match its experiment_file_sha256 (stored {digest[:16]}..., "
+            f"the text's {actual[:16]}...): the file was changed after it was written"
+        )
     return None
 
 
@@ -64,10 +76,12 @@ def git_info() -> dict[str, str | int]:
     Guarded: an installed copy has no repository, and git may be missing or slow
     (network file systems), so failures and timeouts give "unknown", never an error.
     """
+
     def git(*args: str) -> str | None:
         try:
-            done = subprocess.run(["git", "-C", str(PACKAGE_DIR), *args], capture_output=True, text=True,
-                                  timeout=10, check=False)
+            done = subprocess.run(
+                ["git", "-C", str(PACKAGE_DIR), *args], capture_output=True, text=True, timeout=10, check=False
+            )
         except (OSError, subprocess.SubprocessError):
             return None
         return done.stdout.strip() if done.returncode == 0 else None

@@ -209,16 +209,31 @@ def _range(key: str, field) -> str:
 
 
 def _table(title: str, section: str, model, skip: str | None = None, required: str = "from the scene") -> list[str]:
-    lines = [f".. list-table:: {title}", "   :header-rows: 1", "   :widths: 18 16 12 14 10 30", "",
-             "   * - key", "     - type", "     - default", "     - range", "     - unit", "     - meaning"]
+    lines = [
+        f".. list-table:: {title}",
+        "   :header-rows: 1",
+        "   :widths: 18 16 12 14 10 30",
+        "",
+        "   * - key",
+        "     - type",
+        "     - default",
+        "     - range",
+        "     - unit",
+        "     - meaning",
+    ]
     for name, field in model.model_fields.items():
         key = f"{section}.{name}" if section else name
         if name == skip:
             continue
         meaning = field.description or MEANINGS.get(key, "")
-        lines += [f"   * - ``{key}``", f"     - {_cell(_type_text(field.annotation))}",
-                  f"     - {_cell(_default_text(field, required))}", f"     - {_cell(_range(key, field))}",
-                  f"     - {_cell(_unit(key, field))}", f"     - {_cell(meaning)}"]
+        lines += [
+            f"   * - ``{key}``",
+            f"     - {_cell(_type_text(field.annotation))}",
+            f"     - {_cell(_default_text(field, required))}",
+            f"     - {_cell(_range(key, field))}",
+            f"     - {_cell(_unit(key, field))}",
+            f"     - {_cell(meaning)}",
+        ]
     return lines + [""]
 
 
@@ -271,16 +286,31 @@ def study_key_lines() -> list[str]:
 
 
 def params_lines() -> list[str]:
-    lines = [".. list-table:: Model parameters (``[params]``)", "   :header-rows: 1",
-             "   :widths: 12 10 14 14 14 10 30", "",
-             "   * - name", "     - default", "     - unit", "     - valid range", "     - sampling range",
-             "     - source", "     - meaning"]
+    lines = [
+        ".. list-table:: Model parameters (``[params]``)",
+        "   :header-rows: 1",
+        "   :widths: 12 10 14 14 14 10 30",
+        "",
+        "   * - name",
+        "     - default",
+        "     - unit",
+        "     - valid range",
+        "     - sampling range",
+        "     - source",
+        "     - meaning",
+    ]
     for p in PARAMS.values():
         sampling = p.sample_range
         sampling_text = f"[{sampling[0]:g}, {sampling[1]:g}]" if sampling else "none (default 0)"
-        lines += [f"   * - ``{p.name}``", f"     - {p.default:g}", f"     - {_cell(p.unit)}",
-                  f"     - {_cell(p.range_text())}", f"     - {sampling_text}", f"     - {_cell(p.source)}",
-                  f"     - {_cell(p.description)}"]
+        lines += [
+            f"   * - ``{p.name}``",
+            f"     - {p.default:g}",
+            f"     - {_cell(p.unit)}",
+            f"     - {_cell(p.range_text())}",
+            f"     - {sampling_text}",
+            f"     - {_cell(p.source)}",
+            f"     - {_cell(p.description)}",
+        ]
     return lines + [""]
 
 

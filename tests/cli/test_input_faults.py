@@ -46,10 +46,10 @@ def tree(root) -> set[str]:
 # --- every float of every section, through the file and through --set ----------------------------------
 
 NON_FINITE = [
-    ("vegf.amplitude", "nan", "[vegf]\nkind = \"gaussian\"\namplitude = nan\nrate = 0.1\ncentre = [50.0, 0.0]\n"),
-    ("vegf.centre[1]", "inf", "[vegf]\nkind = \"gaussian\"\namplitude = 1.0\nrate = 0.1\ncentre = [50.0, inf]\n"),
-    ("vegf.slope[0]", "-inf", "[vegf]\nkind = \"linear\"\nslope = [-inf, 0.0]\n"),
-    ("vegf.offset", "nan", "[vegf]\nkind = \"linear\"\nslope = [1.0, 0.0]\noffset = nan\n"),
+    ("vegf.amplitude", "nan", '[vegf]\nkind = "gaussian"\namplitude = nan\nrate = 0.1\ncentre = [50.0, 0.0]\n'),
+    ("vegf.centre[1]", "inf", '[vegf]\nkind = "gaussian"\namplitude = 1.0\nrate = 0.1\ncentre = [50.0, inf]\n'),
+    ("vegf.slope[0]", "-inf", '[vegf]\nkind = "linear"\nslope = [-inf, 0.0]\n'),
+    ("vegf.offset", "nan", '[vegf]\nkind = "linear"\nslope = [1.0, 0.0]\noffset = nan\n'),
     ("cells.position_mean[0]", "nan", "[cells]\nposition_mean = [nan, 0.0]\n"),
     ("cells.polarity_mean[1]", "inf", "[cells]\npolarity_mean = [1.0, inf]\n"),
     ("cells.polarities[0][0]", "nan", "[cells]\ncount = 1\npolarities = [[nan, 1.0]]\npositions = [[1.0, 1.0]]\n"),
@@ -59,7 +59,7 @@ NON_FINITE = [
     ("noise.dt_path", "inf", "[noise]\ndt_path = inf\n"),
     ("noise.dt_ref", "nan", "[noise]\ndt_ref = nan\n"),
     ("params.mu", "nan", "[params]\nmu = nan\n"),
-    ("stepper.cg_rtol", "nan", "[stepper]\nname = \"semi-implicit\"\ncg_rtol = nan\n"),
+    ("stepper.cg_rtol", "nan", '[stepper]\nname = "semi-implicit"\ncg_rtol = nan\n'),
 ]
 
 
@@ -75,8 +75,15 @@ def test_a_non_finite_number_in_the_file_is_refused_by_validate_and_run(workdir,
     assert tree(workdir) == before, "nothing is written"
 
 
-@pytest.mark.parametrize(("key", "value"), [("vegf.amplitude", "nan"), ("checks.f_lower", "-inf"),
-                                            ("noise.dt_path", "inf"), ("cells.position_mean", "[nan, 0.0]")])
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("vegf.amplitude", "nan"),
+        ("checks.f_lower", "-inf"),
+        ("noise.dt_path", "inf"),
+        ("cells.position_mean", "[nan, 0.0]"),
+    ],
+)
 def test_a_non_finite_number_through_set_is_refused(workdir, capsys, key, value):
     path = workdir / "tiny.toml"
     path.write_text(TINY)
@@ -142,7 +149,9 @@ def test_a_name_of_the_longest_length_is_valid(tmp_path):
 
 # --- [explore]: what the file alone says ------------------------------------------------------------------
 
-EXPLORE = TINY + """
+EXPLORE = (
+    TINY
+    + """
 [explore]
 metric = "mass"
 time = 0.02
@@ -151,17 +160,31 @@ key = "params.mu"
 bracket = [1.0, 100.0]
 tol = 1.0
 """
+)
 
 
-@pytest.mark.parametrize(("old", "new", "expected"), [
-    ('metric = "mass"', 'metric = "vessel_aera"', "'explore.metric': unknown metric 'vessel_aera' (did you mean "
-                                                  "'vessel_area'?)"),
-    ('metric = "mass"', 'metric = "position"', "'explore.metric': unknown metric 'position'"),
-    ("time = 0.02", "time = 0.015", "'explore.time': no field snapshot at t = 0.015 for mass: the runs save one "
-                                    "every output.field_interval = 0.01"),
-    ('metric = "mass"\ntime = 0.02', 'metric = "leading_x"\ntime = 0.004',
-     "'explore.time': no cell snapshot at t = 0.004 for leading_x"),
-])
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        (
+            'metric = "mass"',
+            'metric = "vessel_aera"',
+            "'explore.metric': unknown metric 'vessel_aera' (did you mean 'vessel_area'?)",
+        ),
+        ('metric = "mass"', 'metric = "position"', "'explore.metric': unknown metric 'position'"),
+        (
+            "time = 0.02",
+            "time = 0.015",
+            "'explore.time': no field snapshot at t = 0.015 for mass: the runs save one "
+            "every output.field_interval = 0.01",
+        ),
+        (
+            'metric = "mass"\ntime = 0.02',
+            'metric = "leading_x"\ntime = 0.004',
+            "'explore.time': no cell snapshot at t = 0.004 for leading_x",
+        ),
+    ],
+)
 def test_an_explore_search_that_cannot_measure_is_refused_before_any_probe(workdir, capsys, old, new, expected):
     path = workdir / "explore.toml"
     path.write_text(EXPLORE.replace(old, new))
@@ -254,5 +277,4 @@ def test_rerun_onto_a_read_only_mount_is_a_clean_error(result, tmp_path, capsys,
 
     monkeypatch.setattr("angio_sweep.cli.rerun.write_run", read_only)
     assert cli.main(["rerun", str(result), "--out", str(tmp_path / "ro"), "--quiet"]) == 2
-    assert f"error: {tmp_path / 'ro'}: cannot write the new result (Read-only file system)" in \
-        capsys.readouterr().err
+    assert f"error: {tmp_path / 'ro'}: cannot write the new result (Read-only file system)" in capsys.readouterr().err

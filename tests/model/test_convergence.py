@@ -19,8 +19,9 @@ from angio_sweep.model.verification import Manufactured, solve_field
 def _solve(mms, n, dt, t_end, discrete, explicit_safety=0.0):
     grid = mms.grid(n)
     eq = FibronectinPDE(D=mms.D, M=mms.M, mu=mms.mu)
-    solver = SemiImplicitSolver(eq, rtol=1e-13, explicit_safety=explicit_safety,
-                                forcing=lambda t: as3d(mms.source(grid, t, discrete=discrete)))
+    solver = SemiImplicitSolver(
+        eq, rtol=1e-13, explicit_safety=explicit_safety, forcing=lambda t: as3d(mms.source(grid, t, discrete=discrete))
+    )
     f, _ = solve_field(grid, mms.f(grid, 0.0), mms.h(grid), eq, solver, t_end, dt)
     return np.sqrt(np.mean((f - mms.f(grid, t_end)) ** 2))
 
@@ -70,8 +71,13 @@ def test_default_h_tol_is_negligible_beside_the_time_error(M):
     stepper = "semi-implicit" if M else "pointwise-exact"
 
     def run(dt, h_tol):
-        ds = run_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 2.0, "dt": dt},
-                       params={"noise": 0.0, "M": M}, stepper={"name": stepper, "h_tol": h_tol})
+        ds = run_scene(
+            "tumour",
+            grid={"shape": [128, 128]},
+            time={"t_end": 2.0, "dt": dt},
+            params={"noise": 0.0, "M": M},
+            stepper={"name": stepper, "h_tol": h_tol},
+        )
         return ds.f.isel(time=-1).values, ds.position.isel(cell_time=-1).values
 
     f_tight, x_tight = run(0.002, 1e-14)
@@ -100,9 +106,18 @@ def test_default_cg_tolerance_is_negligible_beside_the_time_error(preconditioner
     from angio_sweep.api import run_scene
 
     def run(dt, **stepper):
-        ds = run_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 2.0, "dt": dt}, params={"noise": 0.0},
-                       stepper={"name": "semi-implicit", "preconditioner": preconditioner,
-                                "explicit_safety": explicit_safety, **stepper})
+        ds = run_scene(
+            "tumour",
+            grid={"shape": [128, 128]},
+            time={"t_end": 2.0, "dt": dt},
+            params={"noise": 0.0},
+            stepper={
+                "name": "semi-implicit",
+                "preconditioner": preconditioner,
+                "explicit_safety": explicit_safety,
+                **stepper,
+            },
+        )
         if preconditioner == "multigrid":
             assert json.loads(ds.attrs["solver_info"])["mg_steps"] > 0
         return ds.f.isel(time=-1).values, ds.position.isel(cell_time=-1).values
@@ -157,9 +172,20 @@ def _held_steady_error(order, n, moving):
     domain = [[0.0, mms.lx], [0.0, mms.ly]]
     g = GridGeometry.from_bounds(domain, [n, n])
     rng = np.random.default_rng(0)
-    cells = CellSystem(np.array([[2.0, 1.5]]), np.ones((1, 2)), default_params() | {"a5": 0.4}, g, domain, 0,
-                       np.zeros(1), "reflect", 0.01, NoiseSource("paper", 0.0, 0.1, 0.01, rng, (1, 2)), 1e-10,
-                       space_order=order)
+    cells = CellSystem(
+        np.array([[2.0, 1.5]]),
+        np.ones((1, 2)),
+        default_params() | {"a5": 0.4},
+        g,
+        domain,
+        0,
+        np.zeros(1),
+        "reflect",
+        0.01,
+        NoiseSource("paper", 0.0, 0.1, 0.01, rng, (1, 2)),
+        1e-10,
+        space_order=order,
+    )
     eq = FibronectinPDE(D=mms.D, M=mms.M, mu=mms.mu, space_order=order)
     rate = mms.rate(grid, 0.0, with_h=False)
     state = make_state(grid, mms.f(grid, 0.0), 0.0)
@@ -208,8 +234,10 @@ def test_held_cell_degraded_mass_converges_at_the_fields_order(order):
         ref = held_cells_field(domain, (256, 256), [pos], 1.5, 0.002, 4)
         mass_ref = (1.0 - ref).sum() * dv(256)
         ns = [32, 64, 128]
-        errors = [abs((1.0 - held_cells_field(domain, (n, n), [pos], 1.5, 0.002, order)).sum() * dv(n) - mass_ref)
-                  / mass_ref for n in ns]
+        errors = [
+            abs((1.0 - held_cells_field(domain, (n, n), [pos], 1.5, 0.002, order)).sum() * dv(n) - mass_ref) / mass_ref
+            for n in ns
+        ]
         slopes.append(np.polyfit(np.log([side / n for n in ns]), np.log(errors), 1)[0])
         if order == 4:
             assert errors[0] < 0.01, errors  # under 1 % at 256 x 256's spacing

@@ -9,8 +9,7 @@ from angio_sweep.api import run_scene
 from angio_sweep.config.messages import ConfigError
 from angio_sweep.sweep.experiment import load_experiment
 
-TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
-        "output": {"field_interval": 0.01, "cell_interval": 0.01}}
+TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02}, "output": {"field_interval": 0.01, "cell_interval": 0.01}}
 
 FILE = """
 [experiment]
@@ -57,20 +56,34 @@ def test_trackers_named_in_an_experiment_file_run_with_every_run_and_keep_the_ru
     tracked.write_text(FILE + "[trackers]\nsteady_state = { interval = 0.01, atol = 1e-30 }\n")
     experiment = load_experiment(tracked)
     assert [t.text() for t in experiment.trackers] == ["steady_state (interval 0.01, atol = 1e-30)"]
-    assert [r.run_id for r in experiment.sweep.unique_runs] == [r.run_id for r in load_experiment(plain).sweep.unique_runs]
+    assert [r.run_id for r in experiment.sweep.unique_runs] == [
+        r.run_id for r in load_experiment(plain).sweep.unique_runs
+    ]
     result = run_sweep(experiment, SweepOptions(out_dir=tmp_path / "out", mode="serial", quiet=True))
     ds = read_run(result.outcomes[0].path)
-    assert ds.attrs["status"] == "completed" and ds.attrs["pypde_trackers"] == "steady_state (interval 0.01, atol = 1e-30)"
+    assert (
+        ds.attrs["status"] == "completed" and ds.attrs["pypde_trackers"] == "steady_state (interval 0.01, atol = 1e-30)"
+    )
 
 
-@pytest.mark.parametrize("section, message", [
-    ("steady_stat = { interval = 1.0 }",
-     "'trackers.steady_stat': not a py-pde tracker (did you mean 'steady_state'?); py-pde's registered trackers: "),
-    ("progress = { interval = -1.0 }", "'trackers.progress.interval': expected a positive number of time units, got -1.0"),
-    ("progress = 3", "'trackers.progress': expected a table such as { interval = 1.0 }, got 3"),
-    ("steady_state = { interval = 1.0, tolerance = 1e-3 }",
-     "'trackers.steady_state': py-pde's 'steady_state' tracker does not take these arguments: "),
-])
+@pytest.mark.parametrize(
+    "section, message",
+    [
+        (
+            "steady_stat = { interval = 1.0 }",
+            "'trackers.steady_stat': not a py-pde tracker (did you mean 'steady_state'?); py-pde's registered trackers: ",
+        ),
+        (
+            "progress = { interval = -1.0 }",
+            "'trackers.progress.interval': expected a positive number of time units, got -1.0",
+        ),
+        ("progress = 3", "'trackers.progress': expected a table such as { interval = 1.0 }, got 3"),
+        (
+            "steady_state = { interval = 1.0, tolerance = 1e-3 }",
+            "'trackers.steady_state': py-pde's 'steady_state' tracker does not take these arguments: ",
+        ),
+    ],
+)
 def test_bad_trackers_are_errors_that_name_the_file_and_the_key(tmp_path, section, message):
     path = tmp_path / "bad.toml"
     path.write_text(FILE + "[trackers]\n" + section + "\n")

@@ -224,15 +224,18 @@ def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_
     from angio_sweep.sweep.runner import run_sweep
 
     path = tmp_path / "one.toml"
-    path.write_text('[experiment]\nname = "one"\nscene = "tumour"\n[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n'
-                    "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n")
+    path.write_text(
+        '[experiment]\nname = "one"\nscene = "tumour"\n[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n'
+        "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n"
+    )
     experiment = load_experiment(path)
     rid = experiment.sweep.unique_runs[0].run_id
     other = RunLocks(tmp_path / "out", runner="elsewhere:1:other")
     assert other.try_lock(rid) == (True, None)  # alive (this process's pid), never refreshed: stale after 2 s
     stream = io.StringIO()
-    result = run_sweep(experiment, SweepOptions(out_dir=tmp_path / "out", mode="serial", stale_after=2.0,
-                                                stream=stream, live=False))
+    result = run_sweep(
+        experiment, SweepOptions(out_dir=tmp_path / "out", mode="serial", stale_after=2.0, stream=stream, live=False)
+    )
     text = stream.getvalue()
     assert f"waiting for 1 run that other runners hold: {rid}: held by elsewhere:1:other (last heartbeat " in text
     assert "taken over after 2 s without one)" in text
@@ -252,5 +255,7 @@ def test_status_names_an_unreadable_lock_as_such(tmp_path, capsys):
     write_json_atomic(out / MANIFEST, build_manifest(experiment))
     forge(locks, experiment.sweep.unique_runs[0].run_id, b"null")
     assert cli.main(["status", str(out)]) == 0
-    assert "(an unreadable lock file: being written, or garbage taken over once unchanged for a minute)" in \
-        capsys.readouterr().out
+    assert (
+        "(an unreadable lock file: being written, or garbage taken over once unchanged for a minute)"
+        in capsys.readouterr().out
+    )

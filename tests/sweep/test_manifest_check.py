@@ -52,8 +52,10 @@ def edit(folder: Path, change) -> None:
 BROKEN = {
     "runs-a-number": (lambda m: m.update(runs=5), "'runs': expected a list of runs, got 5"),
     "runs-of-strings": (lambda m: m.update(runs=["a", "b"]), "'runs[0]': expected a table"),
-    "run-id-a-path": (lambda m: m["runs"][0].update(run_id="../../elsewhere"),
-                      "'runs[0].run_id': expected 16 hexadecimal digits, got '../../elsewhere'"),
+    "run-id-a-path": (
+        lambda m: m["runs"][0].update(run_id="../../elsewhere"),
+        "'runs[0].run_id': expected 16 hexadecimal digits, got '../../elsewhere'",
+    ),
     "run-id-absolute": (lambda m: m["runs"][1].update(run_id="/etc/passwd"), "'runs[1].run_id'"),
     "run-id-a-number": (lambda m: m["runs"][0].update(run_id=7), "'runs[0].run_id'"),
     "a-run-missing": (lambda m: m["runs"].pop(), "'runs': expected 2 runs (shape [2]), got 1"),
@@ -73,12 +75,14 @@ def test_a_manifest_of_the_wrong_structure_is_a_clean_error_naming_it(folder, ca
     edit(folder, change)
     with pytest.raises(ValueError) as err:
         read_manifest(folder)
-    assert str(err.value).startswith(f"{folder / MANIFEST}: not a valid sweep manifest: ") and expected in \
-        str(err.value), str(err.value)
+    assert str(err.value).startswith(f"{folder / MANIFEST}: not a valid sweep manifest: ") and expected in str(
+        err.value
+    ), str(err.value)
 
 
-@pytest.mark.parametrize("text", ['{"format": "angio-sweep sweep manifest 1", "runs": [', "", "[1, 2]", "null",
-                                  "\xff\xfe"])
+@pytest.mark.parametrize(
+    "text", ['{"format": "angio-sweep sweep manifest 1", "runs": [', "", "[1, 2]", "null", "\xff\xfe"]
+)
 def test_a_truncated_or_foreign_manifest_names_the_file(folder, text):
     (folder / MANIFEST).write_bytes(text.encode("latin-1"))
     with pytest.raises(ValueError) as err:
@@ -87,8 +91,9 @@ def test_a_truncated_or_foreign_manifest_names_the_file(folder, text):
 
 
 @pytest.mark.parametrize("command", ["status", "plot"])
-def test_commands_on_a_manifest_with_a_path_for_a_run_id_exit_2_and_read_nothing_outside(folder, tmp_path, capsys,
-                                                                                      command):
+def test_commands_on_a_manifest_with_a_path_for_a_run_id_exit_2_and_read_nothing_outside(
+    folder, tmp_path, capsys, command
+):
     outside = tmp_path / "elsewhere.nc"
     outside.write_bytes(b"CDF\x01 not for this folder")
     edit(folder, lambda m: m["runs"][0].update(run_id="../elsewhere"))

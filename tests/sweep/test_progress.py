@@ -170,8 +170,11 @@ def test_format_duration(seconds, text):
 def test_run_scene_takes_progress():
     from angio_sweep.api import run_scene
 
-    tiny = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.01},
-            "output": {"field_interval": 0.01, "cell_interval": 0.01}}
+    tiny = {
+        "grid": {"shape": [16, 16]},
+        "time": {"t_end": 0.01},
+        "output": {"field_interval": 0.01, "cell_interval": 0.01},
+    }
     steps = []
     ds = run_scene("tumour", progress=lambda step, n: steps.append((step, n)), **tiny)
     assert ds.attrs["status"] == "completed" and steps == [(k, 5) for k in range(6)]
@@ -227,8 +230,14 @@ def test_run_clock_leaves_compilation_out_of_elapsed_the_budget_and_the_progress
     assert list(run_clock.elapsed_cpu([0, 1, 2, 3])) == [0.0, 1.0, 2.0, 3.0]
     assert watch.seconds() == 43.0 and watch.count == 2
     # the progress gets the compute time and, when numba starts, a "compiling" report
-    assert reports == [(0, 3, 0.0, False), (0, 3, 0.0, True), (1, 3, 1.0, False), (2, 3, 2.0, False),
-                       (2, 3, 2.0, True), (3, 3, 3.0, False)]
+    assert reports == [
+        (0, 3, 0.0, False),
+        (0, 3, 0.0, True),
+        (1, 3, 1.0, False),
+        (2, 3, 2.0, False),
+        (2, 3, 2.0, True),
+        (3, 3, 3.0, False),
+    ]
 
 
 def test_compile_watch_sees_numba_compile_a_function():
