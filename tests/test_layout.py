@@ -11,9 +11,9 @@ REASON = "Over 400 lines:"
 # long for a reason given here rather than in their docstrings, which change with their kernels
 LONG_BY_DESIGN = {
     "model/field_kernels.py": "the field step's compiled kernels (support stencil, rates, CG, explicit region) "
-                              "share one array layout and are compiled together",
+    "share one array layout and are compiled together",
     "model/multigrid.py": "the multigrid preconditioner is one compiled object: its level hierarchy, Chebyshev "
-                          "smoother and V-cycle share their arrays",
+    "smoother and V-cycle share their arrays",
 }
 
 
@@ -33,8 +33,10 @@ def test_every_module_over_400_lines_says_why_at_its_top():
         doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
         if not any(line.startswith(REASON) for line in doc.splitlines()):
             unexplained.append(f"{name} ({_lines(path)} lines)")
-    assert not unexplained, (f"modules over {MAX_LINES} lines without a line '{REASON} ...' in their docstring "
-                             f"(split them by concept, or say why not): {', '.join(unexplained)}")
+    assert not unexplained, (
+        f"modules over {MAX_LINES} lines without a line '{REASON} ...' in their docstring "
+        f"(split them by concept, or say why not): {', '.join(unexplained)}"
+    )
 
 
 def test_a_stated_reason_belongs_to_a_module_that_needs_one():

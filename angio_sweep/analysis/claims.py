@@ -31,9 +31,9 @@ from ..simulation.simulate import run
 from . import metrics
 
 TUMOUR = (50.0, 0.0)
-SPREAD_END = 2.0   # the paper's first phase (repulsive spreading) is over by t = 2 (section 4.1, Figs 1, 3)
+SPREAD_END = 2.0  # the paper's first phase (repulsive spreading) is over by t = 2 (section 4.1, Figs 1, 3)
 SPROUT_SPREAD_END = 1.0  # sprouting cells spread within the first time unit (section 4.2, Fig 7)
-MU_MARGIN = 0.05   # "more vessel": each mu step adds at least 5 % of the smaller value
+MU_MARGIN = 0.05  # "more vessel": each mu step adds at least 5 % of the smaller value
 
 
 @dataclass
@@ -51,9 +51,15 @@ class Claim:
 def _run(scene: str, n: int, t_end: float, model: dict | None = None, params: dict | None = None) -> xr.Dataset:
     """The scene at n x n to ``t_end``; ``model`` (a changed model, all scenes) and ``params`` (this run's)
     override the paper's parameters."""
-    ds = run(resolve_scene(scene, grid={"shape": [n, n]}, time={"t_end": t_end},
-                           output={"field_interval": 1.0, "cell_interval": 0.1},
-                           params={**(model or {}), **(params or {})}))
+    ds = run(
+        resolve_scene(
+            scene,
+            grid={"shape": [n, n]},
+            time={"t_end": t_end},
+            output={"field_interval": 1.0, "cell_interval": 0.1},
+            params={**(model or {}), **(params or {})},
+        )
+    )
     if ds.attrs["status"] != "completed":
         raise RuntimeError(f"{scene} at {n} x {n} failed: {ds.attrs['failure_reason']}")
     return ds
@@ -98,16 +104,24 @@ def collision_claims(n: int, t_end: float, params: dict | None = None) -> list[C
     s0, s2, s_end = _at(spread, 0.0), _at(spread, t2), _at(spread, te)
     early, late = (s2 - s0) / t2, (s_end - s2) / (te - t2)
     return [
-        Claim("collision", "cells first spread apart by repulsion",
-              f"mean pairwise distance {s0:.2f} -> {s2:.2f} at t = {t2:g}",
-              f"the mean pairwise distance at t = {t2:g} is at least 5 times its initial value",
-              s2 >= 5 * s0, {"t0": s0, "t_spread": s2, "t_spread_time": t2}),
-        Claim("collision", "then drift slowly outwards",
-              f"mean pairwise distance {s2:.2f} at t = {t2:g} -> {s_end:.2f} at t = {te:g}: "
-              f"{late:.2f} per time unit after t = {t2:g}, {early:.2f} before",
-              f"the mean pairwise distance grows from t = {t2:g} to t = {te:g}, at a positive rate under a fifth "
-              f"of the first spread's",
-              0 < late < 0.2 * early, {"t_spread": s2, "t_end": s_end, "late_rate": late, "early_rate": early}),
+        Claim(
+            "collision",
+            "cells first spread apart by repulsion",
+            f"mean pairwise distance {s0:.2f} -> {s2:.2f} at t = {t2:g}",
+            f"the mean pairwise distance at t = {t2:g} is at least 5 times its initial value",
+            s2 >= 5 * s0,
+            {"t0": s0, "t_spread": s2, "t_spread_time": t2},
+        ),
+        Claim(
+            "collision",
+            "then drift slowly outwards",
+            f"mean pairwise distance {s2:.2f} at t = {t2:g} -> {s_end:.2f} at t = {te:g}: "
+            f"{late:.2f} per time unit after t = {t2:g}, {early:.2f} before",
+            f"the mean pairwise distance grows from t = {t2:g} to t = {te:g}, at a positive rate under a fifth "
+            f"of the first spread's",
+            0 < late < 0.2 * early,
+            {"t_spread": s2, "t_end": s_end, "late_rate": late, "early_rate": early},
+        ),
     ]
 
 
@@ -118,10 +132,16 @@ def chemotaxis_claims(n: int, t_end: float, params: dict | None = None) -> list[
     x2, x_end = x.sel(cell_time=t2), x.sel(cell_time=te)
     share = float((x_end > x2).mean())
     mean_gain = float((x_end - x2).mean())
-    return [Claim("chemotaxis", "after the first spread, all cells move towards larger x",
-                  f"mean x gain {mean_gain:.2f} from t = {t2:g} to {te:g}; {share:.0%} of cells gained x",
-                  f"every cell has a larger x at t = {te:g} than at t = {t2:g}",
-                  share == 1.0, {"mean_gain": mean_gain, "share": share})]
+    return [
+        Claim(
+            "chemotaxis",
+            "after the first spread, all cells move towards larger x",
+            f"mean x gain {mean_gain:.2f} from t = {t2:g} to {te:g}; {share:.0%} of cells gained x",
+            f"every cell has a larger x at t = {te:g} than at t = {t2:g}",
+            share == 1.0,
+            {"mean_gain": mean_gain, "share": share},
+        )
+    ]
 
 
 def sprouting_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
@@ -134,33 +154,50 @@ def sprouting_claims(n: int, t_end: float, params: dict | None = None) -> list[C
         m0, m1, m_end = _at(mx, 0.0), _at(mx, t1), _at(mx, te)
         early, late = (m1 - m0) / t1, (m_end - m1) / (te - t1)
         radius = _radius(ds)
-        claims.append(Claim("sprouting", f"{label}: fast spreading, then slow motion in +x",
-                            f"mean x {m0:.2f} -> {m1:.2f} (t = {t1:g}) -> {m_end:.2f} (t = {te:g}): "
-                            f"{early:.2f} per time unit before t = {t1:g}, {late:.2f} after",
-                            f"mean x gains more than a cell radius (d_core / 2 = {radius:g}) from t = {t1:g} to "
-                            f"t = {te:g}, at a slower rate than before t = {t1:g}",
-                            m_end - m1 > radius and late < early,
-                            {"t0": m0, "t_spread": m1, "t_end": m_end, "early_rate": early, "late_rate": late}))
+        claims.append(
+            Claim(
+                "sprouting",
+                f"{label}: fast spreading, then slow motion in +x",
+                f"mean x {m0:.2f} -> {m1:.2f} (t = {t1:g}) -> {m_end:.2f} (t = {te:g}): "
+                f"{early:.2f} per time unit before t = {t1:g}, {late:.2f} after",
+                f"mean x gains more than a cell radius (d_core / 2 = {radius:g}) from t = {t1:g} to "
+                f"t = {te:g}, at a slower rate than before t = {t1:g}",
+                m_end - m1 > radius and late < early,
+                {"t0": m0, "t_spread": m1, "t_end": m_end, "early_rate": early, "late_rate": late},
+            )
+        )
     f_ode, f_pde = ode.f.isel(time=-1), pde.f.isel(time=-1)
     i_ode, i_pde = intermediate_fraction(f_ode), intermediate_fraction(f_pde)
     te_f = float(pde["time"].values[-1])
-    claims.append(Claim("sprouting", "the PDE model gives sharper vessels than the ODE model",
-                        f"intermediate share of degraded area (0.1 < f < 0.9 within f < 0.9) at t = {te_f:g}: "
-                        f"ODE {i_ode:.2f}, PDE {i_pde:.2f}; f range ODE [{float(f_ode.min()):.2f}, 1], "
-                        f"PDE [{float(f_pde.min()):.2f}, {float(f_pde.max()):.2f}]",
-                        f"at t = {te_f:g} the PDE model's share of intermediate f (0.1 < f < 0.9) in its degraded "
-                        f"area (f < 0.9) is smaller than the ODE model's",
-                        i_pde < i_ode, {"ode": i_ode, "pde": i_pde}))
+    claims.append(
+        Claim(
+            "sprouting",
+            "the PDE model gives sharper vessels than the ODE model",
+            f"intermediate share of degraded area (0.1 < f < 0.9 within f < 0.9) at t = {te_f:g}: "
+            f"ODE {i_ode:.2f}, PDE {i_pde:.2f}; f range ODE [{float(f_ode.min()):.2f}, 1], "
+            f"PDE [{float(f_pde.min()):.2f}, {float(f_pde.max()):.2f}]",
+            f"at t = {te_f:g} the PDE model's share of intermediate f (0.1 < f < 0.9) in its degraded "
+            f"area (f < 0.9) is smaller than the ODE model's",
+            i_pde < i_ode,
+            {"ode": i_ode, "pde": i_pde},
+        )
+    )
     te = min(_end(ode), _end(pde))
     diff = metrics.paired_difference(ode.position, pde.position)["position_difference"]
     d_end = diff.sel(cell_time=te, method="nearest")
     radius = _radius(pde)
-    claims.append(Claim("sprouting", "some cells move very differently between M = 0 and M = 1",
-                        f"|X_ODE - X_PDE| at t = {te:g} (same cells, same noise): median "
-                        f"{float(d_end.median()):.2f}, max {float(d_end.max()):.2f} length units",
-                        f"at t = {te:g} some cell is more than a cell radius (d_core / 2 = {radius:g}) away from "
-                        f"itself in the other model",
-                        float(d_end.max()) > radius, {"median": float(d_end.median()), "max": float(d_end.max())}))
+    claims.append(
+        Claim(
+            "sprouting",
+            "some cells move very differently between M = 0 and M = 1",
+            f"|X_ODE - X_PDE| at t = {te:g} (same cells, same noise): median "
+            f"{float(d_end.median()):.2f}, max {float(d_end.max()):.2f} length units",
+            f"at t = {te:g} some cell is more than a cell radius (d_core / 2 = {radius:g}) away from "
+            f"itself in the other model",
+            float(d_end.max()) > radius,
+            {"median": float(d_end.median()), "max": float(d_end.max())},
+        )
+    )
     return claims
 
 
@@ -175,23 +212,34 @@ def tumour_claims(n: int, t_end: float, params: dict | None = None, mus=(1.0, 10
     # their initial +x polarity also get nearer to (50, 0), and only the difference is the tumour's pull
     control = _run("tumour", n, t_end, {**(params or {}), "a3": 0.0}, params={"mu": 10.0})
     d_control = _at(metrics.mean_distance_to(control.position, TUMOUR), _end(control))
-    claims.append(Claim("tumour", "cells head for (50, 0)",
-                        f"mean distance to (50, 0) at mu = 10: {d0:.2f} at t = 0 -> {d_end:.2f} at t = {te:g}; "
-                        f"{d_control:.2f} in the same run without chemotaxis (a3 = 0)",
-                        f"at mu = 10 the cells' mean distance to (50, 0) at t = {te:g} is more than a cell radius "
-                        f"(d_core / 2 = {radius:g}) below both its initial value and its value in the same run "
-                        f"without chemotaxis (a3 = 0, same seed and noise)",
-                        d0 - d_end > radius and d_control - d_end > radius,
-                        {"t0": d0, "t_end": d_end, "no_chemotaxis": d_control}))
+    claims.append(
+        Claim(
+            "tumour",
+            "cells head for (50, 0)",
+            f"mean distance to (50, 0) at mu = 10: {d0:.2f} at t = 0 -> {d_end:.2f} at t = {te:g}; "
+            f"{d_control:.2f} in the same run without chemotaxis (a3 = 0)",
+            f"at mu = 10 the cells' mean distance to (50, 0) at t = {te:g} is more than a cell radius "
+            f"(d_core / 2 = {radius:g}) below both its initial value and its value in the same run "
+            f"without chemotaxis (a3 = 0, same seed and noise)",
+            d0 - d_end > radius and d_control - d_end > radius,
+            {"t0": d0, "t_end": d_end, "no_chemotaxis": d_control},
+        )
+    )
     start, end = ds.position.sel(cell_time=0.0, method="nearest"), ds.position.sel(cell_time=te)
     dx, dy = (end - start).sel(axis="x"), (end - start).sel(axis="y")
     lower_right = int(((dx > radius) & (dy < -radius)).sum())
-    claims.append(Claim("tumour", "some cells go to the lower right (adhesion keeps followers behind a leader)",
-                        f"{lower_right} of {dx.size} cells moved more than {radius:g} to larger x and more than "
-                        f"{radius:g} to lower y from t = 0 to t = {te:g} (mu = 10)",
-                        f"at mu = 10 at least one cell ends more than a cell radius (d_core / 2 = {radius:g}) to "
-                        f"the right of and below its own initial position",
-                        lower_right >= 1, {"lower_right": lower_right}))
+    claims.append(
+        Claim(
+            "tumour",
+            "some cells go to the lower right (adhesion keeps followers behind a leader)",
+            f"{lower_right} of {dx.size} cells moved more than {radius:g} to larger x and more than "
+            f"{radius:g} to lower y from t = 0 to t = {te:g} (mu = 10)",
+            f"at mu = 10 at least one cell ends more than a cell radius (d_core / 2 = {radius:g}) to "
+            f"the right of and below its own initial position",
+            lower_right >= 1,
+            {"lower_right": lower_right},
+        )
+    )
     if len(runs) < 3:
         return claims
     tf = float(ds["time"].values[-1])
@@ -206,15 +254,22 @@ def tumour_claims(n: int, t_end: float, params: dict | None = None, mus=(1.0, 10
         vals = [v[mu] for mu in sorted(v)]
         return all(b >= a for a, b in zip(vals, vals[1:]))
 
-    claims.append(Claim("tumour", "a larger mu gives more vessel (mu = 1 least, mu = 100 most)",
-                        f"at t = {tf:g}: vessel area (f < 0.5): " + ", ".join(f"mu {m:g}: {a:.1f}" for m, a in area.items())
-                        + "; degraded amount int(1 - f): " + ", ".join(f"{d:.1f}" for d in deficit.values()),
-                        f"at t = {tf:g} the degraded amount int(1 - f) rises from mu = 1 to 10 to 100, each step by "
-                        f"more than {MU_MARGIN:.0%} of the smaller value, and the vessel area (f < 0.5) never falls "
-                        f"and is larger at mu = 100 than at mu = 1 (it is 0 for every run without a vessel, so "
-                        f"it alone cannot order them)",
-                        rising(deficit) and not_falling(area) and area[max(area)] > area[min(area)],
-                        {"area": area, "deficit": deficit, "time": tf}))
+    claims.append(
+        Claim(
+            "tumour",
+            "a larger mu gives more vessel (mu = 1 least, mu = 100 most)",
+            f"at t = {tf:g}: vessel area (f < 0.5): "
+            + ", ".join(f"mu {m:g}: {a:.1f}" for m, a in area.items())
+            + "; degraded amount int(1 - f): "
+            + ", ".join(f"{d:.1f}" for d in deficit.values()),
+            f"at t = {tf:g} the degraded amount int(1 - f) rises from mu = 1 to 10 to 100, each step by "
+            f"more than {MU_MARGIN:.0%} of the smaller value, and the vessel area (f < 0.5) never falls "
+            f"and is larger at mu = 100 than at mu = 1 (it is 0 for every run without a vessel, so "
+            f"it alone cannot order them)",
+            rising(deficit) and not_falling(area) and area[max(area)] > area[min(area)],
+            {"area": area, "deficit": deficit, "time": tf},
+        )
+    )
     return claims
 
 
@@ -226,20 +281,37 @@ def degraded_amount(f: xr.DataArray) -> float:
 def measure_claims(n: int, t_end: float = 30.0, params: dict | None = None) -> list[Claim]:
     """Every claim at an n x n grid to ``t_end``; ``params`` override the paper's parameters in every scene
     (e.g. ``{"a3": 0.0}``, a model without chemotaxis, to see which claims it breaks)."""
-    return (collision_claims(n, t_end, params) + chemotaxis_claims(n, t_end, params)
-            + sprouting_claims(n, t_end, params) + tumour_claims(n, t_end, params))
+    return (
+        collision_claims(n, t_end, params)
+        + chemotaxis_claims(n, t_end, params)
+        + sprouting_claims(n, t_end, params)
+        + tumour_claims(n, t_end, params)
+    )
 
 
-DESCRIPTION = ("Measure the paper's qualitative claims (section 4) on its scenes, seed 0, at each grid, and "
-               "print which hold, with the numbers.")
+DESCRIPTION = (
+    "Measure the paper's qualitative claims (section 4) on its scenes, seed 0, at each grid, and "
+    "print which hold, with the numbers."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grids", type=int, nargs="+", default=[128, 256], metavar="N",
-                        help="grid sizes n (n x n on the paper's domain) at which to measure (default: 128 256)")
-    parser.add_argument("--t-end", type=float, default=30.0, metavar="T",
-                        help="end time of every run (default 30, the paper's); must exceed t = 2, the end of the "
-                             "first phase; the table's times are the runs' saved times")
+    parser.add_argument(
+        "--grids",
+        type=int,
+        nargs="+",
+        default=[128, 256],
+        metavar="N",
+        help="grid sizes n (n x n on the paper's domain) at which to measure (default: 128 256)",
+    )
+    parser.add_argument(
+        "--t-end",
+        type=float,
+        default=30.0,
+        metavar="T",
+        help="end time of every run (default 30, the paper's); must exceed t = 2, the end of the "
+        "first phase; the table's times are the runs' saved times",
+    )
     parser.add_argument("--json", help="also write the table to this JSON file")
 
 
@@ -254,8 +326,10 @@ def command(args: argparse.Namespace) -> int:
         table[n] = [asdict(c) for c in claims]
         print(f"== {n} x {n}, to t = {args.t_end:g}, seed 0 (each claim's times are the runs' saved times) ==")
         for c in claims:
-            print(f"  [{'holds' if c.holds else 'DOES NOT HOLD'}] {c.scene}: {c.claim}\n      {c.measured} "
-                  f"(criterion: {c.criterion})")
+            print(
+                f"  [{'holds' if c.holds else 'DOES NOT HOLD'}] {c.scene}: {c.claim}\n      {c.measured} "
+                f"(criterion: {c.criterion})"
+            )
         sys.stdout.flush()
     if args.json:
         with open(args.json, "w") as fh:

@@ -52,14 +52,16 @@ def ensemble_differences(da: xr.DataArray, dim: str, reference, replicate: str =
     ref = da.sel({dim: reference}, drop=True)
     stats, ref_stats = replicate_stats(da, replicate), replicate_stats(ref, replicate)
     paired = replicate_stats(da - ref, replicate)
-    return xr.Dataset({
-        "difference": stats["mean"] - ref_stats["mean"],
-        "se_unpaired": np.sqrt(stats["sem"] ** 2 + ref_stats["sem"] ** 2),
-        "difference_paired": paired["mean"],
-        "se_paired": paired["sem"],
-        "n_pairs": paired["n"],
-        "relative_difference": (stats["mean"] - ref_stats["mean"]) / ref_stats["mean"],
-    })
+    return xr.Dataset(
+        {
+            "difference": stats["mean"] - ref_stats["mean"],
+            "se_unpaired": np.sqrt(stats["sem"] ** 2 + ref_stats["sem"] ** 2),
+            "difference_paired": paired["mean"],
+            "se_paired": paired["sem"],
+            "n_pairs": paired["n"],
+            "relative_difference": (stats["mean"] - ref_stats["mean"]) / ref_stats["mean"],
+        }
+    )
 
 
 def _at_time(da: xr.DataArray, t: float) -> xr.DataArray:
@@ -73,8 +75,14 @@ def _at_time(da: xr.DataArray, t: float) -> xr.DataArray:
     return da.isel({tdim: i}, drop=True)
 
 
-def ensemble_table(metrics_ds: xr.Dataset, metrics: list[str], times: list[float], by: str | None = None,
-                   reference=None, replicate: str = SEED) -> xr.Dataset:
+def ensemble_table(
+    metrics_ds: xr.Dataset,
+    metrics: list[str],
+    times: list[float],
+    by: str | None = None,
+    reference=None,
+    replicate: str = SEED,
+) -> xr.Dataset:
     """Per metric, time and label of ``by``: replicate statistics, and with ``reference`` the differences.
 
     Returns a Dataset over (metric, time[, by]) with ``mean``, ``std``, ``sem``, ``n``
@@ -85,7 +93,9 @@ def ensemble_table(metrics_ds: xr.Dataset, metrics: list[str], times: list[float
     rows = []
     for name in metrics:
         if name not in metrics_ds:
-            raise ValueError(f"unknown metric '{name}'; expected one of: {', '.join(sorted(map(str, metrics_ds.data_vars)))}")
+            raise ValueError(
+                f"unknown metric '{name}'; expected one of: {', '.join(sorted(map(str, metrics_ds.data_vars)))}"
+            )
         da = metrics_ds[name]
         per_time = []
         for t in times:
@@ -100,8 +110,9 @@ def ensemble_table(metrics_ds: xr.Dataset, metrics: list[str], times: list[float
         rows.append(xr.concat(per_time, dim=xr.DataArray(list(times), dims="time", name="time")))
     table = xr.concat(rows, dim=xr.DataArray(list(metrics), dims="metric", name="metric"))
     units = {name: str(metrics_ds[name].attrs.get("units", "")) for name in metrics}
-    return table.assign_attrs(replicate=replicate, by=by or "", reference="" if reference is None else str(reference),
-                              units=repr(units))
+    return table.assign_attrs(
+        replicate=replicate, by=by or "", reference="" if reference is None else str(reference), units=repr(units)
+    )
 
 
 def format_table(table: xr.Dataset) -> str:
@@ -123,7 +134,11 @@ def format_table(table: xr.Dataset) -> str:
                 if has_ref and str(label) == reference:
                     cells += ["(reference)", "", "", ""]
                 elif has_ref:
-                    cells += [f"{float(row['difference']):+.3g}", f"{float(row['se_unpaired']):.2g}",
-                              f"{float(row['se_paired']):.2g}", f"{100 * float(row['relative_difference']):+.1f} %"]
+                    cells += [
+                        f"{float(row['difference']):+.3g}",
+                        f"{float(row['se_unpaired']):.2g}",
+                        f"{float(row['se_paired']):.2g}",
+                        f"{100 * float(row['relative_difference']):+.1f} %",
+                    ]
                 lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -40,7 +40,15 @@ def measure_text(measure: str, threshold: float = 0.5) -> str:
     if measure == "vessel_area":
         return f"vessel area (f < {threshold:g}), relative"
     return MEASURE_TEXT[measure]
-MEASURE_UNITS = {"field_l2": "1", "field_max": "1", "field_l2_degraded": "1", "cells_rms": "length unit", "vessel_area": "1"}
+
+
+MEASURE_UNITS = {
+    "field_l2": "1",
+    "field_max": "1",
+    "field_l2_degraded": "1",
+    "cells_rms": "length unit",
+    "vessel_area": "1",
+}
 
 
 def _space(da: xr.DataArray) -> list[str]:

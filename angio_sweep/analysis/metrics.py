@@ -107,8 +107,12 @@ def vessel_area_growth(f: xr.DataArray, threshold: float = 0.5) -> xr.DataArray:
     """
     area = vessel_area(f, threshold)
     growth = area.differentiate("time")
-    return _with_attrs(growth, "vessel_area_growth", f"growth rate of the vessel area (f < {threshold})",
-                       f"{area.attrs['units']}/time unit")
+    return _with_attrs(
+        growth,
+        "vessel_area_growth",
+        f"growth rate of the vessel area (f < {threshold})",
+        f"{area.attrs['units']}/time unit",
+    )
 
 
 # --- skeleton metrics of one 2-D frame (numpy) -------------------------------------------
@@ -149,10 +153,14 @@ def _component_count(mask: np.ndarray) -> int:
 def _per_frame(func, *arrays: xr.DataArray, dtype, frame_output: bool = False, **kwargs) -> xr.DataArray:
     """Apply ``func`` to every (x, y) frame of ``arrays``: a scalar per frame, or a frame."""
     return xr.apply_ufunc(
-        func, *arrays, kwargs=kwargs,
+        func,
+        *arrays,
+        kwargs=kwargs,
         input_core_dims=[list(SPACE)] * len(arrays),
         output_core_dims=[list(SPACE) if frame_output else []],
-        vectorize=True, dask="parallelized", output_dtypes=[dtype],
+        vectorize=True,
+        dask="parallelized",
+        output_dtypes=[dtype],
     )
 
 
@@ -167,14 +175,16 @@ def vessel_skeleton(f: xr.DataArray, threshold: float = 0.5) -> xr.DataArray:
 
 def _length(f, mask, skel) -> xr.DataArray:
     values = _per_frame(_skeleton_length, skel, mask, dtype=float, dx=_spacing(f, "x"), dy=_spacing(f, "y"))
-    return _frame_metric(values, f, "vessel_length", "vessel length (skeleton length, ends extended to the boundary)",
-                         "length unit")
+    return _frame_metric(
+        values, f, "vessel_length", "vessel length (skeleton length, ends extended to the boundary)", "length unit"
+    )
 
 
 def _branches(f, skel) -> xr.DataArray:
     values = _per_frame(_junction_count, skel, dtype=int)
-    return _frame_metric(values, f, "branch_points", "branch points (clusters of skeleton pixels with >= 3 neighbours)",
-                         "1")
+    return _frame_metric(
+        values, f, "branch_points", "branch points (clusters of skeleton pixels with >= 3 neighbours)", "1"
+    )
 
 
 def _segments(f, mask) -> xr.DataArray:
@@ -229,8 +239,9 @@ def mean_x(position: xr.DataArray) -> xr.DataArray:
 
 def mean_speed(velocity: xr.DataArray) -> xr.DataArray:
     """Mean speed (length unit/time unit): mean over cells of |v|, v the recorded velocity (eq 2.1)."""
-    return _with_attrs(_norm(velocity).mean("cell"), "mean_speed", "mean cell speed |v| (recorded velocity)",
-                       "length unit/time unit")
+    return _with_attrs(
+        _norm(velocity).mean("cell"), "mean_speed", "mean cell speed |v| (recorded velocity)", "length unit/time unit"
+    )
 
 
 def path_speed(position: xr.DataArray) -> xr.DataArray:
@@ -241,16 +252,18 @@ def path_speed(position: xr.DataArray) -> xr.DataArray:
     times, so it lines up with the other trajectory metrics.
     """
     speed = _norm(position.differentiate("cell_time")).mean("cell")
-    return _with_attrs(speed, "path_speed", "mean cell speed from finite differences of position",
-                       "length unit/time unit")
+    return _with_attrs(
+        speed, "path_speed", "mean cell speed from finite differences of position", "length unit/time unit"
+    )
 
 
 def mean_pairwise_distance(position: xr.DataArray) -> xr.DataArray:
     """Mean pairwise distance (length unit): mean over cell pairs i < j of |x_i - x_j|."""
     other = position.rename(cell="other")
     distance = _norm(position - other).where(position["cell"] < other["other"])
-    return _with_attrs(distance.mean(["cell", "other"]), "mean_pairwise_distance", "mean distance between two cells",
-                       "length unit")
+    return _with_attrs(
+        distance.mean(["cell", "other"]), "mean_pairwise_distance", "mean distance between two cells", "length unit"
+    )
 
 
 def radius_of_gyration(position: xr.DataArray) -> xr.DataArray:
@@ -266,8 +279,9 @@ def mean_distance_to(position: xr.DataArray, point=TUMOUR) -> xr.DataArray:
     """
     target = xr.DataArray(np.asarray(point, float), dims="axis", coords={"axis": position["axis"].values})
     distance = _norm(position - target).mean("cell")
-    return _with_attrs(distance, "mean_distance_to_point", f"mean distance of the cells to {tuple(point)}",
-                       "length unit").assign_attrs(point=list(point))
+    return _with_attrs(
+        distance, "mean_distance_to_point", f"mean distance of the cells to {tuple(point)}", "length unit"
+    ).assign_attrs(point=list(point))
 
 
 def paired_difference(position_a: xr.DataArray, position_b: xr.DataArray) -> xr.Dataset:
@@ -277,10 +291,15 @@ def paired_difference(position_a: xr.DataArray, position_b: xr.DataArray) -> xr.
     positions; ``x_difference`` (length unit): x_a - x_b, signed, of the x coordinate. Both
     per cell and cell_time, on the cell_time values the two share.
     """
-    distance = _with_attrs(_norm(position_a - position_b), "position_difference",
-                           "distance between a cell's positions in variants a and b", "length unit")
-    x_diff = _with_attrs(_x(position_a) - _x(position_b), "x_difference", "x of a cell in variant a minus in b",
-                         "length unit")
+    distance = _with_attrs(
+        _norm(position_a - position_b),
+        "position_difference",
+        "distance between a cell's positions in variants a and b",
+        "length unit",
+    )
+    x_diff = _with_attrs(
+        _x(position_a) - _x(position_b), "x_difference", "x of a cell in variant a minus in b", "length unit"
+    )
     return _merge([distance, x_diff])
 
 
@@ -298,8 +317,14 @@ def compute_metrics(ds: xr.Dataset, threshold: float = 0.5, point=TUMOUR, pair=N
     parts = [vessel_area(f, threshold), vessel_metrics(f, threshold)]
     if f.sizes.get("time", 0) > 1:
         parts.append(vessel_area_growth(f, threshold))
-    parts += [leading_x(position), mean_x(position), path_speed(position), mean_pairwise_distance(position),
-              radius_of_gyration(position), mean_distance_to(position, point)]
+    parts += [
+        leading_x(position),
+        mean_x(position),
+        path_speed(position),
+        mean_pairwise_distance(position),
+        radius_of_gyration(position),
+        mean_distance_to(position, point),
+    ]
     if "velocity" in ds:
         parts.append(mean_speed(ds["velocity"]))
     if pair is not None:
@@ -332,8 +357,12 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
         if cached.attrs.get("signature") == signature:
             return cached
     runs = xr.DataArray([p.stem for p in files], dims="run", name="run")
-    metrics = xr.concat([compute_metrics(read_run(p), threshold, point) for p in files], dim=runs,
-                        join="outer", combine_attrs="drop_conflicts")
+    metrics = xr.concat(
+        [compute_metrics(read_run(p), threshold, point) for p in files],
+        dim=runs,
+        join="outer",
+        combine_attrs="drop_conflicts",
+    )
     metrics.attrs["signature"] = signature
     write_run(metrics, cache)
     return metrics

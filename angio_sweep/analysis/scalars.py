@@ -14,17 +14,30 @@ import xarray as xr
 from ..sweep.runfile import open_run, read_run, run_path
 
 # the scalar metrics of analysis.metrics.compute_metrics (one value per run and time)
-SCALAR_METRICS = ("vessel_area", "vessel_area_growth", "vessel_length", "branch_points", "vessel_segments",
-                  "leading_x", "mean_x", "path_speed", "mean_pairwise_distance", "radius_of_gyration",
-                  "mean_distance_to_point", "mean_speed")
+SCALAR_METRICS = (
+    "vessel_area",
+    "vessel_area_growth",
+    "vessel_length",
+    "branch_points",
+    "vessel_segments",
+    "leading_x",
+    "mean_x",
+    "path_speed",
+    "mean_pairwise_distance",
+    "radius_of_gyration",
+    "mean_distance_to_point",
+    "mean_speed",
+)
 
 
 def check_names(names, variables) -> None:
     """ValueError naming the first name that is neither a scalar metric nor one of ``variables``."""
     unknown = [n for n in names if n not in variables and n not in SCALAR_METRICS]
     if unknown:
-        raise ValueError(f"unknown metric {unknown[0]!r}; expected one of {', '.join(SCALAR_METRICS)}, or a "
-                         f"per-snapshot variable of the run files ({', '.join(map(str, variables))})")
+        raise ValueError(
+            f"unknown metric {unknown[0]!r}; expected one of {', '.join(SCALAR_METRICS)}, or a "
+            f"per-snapshot variable of the run files ({', '.join(map(str, variables))})"
+        )
 
 
 def value_at(da: xr.DataArray, t: float) -> float:

@@ -21,25 +21,37 @@ from ..sweep.folder import analysis_path, read_manifest
 from ..sweep.runfile import open_run, run_path, write_run
 from .scalars import check_names, value_at
 
-DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "leading_x", "mean_x", "radius_of_gyration",
-                   "mean_distance_to_point")
+DEFAULT_METRICS = (
+    "vessel_area",
+    "vessel_length",
+    "branch_points",
+    "leading_x",
+    "mean_x",
+    "radius_of_gyration",
+    "mean_distance_to_point",
+)
 TABLE_NAME = "sensitivity.nc"
 INDEX_TEXT = {
-    "mu_star": "Morris mu*: mean absolute elementary effect", "mu_star_conf": "bootstrap half-width of mu*",
+    "mu_star": "Morris mu*: mean absolute elementary effect",
+    "mu_star_conf": "bootstrap half-width of mu*",
     "sigma": "Morris sigma: spread of the elementary effects (interactions, non-linearity)",
     "mu": "Morris mu: mean elementary effect (signed)",
-    "S1": "Sobol first-order index", "S1_conf": "bootstrap half-width of S1",
-    "ST": "Sobol total-order index", "ST_conf": "bootstrap half-width of ST",
+    "S1": "Sobol first-order index",
+    "S1_conf": "bootstrap half-width of S1",
+    "ST": "Sobol total-order index",
+    "ST_conf": "bootstrap half-width of ST",
 }
 
 
 def _design(manifest: dict, folder) -> dict:
     design = manifest.get("design")
     if not design:
-        raise ValueError(f"{folder}: not a sampling design (sweep.design = \"morris\" or \"sobol\")")
+        raise ValueError(f'{folder}: not a sampling design (sweep.design = "morris" or "sobol")')
     if design["kind"] not in ("morris", "sobol"):
-        raise ValueError(f"{folder}: design '{design['kind']}' has no sensitivity estimator here (Latin hypercube "
-                         f"samples explore; indices need design = \"morris\" or \"sobol\")")
+        raise ValueError(
+            f"{folder}: design '{design['kind']}' has no sensitivity estimator here (Latin hypercube "
+            f'samples explore; indices need design = "morris" or "sobol")'
+        )
     return design
 
 
@@ -74,23 +86,29 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
                         da = late[rid][name]
                 for k, t in enumerate(times):
                     out[m, k, s] = value_at(da, t)
-    return xr.DataArray(out, dims=("metric", "time", "sample"),
-                        coords={"metric": list(names), "time": np.asarray(times, float), "sample": np.arange(len(ids))})
+    return xr.DataArray(
+        out,
+        dims=("metric", "time", "sample"),
+        coords={"metric": list(names), "time": np.asarray(times, float), "sample": np.arange(len(ids))},
+    )
 
 
-def indices(design: dict, y: np.ndarray, *, conf_level: float = 0.95, num_resamples: int = 1000,
-            seed: int = 0) -> dict[str, np.ndarray]:
+def indices(
+    design: dict, y: np.ndarray, *, conf_level: float = 0.95, num_resamples: int = 1000, seed: int = 0
+) -> dict[str, np.ndarray]:
     """SALib's indices of one output ``y`` (one value per sample, in design order)."""
     from SALib.analyze import morris, sobol  # deferred: SALib imports pandas and matplotlib
 
     problem = design["problem"]
     if design["kind"] == "morris":
         rows = np.asarray(design["rows"], float)
-        si = morris.analyze(problem, rows, y, num_levels=design["levels"], conf_level=conf_level,
-                            num_resamples=num_resamples, seed=seed)
+        si = morris.analyze(
+            problem, rows, y, num_levels=design["levels"], conf_level=conf_level, num_resamples=num_resamples, seed=seed
+        )
         return {k: np.asarray(si[k], float) for k in ("mu_star", "mu_star_conf", "sigma", "mu")}
-    si = sobol.analyze(problem, y, calc_second_order=False, conf_level=conf_level, num_resamples=num_resamples,
-                       seed=seed)
+    si = sobol.analyze(
+        problem, y, calc_second_order=False, conf_level=conf_level, num_resamples=num_resamples, seed=seed
+    )
     return {k: np.asarray(si[k], float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
 
 
@@ -110,8 +128,17 @@ def _partial_morris(design: dict, y: np.ndarray) -> tuple[dict, np.ndarray]:
     return {**design, "rows": rows.tolist(), "samples": len(keep)}, np.asarray(y, float)[samples]
 
 
-def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0.5, conf_level: float = 0.95,
-            num_resamples: int = 1000, seed: int = 0, partial: bool = False) -> xr.Dataset:
+def analyse(
+    folder,
+    metrics=DEFAULT_METRICS,
+    times=None,
+    *,
+    threshold: float = 0.5,
+    conf_level: float = 0.95,
+    num_resamples: int = 1000,
+    seed: int = 0,
+    partial: bool = False,
+) -> xr.Dataset:
     """The indices of every metric at every time (default: the last saved time) over the design's parameters.
 
     A metric with a failed or missing run is left NaN for that time (the
@@ -130,8 +157,9 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
             times = [float(ds["time"].values[-1])]
     values = sample_values(folder, list(metrics), list(times), threshold)
     names = design["problem"]["names"]
-    kinds = ("mu_star", "mu_star_conf", "sigma", "mu") if design["kind"] == "morris" else ("S1", "S1_conf", "ST",
-                                                                                        "ST_conf")
+    kinds = (
+        ("mu_star", "mu_star_conf", "sigma", "mu") if design["kind"] == "morris" else ("S1", "S1_conf", "ST", "ST_conf")
+    )
     if partial and design["kind"] != "morris":
         raise ValueError(f"{folder}: partial analysis is for Morris designs (Sobol's estimators need every sample)")
     data = {k: np.full((len(metrics), len(times), len(names)), np.nan) for k in kinds}
@@ -152,17 +180,28 @@ def analyse(folder, metrics=DEFAULT_METRICS, times=None, *, threshold: float = 0
             for name, v in indices(used, y, conf_level=conf_level, num_resamples=num_resamples, seed=seed).items():
                 data[name][m, k] = v
     coords = {"metric": list(metrics), "time": np.asarray(times, float), "parameter": names}
-    ds = xr.Dataset({k: (("metric", "time", "parameter"), v, {"long_name": INDEX_TEXT[k]}) for k, v in data.items()},
-                    coords=coords)
+    ds = xr.Dataset(
+        {k: (("metric", "time", "parameter"), v, {"long_name": INDEX_TEXT[k]}) for k, v in data.items()}, coords=coords
+    )
     ds["n_failed"] = (("metric", "time"), n_failed, {"long_name": "samples without a value (failed or missing runs)"})
     if design["kind"] == "morris":
-        ds["n_trajectories"] = (("metric", "time"), n_traj,
-                                {"long_name": f"Morris trajectories the indices use (of {design['samples']})"})
+        ds["n_trajectories"] = (
+            ("metric", "time"),
+            n_traj,
+            {"long_name": f"Morris trajectories the indices use (of {design['samples']})"},
+        )
     ds["value"] = values.assign_attrs(long_name="the metric per sample")
-    ds.attrs.update({"design": design["kind"], "samples": design["samples"], "conf_level": conf_level,
-                     "num_resamples": num_resamples, "experiment": manifest["experiment"],
-                     "bounds": str(dict(zip(names, design["problem"]["bounds"]))),
-                     "scales": " ".join(r["scale"] for r in design["ranges"])})
+    ds.attrs.update(
+        {
+            "design": design["kind"],
+            "samples": design["samples"],
+            "conf_level": conf_level,
+            "num_resamples": num_resamples,
+            "experiment": manifest["experiment"],
+            "bounds": str(dict(zip(names, design["problem"]["bounds"]))),
+            "scales": " ".join(r["scale"] for r in design["ranges"]),
+        }
+    )
     return ds
 
 

@@ -66,12 +66,25 @@ def _row(r: StudyRun, path: Path) -> dict:
     stepper = r.config.stepper
     limit = euler_limit(r.config)
     return {
-        "method": r.method, "stepper": stepper.name, "solver": getattr(stepper, "solver", ""), "dt": r.dt,
-        "field_dt": r.field_dt, "substeps": r.substeps, "grid": "x".join(map(str, r.shape)), "dx": r.dx,
-        "steps": r.config.time.steps, "run_id": r.run_id, "status": st, "stable": st == "completed",
+        "method": r.method,
+        "stepper": stepper.name,
+        "solver": getattr(stepper, "solver", ""),
+        "dt": r.dt,
+        "field_dt": r.field_dt,
+        "substeps": r.substeps,
+        "grid": "x".join(map(str, r.shape)),
+        "dx": r.dx,
+        "steps": r.config.time.steps,
+        "run_id": r.run_id,
+        "status": st,
+        "stable": st == "completed",
         "failure_kind": failure_kind(st, reason) if st != "missing" else "missing",
-        "failure_step": int(status.get("failure_step", -1)), "failure_time": failure_time,
-        "failure_reason": reason, "compute_time": compute, "dt_limit": limit, "dt_over_limit": r.field_dt / limit,
+        "failure_step": int(status.get("failure_step", -1)),
+        "failure_time": failure_time,
+        "failure_reason": reason,
+        "compute_time": compute,
+        "dt_limit": limit,
+        "dt_over_limit": r.field_dt / limit,
     }
 
 
@@ -82,18 +95,29 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
         values = [row[key] for row in rows]
         data[key] = ("row", np.asarray(values, dtype=object if isinstance(values[0], str) else None))
     table = xr.Dataset(data, coords={"row": np.arange(len(rows))})
-    table["dt_limit"].attrs.update(long_name="explicit Euler stability limit at H = 1 (config.explicit_dt_limit)",
-                                   units="time unit")
+    table["dt_limit"].attrs.update(
+        long_name="explicit Euler stability limit at H = 1 (config.explicit_dt_limit)", units="time unit"
+    )
     table["compute_time"].attrs.update(long_name="compute time of the run (no set-up, no compilation)", units="s")
     config = study.runs[0].config
-    table.attrs.update({
-        "format": FORMAT, "study": study.name, "scene": study.scene, "description": study.description,
-        "steps": study.steps, "noise": study.noise_text, "study_file": str(study.path), "study_text": study.text,
-        "checks": f"f in [{config.checks.f_lower:g}, {config.checks.f_upper:g}] every {config.checks.check_every} "
-                  f"step(s); energy below {config.checks.energy_growth:g} x max(|E0|, 1) at each snapshot",
-        "param_D": config.params.D, "param_M": config.params.M, "param_mu": config.params.mu,
-        "dim": config.dim,
-    })
+    table.attrs.update(
+        {
+            "format": FORMAT,
+            "study": study.name,
+            "scene": study.scene,
+            "description": study.description,
+            "steps": study.steps,
+            "noise": study.noise_text,
+            "study_file": str(study.path),
+            "study_text": study.text,
+            "checks": f"f in [{config.checks.f_lower:g}, {config.checks.f_upper:g}] every {config.checks.check_every} "
+            f"step(s); energy below {config.checks.energy_growth:g} x max(|E0|, 1) at each snapshot",
+            "param_D": config.params.D,
+            "param_M": config.params.M,
+            "param_mu": config.params.mu,
+            "dim": config.dim,
+        }
+    )
     return table
 
 
@@ -108,5 +132,9 @@ def read_table(path) -> xr.Dataset:
 def outcome(table: xr.Dataset, method: str) -> dict[tuple[str, float], str]:
     """{(grid, dt): "stable" or the failure kind} of one method."""
     rows = np.flatnonzero(table["method"].values == method)
-    return {(str(table["grid"].values[i]), float(table["dt"].values[i])):
-            "stable" if bool(table["stable"].values[i]) else str(table["failure_kind"].values[i]) for i in rows}
+    return {
+        (str(table["grid"].values[i]), float(table["dt"].values[i])): "stable"
+        if bool(table["stable"].values[i])
+        else str(table["failure_kind"].values[i])
+        for i in rows
+    }

@@ -38,8 +38,13 @@ MEASURED_STABLE_DT = {256: 1.3e-4, 512: 6.6e-6}
 
 
 def _tumour(n: int, t_end: float, **overrides):
-    return resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": t_end},
-                         params={"mu": 10.0, "M": 1.0, **overrides.pop("params", {})}, **overrides)
+    return resolve_scene(
+        "tumour",
+        grid={"shape": [n, n]},
+        time={"t_end": t_end},
+        params={"mu": 10.0, "M": 1.0, **overrides.pop("params", {})},
+        **overrides,
+    )
 
 
 def _timed_run(config):
@@ -93,16 +98,26 @@ def bench_grid(n: int, t_end: float, baseline_steps: int, skip_baseline: bool) -
     if not skip_baseline:
         substeps = baseline_substeps(n)
         short = baseline_steps * 0.002
-        base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps,
-                                                           "allow_unstable": True}))
+        base = _timed_run(
+            _tumour(
+                n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps, "allow_unstable": True}
+            )
+        )
         # the measured limit is a few times the guaranteed one: try it, refine if it blows up
         while base["status"] != "completed" and substeps < 10_000:
             substeps *= 2
-            base = _timed_run(_tumour(n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps,
-                                                           "allow_unstable": True}))
+            base = _timed_run(
+                _tumour(
+                    n, short, stepper={"name": "pypde", "solver": "euler", "substeps": substeps, "allow_unstable": True}
+                )
+            )
         per_step = (base["solver"] + base["tracker"]) / base["steps"]
-        base.update(substeps=substeps, per_step=per_step, steps_per_s=1 / per_step,
-                    extrapolated_wall=base["compile"] + per_step * steps)
+        base.update(
+            substeps=substeps,
+            per_step=per_step,
+            steps_per_s=1 / per_step,
+            extrapolated_wall=base["compile"] + per_step * steps,
+        )
         out["baseline"] = base
     return out
 
@@ -124,86 +139,144 @@ def bench_reductions(n: int, t_end: float) -> list[dict]:
             run(_tumour(n, 0.004, params=dict(params), reductions=reductions))
         on = run(_tumour(n, t_end, params=dict(params)))
         off = run(_tumour(n, t_end, params=dict(params), reductions={name: False}))
-        rows.append({
-            "reduction": name,
-            "wall_on": on.attrs["wall_time"],
-            "wall_off": off.attrs["wall_time"],
-            "field_error": float(abs(on.f.isel(time=-1) - off.f.isel(time=-1)).max()),
-            "cell_error": float(abs(on.position.isel(cell_time=-1) - off.position.isel(cell_time=-1)).max()),
-        })
+        rows.append(
+            {
+                "reduction": name,
+                "wall_on": on.attrs["wall_time"],
+                "wall_off": off.attrs["wall_time"],
+                "field_error": float(abs(on.f.isel(time=-1) - off.f.isel(time=-1)).max()),
+                "cell_error": float(abs(on.position.isel(cell_time=-1) - off.position.isel(cell_time=-1)).max()),
+            }
+        )
     return rows
 
 
 def _report_reductions(n: int, t_end: float, rows: list[dict]) -> str:
     lines = [f"== reductions, tumour, {n} x {n}, t = {t_end:g} (each turned off alone) =="]
     for r in rows:
-        lines.append(f"  {r['reduction']:16s} on {r['wall_on']:7.2f} s, off {r['wall_off']:7.2f} s "
-                     f"(saves {r['wall_off'] - r['wall_on']:6.2f} s, x{r['wall_off'] / r['wall_on']:.1f}); "
-                     f"costs max |df| {r['field_error']:.1e}, max |dx_cell| {r['cell_error']:.1e}")
+        lines.append(
+            f"  {r['reduction']:16s} on {r['wall_on']:7.2f} s, off {r['wall_off']:7.2f} s "
+            f"(saves {r['wall_off'] - r['wall_on']:6.2f} s, x{r['wall_off'] / r['wall_on']:.1f}); "
+            f"costs max |df| {r['field_error']:.1e}, max |dx_cell| {r['cell_error']:.1e}"
+        )
     return "\n".join(lines)
 
 
 def _report(r: dict, cold: float) -> str:
     n, steps, ours, ode = r["grid"], r["steps"], r["ours"], r["ode"]
     lines = [f"== tumour, mu = 10, M = 1, dt = 0.002, {steps} steps, grid {n} x {n} =="]
-    lines.append(f"  semi-implicit (this project): wall {ours['wall']:.1f} s incl. set-up and output "
-                 f"[{ours['status']}], {ours['steps_per_s']:.0f} steps/s")
-    lines.append(f"    compile: {cold:.1f} s cold (empty numba cache, once per machine); "
-                 f"{r['warm_compile']:.2f} s warm (tiny run loading the cache)")
+    lines.append(
+        f"  semi-implicit (this project): wall {ours['wall']:.1f} s incl. set-up and output "
+        f"[{ours['status']}], {ours['steps_per_s']:.0f} steps/s"
+    )
+    lines.append(
+        f"    compile: {cold:.1f} s cold (empty numba cache, once per machine); "
+        f"{r['warm_compile']:.2f} s warm (tiny run loading the cache)"
+    )
     lines.append(f"    a second run in the same process (mu = 1) adds {r['second_run_overhead']:.2f} s of overhead")
     parts = ode["solver"] + ode["tracker"]
-    lines.append(f"  M = 0 (pointwise exact): wall {ode['wall']:.1f} s; cells + H {ode['tracker']:.1f} s, "
-                 f"field update {ode['solver']:.1f} s, everything else {ode['wall'] - parts:.2f} s")
+    lines.append(
+        f"  M = 0 (pointwise exact): wall {ode['wall']:.1f} s; cells + H {ode['tracker']:.1f} s, "
+        f"field update {ode['solver']:.1f} s, everything else {ode['wall'] - parts:.2f} s"
+    )
     if "baseline" in r:
         b = r["baseline"]
-        lines.append(f"  py-pde explicit Euler, {b['substeps']} substeps per cell step (field dt "
-                     f"{0.002 / b['substeps']:.3g}): {b['steps_per_s']:.2f} cell steps/s, compile {b['compile']:.1f} s")
-        lines.append(f"    whole run EXTRAPOLATED from {b['steps']} steps: {b['extrapolated_wall'] / 60:.1f} min "
-                     f"[{b['status']}]")
+        lines.append(
+            f"  py-pde explicit Euler, {b['substeps']} substeps per cell step (field dt "
+            f"{0.002 / b['substeps']:.3g}): {b['steps_per_s']:.2f} cell steps/s, compile {b['compile']:.1f} s"
+        )
+        lines.append(
+            f"    whole run EXTRAPOLATED from {b['steps']} steps: {b['extrapolated_wall'] / 60:.1f} min [{b['status']}]"
+        )
         ours_stepping = ours["solver"] + ours["tracker"]
-        lines.append(f"  => speed-up at equal steps: {ours['steps_per_s'] / b['steps_per_s']:.0f}x; "
-                     f"whole run, stepping only (no compilation on either side): "
-                     f"{b['per_step'] * steps / ours_stepping:.0f}x; "
-                     f"with each side's compilation (ours cold, {cold:.1f} s): "
-                     f"{b['extrapolated_wall'] / (ours['wall'] + cold):.0f}x")
+        lines.append(
+            f"  => speed-up at equal steps: {ours['steps_per_s'] / b['steps_per_s']:.0f}x; "
+            f"whole run, stepping only (no compilation on either side): "
+            f"{b['per_step'] * steps / ours_stepping:.0f}x; "
+            f"with each side's compilation (ours cold, {cold:.1f} s): "
+            f"{b['extrapolated_wall'] / (ours['wall'] + cold):.0f}x"
+        )
     return "\n".join(lines)
 
 
-DESCRIPTION = ("Benchmark the simulator: the tumour scene to t = 30 on 256 x 256 and 512 x 512 with this "
-               "project's stepper beside py-pde's explicit Euler (timed on a short run, extrapolated), compile "
-               "times, the overhead of a second run, the M = 0 model; or (--reductions) the time and error of "
-               "each reduction.")
+DESCRIPTION = (
+    "Benchmark the simulator: the tumour scene to t = 30 on 256 x 256 and 512 x 512 with this "
+    "project's stepper beside py-pde's explicit Euler (timed on a short run, extrapolated), compile "
+    "times, the overhead of a second run, the M = 0 model; or (--reductions) the time and error of "
+    "each reduction."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grids", type=int, nargs="+", default=[256, 512], metavar="N",
-                        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512)")
-    parser.add_argument("--t-end", type=float, default=30.0, metavar="T",
-                        help="end time of the timed runs (default 30, the paper's)")
-    parser.add_argument("--baseline-steps", type=int, default=20, metavar="STEPS",
-                        help="cell steps of the timed py-pde run, extrapolated to the whole run (default 20)")
+    parser.add_argument(
+        "--grids",
+        type=int,
+        nargs="+",
+        default=[256, 512],
+        metavar="N",
+        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512)",
+    )
+    parser.add_argument(
+        "--t-end", type=float, default=30.0, metavar="T", help="end time of the timed runs (default 30, the paper's)"
+    )
+    parser.add_argument(
+        "--baseline-steps",
+        type=int,
+        default=20,
+        metavar="STEPS",
+        help="cell steps of the timed py-pde run, extrapolated to the whole run (default 20)",
+    )
     parser.add_argument("--skip-baseline", action="store_true", help="time this project's stepper only")
-    parser.add_argument("--reductions", type=float, metavar="T_END",
-                        help="instead: time and error of each reduction on runs to T_END (on the first grid)")
+    parser.add_argument(
+        "--reductions",
+        type=float,
+        metavar="T_END",
+        help="instead: time and error of each reduction on runs to T_END (on the first grid)",
+    )
     parser.add_argument("--json", help="also write the figures to this JSON file")
     res = parser.add_argument_group("resolved run (issue 9): --resolved")
-    res.add_argument("--resolved", action="store_true",
-                     help="instead: 1000 x 1000 over a window of steps (extrapolated, labelled) and the --grids runs "
-                          "to --t-end, each with the previous code path (Jacobi-CG, support rebuilt every step) "
-                          "beside the current default, in one process (--grids 0: the window only)")
-    res.add_argument("--resolved-steps", type=int, default=100, metavar="STEPS",
-                     help="steps of the 1000 x 1000 window (default 100; 0: no window)")
-    res.add_argument("--state", metavar="NPZ", help="start the window from this saved state "
-                     "(scripts/multigrid/harness.py format) instead of stepping to --state-t first")
-    res.add_argument("--state-t", type=float, default=2.0, metavar="T",
-                     help="time of the window's starting state when no --state is given (default 2)")
-    res.add_argument("--resolved-full", action="store_true",
-                     help="also the whole 1000 x 1000 run to t = 30, with 0.2.0's, 0.3.0's and 0.4.0's stepper "
-                     "settings and with the current default (long: about 22 min on an idle 2-core machine)")
-    res.add_argument("--resolved-threads", type=_thread_count, nargs="+", metavar="N",
-                     help="with --resolved-full: run the current default once on each of these numba thread counts "
-                     "(e.g. 1 2: one thread, then two, in one process; the releases' settings run on the last); "
-                     "default: numba's count")
+    res.add_argument(
+        "--resolved",
+        action="store_true",
+        help="instead: 1000 x 1000 over a window of steps (extrapolated, labelled) and the --grids runs "
+        "to --t-end, each with the previous code path (Jacobi-CG, support rebuilt every step) "
+        "beside the current default, in one process (--grids 0: the window only)",
+    )
+    res.add_argument(
+        "--resolved-steps",
+        type=int,
+        default=100,
+        metavar="STEPS",
+        help="steps of the 1000 x 1000 window (default 100; 0: no window)",
+    )
+    res.add_argument(
+        "--state",
+        metavar="NPZ",
+        help="start the window from this saved state "
+        "(scripts/multigrid/harness.py format) instead of stepping to --state-t first",
+    )
+    res.add_argument(
+        "--state-t",
+        type=float,
+        default=2.0,
+        metavar="T",
+        help="time of the window's starting state when no --state is given (default 2)",
+    )
+    res.add_argument(
+        "--resolved-full",
+        action="store_true",
+        help="also the whole 1000 x 1000 run to t = 30, with 0.2.0's, 0.3.0's and 0.4.0's stepper "
+        "settings and with the current default (long: about 22 min on an idle 2-core machine)",
+    )
+    res.add_argument(
+        "--resolved-threads",
+        type=_thread_count,
+        nargs="+",
+        metavar="N",
+        help="with --resolved-full: run the current default once on each of these numba thread counts "
+        "(e.g. 1 2: one thread, then two, in one process; the releases' settings run on the last); "
+        "default: numba's count",
+    )
     res.add_argument("--serial", action="store_true", help="CG on one thread (default: numba's threads)")
 
 

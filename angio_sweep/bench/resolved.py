@@ -85,11 +85,18 @@ def _hand_stepper(config, state, previous: bool, threaded: bool):
         cells.zeta[...] = state["zeta"]
         cells.steps = int(state["steps"])
     cells.update_h(h3)
-    solver = SemiImplicitSolver(FibronectinPDE(D=p.D, M=p.M, mu=p.mu), cells=cells, rtol=st["cg_rtol"],
-                                maxiter=st["cg_maxiter"], explicit_safety=st["explicit_safety"], threaded=threaded,
-                                preconditioner=st["preconditioner"],
-                                initial_guess=st["cg_initial_guess"],
-                                mg_rebuild_every=st["mg_rebuild_every"], mg_degree=st["mg_degree"])
+    solver = SemiImplicitSolver(
+        FibronectinPDE(D=p.D, M=p.M, mu=p.mu),
+        cells=cells,
+        rtol=st["cg_rtol"],
+        maxiter=st["cg_maxiter"],
+        explicit_safety=st["explicit_safety"],
+        threaded=threaded,
+        preconditioner=st["preconditioner"],
+        initial_guess=st["cg_initial_guess"],
+        mg_rebuild_every=st["mg_rebuild_every"],
+        mg_degree=st["mg_degree"],
+    )
     step = solver._make_step(None, geometry, config.time.dt)
     return cells, solver, step, f3, h3
 
@@ -102,8 +109,7 @@ def _advance(cells, step, f3, h3, n: int) -> None:
 
 
 def _state_of(cells, f3) -> dict:
-    return {"f": f3.copy(), "x": cells.x.copy(), "q": cells.q.copy(), "zeta": cells.zeta.copy(),
-            "steps": cells.steps}
+    return {"f": f3.copy(), "x": cells.x.copy(), "q": cells.q.copy(), "zeta": cells.zeta.copy(), "steps": cells.steps}
 
 
 def realistic_state(n: int, t_state: float, path: str | None, threaded: bool, log=print) -> dict:
@@ -116,8 +122,10 @@ def realistic_state(n: int, t_state: float, path: str | None, threaded: bool, lo
     steps = int(round(t_state / config.time.dt))
     t0 = time.perf_counter()
     _advance(cells, step, f3, h3, steps)
-    log(f"  (state: {steps} steps from t = 0 to t = {t_state:g} with the default path, "
-        f"{time.perf_counter() - t0:.0f} s wall)")
+    log(
+        f"  (state: {steps} steps from t = 0 to t = {t_state:g} with the default path, "
+        f"{time.perf_counter() - t0:.0f} s wall)"
+    )
     return _state_of(cells, f3)
 
 
@@ -134,10 +142,16 @@ def window(n: int, state: dict, steps: int, previous: bool, threaded: bool) -> d
     _advance(cells, step, f3, h3, steps)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     return {
-        "path": "previous" if previous else "current", "steps": steps, "wall": wall, "cpu": cpu,
-        "wall_per_step": wall / steps, "cpu_per_step": cpu / steps,
+        "path": "previous" if previous else "current",
+        "steps": steps,
+        "wall": wall,
+        "cpu": cpu,
+        "wall_per_step": wall / steps,
+        "cpu_per_step": cpu / steps,
         "cg_mean": (info["cg_iterations_total"] - i0) / max(info.get("cg_steps", 0) - s0, 1),
-        "cg_max": info["cg_iterations_max"], "support": cells.n_support, "support_builds": cells.support_builds - b0,
+        "cg_max": info["cg_iterations_max"],
+        "support": cells.n_support,
+        "support_builds": cells.support_builds - b0,
         "solver_info": {k: v for k, v in info.items() if isinstance(v, (int, float, str, bool))},
         "end": _state_of(cells, f3),
     }
@@ -155,8 +169,14 @@ def numba_threads(n: int | None):
         numba.set_num_threads(saved)
 
 
-def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None, label: str | None = None,
-             threads: int | None = None) -> dict:
+def full_run(
+    n: int,
+    t_end: float,
+    previous: bool,
+    overrides: dict | None = None,
+    label: str | None = None,
+    threads: int | None = None,
+) -> dict:
     """The whole run through ``simulate.run`` (py-pde's Controller), its wall time and iterations.
 
     ``previous``: the previous code path (``PREVIOUS``, the support rebuilt every step); ``overrides``:
@@ -173,36 +193,56 @@ def full_run(n: int, t_end: float, previous: bool, overrides: dict | None = None
         cpu = time.process_time() - c0
         used_threads = numba.get_num_threads()
     info = json.loads(ds.attrs["solver_info"])
-    return {"path": label or ("previous" if previous else "current"), "grid": n, "t_end": t_end,
-            "status": ds.attrs["status"], "cg_rtol": stepper["cg_rtol"], "initial_guess": stepper["cg_initial_guess"],
-            "h_tol": stepper["h_tol"],
-            "wall": float(ds.attrs["wall_time"]), "cpu": cpu, "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
-            "steps": int(ds.attrs["steps_taken"]), "cg_mean": info.get("cg_iterations_mean"),
-            "cg_max": info.get("cg_iterations_max"), "preconditioner": info.get("preconditioner"),
-            "mg_steps": info.get("mg_steps", 0), "threads": used_threads, "cg_threads": info.get("cg_threads"),
-            "f_end": ds.f.isel(time=-1).values}
+    return {
+        "path": label or ("previous" if previous else "current"),
+        "grid": n,
+        "t_end": t_end,
+        "status": ds.attrs["status"],
+        "cg_rtol": stepper["cg_rtol"],
+        "initial_guess": stepper["cg_initial_guess"],
+        "h_tol": stepper["h_tol"],
+        "wall": float(ds.attrs["wall_time"]),
+        "cpu": cpu,
+        "compute": float(ds.attrs["solver_time"]) + float(ds.attrs["tracker_time"]),
+        "steps": int(ds.attrs["steps_taken"]),
+        "cg_mean": info.get("cg_iterations_mean"),
+        "cg_max": info.get("cg_iterations_max"),
+        "preconditioner": info.get("preconditioner"),
+        "mg_steps": info.get("mg_steps", 0),
+        "threads": used_threads,
+        "cg_threads": info.get("cg_threads"),
+        "f_end": ds.f.isel(time=-1).values,
+    }
 
 
 def _line(r: dict, extrapolate: bool) -> str:
-    text = (f"    {r['path']:8s}: {r['cpu_per_step'] * 1e3:7.1f} ms CPU/step, {r['wall_per_step'] * 1e3:7.1f} ms "
-            f"wall/step; CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}); support {r['support']}, "
-            f"{r['support_builds']} support builds")
+    text = (
+        f"    {r['path']:8s}: {r['cpu_per_step'] * 1e3:7.1f} ms CPU/step, {r['wall_per_step'] * 1e3:7.1f} ms "
+        f"wall/step; CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}); support {r['support']}, "
+        f"{r['support_builds']} support builds"
+    )
     if extrapolate:
-        text += (f"\n              -> whole run EXTRAPOLATED ({PAPER_STEPS} steps): "
-                 f"{r['wall_per_step'] * PAPER_STEPS / 60:.1f} min wall, {r['cpu_per_step'] * PAPER_STEPS / 60:.1f} min CPU")
+        text += (
+            f"\n              -> whole run EXTRAPOLATED ({PAPER_STEPS} steps): "
+            f"{r['wall_per_step'] * PAPER_STEPS / 60:.1f} min wall, {r['cpu_per_step'] * PAPER_STEPS / 60:.1f} min CPU"
+        )
     return text
 
 
 def report_window(n: int, t_state: float, prev: dict, cur: dict) -> str:
-    lines = [f"== resolved run: tumour, {n} x {n}, mu = 10, M = 1, noise off; {cur['steps']} steps from "
-             f"t = {t_state:g} (same state, same process) =="]
+    lines = [
+        f"== resolved run: tumour, {n} x {n}, mu = 10, M = 1, noise off; {cur['steps']} steps from "
+        f"t = {t_state:g} (same state, same process) =="
+    ]
     lines += [_line(prev, True), _line(cur, True)]
     df = np.abs(prev["end"]["f"] - cur["end"]["f"]).max()
     dx = np.abs(prev["end"]["x"] - cur["end"]["x"]).max()
-    lines.append(f"    current / previous: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
-                 f"max |df| {df:.1e}, max |dx_cell| {dx:.1e}; current preconditioner "
-                 f"{cur['solver_info'].get('preconditioner')} (multigrid on {cur['solver_info'].get('mg_steps', 0)} "
-                 f"of the steps), goals: <= 3 min wall, <= 20 CG its/step")
+    lines.append(
+        f"    current / previous: CPU x{prev['cpu'] / cur['cpu']:.2f} faster, wall x{prev['wall'] / cur['wall']:.2f}; "
+        f"max |df| {df:.1e}, max |dx_cell| {dx:.1e}; current preconditioner "
+        f"{cur['solver_info'].get('preconditioner')} (multigrid on {cur['solver_info'].get('mg_steps', 0)} "
+        f"of the steps), goals: <= 3 min wall, <= 20 CG its/step"
+    )
     return "\n".join(lines)
 
 
@@ -220,17 +260,21 @@ def report_full(rows: list, pairs: list) -> str:
     n, t, steps = rows[0]["grid"], rows[0]["t_end"], rows[0]["steps"]
     lines = [f"== whole run: tumour, {n} x {n}, t = {t:g} ({steps} steps), simulate.run =="]
     for r in rows:
-        lines.append(f"    {r['path']:8s}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s (solver + tracker, py-pde's "
-                     f"profiler, all threads: {r['compute']:.1f} s) "
-                     f"[{r['status']}], numba threads {r['threads']}, "
-                     f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
-                     f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess, "
-                     f"h_tol {r['h_tol']:g}")
+        lines.append(
+            f"    {r['path']:8s}: wall {r['wall']:.1f} s, CPU {r['cpu']:.1f} s (solver + tracker, py-pde's "
+            f"profiler, all threads: {r['compute']:.1f} s) "
+            f"[{r['status']}], numba threads {r['threads']}, "
+            f"CG {r['cg_mean']:.1f} its/step (max {r['cg_max']}), {r['preconditioner']}, "
+            f"multigrid on {r['mg_steps']} steps, rtol {r['cg_rtol']:g}, {r['initial_guess']} guess, "
+            f"h_tol {r['h_tol']:g}"
+        )
     for b, k in pairs:
         base, r = rows[b], rows[k]
-        lines.append(f"    {r['path']} against {base['path']}: wall {_ratio(r['wall'], base['wall'])}, "
-                     f"CPU {_ratio(r['cpu'], base['cpu'])}; max |df| at t = {t:g}: "
-                     f"{np.abs(base['f_end'] - r['f_end']).max():.1e}")
+        lines.append(
+            f"    {r['path']} against {base['path']}: wall {_ratio(r['wall'], base['wall'])}, "
+            f"CPU {_ratio(r['cpu'], base['cpu'])}; max |df| at t = {t:g}: "
+            f"{np.abs(base['f_end'] - r['f_end']).max():.1e}"
+        )
     lines.append("    goals: <= 3 min (180 s) wall, <= 20 CG its/step")
     return "\n".join(lines)
 
@@ -245,7 +289,9 @@ def command(args) -> int:
         prev = window(n, state, args.resolved_steps, True, not args.serial)
         cur = window(n, state, args.resolved_steps, False, not args.serial)
         print(report_window(n, t_state, prev, cur), flush=True)
-        out["window"] = {k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))}
+        out["window"] = {
+            k: {kk: vv for kk, vv in r.items() if kk != "end"} for k, r in (("previous", prev), ("current", cur))
+        }
     if args.resolved_full:
         threads = args.resolved_threads or [None]
         releases = [(RELEASE_0_2, "0.2.0"), (RELEASE_0_3, "0.3.0"), (RELEASE_0_4, "0.4.0")]

@@ -62,8 +62,9 @@ ISSUE_500 = {"serial": 11.6, "overhead": 20e-3, "status": 4.9, "open": 12.7, "op
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=5000, help="runs in the design (default: 5000)")
-    parser.add_argument("--real", type=int, default=500,
-                        help="runs of the overhead measurement and of the baseline (default: 500)")
+    parser.add_argument(
+        "--real", type=int, default=500, help="runs of the overhead measurement and of the baseline (default: 500)"
+    )
     parser.add_argument("--out", type=Path, help="keep the folders here (default: a temporary folder, removed)")
 
 
@@ -90,8 +91,10 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
     bad = [o for o in result.outcomes if o.status != "completed"]
     if bad:
         print(f"  warning: {len(bad)} runs did not complete, e.g. {bad[0].failure_reason}")
-    compute_cpu = sum(float(inspect_run(o.path, verify=False, look=lambda ds: ds.attrs.get("cpu_time", 0.0))[1]
-                            or 0.0) for o in computed)
+    compute_cpu = sum(
+        float(inspect_run(o.path, verify=False, look=lambda ds: ds.attrs.get("cpu_time", 0.0))[1] or 0.0)
+        for o in computed
+    )
     return wall, sum(o.wall_time for o in computed), len(computed), cpu, compute_cpu
 
 
@@ -102,8 +105,9 @@ def _to_netcdf_writer():
     @contextlib.contextmanager
     def old():
         lean = runfile.write_netcdf
-        runfile.write_netcdf = lambda ds, path, encoding: ds.to_netcdf(path, engine=runfile.ENGINE, format="NETCDF4",
-                                                                       encoding=encoding)
+        runfile.write_netcdf = lambda ds, path, encoding: ds.to_netcdf(
+            path, engine=runfile.ENGINE, format="NETCDF4", encoding=encoding
+        )
         try:
             yield
         finally:
@@ -116,8 +120,12 @@ def _overhead_rows(label: str, r: int, measured: tuple, baseline: str = "") -> N
     wall, compute, n, cpu, compute_cpu = measured
     _row(f"runner overhead per run ({label})", f"{(wall - compute) / n * 1e3:.1f} ms", "<= 5 ms", baseline)
     _row("  CPU per run, all", f"{cpu / n * 1e3:.1f} ms", "-", "")
-    _row("  CPU per run outside compute_run", f"{(cpu - compute_cpu) / n * 1e3:.1f} ms", "-",
-         "(writing the file, index, log, locks)")
+    _row(
+        "  CPU per run outside compute_run",
+        f"{(cpu - compute_cpu) / n * 1e3:.1f} ms",
+        "-",
+        "(writing the file, index, log, locks)",
+    )
 
 
 def _status(folder: Path) -> tuple[float, float]:
@@ -141,9 +149,12 @@ def _file_floor(folder: Path, repeats: int = 50) -> tuple[float, float, int]:
     bare.attrs = {}
     for var in bare.variables.values():
         var.attrs = {}
-    bare_encoding = {name: {**enc, "zlib": False, "fletcher32": False, "shuffle": False, "contiguous": True,
-                            "chunksizes": None} for name, enc in runfile.encoding_for(bare).items()}
+    bare_encoding = {
+        name: {**enc, "zlib": False, "fletcher32": False, "shuffle": False, "contiguous": True, "chunksizes": None}
+        for name, enc in runfile.encoding_for(bare).items()
+    }
     with tempfile.TemporaryDirectory(prefix="angio-floor-") as tmp:
+
         def per_file(write) -> float:
             write(Path(tmp) / "warm-up.nc")
             cpu0 = time.process_time()
@@ -162,18 +173,24 @@ def _secs(wall: float, cpu: float) -> str:
 
 def _open_probe(folder: Path, index: bool) -> dict:
     """open_sweep in a fresh process: seconds, resident memory after the imports and after opening."""
-    script = ("import json, resource, sys, time\n"
-              "from angio_sweep.sweep import index\n"
-              "import angio_sweep.api as api, dask.array, xarray\n"
-              f"index.ENABLED = {index!r}\n"
-              "rss = lambda: int(open('/proc/self/statm').read().split()[1]) * resource.getpagesize()\n"
-              "before = rss(); t0 = time.perf_counter(); cpu0 = time.process_time()\n"
-              f"ds = api.open_sweep({str(folder)!r})\n"
-              "seconds, cpu = time.perf_counter() - t0, time.process_time() - cpu0\n"
-              "print(json.dumps({'seconds': seconds, 'cpu': cpu, 'before': before, 'after': rss(),\n"
-              "                  'runs': int(ds.run_id.size)}))\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(Path(__file__).resolve().parents[2]),
-                                                                       os.environ.get("PYTHONPATH")]))}
+    script = (
+        "import json, resource, sys, time\n"
+        "from angio_sweep.sweep import index\n"
+        "import angio_sweep.api as api, dask.array, xarray\n"
+        f"index.ENABLED = {index!r}\n"
+        "rss = lambda: int(open('/proc/self/statm').read().split()[1]) * resource.getpagesize()\n"
+        "before = rss(); t0 = time.perf_counter(); cpu0 = time.process_time()\n"
+        f"ds = api.open_sweep({str(folder)!r})\n"
+        "seconds, cpu = time.perf_counter() - t0, time.process_time() - cpu0\n"
+        "print(json.dumps({'seconds': seconds, 'cpu': cpu, 'before': before, 'after': rss(),\n"
+        "                  'runs': int(ds.run_id.size)}))\n"
+    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join(
+            filter(None, [str(Path(__file__).resolve().parents[2]), os.environ.get("PYTHONPATH")])
+        ),
+    }
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"open_sweep probe failed: {done.stderr[-2000:]}")
@@ -211,13 +228,19 @@ def main(args: argparse.Namespace) -> int:
         root.mkdir(parents=True, exist_ok=True)
         small, big = _experiment(root, args.real), _experiment(root, args.runs)
         r, N = args.real, args.runs
-        print(f"bench-scale: {N} runs of the tumour scene on {big.runs[0].grid.shape}, "
-              f"{big.runs[0].time.steps} steps each; overhead and baseline on {r} runs; "
-              f"{os.cpu_count()} cores, load average {_load()} before", flush=True)
-        print(f"  (issue 12's figures on main, 500 runs: serial {ISSUE_500['serial']} s, "
-              f"{ISSUE_500['overhead'] * 1e3:.0f} ms/run overhead, status {ISSUE_500['status']} s, "
-              f"open_sweep {ISSUE_500['open']} s and {ISSUE_500['open_rss'] / 1e9:.1f} GB, "
-              f"re-run {ISSUE_500['rerun']} s)", flush=True)
+        print(
+            f"bench-scale: {N} runs of the tumour scene on {big.runs[0].grid.shape}, "
+            f"{big.runs[0].time.steps} steps each; overhead and baseline on {r} runs; "
+            f"{os.cpu_count()} cores, load average {_load()} before",
+            flush=True,
+        )
+        print(
+            f"  (issue 12's figures on main, 500 runs: serial {ISSUE_500['serial']} s, "
+            f"{ISSUE_500['overhead'] * 1e3:.0f} ms/run overhead, status {ISSUE_500['status']} s, "
+            f"open_sweep {ISSUE_500['open']} s and {ISSUE_500['open_rss'] / 1e9:.1f} GB, "
+            f"re-run {ISSUE_500['rerun']} s)",
+            flush=True,
+        )
         _sweep(_experiment(root, 1), root / "warm-up")  # numba's compilation (or cache loading): not the runner's
 
         with _to_netcdf_writer():
@@ -226,38 +249,65 @@ def main(args: argparse.Namespace) -> int:
         measured = _sweep(small, root / "real")
         wall = measured[0]
         _overhead_rows(f"{r}", r, measured, f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
-        _row(f"serial run ({r})", f"{wall:.1f} s", "-", f"{old[0]:.1f} s (to_netcdf writer); "
-             f"{ISSUE_500['serial']} s (issue, main, 500)")
+        _row(
+            f"serial run ({r})",
+            f"{wall:.1f} s",
+            "-",
+            f"{old[0]:.1f} s (to_netcdf writer); {ISSUE_500['serial']} s (issue, main, 500)",
+        )
         as_written, floor, n_vars = _file_floor(root / "real")
         _row("  CPU per run file, as written", f"{as_written * 1e3:.1f} ms", "-", "(write_run: atomic, fsync)")
-        _row("  CPU per bare netCDF4 file", f"{floor * 1e3:.1f} ms", "-",
-             f"(the same {n_vars} variables, no attributes, filters or chunks: a file-per-run runner's floor)")
+        _row(
+            "  CPU per bare netCDF4 file",
+            f"{floor * 1e3:.1f} ms",
+            "-",
+            f"(the same {n_vars} variables, no attributes, filters or chunks: a file-per-run runner's floor)",
+        )
         with _disabled_index():
             rerun_old = _sweep(small, root / "real")
             status_old = _status(root / "real")
         open_old = _open_probe(root / "real", index=False)
         rerun = _sweep(small, root / "real")
-        _row(f"re-run complete ({r})", _secs(rerun[0], rerun[3]), "-",
-             f"{_secs(rerun_old[0], rerun_old[3])} (no index, {r})")
+        _row(
+            f"re-run complete ({r})",
+            _secs(rerun[0], rerun[3]),
+            "-",
+            f"{_secs(rerun_old[0], rerun_old[3])} (no index, {r})",
+        )
         _row(f"status ({r})", _secs(*_status(root / "real")), "-", f"{_secs(*status_old)} (no index, {r})")
         opened = _open_probe(root / "real", index=True)
-        _row(f"open_sweep ({r})", _secs(opened["seconds"], opened["cpu"]), "-",
-             f"{_secs(open_old['seconds'], open_old['cpu'])} (no index, {r})")
-        _row(f"open_sweep RSS growth ({r})", _rss_growth(opened), "flat in runs", f"{_rss_growth(open_old)} (no index, {r})")
+        _row(
+            f"open_sweep ({r})",
+            _secs(opened["seconds"], opened["cpu"]),
+            "-",
+            f"{_secs(open_old['seconds'], open_old['cpu'])} (no index, {r})",
+        )
+        _row(
+            f"open_sweep RSS growth ({r})",
+            _rss_growth(opened),
+            "flat in runs",
+            f"{_rss_growth(open_old)} (no index, {r})",
+        )
 
         big_wall, big_compute, big_n, big_cpu, big_compute_cpu = _sweep(big, root / "design")
-        _row(f"serial run ({N}, {big_n} computed)", f"{big_wall:.1f} s", "-",
-             f"{(big_wall - big_compute) / max(big_n, 1) * 1e3:.1f} ms/run overhead "
-             f"(CPU {big_cpu / max(big_n, 1) * 1e3:.1f} ms/run, "
-             f"{(big_cpu - big_compute_cpu) / max(big_n, 1) * 1e3:.1f} outside compute_run)")
+        _row(
+            f"serial run ({N}, {big_n} computed)",
+            f"{big_wall:.1f} s",
+            "-",
+            f"{(big_wall - big_compute) / max(big_n, 1) * 1e3:.1f} ms/run overhead "
+            f"(CPU {big_cpu / max(big_n, 1) * 1e3:.1f} ms/run, "
+            f"{(big_cpu - big_compute_cpu) / max(big_n, 1) * 1e3:.1f} outside compute_run)",
+        )
         rerun = _sweep(big, root / "design")
         _row(f"re-run complete ({N})", _secs(rerun[0], rerun[3]), "-", "")
         _row(f"status ({N})", _secs(*_status(root / "design")), "<= 2 s", "")
         opened = _open_probe(root / "design", index=True)
         _row(f"open_sweep ({N})", _secs(opened["seconds"], opened["cpu"]), "<= 5 s", "")
         _row(f"open_sweep RSS growth ({N})", _rss_growth(opened), "flat in runs", "")
-        print(f"  resident memory of the open_sweep process ({N}): {opened['after'] / 1e6:.0f} MB "
-              f"({opened['before'] / 1e6:.0f} MB after the imports); load average {_load()} after")
+        print(
+            f"  resident memory of the open_sweep process ({N}): {opened['after'] / 1e6:.0f} MB "
+            f"({opened['before'] / 1e6:.0f} MB after the imports); load average {_load()} after"
+        )
     return 0
 
 

@@ -75,10 +75,15 @@ def method_times(table, grid: str, measure: str, t: float, targets, total: bool 
         costs = cost_of(table, rows, t, cost)
         err = value_at(table, name, rows, t)
         out[method] = {target: time_at_error(costs, err, target) for target in targets}
-        out[method]["_best"] = (float(np.nanmin(err)) if np.any(np.isfinite(err)) else np.nan)
-        out[method]["_failed"] = int(np.count_nonzero(
-            table["status"].values[np.intersect1d(rows_where(table, role="method", method=method),
-                                                  rows_where(table, grid=grid))] != "completed"))
+        out[method]["_best"] = float(np.nanmin(err)) if np.any(np.isfinite(err)) else np.nan
+        out[method]["_failed"] = int(
+            np.count_nonzero(
+                table["status"].values[
+                    np.intersect1d(rows_where(table, role="method", method=method), rows_where(table, grid=grid))
+                ]
+                != "completed"
+            )
+        )
     return out
 
 
@@ -97,9 +102,15 @@ def ratios(table, times: dict, targets) -> dict:
         if best is not None:
             ratio = stock[best][0] / reached[fastest][0]
             # an upper bound ("<=") on the fastest method's time makes the ratio a lower bound, and vice versa
-            bound = ">=" if reached[fastest][1] == "<=" and stock[best][1] != "<=" else \
-                "<=" if stock[best][1] == "<=" and reached[fastest][1] != "<=" else \
-                "~" if stock[best][1] == reached[fastest][1] == "<=" else ""
+            bound = (
+                ">="
+                if reached[fastest][1] == "<=" and stock[best][1] != "<="
+                else "<="
+                if stock[best][1] == "<=" and reached[fastest][1] != "<="
+                else "~"
+                if stock[best][1] == reached[fastest][1] == "<="
+                else ""
+            )
             entry.update(pypde=best, pypde_time=stock[best][0], pypde_flag=stock[best][1], ratio=ratio, bound=bound)
         out[target] = entry
     return out
@@ -126,15 +137,23 @@ def ratios_along(table, grid: str, measure: str, t: float, total: bool = False, 
         costs, err = _line(table, grid, stock, measure, t, total, cost)
         points = []
         for k in pareto_front(costs, err):
-            others = {m: time_at_error(*_line(table, grid, m, measure, t, total, cost), err[k])
-                      for m in methods if m != stock}
+            others = {
+                m: time_at_error(*_line(table, grid, m, measure, t, total, cost), err[k]) for m in methods if m != stock
+            }
             others = {m: v for m, v in others.items() if np.isfinite(v[0])}
             if not others:
                 continue
             fastest = min(others, key=lambda m: others[m][0])
-            points.append({"error": float(err[k]), "pypde_time": float(costs[k]), "fastest": fastest,
-                           "fastest_time": others[fastest][0], "fastest_flag": others[fastest][1],
-                           "ratio": float(costs[k] / others[fastest][0])})
+            points.append(
+                {
+                    "error": float(err[k]),
+                    "pypde_time": float(costs[k]),
+                    "fastest": fastest,
+                    "fastest_time": others[fastest][0],
+                    "fastest_flag": others[fastest][1],
+                    "ratio": float(costs[k] / others[fastest][0]),
+                }
+            )
         out[stock] = points
     return out
 
@@ -162,17 +181,24 @@ def report_grid(table, grid: str, measure: str, t: float, targets, total: bool, 
         elif "ratio" not in entry:
             lines.append(f"  error {target:g}: fastest {entry['fastest']}; no py-pde stock solver reaches it")
         else:
-            lines.append(f"  error {target:g}: fastest {entry['fastest']} ({_fmt_time(entry['fastest_time'], entry['fastest_flag'])}),"
-                         f" py-pde's best {entry['pypde']} ({_fmt_time(entry['pypde_time'], entry['pypde_flag'])}):"
-                         f" ratio {entry['bound']}{entry['ratio']:.3g}x")
+            lines.append(
+                f"  error {target:g}: fastest {entry['fastest']} ({_fmt_time(entry['fastest_time'], entry['fastest_flag'])}),"
+                f" py-pde's best {entry['pypde']} ({_fmt_time(entry['pypde_time'], entry['pypde_flag'])}):"
+                f" ratio {entry['bound']}{entry['ratio']:.3g}x"
+            )
     along = ratios_along(table, grid, measure, t, total, cost)
     for stock, points in along.items():
         for p in points:
             bound = ">= " if p["fastest_flag"] == "<=" else ""
-            lines.append(f"  at {stock}'s error {p['error']:.3g} ({p['pypde_time']:.3g} s): fastest {p['fastest']} "
-                         f"{_fmt_time(p['fastest_time'], p['fastest_flag'])}: ratio {bound}{p['ratio']:.3g}x")
-    return "\n".join(lines), {"times": {m: {str(k): v for k, v in d.items()} for m, d in times.items()},
-                              "ratios": {str(k): v for k, v in r.items()}, "along": along}
+            lines.append(
+                f"  at {stock}'s error {p['error']:.3g} ({p['pypde_time']:.3g} s): fastest {p['fastest']} "
+                f"{_fmt_time(p['fastest_time'], p['fastest_flag'])}: ratio {bound}{p['ratio']:.3g}x"
+            )
+    return "\n".join(lines), {
+        "times": {m: {str(k): v for k, v in d.items()} for m, d in times.items()},
+        "ratios": {str(k): v for k, v in r.items()},
+        "along": along,
+    }
 
 
 # --- 3: py-pde explicit Euler's lower bound where it was not run ---------------------------------
@@ -189,17 +215,28 @@ def euler_lower_bound(n: int, t: float, probe_steps: int = 10) -> dict:
     from ..config.steppers import explicit_dt_limit
     from ..simulation.simulate import run
 
-    config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002},
-                           params={"noise": 0.0})
+    config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002}, params={"noise": 0.0})
     p = config.params
     dt_max = explicit_dt_limit("euler", config.grid.spacing, p.D, p.M, p.mu)
     substeps = math.ceil(0.002 / dt_max * (1 + 1e-12))
-    config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002},
-                           params={"noise": 0.0}, stepper={"name": "pypde", "solver": "euler", "substeps": substeps})
+    config = resolve_scene(
+        "tumour",
+        grid={"shape": [n, n]},
+        time={"t_end": probe_steps * 0.002},
+        params={"noise": 0.0},
+        stepper={"name": "pypde", "solver": "euler", "substeps": substeps},
+    )
     ds = run(config)
     per_field_step = float(ds.attrs["solver_time"]) / (probe_steps * substeps)
-    return {"grid": n, "dt_max": dt_max, "substeps_at_0.002": substeps, "per_field_step": per_field_step,
-            "field_steps": t / dt_max, "lower_bound": t / dt_max * per_field_step, "status": ds.attrs["status"]}
+    return {
+        "grid": n,
+        "dt_max": dt_max,
+        "substeps_at_0.002": substeps,
+        "per_field_step": per_field_step,
+        "field_steps": t / dt_max,
+        "lower_bound": t / dt_max * per_field_step,
+        "status": ds.attrs["status"],
+    }
 
 
 # --- 4: the fine grid ---------------------------------------------------------------------------
@@ -208,9 +245,13 @@ def euler_lower_bound(n: int, t: float, probe_steps: int = 10) -> dict:
 def _fine_config(n: int, t_end: float, dt: float = 0.002):
     from ..api import resolve_scene
 
-    return resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": t_end, "dt": dt},
-                         params={"noise": 0.0, "mu": 10.0, "M": 1.0},
-                         output={"field_interval": min(t_end, 1.0), "cell_interval": min(t_end, 0.1)})
+    return resolve_scene(
+        "tumour",
+        grid={"shape": [n, n]},
+        time={"t_end": t_end, "dt": dt},
+        params={"noise": 0.0, "mu": 10.0, "M": 1.0},
+        output={"field_interval": min(t_end, 1.0), "cell_interval": min(t_end, 0.1)},
+    )
 
 
 def _run_saved(config, out_dir: Path, log):
@@ -228,8 +269,14 @@ def _run_saved(config, out_dir: Path, log):
     return ds
 
 
-def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: Path = FINE_DIR,
-             log=print, threshold: float = 0.9) -> dict:
+def fine_run(
+    n: int = 1000,
+    t_end: float = 30.0,
+    compare_n: int = 512,
+    out_dir: Path = FINE_DIR,
+    log=print,
+    threshold: float = 0.9,
+) -> dict:
     """The full scene on n x n with this project's default stepper: time, and what made it feasible."""
     from ..analysis.errors import run_errors
     from ..config.steppers import DEFAULT_H_TOL
@@ -243,15 +290,24 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
     steps = int(a["steps_taken"])
     support = ds["n_support"].values
     out = {
-        "grid": n, "t_end": t_end, "status": a["status"], "failure": a["failure_reason"],
-        "wall_time": float(a["wall_time"]), "this_call": wall, "steps": steps,
+        "grid": n,
+        "t_end": t_end,
+        "status": a["status"],
+        "failure": a["failure_reason"],
+        "wall_time": float(a["wall_time"]),
+        "this_call": wall,
+        "steps": steps,
         "compute": float(a["solver_time"]) + float(a["tracker_time"]),
-        "cg_per_step": info.get("cg_iterations_total", 0) / max(steps, 1), "cg_max": info.get("cg_iterations_max"),
-        "h_explicit": info.get("h_explicit"), "cg_threads": info.get("cg_threads", 1),
+        "cg_per_step": info.get("cg_iterations_total", 0) / max(steps, 1),
+        "cg_max": info.get("cg_iterations_max"),
+        "h_explicit": info.get("h_explicit"),
+        "cg_threads": info.get("cg_threads", 1),
         "support_max": float(np.nanmax(support)),
-        "support_mean": float(np.nanmean(support)), "points": n * n,
-        "cutoff_radius": h_cutoff_radius(float(a["param_a5"]), int(ds.sizes["cell"]),
-                                         float(a.get("stepper_h_tol", DEFAULT_H_TOL))),
+        "support_mean": float(np.nanmean(support)),
+        "points": n * n,
+        "cutoff_radius": h_cutoff_radius(
+            float(a["param_a5"]), int(ds.sizes["cell"]), float(a.get("stepper_h_tol", DEFAULT_H_TOL))
+        ),
         "dx": 50.0 / n,
     }
     if "elapsed" in ds:
@@ -267,25 +323,35 @@ def fine_run(n: int = 1000, t_end: float = 30.0, compare_n: int = 512, out_dir: 
 def report_fine(r: dict) -> str:
     n, t = r["grid"], r["t_end"]
     lines = [f"-- tumour on {n} x {n} (dx = {r['dx']:.3g}), dt = 0.002, t = {t:g}: {r['status']} --"]
-    lines.append(f"  wall time {r['wall_time']:.1f} s = {r['wall_time'] / 60:.1f} min, {r['steps'] / r['wall_time']:.1f} "
-                 f"steps/s; CPU time of the stepping loop {r['compute']:.1f} s = {r['compute'] / 60:.1f} min "
-                 f"({_cpu_versus_wall(r)})")
+    lines.append(
+        f"  wall time {r['wall_time']:.1f} s = {r['wall_time'] / 60:.1f} min, {r['steps'] / r['wall_time']:.1f} "
+        f"steps/s; CPU time of the stepping loop {r['compute']:.1f} s = {r['compute'] / 60:.1f} min "
+        f"({_cpu_versus_wall(r)})"
+    )
     if t < 30:
         per = r["compute"] / r["steps"]
-        lines.append(f"  EXTRAPOLATED to t = 30 at the mean cost per step so far ({per * 1e3:.1f} ms): "
-                     f"{per * 15000 / 60:.1f} min (the cost per step grows as the cells spread: a lower estimate)")
-    lines.append(f"  feasible because f is updated only on the support of H (points within "
-                 f"{r['cutoff_radius']:.2f} of a cell): at most {r['support_max']:.0f} of {r['points']} points "
-                 f"({100 * r['support_max'] / r['points']:.1f} %), {r['support_mean']:.0f} on average;")
-    lines.append(f"  the fourth-order term is implicit only where H > {r['h_explicit']:.2g} (explicit Euler is stable "
-                 f"below), solved by CG in {r['cg_per_step']:.1f} iterations per step (max {r['cg_max']}); "
-                 f"dt = 0.002 is stable there while explicit Euler would need dt < "
-                 f"{_euler_dt_max(r['dx']):.2g} ({0.002 / _euler_dt_max(r['dx']):.0f} substeps)")
+        lines.append(
+            f"  EXTRAPOLATED to t = 30 at the mean cost per step so far ({per * 1e3:.1f} ms): "
+            f"{per * 15000 / 60:.1f} min (the cost per step grows as the cells spread: a lower estimate)"
+        )
+    lines.append(
+        f"  feasible because f is updated only on the support of H (points within "
+        f"{r['cutoff_radius']:.2f} of a cell): at most {r['support_max']:.0f} of {r['points']} points "
+        f"({100 * r['support_max'] / r['points']:.1f} %), {r['support_mean']:.0f} on average;"
+    )
+    lines.append(
+        f"  the fourth-order term is implicit only where H > {r['h_explicit']:.2g} (explicit Euler is stable "
+        f"below), solved by CG in {r['cg_per_step']:.1f} iterations per step (max {r['cg_max']}); "
+        f"dt = 0.002 is stable there while explicit Euler would need dt < "
+        f"{_euler_dt_max(r['dx']):.2g} ({0.002 / _euler_dt_max(r['dx']):.0f} substeps)"
+    )
     if "compare" in r:
         c = r["compare"]
-        lines.append(f"  change from {c['grid']} x {c['grid']} to {n} x {n} at t = {t:g}: f RMS {c['field_l2']:.3g}, "
-                     f"f max {c['field_max']:.3g}, cells RMS {c['cells_rms']:.3g}, area of f < {c['threshold']:g} "
-                     f"{c['vessel_area']:.3g} (relative)")
+        lines.append(
+            f"  change from {c['grid']} x {c['grid']} to {n} x {n} at t = {t:g}: f RMS {c['field_l2']:.3g}, "
+            f"f max {c['field_max']:.3g}, cells RMS {c['cells_rms']:.3g}, area of f < {c['threshold']:g} "
+            f"{c['vessel_area']:.3g} (relative)"
+        )
     return "\n".join(lines)
 
 
@@ -293,8 +359,11 @@ def _cpu_versus_wall(r: dict) -> str:
     threads = r.get("cg_threads", 1)
     if r["compute"] > r["wall_time"]:
         return f"CPU above wall: CG ran on {threads} threads"
-    return ("wall above CPU: the process waited for a core, i.e. the machine was busy" if threads == 1 else
-            f"CG on {threads} threads, but wall above CPU: the machine was busy")
+    return (
+        "wall above CPU: the process waited for a core, i.e. the machine was busy"
+        if threads == 1
+        else f"CG on {threads} threads, but wall above CPU: the machine was busy"
+    )
 
 
 def _euler_dt_max(dx: float) -> float:
@@ -307,23 +376,44 @@ def _euler_dt_max(dx: float) -> float:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m angio_sweep.bench.studies",
-                                description="Benchmark figures from a work-precision study's table: the time each "
-                                            "method needs to reach an error, the ratios at equal error, and "
-                                            "(--fine) the 1000 x 1000 run.")
+    p = argparse.ArgumentParser(
+        prog="python -m angio_sweep.bench.studies",
+        description="Benchmark figures from a work-precision study's table: the time each "
+        "method needs to reach an error, the ratios at equal error, and "
+        "(--fine) the 1000 x 1000 run.",
+    )
     p.add_argument("--data", default=str(DEFAULT_DATA), help=f"work-precision table (default {DEFAULT_DATA})")
     p.add_argument("--measure", default="field_l2", help="error measure (default field_l2: f, RMS)")
     p.add_argument("--time", type=float, help="error time (default: the study's t_end)")
-    p.add_argument("--targets", type=float, nargs="+", default=[1e-2, 1e-3], metavar="ERR",
-                   help="error levels at which to compare the methods (default: 1e-2 1e-3)")
+    p.add_argument(
+        "--targets",
+        type=float,
+        nargs="+",
+        default=[1e-2, 1e-3],
+        metavar="ERR",
+        help="error levels at which to compare the methods (default: 1e-2 1e-3)",
+    )
     p.add_argument("--total", action="store_true", help="total error (vs the study's reference) instead of time error")
     p.add_argument("--grids", nargs="+", help="grids to report, e.g. 256x256 (default: all method grids)")
-    p.add_argument("--cost", choices=["wall", "cpu", "both"], default="both",
-                   help="wall-clock compute time, CPU time of all threads (runs ending at the error time), or both")
-    p.add_argument("--vessel-threshold", type=float, default=0.9,
-                   help="vessel f < this in the fine-grid comparison (the tumour scene keeps f > 0.63 at mu = 10)")
-    p.add_argument("--lower-bound-grids", type=int, nargs="*", default=[512],
-                   help="grids for py-pde explicit Euler's lower bound (default 512)")
+    p.add_argument(
+        "--cost",
+        choices=["wall", "cpu", "both"],
+        default="both",
+        help="wall-clock compute time, CPU time of all threads (runs ending at the error time), or both",
+    )
+    p.add_argument(
+        "--vessel-threshold",
+        type=float,
+        default=0.9,
+        help="vessel f < this in the fine-grid comparison (the tumour scene keeps f > 0.63 at mu = 10)",
+    )
+    p.add_argument(
+        "--lower-bound-grids",
+        type=int,
+        nargs="*",
+        default=[512],
+        help="grids for py-pde explicit Euler's lower bound (default 512)",
+    )
     p.add_argument("--fine", action="store_true", help="run the 1000 x 1000 scene (about half an hour)")
     p.add_argument("--fine-n", type=int, default=1000, metavar="N", help="grid of the --fine run (default 1000)")
     p.add_argument("--fine-t-end", type=float, default=30.0, metavar="T", help="end time of the --fine run")
@@ -338,27 +428,35 @@ def main(argv=None) -> int:
     if path.is_file():
         table = read_table(path)
         t = float(table["time"].values.max()) if args.time is None else args.time
-        print(f"== {table.attrs['study']} ({path}): {table.attrs['scene']}, {table.attrs['noise']}; "
-              f"reference {table.attrs['reference']} ==")
-        grids = args.grids or sorted(dict.fromkeys(str(g) for g in table["grid"].values[rows_where(table, role="method")]),
-                                     key=lambda g: math.prod(int(v) for v in g.split("x")))
+        print(
+            f"== {table.attrs['study']} ({path}): {table.attrs['scene']}, {table.attrs['noise']}; "
+            f"reference {table.attrs['reference']} =="
+        )
+        grids = args.grids or sorted(
+            dict.fromkeys(str(g) for g in table["grid"].values[rows_where(table, role="method")]),
+            key=lambda g: math.prod(int(v) for v in g.split("x")),
+        )
         for grid in grids:
-            for cost in (["wall", "cpu"] if args.cost == "both" else [args.cost]):
+            for cost in ["wall", "cpu"] if args.cost == "both" else [args.cost]:
                 text, fig = report_grid(table, grid, args.measure, t, args.targets, args.total, cost)
                 print(text, flush=True)
                 figures[grid if cost == "wall" else f"{grid} cpu"] = fig
         for n in args.lower_bound_grids:
             lb = euler_lower_bound(n, t)
             figures[f"euler_lower_bound_{n}"] = lb
-            line = (f"-- py-pde explicit Euler on {n} x {n}: dt_max {lb['dt_max']:.3g} -> at least "
-                    f"{lb['field_steps']:.3g} field steps to t = {t:g} at {lb['per_field_step'] * 1e3:.2f} ms each: "
-                    f">= {lb['lower_bound'] / 60:.0f} min whatever its dt (probe {lb['status']})")
+            line = (
+                f"-- py-pde explicit Euler on {n} x {n}: dt_max {lb['dt_max']:.3g} -> at least "
+                f"{lb['field_steps']:.3g} field steps to t = {t:g} at {lb['per_field_step'] * 1e3:.2f} ms each: "
+                f">= {lb['lower_bound'] / 60:.0f} min whatever its dt (probe {lb['status']})"
+            )
             grid = f"{n}x{n}"
             if grid in figures:
                 for target, entry in figures[grid]["ratios"].items():
                     if entry:
-                        line += (f"\n   error {target}: fastest {entry['fastest']} {entry['fastest_time']:.3g} s -> "
-                                 f"ratio >= {lb['lower_bound'] / entry['fastest_time']:.0f}x")
+                        line += (
+                            f"\n   error {target}: fastest {entry['fastest']} {entry['fastest_time']:.3g} s -> "
+                            f"ratio >= {lb['lower_bound'] / entry['fastest_time']:.0f}x"
+                        )
             print(line, flush=True)
     else:
         print(f"(no work-precision table at {path}: run 'angio-sweep study experiments/wp-tumour.toml')")

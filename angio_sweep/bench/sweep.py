@@ -42,15 +42,25 @@ PAPER_GRID, PAPER_T_END, PAPER_REPLICATES = 256, 30.0, 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--file", type=Path, default=PAPER_SWEEP, help="the sweep (default: experiments/paper-sweep.toml)")
+    parser.add_argument(
+        "--file", type=Path, default=PAPER_SWEEP, help="the sweep (default: experiments/paper-sweep.toml)"
+    )
     parser.add_argument("--grid", type=int, help="grid points per axis (default: the file's, 256)")
     parser.add_argument("--t-end", type=float, help="end time (default: the file's, 30)")
     parser.add_argument("--replicates", type=int, help="replicates (default: the file's, 3)")
-    parser.add_argument("--subset", action="append", default=[], metavar="AXIS=V1,V2",
-                        help="keep only these labels of an axis, e.g. --subset mu=10 --subset vegf=none,tumour")
+    parser.add_argument(
+        "--subset",
+        action="append",
+        default=[],
+        metavar="AXIS=V1,V2",
+        help="keep only these labels of an axis, e.g. --subset mu=10 --subset vegf=none,tumour",
+    )
     parser.add_argument("--workers", type=int, default=2, help="local dask worker processes (default: 2)")
-    parser.add_argument("--size-probe", action="store_true",
-                        help="also run one full-size PDE and one ODE run to measure size and time per run")
+    parser.add_argument(
+        "--size-probe",
+        action="store_true",
+        help="also run one full-size PDE and one ODE run to measure size and time per run",
+    )
     parser.add_argument("--out", type=Path, help="keep the results here (default: a temporary folder, removed)")
 
 
@@ -68,8 +78,9 @@ def _number(text: str) -> float | None:
         return None
 
 
-def reduced_document(document: dict, grid: int | None, t_end: float | None, replicates: int | None,
-                     subset: list[str]) -> dict:
+def reduced_document(
+    document: dict, grid: int | None, t_end: float | None, replicates: int | None, subset: list[str]
+) -> dict:
     """The sweep document with a smaller grid, end time, replicate count or axes."""
     doc = copy.deepcopy(document)
     if grid is not None:
@@ -132,8 +143,10 @@ def _first_vs_rest(attrs: list[dict]) -> str:
     for stepper, runs in by_stepper.items():
         per_step = [a["wall_time"] / max(a["steps_taken"], 1) for a in runs]
         if len(per_step) > 1:
-            parts.append(f"{stepper}: first {per_step[0] * 1e3:.3f} ms/step, median of the others "
-                         f"{statistics.median(per_step[1:]) * 1e3:.3f} ms/step")
+            parts.append(
+                f"{stepper}: first {per_step[0] * 1e3:.3f} ms/step, median of the others "
+                f"{statistics.median(per_step[1:]) * 1e3:.3f} ms/step"
+            )
     return "; ".join(parts) or "too few runs to compare"
 
 
@@ -179,9 +192,11 @@ def _size_probe(document: dict, root: Path) -> list[str]:
     result = run_sweep(experiment, SweepOptions(out_dir=root / "probe", mode="serial", quiet=True))
     lines = []
     for attrs in _run_attrs(result):
-        lines.append(f"  size probe  M = {attrs['param_M']:g}, {attrs['grid_shape']} to t = {attrs['time_t_end']:g}: "
-                     f"{attrs['wall_time']:.1f} s, {_mb(attrs['_bytes'])} on disk "
-                     f"({_mb(attrs['_raw_bytes'])} uncompressed, ratio {attrs['_raw_bytes'] / attrs['_bytes']:.1f})")
+        lines.append(
+            f"  size probe  M = {attrs['param_M']:g}, {attrs['grid_shape']} to t = {attrs['time_t_end']:g}: "
+            f"{attrs['wall_time']:.1f} s, {_mb(attrs['_bytes'])} on disk "
+            f"({_mb(attrs['_raw_bytes'])} uncompressed, ratio {attrs['_raw_bytes'] / attrs['_bytes']:.1f})"
+        )
     return lines
 
 
@@ -197,14 +212,21 @@ def main(args: argparse.Namespace) -> int:
         experiment = experiment_from_document(doc, args.file, text)
         n = len(experiment.runs)
         config = experiment.runs[0]
-        reduced = (config.grid.shape != full.runs[0].grid.shape or config.time.t_end != full.runs[0].time.t_end
-                   or n != len(full.runs))
-        print(f"bench-sweep: {args.file.name}, {n} runs ({' x '.join(f'{a.name} {len(a.labels)}' for a in experiment.sweep.axes)}), "
-              f"grid {config.grid.shape}, t_end = {config.time.t_end:g}, dt = {config.time.dt:g}, "
-              f"{config.time.steps} steps per run, output every {config.output.field_interval:g} (fields) / "
-              f"{config.output.cell_interval:g} (cells)")
-        print(f"  {'REDUCED' if reduced else 'full'} sweep; the paper sweep is {len(full.runs)} runs at "
-              f"{full.runs[0].grid.shape} to t = {full.runs[0].time.t_end:g}")
+        reduced = (
+            config.grid.shape != full.runs[0].grid.shape
+            or config.time.t_end != full.runs[0].time.t_end
+            or n != len(full.runs)
+        )
+        print(
+            f"bench-sweep: {args.file.name}, {n} runs ({' x '.join(f'{a.name} {len(a.labels)}' for a in experiment.sweep.axes)}), "
+            f"grid {config.grid.shape}, t_end = {config.time.t_end:g}, dt = {config.time.dt:g}, "
+            f"{config.time.steps} steps per run, output every {config.output.field_interval:g} (fields) / "
+            f"{config.output.cell_interval:g} (cells)"
+        )
+        print(
+            f"  {'REDUCED' if reduced else 'full'} sweep; the paper sweep is {len(full.runs)} runs at "
+            f"{full.runs[0].grid.shape} to t = {full.runs[0].time.t_end:g}"
+        )
 
         load_before = _load()
         t_serial, serial = _timed_sweep(experiment, root / "serial", "serial", 1)
@@ -217,31 +239,49 @@ def main(args: argparse.Namespace) -> int:
         s_compute = sum(a["wall_time"] for a in s_attrs)
         d_compute = sum(a["wall_time"] for a in d_attrs)
         print(f"  serial        {t_serial:9.2f} s total, {s_compute:9.2f} s in simulate.run")
-        print(f"  dask x {args.workers:<5}  {t_dask:9.2f} s total, {d_compute:9.2f} s in simulate.run "
-              f"(cluster start and shutdown included)")
+        print(
+            f"  dask x {args.workers:<5}  {t_dask:9.2f} s total, {d_compute:9.2f} s in simulate.run "
+            f"(cluster start and shutdown included)"
+        )
         print(f"  speed-up      {t_serial / t_dask:.2f}x on {args.workers} workers")
-        print(f"  machine       {os.cpu_count()} cores; load average {load_before} before, {_load()} after"
-              + ("  (other processes were busy: the timings and the speed-up understate)"
-                 if load_before > 0.5 * (os.cpu_count() or 1) else ""))
-        print(f"  overhead/run  serial {(t_serial - s_compute) / n:.3f} s, dask "
-              f"{(t_dask * args.workers - d_compute) / n:.3f} s (workers x wall - compute, per run: includes "
-              f"cluster start, idle tail and the first run's cache loading)")
+        print(
+            f"  machine       {os.cpu_count()} cores; load average {load_before} before, {_load()} after"
+            + (
+                "  (other processes were busy: the timings and the speed-up understate)"
+                if load_before > 0.5 * (os.cpu_count() or 1)
+                else ""
+            )
+        )
+        print(
+            f"  overhead/run  serial {(t_serial - s_compute) / n:.3f} s, dask "
+            f"{(t_dask * args.workers - d_compute) / n:.3f} s (workers x wall - compute, per run: includes "
+            f"cluster start, idle tail and the first run's cache loading)"
+        )
         s_cpu, d_cpu = (sum(a.get("cpu_time", math.nan) for a in x) for x in (s_attrs, d_attrs))
-        print(f"  cpu           serial {s_cpu:.2f} s, dask {d_cpu:.2f} s of CPU in the computing threads "
-              f"(ratio {d_cpu / s_cpu:.2f}: above 1, the workers do the same work less efficiently)")
+        print(
+            f"  cpu           serial {s_cpu:.2f} s, dask {d_cpu:.2f} s of CPU in the computing threads "
+            f"(ratio {d_cpu / s_cpu:.2f}: above 1, the workers do the same work less efficiently)"
+        )
         print(f"  numba         {_first_vs_rest(s_attrs)} (serial; a recompile would cost seconds)")
         print(f"  numba (dask)  {_first_vs_rest(d_attrs)}")
         sizes = [a["_bytes"] for a in s_attrs]
         raw = [a["_raw_bytes"] for a in s_attrs]
-        print(f"  size/run      mean {_mb(statistics.mean(sizes))} (min {_mb(min(sizes))}, max {_mb(max(sizes))}); "
-              f"uncompressed {_mb(statistics.mean(raw))}; zlib 4 + shuffle, a chunk per snapshot")
+        print(
+            f"  size/run      mean {_mb(statistics.mean(sizes))} (min {_mb(min(sizes))}, max {_mb(max(sizes))}); "
+            f"uncompressed {_mb(statistics.mean(raw))}; zlib 4 + shuffle, a chunk per snapshot"
+        )
         if reduced and not args.size_probe:
             print("  size at the paper's grid and t: not measured (add --size-probe)")
         if reduced:
             startup = _cluster_seconds(dask)
-            _extrapolate(full, (t_serial - s_compute) / n,
-                         max((t_dask - startup) * args.workers - d_compute, 0.0) / n, startup, args.workers,
-                         _measured_per_step(s_attrs, full))
+            _extrapolate(
+                full,
+                (t_serial - s_compute) / n,
+                max((t_dask - startup) * args.workers - d_compute, 0.0) / n,
+                startup,
+                args.workers,
+                _measured_per_step(s_attrs, full),
+            )
         if args.size_probe:
             for line in _size_probe(document, root):
                 print(line)
@@ -257,8 +297,9 @@ def _measured_per_step(s_attrs: list[dict], full) -> dict:
     return {k: statistics.median(v) for k, v in per_step_by_class(later).items() if k in full_classes}
 
 
-def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: float, workers: int,
-                 measured: dict | None = None) -> None:
+def _extrapolate(
+    full, serial_overhead: float, dask_overhead: float, startup: float, workers: int, measured: dict | None = None
+) -> None:
     """Print the full sweep's expected times: per-step costs from a short timing run at the full size.
 
     A reduced grid's per-step cost does not scale to the full grid (fixed costs per step dominate small
@@ -273,16 +314,22 @@ def _extrapolate(full, serial_overhead: float, dask_overhead: float, startup: fl
         classes.setdefault(cost_class(config), config)
     measured = measured or {}
     per_step = {key: measured.get(key) or probe_seconds_per_step(config) for key, config in classes.items()}
-    source = {key: "median of the runs above" if key in measured else f"a {PROBE_STEPS}-step timing run"
-              for key in classes}
+    source = {
+        key: "median of the runs above" if key in measured else f"a {PROBE_STEPS}-step timing run" for key in classes
+    }
     durations = [per_step[cost_class(c)] * c.time.steps for c in full.runs]
     serial = sum(durations) + serial_overhead * len(durations)
     dask = _makespan([d + dask_overhead for d in durations], workers) + startup
-    print(f"  EXTRAPOLATED to the full sweep ({len(durations)} runs): per-step cost of each kind of run at full "
-          f"grid (the serial runs above if they ran at it, else a {PROBE_STEPS}-step timing run) times its steps, "
-          f"plus the overheads measured above; the dask time is the makespan on {workers} idle workers:")
+    print(
+        f"  EXTRAPOLATED to the full sweep ({len(durations)} runs): per-step cost of each kind of run at full "
+        f"grid (the serial runs above if they ran at it, else a {PROBE_STEPS}-step timing run) times its steps, "
+        f"plus the overheads measured above; the dask time is the makespan on {workers} idle workers:"
+    )
     for key, config in classes.items():
-        print(f"    {class_text(key)}: {per_step[key] * 1e3:.3f} ms/step ({source[key]}) -> "
-              f"~{per_step[key] * config.time.steps:.1f} s per run")
-    print(f"    serial ~ {serial / 60:.1f} min, dask x {workers} ~ {dask / 60:.1f} min "
-          f"(speed-up ~ {serial / dask:.2f}x)")
+        print(
+            f"    {class_text(key)}: {per_step[key] * 1e3:.3f} ms/step ({source[key]}) -> "
+            f"~{per_step[key] * config.time.steps:.1f} s per run"
+        )
+    print(
+        f"    serial ~ {serial / 60:.1f} min, dask x {workers} ~ {dask / 60:.1f} min (speed-up ~ {serial / dask:.2f}x)"
+    )

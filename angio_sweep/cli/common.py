@@ -14,38 +14,70 @@ class InputError(Exception):
 
 def experiment_file_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, metavar="FILE", help="experiment file (TOML), e.g. experiments/quick.toml")
-    parser.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
-                        help="override a key of the file, e.g. --set params.mu=100 --set grid.shape=[128,128] "
-                             "(VALUE is a TOML value; checked like the file; recorded in each result; new run ids)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="overrides",
+        metavar="KEY=VALUE",
+        help="override a key of the file, e.g. --set params.mu=100 --set grid.shape=[128,128] "
+        "(VALUE is a TOML value; checked like the file; recorded in each result; new run ids)",
+    )
 
 
 def run_arguments(parser: argparse.ArgumentParser) -> None:
     experiment_file_arguments(parser)
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/<experiment name>/)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N",
-                       help="local dask worker processes (default: all cores; serial when one run is left)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="run on an existing dask.distributed cluster, e.g. tcp://10.0.0.5:8786")
+    where.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local dask worker processes (default: all cores; serial when one run is left)",
+    )
+    where.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run on an existing dask.distributed cluster, e.g. tcp://10.0.0.5:8786"
+    )
     where.add_argument("--serial", action="store_true", help="run in this process, one run after the other")
-    parser.add_argument("--threads", type=int, metavar="N",
-                        help="numba threads for each run (the CG solve of very large grids uses them; default: all "
-                             "cores serially, cores / workers on local dask). Give 1 to each of several runners "
-                             "sharing one machine: oversubscribed threads slow a run many times over")
-    parser.add_argument("--retry-failed", action="store_true",
-                        help="run again the runs whose result is 'failed' (by default a failure is a kept result)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="numba threads for each run (the CG solve of very large grids uses them; default: all "
+        "cores serially, cores / workers on local dask). Give 1 to each of several runners "
+        "sharing one machine: oversubscribed threads slow a run many times over",
+    )
+    parser.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run again the runs whose result is 'failed' (by default a failure is a kept result)",
+    )
     parser.add_argument("--overwrite", action="store_true", help="run everything again, even completed results")
-    parser.add_argument("--claim-timeout", type=float, default=600.0, metavar="SECONDS",
-                        help="a claim whose runner shows no heartbeat for this long is stale (default: 600)")
+    parser.add_argument(
+        "--claim-timeout",
+        type=float,
+        default=600.0,
+        metavar="SECONDS",
+        help="a claim whose runner shows no heartbeat for this long is stale (default: 600)",
+    )
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    parser.add_argument("--no-dashboard", action="store_true",
-                        help="start a local dask cluster without its dashboard (by default on a free port of 127.0.0.1)")
-    parser.add_argument("--dry-run", action="store_true", help="show what would run ('angio-sweep plan'); write nothing")
+    parser.add_argument(
+        "--no-dashboard",
+        action="store_true",
+        help="start a local dask cluster without its dashboard (by default on a free port of 127.0.0.1)",
+    )
+    parser.add_argument(
+        "--dry-run", action="store_true", help="show what would run ('angio-sweep plan'); write nothing"
+    )
 
 
 def folder_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("target", type=Path, metavar="DIR|FILE",
-                        help="a results folder written by 'angio-sweep run', or the experiment file")
+    parser.add_argument(
+        "target",
+        type=Path,
+        metavar="DIR|FILE",
+        help="a results folder written by 'angio-sweep run', or the experiment file",
+    )
     parser.add_argument("--out", type=Path, metavar="DIR", help="with FILE: its output folder, if not the default")
 
 
@@ -57,5 +89,7 @@ def not_a_result_file(path: Path) -> None:
     except OSError:
         return  # load_experiment says why
     if path.suffix == ".nc" or magic[:3] == b"CDF" or magic == b"\x89HDF":
-        raise InputError(f"{path}: this is a result file, not an experiment file; "
-                         f"use 'angio-sweep rerun {path}' to run it again, 'angio-sweep show {path}' to see it")
+        raise InputError(
+            f"{path}: this is a result file, not an experiment file; "
+            f"use 'angio-sweep rerun {path}' to run it again, 'angio-sweep show {path}' to see it"
+        )

@@ -12,14 +12,28 @@ from .common import EXIT_OK, InputError
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("folder", type=Path, metavar="FOLDER", help="a sweep's results folder with a replicate axis")
-    parser.add_argument("--metrics", nargs="+", default=["vessel_area", "vessel_length", "leading_x"],
-                        metavar="NAME", help="metrics (analysis.metrics.compute_metrics names); default: "
-                                             "vessel_area vessel_length leading_x")
-    parser.add_argument("--times", nargs="+", type=float, default=None, metavar="T",
-                        help="times (snapshots the runs have); default: the last field snapshot")
+    parser.add_argument(
+        "--metrics",
+        nargs="+",
+        default=["vessel_area", "vessel_length", "leading_x"],
+        metavar="NAME",
+        help="metrics (analysis.metrics.compute_metrics names); default: vessel_area vessel_length leading_x",
+    )
+    parser.add_argument(
+        "--times",
+        nargs="+",
+        type=float,
+        default=None,
+        metavar="T",
+        help="times (snapshots the runs have); default: the last field snapshot",
+    )
     parser.add_argument("--by", default=None, metavar="DIM", help="the sweep dim to compare along (e.g. grid)")
-    parser.add_argument("--reference", default=None, metavar="LABEL",
-                        help="the label of --by the others are differenced against (e.g. 1000)")
+    parser.add_argument(
+        "--reference",
+        default=None,
+        metavar="LABEL",
+        help="the label of --by the others are differenced against (e.g. 1000)",
+    )
     parser.add_argument("--replicate", default="seed", metavar="DIM", help="the replicate dim (default: seed)")
     parser.add_argument("--threshold", type=float, default=0.5, help="vessel threshold: f < THRESHOLD (default 0.5)")
 
@@ -46,11 +60,12 @@ def command(args: argparse.Namespace) -> int:
         reference = None
     times = args.times if args.times is not None else [float(values["time"].values[-1])]
     try:
-        table = ensemble_table(values, args.metrics, times, by=args.by, reference=reference,
-                               replicate=args.replicate)
+        table = ensemble_table(values, args.metrics, times, by=args.by, reference=reference, replicate=args.replicate)
     except ValueError as err:
         raise InputError(str(err)) from None
-    print(f"{args.folder}: {collection.name}, mean and standard error over '{args.replicate}' "
-          f"(completed runs only; vessel: f < {args.threshold:g})")
+    print(
+        f"{args.folder}: {collection.name}, mean and standard error over '{args.replicate}' "
+        f"(completed runs only; vessel: f < {args.threshold:g})"
+    )
     print(format_table(table))
     return EXIT_OK

@@ -16,8 +16,9 @@ from ..config.errors import ConfigError
 from .common import EXIT_INVALID, InputError
 from .registry import COMMANDS
 
-DESCRIPTION = ("Simulate a multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin) "
-               "from TOML experiment files.")
+DESCRIPTION = (
+    "Simulate a multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin) from TOML experiment files."
+)
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

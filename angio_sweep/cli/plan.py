@@ -15,8 +15,11 @@ from .validate import axes_lines
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     experiment_file_arguments(parser)
     parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/<experiment name>/)")
-    parser.add_argument("--no-timing", action="store_true",
-                        help="estimate only from earlier results in the folder, without a short timing run")
+    parser.add_argument(
+        "--no-timing",
+        action="store_true",
+        help="estimate only from earlier results in the folder, without a short timing run",
+    )
     parser.add_argument("--runs", action="store_true", help="list every run with its coordinates and state")
 
 

@@ -18,26 +18,62 @@ DESCRIPTION = "Draw the figures of result folders (failed runs are marked)."
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``angio-sweep plot`` (for a CLI's subcommand parser; ``command`` runs them)."""
-    parser.add_argument("dirs", type=Path, nargs="+", metavar="DIR",
-                        help="results folder(s), each drawn into its own figures/ (a study folder: its charts)")
+    parser.add_argument(
+        "dirs",
+        type=Path,
+        nargs="+",
+        metavar="DIR",
+        help="results folder(s), each drawn into its own figures/ (a study folder: its charts)",
+    )
     parser.add_argument("--out", type=Path, metavar="FIGDIR", help="output folder (default: <DIR>/figures/)")
-    parser.add_argument("--kind", dest="kinds", action="extend", nargs="+", choices=KINDS, metavar="KIND",
-                        help=f"figure kinds (default: all the folder supports): {', '.join(KINDS)}")
-    parser.add_argument("--rows", metavar="DIM",
-                        help="facet rows (default: mu) and the colours of the metric plots (default: the second "
-                             "swept parameter, M in a mu x M sweep)")
-    parser.add_argument("--cols", metavar="DIM",
-                        help="facet columns (default: M) and the x axis of the metric plots (default: the first "
-                             "swept parameter, mu in a mu x M sweep)")
-    parser.add_argument("--metric", dest="metrics", action="extend", nargs="+", metavar="NAME",
-                        help=f"metrics to plot (default: {', '.join(DEFAULT_METRICS)})")
-    parser.add_argument("--run", dest="runs", action="extend", nargs="+", metavar="ID",
-                        help="run ids (file names without .nc) for the per-run kinds, or 'all' "
-                             f"(default: every run of a sweep of up to {SMALL_SWEEP} runs, else the first completed)")
-    parser.add_argument("--time", dest="times", type=float, nargs="+", metavar="T",
-                        help="snapshot times; the last is also the time of facets, metric plots and Figs 11-13 "
-                             "(default: spread over the run; the last saved; t = 30 for Figs 11-13 if saved). A time "
-                             "that is not saved is drawn at the nearest saved one, with a warning")
+    parser.add_argument(
+        "--kind",
+        dest="kinds",
+        action="extend",
+        nargs="+",
+        choices=KINDS,
+        metavar="KIND",
+        help=f"figure kinds (default: all the folder supports): {', '.join(KINDS)}",
+    )
+    parser.add_argument(
+        "--rows",
+        metavar="DIM",
+        help="facet rows (default: mu) and the colours of the metric plots (default: the second "
+        "swept parameter, M in a mu x M sweep)",
+    )
+    parser.add_argument(
+        "--cols",
+        metavar="DIM",
+        help="facet columns (default: M) and the x axis of the metric plots (default: the first "
+        "swept parameter, mu in a mu x M sweep)",
+    )
+    parser.add_argument(
+        "--metric",
+        dest="metrics",
+        action="extend",
+        nargs="+",
+        metavar="NAME",
+        help=f"metrics to plot (default: {', '.join(DEFAULT_METRICS)})",
+    )
+    parser.add_argument(
+        "--run",
+        dest="runs",
+        action="extend",
+        nargs="+",
+        metavar="ID",
+        help="run ids (file names without .nc) for the per-run kinds, or 'all' "
+        f"(default: every run of a sweep of up to {SMALL_SWEEP} runs, else the first completed)",
+    )
+    parser.add_argument(
+        "--time",
+        dest="times",
+        type=float,
+        nargs="+",
+        metavar="T",
+        help="snapshot times; the last is also the time of facets, metric plots and Figs 11-13 "
+        "(default: spread over the run; the last saved; t = 30 for Figs 11-13 if saved). A time "
+        "that is not saved is drawn at the nearest saved one, with a warning",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,8 +108,9 @@ def command(args: argparse.Namespace) -> int:
             if charts is not None:
                 jobs.append(charts)
                 continue
-            jobs.append(prepare_job(folder, args.kinds, args.out, args.rows, args.cols, args.metrics, args.runs,
-                                 args.times))
+            jobs.append(
+                prepare_job(folder, args.kinds, args.out, args.rows, args.cols, args.metrics, args.runs, args.times)
+            )
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID

@@ -20,15 +20,25 @@ from .common import EXIT_OK, EXIT_RUN_FAILED, InputError
 TIMING_VARIABLES = ("elapsed", "elapsed_cpu")  # clock readings: differ between any two runs
 
 
-RERUN_KEPT_ATTRS = ("experiment_name", "experiment_file_path", "experiment_file_text", "run_id", "sweep_dims",
-                    "overrides")
+RERUN_KEPT_ATTRS = (
+    "experiment_name",
+    "experiment_file_path",
+    "experiment_file_text",
+    "run_id",
+    "sweep_dims",
+    "overrides",
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, metavar="RESULT.nc", help="a result file written by 'angio-sweep run'")
-    parser.add_argument("--out", type=Path, metavar="DIR|FILE.nc",
-                        help="where to write the new result: a file, or a folder (then <folder>/<file name>); "
-                             "default: rerun/<file name> beside the original, which is never overwritten")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR|FILE.nc",
+        help="where to write the new result: a file, or a folder (then <folder>/<file name>); "
+        "default: rerun/<file name> beside the original, which is never overwritten",
+    )
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 
@@ -62,9 +72,11 @@ def command(args: argparse.Namespace) -> int:
     try:
         config = RunConfig.model_validate_json(original.attrs["config_json"])
     except ValidationError as err:
-        raise InputError(f"{args.file}: its configuration does not validate in angio_sweep {version} (written by "
-                         f"{original.attrs.get('angio_sweep_version', 'an unknown version')}): "
-                         f"{err.errors()[0].get('msg', err)}") from None
+        raise InputError(
+            f"{args.file}: its configuration does not validate in angio_sweep {version} (written by "
+            f"{original.attrs.get('angio_sweep_version', 'an unknown version')}): "
+            f"{err.errors()[0].get('msg', err)}"
+        ) from None
     dest = args.out if args.out is not None else args.file.parent / "rerun" / args.file.name
     if dest.suffix != ".nc" or dest.is_dir():
         dest = dest / args.file.name
@@ -73,14 +85,20 @@ def command(args: argparse.Namespace) -> int:
     if dest.exists():
         raise InputError(f"{dest}: exists; remove it or choose another --out")
     dest.parent.mkdir(parents=True, exist_ok=True)
-    attrs = {k: original.attrs[k] for k in original.attrs
-             if k in RERUN_KEPT_ATTRS or k.startswith("sweep_")}
-    attrs.update({"angio_sweep_version": version, **git_info(), "rerun_of": str(args.file.resolve()),
-                  "rerun_of_started": str(original.attrs.get("started", ""))})
+    attrs = {k: original.attrs[k] for k in original.attrs if k in RERUN_KEPT_ATTRS or k.startswith("sweep_")}
+    attrs.update(
+        {
+            "angio_sweep_version": version,
+            **git_info(),
+            "rerun_of": str(args.file.resolve()),
+            "rerun_of_started": str(original.attrs.get("started", "")),
+        }
+    )
     if not args.quiet:
         print(f"rerun {args.file} (run {original.attrs.get('run_id', '?')}, {config.time.steps} steps) -> {dest}")
-    callback, close = run_display(config, sys.stdout, original.attrs.get("run_id", "")) if not args.quiet \
-        else (None, lambda: None)
+    callback, close = (
+        run_display(config, sys.stdout, original.attrs.get("run_id", "")) if not args.quiet else (None, lambda: None)
+    )
     try:
         ds = compute_run(config, attrs, callback)
     finally:
@@ -88,9 +106,14 @@ def command(args: argparse.Namespace) -> int:
     write_run(ds, dest)
     differ = differing_variables(original, read_run(dest))  # as stored: both read back the same way
     if not args.quiet:
-        print(f"{dest}: {ds.attrs['status']} in {ds.attrs['wall_time']:.2f} s; "
-              + ("every data variable bitwise equal to the original's (timings excluded)" if not differ
-                 else f"differs from the original in {', '.join(differ)}"))
+        print(
+            f"{dest}: {ds.attrs['status']} in {ds.attrs['wall_time']:.2f} s; "
+            + (
+                "every data variable bitwise equal to the original's (timings excluded)"
+                if not differ
+                else f"differs from the original in {', '.join(differ)}"
+            )
+        )
         written_by = original.attrs.get("angio_sweep_version")
         if differ and written_by and written_by != version:
             print(f"  (the original was written by angio_sweep {written_by}, this is {version})")

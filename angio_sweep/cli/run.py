@@ -32,10 +32,18 @@ def command(args: argparse.Namespace) -> int:
     if args.threads is not None and args.threads < 1:
         raise InputError(f"--threads: expected an integer >= 1, got {args.threads}")
     mode = "serial" if args.serial else "scheduler" if args.scheduler else "local" if args.workers else "auto"
-    options = SweepOptions(out_dir=args.out, mode=mode, workers=args.workers, scheduler=args.scheduler,
-                           threads=args.threads, retry_failed=args.retry_failed, overwrite=args.overwrite,
-                           stale_after=args.claim_timeout, quiet=args.quiet,
-                           dashboard=not getattr(args, "no_dashboard", False))
+    options = SweepOptions(
+        out_dir=args.out,
+        mode=mode,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        threads=args.threads,
+        retry_failed=args.retry_failed,
+        overwrite=args.overwrite,
+        stale_after=args.claim_timeout,
+        quiet=args.quiet,
+        dashboard=not getattr(args, "no_dashboard", False),
+    )
     if experiment.explore is not None:
         return _explore(experiment, options, args.quiet)
     try:
@@ -45,7 +53,6 @@ def command(args: argparse.Namespace) -> int:
     except BrokenPipeError:
         raise
     except OSError as err:  # an unwritable --out, a full disk: one line naming the folder, exit 2
-
         raise InputError(str(err) if isinstance(err, ResultsWriteError) else f"cannot write results: {err}") from None
     if not args.quiet:
         _print_run_summary(result)
@@ -71,17 +78,23 @@ def _explore(experiment, options, quiet: bool) -> int:
     except ValueError as err:  # an unknown metric or time, found at the first probe
         raise InputError(f"{experiment.path}: 'explore': {err}") from None
     if not quiet:
-        print(f"{experiment.name}: {search.key} where {search.metric} at t = {search.time:g} crosses "
-              f"{search.level:g} -> {path}")
+        print(
+            f"{experiment.name}: {search.key} where {search.metric} at t = {search.time:g} crosses "
+            f"{search.level:g} -> {path}"
+        )
         for i, label in enumerate(table["search"].values.tolist()):
             row = table.isel(search=i)
             where = f"{search.over_key} = {label}: " if search.over_key else ""
             if str(row["outcome"].values) == "converged":
-                print(f"  {where}{float(row['threshold']):.4g} (bracket [{float(row['low']):.4g}, "
-                      f"{float(row['high']):.4g}], {int(row['probes'])} probes)")
+                print(
+                    f"  {where}{float(row['threshold']):.4g} (bracket [{float(row['low']):.4g}, "
+                    f"{float(row['high']):.4g}], {int(row['probes'])} probes)"
+                )
             else:
-                print(f"  {where}{row['outcome'].values} (bracket [{float(row['low']):.4g}, {float(row['high']):.4g}],"
-                      f" {int(row['probes'])} probes)")
+                print(
+                    f"  {where}{row['outcome'].values} (bracket [{float(row['low']):.4g}, {float(row['high']):.4g}],"
+                    f" {int(row['probes'])} probes)"
+                )
     return EXIT_OK
 
 
@@ -94,8 +107,10 @@ def _analyse_study(study, folder: Path, quiet: bool = False, charts_only: bool =
     paths = study_charts(study, table, folder)
     if quiet:
         return
-    print(f"{study.name}: table {study_tables.table_path(study, folder)}, {len(paths)} chart"
-          f"{'s' if len(paths) != 1 else ''}:")
+    print(
+        f"{study.name}: table {study_tables.table_path(study, folder)}, {len(paths)} chart"
+        f"{'s' if len(paths) != 1 else ''}:"
+    )
     for path in paths:
         print(f"  {path}")
     if study.kind == "work-precision":
@@ -113,8 +128,9 @@ def _print_run_summary(result) -> None:
 
 def study_arguments(parser: argparse.ArgumentParser) -> None:
     run_arguments(parser)
-    parser.add_argument("--charts-only", action="store_true",
-                        help="redraw the charts from the study's existing table; run nothing")
+    parser.add_argument(
+        "--charts-only", action="store_true", help="redraw the charts from the study's existing table; run nothing"
+    )
 
 
 def study(args: argparse.Namespace) -> int:

@@ -17,23 +17,48 @@ from .common import EXIT_OK, InputError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("target", type=Path, metavar="DIR", help="the results folder of a morris or sobol design")
-    parser.add_argument("--metric", dest="metrics", action="extend", nargs="+", metavar="NAME",
-                        help=f"metrics or per-snapshot run variables (default: {', '.join(DEFAULT_METRICS)})")
-    parser.add_argument("--time", dest="times", type=float, action="extend", nargs="+", metavar="T",
-                        help="saved times at which to take them (default: the last saved time)")
-    parser.add_argument("--resamples", type=int, default=1000, metavar="N",
-                        help="bootstrap resamples of the confidence intervals (default 1000)")
-    parser.add_argument("--partial", action="store_true",
-                        help="Morris: use the trajectories whose runs all completed (a design still running, or "
-                             "with failed runs); the table and charts say how many")
+    parser.add_argument(
+        "--metric",
+        dest="metrics",
+        action="extend",
+        nargs="+",
+        metavar="NAME",
+        help=f"metrics or per-snapshot run variables (default: {', '.join(DEFAULT_METRICS)})",
+    )
+    parser.add_argument(
+        "--time",
+        dest="times",
+        type=float,
+        action="extend",
+        nargs="+",
+        metavar="T",
+        help="saved times at which to take them (default: the last saved time)",
+    )
+    parser.add_argument(
+        "--resamples",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="bootstrap resamples of the confidence intervals (default 1000)",
+    )
+    parser.add_argument(
+        "--partial",
+        action="store_true",
+        help="Morris: use the trajectories whose runs all completed (a design still running, or "
+        "with failed runs); the table and charts say how many",
+    )
 
 
 def command(args: argparse.Namespace) -> int:
 
-
     try:
-        table = sensitivity.analyse(args.target, metrics=args.metrics or sensitivity.DEFAULT_METRICS,
-                                    times=args.times, num_resamples=args.resamples, partial=args.partial)
+        table = sensitivity.analyse(
+            args.target,
+            metrics=args.metrics or sensitivity.DEFAULT_METRICS,
+            times=args.times,
+            num_resamples=args.resamples,
+            partial=args.partial,
+        )
     except (FileNotFoundError, ValueError) as err:
         raise InputError(str(err)) from None
     path = sensitivity.write(table, args.target)
@@ -44,14 +69,20 @@ def command(args: argparse.Namespace) -> int:
         for t in table["time"].values.tolist():
             sel = table.sel(metric=metric, time=t)
             if not np.isfinite(sel[key].values).any():
-                print(f"  {metric} at t = {t:g}: no indices ({int(sel['n_failed'])} runs without a value"
-                      + (")" if args.partial else "; --partial uses the complete trajectories)"))
+                print(
+                    f"  {metric} at t = {t:g}: no indices ({int(sel['n_failed'])} runs without a value"
+                    + (")" if args.partial else "; --partial uses the complete trajectories)")
+                )
                 continue
             order = np.argsort(-sel[key].values)
-            ranked = ", ".join(f"{sel['parameter'].values[i]} {sel[key].values[i]:.3g} +- {sel[conf].values[i]:.2g}"
-                               for i in order)
-            used = (f" ({int(sel['n_trajectories'])} of {table.attrs['samples']} trajectories)"
-                    if int(sel["n_failed"]) else "")
+            ranked = ", ".join(
+                f"{sel['parameter'].values[i]} {sel[key].values[i]:.3g} +- {sel[conf].values[i]:.2g}" for i in order
+            )
+            used = (
+                f" ({int(sel['n_trajectories'])} of {table.attrs['samples']} trajectories)"
+                if int(sel["n_failed"])
+                else ""
+            )
             print(f"  {metric} at t = {t:g}, by {key}{used}: {ranked}")
     for chart in charts:
         print(f"  {chart}")

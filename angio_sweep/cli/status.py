@@ -13,9 +13,12 @@ from .common import EXIT_OK, InputError, folder_arguments
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     folder_arguments(parser)
-    parser.add_argument("--verify", action="store_true",
-                        help="read every result file back whole, even those the run index has (a damage that kept "
-                             "a file's size and mtime)")
+    parser.add_argument(
+        "--verify",
+        action="store_true",
+        help="read every result file back whole, even those the run index has (a damage that kept "
+        "a file's size and mtime)",
+    )
 
 
 def command(args: argparse.Namespace) -> int:

@@ -22,10 +22,12 @@ from ..sweep.experiment import RESULTS_ROOT
 from ..sweep.folder import ANALYSIS_DIR
 
 EXIT_OK, EXIT_NONE, EXIT_INPUT = 0, 1, 2
-DESCRIPTION = ("The cheapest grid, dt and method that meet an accuracy, from work-precision results: the total "
-               "error against each study's reference, plus that reference's own error where the study measured it "
-               "(its dt check and its spatial estimate), so that no run is credited with an error below its "
-               "reference's.")
+DESCRIPTION = (
+    "The cheapest grid, dt and method that meet an accuracy, from work-precision results: the total "
+    "error against each study's reference, plus that reference's own error where the study measured it "
+    "(its dt check and its spatial estimate), so that no run is credited with an error below its "
+    "reference's."
+)
 
 
 # --- suggest --------------------------------------------------------------------------------
@@ -35,11 +37,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The arguments of ``angio-sweep suggest``."""
     p.add_argument("scene", help="scene name, e.g. tumour")
     p.add_argument("--tol", type=float, required=True, help="largest acceptable error, e.g. 1e-2")
-    p.add_argument("--measure", default="field_l2", choices=list(MEASURE_TEXT),
-                   help="error measure (default field_l2: f, RMS over the domain)")
+    p.add_argument(
+        "--measure",
+        default="field_l2",
+        choices=list(MEASURE_TEXT),
+        help="error measure (default field_l2: f, RMS over the domain)",
+    )
     p.add_argument("--time", type=float, help="time at which the error counts (default: the study's t_end)")
-    p.add_argument("--data", nargs="+", help="workprecision.nc file(s) (default: every "
-                                             "results/*/analysis/workprecision.nc of this scene)")
+    p.add_argument(
+        "--data",
+        nargs="+",
+        help="workprecision.nc file(s) (default: every results/*/analysis/workprecision.nc of this scene)",
+    )
     p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
 
 
@@ -98,15 +107,20 @@ def _answer(members, args) -> tuple[list, list, list[dict]]:
         if not has_time(table, t):
             aside.append((path, table, f"no errors at t = {t:g}"))
             continue
-        fresh = [p for p in suggest(table, math.inf, args.measure, t)
-                 if (p["method"], p["grid"], p["dt"]) not in measured]
+        fresh = [
+            p for p in suggest(table, math.inf, args.measure, t) if (p["method"], p["grid"], p["dt"]) not in measured
+        ]
         if not fresh:
             aside.append((path, table, "each of its runs is measured against a finer reference in another table"))
             continue
         used.append((path, table))
         for p in fresh:
             measured[(p["method"], p["grid"], p["dt"])] = {
-                **p, "source": str(path), "reference": table.attrs["reference"], "noise": table.attrs["noise"]}
+                **p,
+                "source": str(path),
+                "reference": table.attrs["reference"],
+                "noise": table.attrs["noise"],
+            }
     return used, aside, sorted(measured.values(), key=lambda p: p["compute_time"])
 
 
@@ -120,9 +134,11 @@ def _error_text(p: dict) -> str:
 
 
 def _pick_text(p: dict) -> str:
-    return (f"grid {p['grid']} (dx = {p['dx']:.4g}), dt = {p['dt']:g}, {p['method']}: {_error_text(p)}, "
-            f"compute time to t = {p['time']:g}: {p['compute_time']:.3g} s (whole run with set-up: "
-            f"{p['wall_time']:.3g} s)")
+    return (
+        f"grid {p['grid']} (dx = {p['dx']:.4g}), dt = {p['dt']:g}, {p['method']}: {_error_text(p)}, "
+        f"compute time to t = {p['time']:g}: {p['compute_time']:.3g} s (whole run with set-up: "
+        f"{p['wall_time']:.3g} s)"
+    )
 
 
 def suggest_main(argv=None) -> int:
@@ -143,8 +159,10 @@ def command(args: argparse.Namespace) -> int:
     try:
         tables = _tables(args.scene, args.data)
         if not tables:
-            raise FileNotFoundError(f"no work-precision results for scene '{args.scene}' (run e.g. "
-                                    f"'angio-sweep run experiments/wp-{args.scene}.toml', or pass --data)")
+            raise FileNotFoundError(
+                f"no work-precision results for scene '{args.scene}' (run e.g. "
+                f"'angio-sweep run experiments/wp-{args.scene}.toml', or pass --data)"
+            )
         groups = [(label, *_answer(members, args)) for label, members in _by_parameter_set(tables)]
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -164,20 +182,20 @@ def _print_group(args, what: str, label: str, used, aside, measured) -> bool:
     picks = [p for p in measured if p["bound"] <= args.tol]
     if not picks:
         where = ", ".join(str(p) for p, _ in used) or "these tables"
-        print(f"{head}: no run in {where} has {what} "
-              f"(total error, space and time, against each study's reference)")
+        print(f"{head}: no run in {where} has {what} (total error, space and time, against each study's reference)")
         if measured:
             print(f"  the closest: {_pick_text(min(measured, key=lambda p: p['bound']))}")
         return False
     best = picks[0]
     print(f"{head}: {what} at t = {best['time']:g}")
     print(f"  use {_pick_text(best)}")
-    print(f"  from {best['source']} (reference {best['reference']}; {best['noise']}; "
-          f"its own error: {best['reference_error_text']})")
+    print(
+        f"  from {best['source']} (reference {best['reference']}; {best['noise']}; "
+        f"its own error: {best['reference_error_text']})"
+    )
     coarsest = min(picks, key=lambda p: (p["points"], -p["dt"], p["compute_time"]))
     if coarsest is not best:
         print(f"  coarsest grid that meets it: {_pick_text(coarsest)}")
-    for p in picks[1: 1 + args.show]:
+    for p in picks[1 : 1 + args.show]:
         print(f"  or  {_pick_text(p)}")
     return True
-

@@ -25,8 +25,9 @@ def config_summary(config: RunConfig) -> str:
         f"  params   {params}",
         f"  time     {_section_text(data['time'])} ({config.time.steps} steps)",
     ]
-    lines += [f"  {key:<10} {_section_text(data[key])}" for key in
-              (s for s in CONFIG_SECTIONS if s not in ("params", "time"))]
+    lines += [
+        f"  {key:<10} {_section_text(data[key])}" for key in (s for s in CONFIG_SECTIONS if s not in ("params", "time"))
+    ]
     return "\n".join(lines)
 
 
@@ -47,8 +48,10 @@ def command(args: argparse.Namespace) -> int:
         print(line)
     shown = runs if args.all or n <= 3 else runs[:3]
     for i, planned in enumerate(shown, 1):
-        print(f"run {i}/{n}  id {planned.run_id}  name {planned.config.name}"
-              + (f"  {planned.label}" if planned.label else ""))
+        print(
+            f"run {i}/{n}  id {planned.run_id}  name {planned.config.name}"
+            + (f"  {planned.label}" if planned.label else "")
+        )
         print(config_summary(planned.config))
     if len(shown) < n:
         print(f"... {n - len(shown)} more (--all prints them)")
@@ -62,8 +65,10 @@ def _value_text(v) -> str:
 def axes_lines(sweep) -> list[str]:
     if sweep.coordinates:  # a points design: what varies along its points
         n, distinct = len(sweep.runs), len(sweep.unique_runs)
-        lines = [f"  {sweep.dims[0]}s: {n}" + (f" ({distinct} distinct runs: some points share one)"
-                                                if distinct != n else "")]
+        lines = [
+            f"  {sweep.dims[0]}s: {n}"
+            + (f" ({distinct} distinct runs: some points share one)" if distinct != n else "")
+        ]
         for name, values in sweep.coordinates.items():
             seen = list(dict.fromkeys(map(_value_text, values)))
             lines.append(f"    {name:<8} ({len(seen)}) {' | '.join(seen[:8])}{' ...' if len(seen) > 8 else ''}")

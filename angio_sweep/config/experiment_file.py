@@ -87,13 +87,17 @@ def _size_problem(path: Path, kind: str) -> str:
     except OSError:
         size = 0
     size = f"{size} bytes" if size > MAX_FILE_BYTES else f"more than {MAX_FILE_BYTES} bytes"  # e.g. a device
-    return (f"{kind} file too large: {size}; the limit is {MAX_FILE_BYTES} bytes (1 MiB), checked before "
-            f"parsing ({kind} files hold settings, not data)")
+    return (
+        f"{kind} file too large: {size}; the limit is {MAX_FILE_BYTES} bytes (1 MiB), checked before "
+        f"parsing ({kind} files hold settings, not data)"
+    )
 
 
 def _depth_text(kind: str) -> str:
-    return (f"{kind} file nests arrays or tables more than {MAX_DEPTH} levels deep; the limit is {MAX_DEPTH} "
-            f"(no setting needs more than about 6)")
+    return (
+        f"{kind} file nests arrays or tables more than {MAX_DEPTH} levels deep; the limit is {MAX_DEPTH} "
+        f"(no setting needs more than about 6)"
+    )
 
 
 def depth_problem(document, kind: str = "experiment") -> str | None:
@@ -118,12 +122,14 @@ def _section_problems(document: dict) -> list[str]:
     problems = []
     for key, value in document.items():
         if key not in SECTIONS:
-            problems.append(f"unknown section [{key}]{did_you_mean(key, SECTIONS, '[{}]')}; "
-                            f"allowed sections: {', '.join(f'[{s}]' for s in SECTIONS)}")
+            problems.append(
+                f"unknown section [{key}]{did_you_mean(key, SECTIONS, '[{}]')}; "
+                f"allowed sections: {', '.join(f'[{s}]' for s in SECTIONS)}"
+            )
         elif not isinstance(value, dict):
             problems.append(f"'{key}' must be a table (a [{key}] section), got {value!r}")
     if "experiment" not in document:
-        problems.append("missing section [experiment] (it needs at least name = \"...\" and scene = \"...\")")
+        problems.append('missing section [experiment] (it needs at least name = "..." and scene = "...")')
     return problems
 
 
@@ -131,8 +137,10 @@ def _name_problem(name) -> str | None:
     if not isinstance(name, str):
         return f"'experiment.name': expected a string, got {name!r}"
     if not SAFE_NAME.fullmatch(name):
-        return (f"'experiment.name': expected a folder name of letters, digits, '-', '_' and '.' "
-                f"(no '/', not starting with '.'), got {name!r}")
+        return (
+            f"'experiment.name': expected a folder name of letters, digits, '-', '_' and '.' "
+            f"(no '/', not starting with '.'), got {name!r}"
+        )
     return None
 
 
@@ -140,16 +148,21 @@ def _scene_problem(scene) -> str | None:
     if not isinstance(scene, str):
         return f"'experiment.scene': expected a string, got {scene!r}"
     if scene not in scene_names():
-        return (f"'experiment.scene': unknown scene {scene!r}{did_you_mean(scene, scene_names())}; "
-                f"expected one of: {', '.join(scene_names())}")
+        return (
+            f"'experiment.scene': unknown scene {scene!r}{did_you_mean(scene, scene_names())}; "
+            f"expected one of: {', '.join(scene_names())}"
+        )
     return None
 
 
 def _header_problems(header: dict) -> list[str]:
     """Check [experiment] here: RunConfig would name its keys 'name', 'seed' without the section."""
-    problems = [f"unknown key 'experiment.{key}'{did_you_mean(key, EXPERIMENT_KEYS)}; "
-                f"allowed keys here: {', '.join(EXPERIMENT_KEYS)}"
-                for key in header if key not in EXPERIMENT_KEYS]
+    problems = [
+        f"unknown key 'experiment.{key}'{did_you_mean(key, EXPERIMENT_KEYS)}; "
+        f"allowed keys here: {', '.join(EXPERIMENT_KEYS)}"
+        for key in header
+        if key not in EXPERIMENT_KEYS
+    ]
     for key, check in (("name", _name_problem), ("scene", _scene_problem)):
         if key not in header:
             problems.append(f"'experiment.{key}' is required but missing")
@@ -162,8 +175,10 @@ def _header_problems(header: dict) -> list[str]:
     if not isinstance(description, str):
         problems.append(f"'experiment.description': expected a string, got {description!r}")
     elif len(description) > MAX_DESCRIPTION:
-        problems.append(f"'experiment.description': expected at most {MAX_DESCRIPTION} characters, got "
-                        f"{len(description)} (notes longer than that belong in a file next to the experiment)")
+        problems.append(
+            f"'experiment.description': expected at most {MAX_DESCRIPTION} characters, got "
+            f"{len(description)} (notes longer than that belong in a file next to the experiment)"
+        )
     return problems
 
 

@@ -18,13 +18,24 @@ from .schema import VEGF_KINDS, RunConfig
 from .steppers import STEPPER_NAMES
 
 _UNION_TAGS = {"kind": ("vegf", VEGF_KINDS), "name": ("stepper", STEPPER_NAMES)}
-_TYPE_WORDS = {"dict_type": "a table", "model_type": "a table", "model_attributes_type": "a table",
-               "list_type": "a list", "float_type": "a number", "int_type": "an integer",
-               "bool_type": "true or false", "string_type": "a string"}
+_TYPE_WORDS = {
+    "dict_type": "a table",
+    "model_type": "a table",
+    "model_attributes_type": "a table",
+    "list_type": "a list",
+    "float_type": "a number",
+    "int_type": "an integer",
+    "bool_type": "true or false",
+    "string_type": "a string",
+}
 
 
-_BOUNDS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"), "less_than": ("<", "lt"),
-           "less_than_equal": ("<=", "le")}
+_BOUNDS = {
+    "greater_than": (">", "gt"),
+    "greater_than_equal": (">=", "ge"),
+    "less_than": ("<", "lt"),
+    "less_than_equal": ("<=", "le"),
+}
 
 
 def model_members(annotation) -> list[type[BaseModel]]:
@@ -148,8 +159,11 @@ def _one_problem(e: dict, model: type[BaseModel]) -> list[str]:
             out.append(f"'{_join(path, rel)}': {text}")
         return out
     expectation = _expectation(e)
-    got = "" if ", got " in expectation or (isinstance(e.get("input"), dict) and e["type"] != "model_type") \
+    got = (
+        ""
+        if ", got " in expectation or (isinstance(e.get("input"), dict) and e["type"] != "model_type")
         else _got(e.get("input"))
+    )
     return [f"'{path}': {expectation}{got}" if path else f"{expectation}{got}"]
 
 

@@ -44,8 +44,9 @@ def parse_overrides(items) -> list[tuple[str, object]]:
         try:
             out.append((key, parse_value(text)))
         except ValueError as err:
-            problems.append(f"--set {key}: {err}; expected a TOML value such as 100, 1e-3, true, "
-                            f"[128, 128] or \"linear\"")
+            problems.append(
+                f'--set {key}: {err}; expected a TOML value such as 100, 1e-3, true, [128, 128] or "linear"'
+            )
     if problems:
         raise ConfigError(problems, "command line")
     return out
@@ -67,7 +68,7 @@ def apply_overrides(document: dict, overrides, sections) -> dict:
         for i, part in enumerate(parts[:-1]):
             table = table.setdefault(part, {})
             if not isinstance(table, dict):
-                problems.append(f"--set {key}: '{'.'.join(parts[:i + 1])}' is not a table in the file")
+                problems.append(f"--set {key}: '{'.'.join(parts[: i + 1])}' is not a table in the file")
                 break
         else:
             table[parts[-1]] = value

@@ -125,5 +125,6 @@ def memory_problems(runs) -> list[str]:
                 f"'grid.shape': a run on a {label} needs about {gib(need)} of memory, {where} has {gib(total)} "
                 f"(about {BYTES_PER_POINT} bytes per grid point, plus {BYTES_PER_SNAPSHOT_POINT} per point per "
                 f"kept field snapshot); use a smaller grid, a longer output.field_interval, or set {MEMORY_ENV} "
-                f"if the runs execute on machines with more memory")
+                f"if the runs execute on machines with more memory"
+            )
     return list(problems.values())

@@ -124,8 +124,12 @@ class GridConfig(StrictModel):
     def _consistent(self):
         problems = []
         if len(self.domain) != len(self.shape):
-            problems.append(("shape", f"expected one entry per domain axis ({len(self.domain)}), "
-                                      f"got {len(self.shape)}: {self.shape}"))
+            problems.append(
+                (
+                    "shape",
+                    f"expected one entry per domain axis ({len(self.domain)}), got {len(self.shape)}: {self.shape}",
+                )
+            )
         for i, axis in enumerate(self.domain):
             if len(axis) != 2 or not axis[0] < axis[1] or not all(map(math.isfinite, axis)):
                 problems.append((f"domain[{i}]", f"expected [lo, hi] with finite lo < hi, got {axis}"))
@@ -157,8 +161,9 @@ class TimeConfig(StrictModel):
     def _whole_steps(self):
         steps = self.t_end / self.dt
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
-            raise located([("t_end", f"expected a whole number of steps of time.dt = {self.dt}, "
-                                     f"got t_end / dt = {steps:.6g}")])
+            raise located(
+                [("t_end", f"expected a whole number of steps of time.dt = {self.dt}, got t_end / dt = {steps:.6g}")]
+            )
         return self
 
 
@@ -204,8 +209,11 @@ class ChecksConfig(StrictModel):
     check_every: int = Field(1, ge=1)
     energy_growth: float = Field(1e6, gt=1, description="fail when E exceeds this factor times max(|E0|, 1)")
     q_max: float | None = Field(
-        None, gt=0, description="fail when a cell's |q| exceeds this; unset: 1000 times the largest |q| the model "
-                                "allows with these parameters (coupling.polarity_scale); inf: never")
+        None,
+        gt=0,
+        description="fail when a cell's |q| exceeds this; unset: 1000 times the largest |q| the model "
+        "allows with these parameters (coupling.polarity_scale); inf: never",
+    )
 
 
 class RunConfig(StrictModel):
@@ -259,9 +267,14 @@ class RunConfig(StrictModel):
     def _consistent(self):
         problems = self._dimension_problems() + self._interval_problems() + self._stability_problems()
         if isinstance(self.stepper, PointwiseStepper) and self.params.M != 0:
-            problems.append(("stepper.name", f"expected a stepper that solves M != 0 (semi-implicit, pypde), "
-                                             f"got 'pointwise-exact', which solves only M = 0, "
-                                             f"but params.M = {self.params.M}"))
+            problems.append(
+                (
+                    "stepper.name",
+                    f"expected a stepper that solves M != 0 (semi-implicit, pypde), "
+                    f"got 'pointwise-exact', which solves only M = 0, "
+                    f"but params.M = {self.params.M}",
+                )
+            )
         if problems:
             raise located(problems)
         return self
@@ -291,8 +304,9 @@ class RunConfig(StrictModel):
         for i, row in enumerate(self.cells.positions or []):
             for a, (v, (lo, hi)) in enumerate(zip(row, self.grid.domain)):
                 if not lo <= v <= hi:
-                    problems.append((f"cells.positions[{i}][{a}]", f"expected a value in the domain [{lo}, {hi}], "
-                                                                   f"got {v}"))
+                    problems.append(
+                        (f"cells.positions[{i}][{a}]", f"expected a value in the domain [{lo}, {hi}], got {v}")
+                    )
         return problems
 
     def _interval_problems(self) -> list[tuple[str, str]]:
@@ -309,8 +323,12 @@ class RunConfig(StrictModel):
     def _stability_problems(self) -> list[tuple[str, str]]:
         """An explicit py-pde solver at a field dt past its stability limit would blow up: say so now."""
         stepper = self.stepper
-        if (not isinstance(stepper, PyPdeStepper) or stepper.solver not in EXPLICIT_SOLVERS or stepper.adaptive
-                or stepper.allow_unstable):
+        if (
+            not isinstance(stepper, PyPdeStepper)
+            or stepper.solver not in EXPLICIT_SOLVERS
+            or stepper.adaptive
+            or stepper.allow_unstable
+        ):
             return []
         dt_max = explicit_dt_limit(stepper.solver, self.grid.spacing, self.params.D, self.params.M, self.params.mu)
         field_dt = self.time.dt / stepper.substeps
@@ -318,12 +336,18 @@ class RunConfig(StrictModel):
             return []
         needed = math.ceil(self.time.dt / dt_max * (1 + 1e-12))
         grid = " x ".join(map(str, self.grid.shape))
-        return [("stepper.substeps", (
-            f"expected a field dt = time.dt / substeps within the stability limit of explicit "
-            f"'{stepper.solver}' on the {grid} grid (dx = {', '.join(f'{h:.4g}' for h in self.grid.spacing)}; "
-            f"largest stable field dt at H = 1: {dt_max:.3g}), got {self.time.dt} / {stepper.substeps} = "
-            f"{field_dt:.3g}; use substeps >= {needed}, a smaller time.dt, a coarser grid, or set "
-            f"stepper.allow_unstable = true"))]
+        return [
+            (
+                "stepper.substeps",
+                (
+                    f"expected a field dt = time.dt / substeps within the stability limit of explicit "
+                    f"'{stepper.solver}' on the {grid} grid (dx = {', '.join(f'{h:.4g}' for h in self.grid.spacing)}; "
+                    f"largest stable field dt at H = 1: {dt_max:.3g}), got {self.time.dt} / {stepper.substeps} = "
+                    f"{field_dt:.3g}; use substeps >= {needed}, a smaller time.dt, a coarser grid, or set "
+                    f"stepper.allow_unstable = true"
+                ),
+            )
+        ]
 
     @property
     def dim(self) -> int:

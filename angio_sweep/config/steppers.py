@@ -37,28 +37,41 @@ class SemiImplicitStepper(StrictModel):
     name: Literal["semi-implicit"] = "semi-implicit"
     h_tol: float = Field(DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (1e-12 before 0.4.0)")
     cg_rtol: float = Field(
-        SEMI_IMPLICIT_DEFAULTS["cg_rtol"], gt=0, lt=1,
+        SEMI_IMPLICIT_DEFAULTS["cg_rtol"],
+        gt=0,
+        lt=1,
         description="relative CG residual (1e-8 before 0.3.0); at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
         "and the cells by 5e-8 at most, 10^5 times below the time error (tests/model/test_convergence.py, "
         "README 'The resolved run')",
     )
     cg_maxiter: int = Field(SEMI_IMPLICIT_DEFAULTS["cg_maxiter"], ge=1)
     explicit_safety: float = Field(
-        SEMI_IMPLICIT_DEFAULTS["explicit_safety"], ge=0, lt=1, description="explicit Euler where H < this times its stability limit; 0: implicit everywhere"
+        SEMI_IMPLICIT_DEFAULTS["explicit_safety"],
+        ge=0,
+        lt=1,
+        description="explicit Euler where H < this times its stability limit; 0: implicit everywhere",
     )
     preconditioner: Literal["auto", "jacobi", "multigrid"] = Field(
-        SEMI_IMPLICIT_DEFAULTS["preconditioner"], description="of the CG solve: multigrid takes ~8 iterations a step at 1000^2 (15 at rtol 1e-8) "
+        SEMI_IMPLICIT_DEFAULTS["preconditioner"],
+        description="of the CG solve: multigrid takes ~8 iterations a step at 1000^2 (15 at rtol 1e-8) "
         "where Jacobi takes ~210 (at rtol 1e-8); 'auto' uses multigrid on implicit sets of "
-        "solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below (256^2, 512^2: there Jacobi-CG is the cheaper solve)"
+        "solvers.AUTO_MG_MIN_POINTS or more (1000^2), Jacobi below (256^2, 512^2: there Jacobi-CG is the cheaper solve)",
     )
     cg_initial_guess: Literal["zero", "previous", "extrapolated", "three-step"] = Field(
-        SEMI_IMPLICIT_DEFAULTS["cg_initial_guess"], description="CG's start, predicted from the last steps' increments: 0 ('zero'), d^n ('previous'), "
+        SEMI_IMPLICIT_DEFAULTS["cg_initial_guess"],
+        description="CG's start, predicted from the last steps' increments: 0 ('zero'), d^n ('previous'), "
         "2 d^n - d^{n-1} ('extrapolated', the default of 0.3.0-0.4.0), d^n + d^{n-1} - d^{n-2} ('three-step', the "
         "default since 0.5.0: also exact for a period-2 part, as of a cell bouncing on a reflecting wall; "
-        "tumour scene, t = 30: 5.4 iterations a step at 1000^2 where 'extrapolated' takes 6.5, 12.9 at 512^2 for 27.1)"
+        "tumour scene, t = 30: 5.4 iterations a step at 1000^2 where 'extrapolated' takes 6.5, 12.9 at 512^2 for 27.1)",
     )
-    mg_rebuild_every: int = Field(SEMI_IMPLICIT_DEFAULTS["mg_rebuild_every"], ge=1, description="multigrid: steps between rebuilds of the coarse levels")
-    mg_degree: int = Field(SEMI_IMPLICIT_DEFAULTS["mg_degree"], ge=1, le=8, description="multigrid: degree of the Chebyshev smoother")
+    mg_rebuild_every: int = Field(
+        SEMI_IMPLICIT_DEFAULTS["mg_rebuild_every"],
+        ge=1,
+        description="multigrid: steps between rebuilds of the coarse levels",
+    )
+    mg_degree: int = Field(
+        SEMI_IMPLICIT_DEFAULTS["mg_degree"], ge=1, le=8, description="multigrid: degree of the Chebyshev smoother"
+    )
 
 
 class PointwiseStepper(StrictModel):
@@ -83,11 +96,15 @@ class PyPdeStepper(StrictModel):
         False, description="accept a field dt past the explicit stability limit (for stability studies)"
     )
     maxiter: int = Field(
-        100, ge=1, description="implicit, crank-nicolson: fixed-point iterations allowed per field step (py-pde's default)"
+        100,
+        ge=1,
+        description="implicit, crank-nicolson: fixed-point iterations allowed per field step (py-pde's default)",
     )
     maxerror: float = Field(
-        1e-4, gt=0, description="implicit, crank-nicolson: the iteration stops when one iteration changes the state "
-                                "(f and H, every grid point) by less than this, RMS (py-pde's default)"
+        1e-4,
+        gt=0,
+        description="implicit, crank-nicolson: the iteration stops when one iteration changes the state "
+        "(f and H, every grid point) by less than this, RMS (py-pde's default)",
     )
 
     @model_validator(mode="after")
@@ -95,8 +112,10 @@ class PyPdeStepper(StrictModel):
         """maxiter and maxerror belong to the fixed-point solvers: elsewhere they would be silently ignored."""
         changed = [k for k in ("maxiter", "maxerror") if getattr(self, k) != type(self).model_fields[k].default]
         if changed and self.solver not in FIXED_POINT_SOLVERS:
-            raise ValueError(f"{' and '.join(changed)} apply to the fixed-point solvers ({', '.join(FIXED_POINT_SOLVERS)}) "
-                             f"only, got solver '{self.solver}'")
+            raise ValueError(
+                f"{' and '.join(changed)} apply to the fixed-point solvers ({', '.join(FIXED_POINT_SOLVERS)}) "
+                f"only, got solver '{self.solver}'"
+            )
         return self
 
 
@@ -105,8 +124,14 @@ EXPLICIT_SOLVERS = ("euler", "runge-kutta", "adams-bashforth")
 # (pde/solvers/implicit.py, crank_nicolson.py): no linear solve, so their dt is limited like an explicit one's
 FIXED_POINT_SOLVERS = ("implicit", "crank-nicolson")
 LIMITED_SOLVERS = EXPLICIT_SOLVERS + FIXED_POINT_SOLVERS
-SOLVER_TEXT = {"euler": "explicit Euler", "runge-kutta": "Runge-Kutta 4", "adams-bashforth": "Adams-Bashforth 2",
-               "implicit": "implicit Euler", "crank-nicolson": "Crank-Nicolson", "scipy": "scipy solve_ivp"}
+SOLVER_TEXT = {
+    "euler": "explicit Euler",
+    "runge-kutta": "Runge-Kutta 4",
+    "adams-bashforth": "Adams-Bashforth 2",
+    "implicit": "implicit Euler",
+    "crank-nicolson": "Crank-Nicolson",
+    "scipy": "scipy solve_ivp",
+}
 
 
 StepperConfig = Annotated[SemiImplicitStepper | PointwiseStepper | PyPdeStepper, Field(discriminator="name")]
@@ -118,8 +143,7 @@ STEPPER_NAMES = ("auto", "semi-implicit", "pointwise-exact", "pypde")
 # negative real axis, Euler |1 + z| <= 1 (2), classic RK4 (2.785), Adams-Bashforth 2 (1: its region
 # is [-1, 0] there, half Euler's). Fixed point: the iteration contracts, dt theta |lambda| < 1:
 # implicit Euler (theta = 1: 1, half Euler's), Crank-Nicolson (theta = 1/2: 2, Euler's own).
-_REAL_AXIS_EXTENT = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0, "implicit": 1.0,
-                     "crank-nicolson": 2.0}
+_REAL_AXIS_EXTENT = {"euler": 2.0, "runge-kutta": 2.785, "adams-bashforth": 1.0, "implicit": 1.0, "crank-nicolson": 2.0}
 
 
 def field_dt_limit(solver: str, spacing, D: float, M: float, mu: float) -> float:

@@ -94,7 +94,7 @@ class MethodSpec(StrictModel):
     def _substeps(cls, value):
         if value is None or value == "stable" or (type(value) is int and value >= 1):
             return value
-        raise ValueError(f"expected an integer >= 1 or \"stable\", got {value!r}")
+        raise ValueError(f'expected an integer >= 1 or "stable", got {value!r}')
 
 
 class MapSpec(StrictModel):
@@ -119,7 +119,8 @@ class ChartSpec(StrictModel):
 
     times: list[float] | None = Field(None, min_length=1)
     measures: list[Literal["field_l2", "field_max", "field_l2_degraded", "cells_rms", "vessel_area"]] = Field(
-        default_factory=lambda: ["field_l2", "cells_rms"], min_length=1)
+        default_factory=lambda: ["field_l2", "cells_rms"], min_length=1
+    )
 
 
 class StudySection(StudyHeader):
@@ -129,7 +130,6 @@ class StudySection(StudyHeader):
     method: list[MethodSpec] = Field(min_length=1)
     map: MapSpec | None = None
     charts: ChartSpec = Field(default_factory=ChartSpec)
-
 
 
 class StudyDocument(StrictModel):

@@ -57,8 +57,12 @@ def g1(r, d_core, d_neutral, d_adh, d_reach, F_rep, F_att):
     r = np.asarray(r, float)
     return np.select(
         [r < d_core, r < d_neutral, r < d_adh, r < d_reach],
-        [F_rep * (r - d_core) / d_core, 0.0 * r, F_att * (r - d_neutral) / (d_adh - d_neutral),
-         F_att * (d_reach - r) / (d_reach - d_adh)],
+        [
+            F_rep * (r - d_core) / d_core,
+            0.0 * r,
+            F_att * (r - d_neutral) / (d_adh - d_neutral),
+            F_att * (d_reach - r) / (d_reach - d_adh),
+        ],
         0.0 * r,
     )
 
@@ -115,8 +119,9 @@ def velocity(x, q, f, lo, dx, prm):
     diff = x[None, :, :] - x[:, None, :]  # diff[i, j] = x_j - x_i
     r = np.linalg.norm(diff, axis=-1)
     pair = (r > 0) & ~np.eye(len(x), dtype=bool)  # coincident cells have no direction: skipped
-    g = np.where(pair, g1(r, prm["d_core"], prm["d_neutral"], prm["d_adh"], prm["d_reach"], prm["F_rep"],
-                         prm["F_att"]), 0.0)
+    g = np.where(
+        pair, g1(r, prm["d_core"], prm["d_neutral"], prm["d_adh"], prm["d_reach"], prm["F_rep"], prm["F_att"]), 0.0
+    )
     unit = np.divide(diff, r[..., None], out=np.zeros_like(diff), where=pair[..., None])
     force = np.sum(g[..., None] * unit, axis=1)
     return phi[:, None] * (qhat + force) - prm["a2"] * grad_f

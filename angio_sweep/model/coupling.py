@@ -25,8 +25,9 @@ from .solvers import SimulationFailed
 class Recorder:
     """Preallocated snapshots of fields, cells and diagnostics."""
 
-    def __init__(self, n_steps: int, field_every: int, cell_every: int, field_shape, n_cells: int, dim: int,
-                 save_h: bool):
+    def __init__(
+        self, n_steps: int, field_every: int, cell_every: int, field_shape, n_cells: int, dim: int, save_h: bool
+    ):
         self.field_steps = np.unique(np.r_[np.arange(0, n_steps + 1, field_every), n_steps])
         self.cell_steps = np.unique(np.r_[np.arange(0, n_steps + 1, cell_every), n_steps])
         nf, nc = len(self.field_steps), len(self.cell_steps)
@@ -51,8 +52,10 @@ class Recorder:
         if self.h is not None:
             self.h[k] = h
         mass, energy, fmin, fmax, _ = summary
-        for key, val in zip(("mass", "energy", "f_min", "f_max", "h_max", "n_support"),
-                            (mass, energy, fmin, fmax, float(h.max()), n_support)):
+        for key, val in zip(
+            ("mass", "energy", "f_min", "f_max", "h_max", "n_support"),
+            (mass, energy, fmin, fmax, float(h.max()), n_support),
+        ):
             self.diag[key][k] = val
         self.n_field += 1
 
@@ -119,8 +122,16 @@ class CellTracker(TrackerBase):
 
     name = "angio-cells"
 
-    def __init__(self, cells: CellSystem, n_steps: int, recorder: Recorder, checks, D: float, progress=None,
-                 support_only: bool = False):
+    def __init__(
+        self,
+        cells: CellSystem,
+        n_steps: int,
+        recorder: Recorder,
+        checks,
+        D: float,
+        progress=None,
+        support_only: bool = False,
+    ):
         """``support_only``: the solver changes f only on the support of H (the
         project's solvers), so the per-step blow-up check can look there alone."""
         super().__init__(interrupts=ConstantInterrupts(cells.dt))
@@ -135,8 +146,10 @@ class CellTracker(TrackerBase):
         if checks.q_max is None:
             scale = polarity_scale(cells, n_steps, checks)
             self.q_limit = Q_GROWTH * scale
-            self.q_limit_text = (f"the bound {self.q_limit:.3g} (checks.q_max unset: {Q_GROWTH:g} x {scale:.4g}, "
-                                 f"the largest |q| these parameters allow)")
+            self.q_limit_text = (
+                f"the bound {self.q_limit:.3g} (checks.q_max unset: {Q_GROWTH:g} x {scale:.4g}, "
+                f"the largest |q| these parameters allow)"
+            )
         else:
             self.q_limit = checks.q_max
             self.q_limit_text = f"checks.q_max = {checks.q_max:g}"
@@ -167,8 +180,9 @@ class CellTracker(TrackerBase):
         norms = np.hypot.reduce(self.cells.q, axis=1)  # no overflow to inf for finite q
         if norms.size and norms.max() > self.q_limit:
             i = int(np.argmax(norms))
-            raise SimulationFailed(f"|q| = {norms[i]:.3g} of cell {i} exceeds {self.q_limit_text}",
-                                   n + 1, (n + 1) * self.cells.dt)
+            raise SimulationFailed(
+                f"|q| = {norms[i]:.3g} of cell {i} exceeds {self.q_limit_text}", n + 1, (n + 1) * self.cells.dt
+            )
         self.cells.update_h(h3)
 
     def _check(self, f3, n):
@@ -182,7 +196,11 @@ class CellTracker(TrackerBase):
             bad = check_band(f3, lower, upper)
         if bad >= 0:
             value = f3.flat[bad]
-            what = "non-finite f" if not np.isfinite(value) else f"f = {value:.4g} outside [{self.checks.f_lower}, {self.checks.f_upper}]"
+            what = (
+                "non-finite f"
+                if not np.isfinite(value)
+                else f"f = {value:.4g} outside [{self.checks.f_lower}, {self.checks.f_upper}]"
+            )
             point = tuple(int(v) for v in np.unravel_index(bad, f3.shape)[: self.cells.geometry.dim])
             raise SimulationFailed(f"{what} at grid point {point}", n, n * self.cells.dt)
 

@@ -64,11 +64,24 @@ PARAMS: dict[str, Param] = {
         Param("a5", 0.1, _L, "radius of influence of a cell in H = sum exp(-r/a5)", 0.0, lower_inclusive=False),
         Param("D", 1.0, f"{_L}^2", "square of the transition width of f (Cahn-Hilliard eps1)", 0.0),
         Param("M", 1.0, f"{_L}^2/{_T}", "mobility of fibronectin; 0 gives the pointwise ODE model", 0.0),
-        Param("mu", 10.0, f"1/{_T}", "fibronectin degradation rate by the cells (paper: 1, 10, 100)", 0.0,
-              sampling=(1.0, 100.0)),
+        Param(
+            "mu",
+            10.0,
+            f"1/{_T}",
+            "fibronectin degradation rate by the cells (paper: 1, 10, 100)",
+            0.0,
+            sampling=(1.0, 100.0),
+        ),
         Param("q0", 10.0, _ND, "reference size of the polarity |q|", 0.0),
-        Param("alpha", 0.1, _ND, "noise persistence: zeta <- (1 - alpha) zeta + sqrt(dt) N", 0.0, 1.0,
-              sampling=(0.02, 0.5)),
+        Param(
+            "alpha",
+            0.1,
+            _ND,
+            "noise persistence: zeta <- (1 - alpha) zeta + sqrt(dt) N",
+            0.0,
+            1.0,
+            sampling=(0.02, 0.5),
+        ),
         Param("M_q", 1.0, f"1/{_T}", "polarity relaxation rate (value ours: not in Table 1)", 0.0, source="ours"),
         Param("d_core", 12.0, _L, "cell diameter, repulsive range of g1", 0.0, lower_inclusive=False),
         Param("d_neutral_factor", 1.5, _ND, "d_neutral / d_core", 1.0, sampling=(1.2, 1.5)),
@@ -76,7 +89,9 @@ PARAMS: dict[str, Param] = {
         Param("d_reach_factor", 1.834, _ND, "d_reach / d_core", 1.0, sampling=(1.72, 2.2)),
         Param("F_rep", 5.0, _ND, "intercellular repulsion strength", 0.0),
         Param("F_att", 1.0, _ND, "intercellular attraction strength", 0.0),
-        Param("noise", 1.0, _ND, "noise amplitude multiplying N(0,1) in eq 3.5 (0 switches noise off)", 0.0, source="ours"),
+        Param(
+            "noise", 1.0, _ND, "noise amplitude multiplying N(0,1) in eq 3.5 (0 switches noise off)", 0.0, source="ours"
+        ),
     ]
 }
 

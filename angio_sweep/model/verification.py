@@ -32,8 +32,9 @@ def discrete_rate(f: np.ndarray, h: np.ndarray, dx, D: float, M: float, mu: floa
     geometry = GridGeometry.from_bounds([[0.0, n * d] for n, d in zip(f.shape, dx)], list(f.shape))
     f3 = as3d(np.ascontiguousarray(f, float))
     out = np.zeros_like(f3)
-    full_rate(f3, as3d(np.ascontiguousarray(h, float)), geometry.shape, geometry.inv_dx2, D, M, mu,
-              np.zeros_like(f3), out)
+    full_rate(
+        f3, as3d(np.ascontiguousarray(h, float)), geometry.shape, geometry.inv_dx2, D, M, mu, np.zeros_like(f3), out
+    )
     return out.reshape(f.shape)
 
 

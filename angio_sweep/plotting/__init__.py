@@ -20,8 +20,20 @@ from .metric_plots import metric_over_time, metric_vs_parameter, sweep_metrics
 from .paper import fields_with_trajectories
 
 __all__ = [
-    "KINDS", "Collection", "animate_run", "cell_kernel_field", "facet_snapshots",
-    "field_snapshots", "fields_with_trajectories", "h_snapshots", "load_collection", "metric_over_time",
-    "metric_vs_parameter", "paired_difference", "plot_folder", "sweep_metrics",
-    "vegf_figure", "x_trajectories",
+    "KINDS",
+    "Collection",
+    "animate_run",
+    "cell_kernel_field",
+    "facet_snapshots",
+    "field_snapshots",
+    "fields_with_trajectories",
+    "h_snapshots",
+    "load_collection",
+    "metric_over_time",
+    "metric_vs_parameter",
+    "paired_difference",
+    "plot_folder",
+    "sweep_metrics",
+    "vegf_figure",
+    "x_trajectories",
 ]

@@ -120,8 +120,11 @@ def panel_title(ax, text: str, fontsize: float = 9) -> None:
 
 def scalar_coords(ds: xr.Dataset) -> dict:
     """The sweep coordinates of one point of a combined dataset (0-d coordinates)."""
-    return {name: coord.values.item() for name, coord in ds.coords.items() if coord.ndim == 0
-            and name not in ("time", "cell_time")}
+    return {
+        name: coord.values.item()
+        for name, coord in ds.coords.items()
+        if coord.ndim == 0 and name not in ("time", "cell_time")
+    }
 
 
 def run_parameters(ds: xr.Dataset) -> dict:
@@ -153,7 +156,7 @@ def status_text(ds: xr.Dataset) -> str:
     """'' for a completed run, else e.g. 'FAILED at t = 3.2: f left [-0.5, 1.5]'."""
     status = str(ds.attrs.get("status", "completed"))
     text = failure_text(status, ds.attrs.get("failure_time"), str(ds.attrs.get("failure_reason", "")))
-    return text[:len(status)].upper() + text[len(status):] if text else ""
+    return text[: len(status)].upper() + text[len(status) :] if text else ""
 
 
 def run_title(ds: xr.Dataset, what: str) -> str:
@@ -224,8 +227,15 @@ def draw_field(ax, field: xr.DataArray, cmap: str = F_CMAP, vmin: float = 0.0, v
     ``norm`` (e.g. a LogNorm) replaces the linear scale [vmin, vmax].
     """
     scale = {"norm": norm} if norm is not None else {"vmin": vmin, "vmax": vmax}
-    image = ax.imshow(field.transpose("y", "x").values, origin="lower", extent=extent(field), cmap=cmap,
-                      interpolation="nearest", aspect="equal", **scale)
+    image = ax.imshow(
+        field.transpose("y", "x").values,
+        origin="lower",
+        extent=extent(field),
+        cmap=cmap,
+        interpolation="nearest",
+        aspect="equal",
+        **scale,
+    )
     ax.set_xlabel(coord_label(field, "x"))
     ax.set_ylabel(coord_label(field, "y"))
     return image
@@ -244,8 +254,7 @@ def mark_empty(ax, text: str) -> None:
     """
     ax.set_facecolor("#e6e6e6")
     ax.set_aspect("equal")
-    ax.text(0.5, 0.5, wrap(text, 28), transform=ax.transAxes, ha="center", va="center", fontsize=9,
-            color="#b00020")
+    ax.text(0.5, 0.5, wrap(text, 28), transform=ax.transAxes, ha="center", va="center", fontsize=9, color="#b00020")
 
 
 # --- sweeps ------------------------------------------------------------------------------

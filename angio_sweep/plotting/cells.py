@@ -99,8 +99,9 @@ def paired_difference(ds_a: xr.Dataset, ds_b: xr.Dataset, names=("ODE", "PDE"), 
     colours = cell_colours(diff.sizes["cell"])
     a, b = names
     for name, ax, text, title in (
-            ("x_difference", axes[0], f"x_{a} - x_{b}", "signed difference of x"),
-            ("position_difference", axes[1], f"|X_{a} - X_{b}|", "distance between the two positions (x, y)")):
+        ("x_difference", axes[0], f"x_{a} - x_{b}", "signed difference of x"),
+        ("position_difference", axes[1], f"|X_{a} - X_{b}|", "distance between the two positions (x, y)"),
+    ):
         for colour, cell in zip(colours, diff["cell"].values):
             ax.plot(t, diff[name].sel(cell=cell).values, color=colour, linewidth=1.0)
         ax.set_xlabel(coord_label(ds_a["position"], "cell_time"))
@@ -111,8 +112,11 @@ def paired_difference(ds_a: xr.Dataset, ds_b: xr.Dataset, names=("ODE", "PDE"), 
     params_a, params_b = run_parameters(ds_a), run_parameters(ds_b)
     shared = {k: v for k, v in params_a.items() if params_b.get(k) == v}
     only = [parameter_text({k: v for k, v in p.items() if k not in shared}) for p in (params_a, params_b)]
-    suptitle(fig, f"{a} ({only[0]}) minus {b} ({only[1]}), same initial cells and noise: {parameter_text(shared)}",
-             fontsize=10)
+    suptitle(
+        fig,
+        f"{a} ({only[0]}) minus {b} ({only[1]}), same initial cells and noise: {parameter_text(shared)}",
+        fontsize=10,
+    )
     return fig
 
 

@@ -87,6 +87,7 @@ class Collection:
         ``time``: only the field snapshot at that time (runs without one get NaN);
         runs that did not complete are NaN throughout. Attributes: those all runs share.
         """
+
         def part(path: Path) -> xr.Dataset:
             with runfile.open_run(path) as ds:
                 subset = ds[["f", "position", "c"]]
@@ -113,8 +114,9 @@ class Collection:
         """``failure_time`` of each run over the sweep dims (its attribute; NaN for completed and missing runs)."""
         ids = self.points["run_id"]
         values = [float(self.headers.get(str(rid), {}).get("failure_time", np.nan)) for rid in ids.values.ravel()]
-        return xr.DataArray(np.asarray(values).reshape(ids.shape), dims=ids.dims, coords=ids.coords,
-                            name="failure_time")
+        return xr.DataArray(
+            np.asarray(values).reshape(ids.shape), dims=ids.dims, coords=ids.coords, name="failure_time"
+        )
 
     def field_times(self, completed_only: bool = True) -> np.ndarray:
         """The field snapshot times of the first completed run (empty if none completed); with
@@ -170,8 +172,9 @@ def _on_points(collection: Collection, read) -> xr.Dataset:
         template = _placeholder(read(collection.paths[ids[0]]))
     else:
         template = next(iter(parts.values()))
-    filled = {i: parts[i] if i in parts else _placeholder(template)
-              for i in itertools.product(*(range(n) for n in shape))}
+    filled = {
+        i: parts[i] if i in parts else _placeholder(template) for i in itertools.product(*(range(n) for n in shape))
+    }
     if not shape:
         return filled[()]
 
@@ -180,8 +183,15 @@ def _on_points(collection: Collection, read) -> xr.Dataset:
             return filled[prefix]
         return [nested((*prefix, i)) for i in range(shape[len(prefix)])]
 
-    combined = xr.combine_nested(nested(()), concat_dim=collection.dims, data_vars="all", coords="different",
-                                 compat="equals", join="outer", combine_attrs="drop_conflicts")
+    combined = xr.combine_nested(
+        nested(()),
+        concat_dim=collection.dims,
+        data_vars="all",
+        coords="different",
+        compat="equals",
+        join="outer",
+        combine_attrs="drop_conflicts",
+    )
     return combined.assign_coords({d: points[d] for d in collection.dims})
 
 

@@ -30,8 +30,9 @@ from ._common import (
 FACET_WIDTH = 2.6  # inches per facet: a 4 x 4 grid stays on a screen
 
 
-def default_facets(sweep: xr.Dataset, rows: str | None = None, cols: str | None = None,
-                   prefer: tuple = ("mu", "M")) -> tuple:
+def default_facets(
+    sweep: xr.Dataset, rows: str | None = None, cols: str | None = None, prefer: tuple = ("mu", "M")
+) -> tuple:
     """(rows, cols): the given ones, else the ``prefer`` dims (mu x M) when swept, else the first sweep dims
     (the seed last). A results folder passes the dims of its mu and M axes, whatever their names."""
     dims = sweep_dims(sweep)
@@ -93,9 +94,15 @@ def scalar_labels(sweep: xr.Dataset) -> dict:
     return {k: c.values.item() for k, c in sweep.coords.items() if c.ndim == 0}
 
 
-def facet_snapshots(sweep: xr.Dataset, rows: str | None = None, cols: str | None = None, time: float | None = None,
-                    select: dict | None = None, requested: float | None = None,
-                    failure_times: xr.DataArray | None = None) -> Figure:
+def facet_snapshots(
+    sweep: xr.Dataset,
+    rows: str | None = None,
+    cols: str | None = None,
+    time: float | None = None,
+    select: dict | None = None,
+    requested: float | None = None,
+    failure_times: xr.DataArray | None = None,
+) -> Figure:
     """A grid of f snapshots at ``time`` (default: the last saved): one row per ``rows`` label, one column per ``cols``.
 
     Every other sweep dim is held at ``select[dim]`` or its first label (named in
@@ -107,11 +114,15 @@ def facet_snapshots(sweep: xr.Dataset, rows: str | None = None, cols: str | None
     rows, cols = default_facets(sweep, rows, cols)
     for dim in (rows, cols):
         if dim is not None and dim not in sweep_dims(sweep):
-            raise ValueError(f"'{dim}' is not a sweep dimension; the sweep has: "
-                             f"{', '.join(sweep_dims(sweep)) or 'none'}")
+            raise ValueError(
+                f"'{dim}' is not a sweep dimension; the sweep has: {', '.join(sweep_dims(sweep)) or 'none'}"
+            )
     sweep, fixed = fix_dims(sweep, sweep_dims(sweep), (rows, cols), select)
-    t = nearest_time(sweep, time if time is not None else float(sweep["time"].values[-1])) if "time" in sweep \
+    t = (
+        nearest_time(sweep, time if time is not None else float(sweep["time"].values[-1]))
+        if "time" in sweep
         else float("nan")
+    )
     row_labels, col_labels = _labels(sweep, rows), _labels(sweep, cols)
     fig = new_figure(*grid_size(len(col_labels), len(row_labels), FACET_WIDTH))
     axes = np.array(fig.subplots(len(row_labels), len(col_labels), squeeze=False, sharex=True, sharey=True))
@@ -129,7 +140,6 @@ def facet_snapshots(sweep: xr.Dataset, rows: str | None = None, cols: str | None
     done = bool((sweep["status"] == "completed").any())
     when = f"at t = {fmt(t)}" if np.isfinite(t) else "(no snapshot saved)"
     title = f"f and cells {when} - {name}: {layout}{held}" + ("" if done else "; no run completed")
-    note = unsaved_note(sweep["time"].values, requested if requested is not None else time) \
-        if "time" in sweep else ""
+    note = unsaved_note(sweep["time"].values, requested if requested is not None else time) if "time" in sweep else ""
     suptitle(fig, title + (f"\n{note}" if note else ""))
     return fig

@@ -81,8 +81,9 @@ def cell_kernel_field(ds: xr.Dataset, t: float) -> xr.DataArray:
     values = np.zeros((y.size, x.size))
     for px, py in positions[:, :2]:  # a cell at a time: memory of one field, whatever the number of cells
         values += np.exp(-np.hypot(x - px, y - py) / a5)
-    return xr.DataArray(values, dims=("y", "x"), coords={"y": ds["y"], "x": ds["x"]},
-                        attrs={"long_name": "cell kernel H", "units": "1"})
+    return xr.DataArray(
+        values, dims=("y", "x"), coords={"y": ds["y"], "x": ds["x"]}, attrs={"long_name": "cell kernel H", "units": "1"}
+    )
 
 
 def h_snapshots(ds: xr.Dataset, times=None) -> Figure:
@@ -115,8 +116,10 @@ def _vegf_text(ds: xr.Dataset) -> str:
     if kind == "linear":
         return f"linear, c = {ds.attrs.get('vegf_offset', 0):g} + {ds.attrs.get('vegf_slope')} . x"
     if kind == "gaussian":
-        return (f"Gaussian source at {ds.attrs.get('vegf_centre')}, amplitude {ds.attrs.get('vegf_amplitude'):g}, "
-                f"rate {ds.attrs.get('vegf_rate'):g}")
+        return (
+            f"Gaussian source at {ds.attrs.get('vegf_centre')}, amplitude {ds.attrs.get('vegf_amplitude'):g}, "
+            f"rate {ds.attrs.get('vegf_rate'):g}"
+        )
     return "no VEGF (c = 0)" if kind == "none" else kind
 
 
@@ -129,8 +132,9 @@ def vegf_figure(ds: xr.Dataset) -> Figure:
     ax = fig.subplots()
     image = draw_field(ax, c, cmap=C_CMAP, vmin=lo, vmax=hi if not constant else lo + 1.0)
     if not constant:
-        lines = ax.contour(c["x"].values, c["y"].values, c.transpose("y", "x").values, levels=8, colors="white",
-                           linewidths=0.7)
+        lines = ax.contour(
+            c["x"].values, c["y"].values, c.transpose("y", "x").values, levels=8, colors="white", linewidths=0.7
+        )
         ax.clabel(lines, fontsize=7, fmt="%g")
     else:
         ax.text(0.5, 0.5, f"c = {lo:g} everywhere", transform=ax.transAxes, ha="center", color="white")

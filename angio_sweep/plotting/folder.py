@@ -48,8 +48,6 @@ RUN_KINDS = ("snapshots", "H", "trajectories", "vegf", "animation")
 KINDS = (*RUN_KINDS, "paired", "mu-comparison", "facets", "metric", "metric-time", "sensitivity", "explore")
 
 
-
-
 def _check_dims(collection: Collection, *dims) -> None:
     for dim in dims:
         if dim is not None and dim not in collection.dims:
@@ -72,9 +70,16 @@ def prepare_job(folder, kinds=None, out=None, rows=None, cols=None, metrics=None
     if unknown:
         raise ValueError(f"unknown figure kind(s) {', '.join(unknown)}; expected some of: {', '.join(KINDS)}")
     _check_dims(collection, rows, cols)
-    job = PlotJob(collection, Path(out) if out is not None else first / FIGURES, first, rows, cols,
-               tuple(metrics) if metrics else DEFAULT_METRICS, tuple(runs or ()),
-               tuple(float(t) for t in times) if times else None)
+    job = PlotJob(
+        collection,
+        Path(out) if out is not None else first / FIGURES,
+        first,
+        rows,
+        cols,
+        tuple(metrics) if metrics else DEFAULT_METRICS,
+        tuple(runs or ()),
+        tuple(float(t) for t in times) if times else None,
+    )
     job.selected_runs()  # raises for an unknown run id
     saved = collection.field_times()
     note = unsaved_note(saved, job.times) if job.times else ""
@@ -97,9 +102,11 @@ def draw_job(job: PlotJob, kinds) -> PlotJob:
     per_run = [k for k in kinds if k in RUN_DRAWERS]
     ids = job.collection.run_ids()
     if per_run and not job.runs and len(ids) > SMALL_SWEEP:
-        job.skipped.append(f"{', '.join(per_run)} of {len(ids) - 1} of the {len(ids)} runs: a sweep of more than "
-                           f"{SMALL_SWEEP} runs gets the per-run figures of its first completed run only "
-                           f"(--run all for every run, --run ID for one)")
+        job.skipped.append(
+            f"{', '.join(per_run)} of {len(ids) - 1} of the {len(ids)} runs: a sweep of more than "
+            f"{SMALL_SWEEP} runs gets the per-run figures of its first completed run only "
+            f"(--run all for every run, --run ID for one)"
+        )
     for rid in job.selected_runs() if per_run else ():
         ds, slug = job.collection.run(rid), job.slug(rid)
         for kind in per_run:
@@ -119,8 +126,7 @@ def draw_job(job: PlotJob, kinds) -> PlotJob:
     return job
 
 
-def plot_folder(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None,
-                times=None) -> list[Path]:
+def plot_folder(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None, times=None) -> list[Path]:
     """Draw the figures ``kinds`` (default: every kind the folder supports) of a results folder.
 
     Writes to ``out`` (default ``<folder>/figures/``) and returns the files

@@ -33,8 +33,9 @@ def _vegf(job: PlotJob, ds: xr.Dataset, slug: str) -> None:
     if ds.attrs.get("vegf_kind") == "none" or ("c" in ds and float(abs(ds["c"]).max()) == 0.0):
         job.skipped.append(f"vegf of {slug}: no VEGF in this run (c = 0 everywhere)")
         return
-    profile = tuple(sorted((k, str(v)) for k, v in ds.attrs.items() if k.startswith("vegf_"))) + \
-        (tuple(ds.sizes.items()),)
+    profile = tuple(sorted((k, str(v)) for k, v in ds.attrs.items() if k.startswith("vegf_"))) + (
+        tuple(ds.sizes.items()),
+    )
     if profile in job.vegf_drawn:  # Fig 9 once per profile, not once per run of a mu sweep
         job.skipped.append(f"vegf of {slug}: the same VEGF as vegf_{job.vegf_drawn[profile]}")
         return
@@ -91,8 +92,11 @@ def _mu_comparison(job: PlotJob) -> None:
     if not runs:
         raise NotApplicable("no run file for any mu label")
     # default: the paper's t = 30 when every run saved it, else each run's last snapshot
-    time = job.time if job.time is not None else (
-        F_TIME if all(is_saved(ds["time"].values, F_TIME) for ds in runs) else None)
+    time = (
+        job.time
+        if job.time is not None
+        else (F_TIME if all(is_saved(ds["time"].values, F_TIME) for ds in runs) else None)
+    )
     name = "mu-comparison" + "".join(f"_{k}{_short(v)}" for k, v in others.items())
     job.save(fields_with_trajectories(runs, time=time), _safe(name))
 
@@ -114,8 +118,11 @@ def _facets(job: PlotJob) -> None:
         select = dict(zip(held, labels))
         panels, _ = fix_dims(points, job.collection.dims, (rows, cols), select)
         name = layout + "".join(f"_{k}{_short(v)}" for k, v in select.items())
-        job.save(facet_snapshots(sweep, rows, cols, select=select, requested=job.time, failure_times=failure_times),
-                 _safe(name), panels.to_dataframe())
+        job.save(
+            facet_snapshots(sweep, rows, cols, select=select, requested=job.time, failure_times=failure_times),
+            _safe(name),
+            panels.to_dataframe(),
+        )
 
 
 def _facet_time(job: PlotJob) -> float | None:
@@ -154,8 +161,11 @@ def _metric(job: PlotJob) -> None:
     for select in _held(job, x, hue):
         for name in job.metrics:
             values = metric_vs_parameter_values(job.metric_values, name, x, hue, job.time, select=select)
-            job.save(metric_vs_parameter(job.metric_values, name, x, hue, job.time, select=select),
-                     _safe(f"metric_{name}_vs_{x}{_held_suffix(select)}"), values.to_dataframe())
+            job.save(
+                metric_vs_parameter(job.metric_values, name, x, hue, job.time, select=select),
+                _safe(f"metric_{name}_vs_{x}{_held_suffix(select)}"),
+                values.to_dataframe(),
+            )
 
 
 def _metric_time(job: PlotJob) -> None:
@@ -165,8 +175,11 @@ def _metric_time(job: PlotJob) -> None:
         for name in job.metrics:
             values = metric_over_time_values(job.metric_values, name, hue, select=select)
             suffix = (f"_by_{hue}" if hue else "") + _held_suffix(select)
-            job.save(metric_over_time(job.metric_values, name, hue, select=select),
-                     _safe(f"metric-time_{name}{suffix}"), values[["mean", "std", "n"]].to_dataframe())
+            job.save(
+                metric_over_time(job.metric_values, name, hue, select=select),
+                _safe(f"metric-time_{name}{suffix}"),
+                values[["mean", "std", "n"]].to_dataframe(),
+            )
 
 
 def _analysis_table(job: PlotJob, name: str, command: str) -> xr.Dataset:
@@ -198,13 +211,22 @@ def _explore(job: PlotJob) -> None:
 
 
 RUN_DRAWERS: dict[str, Callable[[PlotJob, xr.Dataset, str], None]] = {
-    "snapshots": _snapshots, "H": _h, "trajectories": _trajectories, "vegf": _vegf, "animation": _animation,
+    "snapshots": _snapshots,
+    "H": _h,
+    "trajectories": _trajectories,
+    "vegf": _vegf,
+    "animation": _animation,
 }
 
 
 SWEEP_DRAWERS: dict[str, Callable[[PlotJob], None]] = {
-    "paired": _paired, "mu-comparison": _mu_comparison, "facets": _facets, "metric": _metric,
-    "metric-time": _metric_time, "sensitivity": _sensitivity, "explore": _explore,
+    "paired": _paired,
+    "mu-comparison": _mu_comparison,
+    "facets": _facets,
+    "metric": _metric,
+    "metric-time": _metric_time,
+    "sensitivity": _sensitivity,
+    "explore": _explore,
 }
 
 

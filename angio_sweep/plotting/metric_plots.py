@@ -60,8 +60,9 @@ def _check(metrics_ds: xr.Dataset, metric: str, *dims) -> xr.DataArray:
         raise ValueError(f"unknown metric '{metric}'; expected one of: {', '.join(names)}")
     for dim in dims:
         if dim is not None and dim not in metrics_ds["status"].dims:
-            raise ValueError(f"'{dim}' is not a sweep dimension; the sweep has: "
-                             f"{', '.join(metrics_ds['status'].dims) or 'none'}")
+            raise ValueError(
+                f"'{dim}' is not a sweep dimension; the sweep has: {', '.join(metrics_ds['status'].dims) or 'none'}"
+            )
     return metrics_ds[metric]
 
 
@@ -73,18 +74,29 @@ def _spread(da: xr.DataArray, replicate: str) -> xr.Dataset:
     return xr.Dataset({"value": da, "mean": stats["mean"], "std": stats["std"], "n": stats["n"]})
 
 
-def metric_vs_parameter_values(metrics_ds: xr.Dataset, metric: str, x: str, hue: str | None = None,
-                               time: float | None = None, replicate: str = SEED,
-                               select: dict | None = None) -> xr.Dataset:
+def metric_vs_parameter_values(
+    metrics_ds: xr.Dataset,
+    metric: str,
+    x: str,
+    hue: str | None = None,
+    time: float | None = None,
+    replicate: str = SEED,
+    select: dict | None = None,
+) -> xr.Dataset:
     """The metric at ``time`` (default: the last) against sweep dim ``x``, per ``hue`` label, over replicates."""
     da = _check(metrics_ds, metric, x, hue)
     tdim = _time_dim(da)
     t = nearest_time(da, time if time is not None else float(da[tdim].values[-1]), tdim)
     da, fixed = fix_dims(da, metrics_ds["status"].dims, (x, hue, replicate), select)
     values = _spread(da.sel({tdim: t}, drop=True), replicate).transpose(x, ...)
-    return values.assign_attrs(metric=metric, long_name=metrics_ds[metric].attrs.get("long_name", metric),
-                               units=metrics_ds[metric].attrs.get("units", ""), time=t, fixed=parameter_text(fixed),
-                               name=metrics_ds.attrs.get("name", ""))
+    return values.assign_attrs(
+        metric=metric,
+        long_name=metrics_ds[metric].attrs.get("long_name", metric),
+        units=metrics_ds[metric].attrs.get("units", ""),
+        time=t,
+        fixed=parameter_text(fixed),
+        name=metrics_ds.attrs.get("name", ""),
+    )
 
 
 def _positions(coord: xr.DataArray) -> tuple[np.ndarray, bool]:
@@ -140,8 +152,16 @@ def _no_vessel_note(ax, metrics_ds: xr.Dataset, metric: str, area: xr.Dataset | 
     if not no_vessels(metrics_ds, metric, area):
         return
     ax.set_ylim(-0.05, 1.0)
-    ax.text(0.5, 0.55, f"no vessels (f never below {_threshold(metrics_ds)})", transform=ax.transAxes,
-            ha="center", va="center", fontsize=11, color="#b00020")
+    ax.text(
+        0.5,
+        0.55,
+        f"no vessels (f never below {_threshold(metrics_ds)})",
+        transform=ax.transAxes,
+        ha="center",
+        va="center",
+        fontsize=11,
+        color="#b00020",
+    )
 
 
 def _metric_label(values: xr.Dataset) -> str:
@@ -161,8 +181,15 @@ def _spread_text(values: xr.Dataset) -> str:
     return f"mean ± 1 s.d. over up to {n} replicates (dots: single runs)" if n > 1 else "one run per point"
 
 
-def metric_vs_parameter(metrics_ds: xr.Dataset, metric: str, x: str, hue: str | None = None,
-                        time: float | None = None, replicate: str = SEED, select: dict | None = None) -> Figure:
+def metric_vs_parameter(
+    metrics_ds: xr.Dataset,
+    metric: str,
+    x: str,
+    hue: str | None = None,
+    time: float | None = None,
+    replicate: str = SEED,
+    select: dict | None = None,
+) -> Figure:
     """A metric against a swept parameter, one line per ``hue`` label: mean ± 1 s.d. of the replicates as
     error bars (a band between a few discrete sweep points hides where a replicate is missing), each run a dot."""
     values = metric_vs_parameter_values(metrics_ds, metric, x, hue, time, replicate, select)
@@ -173,11 +200,21 @@ def metric_vs_parameter(metrics_ds: xr.Dataset, metric: str, x: str, hue: str | 
     for i, ((colour, dashes), label) in enumerate(zip(_styles(len(labels)), labels)):
         sel = values if label is None else values.sel({hue: label})
         xs_i = _dodge(xs, i, len(labels), log)
-        ax.errorbar(xs_i, sel["mean"].values, yerr=sel["std"].values, color=colour, linestyle=dashes, marker="o",
-                    capsize=4, linewidth=1.5, label=None if label is None else f"{hue} = {fmt(label)}")
+        ax.errorbar(
+            xs_i,
+            sel["mean"].values,
+            yerr=sel["std"].values,
+            color=colour,
+            linestyle=dashes,
+            marker="o",
+            capsize=4,
+            linewidth=1.5,
+            label=None if label is None else f"{hue} = {fmt(label)}",
+        )
         dots = sel["value"].transpose(x, ...).values.reshape(xs.size, -1)
-        ax.plot(np.repeat(xs_i[:, None], dots.shape[1], axis=1), dots, linestyle="none", marker=".", color=colour,
-                alpha=0.6)
+        ax.plot(
+            np.repeat(xs_i[:, None], dots.shape[1], axis=1), dots, linestyle="none", marker=".", color=colour, alpha=0.6
+        )
     if log:
         ax.set_xscale("log")
     ax.set_xticks(xs, [fmt(v) for v in values[x].values])
@@ -188,26 +225,35 @@ def metric_vs_parameter(metrics_ds: xr.Dataset, metric: str, x: str, hue: str | 
         ax.legend(fontsize=8)
     held = f"; {values.attrs['fixed']}" if values.attrs["fixed"] else ""
     ax.set_title(f"{values.attrs['long_name']} at t = {fmt(values.attrs['time'])}\n{_spread_text(values)}", fontsize=8)
-    area = (metric_vs_parameter_values(metrics_ds, "vessel_area", x, hue, time, replicate, select)
-            if "vessel_area" in metrics_ds else None)
+    area = (
+        metric_vs_parameter_values(metrics_ds, "vessel_area", x, hue, time, replicate, select)
+        if "vessel_area" in metrics_ds
+        else None
+    )
     _no_vessel_note(ax, metrics_ds, metric, area)
     suptitle(fig, f"{metric} vs {x} - {values.attrs['name']}{held}", fontsize=10)
     return fig
 
 
-def metric_over_time_values(metrics_ds: xr.Dataset, metric: str, hue: str | None = None, replicate: str = SEED,
-                            select: dict | None = None) -> xr.Dataset:
+def metric_over_time_values(
+    metrics_ds: xr.Dataset, metric: str, hue: str | None = None, replicate: str = SEED, select: dict | None = None
+) -> xr.Dataset:
     """The metric over time per ``hue`` label: values, mean, std and n over the replicates."""
     da = _check(metrics_ds, metric, hue)
     da, fixed = fix_dims(da, metrics_ds["status"].dims, (hue, replicate), select)
     values = _spread(da, replicate).transpose(_time_dim(da), ...)
-    return values.assign_attrs(metric=metric, long_name=metrics_ds[metric].attrs.get("long_name", metric),
-                               units=metrics_ds[metric].attrs.get("units", ""), fixed=parameter_text(fixed),
-                               name=metrics_ds.attrs.get("name", ""))
+    return values.assign_attrs(
+        metric=metric,
+        long_name=metrics_ds[metric].attrs.get("long_name", metric),
+        units=metrics_ds[metric].attrs.get("units", ""),
+        fixed=parameter_text(fixed),
+        name=metrics_ds.attrs.get("name", ""),
+    )
 
 
-def metric_over_time(metrics_ds: xr.Dataset, metric: str, hue: str | None = None, replicate: str = SEED,
-                     select: dict | None = None) -> Figure:
+def metric_over_time(
+    metrics_ds: xr.Dataset, metric: str, hue: str | None = None, replicate: str = SEED, select: dict | None = None
+) -> Figure:
     """A metric over time, one colour per ``hue`` label (ordered colours), replicates as a band."""
     values = metric_over_time_values(metrics_ds, metric, hue, replicate, select)
     tdim = _time_dim(values["value"])
@@ -217,8 +263,15 @@ def metric_over_time(metrics_ds: xr.Dataset, metric: str, hue: str | None = None
     t = values[tdim].values
     for (colour, dashes), label in zip(_styles(len(labels)), labels):
         sel = values if label is None else values.sel({hue: label})
-        _band(ax, t, sel["mean"].values, sel["std"].values, colour, None if label is None else f"{hue} = {fmt(label)}",
-              dashes)
+        _band(
+            ax,
+            t,
+            sel["mean"].values,
+            sel["std"].values,
+            colour,
+            None if label is None else f"{hue} = {fmt(label)}",
+            dashes,
+        )
     ax.set_xlabel(coord_label(metrics_ds, tdim))
     ax.set_ylabel(_metric_label(values))
     ax.grid(alpha=0.3)
@@ -226,9 +279,13 @@ def metric_over_time(metrics_ds: xr.Dataset, metric: str, hue: str | None = None
         ax.legend(fontsize=8)
     held = f"; {values.attrs['fixed']}" if values.attrs["fixed"] else ""
     ax.set_title(f"{values.attrs['long_name']}\n{_spread_text(values).replace(' (dots: single runs)', '')}", fontsize=8)
-    area = metric_over_time_values(metrics_ds, "vessel_area", hue, replicate, select) \
-        if "vessel_area" in metrics_ds else None
+    area = (
+        metric_over_time_values(metrics_ds, "vessel_area", hue, replicate, select)
+        if "vessel_area" in metrics_ds
+        else None
+    )
     _no_vessel_note(ax, metrics_ds, metric, area)
-    suptitle(fig, f"{metric} over time" + (f" by {hue}" if hue else "") + f" - {values.attrs['name']}{held}",
-             fontsize=10)
+    suptitle(
+        fig, f"{metric} over time" + (f" by {hue}" if hue else "") + f" - {values.attrs['name']}{held}", fontsize=10
+    )
     return fig

@@ -39,8 +39,9 @@ def varying(runs: Sequence[xr.Dataset]) -> tuple[list[dict], dict]:
     return [{k: p.get(k) for k in differ} for p in params], shared
 
 
-def fields_with_trajectories(runs: Sequence[xr.Dataset], time: float | None = F_TIME,
-                             t_max: float | None = T_MAX) -> Figure:
+def fields_with_trajectories(
+    runs: Sequence[xr.Dataset], time: float | None = F_TIME, t_max: float | None = T_MAX
+) -> Figure:
     """Top row f at ``time`` (nearest saved; None: each run's last) with the cells; bottom row x of every
     cell up to ``t_max`` (or the run's end). Titles give the times shown; a ``time`` not saved is said.
 
@@ -58,8 +59,10 @@ def fields_with_trajectories(runs: Sequence[xr.Dataset], time: float | None = F_
         image = draw_field(top, ds["f"].sel(time=t))
         draw_cells(top, cells_at(ds, t)[0])
         failure = status_text(ds)
-        top.set_title(fit_lines(f"{parameter_text(label)}: f at t = {t:g}" + (f"\n{failure}" if failure else ""),
-                                PANEL_WIDTH, 9), fontsize=9)
+        top.set_title(
+            fit_lines(f"{parameter_text(label)}: f at t = {t:g}" + (f"\n{failure}" if failure else ""), PANEL_WIDTH, 9),
+            fontsize=9,
+        )
         draw_x_trajectories(bottom, ds, t_max)
         bottom.set_title(f"{parameter_text(label)}: x of every cell to t = {until[-1]:g}", fontsize=9)
     for ax in axes[:, 1:].ravel():

@@ -15,11 +15,16 @@ def _title(table: xr.Dataset, metric: str, t: float) -> str:
     size = f"{n} samples"
     if "n_trajectories" in table:
         used = int(table["n_trajectories"].sel(metric=metric).sel(time=t, method="nearest"))
-        size = (f"{used} trajectories, {n} samples" if used == table.attrs["samples"] else
-                f"{used} of {table.attrs['samples']} trajectories (complete ones only)")
-    return (f"{metric} at t = {t:g}: {table.attrs['design']} design, {size}, {table.attrs['experiment']}\n"
-            f"bars: {100 * table.attrs['conf_level']:g} % bootstrap intervals ({table.attrs['num_resamples']} "
-            f"resamples)")
+        size = (
+            f"{used} trajectories, {n} samples"
+            if used == table.attrs["samples"]
+            else f"{used} of {table.attrs['samples']} trajectories (complete ones only)"
+        )
+    return (
+        f"{metric} at t = {t:g}: {table.attrs['design']} design, {size}, {table.attrs['experiment']}\n"
+        f"bars: {100 * table.attrs['conf_level']:g} % bootstrap intervals ({table.attrs['num_resamples']} "
+        f"resamples)"
+    )
 
 
 def morris_figure(table: xr.Dataset, metric: str, t: float):

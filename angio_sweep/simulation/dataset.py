@@ -54,15 +54,21 @@ def model_units(unit: str, what: str = "", d_core: float = PARAMS["d_core"].defa
     if unit in ("", "1"):
         return {"units": "1"}
     scale = f" (a cell diameter, d_core, is {d_core:g} length units)" if LENGTH in unit else ""
-    return {"units": "1", "model_units": unit,
-            "comment": f"{what or 'value'} in the model's nondimensional units: {unit}{scale}"}
+    return {
+        "units": "1",
+        "model_units": unit,
+        "comment": f"{what or 'value'} in the model's nondimensional units: {unit}{scale}",
+    }
 
 
 _FIELD_ATTRS = {
     "f": {"long_name": "fibronectin concentration (1 intact matrix, 0 vessel)", "units": "1"},
     "H": {"long_name": "cell kernel H = sum_i exp(-|x - x_i|/a5)", "units": "1"},
-    "c": {"long_name": "VEGF concentration", "units": "1",
-          "comment": "VEGF concentration on an arbitrary scale (the model is linear in its gradient)"},
+    "c": {
+        "long_name": "VEGF concentration",
+        "units": "1",
+        "comment": "VEGF concentration on an arbitrary scale (the model is linear in its gradient)",
+    },
 }
 _DIAG_ATTRS = {
     "mass": ("integral of f over the domain", f"{LENGTH}^d"),
@@ -77,7 +83,6 @@ _DIAG_ATTRS = {
 def provenance() -> dict[str, str]:
     import numba
     import pde
-
 
     return {
         "angio_sweep_version": __version__,
@@ -159,8 +164,7 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
         ("polarity", recorder.q, "cell polarity q", "1"),
         ("velocity", recorder.v, "cell velocity dx/dt (eq 2.1) at this time", f"{LENGTH}/{TIME}"),
     ):
-        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": long_name,
-                                                                    **units(unit, long_name)})
+        data_vars[key] = (("cell_time", "cell", "axis"), arr[:nc], {"long_name": long_name, **units(unit, long_name)})
     time_attrs = {"axis": "T", **units(TIME, "time")}
     ds = xr.Dataset(
         data_vars,
@@ -169,8 +173,18 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
             "cell_time": ("cell_time", cell_steps * dt, {"long_name": "time of cell snapshot", **time_attrs}),
             "cell": ("cell", np.arange(config.cells.count), {"long_name": "cell index"}),
             "axis": ("axis", list(space), {"long_name": "spatial component (of position, polarity, velocity)"}),
-            **{a: (a, coords[a], {"long_name": f"{a} coordinate (cell centre)", "axis": CF_AXIS[a],
-                                  **units(LENGTH, f"{a} coordinate")}) for a in space},
+            **{
+                a: (
+                    a,
+                    coords[a],
+                    {
+                        "long_name": f"{a} coordinate (cell centre)",
+                        "axis": CF_AXIS[a],
+                        **units(LENGTH, f"{a} coordinate"),
+                    },
+                )
+                for a in space
+            },
         },
     )
     attrs = {"Conventions": CONVENTIONS}
@@ -178,9 +192,13 @@ def build_dataset(config: RunConfig, recorder, cells, geometry, run_info: dict) 
     attrs.update({k: _attr_value(v) for k, v in run_info.items()})
     attrs["h_cutoff_radius"] = cells.radius
     attrs.update(provenance())
-    attrs["model"] = "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
-    attrs["title"] = (f"angio-sweep run {config.name}: scene {config.scene}, seed {config.seed}, "
-                      f"{'x'.join(map(str, config.grid.shape))} grid, t_end {config.time.t_end:g}")
+    attrs["model"] = (
+        "Multicellular model of angiogenesis (cells + Cahn-Hilliard fibronectin), as specified in angio-sweep's docs/model.md (its departures from the paper applied)"
+    )
+    attrs["title"] = (
+        f"angio-sweep run {config.name}: scene {config.scene}, seed {config.seed}, "
+        f"{'x'.join(map(str, config.grid.shape))} grid, t_end {config.time.t_end:g}"
+    )
     now = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     attrs["history"] = f"{now} angio-sweep {attrs['angio_sweep_version']} run"
     attrs["source"] = f"angio-sweep {attrs['angio_sweep_version']} (py-pde {attrs['py_pde_version']})"

@@ -65,8 +65,16 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
     init_rng, noise_rng = rng_streams(config.seed)
     x0, q0 = initial_cells(config, init_rng)
     p = config.params
-    noise = NoiseSource(config.noise.kind, p.noise, p.alpha, config.time.dt, noise_rng, x0.shape,
-                        dt_ref=config.noise.dt_ref, dt_path=config.noise.dt_path)
+    noise = NoiseSource(
+        config.noise.kind,
+        p.noise,
+        p.alpha,
+        config.time.dt,
+        noise_rng,
+        x0.shape,
+        dt_ref=config.noise.dt_ref,
+        dt_path=config.noise.dt_path,
+    )
     kind, vprm = vegf_code(config.vegf)
     reductions = config.reductions
     if not reductions.vanishing_terms:
@@ -74,9 +82,22 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
         if kind == VEGF_NONE:  # evaluate c = 0 as a zero linear profile
             kind, vprm = VEGF_LINEAR, np.zeros(1 + config.dim)
     h_tol = h_tol_of(config.stepper)
-    return CellSystem(x0, q0, p.model_dump(), geometry, config.grid.domain, kind, vprm, config.cells.boundary,
-                      config.time.dt, noise, h_tol, stencil=not isinstance(config.stepper, PointwiseStepper),
-                      h_cutoff=reductions.h_cutoff, whole_grid=not reductions.field_region)
+    return CellSystem(
+        x0,
+        q0,
+        p.model_dump(),
+        geometry,
+        config.grid.domain,
+        kind,
+        vprm,
+        config.cells.boundary,
+        config.time.dt,
+        noise,
+        h_tol,
+        stencil=not isinstance(config.stepper, PointwiseStepper),
+        h_cutoff=reductions.h_cutoff,
+        whole_grid=not reductions.field_region,
+    )
 
 
 def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem):
@@ -84,10 +105,17 @@ def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem)
     stepper = config.stepper
     dt = config.time.dt
     if isinstance(stepper, SemiImplicitStepper):
-        return SemiImplicitSolver(field_pde, cells=cells, rtol=stepper.cg_rtol, maxiter=stepper.cg_maxiter,
-                                  explicit_safety=stepper.explicit_safety, preconditioner=stepper.preconditioner,
-                                  initial_guess=stepper.cg_initial_guess,
-                                  mg_rebuild_every=stepper.mg_rebuild_every, mg_degree=stepper.mg_degree), dt
+        return SemiImplicitSolver(
+            field_pde,
+            cells=cells,
+            rtol=stepper.cg_rtol,
+            maxiter=stepper.cg_maxiter,
+            explicit_safety=stepper.explicit_safety,
+            preconditioner=stepper.preconditioner,
+            initial_guess=stepper.cg_initial_guess,
+            mg_rebuild_every=stepper.mg_rebuild_every,
+            mg_degree=stepper.mg_degree,
+        ), dt
     if isinstance(stepper, PointwiseStepper):
         return PointwiseExactSolver(field_pde, cells=cells), dt
     if isinstance(stepper, PyPdeStepper):
@@ -104,8 +132,9 @@ def pypde_limit_text(config: RunConfig) -> str:
     """Where a py-pde solver's field dt stands against its limit at H = 1 (``config.field_dt_limit``)."""
     stepper = config.stepper
     field_dt = config.time.dt / stepper.substeps
-    text = f"field dt = {field_dt:.3g}" + (f" ({config.time.dt:g} / {stepper.substeps} substeps)"
-                                           if stepper.substeps > 1 else "")
+    text = f"field dt = {field_dt:.3g}" + (
+        f" ({config.time.dt:g} / {stepper.substeps} substeps)" if stepper.substeps > 1 else ""
+    )
     if stepper.solver not in LIMITED_SOLVERS or stepper.adaptive:
         return text
     p = config.params
@@ -124,7 +153,9 @@ def _pypde_failure(config: RunConfig, err: Exception, step: int) -> SimulationFa
     return SimulationFailed(
         f"{SOLVER_TEXT[stepper.solver]}: fixed-point iteration did not converge in {stepper.maxiter} iterations "
         f"(maxerror {stepper.maxerror:g}){within} step {step} ({pypde_limit_text(config)}; py-pde: {err})",
-        step, step * dt)
+        step,
+        step * dt,
+    )
 
 
 def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=None) -> xarray.Dataset:  # noqa: F821
@@ -154,8 +185,15 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
     f0 = 1.0 if initial_field is None else np.asarray(initial_field, float)
     state = make_state(grid, f0, 0.0)
     solver, field_dt = make_solver(config, field_pde, cells)
-    tracker = CellTracker(cells, n_steps, recorder, config.checks, p.D, progress=progress,
-                          support_only=isinstance(solver, (SemiImplicitSolver, PointwiseExactSolver)))
+    tracker = CellTracker(
+        cells,
+        n_steps,
+        recorder,
+        config.checks,
+        p.D,
+        progress=progress,
+        support_only=isinstance(solver, (SemiImplicitSolver, PointwiseExactSolver)),
+    )
     status = {"status": "completed", "failure_reason": "", "failure_step": -1, "failure_time": np.nan}
     controller = pde.Controller(solver, t_range=config.time.t_end, tracker=[tracker])
     try:
@@ -166,19 +204,28 @@ def run(config: RunConfig, *, initial_field: np.ndarray | None = None, progress=
             raise SimulationFailed(f"took {cells.steps} cell steps instead of {n_steps}", cells.steps, cells.steps * dt)
     except pde.solvers.base.ConvergenceError as err:
         failure = _pypde_failure(config, err, cells.steps)  # the field steps that failed lead to this cell step
-        status.update(status="failed", failure_reason=failure.reason, failure_step=failure.step,
-                      failure_time=failure.t)
+        status.update(status="failed", failure_reason=failure.reason, failure_step=failure.step, failure_time=failure.t)
     except SimulationFailed as err:
-        status.update(status="failed", failure_reason=err.reason,
-                      failure_step=err.step if err.step is not None else cells.steps,
-                      failure_time=err.t if err.t is not None else cells.steps * dt)
+        status.update(
+            status="failed",
+            failure_reason=err.reason,
+            failure_step=err.step if err.step is not None else cells.steps,
+            failure_time=err.t if err.t is not None else cells.steps * dt,
+        )
     except Exception as err:  # noqa: BLE001 - any solver error is a failed run, recorded with its reason
         _logger.debug("run failed", exc_info=True)
-        status.update(status="failed", failure_reason=f"{type(err).__name__}: {err}",
-                      failure_step=cells.steps, failure_time=cells.steps * dt)
+        status.update(
+            status="failed",
+            failure_reason=f"{type(err).__name__}: {err}",
+            failure_step=cells.steps,
+            failure_time=cells.steps * dt,
+        )
         status["traceback"] = traceback.format_exc(limit=5)
-    if status["status"] == "failed" and isinstance(config.stepper, PyPdeStepper) and "fixed-point" not in \
-            status["failure_reason"]:
+    if (
+        status["status"] == "failed"
+        and isinstance(config.stepper, PyPdeStepper)
+        and "fixed-point" not in status["failure_reason"]
+    ):
         status["failure_reason"] += f" (py-pde {SOLVER_TEXT[config.stepper.solver]}, {pypde_limit_text(config)})"
     wall = time.perf_counter() - wall0
     profiler = controller.info.get("profiler", {}) if hasattr(controller, "info") else {}

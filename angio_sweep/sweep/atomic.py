@@ -73,6 +73,7 @@ class ResultsWriteError(OSError):
 
 def write_json_atomic(path, data) -> Path:
     """Write JSON to ``path`` atomically."""
+
     def dump(tmp: Path) -> None:
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(data, fh, indent=1, sort_keys=False)

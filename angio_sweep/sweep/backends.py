@@ -32,8 +32,6 @@ PROGRESS_TOPIC = "angio-sweep-progress"
 CONNECT_TIMEOUT = "10s"
 
 
-
-
 # The environment of local dask workers: dask's default without MALLOC_TRIM_THRESHOLD_=65536, which
 # fixes glibc's trim (and so its mmap) threshold: every large numpy temporary of a step is then mapped
 # and unmapped anew, which makes a run ~35% slower. One thread per worker: no BLAS/OpenMP threads.
@@ -113,18 +111,28 @@ class RunClock:
         import xarray as xr
 
         steps = ds["step"].values
-        ds.update({  # one update of two Variables: a third of the time of two ds[name] = (dims, data, attrs)
-            "elapsed": xr.Variable("time", self.elapsed(steps), {
-                "long_name": "wall-clock time from step 0 to this snapshot (no set-up, no compilation)", "units": "s"}),
-            "elapsed_cpu": xr.Variable("time", self.elapsed_cpu(steps), {
-                "long_name": "process CPU time (all threads) from step 0 to this snapshot", "units": "s"}),
-        })
+        ds.update(
+            {  # one update of two Variables: a third of the time of two ds[name] = (dims, data, attrs)
+                "elapsed": xr.Variable(
+                    "time",
+                    self.elapsed(steps),
+                    {
+                        "long_name": "wall-clock time from step 0 to this snapshot (no set-up, no compilation)",
+                        "units": "s",
+                    },
+                ),
+                "elapsed_cpu": xr.Variable(
+                    "time",
+                    self.elapsed_cpu(steps),
+                    {"long_name": "process CPU time (all threads) from step 0 to this snapshot", "units": "s"},
+                ),
+            }
+        )
         if math.isfinite(self.budget):
             ds.attrs["budget"] = self.budget
 
 
-def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None = None,
-                budget: float | None = None):
+def compute_run(config, attrs: dict, progress: Callable[[int, int], None] | None = None, budget: float | None = None):
     """Simulate one configuration and return its dataset with the runner's provenance attributes.
 
     Every run file gets the compute time to each snapshot (``elapsed``); past
@@ -158,8 +166,7 @@ def share_numba_threads(threads: int | None) -> int:
     return numba.get_num_threads()
 
 
-def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None = None,
-                  budget: float | None = None):
+def _dask_compute(config, attrs: dict, every: float, numba_threads: int | None = None, budget: float | None = None):
     """``compute_run`` in a dask worker, reporting progress to the client through worker events."""
     from distributed import get_worker
 
@@ -206,8 +213,18 @@ class SerialBackend:
         rid = task.planned.run_id
         share_numba_threads(self.threads)
         try:
-            return [(task, compute_run(task.planned.config, task.attrs,
-                                       lambda step, n: self.on_progress(rid, step, n), task.planned.budget), None)]
+            return [
+                (
+                    task,
+                    compute_run(
+                        task.planned.config,
+                        task.attrs,
+                        lambda step, n: self.on_progress(rid, step, n),
+                        task.planned.budget,
+                    ),
+                    None,
+                )
+            ]
         except Exception as err:  # noqa: BLE001 - recorded as an error of this run; the sweep goes on
             return [(task, None, err)]
 
@@ -235,9 +252,18 @@ class DaskBackend:
     returns (a restarted nanny, a new worker of the scheduler) takes the runs up.
     """
 
-    def __init__(self, on_progress, *, workers: int | None = None, scheduler: str | None = None,
-                 progress_every: float = 5.0, dashboard: bool = True, on_warning=None,
-                 lost_after: float = LOST_WORKER_AFTER, threads: int | None = None):
+    def __init__(
+        self,
+        on_progress,
+        *,
+        workers: int | None = None,
+        scheduler: str | None = None,
+        progress_every: float = 5.0,
+        dashboard: bool = True,
+        on_warning=None,
+        lost_after: float = LOST_WORKER_AFTER,
+        threads: int | None = None,
+    ):
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every
@@ -264,8 +290,14 @@ class DaskBackend:
                 self.dashboard_note = "no dask dashboard: it needs bokeh >= 3.1 (pip install bokeh)"
             with warnings.catch_warnings(), _worker_environ():
                 warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=address, silence_logs=logging.ERROR)
+                self.cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=address,
+                    silence_logs=logging.ERROR,
+                )
             self.client = Client(self.cluster, set_as_default=False)
             if address is not None:
                 with contextlib.suppress(Exception):
@@ -293,9 +325,16 @@ class DaskBackend:
 
     def submit(self, task: Task):
         planned = task.planned
-        future = self.client.submit(_dask_compute, planned.config, task.attrs, self.progress_every,
-                                    self.numba_threads, planned.budget,
-                                    key=f"angio-run-{planned.run_id}-{secrets.token_hex(4)}", pure=False)
+        future = self.client.submit(
+            _dask_compute,
+            planned.config,
+            task.attrs,
+            self.progress_every,
+            self.numba_threads,
+            planned.budget,
+            key=f"angio-run-{planned.run_id}-{secrets.token_hex(4)}",
+            pure=False,
+        )
         future.add_done_callback(self._done.put)  # not distributed.wait: it needs a default client
         return future
 
@@ -319,8 +358,10 @@ class DaskBackend:
             self._warned = True
             tasks = handles.values() if isinstance(handles, dict) else handles
             names = ", ".join(f"{t.planned.run_id} ({t.planned.label or '-'})" for t in tasks) or "none"
-            self.on_warning(f"warning: no dask worker for {now - self._no_worker_since:.0f} s (lost, or none "
-                            f"started); waiting for one to return. Runs in flight: {names}")
+            self.on_warning(
+                f"warning: no dask worker for {now - self._no_worker_since:.0f} s (lost, or none "
+                f"started); waiting for one to return. Runs in flight: {names}"
+            )
 
     def wait(self, handles, timeout: float):
         try:
@@ -346,8 +387,9 @@ class DaskBackend:
 CLUSTER_STARTUP = 15.0
 
 
-def auto_mode(n_todo: int, workers: int | None = None, estimated_seconds: float | None = None,
-              startup: float = CLUSTER_STARTUP) -> tuple[str, str]:
+def auto_mode(
+    n_todo: int, workers: int | None = None, estimated_seconds: float | None = None, startup: float = CLUSTER_STARTUP
+) -> tuple[str, str]:
     """(mode, reason) for mode auto: serial unless local dask ends sooner.
 
     With ``n`` workers a sweep of total compute ``T`` takes about ``T`` serially
@@ -364,22 +406,39 @@ def auto_mode(n_todo: int, workers: int | None = None, estimated_seconds: float 
         return "local", "no cost estimate"
     threshold = startup * n / (n - 1)
     if estimated_seconds < threshold:
-        return "serial", (f"about {estimated_seconds:.3g} s of compute: less than a local dask cluster's start-up "
-                          f"pays back ({threshold:.3g} s)")
+        return "serial", (
+            f"about {estimated_seconds:.3g} s of compute: less than a local dask cluster's start-up "
+            f"pays back ({threshold:.3g} s)"
+        )
     return "local", f"about {estimated_seconds:.3g} s of compute over {n} workers"
 
 
-def choose_backend(mode: str, n_todo: int, on_progress, *, workers: int | None = None,
-                   scheduler: str | None = None, progress_every: float = 10.0, dashboard: bool = True,
-                   on_warning=None, estimated_seconds: float | None = None, lost_after: float = LOST_WORKER_AFTER,
-                   threads: int | None = None):
+def choose_backend(
+    mode: str,
+    n_todo: int,
+    on_progress,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress_every: float = 10.0,
+    dashboard: bool = True,
+    on_warning=None,
+    estimated_seconds: float | None = None,
+    lost_after: float = LOST_WORKER_AFTER,
+    threads: int | None = None,
+):
     """The backend for ``mode`` (auto: see ``auto_mode``); ``threads``: numba's threads for each run."""
     if mode == "auto":
         mode, _ = auto_mode(n_todo, workers, estimated_seconds)
     if mode == "serial":
         return SerialBackend(on_progress, threads)
-    common = dict(progress_every=progress_every, dashboard=dashboard, on_warning=on_warning, lost_after=lost_after,
-                  threads=threads)
+    common = dict(
+        progress_every=progress_every,
+        dashboard=dashboard,
+        on_warning=on_warning,
+        lost_after=lost_after,
+        threads=threads,
+    )
     if mode == "scheduler":
         return DaskBackend(on_progress, scheduler=scheduler, **common)
     return DaskBackend(on_progress, workers=workers, **common)

@@ -59,8 +59,11 @@ def _range_problems(raw, i: int) -> tuple[dict | None, list[str]]:
     where = f"sweep.ranges[{i}]"
     if not isinstance(raw, dict):
         return None, [f"'{where}': expected a table with key (and bounds, scale), got {raw!r}"]
-    problems = [f"unknown key '{where}.{k}'{did_you_mean(k, RANGE_KEYS)}; allowed keys here: {', '.join(RANGE_KEYS)}"
-                for k in raw if k not in RANGE_KEYS]
+    problems = [
+        f"unknown key '{where}.{k}'{did_you_mean(k, RANGE_KEYS)}; allowed keys here: {', '.join(RANGE_KEYS)}"
+        for k in raw
+        if k not in RANGE_KEYS
+    ]
     key = raw.get("key")
     if key is None:
         return None, problems + [f"'{where}.key' is required but missing (e.g. \"params.mu\")"]
@@ -68,12 +71,17 @@ def _range_problems(raw, i: int) -> tuple[dict | None, list[str]]:
         return None, problems + [f"'{where}.key': {why}"]
     scale = raw.get("scale", "linear")
     if scale not in ("linear", "log"):
-        problems.append(f"'{where}.scale': expected \"linear\" or \"log\", got {scale!r}")
+        problems.append(f'\'{where}.scale\': expected "linear" or "log", got {scale!r}')
     bounds = raw.get("bounds", default_bounds(key))
     if bounds is None:
-        problems.append(f"'{where}.bounds' is required for {key!r} (the parameter table gives ranges for params.* only)")
-    elif (not isinstance(bounds, list) and not isinstance(bounds, tuple)) or len(bounds) != 2 or not all(
-            isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) for b in bounds):
+        problems.append(
+            f"'{where}.bounds' is required for {key!r} (the parameter table gives ranges for params.* only)"
+        )
+    elif (
+        (not isinstance(bounds, list) and not isinstance(bounds, tuple))
+        or len(bounds) != 2
+        or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) for b in bounds)
+    ):
         problems.append(f"'{where}.bounds': expected [low, high], two finite numbers, got {bounds!r}")
     elif not bounds[0] < bounds[1]:
         problems.append(f"'{where}.bounds': expected low < high, got {list(bounds)}")
@@ -95,8 +103,11 @@ def _count(section: dict, name: str, default: int | None, lo: int) -> tuple[int 
 
 def parse_design(section: dict, base_seed: int = 0) -> dict:
     """The design of a ``[sweep]`` section with ``design = ...``; ConfigError (without source) listing all problems."""
-    problems = [f"unknown key 'sweep.{k}'{did_you_mean(k, DESIGN_KEYS)}; a sampling design takes: {', '.join(DESIGN_KEYS)}"
-                for k in section if k not in DESIGN_KEYS]
+    problems = [
+        f"unknown key 'sweep.{k}'{did_you_mean(k, DESIGN_KEYS)}; a sampling design takes: {', '.join(DESIGN_KEYS)}"
+        for k in section
+        if k not in DESIGN_KEYS
+    ]
     kind = section.get("design")
     if kind not in DESIGNS:
         problems.append(f"'sweep.design': expected one of {', '.join(DESIGNS)}, got {kind!r}")
@@ -112,8 +123,10 @@ def parse_design(section: dict, base_seed: int = 0) -> dict:
     raw_ranges = section.get("ranges")
     ranges = []
     if not isinstance(raw_ranges, list) or not raw_ranges:
-        problems.append("'sweep.ranges': expected at least one [[sweep.ranges]] table (key, and bounds or the "
-                        "parameter table's range)")
+        problems.append(
+            "'sweep.ranges': expected at least one [[sweep.ranges]] table (key, and bounds or the "
+            "parameter table's range)"
+        )
     else:
         for i, raw in enumerate(raw_ranges):
             parsed, p = _range_problems(raw, i)
@@ -124,8 +137,9 @@ def parse_design(section: dict, base_seed: int = 0) -> dict:
         for i, key in enumerate(keys):
             for other in keys[:i]:
                 if key == other or key.startswith(other + ".") or other.startswith(key + "."):
-                    problems.append(f"'sweep.ranges[{i}].key': {key!r} conflicts with {other!r} (set by an earlier "
-                                    f"range)")
+                    problems.append(
+                        f"'sweep.ranges[{i}].key': {key!r} conflicts with {other!r} (set by an earlier range)"
+                    )
     if kind == "sobol" and samples is not None and samples & (samples - 1):
         problems.append(f"'sweep.samples': Saltelli's scheme wants a power of 2 for design = \"sobol\", got {samples}")
     if not problems and _size(kind, samples, len(ranges)) > MAX_SAMPLES:
@@ -148,8 +162,10 @@ def coordinate_names(keys: Sequence[str]) -> list[str]:
 def problem(design: dict) -> dict:
     """The SALib problem: names, and bounds in the sampled scale (log10 of the value for a log range)."""
     names = coordinate_names([r["key"] for r in design["ranges"]])
-    bounds = [[math.log10(lo), math.log10(hi)] if r["scale"] == "log" else [lo, hi]
-              for r, (lo, hi) in zip(design["ranges"], (r["bounds"] for r in design["ranges"]))]
+    bounds = [
+        [math.log10(lo), math.log10(hi)] if r["scale"] == "log" else [lo, hi]
+        for r, (lo, hi) in zip(design["ranges"], (r["bounds"] for r in design["ranges"]))
+    ]
     return {"num_vars": len(names), "names": names, "bounds": bounds}
 
 
@@ -190,15 +206,19 @@ def expand_design(base: dict, design: dict) -> tuple[Sweep, dict]:
         try:
             config = RunConfig.model_validate(data)
         except Exception as err:  # noqa: BLE001 - ValidationError, or junk a merge cannot take
-            for message in (format_validation_error(err) if hasattr(err, "errors") else [f"invalid value: {err}"]):
+            for message in format_validation_error(err) if hasattr(err, "errors") else [f"invalid value: {err}"]:
                 problems.setdefault(message, []).append(i)
             continue
         label = " ".join(f"{n}={v:.4g}" for n, v in coords.items())
         points.append((config, coords, f"sample {i}: {label}", None))
     if problems:
-        raise ConfigError([f"{message} (in {len(where)} of {len(vals)} samples, e.g. sample {where[0]}: "
-                           f"{dict(zip(names, vals[where[0]].round(6).tolist()))}; narrow sweep.ranges)"
-                           for message, where in problems.items()])
+        raise ConfigError(
+            [
+                f"{message} (in {len(where)} of {len(vals)} samples, e.g. sample {where[0]}: "
+                f"{dict(zip(names, vals[where[0]].round(6).tolist()))}; narrow sweep.ranges)"
+                for message, where in problems.items()
+            ]
+        )
     record = {**design, "problem": problem(design), "rows": rows.tolist()}
     return points_sweep(SAMPLE_DIM, points), record
 
@@ -210,7 +230,9 @@ def design_of(manifest: dict) -> dict | None:
 
 def design_text(record: dict[str, Any]) -> str:
     """``morris, 10 trajectories over mu (log 1..100), a1 (5..20): 30 runs``."""
-    parts = [f"{n} ({'log ' if r['scale'] == 'log' else ''}{r['bounds'][0]:g}..{r['bounds'][1]:g})"
-             for n, r in zip(record["problem"]["names"], record["ranges"])]
+    parts = [
+        f"{n} ({'log ' if r['scale'] == 'log' else ''}{r['bounds'][0]:g}..{r['bounds'][1]:g})"
+        for n, r in zip(record["problem"]["names"], record["ranges"])
+    ]
     what = {"lhs": "samples", "morris": "trajectories", "sobol": "base samples"}[record["kind"]]
     return f"{record['kind']}, {record['samples']} {what} over {', '.join(parts)}: {len(record['rows'])} runs"

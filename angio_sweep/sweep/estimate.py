@@ -59,7 +59,9 @@ def _per_step_from_results(folder: Path) -> dict[tuple, list[float]]:
 
 
 WARMUP_STEPS = 20  # the first steps of a process compile the cell kernels lazily: never timed
-PROBE_SECONDS = 1.0  # time steps for this long (after the first PROBE_STEPS): 100 steps of a small grid are 0.1 s, noise
+PROBE_SECONDS = (
+    1.0  # time steps for this long (after the first PROBE_STEPS): 100 steps of a small grid are 0.1 s, noise
+)
 PROBE_MAX_STEPS = 2000
 
 
@@ -76,7 +78,7 @@ def support_bound(config) -> float:
     (x0, x1), (y0, y1) = config.grid.domain[:2]
     nx, ny = config.grid.shape[:2]
     cell_area = (x1 - x0) / nx * (y1 - y0) / ny
-    return min(float(nx * ny), config.cells.count * math.pi * radius ** 2 / cell_area)
+    return min(float(nx * ny), config.cells.count * math.pi * radius**2 / cell_area)
 
 
 @dataclass
@@ -104,8 +106,9 @@ class Probe:
         if dt is None or not math.isfinite(self.spread_per_step):
             return self.per_step * n_steps
         t_end = n_steps * dt
-        mean_g = (2 / 3) * math.sqrt(t_end / T_SPREAD) if t_end <= T_SPREAD \
-            else 1 - T_SPREAD / (3 * t_end)  # mean of min(1, sqrt(t / T)) over [0, t_end]
+        mean_g = (
+            (2 / 3) * math.sqrt(t_end / T_SPREAD) if t_end <= T_SPREAD else 1 - T_SPREAD / (3 * t_end)
+        )  # mean of min(1, sqrt(t / T)) over [0, t_end]
         extra = max(self.spread_per_step - self.per_step, 0.0)
         return (self.per_step + extra * mean_g) * n_steps
 
@@ -143,15 +146,23 @@ class _ProbeStop(Exception):
     """Ends a timing run once it has timed enough (the run then reports 'failed': it is not kept)."""
 
 
-def probe(config, steps: int = PROBE_STEPS, warmup: int = WARMUP_STEPS, seconds: float = PROBE_SECONDS,
-          max_steps: int = PROBE_MAX_STEPS, spread: bool = True) -> Probe:
+def probe(
+    config,
+    steps: int = PROBE_STEPS,
+    warmup: int = WARMUP_STEPS,
+    seconds: float = PROBE_SECONDS,
+    max_steps: int = PROBE_MAX_STEPS,
+    spread: bool = True,
+) -> Probe:
     """Time ``config`` (``_time_steps``), and (``spread``) the same with its cells apart (``spread_config``)."""
     per_step, window, n_start, n_end = _time_steps(config, steps, warmup, seconds, max_steps)
-    timed = Probe(per_step=per_step, steps=window, n_support_start=n_start, n_support_end=n_end,
-                  bound=support_bound(config))
+    timed = Probe(
+        per_step=per_step, steps=window, n_support_start=n_start, n_support_end=n_end, bound=support_bound(config)
+    )
     if spread:
-        timed.spread_per_step, _, timed.spread_support, _ = _time_steps(spread_config(config), steps, warmup,
-                                                                        seconds, max_steps)
+        timed.spread_per_step, _, timed.spread_support, _ = _time_steps(
+            spread_config(config), steps, warmup, seconds, max_steps
+        )
     return timed
 
 
@@ -169,10 +180,12 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     dt = config.time.dt
     total = min(config.time.steps, warmup + max(steps, max_steps))
     every = max(1, total // 20)
-    short = config.model_copy(update={
-        "time": config.time.model_copy(update={"t_end": total * dt}),
-        "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": total * dt}),
-    })
+    short = config.model_copy(
+        update={
+            "time": config.time.model_copy(update={"t_end": total * dt}),
+            "output": config.output.model_copy(update={"field_interval": every * dt, "cell_interval": total * dt}),
+        }
+    )
     stamps = np.full(total + 1, np.nan)
 
     def clock(step: int, n: int) -> None:
@@ -186,7 +199,7 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     ds = run(short, progress=clock)
     taken = int(np.flatnonzero(np.isfinite(stamps))[-1]) if np.isfinite(stamps).any() else 0
     first = min(warmup, max(taken - 1, 0))
-    durations = np.diff(stamps[first:taken + 1])
+    durations = np.diff(stamps[first : taken + 1])
     if durations.size == 0 or not np.isfinite(durations).all():
         raise RuntimeError(f"the timing run of {config.name} took no steps ({ds.attrs.get('failure_reason', '')})")
     per_step = float(durations.mean())
@@ -218,8 +231,10 @@ class Estimate:
     def lines(self) -> list[str]:
         if not self.rows:
             return ["  cost: nothing to run"]
-        out = [f"  cost: about {format_duration(self.seconds)} of compute for {sum(n for _, n, _, _ in self.rows)} "
-               f"runs (divide by the number of workers)"]
+        out = [
+            f"  cost: about {format_duration(self.seconds)} of compute for {sum(n for _, n, _, _ in self.rows)} "
+            f"runs (divide by the number of workers)"
+        ]
         for i, (text, n, s, source) in enumerate(self.rows):
             more = f"; at most {format_duration(self.upper[i])}" if i in self.upper else ""
             out.append(f"    {n:>5} x {format_duration(s):>7}  {text}  ({source}{more})")

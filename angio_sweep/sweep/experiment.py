@@ -91,12 +91,22 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     path = Path(path)
     source = str(path)
     header = check_document(document, source)
-    common = {"path": path, "text": text, "name": header["name"], "description": header.get("description", ""),
-              "scene": header["scene"]}
+    common = {
+        "path": path,
+        "text": text,
+        "name": header["name"],
+        "description": header.get("description", ""),
+        "scene": header["scene"],
+    }
     designs = [s for s in ("sweep", "study", "explore") if s in document]
     if len(designs) > 1:
-        raise ConfigError([f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
-                           f"study or a search; put the others in files of their own"], source)
+        raise ConfigError(
+            [
+                f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
+                f"study or a search; put the others in files of their own"
+            ],
+            source,
+        )
     if "study" in document:
         study = study_from_section(document, _base(header, document), header, path, text)
         return Experiment(**common, sweep=study.sweep(), study=study)
@@ -113,8 +123,6 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
                     first._point(i, search.to_scale(value), rep)
         return Experiment(**common, sweep=points_sweep("probe", first.points), explore=search)
     return Experiment(**common, sweep=_sweep(header, document, source))
-
-
 
 
 def load_experiment(path, overrides=()) -> Experiment:

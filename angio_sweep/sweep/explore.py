@@ -73,7 +73,7 @@ class Search:
         return math.log10(v) if self.scale == "log" else v
 
     def from_scale(self, u: float) -> float:
-        return 10.0 ** u if self.scale == "log" else u
+        return 10.0**u if self.scale == "log" else u
 
 
 def _number(section: dict, name: str, default=None, positive: bool = False) -> tuple[float | None, list[str]]:
@@ -91,8 +91,11 @@ def parse_explore(section, base: dict, seed: int) -> Search:
     """The search of an ``[explore]`` section; ConfigError (without source) listing all problems."""
     if not isinstance(section, dict):
         raise ConfigError([f"'explore' must be a table, got {section!r}"])
-    problems = [f"unknown key 'explore.{k}'{did_you_mean(k, EXPLORE_KEYS)}; allowed keys here: {', '.join(EXPLORE_KEYS)}"
-                for k in section if k not in EXPLORE_KEYS]
+    problems = [
+        f"unknown key 'explore.{k}'{did_you_mean(k, EXPLORE_KEYS)}; allowed keys here: {', '.join(EXPLORE_KEYS)}"
+        for k in section
+        if k not in EXPLORE_KEYS
+    ]
     metric = section.get("metric")
     if not isinstance(metric, str) or not metric:
         problems.append(f"'explore.metric': expected a metric name such as \"vessel_area\", got {metric!r}")
@@ -112,11 +115,14 @@ def parse_explore(section, base: dict, seed: int) -> Search:
         problems.append(f"'explore.key': {why}")
     scale = section.get("scale", "linear")
     if scale not in ("linear", "log"):
-        problems.append(f"'explore.scale': expected \"linear\" or \"log\", got {scale!r}")
+        problems.append(f'\'explore.scale\': expected "linear" or "log", got {scale!r}')
     bracket = section.get("bracket")
-    if not (isinstance(bracket, list) and len(bracket) == 2 and all(
-            isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) for b in bracket)
-            and bracket[0] < bracket[1]):
+    if not (
+        isinstance(bracket, list)
+        and len(bracket) == 2
+        and all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) for b in bracket)
+        and bracket[0] < bracket[1]
+    ):
         problems.append(f"'explore.bracket': expected [low, high] with low < high, got {bracket!r}")
     elif scale == "log" and bracket[0] <= 0:
         problems.append(f"'explore.bracket': a log scale needs low > 0, got {bracket}")
@@ -133,13 +139,18 @@ def parse_explore(section, base: dict, seed: int) -> Search:
             problems.append("'explore.over': expected one [[explore.over]] table (key, values)")
         else:
             o = over[0]
-            problems += [f"unknown key 'explore.over[0].{k}'{did_you_mean(k, OVER_KEYS)}; allowed keys here: "
-                         f"{', '.join(OVER_KEYS)}" for k in o if k not in OVER_KEYS]
+            problems += [
+                f"unknown key 'explore.over[0].{k}'{did_you_mean(k, OVER_KEYS)}; allowed keys here: "
+                f"{', '.join(OVER_KEYS)}"
+                for k in o
+                if k not in OVER_KEYS
+            ]
             over_key = o.get("key")
             if over_key is None or (why := key_problem(over_key)) is not None:
                 problems.append(f"'explore.over[0].key': {why if over_key else 'is required but missing'}")
-            elif key is not None and (over_key == key or over_key.startswith(key + ".") or key.startswith(
-                    over_key + ".")):
+            elif key is not None and (
+                over_key == key or over_key.startswith(key + ".") or key.startswith(over_key + ".")
+            ):
                 problems.append(f"'explore.over[0].key': {over_key!r} conflicts with explore.key {key!r}")
             values = o.get("values")
             if not isinstance(values, list) or not values:
@@ -147,16 +158,35 @@ def parse_explore(section, base: dict, seed: int) -> Search:
             else:
                 over_values = tuple(values)
                 labels = o.get("labels", values)
-                if not isinstance(labels, list) or len(labels) != len(values) or not all(
-                        isinstance(v, (int, float, str)) and not isinstance(v, bool) for v in labels):
-                    problems.append("'explore.over[0].labels': expected one number or string per value (required "
-                                    "when the values are tables)")
+                if (
+                    not isinstance(labels, list)
+                    or len(labels) != len(values)
+                    or not all(isinstance(v, (int, float, str)) and not isinstance(v, bool) for v in labels)
+                ):
+                    problems.append(
+                        "'explore.over[0].labels': expected one number or string per value (required "
+                        "when the values are tables)"
+                    )
                 else:
                     over_labels = tuple(labels)
     if problems:
         raise ConfigError(problems)
-    return Search(metric, time, level, key, (float(bracket[0]), float(bracket[1])), scale, tol,
-                  counts["replicates"], counts["max_probes"], over_key, over_values, over_labels, base, seed)
+    return Search(
+        metric,
+        time,
+        level,
+        key,
+        (float(bracket[0]), float(bracket[1])),
+        scale,
+        tol,
+        counts["replicates"],
+        counts["max_probes"],
+        over_key,
+        over_values,
+        over_labels,
+        base,
+        seed,
+    )
 
 
 def probe_config(search: Search, over_index: int, value: float, replicate: int) -> RunConfig:
@@ -169,9 +199,14 @@ def probe_config(search: Search, over_index: int, value: float, replicate: int) 
         return RunConfig.model_validate(data)
     except Exception as err:  # noqa: BLE001 - ValidationError, or junk a merge cannot take
         messages = format_validation_error(err) if hasattr(err, "errors") else [f"invalid value: {err}"]
-        raise ConfigError([f"{m} (probe {search.key} = {value:g}"
-                           + (f", {search.over_key} = {search.over_labels[over_index]}" if search.over_key else "")
-                           + ")" for m in messages]) from None
+        raise ConfigError(
+            [
+                f"{m} (probe {search.key} = {value:g}"
+                + (f", {search.over_key} = {search.over_labels[over_index]}" if search.over_key else "")
+                + ")"
+                for m in messages
+            ]
+        ) from None
 
 
 def check_probes(search: Search) -> None:
@@ -211,8 +246,11 @@ class Explorer:
         if key not in self.seen:
             config = probe_config(s, i, value, rep)
             coords = {"search": str(s.over_labels[i]), "value": value, "replicate": rep}
-            label = f"{s.key}={value:.6g}" + (f" {s.over_key}={s.over_labels[i]}" if s.over_key else "") + \
-                f" seed={config.seed}"
+            label = (
+                f"{s.key}={value:.6g}"
+                + (f" {s.over_key}={s.over_labels[i]}" if s.over_key else "")
+                + f" seed={config.seed}"
+            )
             self.seen[key] = len(self.points)
             self.points.append((config, coords, f"probe: {label}", None))
         return self.seen[key]
@@ -230,8 +268,14 @@ class Explorer:
             vals = [self.values_of(folder, sweep.runs[p].run_id) for p in ids]
             mean = None if any(v is None for v in vals) else float(np.mean(vals))
             out[(i, u)] = mean
-            self.records.append({"search": i, "value": s.from_scale(u), "metric": np.nan if mean is None else mean,
-                                 "spread": float(np.std(vals)) if mean is not None and len(vals) > 1 else 0.0})
+            self.records.append(
+                {
+                    "search": i,
+                    "value": s.from_scale(u),
+                    "metric": np.nan if mean is None else mean,
+                    "spread": float(np.std(vals)) if mean is not None and len(vals) > 1 else 0.0,
+                }
+            )
         return out
 
     def run(self) -> xr.Dataset:
@@ -278,25 +322,53 @@ class Explorer:
         s = self.search
         found = [st.done == "converged" for st in states]
         mid = [s.from_scale(0.5 * (st.low + st.high)) if ok else np.nan for st, ok in zip(states, found)]
-        ds = xr.Dataset({
-            "threshold": ("search", np.asarray(mid, float),
-                          {"long_name": f"{s.key} where {s.metric} at t = {s.time:g} crosses {s.level:g}"}),
-            "low": ("search", np.asarray([s.from_scale(st.low) for st in states]),
-                    {"long_name": "the bracket's low end (the metric on the side of the search's low end)"}),
-            "high": ("search", np.asarray([s.from_scale(st.high) for st in states]),
-                     {"long_name": "the bracket's high end"}),
-            "probes": ("search", np.asarray([st.probes for st in states]), {"long_name": "probes run"}),
-            "outcome": ("search", np.asarray([st.done for st in states], dtype=object)),
-            "probe_search": ("probe", np.asarray([r["search"] for r in self.records])),
-            "probe_value": ("probe", np.asarray([r["value"] for r in self.records], float)),
-            "probe_metric": ("probe", np.asarray([r["metric"] for r in self.records], float),
-                             {"long_name": f"mean {s.metric} over {s.replicates} replicate(s)"}),
-            "probe_spread": ("probe", np.asarray([r["spread"] for r in self.records], float),
-                             {"long_name": "standard deviation over the replicates"}),
-        }, coords={"search": np.asarray([str(v) for v in s.over_labels], dtype=object)})
-        ds.attrs.update({"metric": s.metric, "time": s.time, "level": s.level, "key": s.key, "scale": s.scale,
-                         "tol": s.tol, "replicates": s.replicates, "over_key": s.over_key or "",
-                         "experiment": self.experiment.name})
+        ds = xr.Dataset(
+            {
+                "threshold": (
+                    "search",
+                    np.asarray(mid, float),
+                    {"long_name": f"{s.key} where {s.metric} at t = {s.time:g} crosses {s.level:g}"},
+                ),
+                "low": (
+                    "search",
+                    np.asarray([s.from_scale(st.low) for st in states]),
+                    {"long_name": "the bracket's low end (the metric on the side of the search's low end)"},
+                ),
+                "high": (
+                    "search",
+                    np.asarray([s.from_scale(st.high) for st in states]),
+                    {"long_name": "the bracket's high end"},
+                ),
+                "probes": ("search", np.asarray([st.probes for st in states]), {"long_name": "probes run"}),
+                "outcome": ("search", np.asarray([st.done for st in states], dtype=object)),
+                "probe_search": ("probe", np.asarray([r["search"] for r in self.records])),
+                "probe_value": ("probe", np.asarray([r["value"] for r in self.records], float)),
+                "probe_metric": (
+                    "probe",
+                    np.asarray([r["metric"] for r in self.records], float),
+                    {"long_name": f"mean {s.metric} over {s.replicates} replicate(s)"},
+                ),
+                "probe_spread": (
+                    "probe",
+                    np.asarray([r["spread"] for r in self.records], float),
+                    {"long_name": "standard deviation over the replicates"},
+                ),
+            },
+            coords={"search": np.asarray([str(v) for v in s.over_labels], dtype=object)},
+        )
+        ds.attrs.update(
+            {
+                "metric": s.metric,
+                "time": s.time,
+                "level": s.level,
+                "key": s.key,
+                "scale": s.scale,
+                "tol": s.tol,
+                "replicates": s.replicates,
+                "over_key": s.over_key or "",
+                "experiment": self.experiment.name,
+            }
+        )
         return ds
 
 

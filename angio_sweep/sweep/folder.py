@@ -62,8 +62,7 @@ def read_manifest(folder) -> dict:
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no sweep manifest (is this a folder written by 'angio-sweep run'?)") \
-            from None
+        raise FileNotFoundError(f"{path}: no sweep manifest (is this a folder written by 'angio-sweep run'?)") from None
     if manifest.get("format") != MANIFEST_FORMAT:
         raise ValueError(f"{path}: not a sweep manifest of this version (format {manifest.get('format')!r})")
     return manifest
@@ -102,16 +101,20 @@ def _coordinate(labels: list) -> np.ndarray:
 def _sweep_variables(manifest: dict, states: dict[tuple, dict]) -> dict[str, xr.DataArray]:
     dims, shape = manifest["dims"], tuple(manifest["shape"])
     columns = {
-        "status": (object, ""), "failure_reason": (object, ""), "failure_step": (np.int64, INTEGER_FILL),
-        "wall_time": (float, np.nan), "run_id": (object, ""),
+        "status": (object, ""),
+        "failure_reason": (object, ""),
+        "failure_step": (np.int64, INTEGER_FILL),
+        "wall_time": (float, np.nan),
+        "run_id": (object, ""),
     }
     arrays = {k: np.full(shape, fill, dtype=dtype) for k, (dtype, fill) in columns.items()}
     for run in manifest["runs"]:
         index = tuple(run["index"])
         state = states[index]
         arrays["run_id"][index] = run["run_id"]
-        arrays["status"][index] = state.get("status", "missing") if state.get("status") in (
-            "completed", "failed") else "missing"
+        arrays["status"][index] = (
+            state.get("status", "missing") if state.get("status") in ("completed", "failed") else "missing"
+        )
         arrays["failure_reason"][index] = str(state.get("failure_reason", ""))
         arrays["failure_step"][index] = int(state.get("failure_step", INTEGER_FILL))
         arrays["wall_time"][index] = float(state.get("wall_time", np.nan))
@@ -181,10 +184,16 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
 def _labels(manifest: dict) -> dict:
     """The coordinates of a sweep: each axis's labels, and a points design's per-point values."""
     dims = manifest["dims"]
-    coords = {axis["name"]: (axis["name"], _coordinate(axis["labels"]), coordinate_attrs(axis["name"], axis["keys"]))
-              for axis in manifest["axes"]}
-    coords.update({name: (dims[0], _coordinate(values), coordinate_attrs(name))
-                   for name, values in (manifest.get("coordinates") or {}).items()})
+    coords = {
+        axis["name"]: (axis["name"], _coordinate(axis["labels"]), coordinate_attrs(axis["name"], axis["keys"]))
+        for axis in manifest["axes"]
+    }
+    coords.update(
+        {
+            name: (dims[0], _coordinate(values), coordinate_attrs(name))
+            for name, values in (manifest.get("coordinates") or {}).items()
+        }
+    )
     return coords
 
 
@@ -226,8 +235,11 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
     dims = manifest["dims"]
     index = RunIndex(folder)
     points = sweep_points(folder, manifest, index)
-    completed = [(tuple(r["index"]), r["run_id"]) for r in manifest["runs"]
-                 if points["status"].values[tuple(r["index"])] == "completed"]
+    completed = [
+        (tuple(r["index"]), r["run_id"])
+        for r in manifest["runs"]
+        if points["status"].values[tuple(r["index"])] == "completed"
+    ]
     if not completed:
         combined = xr.Dataset()
     else:
@@ -239,8 +251,13 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
     for key in ("run_id", "sweep_dims", *(f"sweep_{d}" for d in dims)):
         combined.attrs.pop(key, None)
     combined = combined.assign(points.data_vars).assign_coords(points.coords)
-    combined.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_folder": str(folder.resolve()),
-                           "sweep_dims": " ".join(dims)})
+    combined.attrs.update(
+        {
+            "sweep_experiment": manifest["experiment"],
+            "sweep_folder": str(folder.resolve()),
+            "sweep_dims": " ".join(dims),
+        }
+    )
     return combined
 
 
@@ -252,9 +269,15 @@ def _aligned(folder: Path, manifest: dict, completed: list[tuple[tuple, str]]) -
     filler = _placeholder(template)
     runs = {tuple(r["index"]): opened.get(tuple(r["index"]), filler) for r in manifest["runs"]}
     if dims:
-        combined = xr.combine_nested(_nested(runs, shape), concat_dim=list(dims), data_vars="all",
-                                     coords="different", compat="equals", join="outer",
-                                     combine_attrs="drop_conflicts")  # variables keep units, long_name...
+        combined = xr.combine_nested(
+            _nested(runs, shape),
+            concat_dim=list(dims),
+            data_vars="all",
+            coords="different",
+            compat="equals",
+            join="outer",
+            combine_attrs="drop_conflicts",
+        )  # variables keep units, long_name...
         combined = combined.transpose(*dims, ...)
     else:
         combined = runs[()].copy()
@@ -277,8 +300,10 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
         paths[index] = str(run_path(folder, rid))
     with xr.open_dataset(paths[completed[0][0]], engine=ENGINE, chunks={}) as template:
         coords = template.coords.to_dataset().load().coords
-        layout = {name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
-                  for name, var in template.data_vars.items()}
+        layout = {
+            name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
+            for name, var in template.data_vars.items()
+        }
         attrs = dict(template.attrs)
     first = entries[0]["attrs"]
     attrs = {k: v for k, v in attrs.items() if all(e["attrs"].get(k) == first.get(k) for e in entries)}
@@ -286,8 +311,14 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
     data_vars = {}
     for name, (var_dims, var_shape, dtype, var_attrs, chunks) in layout.items():
         stack = _RunStack(paths, name, var_shape, dtype)
-        array = da.from_array(stack, chunks=tuple((1,) * n for n in shape) + tuple(chunks), name=f"sweep-{name}-{token}",
-                              asarray=False, fancy=False, meta=np.empty((0,) * stack.ndim, dtype=dtype))
+        array = da.from_array(
+            stack,
+            chunks=tuple((1,) * n for n in shape) + tuple(chunks),
+            name=f"sweep-{name}-{token}",
+            asarray=False,
+            fancy=False,
+            meta=np.empty((0,) * stack.ndim, dtype=dtype),
+        )
         data_vars[name] = ((*dims, *var_dims), array, var_attrs)
     return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
@@ -311,8 +342,9 @@ class _RunStack:
         n = self.paths.ndim
         region = tuple(slice(*k.indices(size)) for k, size in zip(key[n:], self.shape[n:]))
         paths = self.paths[key[:n]] if n else self.paths  # (a 0-d object array indexed by () is its element)
-        out = np.full(paths.shape + tuple(len(range(r.start, r.stop, r.step)) for r in region), self.fill,
-                      dtype=self.dtype)
+        out = np.full(
+            paths.shape + tuple(len(range(r.start, r.stop, r.step)) for r in region), self.fill, dtype=self.dtype
+        )
         for index in np.ndindex(paths.shape):
             if paths[index] is not None:
                 out[index] = _read_block(paths[index], self.name, region)

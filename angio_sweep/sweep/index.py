@@ -92,8 +92,14 @@ def layout_digest(ds) -> str:
     for name in sorted(ds.variables):
         var = ds.variables[name]
         kind = "str" if var.dtype.kind in "USO" else var.dtype.str
-        part = [name, name in ds.coords, list(var.dims), list(var.shape), kind,
-                {k: digest(v) for k, v in sorted(var.attrs.items())}]
+        part = [
+            name,
+            name in ds.coords,
+            list(var.dims),
+            list(var.shape),
+            kind,
+            {k: digest(v) for k, v in sorted(var.attrs.items())},
+        ]
         if name in ds.coords:
             part.append(digest(var.values))
         parts.append(part)
@@ -113,8 +119,11 @@ def attr_digest(value) -> str:
 
 def describe(ds) -> dict:
     """What an entry records of a run's dataset (in memory as written, or as read back: the same)."""
-    return {"status": {k: _plain(ds.attrs[k]) for k in ENTRY_STATUS if k in ds.attrs},
-            "layout": layout_digest(ds), "attrs": {k: attr_digest(v) for k, v in ds.attrs.items()}}
+    return {
+        "status": {k: _plain(ds.attrs[k]) for k in ENTRY_STATUS if k in ds.attrs},
+        "layout": layout_digest(ds),
+        "attrs": {k: attr_digest(v) for k, v in ds.attrs.items()},
+    }
 
 
 def same_config(status: dict, config_json: str) -> bool:
@@ -255,8 +264,12 @@ def _stamp(path) -> tuple[int, int] | None:
 
 
 def _line(entry: dict) -> str:
-    return json.dumps({**entry, "sig": list(entry["sig"]), "attrs": dict(entry["attrs"])}, separators=(",", ":"),
-                      default=str) + "\n"
+    return (
+        json.dumps(
+            {**entry, "sig": list(entry["sig"]), "attrs": dict(entry["attrs"])}, separators=(",", ":"), default=str
+        )
+        + "\n"
+    )
 
 
 class Digests(Mapping):

@@ -62,17 +62,46 @@ SWEEP_KEYS = ("axes", "replicates", "seeds")
 AXIS_KEYS = ("name", "key", "keys", "values", "labels")
 SEED_DIM = "seed"
 # dimension and variable names of a run's dataset and of the combined one: an axis may not take them
-RESERVED_NAMES = frozenset({
-    "time", "x", "y", "z", "cell_time", "cell", "axis", "f", "H", "c", "mass", "energy", "f_min", "f_max",
-    "h_max", "n_support", "step", "position", "polarity", "velocity", "status", "failure_reason",
-    "failure_step", "run_id", "wall_time", SEED_DIM,
-})
-UNSWEEPABLE = {"name": "the experiment name is fixed by [experiment] name",
-               "scene": "a scene sets many defaults; use one experiment file per scene",
-               "seed": "use sweep.replicates or sweep.seeds for the seed axis"}
+RESERVED_NAMES = frozenset(
+    {
+        "time",
+        "x",
+        "y",
+        "z",
+        "cell_time",
+        "cell",
+        "axis",
+        "f",
+        "H",
+        "c",
+        "mass",
+        "energy",
+        "f_min",
+        "f_max",
+        "h_max",
+        "n_support",
+        "step",
+        "position",
+        "polarity",
+        "velocity",
+        "status",
+        "failure_reason",
+        "failure_step",
+        "run_id",
+        "wall_time",
+        SEED_DIM,
+    }
+)
+UNSWEEPABLE = {
+    "name": "the experiment name is fixed by [experiment] name",
+    "scene": "a scene sets many defaults; use one experiment file per scene",
+    "seed": "use sweep.replicates or sweep.seeds for the seed axis",
+}
 MAX_RUNS = 100_000
-ZIP_HINT = ("; zipped axes are [[sweep.axes]] with keys = [...] (several keys varying together, "
-            "one list of values per point), not [[sweep.zip]]")
+ZIP_HINT = (
+    "; zipped axes are [[sweep.axes]] with keys = [...] (several keys varying together, "
+    "one list of values per point), not [[sweep.zip]]"
+)
 _DIM_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
@@ -96,8 +125,12 @@ class Axis:
         return [(self.keys[0], self.values[i])]
 
     def to_json(self) -> dict:
-        return {"name": self.name, "keys": list(self.keys), "labels": list(self.labels),
-                "values": [list(v) if self.zipped else v for v in self.values]}
+        return {
+            "name": self.name,
+            "keys": list(self.keys),
+            "labels": list(self.labels),
+            "values": [list(v) if self.zipped else v for v in self.values],
+        }
 
 
 @dataclass(frozen=True)
@@ -166,8 +199,10 @@ def points_sweep(dim: str, points: Sequence[tuple[RunConfig, dict[str, Any], str
     axis = Axis(dim, (), labels, labels)
     names = list(dict.fromkeys(k for _, coords, _, _ in points for k in coords))
     coordinates = {name: tuple(coords.get(name) for _, coords, _, _ in points) for name in names}
-    runs = tuple(PlannedRun((i,), {dim: i}, config, run_id(config), budget, description)
-                 for i, (config, _, description, budget) in enumerate(points))
+    runs = tuple(
+        PlannedRun((i,), {dim: i}, config, run_id(config), budget, description)
+        for i, (config, _, description, budget) in enumerate(points)
+    )
     return Sweep((axis,), runs, coordinates)
 
 
@@ -217,8 +252,10 @@ def key_problem(key) -> str | None:
         if part not in fields:
             where = ".".join(parts[:depth]) or "the top level"
             allowed = sorted(k for k in fields if depth or k not in UNSWEEPABLE)
-            return (f"{key!r} names no setting: no {part!r} in {where}{did_you_mean(part, allowed)}; "
-                    f"expected one of: {', '.join(allowed)}")
+            return (
+                f"{key!r} names no setting: no {part!r} in {where}{did_you_mean(part, allowed)}; "
+                f"expected one of: {', '.join(allowed)}"
+            )
         models = [m for m in (model_members(fields[part].annotation)) if m is not RunConfig]
         if not models and depth < len(parts) - 1:
             return f"{key!r} names no setting: {'.'.join(parts[: depth + 1])!r} is a value, not a section"
@@ -234,8 +271,10 @@ def _default_labels(keys: tuple[str, ...], values: list, where: str) -> tuple[li
             tags = [v.get(tag) for v in values]
             if all(isinstance(t, str) for t in tags) and len(set(tags)) == len(tags):
                 return tags, []
-    return None, [f"'{where}.labels' is required: the values are tables or lists; "
-                  f"expected one short label per value (e.g. labels = [\"a\", \"b\"])"]
+    return None, [
+        f"'{where}.labels' is required: the values are tables or lists; "
+        f'expected one short label per value (e.g. labels = ["a", "b"])'
+    ]
 
 
 def _label_problems(labels, n: int, where: str) -> list[str]:
@@ -272,8 +311,10 @@ def _axis_keys(axis: dict, where: str) -> tuple[tuple[str, ...], list[str]]:
         for pair in itertools.combinations(keys, 2):
             parent, child = sorted(pair, key=len)
             if child.startswith(parent + "."):
-                problems.append(f"'{where}.keys': '{child}' is part of '{parent}'; expected keys that do not "
-                                f"overlap (set '{child}' inside the values of '{parent}')")
+                problems.append(
+                    f"'{where}.keys': '{child}' is part of '{parent}'; expected keys that do not "
+                    f"overlap (set '{child}' inside the values of '{parent}')"
+                )
                 break
     return tuple(keys), problems
 
@@ -290,14 +331,18 @@ def _axis_values(axis: dict, keys: tuple[str, ...], where: str) -> tuple[list, l
     if len(keys) > 1:
         for i, v in enumerate(values):
             if not isinstance(v, list) or len(v) != len(keys):
-                problems.append(f"'{where}.values[{i}]': expected a list of {len(keys)} values "
-                                f"(one per key of {list(keys)}), got {v!r}")
+                problems.append(
+                    f"'{where}.values[{i}]': expected a list of {len(keys)} values "
+                    f"(one per key of {list(keys)}), got {v!r}"
+                )
     if not problems:
         seen: dict[str, int] = {}
         for i, v in enumerate(values):
             if (c := _canonical(v)) in seen:
-                problems.append(f"'{where}.values[{i}]': expected distinct values, got {v!r} again "
-                                f"(also values[{seen[c]}]): it would give duplicate runs")
+                problems.append(
+                    f"'{where}.values[{i}]': expected distinct values, got {v!r} again "
+                    f"(also values[{seen[c]}]): it would give duplicate runs"
+                )
             seen.setdefault(c, i)
     return values, problems
 
@@ -306,16 +351,22 @@ def _parse_axis(axis, i: int, names: set[str]) -> tuple[Axis | None, list[str]]:
     where = f"sweep.axes[{i}]"
     if not isinstance(axis, dict):
         return None, [f"'{where}': expected a table ([[sweep.axes]] with name, key and values), got {axis!r}"]
-    problems = [f"unknown key '{where}.{k}'{did_you_mean(k, AXIS_KEYS)}; allowed keys here: {', '.join(AXIS_KEYS)}"
-                for k in axis if k not in AXIS_KEYS]
+    problems = [
+        f"unknown key '{where}.{k}'{did_you_mean(k, AXIS_KEYS)}; allowed keys here: {', '.join(AXIS_KEYS)}"
+        for k in axis
+        if k not in AXIS_KEYS
+    ]
     name = axis.get("name")
     if name is None:
         problems.append(f"'{where}.name' is required but missing (the dimension name, e.g. \"mu\")")
     elif not isinstance(name, str) or not _DIM_NAME.fullmatch(name):
         problems.append(f"'{where}.name': expected a dimension name of letters, digits and '_', got {name!r}")
     elif name in RESERVED_NAMES:
-        problems.append(f"'{where}.name': {name!r} is taken by the dataset"
-                        + (" (the replicate axis)" if name == SEED_DIM else "") + "; choose another name")
+        problems.append(
+            f"'{where}.name': {name!r} is taken by the dataset"
+            + (" (the replicate axis)" if name == SEED_DIM else "")
+            + "; choose another name"
+        )
     elif name in names:
         problems.append(f"'{where}.name': expected a name not used by another axis, got {name!r} again")
     keys, key_problems = _axis_keys(axis, where)
@@ -342,15 +393,22 @@ def _seed_axis(section: dict, base_seed: int) -> tuple[Axis | None, list[str]]:
         if type(n) is not int or not 1 <= n <= MAX_RUNS:
             return None, [f"'sweep.replicates': expected an integer in [1, {MAX_RUNS}], got {n!r}"]
         if base_seed + n > SEED_LIMIT:
-            return None, [f"'sweep.replicates': the seeds experiment.seed + 0 .. {n - 1} = {base_seed} .. "
-                          f"{base_seed + n - 1} must stay below 2**63 (results store the seed as a 64-bit integer)"]
+            return None, [
+                f"'sweep.replicates': the seeds experiment.seed + 0 .. {n - 1} = {base_seed} .. "
+                f"{base_seed + n - 1} must stay below 2**63 (results store the seed as a 64-bit integer)"
+            ]
         seeds = [base_seed + i for i in range(n)]
     elif "seeds" in section:
         seeds = section["seeds"]
-        if not isinstance(seeds, list) or not seeds or any(type(s) is not int or not 0 <= s < SEED_LIMIT
-                                                           for s in seeds):
-            return None, [f"'sweep.seeds': expected a non-empty list of integers with 0 <= seed < 2**63 "
-                          f"(results store the seed as a 64-bit integer), got {_short(seeds)}"]
+        if (
+            not isinstance(seeds, list)
+            or not seeds
+            or any(type(s) is not int or not 0 <= s < SEED_LIMIT for s in seeds)
+        ):
+            return None, [
+                f"'sweep.seeds': expected a non-empty list of integers with 0 <= seed < 2**63 "
+                f"(results store the seed as a 64-bit integer), got {_short(seeds)}"
+            ]
         if len(set(seeds)) != len(seeds):
             return None, [f"'sweep.seeds': expected distinct seeds, got {seeds}"]
     else:
@@ -364,8 +422,10 @@ def _conflicts(axes: Sequence[Axis]) -> list[str]:
     owned = [(key, axis.name) for axis in axes for key in axis.keys]
     for (k1, a1), (k2, a2) in itertools.combinations(owned, 2):
         if a1 != a2 and (k1 == k2 or k2.startswith(k1 + ".") or k1.startswith(k2 + ".")):
-            problems.append(f"axes '{a1}' and '{a2}' conflict: both set '{min(k1, k2, key=len)}'"
-                            + ("" if k1 == k2 else f" ('{max(k1, k2, key=len)}' is part of it)"))
+            problems.append(
+                f"axes '{a1}' and '{a2}' conflict: both set '{min(k1, k2, key=len)}'"
+                + ("" if k1 == k2 else f" ('{max(k1, k2, key=len)}' is part of it)")
+            )
     return problems
 
 
@@ -373,8 +433,12 @@ def parse_sweep(section, base_seed: int = 0) -> tuple[Axis, ...]:
     """The axes of a ``[sweep]`` section, seed axis last; ConfigError (without source) listing all problems."""
     if not isinstance(section, dict):
         raise ConfigError([f"'sweep' must be a table (a [sweep] section), got {section!r}"])
-    problems = [f"unknown key 'sweep.{k}'{did_you_mean(k, SWEEP_KEYS)}; allowed keys here: {', '.join(SWEEP_KEYS)}"
-                + (ZIP_HINT if k == "zip" else "") for k in section if k not in SWEEP_KEYS]
+    problems = [
+        f"unknown key 'sweep.{k}'{did_you_mean(k, SWEEP_KEYS)}; allowed keys here: {', '.join(SWEEP_KEYS)}"
+        + (ZIP_HINT if k == "zip" else "")
+        for k in section
+        if k not in SWEEP_KEYS
+    ]
     raw_axes = section.get("axes", [])
     if not isinstance(raw_axes, list):
         problems.append(f"'sweep.axes': expected a list of tables ([[sweep.axes]] sections), got {raw_axes!r}")
@@ -390,8 +454,9 @@ def parse_sweep(section, base_seed: int = 0) -> tuple[Axis, ...]:
     if seed_axis is not None:
         axes.append(seed_axis)
     if not raw_axes and seed_axis is None and not problems:
-        problems.append("'sweep': expected at least one axis ([[sweep.axes]]) or replicates/seeds; "
-                        "remove [sweep] for a single run")
+        problems.append(
+            "'sweep': expected at least one axis ([[sweep.axes]]) or replicates/seeds; remove [sweep] for a single run"
+        )
     problems += _conflicts(axes)
     size = 1
     for axis in axes:
@@ -461,8 +526,10 @@ def expand(base: dict, axes: Sequence[Axis]) -> Sweep:
             continue
         run = PlannedRun(tuple(index), coords, config, run_id(config))
         if (other := first_of.get(run.run_id)) is not None:
-            duplicates.append(f"duplicate runs: {other.label} and {run.label} resolve to the same configuration "
-                              f"(id {run.run_id}); an axis value changes nothing there")
+            duplicates.append(
+                f"duplicate runs: {other.label} and {run.label} resolve to the same configuration "
+                f"(id {run.run_id}); an axis value changes nothing there"
+            )
         first_of.setdefault(run.run_id, run)
         runs.append(run)
     messages = _grouped(problems, axes, total) + duplicates[:10]

@@ -93,10 +93,11 @@ class RunState:
         if self.first_step_at is None:
             return f"compiling / waiting, {format_duration(now - self.submitted)} so far"
         rate = self.rate()
-        return (f"step {self.step}/{self.n_steps} ({100 * self.step / max(self.n_steps, 1):.0f}%), "
-                f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, "
-                + (f"{rate:.3g} steps/s, ETA {format_duration(self.remaining(now))}" if math.isfinite(rate)
-                   else "starting"))
+        return (
+            f"step {self.step}/{self.n_steps} ({100 * self.step / max(self.n_steps, 1):.0f}%), "
+            f"t = {_g(self.step * self.dt)}/{_g(self.t_end)}, "
+            + (f"{rate:.3g} steps/s, ETA {format_duration(self.remaining(now))}" if math.isfinite(rate) else "starting")
+        )
 
 
 class Progress:
@@ -107,8 +108,18 @@ class Progress:
     ``finished`` and ``close``. ``live`` defaults to ``stream.isatty()``.
     """
 
-    def __init__(self, stream, total: int, every: float = 10.0, quiet: bool = False, *, live: bool | None = None,
-                 clock=time.monotonic, name: str = "sweep", sweep_bar: bool = True):
+    def __init__(
+        self,
+        stream,
+        total: int,
+        every: float = 10.0,
+        quiet: bool = False,
+        *,
+        live: bool | None = None,
+        clock=time.monotonic,
+        name: str = "sweep",
+        sweep_bar: bool = True,
+    ):
         self.stream = stream
         self.total = total
         self.every = every
@@ -150,9 +161,17 @@ class Progress:
         if self._bar is None and self.live and self.show_sweep_bar:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, initial=self.done + self.failed, desc=self.name, unit="run",
-                             file=self.stream, position=0, leave=True, **_width(),
-                             bar_format="{desc}: {n_fmt}/{total_fmt} runs |{bar}|{postfix}")
+            self._bar = tqdm(
+                total=self.total,
+                initial=self.done + self.failed,
+                desc=self.name,
+                unit="run",
+                file=self.stream,
+                position=0,
+                leave=True,
+                **_width(),
+                bar_format="{desc}: {n_fmt}/{total_fmt} runs |{bar}|{postfix}",
+            )
         return self._bar
 
     def _run_bar(self, rid: str, state: RunState):
@@ -161,14 +180,26 @@ class Progress:
         # the sweep bar first (position 0); run bars take the next free positions
         self._sweep_bar()
         desc = state.label if not self.show_sweep_bar else f"{rid[:8]} {state.label}".strip()
-        return tqdm(total=state.n_steps, desc=desc, unit="step", file=self.stream, leave=not self.show_sweep_bar,
-                    mininterval=0, miniters=1, **_width(),  # drawn when run_progress says (every 0.2 s)
-                    bar_format="{desc} |{bar}| {n_fmt}/{total_fmt}{postfix} [{elapsed}<{remaining}, {rate_fmt}]")
+        return tqdm(
+            total=state.n_steps,
+            desc=desc,
+            unit="step",
+            file=self.stream,
+            leave=not self.show_sweep_bar,
+            mininterval=0,
+            miniters=1,
+            **_width(),  # drawn when run_progress says (every 0.2 s)
+            bar_format="{desc} |{bar}| {n_fmt}/{total_fmt}{postfix} [{elapsed}<{remaining}, {rate_fmt}]",
+        )
 
     def _sweep_postfix(self, now: float) -> str:
         remaining = self.total - self.done - self.failed
-        parts = [f"done {self.done}", f"failed {self.failed}", f"in flight {len(self.running)}",
-                 f"ETA {format_duration(self.eta(now)) if remaining else '0s'}"]
+        parts = [
+            f"done {self.done}",
+            f"failed {self.failed}",
+            f"in flight {len(self.running)}",
+            f"ETA {format_duration(self.eta(now)) if remaining else '0s'}",
+        ]
         return ", ".join(parts)
 
     def _redraw_sweep(self, now: float) -> None:
@@ -302,9 +333,11 @@ class Progress:
             remaining = self.total - self.done - self.failed
             n = self.done + self.failed
             width = len(str(self.total))
-            line = (f"[{n:>{width}}/{self.total}] {outcome.status:<9} {outcome.wall_time:8.2f} s  {outcome.run_id}  "
-                    f"{outcome.label or '-'}  | done {self.done}, failed {self.failed}, remaining {remaining}, "
-                    f"ETA {format_duration(self.eta(now)) if remaining else '0s'}")
+            line = (
+                f"[{n:>{width}}/{self.total}] {outcome.status:<9} {outcome.wall_time:8.2f} s  {outcome.run_id}  "
+                f"{outcome.label or '-'}  | done {self.done}, failed {self.failed}, remaining {remaining}, "
+                f"ETA {format_duration(self.eta(now)) if remaining else '0s'}"
+            )
             if outcome.by_other:
                 line += "  (computed by another runner)"
             if outcome.failure_reason:

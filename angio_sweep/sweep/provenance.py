@@ -24,8 +24,12 @@ def experiment_text_attrs(text: str) -> dict:
     """The file's text (cut at MAX_TEXT_BYTES) with the sha256 and byte length of the whole text."""
     data = text.encode("utf-8")
     kept = data[:MAX_TEXT_BYTES].decode("utf-8", errors="ignore")  # never cut inside a character
-    return {"experiment_file_text": kept, "experiment_file_sha256": hashlib.sha256(data).hexdigest(),
-            "experiment_file_bytes": len(data), "experiment_file_text_truncated": int(len(data) > MAX_TEXT_BYTES)}
+    return {
+        "experiment_file_text": kept,
+        "experiment_file_sha256": hashlib.sha256(data).hexdigest(),
+        "experiment_file_bytes": len(data),
+        "experiment_file_text_truncated": int(len(data) > MAX_TEXT_BYTES),
+    }
 
 
 @functools.lru_cache(maxsize=1)
@@ -35,10 +39,12 @@ def git_info() -> dict[str, str | int]:
     Guarded: an installed copy has no repository, and git may be missing or slow
     (network file systems), so failures and timeouts give "unknown", never an error.
     """
+
     def git(*args: str) -> str | None:
         try:
-            done = subprocess.run(["git", "-C", str(PACKAGE_DIR), *args], capture_output=True, text=True,
-                                  timeout=10, check=False)
+            done = subprocess.run(
+                ["git", "-C", str(PACKAGE_DIR), *args], capture_output=True, text=True, timeout=10, check=False
+            )
         except (OSError, subprocess.SubprocessError):
             return None
         return done.stdout.strip() if done.returncode == 0 else None

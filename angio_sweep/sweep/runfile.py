@@ -80,6 +80,7 @@ def write_run(ds: xr.Dataset, path) -> Path:
     A full disk is an ``OSError`` (ENOSPC) like any other write error, although
     HDF5 reports it as a bare ``RuntimeError: NetCDF: HDF error``.
     """
+
     def write(tmp: Path) -> None:
         try:
             write_netcdf(ds, tmp, encoding_for(ds))
@@ -121,8 +122,9 @@ def write_netcdf(ds: xr.Dataset, path, encoding: dict[str, dict]) -> None:
         for name, var in variables.items():
             var_attrs = dict(var.attrs)
             fill_value = var_attrs.pop("_FillValue", None)
-            nc_var = nc.createVariable(name, _nc4_datatype(var), var.dims, fill_value=fill_value,
-                                       **_create_args(name, var.encoding))
+            nc_var = nc.createVariable(
+                name, _nc4_datatype(var), var.dims, fill_value=fill_value, **_create_args(name, var.encoding)
+            )
             nc_var.setncatts(var_attrs)
             nc_var.set_auto_maskandscale(False)  # the data is encoded already (as xarray writes it)
             nc_var.set_auto_chartostring(False)
@@ -133,8 +135,16 @@ def write_netcdf(ds: xr.Dataset, path, encoding: dict[str, dict]) -> None:
         nc.close()
 
 
-_CREATE_DEFAULTS = {"zlib": False, "complevel": 4, "shuffle": True, "fletcher32": False, "contiguous": False,
-                    "chunksizes": None, "endian": "native", "least_significant_digit": None}
+_CREATE_DEFAULTS = {
+    "zlib": False,
+    "complevel": 4,
+    "shuffle": True,
+    "fletcher32": False,
+    "contiguous": False,
+    "chunksizes": None,
+    "endian": "native",
+    "least_significant_digit": None,
+}
 
 
 def _create_args(name: str, encoding: dict) -> dict:
@@ -142,8 +152,10 @@ def _create_args(name: str, encoding: dict) -> dict:
     encoding = {k: v for k, v in encoding.items() if k not in ("source", "original_shape", "_FillValue")}
     unknown = set(encoding) - set(_CREATE_DEFAULTS)
     if unknown:
-        raise ValueError(f"unexpected encoding for variable {name!r}: {sorted(unknown)} "
-                         f"(write_netcdf takes {sorted(_CREATE_DEFAULTS)})")
+        raise ValueError(
+            f"unexpected encoding for variable {name!r}: {sorted(unknown)} "
+            f"(write_netcdf takes {sorted(_CREATE_DEFAULTS)})"
+        )
     return {**_CREATE_DEFAULTS, **encoding}
 
 
@@ -168,8 +180,10 @@ def _check_attrs(ds: xr.Dataset) -> None:
             if not isinstance(key, str) or not key:
                 raise ValueError(f"invalid attribute name {key!r}: a non-empty string is needed in a netCDF file")
             if not isinstance(value, _ATTR_TYPES):
-                raise TypeError(f"invalid value for attribute {key!r}: {value!r} (a netCDF attribute is a number, "
-                                "a string, an array or a list of them)")
+                raise TypeError(
+                    f"invalid value for attribute {key!r}: {value!r} (a netCDF attribute is a number, "
+                    "a string, an array or a list of them)"
+                )
 
 
 def _encoded(ds: xr.Dataset, encoding: dict[str, dict]) -> tuple[dict[str, xr.Variable], dict]:
@@ -187,13 +201,19 @@ def _encoded(ds: xr.Dataset, encoding: dict[str, dict]) -> tuple[dict[str, xr.Va
     for name, var in variables.items():
         var = ensure_dtype_not_object(var, name=name)
         if var.dtype.byteorder not in "=|":
-            var = xr.Variable(var.dims, var.values.astype(var.dtype.newbyteorder("=")), var.attrs,
-                              {k: v for k, v in var.encoding.items() if k != "endian"})
+            var = xr.Variable(
+                var.dims,
+                var.values.astype(var.dtype.newbyteorder("=")),
+                var.attrs,
+                {k: v for k, v in var.encoding.items() if k != "endian"},
+            )
         for coder in (EncodedStringCoder(allows_unicode=True), CharacterArrayCoder()):
             var = coder.encode(var, name=name)
         if "dtype" in var.encoding:  # xarray's netCDF4 writer: only str (variable-length strings) is left here
-            raise ValueError(f"variable {name!r}: encoding dtype {var.encoding['dtype']!r} is not written by "
-                             "write_netcdf (strings are written as characters: dtype 'S1')")
+            raise ValueError(
+                f"variable {name!r}: encoding dtype {var.encoding['dtype']!r} is not written by "
+                "write_netcdf (strings are written as characters: dtype 'S1')"
+            )
         out[name] = var
     return out, attrs
 
@@ -280,8 +300,10 @@ def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.D
     except _Unreadable as err:
         return {CORRUPT_KEY: str(err), "status": CORRUPT}, None
     except (OSError, RuntimeError, ValueError, KeyError) as err:
-        return {"status": CORRUPT, CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) "
-                                               f"[{type(err).__name__}: {err}]"}, None
+        return {
+            "status": CORRUPT,
+            CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]",
+        }, None
     if "status" not in status:
         return {"status": CORRUPT, CORRUPT_KEY: "no status attribute (not a run file of angio-sweep?)"}, None
     return status, seen
@@ -292,8 +314,10 @@ def _read_every_variable(ds: xr.Dataset) -> None:
         try:
             np.asarray(var.values)
         except Exception as err:  # HDF5 reports a failed checksum as RuntimeError or OSError
-            raise _Unreadable(f"variable {name!r} does not read back: a checksum mismatch or damaged data "
-                              f"[{type(err).__name__}: {err}]") from err
+            raise _Unreadable(
+                f"variable {name!r} does not read back: a checksum mismatch or damaged data "
+                f"[{type(err).__name__}: {err}]"
+            ) from err
 
 
 def file_signature(path) -> tuple[int, int, int] | None:

@@ -56,4 +56,3 @@ def read_log(folder) -> list[dict]:
         with contextlib.suppress(json.JSONDecodeError):
             events.append(json.loads(line))
     return events
-

@@ -85,8 +85,14 @@ class _Runner:
         self._index: RunIndex | None = None
         self.result = SweepResult(self.folder)
         runs = experiment.sweep.unique_runs
-        self.progress = Progress(options.stream or sys.stdout, len(runs), options.progress_every, options.quiet,
-                                 live=options.live, name=experiment.name)
+        self.progress = Progress(
+            options.stream or sys.stdout,
+            len(runs),
+            options.progress_every,
+            options.quiet,
+            live=options.live,
+            name=experiment.name,
+        )
 
     @staticmethod
     def runner_id() -> str:
@@ -132,14 +138,20 @@ class _Runner:
         if old == manifest:
             return
         if old is not None and [r["run_id"] for r in old.get("runs", [])] != [r["run_id"] for r in manifest["runs"]]:
-            self._writing("runlog.jsonl", self.log.append, "manifest-replaced",
-                          previous_experiment=old.get("experiment"), previous_runs=len(old.get("runs", [])))
+            self._writing(
+                "runlog.jsonl",
+                self.log.append,
+                "manifest-replaced",
+                previous_experiment=old.get("experiment"),
+                previous_runs=len(old.get("runs", [])),
+            )
         self._writing(MANIFEST, write_json_atomic, path, manifest)
 
     def triage(self) -> list[PlannedRun]:
         """Count the results that stand (``triage``); return the runs to compute. Writes nothing."""
-        found = triage(self.folder, self.experiment.sweep.unique_runs, self.options, self.index, lambda: self.locks,
-                       self.progress)
+        found = triage(
+            self.folder, self.experiment.sweep.unique_runs, self.options, self.index, lambda: self.locks, self.progress
+        )
         self.result.outcomes.extend(found.kept)
         self.notes.extend(found.notes)
         self.seen, self.strays = found.seen, found.strays
@@ -187,15 +199,15 @@ class _Runner:
         rid = planned.run_id
         try:
             if error is None and (holder := self.locks.holder(rid) or {}).get("token") != self.locks.token:
-                self._writing("runlog.jsonl", self.log.append, "lock-lost", run_id=rid,
-                              holder=holder.get("runner", ""))
+                self._writing("runlog.jsonl", self.log.append, "lock-lost", run_id=rid, holder=holder.get("runner", ""))
                 if (outcome := self._done_meanwhile(planned)) is None:
                     return planned
             elif error is not None:
                 reason = f"{type(error).__name__}: {error}"
                 self.log.append("error", run_id=rid, coords=planned.coords, reason=reason)
-                outcome = RunOutcome(rid, run_path(self.folder, rid), "error", time.time() - task.started,
-                                     planned.label, reason)
+                outcome = RunOutcome(
+                    rid, run_path(self.folder, rid), "error", time.time() - task.started, planned.label, reason
+                )
             else:
                 path = run_path(self.folder, rid)
                 self._writing(path.name, write_run, ds, path)  # a full disk: no partial file, the sweep stops
@@ -203,10 +215,17 @@ class _Runner:
                 self._writing(INDEX, self.index.flush)
                 attrs = ds.attrs
                 event = "finish" if attrs.get("status") == "completed" else "fail"
-                self._writing("runlog.jsonl", self.log.append, event, run_id=rid, coords=planned.coords,
-                              status=attrs.get("status"), wall_time=attrs.get("wall_time"),
-                              failure_reason=attrs.get("failure_reason", ""),
-                              failure_step=attrs.get("failure_step", -1))
+                self._writing(
+                    "runlog.jsonl",
+                    self.log.append,
+                    event,
+                    run_id=rid,
+                    coords=planned.coords,
+                    status=attrs.get("status"),
+                    wall_time=attrs.get("wall_time"),
+                    failure_reason=attrs.get("failure_reason", ""),
+                    failure_step=attrs.get("failure_step", -1),
+                )
                 outcome = outcome_of(planned, self.folder, attrs)
         finally:
             self.locks.release(rid)
@@ -217,8 +236,9 @@ class _Runner:
         attrs = sweep_attrs(self.experiment, planned)
         task = Task(planned, attrs, time.time())
         # not fsynced: a start line lost in a host crash is a run not started, which resume computes anyway
-        self._writing("runlog.jsonl", self.log.append, "start", durable=False, run_id=planned.run_id,
-                      coords=planned.coords)
+        self._writing(
+            "runlog.jsonl", self.log.append, "start", durable=False, run_id=planned.run_id, coords=planned.coords
+        )
         self.progress.started(planned.run_id, planned.label, planned.config.time.steps, planned.config.time.dt)
         in_flight[backend.submit(task)] = task
 
@@ -269,19 +289,31 @@ class _Runner:
         if mode == "auto":
             seconds = None
             if o.estimate and len(todo) > 1 and (o.workers or 2) > 1:
-                self.progress.print(f"{self.experiment.name}: estimating the cost of {len(todo)} runs "
-                                    "(earlier results, else short timing runs) to choose serial or dask ...")
+                self.progress.print(
+                    f"{self.experiment.name}: estimating the cost of {len(todo)} runs "
+                    "(earlier results, else short timing runs) to choose serial or dask ..."
+                )
                 try:
-                    seconds = estimate_sweep(self.folder, self.experiment.sweep.unique_runs, todo,
-                                             max_probes=AUTO_MAX_PROBES).seconds
+                    seconds = estimate_sweep(
+                        self.folder, self.experiment.sweep.unique_runs, todo, max_probes=AUTO_MAX_PROBES
+                    ).seconds
                 except Exception as err:  # noqa: BLE001 - a probe that fails (blows up) leaves no estimate
                     self.notes.append(("estimate-failed", {"reason": f"{type(err).__name__}: {err}"}))
             mode, reason = auto_mode(len(todo), o.workers, seconds)
         # live bars want frequent steps from the workers; plain lines need one per progress_every
         every = 1.0 if self.progress.live else o.progress_every / 2
-        backend = choose_backend(mode, len(todo), self.progress.run_progress, workers=o.workers,
-                                 scheduler=o.scheduler, progress_every=every, dashboard=o.dashboard,
-                                 on_warning=self._warn, lost_after=o.lost_after, threads=o.threads)
+        backend = choose_backend(
+            mode,
+            len(todo),
+            self.progress.run_progress,
+            workers=o.workers,
+            scheduler=o.scheduler,
+            progress_every=every,
+            dashboard=o.dashboard,
+            on_warning=self._warn,
+            lost_after=o.lost_after,
+            threads=o.threads,
+        )
         self.backend_reason = reason  # backend-ready is logged once the folder exists (run)
         return backend
 
@@ -323,12 +355,26 @@ class _Runner:
                 self.write_manifest()
                 self._flush_notes(best_effort=False)
                 self._writing(INDEX, self.index.flush)  # entries of files triage had to read
-                self._writing("runlog.jsonl", self.log.append, "sweep-start", experiment=self.experiment.name,
-                              runs=n_runs, kept=kept, todo=len(todo), time=requested,  # backend-ready - this: startup
-                              **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}))
-                self._writing("runlog.jsonl", self.log.append, "backend-ready", backend=backend.description,
-                              slots=backend.slots, reason=self.backend_reason,
-                              dashboard=getattr(backend, "dashboard_link", ""))
+                self._writing(
+                    "runlog.jsonl",
+                    self.log.append,
+                    "sweep-start",
+                    experiment=self.experiment.name,
+                    runs=n_runs,
+                    kept=kept,
+                    todo=len(todo),
+                    time=requested,  # backend-ready - this: startup
+                    **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}),
+                )
+                self._writing(
+                    "runlog.jsonl",
+                    self.log.append,
+                    "backend-ready",
+                    backend=backend.description,
+                    slots=backend.slots,
+                    reason=self.backend_reason,
+                    dashboard=getattr(backend, "dashboard_link", ""),
+                )
             else:  # a complete folder (perhaps read-only): only what it lacks
                 try:
                     self.write_manifest()  # unchanged: not written
@@ -338,11 +384,13 @@ class _Runner:
                     self.progress.print(f"note: {err.reason}: sweep.json is not updated")  # read-only: keep it
                 self._flush_notes(best_effort=True)
                 self.index.try_flush()  # a read-only folder: the next reader reads the files again
-            self.progress.print(f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
-                                f"({shape}) -> {self.folder}/; {kept} already there"
-                                + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
-                                + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run")
-                                + (f" ({self.backend_reason})" if todo and self.backend_reason else ""))
+            self.progress.print(
+                f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
+                f"({shape}) -> {self.folder}/; {kept} already there"
+                + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
+                + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run")
+                + (f" ({self.backend_reason})" if todo and self.backend_reason else "")
+            )
             if getattr(backend, "dashboard_link", ""):
                 self.progress.print(f"dask dashboard: {backend.dashboard_link}")
             elif getattr(backend, "dashboard_note", ""):
@@ -363,8 +411,12 @@ class _Runner:
                 backend.close()
         if todo:
             counts = collections.Counter(o.status for o in self.result.outcomes)
-            self._writing("runlog.jsonl", self.log.append, "sweep-end",
-                          **{k: counts.get(k, 0) for k in ("completed", "failed", "error")})
+            self._writing(
+                "runlog.jsonl",
+                self.log.append,
+                "sweep-end",
+                **{k: counts.get(k, 0) for k in ("completed", "failed", "error")},
+            )
         return self.result
 
 

@@ -12,8 +12,9 @@ from .runfile import CORRUPT
 from .runlog import read_log
 
 
-def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = False,
-                 reread: bool = False) -> dict[str, dict]:
+def sweep_states(
+    folder, runs, stale_after: float = STALE_AFTER, verify: bool = False, reread: bool = False
+) -> dict[str, dict]:
     """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
 
     From the run index where it describes the files there (``index``), else from
@@ -25,7 +26,7 @@ def sweep_states(folder, runs, stale_after: float = STALE_AFTER, verify: bool = 
     folder = Path(folder)
     locks_dir = folder / LOCKS_DIR
     locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
-    claimed = {p.name[:-len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
+    claimed = {p.name[: -len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
     index = RunIndex(folder)
     if reread:
         index.entries.clear()
@@ -52,10 +53,15 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
-    out.append(f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} runs over "
-          f"{' x '.join(f'{d} {n}' for d, n in zip(manifest['dims'], manifest['shape'])) or 'no axes'}")
-    out.append("  " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing"))
-          + (f", {counts['corrupt']} corrupt ('run' computes them again)" if counts.get("corrupt") else ""))
+    out.append(
+        f"{folder}/: experiment {manifest['experiment']}, {len(manifest['runs'])} runs over "
+        f"{' x '.join(f'{d} {n}' for d, n in zip(manifest['dims'], manifest['shape'])) or 'no axes'}"
+    )
+    out.append(
+        "  "
+        + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("completed", "failed", "running", "missing"))
+        + (f", {counts['corrupt']} corrupt ('run' computes them again)" if counts.get("corrupt") else "")
+    )
     for run in manifest["runs"]:
         state = states[run["run_id"]]
         coords = " ".join(f"{k}={v}" for k, v in run["coords"].items()) or "-"
@@ -66,13 +72,17 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
             out.append(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
         elif state["state"] == "running":
             holder = state["holder"] or {}
-            out.append(f"  running  {run['run_id']}  {coords}  (claimed by pid {holder.get('pid')} on "
-                  f"{holder.get('host')} since {holder.get('time')})")
+            out.append(
+                f"  running  {run['run_id']}  {coords}  (claimed by pid {holder.get('pid')} on "
+                f"{holder.get('host')} since {holder.get('time')})"
+            )
     known = {f"{r['run_id']}.nc" for r in manifest["runs"]}
     others = sorted(p.name for p in folder.glob("*.nc") if p.name not in known)
     if others:
-        out.append(f"  {len(others)} result file{'s' if len(others) != 1 else ''} not in this sweep (an earlier "
-              f"configuration?): {', '.join(others[:5])}{' ...' if len(others) > 5 else ''}")
+        out.append(
+            f"  {len(others)} result file{'s' if len(others) != 1 else ''} not in this sweep (an earlier "
+            f"configuration?): {', '.join(others[:5])}{' ...' if len(others) > 5 else ''}"
+        )
     derived = _derived_files(folder)
     if derived:
         out.append(f"  derived (not runs): {derived}")

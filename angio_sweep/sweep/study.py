@@ -124,8 +124,14 @@ class StudyRun:
     @property
     def coordinates(self) -> dict:
         """Its coordinates along the study's point dimension (in the manifest and in ``open_sweep``)."""
-        return {"role": self.role, "method": self.method, "dt": self.dt, "grid": "x".join(map(str, self.shape)),
-                "substeps": self.substeps, "t_end": self.t_end}
+        return {
+            "role": self.role,
+            "method": self.method,
+            "dt": self.dt,
+            "grid": "x".join(map(str, self.shape)),
+            "substeps": self.substeps,
+            "t_end": self.t_end,
+        }
 
     @property
     def description(self) -> str:
@@ -162,8 +168,10 @@ class Study:
         if config.params.noise == 0:
             return "noise off (params.noise = 0)"
         if config.noise.kind == "ou":
-            return (f"OU noise (amplitude {config.params.noise:g}), one Brownian path on a lattice of "
-                    f"dt_path = {config.noise.dt_path:g} shared by every dt")
+            return (
+                f"OU noise (amplitude {config.params.noise:g}), one Brownian path on a lattice of "
+                f"dt_path = {config.noise.dt_path:g} shared by every dt"
+            )
         return f"paper noise (eq 3.5, amplitude {config.params.noise:g}): depends on dt"
 
 
@@ -174,16 +182,21 @@ def _placement_problems(document: dict) -> list[str]:
     """Keys a study sets per run: a clear word instead of a silent override."""
     problems = []
     if isinstance(document.get("grid"), dict) and "shape" in document["grid"]:
-        problems.append("'grid.shape': a study varies the grid: set it per method (study.method[i].grid) and in "
-                        "[study.reference] (grid); [grid] takes only domain here")
+        problems.append(
+            "'grid.shape': a study varies the grid: set it per method (study.method[i].grid) and in "
+            "[study.reference] (grid); [grid] takes only domain here"
+        )
     if isinstance(document.get("time"), dict) and "dt" in document["time"]:
-        problems.append("'time.dt': a study varies dt: set it per method (study.method[i].dt) and in "
-                        "[study.reference] (dt)")
+        problems.append(
+            "'time.dt': a study varies dt: set it per method (study.method[i].dt) and in [study.reference] (dt)"
+        )
     if "stepper" in document:
         problems.append("'stepper': a study compares steppers: set one per [[study.method]] (study.method[i].stepper)")
     if "sweep" in document:
-        problems.append("'sweep': a study is a design of its own (its methods, dt and grids); remove [sweep], or "
-                        "put the sweep in a file of its own")
+        problems.append(
+            "'sweep': a study is a design of its own (its methods, dt and grids); remove [sweep], or "
+            "put the sweep in a file of its own"
+        )
     return problems
 
 
@@ -230,8 +243,9 @@ class _Builder:
         self.t_end = float(self.base["time"]["t_end"])
 
     def config(self, where: str, stepper: dict, dt: float, shape, t_end: float, output=None) -> RunConfig | None:
-        data = merge_overrides(self.base, {"stepper": stepper, "grid": {"shape": list(shape)},
-                                           "time": {"t_end": t_end, "dt": dt}})
+        data = merge_overrides(
+            self.base, {"stepper": stepper, "grid": {"shape": list(shape)}, "time": {"t_end": t_end, "dt": dt}}
+        )
         if output:
             data = merge_overrides(data, {"output": output})
         try:
@@ -242,8 +256,10 @@ class _Builder:
         if config.noise.kind == "ou" and config.params.noise != 0:
             ratio = dt / config.noise.dt_path
             if abs(ratio - round(ratio)) > 1e-9 * max(ratio, 1) or round(ratio) < 1:
-                self.problems.append(f"{where}: dt = {dt:g} must be a whole multiple of noise.dt_path = "
-                                     f"{config.noise.dt_path:g} (so that every dt sees one Brownian path)")
+                self.problems.append(
+                    f"{where}: dt = {dt:g} must be a whole multiple of noise.dt_path = "
+                    f"{config.noise.dt_path:g} (so that every dt sees one Brownian path)"
+                )
                 return None
         return config
 
@@ -264,10 +280,12 @@ class _Builder:
             return int(spec)
         solver = stepper.get("solver", "euler")
         if solver not in LIMITED_SOLVERS or stepper.get("adaptive", False):
-            self.problems.append(f"'{where}.substeps': \"stable\" applies to fixed-step solvers with a dt limit "
-                                 f"({', '.join(LIMITED_SOLVERS)}), got solver '{solver}'"
-                                 + (" with adaptive = true" if stepper.get("adaptive") else "")
-                                 + "; give an integer")
+            self.problems.append(
+                f"'{where}.substeps': \"stable\" applies to fixed-step solvers with a dt limit "
+                f"({', '.join(LIMITED_SOLVERS)}), got solver '{solver}'"
+                + (" with adaptive = true" if stepper.get("adaptive") else "")
+                + "; give an integer"
+            )
             return 1
         params = self.base.get("params") or {}
         get = lambda k: float(params.get(k, PARAMS[k].default))  # noqa: E731
@@ -297,8 +315,11 @@ def _plan_reference(b: _Builder, times, output) -> list[StudyRun]:
     check_dt = ref.check_dt or 2 * ref.dt
     check_shape = _shape(ref.check_grid, b.dim) if ref.check_grid is not None else tuple(max(4, n // 2) for n in shape)
     planned = []
-    roles = [("reference", ref.dt, shape), ("reference-dt-check", check_dt, shape),
-             ("reference-grid-check", ref.dt, check_shape)]
+    roles = [
+        ("reference", ref.dt, shape),
+        ("reference-dt-check", check_dt, shape),
+        ("reference-grid-check", ref.dt, check_shape),
+    ]
     if not ref.check_time:
         roles.pop(1)
     for role, dt, grid in roles:
@@ -306,10 +327,14 @@ def _plan_reference(b: _Builder, times, output) -> list[StudyRun]:
         if config is not None:
             planned.append(StudyRun(role, "reference", dt, grid, b.t_end, budget, config))
     if ref.check_time and check_dt <= ref.dt:
-        b.problems.append(f"'study.reference.check_dt': expected a dt coarser than reference.dt = {ref.dt:g}, got {check_dt:g}")
+        b.problems.append(
+            f"'study.reference.check_dt': expected a dt coarser than reference.dt = {ref.dt:g}, got {check_dt:g}"
+        )
     if _grid_order(check_shape) >= _grid_order(shape):
-        b.problems.append(f"'study.reference.check_grid': expected a grid coarser than reference.grid {list(shape)}, "
-                          f"got {list(check_shape)}")
+        b.problems.append(
+            f"'study.reference.check_grid': expected a grid coarser than reference.grid {list(shape)}, "
+            f"got {list(check_shape)}"
+        )
     return planned
 
 
@@ -335,16 +360,22 @@ def _method_points(b: _Builder, i: int, spec: MethodSpec):
     grids = spec.grid if spec.grid is not None else (b.doc.map.grid if b.doc.map else None)
     where = f"study.method[{i}] '{spec.label}'"
     if dts is None:
-        b.problems.append(f"'study.method[{i}].dt' is required but missing" + (" (or give [study.map] dt)" if b.doc.kind ==
-                                                                         "stability" else ""))
+        b.problems.append(
+            f"'study.method[{i}].dt' is required but missing"
+            + (" (or give [study.map] dt)" if b.doc.kind == "stability" else "")
+        )
     if grids is None:
-        b.problems.append(f"'study.method[{i}].grid' is required but missing" + (" (or give [study.map] grid)" if
-                                                                           b.doc.kind == "stability" else ""))
+        b.problems.append(
+            f"'study.method[{i}].grid' is required but missing"
+            + (" (or give [study.map] grid)" if b.doc.kind == "stability" else "")
+        )
     if dts is None or grids is None:
         return where, []
     for grid in grids:
         if isinstance(grid, list) and len(grid) != b.dim:
-            b.problems.append(f"'study.method[{i}].grid': expected {b.dim} entries per grid (one per domain axis), got {grid}")
+            b.problems.append(
+                f"'study.method[{i}].grid': expected {b.dim} entries per grid (one per domain axis), got {grid}"
+            )
             return where, []
     return where, [(dt, _shape(g, b.dim)) for g in grids for dt in dts]
 
@@ -357,15 +388,19 @@ def _plan_methods(b: _Builder, times, output) -> list[StudyRun]:
     seen: dict[str, dict] = {}
     for i, spec in enumerate(doc.method):
         if spec.label in seen and seen[spec.label] != spec.stepper:
-            b.problems.append(f"'study.method[{i}].label': '{spec.label}' is used by another method with a different "
-                              f"stepper ({seen[spec.label]}); one label is one method")
+            b.problems.append(
+                f"'study.method[{i}].label': '{spec.label}' is used by another method with a different "
+                f"stepper ({seen[spec.label]}); one label is one method"
+            )
         seen.setdefault(spec.label, spec.stepper)
         t_end = spec.t_end if spec.t_end is not None else b.t_end
         if not stability and t_end > b.t_end:
             b.problems.append(f"'study.method[{i}].t_end': expected at most time.t_end = {b.t_end:g}, got {t_end:g}")
         if not stability and not any(t <= t_end + 1e-12 for t in times):
-            b.problems.append(f"'study.method[{i}].t_end': expected at least the earliest error time {min(times):g} "
-                              f"(the run is compared at the times it reaches), got {t_end:g}")
+            b.problems.append(
+                f"'study.method[{i}].t_end': expected at least the earliest error time {min(times):g} "
+                f"(the run is compared at the times it reaches), got {t_end:g}"
+            )
         if stability and spec.t_end is not None:
             b.problems.append(f"'study.method[{i}].t_end': a stability study runs study.steps steps; remove t_end")
         where, points = _method_points(b, i, spec)
@@ -379,8 +414,18 @@ def _plan_methods(b: _Builder, times, output) -> list[StudyRun]:
                 run_output = {"field_interval": every, "cell_interval": every}
             config = b.config(label, _method_stepper(spec, substeps, stability), dt, shape, run_t_end, run_output)
             if config is not None:
-                planned.append(StudyRun("map" if stability else "method", spec.label, dt, shape, run_t_end,
-                                          spec.budget or doc.budget, config, substeps))
+                planned.append(
+                    StudyRun(
+                        "map" if stability else "method",
+                        spec.label,
+                        dt,
+                        shape,
+                        run_t_end,
+                        spec.budget or doc.budget,
+                        config,
+                        substeps,
+                    )
+                )
     return planned
 
 
@@ -395,12 +440,16 @@ def _work_precision_checks(b: _Builder, times, methods: list[StudyRun]) -> list[
     # than every method run at that dt: a space-resolved reference (the resolved-kernel studies)
     same_dt_same_grid = [m for m in methods if m.dt == ref.dt and _grid_order(m.shape) >= ref_points]
     if ref.dt > finest_dt or same_dt_same_grid:
-        problems.append(f"'study.reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
-                        f"or equal to it with a grid finer than every method grid at that dt, got {ref.dt:g}")
+        problems.append(
+            f"'study.reference.dt': expected a dt finer than every method dt (finest: {finest_dt:g}), "
+            f"or equal to it with a grid finer than every method grid at that dt, got {ref.dt:g}"
+        )
     coarser = [m for m in methods if _grid_order(m.shape) > ref_points]
     if coarser:
-        problems.append(f"'study.reference.grid': expected a grid at least as fine as every method grid, but "
-                        f"method '{coarser[0].method}' uses {list(coarser[0].shape)}")
+        problems.append(
+            f"'study.reference.grid': expected a grid at least as fine as every method grid, but "
+            f"method '{coarser[0].method}' uses {list(coarser[0].shape)}"
+        )
     for t in times:
         if t > b.t_end + 1e-12:
             problems.append(f"'study.times': expected times <= time.t_end = {b.t_end:g}, got {t:g}")
@@ -424,8 +473,9 @@ def _time_problems(times, output: dict) -> list[str]:
         for t in times:
             ratio = t / interval
             if abs(ratio - round(ratio)) > 1e-6 * max(ratio, 1):
-                problems.append(f"'output.{key}' = {interval:g}: every error time must be a snapshot, but "
-                                f"study.times has {t:g}")
+                problems.append(
+                    f"'output.{key}' = {interval:g}: every error time must be a snapshot, but study.times has {t:g}"
+                )
     return problems
 
 
@@ -445,7 +495,7 @@ def study_from_section(document: dict, base: dict, header: dict, path, text: str
     if kind == "work-precision":
         for key in ("map",):
             if getattr(doc, key) is not None:
-                problems.append(f"section [study.{key}] belongs to a stability study (study.kind = \"stability\")")
+                problems.append(f'section [study.{key}] belongs to a stability study (study.kind = "stability")')
         if doc.steps is not None:
             problems.append("'study.steps' belongs to a stability study; a work-precision study runs to time.t_end")
         output = _output(b.file_output, times)
@@ -456,7 +506,8 @@ def study_from_section(document: dict, base: dict, header: dict, path, text: str
         if doc.reference is not None and not problems:
             shapes = sorted({m.shape for m in methods}, key=_grid_order)
             runs = _plan_reference(b, times, output) + _plan_grid_references(
-                b, [s for s in shapes if s != _shape(doc.reference.grid, b.dim)], output)
+                b, [s for s in shapes if s != _shape(doc.reference.grid, b.dim)], output
+            )
         runs += methods
     else:
         for key in ("reference",):
@@ -471,10 +522,23 @@ def study_from_section(document: dict, base: dict, header: dict, path, text: str
     chart_times = tuple(doc.charts.times or sorted(times, reverse=True))
     bad = [t for t in chart_times if not any(abs(t - s) < 1e-9 for s in times)]
     if bad and kind == "work-precision":
-        raise ConfigError([f"'study.charts.times': expected times listed in study.times {list(times)}, got {bad}"],
-                          source)
+        raise ConfigError(
+            [f"'study.charts.times': expected times listed in study.times {list(times)}, got {bad}"], source
+        )
     labels = tuple(dict.fromkeys(m.label for m in doc.method))
-    return Study(path=path, text=text, kind=kind, name=header["name"], scene=header["scene"],
-                 description=header.get("description", ""), t_end=b.t_end, times=times, chart_times=chart_times,
-                 measures=tuple(doc.charts.measures), steps=doc.steps or DEFAULT_STEPS, runs=tuple(runs),
-                 methods=labels, vessel_threshold=doc.vessel_threshold)
+    return Study(
+        path=path,
+        text=text,
+        kind=kind,
+        name=header["name"],
+        scene=header["scene"],
+        description=header.get("description", ""),
+        t_end=b.t_end,
+        times=times,
+        chart_times=chart_times,
+        measures=tuple(doc.charts.measures),
+        steps=doc.steps or DEFAULT_STEPS,
+        runs=tuple(runs),
+        methods=labels,
+        vessel_threshold=doc.vessel_threshold,
+    )

@@ -31,8 +31,9 @@ class Triage:
     strays: dict[str, list[Path]] = field(default_factory=dict)  # run id -> temporaries of killed writers
 
 
-def triage(folder: Path, runs, options: SweepOptions, index: RunIndex, locks: Callable[[], RunLocks],
-       progress: Progress) -> Triage:
+def triage(
+    folder: Path, runs, options: SweepOptions, index: RunIndex, locks: Callable[[], RunLocks], progress: Progress
+) -> Triage:
     """Count the results that stand (the index, else read back whole: ``check_run``) and the runs to compute.
 
     Writes nothing (but for clearing a dead runner's lock on a finished run):
@@ -48,18 +49,28 @@ def triage(folder: Path, runs, options: SweepOptions, index: RunIndex, locks: Ca
         found.seen[planned.run_id] = file_signature(path)
         status = index.status(planned.run_id, verify=True)  # the index, else the file read back whole
         if status is not None and status.get("status") == CORRUPT:
-            found.notes.append(("corrupt", {"run_id": planned.run_id, "coords": planned.coords,
-                                           "reason": status[CORRUPT_KEY]}))
+            found.notes.append(
+                ("corrupt", {"run_id": planned.run_id, "coords": planned.coords, "reason": status[CORRUPT_KEY]})
+            )
             progress.print(f"corrupt result {path.name} ({status[CORRUPT_KEY]}): it will be computed again")
         if kept(status, planned, options):
             if has_locks and (reason := locks().clear_stale(planned.run_id)):  # killed after its rename
                 found.notes.append(("lock-cleared", {"run_id": planned.run_id, "reason": reason}))
             if planned.run_id not in logged:  # killed between its rename and its log line
-                found.notes.append(("reconciled", {
-                    "run_id": planned.run_id, "coords": planned.coords, "status": status.get("status"),
-                    "wall_time": status.get("wall_time"), "failure_reason": status.get("failure_reason", ""),
-                    "failure_step": status.get("failure_step", -1),
-                    "reason": "a result in the folder without a finish line in the run log"}))
+                found.notes.append(
+                    (
+                        "reconciled",
+                        {
+                            "run_id": planned.run_id,
+                            "coords": planned.coords,
+                            "status": status.get("status"),
+                            "wall_time": status.get("wall_time"),
+                            "failure_reason": status.get("failure_reason", ""),
+                            "failure_step": status.get("failure_step", -1),
+                            "reason": "a result in the folder without a finish line in the run log",
+                        },
+                    )
+                )
             result = outcome(planned, folder, status, skipped=True)
             found.kept.append(result)
             progress.counted(result)
@@ -88,9 +99,15 @@ def kept(status: dict | None, planned: PlannedRun, options: SweepOptions) -> boo
 
 
 def outcome(planned: PlannedRun, folder: Path, status: dict, **extra) -> RunOutcome:
-    return RunOutcome(run_id=planned.run_id, path=run_path(folder, planned.run_id),
-                      status=str(status.get("status", "error")), wall_time=float(status.get("wall_time", math.nan)),
-                      label=planned.label, failure_reason=str(status.get("failure_reason", "")), **extra)
+    return RunOutcome(
+        run_id=planned.run_id,
+        path=run_path(folder, planned.run_id),
+        status=str(status.get("status", "error")),
+        wall_time=float(status.get("wall_time", math.nan)),
+        label=planned.label,
+        failure_reason=str(status.get("failure_reason", "")),
+        **extra,
+    )
 
 
 def temporaries(folder: Path) -> dict[str, list[Path]]:
@@ -101,5 +118,5 @@ def temporaries(folder: Path) -> dict[str, list[Path]]:
         with os.scandir(folder) as entries:
             for entry in entries:
                 if entry.name.startswith(".") and marker in entry.name:
-                    found[entry.name[1:entry.name.index(marker)]].append(Path(entry.path))
+                    found[entry.name[1 : entry.name.index(marker)]].append(Path(entry.path))
     return found

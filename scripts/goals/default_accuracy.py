@@ -22,6 +22,7 @@ measure: error against the run's cost (the table's compute_time to the run's end
 t = 30: wall-clock time of the stepping loop, one thread when the study ran
 serially), a line per grid through its dts, the goal as a shaded corner.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -99,8 +100,14 @@ def assess(table, measure, t, goal) -> dict:
     own = abs(own) if np.isfinite(own) else 0.0
     err = _errors(table, measure, rows, t)
     meets = np.flatnonzero(err + own <= goal)
-    return {"rows": rows, "own": own, "err": err, "cost": _run_cost(table, rows), "meets": meets,
-            "extrapolated": None if meets.size else _extrapolate(table, measure, t, goal)}
+    return {
+        "rows": rows,
+        "own": own,
+        "err": err,
+        "cost": _run_cost(table, rows),
+        "meets": meets,
+        "extrapolated": None if meets.size else _extrapolate(table, measure, t, goal),
+    }
 
 
 def _measure(table, measure):
@@ -130,12 +137,16 @@ def report(case: str, table) -> list[tuple]:
             within = np.flatnonzero(cost <= COST_GOAL)
             if within.size:
                 near = within[np.argmin(err[within])]
-                print(f"    nearest within {COST_GOAL:g} s: {_label(table, rows[near])}, {err[near]:.2g} "
-                      f"({err[near] / goal:.2g} x the goal), {cost[near]:.3g} s")
+                print(
+                    f"    nearest within {COST_GOAL:g} s: {_label(table, rows[near])}, {err[near]:.2g} "
+                    f"({err[near] / goal:.2g} x the goal), {cost[near]:.3g} s"
+                )
             if a["extrapolated"] is not None:
                 dt, order, n_goal, c_goal = a["extrapolated"]
-                print(f"    EXTRAPOLATED at dt {dt:g}: order {order:.2g} in dx -> about {n_goal:.0f}² meets it, "
-                      f"at about {c_goal:.2g} s ({c_goal / COST_GOAL:.2g} x the cost goal)")
+                print(
+                    f"    EXTRAPOLATED at dt {dt:g}: order {order:.2g} in dx -> about {n_goal:.0f}² meets it, "
+                    f"at about {c_goal:.2g} s ({c_goal / COST_GOAL:.2g} x the cost goal)"
+                )
             panels.append((case, t, measure, goal, a))
     return panels
 
@@ -153,16 +164,29 @@ def _panel(ax, table, t, measure, goal, a):
         ax.plot(cost[mine], err[mine], "-", color=colour, lw=0.8, alpha=0.6)
         for k in mine:
             ax.plot(cost[k], err[k], DT_MARKERS.get(float(table["dt"].values[rows[k]]), "o"), color=colour, ms=5)
-        ax.annotate(f"{grid.split('x')[0]}²", (cost[mine[0]], err[mine[0]]), textcoords="offset points",
-                    xytext=(-4, 5), fontsize=7, color=colour, ha="right")
+        ax.annotate(
+            f"{grid.split('x')[0]}²",
+            (cost[mine[0]], err[mine[0]]),
+            textcoords="offset points",
+            xytext=(-4, 5),
+            fontsize=7,
+            color=colour,
+            ha="right",
+        )
     lo_x = 0.5 * cost[ok].min()
     hi_x = 2.0 * max(cost[ok].max(), COST_GOAL)
     if a["extrapolated"] is not None:
         _, _, n_goal, c_goal = a["extrapolated"]
         hi_x = max(hi_x, 2.0 * c_goal)
         ax.plot(c_goal, goal, "*", mfc="none", color="k", ms=9)
-        ax.annotate(f"~{n_goal:.0f}² (extrapolated)", (c_goal, goal), textcoords="offset points", xytext=(-4, -10),
-                    fontsize=6, ha="right")
+        ax.annotate(
+            f"~{n_goal:.0f}² (extrapolated)",
+            (c_goal, goal),
+            textcoords="offset points",
+            xytext=(-4, -10),
+            fontsize=6,
+            ha="right",
+        )
     lo_y = 0.3 * min(err[ok].min(), goal, own if own > 0 else goal)
     hi_y = 3.0 * max(err[ok].max(), goal)
     ax.fill_between([lo_x, COST_GOAL], lo_y, goal, color="#2ca02c", alpha=0.12, lw=0)
@@ -170,13 +194,15 @@ def _panel(ax, table, t, measure, goal, a):
     ax.axvline(COST_GOAL, color="#2ca02c", lw=1, ls="--")
     if own > 0:
         ax.axhline(own, color="#7f7f7f", lw=0.8, ls=":")
-        ax.annotate("reference's own error", (lo_x, own), textcoords="offset points", xytext=(2, 2), fontsize=6,
-                    color="#555555")
+        ax.annotate(
+            "reference's own error", (lo_x, own), textcoords="offset points", xytext=(2, 2), fontsize=6, color="#555555"
+        )
     ax.set_xlim(lo_x, hi_x)
     ax.set_ylim(lo_y, hi_y)
     unchecked = "\nthe goal is below the reference's own error" if own >= goal else ""
-    ax.set_title(f"{_measure(table, measure)}, t = {t:g}\ngoal <= {goal:g} in <= {COST_GOAL:g} s (shaded){unchecked}",
-                 fontsize=8)
+    ax.set_title(
+        f"{_measure(table, measure)}, t = {t:g}\ngoal <= {goal:g} in <= {COST_GOAL:g} s (shaded){unchecked}", fontsize=8
+    )
     ax.set_xlabel(f"compute time of the run (to t = {float(table['time'].values[-1]):g}) [s]", fontsize=7)
     ax.tick_params(labelsize=6)
     ax.grid(True, which="both", alpha=0.25)
@@ -186,8 +212,18 @@ def _legend(ax):
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], ls="", marker=m, color="#444444", label=f"dt {dt:g}") for dt, m in DT_MARKERS.items()]
-    handles.append(Line2D([], [], ls="", marker="*", mfc="none", color="k", ms=9,
-                          label="grid meeting the goal at the finest dt\n(extrapolated from the two finest grids)"))
+    handles.append(
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="*",
+            mfc="none",
+            color="k",
+            ms=9,
+            label="grid meeting the goal at the finest dt\n(extrapolated from the two finest grids)",
+        )
+    )
     ax.legend(handles=handles, fontsize=6, loc="upper right")
 
 
@@ -196,8 +232,11 @@ def figure(panels, tables) -> Figure:
     n_rows = len(tables) * len(TIMES)
     fig = Figure(figsize=(3.3 * cols, 3.0 * n_rows + 0.8), layout="constrained")
     FigureCanvasAgg(fig)
-    fig.suptitle("Default-accuracy goal: error against the 1000 x 1000 reference and compute time of each grid "
-                 "and dt (tumour scene, M = 1, noise off)", fontsize=10)
+    fig.suptitle(
+        "Default-accuracy goal: error against the 1000 x 1000 reference and compute time of each grid "
+        "and dt (tumour scene, M = 1, noise off)",
+        fontsize=10,
+    )
     axes = fig.subplots(n_rows, cols, squeeze=False)
     k_row = {}
     for case, t, measure, goal, a in panels:

@@ -77,11 +77,15 @@ def main(ref_name, run_names, times=None, a1=10.0, a2=1.0):
             a["g0"].append(np.linalg.norm(g0, axis=1))
     rms = lambda v: float(np.sqrt(np.mean(np.concatenate(v) ** 2)))  # noqa: E731
     a = next(iter(acc.values()))
-    print(f"reference at the cells: f RMS {rms(a['f0']):.3f}, |grad f| RMS {rms(a['g0']):.3f}, "
-          f"phi(f) RMS {rms([10*np.exp(-4*x) for x in a['f0']]):.3f}")
+    print(
+        f"reference at the cells: f RMS {rms(a['f0']):.3f}, |grad f| RMS {rms(a['g0']):.3f}, "
+        f"phi(f) RMS {rms([10 * np.exp(-4 * x) for x in a['f0']]):.3f}"
+    )
     for name, a in acc.items():
-        print(f"{name:>24}: |df| RMS {rms(a['df']):.2e}  |d grad f| RMS {rms(a['dg']):.2e}  "
-              f"|dv| from phi ~{rms(a['dv_phi']):.2e}  from -a2 grad f {rms(a['dv_hap']):.2e}")
+        print(
+            f"{name:>24}: |df| RMS {rms(a['df']):.2e}  |d grad f| RMS {rms(a['dg']):.2e}  "
+            f"|dv| from phi ~{rms(a['dv_phi']):.2e}  from -a2 grad f {rms(a['dv_hap']):.2e}"
+        )
 
 
 if __name__ == "__main__":

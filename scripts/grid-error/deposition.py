@@ -68,17 +68,16 @@ def _kernel_mass(centre, d, a5, dom_lo, dom_hi, gz, gv):
             total -= 2.0 * a5 * a5 * _g_interp((dom_hi[a] - centre[a]) / a5, gz, gv)
         return total
     # 3-D: beyond a plane at distance s = z a5: 2 pi a5^3 (2 + z) exp(-z)
-    total = 8.0 * np.pi * a5 ** 3
+    total = 8.0 * np.pi * a5**3
     for a in range(3):
         for s in (centre[a] - dom_lo[a], dom_hi[a] - centre[a]):
             z = s / a5
-            total -= 2.0 * np.pi * a5 ** 3 * (2.0 + z) * np.exp(-z)
+            total -= 2.0 * np.pi * a5**3 * (2.0 + z) * np.exp(-z)
     return total
 
 
 @_jit
-def update_h_mass(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark, dom_lo, dom_hi,
-                  gz, gv):
+def update_h_mass(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark, dom_lo, dom_hi, gz, gv):
     """As ``kernel_h.update_h``, each cell's kernel scaled to its continuous integral."""
     n1, n2 = shape[1], shape[2]
     for m in range(n_old):
@@ -144,8 +143,9 @@ def make_update_h(kind: str, dom_lo, dom_hi):
         lo_, hi_ = np.asarray(dom_lo, float), np.asarray(dom_hi, float)
 
         def update(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark):
-            return update_h_mass(cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark,
-                                 lo_, hi_, _GZ, _GV)
+            return update_h_mass(
+                cells, lo, dx, shape, a5, radius, h, n_old, support, coords, stamp, mark, lo_, hi_, _GZ, _GV
+            )
 
         return update
     raise ValueError(f"unknown deposition {kind!r}; expected one of {DEPOSITIONS}")
@@ -178,5 +178,10 @@ if __name__ == "__main__":  # self-check: an interior cell's scaled kernel integ
         c = np.zeros(3)
         c[:2] = x
         exact = _kernel_mass(c, 2, 0.1, np.array(dom)[:, 0], np.array(dom)[:, 1], _GZ, _GV)
-        print(x, "nodal/continuous before:", round(mass_ratio(np.array(x), 0.1, g.lo, g.dx, (256, 256), dom), 4),
-              "after:", h.sum() * g.cell_volume / exact)
+        print(
+            x,
+            "nodal/continuous before:",
+            round(mass_ratio(np.array(x), 0.1, g.lo, g.dx, (256, 256), dom), 4),
+            "after:",
+            h.sum() * g.cell_volume / exact,
+        )

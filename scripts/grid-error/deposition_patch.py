@@ -24,16 +24,37 @@ def deposition(kind: str):
     def update_h(self, h3):
         self._mark += 1
         g = self.geometry
-        self.n_support = self._dep_update(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support,
-                                          self.support, self.coords, self._stamp, self._mark)
+        self.n_support = self._dep_update(
+            self.x,
+            g.lo,
+            g.dx,
+            g.shape,
+            self.a5,
+            self.radius,
+            h3,
+            self.n_support,
+            self.support,
+            self.coords,
+            self._stamp,
+            self._mark,
+        )
         self._positive = self.n_support
         if self.whole_grid:
             self._use_whole_grid()
         if not self.stencil:
             return
         self.n_ring, self.n_halo = cells_mod.support_stencil(
-            self.support, self.n_support, g.shape, self._stamp, self._mark, cells_mod.STAMP_LAYER2, self.ring,
-            self._local, self.nb, self.coords)
+            self.support,
+            self.n_support,
+            g.shape,
+            self._stamp,
+            self._mark,
+            cells_mod.STAMP_LAYER2,
+            self.ring,
+            self._local,
+            self.nb,
+            self.coords,
+        )
 
     orig_method = cells_mod.CellSystem.update_h
     cells_mod.CellSystem.__init__ = init

@@ -1,5 +1,6 @@
 """Offline: error of f and grad f at the reference cells for interpolants on a coarse grid,
 the coarse field being the 1000^2 reference restricted to the coarse nodes (exact nodal values)."""
+
 import sys
 
 import numpy as np
@@ -29,7 +30,8 @@ for t in times:
             gs = np.column_stack([sp.ev(xs[:, 0], xs[:, 1], dx=1), sp.ev(xs[:, 0], xs[:, 1], dy=1)])
             res.setdefault((n, f"spline{k}"), []).append((vs - v0, np.linalg.norm(gs - g0, axis=1)))
 for key, lst in res.items():
-    df = np.concatenate([a for a, b in lst]); dg = np.concatenate([b for a, b in lst])
+    df = np.concatenate([a for a, b in lst])
+    dg = np.concatenate([b for a, b in lst])
     print(f"{key[0]} {key[1]:>9}: |df| RMS {np.sqrt(np.mean(df**2)):.2e}  |d grad f| RMS {np.sqrt(np.mean(dg**2)):.2e}")
 
 
@@ -52,11 +54,13 @@ for t in times:
     fr = ref["f"].sel(time=t, method="nearest")
     v0, g0 = sample(fr.values, 1000, xs)
     g0b = grad_of_bilinear(fr.values, 1000, xs)
-    res2.setdefault("ref: grad-of-bilinear vs bilinear-of-central on 1000^2", []).append(np.linalg.norm(g0b - g0, axis=1))
+    res2.setdefault("ref: grad-of-bilinear vs bilinear-of-central on 1000^2", []).append(
+        np.linalg.norm(g0b - g0, axis=1)
+    )
     for n in (256, 384, 512):
         fc = restrict(fr, n)
         g = grad_of_bilinear(fc, n, xs)
         res2.setdefault(f"{n} grad-of-bilinear vs ref", []).append(np.linalg.norm(g - g0, axis=1))
         res2.setdefault(f"{n} grad-of-bilinear vs ref grad-of-bilinear", []).append(np.linalg.norm(g - g0b, axis=1))
 for k, v in res2.items():
-    print(f"{k}: |d grad f| RMS {np.sqrt(np.mean(np.concatenate(v)**2)):.2e}")
+    print(f"{k}: |d grad f| RMS {np.sqrt(np.mean(np.concatenate(v) ** 2)):.2e}")

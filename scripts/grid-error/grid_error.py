@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, __file__.rsplit('/', 1)[0])
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from angio_sweep.analysis.errors import common_grid
 from angio_sweep.analysis.metrics import vessel_area
 from angio_sweep.api import resolve_scene
@@ -36,8 +36,13 @@ PARAM_KEYS = {"M", "mu", "a2", "a1", "D", "a5"}
 
 def config_for(n: int, t_end: float = 10.0, cell_interval: float = 0.002, **params):
     p = {"noise": 0.0, **params}
-    return resolve_scene("tumour", params=p, grid={"shape": [n, n]}, time={"t_end": t_end},
-                         output={"field_interval": 0.5, "cell_interval": cell_interval})
+    return resolve_scene(
+        "tumour",
+        params=p,
+        grid={"shape": [n, n]},
+        time={"t_end": t_end},
+        output={"field_interval": 0.5, "cell_interval": cell_interval},
+    )
 
 
 class _Replay:
@@ -86,6 +91,7 @@ def run(name: str, n: int, t_end=10.0, paths=None, hold=False, deposition="point
     simulate.build_cells = patched
     try:
         import deposition_patch
+
         with deposition_patch.deposition(deposition):
             t0 = time.perf_counter()
             ds = simulate.run(config)
@@ -117,8 +123,10 @@ def compare(ds, ref, t, verbose=True):
     out["cells"] = float(np.sqrt(np.mean(np.sum((x - xr_) ** 2, -1))))
     out["mass%"] = 100 * (out["mass"] / out["mass_ref"] - 1)
     if verbose:
-        print(f"t={t:g} max {out['max']:.3e} rms_deg {out['rms_deg']:.3e} area {out['area%']:+.2f}% "
-              f"int(1-f) {out['mass']:.4f} vs {out['mass_ref']:.4f} ({out['mass%']:+.2f}%) cells {out['cells']:.4f}")
+        print(
+            f"t={t:g} max {out['max']:.3e} rms_deg {out['rms_deg']:.3e} area {out['area%']:+.2f}% "
+            f"int(1-f) {out['mass']:.4f} vs {out['mass_ref']:.4f} ({out['mass%']:+.2f}%) cells {out['cells']:.4f}"
+        )
     return out
 
 

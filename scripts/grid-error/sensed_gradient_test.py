@@ -5,6 +5,7 @@ gradient (f_n for the value), w = exp(-r/a5) (the cell's own H kernel) or a Gaus
 width s. Compared between the 1000^2 reference field and the same field restricted to
 coarse nodes (interpolation error alone), and against the point value on 1000^2 (how much
 the sensed quantity differs from the model's point value: the model change)."""
+
 import sys
 
 import numpy as np
@@ -21,7 +22,8 @@ def sensed(f, n, xs, kind, s):
     gx = np.gradient(f, dx, axis=0)
     gy = np.gradient(f, dx, axis=1)
     R = 6 * s
-    vals = np.empty(len(xs)); grads = np.empty((len(xs), 2))
+    vals = np.empty(len(xs))
+    grads = np.empty((len(xs), 2))
     for m, (x, y) in enumerate(xs):
         i = slice(max(0, int((x - R) / dx)), min(n, int((x + R) / dx) + 2))
         j = slice(max(0, int((y + 25 - R) / dx)), min(n, int((y + 25 + R) / dx) + 2))
@@ -48,4 +50,4 @@ for t in times:
             v, g = sensed(restrict(fr, n), n, xs, kind, s)
             acc.setdefault((kind, s, f"{n} vs 1000 (same sensing)"), []).append(np.linalg.norm(g - gr, axis=1))
 for k, v in acc.items():
-    print(f"{k[0]:>5} s={k[1]:.1f} {k[2]:>40}: |d grad f| RMS {np.sqrt(np.mean(np.concatenate(v)**2)):.2e}")
+    print(f"{k[0]:>5} s={k[1]:.1f} {k[2]:>40}: |d grad f| RMS {np.sqrt(np.mean(np.concatenate(v) ** 2)):.2e}")

@@ -52,21 +52,36 @@ def costs(folder) -> dict:
             cpu.append(float(ds.attrs.get("cpu_time", np.nan)))
     span = max(ends) - min(starts) if starts and ends else float("nan")
     n = max(ok, 1)
-    return {"folder": str(folder), "runs": ok, "slots": slots, "wall": span, "rounds": rounds,
-            "sum_elapsed": sum(elapsed), "sum_wall_time": sum(wall), "sum_cpu": sum(cpu),
-            "overhead_elapsed": (slots * span - sum(elapsed)) / n, "overhead_wall_time": (slots * span - sum(wall)) / n,
-            "mean_cpu": sum(cpu) / n}
+    return {
+        "folder": str(folder),
+        "runs": ok,
+        "slots": slots,
+        "wall": span,
+        "rounds": rounds,
+        "sum_elapsed": sum(elapsed),
+        "sum_wall_time": sum(wall),
+        "sum_cpu": sum(cpu),
+        "overhead_elapsed": (slots * span - sum(elapsed)) / n,
+        "overhead_wall_time": (slots * span - sum(wall)) / n,
+        "mean_cpu": sum(cpu) / n,
+    }
 
 
 def main(argv) -> int:
     for folder in argv:
         c = costs(folder)
-        print(f"{c['folder']}: {c['runs']} completed runs on {c['slots']} slot(s); wall {c['wall']:.0f} s "
-              f"({c['wall'] / 60:.1f} min; inside sweeps {c['rounds']:.0f} s)")
-        print(f"  compute: sum of elapsed {c['sum_elapsed']:.0f} s, of wall_time {c['sum_wall_time']:.0f} s; "
-              f"CPU of the computing threads {c['sum_cpu']:.0f} s ({c['mean_cpu']:.2f} s a run)")
-        print(f"  overhead per run: {c['overhead_elapsed']:.2f} s (slots x wall - sum of elapsed), "
-              f"{c['overhead_wall_time']:.2f} s (slots x wall - sum of wall_time)")
+        print(
+            f"{c['folder']}: {c['runs']} completed runs on {c['slots']} slot(s); wall {c['wall']:.0f} s "
+            f"({c['wall'] / 60:.1f} min; inside sweeps {c['rounds']:.0f} s)"
+        )
+        print(
+            f"  compute: sum of elapsed {c['sum_elapsed']:.0f} s, of wall_time {c['sum_wall_time']:.0f} s; "
+            f"CPU of the computing threads {c['sum_cpu']:.0f} s ({c['mean_cpu']:.2f} s a run)"
+        )
+        print(
+            f"  overhead per run: {c['overhead_elapsed']:.2f} s (slots x wall - sum of elapsed), "
+            f"{c['overhead_wall_time']:.2f} s (slots x wall - sum of wall_time)"
+        )
         print(f"  on {c['slots']} idle core(s) the CPU time alone would take {c['sum_cpu'] / c['slots'] / 60:.1f} min")
     return 0
 

@@ -38,8 +38,9 @@ def band(folder: Path, table: xr.Dataset) -> dict[str, tuple[float, float]]:
             config = json.loads(ds.attrs["config_json"])
             value = config[key[0]][key[1]]
             label = str(config[over[0]][over[1]]) if over else "-"
-            per.setdefault(label, {}).setdefault(value, []).append(_value(ds, table.attrs["metric"],
-                                                                          table.attrs["time"]))
+            per.setdefault(label, {}).setdefault(value, []).append(
+                _value(ds, table.attrs["metric"], table.attrs["time"])
+            )
     out = {}
     level = table.attrs["level"]
     for i, label in enumerate(table["search"].values.tolist()):
@@ -48,8 +49,9 @@ def band(folder: Path, table: xr.Dataset) -> dict[str, tuple[float, float]]:
         # the side of the low end: below the level if the low end's metric is (the usual case here)
         below_low = np.mean(probes.get(min(probes), [np.nan])) < level if probes else True
         low_side = [v for v, ys in probes.items() if all((y < level) == below_low for y in ys) and v <= lo_end]
-        high_side = [v for v, ys in probes.items() if all((y < level) != below_low for y in ys)
-                     and v >= table["high"].values[i]]
+        high_side = [
+            v for v, ys in probes.items() if all((y < level) != below_low for y in ys) and v >= table["high"].values[i]
+        ]
         out[label] = (max(low_side, default=np.nan), min(high_side, default=np.nan))
     return out
 
@@ -67,9 +69,11 @@ def probes_so_far(folder: Path, metric="vessel_area", t=30.0, level=1.0, key="mu
         means = {v: float(np.mean(ys)) for v, ys in probes.items() if len(ys) > 1}
         below = [v for v, m in means.items() if m < level]
         above = [v for v, m in means.items() if m >= level]
-        print(f"{folder} (running): {over} = {label}: {len(means)} probes done; bracket so far "
-              f"{max(below, default=np.nan):.4g}..{min(above, default=np.nan):.4g}; means "
-              + ", ".join(f"{v:.4g}: {m:.3g}" for v, m in sorted(means.items())))
+        print(
+            f"{folder} (running): {over} = {label}: {len(means)} probes done; bracket so far "
+            f"{max(below, default=np.nan):.4g}..{min(above, default=np.nan):.4g}; means "
+            + ", ".join(f"{v:.4g}: {m:.3g}" for v, m in sorted(means.items()))
+        )
 
 
 def main(argv) -> int:
@@ -81,10 +85,12 @@ def main(argv) -> int:
         bands = band(folder, table)
         for i, label in enumerate(table["search"].values.tolist()):
             lo, hi = bands[label]
-            print(f"{folder}: {table.attrs['over_key'] or 'search'} = {label}: {table['outcome'].values[i]}, "
-                  f"threshold {table['threshold'].values[i]:.4g} (bracket {table['low'].values[i]:.4g}.."
-                  f"{table['high'].values[i]:.4g}, {int(table['probes'].values[i])} probes x "
-                  f"{table.attrs['replicates']} seeds); replicates disagree within {lo:.4g}..{hi:.4g}")
+            print(
+                f"{folder}: {table.attrs['over_key'] or 'search'} = {label}: {table['outcome'].values[i]}, "
+                f"threshold {table['threshold'].values[i]:.4g} (bracket {table['low'].values[i]:.4g}.."
+                f"{table['high'].values[i]:.4g}, {int(table['probes'].values[i])} probes x "
+                f"{table.attrs['replicates']} seeds); replicates disagree within {lo:.4g}..{hi:.4g}"
+            )
     return 0
 
 

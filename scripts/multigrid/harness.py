@@ -1,4 +1,5 @@
 """Step the 1000^2 tumour scene by hand (no Controller) to time the field solve and save/restore states."""
+
 from __future__ import annotations
 
 import sys
@@ -24,11 +25,19 @@ def setup(n=1000, t_end=30.0, state=None, **solver_kw):
     if state is not None:
         z = np.load(state)
         f3[...] = z["f"]
-        cells.x[...] = z["x"]; cells.q[...] = z["q"]; cells.zeta[...] = z["zeta"]
+        cells.x[...] = z["x"]
+        cells.q[...] = z["q"]
+        cells.zeta[...] = z["zeta"]
         cells.steps = int(z["steps"])
     cells.update_h(h3)
-    solver = SemiImplicitSolver(pde_, cells=cells, rtol=config.stepper.cg_rtol, maxiter=config.stepper.cg_maxiter,
-                                explicit_safety=config.stepper.explicit_safety, **solver_kw)
+    solver = SemiImplicitSolver(
+        pde_,
+        cells=cells,
+        rtol=config.stepper.cg_rtol,
+        maxiter=config.stepper.cg_maxiter,
+        explicit_safety=config.stepper.explicit_safety,
+        **solver_kw,
+    )
     solver.info["dt"] = config.time.dt
     step = solver._make_step(None, geometry, config.time.dt)
     return config, geometry, cells, solver, step, f3, h3
@@ -60,9 +69,12 @@ if __name__ == "__main__":
     state = None
     kw = dict(threaded=False)
     if "--state" in args:
-        k = args.index("--state"); state = args[k + 1]; del args[k:k + 2]
+        k = args.index("--state")
+        state = args[k + 1]
+        del args[k : k + 2]
     if "--mg" in args:
-        args.remove("--mg"); kw.update(preconditioner="multigrid", initial_guess="extrapolated", mg_rebuild_every=100, mg_degree=1)
+        args.remove("--mg")
+        kw.update(preconditioner="multigrid", initial_guess="extrapolated", mg_rebuild_every=100, mg_degree=1)
     prefix = args[0]
     marks = [float(a) for a in args[1:]]
     config, geometry, cells, solver, step, f3, h3 = setup(state=state, **kw)
@@ -74,7 +86,10 @@ if __name__ == "__main__":
         ts, tc = advance(cells, step, f3, h3, n)
         w = time.perf_counter() - w0
         done += n
-        print(f"t={T}: {n} steps wall {w:.1f}s solve {ts:.1f}s cells {tc:.1f}s  cg mean "
-              f"{(solver.info['cg_iterations_total'] - it0) / n:.1f} max {solver.info['cg_iterations_max']} "
-              f"support {cells.n_support} {dict((k, v) for k, v in solver.info.items() if k.startswith('mg_'))}", flush=True)
+        print(
+            f"t={T}: {n} steps wall {w:.1f}s solve {ts:.1f}s cells {tc:.1f}s  cg mean "
+            f"{(solver.info['cg_iterations_total'] - it0) / n:.1f} max {solver.info['cg_iterations_max']} "
+            f"support {cells.n_support} {dict((k, v) for k, v in solver.info.items() if k.startswith('mg_'))}",
+            flush=True,
+        )
         save(f"{prefix}_t{T:g}.npz", cells, f3)

@@ -52,20 +52,36 @@ PKG = "angio_sweep"
 
 # source module -> the tests that exercise it, fastest and most precise first
 TESTS: dict[str, list[str]] = {
-    "model/cell_kernels.py": ["tests/model/test_cell_reference.py", "tests/model/test_cell_terms.py",
-                              "tests/model/test_walls.py", "tests/model/test_cells.py"],
+    "model/cell_kernels.py": [
+        "tests/model/test_cell_reference.py",
+        "tests/model/test_cell_terms.py",
+        "tests/model/test_walls.py",
+        "tests/model/test_cells.py",
+    ],
     "model/cell_reference.py": ["tests/model/test_cell_reference.py"],
-    "model/cells.py": ["tests/model/test_cell_terms.py", "tests/model/test_noise.py", "tests/model/test_walls.py",
-                       "tests/model/test_cell_reference.py", "tests/model/test_cells.py"],
+    "model/cells.py": [
+        "tests/model/test_cell_terms.py",
+        "tests/model/test_noise.py",
+        "tests/model/test_walls.py",
+        "tests/model/test_cell_reference.py",
+        "tests/model/test_cells.py",
+    ],
     "model/field_kernels.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py"],
     "model/kernel_h.py": ["tests/model/test_field_kernels.py", "tests/model/test_support.py"],
     "model/pde.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py"],
-    "model/solvers.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py",
-                         "tests/model/test_stability.py"],
+    "model/solvers.py": [
+        "tests/model/test_field_kernels.py",
+        "tests/model/test_cahn_hilliard.py",
+        "tests/model/test_stability.py",
+    ],
     "model/params.py": ["tests/model/test_field_kernels.py", "tests/model/test_dimensions.py"],
     "model/coupling.py": ["tests/model/test_cells.py", "tests/model/test_reductions.py"],
-    "model/simulate.py": ["tests/model/test_cells.py", "tests/model/test_reductions.py",
-                          "tests/model/test_scenes.py", "tests/model/test_stability.py"],
+    "model/simulate.py": [
+        "tests/model/test_cells.py",
+        "tests/model/test_reductions.py",
+        "tests/model/test_scenes.py",
+        "tests/model/test_stability.py",
+    ],
     "model/dataset.py": ["tests/model/test_reductions.py", "tests/sweep/test_storage.py"],
     "model/verification.py": ["tests/model/test_cahn_hilliard.py", "tests/model/test_convergence.py"],
     "sweep/plan.py": ["tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
@@ -92,15 +108,50 @@ _CMP = "core/ReplaceComparisonOperator_"
 _BIN = "core/ReplaceBinaryOperator_"
 OPERATORS = [
     # a comparison into its boundary neighbour and into its negation
-    *(_CMP + p for p in ("Eq_NotEq", "NotEq_Eq", "Lt_LtE", "Lt_GtE", "LtE_Lt", "LtE_Gt", "Gt_GtE", "Gt_LtE",
-                         "GtE_Gt", "GtE_Lt", "Is_IsNot", "IsNot_Is")),
+    *(
+        _CMP + p
+        for p in (
+            "Eq_NotEq",
+            "NotEq_Eq",
+            "Lt_LtE",
+            "Lt_GtE",
+            "LtE_Lt",
+            "LtE_Gt",
+            "Gt_GtE",
+            "Gt_LtE",
+            "GtE_Gt",
+            "GtE_Lt",
+            "Is_IsNot",
+            "IsNot_Is",
+        )
+    ),
     # an arithmetic operator into its inverse (and // and % into each other)
-    *(_BIN + p for p in ("Add_Sub", "Sub_Add", "Mul_Div", "Div_Mul", "FloorDiv_Div", "Mod_FloorDiv", "Pow_Mul",
-                         "BitOr_BitAnd", "BitAnd_BitOr")),
-    "core/ReplaceUnaryOperator_USub_UAdd", "core/ReplaceUnaryOperator_Delete_Not",
-    "core/AddNot", "core/ReplaceTrueWithFalse", "core/ReplaceFalseWithTrue", "core/ReplaceAndWithOr",
-    "core/ReplaceOrWithAnd", "core/ReplaceBreakWithContinue", "core/ReplaceContinueWithBreak",
-    "core/NumberReplacer", "core/ZeroIterationForLoop", "core/ExceptionReplacer",
+    *(
+        _BIN + p
+        for p in (
+            "Add_Sub",
+            "Sub_Add",
+            "Mul_Div",
+            "Div_Mul",
+            "FloorDiv_Div",
+            "Mod_FloorDiv",
+            "Pow_Mul",
+            "BitOr_BitAnd",
+            "BitAnd_BitOr",
+        )
+    ),
+    "core/ReplaceUnaryOperator_USub_UAdd",
+    "core/ReplaceUnaryOperator_Delete_Not",
+    "core/AddNot",
+    "core/ReplaceTrueWithFalse",
+    "core/ReplaceFalseWithTrue",
+    "core/ReplaceAndWithOr",
+    "core/ReplaceOrWithAnd",
+    "core/ReplaceBreakWithContinue",
+    "core/ReplaceContinueWithBreak",
+    "core/NumberReplacer",
+    "core/ZeroIterationForLoop",
+    "core/ExceptionReplacer",
     # left out: RemoveDecorator (with the JIT off, removing @njit is equivalent by construction),
     # VariableReplacer / VariableInserter (mostly type errors: incompetent, not informative)
 ]
@@ -118,8 +169,13 @@ def module_key(arg: str) -> str:
 
 def scratch_copy(dest: Path) -> None:
     """The tracked (and new, not ignored) files of the work tree, copied to ``dest``."""
-    listed = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard", "-z"],
-                            capture_output=True, check=True).stdout.decode().split("\0")
+    listed = (
+        subprocess.run(
+            ["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard", "-z"], capture_output=True, check=True
+        )
+        .stdout.decode()
+        .split("\0")
+    )
     for name in filter(None, listed):
         src = ROOT / name
         if src.is_file():
@@ -136,8 +192,10 @@ def annotation_lines(path: Path) -> set[int]:
     """Lines of the module's annotations: with ``from __future__ import annotations`` they are never
     evaluated, so a mutant there (``str | None`` into ``str & None``) is equivalent by construction."""
     tree = ast.parse(path.read_text())
-    if not any(isinstance(n, ast.ImportFrom) and n.module == "__future__" and any(a.name == "annotations"
-               for a in n.names) for n in tree.body):
+    if not any(
+        isinstance(n, ast.ImportFrom) and n.module == "__future__" and any(a.name == "annotations" for a in n.names)
+        for n in tree.body
+    ):
         return set()
     spans = []
     for node in ast.walk(tree):
@@ -158,8 +216,15 @@ def in_annotation(spec, spans: set) -> bool:
 def environ(scratch: Path, key: str) -> dict:
     """The tests' environment: the scratch copy first; the JIT off when the kernels themselves are mutated
     (elsewhere the kernels are compiled once, by the baseline run, into the scratch copy's numba cache)."""
-    env = dict(os.environ, PYTHONPATH=str(scratch), PYTHONDONTWRITEBYTECODE="1", OMP_NUM_THREADS="1",
-               NUMBA_NUM_THREADS="1", MPLBACKEND="Agg", PYTHONHASHSEED="0")
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(scratch),
+        PYTHONDONTWRITEBYTECODE="1",
+        OMP_NUM_THREADS="1",
+        NUMBA_NUM_THREADS="1",
+        MPLBACKEND="Agg",
+        PYTHONHASHSEED="0",
+    )
     if key.startswith("model/"):
         env["NUMBA_DISABLE_JIT"] = "1"
     else:
@@ -182,8 +247,21 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
 
     module = f"{PKG}/{key}"
     tests = [t for t in TESTS[key] if (scratch / t).exists()]
-    pytest = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
-              "-o", "addopts=", *PYTEST_EXTRA.get(key, []), *tests]
+    pytest = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-x",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "-p",
+        "no:randomly",
+        "-o",
+        "addopts=",
+        *PYTEST_EXTRA.get(key, []),
+        *tests,
+    ]
     config = scratch / f"cr-{key.replace('/', '-')}.toml"
     session = config.with_suffix(".sqlite")
     config.write_text(
@@ -192,7 +270,8 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
         f"timeout = {args.timeout}\n"
         "excluded-modules = []\n"
         f"test-command = {json.dumps(shlex.join(pytest))}\n"
-        "[cosmic-ray.distributor]\nname = \"local\"\n")
+        '[cosmic-ray.distributor]\nname = "local"\n'
+    )
     env = environ(scratch, key)
     t0 = time.monotonic()
     baseline = None if args.count else subprocess.run(pytest, cwd=scratch, env=env, capture_output=True, text=True)
@@ -210,8 +289,11 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
         items = [w for w in items if not in_annotation(w.mutations[0], spans)]
         selected = len(items)
         if args.count:
-            print(f"   {generated} generated, {selected + in_annotations} of the selected operators, "
-                  f"{in_annotations} in annotations (equivalent): {selected} to run", flush=True)
+            print(
+                f"   {generated} generated, {selected + in_annotations} of the selected operators, "
+                f"{in_annotations} in annotations (equivalent): {selected} to run",
+                flush=True,
+            )
             return {"module": module, "generated": generated, "selected": selected, "annotations": in_annotations}
         if args.max_mutants and len(items) > args.max_mutants:
             items = sorted(random.Random(args.seed).sample(items, args.max_mutants), key=lambda w: w.job_id)
@@ -238,10 +320,22 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
             elif outcome == "incompetent" or result.worker_outcome.value != "normal":
                 counts["incompetent"] += 1
             else:
-                entry = {"line": line, "operator": spec.operator_name, "occurrence": spec.occurrence,
-                         "col": spec.start_pos[1], "source": text, "diff": result.diff or ""}
-                reason = next((e["reason"] for e in equivalents if e["module"] == module
-                               and e["operator"] == spec.operator_name and e["source"].strip() == text), None)
+                entry = {
+                    "line": line,
+                    "operator": spec.operator_name,
+                    "occurrence": spec.occurrence,
+                    "col": spec.start_pos[1],
+                    "source": text,
+                    "diff": result.diff or "",
+                }
+                reason = next(
+                    (
+                        e["reason"]
+                        for e in equivalents
+                        if e["module"] == module and e["operator"] == spec.operator_name and e["source"].strip() == text
+                    ),
+                    None,
+                )
                 if reason:
                     counts["equivalent"] += 1
                     equivalent.append({**entry, "reason": reason})
@@ -251,21 +345,36 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
     n = len(items)
     scored = n - counts["equivalent"] - counts["incompetent"]
     score = (counts["killed"] + counts["timeout"]) / scored if scored else 1.0
-    return {"module": module, "tests": tests, "generated": generated, "selected": selected,
-            "annotations": in_annotations, "run": n, **counts, "score": score,
-            "baseline_s": round(baseline_s, 1), "exec_s": round(exec_s, 1),
-            "s_per_mutant": round(exec_s / n, 2) if n else 0.0,
-            "cpu_s_per_mutant": round(cpu_s / n, 2) if n else 0.0, "survivors": survivors, "equivalents": equivalent,
-            "sampled": bool(args.max_mutants and generated > n)}
+    return {
+        "module": module,
+        "tests": tests,
+        "generated": generated,
+        "selected": selected,
+        "annotations": in_annotations,
+        "run": n,
+        **counts,
+        "score": score,
+        "baseline_s": round(baseline_s, 1),
+        "exec_s": round(exec_s, 1),
+        "s_per_mutant": round(exec_s / n, 2) if n else 0.0,
+        "cpu_s_per_mutant": round(cpu_s / n, 2) if n else 0.0,
+        "survivors": survivors,
+        "equivalents": equivalent,
+        "sampled": bool(args.max_mutants and generated > n),
+    }
 
 
 def markdown(results: list[dict]) -> str:
-    lines = ["| module | mutants | killed | timeout | equivalent | survived | score | s/mutant | CPU s/mutant |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = [
+        "| module | mutants | killed | timeout | equivalent | survived | score | s/mutant | CPU s/mutant |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     for r in results:
-        lines.append(f"| {r['module']}{' (sample)' if r['sampled'] else ''} | {r['run']} | {r['killed']} | "
-                     f"{r['timeout']} | {r['equivalent']} | {r['survived']} | {r['score']:.1%} | {r['s_per_mutant']} | "
-                     f"{r.get('cpu_s_per_mutant', '')} |")
+        lines.append(
+            f"| {r['module']}{' (sample)' if r['sampled'] else ''} | {r['run']} | {r['killed']} | "
+            f"{r['timeout']} | {r['equivalent']} | {r['survived']} | {r['score']:.1%} | {r['s_per_mutant']} | "
+            f"{r.get('cpu_s_per_mutant', '')} |"
+        )
     for r in results:
         for s in r["survivors"]:
             lines.append(f"- SURVIVED {r['module']}:{s['line']} {s['operator']} #{s['occurrence']}: `{s['source']}`")
@@ -276,10 +385,13 @@ def markdown(results: list[dict]) -> str:
 
 def parallel(keys: list[str], args) -> int:
     """``args.jobs`` runs of this script side by side, the modules dealt out in turn; one merged report."""
-    shares = [keys[i::args.jobs] for i in range(args.jobs)]
+    shares = [keys[i :: args.jobs] for i in range(args.jobs)]
     passed = ["--max-mutants", str(args.max_mutants), "--seed", str(args.seed), "--timeout", str(args.timeout)]
-    procs = [subprocess.Popen([sys.executable, __file__, *share, *passed, "--out", str(args.out / f"job{i}")])
-             for i, share in enumerate(shares) if share]
+    procs = [
+        subprocess.Popen([sys.executable, __file__, *share, *passed, "--out", str(args.out / f"job{i}")])
+        for i, share in enumerate(shares)
+        if share
+    ]
     codes = [p.wait() for p in procs]
     results = []
     for i in range(len(procs)):
@@ -322,10 +434,13 @@ def main(argv=None) -> int:
             results.append(r)
             if args.count:
                 continue
-            print(f"   {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated), killed {r['killed']} + timeout "
-                  f"{r['timeout']}, equivalent {r['equivalent']}, incompetent {r['incompetent']}, SURVIVED "
-                  f"{r['survived']}: score {r['score']:.1%}; {r['exec_s']:.0f} s ({r['s_per_mutant']} s/mutant, {r['cpu_s_per_mutant']} CPU s/mutant; "
-                  f"baseline {r['baseline_s']} s)", flush=True)
+            print(
+                f"   {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated), killed {r['killed']} + timeout "
+                f"{r['timeout']}, equivalent {r['equivalent']}, incompetent {r['incompetent']}, SURVIVED "
+                f"{r['survived']}: score {r['score']:.1%}; {r['exec_s']:.0f} s ({r['s_per_mutant']} s/mutant, {r['cpu_s_per_mutant']} CPU s/mutant; "
+                f"baseline {r['baseline_s']} s)",
+                flush=True,
+            )
             for s in r["survivors"]:
                 print(f"   SURVIVED line {s['line']} {s['operator']} #{s['occurrence']}: {s['source']}", flush=True)
             (args.out / "report.json").write_text(json.dumps(results, indent=1))
@@ -339,8 +454,11 @@ def main(argv=None) -> int:
         print(f"total: {sum(r['selected'] for r in results)} mutants to run")
         return 0
     print(f"report: {args.out}/report.md")
-    missed = [r["module"] for r in results
-              if r["survived"] or r["score"] < next(g for p, g in GOALS.items() if r["module"].startswith(f"{PKG}/{p}"))]
+    missed = [
+        r["module"]
+        for r in results
+        if r["survived"] or r["score"] < next(g for p, g in GOALS.items() if r["module"].startswith(f"{PKG}/{p}"))
+    ]
     if missed:
         print(f"goal missed or survivors left in: {', '.join(missed)}")
     return 1 if missed else 0

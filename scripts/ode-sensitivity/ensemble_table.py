@@ -28,8 +28,11 @@ def main():
     table = ensemble_table(values, list(METRICS), args.times, by="grid", reference=reference)
     head = ["t", "grid", "n"]
     for short in METRICS.values():
-        head += [f"{short}: mean ± s.e.", f"{short} - {args.reference}²: paired ± s.e. [pairs]",
-                 f"{short} - {args.reference}²: unpaired ± s.e."]
+        head += [
+            f"{short}: mean ± s.e.",
+            f"{short} - {args.reference}²: paired ± s.e. [pairs]",
+            f"{short} - {args.reference}²: unpaired ± s.e.",
+        ]
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for t in args.times:
         for label in table["grid"].values.tolist():
@@ -42,8 +45,10 @@ def main():
                     cells += ["(reference)", ""]
                 else:
                     ref_mean = float(r["mean"]) - float(r["difference"])
-                    cells.append(f"{float(r['difference_paired']):+.3g} ({100 * float(r['difference_paired']) / ref_mean:+.1f} %)"
-                                 f" ± {float(r['se_paired']):.2g} [{int(r['n_pairs'])}]")
+                    cells.append(
+                        f"{float(r['difference_paired']):+.3g} ({100 * float(r['difference_paired']) / ref_mean:+.1f} %)"
+                        f" ± {float(r['se_paired']):.2g} [{int(r['n_pairs'])}]"
+                    )
                     cells.append(f"{float(r['difference']):+.3g} ± {float(r['se_unpaired']):.2g}")
             print("| " + " | ".join(cells) + " |")
 

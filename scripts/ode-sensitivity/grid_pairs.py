@@ -30,8 +30,11 @@ def main():
     ap.add_argument("--reference", default=None)
     args = ap.parse_args()
     col = load_collection(args.folder)
-    done = {(str(col.coords_of(r)["grid"]), int(col.coords_of(r)["seed"])): r
-            for r in col.run_ids() if col.status(r) == "completed"}
+    done = {
+        (str(col.coords_of(r)["grid"]), int(col.coords_of(r)["seed"])): r
+        for r in col.run_ids()
+        if col.status(r) == "completed"
+    }
     grids = sorted({g for g, _ in done}, key=int)
     ref = args.reference or grids[-1]
     cache = {}
@@ -42,7 +45,10 @@ def main():
             cache[key] = (ds["position"].load(), (vessel_area(ds["f"]) / vessel_length(ds["f"])).load())
         return cache[key]
 
-    print(f"reference grid {ref}; completed: " + ", ".join(f"{g}: {sorted(s for gg, s in done if gg == g)}" for g in grids))
+    print(
+        f"reference grid {ref}; completed: "
+        + ", ".join(f"{g}: {sorted(s for gg, s in done if gg == g)}" for g in grids)
+    )
     for grid in grids:
         if grid == ref:
             continue
@@ -52,14 +58,18 @@ def main():
             w = width.interp(time=d["cell_time"]).values
             over = d["cell_time"].values[(d.values > w) & (d["cell_time"].values >= 0.5)]
             at = " ".join(f"{float(d.sel(cell_time=t, method='nearest')):.3g}" for t in TIMES)
-            print(f"grid {grid} vs {ref}, seed {seed}: cells RMS at t = {TIMES}: {at}; "
-                  f"> trail width from t = {over[0] if over.size else np.nan:.1f} "
-                  f"(width {float(width.sel(time=10)):.2f} at t=10, {float(width.sel(time=30)):.2f} at t=30)")
+            print(
+                f"grid {grid} vs {ref}, seed {seed}: cells RMS at t = {TIMES}: {at}; "
+                f"> trail width from t = {over[0] if over.size else np.nan:.1f} "
+                f"(width {float(width.sel(time=10)):.2f} at t=10, {float(width.sel(time=30)):.2f} at t=30)"
+            )
     seeds = sorted(s for g, s in done if g == ref)
     if len(seeds) > 1:
         d = rms(run((ref, seeds[0]))[0], run((ref, seeds[1]))[0])
-        print(f"grid {ref}, seed {seeds[0]} vs seed {seeds[1]}: cells RMS "
-              + " ".join(f"{float(d.sel(cell_time=t, method='nearest')):.3g}" for t in TIMES))
+        print(
+            f"grid {ref}, seed {seeds[0]} vs seed {seeds[1]}: cells RMS "
+            + " ".join(f"{float(d.sel(cell_time=t, method='nearest')):.3g}" for t in TIMES)
+        )
 
 
 if __name__ == "__main__":

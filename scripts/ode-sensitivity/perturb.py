@@ -86,9 +86,19 @@ def main():
         wall = time.perf_counter() - wall
         assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
         path = OUT / f"{stem}-{variant}.npz"
-        np.savez_compressed(path, cell_time=ds["cell_time"].values, position=ds["position"].values,
-                            polarity=ds["polarity"].values, time=ds["time"].values, f=ds["f"].values,
-                            x=ds["x"].values, y=ds["y"].values, dt=dt, seed=seed, wall=wall)
+        np.savez_compressed(
+            path,
+            cell_time=ds["cell_time"].values,
+            position=ds["position"].values,
+            polarity=ds["polarity"].values,
+            time=ds["time"].values,
+            f=ds["f"].values,
+            x=ds["x"].values,
+            y=ds["y"].values,
+            dt=dt,
+            seed=seed,
+            wall=wall,
+        )
         print(f"{path}: {wall:.1f} s", flush=True)
 
 

@@ -18,6 +18,7 @@ cells (RMS) at t = 10 (or earlier, if the run ends before) and at the last
 time, beside the time error. Runs go to DIR (default: a temporary folder). Set
 NUMBA_NUM_THREADS=1 for the serial solve.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,8 +38,10 @@ from angio_sweep.sweep import runfile
 def _rows(label: str, ds, reference, times) -> None:
     errors = run_errors(ds, reference, times)
     for k, t in enumerate(times):
-        print(f"    t = {t:g}: {label:<30} f RMS {errors['field_l2'][k]:.1e}  f max {errors['field_max'][k]:.1e}  "
-              f"cells RMS {errors['cells_rms'][k]:.1e}")
+        print(
+            f"    t = {t:g}: {label:<30} f RMS {errors['field_l2'][k]:.1e}  f max {errors['field_max'][k]:.1e}  "
+            f"cells RMS {errors['cells_rms'][k]:.1e}"
+        )
 
 
 def _timed_run(config: RunConfig, path: Path):
@@ -51,9 +54,12 @@ def _timed_run(config: RunConfig, path: Path):
 
 def _describe(label: str, ds, cpu: float) -> None:
     info = json.loads(ds.attrs["solver_info"])
-    print(f"{label}: CG {info['cg_iterations_mean']:.1f} its/step (max {info['cg_iterations_max']}), H > 0 on "
-          f"{float(ds.n_support.mean()):.0f} points (mean of the snapshots), CPU {cpu:.0f} s, "
-          f"wall {float(ds.attrs['wall_time']):.0f} s", flush=True)
+    print(
+        f"{label}: CG {info['cg_iterations_mean']:.1f} its/step (max {info['cg_iterations_max']}), H > 0 on "
+        f"{float(ds.n_support.mean()):.0f} points (mean of the snapshots), CPU {cpu:.0f} s, "
+        f"wall {float(ds.attrs['wall_time']):.0f} s",
+        flush=True,
+    )
 
 
 def _made_pair(n: int, out: Path):
@@ -86,8 +92,10 @@ def main() -> int:
     times = sorted({min(10.0, last), last})
     config = json.loads(reference.attrs["config_json"])
     info = json.loads(reference.attrs["solver_info"])
-    print(f"reference: {config['stepper']['cg_rtol']=:g}, {config['stepper']['h_tol']=:g}, CG "
-          f"{info['cg_iterations_mean']:.1f} its/step (max {info['cg_iterations_max']})")
+    print(
+        f"reference: {config['stepper']['cg_rtol']=:g}, {config['stepper']['h_tol']=:g}, CG "
+        f"{info['cg_iterations_mean']:.1f} its/step (max {info['cg_iterations_max']})"
+    )
     _rows("time error (2 dt against dt)", check, reference, times)
     for value in values:
         config["stepper"][args.key] = value

@@ -31,8 +31,9 @@ def test_replicate_stats_needs_the_replicate_dim():
 def test_paired_se_is_the_se_of_per_seed_differences(rng):
     shared = rng.normal(100.0, 10.0, 6)  # seed-to-seed spread common to both grids
     jitter = np.array([0.1, -0.2, 0.05, 0.15, -0.1, 0.0])
-    da = xr.DataArray(np.stack([shared + 2.0 + jitter, shared]), dims=("grid", "seed"),
-                      coords={"grid": ["256", "1000"]})
+    da = xr.DataArray(
+        np.stack([shared + 2.0 + jitter, shared]), dims=("grid", "seed"), coords={"grid": ["256", "1000"]}
+    )
     diff = ensemble_differences(da, "grid", "1000").sel(grid="256")
     assert float(diff["difference"]) == pytest.approx(2.0 + jitter.mean())
     assert float(diff["difference_paired"]) == pytest.approx(2.0 + jitter.mean())
@@ -88,8 +89,24 @@ def tiny_sweep(tmp_path_factory):
 
 def test_cli_ensemble_prints_the_statistics_of_the_runs(tiny_sweep, capsys):
     out = tiny_sweep
-    assert cli.main(["ensemble", str(out), "--times", "0.2", "--by", "grid", "--reference", "24",
-                     "--metrics", "vessel_area", "leading_x"]) == 0
+    assert (
+        cli.main(
+            [
+                "ensemble",
+                str(out),
+                "--times",
+                "0.2",
+                "--by",
+                "grid",
+                "--reference",
+                "24",
+                "--metrics",
+                "vessel_area",
+                "leading_x",
+            ]
+        )
+        == 0
+    )
     lines = capsys.readouterr().out.splitlines()
     rows = {tuple(c.strip() for c in line.strip("|").split("|")[:3]): line for line in lines[3:]}
     assert len(rows) == 4

@@ -19,8 +19,10 @@ LENGTH = {"units": "length unit"}
 def grid(n: int = N, ny: int | None = None) -> dict[str, xr.DataArray]:
     """Cell-centred coordinates as in dataset.grid_coords: x in [0, 50], y in [-25, 25]."""
     centres = {axis: (np.arange(k) + 0.5) * 50.0 / k for axis, k in (("x", n), ("y", ny or n))}
-    return {"x": xr.DataArray(centres["x"], dims="x", attrs=LENGTH),
-            "y": xr.DataArray(centres["y"] - 25.0, dims="y", attrs=LENGTH)}
+    return {
+        "x": xr.DataArray(centres["x"], dims="x", attrs=LENGTH),
+        "y": xr.DataArray(centres["y"] - 25.0, dims="y", attrs=LENGTH),
+    }
 
 
 def field(sdf, n: int = N, times=(0.0,), ny: int | None = None) -> xr.DataArray:
@@ -47,10 +49,12 @@ def annulus(r_in, r_out, centre=(25.0, 0.0)):
 
 def diagonal_strip(length, width, start=(10.0, -10.0)):
     """A strip of ``length`` x ``width`` from ``start`` along the 45-degree direction."""
+
     def sdf(x, y, t):
         u = ((x - start[0]) + (y - start[1])) / np.sqrt(2)
         v = ((x - start[0]) - (y - start[1])) / np.sqrt(2)
         return np.maximum(np.maximum(-u, u - length), np.abs(v) - width / 2)
+
     return sdf
 
 
@@ -166,9 +170,14 @@ def test_spacing_needs_coordinates():
 
 def test_metadata():
     f = field(box(10.0, 40.0, -1.0, 1.0))
-    for da, units in [(m.vessel_mask(f), "1"), (m.vessel_area(f), "length unit^2"),
-                      (m.vessel_length(f), "length unit"), (m.branch_points(f), "1"),
-                      (m.vessel_segments(f), "1"), (m.vessel_skeleton(f), "1")]:
+    for da, units in [
+        (m.vessel_mask(f), "1"),
+        (m.vessel_area(f), "length unit^2"),
+        (m.vessel_length(f), "length unit"),
+        (m.branch_points(f), "1"),
+        (m.vessel_segments(f), "1"),
+        (m.vessel_skeleton(f), "1"),
+    ]:
         assert da.attrs["units"] == units and da.attrs["long_name"], da.name
     assert m.vessel_skeleton(f).dims == f.dims
 
@@ -181,9 +190,17 @@ V = 1.5
 
 def cells(xy: np.ndarray, name: str = "position", units: str = "length unit") -> xr.DataArray:
     """xy of shape (cell_time, cell, 2) as position(cell_time, cell, axis) of dataset.py."""
-    return xr.DataArray(xy, dims=("cell_time", "cell", "axis"), name=name, attrs={"units": units},
-                        coords={"cell_time": ("cell_time", T[: xy.shape[0]], {"units": "time unit"}),
-                                "cell": np.arange(xy.shape[1]), "axis": ["x", "y"]})
+    return xr.DataArray(
+        xy,
+        dims=("cell_time", "cell", "axis"),
+        name=name,
+        attrs={"units": units},
+        coords={
+            "cell_time": ("cell_time", T[: xy.shape[0]], {"units": "time unit"}),
+            "cell": np.arange(xy.shape[1]),
+            "axis": ["x", "y"],
+        },
+    )
 
 
 def spreading() -> tuple[xr.DataArray, xr.DataArray]:
@@ -210,8 +227,14 @@ def test_spreading_cells():
 def test_missing_cells_are_skipped():
     position, velocity = spreading()
     padded = xr.concat([position, np.nan * position.isel(cell=[0]).assign_coords(cell=[3])], dim="cell")
-    for metric in (m.mean_pairwise_distance, m.radius_of_gyration, m.path_speed, m.leading_x, m.mean_x,
-                   m.mean_distance_to):
+    for metric in (
+        m.mean_pairwise_distance,
+        m.radius_of_gyration,
+        m.path_speed,
+        m.leading_x,
+        m.mean_x,
+        m.mean_distance_to,
+    ):
         xr.testing.assert_allclose(metric(padded), metric(position))
 
 
@@ -274,8 +297,15 @@ def test_sweep_keeps_its_leading_dims():
     lead = ("mu", "M", "seed")
     for name in ("vessel_area", "vessel_length", "branch_points", "vessel_segments", "vessel_area_growth"):
         assert ds[name].dims == (*lead, "time"), name
-    for name in ("leading_x", "mean_x", "mean_speed", "path_speed", "mean_pairwise_distance",
-                 "radius_of_gyration", "mean_distance_to_point"):
+    for name in (
+        "leading_x",
+        "mean_x",
+        "mean_speed",
+        "path_speed",
+        "mean_pairwise_distance",
+        "radius_of_gyration",
+        "mean_distance_to_point",
+    ):
         assert ds[name].dims == (*lead, "cell_time"), name
     assert ds.attrs == {"threshold": 0.5}
     for name, var in ds.data_vars.items():
@@ -283,11 +313,13 @@ def test_sweep_keeps_its_leading_dims():
     np.testing.assert_allclose(ds.vessel_area, expected_area())
     length = 10.0 + 5 * np.arange(3)[:, None, None, None] + 2 * np.array(TIMES)
     assert float(abs(ds.vessel_length - length).max()) <= 2 * 50.0 / SWEEP_N
-    np.testing.assert_allclose(ds.vessel_area_growth, np.broadcast_to(2 * (2.0 + 2 * np.array(M_))[None, :, None, None],
-                                                                     (3, 2, 2, 3)))
+    np.testing.assert_allclose(
+        ds.vessel_area_growth, np.broadcast_to(2 * (2.0 + 2 * np.array(M_))[None, :, None, None], (3, 2, 2, 3))
+    )
     assert (ds.vessel_segments == 1).all() and (ds.branch_points == 0).all()
-    expected_x = 11 + np.arange(3)[:, None, None, None] + 0.5 * np.array(M_)[:, None, None] \
-        + np.array(SEED)[:, None] + T
+    expected_x = (
+        11 + np.arange(3)[:, None, None, None] + 0.5 * np.array(M_)[:, None, None] + np.array(SEED)[:, None] + T
+    )
     np.testing.assert_allclose(ds.mean_x, expected_x)
     np.testing.assert_allclose(ds.mean_pairwise_distance, 2.0)
     np.testing.assert_allclose(ds.path_speed, 1.0)

@@ -65,10 +65,12 @@ def fake_model(function):
                 progress(step, n)
         p = config.params
         y = float(function(p.a1, p.a2, p.a3))
-        ds = xr.Dataset({"mass": ("time", [y, y]), "step": ("time", np.array([0, n]))},
-                        coords={"time": [0.0, config.time.t_end]})
-        ds.attrs.update(status="completed", config_json=config.to_json(), wall_time=0.0, steps_taken=n,
-                        name=config.name)
+        ds = xr.Dataset(
+            {"mass": ("time", [y, y]), "step": ("time", np.array([0, n]))}, coords={"time": [0.0, config.time.t_end]}
+        )
+        ds.attrs.update(
+            status="completed", config_json=config.to_json(), wall_time=0.0, steps_taken=n, name=config.name
+        )
         return ds
 
     return run
@@ -82,8 +84,9 @@ def run_design(path, out, monkeypatch, function):
 def test_a_design_reproduces_with_its_seed_and_changes_with_another(tmp_path):
     first = load_experiment(write(tmp_path, MORRIS)).sweep
     again = load_experiment(write(tmp_path, MORRIS, "again.toml")).sweep
-    other = load_experiment(write(tmp_path, MORRIS.replace('design = "morris"', 'design = "morris"\nseed = 9'),
-                                  "other.toml")).sweep
+    other = load_experiment(
+        write(tmp_path, MORRIS.replace('design = "morris"', 'design = "morris"\nseed = 9'), "other.toml")
+    ).sweep
     assert first.design["rows"] == again.design["rows"]
     assert [r.run_id for r in first.runs] == [r.run_id for r in again.runs]
     assert first.design["rows"] != other.design["rows"]
@@ -109,29 +112,48 @@ scale = "log"
     assert sorted(strata.tolist()) == list(range(40))
 
 
-@pytest.mark.parametrize(("sweep", "expected"), [
-    ('[sweep]\ndesign = "morris"\nsamples = 4\n', "'sweep.ranges': expected at least one [[sweep.ranges]]"),
-    ('[sweep]\ndesign = "morriss"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\n',
-     "'sweep.design': expected one of lhs, morris, sobol, got 'morriss'"),
-    ('[sweep]\ndesign = "morris"\nsamples = 0\n[[sweep.ranges]]\nkey = "params.mu"\n',
-     "'sweep.samples': expected an integer >= 1, got 0"),
-    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.muu"\n',
-     "did you mean 'mu'?"),
-    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [5.0, 1.0]\n',
-     "'sweep.ranges[0].bounds': expected low < high, got [5.0, 1.0]"),
-    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [0.0, 1.0]\n'
-     'scale = "log"\n', "a log scale needs low > 0"),
-    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "vegf.amplitude"\n',
-     "'sweep.ranges[0].bounds' is required for 'vegf.amplitude'"),
-    ('[sweep]\ndesign = "sobol"\nsamples = 6\n[[sweep.ranges]]\nkey = "params.mu"\n',
-     "wants a power of 2"),
-    ('[sweep]\ndesign = "morris"\nsamples = 4\nreplicates = 2\n[[sweep.ranges]]\nkey = "params.mu"\n',
-     "unknown key 'sweep.replicates'"),
-    ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\n[[sweep.ranges]]\n'
-     'key = "params.mu"\n', "conflicts with 'params.mu'"),
-    ('[sweep]\ndesign = "lhs"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.alpha"\nbounds = [0.5, 2.0]\n',
-     "'params.alpha': expected a number in [0, 1]"),
-])
+@pytest.mark.parametrize(
+    ("sweep", "expected"),
+    [
+        ('[sweep]\ndesign = "morris"\nsamples = 4\n', "'sweep.ranges': expected at least one [[sweep.ranges]]"),
+        (
+            '[sweep]\ndesign = "morriss"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\n',
+            "'sweep.design': expected one of lhs, morris, sobol, got 'morriss'",
+        ),
+        (
+            '[sweep]\ndesign = "morris"\nsamples = 0\n[[sweep.ranges]]\nkey = "params.mu"\n',
+            "'sweep.samples': expected an integer >= 1, got 0",
+        ),
+        ('[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.muu"\n', "did you mean 'mu'?"),
+        (
+            '[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [5.0, 1.0]\n',
+            "'sweep.ranges[0].bounds': expected low < high, got [5.0, 1.0]",
+        ),
+        (
+            '[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [0.0, 1.0]\n'
+            'scale = "log"\n',
+            "a log scale needs low > 0",
+        ),
+        (
+            '[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "vegf.amplitude"\n',
+            "'sweep.ranges[0].bounds' is required for 'vegf.amplitude'",
+        ),
+        ('[sweep]\ndesign = "sobol"\nsamples = 6\n[[sweep.ranges]]\nkey = "params.mu"\n', "wants a power of 2"),
+        (
+            '[sweep]\ndesign = "morris"\nsamples = 4\nreplicates = 2\n[[sweep.ranges]]\nkey = "params.mu"\n',
+            "unknown key 'sweep.replicates'",
+        ),
+        (
+            '[sweep]\ndesign = "morris"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.mu"\n[[sweep.ranges]]\n'
+            'key = "params.mu"\n',
+            "conflicts with 'params.mu'",
+        ),
+        (
+            '[sweep]\ndesign = "lhs"\nsamples = 4\n[[sweep.ranges]]\nkey = "params.alpha"\nbounds = [0.5, 2.0]\n',
+            "'params.alpha': expected a number in [0, 1]",
+        ),
+    ],
+)
 def test_bad_designs_are_clean_errors_naming_the_file_and_key(tmp_path, sweep, expected):
     path = write(tmp_path, sweep)
     with pytest.raises(ConfigError) as err:
@@ -180,11 +202,15 @@ def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkey
     np.testing.assert_allclose(table["mu_star"].sel(parameter=["a1", "a2", "a3"]), [6.0, 10.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(table["sigma"], 0.0, atol=1e-9)
     assert cli.main(["sensitivity", str(out), "--metric", "mass"]) == 0
-    assert (f"no indices ({len(missing)} runs without a value; --partial uses the complete trajectories)"
-            in capsys.readouterr().out)
+    assert (
+        f"no indices ({len(missing)} runs without a value; --partial uses the complete trajectories)"
+        in capsys.readouterr().out
+    )
     assert cli.main(["sensitivity", str(out), "--metric", "mass", "--partial"]) == 0
-    assert (f"mass at t = 0.004, by mu_star ({complete} of 6 trajectories): a2 10 +- 0, a1 6 +- 0"
-            in capsys.readouterr().out)
+    assert (
+        f"mass at t = 0.004, by mu_star ({complete} of 6 trajectories): a2 10 +- 0, a1 6 +- 0"
+        in capsys.readouterr().out
+    )
 
 
 def test_a_run_written_after_the_metrics_cache_gets_its_own_metrics(tmp_path, monkeypatch):
@@ -195,11 +221,17 @@ def test_a_run_written_after_the_metrics_cache_gets_its_own_metrics(tmp_path, mo
     out = tmp_path / "out"
     run_design(write(tmp_path, MORRIS), out, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
     stems = sorted(p.stem for p in out.glob("*.nc"))
-    stale = xr.Dataset({"score": (("run", "time"), np.zeros((len(stems) - 1, 2)))},
-                       coords={"run": stems[:-1], "time": [0.0, 0.004]})
+    stale = xr.Dataset(
+        {"score": (("run", "time"), np.zeros((len(stems) - 1, 2)))}, coords={"run": stems[:-1], "time": [0.0, 0.004]}
+    )
     monkeypatch.setattr(metric_defs, "cached_metrics", lambda folder, threshold=0.5: stale)
-    monkeypatch.setattr(metric_defs, "compute_metrics", lambda ds, threshold=0.5: xr.Dataset(
-        {"score": ("time", np.ones(ds.sizes["time"]))}, coords={"time": ds["time"]}))
+    monkeypatch.setattr(
+        metric_defs,
+        "compute_metrics",
+        lambda ds, threshold=0.5: xr.Dataset(
+            {"score": ("time", np.ones(ds.sizes["time"]))}, coords={"time": ds["time"]}
+        ),
+    )
     monkeypatch.setattr(sensitivity, "check_names", lambda names, variables: None)
     from angio_sweep.sweep.folder import read_manifest
 
@@ -313,8 +345,9 @@ def test_bisection_finds_a_known_threshold_and_refining_reuses_every_probe(tmp_p
     assert cli.main(["run", str(path), "--out", str(out), "--serial", "--quiet"]) == 0
     table = xr.open_dataset(out / "analysis" / "explore.nc").load()
     assert table["outcome"].values.tolist() == ["converged", "converged"]
-    for threshold, low, high, exact in zip(table["threshold"].values, table["low"].values, table["high"].values,
-                                           (4.0, 2.0)):
+    for threshold, low, high, exact in zip(
+        table["threshold"].values, table["low"].values, table["high"].values, (4.0, 2.0)
+    ):
         assert low <= exact <= high and math.log10(high / low) <= 0.01
         assert abs(math.log10(threshold / exact)) <= 0.005  # the bracket's midpoint: half the tolerance
     started = sum(e["event"] == "start" for e in read_log(out))
@@ -343,16 +376,22 @@ def test_a_search_without_a_crossing_says_so(tmp_path, monkeypatch):
     assert table["outcome"].values.tolist() == ["no crossing", "no crossing"]
 
 
-@pytest.mark.parametrize(("old", "new", "expected"), [
-    ('key = "params.a1"', 'key = "params.a11"', "'explore.key'"),
-    ("bracket = [1.0, 100.0]", "bracket = [100.0, 1.0]", "'explore.bracket': expected [low, high] with low < high"),
-    ("bracket = [1.0, 100.0]", "bracket = [0.0, 100.0]", "a log scale needs low > 0"),
-    ("tol = 0.01", "tol = -1", "'explore.tol': expected a number > 0"),
-    ('metric = "mass"', 'metric = "mass"\nlevels = 3', "unknown key 'explore.levels' (did you mean 'level'?)"),
-    ('key = "params.a2"', 'key = "params.a1"', "conflicts with explore.key 'params.a1'"),
-    ('bracket = [1.0, 100.0]\nscale = "log"', 'bracket = [-5.0, 100.0]\nscale = "linear"',
-     "'params.a1': expected a number in [0, inf), got -5.0 (probe params.a1 = -5"),
-])
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        ('key = "params.a1"', 'key = "params.a11"', "'explore.key'"),
+        ("bracket = [1.0, 100.0]", "bracket = [100.0, 1.0]", "'explore.bracket': expected [low, high] with low < high"),
+        ("bracket = [1.0, 100.0]", "bracket = [0.0, 100.0]", "a log scale needs low > 0"),
+        ("tol = 0.01", "tol = -1", "'explore.tol': expected a number > 0"),
+        ('metric = "mass"', 'metric = "mass"\nlevels = 3', "unknown key 'explore.levels' (did you mean 'level'?)"),
+        ('key = "params.a2"', 'key = "params.a1"', "conflicts with explore.key 'params.a1'"),
+        (
+            'bracket = [1.0, 100.0]\nscale = "log"',
+            'bracket = [-5.0, 100.0]\nscale = "linear"',
+            "'params.a1': expected a number in [0, inf), got -5.0 (probe params.a1 = -5",
+        ),
+    ],
+)
 def test_bad_searches_are_clean_errors(tmp_path, old, new, expected):
     path = write(tmp_path, EXPLORE.replace(old, new))
     with pytest.raises(ConfigError) as err:

@@ -120,35 +120,64 @@ def test_check_time_false_plans_no_dt_check_of_the_reference(tmp_path):
     assert roles[:2] == ["reference", "reference-grid-check"]
 
 
-@pytest.mark.parametrize(("old", "new", "expected"), [
-    ("grid = 128", "grid = 128\ncheck_time = false\ncheck_dt = 0.0005",
-     "'study.reference': check_dt is given but check_time = false: expected one or the other"),
-    ('kind = "work-precision"', 'kind = "work precision"', "'study.kind': expected 'work-precision' or 'stability'"),
-    ('scene = "tumour"', 'scene = "tumor"', "'experiment.scene': unknown scene 'tumor'"),
-    ("dt = [0.004, 0.002]", "dts = [0.004, 0.002]", "unknown key 'study.method[0].dts' (did you mean 'dt'?)"),
-    ("dt = [0.004, 0.002]", "dt = [0.004, -0.002]", "'study.method[0].dt': expected finite values > 0"),
-    ("dt = [0.004, 0.002]", 'dt = [0.004, "a"]', "'study.method[0].dt[1]': expected a number, got 'a'"),
-    ("grid = [64]", "grid = [64.0]", "'study.method[0].grid': expected grids as integers >= 4"),
-    ("grid = [64]", "grid = [[64, 64, 64]]", "'study.method[0].grid': expected 2 entries per grid"),
-    ("[study.reference]", "[study.refrence]", "unknown key 'study.refrence' (did you mean 'reference'?)"),
-    ("dt = 0.000125", "dt = 0.004", "'study.reference.dt': expected a dt finer than every method dt (finest: 0.002)"),
-    ("grid = 128", "grid = 32", "'study.reference.grid': expected a grid at least as fine as every method grid"),
-    ("[time]", "[grid]\nshape = [64, 64]\n[time]", "'grid.shape': a study varies the grid"),
-    ("t_end = 0.4", "t_end = 0.4\ndt = 0.002", "'time.dt': a study varies dt"),
-    ("noise = 0.0", "mu = -1.0", "study.method[0] 'semi-implicit' at dt = 0.004, grid [64, 64]: 'params.mu': expected"),
-    ("times = [0.2, 0.4]", "times = [0.2, 0.5]", "'study.times': expected times <= time.t_end = 0.4"),
-    ('stepper = { name = "semi-implicit" }', 'stepper = { name = "semi-implicit" }\nsubsteps = 3',
-     "'study.method[0].substeps': applies to py-pde steppers"),
-    ('stepper = { name = "semi-implicit" }', 'stepper = { name = "pypde", solver = "scipy" }\nsubsteps = "stable"',
-     "\"stable\" applies to fixed-step solvers with a dt limit"),
-    ('stepper = { name = "semi-implicit" }\ndt = [0.004, 0.002]\ngrid = [64]',
-     'stepper = { name = "pypde", solver = "euler" }\ndt = [0.004, 0.002]\ngrid = [128]',
-     "'stepper.substeps': expected a field dt = time.dt / substeps within the stability limit"),
-    ("noise = 0.0", "noise = 1.0\n[noise]\nkind = \"ou\"\ndt_path = 0.0005",
-     "dt = 0.000125 must be a whole multiple of noise.dt_path = 0.0005"),
-    ("[study]", "[study]\nsteps = 10", "'study.steps' belongs to a stability study"),
-    ("[study]", "[study]\nvessel_threshold = 1.5", "'study.vessel_threshold': expected a value < 1.0, got 1.5"),
-])
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        (
+            "grid = 128",
+            "grid = 128\ncheck_time = false\ncheck_dt = 0.0005",
+            "'study.reference': check_dt is given but check_time = false: expected one or the other",
+        ),
+        (
+            'kind = "work-precision"',
+            'kind = "work precision"',
+            "'study.kind': expected 'work-precision' or 'stability'",
+        ),
+        ('scene = "tumour"', 'scene = "tumor"', "'experiment.scene': unknown scene 'tumor'"),
+        ("dt = [0.004, 0.002]", "dts = [0.004, 0.002]", "unknown key 'study.method[0].dts' (did you mean 'dt'?)"),
+        ("dt = [0.004, 0.002]", "dt = [0.004, -0.002]", "'study.method[0].dt': expected finite values > 0"),
+        ("dt = [0.004, 0.002]", 'dt = [0.004, "a"]', "'study.method[0].dt[1]': expected a number, got 'a'"),
+        ("grid = [64]", "grid = [64.0]", "'study.method[0].grid': expected grids as integers >= 4"),
+        ("grid = [64]", "grid = [[64, 64, 64]]", "'study.method[0].grid': expected 2 entries per grid"),
+        ("[study.reference]", "[study.refrence]", "unknown key 'study.refrence' (did you mean 'reference'?)"),
+        (
+            "dt = 0.000125",
+            "dt = 0.004",
+            "'study.reference.dt': expected a dt finer than every method dt (finest: 0.002)",
+        ),
+        ("grid = 128", "grid = 32", "'study.reference.grid': expected a grid at least as fine as every method grid"),
+        ("[time]", "[grid]\nshape = [64, 64]\n[time]", "'grid.shape': a study varies the grid"),
+        ("t_end = 0.4", "t_end = 0.4\ndt = 0.002", "'time.dt': a study varies dt"),
+        (
+            "noise = 0.0",
+            "mu = -1.0",
+            "study.method[0] 'semi-implicit' at dt = 0.004, grid [64, 64]: 'params.mu': expected",
+        ),
+        ("times = [0.2, 0.4]", "times = [0.2, 0.5]", "'study.times': expected times <= time.t_end = 0.4"),
+        (
+            'stepper = { name = "semi-implicit" }',
+            'stepper = { name = "semi-implicit" }\nsubsteps = 3',
+            "'study.method[0].substeps': applies to py-pde steppers",
+        ),
+        (
+            'stepper = { name = "semi-implicit" }',
+            'stepper = { name = "pypde", solver = "scipy" }\nsubsteps = "stable"',
+            '"stable" applies to fixed-step solvers with a dt limit',
+        ),
+        (
+            'stepper = { name = "semi-implicit" }\ndt = [0.004, 0.002]\ngrid = [64]',
+            'stepper = { name = "pypde", solver = "euler" }\ndt = [0.004, 0.002]\ngrid = [128]',
+            "'stepper.substeps': expected a field dt = time.dt / substeps within the stability limit",
+        ),
+        (
+            "noise = 0.0",
+            'noise = 1.0\n[noise]\nkind = "ou"\ndt_path = 0.0005',
+            "dt = 0.000125 must be a whole multiple of noise.dt_path = 0.0005",
+        ),
+        ("[study]", "[study]\nsteps = 10", "'study.steps' belongs to a stability study"),
+        ("[study]", "[study]\nvessel_threshold = 1.5", "'study.vessel_threshold': expected a value < 1.0, got 1.5"),
+    ],
+)
 def test_malformed_study_files_are_rejected_naming_file_and_key(tmp_path, old, new, expected):
     assert old in VALID
     path = _write(tmp_path, VALID.replace(old, new, 1))
@@ -160,7 +189,7 @@ def test_malformed_study_files_are_rejected_naming_file_and_key(tmp_path, old, n
 
 
 def test_missing_reference_syntax_errors_and_missing_files(tmp_path):
-    no_ref = VALID[: VALID.index("[study.reference]")] + VALID[VALID.index("[[study.method]]"):]
+    no_ref = VALID[: VALID.index("[study.reference]")] + VALID[VALID.index("[[study.method]]") :]
     with pytest.raises(ConfigError, match=r"missing section \[study.reference\]"):
         load_study(_write(tmp_path, no_ref))
     with pytest.raises(ConfigError, match="TOML syntax error") as err:
@@ -168,21 +197,31 @@ def test_missing_reference_syntax_errors_and_missing_files(tmp_path):
     assert 'label = "semi-implicit' in str(err.value) and "line 21" in str(err.value)  # the offending line, quoted
     with pytest.raises(ConfigError, match="experiment file not found"):
         load_study(tmp_path / "absent.toml")
-    twice = VALID + '[[study.method]]\nlabel = "semi-implicit"\nstepper = { name = "pypde" }\ndt = [0.002]\ngrid = [16]\n'
+    twice = (
+        VALID + '[[study.method]]\nlabel = "semi-implicit"\nstepper = { name = "pypde" }\ndt = [0.002]\ngrid = [16]\n'
+    )
     with pytest.raises(ConfigError, match="used by another method with a different stepper"):
         load_study(_write(tmp_path, twice, "twice.toml"))
 
 
 def test_shipped_study_files_load():
-    for name in ("wp-quick.toml", "wp-tumour.toml", "wp-sprouting.toml", "stability-map.toml",
-                 "wp-resolved-tumour.toml", "wp-resolved-tumour-mu100.toml", "resolved-check-tumour.toml"):
+    for name in (
+        "wp-quick.toml",
+        "wp-tumour.toml",
+        "wp-sprouting.toml",
+        "stability-map.toml",
+        "wp-resolved-tumour.toml",
+        "wp-resolved-tumour-mu100.toml",
+        "resolved-check-tumour.toml",
+    ):
         study = load_study(os.path.join(EXPERIMENTS, name))
         assert study.runs and all(r.config.params.noise == 0 for r in study.runs), name
 
 
 def test_stable_substeps_keep_explicit_euler_within_its_limit(tmp_path):
-    text = VALID.replace('stepper = { name = "semi-implicit" }',
-                         'stepper = { name = "pypde", solver = "euler" }\nsubsteps = "stable"')
+    text = VALID.replace(
+        'stepper = { name = "semi-implicit" }', 'stepper = { name = "pypde", solver = "euler" }\nsubsteps = "stable"'
+    )
     text = text.replace("grid = [64]", "grid = [256]").replace("grid = 128", "grid = 512")
     study = load_study(_write(tmp_path, text))
     for r in (r for r in study.runs if r.role == "method"):
@@ -202,8 +241,10 @@ def _dataset(n: int, f_of_x, positions, times=(0.5, 1.0)) -> xr.Dataset:
     X, Y = np.meshgrid(x, y, indexing="ij")
     f = np.stack([f_of_x(X, Y) for _ in times])
     pos = np.broadcast_to(np.asarray(positions, float), (len(times), *np.shape(positions)))
-    return xr.Dataset({"f": (("time", "x", "y"), f), "position": (("cell_time", "cell", "axis"), pos)},
-                      coords={"time": list(times), "cell_time": list(times), "x": x, "y": y, "axis": ["x", "y"]})
+    return xr.Dataset(
+        {"f": (("time", "x", "y"), f), "position": (("cell_time", "cell", "axis"), pos)},
+        coords={"time": list(times), "cell_time": list(times), "x": x, "y": y, "axis": ["x", "y"]},
+    )
 
 
 def test_identical_runs_have_zero_error():
@@ -255,8 +296,7 @@ def test_cell_rms_and_vessel_area_errors():
     ref = _dataset(50, lambda X, Y: np.where(X < 10, 0.0, 1.0), [[1.0, 1.0], [5.0, 5.0]])
     # cells moved by (3, 4) and (0, 0): RMS = sqrt((25 + 0) / 2)
     moved = _dataset(50, lambda X, Y: np.where(X < 20, 0.0, 1.0), [[4.0, 5.0], [5.0, 5.0]])
-    assert cells_rms(moved.position.isel(cell_time=0), ref.position.isel(cell_time=0)) == pytest.approx(
-        math.sqrt(12.5))
+    assert cells_rms(moved.position.isel(cell_time=0), ref.position.isel(cell_time=0)) == pytest.approx(math.sqrt(12.5))
     # vessel (f < 0.5): x < 10 in the reference, x < 20 here: twice the area
     assert vessel_area_error(moved.f.isel(time=0), ref.f.isel(time=0)) == pytest.approx(1.0)
     # a lower vessel bar (f < 0.9) counts the same areas here; a reference without vessel gives NaN
@@ -394,8 +434,10 @@ def test_charts_are_log_log_with_a_line_per_method_and_labelled_points(tiny_stud
     assert "FAILED: starved, 64², dt = 0.002: budget" in footer and "noise off" in footer
     # no py-pde solver to compare with: the headline is the cheapest run reaching each total-error level
     first = {level: suggest(table, level, "field_l2", 0.4) for level in (1e-2, 1e-3)}
-    expected = [f"<= {level:g} from {p[0]['grid'].split('x')[0]}², dt {p[0]['dt']:g}" if p else f"<= {level:g} by no run"
-                for level, p in first.items()]
+    expected = [
+        f"<= {level:g} from {p[0]['grid'].split('x')[0]}², dt {p[0]['dt']:g}" if p else f"<= {level:g} by no run"
+        for level, p in first.items()
+    ]
     assert "headline, total error: " in footer and all(e in footer for e in expected), footer
     # the total-error panel draws the reference's own error: below it an error is not resolved
     floor, _ = reference_error(table, "field_l2", 0.4)
@@ -450,7 +492,9 @@ stepper = { name = "pypde", solver = "euler", backend = "numpy" }
 
 def test_stability_map_detects_explicit_euler_beyond_its_limit(tmp_path):
     # the points, from the explicit limit: dt / dt_max is far below 1 or far above it (H <= ~1 at a cell)
-    ratio = {(n, dt): 1.0 / explicit_h_limit([50 / n] * 2, dt, 1.0, 1.0, 10.0) for n in (64, 128) for dt in (2e-4, 8e-3)}
+    ratio = {
+        (n, dt): 1.0 / explicit_h_limit([50 / n] * 2, dt, 1.0, 1.0, 10.0) for n in (64, 128) for dt in (2e-4, 8e-3)
+    }
     assert ratio[(128, 8e-3)] > 10 and ratio[(64, 2e-4)] < 0.05 and ratio[(128, 2e-4)] < 0.5
     assert ratio[(64, 8e-3)] < 1
     study = load_study(_write(tmp_path, MAP))
@@ -462,8 +506,11 @@ def test_stability_map_detects_explicit_euler_beyond_its_limit(tmp_path):
     assert euler[("128x128", 0.008)] in ("band", "non-finite", "energy")
     assert all(euler[k] == "stable" for k in [("64x64", 0.0002), ("64x64", 0.008), ("128x128", 0.0002)])
     assert set(outcome(table, "semi-implicit").values()) == {"stable"}
-    row = np.flatnonzero((table["method"].values == "explicit Euler") & (table["grid"].values == "128x128")
-                         & (table["dt"].values == 0.008))[0]
+    row = np.flatnonzero(
+        (table["method"].values == "explicit Euler")
+        & (table["grid"].values == "128x128")
+        & (table["dt"].values == 0.008)
+    )[0]
     assert 0 < table["failure_step"].values[row] <= 100 and table["failure_reason"].values[row]
     assert table["dt_over_limit"].values[row] > 10
     assert table.sizes["row"] == 8
@@ -480,7 +527,7 @@ def _synthetic_table(extra=()):
     """A results table: rows (method, grid, dt, error, cost) as a study would write them, then ``extra`` rows."""
     rows = [  # role, method, grid, n, dt, status, field_l2 at t = 1, compute time
         ("reference", "reference", "256x256", 256, 1e-4, "completed", 0.0, 500.0),
-        ("method", "a", "64x64", 64, 0.004, "completed", 3e-2, 1.0),   # cheapest, too inaccurate
+        ("method", "a", "64x64", 64, 0.004, "completed", 3e-2, 1.0),  # cheapest, too inaccurate
         ("method", "a", "128x128", 128, 0.004, "completed", 8e-3, 4.0),  # cheapest that meets 1e-2
         ("method", "a", "128x128", 128, 0.002, "completed", 6e-3, 8.0),
         ("method", "b", "128x128", 128, 0.004, "completed", 9e-3, 6.0),
@@ -490,37 +537,64 @@ def _synthetic_table(extra=()):
     ]
     cols = list(zip(*rows))
     table = xr.Dataset(
-        {"role": ("row", np.array(cols[0], object)), "method": ("row", np.array(cols[1], object)),
-         "grid": ("row", np.array(cols[2], object)), "points": ("row", np.array(cols[3]) ** 2),
-         "dt": ("row", np.array(cols[4])), "dx": ("row", 50.0 / np.array(cols[3])),
-         "status": ("row", np.array(cols[5], object)), "wall_time": ("row", np.array(cols[7]) + 1.0),
-         "field_l2": (("row", "time"), np.array(cols[6])[:, None]),
-         "compute_time": (("row", "time"), np.array(cols[7])[:, None])},
+        {
+            "role": ("row", np.array(cols[0], object)),
+            "method": ("row", np.array(cols[1], object)),
+            "grid": ("row", np.array(cols[2], object)),
+            "points": ("row", np.array(cols[3]) ** 2),
+            "dt": ("row", np.array(cols[4])),
+            "dx": ("row", 50.0 / np.array(cols[3])),
+            "status": ("row", np.array(cols[5], object)),
+            "wall_time": ("row", np.array(cols[7]) + 1.0),
+            "field_l2": (("row", "time"), np.array(cols[6])[:, None]),
+            "compute_time": (("row", "time"), np.array(cols[7])[:, None]),
+        },
         coords={"row": np.arange(len(rows)), "time": [1.0]},
-        attrs={"format": FORMAT, "scene": "tumour", "reference_points": 256**2, "reference": "synthetic",
-               "noise": "noise off"})
+        attrs={
+            "format": FORMAT,
+            "scene": "tumour",
+            "reference_points": 256**2,
+            "reference": "synthetic",
+            "noise": "noise off",
+        },
+    )
     return table
 
 
 def test_evidence_names_the_grids_without_a_dt_check_once():
     """A study without per-grid dt checks says so in one line, not once per grid; checked grids keep their own."""
-    ev = {"measure": "field_l2", "time": 10.0, "dt_change": 1e-4, "min_total": 1e-3, "grid_change": np.nan,
-          "grids": {"128x128": {"dt_change": np.nan, "min_time": np.nan},
-                    "256x256": {"dt_change": 2e-4, "min_time": 1e-2},
-                    "512x512": {"dt_change": np.nan, "min_time": np.nan}}}
+    ev = {
+        "measure": "field_l2",
+        "time": 10.0,
+        "dt_change": 1e-4,
+        "min_total": 1e-3,
+        "grid_change": np.nan,
+        "grids": {
+            "128x128": {"dt_change": np.nan, "min_time": np.nan},
+            "256x256": {"dt_change": 2e-4, "min_time": 1e-2},
+            "512x512": {"dt_change": np.nan, "min_time": np.nan},
+        },
+    }
     lines = evidence_text(ev).splitlines()
     unchecked = [line for line in lines if "no completed dt-check run" in line]
-    assert unchecked == ["  time error on 128x128, 512x512: same-grid reference at 2 dt_ref changes it by n/a: no "
-                         "completed dt-check run (check_time / check_each_grid = false, or it failed)"]
-    assert "  time error on 256x256: same-grid reference at 2 dt_ref changes it by 0.0002 = 0.02 x the smallest "\
-           "charted error 0.01: converged" in lines
+    assert unchecked == [
+        "  time error on 128x128, 512x512: same-grid reference at 2 dt_ref changes it by n/a: no "
+        "completed dt-check run (check_time / check_each_grid = false, or it failed)"
+    ]
+    assert (
+        "  time error on 256x256: same-grid reference at 2 dt_ref changes it by 0.0002 = 0.02 x the smallest "
+        "charted error 0.01: converged" in lines
+    )
 
 
 def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, capsys):
     table = _synthetic_table()
     picks = suggest(table, 1e-2, "field_l2")
     assert [(p["method"], p["grid"], p["dt"]) for p in picks] == [
-        ("a", "128x128", 0.004), ("b", "128x128", 0.004), ("a", "128x128", 0.002)]
+        ("a", "128x128", 0.004),
+        ("b", "128x128", 0.004),
+        ("a", "128x128", 0.002),
+    ]
     assert suggest(table, 1e-1)[0]["grid"] == "64x64"
     assert suggest(table, 1e-3) == []
     path = tmp_path / "workprecision.nc"
@@ -537,12 +611,16 @@ def test_suggest_picks_the_cheapest_grid_and_dt_meeting_the_tolerance(tmp_path, 
 
 def test_suggest_counts_the_reference_own_error(tmp_path, capsys):
     """An error is only as good as its reference: the reference's dt check adds to each error before it meets a tol."""
-    table = _synthetic_table(extra=[
-        ("reference-dt-check", "reference", "256x256", 256, 2e-4, "completed", 3e-3, 900.0),
-        ("method", "a", "192x192", 192, 0.004, "completed", 1e-3, 30.0),  # below the reference's own error
-    ])
+    table = _synthetic_table(
+        extra=[
+            ("reference-dt-check", "reference", "256x256", 256, 2e-4, "completed", 3e-3, 900.0),
+            ("method", "a", "192x192", 192, 0.004, "completed", 1e-3, 30.0),  # below the reference's own error
+        ]
+    )
     assert reference_error(table, "field_l2", 1.0) == (
-        3e-3, "dt check 0.003; not measured: space (no rate: fewer than two coarser grids)")
+        3e-3,
+        "dt check 0.003; not measured: space (no rate: fewer than two coarser grids)",
+    )
     # 8e-3 and 9e-3 no longer meet 1e-2 once the reference's 3e-3 is added; 6e-3 and 1e-3 do
     picks = suggest(table, 1e-2, "field_l2")
     assert [(p["grid"], p["dt"]) for p in picks] == [("128x128", 0.002), ("192x192", 0.004)]
@@ -552,27 +630,33 @@ def test_suggest_counts_the_reference_own_error(tmp_path, capsys):
     table.to_netcdf(path)
     assert suggest_main(["tumour", "--tol", "5e-3", "--data", str(path)]) == 0
     printed = capsys.readouterr().out
-    assert ("use grid 192x192 (dx = 0.2604), dt = 0.004, a: error 0.001 (at most 0.004 with the reference's own "
-            "error 0.003; below the reference's own error, so not resolved by it)") in printed
+    assert (
+        "use grid 192x192 (dx = 0.2604), dt = 0.004, a: error 0.001 (at most 0.004 with the reference's own "
+        "error 0.003; below the reference's own error, so not resolved by it)"
+    ) in printed
     assert "its own error: dt check 0.003; not measured: space" in printed
     text = total_error_text(table)
     assert "- f RMS: dt check 0.003; not measured: space" in text.replace(measure_text("field_l2", 0.5), "f RMS")
     assert "<= 0.01: 128x128 dt 0.002 (a), 192x192 dt 0.004 (a)" in text
-    assert "a level counts each error plus the reference's own error, 0.003" in charts.total_headline_text(table, "field_l2", 1.0)
+    assert "a level counts each error plus the reference's own error, 0.003" in charts.total_headline_text(
+        table, "field_l2", 1.0
+    )
 
 
 def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, capsys):
     """Tables of mu = 10 and mu = 100 are never mixed; of two mu = 10 tables the finer reference answers."""
+
     def save(name, mu, reference_points, scale):
         table = _synthetic_table()
         table["field_l2"] = table["field_l2"] * scale
-        table.attrs.update(params_json=json.dumps({"M": 1.0, "mu": mu}), reference_points=reference_points,
-                           reference=f"ref {name}")
+        table.attrs.update(
+            params_json=json.dumps({"M": 1.0, "mu": mu}), reference_points=reference_points, reference=f"ref {name}"
+        )
         path = tmp_path / f"{name}.nc"
         table.to_netcdf(path)
         return str(path)
 
-    coarse10 = save("coarse10", 10.0, 128**2, 0.1)   # its errors look small against a coarse reference
+    coarse10 = save("coarse10", 10.0, 128**2, 0.1)  # its errors look small against a coarse reference
     fine10 = save("fine10", 10.0, 256**2, 1.0)
     fine100 = save("fine100", 100.0, 256**2, 10.0)  # nothing meets 1e-2 at mu = 100
     assert suggest_main(["tumour", "--tol", "1e-2", "--data", coarse10, fine10, fine100]) == 0
@@ -600,7 +684,10 @@ def test_suggest_answers_per_parameter_set_from_the_finest_reference(tmp_path, c
     assert f"not used: {late_path} (reference ref late): no errors at t = 1" in printed
     assert f"not used: {fine10}" not in printed and f"not used: {check_path}" not in printed
     assert "use grid 128x128 (dx = 0.3906), dt = 0.004, a: error 0.008" in printed
-    assert "or  grid 256x256 (dx = 0.1953), dt = 0.004, a: error 0.001 (the reference's own error is not measured), compute time to t = 1: 100 s" in printed
+    assert (
+        "or  grid 256x256 (dx = 0.1953), dt = 0.004, a: error 0.001 (the reference's own error is not measured), compute time to t = 1: 100 s"
+        in printed
+    )
 
 
 def test_total_error_table_lists_every_coarser_method_row_and_the_levels_each_reaches(tmp_path):

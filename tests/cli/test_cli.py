@@ -49,9 +49,11 @@ def test_quick_file_runs_and_reads_back_identical(tmp_path, monkeypatch, capsys)
 
 def test_failed_run_exits_1_and_says_why(tmp_path, capsys):
     bad = tmp_path / "fails.toml"
-    bad.write_text(HEADER + "[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n"
-                   "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n"
-                   "[params]\nmu = 100.0\n[checks]\nf_lower = 0.999\n")
+    bad.write_text(
+        HEADER + "[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n"
+        "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n"
+        "[params]\nmu = 100.0\n[checks]\nf_lower = 0.999\n"
+    )
     assert cli.main(["run", str(bad), "--out", str(tmp_path / "out")]) == 1
     out = capsys.readouterr().out
     assert " failed " in out and "outside [0.999, 1.5]" in out
@@ -70,8 +72,10 @@ def test_validate_prints_runs_and_resolved_config(capsys):
 
 def test_validate_prints_the_memory_estimate_of_each_run_class(tmp_path, capsys):
     path = tmp_path / "grids.toml"
-    path.write_text(HEADER + '[[sweep.axes]]\nname = "n"\nkey = "grid.shape"\nvalues = [[64, 64], [512, 512]]\n'
-                    'labels = [64, 512]\n[sweep]\nreplicates = 2\n')
+    path.write_text(
+        HEADER + '[[sweep.axes]]\nname = "n"\nkey = "grid.shape"\nvalues = [[64, 64], [512, 512]]\n'
+        "labels = [64, 512]\n[sweep]\nreplicates = 2\n"
+    )
     assert cli.main(["validate", str(path)]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  memory")]
     assert len(lines) == 2  # one per grid, not one per run
@@ -125,110 +129,239 @@ MALFORMED = [
     ("dt-negative", HEADER + "[time]\ndt = -0.002\n", ["'time.dt': expected a value > 0", "got -0.002"]),
     ("grid-too-small", HEADER + "[grid]\nshape = [2, 2]\n", ["'grid.shape[0]': expected an integer >= 4, got 2"]),
     ("grid-float", HEADER + "[grid]\nshape = [256.0, 256]\n", ["'grid.shape[0]'", "integer", "256.0"]),
-    ("unknown-scene", HEADER.replace('"tumour"', '"tumor"'),
-     ["'experiment.scene'", "unknown scene 'tumor'", "did you mean 'tumour'?", "collision, sprouting, tumour"]),
+    (
+        "unknown-scene",
+        HEADER.replace('"tumour"', '"tumor"'),
+        ["'experiment.scene'", "unknown scene 'tumor'", "did you mean 'tumour'?", "collision, sprouting, tumour"],
+    ),
     ("missing-name", '[experiment]\nscene = "tumour"\n', ["'experiment.name' is required"]),
     ("name-slash", HEADER.replace('"bad"', '"runs/bad"'), ["'experiment.name'", "'runs/bad'", "no '/'"]),
     ("cells-count-0", HEADER + "[cells]\ncount = 0\n", ["'cells.count': expected a value >= 1, got 0"]),
-    ("vegf-kind", HEADER + '[vegf]\nkind = "exponential"\n',
-     ["'vegf.kind': unknown kind 'exponential'; expected one of: none, linear, gaussian"]),
-    ("pointwise-with-M1", HEADER + '[params]\nM = 1.0\n[stepper]\nname = "pointwise-exact"\n',
-     ["stepper.name", "pointwise-exact", "params.M = 1.0"]),
+    (
+        "vegf-kind",
+        HEADER + '[vegf]\nkind = "exponential"\n',
+        ["'vegf.kind': unknown kind 'exponential'; expected one of: none, linear, gaussian"],
+    ),
+    (
+        "pointwise-with-M1",
+        HEADER + '[params]\nM = 1.0\n[stepper]\nname = "pointwise-exact"\n',
+        ["stepper.name", "pointwise-exact", "params.M = 1.0"],
+    ),
     ("seed-string", HEADER + 'seed = "0"\n', ["'experiment.seed'", "integer", "'0'"]),
     ("no-experiment", "[params]\nmu = 1.0\n", ["missing section [experiment]"]),
     ("sweep-guessed", HEADER + "[sweep]\nmu = [1.0, 10.0]\n", ["unknown key 'sweep.mu'", "axes, replicates"]),
-    ("interval", HEADER + "[output]\nfield_interval = 0.003\n",
-     ["'output.field_interval': expected a whole multiple of time.dt = 0.002, got 0.003"]),
+    (
+        "interval",
+        HEADER + "[output]\nfield_interval = 0.003\n",
+        ["'output.field_interval': expected a whole multiple of time.dt = 0.002, got 0.003"],
+    ),
     ("missing-file", None, ["experiment file not found"]),
     ("unreadable-path", "<dir>", ["cannot read experiment file"]),
     ("not-utf8", b'[experiment]\nname = "\xff"\n', ["not UTF-8"]),
     ("key-in-wrong-table", HEADER + "params = 3\n", ["unknown key 'experiment.params'"]),
     ("params-scalar", "params = 3\n" + HEADER, ["'params' must be a table"]),
-    ("stepper-tag-path", HEADER + '[stepper]\nname = "semi-implicit"\ncg_tol = 1e-9\n',
-     ["unknown key 'stepper.cg_tol' (did you mean 'cg_rtol'?)"]),
-    ("stepper-name", HEADER + '[stepper]\nname = "implicit"\n',
-     ["'stepper.name': unknown name 'implicit'", "auto, semi-implicit, pointwise-exact, pypde"]),
+    (
+        "stepper-tag-path",
+        HEADER + '[stepper]\nname = "semi-implicit"\ncg_tol = 1e-9\n',
+        ["unknown key 'stepper.cg_tol' (did you mean 'cg_rtol'?)"],
+    ),
+    (
+        "stepper-name",
+        HEADER + '[stepper]\nname = "implicit"\n',
+        ["'stepper.name': unknown name 'implicit'", "auto, semi-implicit, pointwise-exact, pypde"],
+    ),
     ("vegf-tag-path", HEADER + '[vegf]\namplitude = "big"\n', ["'vegf.amplitude': expected a number, got 'big'"]),
-    ("unstable-dt", HEADER + '[stepper]\nname = "pypde"\nsolver = "euler"\n',
-     ["'stepper.substeps'", "256 x 256 grid", "largest stable field dt at H = 1: 4.5e-05", "substeps >= 45",
-      "allow_unstable"]),
+    (
+        "unstable-dt",
+        HEADER + '[stepper]\nname = "pypde"\nsolver = "euler"\n',
+        [
+            "'stepper.substeps'",
+            "256 x 256 grid",
+            "largest stable field dt at H = 1: 4.5e-05",
+            "substeps >= 45",
+            "allow_unstable",
+        ],
+    ),
     ("mu-negative", HEADER + "[params]\nmu = -1.0\n", ["'params.mu': expected a number in [0, inf), got -1.0"]),
     ("alpha-range", HEADER + "[params]\nalpha = 2.0\n", ["'params.alpha': expected a number in [0, 1], got 2.0"]),
     ("bool-number", HEADER + "[params]\nmu = true\n", ["'params.mu': expected a number, got True"]),
-    ("domain-reversed", HEADER + "[grid]\ndomain = [[50.0, 0.0], [-25.0, 25.0]]\n",
-     ["'grid.domain[0]': expected [lo, hi] with finite lo < hi, got [50.0, 0.0]"]),
+    (
+        "domain-reversed",
+        HEADER + "[grid]\ndomain = [[50.0, 0.0], [-25.0, 25.0]]\n",
+        ["'grid.domain[0]': expected [lo, hi] with finite lo < hi, got [50.0, 0.0]"],
+    ),
     ("t-end-steps", HEADER + "[time]\nt_end = 0.003\n", ["'time.t_end': expected a whole number of steps"]),
-    ("slope-dims", HEADER + '[vegf]\nkind = "linear"\nslope = [1.0]\n',
-     ["'vegf.slope': expected 2 entries (one per grid axis), got 1"]),
+    (
+        "slope-dims",
+        HEADER + '[vegf]\nkind = "linear"\nslope = [1.0]\n',
+        ["'vegf.slope': expected 2 entries (one per grid axis), got 1"],
+    ),
     ("sweep-not-table", "sweep = 3\n" + HEADER, ["'sweep' must be a table"]),
-    ("axis-params-not-table", HEADER + '[[sweep.axes]]\nname = "p"\nkey = "params"\nvalues = [3, 4]\n',
-     ["'params': expected a table, got 3 (in the 1 run where p=3)"]),
+    (
+        "axis-params-not-table",
+        HEADER + '[[sweep.axes]]\nname = "p"\nkey = "params"\nvalues = [3, 4]\n',
+        ["'params': expected a table, got 3 (in the 1 run where p=3)"],
+    ),
     ("sweep-empty", HEADER + "[sweep]\n", ["'sweep': expected at least one axis"]),
-    ("axis-empty-values", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = []\n',
-     ["'sweep.axes[0].values': expected at least one value, got an empty list"]),
-    ("axis-misspelled-key", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mue"\nvalues = [1.0]\n',
-     ["'sweep.axes[0].key': 'params.mue' names no setting", "did you mean 'mu'?"]),
-    ("axis-section-key", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "parms.mu"\nvalues = [1.0]\n',
-     ["'parms.mu' names no setting", "did you mean 'params'?"]),
-    ("axis-unknown-field", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalue = [1.0]\n',
-     ["unknown key 'sweep.axes[0].value' (did you mean 'values'?)"]),
-    ("axis-no-name", HEADER + '[[sweep.axes]]\nkey = "params.mu"\nvalues = [1.0]\n',
-     ["'sweep.axes[0].name' is required"]),
-    ("axis-reserved-name", HEADER + '[[sweep.axes]]\nname = "time"\nkey = "params.mu"\nvalues = [1.0]\n',
-     ["'sweep.axes[0].name': 'time' is taken by the dataset"]),
-    ("axis-duplicate-values", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 1.0]\n',
-     ["'sweep.axes[0].values[1]': expected distinct values", "duplicate runs"]),
-    ("axis-bad-value", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, -5.0]\n',
-     ["'params.mu': expected a number in [0, inf), got -5.0 (in the 1 run where mu=-5.0)"]),
-    ("axis-tables-unlabelled", HEADER + '[[sweep.axes]]\nname = "v"\nkey = "vegf"\n'
-     'values = [{kind = "linear", slope = [1.0, 0.0]}, {kind = "linear", slope = [2.0, 0.0]}]\n',
-     ["'sweep.axes[0].labels' is required"]),
-    ("axis-labels-count", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 2.0]\n'
-     'labels = ["a"]\n', ["'sweep.axes[0].labels': expected 2 labels (one per value), got 1"]),
-    ("axes-conflict", HEADER + '[[sweep.axes]]\nname = "v"\nkey = "vegf"\nvalues = [{kind = "none"}]\n'
-     '[[sweep.axes]]\nname = "amp"\nkey = "vegf.amplitude"\nvalues = [1.0, 2.0]\n',
-     ["axes 'v' and 'amp' conflict: both set 'vegf'"]),
-    ("axes-same-name", HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0]\n'
-     '[[sweep.axes]]\nname = "mu"\nkey = "params.M"\nvalues = [1.0]\n',
-     ["'sweep.axes[1].name': expected a name not used by another axis"]),
-    ("zip-length", HEADER + '[[sweep.axes]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
-     'values = [[[32, 32]]]\nlabels = ["a"]\n', ["'sweep.axes[0].values[0]': expected a list of 2 values"]),
-    ("axis-seed-key", HEADER + '[[sweep.axes]]\nname = "s"\nkey = "seed"\nvalues = [1, 2]\n',
-     ["'seed' cannot be swept", "sweep.replicates"]),
-    ("replicates-zero", HEADER + "[sweep]\nreplicates = 0\n", ["'sweep.replicates': expected an integer in [1, 100000], got 0"]),
-    ("replicates-and-seeds", HEADER + "[sweep]\nreplicates = 2\nseeds = [0, 1]\n",
-     ["expected one of 'replicates' or 'seeds', got both"]),
-    ("duplicate-runs", HEADER + '[params]\nM = 0.0\n[[sweep.axes]]\nname = "cg"\nkey = "stepper.cg_rtol"\n'
-     'values = [1e-9, 1e-10]\n', ["duplicate runs: cg=1e-09 and cg=1e-10 resolve to the same configuration"]),
-    ("axis-value-not-a-section", HEADER + '[[sweep.axes]]\nname = "m"\nkey = "params.mu.x"\nvalues = [1.0]\n',
-     ["'params.mu' is a value, not a section"]),
+    (
+        "axis-empty-values",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = []\n',
+        ["'sweep.axes[0].values': expected at least one value, got an empty list"],
+    ),
+    (
+        "axis-misspelled-key",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mue"\nvalues = [1.0]\n',
+        ["'sweep.axes[0].key': 'params.mue' names no setting", "did you mean 'mu'?"],
+    ),
+    (
+        "axis-section-key",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "parms.mu"\nvalues = [1.0]\n',
+        ["'parms.mu' names no setting", "did you mean 'params'?"],
+    ),
+    (
+        "axis-unknown-field",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalue = [1.0]\n',
+        ["unknown key 'sweep.axes[0].value' (did you mean 'values'?)"],
+    ),
+    (
+        "axis-no-name",
+        HEADER + '[[sweep.axes]]\nkey = "params.mu"\nvalues = [1.0]\n',
+        ["'sweep.axes[0].name' is required"],
+    ),
+    (
+        "axis-reserved-name",
+        HEADER + '[[sweep.axes]]\nname = "time"\nkey = "params.mu"\nvalues = [1.0]\n',
+        ["'sweep.axes[0].name': 'time' is taken by the dataset"],
+    ),
+    (
+        "axis-duplicate-values",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 1.0]\n',
+        ["'sweep.axes[0].values[1]': expected distinct values", "duplicate runs"],
+    ),
+    (
+        "axis-bad-value",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, -5.0]\n',
+        ["'params.mu': expected a number in [0, inf), got -5.0 (in the 1 run where mu=-5.0)"],
+    ),
+    (
+        "axis-tables-unlabelled",
+        HEADER + '[[sweep.axes]]\nname = "v"\nkey = "vegf"\n'
+        'values = [{kind = "linear", slope = [1.0, 0.0]}, {kind = "linear", slope = [2.0, 0.0]}]\n',
+        ["'sweep.axes[0].labels' is required"],
+    ),
+    (
+        "axis-labels-count",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 2.0]\nlabels = ["a"]\n',
+        ["'sweep.axes[0].labels': expected 2 labels (one per value), got 1"],
+    ),
+    (
+        "axes-conflict",
+        HEADER + '[[sweep.axes]]\nname = "v"\nkey = "vegf"\nvalues = [{kind = "none"}]\n'
+        '[[sweep.axes]]\nname = "amp"\nkey = "vegf.amplitude"\nvalues = [1.0, 2.0]\n',
+        ["axes 'v' and 'amp' conflict: both set 'vegf'"],
+    ),
+    (
+        "axes-same-name",
+        HEADER + '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0]\n'
+        '[[sweep.axes]]\nname = "mu"\nkey = "params.M"\nvalues = [1.0]\n',
+        ["'sweep.axes[1].name': expected a name not used by another axis"],
+    ),
+    (
+        "zip-length",
+        HEADER + '[[sweep.axes]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
+        'values = [[[32, 32]]]\nlabels = ["a"]\n',
+        ["'sweep.axes[0].values[0]': expected a list of 2 values"],
+    ),
+    (
+        "axis-seed-key",
+        HEADER + '[[sweep.axes]]\nname = "s"\nkey = "seed"\nvalues = [1, 2]\n',
+        ["'seed' cannot be swept", "sweep.replicates"],
+    ),
+    (
+        "replicates-zero",
+        HEADER + "[sweep]\nreplicates = 0\n",
+        ["'sweep.replicates': expected an integer in [1, 100000], got 0"],
+    ),
+    (
+        "replicates-and-seeds",
+        HEADER + "[sweep]\nreplicates = 2\nseeds = [0, 1]\n",
+        ["expected one of 'replicates' or 'seeds', got both"],
+    ),
+    (
+        "duplicate-runs",
+        HEADER + '[params]\nM = 0.0\n[[sweep.axes]]\nname = "cg"\nkey = "stepper.cg_rtol"\nvalues = [1e-9, 1e-10]\n',
+        ["duplicate runs: cg=1e-09 and cg=1e-10 resolve to the same configuration"],
+    ),
+    (
+        "axis-value-not-a-section",
+        HEADER + '[[sweep.axes]]\nname = "m"\nkey = "params.mu.x"\nvalues = [1.0]\n',
+        ["'params.mu' is a value, not a section"],
+    ),
     # issue 11, inputs and faults: limits on what a file may hold, checked before parsing or validation
-    ("nested-arrays-recursion", HEADER + "[params]\nmu = " + "[" * 3000 + "]" * 3000 + "\n",
-     ["experiment file nests arrays or tables more than 32 levels deep; the limit is 32"]),
-    ("nested-inline-tables-recursion", HEADER + "[params]\nmu = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n",
-     ["experiment file nests arrays or tables more than 32 levels deep"]),
-    ("nested-arrays-40", HEADER + "[params]\nmu = " + "[" * 40 + "]" * 40 + "\n",
-     ["experiment file nests arrays or tables more than 32 levels deep"]),
-    ("file-too-large", HEADER + "[params]\n" + "".join(f"junk{i} = {i}\n" for i in range(90_000)),
-     ["experiment file too large: ", " bytes; the limit is 1048576 bytes (1 MiB), checked before parsing"]),
-    ("description-too-long", HEADER + 'description = "' + "x" * 2001 + '"\n',
-     ["'experiment.description': expected at most 2000 characters, got 2001"]),
-    ("seed-past-int64", HEADER + "seed = 9223372036854775808\n",
-     ["'experiment.seed': expected an integer with 0 <= seed < 2**63", "got 9223372036854775808"]),
+    (
+        "nested-arrays-recursion",
+        HEADER + "[params]\nmu = " + "[" * 3000 + "]" * 3000 + "\n",
+        ["experiment file nests arrays or tables more than 32 levels deep; the limit is 32"],
+    ),
+    (
+        "nested-inline-tables-recursion",
+        HEADER + "[params]\nmu = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n",
+        ["experiment file nests arrays or tables more than 32 levels deep"],
+    ),
+    (
+        "nested-arrays-40",
+        HEADER + "[params]\nmu = " + "[" * 40 + "]" * 40 + "\n",
+        ["experiment file nests arrays or tables more than 32 levels deep"],
+    ),
+    (
+        "file-too-large",
+        HEADER + "[params]\n" + "".join(f"junk{i} = {i}\n" for i in range(90_000)),
+        ["experiment file too large: ", " bytes; the limit is 1048576 bytes (1 MiB), checked before parsing"],
+    ),
+    (
+        "description-too-long",
+        HEADER + 'description = "' + "x" * 2001 + '"\n',
+        ["'experiment.description': expected at most 2000 characters, got 2001"],
+    ),
+    (
+        "seed-past-int64",
+        HEADER + "seed = 9223372036854775808\n",
+        ["'experiment.seed': expected an integer with 0 <= seed < 2**63", "got 9223372036854775808"],
+    ),
     ("seed-huge", HEADER + "seed = 123456789012345678901234567890\n", ["'experiment.seed'", "2**63"]),
-    ("sweep-seeds-past-int64", HEADER + "[sweep]\nseeds = [0, 9223372036854775808]\n",
-     ["'sweep.seeds': expected a non-empty list of integers with 0 <= seed < 2**63"]),
-    ("replicates-past-int64", HEADER + "seed = 9223372036854775806\n[sweep]\nreplicates = 3\n",
-     ["'sweep.replicates': the seeds experiment.seed + 0 .. 2 = 9223372036854775806 .. 9223372036854775808 "
-      "must stay below 2**63"]),
-    ("replicates-huge", HEADER + "[sweep]\nreplicates = 1000000000000000000\n",
-     ["'sweep.replicates': expected an integer in [1, 100000], got 1000000000000000000"]),
-    ("grid-beyond-memory", HEADER + "[grid]\nshape = [100000, 100000]\n",
-     ["'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 7.79 TiB of memory, "
-      "this machine has ", "GiB"]),
-    ("sweep-zip", HEADER + '[[sweep.zip]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
-     'values = [[[32, 32], 0.002]]\nlabels = ["a"]\n',
-     ["unknown key 'sweep.zip'", "zipped axes are [[sweep.axes]] with keys = [...]"]),
+    (
+        "sweep-seeds-past-int64",
+        HEADER + "[sweep]\nseeds = [0, 9223372036854775808]\n",
+        ["'sweep.seeds': expected a non-empty list of integers with 0 <= seed < 2**63"],
+    ),
+    (
+        "replicates-past-int64",
+        HEADER + "seed = 9223372036854775806\n[sweep]\nreplicates = 3\n",
+        [
+            "'sweep.replicates': the seeds experiment.seed + 0 .. 2 = 9223372036854775806 .. 9223372036854775808 "
+            "must stay below 2**63"
+        ],
+    ),
+    (
+        "replicates-huge",
+        HEADER + "[sweep]\nreplicates = 1000000000000000000\n",
+        ["'sweep.replicates': expected an integer in [1, 100000], got 1000000000000000000"],
+    ),
+    (
+        "grid-beyond-memory",
+        HEADER + "[grid]\nshape = [100000, 100000]\n",
+        [
+            "'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 7.79 TiB of memory, "
+            "this machine has ",
+            "GiB",
+        ],
+    ),
+    (
+        "sweep-zip",
+        HEADER + '[[sweep.zip]]\nname = "g"\nkeys = ["grid.shape", "time.dt"]\n'
+        'values = [[[32, 32], 0.002]]\nlabels = ["a"]\n',
+        ["unknown key 'sweep.zip'", "zipped axes are [[sweep.axes]] with keys = [...]"],
+    ),
 ]
 
 
@@ -280,7 +413,9 @@ def test_invalid_file_through_the_installed_command(tmp_path):
 
 
 def test_unwritable_output_folder_exits_2_before_running(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr("angio_sweep.simulation.simulate.run", lambda config: pytest.fail("ran despite no output folder"))
+    monkeypatch.setattr(
+        "angio_sweep.simulation.simulate.run", lambda config: pytest.fail("ran despite no output folder")
+    )
     blocker = tmp_path / "file"
     blocker.write_text("a file, not a folder")
     assert cli.main(["run", str(EXPERIMENTS / "quick.toml"), "--out", str(blocker / "out")]) == 2

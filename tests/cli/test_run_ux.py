@@ -44,8 +44,12 @@ def tiny(tmp_path) -> Path:
 
 
 def test_set_overrides_validate_like_the_file(tiny, capsys):
-    assert cli.main(["validate", str(tiny), "--set", "params.mu=100", "--set", "grid.shape=[20,20]",
-                     "--set", "time.t_end=4e-2"]) == 0
+    assert (
+        cli.main(
+            ["validate", str(tiny), "--set", "params.mu=100", "--set", "grid.shape=[20,20]", "--set", "time.t_end=4e-2"]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "mu = 100.0" in out and "shape = [20, 20]" in out and "t_end = 0.04" in out
 
@@ -66,16 +70,32 @@ def test_set_overrides_validate_like_the_file(tiny, capsys):
 def test_set_gives_new_run_ids_recorded_in_each_result_and_the_log(tiny, tmp_path, capsys):
     out_dir = tmp_path / "out"
     plain = {r.run_id for r in load_experiment(tiny).sweep.unique_runs}
-    assert cli.main(["run", str(tiny), "--out", str(out_dir), "--serial", "--quiet",
-                     "--set", "params.mu=100", "--set", "stepper.name=\"semi-implicit\""]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                str(tiny),
+                "--out",
+                str(out_dir),
+                "--serial",
+                "--quiet",
+                "--set",
+                "params.mu=100",
+                "--set",
+                'stepper.name="semi-implicit"',
+            ]
+        )
+        == 0
+    )
     ids = {r["run_id"] for r in read_manifest(out_dir)["runs"]}
     assert len(ids) == 2 and not ids & plain
     for rid in ids:
         with xr.open_dataset(out_dir / f"{rid}.nc") as ds:
             assert ds.attrs["overrides"] == 'params.mu = 100; stepper.name = "semi-implicit"'
             assert json.loads(ds.attrs["config_json"])["params"]["mu"] == 100.0
-    start = [json.loads(line) for line in (out_dir / "runlog.jsonl").read_text().splitlines()
-             if '"sweep-start"' in line][-1]
+    start = [
+        json.loads(line) for line in (out_dir / "runlog.jsonl").read_text().splitlines() if '"sweep-start"' in line
+    ][-1]
     assert start["overrides"] == ["params.mu=100", "stepper.name='semi-implicit'"]
     # the default folder stays the experiment's
     assert load_experiment(tiny, ["params.mu=100"]).output_dir() == Path("results/ux")
@@ -100,8 +120,7 @@ def test_run_on_a_result_file_points_to_rerun(tiny, tmp_path, capsys):
     assert cli.main(["run", str(tiny), "--out", str(out_dir), "--serial", "--quiet"]) == 0
     result = next(out_dir.glob("*.nc"))
     assert cli.main(["run", str(result)]) == 2
-    assert f"this is a result file, not an experiment file; use 'angio-sweep rerun {result}'" in \
-        capsys.readouterr().err
+    assert f"this is a result file, not an experiment file; use 'angio-sweep rerun {result}'" in capsys.readouterr().err
     odd = tmp_path / "result.toml"  # a netCDF file by any name
     odd.write_bytes(result.read_bytes())
     assert cli.main(["validate", str(odd)]) == 2 and "this is a result file" in capsys.readouterr().err
@@ -143,8 +162,10 @@ def test_rerun_reproduces_a_result_bitwise_and_never_overwrites(tiny, tmp_path, 
 def test_auto_mode_runs_a_small_sweep_serially_and_says_why(tiny, tmp_path, capsys):
     assert cli.main(["run", str(tiny), "--out", str(tmp_path / "out")]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert lines[0] == "ux: estimating the cost of 2 runs (earlier results, else short timing runs) to choose " \
-                       "serial or dask ..."
+    assert (
+        lines[0] == "ux: estimating the cost of 2 runs (earlier results, else short timing runs) to choose "
+        "serial or dask ..."
+    )
     first = lines[1]
     assert "2 to run serially in this process (about" in first
     assert "less than a local dask cluster's start-up pays back" in first
@@ -212,8 +233,9 @@ def test_no_worker_for_the_stated_time_is_reported_once_with_the_runs_in_flight(
 @pytest.mark.slow
 def test_a_killed_worker_is_reported_and_its_run_finishes_when_one_returns(tiny):
     # a run of a few seconds (about 3 s on a fast core), so that it is still stepping when its worker is killed
-    experiment, planned = _planned(tiny, **{"grid.shape": "[96,96]", "time.t_end": 30.0,
-                                            "output.field_interval": 5.0, "output.cell_interval": 5.0})
+    experiment, planned = _planned(
+        tiny, **{"grid.shape": "[96,96]", "time.t_end": 30.0, "output.field_interval": 5.0, "output.cell_interval": 5.0}
+    )
     said: list[str] = []
     # the nanny restarts a killed worker within about 0.5 s on a fast machine: a shorter threshold still sees the gap
     backend = DaskBackend(lambda *a: None, workers=1, dashboard=False, on_warning=said.append, lost_after=0.05)
@@ -231,7 +253,7 @@ def test_a_killed_worker_is_reported_and_its_run_finishes_when_one_returns(tiny)
     finally:
         backend.close()
     assert results, f"no result; said: {said}"
-    (_, ds, error), = results
+    ((_, ds, error),) = results
     warning = next(text for text in said if text.startswith("warning: no dask worker"))
     assert planned.run_id in warning
     assert said[-1].startswith("a dask worker is back")

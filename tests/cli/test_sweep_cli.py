@@ -40,8 +40,12 @@ values = [1.0, 10.0]
 def downsized_paper_sweep(tmp_path: Path) -> Path:
     """experiments/paper-sweep.toml on a 16 x 16 grid to t = 0.02: the same axes, seconds to run."""
     text = (EXPERIMENTS / "paper-sweep.toml").read_text()
-    for old, new in (("shape = [256, 256]", "shape = [16, 16]"), ("t_end = 30.0", "t_end = 0.02"),
-                     ("field_interval = 1.0", "field_interval = 0.01"), ("cell_interval = 0.1", "cell_interval = 0.01")):
+    for old, new in (
+        ("shape = [256, 256]", "shape = [16, 16]"),
+        ("t_end = 30.0", "t_end = 0.02"),
+        ("field_interval = 1.0", "field_interval = 0.01"),
+        ("cell_interval = 0.1", "cell_interval = 0.01"),
+    ):
         assert old in text
         text = text.replace(old, new)
     path = tmp_path / "paper-sweep-small.toml"
@@ -182,8 +186,24 @@ def test_paper_sweep_opens_labelled_and_selects_the_single_run(tmp_path, capsys)
 
 @pytest.mark.slow
 def test_bench_sweep_runs_reduced_and_says_so(capsys):
-    assert cli.main(["bench-sweep", "--grid", "16", "--t-end", "0.02", "--replicates", "1",
-                     "--subset", "mu=10", "--subset", "vegf=none,tumour"]) == 0
+    assert (
+        cli.main(
+            [
+                "bench-sweep",
+                "--grid",
+                "16",
+                "--t-end",
+                "0.02",
+                "--replicates",
+                "1",
+                "--subset",
+                "mu=10",
+                "--subset",
+                "vegf=none,tumour",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "4 runs (mu 1 x M 2 x vegf 2 x seed 1)" in out and "REDUCED sweep" in out
     for piece in ("serial", "dask x 2", "speed-up", "overhead/run", "size/run", "EXTRAPOLATED", "ms/step"):
@@ -194,9 +214,16 @@ def test_bench_sweep_runs_reduced_and_says_so(capsys):
 def test_bench_scale_prints_every_figure_beside_its_baseline(capsys):
     assert cli.main(["bench-scale", "--runs", "4", "--real", "2"]) == 0
     out = capsys.readouterr().out
-    for piece in ("runner overhead per run (2, baseline: to_netcdf writer)", "runner overhead per run (2)",
-                  "CPU per run file, as written", "CPU per bare netCDF4 file", "status (4)", "open_sweep (4)",
-                  "open_sweep RSS growth (4)", "re-run complete (4)"):
+    for piece in (
+        "runner overhead per run (2, baseline: to_netcdf writer)",
+        "runner overhead per run (2)",
+        "CPU per run file, as written",
+        "CPU per bare netCDF4 file",
+        "status (4)",
+        "open_sweep (4)",
+        "open_sweep RSS growth (4)",
+        "re-run complete (4)",
+    ):
         assert piece in out
     floor = float(out.split("CPU per bare netCDF4 file")[1].split("ms")[0])
     assert floor > 0.0

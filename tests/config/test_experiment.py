@@ -101,6 +101,7 @@ def _by(exp, **coords):
 
 def test_figure_files_reproduce_the_single_scene_files():
     """The figure sweeps hold exactly the runs of the single-scene files (up to the experiment name)."""
+
     def same(a, b):
         return a.model_copy(update={"name": "x", "scene": "x"}) == b.model_copy(update={"name": "x", "scene": "x"})
 
@@ -115,16 +116,16 @@ def test_figure_files_reproduce_the_single_scene_files():
     assert [r.coords["mu"] for r in tumour.sweep.runs] == [1.0, 10.0, 100.0]
     assert same(_by(tumour, mu=10.0), load_experiment(EXPERIMENTS / "tumour.toml").runs[0])
     (long,) = load_experiment(EXPERIMENTS / "fig-10-tumour-long.toml").runs
-    assert long.time.t_end == 62.0 and same(long.model_copy(update={"time": _by(tumour, mu=10.0).time}),
-                                            _by(tumour, mu=10.0))
+    assert long.time.t_end == 62.0 and same(
+        long.model_copy(update={"time": _by(tumour, mu=10.0).time}), _by(tumour, mu=10.0)
+    )
 
 
 def test_paper_sweep_axes():
     exp = load_experiment(EXPERIMENTS / "paper-sweep.toml")
     sweep = exp.sweep
     assert sweep.dims == ("mu", "M", "vegf", "seed") and sweep.shape == (3, 2, 3, 3) and len(exp.runs) == 54
-    assert [a.labels for a in sweep.axes] == [(1.0, 10.0, 100.0), (0.0, 1.0), ("none", "linear", "tumour"),
-                                              (0, 1, 2)]
+    assert [a.labels for a in sweep.axes] == [(1.0, 10.0, 100.0), (0.0, 1.0), ("none", "linear", "tumour"), (0, 1, 2)]
     tumour = _by(exp, mu=10.0, M=1.0, vegf="tumour", seed=0)
     assert tumour == load_experiment(EXPERIMENTS / "tumour.toml").runs[0].model_copy(update={"name": "paper-sweep"})
     assert isinstance(_by(exp, mu=1.0, M=0.0, vegf="none", seed=2).stepper, PointwiseStepper)
@@ -213,7 +214,7 @@ def test_syntax_error_quotes_the_line(tmp_path):
 
 def test_non_utf8_file(tmp_path):
     path = tmp_path / "exp.toml"
-    path.write_bytes(b"[experiment]\nname = \"\xff\"\n")
+    path.write_bytes(b'[experiment]\nname = "\xff"\n')
     with pytest.raises(ConfigError, match="not UTF-8"):
         load_experiment(path)
 
@@ -292,9 +293,11 @@ def test_size_limit_is_checked_before_parsing(tmp_path, monkeypatch):
     path = write(tmp_path, at_limit + "#", "past-limit.toml")
     with pytest.raises(ConfigError) as info:
         load_experiment(path)
-    assert str(info.value) == (f"{path}: experiment file too large: {experiment.MAX_FILE_BYTES + 1} bytes; the limit "
-                               f"is 1048576 bytes (1 MiB), checked before parsing (experiment files hold settings, "
-                               f"not data)")
+    assert str(info.value) == (
+        f"{path}: experiment file too large: {experiment.MAX_FILE_BYTES + 1} bytes; the limit "
+        f"is 1048576 bytes (1 MiB), checked before parsing (experiment files hold settings, "
+        f"not data)"
+    )
 
 
 def test_crlf_files_keep_the_text_read_text_gives(tmp_path):
@@ -322,8 +325,9 @@ def test_depth_limit(tmp_path):
     assert "nests arrays or tables more than 32 levels deep" in _problems(tmp_path, deep)
     # a document from elsewhere (the API, a property test) too, however deep: no RecursionError
     with pytest.raises(ConfigError, match="more than 32 levels deep"):
-        experiment_from_document({"experiment": {"name": "x", "scene": "tumour"}, "params": {"mu": _nested(100_000)}},
-                                 "doc.toml")
+        experiment_from_document(
+            {"experiment": {"name": "x", "scene": "tumour"}, "params": {"mu": _nested(100_000)}}, "doc.toml"
+        )
 
 
 @pytest.mark.parametrize(("seed", "ok"), [(2**63 - 1, True), (2**63, False), (10**40, False)])
@@ -386,8 +390,12 @@ def test_memory_estimate_covers_a_measured_run():
     from angio_sweep.api import resolve_scene
     from angio_sweep.config import resources
 
-    config = resolve_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 0.04},
-                           output={"field_interval": 0.002, "cell_interval": 0.002, "fields": ["f", "H"]})
+    config = resolve_scene(
+        "tumour",
+        grid={"shape": [128, 128]},
+        time={"t_end": 0.04},
+        output={"field_interval": 0.002, "cell_interval": 0.002, "fields": ["f", "H"]},
+    )
     simulate.run(resolve_scene("tumour", grid={"shape": [16, 16]}, time={"t_end": 0.004}))  # compiled kernels
     tracemalloc.start()
     try:
@@ -404,16 +412,20 @@ def test_memory_estimate_covers_a_measured_run():
 def test_runs_beyond_the_memory_are_refused_with_the_numbers(tmp_path, monkeypatch):
     from angio_sweep.config.resources import MEMORY_ENV
 
-    text = (TINY.replace("shape = [16, 16]", "shape = [2048, 2048]")
-            + '[[sweep.axes]]\nname = "g"\nkey = "grid.shape"\nvalues = [[16, 16], [2048, 2048]]\nlabels = [16, 2048]\n')
+    text = (
+        TINY.replace("shape = [16, 16]", "shape = [2048, 2048]")
+        + '[[sweep.axes]]\nname = "g"\nkey = "grid.shape"\nvalues = [[16, 16], [2048, 2048]]\nlabels = [16, 2048]\n'
+    )
     text = text.replace("[grid]\nshape = [2048, 2048]\n", "")
     monkeypatch.setenv(MEMORY_ENV, "1")
     message = _problems(tmp_path, text)
-    assert message == (f"{tmp_path / 'exp.toml'}: 'grid.shape': a run on a 2048 x 2048 grid, 3 snapshots of f needs "
-                       f"about 1.94 GiB of memory, ANGIO_SWEEP_MEMORY_GIB = 1 has 1 GiB (about 360 bytes per grid "
-                       f"point, plus 16 per point per kept field snapshot); use a smaller grid, a longer "
-                       f"output.field_interval, or set ANGIO_SWEEP_MEMORY_GIB if the runs execute on machines with "
-                       f"more memory")
+    assert message == (
+        f"{tmp_path / 'exp.toml'}: 'grid.shape': a run on a 2048 x 2048 grid, 3 snapshots of f needs "
+        f"about 1.94 GiB of memory, ANGIO_SWEEP_MEMORY_GIB = 1 has 1 GiB (about 360 bytes per grid "
+        f"point, plus 16 per point per kept field snapshot); use a smaller grid, a longer "
+        f"output.field_interval, or set ANGIO_SWEEP_MEMORY_GIB if the runs execute on machines with "
+        f"more memory"
+    )
     monkeypatch.setenv(MEMORY_ENV, "4")
     assert len(load_experiment(write(tmp_path, text)).runs) == 2
     monkeypatch.setenv(MEMORY_ENV, "lots")

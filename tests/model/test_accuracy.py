@@ -21,9 +21,16 @@ DT_REF = 0.002 / 32
 
 def _tumour(dt, n=128, t_end=T, **stepper):
     overrides = {"stepper": stepper} if stepper else {}
-    ds = run(resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": t_end, "dt": dt},
-                           params={"noise": 0.0}, output={"field_interval": t_end, "cell_interval": t_end},
-                           **overrides))
+    ds = run(
+        resolve_scene(
+            "tumour",
+            grid={"shape": [n, n]},
+            time={"t_end": t_end, "dt": dt},
+            params={"noise": 0.0},
+            output={"field_interval": t_end, "cell_interval": t_end},
+            **overrides,
+        )
+    )
     assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
     return ds
 
@@ -68,8 +75,15 @@ def test_second_order_in_space_on_a_smooth_scene():
     The same dt everywhere: only the spatial error differs between the runs."""
 
     def smooth(n):
-        ds = run(resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": 0.5},
-                               params={"noise": 0.0, "a5": 1.0}, output={"field_interval": 0.5, "cell_interval": 0.5}))
+        ds = run(
+            resolve_scene(
+                "tumour",
+                grid={"shape": [n, n]},
+                time={"t_end": 0.5},
+                params={"noise": 0.0, "a5": 1.0},
+                output={"field_interval": 0.5, "cell_interval": 0.5},
+            )
+        )
         assert ds.attrs["status"] == "completed"
         return ds
 

@@ -40,10 +40,20 @@ def _geometry(dim, shape=None):
 
 def _random_params(rng):
     d_core = rng.uniform(1.5, 3.0)
-    prm = {"a1": rng.uniform(1, 10), "a2": rng.uniform(0.2, 2), "a3": rng.uniform(0.2, 2),
-           "a4": rng.uniform(0.05, 0.5), "M_q": rng.uniform(0.1, 2), "q0": rng.uniform(1, 5),
-           "d_core": d_core, "d_neutral": 1.5 * d_core, "d_adh": 1.7 * d_core, "d_reach": 2.0 * d_core,
-           "F_rep": rng.uniform(1, 6), "F_att": rng.uniform(0.5, 2)}
+    prm = {
+        "a1": rng.uniform(1, 10),
+        "a2": rng.uniform(0.2, 2),
+        "a3": rng.uniform(0.2, 2),
+        "a4": rng.uniform(0.05, 0.5),
+        "M_q": rng.uniform(0.1, 2),
+        "q0": rng.uniform(1, 5),
+        "d_core": d_core,
+        "d_neutral": 1.5 * d_core,
+        "d_adh": 1.7 * d_core,
+        "d_reach": 2.0 * d_core,
+        "F_rep": rng.uniform(1, 6),
+        "F_att": rng.uniform(0.5, 2),
+    }
     return prm, np.array([prm[k] for k in CELL_PARAM_ORDER])
 
 
@@ -141,10 +151,29 @@ def test_cell_step_on_random_states(rng, dim, boundary, vkind):
         xi = rng.normal(size=x.shape)
         unconstrained = x + dt * ref.velocity(x, q, f, geo.lo, geo.dx, prm)
         outside += np.sum((unconstrained < lo) | (unconstrained > hi))
-        x, q, zeta, v = ref.step(x, q, zeta, xi, f, geo.lo, geo.dx, lo, hi, prm, vkind, vprm, boundary, dt,
-                                 decay, scale)
-        cell_step(xk, qk, zk, xi, as3d(f), geo.shape, geo.lo, geo.dx, lo, hi, arr, vkind, vprm,
-                  BOUNDARY_CODES[boundary], dt, decay, scale, vk)
+        x, q, zeta, v = ref.step(
+            x, q, zeta, xi, f, geo.lo, geo.dx, lo, hi, prm, vkind, vprm, boundary, dt, decay, scale
+        )
+        cell_step(
+            xk,
+            qk,
+            zk,
+            xi,
+            as3d(f),
+            geo.shape,
+            geo.lo,
+            geo.dx,
+            lo,
+            hi,
+            arr,
+            vkind,
+            vprm,
+            BOUNDARY_CODES[boundary],
+            dt,
+            decay,
+            scale,
+            vk,
+        )
         _close(vk, v)
         _close(xk, x)
         _close(qk, q)
@@ -180,16 +209,31 @@ def test_cell_system_step_passes_its_state_to_the_kernel(rng):
     q[0, 0] = -20.0
     dt, alpha, amp = 0.002, 0.2, 0.8
     noise = NoiseSource("paper", amp, alpha, dt, np.random.default_rng(9), x.shape)
-    cells = CellSystem(x, q, params, geo, domain, VEGF_GAUSSIAN, vprm, "reflect", dt, noise, 1e-12,
-                       stencil=False)
+    cells = CellSystem(x, q, params, geo, domain, VEGF_GAUSSIAN, vprm, "reflect", dt, noise, 1e-12, stencil=False)
     f = rng.uniform(0, 1, SHAPES[dim])
     normals = np.random.default_rng(9)
     zeta = np.zeros_like(x)
     for _ in range(5):
         cells.step(as3d(f))
         xi = normals.standard_normal(x.shape)
-        x, q, zeta, v = ref.step(x, q, zeta, xi, f, geo.lo, geo.dx, lo, hi, prm, "gaussian", vprm, "reflect", dt,
-                                 1 - alpha, amp * np.sqrt(dt))
+        x, q, zeta, v = ref.step(
+            x,
+            q,
+            zeta,
+            xi,
+            f,
+            geo.lo,
+            geo.dx,
+            lo,
+            hi,
+            prm,
+            "gaussian",
+            vprm,
+            "reflect",
+            dt,
+            1 - alpha,
+            amp * np.sqrt(dt),
+        )
         _close(cells.x, x)
         _close(cells.q, q)
         _close(cells.zeta, zeta)

@@ -25,8 +25,20 @@ from angio_sweep.model.cells import GridGeometry, as3d
 from angio_sweep.simulation.inputs import vegf_field
 
 EPS = np.finfo(float).eps
-BASE = {"a1": 3.0, "a2": 0.7, "a3": 1.3, "a4": 0.4, "M_q": 0.6, "q0": 2.0, "d_core": 2.0, "d_neutral": 3.0,
-        "d_adh": 4.0, "d_reach": 6.0, "F_rep": 5.0, "F_att": 1.5}
+BASE = {
+    "a1": 3.0,
+    "a2": 0.7,
+    "a3": 1.3,
+    "a4": 0.4,
+    "M_q": 0.6,
+    "q0": 2.0,
+    "d_core": 2.0,
+    "d_neutral": 3.0,
+    "d_adh": 4.0,
+    "d_reach": 6.0,
+    "F_rep": 5.0,
+    "F_att": 1.5,
+}
 RADII = tuple(BASE[k] for k in ("d_core", "d_neutral", "d_adh", "d_reach", "F_rep", "F_att"))
 DOMAIN = [(0.0, 10.0), (0.0, 8.0)]
 GEO = GridGeometry.from_bounds(DOMAIN, (20, 16))  # dx = 0.5: centres at 0.25, 0.75, ...
@@ -58,15 +70,32 @@ def _velocity(x, q, f, **changes):
 NO_VEGF = (VEGF_NONE, np.zeros(1))
 
 
-def _step(x, q, f, dt=0.01, vegf=NO_VEGF, zeta=None, xi=None, decay=0.0, scale=0.0,
-          boundary=2, **changes):
+def _step(x, q, f, dt=0.01, vegf=NO_VEGF, zeta=None, xi=None, decay=0.0, scale=0.0, boundary=2, **changes):
     """One cell_step; returns (x^{n+1}, q^{n+1}, zeta^n, v^n)."""
     x, q = np.array(np.atleast_2d(x), float), np.array(np.atleast_2d(q), float)
     zeta = np.zeros_like(x) if zeta is None else np.array(np.atleast_2d(zeta), float)
     xi = np.zeros_like(x) if xi is None else np.array(np.atleast_2d(xi), float)
     v = np.empty_like(x)
-    cell_step(x, q, zeta, xi, as3d(f), GEO.shape, GEO.lo, GEO.dx, LO, HI, _prm(**changes), vegf[0],
-              np.asarray(vegf[1], float), boundary, dt, decay, scale, v)
+    cell_step(
+        x,
+        q,
+        zeta,
+        xi,
+        as3d(f),
+        GEO.shape,
+        GEO.lo,
+        GEO.dx,
+        LO,
+        HI,
+        _prm(**changes),
+        vegf[0],
+        np.asarray(vegf[1], float),
+        boundary,
+        dt,
+        decay,
+        scale,
+        v,
+    )
     return x, q, zeta, v
 
 
@@ -82,11 +111,13 @@ def _third_derivative_bound(amplitude, rate):
 
 VEGF_CASES = {
     "none": (VEGF_NONE, lambda d: np.zeros(1), lambda x, p: 0.0 * x[..., 0], 0.0),
-    "linear": (VEGF_LINEAR, lambda d: np.r_[3.5, [100.0, -7.0, 2.5][:d]],
-               lambda x, p: p[0] + x @ p[1:], 0.0),
-    "gaussian": (VEGF_GAUSSIAN, lambda d: np.r_[1000.0, 0.05, [4.0, -1.0, 2.0][:d]],
-                 lambda x, p: p[0] * np.exp(-p[1] * np.sum((x - p[2:]) ** 2, axis=-1)),
-                 _third_derivative_bound(1000.0, 0.05)),
+    "linear": (VEGF_LINEAR, lambda d: np.r_[3.5, [100.0, -7.0, 2.5][:d]], lambda x, p: p[0] + x @ p[1:], 0.0),
+    "gaussian": (
+        VEGF_GAUSSIAN,
+        lambda d: np.r_[1000.0, 0.05, [4.0, -1.0, 2.0][:d]],
+        lambda x, p: p[0] * np.exp(-p[1] * np.sum((x - p[2:]) ** 2, axis=-1)),
+        _third_derivative_bound(1000.0, 0.05),
+    ),
 }
 
 
@@ -167,8 +198,7 @@ def test_grad_f_exact_on_a_quadratic_field_and_f_off_by_the_interpolation_error(
         yj = np.floor(py / 0.5 - 0.5) * 0.5 + 0.25
         expected = fun(px, py) + 0.004 * (px - xi) * (xi + 0.5 - px) - 0.006 * (py - yj) * (yj + 0.5 - py)
         assert value == pytest.approx(expected, rel=1e-13)
-        np.testing.assert_allclose(grad, [0.02 + 0.008 * px + 0.005 * py, 0.03 - 0.012 * py + 0.005 * px],
-                                   rtol=1e-12)
+        np.testing.assert_allclose(grad, [0.02 + 0.008 * px + 0.005 * py, 0.03 - 0.012 * py + 0.005 * px], rtol=1e-12)
 
 
 @pytest.mark.parametrize("dim", [1, 3])
@@ -226,8 +256,20 @@ def test_phi_is_a1_exp_minus_4f(f0):
 
 
 # radii 2, 3, 4, 6; F_rep 5, F_att 1.5
-G1_VALUES = [(0.0, -5.0), (1.0, -2.5), (1.5, -1.25), (2.0, 0.0), (2.5, 0.0), (3.0, 0.0), (3.5, 0.75),
-             (4.0, 1.5), (5.0, 0.75), (5.5, 0.375), (6.0, 0.0), (9.0, 0.0)]
+G1_VALUES = [
+    (0.0, -5.0),
+    (1.0, -2.5),
+    (1.5, -1.25),
+    (2.0, 0.0),
+    (2.5, 0.0),
+    (3.0, 0.0),
+    (3.5, 0.75),
+    (4.0, 1.5),
+    (5.0, 0.75),
+    (5.5, 0.375),
+    (6.0, 0.0),
+    (9.0, 0.0),
+]
 
 
 @pytest.mark.parametrize(("r", "value"), G1_VALUES)
@@ -308,8 +350,9 @@ def test_noise_enters_q_as_dt_times_the_new_zeta():
     is dt zeta^n (zeta^n, not zeta^{n-1}); a1 = 0, M_q = 0, a4 = 0, c = 0."""
     zeta, xi = np.array([0.2, -0.1]), np.array([1.5, 2.0])
     q0 = np.array([1.0, 1.0])
-    _, q, z, _ = _step([5.0, 4.0], q0, _uniform(0.5), dt=0.01, zeta=zeta, xi=xi, decay=0.9, scale=0.05,
-                       a1=0.0, M_q=0.0, a4=0.0)
+    _, q, z, _ = _step(
+        [5.0, 4.0], q0, _uniform(0.5), dt=0.01, zeta=zeta, xi=xi, decay=0.9, scale=0.05, a1=0.0, M_q=0.0, a4=0.0
+    )
     expected = 0.9 * zeta + 0.05 * xi
     np.testing.assert_allclose(z[0], expected, rtol=1e-15)
     np.testing.assert_allclose(q[0] - q0, 0.01 * expected, rtol=1e-12)

@@ -20,8 +20,11 @@ def _two_cells(r0, dt, t_end):
     config = resolve_scene(
         "collision",
         params=_still_field(a4=0.0),
-        cells={"count": 2, "positions": [[25.0 - r0 / 2, 0.0], [25.0 + r0 / 2, 0.0]],
-               "polarities": [[0.0, 10.0], [0.0, 10.0]]},  # |q| = q0: no polarity transient
+        cells={
+            "count": 2,
+            "positions": [[25.0 - r0 / 2, 0.0], [25.0 + r0 / 2, 0.0]],
+            "polarities": [[0.0, 10.0], [0.0, 10.0]],
+        },  # |q| = q0: no polarity transient
         grid={"shape": [16, 16]},
         time={"t_end": t_end, "dt": dt},
         output={"field_interval": t_end, "cell_interval": t_end},
@@ -78,9 +81,13 @@ def test_interaction_g1_continuous_and_signed():
 def test_ode_model_with_still_cells_is_exactly_exponential():
     """M = 0, cells held still (a1 = a2 = 0): f = exp(-mu H t) pointwise."""
     mu, t_end = 10.0, 0.5
-    config = resolve_scene("sprouting", params={"M": 0.0, "mu": mu, "a1": 0.0, "a2": 0.0},
-                           grid={"shape": [64, 64]}, time={"t_end": t_end},
-                           output={"field_interval": 0.25, "fields": ["f", "H"]})
+    config = resolve_scene(
+        "sprouting",
+        params={"M": 0.0, "mu": mu, "a1": 0.0, "a2": 0.0},
+        grid={"shape": [64, 64]},
+        time={"t_end": t_end},
+        output={"field_interval": 0.25, "fields": ["f", "H"]},
+    )
     ds = run(config)
     assert ds.attrs["stepper_name"] == "pointwise-exact"
     h = ds.H.isel(time=-1).values
@@ -94,10 +101,14 @@ def test_moving_cells_degrade_f_where_they_go():
     This is the proof that H reaches the compiled solver through the state: a
     frozen H would leave f = 1 at the cell's later positions.
     """
-    config = resolve_scene("chemotaxis", params={"noise": 0.0, "mu": 100.0},
-                           cells={"count": 1, "positions": [[5.0, 0.0]], "polarities": [[1.0, 0.0]]},
-                           grid={"shape": [128, 128]}, time={"t_end": 2.0},
-                           output={"field_interval": 2.0, "cell_interval": 0.1})
+    config = resolve_scene(
+        "chemotaxis",
+        params={"noise": 0.0, "mu": 100.0},
+        cells={"count": 1, "positions": [[5.0, 0.0]], "polarities": [[1.0, 0.0]]},
+        grid={"shape": [128, 128]},
+        time={"t_end": 2.0},
+        output={"field_interval": 2.0, "cell_interval": 0.1},
+    )
     ds = run(config)
     path = ds.position.values[:, 0]
     assert path[-1, 0] - path[0, 0] > 0.3  # it moved
@@ -110,8 +121,11 @@ def test_moving_cells_degrade_f_where_they_go():
 
 
 def test_same_seed_same_numbers_and_pairing_across_models():
-    base = {"grid": {"shape": [32, 32]}, "time": {"t_end": 0.2},
-            "output": {"field_interval": 0.1, "cell_interval": 0.002}}
+    base = {
+        "grid": {"shape": [32, 32]},
+        "time": {"t_end": 0.2},
+        "output": {"field_interval": 0.1, "cell_interval": 0.002},
+    }
     a = run(resolve_scene("sprouting", seed=3, **base))
     b = run(resolve_scene("sprouting", seed=3, **base))
     np.testing.assert_array_equal(a.f.values, b.f.values)

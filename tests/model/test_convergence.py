@@ -19,8 +19,9 @@ from angio_sweep.model.verification import Manufactured, solve_field
 def _solve(mms, n, dt, t_end, discrete, explicit_safety=0.0):
     grid = mms.grid(n)
     eq = FibronectinPDE(D=mms.D, M=mms.M, mu=mms.mu)
-    solver = SemiImplicitSolver(eq, rtol=1e-13, explicit_safety=explicit_safety,
-                                forcing=lambda t: as3d(mms.source(grid, t, discrete=discrete)))
+    solver = SemiImplicitSolver(
+        eq, rtol=1e-13, explicit_safety=explicit_safety, forcing=lambda t: as3d(mms.source(grid, t, discrete=discrete))
+    )
     f, _ = solve_field(grid, mms.f(grid, 0.0), mms.h(grid), eq, solver, t_end, dt)
     return np.sqrt(np.mean((f - mms.f(grid, t_end)) ** 2))
 
@@ -70,8 +71,13 @@ def test_default_h_tol_is_negligible_beside_the_time_error(M):
     stepper = "semi-implicit" if M else "pointwise-exact"
 
     def run(dt, h_tol):
-        ds = run_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 2.0, "dt": dt},
-                       params={"noise": 0.0, "M": M}, stepper={"name": stepper, "h_tol": h_tol})
+        ds = run_scene(
+            "tumour",
+            grid={"shape": [128, 128]},
+            time={"t_end": 2.0, "dt": dt},
+            params={"noise": 0.0, "M": M},
+            stepper={"name": stepper, "h_tol": h_tol},
+        )
         return ds.f.isel(time=-1).values, ds.position.isel(cell_time=-1).values
 
     f_tight, x_tight = run(0.002, 1e-14)
@@ -100,9 +106,18 @@ def test_default_cg_tolerance_is_negligible_beside_the_time_error(preconditioner
     from angio_sweep.api import run_scene
 
     def run(dt, **stepper):
-        ds = run_scene("tumour", grid={"shape": [128, 128]}, time={"t_end": 2.0, "dt": dt}, params={"noise": 0.0},
-                       stepper={"name": "semi-implicit", "preconditioner": preconditioner,
-                                "explicit_safety": explicit_safety, **stepper})
+        ds = run_scene(
+            "tumour",
+            grid={"shape": [128, 128]},
+            time={"t_end": 2.0, "dt": dt},
+            params={"noise": 0.0},
+            stepper={
+                "name": "semi-implicit",
+                "preconditioner": preconditioner,
+                "explicit_safety": explicit_safety,
+                **stepper,
+            },
+        )
         if preconditioner == "multigrid":
             assert json.loads(ds.attrs["solver_info"])["mg_steps"] > 0
         return ds.f.isel(time=-1).values, ds.position.isel(cell_time=-1).values

@@ -8,14 +8,24 @@ from angio_sweep.simulation.simulate import run
 
 ONE_D = {
     "grid": {"domain": [[0.0, 50.0]], "shape": [200]},
-    "cells": {"count": 5, "position_mean": [0.05], "position_std": [1.0], "polarity_mean": [1.0],
-              "polarity_std": [0.0]},
+    "cells": {
+        "count": 5,
+        "position_mean": [0.05],
+        "position_std": [1.0],
+        "polarity_mean": [1.0],
+        "polarity_std": [0.0],
+    },
     "vegf": {"kind": "linear", "slope": [100.0]},
 }
 THREE_D = {
     "grid": {"domain": [[0.0, 20.0], [-10.0, 10.0], [-10.0, 10.0]], "shape": [32, 32, 32]},
-    "cells": {"count": 6, "position_mean": [0.05, 0.0, 0.0], "position_std": [1.0, 3.0, 3.0],
-              "polarity_mean": [1.0, 0.0, 0.0], "polarity_std": [0.0, 0.0, 0.0]},
+    "cells": {
+        "count": 6,
+        "position_mean": [0.05, 0.0, 0.0],
+        "position_std": [1.0, 3.0, 3.0],
+        "polarity_mean": [1.0, 0.0, 0.0],
+        "polarity_std": [0.0, 0.0, 0.0],
+    },
     "vegf": {"kind": "gaussian", "amplitude": 1000.0, "rate": 0.001, "centre": [20.0, 0.0, 0.0]},
 }
 
@@ -33,8 +43,15 @@ def test_runs_in_other_dimensions(layout, dims):
 
 @pytest.mark.parametrize("layout", [ONE_D, THREE_D])
 def test_ode_model_exact_in_other_dimensions(layout):
-    ds = run(resolve_scene("sprouting", params={"M": 0.0, "mu": 10.0, "a1": 0.0, "a2": 0.0},
-                           time={"t_end": 0.5}, output={"field_interval": 0.5, "fields": ["f", "H"]}, **layout))
+    ds = run(
+        resolve_scene(
+            "sprouting",
+            params={"M": 0.0, "mu": 10.0, "a1": 0.0, "a2": 0.0},
+            time={"t_end": 0.5},
+            output={"field_interval": 0.5, "fields": ["f", "H"]},
+            **layout,
+        )
+    )
     np.testing.assert_allclose(ds.f[-1].values, np.exp(-10.0 * 0.5 * ds.H[-1].values), rtol=1e-12)
 
 

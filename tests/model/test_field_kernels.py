@@ -89,8 +89,27 @@ def test_semi_implicit_step_solves_eq_3_4(rng, dim):
     support = _StaticSupport(g.size)
     f = as3d(f0.copy())
     support.refresh(as3d(h), g)
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                             support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, 1e-13, 5000, np.zeros((0, 0, 0)), NO_HISTORY)
+    its = semi_implicit_step(
+        f,
+        as3d(h),
+        support.support,
+        support.n_support,
+        support.n_ring,
+        support.n_halo,
+        support.nb,
+        support.coords,
+        g.shape,
+        g.inv_dx2,
+        D,
+        M,
+        mu,
+        dt,
+        0.0,
+        1e-13,
+        5000,
+        np.zeros((0, 0, 0)),
+        NO_HISTORY,
+    )
     assert its > 0
     got = f.ravel()
     np.testing.assert_allclose(got[~on], f0.ravel()[~on], rtol=0, atol=0)
@@ -115,9 +134,29 @@ def test_threaded_cg_matches_serial(rng):
     for threaded in (False, True):
         f = as3d(f0.copy())
         report = {}
-        its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
-                                 support.nb, support.coords, g.shape, g.inv_dx2, D, M, mu, dt, 0.0, rtol,
-                                 5000, np.zeros((0, 0, 0)), NO_HISTORY, threaded, report)
+        its = semi_implicit_step(
+            f,
+            as3d(h),
+            support.support,
+            support.n_support,
+            support.n_ring,
+            support.n_halo,
+            support.nb,
+            support.coords,
+            g.shape,
+            g.inv_dx2,
+            D,
+            M,
+            mu,
+            dt,
+            0.0,
+            rtol,
+            5000,
+            np.zeros((0, 0, 0)),
+            NO_HISTORY,
+            threaded,
+            report,
+        )
         results[threaded] = (its, f.copy(), report)
     (its_s, f_s, report_s), (its_t, f_t, report_t) = results[False], results[True]
     assert "threads" not in report_s and report_t["threads"] >= 1
@@ -143,9 +182,27 @@ def test_explicit_region_is_explicit_euler(rng):
     support = _StaticSupport(g.size)
     f = as3d(f0.copy())
     support.refresh(as3d(h), g)
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo, support.nb,
-                             support.coords, g.shape, g.inv_dx2, 1.0, 1.0, 2.0, 1e-3, np.inf, 1e-12, 100,
-                             np.zeros((0, 0, 0)), NO_HISTORY)
+    its = semi_implicit_step(
+        f,
+        as3d(h),
+        support.support,
+        support.n_support,
+        support.n_ring,
+        support.n_halo,
+        support.nb,
+        support.coords,
+        g.shape,
+        g.inv_dx2,
+        1.0,
+        1.0,
+        2.0,
+        1e-3,
+        np.inf,
+        1e-12,
+        100,
+        np.zeros((0, 0, 0)),
+        NO_HISTORY,
+    )
     assert its == 0
     np.testing.assert_allclose(f.reshape(shape), expected, rtol=0, atol=1e-13)
 
@@ -160,8 +217,19 @@ def test_truncated_h_within_its_bound(rng, dim):
     hi = np.array([a[1] for a in domain])
     x = lo + (hi - lo) * rng.uniform(0.2, 0.8, (n, dim))
     h_tol = 1e-6
-    cells = CellSystem(x, np.ones((n, dim)), params, g, domain, 0, np.zeros(1), "reflect", 0.002,
-                       NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)), h_tol)
+    cells = CellSystem(
+        x,
+        np.ones((n, dim)),
+        params,
+        g,
+        domain,
+        0,
+        np.zeros(1),
+        "reflect",
+        0.002,
+        NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)),
+        h_tol,
+    )
     h = np.zeros(tuple(g.shape))
     cells.update_h(h)
     axes = [lo[a] + (np.arange(shape[a]) + 0.5) * g.dx[a] for a in range(dim)]
@@ -188,8 +256,20 @@ def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
     lo, hi = np.array([a[0] for a in domain]), np.array([a[1] for a in domain])
     n, a5, h_tol = 12, 0.3, 1e-6
     x = lo + (hi - lo) * rng.uniform(0.1, 0.9, (n, dim))
-    cells = CellSystem(x, np.ones((n, dim)), default_params() | {"a5": a5}, g, domain, 0, np.zeros(1), "reflect",
-                       0.002, NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)), h_tol, support_margin=0.3)
+    cells = CellSystem(
+        x,
+        np.ones((n, dim)),
+        default_params() | {"a5": a5},
+        g,
+        domain,
+        0,
+        np.zeros(1),
+        "reflect",
+        0.002,
+        NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)),
+        h_tol,
+        support_margin=0.3,
+    )
     built = np.zeros(tuple(g.shape))
     cells.update_h(built)
     assert cells.n_support >= THREADED_MIN_POINTS  # large enough for the threaded pass
@@ -203,8 +283,9 @@ def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
         h = {}
         for threaded in (False, True):
             h[threaded] = built.copy()
-            kernel_h.refresh_h(cells.x, g.lo, g.dx, g.shape, a5, cells.radius, h[threaded], cells.n_support, cells.coords,
-                         threaded)
+            kernel_h.refresh_h(
+                cells.x, g.lo, g.dx, g.shape, a5, cells.radius, h[threaded], cells.n_support, cells.coords, threaded
+            )
         np.testing.assert_allclose(h[True], h[False], rtol=rounding, atol=0)
         if moved == 0.0:
             np.testing.assert_allclose(h[True], built, rtol=rounding, atol=0)
@@ -227,9 +308,22 @@ def test_threaded_explicit_part_matches_serial(rng):
     out = {}
     for name, part in (("serial", fk._explicit_part), ("threaded", fk._explicit_part_threaded)):
         f = as3d(f0.copy())
-        b, inv_h, delta, implicit, n_implicit = part(f, as3d(h), support.n_support, support.n_ring, support.n_halo,
-                                                     support.nb, support.coords, g.inv_dx2, 1.0, 1.0, 10.0, 0.002,
-                                                     1.0, forcing)
+        b, inv_h, delta, implicit, n_implicit = part(
+            f,
+            as3d(h),
+            support.n_support,
+            support.n_ring,
+            support.n_halo,
+            support.nb,
+            support.coords,
+            g.inv_dx2,
+            1.0,
+            1.0,
+            10.0,
+            0.002,
+            1.0,
+            forcing,
+        )
         out[name] = (f, b, inv_h, delta, implicit[:n_implicit])
     assert 0 < len(out["serial"][4]) < support.n_support  # both an explicit and an implicit set
     for a, b in zip(out["serial"], out["threaded"]):
@@ -255,15 +349,18 @@ def test_threaded_pointwise_passes_match_serial(rng):
             g3[i, j, 0] = np.nan if i == 90 else 1.5
         got = [check_band_at(g3, coords, n, 0.0, 1.0, threaded) for threaded in (False, True)]
         expected = check_band_at_serial(g3, coords, n, 0.0, 1.0)
-        first = min((int(np.flatnonzero((coords[:n, 0] == i) & (coords[:n, 1] == j))[0]) for i, j in bad_points),
-                    default=None)
+        first = min(
+            (int(np.flatnonzero((coords[:n, 0] == i) & (coords[:n, 1] == j))[0]) for i, j in bad_points), default=None
+        )
         assert expected == (-1 if first is None else int(coords[first, 0] * shape[1] + coords[first, 1]))
         assert got == [expected, expected]
     delta = rng.standard_normal(support.n_halo)
     implicit = rng.permutation(n)[: n // 2].astype(np.int64)
     results = []
-    for add, store in ((fk._add_implicit_increment, fk._store_history),
-                       (fk._add_implicit_increment_threaded, fk._store_history_threaded)):
+    for add, store in (
+        (fk._add_implicit_increment, fk._store_history),
+        (fk._add_implicit_increment_threaded, fk._store_history_threaded),
+    ):
         f1, plane = f.copy(), f.ravel().copy()
         add(f1, delta, implicit, implicit.size, coords)
         store(delta, support.support, n, plane)
@@ -323,8 +420,9 @@ def test_cached_kernels_reload_in_a_new_process(tmp_path):
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
     for attempt in ("cold", "warm"):
-        done = subprocess.run([sys.executable, "-c", _CACHE_SCRIPT], env=env, capture_output=True, text=True,
-                              timeout=600)
+        done = subprocess.run(
+            [sys.executable, "-c", _CACHE_SCRIPT], env=env, capture_output=True, text=True, timeout=600
+        )
         assert done.returncode == 0, f"{attempt} run: exit {done.returncode}\n{done.stderr[-2000:]}"
 
 
@@ -345,6 +443,9 @@ def test_every_kernel_is_compiled():
 
     for module_name, python_level in PYTHON_LEVEL.items():
         module = importlib.import_module(module_name)
-        plain = {name for name, obj in vars(module).items()
-                 if inspect.isfunction(obj) and obj.__module__ == module_name and not name.endswith("_source")}
+        plain = {
+            name
+            for name, obj in vars(module).items()
+            if inspect.isfunction(obj) and obj.__module__ == module_name and not name.endswith("_source")
+        }
         assert plain == python_level, (module_name, plain - python_level)

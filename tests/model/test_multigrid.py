@@ -40,9 +40,30 @@ def _step(f0, h, g, h_explicit, rtol, preconditioner=None, threaded=False, histo
     support = _StaticSupport(g.size)
     support.refresh(as3d(h), g)
     f = as3d(f0.copy())
-    its = semi_implicit_step(f, as3d(h), support.support, support.n_support, support.n_ring, support.n_halo,
-                             support.nb, support.coords, g.shape, g.inv_dx2, D, M, MU, DT, h_explicit, rtol, 5000,
-                             EMPTY, history, threaded, report, preconditioner=preconditioner)
+    its = semi_implicit_step(
+        f,
+        as3d(h),
+        support.support,
+        support.n_support,
+        support.n_ring,
+        support.n_halo,
+        support.nb,
+        support.coords,
+        g.shape,
+        g.inv_dx2,
+        D,
+        M,
+        MU,
+        DT,
+        h_explicit,
+        rtol,
+        5000,
+        EMPTY,
+        history,
+        threaded,
+        report,
+        preconditioner=preconditioner,
+    )
     return its, f.reshape(f0.shape)
 
 
@@ -213,17 +234,27 @@ def test_history_keeps_every_increment_of_the_support(rng):
 
 
 @nb.njit
-def _vcycle_columns(hier, delta, b, implicit, n_implicit, support, n_halo, nbr, coords, shape, inv_dx2, inv_h,
-                    coef_l2, coef_id, lam0):
+def _vcycle_columns(
+    hier, delta, b, implicit, n_implicit, support, n_halo, nbr, coords, shape, inv_dx2, inv_h, coef_l2, coef_id, lam0
+):
     nbl, n_local, compact, rhs, inv_diag, diag_id, bnorm2 = fk._system(
-        delta, b, implicit, n_implicit, n_halo, nbr, coords, shape, inv_dx2, inv_h, coef_l2, coef_id)
+        delta, b, implicit, n_implicit, n_halo, nbr, coords, shape, inv_dx2, inv_h, coef_l2, coef_id
+    )
     p0_idx = np.empty((n_implicit, 8), np.int64)
     p0_val = np.empty((n_implicit, 8))
     fk.fine_prolongation(implicit, coords, n_implicit, shape, hier.shape1, hier.level1_map, p0_idx, p0_val)
     n_coarse = hier.row_off[hier.n_levels]
-    work = (np.empty(n_implicit), np.zeros(n_local + 1), np.empty(n_implicit), np.zeros(n_coarse),
-            np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse), np.zeros(n_coarse),
-            np.empty(max(n_implicit, n_coarse)))
+    work = (
+        np.empty(n_implicit),
+        np.zeros(n_local + 1),
+        np.empty(n_implicit),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.zeros(n_coarse),
+        np.empty(max(n_implicit, n_coarse)),
+    )
     fine = (np.zeros(n_local + 1), nbl, n_local, n_implicit, inv_dx2, diag_id, coef_l2, inv_diag, lam0)
     out = np.empty((n_implicit, n_implicit))
     e = np.zeros(n_implicit)
@@ -247,18 +278,47 @@ def test_vcycle_is_symmetric_positive_definite(rng):
     support = _StaticSupport(g.size)
     support.refresh(as3d(h), g)
     b, inv_h, delta, implicit, n_implicit = fk._explicit_part(
-        as3d(f0), as3d(h), support.n_support, support.n_ring, support.n_halo, support.nb, support.coords, g.inv_dx2,
-        D, M, MU, DT, h_explicit, EMPTY)
+        as3d(f0),
+        as3d(h),
+        support.n_support,
+        support.n_ring,
+        support.n_halo,
+        support.nb,
+        support.coords,
+        g.inv_dx2,
+        D,
+        M,
+        MU,
+        DT,
+        h_explicit,
+        EMPTY,
+    )
     coef_l2, coef_id = DT * M * D, DT * MU
     for source in (h, other):  # a current and a stale hierarchy
         sel = np.flatnonzero(source.ravel() > h_explicit)
         coords = np.column_stack(np.unravel_index(sel, shape) + (np.zeros(sel.size, np.int64),)).astype(np.int64)
-        hier, _ = build_hierarchy(coords, 1.0 / source.ravel()[sel] + coef_id, g.shape, g.inv_dx2, coef_l2,
-                                  degree=2, coarsest_max=20)
+        hier, _ = build_hierarchy(
+            coords, 1.0 / source.ravel()[sel] + coef_id, g.shape, g.inv_dx2, coef_l2, degree=2, coarsest_max=20
+        )
         assert hier is not None and hier.n_levels >= 2
         lam0 = 4.0  # an upper bound of D^-1 A (Gershgorin gives <= 3.2 in 2-D)
-        B = _vcycle_columns(hier, delta, b, implicit, n_implicit, support.support, support.n_halo, support.nb,
-                            support.coords, g.shape, g.inv_dx2, inv_h, coef_l2, coef_id, lam0)
+        B = _vcycle_columns(
+            hier,
+            delta,
+            b,
+            implicit,
+            n_implicit,
+            support.support,
+            support.n_halo,
+            support.nb,
+            support.coords,
+            g.shape,
+            g.inv_dx2,
+            inv_h,
+            coef_l2,
+            coef_id,
+            lam0,
+        )
         assert np.abs(B - B.T).max() <= 1e-12 * np.abs(B).max()
         assert np.linalg.eigvalsh(0.5 * (B + B.T)).min() > 0
 
@@ -272,10 +332,13 @@ def test_auto_preconditioner_is_jacobi_below_its_threshold_and_multigrid_above(m
     from angio_sweep.simulation.simulate import run
 
     def once(preconditioner):
-        config = resolve_scene("tumour", grid={"shape": [192, 192]}, time={"t_end": 0.02},
-                               params={"noise": 0.0, "mu": 10.0, "M": 1.0},
-                               stepper={"name": "semi-implicit", "explicit_safety": 0.0,
-                                        "preconditioner": preconditioner})
+        config = resolve_scene(
+            "tumour",
+            grid={"shape": [192, 192]},
+            time={"t_end": 0.02},
+            params={"noise": 0.0, "mu": 10.0, "M": 1.0},
+            stepper={"name": "semi-implicit", "explicit_safety": 0.0, "preconditioner": preconditioner},
+        )
         ds = run(config)
         assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
         return ds.f.values, json.loads(ds.attrs["solver_info"])

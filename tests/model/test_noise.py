@@ -96,8 +96,10 @@ def test_ou_scheme_error_is_first_order_in_dt():
     """The discrete moments converge to the exact OU ones with error ~ dt (ratio ~2 per halving)."""
     theta, t = 50.0, 0.04
     mean_x, var_x = _ou_moments_exact(0.5, theta, t, 1.0)
-    errs = [np.subtract(_ou_moments_discrete(0.5, theta, dt, int(round(t / dt)), 1.0), (mean_x, var_x))
-            for dt in (0.002, 0.001, 0.0005, 0.00025)]
+    errs = [
+        np.subtract(_ou_moments_discrete(0.5, theta, dt, int(round(t / dt)), 1.0), (mean_x, var_x))
+        for dt in (0.002, 0.001, 0.0005, 0.00025)
+    ]
     ratios = np.abs(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((ratios > 1.8) & (ratios < 2.2)), ratios
 
@@ -120,8 +122,7 @@ def test_ou_refinements_share_one_brownian_path(coarse_dt, fine_dt):
     fine = NoiseSource("ou", 1.0, 0.1, fine_dt, np.random.default_rng(21), shape)
     dw_coarse = np.array([coarse.scale * coarse.draw() for _ in range(n_coarse)])
     dw_fine = np.array([fine.scale * fine.draw() for _ in range(n_coarse * ratio)])
-    np.testing.assert_allclose(dw_coarse, dw_fine.reshape(n_coarse, ratio, *shape).sum(axis=1), rtol=1e-12,
-                               atol=1e-15)
+    np.testing.assert_allclose(dw_coarse, dw_fine.reshape(n_coarse, ratio, *shape).sum(axis=1), rtol=1e-12, atol=1e-15)
     # and the increments are Brownian: variance dt each (a loose check; the exact one is above)
     assert np.var(dw_fine) == pytest.approx(fine_dt, rel=0.5)
 

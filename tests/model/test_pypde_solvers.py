@@ -41,11 +41,22 @@ WIDE = {"a5": 4.0, "cells": {"count": 1, "positions": [[2.25, 2.25]], "polaritie
 
 
 def _config(solver, dt, substeps, steps, a5, cells=CELLS, **stepper):
-    return resolve_scene("tumour", grid=BOX, cells=cells, params={**STILL, "a5": a5},
-                         time={"t_end": steps * dt, "dt": dt},
-                         output={"field_interval": steps * dt, "cell_interval": steps * dt},
-                         stepper={"name": "pypde", "solver": solver, "backend": "numpy", "substeps": substeps,
-                                  "allow_unstable": True, **stepper})
+    return resolve_scene(
+        "tumour",
+        grid=BOX,
+        cells=cells,
+        params={**STILL, "a5": a5},
+        time={"t_end": steps * dt, "dt": dt},
+        output={"field_interval": steps * dt, "cell_interval": steps * dt},
+        stepper={
+            "name": "pypde",
+            "solver": solver,
+            "backend": "numpy",
+            "substeps": substeps,
+            "allow_unstable": True,
+            **stepper,
+        },
+    )
 
 
 def _run(*args, **kwargs):
@@ -58,11 +69,15 @@ def _limit(config, solver):
     return field_dt_limit(solver, config.grid.spacing, p.D, p.M, p.mu)
 
 
-@pytest.mark.parametrize(("solver", "stepper"), [
-    ("adams-bashforth", {}),
-    ("crank-nicolson", {}),  # py-pde's maxerror = 1e-4: it stops after one correction, i.e. Heun's method
-    ("crank-nicolson", {"maxerror": 1e-13}),  # the iteration converged: the Crank-Nicolson step itself
-], ids=["adams-bashforth", "crank-nicolson-default", "crank-nicolson-converged"])
+@pytest.mark.parametrize(
+    ("solver", "stepper"),
+    [
+        ("adams-bashforth", {}),
+        ("crank-nicolson", {}),  # py-pde's maxerror = 1e-4: it stops after one correction, i.e. Heun's method
+        ("crank-nicolson", {"maxerror": 1e-13}),  # the iteration converged: the Crank-Nicolson step itself
+    ],
+    ids=["adams-bashforth", "crank-nicolson-default", "crank-nicolson-converged"],
+)
 def test_second_order_in_the_field_dt_with_cells_still(solver, stepper):
     finals = []
     for k in (8, 16, 32):  # two cell steps of 0.004: field dt 5e-4, 2.5e-4, 1.25e-4
@@ -75,7 +90,7 @@ def test_second_order_in_the_field_dt_with_cells_still(solver, stepper):
     coarse = np.abs(finals[0] - finals[1]).max()
     fine = np.abs(finals[1] - finals[2]).max()
     assert fine > 1e-11  # far above round-off: the ratio measures the scheme
-    assert 2 ** 1.75 < coarse / fine < 2 ** 2.25, (coarse, fine, coarse / fine)
+    assert 2**1.75 < coarse / fine < 2**2.25, (coarse, fine, coarse / fine)
 
 
 def _assert_clean_failure(ds, steps):
@@ -115,7 +130,9 @@ def test_crank_nicolson_converges_below_eulers_limit_and_fails_cleanly_above_it(
     _assert_clean_failure(above, steps)
     reason = above.attrs["failure_reason"]
     assert failure_kind("failed", reason) == "no convergence", reason
-    assert reason.startswith("Crank-Nicolson: fixed-point iteration did not converge in 100 iterations "
-                             "(maxerror 1e-12) at step 1 (field dt = "), reason
+    assert reason.startswith(
+        "Crank-Nicolson: fixed-point iteration did not converge in 100 iterations "
+        "(maxerror 1e-12) at step 1 (field dt = "
+    ), reason
     assert "1.5 x its fixed-point limit" in reason, reason
     assert above.attrs["failure_step"] == 1 and above.attrs["failure_time"] == pytest.approx(dt)

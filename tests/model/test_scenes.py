@@ -13,8 +13,15 @@ from angio_sweep.simulation.simulate import run
 
 
 def _run(scene, **overrides):
-    ds = run(resolve_scene(scene, grid={"shape": [64, 64]}, time={"t_end": 6.0},
-                           output={"field_interval": 3.0, "cell_interval": 0.5}, **overrides))
+    ds = run(
+        resolve_scene(
+            scene,
+            grid={"shape": [64, 64]},
+            time={"t_end": 6.0},
+            output={"field_interval": 3.0, "cell_interval": 0.5},
+            **overrides,
+        )
+    )
     assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
     return ds
 
@@ -43,7 +50,9 @@ def test_sprouting_cells_advance_in_x(model):
     ds = _run("sprouting", params={"M": model})
     x = ds.position.sel(axis="x").mean("cell")
     assert float(x.sel(cell_time=6.0) - x.sel(cell_time=1.0)) > 2.0
-    assert float(ds.mass[-1]) < float(ds.mass[0])  # the cells degrade the matrix (how much depends on dx: docs/model.md, departure 8)
+    assert float(ds.mass[-1]) < float(
+        ds.mass[0]
+    )  # the cells degrade the matrix (how much depends on dx: docs/model.md, departure 8)
 
 
 def test_tumour_cells_approach_the_source():

@@ -8,9 +8,13 @@ from angio_sweep.simulation.simulate import run
 
 
 def test_explicit_euler_beyond_its_limit_fails_with_step_and_reason():
-    config = resolve_scene("tumour", grid={"shape": [256, 256]}, time={"t_end": 0.2},
-                           stepper={"name": "pypde", "solver": "euler", "allow_unstable": True},
-                           output={"field_interval": 0.002})
+    config = resolve_scene(
+        "tumour",
+        grid={"shape": [256, 256]},
+        time={"t_end": 0.2},
+        stepper={"name": "pypde", "solver": "euler", "allow_unstable": True},
+        output={"field_interval": 0.002},
+    )
     ds = run(config)
     assert ds.attrs["status"] == "failed"
     assert 0 < ds.attrs["failure_step"] < 100
@@ -31,8 +35,11 @@ def test_semi_implicit_is_stable_where_explicit_euler_is_not():
 
 
 def test_explicit_euler_below_its_limit_is_stable():
-    ds = run(resolve_scene("tumour", grid={"shape": [64, 64]}, time={"t_end": 0.2},
-                           stepper={"name": "pypde", "solver": "euler"}))
+    ds = run(
+        resolve_scene(
+            "tumour", grid={"shape": [64, 64]}, time={"t_end": 0.2}, stepper={"name": "pypde", "solver": "euler"}
+        )
+    )
     assert ds.attrs["status"] == "completed"
 
 
@@ -40,8 +47,9 @@ def test_explicit_euler_below_its_limit_is_stable():
 
 # dt = 0.05 is past the polarity's explicit limit dt < 1 / (M_q q0^2) = 0.01 (docs/model.md 6.4): |q| runs
 # 1 -> 6 -> 25 -> 649 -> 1.7e7 -> 1e20 -> 1e59 -> inf, cubically, in eight steps
-DIVERGING = dict(grid={"shape": [24, 24]}, time={"t_end": 1.0, "dt": 0.05},
-                 output={"field_interval": 0.05, "cell_interval": 0.05})
+DIVERGING = dict(
+    grid={"shape": [24, 24]}, time={"t_end": 1.0, "dt": 0.05}, output={"field_interval": 0.05, "cell_interval": 0.05}
+)
 
 
 def test_diverging_polarity_fails_when_it_passes_the_bound_long_before_non_finite():

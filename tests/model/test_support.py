@@ -14,8 +14,9 @@ def _cells(n, margin, dim=2):
     if dim == 2:
         config = resolve_scene("tumour", grid={"shape": [n, n]}, params={"noise": 0.0})
     else:
-        config = resolve_scene("sprouting", params={"noise": 0.0},
-                               **{**THREE_D, "grid": {**THREE_D["grid"], "shape": [n] * 3}})
+        config = resolve_scene(
+            "sprouting", params={"noise": 0.0}, **{**THREE_D, "grid": {**THREE_D["grid"], "shape": [n] * 3}}
+        )
     g = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
     c = build_cells(config, g)
     c.support_margin = margin
@@ -49,9 +50,13 @@ def test_refreshed_h_equals_rebuilt_h_and_stays_on_the_support(rng, dim):
 def test_support_margin_changes_a_run_only_within_the_cg_tolerance(monkeypatch):
     def once(margin):
         monkeypatch.setattr(cells_mod, "SUPPORT_MARGIN", margin)
-        config = resolve_scene("tumour", grid={"shape": [96, 96]}, time={"t_end": 1.0},
-                               params={"noise": 0.0, "mu": 10.0, "M": 1.0},
-                               stepper={"name": "semi-implicit", "explicit_safety": 0.0, "cg_rtol": 1e-10})
+        config = resolve_scene(
+            "tumour",
+            grid={"shape": [96, 96]},
+            time={"t_end": 1.0},
+            params={"noise": 0.0, "mu": 10.0, "M": 1.0},
+            stepper={"name": "semi-implicit", "explicit_safety": 0.0, "cg_rtol": 1e-10},
+        )
         ds = run(config)
         assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
         return ds

@@ -8,8 +8,13 @@ from angio_sweep.model.cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, VEG
 from angio_sweep.model.cells import GridGeometry, as3d
 
 DOMAINS = {1: [(0.0, 10.0)], 2: [(0.0, 10.0), (-5.0, 4.0)], 3: [(0.0, 10.0), (-5.0, 4.0), (2.0, 7.0)]}
-CASES = [(dim, axis, side, kind) for dim in (1, 2, 3) for axis in range(dim) for side in ("low", "high")
-         for kind in ("reflect", "clamp", "none")]
+CASES = [
+    (dim, axis, side, kind)
+    for dim in (1, 2, 3)
+    for axis in range(dim)
+    for side in ("low", "high")
+    for kind in ("reflect", "clamp", "none")
+]
 
 
 def _inside(domain):
@@ -47,8 +52,21 @@ def test_a_step_longer_than_the_domain_stays_inside(kind):
 
 
 def _params(**changes):
-    p = {"a1": 4.0, "a2": 0.7, "a3": 1.3, "a4": 0.4, "M_q": 0.0, "q0": 2.0, "d_core": 2.0, "d_neutral": 3.0,
-         "d_adh": 4.0, "d_reach": 6.0, "F_rep": 5.0, "F_att": 1.5, **changes}
+    p = {
+        "a1": 4.0,
+        "a2": 0.7,
+        "a3": 1.3,
+        "a4": 0.4,
+        "M_q": 0.0,
+        "q0": 2.0,
+        "d_core": 2.0,
+        "d_neutral": 3.0,
+        "d_adh": 4.0,
+        "d_reach": 6.0,
+        "F_rep": 5.0,
+        "F_att": 1.5,
+        **changes,
+    }
     return np.array([p[k] for k in CELL_PARAM_ORDER])
 
 
@@ -59,8 +77,26 @@ def _step_one_cell(dim, x0, q0, kind, dt=0.1):
     geo = GridGeometry.from_bounds(domain, (4,) * dim)
     x, q = np.array([x0], float), np.array([q0], float)
     zeta, v = np.zeros_like(x), np.empty_like(x)
-    cell_step(x, q, zeta, np.zeros_like(x), as3d(np.zeros((4,) * dim)), geo.shape, geo.lo, geo.dx, lo, hi,
-              _params(), VEGF_NONE, np.zeros(1), BOUNDARY_CODES[kind], dt, 0.0, 0.0, v)
+    cell_step(
+        x,
+        q,
+        zeta,
+        np.zeros_like(x),
+        as3d(np.zeros((4,) * dim)),
+        geo.shape,
+        geo.lo,
+        geo.dx,
+        lo,
+        hi,
+        _params(),
+        VEGF_NONE,
+        np.zeros(1),
+        BOUNDARY_CODES[kind],
+        dt,
+        0.0,
+        0.0,
+        v,
+    )
     return x[0], q[0], v[0]
 
 

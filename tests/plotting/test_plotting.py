@@ -302,15 +302,21 @@ def test_plot_main_marks_failed_and_missing_runs(sweep_dir, tmp_path, capsys):
     figures = folder / "figures"
     written = capsys.readouterr().out.split()
     assert written and all((figures / p.split("/")[-1]).stat().st_size > 0 for p in written)
-    panels = {(row.mu, row.M): (row.status, row.failure_reason)
-              for row in pd.read_csv(figures / "facets_mu-x-M_seed0.csv").itertuples()}
+    panels = {
+        (row.mu, row.M): (row.status, row.failure_reason)
+        for row in pd.read_csv(figures / "facets_mu-x-M_seed0.csv").itertuples()
+    }
     assert panels[(100.0, 1.0)] == ("failed", REASON) and panels[(1.0, 0.0)][0] == "missing"
     assert (figures / "metric_vessel_area_vs_mu.csv").is_file()
 
 
 def test_plot_folder_default_kinds(sweep_dir, tmp_path):
-    written = plot_folder(sweep_dir, out=tmp_path, kinds=["snapshots", "trajectories", "paired", "mu-comparison",
-                                                          "metric-time"], metrics=["mean_x"])
+    written = plot_folder(
+        sweep_dir,
+        out=tmp_path,
+        kinds=["snapshots", "trajectories", "paired", "mu-comparison", "metric-time"],
+        metrics=["mean_x"],
+    )
     names = {p.name for p in written}
     assert "snapshots_mu1_M0_seed0.png" in names and "trajectories_mu1_M0_seed0.csv" in names
     assert "paired_M0-1_mu1_seed0.png" in names and "mu-comparison_M0_seed0.png" in names
@@ -343,11 +349,14 @@ def test_a_folder_without_a_manifest_lists_its_runs_and_guesses_no_dims(tmp_path
     assert plot_folder(tmp_path, kinds=["paired"], out=tmp_path / "figs") == []  # no M axis: not drawn
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--rows", "alpha"], "not a sweep dimension"),
-    (["--run", "0123456789abcdef"], "no run"),
-    (["--metric", "vessel_volume"], "unknown metric"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--rows", "alpha"], "not a sweep dimension"),
+        (["--run", "0123456789abcdef"], "no run"),
+        (["--metric", "vessel_volume"], "unknown metric"),
+    ],
+)
 def test_plot_main_invalid_input_exits_2_and_draws_nothing(sweep_dir, tmp_path, capsys, argv, message):
     assert plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), *argv]) == 2
     assert message in capsys.readouterr().err
@@ -392,14 +401,25 @@ values = [1.0, 100.0]
     assert len(data_axes(fig)) == 4 and "tiny" in fig.get_suptitle()
     assert len(data_axes(facet_snapshots(open_sweep(folder)))) == 4  # the lazy combined dataset draws alike
     written = plot_folder(folder, kinds=["facets", "metric", "snapshots"], metrics=["vessel_area"])
-    assert {p.name for p in written} >= {"facets_mu-x-seed.png", "metric_vessel_area_vs_mu.png",
-                                         "snapshots_mu1_seed0.png"}
+    assert {p.name for p in written} >= {
+        "facets_mu-x-seed.png",
+        "metric_vessel_area_vs_mu.png",
+        "snapshots_mu1_seed0.png",
+    }
 
 
 def test_plot_main_on_a_1d_run_draws_trajectories_and_skips_fields(tmp_path, capsys):
-    one_d = {"grid": {"domain": [[0.0, 50.0]], "shape": [32]}, "vegf": {"kind": "linear", "slope": [100.0]},
-             "cells": {"count": 4, "position_mean": [0.05], "position_std": [1.0], "polarity_mean": [1.0],
-                       "polarity_std": [0.0]}}
+    one_d = {
+        "grid": {"domain": [[0.0, 50.0]], "shape": [32]},
+        "vegf": {"kind": "linear", "slope": [100.0]},
+        "cells": {
+            "count": 4,
+            "position_mean": [0.05],
+            "position_std": [1.0],
+            "polarity_mean": [1.0],
+            "polarity_std": [0.0],
+        },
+    }
     runfile.write_run(simulate.run(tiny("sprouting", **one_d)), tmp_path / "one.nc")
     assert plot_main([str(tmp_path), "--kind", "snapshots", "trajectories", "metric-time"]) == 0
     assert (tmp_path / "figures" / "trajectories_sprouting.png").is_file()
@@ -430,12 +450,21 @@ def inside(fig) -> list[str]:
 
 
 def test_titles_are_never_clipped(run_h, collection):
-    long = run_h.assign_attrs(name="a-rather-long-experiment-name-as-users-write-them-for-sweeps",
-                              status="failed", failure_time=0.3, failure_reason="f left [-0.5, 1.5] at step 150")
+    long = run_h.assign_attrs(
+        name="a-rather-long-experiment-name-as-users-write-them-for-sweeps",
+        status="failed",
+        failure_time=0.3,
+        failure_reason="f left [-0.5, 1.5] at step 150",
+    )
     values_ds = sweep_metrics(collection.combined())
-    figures = [x_trajectories(long), vegf_figure(long), field_snapshots(long, times=[0.1]),
-               h_snapshots(long, times=[0.1]), metric_vs_parameter(values_ds, "mean_x", x="mu", hue="M"),
-               metric_over_time(values_ds, "mean_x", hue="mu")]
+    figures = [
+        x_trajectories(long),
+        vegf_figure(long),
+        field_snapshots(long, times=[0.1]),
+        h_snapshots(long, times=[0.1]),
+        metric_vs_parameter(values_ds, "mean_x", x="mu", hue="M"),
+        metric_over_time(values_ds, "mean_x", hue="mu"),
+    ]
     for fig in figures:
         assert inside(fig) == [], fig.get_suptitle()
 
@@ -464,8 +493,10 @@ def test_a_folder_of_failed_runs_keeps_domain_axes_and_failure_times(tmp_path):
 
 
 def test_time_not_saved_warns_on_stderr_and_in_the_figure(sweep_dir, tmp_path, capsys):
-    assert plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), "--kind", "snapshots", "facets",
-                      "--time", "99"]) == 0
+    assert (
+        plot_main([str(sweep_dir), "--out", str(tmp_path / "figs"), "--kind", "snapshots", "facets", "--time", "99"])
+        == 0
+    )
     err = capsys.readouterr().err
     assert "warning: --time" in err and "t = 99 (shown: t = 0.4)" in err
     collection = load_collection(sweep_dir)
@@ -527,8 +558,23 @@ def vegf_dir(tmp_path_factory):
 
 
 def test_small_sweep_default_draws_every_run_and_no_c0_panel(vegf_dir, tmp_path, capsys):
-    assert plot_main([str(vegf_dir), "--out", str(tmp_path), "--kind", "snapshots", "vegf", "metric",
-                      "metric-time", "--metric", "vessel_area"]) == 0
+    assert (
+        plot_main(
+            [
+                str(vegf_dir),
+                "--out",
+                str(tmp_path),
+                "--kind",
+                "snapshots",
+                "vegf",
+                "metric",
+                "metric-time",
+                "--metric",
+                "vessel_area",
+            ]
+        )
+        == 0
+    )
     names = {p.name for p in tmp_path.iterdir()}
     err = capsys.readouterr().err
     assert {f"snapshots_mu{mu:g}_vegf{v}.png" for mu in MU for v in ("none", "linear")} <= names
@@ -553,8 +599,10 @@ def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(coll
     values_ds = sweep_metrics(collection.combined())
     assert float(values_ds["vessel_area"].max()) > 0.0  # mu = 100 degrades a few grid cells below 0.5
     flat = values_ds.assign({k: values_ds[k] * 0.0 for k in ("vessel_area", "vessel_length")})  # a scene without
-    for fig in (metric_vs_parameter(flat, "vessel_length", x="mu", hue="M"),
-                metric_over_time(flat, "vessel_area", hue="mu")):
+    for fig in (
+        metric_vs_parameter(flat, "vessel_length", x="mu", hue="M"),
+        metric_over_time(flat, "vessel_area", hue="mu"),
+    ):
         ax = data_axes(fig)[0]
         assert "no vessels (f never below 0.5)" in all_text(fig)
         assert ax.get_ylim()[1] - ax.get_ylim()[0] > 0.5  # not a ±0.04 axis around zero
@@ -564,16 +612,27 @@ def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(coll
 
 def _wp_table(stock: bool = True):
     """A work-precision table on one grid: a fast method and (optionally) a py-pde stock solver."""
-    rows = [("fast", "semi-implicit", 0.004, 2e-3, 1.0), ("fast", "semi-implicit", 0.002, 5e-4, 2.0),
-            ("py-pde explicit Euler", "pypde", 0.004, 4e-3, 10.0), ("py-pde explicit Euler", "pypde", 0.002, 1e-4, 100.0)]
+    rows = [
+        ("fast", "semi-implicit", 0.004, 2e-3, 1.0),
+        ("fast", "semi-implicit", 0.002, 5e-4, 2.0),
+        ("py-pde explicit Euler", "pypde", 0.004, 4e-3, 10.0),
+        ("py-pde explicit Euler", "pypde", 0.002, 1e-4, 100.0),
+    ]
     rows = rows if stock else rows[:2]
     method, stepper, dt, err, cost = (np.array(c, dtype=object if i < 2 else float) for i, c in enumerate(zip(*rows)))
     n = len(rows)
-    return xr.Dataset({"role": ("row", np.array(["method"] * n, object)), "method": ("row", method),
-                       "stepper": ("row", stepper), "grid": ("row", np.array(["64x64"] * n, object)),
-                       "dt": ("row", dt), "field_l2_grid": (("row", "time"), err[:, None]),
-                       "compute_time": (("row", "time"), cost[:, None])},
-                      coords={"row": np.arange(n), "time": [1.0]})
+    return xr.Dataset(
+        {
+            "role": ("row", np.array(["method"] * n, object)),
+            "method": ("row", method),
+            "stepper": ("row", stepper),
+            "grid": ("row", np.array(["64x64"] * n, object)),
+            "dt": ("row", dt),
+            "field_l2_grid": (("row", "time"), err[:, None]),
+            "compute_time": (("row", "time"), cost[:, None]),
+        },
+        coords={"row": np.arange(n), "time": [1.0]},
+    )
 
 
 def test_work_precision_headline_is_the_ratio_at_a_stated_error_level():

@@ -10,8 +10,13 @@ from angio_sweep.sweep.estimate import Probe, probe, support_bound
 
 
 def _config(shape, t_end, M):
-    return resolve_scene("tumour", grid={"shape": list(shape)}, time={"t_end": t_end}, params={"M": M},
-                         output={"field_interval": t_end / 5, "cell_interval": t_end / 5})
+    return resolve_scene(
+        "tumour",
+        grid={"shape": list(shape)},
+        time={"t_end": t_end},
+        params={"M": M},
+        output={"field_interval": t_end / 5, "cell_interval": t_end / 5},
+    )
 
 
 # runs of >= 1 s of stepping each (tiny runs are noisy), PDE and ODE, three grids; sized for a fast core
@@ -37,8 +42,10 @@ def test_the_estimate_is_within_30_percent_of_finished_runs():
             # processes swings wall time 2-5x here, so wall times would test the machine, not the estimate)
             measured = float(ds["elapsed_cpu"].values[-1])
             assert measured >= 1.0, f"{shape}: {measured:.2f} s is too short to compare"
-            report.append(f"{shape} M={M} (attempt {attempt}): estimate {estimate:.2f} s, measured "
-                          f"{measured:.2f} s CPU ({float(ds['elapsed'].values[-1]):.2f} s wall)")
+            report.append(
+                f"{shape} M={M} (attempt {attempt}): estimate {estimate:.2f} s, measured "
+                f"{measured:.2f} s CPU ({float(ds['elapsed'].values[-1]):.2f} s wall)"
+            )
             print(report[-1])
             if abs(estimate / measured - 1) <= 0.30:
                 break
@@ -69,10 +76,9 @@ def test_support_bound_is_the_cells_discs_apart_capped_by_the_grid():
 
     config = _config((16, 16), 0.1, 1.0)  # the tumour domain: 50 x 50, 20 cells
     radius = config.params.a5 * math.log(20 / DEFAULT_H_TOL)  # h_cutoff_radius with the default h_tol
-    assert support_bound(config) == pytest.approx(20 * math.pi * radius ** 2 / (50 / 16) ** 2)
-    assert support_bound(_config((1024, 1024), 0.1, 1.0)) < 1024 ** 2
-    assert support_bound(config.model_copy(update={"cells": config.cells.model_copy(update={"count": 10 ** 4})})) \
-        == 256
+    assert support_bound(config) == pytest.approx(20 * math.pi * radius**2 / (50 / 16) ** 2)
+    assert support_bound(_config((1024, 1024), 0.1, 1.0)) < 1024**2
+    assert support_bound(config.model_copy(update={"cells": config.cells.model_copy(update={"count": 10**4})})) == 256
 
 
 def test_auto_mode_picks_serial_below_the_cluster_start_up():
@@ -87,8 +93,15 @@ def test_auto_mode_picks_serial_below_the_cluster_start_up():
 
 
 def test_the_estimate_moves_to_the_spread_cost_like_sqrt_t():
-    timed = Probe(per_step=1e-3, steps=100, n_support_start=100, n_support_end=100, bound=500,
-                  spread_per_step=3e-3, spread_support=480)
+    timed = Probe(
+        per_step=1e-3,
+        steps=100,
+        n_support_start=100,
+        n_support_end=100,
+        bound=500,
+        spread_per_step=3e-3,
+        spread_support=480,
+    )
     assert timed.seconds(1000) == pytest.approx(1.0)  # no dt: the probe's cost per step
     # t_end = 30 = T_SPREAD: mean of sqrt(t / 30) over [0, 30] = 2/3
     assert timed.seconds(15000, 0.002) == pytest.approx(15000 * (1e-3 + 2e-3 * 2 / 3))

@@ -81,8 +81,10 @@ def lines(folder: Path) -> list[dict]:
 
 
 def states(folder: Path) -> dict:
-    return {rid: (s["state"], s.get("failure_reason", ""), s.get("wall_time"))
-            for rid, s in sweep_states(folder, read_manifest(folder)["runs"], verify=True).items()}
+    return {
+        rid: (s["state"], s.get("failure_reason", ""), s.get("wall_time"))
+        for rid, s in sweep_states(folder, read_manifest(folder)["runs"], verify=True).items()
+    }
 
 
 def without_index(fn):
@@ -103,8 +105,9 @@ def test_the_runner_indexes_each_run_as_its_file_reads_back(folder):
         assert entry is not None and entry["verified"]  # written by the runner from the data in memory
         back = describe(read_run(run_path(folder, rid)))  # what a reader computes from the file
         assert back["layout"] == entry["layout"]
-        assert {k: v for k, v in back["attrs"].items() if not v.startswith("nan-")} == \
-            {k: v for k, v in entry["attrs"].items() if not v.startswith("nan-")}
+        assert {k: v for k, v in back["attrs"].items() if not v.startswith("nan-")} == {
+            k: v for k, v in entry["attrs"].items() if not v.startswith("nan-")
+        }
         file_status = read_status(run_path(folder, rid))
         assert {k: file_status[k] for k in entry["status"]} == entry["status"]
 
@@ -125,10 +128,14 @@ def test_a_missing_stale_or_garbled_index_is_rebuilt_with_the_same_answers(folde
     if damage == "deleted":
         path.unlink()
     elif damage == "garbled":
-        path.write_bytes(b"\x00\xffnot json\n{\"v\": 1}\n")
+        path.write_bytes(b'\x00\xffnot json\n{"v": 1}\n')
     elif damage == "stale":  # entries of other file versions: a wrong status, and a wrong signature
-        path.write_text("".join(json.dumps({**e, "sig": [1, 2], "status": {**e["status"], "status": "failed"}}) + "\n"
-                                for e in lines(folder)))
+        path.write_text(
+            "".join(
+                json.dumps({**e, "sig": [1, 2], "status": {**e["status"], "status": "failed"}}) + "\n"
+                for e in lines(folder)
+            )
+        )
     else:  # a writer killed mid-line
         text = path.read_text()
         path.write_text(text[: len(text) // 2])
@@ -198,8 +205,14 @@ def test_open_sweep_keeps_no_graph_per_run(folder):
         layers = list(lazy[name].data.dask.layers.values())
         materialized = [layer for layer in layers if layer.is_materialized()]
         assert len(layers) == 2 and len(materialized) == 1 and len(materialized[0]) == 1, name
-    stacks = {id(layer[key].paths) for name in lazy.data_vars if lazy[name].chunks
-              for layer in lazy[name].data.dask.layers.values() if layer.is_materialized() for key in layer}
+    stacks = {
+        id(layer[key].paths)
+        for name in lazy.data_vars
+        if lazy[name].chunks
+        for layer in lazy[name].data.dask.layers.values()
+        if layer.is_materialized()
+        for key in layer
+    }
     assert len(stacks) == 1  # every variable reads the one array of paths
 
 
@@ -218,8 +231,10 @@ def test_index_entries_are_compact_and_read_as_written(folder):
 
 
 def test_runs_of_different_layouts_are_aligned_as_before(tmp_path):
-    text = SIX.replace("replicates = 2", "").replace('name = "mu"\nkey = "params.mu"\nvalues = [1.0, 10.0, 100.0]',
-                                                      'name = "t_end"\nkey = "time.t_end"\nvalues = [0.02, 0.04]')
+    text = SIX.replace("replicates = 2", "").replace(
+        'name = "mu"\nkey = "params.mu"\nvalues = [1.0, 10.0, 100.0]',
+        'name = "t_end"\nkey = "time.t_end"\nvalues = [0.02, 0.04]',
+    )
     path = tmp_path / "two.toml"
     path.write_text(text)
     run_sweep(load_experiment(path), SweepOptions(out_dir=tmp_path / "out", mode="serial", quiet=True))

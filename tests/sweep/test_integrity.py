@@ -100,8 +100,14 @@ def copy_of(complete, tmp_path: Path) -> tuple[Path, Path]:
 def test_every_array_variable_is_checksummed(complete):
     _, folder = complete
     with h5py.File(run_path(folder, rids(folder)[0]), "r") as h5:
-        arrays = {name: ds for name, ds in h5.items() if isinstance(ds, h5py.Dataset) and ds.ndim and ds.size
-                  and not str(ds.attrs.get("NAME", b"")).startswith("b'This is a netCDF dimension but not")}
+        arrays = {
+            name: ds
+            for name, ds in h5.items()
+            if isinstance(ds, h5py.Dataset)
+            and ds.ndim
+            and ds.size
+            and not str(ds.attrs.get("NAME", b"")).startswith("b'This is a netCDF dimension but not")
+        }
         assert {"f", "step", "position", "time", "x", "y"} <= set(arrays)
         assert {name for name, ds in arrays.items() if not ds.fletcher32} == set()
 
@@ -165,8 +171,9 @@ def test_a_killed_writers_temporary_is_removed_when_its_run_is_computed(complete
     def triage_then_a_writer_dies(self):
         todo = real_triage(self)
         later.write_bytes(b"partial")  # a writer killed after triage, holding the run's lock (stale: pid gone)
-        self.locks.path(second).write_text(json.dumps({"host": HOST, "pid": dead.pid, "token": "x",
-                                                       "runner": f"{HOST}:{dead.pid}:x", "time": "then"}))
+        self.locks.path(second).write_text(
+            json.dumps({"host": HOST, "pid": dead.pid, "token": "x", "runner": f"{HOST}:{dead.pid}:x", "time": "then"})
+        )
         return todo
 
     runner_module._Runner.triage = triage_then_a_writer_dies
@@ -187,8 +194,13 @@ def test_a_result_without_its_finish_line_is_reconciled_once(complete, tmp_path)
     path, folder = copy_of(complete, tmp_path)
     lost = rids(folder)[1]
     log = folder / RUN_LOG
-    log.write_text("".join(line + "\n" for line in log.read_text().splitlines()
-                           if not (json.loads(line)["event"] == "finish" and json.loads(line)["run_id"] == lost)))
+    log.write_text(
+        "".join(
+            line + "\n"
+            for line in log.read_text().splitlines()
+            if not (json.loads(line)["event"] == "finish" and json.loads(line)["run_id"] == lost)
+        )
+    )
     result = run_sweep(load_experiment(path), SweepOptions(out_dir=folder, mode="serial", quiet=True))
     assert all(o.skipped for o in result.outcomes)
     reconciled = [e for e in read_log(folder) if e["event"] == "reconciled"]
@@ -267,8 +279,10 @@ def test_a_full_disk_stops_the_sweep_cleanly(complete, tmp_path, capsys):
         code = run_cli(path, "--out", folder)
         err = capsys.readouterr().err
         assert code == 2
-        assert err.startswith(f"error: cannot write {others[0]}.nc in the results folder {folder}/: "
-                              "No space left on device; the sweep stopped")
+        assert err.startswith(
+            f"error: cannot write {others[0]}.nc in the results folder {folder}/: "
+            "No space left on device; the sweep stopped"
+        )
         assert "Traceback" not in err
         assert run_path(folder, first).read_bytes() == kept  # the earlier result is intact
         assert not any(run_path(folder, rid).exists() for rid in others)
@@ -292,9 +306,11 @@ def test_a_write_error_is_the_same_clean_error_in_serial_and_dask_modes(complete
     monkeypatch.setattr(runner_module, "write_run", full)
     with pytest.raises(ResultsWriteError) as info:
         run_sweep(load_experiment(path), SweepOptions(out_dir=folder, mode=mode, workers=1, quiet=True))
-    assert str(info.value) == (f"cannot write {writes[0].name} in the results folder {folder}/: No space left on "
-                               "device; the sweep stopped (the results written before are intact, no partial file "
-                               "is left)")
+    assert str(info.value) == (
+        f"cannot write {writes[0].name} in the results folder {folder}/: No space left on "
+        "device; the sweep stopped (the results written before are intact, no partial file "
+        "is left)"
+    )
     assert len(writes) == 1  # stopped at the first failed write
     assert check_run(run_path(folder, first))["status"] == "completed"
     assert read_log(folder)[-1]["event"] == "sweep-interrupted"

@@ -92,8 +92,9 @@ def test_a_stale_lock_is_taken_over_by_exactly_one_of_many(tmp_path):
         contenders = [RunLocks(tmp_path, stale_after=60) for _ in range(6)]
         got = race(contenders, rid)
         assert sum(got) == 1, f"rule: a stale lock is taken over by exactly one runner (round {round_}: {got})"
-        assert token_of(first, rid) == contenders[got.index(True)].token, \
+        assert token_of(first, rid) == contenders[got.index(True)].token, (
             "rule: after a takeover the lock file names the new holder"
+        )
 
 
 def test_a_fresh_lock_is_never_taken_over(tmp_path):
@@ -196,8 +197,9 @@ def test_an_own_lock_is_not_judged_by_pid(tmp_path):
     a.try_lock("r")
     record = json.loads(a.path("r").read_text())
     assert a.stale_reason("r", {**record, "pid": dead.pid}) is None, "rule: a runner's own lock is not stale to it"
-    assert a.stale_reason("r", {**record, "pid": dead.pid, "token": "x", "host": "elsewhere"}) is None, \
+    assert a.stale_reason("r", {**record, "pid": dead.pid, "token": "x", "host": "elsewhere"}) is None, (
         "rule: a pid is judged only on its own host"
+    )
     assert "not running" in a.stale_reason("r", {**record, "pid": dead.pid, "token": "x"})
     age(a.path("r"), 61)
     assert "no heartbeat" in a.stale_reason("r", record), "rule: any lock without a heartbeat is stale"
@@ -244,8 +246,7 @@ def written_by(folder: Path, rid: str) -> str | None:
     return read_run(run_path(folder, rid)).attrs.get("written_by")
 
 
-def test_a_run_taken_over_while_its_first_owner_computes_keeps_the_new_holders_result(
-        tmp_path, two_runs, monkeypatch):
+def test_a_run_taken_over_while_its_first_owner_computes_keeps_the_new_holders_result(tmp_path, two_runs, monkeypatch):
     """A's lock on run 0 goes stale mid-run (a stalled NFS client, a suspended process); B takes it over,
     computes, writes, releases. A's late result must not replace B's, and A must not count it as its own."""
     experiment, runs = two_runs
@@ -264,11 +265,13 @@ def test_a_run_taken_over_while_its_first_owner_computes_keeps_the_new_holders_r
 
     monkeypatch.setattr(simulate, "run", model)
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
-    assert written_by(folder, runs[0].run_id) == "B", \
+    assert written_by(folder, runs[0].run_id) == "B", (
         "rule: a runner writes a run's file only while it holds the run's lock (A lost it to B, which wrote)"
+    )
     outcome = {o.run_id: o for o in result.outcomes}[runs[0].run_id]
-    assert outcome.by_other and outcome.status == "completed", \
+    assert outcome.by_other and outcome.status == "completed", (
         "rule: a result the new holder wrote is recorded as another runner's"
+    )
     assert written_by(folder, runs[1].run_id) is None, "rule: the runs A kept are A's own"
 
 
@@ -320,8 +323,9 @@ def test_overwrite_recomputes_an_old_result_nobody_touched(tmp_path, two_runs, m
     monkeypatch.setattr(simulate, "run", lambda config, **kw: calls.append(config) or real_run(config, **kw))
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True, overwrite=True))
     assert len(calls) == 2, "rule: --overwrite recomputes every result that was there when the sweep started"
-    assert all(run_path(folder, r.run_id).stat().st_ino != before[r.run_id] for r in runs), \
+    assert all(run_path(folder, r.run_id).stat().st_ino != before[r.run_id] for r in runs), (
         "rule: --overwrite replaces the old files"
+    )
     assert not any(o.by_other or o.skipped for o in result.outcomes), "rule: recomputed results are this runner's"
 
 
@@ -349,8 +353,9 @@ def test_under_overwrite_a_result_arriving_from_another_runner_is_kept(tmp_path,
     assert calls == [runs[0].config], "rule: under --overwrite a result written after the sweep started is kept"
     assert written_by(folder, runs[1].run_id) == "B", "rule: a newer result is not rewritten needlessly"
     outcomes = {o.run_id: o for o in result.outcomes}
-    assert outcomes[runs[1].run_id].by_other and not outcomes[runs[0].run_id].by_other, \
+    assert outcomes[runs[1].run_id].by_other and not outcomes[runs[0].run_id].by_other, (
         "rule: only the result that arrived is another runner's"
+    )
     assert written_by(folder, runs[0].run_id) is None, "rule: --overwrite still replaces the result nobody rewrote"
 
 
@@ -371,8 +376,9 @@ def test_a_foreign_result_of_another_configuration_is_not_taken(tmp_path, two_ru
     wrong.attrs["config_json"] = runs[0].config.to_json()  # ... labelled as run 0's
     monkeypatch.setattr(simulate, "run", model)
     run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
-    assert len(calls) == 2 and written_by(folder, runs[1].run_id) is None, \
+    assert len(calls) == 2 and written_by(folder, runs[1].run_id) is None, (
         "rule: a result stands only for the configuration it records"
+    )
 
 
 def test_a_run_a_live_runner_holds_is_left_to_it_and_its_result_taken(tmp_path, two_runs, monkeypatch):
@@ -436,8 +442,9 @@ def test_a_stale_lock_on_a_missing_run_is_taken_over_and_logged(tmp_path, two_ru
     result = run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
     assert all(o.status == "completed" and not o.by_other for o in result.outcomes)
     taken = [e for e in read_log(folder) if e["event"] == "lock-taken-over"]
-    assert [e["run_id"] for e in taken] == [runs[1].run_id] and f"pid {dead.pid}" in taken[0]["reason"], \
+    assert [e["run_id"] for e in taken] == [runs[1].run_id] and f"pid {dead.pid}" in taken[0]["reason"], (
         "rule: a dead holder's lock is taken over, and the takeover logged with its reason"
+    )
     assert not lock.exists(), "rule: the taker's lock is released at the end"
 
 
@@ -451,6 +458,7 @@ def test_an_interrupted_runner_logs_it_and_leaves_no_lock(tmp_path, two_runs, mo
     monkeypatch.setattr(simulate, "run", model)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(experiment, SweepOptions(out_dir=folder, mode="serial", quiet=True))
-    assert [e["event"] for e in read_log(folder)][-1] == "sweep-interrupted", \
+    assert [e["event"] for e in read_log(folder)][-1] == "sweep-interrupted", (
         "rule: an interrupted sweep says so in its log"
+    )
     assert not list((folder / LOCKS_DIR).glob("*.lock")), "rule: an interrupted runner releases its locks"

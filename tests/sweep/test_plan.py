@@ -62,19 +62,25 @@ def test_product_of_two_axes_in_file_order_last_fastest(tmp_path):
     exp = sweep(tmp_path, axis("mu", "params.mu", "[1.0, 10.0, 100.0]") + axis("a1", "params.a1", "[5.0, 20.0]"))
     assert exp.sweep.dims == ("mu", "a1") and exp.sweep.shape == (3, 2)
     got = [(r.index, r.coords, r.config.params.mu, r.config.params.a1) for r in exp.sweep.runs]
-    expected = [((i, j), {"mu": mu, "a1": a1}, mu, a1)
-                for (i, mu), (j, a1) in itertools.product(enumerate([1.0, 10.0, 100.0]), enumerate([5.0, 20.0]))]
+    expected = [
+        ((i, j), {"mu": mu, "a1": a1}, mu, a1)
+        for (i, mu), (j, a1) in itertools.product(enumerate([1.0, 10.0, 100.0]), enumerate([5.0, 20.0]))
+    ]
     assert got == expected
     assert all(r.config.params.M == 1.0 for r in exp.sweep.runs)  # untouched keys keep the scene's values
 
 
 def test_zipped_keys_vary_together(tmp_path):
-    text = ('[[sweep.axes]]\nname = "grid"\nkeys = ["grid.shape", "time.dt"]\n'
-            'values = [[[16, 16], 0.002], [[32, 32], 0.001]]\nlabels = ["coarse", "fine"]\n')
+    text = (
+        '[[sweep.axes]]\nname = "grid"\nkeys = ["grid.shape", "time.dt"]\n'
+        'values = [[[16, 16], 0.002], [[32, 32], 0.001]]\nlabels = ["coarse", "fine"]\n'
+    )
     exp = sweep(tmp_path, text)
     assert exp.sweep.shape == (2,)
     assert [(r.coords["grid"], r.config.grid.shape, r.config.time.dt) for r in exp.sweep.runs] == [
-        ("coarse", [16, 16], 0.002), ("fine", [32, 32], 0.001)]
+        ("coarse", [16, 16], 0.002),
+        ("fine", [32, 32], 0.001),
+    ]
 
 
 def test_replicates_and_seeds(tmp_path):
@@ -86,20 +92,23 @@ def test_replicates_and_seeds(tmp_path):
 
 
 def test_product_zip_and_replicates_combined(tmp_path):
-    text = ("[sweep]\nreplicates = 2\n" + axis("mu", "params.mu", "[1.0, 10.0]")
-            + '[[sweep.axes]]\nname = "grid"\nkeys = ["grid.shape", "time.dt"]\n'
-              'values = [[[16, 16], 0.002], [[32, 32], 0.001], [[64, 64], 0.0005]]\nlabels = [16, 32, 64]\n')
+    text = (
+        "[sweep]\nreplicates = 2\n"
+        + axis("mu", "params.mu", "[1.0, 10.0]")
+        + '[[sweep.axes]]\nname = "grid"\nkeys = ["grid.shape", "time.dt"]\n'
+        "values = [[[16, 16], 0.002], [[32, 32], 0.001], [[64, 64], 0.0005]]\nlabels = [16, 32, 64]\n"
+    )
     exp = sweep(tmp_path, text)
     assert exp.sweep.dims == ("mu", "grid", "seed") and exp.sweep.shape == (2, 3, 2)
     got = {(c.params.mu, c.grid.shape[0], c.time.dt, c.seed) for c in exp.runs}
-    expected = {(mu, n, dt, seed) for mu in (1.0, 10.0) for n, dt in ((16, 0.002), (32, 0.001), (64, 0.0005))
-                for seed in (5, 6)}
+    expected = {
+        (mu, n, dt, seed) for mu in (1.0, 10.0) for n, dt in ((16, 0.002), (32, 0.001), (64, 0.0005)) for seed in (5, 6)
+    }
     assert got == expected and len(exp.runs) == 12
 
 
 def test_vegf_profiles_as_an_axis(tmp_path):
-    values = ('[{kind = "none"}, {kind = "linear", slope = [100.0, 0.0]}, '
-              '{kind = "gaussian", amplitude = 5.0}]')
+    values = '[{kind = "none"}, {kind = "linear", slope = [100.0, 0.0]}, {kind = "gaussian", amplitude = 5.0}]'
     exp = sweep(tmp_path, axis("vegf", "vegf", values, '["none", "linear", "tumour"]'))
     none, linear, tumour = exp.runs
     assert isinstance(none.vegf, NoVegf)
@@ -144,10 +153,17 @@ def test_key_paths():
 
 def test_ids_are_the_same_in_another_process(tmp_path):
     exp = sweep(tmp_path, "[sweep]\nreplicates = 2\n" + axis("mu", "params.mu", "[1.0, 10.0]"))
-    code = ("import json, sys; from angio_sweep.sweep.experiment import load_experiment; "
-            "print(json.dumps([r.run_id for r in load_experiment(sys.argv[1]).sweep.runs]))")
-    out = subprocess.run([sys.executable, "-c", code, str(exp.path)], capture_output=True, text=True, check=True,
-                         env={"PYTHONHASHSEED": "999", "PATH": ""})
+    code = (
+        "import json, sys; from angio_sweep.sweep.experiment import load_experiment; "
+        "print(json.dumps([r.run_id for r in load_experiment(sys.argv[1]).sweep.runs]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(exp.path)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PYTHONHASHSEED": "999", "PATH": ""},
+    )
     assert json.loads(out.stdout) == [r.run_id for r in exp.sweep.runs]
     assert len(set(json.loads(out.stdout))) == 4
 
@@ -190,8 +206,9 @@ def test_deterministic_variants_share_initial_cells_and_noise(tmp_path):
     # with the same drift and the same noise) agrees to round-off; later the field models differ
     ode, pde = (run(c) for c in (configs[0], configs[2]))  # mu = 1, M = 0 and M = 1
     np.testing.assert_array_equal(ode.position.isel(cell_time=0).values, pde.position.isel(cell_time=0).values)
-    np.testing.assert_allclose(ode.position.isel(cell_time=1).values, pde.position.isel(cell_time=1).values,
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        ode.position.isel(cell_time=1).values, pde.position.isel(cell_time=1).values, rtol=1e-12, atol=1e-12
+    )
     assert not np.array_equal(ode.f.values[-1], pde.f.values[-1])
 
 
@@ -204,8 +221,12 @@ def test_a_different_seed_draws_different_cells(tmp_path):
 # --- property tests of the loader -----------------------------------------------------------
 
 SAFE_PARAMS = ["mu", "a1", "a2", "a3", "a4", "q0", "F_rep", "F_att", "noise", "M_q"]
-HEADER = {"experiment": {"name": "h", "scene": "tumour"}, "grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
-          "output": {"field_interval": 0.01, "cell_interval": 0.01}}
+HEADER = {
+    "experiment": {"name": "h", "scene": "tumour"},
+    "grid": {"shape": [16, 16]},
+    "time": {"t_end": 0.02},
+    "output": {"field_interval": 0.01, "cell_interval": 0.01},
+}
 
 
 @st.composite
@@ -213,8 +234,11 @@ def valid_sweeps(draw):
     keys = draw(st.lists(st.sampled_from(SAFE_PARAMS), min_size=0, max_size=3, unique=True))
     axes = []
     for key in keys:
-        values = draw(st.lists(st.floats(0.0, 50.0, allow_nan=False).map(lambda v: round(v, 3)), min_size=1,
-                               max_size=3, unique=True))
+        values = draw(
+            st.lists(
+                st.floats(0.0, 50.0, allow_nan=False).map(lambda v: round(v, 3)), min_size=1, max_size=3, unique=True
+            )
+        )
         axes.append({"name": f"ax_{key}", "key": f"params.{key}", "values": values})
     section: dict = {"axes": axes}
     replicates = draw(st.one_of(st.none(), st.integers(1, 3)))
@@ -239,14 +263,54 @@ def test_random_valid_sweeps_expand_to_the_product(document):
             assert getattr(planned.config.params, a["key"].split(".")[1]) == a["values"][i]
 
 
-KEYS = ["experiment", "name", "scene", "seed", "params", "mu", "M", "vegf", "kind", "grid", "shape", "time", "dt",
-        "t_end", "sweep", "axes", "key", "keys", "values", "labels", "replicates", "seeds", "stepper", "output",
-        "cells", "count", "tumour", "params.mu", "vegf.amplitude", "none", "linear", "gaussian", ""]
-scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.floats(allow_nan=True),
-                    st.sampled_from(KEYS), st.text(max_size=5))
-junk = st.recursive(scalars, lambda inner: st.one_of(st.lists(inner, max_size=4),
-                                                     st.dictionaries(st.sampled_from(KEYS), inner, max_size=4)),
-                    max_leaves=25)
+KEYS = [
+    "experiment",
+    "name",
+    "scene",
+    "seed",
+    "params",
+    "mu",
+    "M",
+    "vegf",
+    "kind",
+    "grid",
+    "shape",
+    "time",
+    "dt",
+    "t_end",
+    "sweep",
+    "axes",
+    "key",
+    "keys",
+    "values",
+    "labels",
+    "replicates",
+    "seeds",
+    "stepper",
+    "output",
+    "cells",
+    "count",
+    "tumour",
+    "params.mu",
+    "vegf.amplitude",
+    "none",
+    "linear",
+    "gaussian",
+    "",
+]
+scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True),
+    st.sampled_from(KEYS),
+    st.text(max_size=5),
+)
+junk = st.recursive(
+    scalars,
+    lambda inner: st.one_of(st.lists(inner, max_size=4), st.dictionaries(st.sampled_from(KEYS), inner, max_size=4)),
+    max_leaves=25,
+)
 
 
 def _graft(document: dict, extra) -> dict:
@@ -262,10 +326,14 @@ def _graft(document: dict, extra) -> dict:
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.one_of(junk, junk.map(lambda j: _graft(HEADER, j)),
-                 junk.map(lambda j: _graft(HEADER, {"sweep": {"axes": [j] if not isinstance(j, list) else j}})),
-                 junk.map(lambda j: _graft(HEADER, {"sweep": {"axes": [{"name": "a", "key": "params.mu",
-                                                                         "values": j}]}}))))
+@given(
+    st.one_of(
+        junk,
+        junk.map(lambda j: _graft(HEADER, j)),
+        junk.map(lambda j: _graft(HEADER, {"sweep": {"axes": [j] if not isinstance(j, list) else j}})),
+        junk.map(lambda j: _graft(HEADER, {"sweep": {"axes": [{"name": "a", "key": "params.mu", "values": j}]}})),
+    )
+)
 def test_junk_documents_raise_only_config_error(document):
     try:
         exp = experiment_from_document(document, "junk.toml")
@@ -302,37 +370,45 @@ def problems_of(tmp_path, text) -> list[str]:
 def test_a_parent_key_and_its_child_on_two_axes_conflict_in_either_order(tmp_path, order):
     texts = {"v": VEGF_AXIS, "amp": AMP_AXIS}
     problems = problems_of(tmp_path, texts[order[0]] + texts[order[1]])
-    assert problems[0] == (f"axes '{order[0]}' and '{order[1]}' conflict: both set 'vegf' "
-                           "('vegf.amplitude' is part of it)"), \
-        f"rule: a key and a part of it on two axes conflict, whichever comes first ({order}); got {problems}"
+    assert problems[0] == (
+        f"axes '{order[0]}' and '{order[1]}' conflict: both set 'vegf' ('vegf.amplitude' is part of it)"
+    ), f"rule: a key and a part of it on two axes conflict, whichever comes first ({order}); got {problems}"
 
 
 @pytest.mark.parametrize("order", [("mu", "mu2"), ("mu2", "mu")])
 def test_one_key_on_two_axes_conflicts_in_either_order(tmp_path, order):
     texts = {"mu": MU_AXIS, "mu2": MU2_AXIS}
     problems = problems_of(tmp_path, texts[order[0]] + texts[order[1]])
-    assert problems == [f"axes '{order[0]}' and '{order[1]}' conflict: both set 'params.mu'"], \
+    assert problems == [f"axes '{order[0]}' and '{order[1]}' conflict: both set 'params.mu'"], (
         f"rule: two axes may not set one key ({order}); got {problems}"
+    )
 
 
-@pytest.mark.parametrize("keys", [["vegf", "vegf.amplitude"], ["vegf.amplitude", "vegf"]],
-                         ids=["parent-first", "child-first"])
+@pytest.mark.parametrize(
+    "keys", [["vegf", "vegf.amplitude"], ["vegf.amplitude", "vegf"]], ids=["parent-first", "child-first"]
+)
 def test_a_parent_key_and_its_child_zipped_in_one_axis_conflict_in_either_order(tmp_path, keys):
-    text = (f'[[sweep.axes]]\nname = "zz"\nkeys = {json.dumps(keys)}\n'
-            'values = [[{kind = "gaussian"}, 1.0], [{kind = "gaussian"}, 2.0]]\nlabels = ["a", "b"]\n')
+    text = (
+        f'[[sweep.axes]]\nname = "zz"\nkeys = {json.dumps(keys)}\n'
+        'values = [[{kind = "gaussian"}, 1.0], [{kind = "gaussian"}, 2.0]]\nlabels = ["a", "b"]\n'
+    )
     if keys[0] != "vegf":
         text = text.replace('[{kind = "gaussian"}, 1.0]', '[1.0, {kind = "gaussian"}]')
         text = text.replace('[{kind = "gaussian"}, 2.0]', '[2.0, {kind = "gaussian"}]')
     problems = problems_of(tmp_path, text)
-    assert problems[0].startswith("'sweep.axes[0].keys': 'vegf.amplitude' is part of 'vegf'"), \
+    assert problems[0].startswith("'sweep.axes[0].keys': 'vegf.amplitude' is part of 'vegf'"), (
         f"rule: the keys zipped in one axis may not overlap, in either order ({keys}); got {problems}"
+    )
 
 
 def test_one_key_twice_in_one_axis_is_rejected(tmp_path):
-    text = ('[[sweep.axes]]\nname = "zz"\nkeys = ["params.mu", "params.mu"]\n'
-            'values = [[1.0, 2.0], [3.0, 4.0]]\nlabels = ["a", "b"]\n')
-    assert problems_of(tmp_path, text)[0] == "'sweep.axes[0].keys': expected distinct keys, got ['params.mu', 'params.mu']", \
-        "rule: one axis may not set one key twice"
+    text = (
+        '[[sweep.axes]]\nname = "zz"\nkeys = ["params.mu", "params.mu"]\n'
+        'values = [[1.0, 2.0], [3.0, 4.0]]\nlabels = ["a", "b"]\n'
+    )
+    assert (
+        problems_of(tmp_path, text)[0] == "'sweep.axes[0].keys': expected distinct keys, got ['params.mu', 'params.mu']"
+    ), "rule: one axis may not set one key twice"
 
 
 @pytest.mark.parametrize("first,second", [(MU_AXIS, AMP_AXIS), (AMP_AXIS, MU_AXIS)], ids=["mu-first", "amp-first"])
@@ -340,8 +416,9 @@ def test_two_axes_of_one_name_are_rejected_at_the_second(tmp_path, first, second
     second = second.replace('name = "amp"', 'name = "mu"') if 'name = "amp"' in second else second
     first = first.replace('name = "amp"', 'name = "mu"')
     problems = problems_of(tmp_path, first + second)
-    assert problems[0] == "'sweep.axes[1].name': expected a name not used by another axis, got 'mu' again", \
+    assert problems[0] == "'sweep.axes[1].name': expected a name not used by another axis, got 'mu' again", (
         f"rule: axis names are unique, the repeat is named; got {problems}"
+    )
 
 
 @pytest.mark.parametrize("order", [("cg", "mu"), ("mu", "cg")])
@@ -350,8 +427,9 @@ def test_duplicate_runs_across_axes_are_rejected_with_the_first_pair(tmp_path, o
     problems = problems_of(tmp_path, "[params]\nM = 0.0\n" + texts[order[0]] + texts[order[1]])
     labels = {"cg": ("cg=1e-09", "cg=1e-10"), "mu": ("mu=1", "mu=1")}
     a, b = (" ".join(labels[name][i] for name in order) for i in (0, 1))
-    assert problems[0].startswith(f"duplicate runs: {a} and {b} resolve to the same configuration"), \
+    assert problems[0].startswith(f"duplicate runs: {a} and {b} resolve to the same configuration"), (
         f"rule: points of different axes that resolve to one configuration are rejected ({order}); got {problems}"
+    )
     assert sum(p.startswith("duplicate runs") for p in problems) == 2, problems
 
 
@@ -360,11 +438,18 @@ def test_the_first_conflict_in_file_order_comes_first_whatever_the_order(tmp_pat
     texts = {"mu": MU_AXIS, "mu2": MU2_AXIS, "v": VEGF_AXIS, "amp": AMP_AXIS}
     problems = problems_of(tmp_path, "".join(texts[n] for n in order))
     pos = {n: i for i, n in enumerate(order)}
-    expected = sorted([("mu", "mu2", "'params.mu'"), ("v", "amp", "'vegf' ('vegf.amplitude' is part of it)")],
-                      key=lambda c: min(pos[c[0]], pos[c[1]]))
-    want = [f"axes '{x}' and '{y}' conflict: both set {what}"
-            for a, b, what in expected for x, y in [sorted((a, b), key=pos.get)]]
-    assert problems == want, f"rule: every conflict is reported, the first in file order first ({order}); got {problems}"
+    expected = sorted(
+        [("mu", "mu2", "'params.mu'"), ("v", "amp", "'vegf' ('vegf.amplitude' is part of it)")],
+        key=lambda c: min(pos[c[0]], pos[c[1]]),
+    )
+    want = [
+        f"axes '{x}' and '{y}' conflict: both set {what}"
+        for a, b, what in expected
+        for x, y in [sorted((a, b), key=pos.get)]
+    ]
+    assert problems == want, (
+        f"rule: every conflict is reported, the first in file order first ({order}); got {problems}"
+    )
 
 
 # --- where a problem occurs, and the size limits ----------------------------------------------------
@@ -372,30 +457,36 @@ def test_the_first_conflict_in_file_order_comes_first_whatever_the_order(tmp_pat
 SHAPE = {"a": 2, "b": 3}
 
 
-@pytest.mark.parametrize("failing,where", [
-    ([{"a": i, "b": j} for i in range(2) for j in range(3)], ""),
-    ([{"a": 1, "b": 0}, {"a": 1, "b": 1}, {"a": 1, "b": 2}], " (in the 3 runs where a=1)"),
-    ([{"a": 0, "b": 1}], " (in the 1 run where a=0 b=1)"),
-    ([{"a": 1, "b": 0}, {"a": 1, "b": 1}], " (in 2 of 6 runs: a=1 b=0; a=1 b=1)"),
-    ([{"a": 0, "b": 0}, {"a": 1, "b": 1}], " (in 2 of 6 runs: a=0 b=0; a=1 b=1)"),
-    ([{"a": 0, "b": 0}, {"a": 1, "b": 1}, {"a": 0, "b": 2}], " (in 3 of 6 runs: a=0 b=0; a=1 b=1 and 1 more)"),
-])
+@pytest.mark.parametrize(
+    "failing,where",
+    [
+        ([{"a": i, "b": j} for i in range(2) for j in range(3)], ""),
+        ([{"a": 1, "b": 0}, {"a": 1, "b": 1}, {"a": 1, "b": 2}], " (in the 3 runs where a=1)"),
+        ([{"a": 0, "b": 1}], " (in the 1 run where a=0 b=1)"),
+        ([{"a": 1, "b": 0}, {"a": 1, "b": 1}], " (in 2 of 6 runs: a=1 b=0; a=1 b=1)"),
+        ([{"a": 0, "b": 0}, {"a": 1, "b": 1}], " (in 2 of 6 runs: a=0 b=0; a=1 b=1)"),
+        ([{"a": 0, "b": 0}, {"a": 1, "b": 1}, {"a": 0, "b": 2}], " (in 3 of 6 runs: a=0 b=0; a=1 b=1 and 1 more)"),
+    ],
+)
 def test_a_problem_names_the_runs_it_occurs_in(failing, where):
     from angio_sweep.sweep.plan import _where
 
-    assert _where(failing, SHAPE, 6) == where, \
+    assert _where(failing, SHAPE, 6) == where, (
         "rule: a problem names its runs: none if all, the sub-grid if exactly one, else two of them and a count"
+    )
 
 
 def test_a_sweep_of_more_than_max_runs_is_rejected_before_expansion(tmp_path):
     from angio_sweep.sweep.plan import MAX_RUNS
 
     n = 317  # 317 * 316 = 100172 > MAX_RUNS
-    text = (axis("a", "params.mu", [float(i + 1) for i in range(n)])
-            + axis("b", "params.M", [float(i) for i in range(n - 1)]))
+    text = axis("a", "params.mu", [float(i + 1) for i in range(n)]) + axis(
+        "b", "params.M", [float(i) for i in range(n - 1)]
+    )
     assert MAX_RUNS == 100_000
-    assert problems_of(tmp_path, text) == [f"'sweep': expected at most {MAX_RUNS} runs, got {n * (n - 1)}"], \
+    assert problems_of(tmp_path, text) == [f"'sweep': expected at most {MAX_RUNS} runs, got {n * (n - 1)}"], (
         "rule: a sweep larger than MAX_RUNS is rejected, with its size"
+    )
 
 
 def test_more_than_ten_duplicate_runs_are_counted_not_listed(tmp_path):

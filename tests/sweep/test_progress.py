@@ -170,8 +170,11 @@ def test_format_duration(seconds, text):
 def test_run_scene_takes_progress():
     from angio_sweep.api import run_scene
 
-    tiny = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.01},
-            "output": {"field_interval": 0.01, "cell_interval": 0.01}}
+    tiny = {
+        "grid": {"shape": [16, 16]},
+        "time": {"t_end": 0.01},
+        "output": {"field_interval": 0.01, "cell_interval": 0.01},
+    }
     steps = []
     ds = run_scene("tumour", progress=lambda step, n: steps.append((step, n)), **tiny)
     assert ds.attrs["status"] == "completed" and steps == [(k, 5) for k in range(6)]

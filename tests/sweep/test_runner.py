@@ -93,8 +93,19 @@ labels = ["semi-implicit", "euler"]
 """
 
 # attributes that say when, where, how fast and from which commit, not what: they differ between executions
-VOLATILE = ("wall_time", "cpu_time", "solver_time", "tracker_time", "compile_time", "started", "host", "sweep_folder",
-            "git_commit", "git_dirty", "history")  # others commit to the repository while a test runs
+VOLATILE = (
+    "wall_time",
+    "cpu_time",
+    "solver_time",
+    "tracker_time",
+    "compile_time",
+    "started",
+    "host",
+    "sweep_folder",
+    "git_commit",
+    "git_dirty",
+    "history",
+)  # others commit to the repository while a test runs
 
 
 def write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
@@ -132,8 +143,9 @@ def cluster():
 
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-        local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                             dashboard_address=None)
+        local = LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
     with local:
         yield local
 
@@ -142,17 +154,20 @@ def test_serial_and_dask_cluster_give_identical_datasets(tmp_path, cluster):
     path = write(tmp_path, SMALL)
     experiment = load_experiment(path)
     serial = run_sweep(experiment, quiet(out_dir=tmp_path / "serial", mode="serial"))
-    dask = run_sweep(experiment, quiet(out_dir=tmp_path / "dask", mode="scheduler",
-                                       scheduler=cluster.scheduler_address))
+    dask = run_sweep(
+        experiment, quiet(out_dir=tmp_path / "dask", mode="scheduler", scheduler=cluster.scheduler_address)
+    )
     assert [o.status for o in serial.outcomes] == ["completed"] * 8
     assert sorted(o.run_id for o in dask.outcomes) == sorted(o.run_id for o in serial.outcomes)
     hosts = {read_run(o.path).attrs["host"] for o in dask.outcomes}
     assert hosts  # computed in the workers, written here
     for outcome in serial.outcomes:
-        xr.testing.assert_identical(stable(read_run(outcome.path)),
-                                    stable(read_run(tmp_path / "dask" / outcome.path.name)))
-    xr.testing.assert_identical(stable(open_sweep(tmp_path / "serial").load()),
-                                stable(open_sweep(tmp_path / "dask").load()))
+        xr.testing.assert_identical(
+            stable(read_run(outcome.path)), stable(read_run(tmp_path / "dask" / outcome.path.name))
+        )
+    xr.testing.assert_identical(
+        stable(open_sweep(tmp_path / "serial").load()), stable(open_sweep(tmp_path / "dask").load())
+    )
 
 
 def test_local_dask_processes(tmp_path):
@@ -197,9 +212,14 @@ def test_a_changed_configuration_gets_new_files_and_never_mixes(tmp_path):
 
 
 def _run_cli(folder: Path, path: Path, *extra) -> subprocess.Popen:
-    return subprocess.Popen([PYTHON, "-m", "angio_sweep.cli.main", "run", str(path), "--out", str(folder), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            cwd=ROOT)
+    return subprocess.Popen(
+        [PYTHON, "-m", "angio_sweep.cli.main", "run", str(path), "--out", str(folder), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        cwd=ROOT,
+    )
 
 
 def _wait_for_results(folder: Path, n: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
@@ -264,8 +284,10 @@ def test_a_blow_up_is_recorded_as_failed_the_rest_completes_and_the_sweep_opens(
     assert failed.status == "failed" and "outside" in failed.failure_reason
     attrs = read_run(failed.path).attrs
     assert attrs["status"] == "failed" and 0 < attrs["failure_step"] < 10
-    assert any(e["event"] == "fail" and e["run_id"] == failed.run_id and e["failure_step"] == attrs["failure_step"]
-               for e in read_log(tmp_path))
+    assert any(
+        e["event"] == "fail" and e["run_id"] == failed.run_id and e["failure_step"] == attrs["failure_step"]
+        for e in read_log(tmp_path)
+    )
 
     ds = open_sweep(tmp_path)
     assert list(ds.status.values) == ["completed", "failed"]
@@ -285,8 +307,13 @@ def test_a_blow_up_is_recorded_as_failed_the_rest_completes_and_the_sweep_opens(
 def test_missing_runs_open_as_missing(tmp_path):
     path = write(tmp_path, SMALL)
     run_sweep(load_experiment(path), quiet(out_dir=tmp_path, mode="serial"))
-    (victim,) = [p for p in tmp_path.glob("*.nc") if read_run(p).attrs["sweep_seed"] == 1
-                 and read_run(p).attrs["sweep_mu"] == 100.0 and read_run(p).attrs["sweep_M"] == 0.0]
+    (victim,) = [
+        p
+        for p in tmp_path.glob("*.nc")
+        if read_run(p).attrs["sweep_seed"] == 1
+        and read_run(p).attrs["sweep_mu"] == 100.0
+        and read_run(p).attrs["sweep_M"] == 0.0
+    ]
     victim.unlink()
     ds = open_sweep(tmp_path)
     assert str(ds.status.sel(mu=100.0, M=0.0, seed=1).values) == "missing"
@@ -381,8 +408,18 @@ def test_every_file_says_where_it_came_from(tmp_path):
     result = run_sweep(load_experiment(path), quiet(out_dir=tmp_path, mode="serial"))
     outcome = result.outcomes[5]
     attrs = read_run(outcome.path).attrs
-    for key in ("angio_sweep_version", "py_pde_version", "numpy_version", "xarray_version", "numba_version",
-                "host", "started", "wall_time", "steps_taken", "config_json"):
+    for key in (
+        "angio_sweep_version",
+        "py_pde_version",
+        "numpy_version",
+        "xarray_version",
+        "numba_version",
+        "host",
+        "started",
+        "wall_time",
+        "steps_taken",
+        "config_json",
+    ):
         assert key in attrs, key
     assert attrs["experiment_file_text"] == SMALL and attrs["experiment_file_path"] == str(path.resolve())
     assert attrs["run_id"] == outcome.run_id == outcome.path.stem
@@ -424,8 +461,9 @@ def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
 
     backend = DaskBackend(lambda *a: None, workers=1)
     try:
-        environ = backend.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
-                                                                            "OMP_NUM_THREADS")})
+        environ = backend.client.run(
+            lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS")}
+        )
     finally:
         backend.close()
     assert list(environ.values()) == [{"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1"}]
@@ -476,8 +514,12 @@ def test_kill_9_mid_study_then_resume_recomputes_nothing(tmp_path):
     finished = listing(folder)
     assert 2 <= len(finished) < 8, "killed too late to test anything"
     started_before = starts(folder)
-    done = subprocess.run([PYTHON, "-m", "angio_sweep.cli.main", "run", str(path), "--out", str(folder), "--serial",
-                           "--quiet"], capture_output=True, text=True, cwd=ROOT)
+    done = subprocess.run(
+        [PYTHON, "-m", "angio_sweep.cli.main", "run", str(path), "--out", str(folder), "--serial", "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert done.returncode == 0, done.stderr
     after = listing(folder)
     assert len(after) == 8 and {k: after[k] for k in finished} == finished  # nothing finished was redone

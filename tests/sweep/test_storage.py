@@ -22,8 +22,11 @@ from angio_sweep.sweep import folder as sweep_folder
 from angio_sweep.sweep.plan import run_id
 from angio_sweep.sweep.runfile import read_run, write_run
 
-TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02},
-        "output": {"field_interval": 0.01, "cell_interval": 0.01, "fields": ["f", "H"]}}
+TINY = {
+    "grid": {"shape": [16, 16]},
+    "time": {"t_end": 0.02},
+    "output": {"field_interval": 0.01, "cell_interval": 0.01, "fields": ["f", "H"]},
+}
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +36,9 @@ def tiny_run() -> xr.Dataset:
 
 def _small_dataset() -> xr.Dataset:
     """A dataset made without simulating: the write-path tests need a file, not a model."""
-    return xr.Dataset({"f": (("time", "x"), np.ones((2, 4)))}, coords={"time": [0.0, 1.0]},
-                      attrs={"status": "completed"})
+    return xr.Dataset(
+        {"f": (("time", "x"), np.ones((2, 4)))}, coords={"time": [0.0, 1.0]}, attrs={"status": "completed"}
+    )
 
 
 def _listing(folder) -> dict[str, tuple[int, int]]:
@@ -80,9 +84,11 @@ def test_strings_are_fixed_width_characters(tiny_run, tmp_path):
 def test_reading_a_run_beside_a_lazily_open_one_does_not_crash(tiny_run, tmp_path):
     """HDF5 segfaulted here with variable-length strings (a subprocess, so that a crash fails only this test)."""
     path = write_run(tiny_run, tmp_path / "run.nc")
-    code = ("import sys, xarray as xr; from angio_sweep.sweep.runfile import read_run; p = sys.argv[1]; "
-            "lazy = xr.open_dataset(p, engine='netcdf4', chunks={}); read_run(p); "
-            "again = xr.open_dataset(p, engine='netcdf4', chunks={}); print(float(again.f.mean()))")
+    code = (
+        "import sys, xarray as xr; from angio_sweep.sweep.runfile import read_run; p = sys.argv[1]; "
+        "lazy = xr.open_dataset(p, engine='netcdf4', chunks={}); read_run(p); "
+        "again = xr.open_dataset(p, engine='netcdf4', chunks={}); print(float(again.f.mean()))"
+    )
     done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
 
@@ -120,6 +126,7 @@ def _hdf5_contents(path, scale_ids_only: bool = False) -> dict:
     of the variables; in run files both writers leave the same ones (``test_run_files_are_...``)."""
     out = {}
     with h5py.File(path, "r") as h5:
+
         def attrs_of(obj):
             shown, hidden = [], set()
             for key in obj.attrs:
@@ -141,9 +148,19 @@ def _hdf5_contents(path, scale_ids_only: bool = False) -> dict:
                 shown, hidden = attrs_of(obj)
                 if scale_ids_only and obj.attrs.get("CLASS") != b"DIMENSION_SCALE":
                     hidden = {item for item in hidden if item[0] != "_Netcdf4Dimid"}
-                out[name] = (str(obj.dtype), obj.shape, obj.chunks, obj.compression, obj.compression_opts,
-                             obj.shuffle, obj.fletcher32, repr(obj.fillvalue), obj.id.get_create_plist().get_layout(),
-                             repr(obj[()].tolist()) if obj.size else "empty", (shown, hidden))
+                out[name] = (
+                    str(obj.dtype),
+                    obj.shape,
+                    obj.chunks,
+                    obj.compression,
+                    obj.compression_opts,
+                    obj.shuffle,
+                    obj.fletcher32,
+                    repr(obj.fillvalue),
+                    obj.id.get_create_plist().get_layout(),
+                    repr(obj[()].tolist()) if obj.size else "empty",
+                    (shown, hidden),
+                )
             else:
                 out[name] = attrs_of(obj)
 
@@ -159,10 +176,24 @@ def _netcdf_contents(path) -> dict:
         for name, var in nc.variables.items():
             var.set_auto_maskandscale(False)
             var.set_auto_chartostring(False)
-            variables.append((name, str(var.dtype), var.dimensions, var.chunking(), var.filters(), var.endian(),
-                              [(k, repr(var.getncattr(k))) for k in var.ncattrs()], repr(var[...].tolist())))
-        return {"model": nc.data_model, "dims": [(d.name, d.size, d.isunlimited()) for d in nc.dimensions.values()],
-                "attrs": [(k, repr(nc.getncattr(k))) for k in nc.ncattrs()], "variables": variables}
+            variables.append(
+                (
+                    name,
+                    str(var.dtype),
+                    var.dimensions,
+                    var.chunking(),
+                    var.filters(),
+                    var.endian(),
+                    [(k, repr(var.getncattr(k))) for k in var.ncattrs()],
+                    repr(var[...].tolist()),
+                )
+            )
+        return {
+            "model": nc.data_model,
+            "dims": [(d.name, d.size, d.isunlimited()) for d in nc.dimensions.values()],
+            "attrs": [(k, repr(nc.getncattr(k))) for k in nc.ncattrs()],
+            "variables": variables,
+        }
 
 
 def _same_file_as_to_netcdf(ds: xr.Dataset, tmp_path, scale_ids_only: bool = False) -> None:
@@ -178,8 +209,16 @@ def _sweep_run() -> xr.Dataset:
     from angio_sweep.sweep.backends import compute_run
 
     config = resolve_scene("tumour", **TINY)
-    return compute_run(config, {"run_id": "0123456789abcdef", "sweep_dims": "seed", "sweep_seed": 0,
-                                "experiment_name": "tiny", "git_dirty": -1})
+    return compute_run(
+        config,
+        {
+            "run_id": "0123456789abcdef",
+            "sweep_dims": "seed",
+            "sweep_seed": 0,
+            "experiment_name": "tiny",
+            "git_dirty": -1,
+        },
+    )
 
 
 def test_run_files_are_the_files_to_netcdf_writes(tmp_path):
@@ -195,53 +234,98 @@ def test_run_files_are_the_files_to_netcdf_writes(tmp_path):
 # a run file's variables as netCDF shows them (written by angio-sweep 0.2's to_netcdf path and since):
 # name: (dimensions, type, zlib, shuffle, fletcher32, attribute names in order)
 RUN_FILE_VARIABLES = {
-    "f": (('time', 'y', 'x'), "float64", True, True, True, ['long_name', 'units']),
-    "H": (('time', 'y', 'x'), "float64", True, True, True, ['long_name', 'units']),
-    "c": (('y', 'x'), "float64", True, True, True, ['long_name', 'units', 'comment']),
-    "mass": (('time',), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "energy": (('time',), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "f_min": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "f_max": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "h_max": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "n_support": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "step": (('time',), "int64", False, False, True, ['long_name', 'units']),
-    "position": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "polarity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units']),
-    "velocity": (('cell_time', 'cell', 'axis'), "float64", True, True, True, ['long_name', 'units', 'model_units', 'comment']),
-    "time": (('time',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
-    "cell_time": (('cell_time',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
-    "cell": (('cell',), "int64", False, False, True, ['long_name']),
-    "axis": (('axis', 'string1'), "|S1", False, False, True, ['long_name', '_Encoding']),
-    "x": (('x',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
-    "y": (('y',), "float64", True, True, True, ['long_name', 'axis', 'units', 'model_units', 'comment']),
-    "elapsed": (('time',), "float64", True, True, True, ['long_name', 'units']),
-    "elapsed_cpu": (('time',), "float64", True, True, True, ['long_name', 'units']),
+    "f": (("time", "y", "x"), "float64", True, True, True, ["long_name", "units"]),
+    "H": (("time", "y", "x"), "float64", True, True, True, ["long_name", "units"]),
+    "c": (("y", "x"), "float64", True, True, True, ["long_name", "units", "comment"]),
+    "mass": (("time",), "float64", True, True, True, ["long_name", "units", "model_units", "comment"]),
+    "energy": (("time",), "float64", True, True, True, ["long_name", "units", "model_units", "comment"]),
+    "f_min": (("time",), "float64", True, True, True, ["long_name", "units"]),
+    "f_max": (("time",), "float64", True, True, True, ["long_name", "units"]),
+    "h_max": (("time",), "float64", True, True, True, ["long_name", "units"]),
+    "n_support": (("time",), "float64", True, True, True, ["long_name", "units"]),
+    "step": (("time",), "int64", False, False, True, ["long_name", "units"]),
+    "position": (
+        ("cell_time", "cell", "axis"),
+        "float64",
+        True,
+        True,
+        True,
+        ["long_name", "units", "model_units", "comment"],
+    ),
+    "polarity": (("cell_time", "cell", "axis"), "float64", True, True, True, ["long_name", "units"]),
+    "velocity": (
+        ("cell_time", "cell", "axis"),
+        "float64",
+        True,
+        True,
+        True,
+        ["long_name", "units", "model_units", "comment"],
+    ),
+    "time": (("time",), "float64", True, True, True, ["long_name", "axis", "units", "model_units", "comment"]),
+    "cell_time": (
+        ("cell_time",),
+        "float64",
+        True,
+        True,
+        True,
+        ["long_name", "axis", "units", "model_units", "comment"],
+    ),
+    "cell": (("cell",), "int64", False, False, True, ["long_name"]),
+    "axis": (("axis", "string1"), "|S1", False, False, True, ["long_name", "_Encoding"]),
+    "x": (("x",), "float64", True, True, True, ["long_name", "axis", "units", "model_units", "comment"]),
+    "y": (("y",), "float64", True, True, True, ["long_name", "axis", "units", "model_units", "comment"]),
+    "elapsed": (("time",), "float64", True, True, True, ["long_name", "units"]),
+    "elapsed_cpu": (("time",), "float64", True, True, True, ["long_name", "units"]),
 }
 
 
 def test_a_run_file_holds_the_variables_and_encodings_readers_expect(tmp_path):
     path = write_run(_sweep_run(), tmp_path / "run.nc")
     with netCDF4.Dataset(path) as nc:
-        found = {name: (v.dimensions, str(v.dtype), v.filters()["zlib"], v.filters()["shuffle"],
-                        v.filters()["fletcher32"], list(v.ncattrs())) for name, v in nc.variables.items()}
+        found = {
+            name: (
+                v.dimensions,
+                str(v.dtype),
+                v.filters()["zlib"],
+                v.filters()["shuffle"],
+                v.filters()["fletcher32"],
+                list(v.ncattrs()),
+            )
+            for name, v in nc.variables.items()
+        }
         assert list(found) == list(RUN_FILE_VARIABLES) and found == RUN_FILE_VARIABLES
         assert nc["f"].filters()["complevel"] == 4 and nc["f"].chunking() == list(nc["f"].shape)
         assert nc["step"].chunking() != "contiguous" and nc.data_model == "NETCDF4"
-        assert nc.ncattrs()[0] == "Conventions" and {"status", "wall_time", "config_json", "run_id"} <= set(nc.ncattrs())
+        assert nc.ncattrs()[0] == "Conventions" and {"status", "wall_time", "config_json", "run_id"} <= set(
+            nc.ncattrs()
+        )
 
 
 def test_every_kind_of_variable_is_written_as_to_netcdf_writes_it(tmp_path):
     ds = xr.Dataset(
-        {"f32": (("t", "x"), np.linspace(0, 1, 12, dtype=np.float32).reshape(3, 4), {"units": "1"}),
-         "big_endian": (("x",), np.arange(4, dtype=">f8")),
-         "count": (("t",), np.array([1, 2, 3], dtype=np.int32)),
-         "words": (("t",), np.array(["a", "bb", "ccc"])),
-         "objects": (("x",), np.array(["α", "b", "", "dd"], dtype=object)),
-         "scalar": ((), 2.5), "label": ((), "a label"), "empty": (("e",), np.zeros(0)),
-         "aux": (("t",), np.array([0.5, 1.5, 2.5]))},
+        {
+            "f32": (("t", "x"), np.linspace(0, 1, 12, dtype=np.float32).reshape(3, 4), {"units": "1"}),
+            "big_endian": (("x",), np.arange(4, dtype=">f8")),
+            "count": (("t",), np.array([1, 2, 3], dtype=np.int32)),
+            "words": (("t",), np.array(["a", "bb", "ccc"])),
+            "objects": (("x",), np.array(["α", "b", "", "dd"], dtype=object)),
+            "scalar": ((), 2.5),
+            "label": ((), "a label"),
+            "empty": (("e",), np.zeros(0)),
+            "aux": (("t",), np.array([0.5, 1.5, 2.5])),
+        },
         coords={"t": ("t", [0.0, 1.0, 2.0], {"axis": "T"}), "x": np.arange(4), "lat": ("x", np.ones(4))},
-        attrs={"status": "completed", "n": 3, "ratio": np.float32(0.5), "list": [1, 2], "names": ["a", "b"],
-               "unicode": "µ = 10", "blob": b"bytes", "nan": np.nan})
+        attrs={
+            "status": "completed",
+            "n": 3,
+            "ratio": np.float32(0.5),
+            "list": [1, 2],
+            "names": ["a", "b"],
+            "unicode": "µ = 10",
+            "blob": b"bytes",
+            "nan": np.nan,
+        },
+    )
     _same_file_as_to_netcdf(ds, tmp_path, scale_ids_only=True)
     xr.testing.assert_identical(read_run(tmp_path / "write_run.nc"), xr.load_dataset(tmp_path / "to_netcdf.nc"))
 
@@ -321,27 +405,33 @@ def test_run_id_is_sha256_of_version_and_canonical_json():
 
 
 def test_run_id_is_the_same_in_another_process():
-    code = ("from angio_sweep.api import resolve_scene; from angio_sweep.sweep.plan import run_id; "
-            "print(run_id(resolve_scene('tumour', params={'mu': 100.0})))")
+    code = (
+        "from angio_sweep.api import resolve_scene; from angio_sweep.sweep.plan import run_id; "
+        "print(run_id(resolve_scene('tumour', params={'mu': 100.0})))"
+    )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.strip() == run_id(resolve_scene("tumour", params={"mu": 100.0}))
 
 
-@pytest.mark.parametrize("change", [
-    {"params": {"mu": 100.0}},
-    {"params": {"M": 0.0}},
-    {"seed": 1},
-    {"name": "tumour-2"},
-    {"grid": {"shape": [128, 256]}},
-    {"time": {"dt": 0.001}},
-    {"time": {"t_end": 20.0}},
-    {"vegf": {"amplitude": 999.0}},
-    {"cells": {"count": 19}},
-    {"noise": {"kind": "ou"}},
-    {"output": {"fields": ["f", "H"]}},
-    {"stepper": {"name": "semi-implicit", "cg_rtol": 1e-9}},
-], ids=str)
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"params": {"mu": 100.0}},
+        {"params": {"M": 0.0}},
+        {"seed": 1},
+        {"name": "tumour-2"},
+        {"grid": {"shape": [128, 256]}},
+        {"time": {"dt": 0.001}},
+        {"time": {"t_end": 20.0}},
+        {"vegf": {"amplitude": 999.0}},
+        {"cells": {"count": 19}},
+        {"noise": {"kind": "ou"}},
+        {"output": {"fields": ["f", "H"]}},
+        {"stepper": {"name": "semi-implicit", "cg_rtol": 1e-9}},
+    ],
+    ids=str,
+)
 def test_any_change_gives_a_new_id(change):
     assert run_id(resolve_scene("tumour", **change)) != run_id(resolve_scene("tumour"))
 
@@ -362,8 +452,9 @@ def test_run_files_follow_cf(tiny_run, tmp_path):
     ds = read_run(write_run(tiny_run, tmp_path / "run.nc"))
     assert ds.attrs["Conventions"] == "CF-1.10"
     assert ds.attrs["title"].startswith("angio-sweep run tumour: scene tumour, seed 0, 16x16 grid")
-    assert re.fullmatch(rf"\d{{4}}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00 angio-sweep {angio_sweep.__version__} run",
-                        ds.attrs["history"])
+    assert re.fullmatch(
+        rf"\d{{4}}-\d\d-\d\dT\d\d:\d\d:\d\d\+00:00 angio-sweep {angio_sweep.__version__} run", ds.attrs["history"]
+    )
     axes = ds.cf.axes
     assert axes["X"] == ["x"] and axes["Y"] == ["y"] and sorted(axes["T"]) == ["cell_time", "time"]
     assert ds.f.cf["X"].name == "x" and ds.position.cf["T"].name == "cell_time"
@@ -418,17 +509,29 @@ values = [1.0, 10.0]
     ds = open_sweep(tmp_path / "out")
     assert ds.f.attrs["long_name"].startswith("fibronectin concentration") and ds.f.attrs["units"] == "1"
     assert ds.x.attrs["axis"] == "X" and ds.time.attrs["axis"] == "T"
-    assert ds.mu.attrs == {"long_name": "mu: fibronectin degradation rate by the cells (paper: 1, 10, 100)",
-                           "units": "1", "model_units": "1/time unit",
-                           "comment": ds.mu.attrs["comment"]} and "1/time unit" in ds.mu.attrs["comment"]
+    assert (
+        ds.mu.attrs
+        == {
+            "long_name": "mu: fibronectin degradation rate by the cells (paper: 1, 10, 100)",
+            "units": "1",
+            "model_units": "1/time unit",
+            "comment": ds.mu.attrs["comment"],
+        }
+        and "1/time unit" in ds.mu.attrs["comment"]
+    )
     assert ds.seed.attrs == {"long_name": "random seed"}
     assert ds.attrs["Conventions"] == "CF-1.10"
 
 
-@pytest.mark.parametrize("name, keys, long_name", [
-    ("vegf", ("vegf",), "VEGF profile"), ("seed", ("seed",), "random seed"),
-    ("M", ("params.M",), "M: mobility of fibronectin; 0 gives the pointwise ODE model"),
-    ("method", (), "time-stepping method"), ("dt", (), "time step"),
-])
+@pytest.mark.parametrize(
+    "name, keys, long_name",
+    [
+        ("vegf", ("vegf",), "VEGF profile"),
+        ("seed", ("seed",), "random seed"),
+        ("M", ("params.M",), "M: mobility of fibronectin; 0 gives the pointwise ODE model"),
+        ("method", (), "time-stepping method"),
+        ("dt", (), "time step"),
+    ],
+)
 def test_sweep_coordinate_attrs(name, keys, long_name):
     assert sweep_folder.coordinate_attrs(name, keys)["long_name"] == long_name

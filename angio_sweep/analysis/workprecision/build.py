@@ -65,12 +65,23 @@ def _row_columns(r: StudyRun, ds: xr.Dataset | None) -> dict:
     status = str(a.get("status", "missing"))
     reason = str(a.get("failure_reason", ""))
     return {
-        "role": r.role, "method": r.method, "stepper": name, "solver": solver,
+        "role": r.role,
+        "method": r.method,
+        "stepper": name,
+        "solver": solver,
         "stepper_json": json.dumps(r.config.stepper.model_dump(mode="json"), sort_keys=True),
-        "dt": r.dt, "field_dt": r.field_dt, "substeps": r.substeps,
-        "grid": "x".join(map(str, r.shape)), "points": math.prod(r.shape), "dx": r.dx, "t_end": r.t_end,
-        "run_id": r.run_id, "status": status, "failure_kind": failure_kind(status, reason) if ds is not None else "",
-        "failure_reason": reason, "failure_step": int(a.get("failure_step", -1)),
+        "dt": r.dt,
+        "field_dt": r.field_dt,
+        "substeps": r.substeps,
+        "grid": "x".join(map(str, r.shape)),
+        "points": math.prod(r.shape),
+        "dx": r.dx,
+        "t_end": r.t_end,
+        "run_id": r.run_id,
+        "status": status,
+        "failure_kind": failure_kind(status, reason) if ds is not None else "",
+        "failure_reason": reason,
+        "failure_step": int(a.get("failure_step", -1)),
         "failure_time": float(a.get("failure_time", np.nan)),
         **{k: float(a.get(k, np.nan)) for k in ("wall_time", "solver_time", "tracker_time", "compile_time")},
         "cpu_time": float(a.get("solver_time", np.nan)) + float(a.get("tracker_time", np.nan)),
@@ -117,8 +128,10 @@ def build_table(study: Study, paths: dict[str, Path]) -> xr.Dataset:
     summary = convergence_summary(table)
     ref_status = ref_ds.attrs.get("status") if ref_ds is not None else "missing"
     if ref_status != "completed":
-        summary = f"REFERENCE {ref_status.upper()}: no total errors ({reference.grid_text}, dt = {reference.dt:g})\n" \
-                  + summary
+        summary = (
+            f"REFERENCE {ref_status.upper()}: no total errors ({reference.grid_text}, dt = {reference.dt:g})\n"
+            + summary
+        )
     table.attrs["convergence_summary"] = summary
     return table
 
@@ -129,14 +142,22 @@ def _assemble(rows: list[dict], compute, errors, times, threshold: float = 0.5) 
         values = [row[key] for row in rows]
         kind = object if isinstance(values[0], str) else None
         data[key] = ("row", np.asarray(values, dtype=kind))
-    data["compute_time"] = (("row", "time"), np.asarray(compute, float),
-                            {"long_name": "compute time to reach this time (no set-up, no compilation)", "units": "s"})
+    data["compute_time"] = (
+        ("row", "time"),
+        np.asarray(compute, float),
+        {"long_name": "compute time to reach this time (no set-up, no compilation)", "units": "s"},
+    )
     for name, values in errors.items():
         measure = name.removesuffix("_grid")
         against = "the same-grid reference (time error)" if name.endswith("_grid") else "the reference (total error)"
-        data[name] = (("row", "time"), np.asarray(values, float),
-                      {"long_name": f"error of {measure_text(measure, threshold)} against {against}",
-                       "units": MEASURE_UNITS[measure]})
+        data[name] = (
+            ("row", "time"),
+            np.asarray(values, float),
+            {
+                "long_name": f"error of {measure_text(measure, threshold)} against {against}",
+                "units": MEASURE_UNITS[measure],
+            },
+        )
     table = xr.Dataset(data, coords={"row": np.arange(len(rows)), "time": ("time", np.asarray(times, float))})
     table["time"].attrs.update(long_name="error time", units="time unit")
     return table
@@ -145,13 +166,21 @@ def _assemble(rows: list[dict], compute, errors, times, threshold: float = 0.5) 
 def _table_attrs(study: Study, reference: StudyRun) -> dict:
     name, solver = _stepper_name(reference)
     return {
-        "format": FORMAT, "study": study.name, "scene": study.scene, "description": study.description,
-        "noise": study.noise_text, "t_end": study.t_end,
+        "format": FORMAT,
+        "study": study.name,
+        "scene": study.scene,
+        "description": study.description,
+        "noise": study.noise_text,
+        "t_end": study.t_end,
         "reference": f"{name}{' ' + solver if solver else ''}, {reference.grid_text} (dx = {reference.dx:.4g}), "
-                     f"dt = {reference.dt:g}",
-        "reference_grid": reference.grid_text.replace(" ", ""), "reference_points": math.prod(reference.shape),
-        "reference_dt": reference.dt, "a5": reference.config.params.a5,
+        f"dt = {reference.dt:g}",
+        "reference_grid": reference.grid_text.replace(" ", ""),
+        "reference_points": math.prod(reference.shape),
+        "reference_dt": reference.dt,
+        "a5": reference.config.params.a5,
         # the model parameters: suggest answers per parameter set, never mixing mu = 10 with mu = 100
         "params_json": json.dumps(reference.config.params.model_dump(mode="json"), sort_keys=True),
-        "study_file": str(study.path), "study_text": study.text, "vessel_threshold": study.vessel_threshold,
+        "study_file": str(study.path),
+        "study_text": study.text,
+        "vessel_threshold": study.vessel_threshold,
     }

@@ -60,12 +60,17 @@ def reference_relative_order(a: float, b: float, ratio: float) -> float:
 
 def _reference_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     """The reference's own checks of ``convergence_evidence``: dt_change, grid_change and the space_* estimates."""
+
     def one(role):
         rows = rows_where(table, role=role)
         return float(value_at(table, measure, rows, t)[0]) if rows.size and measure in table else np.nan
 
-    out = {"measure": measure, "time": t, "dt_change": one("reference-dt-check"),
-           "grid_change": one("reference-grid-check")}
+    out = {
+        "measure": measure,
+        "time": t,
+        "dt_change": one("reference-dt-check"),
+        "grid_change": one("reference-grid-check"),
+    }
     dx, err = spatial_sequence(table, measure, t) if measure in table else (np.array([]), np.array([]))
     out["space_dx"], out["space_error"] = [float(v) for v in dx], [float(v) for v in err]
     ratio = float(err[1] / err[0]) if err.size >= 2 and err[0] > 0 else np.nan
@@ -128,13 +133,16 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     per_grid = {}
     methods = rows_where(table, role="method")
     for grid in dict.fromkeys(table["grid"].values[methods]):
-        checks = np.intersect1d(rows_where(table, grid=grid),
-                                np.union1d(rows_where(table, role="grid-reference-dt-check"),
-                                           rows_where(table, role="reference-dt-check")))
+        checks = np.intersect1d(
+            rows_where(table, grid=grid),
+            np.union1d(rows_where(table, role="grid-reference-dt-check"), rows_where(table, role="reference-dt-check")),
+        )
         change = float(value_at(table, f"{measure}_grid", checks, t)[0]) if checks.size else np.nan
         errs = value_at(table, f"{measure}_grid", np.intersect1d(methods, rows_where(table, grid=grid)), t)
-        per_grid[str(grid)] = {"dt_change": change,
-                               "min_time": float(np.nanmin(errs)) if np.any(np.isfinite(errs)) else np.nan}
+        per_grid[str(grid)] = {
+            "dt_change": change,
+            "min_time": float(np.nanmin(errs)) if np.any(np.isfinite(errs)) else np.nan,
+        }
     out["grids"] = per_grid
     return out
 
@@ -156,8 +164,10 @@ def _space_text(ev: dict) -> str:
     text += f", the refinement before by {ev['space_ratio']:.2g} x more (order {ev['space_order']:.2f})"
     if not np.isfinite(ev["space_estimate"]):
         return text + ": the spatial error does NOT fall: NOT converged"
-    return text + f"; if that rate holds, the reference's own spatial error is about " \
-                  f"{_verdict(ev['space_estimate'], ev['min_total'])}"
+    return (
+        text + f"; if that rate holds, the reference's own spatial error is about "
+        f"{_verdict(ev['space_estimate'], ev['min_total'])}"
+    )
 
 
 def _dt_verdict(change: float, smallest: float) -> str:
@@ -171,20 +181,27 @@ def evidence_text(ev: dict, short: bool = False) -> str:
     dt = _dt_verdict(ev["dt_change"], ev["min_total"])
     if short:
         return f"reference at t = {ev['time']:g}: in dt, 2 dt_ref changes it by {dt}\nin space, {_space_text(ev)}"
-    lines = [f"{ev['measure']} at t = {ev['time']:g}:",
-             f"  total error: reference at 2 dt_ref changes it by {dt}",
-             f"  total error: in space, {_space_text(ev)}"]
+    lines = [
+        f"{ev['measure']} at t = {ev['time']:g}:",
+        f"  total error: reference at 2 dt_ref changes it by {dt}",
+        f"  total error: in space, {_space_text(ev)}",
+    ]
     unchecked = [grid for grid, g in ev["grids"].items() if not np.isfinite(g["dt_change"])]
     for grid, g in ev["grids"].items():
         if grid not in unchecked:
-            lines.append(f"  time error on {grid}: same-grid reference at 2 dt_ref changes it by "
-                         f"{_dt_verdict(g['dt_change'], g['min_time'])}")
+            lines.append(
+                f"  time error on {grid}: same-grid reference at 2 dt_ref changes it by "
+                f"{_dt_verdict(g['dt_change'], g['min_time'])}"
+            )
     if unchecked:  # one line for all of them: a study without dt checks would otherwise repeat it per grid
-        lines.append(f"  time error on {', '.join(unchecked)}: same-grid reference at 2 dt_ref changes it by "
-                     f"{_dt_verdict(np.nan, np.nan)}")
+        lines.append(
+            f"  time error on {', '.join(unchecked)}: same-grid reference at 2 dt_ref changes it by "
+            f"{_dt_verdict(np.nan, np.nan)}"
+        )
     return "\n".join(lines)
 
 
 def convergence_summary(table: xr.Dataset) -> str:
-    return "\n".join(evidence_text(convergence_evidence(table, m, float(t)))
-                     for t in table["time"].values for m in MEASURE_TEXT)
+    return "\n".join(
+        evidence_text(convergence_evidence(table, m, float(t))) for t in table["time"].values for m in MEASURE_TEXT
+    )

@@ -61,21 +61,29 @@ def total_error_text(table: xr.Dataset, measures=None) -> str:
     (``reference_error``), then which (grid, dt) reach each of TOTAL_LEVELS in each measure with it added."""
     measures = [m for m in (measures or MEASURE_TEXT) if m in table]
     rows = charted_total(table)
-    rows = rows[np.lexsort((table["dt"].values[rows], table["points"].values[rows],
-                            table["method"].values[rows].astype(str)))]
+    rows = rows[
+        np.lexsort((table["dt"].values[rows], table["points"].values[rows], table["method"].values[rows].astype(str)))
+    ]
     threshold = table.attrs.get("vessel_threshold", 0.5)
-    lines = [f"Total error against the reference: {table.attrs.get('reference', '?')}; "
-             f"{table.attrs.get('noise', '')}."]
+    lines = [f"Total error against the reference: {table.attrs.get('reference', '?')}; {table.attrs.get('noise', '')}."]
     for t in table["time"].values:
-        lines += ["", f"t = {t:g}", "",
-                  "| method | grid | dt | " + " | ".join(measure_text(m, threshold) for m in measures)
-                  + " | compute time (s) | status |",
-                  "|---|---|---|" + "---|" * len(measures) + "---|---|"]
+        lines += [
+            "",
+            f"t = {t:g}",
+            "",
+            "| method | grid | dt | "
+            + " | ".join(measure_text(m, threshold) for m in measures)
+            + " | compute time (s) | status |",
+            "|---|---|---|" + "---|" * len(measures) + "---|---|",
+        ]
         for i in rows:
             errs = [_cell(value_at(table, m, [i], t)[0]) for m in measures]
             cost = value_at(table, "compute_time", [i], t)[0]
-            lines.append(f"| {table['method'].values[i]} | {table['grid'].values[i]} | {table['dt'].values[i]:g} | "
-                         + " | ".join(errs) + f" | {_cell(cost)} | {table['status'].values[i]} |")
+            lines.append(
+                f"| {table['method'].values[i]} | {table['grid'].values[i]} | {table['dt'].values[i]:g} | "
+                + " | ".join(errs)
+                + f" | {_cell(cost)} | {table['status'].values[i]} |"
+            )
         lines += ["", "The reference's own error (the true error of each row above may differ by it):", ""]
         floors = {m: reference_error(table, m, float(t)) for m in measures}
         lines += [f"- {measure_text(m, threshold)}: {text}" for m, (_, text) in floors.items()]
@@ -84,8 +92,11 @@ def total_error_text(table: xr.Dataset, measures=None) -> str:
             floor = floors[m][0] if np.isfinite(floors[m][0]) else 0.0
             for level in TOTAL_LEVELS:
                 err = value_at(table, m, rows, t) + floor
-                ok = [f"{table['grid'].values[i]} dt {table['dt'].values[i]:g} ({table['method'].values[i]})"
-                      for i, e in zip(rows, err) if np.isfinite(e) and e <= level]
+                ok = [
+                    f"{table['grid'].values[i]} dt {table['dt'].values[i]:g} ({table['method'].values[i]})"
+                    for i, e in zip(rows, err)
+                    if np.isfinite(e) and e <= level
+                ]
                 lines.append(f"- {measure_text(m, threshold)} <= {level:g}: {', '.join(ok) if ok else 'none'}")
     return "\n".join(lines) + "\n"
 
@@ -128,10 +139,21 @@ def suggest(table: xr.Dataset, tol: float, measure: str = "field_l2", t: float |
     ok = np.isfinite(bound) & (bound <= tol) & np.isfinite(cost)
     picks = []
     for i, e, b, c in zip(np.asarray(rows)[ok], err[ok], bound[ok], cost[ok]):
-        picks.append({"method": str(table["method"].values[i]), "grid": str(table["grid"].values[i]),
-                      "points": int(table["points"].values[i]),
-                      "dt": float(table["dt"].values[i]), "dx": float(table["dx"].values[i]),
-                      "error": float(e), "bound": float(b), "reference_error": floor,
-                      "reference_error_text": floor_text, "compute_time": float(c),
-                      "wall_time": float(table["wall_time"].values[i]), "time": t, "measure": measure})
+        picks.append(
+            {
+                "method": str(table["method"].values[i]),
+                "grid": str(table["grid"].values[i]),
+                "points": int(table["points"].values[i]),
+                "dt": float(table["dt"].values[i]),
+                "dx": float(table["dx"].values[i]),
+                "error": float(e),
+                "bound": float(b),
+                "reference_error": floor,
+                "reference_error_text": floor_text,
+                "compute_time": float(c),
+                "wall_time": float(table["wall_time"].values[i]),
+                "time": t,
+                "measure": measure,
+            }
+        )
     return sorted(picks, key=lambda p: p["compute_time"])

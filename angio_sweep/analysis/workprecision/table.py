@@ -36,7 +36,6 @@ def failure_kind(status: str, reason: str) -> str:
     return "error"
 
 
-
 # --- selections ------------------------------------------------------------------------------
 
 

@@ -20,8 +20,18 @@ from .style import method_styles, save
 from .workprecision import chart_study, dt_order_figure, dx_order_figure, workprecision_figure
 
 __all__ = [
-    "chart_stability", "chart_study", "dt_order_figure", "dx_order_figure", "headline_ratio", "headline_text",
-    "method_styles", "save", "stability_figure", "study_charts", "total_headline_text", "workprecision_figure",
+    "chart_stability",
+    "chart_study",
+    "dt_order_figure",
+    "dx_order_figure",
+    "headline_ratio",
+    "headline_text",
+    "method_styles",
+    "save",
+    "stability_figure",
+    "study_charts",
+    "total_headline_text",
+    "workprecision_figure",
 ]
 
 

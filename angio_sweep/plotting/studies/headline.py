@@ -33,8 +33,11 @@ def _method_times(table, grid: str, measure: str, t: float, level: float) -> dic
 
 def _is_stock(table, method: str) -> bool:
     rows = _method_rows(table, method)
-    return rows.size > 0 and str(table["stepper"].values[rows[0]]) == STOCK if "stepper" in table else \
-        method.startswith("py-pde")
+    return (
+        rows.size > 0 and str(table["stepper"].values[rows[0]]) == STOCK
+        if "stepper" in table
+        else method.startswith("py-pde")
+    )
 
 
 def headline_ratio(table, measure: str = "field_l2", t: float | None = None, level: float | None = None):
@@ -54,7 +57,7 @@ def headline_ratio(table, measure: str = "field_l2", t: float | None = None, lev
     if not stock:
         return None
     fallback = None
-    for lvl in ([level] if level is not None else HEADLINE_LEVELS):
+    for lvl in [level] if level is not None else HEADLINE_LEVELS:
         for grid in reversed(_grids(table)):
             times = _method_times(table, grid, measure, t, lvl)
             best_stock = min((m for m in times if m in stock), key=lambda m: times[m][0], default=None)
@@ -63,8 +66,18 @@ def headline_ratio(table, measure: str = "field_l2", t: float | None = None, lev
             fastest = min(times, key=lambda m: times[m][0])
             (tf, ff), (ts, fs) = times[fastest], times[best_stock]
             bound = {("<=", ""): ">=", ("", "<="): "<=", ("", ""): "", ("<=", "<="): "?"}[(ff, fs)]
-            found = {"grid": grid, "level": lvl, "fastest": fastest, "fastest_time": tf, "stock": best_stock,
-                     "stock_time": ts, "ratio": ts / tf, "bound": bound, "time": t, "measure": measure}
+            found = {
+                "grid": grid,
+                "level": lvl,
+                "fastest": fastest,
+                "fastest_time": tf,
+                "stock": best_stock,
+                "stock_time": ts,
+                "ratio": ts / tf,
+                "bound": bound,
+                "time": t,
+                "measure": measure,
+            }
             if bound != "?":
                 return found
             fallback = fallback or found
@@ -74,12 +87,16 @@ def headline_ratio(table, measure: str = "field_l2", t: float | None = None, lev
 def headline_text(h: dict) -> str:
     """'semi-implicit is 55x faster than py-pde explicit Euler at time error 1e-3 on 256² (7.5 s vs 415 s)'."""
     if h["fastest"] == h["stock"]:
-        return (f"py-pde's {h['stock']} is the fastest method to reach time error {h['level']:g} on "
-                f"{_grid_label(h['grid'])}")
+        return (
+            f"py-pde's {h['stock']} is the fastest method to reach time error {h['level']:g} on "
+            f"{_grid_label(h['grid'])}"
+        )
     bound = {">=": "at least ", "<=": "at most ", "?": "~", "": ""}[h["bound"]]
-    return (f"{h['fastest']} is {bound}{h['ratio']:.3g}x faster than py-pde's best stock solver "
-            f"({h['stock']}) at time error {h['level']:g} on {_grid_label(h['grid'])}: "
-            f"{h['fastest_time']:.3g} s vs {h['stock_time']:.3g} s")
+    return (
+        f"{h['fastest']} is {bound}{h['ratio']:.3g}x faster than py-pde's best stock solver "
+        f"({h['stock']}) at time error {h['level']:g} on {_grid_label(h['grid'])}: "
+        f"{h['fastest_time']:.3g} s vs {h['stock_time']:.3g} s"
+    )
 
 
 def total_headline_text(table, measure: str, t: float) -> str:
@@ -90,6 +107,7 @@ def total_headline_text(table, measure: str, t: float) -> str:
     """
     if measure not in table:
         return "headline: no total error in this table"
+
     def run(p: dict) -> str:
         return f"{_grid_label(p['grid'])}, dt {p['dt']:g} ({p['compute_time']:.3g} s)"
 
@@ -112,13 +130,37 @@ def _mark_headline(ax, h: dict, styles) -> None:
     """The headline on its panel: the error level as a line, the two methods' times on it, the ratio."""
     ax.axhline(h["level"], color="0.25", lw=0.9, ls=":", zorder=1)
     for method, when in ((h["fastest"], h["fastest_time"]), (h["stock"], h["stock_time"])):
-        ax.plot([when], [h["level"]], marker="o", ms=11, mfc="none", mec=styles[method]["color"], mew=2.0,
-                ls="none", zorder=5, label="_headline")
+        ax.plot(
+            [when],
+            [h["level"]],
+            marker="o",
+            ms=11,
+            mfc="none",
+            mec=styles[method]["color"],
+            mew=2.0,
+            ls="none",
+            zorder=5,
+            label="_headline",
+        )
     if h["fastest"] != h["stock"]:
-        ax.annotate("", xy=(h["fastest_time"], h["level"]), xytext=(h["stock_time"], h["level"]),
-                    arrowprops={"arrowstyle": "<->", "color": "0.15", "lw": 1.4}, zorder=4)
+        ax.annotate(
+            "",
+            xy=(h["fastest_time"], h["level"]),
+            xytext=(h["stock_time"], h["level"]),
+            arrowprops={"arrowstyle": "<->", "color": "0.15", "lw": 1.4},
+            zorder=4,
+        )
         mid = np.sqrt(h["fastest_time"] * h["stock_time"])
         bound = {">=": "≥", "<=": "≤", "?": "~", "": ""}[h["bound"]]
-        ax.text(mid, h["level"] / 1.12, f"{bound}{h['ratio']:.3g}x at {h['level']:g}", ha="center", va="top",
-                fontsize=11, fontweight="bold", color="0.1", zorder=6,
-                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.6", "alpha": 0.9})
+        ax.text(
+            mid,
+            h["level"] / 1.12,
+            f"{bound}{h['ratio']:.3g}x at {h['level']:g}",
+            ha="center",
+            va="top",
+            fontsize=11,
+            fontweight="bold",
+            color="0.1",
+            zorder=6,
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "0.6", "alpha": 0.9},
+        )

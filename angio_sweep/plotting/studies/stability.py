@@ -26,8 +26,7 @@ OUTCOME_STYLE = {  # stability outcome: marker, colour, filled
 
 def _limits(table, dx, solver: str = "euler") -> np.ndarray:
     a = table.attrs
-    return limit_curve(dx, float(a["param_D"]), float(a["param_M"]), float(a["param_mu"]), int(a.get("dim", 2)),
-                       solver)
+    return limit_curve(dx, float(a["param_D"]), float(a["param_M"]), float(a["param_mu"]), int(a.get("dim", 2)), solver)
 
 
 def _grid_names(ax, table, rows):
@@ -35,8 +34,7 @@ def _grid_names(ax, table, rows):
     columns = dict(zip(table["dx"].values[rows].astype(float), table["grid"].values[rows].astype(str)))
     transform = ax.get_xaxis_transform()
     for dx, grid in columns.items():
-        ax.text(dx, 1.01, _grid_label(grid), transform=transform, ha="center", va="bottom", fontsize=6.5,
-                color="0.35")
+        ax.text(dx, 1.01, _grid_label(grid), transform=transform, ha="center", va="bottom", fontsize=6.5, color="0.35")
 
 
 def stability_figure(table) -> Figure:
@@ -51,17 +49,34 @@ def stability_figure(table) -> Figure:
     for ax, method in zip(axes, methods):
         rows = np.flatnonzero(table["method"].values == method)
         for kind, (marker, colour, filled) in OUTCOME_STYLE.items():
-            sel = rows[np.where(table["stable"].values[rows].astype(bool), "stable",
-                                table["failure_kind"].values[rows].astype(str)) == kind]
+            sel = rows[
+                np.where(
+                    table["stable"].values[rows].astype(bool), "stable", table["failure_kind"].values[rows].astype(str)
+                )
+                == kind
+            ]
             if sel.size == 0:
                 continue
-            ax.scatter(table["dx"].values[sel], table["field_dt"].values[sel], marker=marker, s=46,
-                       c=colour if filled else "none", edgecolors=colour, linewidths=1.2, zorder=3)
+            ax.scatter(
+                table["dx"].values[sel],
+                table["field_dt"].values[sel],
+                marker=marker,
+                s=46,
+                c=colour if filled else "none",
+                edgecolors=colour,
+                linewidths=1.2,
+                zorder=3,
+            )
             if kind != "stable":
                 for i in sel:
-                    ax.annotate(str(int(table["failure_step"].values[i])), (table["dx"].values[i],
-                                table["field_dt"].values[i]), textcoords="offset points", xytext=(5, -3),
-                                fontsize=6, color=colour)
+                    ax.annotate(
+                        str(int(table["failure_step"].values[i])),
+                        (table["dx"].values[i], table["field_dt"].values[i]),
+                        textcoords="offset points",
+                        xytext=(5, -3),
+                        fontsize=6,
+                        color=colour,
+                    )
         ax.plot(dx_line, euler, color="k", lw=1.2)
         solver = str(table["solver"].values[rows[0]])
         if solver in LIMITED_SOLVERS and solver not in ("euler", "crank-nicolson"):  # CN's line is Euler's
@@ -69,20 +84,45 @@ def stability_figure(table) -> Figure:
         _decorate_loglog(ax, "dx", "field dt")
         ax.set_title(method, fontsize=9, pad=14)
         _grid_names(ax, table, rows)
-    for ax in axes[len(methods):]:
+    for ax in axes[len(methods) :]:
         ax.set_visible(False)
-    handles = [Line2D([], [], ls="none", marker=m, markersize=7, markerfacecolor=c if f else "none",
-                      markeredgecolor=c, label=k) for k, (m, c, f) in OUTCOME_STYLE.items() if k != "missing"]
+    handles = [
+        Line2D(
+            [], [], ls="none", marker=m, markersize=7, markerfacecolor=c if f else "none", markeredgecolor=c, label=k
+        )
+        for k, (m, c, f) in OUTCOME_STYLE.items()
+        if k != "missing"
+    ]
     handles.append(Line2D([], [], color="k", lw=1.2, label="explicit Euler limit at H = 1"))
-    handles.append(Line2D([], [], color="k", lw=1.0, ls="--",
-                          label="the solver's own limit at H = 1 (RK4, AB2; implicit Euler's fixed point)"))
+    handles.append(
+        Line2D(
+            [],
+            [],
+            color="k",
+            lw=1.0,
+            ls="--",
+            label="the solver's own limit at H = 1 (RK4, AB2; implicit Euler's fixed point)",
+        )
+    )
     h = fig.get_figheight()  # the heading is laid out in inches: it must not depend on the number of rows
-    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.62 / h), ncol=5, fontsize=8,
-               frameon=False)
-    fig.suptitle(f"Stability maps: {table.attrs['scene']} scene, {int(table.attrs['steps'])} steps per point",
-                 fontsize=12, fontweight="bold", y=1 - 0.06 / h)
-    fig.text(0.5, 1 - 0.38 / h, f"{table.attrs['noise']}  |  checks: {table.attrs['checks']}  |  number: step at "
-             f"which the failure was detected", ha="center", va="top", fontsize=8)
+    fig.legend(
+        handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.62 / h), ncol=5, fontsize=8, frameon=False
+    )
+    fig.suptitle(
+        f"Stability maps: {table.attrs['scene']} scene, {int(table.attrs['steps'])} steps per point",
+        fontsize=12,
+        fontweight="bold",
+        y=1 - 0.06 / h,
+    )
+    fig.text(
+        0.5,
+        1 - 0.38 / h,
+        f"{table.attrs['noise']}  |  checks: {table.attrs['checks']}  |  number: step at "
+        f"which the failure was detected",
+        ha="center",
+        va="top",
+        fontsize=8,
+    )
     fig.subplots_adjust(top=1 - 1.75 / h, hspace=0.45, wspace=0.3)
     return fig
 

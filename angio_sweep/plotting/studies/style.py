@@ -19,8 +19,7 @@ from ...analysis.workprecision import (
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
 
 
-COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
-           "#bcbd22")
+COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22")
 
 
 def _measure(table, measure: str) -> str:
@@ -43,8 +42,7 @@ def save(fig: Figure, path) -> Path:
 
 def method_styles(methods) -> dict[str, dict]:
     """One colour and marker per method, stable across a study's figures."""
-    return {m: {"color": COLOURS[i % len(COLOURS)], "marker": MARKERS[i % len(MARKERS)]}
-            for i, m in enumerate(methods)}
+    return {m: {"color": COLOURS[i % len(COLOURS)], "marker": MARKERS[i % len(MARKERS)]} for i, m in enumerate(methods)}
 
 
 def _methods(table) -> list[str]:
@@ -85,8 +83,16 @@ def _annotate(ax, x, y, text, color):
 def _empty_note(ax):
     """Say so when a panel has nothing to draw (e.g. no vessel yet in the reference at this time)."""
     if not ax.get_lines():
-        ax.text(0.5, 0.5, "no finite errors here\n(failed runs, or the measure is undefined at this time)",
-                transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.4")
+        ax.text(
+            0.5,
+            0.5,
+            "no finite errors here\n(failed runs, or the measure is undefined at this time)",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=9,
+            color="0.4",
+        )
 
 
 def _tick_text(value, _pos=None) -> str:
@@ -119,8 +125,15 @@ def fill(text: str, width_in: float, fontsize: float) -> str:
 
 def _footer(fig, lines):
     if lines:
-        fig.text(0.01, 0.005, "\n".join(lines[:15]) + ("\n..." if len(lines) > 15 else ""), ha="left",
-                 va="bottom", fontsize=8.5, family="monospace")
+        fig.text(
+            0.01,
+            0.005,
+            "\n".join(lines[:15]) + ("\n..." if len(lines) > 15 else ""),
+            ha="left",
+            va="bottom",
+            fontsize=8.5,
+            family="monospace",
+        )
 
 
 def _layout(n_panels: int, ncols: int = 3):

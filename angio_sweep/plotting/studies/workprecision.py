@@ -58,8 +58,10 @@ def _time_title(table, grid: str, measure: str, t: float, prefix: str = "time er
     check = ""
     if np.isfinite(change) and np.isfinite(smallest) and smallest > 0:
         check = f"\nits 2 dt_ref check moves it {change:.2g} ({change / smallest:.2g} x the smallest error here)"
-    return (f"{prefix}{_grid_label(grid)} (vs {_grid_label(grid)} at dt = {table.attrs.get('reference_dt', np.nan):g})"
-            f"{check}")
+    return (
+        f"{prefix}{_grid_label(grid)} (vs {_grid_label(grid)} at dt = {table.attrs.get('reference_dt', np.nan):g})"
+        f"{check}"
+    )
 
 
 def _time_error_panel(ax, table, grid, measure, t, styles):
@@ -88,17 +90,33 @@ def _total_error_panel(ax, table, measure, t, styles):
         ax.plot(cost[front], err[front], label=method, lw=1.4, ms=5, **style)
         for k in front:
             i = rows[k]
-            _annotate(ax, cost[k], err[k], f"{table['dt'].values[i]:g}, {_grid_label(str(table['grid'].values[i]))}",
-                      style["color"])
+            _annotate(
+                ax,
+                cost[k],
+                err[k],
+                f"{table['dt'].values[i]:g}, {_grid_label(str(table['grid'].values[i]))}",
+                style["color"],
+            )
     _empty_note(ax)
     floor, _ = reference_error(table, measure, t)
     if np.isfinite(floor) and floor > 0 and ax.get_lines():  # below this line an error is not resolved
         ax.axhline(floor, color="0.35", ls="--", lw=1.0)
-        ax.text(0.98, floor, "the reference's own error", transform=ax.get_yaxis_transform(), ha="right",
-                va="bottom", fontsize=7.5, color="0.35")
-    ax.set_title(f"total error vs the reference ({_grid_label(table.attrs['reference_grid'])}, "
-                 f"dt = {table.attrs.get('reference_dt', np.nan):g})\nline: each method's cheapest points "
-                 f"(faint: the others)", fontsize=9)
+        ax.text(
+            0.98,
+            floor,
+            "the reference's own error",
+            transform=ax.get_yaxis_transform(),
+            ha="right",
+            va="bottom",
+            fontsize=7.5,
+            color="0.35",
+        )
+    ax.set_title(
+        f"total error vs the reference ({_grid_label(table.attrs['reference_grid'])}, "
+        f"dt = {table.attrs.get('reference_dt', np.nan):g})\nline: each method's cheapest points "
+        f"(faint: the others)",
+        fontsize=9,
+    )
 
 
 def _notes(table, t) -> list[str]:
@@ -115,30 +133,41 @@ def _notes(table, t) -> list[str]:
             continue
         seen.add(key)
         kind = str(table["failure_kind"].values[i]) or str(table["status"].values[i])
-        notes.append(f"FAILED: {key[0]}, {_grid_label(key[1])}, dt = {key[2]:g}: {kind} at step "
-                     f"{int(table['failure_step'].values[i])}")
+        notes.append(
+            f"FAILED: {key[0]}, {_grid_label(key[1])}, dt = {key[2]:g}: {kind} at step "
+            f"{int(table['failure_step'].values[i])}"
+        )
     short = {}
     for i in methods:
         if table["t_end"].values[i] < t - 1e-9:
             short.setdefault(str(table["method"].values[i]), float(table["t_end"].values[i]))
     for method, t_end in short.items():
-        notes.append(f"NOT CHARTED at t = {t:g}: {method} runs only to t = {t_end:g} (cost cap); see the "
-                     f"t <= {t_end:g} chart")
+        notes.append(
+            f"NOT CHARTED at t = {t:g}: {method} runs only to t = {t_end:g} (cost cap); see the t <= {t_end:g} chart"
+        )
     return notes
 
 
 def _header(fig, table, measure, t, what: str, headline: str | None = None):
     ev = convergence_evidence(table, measure, t)
     h = fig.get_figheight()
-    fig.suptitle(f"{what}: {table.attrs['scene']} scene, {_measure(table, measure)} at t = {t:g}", fontsize=16,
-                 fontweight="bold", y=1 - 0.08 / h, va="top")
+    fig.suptitle(
+        f"{what}: {table.attrs['scene']} scene, {_measure(table, measure)} at t = {t:g}",
+        fontsize=16,
+        fontweight="bold",
+        y=1 - 0.08 / h,
+        va="top",
+    )
     top = 0.45
     if headline:
         wrapped = fill(headline, 0.8 * fig.get_figwidth(), 14)
         fig.text(0.5, 1 - top / h, wrapped, ha="center", va="top", fontsize=12.5, color="#0b4f9c", fontweight="bold")
         top += 0.24 * (1 + wrapped.count("\n")) + 0.06
-    text = fill(f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}",
-                fig.get_figwidth(), 9)
+    text = fill(
+        f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}",
+        fig.get_figwidth(),
+        9,
+    )
     fig.text(0.5, 1 - top / h, text, ha="center", va="top", fontsize=9, color="0.2")
     return top + 0.16 * (1 + text.count("\n"))  # inches taken from the top: the panels start below
 
@@ -160,8 +189,9 @@ def _declutter(fig) -> None:
                 kept.append(box)
 
 
-def workprecision_figure(table, measure: str = "field_l2", t: float | None = None,
-                         headline_level: float | None = None) -> Figure:
+def workprecision_figure(
+    table, measure: str = "field_l2", t: float | None = None, headline_level: float | None = None
+) -> Figure:
     """Error against compute time, log-log: one panel per grid (time error) and one of the total error.
 
     The headline (``headline_ratio``: the fastest method over py-pde's best stock
@@ -186,7 +216,7 @@ def workprecision_figure(table, measure: str = "field_l2", t: float | None = Non
     headline = headline_ratio(table, measure, t, headline_level)
     if headline is not None:
         _mark_headline(axes[grids.index(headline["grid"])], headline, styles)
-    for ax in axes[len(grids) + 1:]:
+    for ax in axes[len(grids) + 1 :]:
         ax.set_visible(False)
     handles = [Line2D([], [], lw=1.8, ms=7, **styles[m], label=m) for m in styles]
     h = fig.get_figheight()
@@ -194,11 +224,16 @@ def workprecision_figure(table, measure: str = "field_l2", t: float | None = Non
         slot = axes[len(grids) + 1]
         legend_ax = fig.add_axes(slot.get_position())
         legend_ax.axis("off")
-        legend_ax.legend(handles=handles, loc="center", fontsize=10, frameon=True, title="method",
-                         title_fontsize=10)
+        legend_ax.legend(handles=handles, loc="center", fontsize=10, frameon=True, title="method", title_fontsize=10)
     else:
-        fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1 - 1.6 / h),
-                   ncol=min(4, len(handles)), fontsize=9.5, frameon=False)
+        fig.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 1 - 1.6 / h),
+            ncol=min(4, len(handles)),
+            fontsize=9.5,
+            frameon=False,
+        )
     footer = 0.2 * len(notes[:15]) + 0.8
     fig.subplots_adjust(top=1 - head / h, bottom=footer / h, hspace=0.5, wspace=0.3)
     if spare:
@@ -255,7 +290,7 @@ def dt_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
         ax.set_title(_time_title(table, grid, measure, t, prefix=""), fontsize=9)
         if ax.get_lines():
             ax.legend(fontsize=7, loc="lower right")
-    for ax in axes[len(grids):]:
+    for ax in axes[len(grids) :]:
         ax.set_visible(False)
     head = _header(fig, table, measure, t, "Error against dt")
     fig.subplots_adjust(top=1 - (head + 0.45) / fig.get_figheight(), hspace=0.35, wspace=0.28)
@@ -281,14 +316,22 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
     dx, err = dx[ok], err[ok]
     xs = list(dx)
     if dx.size:
-        ax.plot(dx, err, color="k", marker="o", lw=2,
-                label=f"reference stepper at dt = {table.attrs['reference_dt']:g}: order {fit_order(dx, err):.2f}")
+        ax.plot(
+            dx,
+            err,
+            color="k",
+            marker="o",
+            lw=2,
+            label=f"reference stepper at dt = {table.attrs['reference_dt']:g}: order {fit_order(dx, err):.2f}",
+        )
     for method in _methods(table):
         dt = _common_dt(table, method)
         if dt is None:
             continue
-        rows = np.intersect1d(np.intersect1d(charted_total(table), _method_rows(table, method)),
-                              np.flatnonzero(np.isclose(table["dt"].values, dt)))
+        rows = np.intersect1d(
+            np.intersect1d(charted_total(table), _method_rows(table, method)),
+            np.flatnonzero(np.isclose(table["dt"].values, dt)),
+        )
         dx = table["dx"].values[rows]
         err = value_at(table, measure, rows, t)
         ok = np.isfinite(err) & (err > 0)  # no total error where the reference failed: nothing to draw
@@ -296,23 +339,46 @@ def dx_order_figure(table, measure: str = "field_l2", t: float | None = None) ->
             continue
         dx, err = dx[ok], err[ok]
         order = np.argsort(dx)
-        ax.plot(dx[order], err[order], lw=1.2, ms=5, alpha=0.8,
-                label=f"{method}, dt = {dt:g}: order {fit_order(dx, err):.2f}", **styles[method])
+        ax.plot(
+            dx[order],
+            err[order],
+            lw=1.2,
+            ms=5,
+            alpha=0.8,
+            label=f"{method}, dt = {dt:g}: order {fit_order(dx, err):.2f}",
+            **styles[method],
+        )
         xs += list(dx)
     a5 = float(table.attrs.get("a5", np.nan))
     ref_dx = float(table["dx"].values[rows_where(table, role="reference")][0])
     for x, text, y in ((a5, "dx = a5", 0.02), (a5 / 2, "a5 / 2", 0.02), (ref_dx, "reference grid", 0.94)):
         ax.axvline(x, color="0.6", ls=":", lw=1)
-        ax.text(x, y, f" {text}", transform=ax.get_xaxis_transform(), fontsize=7, color="0.4",
-                ha="left" if text != "reference grid" else "right", rotation=0)
+        ax.text(
+            x,
+            y,
+            f" {text}",
+            transform=ax.get_xaxis_transform(),
+            fontsize=7,
+            color="0.4",
+            ha="left" if text != "reference grid" else "right",
+            rotation=0,
+        )
     if xs:
         lo, hi = min(xs + [a5 / 2, ref_dx]), max(xs)
         ax.set_xlim(lo / 1.3, hi * 1.3)
     drawn = bool(ax.get_legend_handles_labels()[0])  # the dx markers are lines too, but unlabelled
     if not drawn:
         ax.set_ylim(1e-3, 1.0)  # an empty log axis needs positive limits
-        ax.text(0.5, 0.5, "no finite total errors\n(the reference failed, or no method ran on two grids)",
-                transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.4")
+        ax.text(
+            0.5,
+            0.5,
+            "no finite total errors\n(the reference failed, or no method ran on two grids)",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=9,
+            color="0.4",
+        )
     _decorate_loglog(ax, "dx (grid spacing)", f"total error: {_measure(table, measure)}")
     if drawn:
         ax.legend(fontsize=7, loc="best")
