@@ -39,7 +39,7 @@ from ..model.cells import GridGeometry
 from ..model.pde import FibronectinPDE
 from ..model.solvers import SemiImplicitSolver
 from ..simulation.simulate import build_cells, run
-from .studies import _fine_config
+from .fine import fine_config
 
 PAPER_STEPS = 15_000
 # the stepper defaults of earlier releases, with today's kernels and preconditioner
@@ -117,7 +117,7 @@ def realistic_state(n: int, t_state: float, path: str | None, threaded: bool, lo
     if path:
         z = np.load(path)
         return {k: z[k] for k in ("f", "x", "q", "zeta", "steps")}
-    config = _fine_config(n, 30.0)
+    config = fine_config(n, 30.0)
     cells, _, step, f3, h3 = _hand_stepper(config, None, False, threaded)
     steps = int(round(t_state / config.time.dt))
     t0 = time.perf_counter()
@@ -131,7 +131,7 @@ def realistic_state(n: int, t_state: float, path: str | None, threaded: bool, lo
 
 def window(n: int, state: dict, steps: int, previous: bool, threaded: bool) -> dict:
     """``steps`` steps from ``state``: time, CG iterations, and the end state."""
-    config = _fine_config(n, 30.0)
+    config = fine_config(n, 30.0)
     cells, solver, step, f3, h3 = _hand_stepper(config, state, previous, threaded)
     _advance(cells, step, f3, h3, 1)  # compiles / loads the cached kernels: not timed (both paths take it)
     info = solver.info
@@ -182,12 +182,12 @@ def full_run(
     ``previous``: the previous code path (``PREVIOUS``, the support rebuilt every step); ``overrides``:
     stepper settings on top (e.g. ``RELEASE_0_2``), with ``label`` naming the row; ``threads``:
     numba's thread count for the run (None: as it is)."""
-    config = _fine_config(n, t_end)
+    config = fine_config(n, t_end)
     stepper = _stepper(config, previous, overrides)
     config = config.model_copy(update={"stepper": config.stepper.model_copy(update=stepper)})
     ctx = previous_support() if previous else contextlib.nullcontext()
     with ctx, numba_threads(threads):
-        run(_fine_config(16, 0.004))  # loads the cached kernels
+        run(fine_config(16, 0.004))  # loads the cached kernels
         c0 = time.process_time()
         ds = run(config)
         cpu = time.process_time() - c0

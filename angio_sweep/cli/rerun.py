@@ -11,7 +11,7 @@ from pydantic import ValidationError
 
 from .._version import __version__ as version
 from ..config.schema import RunConfig
-from ..sweep.backends import compute_run
+from ..sweep.compute import compute_run
 from ..sweep.progress import run_display
 from ..sweep.provenance import git_info
 from ..sweep.runfile import read_run, write_run

@@ -38,6 +38,11 @@ The folder must be shared by every runner (that is what makes two runners, or
 a runner on each of two machines, safe: ``locks``); dask workers need not see
 it: they compute and return the dataset, and only the runner writes files
 (``backends``).
+
+Over 400 lines: this docstring is the results-folder contract, and the loop's
+steps (lock, submit, finish, revisit; choosing the backend they run on; opening
+the folder) share one runner's state. What needs none of it has a module of its
+own: ``options``, ``triage``, ``backends``, ``compute``, ``status``.
 """
 
 from __future__ import annotations
@@ -335,13 +340,65 @@ class _Runner:
                 break
         self.notes.clear()
 
-    def run(self) -> SweepResult:
-        todo = self.triage()  # reads only: nothing is created before the backend is ready
+    def _open_folder(self, todo: list[PlannedRun], backend, requested: str) -> None:
+        """Runs to compute: the folder, its manifest, triage's log events and index entries, the start lines."""
+        overrides = getattr(self.experiment, "overrides", ())
+        self._writing(f"{self.folder}/", self.folder.mkdir, parents=True, exist_ok=True)
+        self.write_manifest()
+        self._flush_notes(best_effort=False)
+        self._writing(INDEX, self.index.flush)  # entries of files triage had to read
+        self._writing(
+            "runlog.jsonl",
+            self.log.append,
+            "sweep-start",
+            experiment=self.experiment.name,
+            runs=len(self.experiment.sweep.unique_runs),
+            kept=len(self.result.outcomes),
+            todo=len(todo),
+            time=requested,  # backend-ready - this: startup
+            **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}),
+        )
+        self._writing(
+            "runlog.jsonl",
+            self.log.append,
+            "backend-ready",
+            backend=backend.description,
+            slots=backend.slots,
+            reason=self.backend_reason,
+            dashboard=getattr(backend, "dashboard_link", ""),
+        )
+
+    def _keep_folder(self) -> None:
+        """Nothing to compute: a complete folder (perhaps read-only) gets only what it lacks."""
+        try:
+            self.write_manifest()  # unchanged: not written
+        except ResultsWriteError as err:
+            if not (self.folder / MANIFEST).is_file():
+                raise
+            self.progress.print(f"note: {err.reason}: sweep.json is not updated")  # read-only: keep it
+        self._flush_notes(best_effort=True)
+        self.index.try_flush()  # a read-only folder: the next reader reads the files again
+
+    def _announce(self, todo: list[PlannedRun], backend, kept: int) -> None:
+        """The sweep's first line: its runs, how many are there already, where the rest will run."""
         sweep = self.experiment.sweep
         n_runs = len(sweep.unique_runs)
-        kept = len(self.result.outcomes)
         shape = " x ".join(f"{a.name} {len(a.labels)}" for a in sweep.axes) or "a single run"
-        overrides = getattr(self.experiment, "overrides", ())
+        self.progress.print(
+            f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
+            f"({shape}) -> {self.folder}/; {kept} already there"
+            + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
+            + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run")
+            + (f" ({self.backend_reason})" if todo and self.backend_reason else "")
+        )
+        if getattr(backend, "dashboard_link", ""):
+            self.progress.print(f"dask dashboard: {backend.dashboard_link}")
+        elif getattr(backend, "dashboard_note", ""):
+            self.progress.print(backend.dashboard_note)
+
+    def run(self) -> SweepResult:
+        todo = self.triage()  # reads only: nothing is created before the backend is ready
+        kept = len(self.result.outcomes)
         backend = None
         self.backend_reason = ""
         requested = utc_now()  # sweep-start is logged (with this time) once the backend is ready
@@ -351,50 +408,10 @@ class _Runner:
         heartbeat = self.options.heartbeat or max(1.0, min(30.0, self.options.stale_after / 4))
         try:
             if todo:
-                self._writing(f"{self.folder}/", self.folder.mkdir, parents=True, exist_ok=True)
-                self.write_manifest()
-                self._flush_notes(best_effort=False)
-                self._writing(INDEX, self.index.flush)  # entries of files triage had to read
-                self._writing(
-                    "runlog.jsonl",
-                    self.log.append,
-                    "sweep-start",
-                    experiment=self.experiment.name,
-                    runs=n_runs,
-                    kept=kept,
-                    todo=len(todo),
-                    time=requested,  # backend-ready - this: startup
-                    **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}),
-                )
-                self._writing(
-                    "runlog.jsonl",
-                    self.log.append,
-                    "backend-ready",
-                    backend=backend.description,
-                    slots=backend.slots,
-                    reason=self.backend_reason,
-                    dashboard=getattr(backend, "dashboard_link", ""),
-                )
-            else:  # a complete folder (perhaps read-only): only what it lacks
-                try:
-                    self.write_manifest()  # unchanged: not written
-                except ResultsWriteError as err:
-                    if not (self.folder / MANIFEST).is_file():
-                        raise
-                    self.progress.print(f"note: {err.reason}: sweep.json is not updated")  # read-only: keep it
-                self._flush_notes(best_effort=True)
-                self.index.try_flush()  # a read-only folder: the next reader reads the files again
-            self.progress.print(
-                f"sweep {self.experiment.name}: {n_runs} run{'s' * (n_runs != 1)} "
-                f"({shape}) -> {self.folder}/; {kept} already there"
-                + (f" ({self.progress.failed} failed, kept)" if self.progress.failed else "")
-                + (f"; {len(todo)} to run {backend.description}" if todo else "; nothing to run")
-                + (f" ({self.backend_reason})" if todo and self.backend_reason else "")
-            )
-            if getattr(backend, "dashboard_link", ""):
-                self.progress.print(f"dask dashboard: {backend.dashboard_link}")
-            elif getattr(backend, "dashboard_note", ""):
-                self.progress.print(backend.dashboard_note)
+                self._open_folder(todo, backend, requested)
+            else:
+                self._keep_folder()
+            self._announce(todo, backend, kept)
             if backend is not None:
                 with Heartbeat(self.locks, heartbeat):
                     self.loop(backend, todo)

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from angio_sweep.bench.studies import _fine_config
+from angio_sweep.bench.fine import fine_config
 from angio_sweep.model.cells import GridGeometry
 from angio_sweep.model.pde import FibronectinPDE
 from angio_sweep.model.solvers import SemiImplicitSolver
@@ -15,7 +15,7 @@ from angio_sweep.simulation.simulate import build_cells
 
 
 def setup(n=1000, t_end=30.0, state=None, **solver_kw):
-    config = _fine_config(n, t_end)
+    config = fine_config(n, t_end)
     geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
     cells = build_cells(config, geometry)
     p = config.params

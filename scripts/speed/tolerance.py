@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from angio_sweep.analysis.errors import run_errors
-from angio_sweep.bench.studies import _fine_config
+from angio_sweep.bench.fine import fine_config
 from angio_sweep.config.schema import RunConfig
 from angio_sweep.config.steppers import SemiImplicitStepper
 from angio_sweep.simulation.simulate import run
@@ -66,7 +66,7 @@ def _made_pair(n: int, out: Path):
     """The tumour scene on n x n at dt = 0.002 (the reference) and 0.004 (its dt check)."""
     pair = []
     for dt in (0.002, 0.004):
-        ds, cpu = _timed_run(_fine_config(n, 30.0, dt), out / f"tumour-{n}-dt{dt:g}.nc")
+        ds, cpu = _timed_run(fine_config(n, 30.0, dt), out / f"tumour-{n}-dt{dt:g}.nc")
         _describe(f"tumour {n} x {n}, dt {dt:g}, defaults", ds, cpu)
         pair.append(ds)
     return pair

@@ -48,7 +48,7 @@ from angio_sweep.config.errors import ConfigError
 from angio_sweep.config.steppers import explicit_dt_limit
 from angio_sweep.model.settings import explicit_h_limit
 from angio_sweep.plotting import studies as charts
-from angio_sweep.sweep.backends import BudgetExceeded, RunClock
+from angio_sweep.sweep.compute import BudgetExceeded, RunClock
 from angio_sweep.sweep.experiment import load_experiment
 
 EXPERIMENTS = os.path.join(os.path.dirname(__file__), "..", "..", "experiments")

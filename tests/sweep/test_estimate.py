@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from angio_sweep.api import resolve_scene
-from angio_sweep.sweep.backends import CLUSTER_STARTUP, auto_mode, compute_run
+from angio_sweep.sweep.backends import CLUSTER_STARTUP, auto_mode
+from angio_sweep.sweep.compute import compute_run
 from angio_sweep.sweep.estimate import Probe, probe, support_bound
 
 

@@ -471,7 +471,8 @@ def test_local_workers_keep_glibcs_dynamic_malloc_thresholds():
 
 def test_local_workers_share_numba_threads_out():
     """Each local worker runs numba (the threaded CG of 1000 x 1000 grids) on cores // workers threads."""
-    from angio_sweep.sweep.backends import DaskBackend, share_numba_threads
+    from angio_sweep.sweep.backends import DaskBackend
+    from angio_sweep.sweep.compute import share_numba_threads
 
     backend = DaskBackend(lambda *a: None, workers=2)
     try:

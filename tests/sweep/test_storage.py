@@ -206,7 +206,7 @@ def _same_file_as_to_netcdf(ds: xr.Dataset, tmp_path, scale_ids_only: bool = Fal
 
 def _sweep_run() -> xr.Dataset:
     """A run as the sweep runner writes it: with elapsed times and its provenance attributes."""
-    from angio_sweep.sweep.backends import compute_run
+    from angio_sweep.sweep.compute import compute_run
 
     config = resolve_scene("tumour", **TINY)
     return compute_run(

@@ -11,7 +11,7 @@ reason. This package only reads them (``study_tables`` writes the table to the
 folder's ``analysis/``).
 
 Cost is measured inside the run: a progress callback stamps the clock at
-every step (``sweep.backends.RunClock``), and the run file gets ``elapsed(time)``, the compute time from
+every step (``sweep.compute.RunClock``), and the run file gets ``elapsed(time)``, the compute time from
 step 0 to each field snapshot. That excludes set-up and py-pde's compilation
 (10-30 s per run for its stock solvers, none for this project's cached
 kernels) and gives the cost of reaching an early time from a long run.

@@ -12,6 +12,8 @@ from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from ...analysis.errors import measure_text
 from ...analysis.workprecision import (
+    convergence_evidence,
+    evidence_text,
     rows_where,
     value_at,
 )
@@ -141,3 +143,40 @@ def _layout(n_panels: int, ncols: int = 3):
         ncols = 2  # 2 x 2, not 3 + 1 with two empty slots
     nrows = int(np.ceil(n_panels / ncols))
     return nrows, min(ncols, n_panels)
+
+
+def _time_title(table, grid: str, measure: str, t: float, prefix: str = "time error on ") -> str:
+    """Panel title: the grid, its same-grid reference, and how much that reference moves at 2 dt."""
+    g = convergence_evidence(table, measure, t)["grids"].get(grid, {})
+    change, smallest = g.get("dt_change", np.nan), g.get("min_time", np.nan)
+    check = ""
+    if np.isfinite(change) and np.isfinite(smallest) and smallest > 0:
+        check = f"\nits 2 dt_ref check moves it {change:.2g} ({change / smallest:.2g} x the smallest error here)"
+    return (
+        f"{prefix}{_grid_label(grid)} (vs {_grid_label(grid)} at dt = {table.attrs.get('reference_dt', np.nan):g})"
+        f"{check}"
+    )
+
+
+def _header(fig, table, measure, t, what: str, headline: str | None = None):
+    ev = convergence_evidence(table, measure, t)
+    h = fig.get_figheight()
+    fig.suptitle(
+        f"{what}: {table.attrs['scene']} scene, {_measure(table, measure)} at t = {t:g}",
+        fontsize=16,
+        fontweight="bold",
+        y=1 - 0.08 / h,
+        va="top",
+    )
+    top = 0.45
+    if headline:
+        wrapped = fill(headline, 0.8 * fig.get_figwidth(), 14)
+        fig.text(0.5, 1 - top / h, wrapped, ha="center", va="top", fontsize=12.5, color="#0b4f9c", fontweight="bold")
+        top += 0.24 * (1 + wrapped.count("\n")) + 0.06
+    text = fill(
+        f"{table.attrs['noise']}  |  reference: {table.attrs['reference']}\n{evidence_text(ev, short=True)}",
+        fig.get_figwidth(),
+        9,
+    )
+    fig.text(0.5, 1 - top / h, text, ha="center", va="top", fontsize=9, color="0.2")
+    return top + 0.16 * (1 + text.count("\n"))  # inches taken from the top: the panels start below
