@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from .._version import __version__ as version
 from ..config.schema import RunConfig
-from ..sweep.backends import compute_run
+from ..sweep.compute import compute_run
 from ..sweep.progress import run_display
 from ..sweep.provenance import experiment_text_problem, git_info
 from ..sweep.runfile import read_run, write_run

@@ -10,7 +10,7 @@ lines, one per finished run and a progress line per run in flight at most
 every ``every`` seconds. Nothing with ``quiet``.
 
 A run's speed and time left come from its own clock, which stands still while
-numba compiles (``backends.RunClock``: each progress report carries the run's
+numba compiles (``compute.RunClock``: each progress report carries the run's
 compute time since step 0), never from the display's.
 
 The sweep ETA is remaining work / parallel slots, where the remaining work is

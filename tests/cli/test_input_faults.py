@@ -197,7 +197,7 @@ def test_an_explore_search_that_cannot_measure_is_refused_before_any_probe(workd
 
 def test_every_scalar_and_saved_time_the_check_knows_is_what_a_run_holds(tmp_path):
     """The names and times the [explore] check accepts are the run file's (a real run, not a copy of the rule)."""
-    from angio_sweep.sweep.backends import compute_run
+    from angio_sweep.sweep.compute import compute_run
 
     path = tmp_path / "tiny.toml"
     path.write_text(TINY.replace("cell_interval = 0.01", "cell_interval = 0.004"))

@@ -209,7 +209,7 @@ class FakeCompiler:
 
 def test_run_clock_leaves_compilation_out_of_elapsed_the_budget_and_the_progress():
     from angio_sweep.model.compile_watch import CompileWatch
-    from angio_sweep.sweep.backends import RunClock
+    from angio_sweep.sweep.compute import RunClock
 
     clock = FakeClock(100.0)
     compiler = FakeCompiler(clock)
