@@ -9,12 +9,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "angio_sweep"
 MAX_LINES = 400
 REASON = "Over 400 lines:"
 # long for a reason given here rather than in their docstrings, which change with their kernels
-LONG_BY_DESIGN = {
-    "model/field_kernels.py": "the field step's compiled kernels (support stencil, rates, CG, explicit region) "
-    "share one array layout and are compiled together",
-    "model/multigrid.py": "the multigrid preconditioner is one compiled object: its level hierarchy, Chebyshev "
-    "smoother and V-cycle share their arrays",
-}
+LONG_BY_DESIGN: dict[str, str] = {}
 
 
 def _modules() -> dict[str, Path]:

@@ -247,7 +247,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="instead: the cost of the kernels' argument forms (cell_step packed against "
         "positional; semi_implicit_step's records), in one process",
     )
-    res = parser.add_argument_group("resolved run (issue 9): --resolved")
+    res = parser.add_argument_group("resolved run: --resolved")
     res.add_argument(
         "--resolved",
         action="store_true",

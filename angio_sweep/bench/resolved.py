@@ -1,4 +1,4 @@
-"""The resolved run's cost: ``angio-sweep bench --resolved`` (issue 9, item 2).
+"""The resolved run's cost: ``angio-sweep bench --resolved``.
 
 Prints, in one process and from the same state:
 

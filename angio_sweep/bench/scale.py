@@ -3,7 +3,7 @@
 Builds a sweep of ``--runs`` tiny runs (the tumour scene on 16 x 16 for 10
 steps: the compute is milliseconds, so what is measured is the runner, the
 index and the readers), all computed for real by the serial runner, and prints
-each figure beside its goal (issue 12, item 5) and beside the old code path:
+each figure beside its goal and beside the old code path:
 
 * runner overhead per run: wall time minus the ``wall_time`` each run's
   ``simulate.run`` reports, on the first ``--real`` runs (their own folder),
@@ -56,8 +56,8 @@ replicates = {runs}
 """
 
 GOALS = {"overhead": 5e-3, "status": 2.0, "open": 5.0}
-# measured on main before the index (issue 12, item 5): 500 tiny runs on 2 cores
-ISSUE_500 = {"serial": 11.6, "overhead": 20e-3, "status": 4.9, "open": 12.7, "open_rss": 0.6e9, "rerun": 5.0}
+# measured before the run index (0.3.0 added it): 500 tiny runs on 2 cores
+BEFORE_INDEX_500 = {"serial": 11.6, "overhead": 20e-3, "status": 4.9, "open": 12.7, "open_rss": 0.6e9, "rerun": 5.0}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -235,10 +235,10 @@ def main(args: argparse.Namespace) -> int:
             flush=True,
         )
         print(
-            f"  (issue 12's figures on main, 500 runs: serial {ISSUE_500['serial']} s, "
-            f"{ISSUE_500['overhead'] * 1e3:.0f} ms/run overhead, status {ISSUE_500['status']} s, "
-            f"open_sweep {ISSUE_500['open']} s and {ISSUE_500['open_rss'] / 1e9:.1f} GB, "
-            f"re-run {ISSUE_500['rerun']} s)",
+            f"  (before the run index, 0.2.0, 500 runs: serial {BEFORE_INDEX_500['serial']} s, "
+            f"{BEFORE_INDEX_500['overhead'] * 1e3:.0f} ms/run overhead, status {BEFORE_INDEX_500['status']} s, "
+            f"open_sweep {BEFORE_INDEX_500['open']} s and {BEFORE_INDEX_500['open_rss'] / 1e9:.1f} GB, "
+            f"re-run {BEFORE_INDEX_500['rerun']} s)",
             flush=True,
         )
         _sweep(_experiment(root, 1), root / "warm-up")  # numba's compilation (or cache loading): not the runner's
@@ -248,12 +248,12 @@ def main(args: argparse.Namespace) -> int:
         _overhead_rows(f"{r}, baseline: to_netcdf writer", r, old)
         measured = _sweep(small, root / "real")
         wall = measured[0]
-        _overhead_rows(f"{r}", r, measured, f"{ISSUE_500['overhead'] * 1e3:.0f} ms (issue, main)")
+        _overhead_rows(f"{r}", r, measured, f"{BEFORE_INDEX_500['overhead'] * 1e3:.0f} ms (0.2.0, before the index)")
         _row(
             f"serial run ({r})",
             f"{wall:.1f} s",
             "-",
-            f"{old[0]:.1f} s (to_netcdf writer); {ISSUE_500['serial']} s (issue, main, 500)",
+            f"{old[0]:.1f} s (to_netcdf writer); {BEFORE_INDEX_500['serial']} s (0.2.0, 500 runs)",
         )
         as_written, floor, n_vars = _file_floor(root / "real")
         _row("  CPU per run file, as written", f"{as_written * 1e3:.1f} ms", "-", "(write_run: atomic, fsync)")

@@ -23,6 +23,10 @@ running again with a smaller ``tol`` (or after a kill) walks the same
 midpoints and reuses every probe that exists. The result
 (``analysis/explore.nc``) is the threshold of each search with its bracket
 and the metric at every probe.
+
+Over 400 lines: the ``[explore]`` section's parsing and checks, the probe
+configurations and the bisection over them share the ``Search`` record, and the
+result table is the bisection's state written out.
 """
 
 from __future__ import annotations

@@ -24,6 +24,10 @@ the median compute time of the runs finished here, else the projection of
 those in flight. Only run times enter it, so starting a cluster, compiling and
 waiting for workers never inflate it. All times come from ``clock`` (a fake
 one in the tests) or from the runs' own reports.
+
+Over 400 lines: the live bars, the plain lines and the ETA are one display
+state (runs in flight, their clocks, the finished runs' costs) that every
+event updates; splitting them would pass that state between modules.
 """
 
 from __future__ import annotations

@@ -220,7 +220,7 @@ def test_a_worker_error_is_still_an_error_of_its_run():
 def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_path):
     import io
 
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.runner import run_sweep
 
     path = tmp_path / "one.toml"
@@ -244,7 +244,7 @@ def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_
 
 def test_status_names_an_unreadable_lock_as_such(tmp_path, capsys):
     from angio_sweep.cli import main as cli
-    from angio_sweep.config.experiment import load_experiment
+    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.storage import MANIFEST, build_manifest, write_json_atomic
 
     path = tmp_path / "one.toml"
