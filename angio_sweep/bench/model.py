@@ -176,8 +176,9 @@ DESCRIPTION = ("Benchmark the simulator: the tumour scene to t = 30 on 256 x 256
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--grids", type=int, nargs="+", default=[256, 512], metavar="N",
-                        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512)")
+    parser.add_argument("--grids", type=int, nargs="+", default=None, metavar="N",
+                        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512; with --orders "
+                             "256 384 512)")
     parser.add_argument("--t-end", type=float, default=30.0, metavar="T",
                         help="end time of the timed runs (default 30, the paper's)")
     parser.add_argument("--baseline-steps", type=int, default=20, metavar="STEPS",
@@ -225,11 +226,12 @@ def _thread_count(text: str) -> int:
 
 
 def command(args: argparse.Namespace) -> int:
+    if args.grids is None:
+        args.grids = [256, 384, 512] if args.orders else [256, 512]
     if args.orders:
         from .orders import bench_orders, report
 
-        grids = args.grids if args.grids != [256, 512] else [256, 384, 512]
-        rows = bench_orders(grids, args.t_end)
+        rows = bench_orders(args.grids, args.t_end)
         print(report(rows, args.t_end))
         if args.json:
             with open(args.json, "w") as fh:
