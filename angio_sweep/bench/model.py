@@ -212,9 +212,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--grids",
         type=int,
         nargs="+",
-        default=[256, 512],
+        default=None,
         metavar="N",
-        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512)",
+        help="grid sizes n (n x n on the paper's domain) to time (default: 256 512; with --orders 256 384 512)",
     )
     parser.add_argument(
         "--t-end", type=float, default=30.0, metavar="T", help="end time of the timed runs (default 30, the paper's)"
@@ -304,11 +304,12 @@ def _thread_count(text: str) -> int:
 
 
 def command(args: argparse.Namespace) -> int:
+    if args.grids is None:
+        args.grids = [256, 384, 512] if args.orders else [256, 512]
     if args.orders:
         from .orders import bench_orders, report
 
-        grids = args.grids if args.grids != [256, 512] else [256, 384, 512]
-        rows = bench_orders(grids, args.t_end)
+        rows = bench_orders(args.grids, args.t_end)
         print(report(rows, args.t_end))
         if args.json:
             with open(args.json, "w") as fh:
