@@ -244,8 +244,8 @@ def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_
 
 def test_status_names_an_unreadable_lock_as_such(tmp_path, capsys):
     from angio_sweep.cli import main as cli
-    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.atomic import write_json_atomic
+    from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.folder import MANIFEST, build_manifest
 
     path = tmp_path / "one.toml"
