@@ -306,8 +306,9 @@ def keep_in_domain(x, dom_lo, dom_hi, boundary):
 
 
 @_jit
-def _cell_step_body(x, q, zeta, xi, f, shape, lo, dx, dom_lo, dom_hi, prm, vkind, vprm, boundary, dt, decay, scale,
-                    velocity, order):
+def _cell_step_body(
+    x, q, zeta, xi, f, shape, lo, dx, dom_lo, dom_hi, prm, vkind, vprm, boundary, dt, decay, scale, velocity, order
+):
     """One step of eqs 3.1-3.3 (with erratum 2: a3 on grad c, a4 on dx/dt), in place; ``cell_step`` unpacked.
 
     In the order of docs/model.md, section 2, for each cell (all right-hand sides at the old state n):
@@ -350,8 +351,27 @@ def cell_step(x, q, zeta, xi, velocity, f, geom, codes, prm, vprm):
     ``codes`` the integers of CODE_ORDER; ``prm`` the floats of STEP_PARAM_ORDER;
     ``vprm`` the VEGF profile's parameters.
     """
-    _cell_step_body(x, q, zeta, xi, f, codes[:3], geom[0], geom[1], geom[2], geom[3], prm, codes[3], vprm, codes[4],
-                    prm[12], prm[13], prm[14], velocity, codes[5])
+    _cell_step_body(
+        x,
+        q,
+        zeta,
+        xi,
+        f,
+        codes[:3],
+        geom[0],
+        geom[1],
+        geom[2],
+        geom[3],
+        prm,
+        codes[3],
+        vprm,
+        codes[4],
+        prm[12],
+        prm[13],
+        prm[14],
+        velocity,
+        codes[5],
+    )
 
 
 def step_arrays(shape, lo, dx, dom_lo, dom_hi, prm, vegf_kind, boundary, dt, decay, scale, order=2):
@@ -367,6 +387,7 @@ def step_arrays(shape, lo, dx, dom_lo, dom_hi, prm, vegf_kind, boundary, dt, dec
     codes = np.array([*np.asarray(shape, np.int64)[:3], vegf_kind, boundary, order], np.int64)
     step_prm = np.concatenate([np.asarray(prm, float), [dt, decay, scale]])
     if step_prm.size != len(STEP_PARAM_ORDER):
-        raise ValueError(f"expected {len(CELL_PARAM_ORDER)} cell parameters ({', '.join(CELL_PARAM_ORDER)}), "
-                         f"got {len(prm)}")
+        raise ValueError(
+            f"expected {len(CELL_PARAM_ORDER)} cell parameters ({', '.join(CELL_PARAM_ORDER)}), got {len(prm)}"
+        )
     return geom, codes, step_prm

@@ -120,10 +120,26 @@ class NoiseSource:
 class CellSystem:
     """Cells (x, q, zeta as (N, d) arrays) coupled to a grid through H."""
 
-    def __init__(self, x, q, params: dict, geometry: GridGeometry, domain, vegf_kind, vegf_prm,
-                 boundary: str, dt: float, noise: NoiseSource, h_tol: float, stencil: bool = True,
-                 h_cutoff: bool = True, whole_grid: bool = False, support_margin: float | None = None,
-                 threaded: bool = True, space_order: int = 2):
+    def __init__(
+        self,
+        x,
+        q,
+        params: dict,
+        geometry: GridGeometry,
+        domain,
+        vegf_kind,
+        vegf_prm,
+        boundary: str,
+        dt: float,
+        noise: NoiseSource,
+        h_tol: float,
+        stencil: bool = True,
+        h_cutoff: bool = True,
+        whole_grid: bool = False,
+        support_margin: float | None = None,
+        threaded: bool = True,
+        space_order: int = 2,
+    ):
         """``stencil = False`` skips the neighbour layers and stencil of the support,
         which only the semi-implicit solver needs (M = 0 has no spatial coupling).
         ``h_cutoff = False`` sums H over the whole grid (no cut-off radius);
@@ -178,8 +194,19 @@ class CellSystem:
         self.steps = 0
         # cell_step's fixed inputs, packed once (cell_kernels.step_arrays)
         self._geom, self._codes, self._step_prm = step_arrays(
-            geometry.shape, geometry.lo, geometry.dx, self.dom_lo, self.dom_hi, self.prm, self.vegf_kind,
-            self.boundary, self.dt, noise.decay, noise.scale, self.space_order)
+            geometry.shape,
+            geometry.lo,
+            geometry.dx,
+            self.dom_lo,
+            self.dom_hi,
+            self.prm,
+            self.vegf_kind,
+            self.boundary,
+            self.dt,
+            noise.decay,
+            noise.scale,
+            self.space_order,
+        )
 
     @property
     def n_cells(self) -> int:
@@ -188,8 +215,9 @@ class CellSystem:
     def step(self, f3: np.ndarray) -> None:
         """x, q, zeta from step n to n+1, using f^n (eqs 3.1, 3.2, 3.5)."""
         xi = self.noise.draw()
-        cell_step(self.x, self.q, self.zeta, xi, self.velocity, f3, self._geom, self._codes, self._step_prm,
-                  self.vegf_prm)
+        cell_step(
+            self.x, self.q, self.zeta, xi, self.velocity, f3, self._geom, self._codes, self._step_prm, self.vegf_prm
+        )
         self.steps += 1
 
     def _use_whole_grid(self) -> None:
@@ -211,14 +239,25 @@ class CellSystem:
         g = self.geometry
         self._h3 = h3
         if self._built_at is not None and self._within_margin():
-            refresh_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support, self.coords,
-                      self.threaded)
+            refresh_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3, self.n_support, self.coords, self.threaded)
             self._positive = -1  # counted when asked
             return
         self._mark += 1
-        self.n_support, self._positive = update_h(self.x, g.lo, g.dx, g.shape, self.a5, self.radius, h3,
-                                                   self.n_support, self.support, self.coords, self._stamp,
-                                                   self._mark, self.radius + self.support_margin)
+        self.n_support, self._positive = update_h(
+            self.x,
+            g.lo,
+            g.dx,
+            g.shape,
+            self.a5,
+            self.radius,
+            h3,
+            self.n_support,
+            self.support,
+            self.coords,
+            self._stamp,
+            self._mark,
+            self.radius + self.support_margin,
+        )
         self.support_builds += 1
         if self.support_margin > 0:
             self._built_at = self.x.copy()
@@ -226,8 +265,18 @@ class CellSystem:
             self._use_whole_grid()
         if not self.stencil:
             return
-        self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, g.shape, self._stamp, self._mark,
-                                                   STAMP_LAYER2, self.ring, self._local, self.nb, self.coords)
+        self.n_ring, self.n_halo = support_stencil(
+            self.support,
+            self.n_support,
+            g.shape,
+            self._stamp,
+            self._mark,
+            STAMP_LAYER2,
+            self.ring,
+            self._local,
+            self.nb,
+            self.coords,
+        )
 
     @property
     def n_positive(self) -> int:

@@ -73,7 +73,9 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out, order=2):
     for i in range(shape[0]):
         for j in range(shape[1]):
             for k in range(shape[2]):
-                out[i, j, k] = h[i, j, k] * (M * laplace_order_at(chem, i, j, k, shape, inv_dx2, order) - mu * f[i, j, k])
+                out[i, j, k] = h[i, j, k] * (
+                    M * laplace_order_at(chem, i, j, k, shape, inv_dx2, order) - mu * f[i, j, k]
+                )
 
 
 # --- the restricted semi-implicit step ----------------------------------------------
@@ -142,8 +144,9 @@ def semi_implicit_step(f, h, stencil, step: FieldStep, history=NO_HISTORY, forci
     shape, inv_dx2, dt, threaded = step.shape, step.inv_dx2, step.dt, step.threaded
     coef_l2, coef_id = dt * step.M * step.D, dt * step.mu
     explicit_part = _explicit_part_threaded if _on_threads(threaded, n_support) > 1 else _explicit_part
-    b, inv_h, delta, implicit, n_implicit = explicit_part(f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2,
-                                                          step.D, step.M, step.mu, dt, step.h_explicit, forcing)
+    b, inv_h, delta, implicit, n_implicit = explicit_part(
+        f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, step.D, step.M, step.mu, dt, step.h_explicit, forcing
+    )
     if report is not None:
         report.pop("preconditioner", None)  # set again below if this step solves anything
     iterations = 0
@@ -154,19 +157,54 @@ def semi_implicit_step(f, h, stencil, step: FieldStep, history=NO_HISTORY, forci
         preconditioner = step.preconditioner
         hier = None
         if preconditioner is not None:
-            hier = preconditioner.hierarchy(implicit, n_implicit, coords, inv_h, coef_id, shape, inv_dx2, coef_l2,
-                                            order_of(nb))
+            hier = preconditioner.hierarchy(
+                implicit, n_implicit, coords, inv_h, coef_id, shape, inv_dx2, coef_l2, order_of(nb)
+            )
         if report is not None:
             report["preconditioner"] = "jacobi" if hier is None else "multigrid"
         if hier is None:
             solve = _solve_implicit_threaded if on_threads else _solve_implicit
-            iterations = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2, inv_h,
-                               coef_l2, coef_id, step.rtol, step.maxiter, history.planes, history.order)
+            iterations = solve(
+                delta,
+                b,
+                implicit,
+                n_implicit,
+                support,
+                n_halo,
+                nb,
+                coords,
+                shape,
+                inv_dx2,
+                inv_h,
+                coef_l2,
+                coef_id,
+                step.rtol,
+                step.maxiter,
+                history.planes,
+                history.order,
+            )
         else:
             solve = _solve_implicit_mg_threaded if on_threads else _solve_implicit_mg
-            iterations, orphans = solve(delta, b, implicit, n_implicit, support, n_halo, nb, coords, shape, inv_dx2,
-                                        inv_h, coef_l2, coef_id, step.rtol, step.maxiter, history.planes,
-                                        history.order, hier)
+            iterations, orphans = solve(
+                delta,
+                b,
+                implicit,
+                n_implicit,
+                support,
+                n_halo,
+                nb,
+                coords,
+                shape,
+                inv_dx2,
+                inv_h,
+                coef_l2,
+                coef_id,
+                step.rtol,
+                step.maxiter,
+                history.planes,
+                history.order,
+                hier,
+            )
             preconditioner.observe(n_implicit, orphans, iterations)
     add = _add_implicit_increment_threaded if _on_threads(threaded, n_implicit) > 1 else _add_implicit_increment
     add(f, delta, implicit, n_implicit, coords)
@@ -223,15 +261,17 @@ _rate_without_h_inline = _compiled_as(_rate_without_h_source, "_rate_without_h_i
 _explicit_part = _compiled_as(_explicit_part_source, "_explicit_part", _jit)
 
 
-_explicit_part_threaded = _compiled_as(_explicit_part_source, "_explicit_part_threaded", _jit_threaded,
-                                       {"rate_without_h": _rate_without_h_inline})
+_explicit_part_threaded = _compiled_as(
+    _explicit_part_source, "_explicit_part_threaded", _jit_threaded, {"rate_without_h": _rate_without_h_inline}
+)
 
 
 _add_implicit_increment = _compiled_as(_add_implicit_increment_source, "_add_implicit_increment", _jit)
 
 
-_add_implicit_increment_threaded = _compiled_as(_add_implicit_increment_source, "_add_implicit_increment_threaded",
-                                                _jit_threaded)
+_add_implicit_increment_threaded = _compiled_as(
+    _add_implicit_increment_source, "_add_implicit_increment_threaded", _jit_threaded
+)
 
 
 @_jit

@@ -190,8 +190,9 @@ def fine_matrix(coords, diag, shape, inv_dx2, coef_l2, order=2):
     rows = np.empty(cap, np.int64)
     cols = np.empty(cap, np.int64)
     vals = np.empty(cap)
-    cnt = bilaplace_coo(coords, n, np.asarray(shape, np.int64), np.asarray(inv_dx2, float), index_of, rows, cols, vals,
-                        order)
+    cnt = bilaplace_coo(
+        coords, n, np.asarray(shape, np.int64), np.asarray(inv_dx2, float), index_of, rows, cols, vals, order
+    )
     a = sp.csr_matrix((coef_l2 * vals[:cnt], (rows[:cnt], cols[:cnt])), shape=(n, n))
     a.sum_duplicates()
     return (a + sp.diags(diag)).tocsr()
@@ -203,8 +204,18 @@ def _gershgorin(a):
     return float((abs(a).sum(axis=1).A1 / d).max())
 
 
-def build_hierarchy(coords, diag, shape, inv_dx2, coef_l2, degree=3, coarsest_max=COARSEST_MAX,
-                    max_levels=MAX_LEVELS, cheb_ratio=CHEB_RATIO, order=2):
+def build_hierarchy(
+    coords,
+    diag,
+    shape,
+    inv_dx2,
+    coef_l2,
+    degree=3,
+    coarsest_max=COARSEST_MAX,
+    max_levels=MAX_LEVELS,
+    cheb_ratio=CHEB_RATIO,
+    order=2,
+):
     """The coarse levels for the implicit set ``coords`` (n x 3) with diagonal ``diag`` (1/H + dt mu).
 
     Returns (Hierarchy, fine CSR A_U) or (None, A_U) if the set is already small
@@ -270,13 +281,25 @@ def build_hierarchy(coords, diag, shape, inv_dx2, coef_l2, degree=3, coarsest_ma
     empty_i, empty_f = np.zeros(0, np.int64), np.zeros(0)
     chol = dense_cholesky(mats[-1].toarray())
     h = Hierarchy(
-        len(mats), row_off, np.concatenate(a_ptr).astype(np.int64), np.concatenate(a_idx), np.concatenate(a_val),
-        inv_diag, lam,
-        np.concatenate(p_ptr).astype(np.int64), np.concatenate(p_idx) if p_idx else empty_i,
+        len(mats),
+        row_off,
+        np.concatenate(a_ptr).astype(np.int64),
+        np.concatenate(a_idx),
+        np.concatenate(a_val),
+        inv_diag,
+        lam,
+        np.concatenate(p_ptr).astype(np.int64),
+        np.concatenate(p_idx) if p_idx else empty_i,
         np.concatenate(p_val) if p_val else empty_f,
-        np.concatenate(pt_ptr).astype(np.int64), np.concatenate(pt_idx) if pt_idx else empty_i,
+        np.concatenate(pt_ptr).astype(np.int64),
+        np.concatenate(pt_idx) if pt_idx else empty_i,
         np.concatenate(pt_val) if pt_val else empty_f,
-        np.ascontiguousarray(chol), np.ascontiguousarray(chol.T), level1_map, shape1, int(degree), float(cheb_ratio),
+        np.ascontiguousarray(chol),
+        np.ascontiguousarray(chol.T),
+        level1_map,
+        shape1,
+        int(degree),
+        float(cheb_ratio),
     )
     return h, a
 
@@ -308,15 +331,27 @@ class MultigridPreconditioner:
         """The Hierarchy to precondition this step's solve with, or None (use Jacobi); L of ``order``."""
         if n_implicit < self.min_points:
             return None
-        key = (float(coef_id), float(coef_l2), tuple(int(v) for v in shape), tuple(float(v) for v in inv_dx2),
-               int(order))
+        key = (
+            float(coef_id),
+            float(coef_l2),
+            tuple(int(v) for v in shape),
+            tuple(float(v) for v in inv_dx2),
+            int(order),
+        )
         if self._hier is None or self._stale or self._age >= self.rebuild_every or key != self._key:
             import time
 
             t0 = time.perf_counter()
             sel = implicit[:n_implicit]
-            self._hier, _ = build_hierarchy(np.ascontiguousarray(coords[sel]), inv_h[sel] + coef_id, shape, inv_dx2,
-                                            coef_l2, degree=self.degree, order=order)
+            self._hier, _ = build_hierarchy(
+                np.ascontiguousarray(coords[sel]),
+                inv_h[sel] + coef_id,
+                shape,
+                inv_dx2,
+                coef_l2,
+                degree=self.degree,
+                order=order,
+            )
             self.build_time += time.perf_counter() - t0
             self.builds += 1
             self._age = 0

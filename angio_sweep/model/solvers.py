@@ -60,9 +60,18 @@ class _StaticSupport:
         self.n_support = self.support.size
         self._stamp[self.support] = self._mark
         self.coords[: self.n_support] = np.column_stack(np.unravel_index(self.support, h3.shape))
-        self.n_ring, self.n_halo = support_stencil(self.support, self.n_support, geometry.shape, self._stamp,
-                                                   self._mark, STAMP_LAYER2, self.ring, self._local, self.nb,
-                                                   self.coords)
+        self.n_ring, self.n_halo = support_stencil(
+            self.support,
+            self.n_support,
+            geometry.shape,
+            self._stamp,
+            self._mark,
+            STAMP_LAYER2,
+            self.ring,
+            self._local,
+            self.nb,
+            self.coords,
+        )
 
 
 class _SupportSolverBase(SolverBase):
@@ -144,11 +153,22 @@ class SemiImplicitSolver(_SupportSolverBase):
 
     name = "angio-semi-implicit"
 
-    def __init__(self, pde, *, cells=None, rtol: float = _DEFAULTS["cg_rtol"], maxiter: int = _DEFAULTS["cg_maxiter"],
-                 explicit_safety: float = _DEFAULTS["explicit_safety"], threaded: bool = True,
-                 forcing=None, backend="numba", preconditioner: str = _DEFAULTS["preconditioner"],
-                 initial_guess: str = _DEFAULTS["cg_initial_guess"],
-                 mg_rebuild_every: int = _DEFAULTS["mg_rebuild_every"], mg_degree: int = _DEFAULTS["mg_degree"]):
+    def __init__(
+        self,
+        pde,
+        *,
+        cells=None,
+        rtol: float = _DEFAULTS["cg_rtol"],
+        maxiter: int = _DEFAULTS["cg_maxiter"],
+        explicit_safety: float = _DEFAULTS["explicit_safety"],
+        threaded: bool = True,
+        forcing=None,
+        backend="numba",
+        preconditioner: str = _DEFAULTS["preconditioner"],
+        initial_guess: str = _DEFAULTS["cg_initial_guess"],
+        mg_rebuild_every: int = _DEFAULTS["mg_rebuild_every"],
+        mg_degree: int = _DEFAULTS["mg_degree"],
+    ):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}")
@@ -177,21 +197,31 @@ class SemiImplicitSolver(_SupportSolverBase):
         mg = None
         if self.preconditioner != "jacobi":
             min_points = AUTO_MG_MIN_POINTS if self.preconditioner == "auto" else MultigridPreconditioner().min_points
-            mg = MultigridPreconditioner(rebuild_every=self.mg_rebuild_every, degree=self.mg_degree,
-                                         min_points=min_points)
+            mg = MultigridPreconditioner(
+                rebuild_every=self.mg_rebuild_every, degree=self.mg_degree, min_points=min_points
+            )
         info = self.info
         if mg is not None:
-            info.update(mg_rebuild_every=mg.rebuild_every, mg_degree=mg.degree, mg_builds=0, mg_build_time=0.0,
-                        mg_levels=0, mg_steps=0, mg_min_points=mg.min_points)
+            info.update(
+                mg_rebuild_every=mg.rebuild_every,
+                mg_degree=mg.degree,
+                mg_builds=0,
+                mg_build_time=0.0,
+                mg_levels=0,
+                mg_steps=0,
+                mg_min_points=mg.min_points,
+            )
         order = pde.space_order
         if self.cells is not None and self.cells.nb.shape[1] != stencil_width(order):
             raise ValueError(f"the cells' support stencil is for another order than the PDE's space_order {order}")
-        h_explicit = self.explicit_safety * explicit_h_limit(geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu,
-                                                             order=order)
+        h_explicit = self.explicit_safety * explicit_h_limit(
+            geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu, order=order
+        )
         self.info["h_explicit"] = float(h_explicit)
         self.info["space_order"] = order
-        settings = FieldStep(geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, self.rtol, self.maxiter,
-                             self.threaded, mg)
+        settings = FieldStep(
+            geometry.shape, inv_dx2, pde.D, pde.M, pde.mu, dt, h_explicit, self.rtol, self.maxiter, self.threaded, mg
+        )
         rtol, maxiter = self.rtol, self.maxiter
 
         def step(f3, h3, support, t_new):
@@ -207,8 +237,9 @@ class SemiImplicitSolver(_SupportSolverBase):
                 info["cg_iterations_max"] = iterations
             if mg is not None:
                 info["mg_steps"] += self._report.get("preconditioner") == "multigrid"
-                info.update(mg_builds=mg.builds, mg_build_time=mg.build_time,
-                            mg_levels=max(info["mg_levels"], mg.levels))
+                info.update(
+                    mg_builds=mg.builds, mg_build_time=mg.build_time, mg_levels=max(info["mg_levels"], mg.levels)
+                )
 
         return step
 
