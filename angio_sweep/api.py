@@ -180,7 +180,7 @@ def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: An
     from .sweep.runner import SweepOptions
     from .sweep.runner import run_sweep as _run
 
-    return _run(load_experiment(path), SweepOptions(out_dir=out_dir, **options))
+    return _run(load_experiment(path), SweepOptions(out_dir=Path(out_dir) if out_dir is not None else None, **options))
 
 
 def run_experiment(

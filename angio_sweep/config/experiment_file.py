@@ -29,7 +29,9 @@ import os
 import re
 import stat
 import tomllib
+from collections.abc import Iterable
 from pathlib import Path
+from typing import Any, cast
 
 from .errors import ConfigError, did_you_mean
 from .scenes import scene_names
@@ -133,9 +135,9 @@ def _size_problem(path: Path, kind: str) -> str:
         size = path.stat().st_size
     except OSError:
         size = 0
-    size = f"{size} bytes" if size > MAX_FILE_BYTES else f"more than {MAX_FILE_BYTES} bytes"  # e.g. a device
+    size_text = f"{size} bytes" if size > MAX_FILE_BYTES else f"more than {MAX_FILE_BYTES} bytes"  # e.g. a device
     return (
-        f"{kind} file too large: {size}; the limit is {MAX_FILE_BYTES} bytes (1 MiB), checked before "
+        f"{kind} file too large: {size_text}; the limit is {MAX_FILE_BYTES} bytes (1 MiB), checked before "
         f"parsing ({kind} files hold settings, not data)"
     )
 
@@ -152,6 +154,7 @@ def depth_problem(document, kind: str = "experiment") -> str | None:
     stack = [(document, 0)]
     while stack:
         value, depth = stack.pop()
+        children: Iterable[Any]
         if isinstance(value, dict):
             children = value.values()
         elif isinstance(value, list):
@@ -245,4 +248,4 @@ def check_document(document, source: str) -> dict:
         problems += _header_problems(header)
     if problems:
         raise ConfigError(problems, source)
-    return header
+    return cast(dict, header)  # no problems: [experiment] is present and a table

@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 
 from .errors import ConfigError, did_you_mean
 from .schema import VEGF_KINDS, RunConfig
@@ -106,7 +107,7 @@ def _got(value) -> str:
     return f", got {value!r}"
 
 
-def _expectation(e: dict) -> str:
+def _expectation(e: ErrorDetails) -> str:
     """pydantic's message as 'expected ...' (without the input)."""
     message = e["msg"].removeprefix("Value error, ")
     if e["type"] in _TYPE_WORDS:
@@ -127,7 +128,7 @@ def _expectation(e: dict) -> str:
     return message
 
 
-def _tag_problem(e: dict, path: str) -> str:
+def _tag_problem(e: ErrorDetails, path: str) -> str:
     """An unknown or missing ``vegf.kind`` / ``stepper.name``."""
     key = e.get("ctx", {}).get("discriminator", "'kind'").strip("'")
     section, choices = _UNION_TAGS.get(key, ("", ()))
@@ -139,7 +140,7 @@ def _tag_problem(e: dict, path: str) -> str:
     return text + f"; expected one of: {', '.join(choices)}"
 
 
-def _one_problem(e: dict, model: type[BaseModel]) -> list[str]:
+def _one_problem(e: ErrorDetails, model: type[BaseModel]) -> list[str]:
     loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
     path_list, owner = _walk(model, loc)
     path = _path_text(path_list)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import Field, create_model, field_validator, model_validator
 
@@ -36,12 +36,26 @@ def _check_param_range(cls, value: float, info):
     return value
 
 
-ModelParams = create_model(
+# Any: mypy checks a **-unpacked dict's values against create_model's named keywords (__config__, ...) too.
+_PARAM_FIELDS: dict[str, Any] = {
+    name: (float, Field(p.default, description=p.description)) for name, p in PARAMS.items()
+}
+_ParamsModel = create_model(
     "ModelParams",
     __base__=StrictModel,
     __validators__={"range": field_validator(*PARAMS)(_check_param_range)},
-    **{name: (float, Field(p.default, description=p.description)) for name, p in PARAMS.items()},
+    **_PARAM_FIELDS,
 )
+
+if TYPE_CHECKING:
+
+    class ModelParams(StrictModel):
+        """What a type checker sees of the model built above: one float field per name in PARAMS."""
+
+        def __getattr__(self, name: str) -> float: ...
+
+else:
+    ModelParams = _ParamsModel
 
 
 # --- VEGF profiles -----------------------------------------------------------------
@@ -177,10 +191,14 @@ class NoiseConfig(StrictModel):
     dt_path: float = Field(0.0005, gt=0)
 
 
+OutputField = Literal["f", "H"]
+DEFAULT_OUTPUT_FIELDS: tuple[OutputField, ...] = ("f",)
+
+
 class OutputConfig(StrictModel):
     field_interval: float = Field(1.0, gt=0, allow_inf_nan=False)
     cell_interval: float = Field(0.1, gt=0, allow_inf_nan=False)
-    fields: list[Literal["f", "H"]] = Field(default_factory=lambda: ["f"], min_length=1)
+    fields: list[OutputField] = Field(default_factory=lambda: list(DEFAULT_OUTPUT_FIELDS), min_length=1)
 
 
 class ReductionsConfig(StrictModel):
@@ -223,7 +241,7 @@ class RunConfig(StrictModel):
     name: str = Field(min_length=1)
     scene: str
     seed: int = Field(0, description="0 <= seed < 2**63")
-    params: ModelParams = Field(default_factory=ModelParams)  # type: ignore[valid-type]
+    params: ModelParams = Field(default_factory=ModelParams)
     vegf: VegfConfig
     cells: CellsConfig
     grid: GridConfig

@@ -114,13 +114,15 @@ class MapSpec(StrictModel):
         return _check_grids(value)
 
 
+ChartMeasure = Literal["field_l2", "field_max", "field_l2_degraded", "cells_rms", "vessel_area"]
+DEFAULT_CHART_MEASURES: tuple[ChartMeasure, ...] = ("field_l2", "cells_rms")
+
+
 class ChartSpec(StrictModel):
     """The [charts] table."""
 
     times: list[float] | None = Field(None, min_length=1)
-    measures: list[Literal["field_l2", "field_max", "field_l2_degraded", "cells_rms", "vessel_area"]] = Field(
-        default_factory=lambda: ["field_l2", "cells_rms"], min_length=1
-    )
+    measures: list[ChartMeasure] = Field(default_factory=lambda: list(DEFAULT_CHART_MEASURES), min_length=1)
 
 
 class StudySection(StudyHeader):
