@@ -396,7 +396,8 @@ def test_memory_estimate_covers_a_measured_run():
         time={"t_end": 0.04},
         output={"field_interval": 0.002, "cell_interval": 0.002, "fields": ["f", "H"]},
     )
-    simulate.run(resolve_scene("tumour", grid={"shape": [16, 16]}, time={"t_end": 0.004}))  # compiled kernels
+    # the same run once first: numba compiles each kernel on its first call, and its allocations are not the run's
+    simulate.run(config)
     tracemalloc.start()
     try:
         ds = simulate.run(config)
