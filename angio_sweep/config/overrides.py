@@ -99,6 +99,11 @@ def override_text(overrides) -> str:
     return "; ".join(f"{key} = {_text(value)}" for key, value in overrides)
 
 
+def override_arg(key: str, value) -> str:
+    """How a message names one override: ``--set params.mu=5``."""
+    return f"--set {key}={_text(value)}"
+
+
 def blame(err: ConfigError, overrides) -> ConfigError:
     """``err`` with each problem at an overridden key (or below it) said to come from ``--set``."""
     if not overrides:
@@ -108,12 +113,12 @@ def blame(err: ConfigError, overrides) -> ConfigError:
     for problem in err.problems:
         for key in sorted(keys, key=len, reverse=True):
             if re.search(rf"'{re.escape(key)}(\.[^']*)?'", problem) or problem.startswith(f"{key}:"):
-                problem = f"--set {key}={_text(keys[key])}: {problem}"
+                problem = f"{override_arg(key, keys[key])}: {problem}"
                 break
         else:  # a key beside an overridden one (e.g. vegf.slope, needed after --set vegf.kind=linear)
             near = [k for k in keys if "." in k and f"'{k.rsplit('.', 1)[0]}." in problem]
             if near:
-                problem += " (after " + ", ".join(f"--set {k}={_text(keys[k])}" for k in near) + ")"
+                problem += " (after " + ", ".join(override_arg(k, keys[k]) for k in near) + ")"
         problems.append(problem)
     return ConfigError(problems, err.source)
 

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from ..config.errors import ConfigError
 from ..config.experiment_file import SECTIONS, check_document, read_toml
-from ..config.overrides import apply_overrides, blame, parse_overrides
+from ..config.messages import format_validation_error
+from ..config.overrides import apply_overrides, blame, override_arg, parse_overrides
 from ..config.resources import memory_problems
 from ..config.scenes import merge_overrides, scene_defaults
 from ..config.schema import CONFIG_SECTIONS, RunConfig
@@ -73,15 +74,51 @@ def _base(header: dict, document: dict) -> dict:
 
 def _sweep(header: dict, document: dict, source: str) -> Sweep:
     """The runs of the file: each sweep point merged into the base."""
+    masked = _masked_problems(header, document)
     try:
         section = document.get("sweep")
         if isinstance(section, dict) and "design" in section:  # a sampling design (sweep.designs)
             sweep, record = expand_design(_base(header, document), parse_design(section, header.get("seed", 0)))
-            return dataclasses.replace(sweep, design=record)
-        axes = parse_sweep(section, header.get("seed", 0)) if "sweep" in document else ()
-        return expand(_base(header, document), axes)
+            sweep = dataclasses.replace(sweep, design=record)
+        else:
+            axes = parse_sweep(section, header.get("seed", 0)) if "sweep" in document else ()
+            sweep = expand(_base(header, document), axes)
     except ConfigError as err:
-        raise ConfigError(err.problems, source) from None
+        raise ConfigError(masked + [p for p in err.problems if p not in masked], source) from None
+    if masked:
+        raise ConfigError(masked, source)
+    return sweep
+
+
+def _masked_problems(header: dict, document: dict) -> list[str]:
+    """Bad values the file sets at keys its sweep varies: every run replaces them, so only the base shows them."""
+    owners = [(key, by) for key, by in _swept(document) if _sets(document, key)]
+    if not owners:
+        return []
+    try:
+        RunConfig.model_validate(_base(header, document))
+        return []
+    except Exception as err:  # noqa: BLE001 - ValidationError, or junk a merge cannot take (the sweep reports it)
+        messages = format_validation_error(err) if hasattr(err, "errors") else []
+    masked = []
+    for message in messages:
+        for key, by in owners:
+            if message.startswith((f"'{key}'", f"'{key}.")):
+                masked.append(
+                    f"{message}: the file's own value, {by}, which replaces it in every run; fix it or remove it"
+                )
+                break
+    return masked
+
+
+def _sets(document: dict, key: str) -> bool:
+    """Whether the file itself sets ``key`` (a dotted path), not the scene's defaults."""
+    table = document
+    for part in key.split("."):
+        if not isinstance(table, dict) or part not in table:
+            return False
+        table = table[part]
+    return True
 
 
 def experiment_from_document(document: dict, path, text: str = "") -> Experiment:
@@ -132,6 +169,45 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     return Experiment(**common, sweep=_sweep(header, document, source))
 
 
+def _swept(document: dict) -> list[tuple[str, str]]:
+    """(key, what sets it) for each key the file's [sweep] varies; malformed entries are the sweep parser's to report."""
+    section = document.get("sweep")
+    if not isinstance(section, dict):
+        return []
+    out = []
+    ranges = section.get("ranges") if "design" in section else None
+    for i, entry in enumerate(ranges if isinstance(ranges, list) else []):
+        if isinstance(entry, dict) and isinstance(entry.get("key"), str):
+            out.append((entry["key"], f"sampled by the sweep's {section['design']} design (sweep.ranges[{i}])"))
+    axes = section.get("axes") if "design" not in section else None
+    for i, axis in enumerate(axes if isinstance(axes, list) else []):
+        if not isinstance(axis, dict):
+            continue
+        keys = [axis["key"]] if isinstance(axis.get("key"), str) else axis.get("keys")
+        points = axis.get("labels", axis.get("values"))
+        shown = ", ".join(map(str, points)) if isinstance(points, list) else "?"
+        shown = shown if len(shown) <= 60 else shown[:56] + " ..."
+        zipped = "zipped axis" if not isinstance(axis.get("key"), str) else "axis"
+        for key in keys if isinstance(keys, list) else []:
+            if isinstance(key, str):
+                out.append((key, f"swept by {zipped} '{axis.get('name', i)}' (sweep.axes[{i}]: {shown})"))
+    return out
+
+
+def _swept_override_problems(document: dict, pairs, path: Path) -> list[str]:
+    """An override of a key the sweep varies would be overwritten by every point: refuse it, naming the axis."""
+    problems = []
+    for key, value in pairs:
+        for swept, by in _swept(document):
+            if key == swept or key.startswith(swept + ".") or swept.startswith(key + "."):
+                part = "" if key == swept else f" (part of '{min(key, swept, key=len)}')"
+                problems.append(
+                    f"{override_arg(key, value)}: '{key}'{part} is {by}, "
+                    f"which replaces it in every run; to run other values, edit the sweep in {path.name}"
+                )
+    return problems
+
+
 def load_experiment(path, overrides=()) -> Experiment:
     """Read and fully validate an experiment file (nothing runs, nothing is written).
 
@@ -147,6 +223,8 @@ def load_experiment(path, overrides=()) -> Experiment:
     if overrides:
         pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
         document = apply_overrides(document, pairs, SECTIONS)
+        if problems := _swept_override_problems(document, pairs, path):
+            raise ConfigError(problems, "command line")
     try:
         experiment = experiment_from_document(document, path, text)
     except ConfigError as err:

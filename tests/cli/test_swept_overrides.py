@@ -1,0 +1,80 @@
+"""cli: --set on a key the sweep varies is refused, and a file's own bad value at a swept key is reported."""
+
+from __future__ import annotations
+
+import pytest
+
+from angio_sweep.cli import main as cli
+
+TINY = '[experiment]\nname = "mine"\nscene = "tumour"\n[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n'
+AXIS = '[[sweep.axes]]\nname = "mu"\nkey = "params.mu"\nvalues = [1.0, 10.0, 100.0]\n'
+ZIPPED = (
+    '[[sweep.axes]]\nname = "grid"\nkeys = ["grid.shape", "time.dt"]\n'
+    'values = [[[16, 16], 0.002], [[24, 24], 0.001]]\nlabels = ["16", "24"]\n'
+)
+SECTION = (
+    '[[sweep.axes]]\nname = "vegf"\nkey = "vegf"\nvalues = [{kind = "none"}, '
+    '{kind = "linear", slope = [100.0, 0.0]}]\nlabels = ["none", "linear"]\n'
+)
+DESIGN = '[sweep]\ndesign = "lhs"\nsamples = 2\n[[sweep.ranges]]\nkey = "params.mu"\nbounds = [1.0, 10.0]\n'
+
+
+def _file(tmp_path, text):
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("sweep", "override", "expected"),
+    [
+        (AXIS, "params.mu=5", "--set params.mu=5: 'params.mu' is swept by axis 'mu' (sweep.axes[0]: 1.0, 10.0, 100.0)"),
+        (
+            ZIPPED,
+            "time.dt=0.001",
+            "--set time.dt=0.001: 'time.dt' is swept by zipped axis 'grid' (sweep.axes[0]: 16, 24)",
+        ),
+        (
+            SECTION,
+            "vegf.slope=[1.0, 0.0]",
+            "'vegf.slope' (part of 'vegf') is swept by axis 'vegf' (sweep.axes[0]: none, ",
+        ),
+        (DESIGN, "params.mu=5", "'params.mu' is sampled by the sweep's lhs design (sweep.ranges[0])"),
+    ],
+    ids=["axis", "zipped", "section", "design"],
+)
+@pytest.mark.parametrize("command", ["run", "validate"])
+def test_set_on_a_swept_key_is_an_error_naming_the_axis(tmp_path, capsys, sweep, override, expected, command):
+    path = _file(tmp_path, TINY + sweep)
+    out = tmp_path / "out"
+    extra = ["--dry-run", "--out", str(out)] if command == "run" else []
+    assert cli.main([command, str(path), "--set", override, *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: command line: ") and expected in err, err
+    assert "replaces it in every run; to run other values, edit the sweep in mine.toml" in err
+    assert not out.exists()
+
+
+def test_set_on_a_key_no_axis_varies_still_applies(tmp_path, capsys):
+    path = _file(tmp_path, TINY + AXIS)
+    assert cli.main(["validate", str(path), "--set", "params.M=0"]) == 0
+    assert "params   M = 0.0, mu = 1.0" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("sweep", "by"),
+    [(AXIS, "swept by axis 'mu'"), (DESIGN, "sampled by the sweep's lhs design")],
+    ids=["axis", "design"],
+)
+def test_a_bad_file_value_at_a_swept_key_is_reported(tmp_path, capsys, sweep, by):
+    path = _file(tmp_path, TINY + '[params]\nmu = "ten"\n' + sweep)
+    assert cli.main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"'params.mu': expected a number, got 'ten': the file's own value, {by}" in err, err
+
+
+def test_a_bad_file_value_is_reported_beside_the_sweeps_own_problems(tmp_path, capsys):
+    path = _file(tmp_path, TINY + '[params]\nmu = "ten"\nM = -1.0\n' + AXIS)
+    assert cli.main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "'params.mu': expected a number, got 'ten'" in err and "'params.M': expected a number in [0, inf)" in err
