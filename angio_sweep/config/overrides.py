@@ -1,7 +1,8 @@
 """Command-line overrides of an experiment file: ``--set params.mu=100 --set grid.shape=[128,128]``.
 
 Each override is ``KEY=VALUE`` (Hydra style): KEY a dotted path into the
-file's document (``params.mu``, ``experiment.seed``, ``time.t_end``), VALUE a
+file's document (``params.mu``, ``experiment.seed``, ``time.t_end``; an item of
+a list by its index from 0: ``sweep.axes[0].values`` replaces an axis's values), VALUE a
 TOML value (``100``, ``1e-3``, ``true``, ``[128, 128]``, ``"linear"``; a bare
 word such as ``linear`` is taken as a string). They are applied to the parsed
 document before it is validated, so they are checked exactly like the file,
@@ -18,7 +19,8 @@ import tomllib
 
 from .errors import ConfigError
 
-_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*(\.[A-Za-z_][A-Za-z0-9_-]*)*")
+_PART = r"[A-Za-z_][A-Za-z0-9_-]*(\[[0-9]+\])?"  # a name, or an item of a list: axes[0]
+_KEY = re.compile(rf"{_PART}(\.{_PART})*")
 _BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*")
 
 
@@ -81,17 +83,38 @@ def apply_overrides(document: dict, overrides, sections) -> dict:
         if len(parts) == 1:
             problems.append(f"--set {key}: expected a key inside the section, e.g. {parts[0]}.<key>")
             continue
-        table = document
-        for i, part in enumerate(parts[:-1]):
-            table = table.setdefault(part, {})
-            if not isinstance(table, dict):
-                problems.append(f"--set {key}: '{'.'.join(parts[: i + 1])}' is not a table in the file")
-                break
-        else:
-            table[parts[-1]] = value
+        if problem := _set(document, parts, value):
+            problems.append(f"--set {key}: {problem}")
     if problems:
         raise ConfigError(problems, "command line")
     return document
+
+
+def _set(document: dict, parts: list[str], value) -> str | None:
+    """Set the value at the path ``parts`` (``axes[0]`` indexes a list), making tables on the way; a problem or None."""
+    table = document
+    for i, part in enumerate(parts):
+        name, _, index = part.rstrip("]").partition("[")
+        if not isinstance(table, dict):
+            return f"'{'.'.join(parts[:i])}' is not a table in the file"
+        last = i == len(parts) - 1
+        if not index:
+            if last:
+                table[name] = value
+                return None
+            table = table.setdefault(name, {})
+            continue
+        items = table.get(name)
+        if not isinstance(items, list) or int(index) >= len(items):
+            where = "'" + ".".join([*parts[:i], name]) + "'"
+            if isinstance(items, list):
+                return f"{where} has {len(items)} item(s) in the file, [0] to [{len(items) - 1}]; no item [{index}]"
+            return f"{where} is not a list in the file, so it has no item [{index}]"
+        if last:
+            items[int(index)] = value
+            return None
+        table = items[int(index)]
+    return None
 
 
 def override_text(overrides) -> str:

@@ -92,7 +92,7 @@ def _sweep(header: dict, document: dict, source: str) -> Sweep:
 
 def _masked_problems(header: dict, document: dict) -> list[str]:
     """Bad values the file sets at keys its sweep varies: every run replaces them, so only the base shows them."""
-    owners = [(key, by) for key, by in _swept(document) if _sets(document, key)]
+    owners = [(key, by) for key, by, _ in _swept(document) if _sets(document, key)]
     if not owners:
         return []
     try:
@@ -169,8 +169,8 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     return Experiment(**common, sweep=_sweep(header, document, source))
 
 
-def _swept(document: dict) -> list[tuple[str, str]]:
-    """(key, what sets it) for each key the file's [sweep] varies; malformed entries are the sweep parser's to report."""
+def _swept(document: dict) -> list[tuple[str, str, str]]:
+    """(key, what sets it, the --set that changes that) for each key the file's [sweep] varies; malformed entries are the sweep parser's to report."""
     section = document.get("sweep")
     if not isinstance(section, dict):
         return []
@@ -178,7 +178,8 @@ def _swept(document: dict) -> list[tuple[str, str]]:
     ranges = section.get("ranges") if "design" in section else None
     for i, entry in enumerate(ranges if isinstance(ranges, list) else []):
         if isinstance(entry, dict) and isinstance(entry.get("key"), str):
-            out.append((entry["key"], f"sampled by the sweep's {section['design']} design (sweep.ranges[{i}])"))
+            by = f"sampled by the sweep's {section['design']} design (sweep.ranges[{i}])"
+            out.append((entry["key"], by, f"--set sweep.ranges[{i}].bounds=[LOW, HIGH]"))
     axes = section.get("axes") if "design" not in section else None
     for i, axis in enumerate(axes if isinstance(axes, list) else []):
         if not isinstance(axis, dict):
@@ -190,7 +191,9 @@ def _swept(document: dict) -> list[tuple[str, str]]:
         zipped = "zipped axis" if not isinstance(axis.get("key"), str) else "axis"
         for key in keys if isinstance(keys, list) else []:
             if isinstance(key, str):
-                out.append((key, f"swept by {zipped} '{axis.get('name', i)}' (sweep.axes[{i}]: {shown})"))
+                by = f"swept by {zipped} '{axis.get('name', i)}' (sweep.axes[{i}]: {shown})"
+                labels = f" --set sweep.axes[{i}].labels=[...]" if "labels" in axis else ""
+                out.append((key, by, f"--set sweep.axes[{i}].values=[...]{labels}"))
     return out
 
 
@@ -198,12 +201,12 @@ def _swept_override_problems(document: dict, pairs, path: Path) -> list[str]:
     """An override of a key the sweep varies would be overwritten by every point: refuse it, naming the axis."""
     problems = []
     for key, value in pairs:
-        for swept, by in _swept(document):
+        for swept, by, change in _swept(document):
             if key == swept or key.startswith(swept + ".") or swept.startswith(key + "."):
                 part = "" if key == swept else f" (part of '{min(key, swept, key=len)}')"
                 problems.append(
-                    f"{override_arg(key, value)}: '{key}'{part} is {by}, "
-                    f"which replaces it in every run; to run other values, edit the sweep in {path.name}"
+                    f"{override_arg(key, value)}: '{key}'{part} is {by}, which replaces it in every run; "
+                    f"to run other values, use {change} or edit {path.name}"
                 )
     return problems
 

@@ -26,32 +26,44 @@ def _file(tmp_path, text):
 
 
 @pytest.mark.parametrize(
-    ("sweep", "override", "expected"),
+    ("sweep", "override", "expected", "change"),
     [
-        (AXIS, "params.mu=5", "--set params.mu=5: 'params.mu' is swept by axis 'mu' (sweep.axes[0]: 1.0, 10.0, 100.0)"),
+        (
+            AXIS,
+            "params.mu=5",
+            "--set params.mu=5: 'params.mu' is swept by axis 'mu' (sweep.axes[0]: 1.0, 10.0, 100.0)",
+            "--set sweep.axes[0].values=[...]",
+        ),
         (
             ZIPPED,
             "time.dt=0.001",
             "--set time.dt=0.001: 'time.dt' is swept by zipped axis 'grid' (sweep.axes[0]: 16, 24)",
+            "--set sweep.axes[0].values=[...] --set sweep.axes[0].labels=[...]",
         ),
         (
             SECTION,
             "vegf.slope=[1.0, 0.0]",
             "'vegf.slope' (part of 'vegf') is swept by axis 'vegf' (sweep.axes[0]: none, ",
+            "--set sweep.axes[0].values=[...] --set sweep.axes[0].labels=[...]",
         ),
-        (DESIGN, "params.mu=5", "'params.mu' is sampled by the sweep's lhs design (sweep.ranges[0])"),
+        (
+            DESIGN,
+            "params.mu=5",
+            "'params.mu' is sampled by the sweep's lhs design (sweep.ranges[0])",
+            "--set sweep.ranges[0].bounds=[LOW, HIGH]",
+        ),
     ],
     ids=["axis", "zipped", "section", "design"],
 )
 @pytest.mark.parametrize("command", ["run", "validate"])
-def test_set_on_a_swept_key_is_an_error_naming_the_axis(tmp_path, capsys, sweep, override, expected, command):
+def test_set_on_a_swept_key_is_an_error_naming_the_axis(tmp_path, capsys, sweep, override, expected, change, command):
     path = _file(tmp_path, TINY + sweep)
     out = tmp_path / "out"
     extra = ["--dry-run", "--out", str(out)] if command == "run" else []
     assert cli.main([command, str(path), "--set", override, *extra]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: command line: ") and expected in err, err
-    assert "replaces it in every run; to run other values, edit the sweep in mine.toml" in err
+    assert f"replaces it in every run; to run other values, use {change} or edit mine.toml" in err
     assert not out.exists()
 
 
@@ -59,6 +71,34 @@ def test_set_on_a_key_no_axis_varies_still_applies(tmp_path, capsys):
     path = _file(tmp_path, TINY + AXIS)
     assert cli.main(["validate", str(path), "--set", "params.M=0"]) == 0
     assert "params   M = 0.0, mu = 1.0" in capsys.readouterr().out
+
+
+def test_set_replaces_an_axis_values_by_its_index(tmp_path, capsys):
+    path = _file(tmp_path, TINY + AXIS)
+    assert cli.main(["validate", str(path)]) == 0
+    before = capsys.readouterr().out
+    assert cli.main(["validate", str(path), "--set", "sweep.axes[0].values=[5.0]"]) == 0
+    after = capsys.readouterr().out
+    assert "valid, 1 run " in after and "axis mu       (1) params.mu: 5" in after and "mu = 5.0" in after
+    assert cli.main(["validate", str(path), "--set", "sweep.axes[0].values[1]=7.0"]) == 0
+    assert "params.mu: 1, 7, 100" in capsys.readouterr().out
+    ids = [line.split()[3] for line in before.splitlines() if line.startswith("run ")]
+    assert len(ids) == 3 and ids[0] not in after
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("sweep.axes[1].values=[5]", "'sweep.axes' has 1 item(s) in the file, [0] to [0]; no item [1]"),
+        ("params.mu[0]=5", "'params.mu' is not a list in the file, so it has no item [0]"),
+        ("sweep.axes[0].values[3]=5", "'sweep.axes[0].values' has 3 item(s) in the file, [0] to [2]; no item [3]"),
+    ],
+)
+def test_set_on_a_missing_list_item_says_what_is_there(tmp_path, capsys, override, expected):
+    path = _file(tmp_path, TINY + AXIS)
+    assert cli.main(["validate", str(path), "--set", override]) == 2
+    err = capsys.readouterr().err
+    assert f"error: command line: --set {override.split('=')[0]}: {expected}" in err, err
 
 
 @pytest.mark.parametrize(
