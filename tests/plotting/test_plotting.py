@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 
@@ -643,7 +644,7 @@ def test_metric_plots_say_no_vessels_when_f_never_falls_below_the_threshold(coll
     assert "no vessels" not in all_text(metric_vs_parameter(flat, "mean_x", x="mu"))  # not a vessel metric
 
 
-def _wp_table(stock: bool = True):
+def _wp_table(stock: bool = True, backend: str | None = None):
     """A work-precision table on one grid: a fast method and (optionally) a py-pde stock solver."""
     rows = [
         ("fast", "semi-implicit", 0.004, 2e-3, 1.0),
@@ -654,6 +655,10 @@ def _wp_table(stock: bool = True):
     rows = rows if stock else rows[:2]
     method, stepper, dt, err, cost = (np.array(c, dtype=object if i < 2 else float) for i, c in enumerate(zip(*rows)))
     n = len(rows)
+    extra = {}
+    if backend is not None:  # as the table builder records each row's stepper
+        steppers = [{"name": s} if s != "pypde" else {"name": s, "backend": backend} for s in stepper]
+        extra["stepper_json"] = ("row", np.array([json.dumps(s) for s in steppers], object))
     return xr.Dataset(
         {
             "role": ("row", np.array(["method"] * n, object)),
@@ -663,9 +668,19 @@ def _wp_table(stock: bool = True):
             "dt": ("row", dt),
             "field_l2_grid": (("row", "time"), err[:, None]),
             "compute_time": (("row", "time"), cost[:, None]),
+            **extra,
         },
         coords={"row": np.arange(n), "time": [1.0]},
     )
+
+
+def test_work_precision_headline_names_the_stock_solvers_backend():
+    """A comparison against py-pde on its numpy backend says so (numba would be faster)."""
+    from angio_sweep.plotting.studies import headline_ratio, headline_text
+
+    text = headline_text(headline_ratio(_wp_table(backend="numpy"), "field_l2", 1.0))
+    assert "(py-pde explicit Euler, numpy backend)" in text
+    assert "backend" not in headline_text(headline_ratio(_wp_table(), "field_l2", 1.0))  # a table without it
 
 
 def test_work_precision_headline_is_the_ratio_at_a_stated_error_level():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from ...analysis.workprecision import (
@@ -40,6 +42,14 @@ def _is_stock(table, method: str) -> bool:
     )
 
 
+def _backend(table, method: str) -> str:
+    """The py-pde backend a stock solver's runs used ("numba", "numpy"), or "" if the table does not say."""
+    rows = _method_rows(table, method)
+    if rows.size == 0 or "stepper_json" not in table:
+        return ""
+    return str(json.loads(str(table["stepper_json"].values[rows[0]])).get("backend", ""))
+
+
 def headline_ratio(table, measure: str = "field_l2", t: float | None = None, level: float | None = None):
     """The work-precision headline: the fastest method's time over py-pde's best stock solver's, at one error level.
 
@@ -72,6 +82,7 @@ def headline_ratio(table, measure: str = "field_l2", t: float | None = None, lev
                 "fastest": fastest,
                 "fastest_time": tf,
                 "stock": best_stock,
+                "stock_backend": _backend(table, best_stock),  # numpy is slower than numba: the chart must say
                 "stock_time": ts,
                 "ratio": ts / tf,
                 "bound": bound,
@@ -88,15 +99,19 @@ def headline_text(h: dict) -> str:
     """'semi-implicit is 55x faster than py-pde explicit Euler at time error 1e-3 on 256² (7.5 s vs 415 s)'."""
     if h["fastest"] == h["stock"]:
         return (
-            f"py-pde's {h['stock']} is the fastest method to reach time error {h['level']:g} on "
+            f"py-pde's {h['stock']}{_on_backend(h)} is the fastest method to reach time error {h['level']:g} on "
             f"{_grid_label(h['grid'])}"
         )
     bound = {">=": "at least ", "<=": "at most ", "?": "~", "": ""}[h["bound"]]
     return (
         f"{h['fastest']} is {bound}{h['ratio']:.3g}x faster than py-pde's best stock solver "
-        f"({h['stock']}) at time error {h['level']:g} on {_grid_label(h['grid'])}: "
+        f"({h['stock']}{_on_backend(h)}) at time error {h['level']:g} on {_grid_label(h['grid'])}: "
         f"{h['fastest_time']:.3g} s vs {h['stock_time']:.3g} s"
     )
+
+
+def _on_backend(h: dict) -> str:
+    return f", {h['stock_backend']} backend" if h.get("stock_backend") else ""
 
 
 def total_headline_text(table, measure: str, t: float) -> str:
