@@ -461,3 +461,16 @@ def test_every_kernel_is_compiled():
             if inspect.isfunction(obj) and obj.__module__ == module_name and not name.endswith("_source")
         }
         assert plain == python_level, (module_name, plain - python_level)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_the_explicit_bound_uses_the_stencils_spectral_radius(order):
+    """``model.settings`` restates the spectral radius (it must not import numba): it is the stencil's."""
+    from angio_sweep.model import stencil
+    from angio_sweep.model.settings import explicit_h_limit
+
+    dx, dt, D, M, mu = np.array([0.2, 0.3]), 0.002, 1.0, 1.0, 10.0
+    rho = stencil.spectral_radius(1.0 / dx**2, order)
+    assert explicit_h_limit(dx, dt, D, M, mu, order=order) == pytest.approx(
+        2.0 / (dt * (M * D * rho**2 + 2.0 * M * rho + mu)), rel=1e-14
+    )
