@@ -251,7 +251,10 @@ def path_speed(position: xr.DataArray) -> xr.DataArray:
     the interior, one-sided at the ends: ``DataArray.differentiate``); at the snapshot
     times, so it lines up with the other trajectory metrics.
     """
-    speed = _norm(position.differentiate("cell_time")).mean("cell")
+    if position.sizes.get("cell_time", 0) < 2:  # a run that failed before its second snapshot: no difference
+        speed = xr.full_like(_norm(position).mean("cell"), np.nan)
+    else:
+        speed = _norm(position.differentiate("cell_time")).mean("cell")
     return _with_attrs(
         speed, "path_speed", "mean cell speed from finite differences of position", "length unit/time unit"
     )

@@ -68,6 +68,8 @@ def _check(metrics_ds: xr.Dataset, metric: str, *dims) -> xr.DataArray:
 
 def _spread(da: xr.DataArray, replicate: str) -> xr.Dataset:
     """value, and its mean, std (ddof 1) and n over the replicate dim (mean = value, std NaN without one)."""
+    # a points design's coordinate may bear one of these names (an [explore] search's probe 'value')
+    da = da.drop_vars([c for c in ("value", "mean", "std", "n") if c in da.coords and c not in da.dims])
     if replicate not in da.dims:
         return xr.Dataset({"value": da, "mean": da, "std": xr.full_like(da, np.nan), "n": da.notnull().astype(int)})
     stats = replicate_stats(da, replicate)
