@@ -56,6 +56,14 @@ def read(study: Study, folder) -> xr.Dataset:
     return _module(study).read_table(path)
 
 
+def read_or_tabulate(study: Study, folder) -> xr.Dataset:
+    """The study's table as written, else built from its runs now (and written)."""
+    try:
+        return read(study, folder)
+    except FileNotFoundError:
+        return tabulate(study, folder)[0]
+
+
 def study_of_folder(folder, manifest: dict | None = None) -> Study | None:
     """The study a results folder holds (from the experiment text its manifest keeps), or None for a sweep."""
     manifest = manifest if manifest is not None else read_manifest(folder)

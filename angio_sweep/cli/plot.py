@@ -92,11 +92,7 @@ def _study_charts(folder: Path) -> list[Path] | None:
     study = study_tables.study_of_folder(folder)
     if study is None:
         return None
-    try:
-        table = study_tables.read(study, folder)
-    except FileNotFoundError:
-        table = study_tables.tabulate(study, folder)[0]
-    return study_charts(study, table, folder)
+    return study_charts(study, study_tables.read_or_tabulate(study, folder), folder)
 
 
 def command(args: argparse.Namespace) -> int:

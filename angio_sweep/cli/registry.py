@@ -127,6 +127,13 @@ COMMANDS: dict[str, Command] = {
             " metric plots, animations (failed runs are marked).",
         ),
         Command(
+            "report",
+            "angio_sweep.cli.report",
+            "Write DIR/report.html, one self-contained page (no network; figures embedded) of a results folder: "
+            "its axes, each run's state with the failures' reasons, the figures of 'plot', the metrics of each "
+            "run, the sensitivity, explore or study tables where the folder has them, and the provenance.",
+        ),
+        Command(
             "suggest",
             "angio_sweep.cli.suggest",
             "The cheapest grid, dt and method that meet an accuracy, from work-precision results: the total error"

@@ -35,9 +35,9 @@ __all__ = [
 ]
 
 
-def study_charts(study, table, folder) -> list[Path]:
-    """The study's charts from its table, into the folder's ``figures/``."""
-    out = Path(folder) / FIGURES_DIR
+def study_charts(study, table, folder, out=None) -> list[Path]:
+    """The study's charts from its table, into ``out`` (default: the folder's ``figures/``)."""
+    out = Path(out) if out is not None else Path(folder) / FIGURES_DIR
     if study.kind == "stability":
         return chart_stability(table, out)
     return chart_study(table, out, measures=study.measures, times=study.chart_times)
