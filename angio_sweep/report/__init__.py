@@ -6,7 +6,8 @@ sensitivity, explore or study tables where the folder has them, and the
 provenance recorded in the run files and the manifest. ``write_report`` writes it
 atomically to ``<DIR>/report.html``.
 
-Layer 8 of 9, between ``cli`` and ``plotting``: imports ``plotting`` and the layers below it, never ``cli``.
+A layer of its own, between ``cli`` and ``plotting | bench`` (pyproject's import-linter contract): imports
+``plotting`` and the layers below it, never ``cli``.
 """
 
 from .build import REPORT_NAME, ReportError, build_report, write_report

@@ -266,6 +266,16 @@ def test_the_page_is_one_file_and_the_folder_keeps_its_figures(folders, reports)
     assert [p.name for p in folders["sweep"].iterdir() if ".tmp" in p.name] == []
 
 
+def test_a_folder_whose_runs_have_not_started_gets_a_page(folders, tmp_path, capsys):
+    folder = tmp_path / "fresh"
+    folder.mkdir()
+    shutil.copy(folders["sweep"] / "sweep.json", folder)
+    assert cli.main(["report", str(folder)]) == 0
+    page = (folder / REPORT_NAME).read_text()
+    assert "3 runs over case 3; 0 completed, 0 failed, 3 missing." in page
+    assert page.count('<tr class="missing">') == 3 and "no readable run files" in page
+
+
 def test_bad_folders_are_clean_errors(tmp_path, capsys):
     for target, why in (
         (tmp_path / "absent", "no such folder"),
