@@ -98,7 +98,7 @@ def runs(manifest: dict, states: dict[str, dict]) -> Section:
             ]
         )
         classes.append(state["state"])
-    return "runs", "Runs", html.table(head, rows, classes, ident="runs")
+    return "runs", "Runs", html.table(head, rows, classes, ident="run-table")
 
 
 def figures(drawn: Figures) -> Section:
@@ -150,7 +150,7 @@ def metrics(manifest: dict, job) -> Section:
         "the folder's analysis/metrics.nc); '-' where a run did not complete.",
         note=True,
     )
-    return "metrics", "Metrics", body + html.table(head, rows, ident="metrics")
+    return "metrics", "Metrics", body + html.table(head, rows, ident="metric-table")
 
 
 def _read_table(folder: Path, name: str) -> xr.Dataset | None:
@@ -185,7 +185,7 @@ def sensitivity_section(folder: Path) -> Section | None:
         f"{100 * float(a.get('conf_level', 0.95)):g} % from {a.get('num_resamples')} bootstrap resamples; "
         f"parameters ranked by {rank} (the folder's analysis/sensitivity.nc)."
     )
-    body += html.table(("metric", "t", "parameter", *names), rows, ident="sensitivity")
+    body += html.table(("metric", "t", "parameter", *names), rows, ident="indices")
     return "sensitivity", "Sensitivity", body
 
 
@@ -286,7 +286,7 @@ def provenance(manifest: dict, headers: dict[str, dict]) -> Section:
              for k, values in differ.items() if k in first]  # fmt: skip
     if started:
         rows.append(("runs started", f"{started[0]} .. {started[-1]}"))
-    body += html.paragraph("Recorded in every run file (attributes):") + html.key_values(rows, ident="provenance")
+    body += html.paragraph("Recorded in every run file (attributes):") + html.key_values(rows, ident="run-attributes")
     rest = [(k, v) for k, v in shared.items() if k not in first]
     if rest:
         body += html.details(

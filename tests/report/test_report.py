@@ -201,6 +201,8 @@ def check_figures(page, at_least: int) -> None:
     assert all(i["done"] and i["w"] > 0 for i in shown), shown  # every figure decoded
     assert {i["src"] for i in shown} == {"data:image/png;base64,"}  # embedded: nothing to fetch
     assert page.eval_on_selector_all("figure", "f => f.length") == len(shown)
+    ids = page.eval_on_selector_all("[id]", "e => e.map(x => x.id)")
+    assert len(ids) == len(set(ids)), ids  # the table of contents' anchors are unambiguous
 
 
 def test_sweep_report_in_a_browser(browser, folders, reports):
@@ -208,19 +210,19 @@ def test_sweep_report_in_a_browser(browser, folders, reports):
     manifest = read_manifest(folder)
     with opened(browser, reports["sweep"]) as (page, errors):
         check_figures(page, at_least=8)  # per-run snapshots, H, trajectories, vegf; facets; metric plots
-        runs = rows(page, "runs")
+        runs = rows(page, "run-table")
         assert [r[0] for r in runs] == [r["run_id"] for r in manifest["runs"]]  # every run, in sweep order
         failed = [r for r in runs if r[2] == "failed"]
         assert len(failed) == 1 and failed[0][1].startswith("dt 0.05")
         reason = check_run(run_path(folder, failed[0][0]))["failure_reason"]
         assert reason and failed[0][-1] == " ".join(reason.split())  # the reason, as the run file has it
         assert page.eval_on_selector_all("tr.failed", "t => t.length") == 1
-        assert len(rows(page, "metrics")) == len(manifest["runs"])
-        assert [r[1] for r in rows(page, "metrics")] == [str(r["coords"]["case"]) for r in manifest["runs"]]
+        assert len(rows(page, "metric-table")) == len(manifest["runs"])
+        assert [r[1] for r in rows(page, "metric-table")] == [str(r["coords"]["case"]) for r in manifest["runs"]]
         # labels from the file are text, never markup: no <i> or stray <img> was made of them
         assert "dt 0.05 <img src=x onerror=alert(1)>" in page.inner_text("table#axes")
         assert page.eval_on_selector_all("td i, td img", "e => e.length") == 0
-        provenance = dict(r for r in rows(page, "provenance"))
+        provenance = dict(r for r in rows(page, "run-attributes"))
         assert provenance["angio_sweep_version"] and "git_commit" in provenance
         assert errors == []
 
@@ -230,9 +232,9 @@ def test_morris_report_shows_the_indices(browser, folders, reports):
     manifest = read_manifest(folders["morris"])
     with opened(browser, reports["morris"]) as (page, errors):
         check_figures(page, at_least=2)  # a mu*-sigma chart per metric
-        assert len(rows(page, "runs")) == len(manifest["runs"]) == 6  # r (k + 1) = 2 x 3
-        assert [r[2:4] for r in rows(page, "runs")][:1] == [[f"{manifest['coordinates']['mu'][0]:.4g}", "5"]]
-        shown = rows(page, "sensitivity")
+        assert len(rows(page, "run-table")) == len(manifest["runs"]) == 6  # r (k + 1) = 2 x 3
+        assert [r[2:4] for r in rows(page, "run-table")][:1] == [[f"{manifest['coordinates']['mu'][0]:.4g}", "5"]]
+        shown = rows(page, "indices")
         assert len(shown) == table.sizes["metric"] * table.sizes["time"] * table.sizes["parameter"]
         assert {r[2] for r in shown} == {"mu", "a1"}
         assert errors == []
@@ -251,7 +253,7 @@ def test_explore_report_shows_each_search_and_probe(browser, folders, reports):
 def test_study_report_shows_its_table_and_charts(browser, folders, reports):
     with opened(browser, reports["study"]) as (page, errors):
         check_figures(page, at_least=1)  # the stability map
-        assert len(rows(page, "runs")) == 2
+        assert len(rows(page, "run-table")) == 2
         assert len(rows(page, "study-row")) == 2  # one row per point of the map
         assert errors == []
 
