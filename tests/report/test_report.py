@@ -264,6 +264,7 @@ def test_study_report_shows_its_table_and_charts(browser, folders, reports):
 def test_the_page_is_one_file_and_the_folder_keeps_its_figures(folders, reports):
     html = reports["sweep"].read_text()
     assert "<script" not in html and "http://" not in html and "https://" not in html
+    assert "dt 0.05 &lt;img src=x onerror=alert(1)&gt;" in html and "<img src=x" not in html  # escaped
     assert not (folders["sweep"] / "figures").exists()  # drawn elsewhere and embedded
     assert [p.name for p in folders["sweep"].iterdir() if ".tmp" in p.name] == []
 
