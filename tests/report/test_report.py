@@ -153,6 +153,16 @@ def _chromium() -> str:
     return path
 
 
+def test_without_chromium_ci_fails_and_elsewhere_skips(monkeypatch):
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="CI must run the browser tests"):
+        _chromium()
+    monkeypatch.delenv("CI")
+    with pytest.raises(pytest.skip.Exception, match="chromium or playwright is not installed"):
+        _chromium()
+
+
 @pytest.fixture(scope="module")
 def browser():
     executable = _chromium()
