@@ -30,7 +30,7 @@ class ReportError(Exception):
 def build_report(folder, kinds=None) -> str:
     """The HTML page of a results folder (a sweep, a sampling design, an [explore] search or a study).
 
-    ``kinds``: the figure kinds of a sweep (default ``REPORT_KINDS``: all the folder supports but animations).
+    ``kinds``: the figure kinds of a sweep (default: all the folder supports but animations, ``default_kinds``).
     """
     folder = Path(folder)
     manifest = read_manifest(folder)
@@ -42,7 +42,7 @@ def build_report(folder, kinds=None) -> str:
             if found is not None:
                 drawn, headers = study_figures(folder, *found, Path(tmp)), load_collection(folder).headers
             else:
-                job = sweep_figures(folder, Path(tmp), kinds)
+                job = sweep_figures(folder, manifest, Path(tmp), kinds)
                 drawn, headers = Figures.of(job), job.collection.headers
         except FileNotFoundError as why:  # no readable run file yet: the runs table says where each stands
             drawn, headers = Figures(skipped=[str(why)]), {}

@@ -15,6 +15,8 @@ from pathlib import Path
 from ..analysis import study_tables
 from ..plotting.folder import KINDS, draw_job, prepare_job
 from ..plotting.job import PlotJob
+from ..sweep import explore
+from ..sweep.folder import analysis_path
 
 REPORT_KINDS = tuple(k for k in KINDS if k != "animation")
 
@@ -40,10 +42,20 @@ def _embedded(written) -> list[tuple[str, str]]:
     return [(Path(p).stem, data_uri(Path(p))) for p in written if Path(p).suffix == ".png"]
 
 
-def sweep_figures(folder: Path, tmp: Path, kinds=None) -> PlotJob:
-    """The figures ``kinds`` (default: every kind but animations) the folder supports, drawn into ``tmp`` (the
-    job: what was written, what skipped and why)."""
-    return draw_job(*prepare_job(folder, kinds or REPORT_KINDS, tmp))
+def default_kinds(folder: Path, manifest: dict) -> tuple[str, ...]:
+    """``REPORT_KINDS`` but the charts of tables the folder cannot have: sensitivity without a morris or sobol
+    design (with one, a missing table is noted: 'angio-sweep sensitivity' writes it), explore without a search."""
+    design = (manifest.get("design") or {}).get("kind")
+    drop = {"sensitivity"} if design not in ("morris", "sobol") else set()
+    if not analysis_path(folder, explore.TABLE_NAME).is_file():  # written by every run of an [explore] file
+        drop.add("explore")
+    return tuple(k for k in REPORT_KINDS if k not in drop)
+
+
+def sweep_figures(folder: Path, manifest: dict, tmp: Path, kinds=None) -> PlotJob:
+    """The figures ``kinds`` (default: ``default_kinds``) the folder supports, drawn into ``tmp`` (the job: what
+    was written, what skipped and why)."""
+    return draw_job(*prepare_job(folder, kinds or default_kinds(folder, manifest), tmp))
 
 
 def study_figures(folder: Path, study, table, tmp: Path) -> Figures:

@@ -234,6 +234,8 @@ def test_sweep_report_in_a_browser(browser, folders, reports):
         assert page.eval_on_selector_all("td i, td img", "e => e.length") == 0
         provenance = dict(r for r in rows(page, "run-attributes"))
         assert provenance["angio_sweep_version"] and "git_commit" in provenance
+        notes = page.inner_text("#figures ul.notes")
+        assert "sensitivity" not in notes and "explore" not in notes  # no such tables in a plain sweep
         assert errors == []
 
 
