@@ -347,7 +347,8 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
 
     The cache is ``folder/analysis/metrics.nc`` (beside the runs, not among them;
     written atomically by ``runfile.write_run``); it is recomputed when a run file
-    is added, removed or modified, or the settings change.
+    is added, removed or modified, or the settings change. A file that does not read back
+    (truncated, damaged) is left out, as its run is not completed.
     """
     folder = Path(folder)
     files = sorted(p for p in folder.glob(f"*{RUN_SUFFIX}") if not p.name.startswith("."))
@@ -359,10 +360,19 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
         cached = read_run(cache)
         if cached.attrs.get("signature") == signature:
             return cached
-    runs = xr.DataArray([p.stem for p in files], dims="run", name="run")
+    stems, parts = [], []
+    for p in files:
+        try:
+            ds = read_run(p)
+        except (OSError, ValueError, RuntimeError):  # a damaged file is no run: 'angio-sweep status' lists it corrupt
+            continue
+        stems.append(p.stem)
+        parts.append(compute_metrics(ds, threshold, point))
+    if not parts:
+        raise FileNotFoundError(f"no readable run files (*.nc) in {folder}")
     metrics = xr.concat(
-        [compute_metrics(read_run(p), threshold, point) for p in files],
-        dim=runs,
+        parts,
+        dim=xr.DataArray(stems, dims="run", name="run"),
         join="outer",
         combine_attrs="drop_conflicts",
     )
