@@ -9,6 +9,7 @@ the folder.
 from __future__ import annotations
 
 import datetime
+import errno
 import tempfile
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from . import html, sections
 from .figures import Figures, study_figures, study_table, sweep_figures
 
 REPORT_NAME = "report.html"
+WRITE_ERRORS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM)
 
 
 class ReportError(Exception):
@@ -70,8 +72,12 @@ def write_report(folder, kinds=None) -> Path:
         text = build_report(folder, kinds)
     except (FileNotFoundError, ValueError) as err:
         raise ReportError(str(err)) from None
-    except OSError as err:  # e.g. the metrics cache on a disk that just filled up
-        raise ReportError(ResultsWriteError(folder, "the report's tables", err).reason) from None
+    except OSError as err:
+        if err.errno in WRITE_ERRORS:  # e.g. the metrics cache on a disk that just filled up
+            raise ReportError(
+                f"{ResultsWriteError(folder, 'the metrics cache', err).reason}; nothing was written"
+            ) from None
+        raise ReportError(f"{folder}/: cannot make the report: {err}") from None
     try:
         return write_atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     except OSError as err:

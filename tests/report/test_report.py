@@ -291,6 +291,19 @@ def test_a_folder_whose_runs_have_not_started_gets_a_page(folders, tmp_path, cap
     assert page.count('<tr class="missing">') == 3 and "no readable run files" in page
 
 
+def test_a_damaged_run_file_is_a_corrupt_row_with_its_reason(folders, tmp_path):
+    folder = tmp_path / "damaged"
+    shutil.copytree(folders["sweep"], folder, ignore=shutil.ignore_patterns(REPORT_NAME, "analysis"))
+    first = read_manifest(folder)["runs"][0]["run_id"]
+    data = run_path(folder, first).read_bytes()
+    run_path(folder, first).write_bytes(data[: len(data) // 2])
+    assert cli.main(["report", str(folder), "--kind", "facets", "metric"]) == 0
+    page = (folder / REPORT_NAME).read_text()
+    row = next(r for r in page.split("<tr") if first in r)
+    assert 'class="corrupt"' in row and "not a readable netCDF file" in row
+    assert page.count("<figure>") >= 2  # the other runs are still drawn and measured
+
+
 def test_bad_folders_are_clean_errors(tmp_path, capsys):
     for target, why in (
         (tmp_path / "absent", "no such folder"),
