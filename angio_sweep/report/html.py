@@ -21,6 +21,7 @@ POLICY = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 STYLE = """
 body { font: 14px/1.45 system-ui, sans-serif; margin: 0 auto; max-width: 1200px; padding: 0 1.5em 3em; color: #222; }
 h1 { font-size: 1.6em; margin-top: 1em; } h2 { border-bottom: 1px solid #ccc; margin-top: 2em; }
+h3 { margin: 1.2em 0 0.3em; }
 nav a { margin-right: 1em; }
 table { border-collapse: collapse; margin: 0.6em 0 1.2em; font-size: 0.92em; }
 th, td { border: 1px solid #ddd; padding: 0.2em 0.55em; text-align: left; vertical-align: top; }
@@ -99,6 +100,10 @@ def figure(data_uri: str, caption: str) -> str:
         f'<figure><img src="{esc(data_uri)}" alt="{esc(caption)}" loading="eager">'
         f"<figcaption>{esc(caption)}</figcaption></figure>\n"
     )
+
+
+def heading(text: str) -> str:
+    return f"<h3>{esc(text)}</h3>\n"
 
 
 def section(ident: str, title: str, body: str) -> str:

@@ -102,7 +102,11 @@ def runs(manifest: dict, states: dict[str, dict]) -> Section:
 
 
 def figures(drawn: Figures) -> Section:
-    body = "".join(html.figure(uri, caption) for caption, uri in drawn.images)
+    """The figures, grouped by kind (the part of the file name before its first '_': snapshots, facets...)."""
+    groups: dict[str, list[str]] = {}
+    for caption, uri in drawn.images:
+        groups.setdefault(caption.split("_")[0], []).append(html.figure(uri, caption))
+    body = "".join(html.heading(kind) + "".join(shown) for kind, shown in groups.items())
     if not drawn.images:
         body += html.paragraph("No figure: the folder supports none of the figure kinds.", note=True)
     if drawn.warnings or drawn.skipped:
