@@ -33,6 +33,7 @@ vectorised over the other dimensions and dask-parallel when the input is chunked
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,7 @@ from skimage.measure import label
 from skimage.morphology import skeletonize
 
 from ..sweep.folder import analysis_path
+from ..sweep.folder_errors import CorruptRunWarning, FolderFileError
 from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
@@ -344,7 +346,9 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
 
     The cache is ``folder/analysis/metrics.nc`` (beside the runs, not among them;
     written atomically by ``runfile.write_run``); it is recomputed when a run file
-    is added, removed or modified, or the settings change.
+    is added, removed or modified, or the settings change, and rebuilt when it cannot
+    be read (truncated, damaged, an attribute changed). A run file that cannot be read
+    is left out with a ``CorruptRunWarning`` naming it.
     """
     folder = Path(folder)
     files = sorted(p for p in folder.glob(f"*{RUN_SUFFIX}") if not p.name.startswith("."))
@@ -353,12 +357,23 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
     signature = _signature(files, threshold, point)
     cache = analysis_path(folder, CACHE_NAME)
     if cache.exists():
-        cached = read_run(cache)
-        if cached.attrs.get("signature") == signature:
+        try:
+            cached = read_run(cache)
+        except FolderFileError:  # truncated or damaged: a cache, rebuilt from the runs below
+            cached = None
+        if cached is not None and cached.attrs.get("signature") == signature:
             return cached
-    runs = xr.DataArray([p.stem for p in files], dims="run", name="run")
+    computed = {}
+    for p in files:
+        try:
+            computed[p.stem] = compute_metrics(read_run(p), threshold, point)
+        except FolderFileError as err:
+            warnings.warn(f"{err} (left out of the metrics)", CorruptRunWarning, stacklevel=2)
+    if not computed:
+        raise FileNotFoundError(f"no readable run files (*.nc) in {folder}")
+    runs = xr.DataArray(list(computed), dims="run", name="run")
     metrics = xr.concat(
-        [compute_metrics(read_run(p), threshold, point) for p in files],
+        list(computed.values()),
         dim=runs,
         join="outer",
         combine_attrs="drop_conflicts",

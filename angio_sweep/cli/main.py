@@ -10,9 +10,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
 from .._version import __version__
 from ..config.errors import ConfigError
+from ..sweep.folder_errors import CorruptRunWarning, FolderFileError
 from .common import EXIT_INVALID, InputError
 from .registry import COMMANDS
 
@@ -40,16 +42,25 @@ def _command_of(argv: list[str]) -> str | None:
     return word if word in COMMANDS else None
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
+    """A damaged file left out is one ``warning:`` line naming it (not Python's source-line format)."""
+    if issubclass(category, CorruptRunWarning):
+        print(f"warning: {message}", file=sys.stderr if file is None else file)
+    else:
+        _default(message, category, filename, lineno, file, line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``angio-sweep`` with ``argv`` (default: the command line) and return the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    warnings.showwarning = _show_warning
     try:
         args = build_parser(_command_of(argv) or "").parse_args(argv)
     except SystemExit as exit_:  # --help, --version, usage errors: argparse has printed its message
         return exit_.code if isinstance(exit_.code, int) else EXIT_INVALID
     try:
         return args.entry.load()(args)
-    except (ConfigError, InputError) as err:
+    except (ConfigError, InputError, FolderFileError) as err:  # FolderFileError: a damaged or outside file, named
         print(f"error: {err}", file=sys.stderr)
         return EXIT_INVALID
     except KeyboardInterrupt as err:

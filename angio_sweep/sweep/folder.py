@@ -8,15 +8,17 @@ dimensions (``api.open_sweep``). The run files themselves are ``runfile``.
 from __future__ import annotations
 
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from .._version import __version__
+from .folder_errors import CorruptFileError, CorruptRunWarning
 from .index import RunIndex
 from .manifest_check import parse_manifest
-from .runfile import ENGINE, run_path
+from .runfile import CORRUPT, CORRUPT_KEY, ENGINE, UNREADABLE, run_path
 
 MANIFEST = "sweep.json"
 MANIFEST_FORMAT = "angio-sweep sweep manifest 1"
@@ -236,6 +238,14 @@ def sweep_points(folder, manifest: dict | None = None, index=None) -> xr.Dataset
     index = index if index is not None else RunIndex(folder)
     states = {tuple(run["index"]): index.status(run["run_id"]) or {"status": "missing"} for run in manifest["runs"]}
     index.try_flush()  # files it had to open are indexed for the next reader (a read-only folder: not)
+    for run in manifest["runs"]:
+        if (state := states[tuple(run["index"])]).get("status") == CORRUPT:
+            warnings.warn(
+                f"{run_path(folder, run['run_id'])}: skipped, counted as missing: {state.get(CORRUPT_KEY, 'damaged')} "
+                "('angio-sweep run' on the folder computes it again)",
+                CorruptRunWarning,
+                stacklevel=2,
+            )
     points = xr.Dataset(_sweep_variables(manifest, states)).assign_coords(_labels(manifest))
     points.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_dims": " ".join(manifest["dims"])})
     return points
@@ -285,7 +295,7 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
 def _aligned(folder: Path, manifest: dict, completed: list[tuple[tuple, str]]) -> xr.Dataset:
     """Every completed run opened lazily and combined with alignment (runs of different layouts)."""
     dims, shape = manifest["dims"], tuple(manifest["shape"])
-    opened = {index: xr.open_dataset(run_path(folder, rid), engine=ENGINE, chunks={}) for index, rid in completed}
+    opened = {index: _open_lazily(run_path(folder, rid)) for index, rid in completed}
     template = next(iter(opened.values()))
     filler = _placeholder(template)
     runs = {tuple(r["index"]): opened.get(tuple(r["index"]), filler) for r in manifest["runs"]}
@@ -319,7 +329,7 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
     paths = np.full(shape, None, dtype=object)
     for index, rid in completed:
         paths[index] = str(run_path(folder, rid))
-    with xr.open_dataset(paths[completed[0][0]], engine=ENGINE, chunks={}) as template:
+    with _open_lazily(paths[completed[0][0]]) as template:
         coords = template.coords.to_dataset().load().coords
         layout = {
             name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
@@ -377,5 +387,24 @@ _READ_LOCK = threading.Lock()  # HDF5 is not thread-safe: dask's threads open an
 
 def _read_block(path: str, name: str, region: tuple) -> np.ndarray:
     """A region (a netCDF chunk, as dask asks for it) of one variable of one run file, as open_dataset decodes it."""
-    with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
-        return np.asarray(ds.variables[name][region].values)
+    try:
+        with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
+            return np.asarray(ds.variables[name][region].values)
+    except UNREADABLE as err:  # damaged since it was indexed: the file named, not HDF5's bare error
+        raise CorruptFileError(
+            path,
+            f"variable {name!r} does not read back: a checksum mismatch or damaged data [{type(err).__name__}: {err}]",
+            "'angio-sweep status --verify' on the folder marks it, and 'angio-sweep run' computes it again",
+        ) from None
+
+
+def _open_lazily(path) -> xr.Dataset:
+    """A completed run file opened lazily (dask chunks); a damaged one is a ``CorruptFileError`` naming it."""
+    try:
+        return xr.open_dataset(path, engine=ENGINE, chunks={})
+    except UNREADABLE as err:
+        raise CorruptFileError(
+            path,
+            f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]",
+            "'angio-sweep status --verify' on the folder marks it, and 'angio-sweep run' computes it again",
+        ) from None

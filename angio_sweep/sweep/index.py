@@ -37,31 +37,17 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_atomic
-from .runfile import CORRUPT, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
+from .integrity import ATTRS_DIGEST, UNVERIFIED, plain
+from .runfile import CORRUPT, INTEGRITY_KEY, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
 
 INDEX = "index.jsonl"
-INDEX_VERSION = 1
+INDEX_VERSION = 2  # 2: every line carries its own check (``_check``); lines of version 1 are read again from files
 ENABLED = True  # False: read every file as before the index (the benchmark's baseline in the same process)
 COMPACT_SLACK = 64  # compact once dead lines exceed the live ones by this many
 STALE_TEMPORARY = 60.0  # seconds: an older temporary of a compaction is a killed writer's
 
 # what an entry keeps of the status attributes (config_json only as its digest: it is long)
 ENTRY_STATUS = tuple(k for k in STATUS_ATTRS if k != "config_json")
-
-
-def _plain(value):
-    """An attribute or coordinate value as the JSON netCDF gives back: 1-element arrays are scalars, bools ints."""
-    if isinstance(value, str) or (isinstance(value, (int, float)) and not isinstance(value, bool)):
-        return value  # most attributes: no numpy on the runner's path
-    if isinstance(value, np.generic) and value.dtype.kind in "iuf":
-        return value.item()
-    arr = np.asarray(value)
-    if arr.dtype.kind in "USO":
-        items = [str(v) for v in arr.ravel()]
-        return items[0] if arr.ndim == 0 or arr.size == 1 else items
-    if arr.dtype.kind == "b":
-        arr = arr.astype(np.int64)
-    return arr.item() if arr.size == 1 else arr.tolist()
 
 
 def digest(value) -> str:
@@ -81,7 +67,7 @@ _MEMO_SIZE, _MEMO_LENGTH = 4096, 256  # at most ~1 MB; long strings (config_json
 
 
 def _digest(value) -> str:
-    text = json.dumps(_plain(value), sort_keys=True, default=str)
+    text = json.dumps(plain(value), sort_keys=True, default=str)
     return hashlib.blake2b(text.encode(), digest_size=8).hexdigest()
 
 
@@ -120,7 +106,7 @@ def attr_digest(value) -> str:
 def describe(ds) -> dict:
     """What an entry records of a run's dataset (in memory as written, or as read back: the same)."""
     return {
-        "status": {k: _plain(ds.attrs[k]) for k in ENTRY_STATUS if k in ds.attrs},
+        "status": {k: plain(ds.attrs[k]) for k in ENTRY_STATUS if k in ds.attrs},
         "layout": layout_digest(ds),
         "attrs": {k: attr_digest(v) for k, v in ds.attrs.items()},
     }
@@ -134,7 +120,10 @@ def same_config(status: dict, config_json: str) -> bool:
 
 
 def _entry_status(entry: dict) -> dict:
-    return {**entry["status"], "config_digest": entry["attrs"].get("config_json")}
+    status = {**entry["status"], "config_digest": entry["attrs"].get("config_json")}
+    if ATTRS_DIGEST not in entry["attrs"]:  # a file written before attribute digests (``runfile.inspect_run``)
+        status[INTEGRITY_KEY] = UNVERIFIED
+    return status
 
 
 class RunIndex:
@@ -148,6 +137,7 @@ class RunIndex:
         self.pending: list[dict] = []
         self._names: dict[tuple, dict[str, int]] = {}  # the attribute names of entries: one mapping per set of names
         self.enabled = ENABLED
+        self.rejected = 0  # lines whose check fails (edited or damaged): ignored, and the index is rebuilt
         if self.enabled:
             self._read()
 
@@ -161,10 +151,14 @@ class RunIndex:
             try:
                 for line in fh:
                     self.lines += 1
-                    with contextlib.suppress(ValueError, TypeError, KeyError, AttributeError):
+                    with contextlib.suppress(ValueError, TypeError, KeyError, AttributeError, RecursionError):
                         entry = json.loads(line)
-                        if entry["v"] == INDEX_VERSION and isinstance(entry["run_id"], str):
-                            self.entries[entry["run_id"]] = self._compact(entry)  # the last line of a run wins
+                        if entry["v"] != INDEX_VERSION:
+                            continue  # an older format: the files answer, and the next compaction drops it
+                        if entry.pop("check", None) != _check(entry) or not isinstance(entry["run_id"], str):
+                            self.rejected += 1  # an edited or damaged line: the file is the truth
+                            continue
+                        self.entries[entry["run_id"]] = self._compact(entry)  # the last line of a run wins
             except OSError:  # unreadable part-way: what was read stands, the files answer for the rest
                 pass
 
@@ -207,6 +201,43 @@ class RunIndex:
             self.entries.pop(rid, None)
         return status
 
+    def verify_against_files(self, rids) -> tuple[dict[str, dict | None], list[str]]:
+        """Read every run's file back whole (``runfile.check_run``), then rebuild the index from the files.
+
+        Returns ({run id: its status from its file}, findings): one line per entry that disagreed with its
+        file (a corrupt file the index called sound, an edited status or wall time) and for the lines that
+        failed their check when read. The rebuilt index (``compact``) holds only what the files say, so
+        ``run`` acts on what was found: a corrupt file has no entry, is read back at triage and computed
+        again. Raises the OSError of a failed rewrite (a read-only folder: the caller decides).
+        """
+        before, self.entries = self.entries, {}
+        findings = []
+        if self.rejected:
+            findings.append(
+                f"{self.path}: {self.rejected} line{'s' * (self.rejected != 1)} failed {'their' if self.rejected != 1 else 'its'} "
+                "check (edited or damaged) and were ignored"
+            )
+        statuses = {}
+        for rid in rids:
+            statuses[rid] = status = self.status(rid, verify=True)
+            old = before.get(rid)
+            if old is None or old["sig"] != _stamp(run_path(self.folder, rid)):
+                continue  # the index did not describe this file: nothing it said was believed
+            new = self.entries.get(rid)
+            if new is None:
+                said = old["status"].get("status", "?")
+                findings.append(
+                    f"{run_path(self.folder, rid).name}: the index said {said}, the file is "
+                    f"{(status or {}).get('status', 'absent')}"
+                )
+            elif differ := _differing(old, new):
+                findings.append(
+                    f"{run_path(self.folder, rid).name}: the index disagreed with the file on {', '.join(differ)}"
+                )
+        self.pending.clear()
+        self.compact()
+        return statuses, findings
+
     def record(self, rid: str, ds) -> dict:
         """The entry of a run file just written from ``ds`` (its data is as in memory: verified)."""
         return self._add(rid, _stamp(run_path(self.folder, rid)), describe(ds), verified=True)
@@ -220,7 +251,11 @@ class RunIndex:
     def flush(self) -> None:
         """Append the new entries (one write); compact instead when dead lines outnumber the live ones.
 
-        Raises the OSError of a failed write (the caller decides whether that matters)."""
+        Raises the OSError of a failed write (the caller decides whether that matters). Lines that failed
+        their check when read are dropped by compacting (the index rebuilt from the entries that stand)."""
+        if self.rejected and self.enabled:
+            self.compact()
+            return
         if not self.pending or not self.enabled:
             self.pending.clear()
             return
@@ -254,6 +289,7 @@ class RunIndex:
 
         write_atomic(self.path, dump, durable=False)  # a cache: a crash loses at most work, never truth
         self.lines = len(live)
+        self.rejected = 0
         self.pending.clear()
 
 
@@ -263,13 +299,33 @@ def _stamp(path) -> tuple[int, int] | None:
     return None if signature is None else signature[1:]
 
 
+def _differing(old: dict, new: dict) -> list[str]:
+    """What two entries of one file version say differently (status attributes, layout, attribute digests;
+    a digest of a value holding NaN is unique by design: ``attr_digest``)."""
+    out = [k for k in sorted(set(old["status"]) | set(new["status"])) if old["status"].get(k) != new["status"].get(k)]
+    if old["layout"] != new["layout"]:
+        out.append("the layout")
+    old_attrs, new_attrs = dict(old["attrs"]), dict(new["attrs"])
+    for k in sorted(set(old_attrs) | set(new_attrs)):
+        a, b = old_attrs.get(k), new_attrs.get(k)
+        if a != b and not (str(a).startswith("nan-") and str(b).startswith("nan-")) and k not in out:
+            out.append(f"attribute {k}")
+    return out
+
+
+def _check(entry: dict) -> str:
+    """A line's own check: a digest of the rest of it. An edited line (a status, a wall time) or a damaged one
+    fails it and is ignored, the run's file read instead. It detects changes, not a forger who recomputes it:
+    ``status --verify`` compares every entry with its file (``verify_against_files``)."""
+    text = json.dumps(entry, separators=(",", ":"), default=str)
+    return hashlib.blake2b(text.encode(), digest_size=8).hexdigest()
+
+
 def _line(entry: dict) -> str:
-    return (
-        json.dumps(
-            {**entry, "sig": list(entry["sig"]), "attrs": dict(entry["attrs"])}, separators=(",", ":"), default=str
-        )
-        + "\n"
-    )
+    line = {**entry, "sig": list(entry["sig"]), "attrs": dict(entry["attrs"])}
+    line = json.loads(json.dumps(line, default=str))  # as a reader parses it, so that the check is the reader's
+    line["check"] = _check(line)
+    return json.dumps(line, separators=(",", ":"), default=str) + "\n"
 
 
 class Digests(Mapping):

@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from .atomic import write_atomic
+from .integrity import ATTRS_DIGEST, UNVERIFIED, CorruptFileError, dataset_digest, digest_state
 
 ENGINE = "netcdf4"
 COMPRESSION = {"zlib": True, "complevel": 4, "shuffle": True}
@@ -77,9 +78,13 @@ def encoding_for(ds: xr.Dataset) -> dict[str, dict]:
 def write_run(ds: xr.Dataset, path) -> Path:
     """Write ``ds`` to ``path`` as compressed netCDF4, atomically; return the final path.
 
+    The file carries the digest of its attributes (``integrity.ATTRS_DIGEST``, also set in ``ds.attrs``, so
+    that ``ds`` is what the file reads back as): readers find an attribute changed since (``inspect_run``).
     A full disk is an ``OSError`` (ENOSPC) like any other write error, although
     HDF5 reports it as a bare ``RuntimeError: NetCDF: HDF error``.
     """
+
+    ds.attrs[ATTRS_DIGEST] = dataset_digest(ds)
 
     def write(tmp: Path) -> None:
         try:
@@ -228,15 +233,39 @@ def _free_bytes(folder: Path) -> int:
 
 @contextlib.contextmanager
 def open_run(path) -> Iterator[xr.Dataset]:
-    """A lazily read run file, closed on exit: for looking at attributes or a slice of a large run."""
-    with xr.open_dataset(Path(path), engine=ENGINE) as ds:
+    """A lazily read run file, closed on exit: for looking at attributes or a slice of a large run.
+
+    A file that cannot be opened, or whose attributes do not match their digest, is a
+    ``CorruptFileError`` naming it (a ValueError), not the netCDF library's bare error."""
+    path = Path(path)
+    try:
+        ds = xr.open_dataset(path, engine=ENGINE)
+    except FileNotFoundError:
+        raise
+    except UNREADABLE as err:
+        raise CorruptFileError(
+            path, f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]"
+        ) from None
+    with ds:
+        try:
+            problem = digest_state(ds)[1]
+        except UNREADABLE as err:
+            problem = f"its attributes do not read back [{type(err).__name__}: {err}]"
+        if problem:
+            raise CorruptFileError(path, problem)
         yield ds
 
 
 def read_run(path) -> xr.Dataset:
-    """The whole run file loaded into memory; the file is closed (and may be replaced) afterwards."""
+    """The whole run file loaded into memory; the file is closed (and may be replaced) afterwards.
+    A damaged file is a ``CorruptFileError`` naming it (``open_run``; a checksum mismatch too)."""
     with open_run(path) as ds:
-        return ds.load()
+        try:
+            return ds.load()
+        except UNREADABLE as err:
+            raise CorruptFileError(
+                path, f"its data does not read back: a checksum mismatch or damaged data [{type(err).__name__}: {err}]"
+            ) from None
 
 
 # --- the state of one result, cheaply ------------------------------------------------------
@@ -266,9 +295,11 @@ def read_status(path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        with xr.open_dataset(path, engine=ENGINE, decode_cf=False) as ds:
+        with xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
+            if digest_state(ds)[1] is not None:  # an attribute changed since written: no result
+                return None
             return {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
-    except (OSError, RuntimeError, ValueError):
+    except UNREADABLE:
         return None
 
 
@@ -285,7 +316,12 @@ def check_run(path) -> dict | None:
     one variable at a time; files written before checksums (angio-sweep < 0.2)
     are only checked for readability.
     """
-    return inspect_run(path, verify=True, decode_cf=False)[0]
+    return inspect_run(path, verify=True)[0]
+
+
+# what opening or reading a damaged netCDF file raises: netCDF4 reports an attribute it cannot read
+# ("NetCDF: Can't open HDF5 attribute") as AttributeError, HDF5 a failed checksum as RuntimeError or OSError
+UNREADABLE = (OSError, RuntimeError, ValueError, KeyError, AttributeError, TypeError, UnicodeError, IndexError)
 
 
 def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.Dataset], object] | None = None):
@@ -293,8 +329,10 @@ def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.D
 
     ``verify``: read every variable back as ``check_run`` does (a file that
     fails is ``{"status": "corrupt", ...}``, and ``look`` is not called); else
-    attributes only and an unreadable file is also "corrupt". ``look``: what
-    else a caller wants of the open dataset (the run index's description of it).
+    attributes only and an unreadable file is also "corrupt". Either way the attributes are checked
+    against their digest (``integrity.digest_state``): a mismatch is "corrupt", a file without one
+    (written before digests) has ``"integrity": "unverified"``. ``look``: what else a caller wants of the
+    open dataset (the run index's description of it).
     """
     path = Path(path)
     if not path.is_file():
@@ -303,13 +341,18 @@ def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.D
     try:
         with xr.open_dataset(path, engine=ENGINE, decode_cf=decode_cf, cache=False) as ds:
             status = {key: ds.attrs[key] for key in STATUS_ATTRS if key in ds.attrs}
+            integrity, problem = digest_state(ds) if decode_cf else (UNVERIFIED, None)
+            if problem is not None:
+                return {"status": CORRUPT, CORRUPT_KEY: problem}, None
+            if integrity == UNVERIFIED and "status" in status:
+                status[INTEGRITY_KEY] = UNVERIFIED
             if verify:
                 _read_every_variable(ds)
             if "status" in status and look is not None:
                 seen = look(ds)
     except _Unreadable as err:
         return {CORRUPT_KEY: str(err), "status": CORRUPT}, None
-    except (OSError, RuntimeError, ValueError, KeyError) as err:
+    except UNREADABLE as err:
         return {
             "status": CORRUPT,
             CORRUPT_KEY: f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]",
@@ -341,6 +384,7 @@ def file_signature(path) -> tuple[int, int, int] | None:
 
 
 CORRUPT_KEY = "corrupt_reason"
+INTEGRITY_KEY = "integrity"  # "unverified": a file without an attribute digest (written before angio-sweep 0.6)
 
 
 class _Unreadable(Exception):

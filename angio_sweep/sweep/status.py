@@ -7,13 +7,14 @@ from pathlib import Path
 
 from .folder import ANALYSIS_DIR, FIGURES_DIR
 from .index import RunIndex
+from .integrity import UNVERIFIED
 from .locks import LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, RunLocks
-from .runfile import CORRUPT
+from .runfile import CORRUPT, INTEGRITY_KEY
 from .runlog import read_log
 
 
 def sweep_states(
-    folder, runs, stale_after: float = STALE_AFTER, verify: bool = False, reread: bool = False
+    folder, runs, stale_after: float = STALE_AFTER, verify: bool = False, reread: bool = False, findings=None
 ) -> dict[str, dict]:
     """Per run id: {"state": completed | failed | running | missing | corrupt, ...status attributes, "holder"}.
 
@@ -21,20 +22,29 @@ def sweep_states(
     the files, which are then indexed (best effort). ``verify``: a result not read
     back whole before is read back now (``runfile.check_run``), so that a damaged
     or truncated file is "corrupt"; else attributes only, and a file that cannot
-    be opened counts as missing. ``reread``: ignore the index (every file read again, then re-indexed).
+    be opened counts as missing. ``reread``: ignore the index: every file is read back whole and the index
+    rebuilt from the files (``RunIndex.verify_against_files``; what it said wrongly goes to ``findings``,
+    a list, if given), so that ``run`` acts on what was found.
     """
     folder = Path(folder)
     locks_dir = folder / LOCKS_DIR
     locks = RunLocks(folder, stale_after) if locks_dir.is_dir() else None
     claimed = {p.name[: -len(LOCK_SUFFIX)] for p in locks_dir.glob(f"*{LOCK_SUFFIX}")} if locks else set()
     index = RunIndex(folder)
+    rids = [run["run_id"] if isinstance(run, dict) else run.run_id for run in runs]
+    known: dict[str, dict | None] = {}
     if reread:
-        index.entries.clear()
+        verify = True
+        try:
+            known, found = index.verify_against_files(rids)
+        except OSError as err:  # a read-only folder: found, but the index cannot be rebuilt
+            known, found = {}, [f"{index.path}: cannot be rebuilt ({err.strerror or err})"]
+        if findings is not None:
+            findings.extend(found)
     states = ("completed", "failed", CORRUPT) if verify else ("completed", "failed")
     out = {}
-    for run in runs:
-        rid = run["run_id"] if isinstance(run, dict) else run.run_id
-        status = index.status(rid, verify=verify) or {}
+    for rid in rids:
+        status = (known[rid] if rid in known else index.status(rid, verify=verify)) or {}
         state = status.get("status") if status.get("status") in states else "missing"
         holder = locks.is_locked(rid) if rid in claimed else None  # one listing, not a lookup per run
         if state in ("missing", CORRUPT) and holder is not None:  # being computed (again)
@@ -49,7 +59,8 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
     files of no run, derived files, the last event. ``reread``: ignore the run index (``sweep_states``)."""
     out = []
     # every result read back once (damaged files are found), then from the index while unchanged
-    states = sweep_states(folder, manifest["runs"], verify=True, reread=reread)
+    findings: list[str] = []
+    states = sweep_states(folder, manifest["runs"], verify=True, reread=reread, findings=findings)
     counts: dict[str, int] = {}
     for state in states.values():
         counts[state["state"]] = counts.get(state["state"], 0) + 1
@@ -79,6 +90,17 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
                 else "an unreadable lock file: being written, or garbage taken over once unchanged for a minute"
             )
             out.append(f"  running  {run['run_id']}  {coords}  ({claim})")
+    unverified = sum(1 for state in states.values() if state.get(INTEGRITY_KEY) == UNVERIFIED)
+    if unverified:
+        out.append(
+            f"  {unverified} result file{'s' * (unverified != 1)} without an attribute digest (written before "
+            "angio-sweep 0.6.0): readable, unverified"
+        )
+    if reread:
+        out.append(
+            f"  index.jsonl rebuilt from the run files: {len(findings)} finding{'s' * (len(findings) != 1)}"
+            + "".join(f"\n    {line}" for line in findings)
+        )
     known = {f"{r['run_id']}.nc" for r in manifest["runs"]}
     others = sorted(p.name for p in folder.glob("*.nc") if p.name not in known)
     if others:

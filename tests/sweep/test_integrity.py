@@ -334,11 +334,14 @@ def test_an_unreachable_scheduler_creates_nothing(complete, tmp_path, capsys):
 
 
 def test_open_sweep_data_is_checksummed_too(complete, tmp_path):
-    """A corrupt file that open_sweep still lists (status reads attributes only) fails loudly when read."""
+    """A corrupt file that open_sweep still lists (status reads attributes only) fails loudly when read,
+    with an error naming the file (not HDF5's bare ``RuntimeError: NetCDF: HDF error``)."""
     from angio_sweep.api import open_sweep
+    from angio_sweep.sweep.integrity import CorruptFileError
 
     _, folder = copy_of(complete, tmp_path)
-    flip_byte_in(run_path(folder, rids(folder)[0]), "step")
+    bad = run_path(folder, rids(folder)[0])
+    flip_byte_in(bad, "step")
     ds = open_sweep(folder)
-    with pytest.raises((RuntimeError, OSError)):
+    with pytest.raises(CorruptFileError, match=re.escape(f"{bad}: variable 'step' does not read back")):
         np.asarray(ds.step.values)

@@ -198,8 +198,8 @@ def _netcdf_contents(path) -> dict:
 
 def _same_file_as_to_netcdf(ds: xr.Dataset, tmp_path, scale_ids_only: bool = False) -> None:
     old, new = tmp_path / "to_netcdf.nc", tmp_path / "write_run.nc"
+    write_run(ds, new)  # first: it adds the attribute digest to ds, which the reference then writes too
     ds.to_netcdf(old, engine="netcdf4", format="NETCDF4", encoding=runfile.encoding_for(ds))  # the reference
-    write_run(ds, new)
     assert _netcdf_contents(new) == _netcdf_contents(old)
     assert _hdf5_contents(new, scale_ids_only) == _hdf5_contents(old, scale_ids_only)
 
@@ -375,8 +375,9 @@ def test_write_replaces_an_older_result(tmp_path):
     target = tmp_path / "sub" / "run.nc"
     target.parent.mkdir()
     target.write_bytes(b"old")
-    write_run(_small_dataset(), target)
-    xr.testing.assert_identical(read_run(target), _small_dataset())
+    written = _small_dataset()
+    write_run(written, target)
+    xr.testing.assert_identical(read_run(target), written)  # with its attribute digest
     assert [p.name for p in target.parent.iterdir()] == ["run.nc"]
 
 

@@ -1,0 +1,252 @@
+"""What a results folder trusts of its own files: run-file attributes under a digest, an index that is not
+believed over the files, a manifest under a digest, paths that stay inside the folder, derived files
+checked against their inputs. Each test damages a copy of one complete folder as a fault would."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import warnings
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from angio_sweep.api import open_sweep
+from angio_sweep.cli import main as cli
+from angio_sweep.sweep import index as index_module
+from angio_sweep.sweep.experiment import load_experiment
+from angio_sweep.sweep.folder import CorruptRunWarning, read_manifest
+from angio_sweep.sweep.index import INDEX, RunIndex
+from angio_sweep.sweep.integrity import ATTRS_DIGEST, UNVERIFIED, dataset_digest, digest_state
+from angio_sweep.sweep.runfile import check_run, encoding_for, inspect_run, read_run, run_path, write_netcdf
+from angio_sweep.sweep.runner import SweepOptions, run_sweep
+
+TINY = """
+[experiment]
+name = "tiny"
+scene = "tumour"
+[grid]
+shape = [16, 16]
+[time]
+t_end = 0.04
+[output]
+field_interval = 0.02
+cell_interval = 0.02
+[[sweep.axes]]
+name = "mu"
+key = "params.mu"
+values = [1.0, 10.0, 100.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def complete(tmp_path_factory):
+    """A complete 3-run sweep folder, computed once; tests copy it (times kept: the index stays valid)."""
+    base = tmp_path_factory.mktemp("trusted")
+    path = base / "tiny.toml"
+    path.write_text(TINY)
+    run_sweep(load_experiment(path), SweepOptions(out_dir=base / "out", mode="serial", quiet=True))
+    return path, base / "out"
+
+
+@pytest.fixture
+def copy(complete, tmp_path) -> tuple[Path, Path]:
+    path, folder = complete
+    shutil.copytree(folder, tmp_path / "out")
+    return path, tmp_path / "out"
+
+
+def rids(folder: Path) -> list[str]:
+    return [r["run_id"] for r in read_manifest(folder)["runs"]]
+
+
+def run_cli(path, folder) -> int:
+    return cli.main(["run", str(path), "--out", str(folder), "--serial"])
+
+
+def flip_at(path: Path, offset: int, keep_times: bool = False) -> None:
+    st = path.stat()
+    with open(path, "r+b") as fh:
+        fh.seek(offset)
+        byte = fh.read(1)[0]
+        fh.seek(offset)
+        fh.write(bytes([byte ^ 0xFF]))
+    if keep_times:
+        os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+
+
+def flip_data_byte(path: Path, variable: str = "f", keep_times: bool = False) -> None:
+    with h5py.File(path, "r") as h5:
+        info = h5[variable].id.get_chunk_info(0)
+    flip_at(path, info.byte_offset + info.size // 2, keep_times)
+
+
+# --- 1. run files: attributes under a digest ---------------------------------------------------
+
+
+def test_every_run_file_carries_the_digest_of_its_attributes_and_reads_back_verified(complete):
+    _, folder = complete
+    for rid in rids(folder):
+        ds = read_run(run_path(folder, rid))
+        assert ds.attrs[ATTRS_DIGEST] == dataset_digest(ds)
+        assert digest_state(ds) == ("verified", None)
+        assert "integrity" not in check_run(run_path(folder, rid))
+
+
+def edit_attribute(path: Path, name: str, edit) -> None:
+    """Rewrite a global attribute in place as a tool would (HDF5's own header checksums then match)."""
+    with h5py.File(path, "r+") as h5:
+        value = h5.attrs[name]
+        h5.attrs[name] = edit(value.decode() if isinstance(value, bytes) else value)
+
+
+def test_a_changed_attribute_value_is_corrupt_and_recomputed(copy, capsys):
+    """One digit of the stored experiment text, rewritten as a tool would: the file is corrupt."""
+    path, folder = copy
+    bad = run_path(folder, rids(folder)[0])
+    edit_attribute(bad, "experiment_file_text", lambda text: text.replace("0.02", "0.03", 1))
+    state = check_run(bad)
+    assert state["status"] == "corrupt" and ATTRS_DIGEST in state["corrupt_reason"]
+
+    assert cli.main(["status", str(folder)]) == 0
+    assert re.search(rf"corrupt\s+{bad.stem}\s+mu=1.0\s+its attributes do not match", capsys.readouterr().out)
+    assert run_cli(path, folder) == 0
+    assert f"corrupt result {bad.name}" in capsys.readouterr().out
+    assert check_run(bad)["status"] == "completed"
+    assert read_run(bad).attrs["experiment_file_text"] == TINY
+
+
+def _flip_attribute_header(path: Path) -> None:
+    """A flipped byte in the attribute messages: netCDF's "Can't open HDF5 attribute" (an AttributeError)."""
+    data = path.read_bytes()
+    flip_at(path, data.index(b"wall_time") - 20)
+
+
+def test_an_unreadable_attribute_is_corrupt_in_status_run_open_sweep_and_plot(copy, capsys):
+    path, folder = copy
+    bad = run_path(folder, rids(folder)[1])
+    _flip_attribute_header(bad)
+    state = check_run(bad)
+    assert state["status"] == "corrupt" and "Can't open HDF5 attribute" in state["corrupt_reason"]
+
+    assert cli.main(["status", str(folder)]) == 0
+    assert re.search(rf"corrupt\s+{bad.stem}\s+mu=10.0\s+not a readable netCDF file", capsys.readouterr().out)
+
+    with pytest.warns(CorruptRunWarning, match=re.escape(str(bad))):
+        ds = open_sweep(folder)
+    assert ds["status"].values.tolist() == ["completed", "missing", "completed"]
+    assert np.isnan(ds["f"].isel(mu=1).values).all() and not np.isnan(ds["f"].isel(mu=0).values).any()
+
+    figures = folder.parent / "figs"
+    assert cli.main(["plot", str(folder), "--kind", "metric", "--out", str(figures)]) == 0
+    assert str(bad) in capsys.readouterr().err
+
+    assert run_cli(path, folder) == 0
+    assert f"corrupt result {bad.name}" in capsys.readouterr().out
+    assert check_run(bad)["status"] == "completed"
+
+
+def test_a_file_written_before_digests_is_unverified_not_corrupt(copy, capsys):
+    _, folder = copy
+    old = run_path(folder, rids(folder)[2])
+    ds = read_run(old)
+    del ds.attrs[ATTRS_DIGEST]
+    old.unlink()
+    write_netcdf(ds, old, encoding_for(ds))  # as angio-sweep 0.5 wrote it
+    state = check_run(old)
+    assert state["status"] == "completed" and state["integrity"] == UNVERIFIED
+    assert cli.main(["status", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert "3 completed" in out and "1 result file without an attribute digest" in out
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CorruptRunWarning)
+        assert open_sweep(folder)["status"].values.tolist() == ["completed"] * 3
+
+
+def test_data_variables_read_back_bitwise_with_the_digest(complete, tmp_path):
+    """The digest is an attribute: every data variable is stored as before, bit for bit."""
+    _, folder = complete
+    ds = read_run(run_path(folder, rids(folder)[0]))
+    plain = ds.copy()
+    del plain.attrs[ATTRS_DIGEST]
+    write_netcdf(plain, tmp_path / "plain.nc", encoding_for(plain))
+    with h5py.File(run_path(folder, rids(folder)[0]), "r") as signed, h5py.File(tmp_path / "plain.nc", "r") as bare:
+        for name in ("f", "position", "step", "time"):
+            assert signed[name][...].tobytes() == bare[name][...].tobytes(), name
+
+
+# --- 2. the index is not believed over the files ----------------------------------------------------
+
+
+def test_bit_rot_that_keeps_size_and_mtime_found_by_status_verify_is_recomputed_by_run(copy, capsys):
+    path, folder = copy
+    bad = run_path(folder, rids(folder)[0])
+    flip_data_byte(bad, keep_times=True)
+    assert cli.main(["status", str(folder), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "2 completed, 0 failed, 0 running, 0 missing, 1 corrupt" in out
+    assert f"{bad.name}: the index said completed, the file is corrupt" in out
+
+    assert run_cli(path, folder) == 0
+    out = capsys.readouterr().out
+    assert f"corrupt result {bad.name}" in out and "2 already there; 1 to run serially" in out
+    assert check_run(bad)["status"] == "completed"
+
+
+def _forge(folder: Path, rid: str, recheck: bool, **status) -> None:
+    """Append an index line for ``rid`` that says ``status`` (its check recomputed, or left stale)."""
+    lines = (folder / INDEX).read_text().splitlines()
+    line = json.loads(next(line for line in reversed(lines) if json.loads(line)["run_id"] == rid))
+    line["status"].update(status)
+    if recheck:
+        line.pop("check")
+        line["check"] = index_module._check(line)
+    with open(folder / INDEX, "a") as fh:
+        fh.write(json.dumps(line, separators=(",", ":")) + "\n")
+
+
+def test_a_forged_index_line_is_ignored_and_the_index_rebuilt(copy, capsys):
+    path, folder = copy
+    first, second, _ = rids(folder)
+    true_wall_time = float(read_run(run_path(folder, second)).attrs["wall_time"])
+    _forge(folder, first, recheck=False, status="failed", failure_reason="forged")
+    _forge(folder, second, recheck=False, wall_time=12345.0)
+    ds = open_sweep(folder)
+    assert ds["status"].values.tolist() == ["completed"] * 3
+    assert float(ds["wall_time"].isel(mu=1)) == true_wall_time
+    assert "forged" not in (folder / INDEX).read_text()  # rebuilt by the reader that found the lines
+    assert RunIndex(folder).rejected == 0
+
+    _forge(folder, first, recheck=False, status="failed")
+    assert run_cli(path, folder) == 0
+    assert "3 already there" in capsys.readouterr().out
+    assert RunIndex(folder).rejected == 0
+
+
+def test_a_forged_line_with_a_valid_check_is_found_by_status_verify(copy, capsys):
+    _, folder = copy
+    first, second, _ = rids(folder)
+    _forge(folder, first, recheck=True, status="failed", failure_reason="forged", failure_step=3)
+    _forge(folder, second, recheck=True, wall_time=12345.0)
+    assert cli.main(["status", str(folder), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "3 completed, 0 failed" in out
+    assert re.search(rf"{first}.nc: the index disagreed with the file on failure_reason, failure_step, status", out)
+    assert f"{second}.nc: the index disagreed with the file on wall_time" in out
+    assert "12345" not in (folder / INDEX).read_text()
+    assert open_sweep(folder)["status"].values.tolist() == ["completed"] * 3
+
+
+def test_an_index_of_the_previous_format_is_read_again_from_the_files(copy):
+    _, folder = copy
+    lines = [json.loads(line) for line in (folder / INDEX).read_text().splitlines()]
+    for line in lines:
+        line["v"], line["status"]["status"] = 1, "failed"
+        line.pop("check")
+    (folder / INDEX).write_text("".join(json.dumps(line) + "\n" for line in lines))
+    assert open_sweep(folder)["status"].values.tolist() == ["completed"] * 3
+    assert inspect_run(run_path(folder, rids(folder)[0]), verify=False)[0]["status"] == "completed"
