@@ -17,6 +17,7 @@ import xarray as xr
 from .._version import __version__
 from .folder_errors import CorruptFileError, CorruptRunWarning
 from .index import RunIndex
+from .integrity import MANIFEST_DIGEST, manifest_digest
 from .manifest_check import parse_manifest
 from .runfile import CORRUPT, CORRUPT_KEY, ENGINE, UNREADABLE, run_path
 
@@ -43,7 +44,7 @@ def build_manifest(experiment) -> dict:
     folder (a study's table) needs nothing but the folder.
     """
     sweep = experiment.sweep
-    return {
+    manifest = {
         "format": MANIFEST_FORMAT,
         "experiment": experiment.name,
         "experiment_file": str(Path(experiment.path).resolve()),
@@ -57,6 +58,13 @@ def build_manifest(experiment) -> dict:
         "design": sweep.design,
         "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
     }
+    return signed_manifest(manifest)
+
+
+def signed_manifest(manifest: dict) -> dict:
+    """``manifest`` with the digest of its content (``integrity.manifest_digest``), checked by ``read_manifest``:
+    a changed design row, axis label or run id is refused, naming the file."""
+    return {**manifest, MANIFEST_DIGEST: manifest_digest(manifest)}
 
 
 def read_manifest(folder) -> dict:

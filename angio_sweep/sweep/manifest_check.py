@@ -15,6 +15,8 @@ import math
 import re
 from pathlib import Path
 
+from .integrity import CorruptFileError, manifest_digest_problem
+
 RUN_ID = re.compile(r"[0-9a-f]{16}")  # plan.run_id_of: 16 hex digits of a sha256
 
 
@@ -83,7 +85,10 @@ def parse_manifest(data: bytes | str, path: Path, fmt: str) -> dict:
         ) from None
     if isinstance(manifest, dict) and manifest.get("format") != fmt:
         raise ValueError(f"{path}: not a sweep manifest of this version (format {manifest.get('format')!r})")
-    return checked_manifest(manifest, path)
+    manifest = checked_manifest(manifest, path)
+    if problem := manifest_digest_problem(manifest):
+        raise CorruptFileError(path, problem, "'angio-sweep run' on the experiment file writes it again")
+    return manifest
 
 
 def checked_manifest(manifest, path: Path) -> dict:

@@ -19,7 +19,7 @@ from angio_sweep.api import open_sweep
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep import index as index_module
 from angio_sweep.sweep.experiment import load_experiment
-from angio_sweep.sweep.folder import CorruptRunWarning, read_manifest
+from angio_sweep.sweep.folder import MANIFEST, CorruptRunWarning, read_manifest
 from angio_sweep.sweep.index import INDEX, RunIndex
 from angio_sweep.sweep.integrity import ATTRS_DIGEST, UNVERIFIED, dataset_digest, digest_state
 from angio_sweep.sweep.runfile import check_run, encoding_for, inspect_run, read_run, run_path, write_netcdf
@@ -250,3 +250,76 @@ def test_an_index_of_the_previous_format_is_read_again_from_the_files(copy):
     (folder / INDEX).write_text("".join(json.dumps(line) + "\n" for line in lines))
     assert open_sweep(folder)["status"].values.tolist() == ["completed"] * 3
     assert inspect_run(run_path(folder, rids(folder)[0]), verify=False)[0]["status"] == "completed"
+
+
+# --- 3. sweep.json under a digest ------------------------------------------------------------------
+
+MORRIS = """
+[experiment]
+name = "design"
+scene = "tumour"
+seed = 3
+[grid]
+shape = [16, 16]
+[time]
+t_end = 0.004
+[sweep]
+design = "morris"
+samples = 6
+[[sweep.ranges]]
+key = "params.a1"
+bounds = [0.0, 2.0]
+[[sweep.ranges]]
+key = "params.a2"
+bounds = [0.0, 10.0]
+"""
+
+
+def edit_manifest(folder: Path, edit) -> None:
+    """Change sweep.json as a hand or a flipped digit would (valid JSON, its digest left as it was)."""
+    manifest = json.loads((folder / MANIFEST).read_text())
+    edit(manifest)
+    (folder / MANIFEST).write_text(json.dumps(manifest, indent=1))
+
+
+def test_a_changed_digit_in_a_design_row_is_refused_naming_the_manifest(tmp_path, capsys):
+    from angio_sweep.sweep.folder import build_manifest
+
+    path = tmp_path / "design.toml"
+    path.write_text(MORRIS)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    (folder / MANIFEST).write_text(json.dumps(build_manifest(load_experiment(path)), indent=1))
+    first = read_manifest(folder)["design"]["rows"][0][0]
+
+    def change(manifest):
+        manifest["design"]["rows"][0][0] = first + 0.5
+
+    edit_manifest(folder, change)
+    with pytest.raises(ValueError, match=re.escape(f"{folder / MANIFEST}: its content does not match its 'digest'")):
+        read_manifest(folder)
+    assert cli.main(["sensitivity", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert f"{folder / MANIFEST}: its content does not match" in err and "Traceback" not in err
+
+
+def test_a_changed_axis_label_is_refused_and_run_writes_the_manifest_again(copy, capsys):
+    path, folder = copy
+
+    def relabel(manifest):
+        manifest["axes"][0]["labels"][1] = 18.0
+
+    edit_manifest(folder, relabel)
+    with pytest.raises(ValueError, match=re.escape(str(folder / MANIFEST))):
+        open_sweep(folder)
+    assert cli.main(["plot", str(folder), "--kind", "metric", "--out", str(folder.parent / "figs")]) == 2
+    assert cli.main(["status", str(folder)]) == 2
+    assert f"{folder / MANIFEST}: its content does not match" in capsys.readouterr().err
+    assert run_cli(path, folder) == 0
+    assert open_sweep(folder)["mu"].values.tolist() == [1.0, 10.0, 100.0]
+
+
+def test_a_manifest_written_before_digests_is_read_as_before(copy):
+    _, folder = copy
+    edit_manifest(folder, lambda manifest: manifest.pop("digest"))
+    assert read_manifest(folder)["dims"] == ["mu"]
