@@ -44,7 +44,7 @@ from skimage.morphology import skeletonize
 
 from ..sweep.folder import analysis_path
 from ..sweep.folder_errors import CorruptRunWarning, FolderFileError
-from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
+from ..sweep.runfile import RUN_SUFFIX, read_run, read_table, write_run
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")
@@ -358,7 +358,7 @@ def cached_metrics(folder, threshold: float = 0.5, point=TUMOUR) -> xr.Dataset:
     cache = analysis_path(folder, CACHE_NAME)
     if cache.exists():
         try:
-            cached = read_run(cache)
+            cached = read_table(cache)
         except FolderFileError:  # truncated or damaged: a cache, rebuilt from the runs below
             cached = None
         if cached is not None and cached.attrs.get("signature") == signature:

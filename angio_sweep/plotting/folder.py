@@ -34,6 +34,7 @@ from pathlib import Path
 
 import xarray as xr
 
+from ..sweep.integrity import inside_folder
 from ._common import unsaved_note
 from .collection import Collection, load_collection
 from .job import DEFAULT_METRICS, FIGURES, SMALL_SWEEP, NotApplicable, PlotJob
@@ -72,7 +73,7 @@ def prepare_job(folder, kinds=None, out=None, rows=None, cols=None, metrics=None
     _check_dims(collection, rows, cols)
     job = PlotJob(
         collection,
-        Path(out) if out is not None else first / FIGURES,
+        Path(out) if out is not None else inside_folder(first, FIGURES),  # figures/ a link: refused
         first,
         rows,
         cols,

@@ -184,12 +184,12 @@ def _metric_time(job: PlotJob) -> None:
 
 def _analysis_table(job: PlotJob, name: str, command: str) -> xr.Dataset:
     from ..sweep.folder import analysis_path
+    from ..sweep.runfile import read_table
 
     path = analysis_path(job.folder, name) if job.folder is not None else None
     if path is None or not path.is_file():
         raise NotApplicable(f"no analysis/{name} in the folder ({command})")
-    with xr.open_dataset(path) as table:
-        return table.load()
+    return read_table(path, f"it is written again by {command.removeprefix('a morris or sobol design: ')}")
 
 
 def _sensitivity(job: PlotJob) -> None:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..sweep.integrity import safe_name
 from ._common import new_figure, save
 
 
@@ -89,5 +90,6 @@ def chart_sensitivity(table: xr.Dataset, out_dir) -> list[Path]:
         for t in table["time"].values.tolist():
             if not np.isfinite(table[key].sel(metric=metric, time=t).values).any():
                 continue
-            paths.append(save(draw(table, metric, t), Path(out_dir) / f"sensitivity_{metric}_t{t:g}.png"))
+            name = safe_name(f"sensitivity_{metric}_t{t:g}.png")  # the metric comes from a file: never a path
+            paths.append(save(draw(table, metric, t), Path(out_dir) / name))
     return paths

@@ -17,7 +17,7 @@ import xarray as xr
 from .._version import __version__
 from .folder_errors import CorruptFileError, CorruptRunWarning
 from .index import RunIndex
-from .integrity import MANIFEST_DIGEST, manifest_digest
+from .integrity import MANIFEST_DIGEST, inside_folder, manifest_digest
 from .manifest_check import parse_manifest
 from .runfile import CORRUPT, CORRUPT_KEY, ENGINE, UNREADABLE, run_path
 
@@ -32,8 +32,9 @@ FIGURES_DIR = "figures"
 
 
 def analysis_path(folder, name: str) -> Path:
-    """Where a derived table of a results folder lives: beside the runs, never among them."""
-    return Path(folder) / ANALYSIS_DIR / name
+    """Where a derived table of a results folder lives: beside the runs, never among them; inside the folder,
+    through no symbolic link (``integrity.inside_folder``: else an ``OutsideFolderError`` naming it)."""
+    return inside_folder(folder, ANALYSIS_DIR, name)
 
 
 def build_manifest(experiment) -> dict:
@@ -68,7 +69,7 @@ def signed_manifest(manifest: dict) -> dict:
 
 
 def read_manifest(folder) -> dict:
-    path = Path(folder) / MANIFEST
+    path = inside_folder(folder, MANIFEST)
     try:
         data = path.read_bytes()
     except FileNotFoundError:

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import write_atomic
-from .integrity import ATTRS_DIGEST, UNVERIFIED, plain
+from .integrity import ATTRS_DIGEST, NOFOLLOW, UNVERIFIED, inside_folder, plain
 from .runfile import CORRUPT, INTEGRITY_KEY, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
 
 INDEX = "index.jsonl"
@@ -131,7 +131,7 @@ class RunIndex:
 
     def __init__(self, folder):
         self.folder = Path(folder)
-        self.path = self.folder / INDEX
+        self.path = inside_folder(self.folder, INDEX)  # a symbolic link there is refused (OutsideFolderError)
         self.entries: dict[str, dict] = {}
         self.lines = 0
         self.pending: list[dict] = []
@@ -144,7 +144,7 @@ class RunIndex:
     def _read(self) -> None:
         """Read the index line by line, each entry kept compact (``_compact``): a few hundred bytes per run."""
         try:
-            fh = open(self.path, encoding="utf-8", errors="replace")
+            fh = os.fdopen(os.open(self.path, os.O_RDONLY | NOFOLLOW), encoding="utf-8", errors="replace")
         except OSError:  # absent or unreadable: as good as absent, the files answer
             return
         with fh:
@@ -263,7 +263,7 @@ class RunIndex:
             self.compact()
             return
         data = "".join(_line(e) for e in self.pending).encode()
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | NOFOLLOW, 0o644)
         try:
             os.write(fd, data)
         finally:

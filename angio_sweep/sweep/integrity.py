@@ -21,7 +21,7 @@ it must resolve inside the folder, through no symbolic link.
 
 Public for the fault trials and other checks: ``attrs_digest``, ``attrs_problem``,
 ``digest_state``, ``manifest_digest``, ``manifest_digest_problem``, ``inside_folder``,
-``OutsideFolderError``, ``CorruptFileError``, ``stale_temporaries``.
+``OutsideFolderError``, ``CorruptFileError``, ``stale_temporaries``, ``remove_stale_temporaries``.
 """
 
 from __future__ import annotations
@@ -135,6 +135,9 @@ def manifest_digest_problem(manifest: Mapping) -> str | None:
     return None
 
 
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)  # for opens: a link planted after a check fails (ELOOP), never followed
+
+
 # --- paths ------------------------------------------------------------------------------------------
 
 
@@ -196,6 +199,23 @@ def _alive(pid: int | None) -> bool:
     except (PermissionError, OSError):
         return True  # someone's process: maybe a writer
     return True
+
+
+def remove_stale_temporaries(*directories) -> list[Path]:
+    """Remove the killed writers' temporaries (``stale_temporaries``) in ``directories`` (a results folder and
+    its analysis/: ``.explore.nc.tmp-*``, ``.sweep.json.tmp-*``, ...); return those removed. Best effort (a
+    read-only folder keeps them); never a live writer's."""
+    removed = []
+    for directory in map(Path, directories):
+        if directory.is_symlink():
+            continue
+        for tmp in stale_temporaries(directory):
+            try:
+                tmp.unlink()
+            except OSError:
+                continue
+            removed.append(tmp)
+    return removed
 
 
 def stale_temporaries(directory, now: float | None = None) -> list[Path]:

@@ -40,9 +40,11 @@ import threading
 import time
 from pathlib import Path
 
+from .integrity import NOFOLLOW, inside_folder
 from .runlog import HOST, utc_now
 
 LOCKS_DIR = ".locks"
+MAX_LOCK_BYTES = 1 << 20  # a runner's record is ~200 bytes: a longer lock file is garbage, read no further
 LOCK_SUFFIX = ".lock"
 STALE_AFTER = 600.0
 BREAK_STALE_AFTER = 60.0
@@ -105,7 +107,7 @@ class RunLocks:
 
     def __init__(self, folder: Path, stale_after: float = STALE_AFTER, runner: str | None = None):
         self.stale_after = checked_stale_after(stale_after)
-        self.dir = Path(folder) / LOCKS_DIR
+        self.dir = inside_folder(folder, LOCKS_DIR)  # a symbolic link there is refused: locks stay in the folder
         self.dir.mkdir(parents=True, exist_ok=True)
         self._first_seen: dict[Path, tuple[tuple, float]] = {}  # a future mtime: when this runner first saw it
         self.token = secrets.token_hex(8)
@@ -134,11 +136,17 @@ class RunLocks:
     def holder(self, rid: str) -> dict | None:
         """The lock's record; {} while it is being written or if it holds no JSON object; None if there is no lock."""
         try:
-            data = self.path(rid).read_bytes()
+            fd = os.open(self.path(rid), os.O_RDONLY | NOFOLLOW)  # a planted link is garbage, never followed
         except FileNotFoundError:
             return None
         except OSError:
             return {}
+        try:
+            data = os.read(fd, MAX_LOCK_BYTES)
+        except OSError:
+            return {}
+        finally:
+            os.close(fd)
         try:
             record = json.loads(data)
         except (ValueError, RecursionError):  # not JSON, not UTF-8, nested past the parser

@@ -268,6 +268,29 @@ def read_run(path) -> xr.Dataset:
             ) from None
 
 
+# netCDF's default fill value of doubles and floats: what a read gives where a chunk is missing from the file
+# (a damaged chunk index), although write_run stores no fill value (``encoding_for``)
+_NETCDF_FILLS = (9.969209968386869e36, np.float32(9.96921e36))
+
+
+def read_table(path, remedy: str = "") -> xr.Dataset:
+    """A derived table (analysis/*.nc: sensitivity, explore, metrics, a study's) loaded whole, checked:
+    its digest (``read_run``) and no netCDF fill value in its float data. Else ``CorruptFileError`` naming it,
+    with ``remedy`` (the command that writes it again)."""
+    try:
+        ds = read_run(path)
+    except CorruptFileError as err:
+        raise CorruptFileError(path, err.reason, remedy) from None
+    for name, var in ds.variables.items():
+        if var.dtype.kind == "f" and var.size and np.isin(var.values, _NETCDF_FILLS).any():
+            raise CorruptFileError(
+                path,
+                f"variable {name!r} holds netCDF's fill value where data was written (a damaged chunk index)",
+                remedy,
+            )
+    return ds
+
+
 # --- the state of one result, cheaply ------------------------------------------------------
 
 STATUS_ATTRS = (
@@ -292,7 +315,7 @@ def read_status(path) -> dict | None:
     Cheap (attributes only): ``check_run`` also reads the data.
     """
     path = Path(path)
-    if not path.is_file():
+    if path.is_symlink() or not path.is_file():
         return None
     try:
         with xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
@@ -335,6 +358,8 @@ def inspect_run(path, verify: bool, decode_cf: bool = True, look: Callable[[xr.D
     open dataset (the run index's description of it).
     """
     path = Path(path)
+    if path.is_symlink():  # never followed out of the folder: "corrupt", and run writes a file in its place
+        return {"status": CORRUPT, CORRUPT_KEY: f"a symbolic link (to {os.readlink(path)}), not a run file"}, None
     if not path.is_file():
         return None, None
     seen = None
@@ -375,9 +400,10 @@ def _read_every_variable(ds: xr.Dataset) -> None:
 
 def file_signature(path) -> tuple[int, int, int] | None:
     """(inode, mtime_ns, size) of a file's current version, None if absent: a rename into place or a
-    rewrite changes it (the runner's "written meanwhile" test, the run index's "changed behind my back")."""
+    rewrite changes it (the runner's "written meanwhile" test, the run index's "changed behind my back").
+    Of the file itself, not of what a symbolic link points to (a link put in a run's place is noticed)."""
     try:
-        st = os.stat(path)
+        st = os.lstat(path)
     except FileNotFoundError:
         return None
     return (st.st_ino, st.st_mtime_ns, st.st_size)

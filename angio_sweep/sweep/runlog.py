@@ -14,6 +14,8 @@ import os
 import platform
 from pathlib import Path
 
+from .integrity import NOFOLLOW, inside_folder
+
 RUN_LOG = "runlog.jsonl"
 HOST = platform.node()
 
@@ -30,14 +32,14 @@ class RunLog:
     """
 
     def __init__(self, folder: Path, runner: str):
-        self.path = Path(folder) / RUN_LOG
+        self.path = inside_folder(folder, RUN_LOG)  # a symbolic link planted there is refused, not followed
         self.runner = runner
 
     def append(self, event: str, *, durable: bool = True, **fields) -> None:
         """Append one event; ``durable`` False: no fsync (a line whose loss in a host crash changes nothing)."""
         record = {"time": utc_now(), "event": event, "runner": self.runner, "host": HOST, "pid": os.getpid(), **fields}
         line = (json.dumps(record, default=str) + "\n").encode()
-        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | NOFOLLOW, 0o644)
         try:
             os.write(fd, line)
             if durable:
@@ -48,7 +50,7 @@ class RunLog:
 
 def read_log(folder) -> list[dict]:
     """The events of a folder's run log, oldest first (a partial last line is skipped)."""
-    path = Path(folder) / RUN_LOG
+    path = inside_folder(folder, RUN_LOG)
     if not path.is_file():
         return []
     events = []

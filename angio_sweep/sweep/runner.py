@@ -59,8 +59,9 @@ from pathlib import Path
 
 from .atomic import ResultsWriteError, write_json_atomic
 from .backends import SchedulerLost, Task, choose_backend
-from .folder import MANIFEST, MANIFEST_FORMAT, build_manifest
+from .folder import ANALYSIS_DIR, MANIFEST, MANIFEST_FORMAT, build_manifest
 from .index import INDEX, RunIndex
+from .integrity import remove_stale_temporaries
 from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
 from .manifest_check import parse_manifest
 from .options import RunOutcome, SweepOptions, SweepResult
@@ -137,6 +138,9 @@ class _Runner:
             with contextlib.suppress(OSError):  # gone meanwhile, or a read-only folder
                 if time.time() - tmp.stat().st_mtime > BREAK_STALE_AFTER:
                     tmp.unlink()
+        remove_stale_temporaries(
+            self.folder, self.folder / ANALYSIS_DIR
+        )  # killed writers' (explore.nc, tables...): never a live writer's
         manifest = build_manifest(self.experiment)
         old = None
         with contextlib.suppress(OSError, ValueError):  # none, or damaged: this run writes it again

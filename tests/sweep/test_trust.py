@@ -323,3 +323,107 @@ def test_a_manifest_written_before_digests_is_read_as_before(copy):
     _, folder = copy
     edit_manifest(folder, lambda manifest: manifest.pop("digest"))
     assert read_manifest(folder)["dims"] == ["mu"]
+
+
+# --- 4. nothing read or written outside the folder -------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["runlog.jsonl", "index.jsonl", ".locks"])
+def test_a_symlink_planted_in_the_folder_is_refused_and_its_target_untouched(copy, capsys, name):
+    path, folder = copy
+    outside = folder.parent / "elsewhere"
+    outside.mkdir()
+    target = outside / ("dir" if name == ".locks" else "file")
+    if name == ".locks":
+        target.mkdir()
+    else:
+        target.write_text("outside\n")
+    link = folder / name
+    if link.is_dir():
+        shutil.rmtree(link)
+    else:
+        link.unlink(missing_ok=True)
+    link.symlink_to(target)
+    run_path(folder, rids(folder)[0]).unlink()  # a run to compute: the runner writes the log, index and a lock
+    assert run_cli(path, folder) == 2
+    err = capsys.readouterr().err
+    assert f"{link}: a symbolic link inside the results folder" in err and "Traceback" not in err
+    assert (list(target.iterdir()) == []) if name == ".locks" else target.read_text() == "outside\n"
+
+
+def test_a_symlinked_run_file_is_corrupt_and_replaced_by_a_file(copy, capsys):
+    path, folder = copy
+    victim = run_path(folder, rids(folder)[0])
+    outside = folder.parent / "outside.nc"
+    shutil.move(victim, outside)
+    before = outside.read_bytes()
+    victim.symlink_to(outside)
+    assert check_run(victim)["status"] == "corrupt"
+    assert run_cli(path, folder) == 0
+    assert not victim.is_symlink() and check_run(victim)["status"] == "completed"
+    assert outside.read_bytes() == before
+
+
+def test_a_symlinked_figures_or_analysis_folder_is_refused(copy, capsys):
+    _, folder = copy
+    outside = folder.parent / "elsewhere"
+    outside.mkdir()
+    (folder / "figures").symlink_to(outside)
+    assert cli.main(["plot", str(folder), "--kind", "metric"]) == 2
+    assert f"{folder / 'figures'}: a symbolic link" in capsys.readouterr().err
+    (folder / "figures").unlink()
+    (folder / "analysis").symlink_to(outside)
+    assert cli.main(["plot", str(folder), "--kind", "metric", "--out", str(folder.parent / "figs")]) == 2
+    assert f"{folder / 'analysis'}: a symbolic link" in capsys.readouterr().err
+    assert list(outside.iterdir()) == []
+
+
+def test_inside_folder_refuses_names_that_leave_it(tmp_path):
+    from angio_sweep.sweep.integrity import OutsideFolderError, inside_folder
+
+    assert inside_folder(tmp_path, "analysis", "sensitivity.nc") == tmp_path / "analysis" / "sensitivity.nc"
+    for name in ("../x", "/etc/passwd", "a/../../x", ""):
+        with pytest.raises(OutsideFolderError, match="not a name inside the results folder"):
+            inside_folder(tmp_path, name)
+
+
+# --- 5. derived files ----------------------------------------------------------------------------------
+
+
+def test_a_truncated_metrics_cache_is_rebuilt(copy):
+    from angio_sweep.analysis.metrics import CACHE_NAME, cached_metrics
+
+    _, folder = copy
+    first = cached_metrics(folder)
+    cache = folder / "analysis" / CACHE_NAME
+    with open(cache, "r+b") as fh:
+        fh.truncate(cache.stat().st_size // 2)
+    again = cached_metrics(folder)
+    assert again.identical(first)
+    assert read_run(cache).identical(first)
+
+
+def test_a_table_holding_netcdfs_fill_value_is_an_error_naming_it(tmp_path):
+    import xarray as xr
+
+    from angio_sweep.sweep.integrity import CorruptFileError
+    from angio_sweep.sweep.runfile import read_table, write_run
+
+    path = write_run(xr.Dataset({"mu_star": ("metric", [0.5, 9.969209968386869e36])}), tmp_path / "sensitivity.nc")
+    with pytest.raises(CorruptFileError, match=re.escape(f"{path}: variable 'mu_star' holds netCDF's fill value")):
+        read_table(path)
+
+
+def test_stale_temporaries_of_killed_writers_are_removed_on_the_next_run_a_live_writers_kept(copy):
+    path, folder = copy
+    (folder / "analysis").mkdir(exist_ok=True)
+    old = 1_000_000_000
+    dead = [folder / "analysis" / ".explore.nc.tmp-999999999-00aa", folder / ".sweep.json.tmp-999999999-00bb"]
+    live = folder / "analysis" / f".explore.nc.tmp-{os.getpid()}-00cc"  # this process: a live writer
+    fresh = folder / ".sweep.json.tmp-999999998-00dd"  # a second old: maybe another host's live writer
+    for tmp in (*dead, live, fresh):
+        tmp.write_bytes(b"partial")
+    for tmp in (*dead, live):
+        os.utime(tmp, (old, old))
+    assert run_cli(path, folder) == 0
+    assert [p.exists() for p in (*dead, live, fresh)] == [False, False, True, True]

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ...sweep import runfile
 from ...sweep.atomic import write_atomic
-from ...sweep.runfile import encoding_for
 
 TABLE_NAME = "workprecision.nc"
 CSV_NAME = "workprecision.csv"
@@ -72,21 +72,18 @@ def to_frame(table: xr.Dataset):
 def write_table_files(table: xr.Dataset, out_dir, nc_name: str, csv_name: str, frame) -> tuple[Path, Path]:
     """A study table as netCDF and as CSV (``frame(table)``: a DataFrame) in ``out_dir``, each written atomically."""
     out_dir = Path(out_dir)
-    # fixed-width strings, as in run files (runfile.encoding_for): variable-length ones can crash HDF5
-    nc = write_atomic(out_dir / nc_name, lambda p: table.to_netcdf(p, engine="netcdf4", encoding=encoding_for(table)))
+    # the run files' writer: their encoding (fixed-width strings: variable-length ones can crash HDF5), checksums
+    # and attribute digest, so that a damaged table is found when read (``read_table_file``)
+    nc = runfile.write_run(table, out_dir / nc_name)
     csv = write_atomic(out_dir / csv_name, lambda p: frame(table).to_csv(p, index=False))
     return nc, csv
 
 
 def read_table_file(path, fmt: str, what: str) -> xr.Dataset:
-    """A study table, loaded; a ValueError naming the file if it is not of format ``fmt``."""
-    try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
-            table = ds.load()
-    except FileNotFoundError:
-        raise
-    except OSError as err:  # not netCDF at all
-        raise ValueError(f"{path}: not a {what} table (cannot read it as netCDF: {err.strerror or err})") from None
+    """A study table, loaded; a ValueError naming the file if it is not of format ``fmt``, or a
+    ``CorruptFileError`` (a ValueError too) if it is damaged (``runfile.read_table``: 'angio-sweep run' on the
+    study's file writes it again)."""
+    table = runfile.read_table(path, f"'angio-sweep run' on the study's experiment file writes the {what} table again")
     if table.attrs.get("format") != fmt:
         raise ValueError(f"{path}: not a {what} table of this version (format {table.attrs.get('format')!r})")
     return table

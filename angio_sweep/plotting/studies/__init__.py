@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ...sweep.folder import FIGURES_DIR
+from ...sweep.integrity import inside_folder
 from .headline import headline_ratio, headline_text, total_headline_text
 from .stability import chart_stability, stability_figure
 from .style import method_styles, save
@@ -37,7 +38,7 @@ __all__ = [
 
 def study_charts(study, table, folder) -> list[Path]:
     """The study's charts from its table, into the folder's ``figures/``."""
-    out = Path(folder) / FIGURES_DIR
+    out = inside_folder(folder, FIGURES_DIR)  # figures/ a symbolic link: refused, naming it
     if study.kind == "stability":
         return chart_stability(table, out)
     return chart_study(table, out, measures=study.measures, times=study.chart_times)
