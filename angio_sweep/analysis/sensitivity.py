@@ -244,5 +244,8 @@ def upgrade(ds: xr.Dataset) -> xr.Dataset:
 
 
 def write(ds: xr.Dataset, folder) -> Path:
-    """``analysis/sensitivity.nc`` in the folder, atomically."""
-    return write_run(ds, analysis_path(folder, TABLE_NAME))
+    """``analysis/sensitivity.nc`` in the folder, atomically, with the digest of the runs it derives from
+    (``sweep.derived``: ``plot`` refuses a table the runs no longer match)."""
+    from ..sweep.derived import stamp
+
+    return write_run(stamp(ds, folder), analysis_path(folder, TABLE_NAME))

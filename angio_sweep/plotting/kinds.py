@@ -182,21 +182,32 @@ def _metric_time(job: PlotJob) -> None:
             )
 
 
-def _analysis_table(job: PlotJob, name: str, command: str) -> xr.Dataset:
+def _analysis_table(job: PlotJob, name: str, command: str, remedy: str) -> xr.Dataset:
+    """A table of analysis/, checked (``runfile.read_table``, ``derived.stale_problem``): else an error naming it."""
+    from ..sweep.derived import stale_problem
     from ..sweep.folder import analysis_path
+    from ..sweep.folder_errors import CorruptFileError
     from ..sweep.runfile import read_table
 
     path = analysis_path(job.folder, name) if job.folder is not None else None
     if path is None or not path.is_file():
         raise NotApplicable(f"no analysis/{name} in the folder ({command})")
-    return read_table(path, f"it is written again by {command.removeprefix('a morris or sobol design: ')}")
+    table = read_table(path, remedy)
+    if problem := stale_problem(table, job.folder):
+        raise CorruptFileError(path, problem, remedy)
+    return table
 
 
 def _sensitivity(job: PlotJob) -> None:
     """The charts of ``angio-sweep sensitivity``, redrawn from the folder's analysis/sensitivity.nc."""
     from .sensitivity import chart_sensitivity
 
-    table = _analysis_table(job, "sensitivity.nc", "a morris or sobol design: run 'angio-sweep sensitivity DIR'")
+    table = _analysis_table(
+        job,
+        "sensitivity.nc",
+        "a morris or sobol design: run 'angio-sweep sensitivity DIR'",
+        "'angio-sweep sensitivity DIR' writes it again",
+    )
     job.written.extend(chart_sensitivity(table, job.out))
 
 
@@ -204,7 +215,12 @@ def _explore(job: PlotJob) -> None:
     """The metric at every probe of an [explore] search, and the thresholds found."""
     from .explore import explore_figure
 
-    table = _analysis_table(job, "explore.nc", "written by 'angio-sweep run' of a file with an [explore] section")
+    table = _analysis_table(
+        job,
+        "explore.nc",
+        "written by 'angio-sweep run' of a file with an [explore] section",
+        "'angio-sweep run' on the experiment file writes it again",
+    )
     frame = table[["probe_search", "probe_value", "probe_metric", "probe_spread"]].to_dataframe()
     frame["search"] = [str(table["search"].values[i]) for i in frame["probe_search"]]
     job.save(explore_figure(table), "explore", frame.drop(columns="probe_search"))

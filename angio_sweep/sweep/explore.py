@@ -419,9 +419,10 @@ class Explorer:
 
 def explore(experiment, options, run_sweep, values_of) -> tuple[xr.Dataset, Path]:
     """Run the experiment's searches; (table, path of analysis/explore.nc)."""
+    from .derived import stamp
     from .folder import analysis_path  # start-up: these import xarray, which loading a file does not need
     from .runfile import write_run
 
     table = Explorer(experiment, experiment.explore, options, run_sweep, values_of).run()
     folder = experiment.output_dir(options.out_dir)
-    return table, write_run(table, analysis_path(folder, TABLE_NAME))
+    return table, write_run(stamp(table, folder), analysis_path(folder, TABLE_NAME))

@@ -66,3 +66,18 @@ def test_a_damaged_explore_table_is_an_error_naming_it(tmp_path, monkeypatch, ca
     assert f"{table_path}: its data does not read back" in err and "Traceback" not in err
     assert cli.main(["run", str(path), "--out", str(out), "--serial", "--quiet"]) == 0  # writes it again
     assert cli.main(["plot", str(out), "--kind", "explore"]) == 0
+
+
+def test_a_sensitivity_table_the_runs_no_longer_match_is_stale(analysed, tmp_path, monkeypatch, capsys):
+    from angio_sweep.sweep.folder import read_manifest
+    from angio_sweep.sweep.runfile import run_path
+
+    assert cli.main(["plot", str(analysed), "--kind", "sensitivity"]) == 0
+    run_path(analysed, read_manifest(analysed)["runs"][0]["run_id"]).unlink()
+    run_design(tmp_path / "design.toml", analysed, monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)  # computed again
+    capsys.readouterr()
+    assert cli.main(["plot", str(analysed), "--kind", "sensitivity"]) == 2
+    err = capsys.readouterr().err
+    assert f"{analysed / 'analysis' / 'sensitivity.nc'}: stale: the folder's runs" in err
+    assert cli.main(["sensitivity", str(analysed), "--metric", "mass"]) == 0
+    assert cli.main(["plot", str(analysed), "--kind", "sensitivity"]) == 0
