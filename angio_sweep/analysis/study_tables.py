@@ -8,12 +8,15 @@ The work-precision table (``analysis.workprecision``) or the stability table
 from __future__ import annotations
 
 import tomllib
+import warnings
 from pathlib import Path
 
 import xarray as xr
 
+from ..sweep.derived import stale_problem, stamp
 from ..sweep.experiment import experiment_from_document
 from ..sweep.folder import analysis_path, read_manifest
+from ..sweep.folder_errors import CorruptRunWarning, FolderFileError
 from ..sweep.runfile import run_path
 from ..sweep.study import Study
 from . import stability, workprecision
@@ -37,6 +40,7 @@ def build(study: Study, folder) -> xr.Dataset:
 
 def write(study: Study, table: xr.Dataset, folder) -> tuple[Path, Path]:
     """The table (netCDF, CSV); a work-precision study also gets its total-error table (Markdown)."""
+    stamp(table, folder)  # the digest of the runs it derives from: ``read`` builds a stale table again
     if study.kind == "work-precision":
         workprecision.write_total_error(table, analysis_path(folder, ""))
     return _module(study).write_table(table, analysis_path(folder, ""))
@@ -49,11 +53,22 @@ def tabulate(study: Study, folder) -> tuple[xr.Dataset, tuple[Path, Path]]:
 
 
 def read(study: Study, folder) -> xr.Dataset:
-    """The table written by ``tabulate``; FileNotFoundError naming it if there is none yet."""
+    """The table written by ``tabulate``; FileNotFoundError naming it if there is none yet.
+
+    A table that is damaged (``runfile.read_table``) or that the runs no longer match (``derived.stale_problem``)
+    is built again from the runs, with a ``CorruptRunWarning`` naming it: it is derived, never the truth."""
     path = table_path(study, folder)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no study table yet (run the study: angio-sweep run FILE)")
-    return _module(study).read_table(path)
+    try:
+        table = _module(study).read_table(path)
+        problem = stale_problem(table, folder)
+    except FolderFileError as err:
+        problem = err.reason
+    if problem is None:
+        return table
+    warnings.warn(f"{path}: {problem}; built again from the runs", CorruptRunWarning, stacklevel=2)
+    return tabulate(study, folder)[0]
 
 
 def study_of_folder(folder, manifest: dict | None = None) -> Study | None:

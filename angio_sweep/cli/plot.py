@@ -9,7 +9,6 @@ from pathlib import Path
 from ..plotting.folder import KINDS, draw_job, prepare_job
 from ..plotting.job import DEFAULT_METRICS, SMALL_SWEEP
 from ..sweep.folder import MANIFEST
-from ..sweep.folder_errors import FolderFileError
 
 EXIT_OK, EXIT_INVALID = 0, 2
 
@@ -96,9 +95,6 @@ def _study_charts(folder: Path) -> list[Path] | None:
     try:
         table = study_tables.read(study, folder)
     except FileNotFoundError:
-        table = study_tables.tabulate(study, folder)[0]
-    except FolderFileError as err:  # damaged: a derived table, built again from the runs
-        print(f"warning: {err}; building it again from the runs", file=sys.stderr)
         table = study_tables.tabulate(study, folder)[0]
     return study_charts(study, table, folder)
 

@@ -17,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--verify",
         action="store_true",
         help="read every result file back whole, even those the run index has (a damage that kept "
-        "a file's size and mtime)",
+        "a file's size and mtime), list what the index said wrongly and rebuild it from the files "
+        "('run' then computes the corrupt ones again)",
     )
 
 

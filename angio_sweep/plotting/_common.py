@@ -17,6 +17,8 @@ import xarray as xr
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..sweep.integrity import unlink_if_link
+
 F_CMAP = "viridis"  # perceptually uniform: equal steps of f read as equal steps of colour
 H_CMAP = "magma"
 C_CMAP = "cividis"
@@ -58,8 +60,10 @@ def colorbar(fig: Figure, image, axes, label: str, ncols: int = 1):
 
 
 def save(fig: Figure, path, dpi: int = DPI):
-    """Write ``fig`` (format from the suffix) and return the path."""
+    """Write ``fig`` (format from the suffix) and return the path (a symbolic link there is replaced,
+    never written through)."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)
+    unlink_if_link(path)
     fig.savefig(path, dpi=dpi)
     return path
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import xarray as xr
 
+from ..sweep.integrity import unlink_if_link
 from ._common import SEED, save
 from .collection import Collection
 
@@ -69,6 +70,7 @@ class PlotJob:
         self.written.append(save(fig, self.out / f"{name}.png"))
         if table is not None:
             frame = table.to_dataframe() if isinstance(table, xr.Dataset) else table
+            unlink_if_link(self.out / f"{name}.csv")  # a symbolic link there is replaced, never written through
             frame.to_csv(self.out / f"{name}.csv")
             self.written.append(self.out / f"{name}.csv")
 

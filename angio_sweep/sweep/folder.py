@@ -339,7 +339,10 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
     for index, rid in completed:
         paths[index] = str(run_path(folder, rid))
     with _open_lazily(paths[completed[0][0]]) as template:
-        coords = template.coords.to_dataset().load().coords
+        try:
+            coords = template.coords.to_dataset().load().coords
+        except UNREADABLE as err:
+            raise _damaged(paths[completed[0][0]], "its coordinates do not read back", err) from None
         layout = {
             name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
             for name, var in template.data_vars.items()
@@ -400,10 +403,8 @@ def _read_block(path: str, name: str, region: tuple) -> np.ndarray:
         with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
             return np.asarray(ds.variables[name][region].values)
     except UNREADABLE as err:  # damaged since it was indexed: the file named, not HDF5's bare error
-        raise CorruptFileError(
-            path,
-            f"variable {name!r} does not read back: a checksum mismatch or damaged data [{type(err).__name__}: {err}]",
-            "'angio-sweep status --verify' on the folder marks it, and 'angio-sweep run' computes it again",
+        raise _damaged(
+            path, f"variable {name!r} does not read back: a checksum mismatch or damaged data", err
         ) from None
 
 
@@ -412,8 +413,13 @@ def _open_lazily(path) -> xr.Dataset:
     try:
         return xr.open_dataset(path, engine=ENGINE, chunks={})
     except UNREADABLE as err:
-        raise CorruptFileError(
-            path,
-            f"not a readable netCDF file (truncated or damaged) [{type(err).__name__}: {err}]",
-            "'angio-sweep status --verify' on the folder marks it, and 'angio-sweep run' computes it again",
-        ) from None
+        raise _damaged(path, "not a readable netCDF file (truncated or damaged)", err) from None
+
+
+def _damaged(path, what: str, err: BaseException) -> CorruptFileError:
+    """The error of a run file found damaged while a sweep is read: it names the file and what to do."""
+    return CorruptFileError(
+        path,
+        f"{what} [{type(err).__name__}: {err}]",
+        "'angio-sweep status --verify' on the folder marks it, and 'angio-sweep run' computes it again",
+    )

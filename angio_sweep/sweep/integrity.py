@@ -72,11 +72,11 @@ def attrs_digest(attrs: Mapping, variable_attrs: Mapping[str, Mapping]) -> str:
     Equal for a dataset in memory and the same dataset read back (``plain``: netCDF's types); one pass of
     blake2b over a canonical JSON text (a few hundred microseconds for a run's 64 KiB of experiment text).
     """
-    content = {
-        "attrs": {k: plain(v) for k, v in sorted(attrs.items()) if k != ATTRS_DIGEST},
+    content = {  # key order: json's sort_keys
+        "attrs": {k: plain(v) for k, v in attrs.items() if k != ATTRS_DIGEST},
         "variables": {
-            name: {k: plain(v) for k, v in sorted(var_attrs.items()) if k not in _FORMAT_ATTRS}
-            for name, var_attrs in sorted(variable_attrs.items())
+            name: {k: plain(v) for k, v in var_attrs.items() if k not in _FORMAT_ATTRS}
+            for name, var_attrs in variable_attrs.items()
         },
     }
     text = json.dumps(content, sort_keys=True, default=str, allow_nan=True)
@@ -149,9 +149,10 @@ def inside_folder(folder, *parts: str) -> Path:
     (``runlog.jsonl``, ``analysis``...): a symlink planted there would send reads and writes elsewhere.
     """
     folder = Path(folder)
+    parts = tuple(part for part in parts if part != "")  # "": the directory itself (analysis_path(folder, ""))
     path = folder.joinpath(*parts)
     for part in parts:
-        if not part or Path(part).is_absolute() or any(p in ("..", "") for p in Path(part).parts):
+        if Path(part).is_absolute() or ".." in Path(part).parts:
             raise OutsideFolderError(f"{path}: {part!r} is not a name inside the results folder {folder}/")
     node = folder
     for name in Path(*parts).parts:
@@ -168,6 +169,14 @@ def inside_folder(folder, *parts: str) -> Path:
     if resolved != root and root not in resolved.parents:
         raise OutsideFolderError(f"{path}: resolves to {resolved}, outside the results folder {folder}/")
     return path
+
+
+def unlink_if_link(path) -> None:
+    """Remove ``path`` if it is a symbolic link (its target untouched): a writer then creates a file of its own
+    there instead of writing through the link (figures, tables written by libraries that follow links)."""
+    path = Path(path)
+    if path.is_symlink():
+        path.unlink()
 
 
 def safe_name(name: str) -> str:

@@ -108,6 +108,7 @@ VOLATILE = (
     "git_commit",
     "git_dirty",
     "history",
+    "angio_sweep_attrs_digest",  # the digest of all the attributes: of the ones above too
 )  # others commit to the repository while a test runs
 
 

@@ -382,7 +382,8 @@ def test_inside_folder_refuses_names_that_leave_it(tmp_path):
     from angio_sweep.sweep.integrity import OutsideFolderError, inside_folder
 
     assert inside_folder(tmp_path, "analysis", "sensitivity.nc") == tmp_path / "analysis" / "sensitivity.nc"
-    for name in ("../x", "/etc/passwd", "a/../../x", ""):
+    assert inside_folder(tmp_path, "analysis", "") == tmp_path / "analysis"
+    for name in ("../x", "/etc/passwd", "a/../../x", ".."):
         with pytest.raises(OutsideFolderError, match="not a name inside the results folder"):
             inside_folder(tmp_path, name)
 
@@ -427,3 +428,17 @@ def test_stale_temporaries_of_killed_writers_are_removed_on_the_next_run_a_live_
         os.utime(tmp, (old, old))
     assert run_cli(path, folder) == 0
     assert [p.exists() for p in (*dead, live, fresh)] == [False, False, True, True]
+
+
+def test_a_figure_file_planted_as_a_symlink_is_replaced_not_written_through(copy, capsys):
+    _, folder = copy
+    assert cli.main(["plot", str(folder), "--kind", "metric"]) == 0
+    written = [Path(p) for p in capsys.readouterr().out.split()]
+    outside = folder.parent / "outside.png"
+    outside.write_bytes(b"outside")
+    for path in written:
+        path.unlink()
+        path.symlink_to(outside)
+    assert cli.main(["plot", str(folder), "--kind", "metric"]) == 0
+    assert outside.read_bytes() == b"outside"
+    assert all(p.is_file() and not p.is_symlink() for p in written)

@@ -17,6 +17,7 @@ from ...analysis.workprecision import (
     rows_where,
     value_at,
 )
+from ...sweep.integrity import unlink_if_link
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
 
@@ -38,6 +39,7 @@ def save(fig: Figure, path) -> Path:
     """Write a figure as PNG (the folder is created)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    unlink_if_link(path)  # a symbolic link there is replaced, never written through
     fig.savefig(path, bbox_inches="tight")
     return path
 
