@@ -42,9 +42,10 @@ from scipy import ndimage
 from skimage.measure import label
 from skimage.morphology import skeletonize
 
+from ..sweep.derived import read_table
 from ..sweep.folder import analysis_path
 from ..sweep.folder_errors import CorruptRunWarning, FolderFileError
-from ..sweep.runfile import RUN_SUFFIX, read_run, read_table, write_run
+from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")

@@ -55,7 +55,7 @@ def tabulate(study: Study, folder) -> tuple[xr.Dataset, tuple[Path, Path]]:
 def read(study: Study, folder) -> xr.Dataset:
     """The table written by ``tabulate``; FileNotFoundError naming it if there is none yet.
 
-    A table that is damaged (``runfile.read_table``) or that the runs no longer match (``derived.stale_problem``)
+    A table that is damaged (``derived.read_table``) or that the runs no longer match (``derived.stale_problem``)
     is built again from the runs, with a ``CorruptRunWarning`` naming it: it is derived, never the truth."""
     path = table_path(study, folder)
     if not path.is_file():

@@ -183,11 +183,10 @@ def _metric_time(job: PlotJob) -> None:
 
 
 def _analysis_table(job: PlotJob, name: str, command: str, remedy: str) -> xr.Dataset:
-    """A table of analysis/, checked (``runfile.read_table``, ``derived.stale_problem``): else an error naming it."""
-    from ..sweep.derived import stale_problem
+    """A table of analysis/, checked (``derived.read_table``, ``derived.stale_problem``): else an error naming it."""
+    from ..sweep.derived import read_table, stale_problem
     from ..sweep.folder import analysis_path
     from ..sweep.folder_errors import CorruptFileError
-    from ..sweep.runfile import read_table
 
     path = analysis_path(job.folder, name) if job.folder is not None else None
     if path is None or not path.is_file():

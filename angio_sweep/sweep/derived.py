@@ -1,4 +1,5 @@
-"""Derived tables (analysis/sensitivity.nc, analysis/explore.nc) tied to the runs they were computed from.
+"""Derived tables (analysis/: sensitivity.nc, explore.nc, metrics.nc, a study's table): read back checked
+(``read_table``), and tied to the runs they were computed from.
 
 A table carries ``INPUTS_DIGEST``: the digest of the folder's manifest and of every run's attribute digest
 (``integrity.ATTRS_DIGEST``, from the run index: no file is opened for runs it describes). A run computed
@@ -13,11 +14,37 @@ import hashlib
 import json
 from pathlib import Path
 
+import numpy as np
+import xarray as xr
+
 from .folder import read_manifest
 from .index import RunIndex
-from .integrity import ATTRS_DIGEST
+from .integrity import ATTRS_DIGEST, CorruptFileError
+from .runfile import read_run
 
 INPUTS_DIGEST = "angio_sweep_inputs_digest"
+
+# netCDF's default fill value of doubles and floats: what a read gives where a chunk is missing from the file
+# (a damaged chunk index), although write_run stores no fill value (``encoding_for``)
+_NETCDF_FILLS = (9.969209968386869e36, np.float32(9.96921e36))
+
+
+def read_table(path, remedy: str = "") -> xr.Dataset:
+    """A derived table (analysis/*.nc: sensitivity, explore, metrics, a study's) loaded whole, checked:
+    its digest (``read_run``) and no netCDF fill value in its float data. Else ``CorruptFileError`` naming it,
+    with ``remedy`` (the command that writes it again)."""
+    try:
+        ds = read_run(path)
+    except CorruptFileError as err:
+        raise CorruptFileError(path, err.reason, remedy) from None
+    for name, var in ds.variables.items():
+        if var.dtype.kind == "f" and var.size and np.isin(var.values, _NETCDF_FILLS).any():
+            raise CorruptFileError(
+                path,
+                f"variable {name!r} holds netCDF's fill value where data was written (a damaged chunk index)",
+                remedy,
+            )
+    return ds
 
 
 def inputs_digest(folder, manifest: dict | None = None) -> str:

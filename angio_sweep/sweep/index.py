@@ -213,10 +213,7 @@ class RunIndex:
         before, self.entries = self.entries, {}
         findings = []
         if self.rejected:
-            findings.append(
-                f"{self.path}: {self.rejected} line{'s' * (self.rejected != 1)} failed {'their' if self.rejected != 1 else 'its'} "
-                "check (edited or damaged) and were ignored"
-            )
+            findings.append(f"{self.path.name}: {self.rejected} edited or damaged line(s) ignored (their check failed)")
         statuses = {}
         for rid in rids:
             statuses[rid] = status = self.status(rid, verify=True)

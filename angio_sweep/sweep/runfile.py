@@ -268,29 +268,6 @@ def read_run(path) -> xr.Dataset:
             ) from None
 
 
-# netCDF's default fill value of doubles and floats: what a read gives where a chunk is missing from the file
-# (a damaged chunk index), although write_run stores no fill value (``encoding_for``)
-_NETCDF_FILLS = (9.969209968386869e36, np.float32(9.96921e36))
-
-
-def read_table(path, remedy: str = "") -> xr.Dataset:
-    """A derived table (analysis/*.nc: sensitivity, explore, metrics, a study's) loaded whole, checked:
-    its digest (``read_run``) and no netCDF fill value in its float data. Else ``CorruptFileError`` naming it,
-    with ``remedy`` (the command that writes it again)."""
-    try:
-        ds = read_run(path)
-    except CorruptFileError as err:
-        raise CorruptFileError(path, err.reason, remedy) from None
-    for name, var in ds.variables.items():
-        if var.dtype.kind == "f" and var.size and np.isin(var.values, _NETCDF_FILLS).any():
-            raise CorruptFileError(
-                path,
-                f"variable {name!r} holds netCDF's fill value where data was written (a damaged chunk index)",
-                remedy,
-            )
-    return ds
-
-
 # --- the state of one result, cheaply ------------------------------------------------------
 
 STATUS_ATTRS = (

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .folder import ANALYSIS_DIR, FIGURES_DIR
-from .index import RunIndex
+from .index import INDEX, RunIndex
 from .integrity import UNVERIFIED
 from .locks import LOCK_SUFFIX, LOCKS_DIR, STALE_AFTER, RunLocks
 from .runfile import CORRUPT, INTEGRITY_KEY
@@ -33,6 +33,8 @@ def sweep_states(
     index = RunIndex(folder)
     rids = [run["run_id"] if isinstance(run, dict) else run.run_id for run in runs]
     known: dict[str, dict | None] = {}
+    if index.rejected and findings is not None and not reread:  # (reread: verify_against_files says so)
+        findings.append(f"{INDEX}: {index.rejected} edited or damaged line(s) ignored (their check failed)")
     if reread:
         verify = True
         try:
@@ -96,9 +98,9 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
             f"  {unverified} result file{'s' * (unverified != 1)} without an attribute digest (written before "
             "angio-sweep 0.6.0): readable, unverified"
         )
-    if reread:
+    if reread or findings:
         out.append(
-            f"  index.jsonl rebuilt from the run files: {len(findings)} finding{'s' * (len(findings) != 1)}"
+            f"  {INDEX} rebuilt from the run files: {len(findings)} finding{'s' * (len(findings) != 1)}"
             + "".join(f"\n    {line}" for line in findings)
         )
     known = {f"{r['run_id']}.nc" for r in manifest["runs"]}

@@ -10,7 +10,8 @@ import pytest
 from test_sensitivity import EXPLORE, MORRIS, fake_model, run_design, write
 
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.runfile import read_table, write_run
+from angio_sweep.sweep.derived import read_table
+from angio_sweep.sweep.runfile import write_run
 
 
 @pytest.fixture

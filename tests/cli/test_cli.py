@@ -24,8 +24,9 @@ def test_quick_file_runs_and_reads_back_identical(tmp_path, monkeypatch, capsys)
     written = {}
 
     def capture(ds, path):
-        written["ds"] = ds.copy(deep=True)
-        return real_write(ds, path)
+        path = real_write(ds, path)
+        written["ds"] = ds.copy(deep=True)  # as written: with its attribute digest
+        return path
 
     real_write = runfile.write_run
     monkeypatch.setattr("angio_sweep.sweep.runner.write_run", capture)

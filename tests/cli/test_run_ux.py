@@ -156,6 +156,12 @@ def test_rerun_reproduces_a_result_bitwise_and_never_overwrites(tiny, tmp_path, 
     with xr.open_dataset(result) as ds:
         ds.load().assign_attrs(config_json="{}").to_netcdf(tampered)
     assert cli.main(["rerun", str(tampered)]) == 2
+    assert "its attributes do not match their digest" in capsys.readouterr().err
+    with xr.open_dataset(result) as ds:  # as a file written before attribute digests
+        old = ds.load().assign_attrs(config_json="{}")
+        del old.attrs["angio_sweep_attrs_digest"]
+        old.to_netcdf(tampered)
+    assert cli.main(["rerun", str(tampered)]) == 2
     assert "its configuration does not validate" in capsys.readouterr().err
 
 

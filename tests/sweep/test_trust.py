@@ -407,8 +407,9 @@ def test_a_truncated_metrics_cache_is_rebuilt(copy):
 def test_a_table_holding_netcdfs_fill_value_is_an_error_naming_it(tmp_path):
     import xarray as xr
 
+    from angio_sweep.sweep.derived import read_table
     from angio_sweep.sweep.integrity import CorruptFileError
-    from angio_sweep.sweep.runfile import read_table, write_run
+    from angio_sweep.sweep.runfile import write_run
 
     path = write_run(xr.Dataset({"mu_star": ("metric", [0.5, 9.969209968386869e36])}), tmp_path / "sensitivity.nc")
     with pytest.raises(CorruptFileError, match=re.escape(f"{path}: variable 'mu_star' holds netCDF's fill value")):

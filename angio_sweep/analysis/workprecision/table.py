@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ...sweep import runfile
+from ...sweep import derived, runfile
 from ...sweep.atomic import write_atomic
 
 TABLE_NAME = "workprecision.nc"
@@ -81,9 +81,9 @@ def write_table_files(table: xr.Dataset, out_dir, nc_name: str, csv_name: str, f
 
 def read_table_file(path, fmt: str, what: str) -> xr.Dataset:
     """A study table, loaded; a ValueError naming the file if it is not of format ``fmt``, or a
-    ``CorruptFileError`` (a ValueError too) if it is damaged (``runfile.read_table``: 'angio-sweep run' on the
+    ``CorruptFileError`` (a ValueError too) if it is damaged (``derived.read_table``: 'angio-sweep run' on the
     study's file writes it again)."""
-    table = runfile.read_table(path, f"'angio-sweep run' on the study's experiment file writes the {what} table again")
+    table = derived.read_table(path, f"'angio-sweep run' on the study's experiment file writes the {what} table again")
     if table.attrs.get("format") != fmt:
         raise ValueError(f"{path}: not a {what} table of this version (format {table.attrs.get('format')!r})")
     return table
