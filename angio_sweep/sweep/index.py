@@ -11,7 +11,11 @@ appends one too (best effort: a read-only folder keeps working, only slower).
 The run files stay the source of truth. An entry counts only while its
 stamp matches the file, so a file replaced, rewritten, truncated or
 deleted behind the index's back is opened again; a missing, cut or garbled
-index costs reading the files again, never a wrong answer. That is why
+index costs reading the files again, never a wrong answer. Each line carries
+a check of itself (``_check``): an edited or damaged line is ignored and the
+index compacted without it; damage to a file that keeps its stamp is found by
+``verify_against_files`` (``status --verify``), which rebuilds the index from
+the files. That is why
 appends need no fsync and no lock: each line is one ``write`` on an O_APPEND
 descriptor (whole among concurrent runners, like the run log); kill -9 between
 a file's rename and its line leaves a file without an entry, which the next

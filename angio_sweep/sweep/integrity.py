@@ -9,19 +9,19 @@ in the attribute ``ATTRS_DIGEST``; ``attrs_problem`` says whether a file read
 back still matches it. A file written before digests has none: it is
 "unverified" (``UNVERIFIED``), readable as before, never "corrupt".
 
-Files of the folder that hold no digest of their own are checked against what
-they derive from: the manifest against a digest of its content
-(``manifest_digest``), the run index line by line (``sweep.index``), derived
-tables against a digest of their inputs.
+The manifest carries a digest of its content (``manifest_digest``); the run
+index checks each of its lines (``sweep.index``); derived tables carry the
+digest of the runs they derive from (``sweep.derived``).
 
 Every path built from a file's content (a run id, a metric name, a label) and
 every file the folder's readers and writers open by a fixed name (the run log,
 the index, analysis/, figures/, the locks) goes through ``inside_folder``:
 it must resolve inside the folder, through no symbolic link.
 
-Public for the fault trials and other checks: ``attrs_digest``, ``attrs_problem``,
-``digest_state``, ``manifest_digest``, ``manifest_digest_problem``, ``inside_folder``,
-``OutsideFolderError``, ``CorruptFileError``, ``stale_temporaries``, ``remove_stale_temporaries``.
+Public for the fault trials and other checks: ``attrs_digest``, ``dataset_digest``, ``attrs_problem``,
+``digest_state``, ``manifest_digest``, ``manifest_digest_problem``, ``inside_folder``, ``safe_name``,
+``unlink_if_link``, ``stale_temporaries``, ``remove_stale_temporaries``, and the errors
+``FolderFileError``, ``CorruptFileError``, ``OutsideFolderError``.
 """
 
 from __future__ import annotations
