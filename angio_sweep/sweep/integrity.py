@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -187,6 +188,7 @@ def safe_name(name: str) -> str:
 
 # --- temporaries of killed writers ----------------------------------------------------------------
 
+_RUN_TEMPORARY = re.compile(r"\.[0-9a-f]{16}\.nc\.tmp-")  # a run file being written (a lock guards it)
 STALE_TEMPORARY = 60.0  # seconds unchanged: a live writer's temporary changes every few seconds at most
 
 
@@ -219,6 +221,8 @@ def remove_stale_temporaries(*directories) -> list[Path]:
         if directory.is_symlink():
             continue
         for tmp in stale_temporaries(directory):
+            if _RUN_TEMPORARY.match(tmp.name):  # a run file's: removed under its run's lock (``triage``)
+                continue
             try:
                 tmp.unlink()
             except OSError:

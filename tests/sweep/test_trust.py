@@ -423,12 +423,13 @@ def test_stale_temporaries_of_killed_writers_are_removed_on_the_next_run_a_live_
     dead = [folder / "analysis" / ".explore.nc.tmp-999999999-00aa", folder / ".sweep.json.tmp-999999999-00bb"]
     live = folder / "analysis" / f".explore.nc.tmp-{os.getpid()}-00cc"  # this process: a live writer
     fresh = folder / ".sweep.json.tmp-999999998-00dd"  # a second old: maybe another host's live writer
-    for tmp in (*dead, live, fresh):
+    run_file = folder / f".{rids(folder)[0]}.nc.tmp-999999999-00ee"  # a run's: removed under its lock, by triage
+    for tmp in (*dead, live, fresh, run_file):
         tmp.write_bytes(b"partial")
-    for tmp in (*dead, live):
+    for tmp in (*dead, live, run_file):
         os.utime(tmp, (old, old))
     assert run_cli(path, folder) == 0
-    assert [p.exists() for p in (*dead, live, fresh)] == [False, False, True, True]
+    assert [p.exists() for p in (*dead, live, fresh, run_file)] == [False, False, True, True, True]
 
 
 def test_a_figure_file_planted_as_a_symlink_is_replaced_not_written_through(copy, capsys):
