@@ -8,15 +8,19 @@ dimensions (``api.open_sweep``). The run files themselves are ``runfile``.
 from __future__ import annotations
 
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
 from .._version import __version__
+from .coordinate_labels import coordinate_attrs
+from .folder_errors import CorruptFileError, CorruptRunWarning
 from .index import RunIndex
+from .integrity import ATTRS_DIGEST, MANIFEST_DIGEST, inside_folder, manifest_digest
 from .manifest_check import parse_manifest
-from .runfile import ENGINE, run_path
+from .runfile import CORRUPT, CORRUPT_KEY, ENGINE, UNREADABLE, run_path
 
 MANIFEST = "sweep.json"
 MANIFEST_FORMAT = "angio-sweep sweep manifest 1"
@@ -29,8 +33,9 @@ FIGURES_DIR = "figures"
 
 
 def analysis_path(folder, name: str) -> Path:
-    """Where a derived table of a results folder lives: beside the runs, never among them."""
-    return Path(folder) / ANALYSIS_DIR / name
+    """Where a derived table of a results folder lives: beside the runs, never among them; inside the folder,
+    through no symbolic link (``integrity.inside_folder``: else an ``OutsideFolderError`` naming it)."""
+    return inside_folder(folder, ANALYSIS_DIR, name)
 
 
 def build_manifest(experiment) -> dict:
@@ -41,7 +46,7 @@ def build_manifest(experiment) -> dict:
     folder (a study's table) needs nothing but the folder.
     """
     sweep = experiment.sweep
-    return {
+    manifest = {
         "format": MANIFEST_FORMAT,
         "experiment": experiment.name,
         "experiment_file": str(Path(experiment.path).resolve()),
@@ -55,10 +60,17 @@ def build_manifest(experiment) -> dict:
         "design": sweep.design,
         "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
     }
+    return signed_manifest(manifest)
+
+
+def signed_manifest(manifest: dict) -> dict:
+    """``manifest`` with the digest of its content (``integrity.manifest_digest``), checked by ``read_manifest``:
+    a changed design row, axis label or run id is refused, naming the file."""
+    return {**manifest, MANIFEST_DIGEST: manifest_digest(manifest)}
 
 
 def read_manifest(folder) -> dict:
-    path = Path(folder) / MANIFEST
+    path = inside_folder(folder, MANIFEST)
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -142,66 +154,6 @@ def _same(a, b) -> bool:
     return bool(np.array_equal(a, b)) if isinstance(a, np.ndarray) or isinstance(b, np.ndarray) else a == b
 
 
-# long_name (and units) of the sweep coordinates that are no parameter (those come from model.params)
-_KEY_ATTRS = {
-    "seed": {"long_name": "random seed"},
-    "vegf": {"long_name": "VEGF profile"},
-    "scene": {"long_name": "scene (initial condition and geometry)"},
-    "time.dt": {"long_name": "time step", "model_unit": "time unit"},
-    "time.t_end": {"long_name": "end time", "model_unit": "time unit"},
-    "grid.shape": {"long_name": "grid shape (points per axis)"},
-    "cells.count": {"long_name": "number of cells"},
-}
-_POINT_ATTRS = {  # a study's point coordinates (sweep.study.StudyRun.coordinates)
-    "point": {"long_name": "point of the study's design"},
-    "role": {"long_name": "role of the run in the study"},
-    "method": {"long_name": "time-stepping method"},
-    "dt": _KEY_ATTRS["time.dt"],
-    "grid": _KEY_ATTRS["grid.shape"],
-    "substeps": {"long_name": "substeps per time step"},
-    "t_end": _KEY_ATTRS["time.t_end"],
-}
-
-
-def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
-    """long_name and (for numbers in a model unit) CF units of a sweep coordinate, from its axis keys.
-
-    ``params.<p>``: the parameter table's description and unit (units "1" with
-    the model unit in ``model_units``: see simulation.dataset); seed, vegf, ...:
-    ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
-    """
-    from ..model.params import PARAMS
-    from ..simulation.dataset import model_units, with_unit
-
-    keys = tuple(keys) or (name,)
-    parts = []
-    for key in keys:
-        param = PARAMS.get(key.removeprefix("params.")) if key.startswith("params.") else None
-        if param is not None:
-            parts.append(
-                {
-                    "long_name": with_unit(f"{param.name}: {param.description}", param.unit),
-                    **model_units(param.unit, param.name),
-                }
-            )
-        else:
-            known = dict(_KEY_ATTRS.get(key) or _POINT_ATTRS.get(name) or {"long_name": f"value of {key}"})
-            unit = known.pop("model_unit", None)
-            parts.append(
-                {
-                    **known,
-                    **(
-                        {"long_name": with_unit(known["long_name"], unit), **model_units(unit, known["long_name"])}
-                        if unit
-                        else {}
-                    ),
-                }
-            )
-    if len(parts) == 1:
-        return parts[0]
-    return {"long_name": "; ".join(p["long_name"] for p in parts), "comment": f"a zipped axis: {', '.join(keys)}"}
-
-
 def _labels(manifest: dict) -> dict:
     """The coordinates of a sweep: each axis's labels, and a points design's per-point values."""
     dims = manifest["dims"]
@@ -236,6 +188,14 @@ def sweep_points(folder, manifest: dict | None = None, index=None) -> xr.Dataset
     index = index if index is not None else RunIndex(folder)
     states = {tuple(run["index"]): index.status(run["run_id"]) or {"status": "missing"} for run in manifest["runs"]}
     index.try_flush()  # files it had to open are indexed for the next reader (a read-only folder: not)
+    for run in manifest["runs"]:
+        if (state := states[tuple(run["index"])]).get("status") == CORRUPT:
+            warnings.warn(
+                f"{run_path(folder, run['run_id'])}: skipped, counted as missing: {state.get(CORRUPT_KEY, 'damaged')} "
+                "('angio-sweep run' on the folder computes it again)",
+                CorruptRunWarning,
+                stacklevel=2,
+            )
     points = xr.Dataset(_sweep_variables(manifest, states)).assign_coords(_labels(manifest))
     points.attrs.update({"sweep_experiment": manifest["experiment"], "sweep_dims": " ".join(manifest["dims"])})
     return points
@@ -269,7 +229,7 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
             combined = _stacked(folder, manifest, completed, entries)
         else:
             combined = _aligned(folder, manifest, completed)
-    for key in ("run_id", "sweep_dims", *(f"sweep_{d}" for d in dims)):
+    for key in ("run_id", "sweep_dims", ATTRS_DIGEST, *(f"sweep_{d}" for d in dims)):  # of one run, not the sweep
         combined.attrs.pop(key, None)
     combined = combined.assign(points.data_vars).assign_coords(points.coords)
     combined.attrs.update(
@@ -285,7 +245,7 @@ def open_sweep_folder(folder, manifest: dict | None = None) -> xr.Dataset:
 def _aligned(folder: Path, manifest: dict, completed: list[tuple[tuple, str]]) -> xr.Dataset:
     """Every completed run opened lazily and combined with alignment (runs of different layouts)."""
     dims, shape = manifest["dims"], tuple(manifest["shape"])
-    opened = {index: xr.open_dataset(run_path(folder, rid), engine=ENGINE, chunks={}) for index, rid in completed}
+    opened = {index: _open_lazily(run_path(folder, rid)) for index, rid in completed}
     template = next(iter(opened.values()))
     filler = _placeholder(template)
     runs = {tuple(r["index"]): opened.get(tuple(r["index"]), filler) for r in manifest["runs"]}
@@ -319,8 +279,11 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
     paths = np.full(shape, None, dtype=object)
     for index, rid in completed:
         paths[index] = str(run_path(folder, rid))
-    with xr.open_dataset(paths[completed[0][0]], engine=ENGINE, chunks={}) as template:
-        coords = template.coords.to_dataset().load().coords
+    with _open_lazily(paths[completed[0][0]]) as template:
+        try:
+            coords = template.coords.to_dataset().load().coords
+        except UNREADABLE as err:
+            raise _damaged(paths[completed[0][0]], "its coordinates do not read back", err) from None
         layout = {
             name: (var.dims, var.shape, var.dtype, dict(var.attrs), var.chunks or tuple((n,) for n in var.shape))
             for name, var in template.data_vars.items()
@@ -377,5 +340,27 @@ _READ_LOCK = threading.Lock()  # HDF5 is not thread-safe: dask's threads open an
 
 def _read_block(path: str, name: str, region: tuple) -> np.ndarray:
     """A region (a netCDF chunk, as dask asks for it) of one variable of one run file, as open_dataset decodes it."""
-    with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
-        return np.asarray(ds.variables[name][region].values)
+    try:
+        with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
+            return np.asarray(ds.variables[name][region].values)
+    except UNREADABLE as err:  # damaged since it was indexed: the file named, not HDF5's bare error
+        raise _damaged(
+            path, f"variable {name!r} does not read back: a checksum mismatch or damaged data", err
+        ) from None
+
+
+def _open_lazily(path) -> xr.Dataset:
+    """A completed run file opened lazily (dask chunks); a damaged one is a ``CorruptFileError`` naming it."""
+    try:
+        return xr.open_dataset(path, engine=ENGINE, chunks={})
+    except UNREADABLE as err:
+        raise _damaged(path, "not a readable netCDF file (truncated or damaged)", err) from None
+
+
+def _damaged(path, what: str, err: BaseException) -> CorruptFileError:
+    """The error of a run file found damaged while a sweep is read: it names the file and what to do."""
+    return CorruptFileError(
+        path,
+        f"{what} [{type(err).__name__}: {err}]",
+        "'angio-sweep status --verify' on the folder marks it, and 'angio-sweep run' computes it again",
+    )
