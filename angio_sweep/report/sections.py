@@ -16,8 +16,9 @@ import xarray as xr
 
 from ..analysis import sensitivity
 from ..plotting.job import DEFAULT_METRICS, NotApplicable
-from ..sweep import explore
+from ..sweep import derived, explore
 from ..sweep.folder import analysis_path
+from ..sweep.folder_errors import CorruptFileError
 from . import html
 from .figures import Figures
 
@@ -157,12 +158,19 @@ def metrics(manifest: dict, job) -> Section:
     return "metrics", "Metrics", body + html.table(head, rows, ident="metric-table")
 
 
-def _read_table(folder: Path, name: str) -> xr.Dataset | None:
+def _read_table(folder: Path, name: str) -> xr.Dataset | str | None:
+    """The table, checked as ``plot`` checks it (digest, fill values, staleness); the problem's text if it
+    fails a check (the page says so instead of showing what the runs no longer say); None if absent."""
     path = analysis_path(folder, name)
     if not path.is_file():
         return None
-    with xr.open_dataset(path) as table:
-        return table.load()
+    try:
+        table = derived.read_table(path)
+    except CorruptFileError as err:
+        return str(err)
+    if problem := derived.stale_problem(table, folder):
+        return f"{path}: {problem}"
+    return table
 
 
 def sensitivity_section(folder: Path) -> Section | None:
@@ -170,6 +178,8 @@ def sensitivity_section(folder: Path) -> Section | None:
     table = _read_table(folder, sensitivity.TABLE_NAME)
     if table is None:
         return None
+    if isinstance(table, str):
+        return "sensitivity", "Sensitivity", html.paragraph(f"Not shown: {table}.")
     table = sensitivity.upgrade(table)
     morris = table.attrs.get("design") == "morris"
     names = ("mu_star", "mu_star_conf", "sigma") if morris else ("S1", "S1_conf", "ST", "ST_conf")
@@ -198,6 +208,8 @@ def explore_section(folder: Path) -> Section | None:
     table = _read_table(folder, explore.TABLE_NAME)
     if table is None:
         return None
+    if isinstance(table, str):
+        return "explore", "Explore", html.paragraph(f"Not shown: {table}.")
     a = table.attrs
     body = html.paragraph(
         f"Where {a.get('metric')} at t = {_label(a.get('time'))} crosses {_label(a.get('level'))}: bisection in "

@@ -304,6 +304,23 @@ def test_a_damaged_run_file_is_a_corrupt_row_with_its_reason(folders, tmp_path):
     assert page.count("<figure>") >= 2  # the other runs are still drawn and measured
 
 
+@pytest.mark.parametrize("damage", ["truncated", "stale"])
+def test_a_damaged_or_stale_sensitivity_table_is_named_not_shown(folders, tmp_path, damage):
+    folder = tmp_path / "morris"
+    shutil.copytree(folders["morris"], folder, ignore=shutil.ignore_patterns(REPORT_NAME))
+    table = folder / "analysis" / "sensitivity.nc"
+    if damage == "truncated":
+        data = table.read_bytes()
+        table.write_bytes(data[: len(data) // 2])
+    else:  # a run gone since the table was written: the table no longer says what the runs say
+        run_path(folder, read_manifest(folder)["runs"][0]["run_id"]).unlink()
+    assert cli.main(["report", str(folder), "--kind", "facets"]) == 0
+    page = (folder / REPORT_NAME).read_text()
+    section = page.split('id="sensitivity"', 1)[1]
+    assert "Not shown: " in section and "sensitivity.nc" in section
+    assert 'id="indices"' not in page
+
+
 def test_bad_folders_are_clean_errors(tmp_path, capsys):
     for target, why in (
         (tmp_path / "absent", "no such folder"),
