@@ -76,3 +76,18 @@ def test_the_generated_key_reference_lists_every_key():
     assert all(f"``{name}``" in table for name in PARAMS)
     study = "\n".join(reference.study_key_lines())
     assert "``study.kind``" in study and "``study.method.stepper``" in study and "``study.reference.dt``" in study
+
+
+def _generator():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_generate", DOCS / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_included_suggest_output_is_what_the_command_prints_now(tmp_path):
+    """docs/generated/suggest-tumour.txt is the output of its command on a fresh clone (the shipped tables)."""
+    fresh = _generator().suggest(out=tmp_path)
+    assert fresh.read_text() == (DOCS / "generated" / fresh.name).read_text(), "run: python docs/generate.py suggest"

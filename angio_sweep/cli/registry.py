@@ -134,6 +134,14 @@ COMMANDS: dict[str, Command] = {
             " check and its spatial estimate), so that no run is credited with an error below its reference's.",
         ),
         Command(
+            "ship-table",
+            "angio_sweep.cli.ship_table",
+            "Write a finished work-precision study's table (FOLDER/analysis/workprecision.nc) as a shipped "
+            "reference table: NAME.csv and NAME.json with its provenance (study, commit, dates, reference grid, dt,"
+            " method and order), by default into the package's data/reference/, which suggest uses when there are"
+            " no study results.",
+        ),
+        Command(
             "params",
             "angio_sweep.cli.listing",
             "List the model parameters (Table 1 and ours) with default, unit, range and meaning.",

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..analysis.errors import MEASURE_TEXT
 from ..analysis.workprecision import TABLE_NAME, has_time, read_table, suggest
+from ..analysis.workprecision.shipped import is_smoke, provenance_text, read_shipped, shipped_tables
 from ..config.scenes import scene_names
 from ..sweep.experiment import RESULTS_ROOT
 from ..sweep.folder import ANALYSIS_DIR
@@ -49,22 +50,52 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         nargs="+",
         help="workprecision.nc file(s) (default: every results/<name>/analysis/workprecision.nc of this scene)",
     )
+    p.add_argument(
+        "--shipped",
+        action="store_true",
+        help="answer from the tables shipped with the package (angio-sweep ship-table writes them), even when "
+        "results/ holds studies of the scene (by default they are used only when it holds none)",
+    )
     p.add_argument("--show", type=int, default=4, help="also list this many runner-up choices")
 
 
-def _tables(scene: str, data) -> list[tuple[Path, object]]:
+def _read(path: Path):
+    """A study's workprecision.nc, or a shipped table's JSON file."""
+    return read_shipped(path) if path.suffix == ".json" else read_table(path)
 
-    paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{ANALYSIS_DIR}/{TABLE_NAME}"))
+
+def _tables(scene: str, data, shipped: bool = False) -> list[tuple[Path, object]]:
+    """The tables of ``scene``: the files given, else every study's under results/, else (or if ``shipped``)
+    the shipped ones."""
+    if shipped:
+        paths = []
+    else:
+        paths = [Path(p) for p in data] if data else sorted(RESULTS_ROOT.glob(f"*/{ANALYSIS_DIR}/{TABLE_NAME}"))
     out = []
     for path in paths:
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no such results table")
-        table = read_table(path)
+        table = _read(path)
         if table.attrs.get("scene") == scene:
             out.append((path, table))
         elif data:
             raise ValueError(f"{path}: results of scene '{table.attrs.get('scene')}', not '{scene}'")
+    if not out and not data:
+        out = [(path, read_shipped(path)) for path in shipped_tables(scene)]
+        if out:
+            why = (
+                "as asked (--shipped)"
+                if shipped
+                else f"no work-precision results of scene '{scene}' under {RESULTS_ROOT}/"
+            )
+            print(f"{why}: answering from the shipped tables")
+            for _, table in out:
+                print(f"  {provenance_text(table)}")
     return out
+
+
+def _source_text(path: Path, table) -> str:
+    return f"the shipped table {Path(table.attrs['shipped']).stem}" if "shipped" in table.attrs else str(path)
 
 
 def _params(table) -> dict:
@@ -117,9 +148,11 @@ def _answer(members, args) -> tuple[list, list, list[dict]]:
         for p in fresh:
             measured[(p["method"], p["grid"], p["dt"])] = {
                 **p,
-                "source": str(path),
+                "source": _source_text(path, table),
                 "reference": table.attrs["reference"],
                 "noise": table.attrs["noise"],
+                "smoke": is_smoke(table),
+                "study": table.attrs.get("study", "?"),
             }
     return used, aside, sorted(measured.values(), key=lambda p: p["compute_time"])
 
@@ -162,11 +195,17 @@ def command(args: argparse.Namespace) -> int:
     if not args.tol > 0:
         print(f"error: --tol must be > 0, got {args.tol}", file=sys.stderr)
         return EXIT_INPUT
+    if args.shipped and args.data:
+        print(
+            "error: --shipped and --data: expected one of them (the shipped tables, or the files given)",
+            file=sys.stderr,
+        )
+        return EXIT_INPUT
     try:
-        tables = _tables(args.scene, args.data)
+        tables = _tables(args.scene, args.data, args.shipped)
         if not tables:
             raise FileNotFoundError(
-                f"no work-precision results for scene '{args.scene}' (run e.g. "
+                f"no work-precision results for scene '{args.scene}', and no shipped table of it (run e.g. "
                 f"'angio-sweep run experiments/wp-{args.scene}.toml', or pass --data)"
             )
         groups = [(label, *_answer(members, args)) for label, members in _by_parameter_set(tables)]
@@ -184,24 +223,42 @@ def _print_group(args, what: str, label: str, used, aside, measured) -> bool:
     """One parameter set's answer; True if a run meets the tolerance."""
     head = f"{args.scene}{' (' + label + ')' if label else ''}"
     for path, table, why in aside:
-        print(f"{head}: not used: {path} (reference {table.attrs.get('reference')}): {why}")
+        print(f"{head}: not used: {_source_text(path, table)} (reference {table.attrs.get('reference')}): {why}")
     picks = [p for p in measured if p["bound"] <= args.tol]
     if not picks:
-        where = ", ".join(str(p) for p, _ in used) or "these tables"
+        where = ", ".join(_source_text(p, t) for p, t in used) or "these tables"
         print(f"{head}: no run in {where} has {what} (total error, space and time, against each study's reference)")
         if measured:
-            print(f"  the closest: {_pick_text(min(measured, key=lambda p: p['bound']))}")
+            closest = min(measured, key=lambda p: p["bound"])
+            print(f"  the closest: {_smoke_mark(closest)}{_pick_text(closest)}")
+        _smoke_note([p for p in measured if p["smoke"]])
         return False
     best = picks[0]
-    print(f"{head}: {what} at t = {best['time']:g}")
-    print(f"  use {_pick_text(best)}")
+    print(f"{head}: {what} at t = {best['time']:g}{' [SMOKE STUDY: not for conclusions]' if best['smoke'] else ''}")
+    print(f"  use {_smoke_mark(best)}{_pick_text(best)}")
     print(
         f"  from {best['source']} (reference {best['reference']}; {best['noise']}; "
         f"its own error: {best['reference_error_text']})"
     )
     coarsest = min(picks, key=lambda p: (p["points"], -p["dt"], p["compute_time"]))
     if coarsest is not best:
-        print(f"  coarsest grid that meets it: {_pick_text(coarsest)}")
+        print(f"  coarsest grid that meets it: {_smoke_mark(coarsest)}{_pick_text(coarsest)}")
     for p in picks[1 : 1 + args.show]:
-        print(f"  or  {_pick_text(p)}")
+        print(f"  or  {_smoke_mark(p)}{_pick_text(p)}")
+    _smoke_note([best, coarsest, *picks[1 : 1 + args.show]])
     return True
+
+
+def _smoke_mark(p: dict) -> str:
+    return "[SMOKE STUDY] " if p["smoke"] else ""
+
+
+def _smoke_note(shown: list[dict]) -> None:
+    """Under an answer built from a smoke study: what that means."""
+    studies = sorted({p["study"] for p in shown if p["smoke"]})
+    if studies:
+        print(
+            f"  [SMOKE STUDY]: from {', '.join(studies)}, a smoke study (it checks the pipeline on small grids and "
+            "short times): not for conclusions. For an answer to rely on, run a full study (see experiments/wp-*.toml)"
+            " or ask the shipped tables (--shipped)"
+        )

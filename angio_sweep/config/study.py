@@ -37,6 +37,11 @@ class StudyHeader(StrictModel):
     steps: int | None = Field(None, ge=1)
     budget: float = Field(1800.0, gt=0)
     vessel_threshold: float = Field(0.5, gt=0, lt=1)
+    smoke: bool = Field(
+        False,
+        description="a smoke study: it checks the pipeline on small grids and short times, its numbers are not for "
+        "conclusions (suggest marks an answer built from it)",
+    )
 
     @field_validator("times")
     @classmethod

@@ -156,6 +156,7 @@ class Study:
     runs: tuple[StudyRun, ...] = field(repr=False)
     vessel_threshold: float = 0.5
     methods: tuple[str, ...] = ()
+    smoke: bool = False  # [study] smoke: a pipeline check, not for conclusions
 
     def sweep(self) -> Sweep:
         """The study as a points design along ``point``: the runs the runner computes, with their coordinates."""
@@ -541,4 +542,5 @@ def study_from_section(document: dict, base: dict, header: dict, path, text: str
         runs=tuple(runs),
         methods=labels,
         vessel_threshold=doc.vessel_threshold,
+        smoke=doc.smoke,
     )

@@ -773,3 +773,25 @@ def test_analysis_tables_are_labelled_like_the_run_files():
     assert table["compute_time"].attrs["units"] == "s" and "units" not in table["field_l2"].attrs
     assert table["time"].attrs["long_name"] == "error time [time unit]" and table["row"].attrs["long_name"]
     assert all(v.attrs.get("long_name") for v in table.variables.values())
+
+
+def test_ship_table_writes_a_study_table_that_suggest_reads_as_the_study(tiny_study, tmp_path, capsys):
+    """``ship-table`` on a study folder: its CSV + JSON read back as the study's table, with the runs' provenance."""
+    from angio_sweep.analysis.workprecision.shipped import read_shipped
+
+    _, out = tiny_study
+    table = read_table(out / "analysis" / "workprecision.nc")
+    assert table.attrs["smoke"] == 0  # [study] smoke not set
+    assert cli_main(["ship-table", str(out), "--name", "tiny-copy", "--out", str(tmp_path)]) == 0
+    assert "wrote " in capsys.readouterr().out
+    shipped = read_shipped(tmp_path / "tiny-copy.json")
+    prov = json.loads(shipped.attrs["provenance_json"])
+    ref = rows_where(table, role="reference")[0]
+    assert prov["study"] == "tiny" and prov["reference"]["grid"] == table["grid"].values[ref] == "128x128"
+    assert prov["reference"]["dt"] == table["dt"].values[ref] and prov["reference"]["space_order"] == 2
+    assert prov["methods"] == ["semi-implicit", "semi-implicit, explicit_safety = 0", "starved"]
+    assert prov["dates"][:4].isdigit() and prov["angio_sweep_version"] and prov["commit"]
+    for t in (0.2, 0.4):
+        assert suggest(shipped, 1e-2, "field_l2", t) == suggest(table, 1e-2, "field_l2", t)
+    assert cli_main(["ship-table", str(tmp_path)]) == 2  # no study table there
+    assert "no work-precision table" in capsys.readouterr().err

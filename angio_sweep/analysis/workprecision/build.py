@@ -186,4 +186,5 @@ def _table_attrs(study: Study, reference: StudyRun) -> dict:
         "study_file": str(study.path),
         "study_text": study.text,
         "vessel_threshold": study.vessel_threshold,
+        "smoke": int(study.smoke),  # a pipeline check: suggest marks an answer from it
     }
