@@ -20,12 +20,29 @@ extensions = [
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
     "sphinxarg.ext",
+    "sphinx_gallery.gen_gallery",
     "angio_reference",
 ]
 
+# the gallery: docs/gallery/*.py, executed at build (small grids, a few seconds each), one per plot kind
+sphinx_gallery_conf = {
+    "examples_dirs": "gallery",
+    "gallery_dirs": "auto_gallery",
+    "filename_pattern": r"/plot_",
+    "image_scrapers": ("gallery_figures.scrape",),  # the package's figures are not pyplot's (docs/_ext)
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "within_subsection_order": "FileNameSortKey",
+    "show_memory": False,
+    "line_numbers": False,
+    "min_reported_time": 60,  # no per-example timings on the pages
+    "reset_modules": (),
+    "write_computation_times": False,
+}
+
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
-exclude_patterns = ["_build", "examples/README.md", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "examples/README.md", "generated", "gallery", "Thumbs.db", ".DS_Store"]
 myst_enable_extensions = ["colon_fence", "deflist", "dollarmath"]
 myst_heading_anchors = 3
 
