@@ -91,3 +91,36 @@ def test_the_included_suggest_output_is_what_the_command_prints_now(tmp_path):
     """docs/generated/suggest-tumour.txt is the output of its command on a fresh clone (the shipped tables)."""
     fresh = _generator().suggest(out=tmp_path)
     assert fresh.read_text() == (DOCS / "generated" / fresh.name).read_text(), "run: python docs/generate.py suggest"
+
+
+def _schema_keys(prefix: str, model) -> list[tuple[str, object]]:
+    """(key, field) of every key of a schema, walked into the models its fields hold (each kind of a union too)."""
+    import typing
+
+    from pydantic import BaseModel
+
+    def models_in(annotation) -> list[type[BaseModel]]:
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            return [annotation]
+        return [m for arg in typing.get_args(annotation) for m in models_in(arg)]
+
+    out = []
+    for name, field in model.model_fields.items():
+        key = f"{prefix}.{name}" if prefix else name
+        inner = models_in(field.annotation)
+        if inner:
+            out += [kv for m in inner for kv in _schema_keys(key, m)]
+        else:
+            out.append((key, field))
+    return out
+
+
+def test_every_experiment_file_key_has_a_description_in_the_schema():
+    """The key reference is generated from the schema's Field(description=...): no key without one."""
+    from angio_sweep import RunConfig
+    from angio_sweep.config.study import StudySection
+
+    keys = _schema_keys("", RunConfig) + _schema_keys("study", StudySection)
+    assert len(keys) > 100
+    missing = sorted({key for key, field in keys if not (field.description or "").strip()})
+    assert not missing, f"keys without Field(description=...): {missing}"

@@ -64,24 +64,30 @@ else:
 class NoVegf(StrictModel):
     """c = 0."""
 
-    kind: Literal["none"] = "none"
+    kind: Literal["none"] = Field("none", description="the VEGF profile c: none (c = 0), linear or gaussian")
 
 
 class LinearVegf(StrictModel):
     """c = offset + slope . x (slope is the constant gradient, one entry per axis)."""
 
-    kind: Literal["linear"] = "linear"
-    slope: list[float]
-    offset: float = 0.0
+    kind: Literal["linear"] = Field(
+        "linear", description="the VEGF profile c: none, linear (c = offset + slope . x) or gaussian"
+    )
+    slope: list[float] = Field(
+        description="the gradient of c, one entry per grid axis (e.g. [100.0, 0.0] for c = 100 x)"
+    )
+    offset: float = Field(0.0, description="the value of c at the origin")
 
 
 class GaussianVegf(StrictModel):
     """c = amplitude exp(-rate |x - centre|^2), a source such as a tumour."""
 
-    kind: Literal["gaussian"] = "gaussian"
-    amplitude: float
-    rate: float = Field(gt=0)
-    centre: list[float]
+    kind: Literal["gaussian"] = Field(
+        "gaussian", description="the VEGF profile c: none, linear or gaussian (c = amplitude exp(-rate |x - centre|^2))"
+    )
+    amplitude: float = Field(description="the peak value of c, at the centre")
+    rate: float = Field(gt=0, description="the decay rate of c with the squared distance to the centre")
+    centre: list[float] = Field(description="where c peaks, one entry per grid axis (the tumour scene: [50.0, 0.0])")
 
 
 VegfConfig = Annotated[NoVegf | LinearVegf | GaussianVegf, Field(discriminator="kind")]
@@ -94,17 +100,23 @@ VEGF_KINDS = ("none", "linear", "gaussian")
 class CellsConfig(StrictModel):
     """Initial cells: a seeded normal draw, or explicit positions and polarities."""
 
-    count: int = Field(ge=1)
-    position_mean: list[float]
-    position_std: list[float]
-    polarity_mean: list[float]
-    polarity_std: list[float]
+    count: int = Field(ge=1, description="number of cells")
+    position_mean: list[float] = Field(description="mean of the normal draw of the initial positions, per axis")
+    position_std: list[float] = Field(description="standard deviation of that draw, per axis (>= 0)")
+    polarity_mean: list[float] = Field(description="mean of the normal draw of the initial polarities q, per axis")
+    polarity_std: list[float] = Field(description="standard deviation of that draw, per axis (>= 0)")
     x_floor: float | None = Field(
         None, description="paper rule: an initial x below the domain's lower x edge is set to this value"
     )
-    positions: list[list[float]] | None = None
-    polarities: list[list[float]] | None = None
-    boundary: Literal["reflect", "clamp", "none"] = "reflect"
+    positions: list[list[float]] | None = Field(
+        None, description="explicit initial positions, one row per cell (instead of the draw)"
+    )
+    polarities: list[list[float]] | None = Field(
+        None, description="explicit initial polarities, one non-zero row per cell (instead of the draw)"
+    )
+    boundary: Literal["reflect", "clamp", "none"] = Field(
+        "reflect", description="what a cell does at a wall: reflect, clamp to it, or nothing"
+    )
 
     @field_validator("position_std", "polarity_std")
     @classmethod
@@ -131,8 +143,12 @@ class CellsConfig(StrictModel):
 class GridConfig(StrictModel):
     """Cell-centred Cartesian grid: ``shape`` points on ``domain`` = [[lo, hi], ...]."""
 
-    domain: list[list[float]] = Field(min_length=1, max_length=3)
-    shape: list[int] = Field(min_length=1, max_length=3)
+    domain: list[list[float]] = Field(
+        min_length=1, max_length=3, description="the domain, [[lo, hi]] per axis (one to three axes)"
+    )
+    shape: list[int] = Field(
+        min_length=1, max_length=3, description="grid points per axis, as many entries as the domain has axes"
+    )
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -164,8 +180,13 @@ class GridConfig(StrictModel):
 
 
 class TimeConfig(StrictModel):
-    t_end: float = Field(gt=0, allow_inf_nan=False)
-    dt: float = Field(0.002, gt=0, allow_inf_nan=False)
+    t_end: float = Field(gt=0, allow_inf_nan=False, description="when the run ends (a whole number of steps)")
+    dt: float = Field(
+        0.002,
+        gt=0,
+        allow_inf_nan=False,
+        description="the time step of the cells (and of the field unless a stepper substeps)",
+    )
 
     @property
     def steps(self) -> int:
@@ -186,9 +207,11 @@ class NoiseConfig(StrictModel):
     (equal to the paper's rule at dt = dt_ref), driven by one Brownian path sampled
     on a lattice of ``dt_path`` so that every dt that divides into it sees the same path."""
 
-    kind: Literal["paper", "ou"] = "paper"
-    dt_ref: float = Field(0.002, gt=0)
-    dt_path: float = Field(0.0005, gt=0)
+    kind: Literal["paper", "ou"] = Field(
+        "paper", description="paper: eq 3.5 at every step; ou: the Ornstein-Uhlenbeck process it discretises"
+    )
+    dt_ref: float = Field(0.002, gt=0, description="ou: the dt at which the OU process equals the paper's rule")
+    dt_path: float = Field(0.0005, gt=0, description="ou: the lattice on which the one Brownian path is sampled")
 
 
 OutputField = Literal["f", "H"]
@@ -196,9 +219,17 @@ DEFAULT_OUTPUT_FIELDS: tuple[OutputField, ...] = ("f",)
 
 
 class OutputConfig(StrictModel):
-    field_interval: float = Field(1.0, gt=0, allow_inf_nan=False)
-    cell_interval: float = Field(0.1, gt=0, allow_inf_nan=False)
-    fields: list[OutputField] = Field(default_factory=lambda: list(DEFAULT_OUTPUT_FIELDS), min_length=1)
+    field_interval: float = Field(
+        1.0, gt=0, allow_inf_nan=False, description="time between saved field snapshots (a whole multiple of time.dt)"
+    )
+    cell_interval: float = Field(
+        0.1, gt=0, allow_inf_nan=False, description="time between saved cell snapshots (a whole multiple of time.dt)"
+    )
+    fields: list[OutputField] = Field(
+        default_factory=lambda: list(DEFAULT_OUTPUT_FIELDS),
+        min_length=1,
+        description="the fields saved: f, and H (the cells' kernel field) if asked",
+    )
 
 
 class ReductionsConfig(StrictModel):
@@ -213,18 +244,18 @@ class ReductionsConfig(StrictModel):
     - ``vanishing_terms``: no noise draws when the noise amplitude is 0, no VEGF work when c = 0.
     """
 
-    ode_exact: bool = True
-    h_cutoff: bool = True
-    field_region: bool = True
-    vanishing_terms: bool = True
+    ode_exact: bool = Field(True, description="M = 0: the exact pointwise update f exp(-mu H dt), no solve")
+    h_cutoff: bool = Field(True, description="H summed only within a5 ln(N / h_tol) of each cell")
+    field_region: bool = Field(True, description="f updated only where H > 0")
+    vanishing_terms: bool = Field(True, description="no noise draws when the noise is 0, no VEGF work when c = 0")
 
 
 class ChecksConfig(StrictModel):
     """Blow-up detection, applied every ``check_every`` steps."""
 
-    f_lower: float = -0.5
-    f_upper: float = 1.5
-    check_every: int = Field(1, ge=1)
+    f_lower: float = Field(-0.5, description="fail when f falls below this")
+    f_upper: float = Field(1.5, description="fail when f rises above this")
+    check_every: int = Field(1, ge=1, description="steps between blow-up checks")
     energy_growth: float = Field(1e6, gt=1, description="fail when E exceeds this factor times max(|E0|, 1)")
     q_max: float | None = Field(
         None,
@@ -238,8 +269,8 @@ class ChecksConfig(StrictModel):
 class RunConfig(StrictModel):
     """Everything one run needs. ``model_dump(mode='json')`` is its identity."""
 
-    name: str = Field(min_length=1)
-    scene: str
+    name: str = Field(min_length=1, description="the run's name (an experiment file's experiment.name)")
+    scene: str = Field(description="the built-in scene the run starts from (angio-sweep scenes)")
     seed: int = Field(0, description="0 <= seed < 2**63")
     params: ModelParams = Field(default_factory=ModelParams)
     vegf: VegfConfig

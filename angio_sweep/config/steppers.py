@@ -31,6 +31,8 @@ SPACE_ORDER_TEXT = (
     "cubic interpolation of fourth-order differences); both with mirror ghosts at the walls"
 )
 
+STEPPER_NAME_TEXT = "the field solver: auto, semi-implicit, pointwise-exact (M = 0 only) or pypde (py-pde's solvers)"
+
 
 def space_order_field():
     return Field(2, description=SPACE_ORDER_TEXT)
@@ -45,7 +47,7 @@ class SemiImplicitStepper(StrictModel):
     ``explicit_safety`` times the explicit stability limit.
     """
 
-    name: Literal["semi-implicit"] = "semi-implicit"
+    name: Literal["semi-implicit"] = Field("semi-implicit", description=STEPPER_NAME_TEXT)
     h_tol: float = Field(
         DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (sets the support's radius)"
     )
@@ -56,7 +58,9 @@ class SemiImplicitStepper(StrictModel):
         description="relative CG residual; at 1000^2, dt = 0.002, t = 30 it moves f by 2e-8 "
         "and the cells by 5e-8 at most, 10^5 times below the time error (tests/model/test_convergence.py)",
     )
-    cg_maxiter: int = Field(SEMI_IMPLICIT_DEFAULTS["cg_maxiter"], ge=1)
+    cg_maxiter: int = Field(
+        SEMI_IMPLICIT_DEFAULTS["cg_maxiter"], ge=1, description="conjugate-gradient iterations allowed per step"
+    )
     explicit_safety: float = Field(
         SEMI_IMPLICIT_DEFAULTS["explicit_safety"],
         ge=0,
@@ -90,7 +94,7 @@ class SemiImplicitStepper(StrictModel):
 class PointwiseStepper(StrictModel):
     """M = 0 only: the exact update f <- f exp(-mu H dt)."""
 
-    name: Literal["pointwise-exact"] = "pointwise-exact"
+    name: Literal["pointwise-exact"] = Field("pointwise-exact", description=STEPPER_NAME_TEXT)
     h_tol: float = Field(
         DEFAULT_H_TOL, gt=0, lt=1, description="bound on the omitted part of H (sets the support's radius)"
     )
@@ -109,11 +113,13 @@ PYPDE_SOLVERS = ("euler", "runge-kutta", "implicit", "crank-nicolson", "adams-ba
 class PyPdeStepper(StrictModel):
     """One of py-pde's stock solvers on the same PDE class, for comparison."""
 
-    name: Literal["pypde"] = "pypde"
-    solver: Literal["euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy"] = "euler"
+    name: Literal["pypde"] = Field("pypde", description=STEPPER_NAME_TEXT)
+    solver: Literal["euler", "runge-kutta", "implicit", "crank-nicolson", "adams-bashforth", "scipy"] = Field(
+        "euler", description="which of py-pde's stock solvers"
+    )
     substeps: int = Field(1, ge=1, description="field steps per cell step (field dt = dt / substeps)")
-    adaptive: bool = False
-    backend: Literal["numba", "numpy"] = "numba"
+    adaptive: bool = Field(False, description="py-pde's adaptive time stepping")
+    backend: Literal["numba", "numpy"] = Field("numba", description="py-pde's compiled (numba) or numpy operators")
     allow_unstable: bool = Field(
         False, description="accept a field dt past the explicit stability limit (for stability studies)"
     )

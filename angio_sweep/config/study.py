@@ -32,11 +32,20 @@ def _check_positive(value: list[float]) -> list[float]:
 class StudyHeader(StrictModel):
     """The [study] table's own keys (its sub-tables are StudySection's)."""
 
-    kind: Literal["work-precision", "stability"]
-    times: list[float] | None = Field(None, min_length=1)
-    steps: int | None = Field(None, ge=1)
-    budget: float = Field(1800.0, gt=0)
-    vessel_threshold: float = Field(0.5, gt=0, lt=1)
+    kind: Literal["work-precision", "stability"] = Field(
+        description="work-precision: methods x dt x grid against a fine reference; stability: which (dt, grid) "
+        "points blow up"
+    )
+    times: list[float] | None = Field(
+        None, min_length=1, description="work-precision: the error times (default: [time.t_end])"
+    )
+    steps: int | None = Field(None, ge=1, description="stability: steps per run (default 200)")
+    budget: float = Field(
+        1800.0, gt=0, description="seconds of compute per run; past it the run is recorded as failed (budget)"
+    )
+    vessel_threshold: float = Field(
+        0.5, gt=0, lt=1, description="the vessel is where f is below this (the vessel-area error measure)"
+    )
     smoke: bool = Field(
         False,
         description="a smoke study: it checks the pipeline on small grids and short times, its numbers are not for "
@@ -52,14 +61,26 @@ class StudyHeader(StrictModel):
 class ReferenceSpec(StrictModel):
     """The [reference] table: the finest run, and how it is shown to be converged."""
 
-    stepper: dict[str, Any] = Field(default_factory=lambda: {"name": "auto"})
-    dt: float = Field(gt=0)
-    grid: Any
-    check_dt: float | None = Field(None, gt=0)
-    check_grid: Any = None
-    check_each_grid: bool = True
-    check_time: bool = True
-    budget: float | None = Field(None, gt=0)
+    stepper: dict[str, Any] = Field(
+        default_factory=lambda: {"name": "auto"},
+        description="the reference's stepper, a [stepper] table (default: the scene's automatic stepper)",
+    )
+    dt: float = Field(gt=0, description="the reference's time step (finer than every method's)")
+    grid: Any = Field(description="the reference's grid: n (n x n on the scene's domain) or [nx, ny]")
+    check_dt: float | None = Field(
+        None, gt=0, description="the dt of the reference's time check, one level coarser in time (default: 2 dt)"
+    )
+    check_grid: Any = Field(
+        None, description="the grid of the reference's space check, one level coarser in space (default: grid / 2)"
+    )
+    check_each_grid: bool = Field(
+        True,
+        description="also run check_dt on every method grid (each grid's own reference measures the time error alone)",
+    )
+    check_time: bool = Field(
+        True, description="run the reference's dt check (false: its time error is measured elsewhere)"
+    )
+    budget: float | None = Field(None, gt=0, description="seconds the reference runs may take (default: study.budget)")
 
     @model_validator(mode="after")
     def _time_check(self):
@@ -76,13 +97,19 @@ class ReferenceSpec(StrictModel):
 class MethodSpec(StrictModel):
     """One [[method]] entry: a stepper and the dt x grid points it is run at."""
 
-    label: str = Field(min_length=1)
-    stepper: dict[str, Any]
-    dt: list[float] | None = Field(None, min_length=1)
-    grid: list[Any] | None = Field(None, min_length=1)
-    substeps: Any = None
-    t_end: float | None = Field(None, gt=0)
-    budget: float | None = Field(None, gt=0)
+    label: str = Field(min_length=1, description="the method's name in the tables and charts")
+    stepper: dict[str, Any] = Field(description="the method's stepper, a [stepper] table")
+    dt: list[float] | None = Field(
+        None, min_length=1, description="the time steps it runs at (default for a stability map: study.map.dt)"
+    )
+    grid: list[Any] | None = Field(
+        None, min_length=1, description="the grids it runs on, each n or [nx, ny] (default: study.map.grid)"
+    )
+    substeps: Any = Field(
+        None, description='pypde: field steps per time step, an integer or "stable" (the fewest within the limit)'
+    )
+    t_end: float | None = Field(None, gt=0, description="its runs' end time (default: time.t_end)")
+    budget: float | None = Field(None, gt=0, description="seconds each of its runs may take (default: study.budget)")
 
     @field_validator("dt")
     @classmethod
@@ -105,8 +132,8 @@ class MethodSpec(StrictModel):
 class MapSpec(StrictModel):
     """The [map] table of a stability study: the default dt and grid lists."""
 
-    dt: list[float] = Field(min_length=1)
-    grid: list[Any] = Field(min_length=1)
+    dt: list[float] = Field(min_length=1, description="the time steps of the map (its columns)")
+    grid: list[Any] = Field(min_length=1, description="the grids of the map (its rows), each n or [nx, ny]")
 
     @field_validator("dt")
     @classmethod
@@ -126,8 +153,12 @@ DEFAULT_CHART_MEASURES: tuple[ChartMeasure, ...] = ("field_l2", "cells_rms")
 class ChartSpec(StrictModel):
     """The [charts] table."""
 
-    times: list[float] | None = Field(None, min_length=1)
-    measures: list[ChartMeasure] = Field(default_factory=lambda: list(DEFAULT_CHART_MEASURES), min_length=1)
+    times: list[float] | None = Field(
+        None, min_length=1, description="the times charted, each one of study.times (default: every one)"
+    )
+    measures: list[ChartMeasure] = Field(
+        default_factory=lambda: list(DEFAULT_CHART_MEASURES), min_length=1, description="the error measures charted"
+    )
 
 
 class StudySection(StudyHeader):

@@ -59,47 +59,6 @@ UNITS = {
     "vegf.rate": "1/length unit^2",
 }
 
-# What a key means, for the keys whose schema field has no description of its own (a field's
-# Field(description=...) takes precedence; these belong there, and move there one by one).
-MEANINGS = {
-    "vegf.kind": "the VEGF profile c: none, linear (c = slope . x + offset) or gaussian",
-    "vegf.slope": "linear: the gradient of c, one entry per grid axis (e.g. [100.0, 0.0] for c = 100 x)",
-    "vegf.offset": "linear: the value of c at the origin",
-    "vegf.amplitude": "gaussian: the peak of c = amplitude exp(-rate |x - centre|^2)",
-    "vegf.rate": "gaussian: the decay rate of c with the squared distance to the centre",
-    "vegf.centre": "gaussian: where c peaks, one entry per grid axis (the tumour scene: [50.0, 0.0])",
-    "cells.count": "number of cells",
-    "cells.position_mean": "mean of the normal draw of the initial positions, per axis",
-    "cells.position_std": "standard deviation of that draw, per axis (>= 0)",
-    "cells.polarity_mean": "mean of the normal draw of the initial polarities q, per axis",
-    "cells.polarity_std": "standard deviation of that draw, per axis (>= 0)",
-    "cells.positions": "explicit initial positions, one row per cell (instead of the draw)",
-    "cells.polarities": "explicit initial polarities, one non-zero row per cell",
-    "cells.boundary": "what a cell does at a wall: reflect, clamp to it, or nothing",
-    "grid.domain": "the domain, [[lo, hi]] per axis (one to three axes)",
-    "grid.shape": "grid points per axis, as many entries as the domain has axes",
-    "time.t_end": "when the run ends",
-    "time.dt": "the time step of the cells (and of the field unless a stepper substeps)",
-    "stepper.name": "the field solver: auto, semi-implicit, pointwise-exact (M = 0 only) or pypde",
-    "stepper.cg_maxiter": "semi-implicit: conjugate-gradient iterations allowed per step",
-    "stepper.solver": "pypde: which of py-pde's stock solvers",
-    "stepper.adaptive": "pypde: py-pde's adaptive time stepping",
-    "stepper.backend": "pypde: py-pde's compiled (numba) or numpy operators",
-    "noise.kind": "paper: eq 3.5 at every step; ou: the Ornstein-Uhlenbeck process it discretises",
-    "noise.dt_ref": "ou: the dt at which the OU process equals the paper's rule",
-    "noise.dt_path": "ou: the lattice on which the one Brownian path is sampled",
-    "output.field_interval": "time between saved field snapshots (a whole multiple of time.dt)",
-    "output.cell_interval": "time between saved cell snapshots (a whole multiple of time.dt)",
-    "output.fields": "the fields saved: f, and H if asked",
-    "checks.f_lower": "fail when f falls below this",
-    "checks.f_upper": "fail when f rises above this",
-    "checks.check_every": "steps between blow-up checks",
-    "reductions.ode_exact": "M = 0: the exact pointwise update f exp(-mu H dt), no solve",
-    "reductions.h_cutoff": "H summed only within a5 ln(N / h_tol) of each cell",
-    "reductions.field_region": "f updated only where H > 0",
-    "reductions.vanishing_terms": "no noise draws when the noise is 0, no VEGF work when c = 0",
-}
-
 
 def _type_text(annotation: Any) -> str:
     """A TOML-reader's name for a Python annotation: number, integer, list of ..., one of ..."""
@@ -225,7 +184,7 @@ def _table(title: str, section: str, model, skip: str | None = None, required: s
         key = f"{section}.{name}" if section else name
         if name == skip:
             continue
-        meaning = field.description or MEANINGS.get(key, "")
+        meaning = field.description or ""
         lines += [
             f"   * - ``{key}``",
             f"     - {_cell(_type_text(field.annotation))}",
