@@ -124,3 +124,24 @@ def test_every_experiment_file_key_has_a_description_in_the_schema():
     assert len(keys) > 100
     missing = sorted({key for key, field in keys if not (field.description or "").strip()})
     assert not missing, f"keys without Field(description=...): {missing}"
+
+
+def test_the_included_total_error_tables_are_what_the_shipped_tables_give(tmp_path):
+    fresh = _generator().total_error(out=tmp_path)
+    assert fresh.read_text() == (DOCS / "generated" / fresh.name).read_text(), (
+        "run: python docs/generate.py total-error"
+    )
+
+
+def test_every_generated_file_is_included_beside_the_command_that_writes_it():
+    """A measurement on a page is a file of docs/generated/ that the page includes, naming its generator."""
+    generated = sorted(p for p in (DOCS / "generated").iterdir() if p.suffix in (".md", ".txt"))
+    targets = _generator().TARGETS
+    assert generated
+    for path in generated:
+        pages = [p for p in user_pages() if f"/generated/{path.name}" in p.read_text()]
+        assert pages, f"{path.name}: no page includes it"
+        for page in pages:
+            text = page.read_text()
+            assert re.search(r"python docs/generate\.py( [\w-]+)*", text), f"{page.name}: includes {path.name} unnamed"
+        assert any(name in path.name for name in targets) or path.stem in {t.replace("-", "_") for t in targets}

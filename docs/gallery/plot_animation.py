@@ -17,7 +17,9 @@ from matplotlib.figure import Figure
 from angio_sweep import run_scene
 from angio_sweep.plotting import animate_run
 
-ds = run_scene("tumour", grid={"shape": [48, 48]}, time={"t_end": 0.6}, output={"cell_interval": 0.1, "field_interval": 0.2})
+ds = run_scene(
+    "tumour", grid={"shape": [48, 48]}, time={"t_end": 0.6}, output={"cell_interval": 0.1, "field_interval": 0.2}
+)
 movie = animate_run(ds, Path(tempfile.mkdtemp()) / "tumour", dpi=60)  # the suffix is the writer's
 print(movie.name, f"{movie.stat().st_size / 1e3:.0f} kB")
 
