@@ -91,10 +91,13 @@ RUN_TIMES = ("wall_time", "compile_time", "compute_time", "compute_cpu_time")
 def _provenance() -> dict:
     import angio_sweep
 
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+
     return {
         "angio_sweep_version": angio_sweep.__version__,
-        "commit": commit or "unknown",
+        "commit": git("rev-parse", "HEAD") or "unknown",
+        "commit_dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
         "date": time.strftime("%Y-%m-%d", time.gmtime()),
         "cores": os.cpu_count(),
     }
