@@ -73,9 +73,7 @@ class LinearVegf(StrictModel):
     kind: Literal["linear"] = Field(
         "linear", description="the VEGF profile c: none, linear (c = offset + slope . x) or gaussian"
     )
-    slope: list[float] = Field(
-        description="the gradient of c, one entry per grid axis (e.g. [100.0, 0.0] for c = 100 x)"
-    )
+    slope: list[float] = Field(description="the gradient of c, one entry per grid axis ([100.0, 0.0]: c = 100 x)")
     offset: float = Field(0.0, description="the value of c at the origin")
 
 
@@ -108,15 +106,9 @@ class CellsConfig(StrictModel):
     x_floor: float | None = Field(
         None, description="paper rule: an initial x below the domain's lower x edge is set to this value"
     )
-    positions: list[list[float]] | None = Field(
-        None, description="explicit initial positions, one row per cell (instead of the draw)"
-    )
-    polarities: list[list[float]] | None = Field(
-        None, description="explicit initial polarities, one non-zero row per cell (instead of the draw)"
-    )
-    boundary: Literal["reflect", "clamp", "none"] = Field(
-        "reflect", description="what a cell does at a wall: reflect, clamp to it, or nothing"
-    )
+    positions: list[list[float]] | None = Field(None, description="explicit initial positions, a row per cell")
+    polarities: list[list[float]] | None = Field(None, description="explicit polarities, a non-zero row per cell")
+    boundary: Literal["reflect", "clamp", "none"] = Field("reflect", description="at a wall: reflect, clamp, nothing")
 
     @field_validator("position_std", "polarity_std")
     @classmethod
@@ -143,12 +135,8 @@ class CellsConfig(StrictModel):
 class GridConfig(StrictModel):
     """Cell-centred Cartesian grid: ``shape`` points on ``domain`` = [[lo, hi], ...]."""
 
-    domain: list[list[float]] = Field(
-        min_length=1, max_length=3, description="the domain, [[lo, hi]] per axis (one to three axes)"
-    )
-    shape: list[int] = Field(
-        min_length=1, max_length=3, description="grid points per axis, as many entries as the domain has axes"
-    )
+    domain: list[list[float]] = Field(min_length=1, max_length=3, description="[[lo, hi]] per axis (one to three)")
+    shape: list[int] = Field(min_length=1, max_length=3, description="grid points per axis, one per domain axis")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -181,12 +169,7 @@ class GridConfig(StrictModel):
 
 class TimeConfig(StrictModel):
     t_end: float = Field(gt=0, allow_inf_nan=False, description="when the run ends (a whole number of steps)")
-    dt: float = Field(
-        0.002,
-        gt=0,
-        allow_inf_nan=False,
-        description="the time step of the cells (and of the field unless a stepper substeps)",
-    )
+    dt: float = Field(0.002, gt=0, allow_inf_nan=False, description="the time step (the field's too, unless substeps)")
 
     @property
     def steps(self) -> int:
@@ -207,9 +190,7 @@ class NoiseConfig(StrictModel):
     (equal to the paper's rule at dt = dt_ref), driven by one Brownian path sampled
     on a lattice of ``dt_path`` so that every dt that divides into it sees the same path."""
 
-    kind: Literal["paper", "ou"] = Field(
-        "paper", description="paper: eq 3.5 at every step; ou: the Ornstein-Uhlenbeck process it discretises"
-    )
+    kind: Literal["paper", "ou"] = Field("paper", description="paper: eq 3.5 each step; ou: the OU process of it")
     dt_ref: float = Field(0.002, gt=0, description="ou: the dt at which the OU process equals the paper's rule")
     dt_path: float = Field(0.0005, gt=0, description="ou: the lattice on which the one Brownian path is sampled")
 
@@ -220,10 +201,10 @@ DEFAULT_OUTPUT_FIELDS: tuple[OutputField, ...] = ("f",)
 
 class OutputConfig(StrictModel):
     field_interval: float = Field(
-        1.0, gt=0, allow_inf_nan=False, description="time between saved field snapshots (a whole multiple of time.dt)"
+        1.0, gt=0, allow_inf_nan=False, description="time between f snapshots, a multiple of dt"
     )
     cell_interval: float = Field(
-        0.1, gt=0, allow_inf_nan=False, description="time between saved cell snapshots (a whole multiple of time.dt)"
+        0.1, gt=0, allow_inf_nan=False, description="time between cell snapshots, a multiple of dt"
     )
     fields: list[OutputField] = Field(
         default_factory=lambda: list(DEFAULT_OUTPUT_FIELDS),

@@ -2,8 +2,9 @@
 Field snapshots (``snapshots``)
 ===============================
 
-The fibronectin density f at a few saved times, with the cells on top: the
-figure ``angio-sweep plot DIR --kind snapshots`` draws for each run.
+The fibronectin density f at a few saved times, with the cells on top (the
+paper's Figs 1, 3, 5, 6 and 10): the figure ``angio-sweep plot DIR --kind
+snapshots`` draws for each run.
 """
 
 from angio_sweep import run_scene

@@ -3,7 +3,8 @@
 - ``table``: the table's format: its names, selections of rows and values, reading and writing;
 - ``build``: the table built from the run files of a study's folder;
 - ``orders``: fitted orders and the convergence evidence of the reference;
-- ``suggest``: the work-precision front, the cheapest run that meets a tolerance, the total-error table.
+- ``suggest``: the work-precision front, the cheapest run that meets a tolerance, the total-error table;
+- ``shipped``: the tables shipped with the package (``data/reference/``), read and written.
 
 The runs are the study's sweep (``sweep.study``), run by the sweep runner
 like any other: resumable, a failed run kept as a result with its step and
