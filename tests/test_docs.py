@@ -76,3 +76,72 @@ def test_the_generated_key_reference_lists_every_key():
     assert all(f"``{name}``" in table for name in PARAMS)
     study = "\n".join(reference.study_key_lines())
     assert "``study.kind``" in study and "``study.method.stepper``" in study and "``study.reference.dt``" in study
+
+
+def _generator():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("docs_generate", DOCS / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_included_suggest_output_is_what_the_command_prints_now(tmp_path):
+    """docs/generated/suggest-tumour.txt is the output of its command on a fresh clone (the shipped tables)."""
+    fresh = _generator().suggest(out=tmp_path)
+    assert fresh.read_text() == (DOCS / "generated" / fresh.name).read_text(), "run: python docs/generate.py suggest"
+
+
+def _schema_keys(prefix: str, model) -> list[tuple[str, object]]:
+    """(key, field) of every key of a schema, walked into the models its fields hold (each kind of a union too)."""
+    import typing
+
+    from pydantic import BaseModel
+
+    def models_in(annotation) -> list[type[BaseModel]]:
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            return [annotation]
+        return [m for arg in typing.get_args(annotation) for m in models_in(arg)]
+
+    out = []
+    for name, field in model.model_fields.items():
+        key = f"{prefix}.{name}" if prefix else name
+        inner = models_in(field.annotation)
+        if inner:
+            out += [kv for m in inner for kv in _schema_keys(key, m)]
+        else:
+            out.append((key, field))
+    return out
+
+
+def test_every_experiment_file_key_has_a_description_in_the_schema():
+    """The key reference is generated from the schema's Field(description=...): no key without one."""
+    from angio_sweep import RunConfig
+    from angio_sweep.config.study import StudySection
+
+    keys = _schema_keys("", RunConfig) + _schema_keys("study", StudySection)
+    assert len(keys) > 100
+    missing = sorted({key for key, field in keys if not (field.description or "").strip()})
+    assert not missing, f"keys without Field(description=...): {missing}"
+
+
+def test_the_included_total_error_tables_are_what_the_shipped_tables_give(tmp_path):
+    fresh = _generator().total_error(out=tmp_path)
+    assert fresh.read_text() == (DOCS / "generated" / fresh.name).read_text(), (
+        "run: python docs/generate.py total-error"
+    )
+
+
+def test_every_generated_file_is_included_beside_the_command_that_writes_it():
+    """A measurement on a page is a file of docs/generated/ that the page includes, naming its generator."""
+    generated = sorted(p for p in (DOCS / "generated").iterdir() if p.suffix in (".md", ".txt"))
+    targets = _generator().TARGETS
+    assert generated
+    for path in generated:
+        pages = [p for p in user_pages() if f"/generated/{path.name}" in p.read_text()]
+        assert pages, f"{path.name}: no page includes it"
+        for page in pages:
+            text = page.read_text()
+            assert re.search(r"python docs/generate\.py( [\w-]+)*", text), f"{page.name}: includes {path.name} unnamed"
+        assert any(name in path.name for name in targets) or path.stem in {t.replace("-", "_") for t in targets}
