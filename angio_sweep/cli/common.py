@@ -21,13 +21,29 @@ def experiment_file_arguments(parser: argparse.ArgumentParser) -> None:
         dest="overrides",
         metavar="KEY=VALUE",
         help="override a key of the file, e.g. --set params.mu=100 --set grid.shape=[128,128] "
-        "(VALUE is a TOML value; checked like the file; recorded in each result; new run ids)",
+        "(VALUE is a TOML value; checked like the file; recorded in each result; new run ids; "
+        "results in a folder of their own, results/<name>+<overrides>/)",
+    )
+    parser.add_argument(
+        "--sweep",
+        action="append",
+        default=[],
+        dest="sweeps",
+        metavar="KEY=V1,V2,...",
+        help="add an axis of the sweep, e.g. --sweep params.mu=1,10,100 --sweep params.M=0,1 (each a "
+        "product axis after the file's own; values are TOML values separated by commas; checked "
+        "like the file; recorded like --set; results in their own folder, as with --set)",
     )
 
 
 def run_arguments(parser: argparse.ArgumentParser) -> None:
     experiment_file_arguments(parser)
-    parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/<experiment name>/)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="output folder (default: results/<experiment name>/, or results/<name>+<overrides>/ with --set or --sweep)",
+    )
     where = parser.add_mutually_exclusive_group()
     where.add_argument(
         "--workers",

@@ -14,7 +14,12 @@ from .validate import axes_lines
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     experiment_file_arguments(parser)
-    parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: results/<experiment name>/)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="output folder (default: results/<experiment name>/, or results/<name>+<overrides>/ with --set or --sweep)",
+    )
     parser.add_argument(
         "--no-timing",
         action="store_true",
@@ -25,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     not_a_result_file(args.file)
-    experiment = load_experiment(args.file, args.overrides)
+    experiment = load_experiment(args.file, args.overrides, args.sweeps)
     folder = experiment.output_dir(args.out)
     sweep = experiment.sweep
     runs = sweep.unique_runs

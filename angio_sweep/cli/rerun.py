@@ -32,6 +32,7 @@ RERUN_KEPT_ATTRS = (
     "run_id",
     "sweep_dims",
     "overrides",
+    "command_line_axes",
 )
 
 

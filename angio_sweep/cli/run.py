@@ -28,7 +28,7 @@ def command(args: argparse.Namespace) -> int:
     if getattr(args, "dry_run", False):
         args.no_timing, args.runs = False, False
         return plan_command.command(args)
-    experiment = load_experiment(args.file, args.overrides)
+    experiment = load_experiment(args.file, args.overrides, args.sweeps)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
     if args.threads is not None and args.threads < 1:
@@ -150,7 +150,7 @@ def study_arguments(parser: argparse.ArgumentParser) -> None:
 def study(args: argparse.Namespace) -> int:
 
     not_a_result_file(args.file)
-    experiment = load_experiment(args.file, args.overrides)
+    experiment = load_experiment(args.file, args.overrides, args.sweeps)
     if experiment.study is None:
         raise InputError(f"{args.file}: has no [study] section (use 'angio-sweep run' for a sweep)")
     if args.charts_only:

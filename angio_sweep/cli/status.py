@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..sweep.experiment import load_experiment
 from ..sweep.folder import build_manifest, read_manifest
+from ..sweep.invocation import invocation_lines
 from ..sweep.status import status_lines
 from .common import EXIT_OK, InputError, folder_arguments
 
@@ -23,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     folder, manifest = sweep_folder(args)
-    for line in status_lines(folder, manifest, reread=args.verify):
+    lines = status_lines(folder, manifest, reread=args.verify)
+    lines[2:2] = invocation_lines(folder, manifest, read_manifest)  # after the counts: one folder per invocation
+    for line in lines:
         print(line)
     return EXIT_OK
 

@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     not_a_result_file(args.file)
-    experiment = load_experiment(args.file, args.overrides)
+    experiment = load_experiment(args.file, args.overrides, args.sweeps)
     runs = experiment.sweep.unique_runs
     n = len(runs)
     print(f"{args.file}: valid, {n} run{'s' if n != 1 else ''} -> {experiment.output_dir()}/")

@@ -23,6 +23,8 @@ from ..config.scenes import merge_overrides, scene_defaults
 from ..config.schema import CONFIG_SECTIONS, RunConfig
 from .designs import expand_design, parse_design
 from .explore import Explorer, Search, check_probes, parse_explore
+from .invocation import folder_name
+from .multirun import add_axes, blame_axes, parse_sweeps
 from .plan import Sweep, expand, parse_sweep, points_sweep
 from .study import Study, study_from_section
 
@@ -48,14 +50,18 @@ class Experiment:
     explore: Search | None = None  # an adaptive search (sweep.explore); its sweep holds the first probes
     overrides: tuple = ()  # (key, value) pairs of --set, applied to the file's document (config.overrides)
     trackers: tuple = ()  # py-pde trackers of every run ([trackers]: simulation.pypde_trackers), not in the run ids
+    sweeps: tuple = ()  # --sweep axes added on the command line (multirun.CommandLineAxis)
 
     @property
     def runs(self) -> list[RunConfig]:
         return [run.config for run in self.sweep.runs]
 
     def output_dir(self, out_dir=None) -> Path:
-        """``out_dir`` if given, else results/<name>/ under the current directory."""
-        return Path(out_dir) if out_dir is not None else RESULTS_ROOT / self.name
+        """``out_dir`` if given, else results/<name>/ under the current directory for the file as written, and
+        results/<name>+<overrides>/ for an invocation with --set or --sweep (``invocation.folder_name``)."""
+        if out_dir is not None:
+            return Path(out_dir)
+        return RESULTS_ROOT / folder_name(self.name, self.overrides, self.sweeps)
 
 
 def _base(header: dict, document: dict) -> dict:
@@ -211,27 +217,33 @@ def _swept_override_problems(document: dict, pairs, path: Path) -> list[str]:
     return problems
 
 
-def load_experiment(path, overrides=()) -> Experiment:
+def load_experiment(path, overrides=(), sweeps=()) -> Experiment:
     """Read and fully validate an experiment file (nothing runs, nothing is written).
 
     ``overrides``: ``["params.mu=100", ...]`` or (key, value) pairs, applied to the
     document before validation (``config.overrides``); problems they cause name them.
+    ``sweeps``: ``["params.mu=1,10,100", ...]``, axes added to the file's sweep
+    (``multirun``), validated with the file's own; problems they cause name them.
     Also refuses runs that need more memory than this machine has (``resources``):
     a check of where the file is loaded, so not part of ``experiment_from_document``,
     which also reads back the experiments of results made elsewhere.
     """
     path = Path(path)
     text, document = read_toml(path, "experiment")
-    pairs = ()
+    pairs: tuple = ()
     if overrides:
         pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
         document = apply_overrides(document, pairs, SECTIONS)
         if problems := _swept_override_problems(document, pairs, path):
             raise ConfigError(problems, "command line")
+    axes, n_file = parse_sweeps(sweeps) if sweeps else [], 0
+    if axes:
+        document, n_file = add_axes(document, axes, _swept(document), pairs, path.name)
     try:
         experiment = experiment_from_document(document, path, text)
     except ConfigError as err:
-        raise (blame(err, pairs) if pairs else err) from None
+        err = blame(err, pairs) if pairs else err
+        raise (blame_axes(err, axes, n_file) if axes else err) from None
     if problems := memory_problems(run.config for run in experiment.sweep.unique_runs):
         raise ConfigError(problems, str(path))
-    return dataclasses.replace(experiment, overrides=pairs) if pairs else experiment
+    return dataclasses.replace(experiment, overrides=pairs, sweeps=tuple(axes)) if pairs or axes else experiment

@@ -15,6 +15,7 @@ import xarray as xr
 
 from .._version import __version__
 from .index import RunIndex
+from .invocation import INVOCATION_KEY, invocation_record
 from .manifest_check import parse_manifest
 from .runfile import ENGINE, run_path
 
@@ -54,6 +55,7 @@ def build_manifest(experiment) -> dict:
         "coordinates": {name: list(values) for name, values in sweep.coordinates.items()},
         "design": sweep.design,
         "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
+        INVOCATION_KEY: invocation_record(experiment),  # --set and --sweep (sweep.invocation)
     }
 
 

@@ -110,4 +110,6 @@ def sweep_attrs(experiment, planned) -> dict:
         from ..config.overrides import override_text
 
         attrs["overrides"] = override_text(experiment.overrides)
+    if getattr(experiment, "sweeps", ()):  # --sweep axes: each run's value is in its config and sweep_<dim>
+        attrs["command_line_axes"] = "; ".join(axis.item for axis in experiment.sweeps)
     return attrs

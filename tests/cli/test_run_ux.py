@@ -97,8 +97,9 @@ def test_set_gives_new_run_ids_recorded_in_each_result_and_the_log(tiny, tmp_pat
         json.loads(line) for line in (out_dir / "runlog.jsonl").read_text().splitlines() if '"sweep-start"' in line
     ][-1]
     assert start["overrides"] == ["params.mu=100", "stepper.name='semi-implicit'"]
-    # the default folder stays the experiment's
-    assert load_experiment(tiny, ["params.mu=100"]).output_dir() == Path("results/ux")
+    # an invocation with overrides has a folder of its own (sweep.invocation)
+    assert load_experiment(tiny, ["params.mu=100"]).output_dir() == Path("results/ux+params.mu=100")
+    assert load_experiment(tiny).output_dir() == Path("results/ux")
 
 
 def test_run_dry_run_is_plan_and_writes_nothing(tiny, tmp_path, capsys):
