@@ -236,8 +236,13 @@ def _header_problems(header: dict) -> list[str]:
     return problems
 
 
-def check_document(document, source: str) -> dict:
-    """The ``[experiment]`` header of a parsed document whose sections and header are valid; ConfigError otherwise."""
+def document_problems(document, source: str) -> tuple[dict, list[str]]:
+    """Every problem of a parsed document's sections and ``[experiment]`` header, and a document to check
+    the rest with (so that one round reports everything): unknown sections and sections that are no table
+    left out, a bad or missing name, scene, seed or description replaced by a stand-in.
+
+    ConfigError at once only for what leaves nothing to check: not a table, or nested too deeply.
+    """
     if not isinstance(document, dict):
         raise ConfigError([f"expected a TOML document (a table), got {type(document).__name__}"], source)
     if problem := depth_problem(document):
@@ -246,6 +251,29 @@ def check_document(document, source: str) -> dict:
     header = document.get("experiment")
     if isinstance(header, dict):
         problems += _header_problems(header)
+    usable = {key: value for key, value in document.items() if key in SECTIONS and isinstance(value, dict)}
+    usable["experiment"] = _usable_header(header if isinstance(header, dict) else {})
+    return usable, problems
+
+
+def _usable_header(header: dict) -> dict:
+    """``header`` with its known keys only, and a stand-in for each bad value (its problem is reported)."""
+    usable = {key: header[key] for key in EXPERIMENT_KEYS if key in header}
+    if "name" not in usable or _name_problem(usable["name"]):
+        usable["name"] = "experiment"
+    if "scene" not in usable or _scene_problem(usable["scene"]):
+        usable["scene"] = scene_names()[0]
+    seed = usable.get("seed", 0)
+    if type(seed) is not int or not 0 <= seed < SEED_LIMIT:
+        usable.pop("seed", None)
+    if not isinstance(usable.get("description", ""), str):
+        usable.pop("description")
+    return usable
+
+
+def check_document(document, source: str) -> dict:
+    """The ``[experiment]`` header of a parsed document whose sections and header are valid; ConfigError otherwise."""
+    usable, problems = document_problems(document, source)
     if problems:
         raise ConfigError(problems, source)
-    return cast(dict, header)  # no problems: [experiment] is present and a table
+    return cast(dict, usable["experiment"])  # no problems: the header is the file's own

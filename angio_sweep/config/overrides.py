@@ -36,6 +36,14 @@ def parse_value(text: str):
 
 def parse_overrides(items) -> list[tuple[str, object]]:
     """``["params.mu=100", ...]`` -> ``[("params.mu", 100), ...]``; ConfigError naming each bad one."""
+    out, problems = override_pairs(items)
+    if problems:
+        raise ConfigError(problems, "command line")
+    return out
+
+
+def override_pairs(items) -> tuple[list[tuple[str, object]], list[str]]:
+    """The (key, value) pairs of the ``--set`` items that parse, and a problem naming each that does not."""
     out, problems = [], []
     for item in items or ():
         key, sep, text = item.partition("=")
@@ -49,9 +57,7 @@ def parse_overrides(items) -> list[tuple[str, object]]:
             problems.append(
                 f'--set {key}: {err}; expected a TOML value such as 100, 1e-3, true, [128, 128] or "linear"'
             )
-    if problems:
-        raise ConfigError(problems, "command line")
-    return out
+    return out, problems
 
 
 def _section_hint(parts: list[str]) -> str:
@@ -70,6 +76,14 @@ def _section_hint(parts: list[str]) -> str:
 
 def apply_overrides(document: dict, overrides, sections) -> dict:
     """A copy of ``document`` with each (key, value) set; the first key part must be one of ``sections``."""
+    document, problems = overridden(document, overrides, sections)
+    if problems:
+        raise ConfigError(problems, "command line")
+    return document
+
+
+def overridden(document: dict, overrides, sections) -> tuple[dict, list[str]]:
+    """A copy of ``document`` with each (key, value) that can be set, and a problem naming each that cannot."""
     document = copy.deepcopy(document)
     problems = []
     for key, value in overrides:
@@ -85,9 +99,7 @@ def apply_overrides(document: dict, overrides, sections) -> dict:
             continue
         if problem := _set(document, parts, value):
             problems.append(f"--set {key}: {problem}")
-    if problems:
-        raise ConfigError(problems, "command line")
-    return document
+    return document, problems
 
 
 def _set(document: dict, parts: list[str], value) -> str | None:
@@ -135,11 +147,15 @@ def blame(err: ConfigError, overrides) -> ConfigError:
     problems = []
     for problem in err.problems:
         for key in sorted(keys, key=len, reverse=True):
-            if re.search(rf"'{re.escape(key)}(\.[^']*)?'", problem) or problem.startswith(f"{key}:"):
+            if re.search(rf"'{re.escape(key)}([.\[][^']*)?'", problem) or problem.startswith(f"{key}:"):
                 problem = f"{override_arg(key, keys[key])}: {problem}"
                 break
         else:  # a key beside an overridden one (e.g. vegf.slope, needed after --set vegf.kind=linear)
-            near = [k for k in keys if "." in k and f"'{k.rsplit('.', 1)[0]}." in problem]
+            near = [
+                k
+                for k in keys
+                if "." in k and f"'{k.rsplit('.', 1)[0]}." in problem and "required but missing" in problem
+            ]
             if near:
                 problem += " (after " + ", ".join(override_arg(k, keys[k]) for k in near) + ")"
         problems.append(problem)

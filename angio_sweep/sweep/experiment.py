@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config.errors import ConfigError
-from ..config.experiment_file import SECTIONS, check_document, read_toml
+from ..config.experiment_file import SECTIONS, document_problems, read_toml
 from ..config.messages import format_validation_error
-from ..config.overrides import apply_overrides, blame, override_arg, parse_overrides
+from ..config.overrides import blame, overridden, override_arg, override_pairs
 from ..config.resources import memory_problems
 from ..config.scenes import merge_overrides, scene_defaults
 from ..config.schema import CONFIG_SECTIONS, RunConfig
@@ -25,7 +25,7 @@ from .designs import expand_design, parse_design
 from .explore import Explorer, Search, check_probes, parse_explore
 from .invocation import folder_name
 from .multirun import add_axes, blame_axes, parse_sweeps
-from .plan import Sweep, expand, parse_sweep, points_sweep
+from .plan import Sweep, expand, points_sweep, sweep_axes
 from .study import Study, study_from_section
 
 RESULTS_ROOT = Path("results")
@@ -78,21 +78,29 @@ def _base(header: dict, document: dict) -> dict:
     return merge_overrides(scene_defaults(header["scene"]), overrides)
 
 
-def _sweep(header: dict, document: dict, source: str) -> Sweep:
-    """The runs of the file: each sweep point merged into the base."""
-    masked = _masked_problems(header, document)
+def _sweep(header: dict, document: dict, source: str, problems: list[str]) -> Sweep:
+    """The runs of the file: each sweep point merged into the base; ConfigError with ``problems`` (those found
+    before) and every problem of the sweep and of its runs, in one round."""
+    problems = list(problems)
+    for problem in _masked_problems(header, document):
+        problems.append(problem)
+    section = document.get("sweep")
+    sweep = None
     try:
-        section = document.get("sweep")
         if isinstance(section, dict) and "design" in section:  # a sampling design (sweep.designs)
             sweep, record = expand_design(_base(header, document), parse_design(section, header.get("seed", 0)))
             sweep = dataclasses.replace(sweep, design=record)
         else:
-            axes = parse_sweep(section, header.get("seed", 0)) if "sweep" in document else ()
-            sweep = expand(_base(header, document), axes)
+            axes, axis_problems = sweep_axes(section, header.get("seed", 0)) if "sweep" in document else ((), [])
+            problems += axis_problems
+            try:
+                sweep = expand(_base(header, document), axes)
+            except ConfigError as err:  # with axes left out, two points may coincide: not a problem of the file
+                problems += [p for p in err.problems if not (axis_problems and "duplicate runs" in p)]
     except ConfigError as err:
-        raise ConfigError(masked + [p for p in err.problems if p not in masked], source) from None
-    if masked:
-        raise ConfigError(masked, source)
+        problems += err.problems
+    if problems or sweep is None:
+        raise ConfigError(list(dict.fromkeys(problems)), source)
     return sweep
 
 
@@ -134,7 +142,8 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     """
     path = Path(path)
     source = str(path)
-    header = check_document(document, source)
+    document, problems = document_problems(document, source)  # then the rest, checked in the same round
+    header = document["experiment"]
     common = {
         "path": path,
         "text": text,
@@ -145,34 +154,63 @@ def experiment_from_document(document: dict, path, text: str = "") -> Experiment
     if "trackers" in document:
         from ..simulation.pypde_trackers import parse_trackers  # imports py-pde: only for files that name trackers
 
-        common["trackers"], problems = parse_trackers(document["trackers"])
-        if problems:
-            raise ConfigError(problems, source)
+        common["trackers"], tracker_problems = parse_trackers(document["trackers"])
+        problems += tracker_problems
     designs = [s for s in ("sweep", "study", "explore") if s in document]
     if len(designs) > 1:
-        raise ConfigError(
-            [
-                f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
-                f"study or a search; put the others in files of their own"
-            ],
-            source,
+        problems.append(
+            f"sections {' and '.join(f'[{s}]' for s in designs)}: a file has one design: a sweep, a "
+            f"study or a search; put the others in files of their own"
         )
+        raise ConfigError(problems, source)
     if "study" in document:
-        study = study_from_section(document, _base(header, document), header, path, text)
+        study = _checked(problems, source, _study, document, header, path, text)
         return Experiment(**common, sweep=study.sweep(), study=study)
     if "explore" in document:
-        try:
-            search = parse_explore(document["explore"], _base(header, document), header.get("seed", 0))
-            check_probes(search)
-        except ConfigError as err:
-            raise ConfigError(err.problems, source) from None
+        search = _checked(problems, source, _search, document, header)
         first = Explorer(None, search, None, None, None)
         for i in range(len(search.over_values)):
             for value in search.bracket:
                 for rep in range(search.replicates):
                     first._point(i, search.to_scale(value), rep)
         return Experiment(**common, sweep=points_sweep("probe", first.points), explore=search)
-    return Experiment(**common, sweep=_sweep(header, document, source))
+    return Experiment(**common, sweep=_sweep(header, document, source, problems))
+
+
+def _study(document: dict, header: dict, path: Path, text: str) -> Study:
+    return study_from_section(document, _base(header, document), header, path, text)
+
+
+def _search(document: dict, header: dict) -> Search:
+    search = parse_explore(document["explore"], _base(header, document), header.get("seed", 0))
+    check_probes(search)
+    return search
+
+
+def _checked(problems: list[str], source: str, make, document: dict, header: dict, *args):
+    """``make(document, ...)``; ConfigError with ``problems`` (found before) and its own, if there are any.
+
+    When ``make`` (a study, a search) stops at its own section, the values the file sets elsewhere are
+    checked too (``_base_problems``), so that they are not left for another round.
+    """
+    try:
+        value = make(document, header, *args)
+    except ConfigError as err:
+        found = problems + err.problems
+        found += [p for p in _base_problems(header, document) if not any(q.startswith(p.split(":")[0]) for q in found)]
+        raise ConfigError(list(dict.fromkeys(found)), source) from None
+    if problems:
+        raise ConfigError(problems + _base_problems(header, document), source)
+    return value
+
+
+def _base_problems(header: dict, document: dict) -> list[str]:
+    """The problems of the values the file sets outside its design (the base every run starts from)."""
+    try:
+        RunConfig.model_validate(_base(header, document))
+    except Exception as err:  # noqa: BLE001 - ValidationError, or junk a merge cannot take (reported elsewhere)
+        return format_validation_error(err) if hasattr(err, "errors") else []
+    return []
 
 
 def _swept(document: dict) -> list[tuple[str, str, str]]:
@@ -231,19 +269,31 @@ def load_experiment(path, overrides=(), sweeps=()) -> Experiment:
     path = Path(path)
     text, document = read_toml(path, "experiment")
     pairs: tuple = ()
+    command_line: list[str] = []  # problems of --set and --sweep themselves, reported with the file's
     if overrides:
-        pairs = tuple(parse_overrides(overrides) if all(isinstance(o, str) for o in overrides) else overrides)
-        document = apply_overrides(document, pairs, SECTIONS)
-        if problems := _swept_override_problems(document, pairs, path):
-            raise ConfigError(problems, "command line")
-    axes, n_file = parse_sweeps(sweeps) if sweeps else [], 0
-    if axes:
-        document, n_file = add_axes(document, axes, _swept(document), pairs, path.name)
+        if all(isinstance(o, str) for o in overrides):
+            parsed, command_line = override_pairs(overrides)
+            pairs = tuple(parsed)
+        else:
+            pairs = tuple(overrides)
+        document, problems = overridden(document, pairs, SECTIONS)
+        command_line += problems + _swept_override_problems(document, pairs, path)
+    axes: list = []
+    n_file = 0
+    if sweeps:
+        axes, problems = parse_sweeps(sweeps)
+        command_line += problems
+        if axes:
+            document, axes, n_file, problems = add_axes(document, axes, _swept(document), pairs, path.name)
+            command_line += problems
     try:
         experiment = experiment_from_document(document, path, text)
     except ConfigError as err:
         err = blame(err, pairs) if pairs else err
-        raise (blame_axes(err, axes, n_file) if axes else err) from None
+        err = blame_axes(err, axes, n_file) if axes else err
+        raise ConfigError(command_line + err.problems, err.source) from None
+    if command_line:
+        raise ConfigError(command_line, "command line")
     if problems := memory_problems(run.config for run in experiment.sweep.unique_runs):
         raise ConfigError(problems, str(path))
     return dataclasses.replace(experiment, overrides=pairs, sweeps=tuple(axes)) if pairs or axes else experiment

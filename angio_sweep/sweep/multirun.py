@@ -67,8 +67,9 @@ def split_values(text: str) -> list[str]:
     return [p.strip() for p in parts]
 
 
-def parse_sweeps(items) -> list[CommandLineAxis]:
-    """``["params.mu=1,10,100", ...]`` -> command-line axes; ConfigError naming each bad ``--sweep``."""
+def parse_sweeps(items) -> tuple[list[CommandLineAxis], list[str]]:
+    """``["params.mu=1,10,100", ...]`` -> the command-line axes that parse, and a problem naming each bad
+    ``--sweep``."""
     out, problems = [], []
     for item in items or ():
         key, sep, text = item.partition("=")
@@ -98,9 +99,7 @@ def parse_sweeps(items) -> list[CommandLineAxis]:
         if axis.key in seen:
             problems.append(f"{axis.arg}: '{axis.key}' is also swept by {seen[axis.key].arg}; give it once")
         seen.setdefault(axis.key, axis)
-    if problems:
-        raise ConfigError(problems, "command line")
-    return out
+    return list(seen.values()), problems
 
 
 def _axis_name(key: str, taken: set[str]) -> str:
@@ -111,13 +110,16 @@ def _axis_name(key: str, taken: set[str]) -> str:
     return key.replace(".", "_").replace("-", "_") + "_axis"
 
 
-def add_axes(document: dict, axes: list[CommandLineAxis], swept, overrides, file_name: str) -> tuple[dict, int]:
-    """A copy of ``document`` with each command-line axis appended to ``[sweep]``, and how many axes the file had.
+def add_axes(
+    document: dict, axes: list[CommandLineAxis], swept, overrides, file_name: str
+) -> tuple[dict, list[CommandLineAxis], int, list[str]]:
+    """A copy of ``document`` with the command-line axes that can be added appended to ``[sweep]``, those axes,
+    how many axes the file had, and a problem naming the ``--sweep`` of each that cannot.
 
     ``swept``: (key, what sweeps it, how to change that) for the file's own swept keys (``experiment._swept``);
-    ``overrides``: the --set (key, value) pairs. ConfigError naming the ``--sweep`` for what cannot be added.
+    ``overrides``: the --set (key, value) pairs.
     """
-    problems = []
+    problems: list[str] = []
     for kind in ("study", "explore"):
         if kind in document:
             problems.append(
@@ -130,7 +132,11 @@ def add_axes(document: dict, axes: list[CommandLineAxis], swept, overrides, file
             f"{axes[0].arg}: the sweep of {file_name} is a {section['design']} design, whose points are samples; "
             f"--sweep adds an axis to a product of axes ([[sweep.axes]])"
         )
+    if problems:
+        return document, [], 0, problems
+    added = []
     for axis in axes:
+        before = len(problems)
         for key, by, change in swept:
             if _overlap(axis.key, key):
                 part = "" if axis.key == key else f" (part of '{min(axis.key, key, key=len)}')"
@@ -144,22 +150,22 @@ def add_axes(document: dict, axes: list[CommandLineAxis], swept, overrides, file
                     f"{axis.arg}: '{key}' is also set by {override_arg(key, value)}; every run of the axis would "
                     f"replace it: give one of them"
                 )
-    if problems:
-        raise ConfigError(problems, "command line")
+        if len(problems) == before:
+            added.append(axis)
     document = copy.deepcopy(document)
     section = document.setdefault("sweep", {})
     if not isinstance(section, dict):
-        return document, 0  # the file's own error ('sweep' must be a table) is reported by the parser
+        return document, [], 0, problems  # the file's own error ('sweep' must be a table) is the parser's
     existing = section.setdefault("axes", [])
     if not isinstance(existing, list):
-        return document, 0
+        return document, [], 0, problems
     n_file = len(existing)
     taken = {a.get("name") for a in existing if isinstance(a, dict)}
-    for axis in axes:
+    for axis in added:
         name = _axis_name(axis.key, taken)
         taken.add(name)
         existing.append(axis.axis_table(name))
-    return document, n_file
+    return document, added, n_file, problems
 
 
 def _overlap(a: str, b: str) -> bool:
@@ -172,6 +178,9 @@ def blame_axes(err: ConfigError, axes: list[CommandLineAxis], n_file: int) -> Co
     for problem in err.problems:
         for k, axis in enumerate(axes, n_file):
             where = f"sweep.axes[{k}]"
+            if "the file's own value" in problem and where in problem:  # the file's value at a --sweep key
+                problem = re.sub(rf"axis '[^']*' \({re.escape(where)}: [^)]*\)", axis.arg, problem)
+                break
             if where in problem:
                 problem = problem.replace(f"'{where}.key': ", "")
                 problem = re.sub(rf"'?{re.escape(where)}\.values\[(\d+)\]'?", _value_number, problem)

@@ -431,8 +431,20 @@ def _conflicts(axes: Sequence[Axis]) -> list[str]:
 
 def parse_sweep(section, base_seed: int = 0) -> tuple[Axis, ...]:
     """The axes of a ``[sweep]`` section, seed axis last; ConfigError (without source) listing all problems."""
+    axes, problems = sweep_axes(section, base_seed)
+    if problems:
+        raise ConfigError(problems)
+    return axes
+
+
+def sweep_axes(section, base_seed: int = 0) -> tuple[tuple[Axis, ...], list[str]]:
+    """The axes of a ``[sweep]`` section that parse (seed axis last), and every problem of the section.
+
+    With problems, the axes are those that can still be expanded (none that conflict, none past MAX_RUNS),
+    so that their runs' values are checked in the same round.
+    """
     if not isinstance(section, dict):
-        raise ConfigError([f"'sweep' must be a table (a [sweep] section), got {section!r}"])
+        return (), [f"'sweep' must be a table (a [sweep] section), got {section!r}"]
     problems = [
         f"unknown key 'sweep.{k}'{did_you_mean(k, SWEEP_KEYS)}; allowed keys here: {', '.join(SWEEP_KEYS)}"
         + (ZIP_HINT if k == "zip" else "")
@@ -457,15 +469,16 @@ def parse_sweep(section, base_seed: int = 0) -> tuple[Axis, ...]:
         problems.append(
             "'sweep': expected at least one axis ([[sweep.axes]]) or replicates/seeds; remove [sweep] for a single run"
         )
-    problems += _conflicts(axes)
+    conflicts = _conflicts(axes)
+    problems += conflicts
     size = 1
     for axis in axes:
         size *= len(axis.labels)
     if size > MAX_RUNS:
         problems.append(f"'sweep': expected at most {MAX_RUNS} runs, got {size}")
-    if problems:
-        raise ConfigError(problems)
-    return tuple(axes)
+    if conflicts or size > MAX_RUNS:
+        return (), problems
+    return tuple(axes), problems
 
 
 # --- expansion -----------------------------------------------------------------------
