@@ -44,8 +44,8 @@ def tiny(command: str) -> list[str]:
     argv[0] = str(COMMAND)
     if argv[1] in TAKES_OVERRIDES:
         argv += TINY
-    if argv[1] == "run":
-        argv += ["--serial", "--quiet"]
+    if argv[1] == "run":  # the overrides would give the invocation a folder of its own: keep the README's
+        argv += ["--serial", "--quiet", "--out", f"results/{Path(argv[2]).stem}"]
     return argv
 
 

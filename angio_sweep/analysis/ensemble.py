@@ -102,7 +102,11 @@ def ensemble_table(
             values = _at_time(da, t)
             extra = [d for d in values.dims if d not in (replicate, by)]
             if extra:
-                raise ValueError(f"{name}: dims {extra} besides '{replicate}' and '{by}'; select them first")
+                besides = f"'{replicate}'" + (f" and '{by}'" if by else "")
+                raise ValueError(
+                    f"{name}: dims {extra} besides {besides}; select one label of each first "
+                    f"(e.g. values.sel({extra[0]}=...); on the command line --sel {extra[0]}=LABEL)"
+                )
             part = replicate_stats(values, replicate)
             if reference is not None:
                 part = part.merge(ensemble_differences(values, by, reference, replicate))

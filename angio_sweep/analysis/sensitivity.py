@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from ..sweep.designs import SAMPLE_DIM
 from ..sweep.folder import analysis_path, read_manifest
 from ..sweep.runfile import open_run, run_path, write_run
 from .scalars import check_names, value_at
@@ -55,8 +56,12 @@ def _design(manifest: dict, folder) -> dict:
     return design
 
 
-def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
-    """One value per (metric, time, sample): NaN where the run failed or is missing."""
+def sample_values(folder, names, times, threshold: float = 0.5, selections=()) -> xr.DataArray:
+    """One value per (metric, time, sample): NaN where the run failed or is missing.
+
+    ``selections``: (dim, label) pairs (``--sel cell=0 --sel axis=x``) taking one label of a run
+    variable's own dims besides time (``position`` is over cell_time, cell and axis), so that it is one
+    number per snapshot (``_selected``)."""
     from . import metrics as metric_defs
 
     folder = Path(folder)
@@ -72,9 +77,10 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
             if ds.attrs.get("status") != "completed":
                 continue
             check_names(names, ds.data_vars)
+            _check_selections(selections, [ds[n] for n in names if n in ds.data_vars])
             for m, name in enumerate(names):
                 if name in ds.data_vars:
-                    da = ds[name].load()
+                    da = _selected(ds[name], selections).load()
                 else:
                     if cache is None:
                         cache = metric_defs.cached_metrics(folder, threshold)
@@ -91,6 +97,42 @@ def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
         dims=("metric", "time", "sample"),
         coords={"metric": list(names), "time": np.asarray(times, float), "sample": np.arange(len(ids))},
     )
+
+
+_TIME_DIMS = ("time", "cell_time")
+
+
+def _check_selections(selections, variables) -> None:
+    """ValueError for a --sel of the design's own ``sample``, or of a dim that none of ``variables`` has."""
+    for dim, label in selections:
+        if dim == SAMPLE_DIM:
+            raise ValueError(
+                f"--sel {dim}={label}: the indices need every sample of the design; --sel selects along a run "
+                f"variable's own dims (e.g. --sel cell=0 --sel axis=x for position)"
+            )
+        if not any(dim in v.dims and dim not in _TIME_DIMS for v in variables):
+            own = sorted({d for v in variables for d in v.dims if d not in _TIME_DIMS})
+            raise ValueError(
+                f"--sel {dim}={label}: no metric has a dim '{dim}'; "
+                + (f"their dims besides time: {', '.join(own)}" if own else "the metrics have no dims besides time")
+            )
+
+
+def _selected(da: xr.DataArray, selections) -> xr.DataArray:
+    """``da`` at the --sel labels of its dims besides time; ValueError for a dim left unselected (how to
+    select it, with its labels)."""
+    from .selection import left_dims_text, resolve
+
+    own = [d for d in da.dims if d not in _TIME_DIMS]
+    coords = {d: da[d].values for d in own}
+    chosen = resolve([(d, label) for d, label in selections if d in own], coords)
+    left = [d for d in own if d not in chosen]
+    if left:
+        raise ValueError(
+            f"--metric {da.name}: has the dim{'s' * (len(left) > 1)} {', '.join(left)} besides time; select one "
+            f"label of each, e.g. {left_dims_text(left, coords)}"
+        )
+    return da.isel({d: list(coords[d].tolist()).index(v) for d, v in chosen.items()})
 
 
 def indices(
@@ -155,6 +197,7 @@ def analyse(
     num_resamples: int = 1000,
     seed: int = 0,
     partial: bool = False,
+    selections=(),
 ) -> xr.Dataset:
     """The indices of every metric at every time (default: the last saved time) over the design's parameters.
 
@@ -163,7 +206,8 @@ def analyse(
     ``partial`` (Morris only): use the trajectories whose runs all have a value
     (a design still running, or one with failed runs); each is an elementary-effect
     path of its own, so the complete ones are a Morris design with fewer
-    trajectories (``n_trajectories``; at least 2 are needed).
+    trajectories (``n_trajectories``; at least 2 are needed). ``selections``: (dim, label) pairs
+    taking one label of a run variable's dims besides time (``sample_values``).
     """
     if problem := resamples_problem(num_resamples):  # before anything is read: SALib divides by it
         raise ValueError(problem)
@@ -174,7 +218,7 @@ def analyse(
         first = next(r for r in manifest["runs"] if run_path(folder, r["run_id"]).is_file())
         with open_run(run_path(folder, first["run_id"])) as ds:
             times = [float(ds["time"].values[-1])]
-    values = sample_values(folder, list(metrics), list(times), threshold)
+    values = sample_values(folder, list(metrics), list(times), threshold, selections)
     names = design["problem"]["names"]
     kinds = (
         ("mu_star", "mu_star_conf", "sigma", "morris_mu")
@@ -231,6 +275,7 @@ def analyse(
             "experiment": manifest["experiment"],
             "bounds": str(dict(zip(names, design["problem"]["bounds"]))),
             "scales": " ".join(r["scale"] for r in design["ranges"]),
+            "selection": " ".join(f"{d}={label}" for d, label in selections),  # --sel: the variables' labels
         }
     )
     return ds

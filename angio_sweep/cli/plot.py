@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..analysis.selection import parse_selections
 from ..plotting.folder import KINDS, draw_job, prepare_job
 from ..plotting.job import DEFAULT_METRICS, SMALL_SWEEP
 from ..sweep.folder import MANIFEST
@@ -75,6 +76,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "that is not saved is drawn at the nearest saved one, with a warning",
     )
 
+    parser.add_argument(
+        "--sel",
+        dest="selections",
+        action="append",
+        default=[],
+        metavar="DIM=LABEL",
+        help="draw the runs at one label of a sweep dim, e.g. --sel vegf=tumour --sel M=1 (repeatable; "
+        "that dim is dropped from facets and metric plots; DIM may be the axis's key, params.M)",
+    )
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="angio-sweep plot", description=DESCRIPTION)
@@ -108,8 +119,11 @@ def command(args: argparse.Namespace) -> int:
             if charts is not None:
                 jobs.append(charts)
                 continue
+            selections = parse_selections(args.selections)
             jobs.append(
-                prepare_job(folder, args.kinds, args.out, args.rows, args.cols, args.metrics, args.runs, args.times)
+                prepare_job(
+                    folder, args.kinds, args.out, args.rows, args.cols, args.metrics, args.runs, args.times, selections
+                )
             )
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)

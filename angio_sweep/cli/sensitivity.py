@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis import sensitivity
+from ..analysis.selection import parse_selections
 from ..analysis.sensitivity import DEFAULT_METRICS
 from ..plotting.sensitivity import chart_sensitivity
 from ..sweep.folder import FIGURES_DIR
@@ -47,6 +48,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="Morris: use the trajectories whose runs all completed (a design still running, or "
         "with failed runs); the table and charts say how many",
     )
+    parser.add_argument(
+        "--sel",
+        dest="selections",
+        action="append",
+        default=[],
+        metavar="DIM=LABEL",
+        help="take one label of a run variable's dims besides time, e.g. --metric position --sel cell=0 "
+        "--sel axis=x (repeatable; the design's samples are never selected: the indices need all of them)",
+    )
 
 
 def command(args: argparse.Namespace) -> int:
@@ -58,13 +68,15 @@ def command(args: argparse.Namespace) -> int:
             times=args.times,
             num_resamples=args.resamples,
             partial=args.partial,
+            selections=parse_selections(args.selections),
         )
     except (FileNotFoundError, ValueError) as err:
         raise InputError(str(err)) from None
     path = sensitivity.write(table, args.target)
     charts = chart_sensitivity(table, args.target / FIGURES_DIR)
     key, conf = ("mu_star", "mu_star_conf") if table.attrs["design"] == "morris" else ("ST", "ST_conf")
-    print(f"{args.target}/: {table.attrs['design']} design, {table.sizes['sample']} samples -> {path}")
+    chosen = f" at {table.attrs['selection']}" if table.attrs.get("selection") else ""
+    print(f"{args.target}/: {table.attrs['design']} design, {table.sizes['sample']} samples{chosen} -> {path}")
     for metric in table["metric"].values.tolist():
         for t in table["time"].values.tolist():
             sel = table.sel(metric=metric, time=t)

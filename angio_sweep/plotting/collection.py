@@ -19,6 +19,7 @@ lazy dataset works with the figure functions too, for files that are safe.)
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +28,7 @@ import numpy as np
 import xarray as xr
 
 from ..analysis import metrics
+from ..analysis.selection import resolve
 from ..sweep import runfile
 from ..sweep.folder import MANIFEST, axis_keys, read_manifest, sweep_points
 from .metric_plots import on_points
@@ -58,6 +60,18 @@ class Collection:
     @property
     def name(self) -> str:
         return str(self.points.attrs.get("name", "sweep"))
+
+    def select(self, selections) -> Collection:
+        """The runs at one label of each selected dim (``[("mu", "10"), ...]``, as ``--sel`` gives them): those
+        dims dropped, as ``Dataset.sel`` drops them; ValueError naming a bad --sel (``analysis.selection``)."""
+        if not selections:
+            return self
+        coords = {dim: self.points[dim].values for dim in self.dims}
+        chosen = resolve(selections, coords, self.keys)
+        keys = {dim: k for dim, k in self.keys.items() if dim not in chosen}
+        where = ", ".join(f"{d} = {v:g}" if isinstance(v, float) else f"{d} = {v}" for d, v in chosen.items())
+        points = self.points.sel(chosen).assign_attrs(name=f"{self.name} ({where})")  # titles say what was chosen
+        return dataclasses.replace(self, points=points, keys=keys)
 
     def run_ids(self) -> list[str]:
         """Run ids in sweep order (the last dim fastest), those with a file only."""

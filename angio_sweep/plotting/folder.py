@@ -36,7 +36,7 @@ import xarray as xr
 
 from ._common import unsaved_note
 from .collection import Collection, load_collection
-from .job import DEFAULT_METRICS, FIGURES, SMALL_SWEEP, NotApplicable, PlotJob
+from .job import DEFAULT_METRICS, FIGURES, SMALL_SWEEP, NotApplicable, PlotJob, _safe, _short
 from .kinds import FIELD_KINDS, RUN_DRAWERS, SWEEP_DRAWERS
 
 _logger = logging.getLogger(__name__)
@@ -61,9 +61,23 @@ def _check_metrics(values: xr.Dataset, names) -> None:
         raise ValueError(f"unknown metric(s) {', '.join(unknown)}; expected some of: {', '.join(known)}")
 
 
-def prepare_job(folder, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None, times=None) -> tuple:
-    """The job and its kinds, after every check of the input (so that bad input draws nothing)."""
-    collection = load_collection(folder)
+def prepare_job(
+    folder, kinds=None, out=None, rows=None, cols=None, metrics=None, runs=None, times=None, selections=()
+) -> tuple:
+    """The job and its kinds, after every check of the input (so that bad input draws nothing).
+
+    ``selections``: (dim, label) pairs (``--sel M=0``): the runs at those labels only, the dims dropped;
+    their figures go to a folder of their own, figures/M=0/ (unless ``out``), so that no selection's
+    figures replace another's."""
+    whole = load_collection(folder)
+    collection = whole.select(selections)
+    chosen = [d for d in whole.dims if d not in collection.dims]
+    if chosen and out is None:
+        out = (
+            Path(folder)
+            / FIGURES
+            / _safe("_".join(f"{d}={_short(collection.points[d].values.item())}" for d in chosen))
+        )
     first = Path(folder)
     kinds = tuple(kinds) if kinds else KINDS
     unknown = [k for k in kinds if k not in KINDS]

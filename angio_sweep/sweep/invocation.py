@@ -34,8 +34,15 @@ def _parts(overrides, sweeps) -> list[str]:
     return [text for _, text in sorted(parts, key=lambda p: p[0])]  # stable: a key given twice keeps its order
 
 
+SEARCH_SECTION = "explore"  # a search's own settings: its folder is a cache of probes that a finer search reuses
+
+
 def folder_name(name: str, overrides=(), sweeps=()) -> str:
-    """``name`` for the file as written; ``name+key=value+...`` (keys sorted) for an invocation with overrides."""
+    """``name`` for the file as written; ``name+key=value+...`` (keys sorted) for an invocation with overrides.
+
+    Overrides of the search's own settings (``explore.bracket``, ``explore.tol``) keep the folder: a search's
+    probes are runs that a narrower bracket or a smaller tolerance reuses, and it rewrites its table."""
+    overrides = [(key, value) for key, value in overrides if key.split(".")[0].split("[")[0] != SEARCH_SECTION]
     if not overrides and not sweeps:
         return name
     text = "+".join(_parts(overrides, sweeps))

@@ -407,3 +407,60 @@ def test_bad_searches_are_clean_errors(tmp_path, old, new, expected):
     with pytest.raises(ConfigError) as err:
         load_experiment(path)
     assert str(err.value).startswith(str(path)) and expected in str(err.value), str(err.value)
+
+
+def fake_cells_model(function):
+    """A ``simulate.run`` stand-in whose 'position' (cell_time, cell, axis) is ``function`` at cell 1, axis y
+    and 0 elsewhere: only a --sel of that cell and axis sees the parameters."""
+
+    def run(config, progress=None):
+        n = config.time.steps
+        p = config.params
+        position = np.zeros((2, 3, 2))
+        position[:, 1, 1] = float(function(p.a1, p.a2, p.a3))
+        ds = xr.Dataset(
+            {"position": (("cell_time", "cell", "axis"), position), "step": ("cell_time", np.array([0, n]))},
+            coords={"cell_time": [0.0, config.time.t_end], "cell": [0, 1, 2], "axis": ["x", "y"]},
+        )
+        ds.attrs.update(
+            status="completed", config_json=config.to_json(), wall_time=0.0, steps_taken=n, name=config.name
+        )
+        return ds
+
+    return run
+
+
+def test_sel_takes_one_label_of_a_run_variables_dims_before_the_indices(tmp_path, monkeypatch, capsys):
+    from angio_sweep.cli import main as cli
+
+    monkeypatch.setattr("angio_sweep.simulation.simulate.run", fake_cells_model(lambda a1, a2, a3: 3 * a1 - a2))
+    run_sweep(
+        load_experiment(write(tmp_path, MORRIS)), SweepOptions(out_dir=tmp_path / "out", mode="serial", quiet=True)
+    )
+    table = sensitivity.analyse(
+        tmp_path / "out", metrics=["position"], times=[0.004], selections=[("cell", "1"), ("axis", "y")]
+    )
+    mu_star = table["mu_star"].sel(metric="position").isel(time=0)
+    np.testing.assert_allclose(mu_star.sel(parameter=["a1", "a2", "a3"]), [3 * 2.0, 1 * 10.0, 0.0], atol=1e-9)
+    assert table.attrs["selection"] == "cell=1 axis=y"
+    out = str(tmp_path / "out")
+    assert (
+        cli.main(["sensitivity", out, "--time", "0.004", "--metric", "position", "--sel", "cell=1", "--sel", "axis=y"])
+        == 0
+    )
+    assert "samples at cell=1 axis=y ->" in capsys.readouterr().out
+    assert cli.main(["sensitivity", out, "--time", "0.004", "--metric", "position", "--sel", "cell=1"]) == 2
+    err = capsys.readouterr().err
+    assert "--metric position: has the dim axis besides time; select one label of each, e.g. --sel axis=x" in err
+    assert cli.main(["sensitivity", out, "--time", "0.004", "--metric", "position", "--sel", "sample=0"]) == 2
+    assert "--sel sample=0: the indices need every sample of the design" in capsys.readouterr().err
+    assert (
+        cli.main(["sensitivity", out, "--time", "0.004", "--metric", "position", "--sel", "cells=1", "--sel", "axis=y"])
+        == 2
+    )
+    assert "--sel cells=1: no metric has a dim 'cells'; their dims besides time: axis, cell" in capsys.readouterr().err
+    assert (
+        cli.main(["sensitivity", out, "--time", "0.004", "--metric", "position", "--sel", "cell=7", "--sel", "axis=y"])
+        == 2
+    )
+    assert "--sel cell=7: no label '7' on 'cell'; its labels: 0, 1, 2" in capsys.readouterr().err

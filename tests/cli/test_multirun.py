@@ -127,3 +127,11 @@ def test_multirun_runs_records_resumes_and_has_its_own_folder(tiny, capsys):
     assert json.loads(open_sweep("results/mine+params.mu=5").attrs["config_json"])["params"]["mu"] == 5.0
     log = [json.loads(line) for line in (FOLDER / "runlog.jsonl").read_text().splitlines()]
     assert {e["event"] for e in log} >= {"sweep-start", "sweep-end"}
+
+
+def test_a_search_keeps_its_folder_when_its_own_settings_change():
+    from angio_sweep.sweep.invocation import folder_name
+
+    assert folder_name("ex", [("explore.bracket", [12.0, 25.0]), ("explore.tol", 0.01)]) == "ex"
+    assert folder_name("ex", [("explore.tol", 0.01), ("params.M", 0)]) == "ex+params.M=0"
+    assert folder_name("t", [("grid.shape", [32, 32])]).startswith("t+grid.shape=_32,32_-")
