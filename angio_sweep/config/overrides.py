@@ -139,15 +139,24 @@ def override_arg(key: str, value) -> str:
     return f"--set {key}={_text(value)}"
 
 
-def blame(err: ConfigError, overrides) -> ConfigError:
-    """``err`` with each problem at an overridden key (or below it) said to come from ``--set``."""
+def blame(err: ConfigError, overrides, aliases=None) -> ConfigError:
+    """``err`` with each problem at an overridden key (below it, or at the section it is in) said to come from
+    ``--set``. ``aliases``: {override key: the keys it sets values of}, e.g. ``sweep.axes[0].values`` sets
+    ``params.mu`` in every run, so a bad value reported at 'params.mu' names that ``--set``."""
     if not overrides:
         return err
     keys = {key: value for key, value in overrides}
     problems = []
     for problem in err.problems:
         for key in sorted(keys, key=len, reverse=True):
-            if re.search(rf"'{re.escape(key)}([.\[][^']*)?'", problem) or problem.startswith(f"{key}:"):
+            parts = key.split(".")
+            parents = [".".join(parts[:n]) for n in range(1, len(parts))]  # 'stepper.name': a problem at 'stepper'
+            if (
+                re.search(rf"'{re.escape(key)}([.\[][^']*)?'", problem)
+                or problem.startswith(f"{key}:")
+                or any(problem.startswith(f"'{p}':") for p in parents)
+                or any(re.search(rf"'{re.escape(a)}([.\[][^']*)?'", problem) for a in (aliases or {}).get(key, ()))
+            ):
                 problem = f"{override_arg(key, keys[key])}: {problem}"
                 break
         else:  # a key beside an overridden one (e.g. vegf.slope, needed after --set vegf.kind=linear)

@@ -11,6 +11,7 @@ the runner's business (``runner``); loading never writes anything.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -215,10 +216,10 @@ def _base_problems(header: dict, document: dict) -> list[str]:
 
 def _swept(document: dict) -> list[tuple[str, str, str]]:
     """(key, what sets it, the --set that changes that) for each key the file's [sweep] varies; malformed entries are the sweep parser's to report."""
+    out = _searched(document.get("explore"))
     section = document.get("sweep")
     if not isinstance(section, dict):
-        return []
-    out = []
+        return out
     ranges = section.get("ranges") if "design" in section else None
     for i, entry in enumerate(ranges if isinstance(ranges, list) else []):
         if isinstance(entry, dict) and isinstance(entry.get("key"), str):
@@ -238,6 +239,44 @@ def _swept(document: dict) -> list[tuple[str, str, str]]:
                 by = f"swept by {zipped} '{axis.get('name', i)}' (sweep.axes[{i}]: {shown})"
                 labels = f" --set sweep.axes[{i}].labels=[...]" if "labels" in axis else ""
                 out.append((key, by, f"--set sweep.axes[{i}].values=[...]{labels}"))
+    return out
+
+
+def _axis_aliases(document: dict, pairs) -> dict[str, tuple[str, ...]]:
+    """{override key: the keys whose values it gives}: ``sweep.axes[i]...`` gives that axis's keys in every run."""
+    section = document.get("sweep")
+    axes = section.get("axes") if isinstance(section, dict) else None
+    out = {}
+    for key, _ in pairs:
+        match = re.match(r"sweep\.axes\[(\d+)\]", key)
+        if match and isinstance(axes, list) and int(match.group(1)) < len(axes):
+            axis = axes[int(match.group(1))]
+            keys = [axis.get("key")] if isinstance(axis, dict) and "key" in axis else (axis or {}).get("keys", [])
+            out[key] = tuple(k for k in keys if isinstance(k, str)) if isinstance(keys, list) else ()
+    return out
+
+
+def _searched(section) -> list[tuple[str, str, str]]:
+    """(key, what sets it, the --set that changes that) for the keys an [explore] search sets per probe."""
+    if not isinstance(section, dict):
+        return []
+    out = []
+    if isinstance(section.get("key"), str):
+        bracket = section.get("bracket")
+        shown = f", bracket {bracket}" if isinstance(bracket, list) else ""
+        out.append((section["key"], f"searched by [explore] (explore.key{shown})", "--set explore.bracket=[LOW, HIGH]"))
+    over = section.get("over")
+    for i, entry in enumerate(over if isinstance(over, list) else []):
+        if isinstance(entry, dict) and isinstance(entry.get("key"), str):
+            values = entry.get("values")
+            shown = ", ".join(map(str, values)) if isinstance(values, list) else "?"
+            out.append(
+                (
+                    entry["key"],
+                    f"set per search by [explore] (explore.over[{i}]: {shown})",
+                    f"--set 'explore.over[{i}].values=[...]'",
+                )
+            )
     return out
 
 
@@ -289,7 +328,7 @@ def load_experiment(path, overrides=(), sweeps=()) -> Experiment:
     try:
         experiment = experiment_from_document(document, path, text)
     except ConfigError as err:
-        err = blame(err, pairs) if pairs else err
+        err = blame(err, pairs, _axis_aliases(document, pairs)) if pairs else err
         err = blame_axes(err, axes, n_file) if axes else err
         raise ConfigError(command_line + err.problems, err.source) from None
     if command_line:

@@ -118,3 +118,61 @@ def test_a_bad_file_value_is_reported_beside_the_sweeps_own_problems(tmp_path, c
     assert cli.main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
     assert "'params.mu': expected a number, got 'ten'" in err and "'params.M': expected a number in [0, inf)" in err
+
+
+EXPLORE = (
+    '[explore]\nmetric = "vessel_area"\ntime = 0.02\nlevel = 1.0\nkey = "params.mu"\nbracket = [10.0, 100.0]\n'
+    'tol = 0.05\n[[explore.over]]\nkey = "params.M"\nvalues = [1.0]\n'
+)
+
+
+@pytest.mark.parametrize(
+    ("override", "expected", "change"),
+    [
+        (
+            "params.mu=5",
+            "--set params.mu=5: 'params.mu' is searched by [explore] (explore.key, bracket [10.0, 100.0])",
+            "--set explore.bracket=[LOW, HIGH]",
+        ),
+        (
+            "params.M=0",
+            "--set params.M=0: 'params.M' is set per search by [explore] (explore.over[0]: 1.0)",
+            "--set 'explore.over[0].values=[...]'",
+        ),
+    ],
+    ids=["searched", "over"],
+)
+def test_set_on_a_key_a_search_sets_is_an_error_naming_the_search(tmp_path, capsys, override, expected, change):
+    path = _file(tmp_path, TINY + EXPLORE)
+    assert cli.main(["validate", str(path), "--set", override]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and f"to run other values, use {change} or edit mine.toml" in err, err
+
+
+def test_set_on_a_key_a_study_sets_names_the_set(capsys):
+    from pathlib import Path
+
+    study = Path(__file__).resolve().parents[2] / "experiments" / "wp-quick.toml"
+    for override, expected in (
+        ("stepper.name=semi-implicit", "--set stepper.name=\"semi-implicit\": 'stepper': a study compares steppers"),
+        ("time.dt=0.001", "--set time.dt=0.001: 'time.dt': a study varies dt: set it per method"),
+        ("grid.shape=[32,32]", "--set grid.shape=[32, 32]: 'grid.shape': a study varies the grid"),
+    ):
+        assert cli.main(["validate", str(study), "--set", override]) == 2
+        assert expected in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        (
+            "sweep.axes[0].values=[1.0, -5.0]",
+            "--set sweep.axes[0].values=[1.0, -5.0]: 'params.mu': expected a number in",
+        ),
+        ('sweep.axes[0].values[1]="x"', "--set sweep.axes[0].values[1]=\"x\": 'params.mu': expected a number, got 'x'"),
+    ],
+)
+def test_a_bad_value_given_by_index_names_the_set(tmp_path, capsys, override, expected):
+    path = _file(tmp_path, TINY + AXIS)
+    assert cli.main(["validate", str(path), "--set", override]) == 2
+    assert expected in capsys.readouterr().err
