@@ -78,8 +78,21 @@ def _finite(table, rows, name, t):
     return rows[ok], cost[ok], err[ok]
 
 
+POINT_LABEL = "point-label"  # the gid of a point's label: placed clear of the markers (workprecision._place_labels)
+
+
 def _annotate(ax, x, y, text, color):
-    ax.annotate(text, (x, y), textcoords="offset points", xytext=(5, 3), fontsize=7.5, color=color, alpha=0.95)
+    ax.annotate(
+        text,
+        (x, y),
+        textcoords="offset points",
+        xytext=(5, 3),
+        fontsize=7.5,
+        color=color,
+        alpha=0.95,
+        gid=POINT_LABEL,
+        zorder=5,
+    )
 
 
 def _empty_note(ax):

@@ -27,6 +27,7 @@ from ...analysis.workprecision import (
 from .headline import _is_stock, _mark_headline, headline_ratio, headline_text, total_headline_text
 from .orders import dt_order_figure, dx_order_figure
 from .style import (
+    POINT_LABEL,
     _annotate,
     _decorate_loglog,
     _empty_note,
@@ -130,21 +131,90 @@ def _notes(table, t) -> list[str]:
     return notes
 
 
-def _declutter(fig) -> None:
-    """Hide point labels that would overlap an earlier label of the same panel (drawn once to measure):
-    each kept label is readable; a hidden one's point keeps its marker and is in the table."""
+# where a point's label may go, in points from the point: right above first (the reading order), then
+# right below, left above, left below, straight above and below, further out
+LABEL_OFFSETS = (
+    (5, 3, "left", "bottom"),
+    (5, -3, "left", "top"),
+    (-5, 3, "right", "bottom"),
+    (-5, -3, "right", "top"),
+    (0, 7, "center", "bottom"),
+    (0, -7, "center", "top"),
+    (9, 8, "left", "bottom"),
+    (9, -8, "left", "top"),
+    (-9, 8, "right", "bottom"),
+    (-9, -8, "right", "top"),
+)
+
+
+def _marker_boxes(ax, renderer) -> list:
+    """The display boxes of every marker drawn in ``ax`` (each line's points, at its marker size)."""
+    from matplotlib.transforms import Bbox
+
+    boxes = []
+    for line in ax.get_lines():
+        if line.get_marker() in (None, "", "None", " ") or not line.get_visible():
+            continue
+        half = line.get_markersize() * renderer.points_to_pixels(1.0) / 2 + 1
+        for x, y in ax.transData.transform(line.get_xydata()):
+            if np.isfinite(x) and np.isfinite(y):
+                boxes.append(Bbox([[x - half, y - half], [x + half, y + half]]))
+    return boxes
+
+
+def _line_points(ax, spacing: float = 3.0) -> np.ndarray:
+    """Points every ``spacing`` pixels along the lines drawn in ``ax`` (display coordinates)."""
+    out = [np.empty((0, 2))]
+    for line in ax.get_lines():
+        if line.get_linestyle() in ("None", "", " ") or not line.get_visible():
+            continue
+        xy = ax.transData.transform(line.get_xydata())
+        for a, b in zip(xy[:-1], xy[1:]):
+            if np.isfinite(a).all() and np.isfinite(b).all():
+                n = max(2, int(np.hypot(*(b - a)) / spacing) + 1)
+                out.append(a + (b - a) * np.linspace(0.0, 1.0, n)[:, None])
+    return np.concatenate(out)
+
+
+def _place_labels(fig) -> None:
+    """Move each point label (``POINT_LABEL``) to the first place of ``LABEL_OFFSETS`` where it covers no
+    marker (its own included), no label placed before it, no line, and stays inside its panel; failing
+    that, the first such place that may cross a line; hide it where no place is free (its point keeps its
+    marker and is in the table). Drawn once to measure."""
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
-        kept = [t.get_window_extent(renderer) for t in ax.texts if t.get_fontsize() > 8 and t.get_visible()]
-        for text in ax.texts:
-            if text.get_fontsize() > 8 or not text.get_visible():  # notes and the headline stay
-                continue
-            box = text.get_window_extent(renderer).expanded(1.05, 1.15)
-            if any(box.overlaps(other) for other in kept) or not ax.bbox.contains(box.x0, box.y0):
+        labels = [t for t in ax.texts if t.get_gid() == POINT_LABEL]
+        if not labels:
+            continue
+        markers = _marker_boxes(ax, renderer)
+        lines = _line_points(ax)
+        taken = [t.get_window_extent(renderer) for t in ax.texts if t.get_gid() != POINT_LABEL and t.get_visible()]
+        for text in labels:
+            free = []  # (crosses a line, place) of the places clear of markers and labels
+            for place in LABEL_OFFSETS:
+                box = _label_box(text, place, renderer)
+                inside = ax.bbox.contains(box.x0, box.y0) and ax.bbox.contains(box.x1, box.y1)
+                if inside and not any(box.overlaps(other) for other in markers + taken):
+                    x, y = lines[:, 0], lines[:, 1]
+                    crossing = bool(((x >= box.x0) & (x <= box.x1) & (y >= box.y0) & (y <= box.y1)).any())
+                    free.append((crossing, place))
+                    if not crossing:
+                        break
+            if not free:
                 text.set_visible(False)
-            else:
-                kept.append(box)
+                continue
+            _, place = min(free, key=lambda f: f[0])  # the first that crosses no line, else the first
+            taken.append(_label_box(text, place, renderer))
+
+
+def _label_box(text, place, renderer):
+    """``text`` moved to ``place`` of LABEL_OFFSETS, and its display box (a little margin around it)."""
+    dx, dy, ha, va = place
+    text.set_position((dx, dy))
+    text.set_horizontalalignment(ha)
+    text.set_verticalalignment(va)
+    return text.get_window_extent(renderer).expanded(1.04, 1.1)
 
 
 def workprecision_figure(
@@ -154,7 +224,8 @@ def workprecision_figure(
 
     The headline (``headline_ratio``: the fastest method over py-pde's best stock
     solver at one error level) is written under the title and marked on its panel;
-    a free panel slot holds the legend. Point labels that would overlap are hidden.
+    a free panel slot holds the legend. Point labels are placed clear of every marker and of each other
+    (``_place_labels``); one with no free place is hidden.
     """
     t = float(table["time"].values.max()) if t is None else float(t)
     styles = method_styles(_methods(table))
@@ -204,7 +275,7 @@ def workprecision_figure(
         text = total_headline_text(table, measure, t)
     _header(fig, table, measure, t, "Work-precision", text)
     _footer(fig, notes)
-    _declutter(fig)
+    _place_labels(fig)
     return fig
 
 
