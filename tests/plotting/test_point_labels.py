@@ -44,10 +44,23 @@ def test_the_first_place_is_kept_where_it_is_free():
     fig = Figure(figsize=(4, 3), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    ax.plot([1.0, 10.0], [1.0, 10.0], marker="o", ms=5)
+    ax.plot([1.0, 10.0], [1.0, 10.0], marker="o", ms=5, ls="none")
     _annotate(ax, 1.0, 1.0, "0.002, 64²", "C0")
     ax.set_xlim(0, 12)
     ax.set_ylim(0, 12)
     _place_labels(fig)
     (text,) = ax.texts
     assert text.get_visible() and tuple(text.xyann) == (5, 3) and text.get_horizontalalignment() == "left"
+
+
+def test_a_label_leaves_a_line_that_crosses_its_first_place():
+    fig = Figure(figsize=(4, 3), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.plot([1.0, 10.0], [1.0, 10.0], marker="o", ms=5)  # up and to the right: through the first place
+    _annotate(ax, 1.0, 1.0, "0.002, 64²", "C0")
+    ax.set_xlim(0, 12)
+    ax.set_ylim(0, 12)
+    _place_labels(fig)
+    (text,) = ax.texts
+    assert text.get_visible() and tuple(text.xyann) == (5, -3)
