@@ -115,13 +115,16 @@ def run_scene(
         close()
 
 
-def load_experiment(path: str | Path) -> Experiment:
+def load_experiment(path: str | Path, overrides: Sequence[str] = (), sweeps: Sequence[str] = ()) -> Experiment:
     """Read and validate an experiment file; nothing runs and nothing is written.
 
     Parameters
     ----------
     path : str or pathlib.Path
         A TOML experiment file (:doc:`/reference/experiment-files`).
+    overrides, sweeps : sequence of str, optional
+        As ``--set KEY=VALUE`` and ``--sweep KEY=V1,V2,...`` on the command
+        line: keys changed and axes added before validation.
 
     Returns
     -------
@@ -142,7 +145,7 @@ def load_experiment(path: str | Path) -> Experiment:
     """
     from .sweep.experiment import load_experiment as _load
 
-    return _load(path)
+    return _load(path, list(overrides), list(sweeps))
 
 
 def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: Any) -> SweepResult:
@@ -215,7 +218,9 @@ def run_experiment(
     return [order[r.run_id].path for r in experiment.sweep.runs if order[r.run_id].status != "error"]
 
 
-def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Dataset:
+def open_sweep(
+    target: str | Path, out_dir: str | Path | None = None, *, overrides: Sequence[str] = (), sweeps: Sequence[str] = ()
+) -> xr.Dataset:
     """A whole sweep as one lazily loaded (dask) dataset over the sweep's dimensions.
 
     Parameters
@@ -226,6 +231,10 @@ def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Data
         ``out_dir``, else ``results/<experiment name>/``).
     out_dir : str or pathlib.Path, optional
         The results folder of an experiment file given as ``target``.
+    overrides, sweeps : sequence of str, optional
+        With an experiment file: the ``--set`` and ``--sweep`` items of the
+        invocation to open (``["params.mu=5"]``, ``["params.M=0,1"]``), whose
+        results have a folder of their own, ``results/<name>+<overrides>/``.
 
     Returns
     -------
@@ -252,13 +261,14 @@ def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Data
     Examples
     --------
     >>> sweep = open_sweep("results/first-sweep")  # doctest: +SKIP
+    >>> multirun = open_sweep("experiments/quick.toml", sweeps=["params.mu=1,10,100"])  # doctest: +SKIP
     >>> sweep.f.sel(vegf="tumour", seed=0).isel(time=-1).plot(col="mu", row="M")  # doctest: +SKIP
     """
     from .sweep.folder import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 
     target = Path(target)
     if target.is_file() and target.suffix == ".toml":
-        experiment = load_experiment(target)
+        experiment = load_experiment(target, list(overrides), list(sweeps))
         return open_sweep_folder(experiment.output_dir(out_dir), build_manifest(experiment))
     folder = target.parent if target.name == MANIFEST else target
     return open_sweep_folder(folder, read_manifest(folder))

@@ -135,3 +135,11 @@ def test_a_search_keeps_its_folder_when_its_own_settings_change():
     assert folder_name("ex", [("explore.bracket", [12.0, 25.0]), ("explore.tol", 0.01)]) == "ex"
     assert folder_name("ex", [("explore.tol", 0.01), ("params.M", 0)]) == "ex+params.M=0"
     assert folder_name("t", [("grid.shape", [32, 32])]).startswith("t+grid.shape=_32,32_-")
+
+
+def test_open_sweep_opens_an_invocation_by_its_command_line(tiny):
+    assert cli.main(["run", str(tiny), *MULTIRUN, "--serial", "--quiet"]) == 0
+    ds = open_sweep(tiny, sweeps=MULTIRUN[1::2])
+    assert ds.attrs["sweep_folder"] == str(FOLDER.resolve()) and dict(ds.sizes)["M"] == 2
+    with pytest.raises(Exception, match="params.mux"):
+        open_sweep(tiny, sweeps=["params.mux=1,2"])
