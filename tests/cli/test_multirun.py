@@ -10,6 +10,7 @@ import xarray as xr
 
 from angio_sweep.api import open_sweep
 from angio_sweep.cli import main as cli
+from angio_sweep.config.errors import ConfigError
 from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.folder import read_manifest
 from angio_sweep.sweep.multirun import split_values
@@ -141,5 +142,5 @@ def test_open_sweep_opens_an_invocation_by_its_command_line(tiny):
     assert cli.main(["run", str(tiny), *MULTIRUN, "--serial", "--quiet"]) == 0
     ds = open_sweep(tiny, sweeps=MULTIRUN[1::2])
     assert ds.attrs["sweep_folder"] == str(FOLDER.resolve()) and dict(ds.sizes)["M"] == 2
-    with pytest.raises(Exception, match="params.mux"):
+    with pytest.raises(ConfigError, match=r"--sweep params\.mux=1,2: .params\.mux. names no setting"):
         open_sweep(tiny, sweeps=["params.mux=1,2"])
