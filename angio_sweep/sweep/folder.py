@@ -19,6 +19,7 @@ from .coordinate_labels import coordinate_attrs
 from .folder_errors import CorruptFileError, CorruptRunWarning
 from .index import RunIndex
 from .integrity import ATTRS_DIGEST, MANIFEST_DIGEST, inside_folder, manifest_digest
+from .invocation import INVOCATION_KEY, invocation_record
 from .manifest_check import parse_manifest
 from .runfile import CORRUPT, CORRUPT_KEY, ENGINE, UNREADABLE, run_path
 
@@ -59,6 +60,7 @@ def build_manifest(experiment) -> dict:
         "coordinates": {name: list(values) for name, values in sweep.coordinates.items()},
         "design": sweep.design,
         "runs": [{"run_id": r.run_id, "index": list(r.index), "coords": r.coords} for r in sweep.runs],
+        INVOCATION_KEY: invocation_record(experiment),  # --set and --sweep (sweep.invocation)
     }
     return signed_manifest(manifest)
 
