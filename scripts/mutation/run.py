@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import contextlib
 import json
 import os
 import random
@@ -51,7 +50,31 @@ HERE = Path(__file__).resolve().parent
 PKG = "angio_sweep"
 
 # source module -> the tests that exercise it, fastest and most precise first
+_KERNELS = ["tests/model/test_field_kernels.py", "tests/model/test_multigrid.py"]
+_CH = ["tests/model/test_cahn_hilliard.py", "tests/model/test_convergence.py"]
+_STORAGE = ["tests/sweep/test_storage.py", "tests/sweep/test_integrity.py", "tests/sweep/test_index.py"]
+_RUNNER = ["tests/sweep/test_locks.py", "tests/sweep/test_lock_faults.py", "tests/sweep/test_runner.py"]
 TESTS: dict[str, list[str]] = {
+    # model/: the numerics (mutated with the JIT off, see environ)
+    "model/stencil.py": _KERNELS,
+    "model/bilaplacian.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py"],
+    "model/implicit_system.py": _KERNELS,
+    "model/cg.py": _KERNELS,
+    "model/vcycle.py": ["tests/model/test_multigrid.py", "tests/model/test_field_kernels.py"],
+    "model/multigrid.py": ["tests/model/test_multigrid.py", "tests/model/test_field_kernels.py"],
+    "model/field_kernels.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py"],
+    "model/kernel_h.py": ["tests/model/test_field_kernels.py", "tests/model/test_support.py"],
+    "model/compiled.py": _KERNELS,
+    "model/compile_watch.py": ["tests/sweep/test_progress.py"],
+    "model/settings.py": [*_KERNELS, "tests/model/test_stability.py", "tests/model/test_convergence.py"],
+    "model/pde.py": ["tests/model/test_field_kernels.py", *_CH],
+    "model/solvers.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py", "tests/model/test_stability.py"],
+    "model/params.py": [
+        "tests/model/test_field_kernels.py",
+        "tests/model/test_dimensions.py",
+        "tests/model/test_convergence.py",
+    ],
+    "model/verification.py": _CH,
     "model/cell_kernels.py": [
         "tests/model/test_cell_reference.py",
         "tests/model/test_cell_terms.py",
@@ -66,43 +89,81 @@ TESTS: dict[str, list[str]] = {
         "tests/model/test_cell_reference.py",
         "tests/model/test_cells.py",
     ],
-    "model/field_kernels.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py"],
-    "model/kernel_h.py": ["tests/model/test_field_kernels.py", "tests/model/test_support.py"],
-    "model/pde.py": ["tests/model/test_field_kernels.py", "tests/model/test_cahn_hilliard.py"],
-    "model/solvers.py": [
-        "tests/model/test_field_kernels.py",
-        "tests/model/test_cahn_hilliard.py",
+    "model/coupling.py": [
         "tests/model/test_stability.py",
+        "tests/model/test_cells.py",
+        "tests/model/test_reductions.py",
     ],
-    "model/params.py": ["tests/model/test_field_kernels.py", "tests/model/test_dimensions.py"],
-    "model/coupling.py": ["tests/model/test_cells.py", "tests/model/test_reductions.py"],
-    "model/simulate.py": [
+    # sweep/: the machinery (JIT on, compiled once per module by the baseline run)
+    "sweep/atomic.py": ["tests/sweep/test_storage.py", "tests/sweep/test_integrity.py"],
+    "sweep/runfile.py": _STORAGE,
+    "sweep/folder.py": [*_STORAGE, "tests/sweep/test_manifest_check.py"],
+    "sweep/index.py": ["tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
+    "sweep/manifest_check.py": ["tests/sweep/test_manifest_check.py"],
+    "sweep/status.py": ["tests/sweep/test_index.py", "tests/sweep/test_integrity.py"],
+    "sweep/locks.py": _RUNNER,
+    "sweep/options.py": ["tests/sweep/test_lock_faults.py", "tests/sweep/test_runner.py"],
+    "sweep/triage.py": ["tests/sweep/test_integrity.py", "tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
+    "sweep/runner.py": _RUNNER,
+    "sweep/runlog.py": ["tests/sweep/test_runner.py", "tests/sweep/test_locks.py"],
+    "sweep/compute.py": ["tests/sweep/test_runner.py", "tests/sweep/test_storage.py", "tests/sweep/test_progress.py"],
+    "sweep/backends.py": ["tests/sweep/test_runner.py", "tests/sweep/test_lock_faults.py"],
+    "sweep/progress.py": ["tests/sweep/test_progress.py", "tests/sweep/test_estimate.py"],
+    "sweep/estimate.py": ["tests/sweep/test_estimate.py"],
+    "sweep/plan.py": ["tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
+    "sweep/designs.py": ["tests/analysis/test_sensitivity.py"],
+    "sweep/experiment.py": [
+        "tests/sweep/test_plan.py",
+        "tests/config/test_experiment.py",
+        "tests/cli/test_input_faults.py",
+    ],
+    "sweep/measurable.py": ["tests/cli/test_input_faults.py", "tests/analysis/test_sensitivity.py"],
+    "sweep/explore.py": ["tests/analysis/test_sensitivity.py", "tests/cli/test_input_faults.py"],
+    "sweep/provenance.py": ["tests/config/test_experiment.py", "tests/sweep/test_runner.py"],
+    "sweep/study.py": ["tests/analysis/test_studies.py"],
+    # simulation/: one run from a configuration
+    "simulation/inputs.py": ["tests/model/test_cell_terms.py", "tests/model/test_cells.py"],
+    "simulation/simulate.py": [
         "tests/model/test_cells.py",
         "tests/model/test_reductions.py",
         "tests/model/test_scenes.py",
         "tests/model/test_stability.py",
     ],
-    "model/dataset.py": ["tests/model/test_reductions.py", "tests/sweep/test_storage.py"],
-    "model/verification.py": ["tests/model/test_cahn_hilliard.py", "tests/model/test_convergence.py"],
-    "sweep/plan.py": ["tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
-    "sweep/study.py": ["tests/analysis/test_studies.py"],
-    "sweep/locks.py": ["tests/sweep/test_locks.py", "tests/sweep/test_runner.py"],
-    "sweep/runner.py": ["tests/sweep/test_locks.py", "tests/sweep/test_runner.py"],
-    "sweep/runlog.py": ["tests/sweep/test_runner.py", "tests/sweep/test_locks.py"],
-    "sweep/storage.py": ["tests/sweep/test_storage.py", "tests/sweep/test_runner.py"],
+    "simulation/dataset.py": ["tests/model/test_reductions.py", "tests/sweep/test_storage.py"],
+    "simulation/pypde_trackers.py": ["tests/model/test_pypde_trackers.py"],
+    # analysis/: what is computed from the runs
+    "analysis/workprecision/orders.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
+    "analysis/workprecision/build.py": ["tests/analysis/test_studies.py"],
+    "analysis/workprecision/table.py": ["tests/analysis/test_studies.py"],
+    "analysis/workprecision/suggest.py": ["tests/analysis/test_studies.py"],
+    "analysis/workprecision/__init__.py": ["tests/analysis/test_studies.py"],
+    "analysis/errors.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
+    "analysis/stability.py": ["tests/analysis/test_studies.py"],
+    "analysis/study_tables.py": ["tests/analysis/test_studies.py"],
+    "analysis/labels.py": ["tests/analysis/test_studies.py"],
+    "analysis/sensitivity.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_sensitivity.py"],
+    "analysis/metrics.py": ["tests/analysis/test_metrics.py", "tests/analysis/test_ensemble.py"],
+    "analysis/ensemble.py": ["tests/analysis/test_ensemble.py"],
+    "analysis/scalars.py": ["tests/analysis/test_metrics.py", "tests/cli/test_input_faults.py"],
+    "analysis/claims.py": ["tests/analysis/test_claims.py"],
 }
+# the compile-time helpers only make sense compiled
+JIT_ON = {"model/compiled.py", "model/compile_watch.py"}
 # pytest options per module (e.g. leave out tests that only re-prove what a faster one did)
 # The runner tests that start processes (kill -9 and resume, dask clusters, two CLI runners) take minutes
 # each; per mutant they cost more than they add to tests/sweep/test_locks.py, which plays the other runner
 # in-process. They still run in CI.
 _IN_PROCESS = ["-m", "not slow", "-k", "not kill_9 and not dask and not local_workers and not two_runners"]
 PYTEST_EXTRA: dict[str, list[str]] = {
-    "sweep/locks.py": _IN_PROCESS,
-    "sweep/runner.py": _IN_PROCESS,
-    "sweep/runlog.py": _IN_PROCESS,
-    "sweep/storage.py": _IN_PROCESS,
+    key: _IN_PROCESS for key in TESTS if key.startswith("sweep/") or key.startswith("simulation/")
 }
-GOALS = {"model/": 0.95, "sweep/": 0.90}  # killed / (mutants - equivalent - incompetent)
+PYTEST_EXTRA.update({key: ["-m", "not slow"] for key in TESTS if key.startswith("analysis/")})
+GOALS = {
+    "model/": 0.95,
+    "sweep/": 0.90,
+    "simulation/": 0.90,
+    "analysis/": 0.90,
+}  # killed / (mutants - equivalent - incompetent)
 
 _CMP = "core/ReplaceComparisonOperator_"
 _BIN = "core/ReplaceBinaryOperator_"
@@ -167,17 +228,47 @@ def module_key(arg: str) -> str:
     return key
 
 
-def scratch_copy(dest: Path) -> None:
-    """The tracked (and new, not ignored) files of the work tree, copied to ``dest``."""
+def expand(args: list[str]) -> list[str]:
+    """Module arguments, where a folder ('model/', 'sweep') stands for its mapped modules in map order."""
+    keys: list[str] = []
+    for arg in args:
+        folder = arg.removeprefix(f"{PKG}/").rstrip("/") + "/"
+        inside = [k for k in TESTS if k.startswith(folder)]
+        keys += inside if inside and not arg.endswith(".py") else [module_key(arg)]
+    return list(dict.fromkeys(keys))
+
+
+def unmapped(root: Path) -> list[str]:
+    """Modules of the mapped packages that the map misses (a restructure adds or renames them); an
+    ``__init__.py`` counts only when it defines something."""
+    folders = {k.split("/")[0] for k in TESTS}
+    found = {str(p.relative_to(root / PKG)) for f in folders for p in (root / PKG / f).rglob("*.py")}
+    return sorted(
+        k for k in found - set(TESTS) if not k.endswith("__init__.py") or "def " in (root / PKG / k).read_text()
+    )
+
+
+def tree_commit(root: Path) -> str:
+    """The commit of the tree to mutate, '+dirty' when its package or tests differ from it."""
+    git = ["git", "-C", str(root)]
+    commit = subprocess.run([*git, "rev-parse", "--short=7", "HEAD"], capture_output=True, text=True, check=True)
+    dirty = subprocess.run([*git, "status", "--porcelain", "--", PKG, "tests"], capture_output=True, text=True).stdout
+    return commit.stdout.strip() + ("+dirty" if dirty.strip() else "")
+
+
+def scratch_copy(root: Path, dest: Path) -> None:
+    """The tracked (and new, not ignored) files of ``root``, copied to ``dest`` (emptied first: a killed
+    run leaves its last mutant in place)."""
+    shutil.rmtree(dest, ignore_errors=True)
     listed = (
         subprocess.run(
-            ["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard", "-z"], capture_output=True, check=True
+            ["git", "-C", str(root), "ls-files", "-co", "--exclude-standard", "-z"], capture_output=True, check=True
         )
         .stdout.decode()
         .split("\0")
     )
     for name in filter(None, listed):
-        src = ROOT / name
+        src = root / name
         if src.is_file():
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dest / name)
@@ -188,8 +279,8 @@ def load_equivalents() -> list[dict]:
     return tomllib.loads(path.read_text()).get("equivalent", []) if path.exists() else []
 
 
-def annotation_lines(path: Path) -> set[int]:
-    """Lines of the module's annotations: with ``from __future__ import annotations`` they are never
+def annotation_lines(path: Path) -> set[tuple[int, int, int, int]]:
+    """Spans of the module's annotations: with ``from __future__ import annotations`` they are never
     evaluated, so a mutant there (``str | None`` into ``str & None``) is equivalent by construction."""
     tree = ast.parse(path.read_text())
     if not any(
@@ -197,7 +288,7 @@ def annotation_lines(path: Path) -> set[int]:
         for n in tree.body
     ):
         return set()
-    spans = []
+    spans: list[ast.expr] = []
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.returns is not None:
             spans.append(node.returns)
@@ -205,7 +296,7 @@ def annotation_lines(path: Path) -> set[int]:
             spans.append(node.annotation)
         elif isinstance(node, ast.AnnAssign):
             spans.append(node.annotation)
-    return {(n.lineno, n.col_offset, n.end_lineno, n.end_col_offset) for n in spans}
+    return {(n.lineno, n.col_offset, n.end_lineno or n.lineno, n.end_col_offset or 0) for n in spans}
 
 
 def in_annotation(spec, spans: set) -> bool:
@@ -225,7 +316,7 @@ def environ(scratch: Path, key: str) -> dict:
         MPLBACKEND="Agg",
         PYTHONHASHSEED="0",
     )
-    if key.startswith("model/"):
+    if key.startswith("model/") and key not in JIT_ON:
         env["NUMBA_DISABLE_JIT"] = "1"
     else:
         env.pop("NUMBA_DISABLE_JIT", None)
@@ -242,12 +333,8 @@ def cosmic_ray(*args, cwd: Path, env: dict) -> subprocess.CompletedProcess:
     return subprocess.run([str(exe), *args], cwd=cwd, env=env, capture_output=True, text=True)
 
 
-def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
-    from cosmic_ray.work_db import WorkDB, use_db
-
-    module = f"{PKG}/{key}"
-    tests = [t for t in TESTS[key] if (scratch / t).exists()]
-    pytest = [
+def pytest_command(key: str, tests: list[str]) -> list[str]:
+    return [
         sys.executable,
         "-m",
         "pytest",
@@ -262,205 +349,421 @@ def run_module(key: str, scratch: Path, args, equivalents: list[dict]) -> dict:
         *PYTEST_EXTRA.get(key, []),
         *tests,
     ]
-    config = scratch / f"cr-{key.replace('/', '-')}.toml"
-    session = config.with_suffix(".sqlite")
-    config.write_text(
+
+
+def write_config(path: Path, module: str, timeout: float, pytest: list[str]) -> None:
+    path.write_text(
         "[cosmic-ray]\n"
         f"module-path = {json.dumps(module)}\n"
-        f"timeout = {args.timeout}\n"
+        f"timeout = {timeout:.0f}\n"
         "excluded-modules = []\n"
         f"test-command = {json.dumps(shlex.join(pytest))}\n"
         '[cosmic-ray.distributor]\nname = "local"\n'
     )
-    env = environ(scratch, key)
-    t0 = time.monotonic()
-    baseline = None if args.count else subprocess.run(pytest, cwd=scratch, env=env, capture_output=True, text=True)
-    baseline_s = time.monotonic() - t0
-    if baseline is not None and baseline.returncode != 0:
-        raise SystemExit(f"{module}: the unmutated tests fail; fix them first:\n{baseline.stdout[-3000:]}")
-    done = cosmic_ray("init", str(config), str(session), cwd=scratch, env=env)
+
+
+class Session:
+    """One module's mutation session, kept in ``<sessions>/<module>/``: cosmic-ray's database (``session.sqlite``,
+    one row per mutant and its result, written as each mutant finishes), ``meta.json`` (the selection, the
+    baselines, the timeouts, the CPU time spent) and the scratch copy the mutants are written into (rebuilt
+    at every start). Running the same command again continues with the mutants that have no result."""
+
+    def __init__(self, sessions: Path, key: str):
+        self.key = key
+        self.module = f"{PKG}/{key}"
+        self.dir = sessions / key.replace("/", "-").removesuffix(".py")
+        self.db = self.dir / "session.sqlite"
+        self.meta_path = self.dir / "meta.json"
+        self.scratch = self.dir / "scratch"
+        self.meta: dict = json.loads(self.meta_path.read_text()) if self.meta_path.exists() else {}
+
+    @property
+    def started(self) -> bool:
+        return self.db.exists() and bool(self.meta.get("selected_ids"))
+
+    def save(self) -> None:
+        tmp = self.meta_path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.meta, indent=1))
+        tmp.replace(self.meta_path)  # a kill between the two leaves the previous meta, never half of one
+
+
+def select(session: Session, config: Path, env: dict, args) -> None:
+    """``cosmic-ray init``, then the operators and the sample kept (once per session)."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    session.db.unlink(missing_ok=True)
+    done = cosmic_ray("init", str(config), str(session.db), cwd=session.scratch, env=env)
     if done.returncode != 0:
-        raise SystemExit(f"cosmic-ray init failed for {module}:\n{done.stderr[-3000:]}")
-    with use_db(str(session), WorkDB.Mode.open) as db:
+        raise SystemExit(f"cosmic-ray init failed for {session.module}:\n{done.stderr[-3000:]}")
+    with use_db(str(session.db), WorkDB.Mode.open) as db:
         generated = db.num_work_items
         items = [w for w in db.work_items if w.mutations[0].operator_name in OPERATORS]
-        spans = annotation_lines(scratch / module)
+        spans = annotation_lines(session.scratch / session.module)
         in_annotations = sum(in_annotation(w.mutations[0], spans) for w in items)
         items = [w for w in items if not in_annotation(w.mutations[0], spans)]
         selected = len(items)
-        if args.count:
-            print(
-                f"   {generated} generated, {selected + in_annotations} of the selected operators, "
-                f"{in_annotations} in annotations (equivalent): {selected} to run",
-                flush=True,
-            )
-            return {"module": module, "generated": generated, "selected": selected, "annotations": in_annotations}
         if args.max_mutants and len(items) > args.max_mutants:
             items = sorted(random.Random(args.seed).sample(items, args.max_mutants), key=lambda w: w.job_id)
         db.clear()
         db.add_work_items(items)
-    t0, cpu0 = time.monotonic(), _children_cpu()
-    done = cosmic_ray("exec", str(config), str(session), cwd=scratch, env=env)
-    exec_s, cpu_s = time.monotonic() - t0, _children_cpu() - cpu0  # CPU time: what a loaded machine hides
-    if done.returncode != 0:
-        raise SystemExit(f"cosmic-ray exec failed for {module}:\n{done.stderr[-3000:]}")
-    source = (scratch / module).read_text().splitlines()
-    counts = {"killed": 0, "timeout": 0, "survived": 0, "equivalent": 0, "incompetent": 0}
-    survivors, equivalent = [], []
-    with use_db(str(session), WorkDB.Mode.open) as db:
+    session.meta.update(
+        module=session.module,
+        generated=generated,
+        selected=selected,
+        annotations=in_annotations,
+        max_mutants=args.max_mutants,
+        seed=args.seed,
+        selected_ids=[w.job_id for w in items],
+        cpu_s=0.0,
+        wall_s=0.0,
+    )
+
+
+def timeouts_of(db) -> list[str]:
+    """Job ids whose tests were stopped by the timeout (cosmic-ray records these as killed, output 'timeout')."""
+    return [i.job_id for i, r in db.completed_work_items if r.output == "timeout"]
+
+
+def forget(db, job_ids: list[str]) -> None:
+    """Drop these results, so that ``cosmic-ray exec`` runs the mutants again (WorkDB has no public call)."""
+    from cosmic_ray.work_db import WorkResultStorage
+
+    with db._session_maker.begin() as s:  # noqa: SLF001
+        s.query(WorkResultStorage).filter(WorkResultStorage.job_id.in_(job_ids)).delete(synchronize_session=False)
+
+
+def execute(
+    session: Session, env: dict, pytest: list[str], timeout: float, job_ids: list[str], deadline: float
+) -> None:
+    """Run these mutants in turn (as cosmic-ray's local distributor does), each result stored as it comes,
+    until ``deadline`` (``time.monotonic()``; 0: none)."""
+    from cosmic_ray.mutating import mutate_and_test
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    saved_env, saved_cwd = dict(os.environ), os.getcwd()
+    os.environ.clear()
+    os.environ.update(env)  # cosmic-ray passes its own environment on to the tests
+    os.chdir(session.scratch)
+    durations = session.meta.setdefault("durations", {})
+    try:
+        with use_db(str(session.db), WorkDB.Mode.open) as db:
+            items = {w.job_id: w for w in db.work_items}
+            for job_id in job_ids:
+                if deadline and time.monotonic() > deadline:
+                    break
+                t0, cpu0 = time.monotonic(), _children_cpu()
+                result = mutate_and_test(items[job_id].mutations, shlex.join(pytest), timeout)
+                db.set_result(job_id, result)
+                wall, cpu = time.monotonic() - t0, _children_cpu() - cpu0  # CPU time: what a loaded machine hides
+                durations[job_id] = [round(wall, 1), round(cpu, 1), round(timeout)]
+                session.meta["wall_s"] += wall
+                session.meta["cpu_s"] += cpu
+                session.save()
+    finally:
+        os.chdir(saved_cwd)
+        os.environ.clear()
+        os.environ.update(saved_env)
+
+
+def pending_ids(session: Session, seed: int) -> list[str]:
+    """The mutants without a result, in one seeded order that every resumption follows: the mutants done
+    at any moment are a random sample of the module's, so a partial score estimates the whole one."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    with use_db(str(session.db), WorkDB.Mode.open) as db:
+        done = {job_id for job_id, _ in db.results}
+    order = sorted(session.meta["selected_ids"])
+    random.Random(seed).shuffle(order)
+    return [j for j in order if j not in done]
+
+
+def prepare(key: str, root: Path, args) -> tuple[Session, dict, list[str]]:
+    """A fresh scratch copy, the baseline (the unmutated tests, timed) and, the first time, the selection."""
+    session = Session(args.sessions, key)
+    session.dir.mkdir(parents=True, exist_ok=True)
+    scratch_copy(root, session.scratch)
+    tests = [t for t in TESTS[key] if (session.scratch / t).exists()]
+    pytest = pytest_command(key, tests)
+    env = environ(session.scratch, key)
+    sample = {"max_mutants": args.max_mutants, "seed": args.seed}
+    if session.started and any(session.meta.get(k) != v for k, v in sample.items()):
+        raise SystemExit(f"{session.dir} holds another sample ({sample}); give another --sessions folder")
+    t0 = time.monotonic()
+    baseline = subprocess.run(pytest, cwd=session.scratch, env=env, capture_output=True, text=True)
+    baseline_s = time.monotonic() - t0
+    if baseline.returncode != 0:
+        raise SystemExit(f"{session.module}: the unmutated tests fail; fix them first:\n{baseline.stdout[-3000:]}")
+    if not session.started:
+        config = session.dir / "cosmic-ray.toml"
+        write_config(config, session.module, 60.0, pytest)
+        select(session, config, env, args)
+    session.meta.setdefault("baselines_s", []).append(round(baseline_s, 1))
+    session.meta["tests"] = tests
+    session.meta["command"] = shlex.join(pytest)
+    session.save()
+    return session, env, pytest
+
+
+def run_module(key: str, root: Path, args, prepared: dict, deadline: float) -> bool:
+    """Run the module's pending mutants until ``deadline``, then (once) its timeouts with a longer timeout: a
+    mutant stopped by the timeout again stays a 'timeout', never a kill. True when nothing is left to run."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    if key not in prepared:
+        prepared[key] = prepare(key, root, args)
+    session, env, pytest = prepared[key]
+    # the slowest baseline seen: a mutant's tests under the same load take about as long, -x stops them earlier
+    timeout = max(args.timeout_floor, args.timeout_factor * max(session.meta["baselines_s"]))
+    session.meta["timeout_s"] = round(timeout)
+    pending = pending_ids(session, args.seed)
+    total = len(session.meta["selected_ids"])
+    print(
+        f"   baseline {session.meta['baselines_s'][-1]:.0f} s, timeout {timeout:.0f} s; {len(pending)} of {total} to run",
+        flush=True,
+    )
+    execute(session, env, pytest, timeout, pending, deadline)
+    if pending_ids(session, args.seed):
+        return False
+    with use_db(str(session.db), WorkDB.Mode.open) as db:
+        retried = set(session.meta.setdefault("retried", []))
+        again = [j for j in timeouts_of(db) if j not in retried]
+        if again and args.retry_factor > 1:
+            print(
+                f"   {len(again)} timeout(s): once more with a timeout of {args.retry_factor * timeout:.0f} s",
+                flush=True,
+            )
+            forget(db, again)
+    if again and args.retry_factor > 1:
+        session.meta["retried"] += again
+        session.meta["retry_timeout_s"] = round(args.retry_factor * timeout)
+        session.save()
+        execute(session, env, pytest, args.retry_factor * timeout, again, 0.0)
+    return True
+
+
+def classify(item, result, source: list[str], module: str, equivalents: list[dict]) -> tuple[str, dict]:
+    spec = item.mutations[0]
+    line = spec.start_pos[0]
+    text = source[line - 1].strip() if 0 < line <= len(source) else ""
+    entry = {
+        "line": line,
+        "operator": spec.operator_name,
+        "occurrence": spec.occurrence,
+        "col": spec.start_pos[1],
+        "source": text,
+        "diff": result.diff or "",
+        "job_id": item.job_id,
+    }
+    outcome = result.test_outcome.value if result.test_outcome else "incompetent"  # the worker failed
+    if outcome == "killed" and result.output == "timeout":  # stopped by the timeout: not a kill
+        return "timeout", entry
+    if outcome == "killed":
+        return "killed", entry
+    if outcome == "incompetent" or result.worker_outcome.value != "normal":
+        return "incompetent", entry
+    reason = next(
+        (
+            e["reason"]
+            for e in equivalents
+            if e["module"] == module and e["operator"] == spec.operator_name and e["source"].strip() == text
+        ),
+        None,
+    )
+    return ("equivalent", {**entry, "reason": reason}) if reason else ("survived", entry)
+
+
+def summarise(session: Session, equivalents: list[dict]) -> dict:
+    """The module's counts so far, read from its session (safe while ``cosmic-ray exec`` writes to it)."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    source = (session.scratch / session.module).read_text().splitlines()
+    counts = dict.fromkeys(("killed", "timeout", "survived", "equivalent", "incompetent"), 0)
+    listed: dict[str, list[dict]] = {"survived": [], "equivalent": [], "timeout": []}
+    with use_db(str(session.db), WorkDB.Mode.open) as db:
+        total = db.num_work_items
         for item, result in db.completed_work_items:
-            spec = item.mutations[0]
-            line = spec.start_pos[0]
-            text = source[line - 1].strip() if 0 < line <= len(source) else ""
-            outcome = result.test_outcome.value if result.test_outcome else "incompetent"  # the worker failed
-            if outcome == "killed" and result.output == "timeout":  # cosmic-ray kills the tests at the timeout
-                counts["timeout"] += 1
-            elif outcome == "killed":
-                counts["killed"] += 1
-            elif outcome == "incompetent" or result.worker_outcome.value != "normal":
-                counts["incompetent"] += 1
-            else:
-                entry = {
-                    "line": line,
-                    "operator": spec.operator_name,
-                    "occurrence": spec.occurrence,
-                    "col": spec.start_pos[1],
-                    "source": text,
-                    "diff": result.diff or "",
-                }
-                reason = next(
-                    (
-                        e["reason"]
-                        for e in equivalents
-                        if e["module"] == module and e["operator"] == spec.operator_name and e["source"].strip() == text
-                    ),
-                    None,
-                )
-                if reason:
-                    counts["equivalent"] += 1
-                    equivalent.append({**entry, "reason": reason})
-                else:
-                    counts["survived"] += 1
-                    survivors.append(entry)
-    n = len(items)
-    scored = n - counts["equivalent"] - counts["incompetent"]
-    score = (counts["killed"] + counts["timeout"]) / scored if scored else 1.0
+            kind, entry = classify(item, result, source, session.module, equivalents)
+            counts[kind] += 1
+            if kind in listed:
+                listed[kind].append(entry)
+    done = sum(counts.values())
+    scored = counts["killed"] + counts["survived"]  # timeouts, equivalents and incompetents left out
+    meta = session.meta
     return {
-        "module": module,
-        "tests": tests,
-        "generated": generated,
-        "selected": selected,
-        "annotations": in_annotations,
-        "run": n,
+        "module": session.module,
+        "tests": meta.get("tests", []),
+        "generated": meta.get("generated", 0),
+        "selected": meta.get("selected", 0),
+        "annotations": meta.get("annotations", 0),
+        "run": total,
+        "done": done,
+        "pending": total - done,
         **counts,
-        "score": score,
-        "baseline_s": round(baseline_s, 1),
-        "exec_s": round(exec_s, 1),
-        "s_per_mutant": round(exec_s / n, 2) if n else 0.0,
-        "cpu_s_per_mutant": round(cpu_s / n, 2) if n else 0.0,
-        "survivors": survivors,
-        "equivalents": equivalent,
-        "sampled": bool(args.max_mutants and generated > n),
+        "score": counts["killed"] / scored if scored else 1.0,
+        "baseline_s": max(meta.get("baselines_s", [0.0])),
+        "timeout_s": meta.get("timeout_s"),
+        "retry_timeout_s": meta.get("retry_timeout_s"),
+        "exec_s": round(meta.get("wall_s", 0.0), 1),
+        "cpu_s": round(meta.get("cpu_s", 0.0), 1),
+        "s_per_mutant": round(meta.get("wall_s", 0.0) / done, 2) if done else 0.0,
+        "cpu_s_per_mutant": round(meta.get("cpu_s", 0.0) / done, 2) if done else 0.0,
+        "survivors": listed["survived"],
+        "equivalents": listed["equivalent"],
+        "timeouts": listed["timeout"],
+        "sampled": bool(meta.get("max_mutants") and meta.get("selected", 0) > total),
     }
 
 
-def markdown(results: list[dict]) -> str:
+def count_module(key: str, root: Path, scratch: Path) -> dict:
+    """``--count``: the module's mutants of the selected operators, in a throwaway session."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    module = f"{PKG}/{key}"
+    config, db_path = scratch / "count.toml", scratch / "count.sqlite"
+    db_path.unlink(missing_ok=True)
+    write_config(config, module, 60.0, ["true"])
+    done = cosmic_ray("init", str(config), str(db_path), cwd=root, env=dict(os.environ))
+    if done.returncode != 0:
+        raise SystemExit(f"cosmic-ray init failed for {module}:\n{done.stderr[-3000:]}")
+    with use_db(str(db_path), WorkDB.Mode.open) as db:
+        items = [w for w in db.work_items if w.mutations[0].operator_name in OPERATORS]
+        spans = annotation_lines(root / module)
+        in_annotations = sum(in_annotation(w.mutations[0], spans) for w in items)
+        generated = db.num_work_items
+    return {
+        "module": module,
+        "generated": generated,
+        "selected": len(items) - in_annotations,
+        "annotations": in_annotations,
+    }
+
+
+def markdown(results: list[dict], commit: str) -> str:
     lines = [
-        "| module | mutants | killed | timeout | equivalent | survived | score | s/mutant | CPU s/mutant |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        f"Commit {commit}. Score: killed / (killed + survived); timeouts, equivalents and incompetents apart.",
+        "",
+        "| module | done / mutants | killed | survived | timeout | equivalent | incompetent | score | timeout s | CPU s | CPU s/mutant |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in results:
+        state = "" if not r["pending"] else " (partial)"
         lines.append(
-            f"| {r['module']}{' (sample)' if r['sampled'] else ''} | {r['run']} | {r['killed']} | "
-            f"{r['timeout']} | {r['equivalent']} | {r['survived']} | {r['score']:.1%} | {r['s_per_mutant']} | "
-            f"{r.get('cpu_s_per_mutant', '')} |"
+            f"| {r['module']}{' (sample)' if r['sampled'] else ''}{state} | {r['done']} / {r['run']} | {r['killed']} | "
+            f"{r['survived']} | {r['timeout']} | {r['equivalent']} | {r['incompetent']} | {r['score']:.1%} | "
+            f"{r['timeout_s']} | {r['cpu_s']:.0f} | {r['cpu_s_per_mutant']} |"
         )
     for r in results:
         for s in r["survivors"]:
             lines.append(f"- SURVIVED {r['module']}:{s['line']} {s['operator']} #{s['occurrence']}: `{s['source']}`")
+        for s in r["timeouts"]:
+            lines.append(f"- timeout {r['module']}:{s['line']} {s['operator']} #{s['occurrence']}: `{s['source']}`")
         for s in r["equivalents"]:
             lines.append(f"- equivalent {r['module']}:{s['line']} {s['operator']}: `{s['source']}` - {s['reason']}")
     return "\n".join(lines) + "\n"
 
 
-def parallel(keys: list[str], args) -> int:
-    """``args.jobs`` runs of this script side by side, the modules dealt out in turn; one merged report."""
-    shares = [keys[i :: args.jobs] for i in range(args.jobs)]
-    passed = ["--max-mutants", str(args.max_mutants), "--seed", str(args.seed), "--timeout", str(args.timeout)]
-    procs = [
-        subprocess.Popen([sys.executable, __file__, *share, *passed, "--out", str(args.out / f"job{i}")])
-        for i, share in enumerate(shares)
-        if share
-    ]
-    codes = [p.wait() for p in procs]
+def report(keys: list[str], args, commit: str) -> list[dict]:
+    """Every started session among ``keys``, summarised (``--report``: runs nothing)."""
+    equivalents = load_equivalents()
     results = []
-    for i in range(len(procs)):
-        with contextlib.suppress(FileNotFoundError):
-            results += json.loads((args.out / f"job{i}" / "report.json").read_text())
-    (args.out / "report.json").write_text(json.dumps(results, indent=1))
-    (args.out / "report.md").write_text(markdown(results))
-    print(f"report: {args.out}/report.md")
-    return max(codes)
+    for key in keys:
+        session = Session(args.sessions, key)
+        if session.started and (session.scratch / session.module).exists():
+            results.append(summarise(session, equivalents))
+    write_reports(results, args.sessions, commit)
+    return results
+
+
+def write_reports(results: list[dict], out: Path, commit: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(results, indent=1))
+    (out / "report.md").write_text(markdown(results, commit))
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("modules", nargs="*", help="modules under angio_sweep/ (default: all mapped)")
-    parser.add_argument("--max-mutants", type=int, default=0, help="a seeded sample of at most N per module")
+    parser.add_argument("modules", nargs="*", help="modules or folders under angio_sweep/ (default: all mapped)")
+    parser.add_argument("--root", type=Path, default=ROOT, help="the git tree to mutate (default: this one)")
+    parser.add_argument(
+        "--sessions",
+        type=Path,
+        help="where the sessions are kept (default: results/mutation/sessions/<commit>/ of --root); "
+        "the same command again continues there",
+    )
+    parser.add_argument("--max-mutants", type=int, default=0, help="a seeded random sample of at most N per module")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant (default 300)")
-    parser.add_argument("--out", type=Path, default=ROOT / "results" / "mutation" / time.strftime("%Y%m%dT%H%M%S"))
-    parser.add_argument("--keep", action="store_true", help="keep the scratch copy (to re-run a mutant)")
+    parser.add_argument(
+        "--timeout-factor", type=float, default=4.0, help="timeout per mutant = this x the slowest baseline (4)"
+    )
+    parser.add_argument("--timeout-floor", type=float, default=60.0, help="the least timeout, in seconds (60)")
+    parser.add_argument(
+        "--retry-factor", type=float, default=3.0, help="timeouts run once more with this x the timeout (3; 1: never)"
+    )
+    parser.add_argument(
+        "--slice-minutes",
+        type=float,
+        default=0.0,
+        help="at most this long per module and pass (0: each module to the end)",
+    )
     parser.add_argument("--list", action="store_true", help="print the module -> tests map and exit")
     parser.add_argument("--count", action="store_true", help="count each module's mutants, run none")
-    parser.add_argument("--jobs", type=int, default=1, help="modules mutated in parallel, each in its own copy")
+    parser.add_argument("--report", action="store_true", help="summarise the sessions so far, run nothing")
     args = parser.parse_args(argv)
+    root = args.root.resolve()
     if args.list:
         for key, tests in TESTS.items():
             print(f"{PKG}/{key}: {' '.join(tests)}")
-        return 0
-    keys = [module_key(m) for m in args.modules] or list(TESTS)
-    if args.jobs > 1 and len(keys) > 1 and not args.count:
-        return parallel(keys, args)
-    equivalents = load_equivalents()
-    scratch = Path(tempfile.mkdtemp(prefix="angio-mutation-"))
-    results = []
-    try:
-        scratch_copy(scratch)
-        args.out.mkdir(parents=True, exist_ok=True)
-        for key in keys:
-            print(f"== {PKG}/{key}: tests {' '.join(TESTS[key])}", flush=True)
-            r = run_module(key, scratch, args, equivalents)
-            results.append(r)
-            if args.count:
-                continue
+        missing = unmapped(root)
+        if missing:
+            print(f"NOT MAPPED: {', '.join(missing)}")
+        return 1 if missing else 0
+    keys = expand(args.modules) or list(TESTS)
+    if args.count:
+        with tempfile.TemporaryDirectory(prefix="angio-mutation-count-") as tmp:
+            results = [count_module(key, root, Path(tmp)) for key in keys]
+        for r in results:
             print(
-                f"   {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated), killed {r['killed']} + timeout "
-                f"{r['timeout']}, equivalent {r['equivalent']}, incompetent {r['incompetent']}, SURVIVED "
-                f"{r['survived']}: score {r['score']:.1%}; {r['exec_s']:.0f} s ({r['s_per_mutant']} s/mutant, {r['cpu_s_per_mutant']} CPU s/mutant; "
-                f"baseline {r['baseline_s']} s)",
+                f"{r['module']}: {r['selected']} to run ({r['generated']} generated, {r['annotations']} in annotations)"
+            )
+        print(f"total: {sum(r['selected'] for r in results)} mutants to run")
+        return 0
+    commit = tree_commit(root)
+    args.sessions = (args.sessions or root / "results" / "mutation" / "sessions" / commit).resolve()
+    if args.report:
+        results = report(keys, args, commit)
+        print((args.sessions / "report.md").read_text(), end="")
+        return 0
+    equivalents = load_equivalents()
+    print(f"tree {root} at {commit}; sessions in {args.sessions}", flush=True)
+    prepared: dict = {}
+    left = list(keys)
+    while left:  # passes over the modules, each module for at most --slice-minutes per pass
+        for key in list(left):
+            print(f"== {PKG}/{key}: tests {' '.join(TESTS[key])}", flush=True)
+            deadline = time.monotonic() + 60 * args.slice_minutes if args.slice_minutes else 0.0
+            if run_module(key, root, args, prepared, deadline):
+                left.remove(key)
+            r = summarise(prepared[key][0], equivalents)
+            print(
+                f"   {r['done']} of {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated): "
+                f"killed {r['killed']}, SURVIVED {r['survived']}, timeout {r['timeout']}, equivalent "
+                f"{r['equivalent']}, incompetent {r['incompetent']}: score {r['score']:.1%}; {r['exec_s']:.0f} s, "
+                f"{r['cpu_s']:.0f} CPU s ({r['cpu_s_per_mutant']} CPU s/mutant; timeout {r['timeout_s']} s)",
                 flush=True,
             )
             for s in r["survivors"]:
                 print(f"   SURVIVED line {s['line']} {s['operator']} #{s['occurrence']}: {s['source']}", flush=True)
-            (args.out / "report.json").write_text(json.dumps(results, indent=1))
-            (args.out / "report.md").write_text(markdown(results))
-    finally:
-        if args.keep:
-            print(f"scratch copy kept: {scratch}")
-        else:
-            shutil.rmtree(scratch, ignore_errors=True)
-    if args.count:
-        print(f"total: {sum(r['selected'] for r in results)} mutants to run")
-        return 0
-    print(f"report: {args.out}/report.md")
+            results = report(keys, args, commit)
+    print(f"report: {args.sessions}/report.md")
     missed = [
         r["module"]
         for r in results
-        if r["survived"] or r["score"] < next(g for p, g in GOALS.items() if r["module"].startswith(f"{PKG}/{p}"))
+        if r["survived"]
+        or r["timeout"]
+        or r["score"] < next(g for p, g in GOALS.items() if r["module"].startswith(f"{PKG}/{p}"))
     ]
     if missed:
-        print(f"goal missed or survivors left in: {', '.join(missed)}")
+        print(f"goal missed, or survivors or timeouts left, in: {', '.join(missed)}")
     return 1 if missed else 0
 
 
