@@ -110,16 +110,18 @@ def support_bound(config) -> float:
     """Grid points within the cut-off radius of some cell when no two cells' discs overlap (capped by the grid).
 
     The cost of a step follows the support of H; cells start clustered (their discs
-    overlap) and spread, so the support grows toward this bound.
+    overlap) and spread, so the support grows toward this bound. In d dimensions a
+    cell's disc is the d-ball of that radius: 2 r, pi r^2, 4/3 pi r^3.
     """
     from ..config.steppers import h_tol_of
     from ..model.cells import h_cutoff_radius
 
     radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol_of(config.stepper))
-    (x0, x1), (y0, y1) = config.grid.domain[:2]
-    nx, ny = config.grid.shape[:2]
-    cell_area = (x1 - x0) / nx * (y1 - y0) / ny
-    return min(float(nx * ny), config.cells.count * math.pi * radius**2 / cell_area)
+    shape = [int(n) for n in config.grid.shape]
+    cell_volume = math.prod((hi - lo) / n for (lo, hi), n in zip(config.grid.domain, shape))
+    dim = len(shape)
+    ball = math.pi ** (dim / 2) / math.gamma(dim / 2 + 1) * radius**dim
+    return min(float(math.prod(shape)), config.cells.count * ball / cell_volume)
 
 
 @dataclass

@@ -1,0 +1,300 @@
+"""The numbers the analysis reports, against values known in closed form: fitted orders of series of known
+slope, the reference's Richardson-type error estimate on a known error sequence, SALib's samplers and
+estimators called through the design against a direct SALib call, metrics on grids with dx != dy, d = 1."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from angio_sweep.analysis.errors import cells_rms, common_grid, field_errors
+from angio_sweep.analysis.metrics import vessel_area, vessel_length
+from angio_sweep.analysis.workprecision import convergence_evidence, fit_order, reference_error
+from angio_sweep.analysis.workprecision.orders import reference_relative_order, spatial_sequence
+from angio_sweep.sweep import designs
+
+# --- fitted orders ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("p", [0.5, 1.0, 2.0, 4.0, -1.0])
+def test_fit_order_returns_the_slope_of_a_power_law(p):
+    x = np.array([0.4, 0.2, 0.1, 0.05, 0.025])
+    assert fit_order(x, 3.7 * x**p) == pytest.approx(p, rel=1e-12)
+
+
+def test_fit_order_leaves_out_exactly_the_points_it_cannot_take_a_log_of():
+    x = np.array([0.0, 0.1, 0.2, -0.3, 0.4, np.nan, 0.8, 1.6])
+    y = 2.0 * np.abs(x) ** 2
+    y[[4]] = 0.0  # a zero error at x = 0.4: no log, left out (it would pull any fit)
+    y[7] = np.inf
+    # kept: 0.1, 0.2, 0.8 (0 and -0.3 are not positive, 0.4 has y = 0, nan and inf are not finite)
+    assert fit_order(x, y) == pytest.approx(2.0, rel=1e-12)
+    # two points are enough; one point, or one abscissa twice, is not
+    assert fit_order([0.1, 0.2], [1.0, 4.0]) == pytest.approx(2.0, rel=1e-12)
+    assert np.isnan(fit_order([0.1], [1.0]))
+    assert np.isnan(fit_order([0.1, 0.1, 0.0], [1.0, 2.0, 3.0]))
+
+
+def test_fit_order_is_the_least_squares_slope_of_a_noisy_series():
+    x = np.array([1.0, 2.0, 4.0, 8.0])
+    y = x**2 * np.exp([0.1, -0.1, -0.1, 0.1])  # log-residuals +-0.1: symmetric about the line, slope unchanged
+    assert fit_order(x, y) == pytest.approx(2.0, rel=1e-12)
+
+
+# --- the order against a finer reference, and the reference's own error -------------------------------
+
+
+@pytest.mark.parametrize("p", [0.7, 1.0, 2.0, 4.0, 9.0])
+@pytest.mark.parametrize("ratios", [(2.0, 4.0), (1.3, 1.95), (3.0, 9.0)])
+def test_reference_relative_order_inverts_the_ratio_of_errors_against_a_reference(p, ratios):
+    b, a = ratios
+    ratio = (a**p - 1) / (b**p - 1)
+    assert reference_relative_order(a, b, ratio) == pytest.approx(p, rel=1e-9)
+
+
+def test_reference_relative_order_is_nan_where_no_order_fits():
+    a, b = 4.0, 2.0
+    limit = np.log(a) / np.log(b)  # the ratio as p -> 0: an error that falls with dx is above it
+    assert np.isnan(reference_relative_order(a, b, limit))
+    assert np.isnan(reference_relative_order(a, b, 0.9 * limit))
+    assert reference_relative_order(a, b, 1.001 * limit) < 0.01
+    assert np.isnan(reference_relative_order(a, b, (a**70 - 1) / (b**70 - 1)))  # beyond order 64: none
+    assert reference_relative_order(a, b, (a**60 - 1) / (b**60 - 1)) == pytest.approx(60.0, rel=1e-9)
+    for bad in [(b, a, 3.0), (a, 1.0, 3.0), (a, a, 3.0), (np.nan, b, 3.0), (a, b, np.inf)]:
+        assert np.isnan(reference_relative_order(*bad)), bad
+
+
+def _study_table(p: float, c: float, dt_change: float) -> tuple[xr.Dataset, float]:
+    """A work-precision table whose errors against the reference are known: the reference at dx_ref, its grid
+    check one grid coarser and a same-grid reference one coarser again, errors c (dx^p - dx_ref^p)."""
+    dx_ref = 0.05
+    rows = [  # role, grid, points, dx
+        ("reference", "ref", 1000, dx_ref),
+        ("reference-dt-check", "ref", 1000, dx_ref),
+        ("reference-grid-check", "g1", 500, 0.1),
+        ("grid-reference", "g2", 250, 0.2),
+        ("method", "g1", 500, 0.1),
+        ("method", "g2", 250, 0.2),
+        ("grid-reference-dt-check", "g1", 500, 0.1),
+    ]
+    dx = np.array([r[3] for r in rows])
+    space = c * (dx**p - dx_ref**p)
+    err = space.copy()
+    err[0], err[1] = 0.0, dt_change
+    err[4:6] += 1e-3  # the methods: a time error on top
+    grid_err = np.zeros(len(rows))
+    grid_err[4:6] = 1e-3
+    grid_err[6] = 2e-4
+    table = xr.Dataset(
+        {
+            "role": ("row", [r[0] for r in rows]),
+            "grid": ("row", [r[1] for r in rows]),
+            "points": ("row", [r[2] for r in rows]),
+            "dx": ("row", dx),
+            "field_l2": (("row", "time"), np.stack([err, 10 * err], axis=1)),
+            "field_l2_grid": (("row", "time"), np.stack([grid_err, grid_err], axis=1)),
+        },
+        coords={"time": [1.0, 2.0]},
+        attrs={"reference_points": 1000},
+    )
+    return table, c * dx_ref**p
+
+
+@pytest.mark.parametrize("p", [1.0, 2.0, 4.0])
+def test_the_reference_error_estimate_recovers_a_known_error_sequence(p):
+    """Errors c (dx^p - dx_ref^p) on the coarser grids: the order is p and the reference's own spatial error
+    c dx_ref^p (Richardson's extrapolation with the observed order); the time part is the dt check's change."""
+    table, own = _study_table(p, c=3.0, dt_change=1e-5)
+    dx, err = spatial_sequence(table, "field_l2", 1.0)
+    np.testing.assert_array_equal(dx, [0.1, 0.2])  # the coarser grids' same-grid references, finest first
+    ev = convergence_evidence(table, "field_l2", 1.0)
+    assert ev["space_order"] == pytest.approx(p, rel=1e-9)
+    assert ev["space_ratio"] == pytest.approx((4.0**p - 1) / (2.0**p - 1), rel=1e-12)
+    assert ev["space_estimate"] == pytest.approx(own, rel=1e-8)
+    assert ev["dt_change"] == pytest.approx(1e-5, rel=1e-12)
+    assert ev["grid_change"] == pytest.approx(err[0], rel=1e-12)
+    assert ev["min_total"] == pytest.approx(err[0] + 1e-3, rel=1e-12)
+    assert ev["grids"]["g1"] == pytest.approx({"dt_change": 2e-4, "min_time": 1e-3})
+    assert np.isnan(ev["grids"]["g2"]["dt_change"])  # no dt check on g2
+    total, text = reference_error(table, "field_l2", 1.0)
+    assert total == pytest.approx(1e-5 + own, rel=1e-8)
+    assert text == f"dt check {1e-5:.2g} + space {own:.2g}"
+    # the second time reads its own column (10 x the errors): same order, 10 x the estimate
+    later = convergence_evidence(table, "field_l2", 2.0)
+    assert later["space_order"] == pytest.approx(p, rel=1e-9)
+    assert later["space_estimate"] == pytest.approx(10 * own, rel=1e-8)
+
+
+def test_the_reference_error_names_what_it_could_not_measure():
+    table, own = _study_table(2.0, c=3.0, dt_change=np.nan)
+    total, text = reference_error(table, "field_l2", 1.0)
+    assert total == pytest.approx(own, rel=1e-8)
+    assert text == f"space {own:.2g}; not measured: time (no dt check)"
+    flat = table.copy(deep=True)
+    flat["field_l2"].values[3] = flat["field_l2"].values[2]  # the error does not fall with dx: no order
+    total, text = reference_error(flat, "field_l2", 1.0)
+    assert total == pytest.approx(np.nan, nan_ok=True)
+    assert "space (no positive order fits the coarser grids' errors)" in text
+    one = table.isel(row=[0, 1, 2, 4])  # one coarser grid: no rate
+    assert "space (no rate: fewer than two coarser grids)" in reference_error(one, "field_l2", 1.0)[1]
+
+
+# --- SALib through the design, against SALib called directly ------------------------------------------
+
+
+def _design(kind: str, samples: int, levels: int = 4, seed: int = 0) -> dict:
+    ranges = [
+        {"key": "params.mu", "bounds": [1.0, 100.0], "scale": "log"},
+        {"key": "params.a1", "bounds": [5.0, 20.0], "scale": "linear"},
+        {"key": "vegf.slope", "bounds": [-1.0, 3.0], "scale": "linear"},
+    ]
+    design = {"kind": kind, "samples": samples, "levels": levels, "seed": seed, "ranges": ranges}
+    rows = designs.sample(design)
+    return {**design, "problem": designs.problem(design), "rows": rows.tolist()}
+
+
+PROBLEM = {"num_vars": 3, "names": ["mu", "a1", "slope"], "bounds": [[0.0, 2.0], [5.0, 20.0], [-1.0, 3.0]]}
+
+
+def _model(rows: np.ndarray) -> np.ndarray:
+    x = np.asarray(rows, float)
+    return np.sin(x[:, 0]) * x[:, 1] + 0.3 * x[:, 2] ** 2 + 0.1 * x[:, 0] * x[:, 2]
+
+
+def test_the_samples_are_salibs_with_the_designs_options():
+    from SALib.sample import latin, morris, sobol
+
+    assert designs.problem(_design("lhs", 5)) == PROBLEM  # a log range: bounds in log10
+    np.testing.assert_array_equal(_design("lhs", 7, seed=3)["rows"], latin.sample(PROBLEM, 7, seed=3))
+    np.testing.assert_array_equal(
+        _design("morris", 5, levels=6, seed=11)["rows"], morris.sample(PROBLEM, 5, num_levels=6, seed=11)
+    )
+    np.testing.assert_array_equal(
+        _design("sobol", 8, seed=5)["rows"], sobol.sample(PROBLEM, 8, calc_second_order=False, seed=5)
+    )
+    assert len(_design("sobol", 8)["rows"]) == 8 * (3 + 2)  # first order only: N (k + 2) rows
+    design = _design("morris", 2)
+    values = designs.values(design, np.asarray(design["rows"]))
+    np.testing.assert_allclose(values[:, 0], 10.0 ** np.asarray(design["rows"])[:, 0], rtol=1e-15)
+    np.testing.assert_array_equal(values[:, 1:], np.asarray(design["rows"])[:, 1:])
+
+
+def test_morris_indices_are_salibs_with_the_options_passed_through():
+    from SALib.analyze import morris
+
+    from angio_sweep.analysis.sensitivity import indices
+
+    design = _design("morris", 12, levels=6, seed=2)
+    rows = np.asarray(design["rows"])
+    y = _model(rows)
+    got = indices(design, y, conf_level=0.8, num_resamples=37, seed=9)
+    direct = morris.analyze(PROBLEM, rows, y, num_levels=6, conf_level=0.8, num_resamples=37, seed=9)
+    for ours, theirs in [("mu_star", "mu_star"), ("mu_star_conf", "mu_star_conf"), ("sigma", "sigma")]:
+        np.testing.assert_array_equal(got[ours], np.asarray(direct[theirs]))
+    np.testing.assert_array_equal(got["morris_mu"], np.asarray(direct["mu"]))
+    # the options matter: another confidence level or seed gives other intervals
+    assert not np.array_equal(
+        indices(design, y, conf_level=0.95, num_resamples=37, seed=9)["mu_star_conf"], got["mu_star_conf"]
+    )
+    assert not np.array_equal(
+        indices(design, y, conf_level=0.8, num_resamples=37, seed=1)["mu_star_conf"], got["mu_star_conf"]
+    )
+
+
+def test_sobol_indices_are_salibs_with_the_options_passed_through():
+    from SALib.analyze import sobol
+
+    from angio_sweep.analysis.sensitivity import indices
+
+    design = _design("sobol", 64, seed=4)
+    y = _model(np.asarray(design["rows"]))
+    got = indices(design, y, conf_level=0.9, num_resamples=41, seed=3)
+    direct = sobol.analyze(PROBLEM, y, calc_second_order=False, conf_level=0.9, num_resamples=41, seed=3)
+    for key in ("S1", "S1_conf", "ST", "ST_conf"):
+        np.testing.assert_array_equal(got[key], np.asarray(direct[key]))
+    assert not np.array_equal(indices(design, y, conf_level=0.9, num_resamples=41, seed=4)["ST_conf"], got["ST_conf"])
+
+
+def test_a_partial_morris_design_is_salib_on_the_complete_trajectories():
+    from SALib.analyze import morris
+
+    from angio_sweep.analysis.sensitivity import _partial_morris, complete_trajectories
+
+    design = _design("morris", 5, seed=1)
+    rows = np.asarray(design["rows"])
+    y = _model(rows)
+    y[[1, 13]] = np.nan  # trajectories of k + 1 = 4 rows: 0 and 3 lose a sample
+    np.testing.assert_array_equal(complete_trajectories(design, y), [1, 2, 4])
+    used, y_used = _partial_morris(design, y)
+    keep = np.r_[4:12, 16:20]
+    np.testing.assert_array_equal(used["rows"], rows[keep])
+    np.testing.assert_array_equal(y_used, y[keep])
+    assert used["samples"] == 3
+    direct = morris.analyze(PROBLEM, rows[keep], y[keep], num_levels=4, num_resamples=20, seed=0)
+    from angio_sweep.analysis.sensitivity import indices
+
+    np.testing.assert_array_equal(indices(used, y_used, num_resamples=20)["mu_star"], np.asarray(direct["mu_star"]))
+
+
+# --- grids with dx != dy, and d = 1 -------------------------------------------------------------------
+
+
+def _field(nx: int, ny: int, dx: float, dy: float, mask: np.ndarray) -> xr.DataArray:
+    f = np.where(mask, 0.0, 1.0)
+    x, y = (np.arange(nx) + 0.5) * dx, (np.arange(ny) + 0.5) * dy
+    return xr.DataArray(f[None], dims=("time", "x", "y"), coords={"time": [0.0], "x": x, "y": y})
+
+
+@pytest.mark.parametrize(("dx", "dy"), [(0.25, 0.5), (0.5, 0.25), (0.3, 0.3)])
+def test_vessel_area_is_cells_times_dx_dy(dx, dy):
+    mask = np.zeros((20, 16), bool)
+    mask[3:6, 2:9] = True  # 3 x 7 cells
+    assert float(vessel_area(_field(20, 16, dx, dy, mask)).item()) == pytest.approx(21 * dx * dy, rel=1e-12)
+
+
+@pytest.mark.parametrize(("dx", "dy"), [(0.25, 0.5), (0.5, 0.25)])
+def test_vessel_length_of_one_cell_wide_strips_on_an_anisotropic_grid(dx, dy):
+    """A strip along the finer axis, one cell wide, m cells long, reads m x that spacing (the ends extend half a
+    cell to the boundary); a diagonal chain of m cells reads (m - 1) hypot(dx, dy) plus its two end extensions."""
+    m, fine = 10, min(dx, dy)
+    mask = np.zeros((24, 24), bool)
+    if dx < dy:
+        mask[5 : 5 + m, 8] = True
+    else:
+        mask[8, 5 : 5 + m] = True
+    assert float(vessel_length(_field(24, 24, dx, dy, mask)).item()) == pytest.approx(m * fine, rel=1e-12)
+    diag = np.zeros((24, 24), bool)
+    diag[np.arange(4, 4 + m), np.arange(6, 6 + m)] = True
+    expected = (m - 1) * np.hypot(dx, dy) + 2 * (0.5 * fine)
+    assert float(vessel_length(_field(24, 24, dx, dy, diag)).item()) == pytest.approx(expected, rel=1e-12)
+
+
+def test_field_errors_interpolate_per_axis_onto_the_coarser_grid():
+    """f linear in x and y is interpolated exactly: a 2x finer grid in x only has zero error against the
+    same function, and a constant offset is the error in every norm."""
+
+    def grid(nx, ny):
+        x, y = (np.arange(nx) + 0.5) * 4.0 / nx, (np.arange(ny) + 0.5) * 3.0 / ny
+        return xr.DataArray(0.2 + 0.1 * x[:, None] + 0.05 * y[None], dims=("x", "y"), coords={"x": x, "y": y})
+
+    coarse, fine = grid(8, 6), grid(16, 6)
+    a, b = common_grid(fine, coarse)
+    assert a.sizes == {"x": 8, "y": 6} and b.sizes == {"x": 8, "y": 6}
+    np.testing.assert_allclose(a.values, b.values, rtol=0, atol=1e-14)
+    rms, mx, degraded = field_errors(fine + 0.01, coarse)
+    assert rms == pytest.approx(0.01, rel=1e-9) and mx == pytest.approx(0.01, rel=1e-9)
+    assert degraded == pytest.approx(0.01, rel=1e-9)  # f < 0.99 everywhere here
+
+
+def test_d_1_metrics_and_errors():
+    mask = np.zeros(30, bool)
+    mask[4:11] = True
+    x = (np.arange(30) + 0.5) * 0.4
+    f = xr.DataArray(np.where(mask, 0.0, 1.0)[None], dims=("time", "x"), coords={"time": [0.0], "x": x})
+    area = vessel_area(f)
+    assert float(area.item()) == pytest.approx(7 * 0.4, rel=1e-12) and area.attrs["units"] == "length unit^1"
+    # cells on a line: the RMS of the displacement is the RMS over cells of |dx_i|
+    position = xr.DataArray(np.array([[1.0], [2.0], [4.0]]), dims=("cell", "axis"))
+    moved = position + np.array([[0.3], [-0.4], [0.0]])
+    assert cells_rms(moved, position) == pytest.approx(np.sqrt((0.09 + 0.16) / 3), rel=1e-12)

@@ -1,0 +1,120 @@
+"""Cost estimates against known values: the support bound in d = 1, 2, 3, the median of earlier runs, and
+the probe's cost per step against the grid's size, where a step costs in proportion to the grid points."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from angio_sweep.api import resolve_scene
+from angio_sweep.config.steppers import DEFAULT_H_TOL
+from angio_sweep.sweep import estimate as est
+from angio_sweep.sweep.plan import PlannedRun
+
+ONE_D = {
+    "grid": {"domain": [[0.0, 50.0]], "shape": [200]},
+    "cells": {
+        "count": 5,
+        "position_mean": [0.05],
+        "position_std": [1.0],
+        "polarity_mean": [1.0],
+        "polarity_std": [0.0],
+    },
+    "vegf": {"kind": "linear", "slope": [100.0]},
+}
+THREE_D = {
+    "grid": {"domain": [[0.0, 20.0], [-10.0, 10.0], [-10.0, 10.0]], "shape": [16, 20, 10]},
+    "cells": {
+        "count": 6,
+        "position_mean": [0.05, 0.0, 0.0],
+        "position_std": [1.0, 3.0, 3.0],
+        "polarity_mean": [1.0, 0.0, 0.0],
+        "polarity_std": [0.0, 0.0, 0.0],
+    },
+    "vegf": {"kind": "gaussian", "amplitude": 1000.0, "rate": 0.001, "centre": [20.0, 0.0, 0.0]},
+}
+
+
+def _radius(config) -> float:
+    return config.params.a5 * math.log(config.cells.count / DEFAULT_H_TOL)
+
+
+def test_the_support_bound_in_one_and_three_dimensions():
+    """Each cell's disc is the d-ball of the cut-off radius: 2 r points' worth of length in d = 1, 4/3 pi r^3
+    of volume in d = 3 (anisotropic cells: 1.25 x 1 x 2), capped by the grid's points."""
+    one = resolve_scene("sprouting", time={"t_end": 1.0}, **ONE_D)
+    assert est.support_bound(one) == pytest.approx(min(200, 5 * 2 * _radius(one) / 0.25), rel=1e-12)
+    three = resolve_scene("sprouting", time={"t_end": 1.0}, **THREE_D)
+    ball = 4 / 3 * math.pi * _radius(three) ** 3
+    assert est.support_bound(three) == pytest.approx(min(16 * 20 * 10, 6 * ball / (1.25 * 1.0 * 2.0)), rel=1e-12)
+    many = three.model_copy(update={"cells": three.cells.model_copy(update={"count": 10**4})})
+    assert est.support_bound(many) == 16 * 20 * 10
+
+
+def _config(shape, t_end=1.0, **kw):
+    return resolve_scene(
+        "tumour",
+        grid={"shape": list(shape)},
+        time={"t_end": t_end},
+        output={"field_interval": t_end / 5, "cell_interval": t_end / 5},
+        **kw,
+    )
+
+
+def test_earlier_runs_give_the_median_cost_per_step(monkeypatch):
+    config = _config((32, 32))
+    key = est.cost_class(config)
+    statuses = [
+        {
+            "status": "completed",
+            "steps_taken": 100,
+            "compute_cpu_time": s,
+            "wall_time": 9.0,
+            "config_json": config.model_dump_json(),
+        }
+        for s in (0.1, 0.4, 0.2, 3.0)
+    ]
+    statuses += [
+        {
+            "status": "failed",
+            "steps_taken": 100,
+            "compute_cpu_time": 99.0,
+            "wall_time": 99.0,
+            "config_json": config.model_dump_json(),
+        },
+        {
+            "status": "completed",
+            "steps_taken": 0,
+            "compute_cpu_time": 99.0,
+            "wall_time": 99.0,
+            "config_json": config.model_dump_json(),
+        },
+        {"status": "completed", "steps_taken": 50, "wall_time": 1.0, "config_json": config.model_dump_json()},
+        {"status": "completed", "steps_taken": 10, "wall_time": 1.0, "config_json": "{not json"},
+        None,
+    ]
+    per_step = est.per_step_by_class(statuses)
+    assert per_step == {key: pytest.approx([1e-3, 4e-3, 2e-3, 3e-2, 2e-2])}  # the last from its wall time
+    monkeypatch.setattr(est, "_per_step_from_results", lambda folder: per_step)
+    monkeypatch.setattr(est, "_probe", lambda *a, **k: pytest.fail("no timing run: earlier runs give the cost"))
+    run = PlannedRun((0,), {}, config, "r0")
+    estimate = est.estimate_sweep(".", [run], [run])
+    # the median of five: the third smallest, 4e-3 s per step, times the run's steps
+    assert estimate.per_run == {"r0": pytest.approx(4e-3 * config.time.steps)}
+    assert estimate.rows[0][3] == "median of 5 earlier runs"
+
+
+def test_a_probes_estimate_is_within_a_factor_2_of_the_timed_run():
+    """A short run (about a second of stepping): the estimate from the probe (its first steps timed) against
+    the run's own CPU time of stepping. The slow test of test_estimate.py holds longer runs to 30 %; this one
+    runs with the fast tests, so that a wrong factor in the estimate (a step counted twice, a window off by
+    its warm-up) cannot pass."""
+    from angio_sweep.sweep.compute import compute_run
+
+    compute_run(_config((16, 16), 0.02), {})  # compiled before either is timed
+    config = _config((64, 64), 12.0)
+    estimate = est.probe(config, spread=False).seconds(config.time.steps, config.time.dt)
+    measured = float(compute_run(config, {})["elapsed_cpu"].values[-1])
+    assert measured > 0.3, f"{measured:.2f} s is too short to compare"
+    assert 0.5 < estimate / measured < 2.0, (estimate, measured)
