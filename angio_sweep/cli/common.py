@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
@@ -10,6 +12,28 @@ EXIT_OK, EXIT_RUN_FAILED, EXIT_INVALID = 0, 1, 2
 
 class InputError(Exception):
     """Invalid user input that is not a configuration (e.g. an unreadable result file)."""
+
+
+@contextlib.contextmanager
+def writes_into(folder, what: str) -> Iterator[None]:
+    """A write that fails (a full disk, a read-only or unwritable folder, --out a file): one line naming the
+    folder, exit 2 (``InputError``). The writers are atomic, so no partial file is left and the files
+    written before are intact. A closed pipe is not a write into the folder: it passes."""
+    try:
+        yield
+    except BrokenPipeError:
+        raise
+    except OSError as err:
+        from ..sweep.atomic import ResultsWriteError  # only on a failed write
+
+        if isinstance(err, ResultsWriteError):
+            cause = err.reason
+        else:  # the path that failed (the folder of an atomic write's temporary), else the folder named
+            where = Path(err.filename) if isinstance(err.filename, str) and err.filename else Path(folder)
+            if ".tmp-" in where.name:
+                where = where.parent
+            cause = f"cannot write {what} in {where}: {err.strerror or err}"
+        raise InputError(f"{cause} (the files written before are intact)") from None
 
 
 def experiment_file_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,8 +7,9 @@ import sys
 from pathlib import Path
 
 from ..plotting.folder import KINDS, draw_job, prepare_job
-from ..plotting.job import DEFAULT_METRICS, SMALL_SWEEP
+from ..plotting.job import DEFAULT_METRICS, FIGURES, SMALL_SWEEP
 from ..sweep.folder import MANIFEST
+from .common import InputError, writes_into
 
 EXIT_OK, EXIT_INVALID = 0, 2
 
@@ -101,10 +102,19 @@ def _study_charts(folder: Path) -> list[Path] | None:
 
 def command(args: argparse.Namespace) -> int:
     """Run parsed ``add_arguments`` arguments: 0 when the figures are written, 2 for invalid input."""
+    try:
+        return _draw(args)
+    except InputError as err:  # a write that failed: one line naming the folder
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_INVALID
+
+
+def _draw(args: argparse.Namespace) -> int:
     jobs = []
     try:
         for folder in args.dirs:
-            charts = _study_charts(Path(folder)) if folder.is_dir() else None
+            with writes_into(args.out or Path(folder) / FIGURES, "figures"):
+                charts = _study_charts(Path(folder)) if folder.is_dir() else None
             if charts is not None:
                 jobs.append(charts)
                 continue
@@ -118,7 +128,8 @@ def command(args: argparse.Namespace) -> int:
         if isinstance(job, list):
             print("\n".join(map(str, job)))
             continue
-        done = draw_job(*job)
+        with writes_into(job[0].out, "figures"):
+            done = draw_job(*job)
         for note in done.warnings:
             print(f"warning: {note}", file=sys.stderr)
         for path in done.written:

@@ -17,7 +17,7 @@ from ..sweep.explore import explore
 from ..sweep.locks import timeout_problem
 from ..sweep.runner import SweepOptions, run_sweep
 from . import plan as plan_command
-from .common import EXIT_OK, EXIT_RUN_FAILED, InputError, not_a_result_file, run_arguments
+from .common import EXIT_OK, EXIT_RUN_FAILED, InputError, not_a_result_file, run_arguments, writes_into
 
 add_arguments = run_arguments
 
@@ -76,7 +76,8 @@ def _explore(experiment, options, quiet: bool) -> int:
         return None if values is None else float(values[0, 0])
 
     try:
-        table, path = explore(experiment, options, run_sweep, values_of)
+        with writes_into(experiment.output_dir(options.out_dir), "the search's results"):
+            table, path = explore(experiment, options, run_sweep, values_of)
     except BackendError as err:
         raise InputError(str(err)) from None
     except ValueError as err:  # an unknown metric or time, found at the first probe

@@ -10,8 +10,8 @@ import numpy as np
 from ..analysis import sensitivity
 from ..analysis.sensitivity import DEFAULT_METRICS
 from ..plotting.sensitivity import chart_sensitivity
-from ..sweep.folder import FIGURES_DIR
-from .common import EXIT_OK, InputError
+from ..sweep.folder import ANALYSIS_DIR, FIGURES_DIR
+from .common import EXIT_OK, InputError, writes_into
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,17 +52,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def command(args: argparse.Namespace) -> int:
 
     try:
-        table = sensitivity.analyse(
-            args.target,
-            metrics=args.metrics or sensitivity.DEFAULT_METRICS,
-            times=args.times,
-            num_resamples=args.resamples,
-            partial=args.partial,
-        )
+        with writes_into(args.target / ANALYSIS_DIR, "the metrics cache"):
+            table = sensitivity.analyse(
+                args.target,
+                metrics=args.metrics or sensitivity.DEFAULT_METRICS,
+                times=args.times,
+                num_resamples=args.resamples,
+                partial=args.partial,
+            )
     except (FileNotFoundError, ValueError) as err:
         raise InputError(str(err)) from None
-    path = sensitivity.write(table, args.target)
-    charts = chart_sensitivity(table, args.target / FIGURES_DIR)
+    with writes_into(args.target / ANALYSIS_DIR, "the sensitivity table"):
+        path = sensitivity.write(table, args.target)
+    with writes_into(args.target / FIGURES_DIR, "the charts"):
+        charts = chart_sensitivity(table, args.target / FIGURES_DIR)
     key, conf = ("mu_star", "mu_star_conf") if table.attrs["design"] == "morris" else ("ST", "ST_conf")
     print(f"{args.target}/: {table.attrs['design']} design, {table.sizes['sample']} samples -> {path}")
     for metric in table["metric"].values.tolist():

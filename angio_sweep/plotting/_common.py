@@ -17,6 +17,8 @@ import xarray as xr
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..sweep.atomic import write_atomic
+
 F_CMAP = "viridis"  # perceptually uniform: equal steps of f read as equal steps of colour
 H_CMAP = "magma"
 C_CMAP = "cividis"
@@ -57,11 +59,17 @@ def colorbar(fig: Figure, image, axes, label: str, ncols: int = 1):
     return fig.colorbar(image, ax=axes, label=label, pad=0.05 / ncols, shrink=0.85 if rows == 1 else 0.6)
 
 
-def save(fig: Figure, path, dpi: int = DPI):
-    """Write ``fig`` (format from the suffix) and return the path."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+def save(fig: Figure, path, dpi: int = DPI, **savefig):
+    """Write ``fig`` (format from the suffix) atomically and return the path: a failed write (a full disk)
+    leaves the figure that was there, or none, never a truncated one."""
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt, **savefig), durable=False)
     return path
+
+
+def save_table(frame, path) -> Path:
+    """A figure's table (a DataFrame) as CSV, atomically."""
+    return write_atomic(path, lambda tmp: frame.to_csv(tmp), durable=False)
 
 
 # --- labels ------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from ._common import SEED, save
+from ._common import SEED, save, save_table
 from .collection import Collection
 
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "mean_x")
@@ -69,8 +69,7 @@ class PlotJob:
         self.written.append(save(fig, self.out / f"{name}.png"))
         if table is not None:
             frame = table.to_dataframe() if isinstance(table, xr.Dataset) else table
-            frame.to_csv(self.out / f"{name}.csv")
-            self.written.append(self.out / f"{name}.csv")
+            self.written.append(save_table(frame, self.out / f"{name}.csv"))
 
     def slug(self, run_id: str) -> str:
         """A file-name part naming a run: its sweep coordinates, or the experiment name for a lone run."""

@@ -17,6 +17,7 @@ from ...analysis.workprecision import (
     rows_where,
     value_at,
 )
+from .._common import save as common_save
 
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
 
@@ -35,11 +36,8 @@ def _new_figure(width: float, height: float) -> Figure:
 
 
 def save(fig: Figure, path) -> Path:
-    """Write a figure as PNG (the folder is created)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, bbox_inches="tight")
-    return path
+    """Write a figure as PNG (the folder is created), atomically (``plotting.save``)."""
+    return Path(common_save(fig, Path(path), dpi=fig.dpi, bbox_inches="tight"))
 
 
 def method_styles(methods) -> dict[str, dict]:
