@@ -276,6 +276,12 @@ def scratch_copy(root: Path, dest: Path) -> None:
         if src.is_file():
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dest / name)
+    # numba's cache of the kernels, beside their sources (copied with their times, so numba takes it): a
+    # baseline with the JIT on then loads the kernels instead of compiling them (minutes of CPU)
+    for cached in (root / PKG).rglob("__pycache__/*.nb[ic]"):
+        target = dest / cached.relative_to(root)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(cached, target)
 
 
 def load_equivalents() -> list[dict]:
