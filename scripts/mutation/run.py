@@ -1,9 +1,25 @@
 #!/usr/bin/env python
 """Mutation testing of angio-sweep with cosmic-ray: on demand, never in CI (see docs/mutation.md).
 
-    python scripts/mutation/run.py                          # every module of the map below (~2 h on 2 cores)
-    python scripts/mutation/run.py sweep/locks.py sweep/plan.py
-    python scripts/mutation/run.py model/cell_kernels.py --max-mutants 40 --seed 1
+    python scripts/mutation/run.py --list                   # the module -> tests map (exit 1 if a module is unmapped)
+    python scripts/mutation/run.py --count model/ sweep/    # mutants per module, none run
+    python scripts/mutation/run.py model/ sweep/ --slice-minutes 3   # every module, 3 minutes each per pass
+    python scripts/mutation/run.py sweep/locks.py --max-mutants 40 --seed 1   # a seeded sample
+    python scripts/mutation/run.py model/ sweep/ --report   # the score so far, nothing run
+
+Sessions: each module's progress is kept in ``<sessions>/<module>/`` (default
+``results/mutation/sessions/<commit>/``): cosmic-ray's database (a row per mutant, its result stored
+as soon as its tests end), ``meta.json`` (selection, baselines, timeouts, CPU time per mutant) and the
+scratch copy the mutants are written into (rebuilt at every start: a killed run leaves its last mutant
+in place). The same command again continues with the mutants that have no result, in one seeded order,
+so that the mutants done at any moment are a random sample of the module's. ``--root`` mutates another
+checkout (a fixed snapshot while the work tree moves on).
+
+Timeouts: a mutant's tests are stopped after ``--timeout-factor`` (4) times the slowest baseline of the
+module (the unmutated tests, timed at every start under the same load), at least ``--timeout-floor``.
+A stopped mutant is a *timeout*, never a kill: at the end of the module it runs once more with
+``--retry-factor`` (3) times that timeout, and what stops again stays a timeout, reported apart and
+left out of the score (killed / (killed + survived)).
 
 What makes a run affordable:
 
@@ -11,21 +27,21 @@ What makes a run affordable:
   in an order that puts the fast, precise tests first, with ``pytest -x`` (a mutant dies at its first failure);
 * ``NUMBA_DISABLE_JIT=1`` while a ``model/`` module is mutated: a mutated kernel would otherwise be
   recompiled for every mutant (tens of seconds); the model tests pass with the JIT off, the kernels then
-  being plain Python over NumPy. The sweep modules keep the JIT (their tests run whole simulations, far
-  too slow in pure Python), compiled once by the baseline run into the scratch copy's numba cache;
-* the runner tests that start processes (kill -9, dask clusters, two CLI runners) are left out (``PYTEST_EXTRA``);
+  being plain Python over NumPy. The other modules keep the JIT, the kernels loaded from numba's cache
+  copied with the sources into the scratch copy;
+* the runner tests that start processes (kill -9, dask clusters, two CLI runners) and the slow tests are
+  left out (``PYTEST_EXTRA``);
 * an operator set that keeps one meaningful replacement per construct (``OPERATORS``), not cosmic-ray's full
-  cross product (``+`` into eleven other operators, ``<`` into ``is``...), which adds mutants, not information;
-* a timeout per mutant (a mutant that loops forever counts as killed, as in cosmic-ray's report);
-* ``--max-mutants N``: a seeded random sample of the module's mutants, for a quick look.
+  cross product (``+`` into eleven other operators, ``<`` into ``is``...), which adds mutants, not information.
 
-Every module is mutated in a scratch copy of the tracked files (never in the work tree, which stays
-untouched even when the run is killed), with ``PYTHONDONTWRITEBYTECODE=1`` (a mutant of the same size
-written within the same second would otherwise be run from the previous mutant's stale ``.pyc``).
+Every module is mutated in its scratch copy (never in the tree, which stays untouched even when the run
+is killed), with ``PYTHONDONTWRITEBYTECODE=1`` (a mutant of the same size written within the same second
+would otherwise be run from the previous mutant's stale ``.pyc``).
 
 Survivors are matched against ``equivalent.toml`` (module, operator, source line, reason): equivalent
 mutants are left out of the score; every other survivor is printed with its line, and the run exits 1
-if any is left or a goal (``GOALS``) is missed. Reports go to ``results/mutation/<time>/`` (JSON + Markdown).
+if any survivor or timeout is left or a goal (``GOALS``) is missed. ``report.md`` and ``report.json`` go
+to the sessions folder after every module.
 """
 
 from __future__ import annotations
@@ -102,7 +118,11 @@ TESTS: dict[str, list[str]] = {
     "sweep/manifest_check.py": ["tests/sweep/test_manifest_check.py"],
     "sweep/status.py": ["tests/sweep/test_index.py", "tests/sweep/test_integrity.py"],
     "sweep/locks.py": _RUNNER,
-    "sweep/options.py": ["tests/sweep/test_lock_faults.py", "tests/sweep/test_runner.py"],
+    "sweep/options.py": [
+        "tests/sweep/test_options.py",
+        "tests/sweep/test_lock_faults.py",
+        "tests/sweep/test_runner.py",
+    ],
     "sweep/triage.py": ["tests/sweep/test_integrity.py", "tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
     "sweep/runner.py": _RUNNER,
     "sweep/runlog.py": ["tests/sweep/test_runner.py", "tests/sweep/test_locks.py"],

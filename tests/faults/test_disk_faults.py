@@ -188,7 +188,7 @@ def test_sensitivity_charts_on_a_refused_write_exit_2_naming_figures(morris_fold
     assert not temporaries(folder)
 
 
-@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EROFS])
+@pytest.mark.parametrize("code", [errno.ENOSPC])  # EROFS: test_a_real_read_only_folder
 def test_plot_on_a_refused_write_exits_2_naming_the_folder(real_folder, tmp_path, refuse_writes, capsys, code):
     folder = _copy(real_folder, tmp_path)
     before = digests(folder)

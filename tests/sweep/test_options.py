@@ -1,0 +1,35 @@
+"""The sweep's options and result records: what a run's exit code is read from."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from angio_sweep.sweep.options import RunOutcome, SweepOptions, SweepResult
+
+
+def _outcome(status: str, **kw) -> RunOutcome:
+    return RunOutcome(run_id=status, path=Path(f"{status}.nc"), status=status, wall_time=0.0, **kw)
+
+
+def test_failed_lists_every_run_that_did_not_complete():
+    """``run`` exits 1 when this is not empty: failed runs (the model failed) and errors (nothing written)."""
+    done, failed, error = _outcome("completed"), _outcome("failed"), _outcome("error")
+    kept = _outcome("completed", skipped=True)
+    assert SweepResult(Path("."), [done, failed, kept, error]).failed == [failed, error]
+    assert SweepResult(Path("."), [done, kept]).failed == []
+
+
+def test_an_outcome_says_it_was_computed_here_unless_told_otherwise():
+    outcome = _outcome("completed")
+    assert (outcome.skipped, outcome.by_other, outcome.label, outcome.failure_reason) == (False, False, "", "")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        outcome.status = "failed"  # type: ignore[misc]
+
+
+def test_options_refuse_a_claim_timeout_that_is_not_finite_and_positive():
+    for bad in (0.0, -5.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError):
+            SweepOptions(stale_after=bad)
