@@ -72,8 +72,8 @@ _STORAGE = ["tests/sweep/test_storage.py", "tests/sweep/test_integrity.py", "tes
 _RUNNER = ["tests/sweep/test_locks.py", "tests/sweep/test_lock_faults.py", "tests/sweep/test_runner.py"]
 TESTS: dict[str, list[str]] = {
     # model/: the numerics (mutated with the JIT off, see environ)
-    "model/stencil.py": _KERNELS,
-    "model/bilaplacian.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py"],
+    "model/stencil.py": ["tests/model/test_known_stencils.py", *_KERNELS],
+    "model/bilaplacian.py": ["tests/model/test_known_stencils.py", *_KERNELS, "tests/model/test_cahn_hilliard.py"],
     "model/implicit_system.py": _KERNELS,
     "model/cg.py": _KERNELS,
     "model/vcycle.py": ["tests/model/test_multigrid.py", "tests/model/test_field_kernels.py"],
@@ -82,7 +82,12 @@ TESTS: dict[str, list[str]] = {
     "model/kernel_h.py": ["tests/model/test_field_kernels.py", "tests/model/test_support.py"],
     "model/compiled.py": _KERNELS,
     "model/compile_watch.py": ["tests/sweep/test_progress.py"],
-    "model/settings.py": [*_KERNELS, "tests/model/test_stability.py", "tests/model/test_convergence.py"],
+    "model/settings.py": [
+        "tests/model/test_known_stencils.py",
+        *_KERNELS,
+        "tests/model/test_stability.py",
+        "tests/model/test_convergence.py",
+    ],
     "model/pde.py": ["tests/model/test_field_kernels.py", *_CH],
     "model/solvers.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py", "tests/model/test_stability.py"],
     "model/params.py": [
