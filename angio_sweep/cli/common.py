@@ -18,10 +18,10 @@ class InputError(Exception):
 def writes_into(folder, what: str) -> Iterator[None]:
     """A write that fails (a full disk, a read-only or unwritable folder, --out a file): one line naming the
     folder, exit 2 (``InputError``). The writers are atomic, so no partial file is left and the files
-    written before are intact. A closed pipe is not a write into the folder: it passes."""
+    written before are intact. A closed pipe, or a missing file to read, is not a failed write: it passes."""
     try:
         yield
-    except BrokenPipeError:
+    except (BrokenPipeError, FileNotFoundError):  # a closed pipe; a file to read that is not there
         raise
     except OSError as err:
         from ..sweep.atomic import ResultsWriteError  # only on a failed write

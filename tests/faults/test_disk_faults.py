@@ -348,3 +348,10 @@ def test_a_real_read_only_folder(morris_folder, real_folder, small_disk, tmp_pat
     assert_clean_failure(
         cli.main(["rerun", str(run_file), "--out", str(plotted), "--quiet"]), capsys.readouterr().err, plotted
     )
+
+
+def test_a_folder_that_is_not_there_is_not_a_failed_write(tmp_path, capsys):
+    missing = tmp_path / "missing"
+    assert cli.main(["sensitivity", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write" not in err and "sweep.json" in err, err
