@@ -116,7 +116,7 @@ TESTS: dict[str, list[str]] = {
         "tests/model/test_reductions.py",
     ],
     # sweep/: the machinery (JIT on, compiled once per module by the baseline run)
-    "sweep/atomic.py": ["tests/sweep/test_storage.py", "tests/sweep/test_integrity.py"],
+    "sweep/atomic.py": ["tests/sweep/test_atomic.py", "tests/sweep/test_storage.py", "tests/sweep/test_integrity.py"],
     "sweep/runfile.py": _STORAGE,
     "sweep/folder.py": [*_STORAGE, "tests/sweep/test_manifest_check.py"],
     "sweep/index.py": ["tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
