@@ -539,7 +539,7 @@ def prepare(key: str, root: Path, args) -> tuple[Session, dict, list[str]]:
     return session, env, pytest
 
 
-def run_module(key: str, root: Path, args, prepared: dict, deadline: float) -> bool:
+def run_module(key: str, root: Path, args, prepared: dict) -> bool:
     """Run the module's pending mutants until ``deadline``, then (once) its timeouts with a longer timeout: a
     mutant stopped by the timeout again stays a 'timeout', never a kill. True when nothing is left to run."""
     from cosmic_ray.work_db import WorkDB, use_db
@@ -547,6 +547,7 @@ def run_module(key: str, root: Path, args, prepared: dict, deadline: float) -> b
     if key not in prepared:
         prepared[key] = prepare(key, root, args)
     session, env, pytest = prepared[key]
+    deadline = time.monotonic() + 60 * args.slice_minutes if args.slice_minutes else 0.0  # the baseline apart
     # the slowest baseline seen: a mutant's tests under the same load take about as long, -x stops them earlier
     timeout = max(args.timeout_floor, args.timeout_factor * max(session.meta["baselines_s"]))
     session.meta["timeout_s"] = round(timeout)
@@ -775,8 +776,7 @@ def main(argv=None) -> int:
     while left:  # passes over the modules, each module for at most --slice-minutes per pass
         for key in list(left):
             print(f"== {PKG}/{key}: tests {' '.join(TESTS[key])}", flush=True)
-            deadline = time.monotonic() + 60 * args.slice_minutes if args.slice_minutes else 0.0
-            if run_module(key, root, args, prepared, deadline):
+            if run_module(key, root, args, prepared):
                 left.remove(key)
             r = summarise(prepared[key][0], equivalents)
             print(
