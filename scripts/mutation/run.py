@@ -48,12 +48,14 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import json
 import os
 import random
 import resource
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -716,6 +718,18 @@ def write_reports(results: list[dict], out: Path, commit: str) -> None:
     (out / "report.md").write_text(markdown(results, commit))
 
 
+def _stop(signum, _frame) -> None:
+    """SIGTERM (``kill PID``): the tests of the mutant being run go too (cosmic-ray starts them in a session of
+    their own, out of reach of a signal to this process's group); the mutant gets no result, so the next run
+    tests it again."""
+    import psutil  # a dependency of dask's distributed
+
+    for child in psutil.Process().children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            child.kill()
+    raise SystemExit(128 + signum)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("modules", nargs="*", help="modules or folders under angio_sweep/ (default: all mapped)")
@@ -770,6 +784,7 @@ def main(argv=None) -> int:
         print((args.sessions / "report.md").read_text(), end="")
         return 0
     equivalents = load_equivalents()
+    signal.signal(signal.SIGTERM, _stop)
     print(f"tree {root} at {commit}; sessions in {args.sessions}", flush=True)
     prepared: dict = {}
     left = list(keys)
