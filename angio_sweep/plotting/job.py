@@ -9,8 +9,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from ..sweep.integrity import unlink_if_link
-from ._common import SEED, save
+from ._common import SEED, save, save_table
 from .collection import Collection
 
 DEFAULT_METRICS = ("vessel_area", "vessel_length", "branch_points", "mean_x")
@@ -70,9 +69,7 @@ class PlotJob:
         self.written.append(save(fig, self.out / f"{name}.png"))
         if table is not None:
             frame = table.to_dataframe() if isinstance(table, xr.Dataset) else table
-            unlink_if_link(self.out / f"{name}.csv")  # a symbolic link there is replaced, never written through
-            frame.to_csv(self.out / f"{name}.csv")
-            self.written.append(self.out / f"{name}.csv")
+            self.written.append(save_table(frame, self.out / f"{name}.csv"))
 
     def slug(self, run_id: str) -> str:
         """A file-name part naming a run: its sweep coordinates, or the experiment name for a lone run."""
