@@ -140,3 +140,10 @@ def test_read_shipped_names_the_file_it_cannot_read(tmp_path):
     bad.write_text(json.dumps({"format": SHIPPED_FORMAT, "table": "x.csv"}))
     with pytest.raises(ValueError, match=r"bad\.json: key 'attrs' missing"):
         read_shipped(bad)
+
+
+def test_the_smoke_study_says_it_is_one_and_the_full_studies_do_not():
+    from angio_sweep.sweep.experiment import load_experiment
+
+    assert load_experiment(ROOT / "experiments" / "wp-quick.toml").study.smoke is True
+    assert load_experiment(ROOT / "experiments" / "wp-tumour.toml").study.smoke is False
