@@ -2,9 +2,9 @@
 The cells' kernel field H (``H``)
 =================================
 
-H = sum_i exp(-|x - x_i| / a5), the cells' kernel field (f changes only where
-H > 0), at a few saved times, as in the paper's Figs 2 and 4: ``angio-sweep
-plot DIR --kind H``.
+``H = sum_i exp(-|x - x_i| / a5)``, the cells' kernel field (f changes only
+where H > 0), at a few saved times, as in the paper's Figs 2 and 4:
+``angio-sweep plot DIR --kind H``.
 """
 
 from angio_sweep import run_scene
