@@ -387,6 +387,9 @@ class _Runner:
             todo=len(todo),
             time=requested,  # backend-ready - this: startup
             **({"overrides": [f"{k}={v!r}" for k, v in overrides]} if overrides else {}),
+            **(
+                {"sweeps": [axis.item for axis in sweeps]} if (sweeps := getattr(self.experiment, "sweeps", ())) else {}
+            ),
         )
         self._writing(
             "runlog.jsonl",

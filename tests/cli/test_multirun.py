@@ -128,6 +128,7 @@ def test_multirun_runs_records_resumes_and_has_its_own_folder(tiny, capsys):
     assert json.loads(open_sweep("results/mine+params.mu=5").attrs["config_json"])["params"]["mu"] == 5.0
     log = [json.loads(line) for line in (FOLDER / "runlog.jsonl").read_text().splitlines()]
     assert {e["event"] for e in log} >= {"sweep-start", "sweep-end"}
+    assert next(e for e in log if e["event"] == "sweep-start")["sweeps"] == ["params.mu=1,10", "params.M=0,1"]
 
 
 def test_a_search_keeps_its_folder_when_its_own_settings_change():
