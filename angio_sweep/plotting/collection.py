@@ -93,7 +93,7 @@ class Collection:
                 subset = ds[["f", "position", "c"]]
                 if time is not None:
                     subset = subset.reindex(time=[time], method="nearest", tolerance=1e-6 * max(1.0, abs(time)))
-                return subset.load()
+                return runfile.loaded(subset, path)
 
         return _on_points(self, part).assign(self.points).assign_attrs(name=self.name)
 
@@ -127,7 +127,7 @@ class Collection:
         if not done:
             return np.array([])
         with runfile.open_run(self.paths[done[0]]) as ds:
-            return ds["time"].values.copy()
+            return runfile.loaded(ds["time"], self.paths[done[0]]).values.copy()
 
 
 # --- reading -----------------------------------------------------------------------------

@@ -260,12 +260,18 @@ def read_run(path) -> xr.Dataset:
     """The whole run file loaded into memory; the file is closed (and may be replaced) afterwards.
     A damaged file is a ``CorruptFileError`` naming it (``open_run``; a checksum mismatch too)."""
     with open_run(path) as ds:
-        try:
-            return ds.load()
-        except UNREADABLE as err:
-            raise CorruptFileError(
-                path, f"its data does not read back: a checksum mismatch or damaged data [{type(err).__name__}: {err}]"
-            ) from None
+        return loaded(ds, path)
+
+
+def loaded(data, path):
+    """``data.load()`` (a dataset or variable of the run file at ``path``, opened by ``open_run``); data that
+    does not read back (a checksum mismatch, a damaged chunk) is a ``CorruptFileError`` naming the file."""
+    try:
+        return data.load()
+    except UNREADABLE as err:
+        raise CorruptFileError(
+            path, f"its data does not read back: a checksum mismatch or damaged data [{type(err).__name__}: {err}]"
+        ) from None
 
 
 # --- the state of one result, cheaply ------------------------------------------------------

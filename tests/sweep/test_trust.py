@@ -444,3 +444,13 @@ def test_a_figure_file_planted_as_a_symlink_is_replaced_not_written_through(copy
     assert cli.main(["plot", str(folder), "--kind", "metric"]) == 0
     assert outside.read_bytes() == b"outside"
     assert all(p.is_file() and not p.is_symlink() for p in written)
+
+
+@pytest.mark.parametrize("kind", ["facets", "snapshots"])
+def test_plot_refuses_a_run_whose_data_was_damaged_after_indexing_naming_it(copy, capsys, kind):
+    _, folder = copy
+    bad = run_path(folder, rids(folder)[0])
+    flip_data_byte(bad, keep_times=True)  # the index still says completed
+    assert cli.main(["plot", str(folder), "--kind", kind, "--out", str(folder.parent / "figs")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: its data does not read back" in err and "Traceback" not in err
