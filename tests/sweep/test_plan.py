@@ -494,3 +494,30 @@ def test_more_than_ten_duplicate_runs_are_counted_not_listed(tmp_path):
     problems = problems_of(tmp_path, "[params]\nM = 0.0\n" + axis("cg", "stepper.cg_rtol", values))
     assert sum(p.startswith("duplicate runs:") for p in problems) == 10, "rule: at most ten duplicates are listed"
     assert problems[-1] == "... and 1 more duplicate runs", "rule: the duplicates past ten are counted"
+
+
+# --- messages, to the character (survivors of the mutation run) --------------------------------------
+
+
+def test_a_key_into_a_value_names_the_value():
+    from angio_sweep.sweep.plan import key_problem
+
+    assert key_problem("params.mu.x") == "'params.mu.x' names no setting: 'params.mu' is a value, not a section"
+    assert key_problem("grid.shape.x.y") == "'grid.shape.x.y' names no setting: 'grid.shape' is a value, not a section"
+
+
+def test_a_long_value_is_cut_to_the_limit_with_an_ellipsis():
+    from angio_sweep.sweep.plan import _short
+
+    text = _short(list(range(1000)))
+    assert len(text) == 200 and text.endswith(" ...") and text.startswith("[0, 1, 2")
+    assert _short("x" * 10, limit=12) == repr("x" * 10)  # 12 characters with its quotes: kept whole
+    assert _short("x" * 11, limit=12) == repr("x" * 11)[:8] + " ..."
+
+
+def test_a_problem_in_some_runs_of_a_sweep_names_them(tmp_path):
+    """The runs counted by the product of every axis: 2 x 2 = 4, the problem in 2 of them."""
+    text = axis("mu", "params.mu", [1.0, -1.0]) + axis("M", "params.M", [0.0, 1.0])
+    assert problems_of(tmp_path, text) == [
+        "'params.mu': expected a number in [0, inf), got -1.0 (in the 2 runs where mu=-1.0)"
+    ]
