@@ -298,3 +298,47 @@ def test_d_1_metrics_and_errors():
     position = xr.DataArray(np.array([[1.0], [2.0], [4.0]]), dims=("cell", "axis"))
     moved = position + np.array([[0.3], [-0.4], [0.0]])
     assert cells_rms(moved, position) == pytest.approx(np.sqrt((0.09 + 0.16) / 3), rel=1e-12)
+
+
+# --- the design's parsing and records, to the value (survivors of the mutation run) ------------------
+
+
+def _section(kind="lhs", samples=4, bounds=(0.0, 2.0), **extra):
+    return {"design": kind, "samples": samples, "ranges": [{"key": "params.a1", "bounds": list(bounds)}], **extra}
+
+
+@pytest.mark.parametrize("bounds", [(True, 2.0), (0.0, False), (float("nan"), 1.0), (0.0, float("inf"))])
+def test_a_bound_that_is_no_finite_number_is_refused(bounds):
+    from angio_sweep.config.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="two finite numbers"):
+        designs.parse_design(_section(bounds=bounds))
+
+
+@pytest.mark.parametrize(("kind", "least"), [("lhs", 2), ("morris", 1), ("sobol", 1)])
+def test_the_least_number_of_samples_per_design(kind, least):
+    from angio_sweep.config.errors import ConfigError
+
+    assert designs.parse_design(_section(kind, least))["samples"] == least
+    with pytest.raises(ConfigError, match=rf"'sweep.samples': expected an integer >= {least}, got {least - 1}"):
+        designs.parse_design(_section(kind, least - 1))
+
+
+def test_values_leave_the_sampled_rows_as_they_were():
+    """The manifest keeps the rows in the sampled scale (log10 for a log range): turning them into values
+    must not change them in place."""
+    design = _design("morris", 2)
+    rows = np.asarray(design["rows"], float)
+    kept = rows.copy()
+    designs.values(design, rows)
+    np.testing.assert_array_equal(rows, kept)
+
+
+def test_the_design_in_words():
+    record = _design("morris", 3)
+    assert designs.design_text(record) == (
+        "morris, 3 trajectories over mu (log 1..100), a1 (5..20), slope (-1..3): 12 runs"
+    )
+    assert designs.design_text(_design("sobol", 4)).endswith(
+        "4 base samples over mu (log 1..100), a1 (5..20), slope (-1..3): 20 runs"
+    )
