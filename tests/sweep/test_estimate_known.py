@@ -118,3 +118,30 @@ def test_a_probes_estimate_is_within_a_factor_2_of_the_timed_run():
     measured = float(compute_run(config, {})["elapsed_cpu"].values[-1])
     assert measured > 0.3, f"{measured:.2f} s is too short to compare"
     assert 0.5 < estimate / measured < 2.0, (estimate, measured)
+
+
+def test_the_upper_figure_of_a_probe_that_saw_no_support():
+    """Supports below one point count as one: the run's every step costs the probe's step."""
+    timed = est.Probe(per_step=1e-3, steps=10, n_support_start=0.0, n_support_end=0.0, bound=0.0)
+    assert timed.upper(100) == pytest.approx(0.1, rel=1e-12)
+    half = est.Probe(per_step=1e-3, steps=10, n_support_start=0.5, n_support_end=0.5, bound=0.5)
+    assert half.upper(100) == pytest.approx(0.1, rel=1e-12)
+
+
+def test_a_probe_of_a_run_shorter_than_its_warm_up_times_its_last_step(monkeypatch):
+    """A clock that reads k^2 ms at step k: the mean step over a window [first, taken] is (first + taken) ms.
+    A run of 3 steps (fewer than the 5 warm-up steps) is timed over its last step only: 5 ms."""
+    from angio_sweep.model.compile_watch import CompileWatch
+
+    calls = iter(range(10**6))
+    monkeypatch.setattr(CompileWatch, "compute_cpu", lambda self: next(calls) ** 2 * 1e-3)
+    config = resolve_scene(
+        "tumour",
+        grid={"shape": [16, 16]},
+        time={"t_end": 0.006},
+        output={"field_interval": 0.002, "cell_interval": 0.002},
+    )
+    assert config.time.steps == 3
+    per_step, window, _, _ = est._time_steps(config, steps=100, warmup=5, seconds=0.0, max_steps=100)
+    assert per_step == pytest.approx(5e-3, rel=1e-9)
+    assert window >= 1
