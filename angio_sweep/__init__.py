@@ -2,7 +2,7 @@
 
 from ._version import __version__
 
-_API = ("RunConfig", "load_experiment", "open_sweep", "run_experiment", "run_scene", "run_sweep")
+_API = ("RunConfig", "load_experiment", "open_sweep", "run_configs", "run_experiment", "run_scene", "run_sweep")
 __all__ = ["__version__", *_API]
 
 

@@ -23,7 +23,16 @@ if TYPE_CHECKING:
     from .sweep.experiment import Experiment
     from .sweep.runner import SweepResult
 
-__all__ = ["RunConfig", "load_experiment", "open_sweep", "resolve_scene", "run_experiment", "run_scene", "run_sweep"]
+__all__ = [
+    "RunConfig",
+    "load_experiment",
+    "open_sweep",
+    "resolve_scene",
+    "run_configs",
+    "run_experiment",
+    "run_scene",
+    "run_sweep",
+]
 
 
 def resolve_scene(scene: str, **overrides: Any) -> RunConfig:
@@ -213,6 +222,66 @@ def run_experiment(
     order = {o.run_id: o for o in result.outcomes}
     experiment = load_experiment(path)
     return [order[r.run_id].path for r in experiment.sweep.runs if order[r.run_id].status != "error"]
+
+
+def run_configs(
+    configs: Sequence[RunConfig],
+    out_dir: str | Path,
+    name: str = "runs",
+    labels: Sequence[str] | None = None,
+    **options: Any,
+) -> list[xr.Dataset]:
+    """Run configurations built in Python through the sweep runner; their datasets, in order.
+
+    The runs are a points design (dimension ``run``) in ``out_dir``, with what
+    every sweep has: one file per run, written atomically, the run index, the
+    log and locks, so a complete run is read back, not computed again, and two
+    callers never compute the same run at once. The benchmarks and the claims'
+    scenes run this way.
+
+    Parameters
+    ----------
+    configs : sequence of RunConfig
+        The runs (e.g. from :func:`resolve_scene`).
+    out_dir : str or pathlib.Path
+        The results folder.
+    name : str, default "runs"
+        The sweep's name in its manifest and log.
+    labels : sequence of str, optional
+        A description of each run, for the progress lines.
+    **options
+        As in :func:`run_sweep`; ``mode`` defaults to ``"serial"`` (in this
+        process) and ``quiet`` to True.
+
+    Returns
+    -------
+    list of xarray.Dataset
+        Each run's file loaded into memory (a failed run's ``status`` attribute
+        says ``failed``).
+
+    Raises
+    ------
+    RuntimeError
+        If a run could not be computed or written (status ``error``).
+    """
+    from .sweep.experiment import Experiment
+    from .sweep.options import SweepOptions
+    from .sweep.plan import points_sweep
+    from .sweep.runfile import read_run
+    from .sweep.runner import run_sweep as _run
+
+    out_dir = Path(out_dir)
+    labels = list(labels) if labels is not None else [f"run {i}" for i in range(len(configs))]
+    sweep = points_sweep("run", [(c, {}, label, None) for c, label in zip(configs, labels, strict=True)])
+    scene = configs[0].scene if configs else ""
+    text = f"# {len(configs)} runs built in Python (angio_sweep.run_configs): no experiment file\n"
+    experiment = Experiment(out_dir / f"{name}.toml", text, name, "", scene, sweep)
+    result = _run(experiment, SweepOptions(out_dir=out_dir, **{"mode": "serial", "quiet": True, **options}))
+    by_id = {o.run_id: o for o in result.outcomes}
+    errors = [o for o in result.outcomes if o.status == "error"]
+    if errors:
+        raise RuntimeError(f"{name}: {len(errors)} runs not computed, e.g. {errors[0].failure_reason}")
+    return [read_run(by_id[planned.run_id].path) for planned in sweep.runs]
 
 
 def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Dataset:

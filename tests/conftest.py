@@ -1,7 +1,60 @@
-"""Shared fixtures: seeded generators, figures closed after each test; the ``threads`` marker."""
+"""Shared fixtures: seeded generators, figures closed after each test, experiment files; the ``threads`` marker.
+
+``experiment_text(...)`` is the small tumour experiment most tests run (16 x 16, a few steps), with its
+variations as keywords; the ``experiment_file`` fixture writes it (or any text) into the test's folder.
+Test modules import the text builder as ``from conftest import experiment_text`` (pytest puts this folder
+on the path) where a module-level constant needs it.
+"""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+
+def experiment_text(
+    name: str = "tiny",
+    *,
+    seed: int | None = None,
+    shape: int = 16,
+    t_end: float = 0.02,
+    field_interval: float | None = 0.01,
+    cell_interval: float | None = 0.01,
+    replicates: int | None = None,
+    axes: tuple[tuple[str, str, list], ...] = (),
+    extra: str = "",
+) -> str:
+    """An experiment file of the tumour scene on ``shape`` x ``shape`` to ``t_end``; each axis is
+    ``(name, key, values)``; ``None`` leaves a key out; ``extra`` is appended as it is."""
+    lines = ["", "[experiment]", f'name = "{name}"', 'scene = "tumour"']
+    if seed is not None:
+        lines.append(f"seed = {seed}")
+    lines += ["[grid]", f"shape = [{shape}, {shape}]", "[time]", f"t_end = {t_end!r}"]
+    output = [
+        f"{key} = {value!r}"
+        for key, value in (("field_interval", field_interval), ("cell_interval", cell_interval))
+        if value is not None
+    ]
+    if output:
+        lines += ["[output]", *output]
+    if replicates is not None:
+        lines += ["[sweep]", f"replicates = {replicates}"]
+    for axis_name, key, values in axes:
+        lines += ["[[sweep.axes]]", f'name = "{axis_name}"', f'key = "{key}"', f"values = {values!r}"]
+    return "\n".join(lines) + "\n" + extra
+
+
+@pytest.fixture
+def experiment_file(tmp_path):
+    """Write an experiment file into the test's folder: ``experiment_file(text=None, filename=..., **keywords)``;
+    without ``text`` it is ``experiment_text(**keywords)``. Returns its path."""
+
+    def write(text: str | None = None, filename: str = "experiment.toml", **keywords) -> Path:
+        path = tmp_path / filename
+        path.write_text(experiment_text(**keywords) if text is None else text)
+        return path
+
+    return write
 
 
 def pytest_collection_modifyitems(config, items):

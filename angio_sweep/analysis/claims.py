@@ -20,14 +20,16 @@ paper's parameters (Table 1 and the defaults of docs/model.md, section 4), seed 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
+import tempfile
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import xarray as xr
 
-from ..api import resolve_scene
-from ..simulation.simulate import run
+from ..api import resolve_scene, run_configs
 from . import metrics
 
 TUMOUR = (50.0, 0.0)
@@ -48,21 +50,41 @@ class Claim:
     values: dict
 
 
-def _run(scene: str, n: int, t_end: float, model: dict | None = None, params: dict | None = None) -> xr.Dataset:
-    """The scene at n x n to ``t_end``; ``model`` (a changed model, all scenes) and ``params`` (this run's)
-    override the paper's parameters."""
-    ds = run(
+def _runs(
+    scene: str, n: int, t_end: float, model: dict | None, variants: list[dict], out_dir: Path | None
+) -> list[xr.Dataset]:
+    """The scene at n x n to ``t_end``, once per entry of ``variants`` (each run's parameters), through the
+    sweep runner into ``out_dir`` (None: a temporary folder); ``model`` (a changed model, all scenes)
+    overrides the paper's parameters under each variant's."""
+    configs = [
         resolve_scene(
             scene,
             grid={"shape": [n, n]},
             time={"t_end": t_end},
             output={"field_interval": 1.0, "cell_interval": 0.1},
-            params={**(model or {}), **(params or {})},
+            params={**(model or {}), **variant},
         )
-    )
-    if ds.attrs["status"] != "completed":
-        raise RuntimeError(f"{scene} at {n} x {n} failed: {ds.attrs['failure_reason']}")
-    return ds
+        for variant in variants
+    ]
+    with contextlib.ExitStack() as stack:
+        folder = out_dir if out_dir is not None else Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        runs = run_configs(
+            configs,
+            folder,
+            name="claims",
+            labels=[" ".join([scene, *(f"{k}={v:g}" for k, v in variant.items())]) for variant in variants],
+        )
+    for ds in runs:
+        if ds.attrs["status"] != "completed":
+            raise RuntimeError(f"{scene} at {n} x {n} failed: {ds.attrs['failure_reason']}")
+    return runs
+
+
+def _run(
+    scene: str, n: int, t_end: float, model: dict | None = None, params: dict | None = None, out_dir=None
+) -> xr.Dataset:
+    """One run of ``_runs``: the scene with ``params`` on top of ``model``."""
+    return _runs(scene, n, t_end, model, [params or {}], out_dir)[0]
 
 
 def _end(ds: xr.Dataset) -> float:
@@ -97,8 +119,8 @@ def intermediate_fraction(f: xr.DataArray, low: float = 0.1, high: float = 0.9) 
     return float(((f > low) & degraded).sum()) / n if n else float("nan")
 
 
-def collision_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
-    ds = _run("collision", n, t_end, params)
+def collision_claims(n: int, t_end: float, params: dict | None = None, out_dir: Path | None = None) -> list[Claim]:
+    ds = _run("collision", n, t_end, params, out_dir=out_dir)
     spread = metrics.mean_pairwise_distance(ds.position)
     t2, te = _after(ds, SPREAD_END, "the collision claims"), _end(ds)
     s0, s2, s_end = _at(spread, 0.0), _at(spread, t2), _at(spread, te)
@@ -125,8 +147,8 @@ def collision_claims(n: int, t_end: float, params: dict | None = None) -> list[C
     ]
 
 
-def chemotaxis_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
-    ds = _run("chemotaxis", n, t_end, params)
+def chemotaxis_claims(n: int, t_end: float, params: dict | None = None, out_dir: Path | None = None) -> list[Claim]:
+    ds = _run("chemotaxis", n, t_end, params, out_dir=out_dir)
     t2, te = _after(ds, SPREAD_END, "the chemotaxis claim"), _end(ds)
     x = ds.position.sel(axis="x")
     x2, x_end = x.sel(cell_time=t2), x.sel(cell_time=te)
@@ -144,9 +166,8 @@ def chemotaxis_claims(n: int, t_end: float, params: dict | None = None) -> list[
     ]
 
 
-def sprouting_claims(n: int, t_end: float, params: dict | None = None) -> list[Claim]:
-    ode = _run("sprouting", n, t_end, params, params={"M": 0.0})
-    pde = _run("sprouting", n, t_end, params, params={"M": 1.0})
+def sprouting_claims(n: int, t_end: float, params: dict | None = None, out_dir: Path | None = None) -> list[Claim]:
+    ode, pde = _runs("sprouting", n, t_end, params, [{"M": 0.0}, {"M": 1.0}], out_dir)
     claims = []
     for label, ds in (("ODE", ode), ("PDE", pde)):
         t1, te = _after(ds, SPROUT_SPREAD_END, "the sprouting claims"), _end(ds)
@@ -201,8 +222,10 @@ def sprouting_claims(n: int, t_end: float, params: dict | None = None) -> list[C
     return claims
 
 
-def tumour_claims(n: int, t_end: float, params: dict | None = None, mus=(1.0, 10.0, 100.0)) -> list[Claim]:
-    runs = {mu: _run("tumour", n, t_end, params, params={"mu": mu}) for mu in mus}
+def tumour_claims(
+    n: int, t_end: float, params: dict | None = None, mus=(1.0, 10.0, 100.0), out_dir: Path | None = None
+) -> list[Claim]:
+    runs = dict(zip(mus, _runs("tumour", n, t_end, params, [{"mu": mu} for mu in mus], out_dir), strict=True))
     claims = []
     ds = runs[10.0]
     te, radius = _end(ds), _radius(ds)
@@ -210,7 +233,7 @@ def tumour_claims(n: int, t_end: float, params: dict | None = None, mus=(1.0, 10
     d0, d_end = _at(dist, 0.0), _at(dist, te)
     # the control: the same run (seed, cells, noise) without chemotaxis; cells that leave the wall with
     # their initial +x polarity also get nearer to (50, 0), and only the difference is the tumour's pull
-    control = _run("tumour", n, t_end, {**(params or {}), "a3": 0.0}, params={"mu": 10.0})
+    control = _run("tumour", n, t_end, {**(params or {}), "a3": 0.0}, params={"mu": 10.0}, out_dir=out_dir)
     d_control = _at(metrics.mean_distance_to(control.position, TUMOUR), _end(control))
     claims.append(
         Claim(
@@ -278,14 +301,15 @@ def degraded_amount(f: xr.DataArray) -> float:
     return float((1 - f).sum()) * float(f.x[1] - f.x[0]) * float(f.y[1] - f.y[0])
 
 
-def measure_claims(n: int, t_end: float = 30.0, params: dict | None = None) -> list[Claim]:
+def measure_claims(n: int, t_end: float = 30.0, params: dict | None = None, out_dir: Path | None = None) -> list[Claim]:
     """Every claim at an n x n grid to ``t_end``; ``params`` override the paper's parameters in every scene
-    (e.g. ``{"a3": 0.0}``, a model without chemotaxis, to see which claims it breaks)."""
+    (e.g. ``{"a3": 0.0}``, a model without chemotaxis, to see which claims it breaks). The runs go through
+    the sweep runner into ``out_dir`` (None: a temporary folder per scene), where a second call finds them."""
     return (
-        collision_claims(n, t_end, params)
-        + chemotaxis_claims(n, t_end, params)
-        + sprouting_claims(n, t_end, params)
-        + tumour_claims(n, t_end, params)
+        collision_claims(n, t_end, params, out_dir)
+        + chemotaxis_claims(n, t_end, params, out_dir)
+        + sprouting_claims(n, t_end, params, out_dir)
+        + tumour_claims(n, t_end, params, out_dir=out_dir)
     )
 
 
@@ -313,13 +337,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "first phase; the table's times are the runs' saved times",
     )
     parser.add_argument("--json", help="also write the table to this JSON file")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="keep the runs in this results folder, where a second call reads them back "
+        "(default: a temporary folder, removed)",
+    )
 
 
 def command(args: argparse.Namespace) -> int:
     table = {}
     for n in args.grids:
         try:
-            claims = measure_claims(n, args.t_end)
+            claims = measure_claims(n, args.t_end, out_dir=args.out)
         except ValueError as err:  # e.g. --t-end before the end of the paper's first phase
             print(f"error: {err}", file=sys.stderr)
             return 2

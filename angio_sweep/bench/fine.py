@@ -26,18 +26,11 @@ def fine_config(n: int, t_end: float, dt: float = 0.002):
 
 
 def _run_saved(config, out_dir: Path, log):
-    """A run of ``config`` in ``out_dir``: reused if complete, else computed (with its clock) and saved."""
-    from ..sweep.compute import compute_run
-    from ..sweep.plan import run_id
-    from ..sweep.runfile import read_run, read_status, run_path, write_run
+    """A run of ``config`` in ``out_dir``, through the sweep runner: read back if complete, else computed."""
+    from ..api import run_configs
 
-    path = run_path(out_dir, run_id(config))
-    if (read_status(path) or {}).get("status") == "completed":
-        log(f"  (reusing {path})")
-        return read_run(path)
-    ds = compute_run(config, {})
-    write_run(ds, path)
-    return ds
+    log(f"  (run {config.grid.shape[0]} x {config.grid.shape[1]} to t = {config.time.t_end:g} in {out_dir})")
+    return run_configs([config], out_dir, name="bench-fine")[0]
 
 
 def fine_run(

@@ -11,6 +11,7 @@ import threading
 
 import numpy as np
 import pytest
+from conftest import experiment_text
 
 from angio_sweep.analysis.scalars import CELL_METRICS, RUN_SCALARS, SCALAR_METRICS, saved_times
 from angio_sweep.cli import main as cli
@@ -19,18 +20,7 @@ from angio_sweep.config.messages import ConfigError
 from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.runfile import read_run, write_run
 
-TINY = """
-[experiment]
-name = "tiny"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-"""
+TINY = experiment_text()
 
 
 @pytest.fixture

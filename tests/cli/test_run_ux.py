@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import xarray as xr
+from conftest import experiment_text
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep.backends import DaskBackend, Task
@@ -20,20 +21,7 @@ from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.folder import read_manifest
 from angio_sweep.sweep.provenance import sweep_attrs
 
-TINY = """
-[experiment]
-name = "ux"
-scene = "tumour"
-[grid]
-shape = [24, 24]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-[sweep]
-replicates = 2
-"""
+TINY = experiment_text("ux", shape=24, replicates=2)
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import xarray as xr
+from conftest import experiment_text
 
 from angio_sweep.api import open_sweep
 from angio_sweep.cli import main as cli  # the module
@@ -17,24 +18,7 @@ from angio_sweep.sweep.runfile import read_run
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 
-SWEEP = """
-[experiment]
-name = "cli-sweep"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-[sweep]
-replicates = 2
-[[sweep.axes]]
-name = "mu"
-key = "params.mu"
-values = [1.0, 10.0]
-"""
+SWEEP = experiment_text("cli-sweep", replicates=2, axes=(("mu", "params.mu", [1.0, 10.0]),))
 
 
 def downsized_paper_sweep(tmp_path: Path) -> Path:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import experiment_text
 
 from angio_sweep.api import run_experiment as run_experiment_file
 from angio_sweep.config.errors import ConfigError
@@ -19,18 +20,7 @@ EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 PAPER_FILES = ["collision", "chemotaxis", "sprouting", "sprouting-ode", "tumour"]
 FIGURE_FILES = ["fig-1-4-basic", "fig-5-8-sprouting", "fig-9-13-tumour", "fig-10-tumour-long"]
 
-TINY = """
-[experiment]
-name = "tiny"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-"""
+TINY = experiment_text()
 FAILING = TINY + "[params]\nmu = 100.0\n[checks]\nf_lower = 0.999\n"  # f drops below 0.999 in the first step
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import experiment_text
 
 from angio_sweep.api import run_scene
 from angio_sweep.config.messages import ConfigError
@@ -11,18 +12,7 @@ from angio_sweep.sweep.experiment import load_experiment
 
 TINY = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02}, "output": {"field_interval": 0.01, "cell_interval": 0.01}}
 
-FILE = """
-[experiment]
-name = "trackers"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-"""
+FILE = experiment_text("trackers")
 
 
 def test_a_pypde_tracker_sees_the_state_at_its_interval_and_changes_nothing():

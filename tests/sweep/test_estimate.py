@@ -182,28 +182,14 @@ def test_estimates_are_per_run_and_the_probes_leave_compilation_out(monkeypatch)
     assert timed == [] and partial.rows[0][3].endswith("(timing budget spent)")
 
 
-def test_the_sweep_eta_weighs_each_run_by_its_estimate(tmp_path, monkeypatch):
+def test_the_sweep_eta_weighs_each_run_by_its_estimate(experiment_file, tmp_path, monkeypatch):
     """Mode auto: the estimate of each run (not steps x grid points) is the ETA's weight of it."""
     from angio_sweep.sweep import estimate as est
     from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.progress import Progress
     from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
-    path = tmp_path / "two.toml"
-    path.write_text("""
-[experiment]
-name = "two"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-[sweep]
-replicates = 2
-""")
+    path = experiment_file(name="two", replicates=2)
     experiment = load_experiment(path)
     ids = [r.run_id for r in experiment.sweep.unique_runs]
     fake = est.Estimate(per_run={ids[0]: 3.0, ids[1]: 7.0})

@@ -12,6 +12,7 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import experiment_text
 
 from angio_sweep.api import open_sweep
 from angio_sweep.cli import main as cli
@@ -25,24 +26,14 @@ from angio_sweep.sweep.runfile import read_run, read_status, run_path
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 from angio_sweep.sweep.status import sweep_states
 
-SIX = """
-[experiment]
-name = "six"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.04
-[output]
-field_interval = 0.02
-cell_interval = 0.02
-[sweep]
-replicates = 2
-[[sweep.axes]]
-name = "mu"
-key = "params.mu"
-values = [1.0, 10.0, 100.0]
-"""
+SIX = experiment_text(
+    "six",
+    t_end=0.04,
+    field_interval=0.02,
+    cell_interval=0.02,
+    replicates=2,
+    axes=(("mu", "params.mu", [1.0, 10.0, 100.0]),),
+)
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import experiment_text
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep import runner as runner_module
@@ -26,22 +27,9 @@ from angio_sweep.sweep.runfile import check_run, run_path
 from angio_sweep.sweep.runlog import HOST, RUN_LOG, read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
-TINY = """
-[experiment]
-name = "tiny"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.04
-[output]
-field_interval = 0.02
-cell_interval = 0.02
-[[sweep.axes]]
-name = "mu"
-key = "params.mu"
-values = [1.0, 10.0, 100.0]
-"""
+TINY = experiment_text(
+    t_end=0.04, field_interval=0.02, cell_interval=0.02, axes=(("mu", "params.mu", [1.0, 10.0, 100.0]),)
+)
 
 
 def experiment_file(tmp_path: Path, text: str = TINY) -> Path:

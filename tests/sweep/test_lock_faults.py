@@ -217,17 +217,13 @@ def test_a_worker_error_is_still_an_error_of_its_run():
     assert handle is future and ds is None and "worker died" in str(error)
 
 
-def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_path):
+def test_a_waiting_runner_says_which_lock_it_waits_for_and_when_it_is_stale(tmp_path, experiment_file):
     import io
 
     from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.runner import run_sweep
 
-    path = tmp_path / "one.toml"
-    path.write_text(
-        '[experiment]\nname = "one"\nscene = "tumour"\n[grid]\nshape = [16, 16]\n[time]\nt_end = 0.02\n'
-        "[output]\nfield_interval = 0.01\ncell_interval = 0.01\n"
-    )
+    path = experiment_file(name="one")
     experiment = load_experiment(path)
     rid = experiment.sweep.unique_runs[0].run_id
     other = RunLocks(tmp_path / "out", runner="elsewhere:1:other")

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import experiment_text
 
 from angio_sweep.simulation import simulate
 from angio_sweep.sweep.experiment import load_experiment
@@ -26,20 +27,7 @@ from angio_sweep.sweep.runfile import read_run, run_path, write_run
 from angio_sweep.sweep.runlog import read_log
 from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
-TWO_RUNS = """
-[experiment]
-name = "locks"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-[sweep]
-replicates = 2
-"""
+TWO_RUNS = experiment_text("locks", replicates=2)
 
 
 def age(path: Path, seconds: float) -> None:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import experiment_text
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep.atomic import write_json_atomic
@@ -15,17 +16,7 @@ from angio_sweep.sweep.folder import MANIFEST, build_manifest, read_manifest
 from angio_sweep.sweep.manifest_check import manifest_problem
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
-TWO = """
-[experiment]
-name = "two"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[sweep]
-replicates = 2
-"""
+TWO = experiment_text("two", field_interval=None, cell_interval=None, replicates=2)
 
 
 @pytest.mark.parametrize("path", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)

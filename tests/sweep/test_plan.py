@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import experiment_text
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,19 +24,7 @@ from angio_sweep.simulation.simulate import build_cells, run
 from angio_sweep.sweep.experiment import experiment_from_document, load_experiment
 from angio_sweep.sweep.plan import key_problem
 
-BASE = """
-[experiment]
-name = "s"
-scene = "tumour"
-seed = 5
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-"""
+BASE = experiment_text("s", seed=5)
 
 
 def sweep(tmp_path: Path, text: str):

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import experiment_text
 
 from angio_sweep.api import open_sweep
 from angio_sweep.simulation import simulate
@@ -29,28 +30,13 @@ from angio_sweep.sweep.runner import SweepOptions, run_sweep
 ROOT = Path(__file__).resolve().parents[2]
 PYTHON = sys.executable
 
-SMALL = """
-[experiment]
-name = "small"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.04
-[output]
-field_interval = 0.02
-cell_interval = 0.01
-[sweep]
-replicates = 2
-[[sweep.axes]]
-name = "mu"
-key = "params.mu"
-values = [1.0, 100.0]
-[[sweep.axes]]
-name = "M"
-key = "params.M"
-values = [0.0, 1.0]
-"""
+SMALL = experiment_text(
+    "small",
+    t_end=0.04,
+    field_interval=0.02,
+    replicates=2,
+    axes=(("mu", "params.mu", [1.0, 100.0]), ("M", "params.M", [0.0, 1.0])),
+)
 
 # runs of ~0.4 s each, so that a sweep can be killed between its first result and its last
 SLOW = """
@@ -532,3 +518,24 @@ def test_kill_9_mid_study_then_resume_recomputes_nothing(tmp_path):
     ds = open_sweep(folder)
     assert ds.sizes["point"] == 8 and set(ds["status"].values) == {"completed"}
     assert sorted(set(ds["method"].values)) == ["semi-implicit", "semi-implicit, implicit everywhere"]
+
+
+def test_run_configs_goes_through_the_runner_and_gives_the_numbers_of_a_direct_run(tmp_path):
+    """``api.run_configs``: the runs of configurations built in Python get the folder of a sweep (files,
+    index, log), are read back on a second call instead of computed, and hold a direct run's numbers."""
+    from angio_sweep.api import resolve_scene, run_configs
+    from angio_sweep.simulation.simulate import run
+    from angio_sweep.sweep.index import INDEX
+    from angio_sweep.sweep.runlog import read_log
+
+    tiny = {"grid": {"shape": [16, 16]}, "time": {"t_end": 0.02}, "output": {"field_interval": 0.01}}
+    configs = [resolve_scene("tumour", params={"mu": mu}, **tiny) for mu in (1.0, 10.0)]
+    first = run_configs(configs, tmp_path / "out", name="pair")
+    assert [ds.attrs["status"] for ds in first] == ["completed", "completed"]
+    assert (tmp_path / "out" / INDEX).is_file() and len(list((tmp_path / "out").glob("*.nc"))) == 2
+    direct = run(configs[1])
+    for name in ("f", "position", "polarity"):
+        np.testing.assert_array_equal(first[1][name].values, direct[name].values)
+    second = run_configs(configs, tmp_path / "out", name="pair")
+    assert [e["event"] for e in read_log(tmp_path / "out")].count("finish") == 2  # nothing computed again
+    np.testing.assert_array_equal(second[0]["f"].values, first[0]["f"].values)

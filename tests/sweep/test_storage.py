@@ -478,30 +478,12 @@ def test_fields_are_stored_y_then_x_so_that_plot_puts_x_horizontal(tmp_path):
     assert "[1]" not in mesh.colorbar.ax.get_ylabel()
 
 
-def test_open_sweep_keeps_variable_attributes_and_labels_the_sweep_coordinates(tmp_path):
+def test_open_sweep_keeps_variable_attributes_and_labels_the_sweep_coordinates(tmp_path, experiment_file):
     from angio_sweep.api import open_sweep
     from angio_sweep.sweep.experiment import load_experiment
     from angio_sweep.sweep.runner import SweepOptions, run_sweep
 
-    path = tmp_path / "s.toml"
-    path.write_text("""
-[experiment]
-name = "attrs"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-[sweep]
-replicates = 2
-[[sweep.axes]]
-name = "mu"
-key = "params.mu"
-values = [1.0, 10.0]
-""")
+    path = experiment_file(name="attrs", replicates=2, axes=(("mu", "params.mu", [1.0, 10.0]),))
     run_sweep(load_experiment(path), SweepOptions(out_dir=tmp_path / "out", mode="serial", quiet=True))
     ds = open_sweep(tmp_path / "out")
     assert ds.f.attrs["long_name"].startswith("fibronectin f") and "units" not in ds.f.attrs
