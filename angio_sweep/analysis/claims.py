@@ -51,11 +51,12 @@ class Claim:
 
 
 def _runs(
-    scene: str, n: int, t_end: float, model: dict | None, variants: list[dict], out_dir: Path | None
+    scene: str, n: int, t_end: float, model: dict | None, variants: list[dict], out_dir: Path | None, name: str = ""
 ) -> list[xr.Dataset]:
     """The scene at n x n to ``t_end``, once per entry of ``variants`` (each run's parameters), through the
-    sweep runner into ``out_dir`` (None: a temporary folder); ``model`` (a changed model, all scenes)
-    overrides the paper's parameters under each variant's."""
+    sweep runner into ``out_dir``/``name`` (default: the scene; a results folder holds one sweep; None: a
+    temporary folder); ``model`` (a changed model, all scenes) overrides the paper's parameters under each
+    variant's."""
     configs = [
         resolve_scene(
             scene,
@@ -67,11 +68,12 @@ def _runs(
         for variant in variants
     ]
     with contextlib.ExitStack() as stack:
-        folder = out_dir if out_dir is not None else Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        root = out_dir if out_dir is not None else Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        name = name or scene
         runs = run_configs(
             configs,
-            folder,
-            name="claims",
+            root / name,
+            name=f"claims-{name}",
             labels=[" ".join([scene, *(f"{k}={v:g}" for k, v in variant.items())]) for variant in variants],
         )
     for ds in runs:
@@ -81,10 +83,10 @@ def _runs(
 
 
 def _run(
-    scene: str, n: int, t_end: float, model: dict | None = None, params: dict | None = None, out_dir=None
+    scene: str, n: int, t_end: float, model: dict | None = None, params: dict | None = None, out_dir=None, name=""
 ) -> xr.Dataset:
     """One run of ``_runs``: the scene with ``params`` on top of ``model``."""
-    return _runs(scene, n, t_end, model, [params or {}], out_dir)[0]
+    return _runs(scene, n, t_end, model, [params or {}], out_dir, name)[0]
 
 
 def _end(ds: xr.Dataset) -> float:
@@ -233,7 +235,9 @@ def tumour_claims(
     d0, d_end = _at(dist, 0.0), _at(dist, te)
     # the control: the same run (seed, cells, noise) without chemotaxis; cells that leave the wall with
     # their initial +x polarity also get nearer to (50, 0), and only the difference is the tumour's pull
-    control = _run("tumour", n, t_end, {**(params or {}), "a3": 0.0}, params={"mu": 10.0}, out_dir=out_dir)
+    control = _run(
+        "tumour", n, t_end, {**(params or {}), "a3": 0.0}, params={"mu": 10.0}, out_dir=out_dir, name="tumour-control"
+    )
     d_control = _at(metrics.mean_distance_to(control.position, TUMOUR), _end(control))
     claims.append(
         Claim(

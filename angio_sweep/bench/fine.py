@@ -26,11 +26,14 @@ def fine_config(n: int, t_end: float, dt: float = 0.002):
 
 
 def _run_saved(config, out_dir: Path, log):
-    """A run of ``config`` in ``out_dir``, through the sweep runner: read back if complete, else computed."""
+    """A run of ``config`` in ``out_dir``/tumour-<n>, through the sweep runner: read back if complete, else
+    computed (a folder per grid: a results folder holds one sweep)."""
     from ..api import run_configs
 
-    log(f"  (run {config.grid.shape[0]} x {config.grid.shape[1]} to t = {config.time.t_end:g} in {out_dir})")
-    return run_configs([config], out_dir, name="bench-fine")[0]
+    n = config.grid.shape[0]
+    folder = out_dir / f"tumour-{n}"
+    log(f"  (tumour {n} x {n} to t = {config.time.t_end:g} in {folder})")
+    return run_configs([config], folder, name=f"bench-fine-{n}")[0]
 
 
 def fine_run(

@@ -266,7 +266,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--state",
         metavar="NPZ",
         help="start the window from this saved state "
-        "(scripts/multigrid/harness.py format) instead of stepping to --state-t first",
+        "(python -m angio_sweep.bench.stepping) instead of stepping to --state-t first",
     )
     res.add_argument(
         "--state-t",

@@ -19,8 +19,8 @@ Prints, in one process and from the same state:
 - the whole 512 x 512 and 256 x 256 runs (``simulate.run``, t = ``--t-end``) with
   both code paths.
 
-The window is hand-stepped in the tracker's order (cells, H, then the field), like
-``scripts/multigrid/harness.py``, so that a saved state can be restarted. CPU time
+The window is hand-stepped in the tracker's order (``bench.stepping``), so that a saved state
+(``python -m angio_sweep.bench.stepping``) can be restarted. CPU time
 (``time.process_time``, all threads) is printed beside wall time because this
 machine is shared: compare ratios within one run of the bench.
 """
@@ -35,11 +35,9 @@ import numba
 import numpy as np
 
 from ..model import cells as cells_mod
-from ..model.cells import GridGeometry
-from ..model.pde import FibronectinPDE
-from ..model.solvers import SemiImplicitSolver
-from ..simulation.simulate import build_cells, run
+from ..simulation.simulate import run
 from .fine import fine_config
+from .stepping import hand_stepped, load_state
 
 PAPER_STEPS = 15_000
 # the stepper defaults of earlier releases, with today's kernels and preconditioner
@@ -68,37 +66,11 @@ def _stepper(config, previous: bool, overrides: dict | None = None) -> dict:
 
 
 def _hand_stepper(config, state, previous: bool, threaded: bool):
-    """Cells, H and a solver's step for ``config`` from ``state`` (a dict of f, x, q, zeta, steps, or None)."""
-    geometry = GridGeometry.from_bounds(config.grid.domain, config.grid.shape)
+    """Cells, solver, field step, f and H of ``config`` from ``state`` (``stepping.STATE_KEYS``, or None)."""
     st = _stepper(config, previous)
     config = config.model_copy(update={"stepper": config.stepper.model_copy(update=st)})  # h_tol reaches the cells
-    ctx = previous_support() if previous else contextlib.nullcontext()
-    with ctx:
-        cells = build_cells(config, geometry)
-    p = config.params
-    f3 = np.ones(tuple(geometry.shape))
-    h3 = np.zeros(tuple(geometry.shape))
-    if state is not None:
-        f3[...] = state["f"]
-        cells.x[...] = state["x"]
-        cells.q[...] = state["q"]
-        cells.zeta[...] = state["zeta"]
-        cells.steps = int(state["steps"])
-    cells.update_h(h3)
-    solver = SemiImplicitSolver(
-        FibronectinPDE(D=p.D, M=p.M, mu=p.mu),
-        cells=cells,
-        rtol=st["cg_rtol"],
-        maxiter=st["cg_maxiter"],
-        explicit_safety=st["explicit_safety"],
-        threaded=threaded,
-        preconditioner=st["preconditioner"],
-        initial_guess=st["cg_initial_guess"],
-        mg_rebuild_every=st["mg_rebuild_every"],
-        mg_degree=st["mg_degree"],
-    )
-    step = solver._make_step(None, geometry, config.time.dt)
-    return cells, solver, step, f3, h3
+    run = hand_stepped(config, state, 0.0 if previous else None, threaded=threaded)
+    return run.cells, run.solver, run.step, run.f3, run.h3
 
 
 def _advance(cells, step, f3, h3, n: int) -> None:
@@ -113,10 +85,9 @@ def _state_of(cells, f3) -> dict:
 
 
 def realistic_state(n: int, t_state: float, path: str | None, threaded: bool, log=print) -> dict:
-    """A state at t = t_state: loaded from ``path`` (harness format) or stepped from t = 0 with the default."""
+    """A state at t = t_state: loaded from ``path`` (``bench.stepping``'s format) or stepped from t = 0 with the default."""
     if path:
-        z = np.load(path)
-        return {k: z[k] for k in ("f", "x", "q", "zeta", "steps")}
+        return load_state(path)
     config = fine_config(n, 30.0)
     cells, _, step, f3, h3 = _hand_stepper(config, None, False, threaded)
     steps = int(round(t_state / config.time.dt))

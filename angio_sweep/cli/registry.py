@@ -116,6 +116,18 @@ COMMANDS: dict[str, Command] = {
             "to t = 1) the estimate per cost class beside the CPU time its runs took, and the ratio.",
         ),
         Command(
+            "costs",
+            "angio_sweep.analysis.costs",
+            "What finished results folders cost: wall time from the run log, the runs' compute and CPU time, "
+            "and the runner's overhead per run.",
+        ),
+        Command(
+            "thresholds",
+            "angio_sweep.analysis.thresholds",
+            "The thresholds found by [explore] folders, with the bracket and the band in which single "
+            "replicates disagree (a search still running: its bracket so far).",
+        ),
+        Command(
             "claims",
             "angio_sweep.analysis.claims",
             "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers.",

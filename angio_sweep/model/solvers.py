@@ -92,6 +92,14 @@ class _SupportSolverBase(SolverBase):
         static.refresh(h3, geometry)
         return static
 
+    def field_step(self, geometry: GridGeometry, dt: float):
+        """The field's step alone, ``step(f3, h3, support, t_new)``: f^n -> f^{n+1} in place from H^{n+1}.
+
+        For hand-stepping without py-pde's Controller (``bench.stepping``): the caller then moves the
+        cells and updates H, in the tracker's order. The same step ``make_stepper`` repeats.
+        """
+        return self._make_step(None, geometry, float(dt))
+
     def make_stepper(self, state, dt=None):
         if dt is None:
             raise ValueError(f"{type(self).__name__} needs an explicit dt")

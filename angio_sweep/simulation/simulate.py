@@ -63,7 +63,9 @@ def _steps_per(interval: float, dt: float, key: str) -> int:
     return int(round(ratio))
 
 
-def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
+def build_cells(config: RunConfig, geometry: GridGeometry, support_margin: float | None = None) -> CellSystem:
+    """The configuration's cells on ``geometry``; ``support_margin`` pads their support (None: the package's
+    ``cells.SUPPORT_MARGIN``; benchmarks vary it)."""
     init_rng, noise_rng = rng_streams(config.seed)
     x0, q0 = initial_cells(config, init_rng)
     p = config.params
@@ -100,6 +102,7 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
         h_cutoff=reductions.h_cutoff,
         whole_grid=not reductions.field_region,
         space_order=config.stepper.space_order,
+        support_margin=support_margin,
     )
 
 
