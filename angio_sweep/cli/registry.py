@@ -128,6 +128,13 @@ COMMANDS: dict[str, Command] = {
             "replicates disagree (a search still running: its bracket so far).",
         ),
         Command(
+            "divergence",
+            "angio_sweep.analysis.divergence",
+            "How fast two nearly identical runs of a scene separate: the base run beside variants that differ in "
+            "one thing (a coordinate moved by 1e-9, dt / 2, another grid or seed), the cells' distance, its "
+            "growth rate and the field's difference.",
+        ),
+        Command(
             "claims",
             "angio_sweep.analysis.claims",
             "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers.",
