@@ -9,6 +9,7 @@ __all__ = ["__version__", *_API]
 def __getattr__(name: str):
     """The Python API (``api``), imported on first use: ``import angio_sweep`` alone stays cheap (start-up time)."""
     if name in _API:
+        # deferred, start-up: `import angio_sweep` stays cheap; the API loads pydantic
         from . import api
 
         return getattr(api, name)

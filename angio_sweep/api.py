@@ -16,6 +16,11 @@ from typing import TYPE_CHECKING, Any, TextIO
 from .config.messages import validate_run_config
 from .config.scenes import merge_overrides, scene_defaults
 from .config.schema import RunConfig
+from .sweep.experiment import Experiment
+from .sweep.experiment import load_experiment as _load
+from .sweep.options import SweepOptions
+from .sweep.plan import points_sweep
+from .sweep.progress import run_display
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -108,6 +113,7 @@ def run_scene(
     'completed'
     >>> ds.f.isel(time=-1).plot()  # doctest: +SKIP
     """
+    # deferred, start-up: loads numba, py-pde, xarray... (importing this module alone does not)
     from .simulation.simulate import run
 
     config = resolve_scene(scene, **overrides)
@@ -115,7 +121,6 @@ def run_scene(
         return run(config, trackers=trackers)
     if callable(progress) and not hasattr(progress, "write"):
         return run(config, progress=progress, trackers=trackers)
-    from .sweep.progress import run_display
 
     callback, close = run_display(config, None if progress is True else progress, label=scene)
     try:
@@ -149,7 +154,6 @@ def load_experiment(path: str | Path) -> Experiment:
     >>> len(experiment.runs)
     24
     """
-    from .sweep.experiment import load_experiment as _load
 
     return _load(path)
 
@@ -186,7 +190,10 @@ def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: An
     >>> [o.status for o in result.failed]  # doctest: +SKIP
     []
     """
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.runner import SweepOptions
+
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.runner import run_sweep as _run
 
     return _run(load_experiment(path), SweepOptions(out_dir=Path(out_dir) if out_dir is not None else None, **options))
@@ -264,10 +271,10 @@ def run_configs(
     RuntimeError
         If a run could not be computed or written (status ``error``).
     """
-    from .sweep.experiment import Experiment
-    from .sweep.options import SweepOptions
-    from .sweep.plan import points_sweep
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.runfile import read_run
+
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.runner import run_sweep as _run
 
     out_dir = Path(out_dir)
@@ -323,6 +330,7 @@ def open_sweep(target: str | Path, out_dir: str | Path | None = None) -> xr.Data
     >>> sweep = open_sweep("results/first-sweep")  # doctest: +SKIP
     >>> sweep.f.sel(vegf="tumour", seed=0).isel(time=-1).plot(col="mu", row="M")  # doctest: +SKIP
     """
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.folder import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 
     target = Path(target)

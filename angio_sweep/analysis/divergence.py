@@ -24,6 +24,7 @@ repeats bit for bit is ``angio-sweep rerun``'s question.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -165,7 +166,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    import sys
 
     variants = [v for v in args.variants.split(",") if v]
     if "base" not in variants:

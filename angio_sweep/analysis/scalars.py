@@ -39,6 +39,7 @@ def value_at(da: xr.DataArray, t: float) -> float:
 
 def run_values(folder, run_id: str, names, times, threshold: float = 0.5) -> np.ndarray | None:
     """(len(names), len(times)) values of one completed run; None if it is missing or did not complete."""
+    # deferred, start-up: metrics loads scipy and scikit-image; naming and checking scalars needs neither
     from .metrics import compute_metrics
 
     path = run_path(folder, run_id)

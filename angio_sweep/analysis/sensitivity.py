@@ -19,6 +19,7 @@ import xarray as xr
 
 from ..sweep.folder import analysis_path, read_manifest
 from ..sweep.runfile import open_run, run_path, write_run
+from . import metrics as metric_defs
 from .scalars import check_names, value_at
 
 DEFAULT_METRICS = (
@@ -57,7 +58,6 @@ def _design(manifest: dict, folder) -> dict:
 
 def sample_values(folder, names, times, threshold: float = 0.5) -> xr.DataArray:
     """One value per (metric, time, sample): NaN where the run failed or is missing."""
-    from . import metrics as metric_defs
 
     folder = Path(folder)
     manifest = read_manifest(folder)

@@ -28,7 +28,7 @@ import numpy as np
 import xarray as xr
 
 from ..config.steppers import explicit_dt_limit, field_dt_limit
-from ..sweep.runfile import read_status
+from ..sweep.runfile import open_run, read_status
 from ..sweep.study import Study, StudyRun
 from .labels import label_table
 from .workprecision import failure_kind, read_table_file, write_table_files
@@ -56,8 +56,6 @@ def _row(r: StudyRun, path: Path) -> dict:
     reason = str(status.get("failure_reason", ""))
     compute = np.nan
     if st != "missing":
-        from ..sweep.runfile import open_run
-
         with open_run(path) as ds:
             if "elapsed" in ds and ds.sizes.get("time", 0):
                 compute = float(ds["elapsed"].values[-1])

@@ -83,6 +83,7 @@ def _search_of(folder: Path):
     """The search (``sweep.explore.Search``) of the folder's experiment, from the text its manifest keeps."""
     import tomllib  # deferred: only for a folder whose search has no table yet
 
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from ..sweep.experiment import experiment_from_document
 
     text = json.loads((folder / "sweep.json").read_text())["experiment_text"]

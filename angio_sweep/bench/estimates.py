@@ -44,9 +44,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def bench_file(path: Path, t_end: float | None, out: Path) -> dict:
     """Estimate, run and compare one experiment file; returns the per-class rows and the totals."""
+    # deferred, start-up: `angio-sweep bench-estimate --help` loads no xarray
     from ..sweep.estimate import class_text, cost_class, estimate_sweep
+
+    # deferred, start-up: `angio-sweep bench-estimate --help` loads no pydantic
     from ..sweep.experiment import load_experiment
+
+    # deferred, start-up: `angio-sweep bench-estimate --help` loads no xarray
     from ..sweep.runfile import read_status, run_path
+
+    # deferred, start-up: `angio-sweep bench-estimate --help` loads no xarray and pydantic
     from ..sweep.runner import SweepOptions, run_sweep
 
     overrides = [f"time.t_end={t_end!r}"] if t_end is not None else []

@@ -14,6 +14,7 @@ FINE_DIR = Path("results") / "bench-fine"
 
 
 def fine_config(n: int, t_end: float, dt: float = 0.002):
+    # deferred, start-up: `angio-sweep bench --help` loads no pydantic
     from ..api import resolve_scene
 
     return resolve_scene(
@@ -28,6 +29,7 @@ def fine_config(n: int, t_end: float, dt: float = 0.002):
 def _run_saved(config, out_dir: Path, log):
     """A run of ``config`` in ``out_dir``/tumour-<n>, through the sweep runner: read back if complete, else
     computed (a folder per grid: a results folder holds one sweep)."""
+    # deferred, start-up: `angio-sweep bench --help` loads no pydantic
     from ..api import run_configs
 
     n = config.grid.shape[0]
@@ -45,8 +47,13 @@ def fine_run(
     threshold: float = 0.9,
 ) -> dict:
     """The full scene on n x n with this project's default stepper: time, and what made it feasible."""
+    # deferred, start-up: `angio-sweep bench --help` loads no xarray and scipy
     from ..analysis.errors import run_errors
+
+    # deferred, start-up: `angio-sweep bench --help` loads no pydantic
     from ..config.steppers import DEFAULT_H_TOL
+
+    # deferred, start-up: `angio-sweep bench --help` loads no numba and scipy
     from ..model.cells import h_cutoff_radius
 
     t0 = time.perf_counter()
@@ -134,6 +141,7 @@ def _cpu_versus_wall(r: dict) -> str:
 
 
 def _euler_dt_max(dx: float) -> float:
+    # deferred, start-up: `angio-sweep bench --help` loads no pydantic
     from ..config.steppers import explicit_dt_limit
 
     return explicit_dt_limit("euler", [dx, dx], 1.0, 1.0, 10.0)

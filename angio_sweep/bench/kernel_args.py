@@ -19,6 +19,8 @@ import numpy as np
 from ..api import resolve_scene
 from ..model.cell_kernels import _cell_step_body, cell_step
 from ..model.cells import GridGeometry, as3d
+from ..model.field_kernels import FieldStep
+from ..model.solvers import _StaticSupport
 from ..simulation.simulate import build_cells
 
 
@@ -75,8 +77,6 @@ def bench_cell_step(calls: int = 20000, rounds: int = 5) -> dict:
 
 def bench_step_records(calls: int = 200000) -> dict:
     """The attribute reads of semi_implicit_step's two records, timed alone (per step)."""
-    from ..model.field_kernels import FieldStep
-    from ..model.solvers import _StaticSupport
 
     g = GridGeometry.from_bounds([[0.0, 50.0], [-25.0, 25.0]], [256, 256])
     stencil = _StaticSupport(16)

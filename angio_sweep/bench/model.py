@@ -31,6 +31,10 @@ import time
 
 from ..api import resolve_scene
 from ..simulation.simulate import run
+from .kernel_args import bench_cell_step, bench_step_records
+from .kernel_args import report as args_report
+from .orders import bench_orders, report, time_order
+from .resolved import command as resolved
 
 PAPER_STEPS = 15_000
 # first guesses of the stable explicit field dt on the paper's domain (1.3e-4 at 256 blew up: doubled)
@@ -307,8 +311,6 @@ def command(args: argparse.Namespace) -> int:
     if args.grids is None:
         args.grids = [256, 384, 512] if args.orders else [256, 512]
     if args.orders:
-        from .orders import bench_orders, report
-
         rows = bench_orders(args.grids, args.t_end)
         print(report(rows, args.t_end))
         if args.json:
@@ -316,16 +318,10 @@ def command(args: argparse.Namespace) -> int:
                 json.dump(rows, fh, indent=2)
         return 0
     if args.kernel_args:
-        from .kernel_args import bench_cell_step, bench_step_records
-        from .kernel_args import report as args_report
-        from .orders import time_order
-
         step = time_order(256, 2.0, 2)
         print(args_report(bench_cell_step(), bench_step_records(), step["ms_per_step"]))
         return 0
     if args.resolved:
-        from .resolved import command as resolved
-
         return resolved(args)
     if args.reductions:
         rows = bench_reductions(args.grids[0], args.reductions)

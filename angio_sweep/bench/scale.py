@@ -69,6 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _experiment(root: Path, runs: int):
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no pydantic
     from ..sweep.experiment import load_experiment
 
     path = root / f"scale-{runs}.toml"
@@ -81,7 +82,10 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
     runs' compute_run: simulating and building each dataset, the ``cpu_time`` attribute) of a serial sweep
     into ``folder``. CPU figures are what a loaded machine does not inflate: wall time waits for a core
     whenever other processes hold both."""
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray
     from ..sweep.runfile import inspect_run
+
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray and pydantic
     from ..sweep.runner import SweepOptions, run_sweep
 
     t0, cpu0 = time.perf_counter(), time.process_time()
@@ -100,6 +104,7 @@ def _sweep(experiment, folder: Path) -> tuple[float, float, int, float, float]:
 
 def _to_netcdf_writer():
     """The run writer before write_netcdf (xarray's to_netcdf, the same file): the writer's baseline."""
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray
     from ..sweep import runfile
 
     @contextlib.contextmanager
@@ -131,7 +136,10 @@ def _overhead_rows(label: str, r: int, measured: tuple, baseline: str = "") -> N
 def _status(folder: Path) -> tuple[float, float]:
     """(wall, CPU) seconds of ``angio-sweep status``'s work in this process: the manifest, every run's state
     (each file read back once, then the run index) and the report (``sweep.status.status_lines``)."""
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray
     from ..sweep.folder import read_manifest
+
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray
     from ..sweep.status import status_lines
 
     t0, cpu0 = time.perf_counter(), time.process_time()
@@ -142,6 +150,7 @@ def _status(folder: Path) -> tuple[float, float]:
 def _file_floor(folder: Path, repeats: int = 50) -> tuple[float, float, int]:
     """CPU seconds per file of (the runner's write of a run of ``folder``, the bare netCDF4 file of its
     variables: no attributes, filters or chunking) and the number of variables."""
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray
     from ..sweep import runfile
 
     ds = runfile.read_run(next(folder.glob("*.nc")))
@@ -198,6 +207,7 @@ def _open_probe(folder: Path, index: bool) -> dict:
 
 
 def _disabled_index():
+    # deferred, start-up: `angio-sweep bench-scale --help` loads no xarray
     from ..sweep import index
 
     @contextlib.contextmanager

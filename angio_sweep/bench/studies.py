@@ -33,7 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.workprecision import TABLE_NAME, read_table, rows_where, time_at_error, value_at
+from ..analysis.workprecision import TABLE_NAME, pareto_front, read_table, rows_where, time_at_error, value_at
+from ..api import resolve_scene
+from ..config.steppers import explicit_dt_limit
 from ..sweep.folder import ANALYSIS_DIR
 from .fine import fine_run, report_fine
 
@@ -125,7 +127,6 @@ def ratios_along(table, grid: str, measure: str, t: float, total: bool = False, 
 
     This is the ratio at equal error where py-pde actually gets, whether or not it reaches the targets.
     """
-    from ..analysis.workprecision import pareto_front
 
     methods = _methods_on(table, grid)
     out = {}
@@ -204,8 +205,7 @@ def euler_lower_bound(n: int, t: float, probe_steps: int = 10) -> dict:
     it takes at least t / dt_max field steps; their cost is timed on a short
     run at the fewest substeps that pass validation.
     """
-    from ..api import resolve_scene
-    from ..config.steppers import explicit_dt_limit
+    # deferred, start-up: `angio-sweep bench --help` loads no py-pde, scipy and tqdm
     from ..simulation.simulate import run
 
     config = resolve_scene("tumour", grid={"shape": [n, n]}, time={"t_end": probe_steps * 0.002}, params={"noise": 0.0})

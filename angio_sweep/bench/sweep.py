@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import datetime
 import math
 import os
 import statistics
@@ -36,6 +37,8 @@ import tempfile
 import time
 import tomllib
 from pathlib import Path
+
+from ..sweep.runlog import read_log
 
 PAPER_SWEEP = Path(__file__).resolve().parents[2] / "experiments" / "paper-sweep.toml"
 PAPER_GRID, PAPER_T_END, PAPER_REPLICATES = 256, 30.0, 3
@@ -114,6 +117,7 @@ def reduced_document(
 
 
 def _timed_sweep(experiment, folder: Path, mode: str, workers: int):
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no xarray and pydantic
     from ..sweep.runner import SweepOptions, run_sweep
 
     t0 = time.perf_counter()
@@ -122,6 +126,7 @@ def _timed_sweep(experiment, folder: Path, mode: str, workers: int):
 
 
 def _run_attrs(result) -> list[dict]:
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no xarray
     from ..sweep.runfile import open_run
 
     out = []
@@ -161,9 +166,6 @@ def _makespan(durations: list[float], workers: int) -> float:
 
 def _cluster_seconds(result) -> float:
     """Seconds the dask runner took to start its cluster (from its run log)."""
-    import datetime
-
-    from ..sweep.runlog import read_log
 
     events = read_log(result.folder)
     t = {e["event"]: datetime.datetime.fromisoformat(e["time"]).timestamp() for e in reversed(events)}
@@ -184,7 +186,10 @@ def _mb(n: float) -> str:
 
 def _size_probe(document: dict, root: Path) -> list[str]:
     """One full-size PDE run and one ODE run of the sweep: time and bytes per run, measured."""
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no pydantic
     from ..sweep.experiment import experiment_from_document
+
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no xarray and pydantic
     from ..sweep.runner import SweepOptions, run_sweep
 
     doc = reduced_document(document, None, None, 1, ["mu=10", "vegf=tumour"])
@@ -201,6 +206,7 @@ def _size_probe(document: dict, root: Path) -> list[str]:
 
 
 def main(args: argparse.Namespace) -> int:
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no pydantic
     from ..sweep.experiment import experiment_from_document
 
     text = args.file.read_text()
@@ -290,6 +296,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _measured_per_step(s_attrs: list[dict], full) -> dict:
     """Median seconds per step by cost class, of the serial runs that ran at the full sweep's grid."""
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no xarray
     from ..sweep.estimate import cost_class, per_step_by_class
 
     later = sorted(s_attrs, key=lambda a: a["started"])[2:]  # the first runs also load compiled code
@@ -307,6 +314,7 @@ def _extrapolate(
     ``estimate.PROBE_STEPS`` steps at full size, and a run's cost is that times its number of steps.
     The runner's overheads per run are the reduced sweep's (they grow a little with the file size).
     """
+    # deferred, start-up: `angio-sweep bench-sweep --help` loads no xarray
     from ..sweep.estimate import PROBE_STEPS, class_text, cost_class, probe_seconds_per_step
 
     classes: dict = {}

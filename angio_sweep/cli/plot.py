@@ -84,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _study_charts(folder: Path) -> list[Path] | None:
     """A study folder's charts from its table (built from its runs if it has none yet); None for a sweep."""
+    # deferred, start-up: the study tables load SALib and the work-precision code; only study folders need them
     from ..analysis import study_tables
+
+    # deferred, start-up: the study charts load numba and pydantic; only study folders need them
     from ..plotting.studies import study_charts
 
     if not (folder / MANIFEST).is_file():

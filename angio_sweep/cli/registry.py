@@ -135,6 +135,12 @@ COMMANDS: dict[str, Command] = {
             "growth rate and the field's difference.",
         ),
         Command(
+            "bench-startup",
+            "angio_sweep.bench.startup",
+            "Benchmark the command line's start-up: --help, --version, params and validate (or --command ...), "
+            "each in fresh processes, best of N beside the interpreter alone.",
+        ),
+        Command(
             "claims",
             "angio_sweep.analysis.claims",
             "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers.",

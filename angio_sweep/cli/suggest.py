@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..analysis.errors import MEASURE_TEXT
 from ..analysis.workprecision import TABLE_NAME, has_time, read_table, suggest
+from ..config.messages import did_you_mean
 from ..config.scenes import scene_names
 from ..sweep.experiment import RESULTS_ROOT
 from ..sweep.folder import ANALYSIS_DIR
@@ -151,8 +152,6 @@ def suggest_main(argv=None) -> int:
 def command(args: argparse.Namespace) -> int:
     """Run parsed ``add_arguments`` arguments."""
     if args.scene not in scene_names():
-        from ..config.messages import did_you_mean
-
         print(
             f"error: unknown scene '{args.scene}'{did_you_mean(args.scene, scene_names())}; expected one of: "
             f"{', '.join(scene_names())}",

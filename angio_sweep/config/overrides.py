@@ -14,9 +14,11 @@ each result records the overrides (attribute ``overrides``).
 from __future__ import annotations
 
 import copy
+import json
 import re
 import tomllib
 
+from ..model.params import PARAMS
 from .errors import ConfigError
 
 _PART = r"[A-Za-z_][A-Za-z0-9_-]*(\[[0-9]+\])?"  # a name, or an item of a list: axes[0]
@@ -56,13 +58,14 @@ def parse_overrides(items) -> list[tuple[str, object]]:
 
 def _section_hint(parts: list[str]) -> str:
     """' (did you mean ...?)': the section that has this key (``mu`` -> ``params.mu``), else a close section name."""
-    from ..model.params import PARAMS
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from .messages import did_you_mean
 
     if len(parts) == 1 and parts[0] in PARAMS:
         return f" (did you mean 'params.{parts[0]}'?)"
     if len(parts) == 1:
         return did_you_mean(parts[0], PARAMS, "'params.{}'")
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from .schema import CONFIG_SECTIONS
 
     return did_you_mean(parts[0], CONFIG_SECTIONS)
@@ -148,7 +151,6 @@ def blame(err: ConfigError, overrides) -> ConfigError:
 
 def _text(value) -> str:
     """A value in TOML syntax (JSON's numbers, strings, booleans and arrays are TOML's too)."""
-    import json
 
     try:
         return json.dumps(value, separators=(", ", " = "))

@@ -30,6 +30,8 @@ import math
 import os
 from pathlib import Path
 
+from .errors import ConfigError
+
 BYTES_PER_POINT = 360
 BYTES_PER_SNAPSHOT_POINT = 16  # a float64 per saved field per snapshot, twice: the recorder and the dataset
 PROCESS_BYTES = 350 * 2**20
@@ -75,8 +77,6 @@ def machine_bytes() -> tuple[int | None, str]:
         except ValueError:
             value = -1.0
         if not value > 0 or not math.isfinite(value):
-            from .errors import ConfigError
-
             raise ConfigError([f"{MEMORY_ENV}: expected a number of GiB > 0, got {override!r}"])
         return int(value * GIB), f"{MEMORY_ENV} = {override}"
     try:

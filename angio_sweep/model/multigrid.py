@@ -40,6 +40,7 @@ a wrong answer.
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import numba as nb
@@ -339,8 +340,6 @@ class MultigridPreconditioner:
             int(order),
         )
         if self._hier is None or self._stale or self._age >= self.rebuild_every or key != self._key:
-            import time
-
             t0 = time.perf_counter()
             sel = implicit[:n_implicit]
             self._hier, _ = build_hierarchy(

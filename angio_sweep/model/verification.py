@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 import pde
 
-from .cells import GridGeometry, as3d
+from .cells import CellSystem, GridGeometry, NoiseSource, as3d
 from .field_kernels import full_rate
+from .params import default_params
 from .pde import FibronectinPDE, make_state
+from .solvers import SemiImplicitSolver
 
 
 def solve_field(grid: pde.CartesianGrid, f0, h, field_pde: FibronectinPDE, solver, t_end: float, dt: float):
@@ -133,9 +135,6 @@ def held_cells_field(
     The production semi-implicit stepper (its defaults) on the cells' cut-off support. The degraded mass
     int (1 - f) of such runs on several grids measures the field's grid error where a cell acts.
     """
-    from .cells import CellSystem, NoiseSource
-    from .params import default_params
-    from .solvers import SemiImplicitSolver
 
     geometry = GridGeometry.from_bounds(domain, list(shape))
     x = np.atleast_2d(np.asarray(positions, float))

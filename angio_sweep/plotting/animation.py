@@ -6,6 +6,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import xarray as xr
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
@@ -30,6 +31,7 @@ MIN_SECONDS, MAX_SECONDS = 4.0, 20.0  # how long a movie lasts (at most 24 frame
 def ffmpeg_path() -> str | None:
     """An ffmpeg binary: imageio-ffmpeg's (a dependency), else one on the PATH, else None."""
     try:
+        # deferred, start-up: the ffmpeg binary's package, for mp4 animations only
         import imageio_ffmpeg
 
         return imageio_ffmpeg.get_ffmpeg_exe()
@@ -94,8 +96,6 @@ def animate_run(ds: xr.Dataset, path, fps: int | None = None, dpi: int = 120) ->
 
     movie = FuncAnimation(fig, frame, frames=len(times), blit=False)
     if path.suffix == ".mp4":
-        import matplotlib
-
         writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])  # plays everywhere
         with matplotlib.rc_context({"animation.ffmpeg_path": ffmpeg_path()}):
             movie.save(path, writer=writer, dpi=dpi)

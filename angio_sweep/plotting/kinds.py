@@ -7,14 +7,17 @@ from collections.abc import Callable
 
 import xarray as xr
 
+from ..sweep.folder import analysis_path
 from ._common import fix_dims, is_saved
 from .animation import animate_run
 from .cells import paired_difference, paired_values, trajectory_table, x_trajectories
+from .explore import explore_figure
 from .facets import default_facets, facet_snapshots
 from .fields import field_snapshots, h_snapshots, vegf_figure
 from .job import NotApplicable, PlotJob, _safe, _short
 from .metric_plots import metric_over_time, metric_over_time_values, metric_vs_parameter, metric_vs_parameter_values
 from .paper import F_TIME, fields_with_trajectories
+from .sensitivity import chart_sensitivity
 
 
 def _snapshots(job: PlotJob, ds: xr.Dataset, slug: str) -> None:
@@ -183,7 +186,6 @@ def _metric_time(job: PlotJob) -> None:
 
 
 def _analysis_table(job: PlotJob, name: str, command: str) -> xr.Dataset:
-    from ..sweep.folder import analysis_path
 
     path = analysis_path(job.folder, name) if job.folder is not None else None
     if path is None or not path.is_file():
@@ -194,7 +196,6 @@ def _analysis_table(job: PlotJob, name: str, command: str) -> xr.Dataset:
 
 def _sensitivity(job: PlotJob) -> None:
     """The charts of ``angio-sweep sensitivity``, redrawn from the folder's analysis/sensitivity.nc."""
-    from .sensitivity import chart_sensitivity
 
     table = _analysis_table(job, "sensitivity.nc", "a morris or sobol design: run 'angio-sweep sensitivity DIR'")
     job.written.extend(chart_sensitivity(table, job.out))
@@ -202,7 +203,6 @@ def _sensitivity(job: PlotJob) -> None:
 
 def _explore(job: PlotJob) -> None:
     """The metric at every probe of an [explore] search, and the thresholds found."""
-    from .explore import explore_figure
 
     table = _analysis_table(job, "explore.nc", "written by 'angio-sweep run' of a file with an [explore] section")
     frame = table[["probe_search", "probe_value", "probe_metric", "probe_spread"]].to_dataframe()

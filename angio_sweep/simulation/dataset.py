@@ -35,6 +35,7 @@ import json
 import platform
 import sys
 
+import numba
 import numpy as np
 import xarray as xr
 
@@ -85,7 +86,7 @@ _DIAG_ATTRS = {
 
 
 def provenance() -> dict[str, str]:
-    import numba
+    # deferred, start-up: loads py-pde, scipy and tqdm (importing this module alone does not)
     import pde
 
     return {

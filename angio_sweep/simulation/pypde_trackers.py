@@ -23,6 +23,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..config.errors import did_you_mean
+
 INTERVAL = "interval"
 
 
@@ -35,6 +37,7 @@ class TrackerSpec:
     options: tuple = ()  # (key, value) pairs
 
     def build(self):
+        # deferred, start-up: loads py-pde, scipy and tqdm (importing this module alone does not)
         from pde.trackers.base import TrackerBase
 
         return TrackerBase.from_data(self.name, interrupts=self.interval, **dict(self.options))
@@ -45,6 +48,7 @@ class TrackerSpec:
 
 
 def registered() -> list[str]:
+    # deferred, start-up: loads py-pde, scipy and tqdm (importing this module alone does not)
     from pde.trackers.base import TrackerBase
 
     return sorted(TrackerBase._subclasses)
@@ -53,7 +57,6 @@ def registered() -> list[str]:
 def parse_trackers(section) -> tuple[tuple[TrackerSpec, ...], list[str]]:
     """(specs, problems) of a ``[trackers]`` table: each key a registered py-pde tracker, each value a table
     with a positive ``interval`` and the tracker's own arguments (checked by building it once)."""
-    from ..config.errors import did_you_mean
 
     if not isinstance(section, dict):
         return (), [f"'trackers': expected a table of py-pde trackers, got {type(section).__name__}"]
@@ -92,6 +95,7 @@ def parse_trackers(section) -> tuple[tuple[TrackerSpec, ...], list[str]]:
 
 def as_trackers(trackers) -> list:
     """py-pde tracker objects from ``trackers``: TrackerBase instances, registered names, or ``TrackerSpec``s."""
+    # deferred, start-up: loads py-pde, scipy and tqdm (importing this module alone does not)
     from pde.trackers.base import TrackerBase
 
     out = []

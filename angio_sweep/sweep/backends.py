@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import importlib.util
 import logging
 import math
 import os
@@ -47,6 +48,7 @@ def _worker_environ():
     (children inherit it from there), so one earlier default LocalCluster in the
     process would pass MALLOC_TRIM_THRESHOLD_ on; it is taken out while ours spawn.
     """
+    # deferred, start-up: loads dask (importing this module alone does not)
     import dask
 
     saved = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
@@ -124,7 +126,6 @@ DASHBOARD_ADDRESS = "127.0.0.1:0"  # a free port on loopback only: never reachab
 
 
 def _dashboard_available() -> bool:
-    import importlib.util
 
     return importlib.util.find_spec("bokeh") is not None
 
@@ -151,6 +152,7 @@ class DaskBackend:
         lost_after: float = LOST_WORKER_AFTER,
         threads: int | None = None,
     ):
+        # deferred, start-up: loads dask and distributed (importing this module alone does not)
         from distributed import Client, LocalCluster
 
         # set_as_default=False: as the default client, xarray would take a cluster-wide lock for every

@@ -34,6 +34,7 @@ class RunClock:
     def __init__(
         self, n_steps: int, budget: float | None = None, forward: Callable[..., None] | None = None, watch=None
     ):
+        # deferred, start-up: loads numba and scipy (importing this module alone does not)
         from ..model.compile_watch import CompileWatch
 
         self.stamps = np.full(n_steps + 1, np.nan)
@@ -88,6 +89,7 @@ class RunClock:
     def annotate(self, ds) -> None:
         """Add ``elapsed`` and ``elapsed_cpu`` over the field snapshots of a run's dataset, and their totals
         as attributes (``compute_time``, ``compute_cpu_time``)."""
+        # deferred, start-up: loads xarray (importing this module alone does not)
         import xarray as xr
 
         steps = ds["step"].values
@@ -152,6 +154,7 @@ def share_numba_threads(threads: int | None) -> int:
     NUMBA_NUM_THREADS: a nanny copies its workers' environment into the
     client process, whose numba has already started its threads.
     """
+    # deferred, start-up: loads numba and scipy (importing this module alone does not)
     import numba
 
     if threads is not None:
@@ -163,6 +166,7 @@ def _dask_compute(
     config, attrs: dict, every: float, numba_threads: int | None = None, budget: float | None = None, trackers=()
 ):
     """``compute_run`` in a dask worker, reporting progress to the client through worker events."""
+    # deferred, start-up: loads dask and distributed (importing this module alone does not)
     from distributed import get_worker
 
     share_numba_threads(numba_threads)

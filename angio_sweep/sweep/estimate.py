@@ -60,8 +60,10 @@ def class_text(key: tuple) -> str:
     settings = json.loads(stepper)
     name = settings.pop("name")
     if name not in _DEFAULTS:
+        # deferred, start-up: loads pydantic (importing this module alone does not)
         import pydantic
 
+        # deferred, start-up: loads pydantic (importing this module alone does not)
         from ..config.schema import StepperConfig
 
         with contextlib.suppress(Exception):  # a stepper whose settings have no defaults: all shown
@@ -80,6 +82,7 @@ def class_text(key: tuple) -> str:
 
 def per_step_by_class(statuses) -> dict[tuple, list[float]]:
     """Seconds per step of the completed runs among ``statuses`` (run-file status attributes), by cost class."""
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from ..config.schema import RunConfig
 
     out: dict[tuple, list[float]] = {}
@@ -112,7 +115,10 @@ def support_bound(config) -> float:
     The cost of a step follows the support of H; cells start clustered (their discs
     overlap) and spread, so the support grows toward this bound.
     """
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from ..config.steppers import h_tol_of
+
+    # deferred, start-up: loads numba and scipy (importing this module alone does not)
     from ..model.cells import h_cutoff_radius
 
     radius = h_cutoff_radius(float(config.params.a5), config.cells.count, h_tol_of(config.stepper))
@@ -170,6 +176,7 @@ T_SPREAD = 30.0  # model time over which cells spread from their cluster (see Pr
 def spread_config(config):
     """``config`` with its cells placed apart on a lattice over the domain (polarities as drawn): the state
     cells spread to, whose support of H costs a step most. None if the cells are given explicitly."""
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from ..config.schema import RunConfig
 
     n = config.cells.count
@@ -189,6 +196,7 @@ class _ProbeStop(Exception):
 
 def needs_spread_probe(config) -> bool:
     """Whether the cost of a step follows the support of H and the run is long enough for the cells to spread."""
+    # deferred, start-up: loads pydantic (importing this module alone does not)
     from ..config.schema import PyPdeStepper
 
     return not isinstance(config.stepper, PyPdeStepper) and config.time.t_end >= T_SPREAD / 10
@@ -225,7 +233,10 @@ def _time_steps(config, steps: int, warmup: int, seconds: float, max_steps: int)
     grid the median step is 0.14 ms and the mean 0.5-0.6 ms in every window, the
     rest in steps of 10-16 ms, so a median (or clipping) would understate runs 4x.
     """
+    # deferred, start-up: loads numba and scipy (importing this module alone does not)
     from ..model.compile_watch import CompileWatch
+
+    # deferred, start-up: loads numba, py-pde, scipy... (importing this module alone does not)
     from ..simulation.simulate import run
 
     dt = config.time.dt

@@ -333,6 +333,7 @@ class Explorer:
     def _table(self, states) -> xr.Dataset:
         import xarray as xr  # here, not at the top: loading an experiment file (validate) imports this module
 
+        # deferred, start-up: loads xarray (importing this module alone does not)
         from .folder import coordinate_attrs
 
         s = self.search
@@ -343,6 +344,8 @@ class Explorer:
         metric = f"{s.metric} at t = {s.time:g}"
 
         def of_key(text: str) -> dict:
+            # deferred, start-up: loads numba, xarray and scipy (importing this module alone does not)
+            # deferred, start-up: loads numba, xarray and scipy (importing this module alone does not)
             from ..simulation.dataset import with_unit
 
             return {"long_name": with_unit(text, unit), **({"model_units": unit} if unit else {})}
@@ -420,6 +423,8 @@ class Explorer:
 def explore(experiment, options, run_sweep, values_of) -> tuple[xr.Dataset, Path]:
     """Run the experiment's searches; (table, path of analysis/explore.nc)."""
     from .folder import analysis_path  # start-up: these import xarray, which loading a file does not need
+
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .runfile import write_run
 
     table = Explorer(experiment, experiment.explore, options, run_sweep, values_of).run()

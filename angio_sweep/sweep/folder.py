@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from .._version import __version__
+from ..model.params import PARAMS
 from .index import RunIndex
 from .manifest_check import parse_manifest
 from .runfile import ENGINE, run_path
@@ -170,7 +171,7 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     the model unit in ``model_units``: see simulation.dataset); seed, vegf, ...:
     ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
     """
-    from ..model.params import PARAMS
+    # deferred, start-up: loads numba, scipy and pydantic (importing this module alone does not)
     from ..simulation.dataset import model_units, with_unit
 
     keys = tuple(keys) or (name,)
@@ -312,7 +313,10 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
     Each variable is one dask array over a ``_RunStack`` (``dask.array.from_array``: a single graph layer,
     its blocks (a run and a netCDF chunk of the variable) made only when computed), and all of them share
     one array of the run files' paths: what opening keeps per run is a path, whatever the variables."""
+    # deferred, start-up: loads dask and scipy (importing this module alone does not)
     import dask.array as da
+
+    # deferred, start-up: loads dask (importing this module alone does not)
     from dask.base import tokenize
 
     dims, shape = list(manifest["dims"]), tuple(manifest["shape"])

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config.errors import did_you_mean
+
 # the scalar metrics of analysis.metrics.compute_metrics (one value per run and time)
 SCALAR_METRICS = (
     "vessel_area",
@@ -55,7 +57,6 @@ def saved_times(config, dim: str = "time") -> np.ndarray:
 
 def measure_problem(name: str, t: float, config) -> tuple[str, str] | None:
     """(key, why) if no run of ``config`` can give ``name`` at time ``t``: known from the configuration alone."""
-    from ..config.errors import did_you_mean
 
     if name not in SCALAR_METRICS and name not in RUN_SCALARS:
         return "metric", (

@@ -33,7 +33,9 @@ event updates; splitting them would pass that state between modules.
 from __future__ import annotations
 
 import math
+import os
 import statistics
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -57,7 +59,6 @@ def _g(x: float) -> str:
 def _width(stream=None) -> dict:
     """tqdm's size: the stream's terminal as it changes, or 100 x 40 where it says 0 x 0 (a bare pty: tqdm
     would draw nothing). The stream's own size, not COLUMNS: tqdm reads the terminal, whatever COLUMNS says."""
-    import os
 
     try:
         columns = os.get_terminal_size(stream.fileno()).columns
@@ -69,6 +70,7 @@ def _width(stream=None) -> dict:
 def _bar_class():
     """tqdm with a ``stats`` text of ours in its format (``{stats}``): tqdm's own ``{postfix}`` starts with a
     comma, and its elapsed, remaining and rate count every second, compilation included."""
+    # deferred, start-up: loads tqdm (importing this module alone does not)
     from tqdm import tqdm
 
     class Bar(tqdm):
@@ -88,6 +90,7 @@ def _rate_text(rate: float) -> str:
 
 
 def _clock_text(seconds: float) -> str:
+    # deferred, start-up: loads tqdm (importing this module alone does not)
     from tqdm import tqdm
 
     return tqdm.format_interval(seconds) if math.isfinite(seconds) else "?"
@@ -226,6 +229,7 @@ class Progress:
             return
         with self._lock:
             if self.live:
+                # deferred, start-up: loads tqdm (importing this module alone does not)
                 from tqdm import tqdm
 
                 tqdm.write(text, file=self.stream)
@@ -460,8 +464,8 @@ def run_display(config, stream=None, label: str = "", live: bool | None = None):
     run's compute time and its compilations from the run's clock. Until ``close()`` a ``CompileWatch``
     keeps numba's compilation out of the times shown and says "compiling" while numba compiles.
     """
-    import sys
 
+    # deferred, start-up: loads numba and scipy (importing this module alone does not)
     from ..model.compile_watch import CompileWatch
 
     display = Progress(stream or sys.stderr, 1, every=10.0, live=live, name=label or config.name, sweep_bar=False)

@@ -13,6 +13,7 @@ import subprocess
 from pathlib import Path
 
 from .._version import __version__
+from ..config.overrides import override_text
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 # Every result carries the experiment file's text; past this many bytes (of UTF-8) only the start is copied,
@@ -107,7 +108,5 @@ def sweep_attrs(experiment, planned) -> dict:
     for dim, label in planned.coords.items():
         attrs[f"sweep_{dim}"] = label
     if getattr(experiment, "overrides", ()):  # --set on the command line: the file alone is not the configuration
-        from ..config.overrides import override_text
-
         attrs["overrides"] = override_text(experiment.overrides)
     return attrs

@@ -17,6 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
+from xarray import conventions
+from xarray.backends.common import ensure_dtype_not_object
+from xarray.coding.strings import CharacterArrayCoder, EncodedStringCoder
 
 from .atomic import write_atomic
 
@@ -102,6 +105,7 @@ def write_netcdf(ds: xr.Dataset, path, encoding: dict[str, dict]) -> None:
     every call). Here every dimension, variable and attribute is defined first and the data is written
     after, in one pass. ``tests/sweep/test_storage.py`` compares a file of each writer at the HDF5 level.
     """
+    # deferred, start-up: loads netCDF4 (importing this module alone does not)
     import netCDF4
 
     _check_attrs(ds)
@@ -189,9 +193,6 @@ def _check_attrs(ds: xr.Dataset) -> None:
 def _encoded(ds: xr.Dataset, encoding: dict[str, dict]) -> tuple[dict[str, xr.Variable], dict]:
     """The variables and attributes of ``ds`` encoded as ``to_netcdf`` encodes them for netCDF4: CF (fill
     values, coordinates attributes, times), no object dtype, native byte order, strings as characters."""
-    from xarray import conventions
-    from xarray.backends.common import ensure_dtype_not_object
-    from xarray.coding.strings import CharacterArrayCoder, EncodedStringCoder
 
     variables, attrs = conventions.encode_dataset_coordinates(ds)
     for name, enc in encoding.items():

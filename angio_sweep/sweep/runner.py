@@ -58,7 +58,8 @@ import time
 from pathlib import Path
 
 from .atomic import ResultsWriteError, write_json_atomic
-from .backends import SchedulerLost, Task, choose_backend
+from .backends import SchedulerLost, Task, auto_mode, choose_backend
+from .estimate import estimate_sweep
 from .folder import MANIFEST, MANIFEST_FORMAT, build_manifest
 from .index import INDEX, RunIndex
 from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
@@ -315,8 +316,6 @@ class _Runner:
 
     def _backend(self, todo: list[PlannedRun]):
         """The backend to compute ``todo`` on; in mode auto serial or local dask by the estimated cost."""
-        from .backends import auto_mode
-        from .estimate import estimate_sweep
 
         o = self.options
         mode, reason = o.mode, ""
