@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+from conftest import experiment_text
 
 from angio_sweep.analysis import metrics
 from angio_sweep.api import resolve_scene
@@ -57,27 +58,15 @@ def as_failed(ds: xr.Dataset) -> xr.Dataset:
     return out
 
 
-SWEEP = """
-[experiment]
-name = "tiny-sweep"
-scene = "tumour"
-[grid]
-shape = [24, 24]
-[time]
-t_end = 0.4
-[output]
-field_interval = 0.1
-[sweep]
-replicates = 2
-[[sweep.axes]]
-name = "{mu}"
-key = "params.mu"
-values = [1.0, 100.0]
-[[sweep.axes]]
-name = "{m}"
-key = "params.M"
-values = [0.0, 1.0]
-"""
+SWEEP = experiment_text(
+    "tiny-sweep",
+    shape=24,
+    t_end=0.4,
+    field_interval=0.1,
+    cell_interval=None,
+    replicates=2,
+    axes=(("{mu}", "params.mu", [1.0, 100.0]), ("{m}", "params.M", [0.0, 1.0])),
+)
 
 
 def write_sweep(folder, mu: str = "mu", m: str = "M", failed: dict | None = FAILED):
@@ -555,26 +544,16 @@ def test_x_trajectories_title_gives_the_time_plotted(run_h):
     assert "to 0.4" in ax.get_title() and "20" not in ax.get_title()
 
 
-VEGF_SWEEP = """
-[experiment]
-name = "tiny-vegf"
-scene = "tumour"
-[grid]
-shape = [24, 24]
-[time]
-t_end = 0.4
-[output]
-field_interval = 0.1
-[[sweep.axes]]
-name = "mu"
-key = "params.mu"
-values = [1.0, 100.0]
-[[sweep.axes]]
-name = "vegf"
-key = "vegf"
-values = [{ kind = "none" }, { kind = "linear", slope = [100.0, 0.0] }]
-labels = ["none", "linear"]
-"""
+VEGF_AXIS = '[[sweep.axes]]\nname = "vegf"\nkey = "vegf"\nvalues = [{ kind = "none" }, { kind = "linear", slope = [100.0, 0.0] }]\nlabels = ["none", "linear"]\n'
+VEGF_SWEEP = experiment_text(
+    "tiny-vegf",
+    shape=24,
+    t_end=0.4,
+    field_interval=0.1,
+    cell_interval=None,
+    axes=(("mu", "params.mu", [1.0, 100.0]),),
+    extra=VEGF_AXIS,
+)
 
 
 @pytest.fixture(scope="module")
