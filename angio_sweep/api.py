@@ -16,6 +16,11 @@ from typing import TYPE_CHECKING, Any, TextIO
 from .config.messages import validate_run_config
 from .config.scenes import merge_overrides, scene_defaults
 from .config.schema import RunConfig
+from .sweep.experiment import Experiment
+from .sweep.experiment import load_experiment as _load
+from .sweep.options import SweepOptions
+from .sweep.plan import points_sweep
+from .sweep.progress import run_display
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -23,7 +28,16 @@ if TYPE_CHECKING:
     from .sweep.experiment import Experiment
     from .sweep.runner import SweepResult
 
-__all__ = ["RunConfig", "load_experiment", "open_sweep", "resolve_scene", "run_experiment", "run_scene", "run_sweep"]
+__all__ = [
+    "RunConfig",
+    "load_experiment",
+    "open_sweep",
+    "resolve_scene",
+    "run_configs",
+    "run_experiment",
+    "run_scene",
+    "run_sweep",
+]
 
 
 def resolve_scene(scene: str, **overrides: Any) -> RunConfig:
@@ -99,6 +113,7 @@ def run_scene(
     'completed'
     >>> ds.f.isel(time=-1).plot()  # doctest: +SKIP
     """
+    # deferred, start-up: loads numba, py-pde, xarray... (importing this module alone does not)
     from .simulation.simulate import run
 
     config = resolve_scene(scene, **overrides)
@@ -106,7 +121,6 @@ def run_scene(
         return run(config, trackers=trackers)
     if callable(progress) and not hasattr(progress, "write"):
         return run(config, progress=progress, trackers=trackers)
-    from .sweep.progress import run_display
 
     callback, close = run_display(config, None if progress is True else progress, label=scene)
     try:
@@ -143,7 +157,6 @@ def load_experiment(path: str | Path, overrides: Sequence[str] = (), sweeps: Seq
     >>> len(experiment.runs)
     24
     """
-    from .sweep.experiment import load_experiment as _load
 
     return _load(path, list(overrides), list(sweeps))
 
@@ -180,7 +193,10 @@ def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: An
     >>> [o.status for o in result.failed]  # doctest: +SKIP
     []
     """
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.runner import SweepOptions
+
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.runner import run_sweep as _run
 
     return _run(load_experiment(path), SweepOptions(out_dir=Path(out_dir) if out_dir is not None else None, **options))
@@ -216,6 +232,66 @@ def run_experiment(
     order = {o.run_id: o for o in result.outcomes}
     experiment = load_experiment(path)
     return [order[r.run_id].path for r in experiment.sweep.runs if order[r.run_id].status != "error"]
+
+
+def run_configs(
+    configs: Sequence[RunConfig],
+    out_dir: str | Path,
+    name: str = "runs",
+    labels: Sequence[str] | None = None,
+    **options: Any,
+) -> list[xr.Dataset]:
+    """Run configurations built in Python through the sweep runner; their datasets, in order.
+
+    The runs are a points design (dimension ``run``) in ``out_dir``, with what
+    every sweep has: one file per run, written atomically, the run index, the
+    log and locks, so a complete run is read back, not computed again, and two
+    callers never compute the same run at once. The benchmarks and the claims'
+    scenes run this way.
+
+    Parameters
+    ----------
+    configs : sequence of RunConfig
+        The runs (e.g. from :func:`resolve_scene`).
+    out_dir : str or pathlib.Path
+        The results folder.
+    name : str, default "runs"
+        The sweep's name in its manifest and log.
+    labels : sequence of str, optional
+        A description of each run, for the progress lines.
+    **options
+        As in :func:`run_sweep`; ``mode`` defaults to ``"serial"`` (in this
+        process) and ``quiet`` to True.
+
+    Returns
+    -------
+    list of xarray.Dataset
+        Each run's file loaded into memory (a failed run's ``status`` attribute
+        says ``failed``).
+
+    Raises
+    ------
+    RuntimeError
+        If a run could not be computed or written (status ``error``).
+    """
+    # deferred, start-up: loads xarray (importing this module alone does not)
+    from .sweep.runfile import read_run
+
+    # deferred, start-up: loads xarray (importing this module alone does not)
+    from .sweep.runner import run_sweep as _run
+
+    out_dir = Path(out_dir)
+    labels = list(labels) if labels is not None else [f"run {i}" for i in range(len(configs))]
+    sweep = points_sweep("run", [(c, {}, label, None) for c, label in zip(configs, labels, strict=True)])
+    scene = configs[0].scene if configs else ""
+    text = f"# {len(configs)} runs built in Python (angio_sweep.run_configs): no experiment file\n"
+    experiment = Experiment(out_dir / f"{name}.toml", text, name, "", scene, sweep)
+    result = _run(experiment, SweepOptions(out_dir=out_dir, **{"mode": "serial", "quiet": True, **options}))
+    by_id = {o.run_id: o for o in result.outcomes}
+    errors = [o for o in result.outcomes if o.status == "error"]
+    if errors:
+        raise RuntimeError(f"{name}: {len(errors)} runs not computed, e.g. {errors[0].failure_reason}")
+    return [read_run(by_id[planned.run_id].path) for planned in sweep.runs]
 
 
 def open_sweep(
@@ -264,6 +340,7 @@ def open_sweep(
     >>> multirun = open_sweep("experiments/quick.toml", sweeps=["params.mu=1,10,100"])  # doctest: +SKIP
     >>> sweep.f.sel(vegf="tumour", seed=0).isel(time=-1).plot(col="mu", row="M")  # doctest: +SKIP
     """
+    # deferred, start-up: loads xarray (importing this module alone does not)
     from .sweep.folder import MANIFEST, build_manifest, open_sweep_folder, read_manifest
 
     target = Path(target)

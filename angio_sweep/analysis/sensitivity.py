@@ -20,6 +20,7 @@ import xarray as xr
 from ..sweep.designs import SAMPLE_DIM
 from ..sweep.folder import analysis_path, read_manifest
 from ..sweep.runfile import open_run, run_path, write_run
+from . import metrics as metric_defs
 from .scalars import check_names, value_at
 
 DEFAULT_METRICS = (
@@ -62,7 +63,6 @@ def sample_values(folder, names, times, threshold: float = 0.5, selections=()) -
     ``selections``: (dim, label) pairs (``--sel cell=0 --sel axis=x``) taking one label of a run
     variable's own dims besides time (``position`` is over cell_time, cell and axis), so that it is one
     number per snapshot (``_selected``)."""
-    from . import metrics as metric_defs
 
     folder = Path(folder)
     manifest = read_manifest(folder)

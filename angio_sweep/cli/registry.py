@@ -116,6 +116,31 @@ COMMANDS: dict[str, Command] = {
             "to t = 1) the estimate per cost class beside the CPU time its runs took, and the ratio.",
         ),
         Command(
+            "costs",
+            "angio_sweep.analysis.costs",
+            "What finished results folders cost: wall time from the run log, the runs' compute and CPU time, "
+            "and the runner's overhead per run.",
+        ),
+        Command(
+            "thresholds",
+            "angio_sweep.analysis.thresholds",
+            "The thresholds found by [explore] folders, with the bracket and the band in which single "
+            "replicates disagree (a search still running: its bracket so far).",
+        ),
+        Command(
+            "divergence",
+            "angio_sweep.analysis.divergence",
+            "How fast two nearly identical runs of a scene separate: the base run beside variants that differ in "
+            "one thing (a coordinate moved by 1e-9, dt / 2, another grid or seed), the cells' distance, its "
+            "growth rate and the field's difference.",
+        ),
+        Command(
+            "bench-startup",
+            "angio_sweep.bench.startup",
+            "Benchmark the command line's start-up: --help, --version, params and validate (or --command ...), "
+            "each in fresh processes, best of N beside the interpreter alone.",
+        ),
+        Command(
             "claims",
             "angio_sweep.analysis.claims",
             "Measure the paper's qualitative claims on its scenes at each grid and print which hold, with the numbers.",

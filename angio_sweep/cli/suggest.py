@@ -18,6 +18,7 @@ from pathlib import Path
 from ..analysis.errors import MEASURE_TEXT
 from ..analysis.workprecision import TABLE_NAME, has_time, read_table, suggest
 from ..analysis.workprecision.shipped import is_smoke, provenance_text, read_shipped, shipped_tables
+from ..config.messages import did_you_mean
 from ..config.scenes import scene_names
 from ..sweep.experiment import RESULTS_ROOT
 from ..sweep.folder import ANALYSIS_DIR
@@ -184,8 +185,6 @@ def suggest_main(argv=None) -> int:
 def command(args: argparse.Namespace) -> int:
     """Run parsed ``add_arguments`` arguments."""
     if args.scene not in scene_names():
-        from ..config.messages import did_you_mean
-
         print(
             f"error: unknown scene '{args.scene}'{did_you_mean(args.scene, scene_names())}; expected one of: "
             f"{', '.join(scene_names())}",

@@ -7,14 +7,19 @@ from collections.abc import Callable
 
 import xarray as xr
 
+from ..sweep.derived import read_table, stale_problem
+from ..sweep.folder import analysis_path
+from ..sweep.folder_errors import CorruptFileError
 from ._common import fix_dims, is_saved
 from .animation import animate_run
 from .cells import paired_difference, paired_values, trajectory_table, x_trajectories
+from .explore import explore_figure
 from .facets import default_facets, facet_snapshots
 from .fields import field_snapshots, h_snapshots, vegf_figure
 from .job import NotApplicable, PlotJob, _safe, _short
 from .metric_plots import metric_over_time, metric_over_time_values, metric_vs_parameter, metric_vs_parameter_values
 from .paper import F_TIME, fields_with_trajectories
+from .sensitivity import chart_sensitivity
 
 
 def _snapshots(job: PlotJob, ds: xr.Dataset, slug: str) -> None:
@@ -184,9 +189,6 @@ def _metric_time(job: PlotJob) -> None:
 
 def _analysis_table(job: PlotJob, name: str, command: str, remedy: str) -> xr.Dataset:
     """A table of analysis/, checked (``derived.read_table``, ``derived.stale_problem``): else an error naming it."""
-    from ..sweep.derived import read_table, stale_problem
-    from ..sweep.folder import analysis_path
-    from ..sweep.folder_errors import CorruptFileError
 
     path = analysis_path(job.folder, name) if job.folder is not None else None
     if path is None or not path.is_file():
@@ -199,7 +201,6 @@ def _analysis_table(job: PlotJob, name: str, command: str, remedy: str) -> xr.Da
 
 def _sensitivity(job: PlotJob) -> None:
     """The charts of ``angio-sweep sensitivity``, redrawn from the folder's analysis/sensitivity.nc."""
-    from .sensitivity import chart_sensitivity
 
     table = _analysis_table(
         job,
@@ -212,7 +213,6 @@ def _sensitivity(job: PlotJob) -> None:
 
 def _explore(job: PlotJob) -> None:
     """The metric at every probe of an [explore] search, and the thresholds found."""
-    from .explore import explore_figure
 
     table = _analysis_table(
         job,

@@ -31,6 +31,7 @@ def coordinate_attrs(name: str, keys=()) -> dict[str, str]:
     the model unit in ``model_units``: see simulation.dataset); seed, vegf, ...:
     ``_KEY_ATTRS``; a study's point coordinates: ``_POINT_ATTRS``; else the keys.
     """
+    # deferred, start-up: loads numba, scipy and pydantic (importing this module alone does not)
     from ..model.params import PARAMS
     from ..simulation.dataset import model_units, with_unit
 

@@ -274,7 +274,10 @@ def _stacked(folder: Path, manifest: dict, completed: list[tuple[tuple, str]], e
     Each variable is one dask array over a ``_RunStack`` (``dask.array.from_array``: a single graph layer,
     its blocks (a run and a netCDF chunk of the variable) made only when computed), and all of them share
     one array of the run files' paths: what opening keeps per run is a path, whatever the variables."""
+    # deferred, start-up: loads dask and scipy (importing this module alone does not)
     import dask.array as da
+
+    # deferred, start-up: loads dask (importing this module alone does not)
     from dask.base import tokenize
 
     dims, shape = list(manifest["dims"]), tuple(manifest["shape"])
