@@ -57,9 +57,9 @@ import sys
 import time
 from pathlib import Path
 
+from . import estimate as estimates  # a module: the estimate is looked up when used (tests replace it)
 from .atomic import ResultsWriteError, write_json_atomic
 from .backends import SchedulerLost, Task, auto_mode, choose_backend
-from .estimate import estimate_sweep
 from .folder import MANIFEST, MANIFEST_FORMAT, build_manifest
 from .index import INDEX, RunIndex
 from .locks import BREAK_STALE_AFTER, Heartbeat, RunLocks
@@ -327,7 +327,7 @@ class _Runner:
                     "(earlier results, else short timing runs) to choose serial or dask ..."
                 )
                 try:
-                    estimate = estimate_sweep(
+                    estimate = estimates.estimate_sweep(
                         self.folder, self.experiment.sweep.unique_runs, todo, probe_budget=AUTO_PROBE_BUDGET
                     )
                     seconds, self.run_costs = estimate.seconds, estimate.per_run
