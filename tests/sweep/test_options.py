@@ -33,3 +33,13 @@ def test_options_refuse_a_claim_timeout_that_is_not_finite_and_positive():
     for bad in (0.0, -5.0, float("nan"), float("inf")):
         with pytest.raises(ValueError):
             SweepOptions(stale_after=bad)
+
+
+def test_the_documented_defaults():
+    """docs/howto/overrides.md: plain progress prints a line per run every 10 s; docs/howto/dask.md: no
+    worker seen for 60 s while runs wait, and ``run`` says so; a local cluster serves its dashboard unless
+    told not to; mode auto estimates the cost first."""
+    options = SweepOptions()
+    assert options.progress_every == 10.0
+    assert options.lost_after == 60.0
+    assert options.estimate is True and options.mode == "auto" and options.dashboard is True
