@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from angio_sweep.sweep import atomic
@@ -39,3 +41,29 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
         atomic.write_atomic(tmp_path / "c.txt", fail)
     assert (tmp_path / "c.txt").read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["c.txt"]
+
+
+def test_a_write_creates_the_folders_it_goes_into(tmp_path):
+    path = atomic.write_atomic(tmp_path / "a" / "b" / "c.txt", lambda tmp: tmp.write_text("z"), durable=False)
+    assert path.read_text() == "z"
+
+
+def test_a_failed_write_frees_its_space_even_while_a_handle_is_open(tmp_path):
+    """HDF5 keeps its file open after an ENOSPC: the temporary is emptied before it is removed, so its
+    blocks are free at once, not when that handle closes."""
+    handles = []
+
+    def fail(tmp):
+        fh = open(tmp, "wb")  # noqa: SIM115 - left open on purpose, as the failing writer leaves it
+        handles.append(fh)
+        fh.write(b"\0" * 65536)
+        fh.flush()
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError):
+        atomic.write_atomic(tmp_path / "d.nc", fail)
+    try:
+        assert os.fstat(handles[0].fileno()).st_size == 0
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        handles[0].close()
