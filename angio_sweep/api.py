@@ -4,7 +4,7 @@ Everything here is importable from the package itself::
 
     from angio_sweep import run_scene, load_experiment, run_sweep, run_experiment, open_sweep
 
-Layer 5 of 8: above ``sweep``, below ``analysis`` (which may use it to run scenes).
+Layer 5 of 9: above ``sweep``, below ``analysis`` (which may use it to run scenes).
 """
 
 from __future__ import annotations

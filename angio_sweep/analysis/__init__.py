@@ -1,4 +1,4 @@
-"""Layer 6 of 8 (above ``api``): finished runs and sweeps in, labelled datasets out.
+"""Layer 6 of 9 (above ``api``): finished runs and sweeps in, labelled datasets out.
 
 - ``metrics``: vessel area, length, branches, fronts, spread... over any sweep dimensions;
 - ``claims``: the paper's qualitative claims, measured;

@@ -6,5 +6,5 @@ module: ``stepping`` (the scene stepped by hand, states saved and restarted), ``
 part of a step), ``guess`` (CG's initial guesses), ``solvers`` (CG variants from one state),
 ``tolerance`` (what a solver setting costs and changes on a whole run).
 
-Layer 7 of 8, beside ``plotting``: imports ``analysis`` and the layers below it, never ``plotting`` or ``cli``.
+Layer 7 of 9, beside ``plotting``: imports ``analysis`` and the layers below it, never ``plotting`` or ``cli``.
 """

@@ -1,4 +1,4 @@
-"""Layer 2 of 8: what a run is: the schemas of a run and of an experiment file, and the messages
+"""Layer 2 of 9: what a run is: the schemas of a run and of an experiment file, and the messages
 that translate validation errors into file / key / expected.
 
 - ``schema``: :class:`RunConfig` and its sections (strict pydantic models; ``base``, ``steppers``);

@@ -1,4 +1,4 @@
-"""Layer 1 of 8, the bottom: the model's numerics: parameters, cells and their compiled kernels, the
+"""Layer 1 of 9, the bottom: the model's numerics: parameters, cells and their compiled kernels, the
 fibronectin PDE class, the solvers and the tracker that couples them.
 
 Imports nothing of the package above it (``config``, ``simulation``, ...): no files, no

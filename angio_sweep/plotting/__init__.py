@@ -7,7 +7,7 @@ global state, so figures can be drawn in threads, tests and notebooks alike.
 ``plot_folder`` draws everything a results folder supports (``angio-sweep plot``,
 ``cli.plot``); ``studies`` draws a study's charts from its table.
 
-Layer 7 of 8, beside ``bench``: imports ``analysis`` and the layers below it, never ``bench`` or ``cli``.
+Layer 7 of 9, beside ``bench``: imports ``analysis`` and the layers below it, never ``bench`` or ``cli``.
 """
 
 from .animation import animate_run

@@ -6,7 +6,7 @@ sensitivity, explore or study tables where the folder has them, and the
 provenance recorded in the run files and the manifest. ``write_report`` writes it
 atomically to ``<DIR>/report.html``.
 
-A layer of its own, between ``cli`` and ``plotting | bench`` (pyproject's import-linter contract): imports
+Layer 8 of 9, between ``cli`` and ``plotting | bench`` (pyproject's import-linter contract): imports
 ``plotting`` and the layers below it, never ``cli``.
 """
 

@@ -1,4 +1,4 @@
-"""Layer 3 of 8: one run: a RunConfig in, a labelled dataset out.
+"""Layer 3 of 9: one run: a RunConfig in, a labelled dataset out.
 
 - ``simulate``: ``run(config)`` builds the grid, cells, PDE, solver and tracker and runs them;
 - ``dataset``: the layout of a run's dataset (CF-1.10);

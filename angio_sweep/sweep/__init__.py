@@ -1,4 +1,4 @@
-"""Layer 4 of 8: many runs: planning them, running them resumably, storing and reading them back.
+"""Layer 4 of 9: many runs: planning them, running them resumably, storing and reading them back.
 
 - ``experiment``: an experiment file turned into a planned sweep (``plan``, ``designs``, ``study``, ``explore``);
 - ``runner``: the sweep loop (``options``, ``triage``), over ``locks``, ``runlog``, ``backends``,

@@ -1,9 +1,8 @@
 """Run files: one compressed netCDF4 file per run, written atomically, and read back (whole, lazily, its status).
 
-A result file is either absent or complete: ``write_run`` writes to a hidden
-temporary name in the target directory and renames it into place, so an
-interrupted run (crash, Ctrl-C, full disk) never leaves a truncated file that a
-later ``run`` would mistake for a finished result.
+A result file is either absent or complete: ``write_run`` writes to a hidden temporary name in the
+target directory and renames it into place, so an interrupted run (crash, Ctrl-C, full disk) never
+leaves a truncated file that a later ``run`` would mistake for a finished result.
 """
 
 from __future__ import annotations
