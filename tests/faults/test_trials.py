@@ -9,8 +9,8 @@
 * forged locks of any content: a run completes after the claim timeout;
 * crafted folders: a run id that leaves the folder, symbolic links out of it.
 
-The flips that need files to carry their own digests are expected to fail until they do (``xfail``, not
-strict: they pass once the verification lands).
+``open_sweep`` of a damaged folder is the undamaged sweep, an error naming the file, or the sweep without
+the damaged run and a ``CorruptRunWarning`` naming it.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -31,6 +32,8 @@ import xarray as xr
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep.experiment import load_experiment
+from angio_sweep.sweep.folder_errors import CorruptRunWarning
+from angio_sweep.sweep.integrity import ATTRS_DIGEST
 from angio_sweep.sweep.locks import LOCK_SUFFIX, LOCKS_DIR
 from angio_sweep.sweep.runfile import read_run
 from angio_sweep.sweep.runlog import read_log
@@ -89,6 +92,7 @@ VOLATILE = {
     "git_commit",
     "git_dirty",
     "history",
+    ATTRS_DIGEST,  # a digest of the attributes: it changes with the timings above
 }
 
 
@@ -308,29 +312,30 @@ def _opened(folder: Path) -> str:
     from angio_sweep.api import open_sweep
 
     try:
-        ds = stable(open_sweep(folder).load())
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ds = stable(open_sweep(folder).load())
     except Exception as exc:  # noqa: BLE001 - an error naming the damaged file is the right answer
         return "refused naming the file" if str(folder) in str(exc) else f"{type(exc).__name__}: {exc}"
-    return "same" if ds.identical(PRISTINE[0]) else "A DIFFERENT SWEEP, WITHOUT A WORD"
+    if ds.identical(PRISTINE[0]):
+        return "same"
+    named = [w for w in caught if issubclass(w.category, CorruptRunWarning) and str(folder) in str(w.message)]
+    return "refused naming the file" if named else "A DIFFERENT SWEEP, WITHOUT A WORD"  # a run left out, named
 
 
 PRISTINE: list[xr.Dataset] = []
-DIGESTS = "needs digests over run files, the index and sweep.json (the faults engineer's work)"
 
 
-@pytest.mark.xfail(strict=False, reason=DIGESTS)
 def test_flips_in_sweep_json_are_detected_or_harmless(two, tmp_path, capsys):
     counts = _flip_trials(two, tmp_path, "sweep.json", capsys, flips=12)
     assert sum(counts.values()) == 12
 
 
-@pytest.mark.xfail(strict=False, reason=DIGESTS)
 def test_flips_in_the_index_are_detected_or_harmless(two, tmp_path, capsys):
     counts = _flip_trials(two, tmp_path, "index.jsonl", capsys, flips=8)
     assert sum(counts.values()) == 8
 
 
-@pytest.mark.xfail(strict=False, reason=DIGESTS)
 def test_flips_in_a_run_file_are_detected_or_harmless(two, tmp_path, capsys):
     _, pristine, _ = two
     target = sorted(p.name for p in pristine.glob("*.nc"))[0]
@@ -360,7 +365,6 @@ def test_a_run_id_that_leaves_the_folder_is_refused_naming_sweep_json(two, tmp_p
         open_sweep(folder)
 
 
-@pytest.mark.xfail(strict=False, reason="symbolic links in the folder: refused or checked (the faults engineer's work)")
 @pytest.mark.parametrize("name", ["runlog.jsonl", "index.jsonl"])
 def test_a_symlink_out_of_the_folder_is_never_written_through(two, tmp_path, capsys, name):
     path, pristine, _ = two
