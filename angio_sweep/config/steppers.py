@@ -85,6 +85,13 @@ class SemiImplicitStepper(StrictModel):
         SEMI_IMPLICIT_DEFAULTS["mg_degree"], ge=1, le=8, description="multigrid: degree of the Chebyshev smoother"
     )
     space_order: Literal[2, 4] = space_order_field()
+    time_order: Literal[1, 2] = Field(
+        SEMI_IMPLICIT_DEFAULTS["time_order"],
+        description="order in dt of the coupled step: 1 (eqs 3.1-3.4: explicit Euler for the cells, "
+        "the semi-implicit Euler step for f) or 2 (Adams-Bashforth 2 for the cells, semi-implicit BDF2 "
+        "with w'(f) extrapolated for f; the first step is first order); the same solve, "
+        "at 2 dt / 3, each step",
+    )
 
 
 class PointwiseStepper(StrictModel):

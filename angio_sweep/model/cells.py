@@ -15,6 +15,7 @@ import numpy as np
 from .cell_kernels import BOUNDARY_CODES, CELL_PARAM_ORDER, cell_step, cell_velocity, step_arrays
 from .kernel_h import count_positive, refresh_h, update_h
 from .params import interaction_radii
+from .second_order import cell_step_ab2
 from .stencil import stencil_width, support_stencil
 
 STAMP_LAYER2 = 1 << 40  # stamps of the second neighbour layer: far above any step count
@@ -139,6 +140,7 @@ class CellSystem:
         support_margin: float | None = None,
         threaded: bool = True,
         space_order: int = 2,
+        time_order: int = 1,
     ):
         """``stencil = False`` skips the neighbour layers and stencil of the support,
         which only the semi-implicit solver needs (M = 0 has no spatial coupling).
@@ -150,7 +152,8 @@ class CellSystem:
         step, the original path); H itself is recomputed every step either way.
         ``threaded`` recomputes H on numba's threads on large supports (the serial H to a few ulps).
         ``space_order`` (2 or 4) is the field's: the support's stencil reaches that far, and the
-        cells sense f and grad f at that order (``cell_kernels.sense_field``)."""
+        cells sense f and grad f at that order (``cell_kernels.sense_field``). ``time_order`` 2
+        takes Adams-Bashforth 2 steps after the first (``second_order.cell_step_ab2``), 1 Euler steps."""
         self.x = np.array(x, dtype=float)
         self.q = np.array(q, dtype=float)
         self.zeta = np.zeros_like(self.x)
@@ -192,6 +195,9 @@ class CellSystem:
         self._stamp = np.zeros(n, np.int64)
         self._mark = 0
         self.steps = 0
+        self.time_order = int(time_order)
+        self._v_prev = np.zeros_like(self.x)  # the last step's rates, for AB2
+        self._r_prev = np.zeros_like(self.x)
         # cell_step's fixed inputs, packed once (cell_kernels.step_arrays)
         self._geom, self._codes, self._step_prm = step_arrays(
             geometry.shape,
@@ -213,11 +219,28 @@ class CellSystem:
         return self.x.shape[0]
 
     def step(self, f3: np.ndarray) -> None:
-        """x, q, zeta from step n to n+1, using f^n (eqs 3.1, 3.2, 3.5)."""
+        """x, q, zeta from step n to n+1, using f^n (eqs 3.1, 3.2, 3.5; AB2 at ``time_order`` 2)."""
         xi = self.noise.draw()
-        cell_step(
-            self.x, self.q, self.zeta, xi, self.velocity, f3, self._geom, self._codes, self._step_prm, self.vegf_prm
-        )
+        if self.time_order == 2:
+            cell_step_ab2(
+                self.x,
+                self.q,
+                self.zeta,
+                xi,
+                self.velocity,
+                f3,
+                self._geom,
+                self._codes,
+                self._step_prm,
+                self.vegf_prm,
+                self._v_prev,
+                self._r_prev,
+                self.steps > 0,
+            )
+        else:
+            cell_step(
+                self.x, self.q, self.zeta, xi, self.velocity, f3, self._geom, self._codes, self._step_prm, self.vegf_prm
+            )
         self.steps += 1
 
     def _use_whole_grid(self) -> None:

@@ -82,6 +82,7 @@ def full_rate(f, h, shape, inv_dx2, D, M, mu, chem, out, order=2):
 
 
 NO_FORCING = np.zeros((0, 0, 0))
+NO_INCREMENTS = np.zeros(0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,7 +114,9 @@ class FieldStep:
     preconditioner: object = None
 
 
-def semi_implicit_step(f, h, stencil, step: FieldStep, history=NO_HISTORY, forcing=NO_FORCING, report=None):
+def semi_implicit_step(
+    f, h, stencil, step: FieldStep, history=NO_HISTORY, forcing=NO_FORCING, report=None, memory=None
+):
     """Advance 3-D ``f`` in place by one step of eq. 3.4 on the support of H.
 
     ``stencil`` is the support with its compact stencil (``stencil.SupportStencil``: a
@@ -129,8 +132,11 @@ def semi_implicit_step(f, h, stencil, step: FieldStep, history=NO_HISTORY, forci
     increments (on the whole support, explicit and implicit) replace the oldest.
     ``report`` (a dict, optional) gets ``threads`` (numba's thread count) when CG ran on
     the threads, and ``preconditioner`` ("jacobi" or "multigrid", for this step) when it
-    solved anything. Returns the CG iteration count, or -1 if CG did not reach
-    ``step.rtol`` (relative residual) within ``step.maxiter`` iterations.
+    solved anything. ``memory`` (a ``second_order.StepMemory``, or None for the
+    first-order step) makes every step after its first the BDF2 step of
+    ``second_order`` and keeps this step's increments for the next. Returns the CG
+    iteration count, or -1 if CG did not reach ``step.rtol`` (relative residual)
+    within ``step.maxiter`` iterations.
 
     Plain Python on purpose: the threaded solver is called from here, not from
     compiled code, because numba's disk cache can crash loading a cached
@@ -139,14 +145,39 @@ def semi_implicit_step(f, h, stencil, step: FieldStep, history=NO_HISTORY, forci
     """
     support, n_support, n_ring, n_halo = stencil.support, stencil.n_support, stencil.n_ring, stencil.n_halo
     if n_support == 0:
+        if memory is not None:
+            memory.store(NO_INCREMENTS, support, 0)
         return 0
     nb, coords = stencil.nb, stencil.coords
     shape, inv_dx2, dt, threaded = step.shape, step.inv_dx2, step.dt, step.threaded
+    bdf2 = memory is not None and memory.started
+    if bdf2:
+        dt = dt * memory.DT_FACTOR  # the BDF2 system is the first-order one at 2 dt / 3
     coef_l2, coef_id = dt * step.M * step.D, dt * step.mu
-    explicit_part = _explicit_part_threaded if _on_threads(threaded, n_support) > 1 else _explicit_part
-    b, inv_h, delta, implicit, n_implicit = explicit_part(
-        f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, step.D, step.M, step.mu, dt, step.h_explicit, forcing
-    )
+    explicit_on_threads = _on_threads(threaded, n_support) > 1
+    if bdf2:
+        b, inv_h, delta, implicit, n_implicit = memory.explicit_part(explicit_on_threads)(
+            f,
+            h,
+            memory.increment3,
+            n_support,
+            n_ring,
+            n_halo,
+            nb,
+            coords,
+            inv_dx2,
+            step.D,
+            step.M,
+            step.mu,
+            dt,
+            step.h_explicit,
+            forcing,
+        )
+    else:
+        explicit_part = _explicit_part_threaded if explicit_on_threads else _explicit_part
+        b, inv_h, delta, implicit, n_implicit = explicit_part(
+            f, h, n_support, n_ring, n_halo, nb, coords, inv_dx2, step.D, step.M, step.mu, dt, step.h_explicit, forcing
+        )
     if report is not None:
         report.pop("preconditioner", None)  # set again below if this step solves anything
     iterations = 0
@@ -212,6 +243,8 @@ def semi_implicit_step(f, h, stencil, step: FieldStep, history=NO_HISTORY, forci
         history.rotate()
         store = _store_history_threaded if _on_threads(threaded, n_support) > 1 else _store_history
         store(delta, support, n_support, history.planes[history.order[0]])
+    if memory is not None:
+        memory.store(delta, support, n_support)
     return iterations
 
 

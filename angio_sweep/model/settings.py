@@ -21,6 +21,7 @@ class SemiImplicitDefaults(TypedDict):
     cg_initial_guess: Literal["zero", "previous", "extrapolated", "three-step"]
     mg_rebuild_every: int
     mg_degree: int
+    time_order: Literal[1, 2]
 
 
 SEMI_IMPLICIT_DEFAULTS: SemiImplicitDefaults = {
@@ -31,6 +32,7 @@ SEMI_IMPLICIT_DEFAULTS: SemiImplicitDefaults = {
     "cg_initial_guess": "three-step",
     "mg_rebuild_every": 100,
     "mg_degree": 1,
+    "time_order": 1,
 }
 
 

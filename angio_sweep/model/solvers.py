@@ -19,6 +19,7 @@ from .cells import STAMP_LAYER2, CellSystem, GridGeometry, as3d
 from .cg import GUESS_DEPTH, GuessHistory
 from .field_kernels import FieldStep, pointwise_exact_step, semi_implicit_step
 from .multigrid import MultigridPreconditioner
+from .second_order import EXPLICIT_LIMIT_FACTOR, TIME_ORDERS, StepMemory
 
 # the solver's defaults are the configuration's (one place: settings, declared by config.steppers)
 from .settings import SEMI_IMPLICIT_DEFAULTS as _DEFAULTS
@@ -148,7 +149,9 @@ class SemiImplicitSolver(_SupportSolverBase):
     increments of earlier steps (``field_kernels.GUESS_DEPTH``: "zero", "previous",
     "extrapolated" or "three-step"). Both change the answer only within the CG tolerance ``rtol``; both are
     recorded in ``info`` (``preconditioner``, ``initial_guess``, ``mg_*``), with
-    ``cg_iterations_mean`` and ``cg_iterations_max``.
+    ``cg_iterations_mean`` and ``cg_iterations_max``. ``time_order`` 2 makes every step
+    after the first the semi-implicit BDF2 step of ``second_order`` (the cells must then
+    take AB2 steps: ``CellSystem(time_order=2)``); 1 is eq. 3.4 as above.
     """
 
     name = "angio-semi-implicit"
@@ -168,8 +171,13 @@ class SemiImplicitSolver(_SupportSolverBase):
         initial_guess: str = _DEFAULTS["cg_initial_guess"],
         mg_rebuild_every: int = _DEFAULTS["mg_rebuild_every"],
         mg_degree: int = _DEFAULTS["mg_degree"],
+        time_order: int = _DEFAULTS["time_order"],
     ):
         super().__init__(pde, cells=cells, forcing=forcing, backend=backend)
+        if time_order not in TIME_ORDERS:
+            raise ValueError(f"time_order must be one of {TIME_ORDERS}, got {time_order!r}")
+        self.time_order = int(time_order)
+        self.info["time_order"] = self.time_order
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"preconditioner must be one of {PRECONDITIONERS}, got {preconditioner!r}")
         self.preconditioner = preconditioner
@@ -217,6 +225,10 @@ class SemiImplicitSolver(_SupportSolverBase):
         h_explicit = self.explicit_safety * explicit_h_limit(
             geometry.dx[: geometry.dim], dt, pde.D, pde.M, pde.mu, order=order
         )
+        memory = None
+        if self.time_order == 2:
+            h_explicit *= EXPLICIT_LIMIT_FACTOR
+            memory = StepMemory(geometry.shape)
         self.info["h_explicit"] = float(h_explicit)
         self.info["space_order"] = order
         settings = FieldStep(
@@ -226,7 +238,7 @@ class SemiImplicitSolver(_SupportSolverBase):
 
         def step(f3, h3, support, t_new):
             forcing = no_forcing if self.forcing is None else self.forcing(t_new)
-            iterations = semi_implicit_step(f3, h3, support, settings, history, forcing, self._report)
+            iterations = semi_implicit_step(f3, h3, support, settings, history, forcing, self._report, memory)
             info["cg_threads"] = max(info["cg_threads"], self._report.get("threads", 1))
             if iterations < 0:
                 raise SimulationFailed(f"conjugate gradients did not reach rtol {rtol:g} in {maxiter} iterations")

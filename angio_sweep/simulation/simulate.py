@@ -100,6 +100,7 @@ def build_cells(config: RunConfig, geometry: GridGeometry) -> CellSystem:
         h_cutoff=reductions.h_cutoff,
         whole_grid=not reductions.field_region,
         space_order=config.stepper.space_order,
+        time_order=getattr(config.stepper, "time_order", 1),
     )
 
 
@@ -118,6 +119,7 @@ def make_solver(config: RunConfig, field_pde: FibronectinPDE, cells: CellSystem)
             initial_guess=stepper.cg_initial_guess,
             mg_rebuild_every=stepper.mg_rebuild_every,
             mg_degree=stepper.mg_degree,
+            time_order=stepper.time_order,
         ), dt
     if isinstance(stepper, PointwiseStepper):
         return PointwiseExactSolver(field_pde, cells=cells), dt
