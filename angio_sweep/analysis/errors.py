@@ -1,8 +1,10 @@
 """Error measures of a run against a reference run: what a user of the results cares about.
 
 - ``field_l2`` / ``field_max``: f at a time, RMS over the domain and max norm, after
-  mapping both fields onto a common grid: the finer one is linearly interpolated
-  (``xarray.DataArray.interp``) onto the coarser one's cell centres. Interpolation
+  mapping both fields onto a common grid: the finer one is interpolated onto the
+  coarser one's cell centres, cubically (4-point Lagrange per axis, fourth order:
+  ``cubic_along``), so that the interpolant's error stays below a fourth-order
+  run's own. Interpolation
   never refines the coarse field, so the error is not inflated by the interpolant
   of the coarse solution.
 - ``field_l2_degraded``: f, RMS over the degraded region only (the common-grid
@@ -56,7 +58,7 @@ def _space(da: xr.DataArray) -> list[str]:
 
 
 def common_grid(a: xr.DataArray, b: xr.DataArray) -> tuple[xr.DataArray, xr.DataArray]:
-    """``a`` and ``b`` on the coarser of their two grids (per axis), the finer linearly interpolated.
+    """``a`` and ``b`` on the coarser of their two grids (per axis), the finer interpolated cubically.
 
     On identical coordinates nothing is interpolated. Cell centres of a coarser
     grid on the same domain lie inside the finer grid's centres, so no value is
@@ -70,9 +72,51 @@ def common_grid(a: xr.DataArray, b: xr.DataArray) -> tuple[xr.DataArray, xr.Data
 
 
 def _onto(da: xr.DataArray, target: dict) -> xr.DataArray:
-    if all(da.sizes[d] == target[d].size and np.array_equal(da[d].values, target[d].values) for d in target):
-        return da
-    return da.interp({d: target[d].values for d in target}, method="linear")
+    """``da`` at the target coordinates, axis by axis, by cubic interpolation (``cubic_along``)."""
+    out = da
+    for d in target:
+        if not (out.sizes[d] == target[d].size and np.array_equal(out[d].values, target[d].values)):
+            out = cubic_along(out, d, np.asarray(target[d].values, float))
+    return out
+
+
+def cubic_weights(s: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(first index, (len(s), 4) weights) of 4-point Lagrange interpolation at fractional indices ``s``.
+
+    The four points are the two on each side of s, shifted inwards at the ends of
+    the n points, so the interpolant is of fourth order everywhere (error O(dx^4) for
+    smooth data), consistent with the fourth-order field: a linear interpolant's
+    O(dx^2) error would otherwise mask a fourth-order run's own error.
+    """
+    first = np.clip(np.floor(s).astype(np.int64) - 1, 0, n - 4)
+    t = s - first  # in [0, 3]: the position among the four points
+    weights = np.stack(
+        [
+            -(t - 1.0) * (t - 2.0) * (t - 3.0) / 6.0,
+            t * (t - 2.0) * (t - 3.0) / 2.0,
+            -t * (t - 1.0) * (t - 3.0) / 2.0,
+            t * (t - 1.0) * (t - 2.0) / 6.0,
+        ],
+        axis=-1,
+    )
+    return first, weights
+
+
+def cubic_along(da: xr.DataArray, dim: str, coords: np.ndarray) -> xr.DataArray:
+    """``da`` interpolated along ``dim`` onto ``coords`` (inside its range): cubic on an even grid of 4+ points,
+    else linear."""
+    x = np.asarray(da[dim].values, float)
+    step = np.diff(x)
+    if x.size < 4 or not np.allclose(step, step[0], rtol=1e-9, atol=0.0):
+        return da.interp({dim: coords}, method="linear")
+    first, weights = cubic_weights((coords - x[0]) / step[0], x.size)
+    axis = da.get_axis_num(dim)
+    values = np.moveaxis(da.values, axis, -1)
+    out = sum(values[..., first + k] * weights[:, k] for k in range(4))
+    out = np.moveaxis(out, -1, axis)
+    return xr.DataArray(
+        out, dims=da.dims, coords={**{c: da[c] for c in da.coords if dim not in da[c].dims}, dim: coords}
+    )
 
 
 def field_errors(f: xr.DataArray, f_ref: xr.DataArray) -> tuple[float, float, float]:

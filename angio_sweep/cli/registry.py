@@ -134,6 +134,13 @@ COMMANDS: dict[str, Command] = {
             " check and its spatial estimate), so that no run is credited with an error below its reference's.",
         ),
         Command(
+            "goals",
+            "angio_sweep.cli.goals",
+            "Print each accuracy and cost goal of the tumour scene (mu = 10 and mu = 100, t = 10 and 30) as met or "
+            "missed, from work-precision study folders: each run's spatial error plus its time error and the "
+            "references' own errors, against the bound, and its compute time against the cost goal.",
+        ),
+        Command(
             "params",
             "angio_sweep.cli.listing",
             "List the model parameters (Table 1 and ours) with default, unit, range and meaning.",

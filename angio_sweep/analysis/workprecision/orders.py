@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import xarray as xr
 
@@ -79,8 +81,20 @@ def _reference_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     dx_ref = float(table["dx"].values[ref_rows[0]]) if ref_rows.size else np.nan
     order = reference_relative_order(dx[1] / dx_ref, dx[0] / dx_ref, ratio) if err.size >= 2 else np.nan
     out["space_order"] = order
-    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** order - 1)) if np.isfinite(order) else np.nan
+    nominal = reference_space_order(table)
+    out["space_order_nominal"] = nominal
+    # the estimate's order: the scheme's own, unless the grids show a lower one (then that, the larger estimate)
+    used = min(order, nominal) if np.isfinite(order) else np.nan
+    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** used - 1)) if np.isfinite(used) else np.nan
     return out
+
+
+def reference_space_order(table: xr.Dataset) -> float:
+    """The order in dx of the reference's scheme (its stepper's space_order; 2 where the table does not say)."""
+    rows = rows_where(table, role="reference")
+    if not rows.size or "stepper_json" not in table:
+        return 2.0
+    return float(json.loads(str(table["stepper_json"].values[rows[0]])).get("space_order", 2))
 
 
 def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, str]:
@@ -121,7 +135,9 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     observed ratio ``space_ratio`` of their errors gives the order p
     (``reference_relative_order``) and, if that order holds, the reference's own
     spatial error ``space_estimate = grid_change / ((dx_check / dx_ref)^p - 1)``
-    (NaN when the error does not fall).
+    with p the reference scheme's order (``space_order_nominal``: a fourth-order
+    reference's error falls 16x per halving of dx), or the observed order where that
+    is lower (NaN when the error does not fall).
     ``grids``: per method grid, the same-grid reference at the check dt
     against itself at the reference dt (``dt_change``) and the smallest
     time error charted there (``min_time``). ``min_total``: the smallest
@@ -161,7 +177,10 @@ def _space_text(ev: dict) -> str:
     text = f"one grid coarser changes it by {ev['grid_change']:.2g}"
     if not np.isfinite(ev["space_ratio"]):
         return text + " (one coarser grid only: no rate observed)"
-    text += f", the refinement before by {ev['space_ratio']:.2g} x more (order {ev['space_order']:.2f})"
+    text += (
+        f", the refinement before by {ev['space_ratio']:.2g} x more (order {ev['space_order']:.2f}; "
+        f"the scheme's {ev['space_order_nominal']:g})"
+    )
     if not np.isfinite(ev["space_estimate"]):
         return text + ": the spatial error does NOT fall: NOT converged"
     return (
