@@ -242,6 +242,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "CG iterations, and their ratios",
     )
     parser.add_argument(
+        "--time-orders",
+        action="store_true",
+        help="instead: fourth order in space with stepper.time_order 1 against 2, at dt = 0.002 and 0.004, on the "
+        "first of --grids (default 256) to --t-end, in one process: whole run, time per step, CG iterations",
+    )
+    parser.add_argument(
         "--kernel-args",
         action="store_true",
         help="instead: the cost of the kernels' argument forms (cell_step packed against "
@@ -305,12 +311,21 @@ def _thread_count(text: str) -> int:
 
 def command(args: argparse.Namespace) -> int:
     if args.grids is None:
-        args.grids = [256, 384, 512] if args.orders else [256, 512]
+        args.grids = [256, 384, 512] if args.orders else [256] if args.time_orders else [256, 512]
     if args.orders:
         from .orders import bench_orders, report
 
         rows = bench_orders(args.grids, args.t_end)
         print(report(rows, args.t_end))
+        if args.json:
+            with open(args.json, "w") as fh:
+                json.dump(rows, fh, indent=2)
+        return 0
+    if args.time_orders:
+        from .orders import bench_time_orders, report_time_orders
+
+        rows = bench_time_orders(args.grids[0] if args.grids else 256, args.t_end)
+        print(report_time_orders(rows, args.t_end))
         if args.json:
             with open(args.json, "w") as fh:
                 json.dump(rows, fh, indent=2)

@@ -18,28 +18,34 @@ from ..simulation.simulate import run
 GRIDS = (256, 384, 512)
 
 
-def goal_config(n: int, t_end: float, order: int, dt: float = 0.002, mu: float = 10.0):
-    """The accuracy goals' run: tumour, M = 1, noise off, on n x n at ``order``."""
+def goal_config(n: int, t_end: float, order: int, dt: float = 0.002, mu: float = 10.0, in_time: int = 1):
+    """The accuracy goals' run: tumour, M = 1, noise off, on n x n at ``order`` (and ``in_time``: time_order)."""
+    stepper = {"name": "semi-implicit", "space_order": order}
+    if in_time != 1:
+        stepper["time_order"] = in_time
     return resolve_scene(
         "tumour",
         grid={"shape": [n, n]},
         time={"t_end": t_end, "dt": dt},
         params={"mu": mu, "M": 1.0, "noise": 0.0},
-        stepper={"name": "semi-implicit", "space_order": order},
+        stepper=stepper,
         output={"field_interval": t_end, "cell_interval": t_end},
     )
 
 
-def time_order(n: int, t_end: float, order: int, dt: float = 0.002) -> dict:
-    run(goal_config(n, 2 * dt, order, dt))  # loads the compiled kernels
+def time_order(n: int, t_end: float, order: int, dt: float = 0.002, in_time: int = 1) -> dict:
+    """One timed run of the goal scene (after a two-step run that loads the compiled kernels)."""
+    run(goal_config(n, 2 * dt, order, dt, in_time=in_time))
     t0 = time.perf_counter()
-    ds = run(goal_config(n, t_end, order, dt))
+    ds = run(goal_config(n, t_end, order, dt, in_time=in_time))
     wall = time.perf_counter() - t0
     info = json.loads(ds.attrs["solver_info"])
     steps = int(ds.attrs["steps_taken"])
     return {
         "grid": n,
         "order": order,
+        "time_order": in_time,
+        "dt": dt,
         "status": ds.attrs["status"],
         "wall": wall,
         "steps": steps,
@@ -76,5 +82,29 @@ def report(rows: list[dict], t_end: float) -> str:
                 f"  {n} x {n}: fourth order costs {by[n, 4]['wall'] / by[n, 2]['wall']:.2f}x the "
                 f"second-order run ({by[n, 4]['cg_per_step'] / max(by[n, 2]['cg_per_step'], 1e-9):.2f}x "
                 f"its CG iterations a step)"
+            )
+    return "\n".join(lines)
+
+
+def bench_time_orders(n: int = 256, t_end: float = 30.0, dts=(0.002, 0.004)) -> list[dict]:
+    """Fourth order in space with time_order 1 and 2 at each dt, back to back in one process."""
+    return [time_order(n, t_end, 4, dt, in_time) for dt in dts for in_time in (1, 2)]
+
+
+def report_time_orders(rows: list[dict], t_end: float) -> str:
+    lines = [
+        f"== tumour, mu = 10, M = 1, noise off, fourth order in space, to t = {t_end:g}: time_order 1 against 2 ==",
+        f"  {'grid':>6} {'dt':>6} {'time order':>10} {'whole run':>10} {'per step':>9} {'CG its/step':>12}  status",
+    ]
+    for r in rows:
+        lines.append(
+            f"  {r['grid']:>6} {r['dt']:>6g} {r['time_order']:>10} {r['wall']:>9.1f}s {r['ms_per_step']:>7.3f}ms "
+            f"{r['cg_per_step']:>12.1f}  {r['status']}"
+        )
+    first = {r["dt"]: r for r in rows if r["time_order"] == 1}
+    for r in rows:
+        if r["time_order"] == 2 and r["dt"] in first:
+            lines.append(
+                f"  dt = {r['dt']:g}: time_order 2 costs {r['wall'] / first[r['dt']]['wall']:.2f}x time_order 1"
             )
     return "\n".join(lines)
