@@ -59,3 +59,31 @@ def test_step_memory_forgets_the_points_the_last_step_did_not_change():
     assert memory.started
     np.testing.assert_array_equal(memory.increment, [0.0, 0.0, 3.0, 0.0])
     assert memory.increment3.shape == (4, 1, 1)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_the_threaded_bdf2_right_hand_side_is_the_serial_one(order):
+    from angio_sweep.model.cells import GridGeometry
+    from angio_sweep.model.second_order import explicit_part_bdf2, explicit_part_bdf2_threaded
+    from angio_sweep.model.solvers import _StaticSupport
+
+    rng = np.random.default_rng(1)
+    geometry = GridGeometry.from_bounds([[0.0, 4.0], [0.0, 4.0]], [24, 24])
+    shape = tuple(int(n) for n in geometry.shape)
+    h = np.zeros(shape)
+    h[4:20, 4:20, 0] = rng.uniform(0.0, 2.0, (16, 16))
+    support = _StaticSupport(geometry.size, order)
+    support.refresh(h, geometry)
+    f = 1.0 - 0.1 * rng.random(shape)
+    inc = 1e-3 * rng.standard_normal(shape)
+    args = (support.n_support, support.n_ring, support.n_halo, support.nb, support.coords, geometry.inv_dx2)
+    tail = (1.0, 1.0, 10.0, 2e-3 * 2 / 3, 0.3, np.zeros((0, 0, 0)))
+    f_serial, f_threaded = f.copy(), f.copy()
+    serial = explicit_part_bdf2(f_serial, h, inc, *args, *tail)
+    threaded = explicit_part_bdf2_threaded(f_threaded, h, inc, *args, *tail)
+    for a, b in zip(serial[:3], threaded[:3]):  # b, 1/H, the increments
+        np.testing.assert_array_equal(a, b)
+    assert serial[4] == threaded[4]
+    np.testing.assert_array_equal(serial[3][: serial[4]], threaded[3][: threaded[4]])  # the implicit set
+    np.testing.assert_array_equal(f_serial, f_threaded)
+    assert 0 < serial[4] < support.n_support  # both parts present: explicit and implicit points
