@@ -17,7 +17,8 @@ measured it (``workprecision.reference_error``); when a time table of the same c
 holds a run of the same stepper at the same dt, its time error (and that reference's
 own error) is added, measured on the time table's grid. A goal is met by a run when
 that sum is within the bound and the run's cost (its compute time to t = 30; a study
-that ends earlier has its cost scaled by 30 / its end) within the cost goal; a goal whose
+that ends earlier has its cost scaled by 30 / its end) within the cost goal ("missed in
+cost" when only runs over the cost goal meet the bound); a goal whose
 reference's own error exceeds a third of the bound is marked as not checkable.
 """
 
@@ -84,8 +85,8 @@ class Verdict:
     measure: str
     bound: float
     cost_bound: float
-    status: str  # "met", "missed" or "not checkable"
-    best: RunError | None = None  # the cheapest run meeting it, else the run nearest to it within the cost
+    status: str  # "met", "missed", "missed in cost" (only runs over the cost goal meet the bound) or "not checkable"
+    best: RunError | None = None  # the cheapest run meeting the bound, else the run nearest to it
     own: float = 0.0
     runs: list = field(default_factory=list)
     threshold: float = 0.5  # the vessel's threshold on f, for the text
@@ -166,12 +167,12 @@ def judge(case: Case, tables: list[xr.Dataset], t: float, measure: str) -> Verdi
     if not runs:
         verdict.status = "not measured"
         return verdict
-    meeting = [r for r in runs if r.total <= bound and r.cost <= case.cost]
-    if meeting:
-        verdict.status, verdict.best = "met", min(meeting, key=lambda r: r.cost)
+    accurate = [r for r in runs if r.total <= bound]
+    if accurate:
+        verdict.best = min(accurate, key=lambda r: r.cost)
+        verdict.status = "met" if verdict.best.cost <= case.cost else "missed in cost"
     else:
-        affordable = [r for r in runs if r.cost <= case.cost] or runs
-        verdict.best = min(affordable, key=lambda r: r.total)
+        verdict.best = min(runs, key=lambda r: r.total)
     if own > OWN_ERROR_SHARE * bound and verdict.status != "met":
         verdict.status = "not checkable"
     return verdict
@@ -229,7 +230,7 @@ def verdict_lines(verdicts: list[Verdict]) -> list[str]:
         if v.best is None:
             continue
         run = v.best
-        which = "cheapest meeting it" if v.status == "met" else "nearest"
+        which = "cheapest meeting the bound" if v.status in ("met", "missed in cost") else "nearest"
         ratio = f" ({run.total / v.bound:.2g} x the bound)" if v.bound > 0 else ""
         lines.append(f"    {which}: {run.label}: {_parts_text(run)}{ratio}, {run.cost:.3g} s")
     return lines

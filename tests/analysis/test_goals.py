@@ -106,10 +106,13 @@ def _time_table():
 def test_a_run_meets_a_goal_when_space_time_and_own_errors_add_up_within_the_bound():
     verdicts = goals.judge_all([_space_table(), _time_table()])
     fmax = next(v for v in verdicts if v.measure == "field_max" and v.time == 10.0)
-    # 256^2: space 3e-3 + time 2.5e-3 + the time reference's own 1e-4 = 5.6e-3 > 5e-3; 384^2 costs 40 s > 15 s
-    assert fmax.status == "missed"
-    assert fmax.best.label == "fourth order, 256x256, dt 0.002"
-    assert fmax.best.total == pytest.approx(3e-3 + 2.5e-3 + 1e-4)
+    # 256^2: space 3e-3 + time 2.5e-3 + the time reference's own 1e-4 = 5.6e-3 > 5e-3; 384^2 (the same stepper
+    # and dt, so the same time error): 1e-3 + 2.6e-3 = 3.6e-3 meets it, but costs 40 s > 15 s
+    assert fmax.status == "missed in cost"
+    assert fmax.best.label == "fourth order, 384x384, dt 0.002"
+    assert fmax.best.total == pytest.approx(1e-3 + 2.5e-3 + 1e-4)
+    cells = next(v for v in verdicts if v.measure == "cells_rms" and v.time == 10.0)
+    assert cells.status == "met" and cells.best.total == pytest.approx(0.005 + 0.004)
     area = next(v for v in verdicts if v.measure == "vessel_area" and v.time == 30.0)
     assert area.status == "met" and area.best.total == pytest.approx(0.01)
     assert area.best.cost == pytest.approx(12.0)
@@ -134,7 +137,7 @@ def test_a_shorter_study_has_its_cost_scaled_to_t_30():
     area, later = [v for v in goals.judge_all([short]) if v.measure == "vessel_area"]
     assert later.time == 30.0 and later.status == "not measured"
     assert area.best.cost == pytest.approx(18.0)
-    assert area.status == "missed"  # 18 s > 15 s
+    assert area.status == "missed in cost"  # 18 s > 15 s
 
 
 def test_the_cli_prints_each_goal_and_exits_1_when_one_is_missed(tmp_path, capsys):
@@ -145,7 +148,7 @@ def test_the_cli_prints_each_goal_and_exits_1_when_one_is_missed(tmp_path, capsy
     out = capsys.readouterr().out
     assert code == 1
     assert "skipped: " in out and "empty" in out
-    assert "mu = 10, t = 10, f, max norm <= 0.005 in <= 15 s: MISSED" in out
+    assert "mu = 10, t = 10, f, max norm <= 0.005 in <= 15 s: MISSED IN COST" in out
     assert "mu = 10, t = 30, vessel area (f < 0.9), relative <= 0.02 in <= 15 s: MET" in out
     assert "mu = 10, every goal at once: no single run measured meets them all" in out
 
@@ -172,8 +175,8 @@ def test_the_reference_is_interpolated_onto_a_coarser_grid_at_fourth_order():
     assert np.all(orders > 3.7), orders
 
 
-@pytest.mark.parametrize(("observed", "used"), [(5.0, 4.0), (2.0, 2.0)])
-def test_the_references_spatial_error_uses_its_schemes_order_unless_the_grids_show_a_lower_one(observed, used):
+@pytest.mark.parametrize("observed", [5.0, 2.0])
+def test_the_references_spatial_error_uses_its_schemes_order(observed):
     # errors against the 768^2 reference of the 512^2 grid check and a 384^2 run: C (dx^p - dx_ref^p)
     a, b = 768 / 384, 768 / 512
     check = 1e-4
@@ -189,5 +192,5 @@ def test_the_references_spatial_error_uses_its_schemes_order_unless_the_grids_sh
     ]
     table = _table(rows)
     own, text = reference_error(table, "field_max", 10.0)
-    assert own == pytest.approx(check / (b**used - 1), rel=1e-6)
-    assert "space" in text
+    assert own == pytest.approx(check / (b**4 - 1), rel=1e-6)
+    assert ("observed order in space (2) is below the scheme's (4)" in text) == (observed == 2.0)

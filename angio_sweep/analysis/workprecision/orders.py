@@ -83,9 +83,9 @@ def _reference_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     out["space_order"] = order
     nominal = reference_space_order(table)
     out["space_order_nominal"] = nominal
-    # the estimate's order: the scheme's own, unless the grids show a lower one (then that, the larger estimate)
-    used = min(order, nominal) if np.isfinite(order) else np.nan
-    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** used - 1)) if np.isfinite(used) else np.nan
+    # the estimate's order is the scheme's (verified by tests): the grids' observed one is evidence (text), since a
+    # coarser grid's comparison carries the interpolant's error too, which pulls the observed order down
+    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** nominal - 1)) if np.isfinite(order) else np.nan
     return out
 
 
@@ -108,13 +108,18 @@ def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, s
     named in the text; NaN when neither is.
     """
     ev = _reference_evidence(table, measure, t)
-    parts, missing = [], []
+    parts, missing, notes = [], [], []
     if np.isfinite(ev["dt_change"]):
         parts.append(("dt check", ev["dt_change"]))
     else:
         missing.append("time (no dt check)")
     if np.isfinite(ev["space_estimate"]):
         parts.append(("space", ev["space_estimate"]))
+        if ev["space_order"] < ev["space_order_nominal"] - 1:
+            notes.append(
+                f"the grids' observed order in space ({ev['space_order']:.2g}) is below the scheme's "
+                f"({ev['space_order_nominal']:g}), so the space part assumes the scheme's"
+            )
     elif len(ev["space_error"]) >= 2:
         missing.append("space (no positive order fits the coarser grids' errors)")
     else:
@@ -122,6 +127,8 @@ def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, s
     text = " + ".join(f"{name} {value:.2g}" for name, value in parts)
     if missing:
         text += ("; " if text else "") + f"not measured: {', '.join(missing)}"
+    for note in notes:
+        text += f"; {note}"
     return (float(sum(v for _, v in parts)) if parts else np.nan), text
 
 
@@ -136,8 +143,8 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     (``reference_relative_order``) and, if that order holds, the reference's own
     spatial error ``space_estimate = grid_change / ((dx_check / dx_ref)^p - 1)``
     with p the reference scheme's order (``space_order_nominal``: a fourth-order
-    reference's error falls 16x per halving of dx), or the observed order where that
-    is lower (NaN when the error does not fall).
+    reference's error falls 16x per halving of dx; the observed order is evidence,
+    named in the text where it is lower) (NaN when the error does not fall).
     ``grids``: per method grid, the same-grid reference at the check dt
     against itself at the reference dt (``dt_change``) and the smallest
     time error charted there (``min_time``). ``min_total``: the smallest
