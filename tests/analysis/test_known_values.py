@@ -4,6 +4,8 @@ estimators called through the design against a direct SALib call, metrics on gri
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -65,9 +67,10 @@ def test_reference_relative_order_is_nan_where_no_order_fits():
         assert np.isnan(reference_relative_order(*bad)), bad
 
 
-def _study_table(p: float, c: float, dt_change: float) -> tuple[xr.Dataset, float]:
+def _study_table(p: float, c: float, dt_change: float, scheme: int | None = None) -> tuple[xr.Dataset, float]:
     """A work-precision table whose errors against the reference are known: the reference at dx_ref, its grid
-    check one grid coarser and a same-grid reference one coarser again, errors c (dx^p - dx_ref^p)."""
+    check one grid coarser and a same-grid reference one coarser again, errors c (dx^p - dx_ref^p); ``scheme``:
+    the reference stepper's space_order as the table records it (None: not recorded, read as 2)."""
     dx_ref = 0.05
     rows = [  # role, grid, points, dx
         ("reference", "ref", 1000, dx_ref),
@@ -98,14 +101,16 @@ def _study_table(p: float, c: float, dt_change: float) -> tuple[xr.Dataset, floa
         coords={"time": [1.0, 2.0]},
         attrs={"reference_points": 1000},
     )
+    if scheme is not None:
+        table["stepper_json"] = ("row", [json.dumps({"space_order": scheme})] * len(rows))
     return table, c * dx_ref**p
 
 
-@pytest.mark.parametrize("p", [1.0, 2.0, 4.0])
+@pytest.mark.parametrize("p", [2, 4])
 def test_the_reference_error_estimate_recovers_a_known_error_sequence(p):
-    """Errors c (dx^p - dx_ref^p) on the coarser grids: the order is p and the reference's own spatial error
-    c dx_ref^p (Richardson's extrapolation with the observed order); the time part is the dt check's change."""
-    table, own = _study_table(p, c=3.0, dt_change=1e-5)
+    """Errors c (dx^p - dx_ref^p) on the coarser grids of a scheme of order p: the observed order is p and the
+    reference's own spatial error c dx_ref^p (Richardson's extrapolation); the time part is the dt check's change."""
+    table, own = _study_table(p, c=3.0, dt_change=1e-5, scheme=p)
     dx, err = spatial_sequence(table, "field_l2", 1.0)
     np.testing.assert_array_equal(dx, [0.1, 0.2])  # the coarser grids' same-grid references, finest first
     ev = convergence_evidence(table, "field_l2", 1.0)
@@ -124,6 +129,21 @@ def test_the_reference_error_estimate_recovers_a_known_error_sequence(p):
     later = convergence_evidence(table, "field_l2", 2.0)
     assert later["space_order"] == pytest.approx(p, rel=1e-9)
     assert later["space_estimate"] == pytest.approx(10 * own, rel=1e-8)
+
+
+@pytest.mark.parametrize(("p", "scheme"), [(1.5, 2), (4.0, 2), (0.5, 2), (2.0, 4)])
+def test_the_reference_error_estimate_takes_the_schemes_order_and_names_a_lower_observed_one(p, scheme):
+    """The extrapolation uses the reference scheme's order (the observed one is evidence: a coarse grid's
+    comparison carries the interpolant's error too); an observed order more than one below it is named."""
+    table, _ = _study_table(p, c=3.0, dt_change=1e-5, scheme=scheme)
+    dx, err = spatial_sequence(table, "field_l2", 1.0)
+    ev = convergence_evidence(table, "field_l2", 1.0)
+    assert ev["space_order"] == pytest.approx(p, rel=1e-9)
+    assert ev["space_order_nominal"] == scheme
+    assert ev["space_estimate"] == pytest.approx(err[0] / ((dx[0] / 0.05) ** scheme - 1), rel=1e-12)
+    _, text = reference_error(table, "field_l2", 1.0)
+    named = f"the grids' observed order in space ({p:.2g}) is below the scheme's ({scheme:g})"
+    assert (named in text) == (p < scheme - 1)
 
 
 def test_the_reference_error_names_what_it_could_not_measure():
