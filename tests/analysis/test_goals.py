@@ -176,8 +176,9 @@ def test_the_reference_is_interpolated_onto_a_coarser_grid_at_fourth_order():
 
 
 @pytest.mark.parametrize("observed", [5.0, 2.0])
-def test_the_references_spatial_error_uses_its_schemes_order(observed):
-    # errors against the 768^2 reference of the 512^2 grid check and a 384^2 run: C (dx^p - dx_ref^p)
+def test_the_references_spatial_error_uses_the_lower_of_its_schemes_and_the_observed_order(observed):
+    # errors against the 768^2 reference of the 512^2 grid check and a 384^2 run: C (dx^p - dx_ref^p); a fourth-order
+    # scheme: an observed 5 is capped at 4, an observed 2 (grids not yet asymptotic) taken as it is (larger estimate)
     a, b = 768 / 384, 768 / 512
     check = 1e-4
     rows = [
@@ -192,5 +193,5 @@ def test_the_references_spatial_error_uses_its_schemes_order(observed):
     ]
     table = _table(rows)
     own, text = reference_error(table, "field_max", 10.0)
-    assert own == pytest.approx(check / (b**4 - 1), rel=1e-6)
+    assert own == pytest.approx(check / (b ** min(observed, 4.0) - 1), rel=1e-6)
     assert ("observed order in space (2) is below the scheme's (4)" in text) == (observed == 2.0)

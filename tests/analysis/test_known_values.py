@@ -132,15 +132,15 @@ def test_the_reference_error_estimate_recovers_a_known_error_sequence(p):
 
 
 @pytest.mark.parametrize(("p", "scheme"), [(1.5, 2), (4.0, 2), (0.5, 2), (2.0, 4)])
-def test_the_reference_error_estimate_takes_the_schemes_order_and_names_a_lower_observed_one(p, scheme):
-    """The extrapolation uses the reference scheme's order (the observed one is evidence: a coarse grid's
-    comparison carries the interpolant's error too); an observed order more than one below it is named."""
+def test_the_reference_error_estimate_takes_the_lower_order_and_names_a_lower_observed_one(p, scheme):
+    """The extrapolation uses the lower of the observed order and the reference scheme's (the larger estimate:
+    no scheme converges faster than its order); an observed order more than one below the scheme's is named."""
     table, _ = _study_table(p, c=3.0, dt_change=1e-5, scheme=scheme)
     dx, err = spatial_sequence(table, "field_l2", 1.0)
     ev = convergence_evidence(table, "field_l2", 1.0)
     assert ev["space_order"] == pytest.approx(p, rel=1e-9)
     assert ev["space_order_nominal"] == scheme
-    assert ev["space_estimate"] == pytest.approx(err[0] / ((dx[0] / 0.05) ** scheme - 1), rel=1e-12)
+    assert ev["space_estimate"] == pytest.approx(err[0] / ((dx[0] / 0.05) ** min(p, scheme) - 1), rel=1e-9)
     _, text = reference_error(table, "field_l2", 1.0)
     named = f"the grids' observed order in space ({p:.2g}) is below the scheme's ({scheme:g})"
     assert (named in text) == (p < scheme - 1)

@@ -83,9 +83,11 @@ def _reference_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     out["space_order"] = order
     nominal = reference_space_order(table)
     out["space_order_nominal"] = nominal
-    # the estimate's order is the scheme's (verified by tests): the grids' observed one is evidence (text), since a
-    # coarser grid's comparison carries the interpolant's error too, which pulls the observed order down
-    out["space_estimate"] = float(err[0] / ((dx[0] / dx_ref) ** nominal - 1)) if np.isfinite(order) else np.nan
+    # the lower of the scheme's order and the observed one: the larger estimate. A scheme converges no faster than
+    # its order, and grids outside the asymptotic range (an observed order below it) must not be trusted to
+    out["space_estimate"] = (
+        float(err[0] / ((dx[0] / dx_ref) ** min(order, nominal) - 1)) if np.isfinite(order) else np.nan
+    )
     return out
 
 
@@ -118,7 +120,7 @@ def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, s
         if ev["space_order"] < ev["space_order_nominal"] - 1:
             notes.append(
                 f"the grids' observed order in space ({ev['space_order']:.2g}) is below the scheme's "
-                f"({ev['space_order_nominal']:g}), so the space part assumes the scheme's"
+                f"({ev['space_order_nominal']:g}): the space part extrapolates with the observed one"
             )
     elif len(ev["space_error"]) >= 2:
         missing.append("space (no positive order fits the coarser grids' errors)")
@@ -142,9 +144,10 @@ def convergence_evidence(table: xr.Dataset, measure: str, t: float) -> dict:
     observed ratio ``space_ratio`` of their errors gives the order p
     (``reference_relative_order``) and, if that order holds, the reference's own
     spatial error ``space_estimate = grid_change / ((dx_check / dx_ref)^p - 1)``
-    with p the reference scheme's order (``space_order_nominal``: a fourth-order
-    reference's error falls 16x per halving of dx; the observed order is evidence,
-    named in the text where it is lower) (NaN when the error does not fall).
+    with p the lower of the observed order and the reference scheme's
+    (``space_order_nominal``: no scheme converges faster than its order, and an
+    observed order below it, named in the text, means the grids are not yet in
+    the asymptotic range) (NaN when the error does not fall).
     ``grids``: per method grid, the same-grid reference at the check dt
     against itself at the reference dt (``dt_change``) and the smallest
     time error charted there (``min_time``). ``min_total``: the smallest
