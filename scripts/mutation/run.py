@@ -49,6 +49,7 @@ from __future__ import annotations
 import argparse
 import ast
 import contextlib
+import hashlib
 import json
 import os
 import random
@@ -60,223 +61,26 @@ import subprocess
 import sys
 import tempfile
 import time
-import tomllib
+from dataclasses import dataclass
 from pathlib import Path
+
+from forkserver import Client
+from mapping import GOALS, JIT_ON, OPERATORS, PKG, PYTEST_EXTRA, TESTS, expand, unmapped
+from selection import Selection
+from sessions import (
+    Session,
+    classify,
+    forget,
+    load_equivalents,
+    pending_ids,
+    report,
+    summarise,
+    timeouts_of,
+)
+from worker import test_mutant, tests_to_run
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
-PKG = "angio_sweep"
-
-# source module -> the tests that exercise it, fastest and most precise first
-_KERNELS = ["tests/model/test_field_kernels.py", "tests/model/test_multigrid.py"]
-_CH = ["tests/model/test_cahn_hilliard.py", "tests/model/test_convergence.py"]
-_STORAGE = ["tests/sweep/test_storage.py", "tests/sweep/test_integrity.py", "tests/sweep/test_index.py"]
-_RUNNER = ["tests/sweep/test_locks.py", "tests/sweep/test_lock_faults.py", "tests/sweep/test_runner.py"]
-TESTS: dict[str, list[str]] = {
-    # model/: the numerics (mutated with the JIT off, see environ)
-    "model/stencil.py": ["tests/model/test_known_stencils.py", *_KERNELS],
-    "model/bilaplacian.py": ["tests/model/test_known_stencils.py", *_KERNELS, "tests/model/test_cahn_hilliard.py"],
-    "model/implicit_system.py": _KERNELS,
-    "model/cg.py": _KERNELS,
-    "model/vcycle.py": ["tests/model/test_multigrid.py", "tests/model/test_field_kernels.py"],
-    "model/multigrid.py": ["tests/model/test_multigrid.py", "tests/model/test_field_kernels.py"],
-    "model/field_kernels.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py"],
-    "model/kernel_h.py": ["tests/model/test_field_kernels.py", "tests/model/test_support.py"],
-    "model/compiled.py": _KERNELS,
-    "model/compile_watch.py": ["tests/sweep/test_progress.py"],
-    "model/settings.py": [
-        "tests/model/test_known_stencils.py",
-        *_KERNELS,
-        "tests/model/test_stability.py",
-        "tests/model/test_convergence.py",
-    ],
-    "model/pde.py": ["tests/model/test_field_kernels.py", *_CH],
-    "model/solvers.py": [*_KERNELS, "tests/model/test_cahn_hilliard.py", "tests/model/test_stability.py"],
-    "model/params.py": [
-        "tests/model/test_field_kernels.py",
-        "tests/model/test_dimensions.py",
-        "tests/model/test_convergence.py",
-    ],
-    "model/verification.py": _CH,
-    "model/cell_kernels.py": [
-        "tests/model/test_cell_reference.py",
-        "tests/model/test_cell_terms.py",
-        "tests/model/test_walls.py",
-        "tests/model/test_cells.py",
-    ],
-    "model/cell_reference.py": ["tests/model/test_cell_reference.py"],
-    "model/cells.py": [
-        "tests/model/test_cell_terms.py",
-        "tests/model/test_noise.py",
-        "tests/model/test_walls.py",
-        "tests/model/test_cell_reference.py",
-        "tests/model/test_cells.py",
-    ],
-    "model/coupling.py": [
-        "tests/model/test_stability.py",
-        "tests/model/test_cells.py",
-        "tests/model/test_reductions.py",
-    ],
-    # sweep/: the machinery (JIT on, compiled once per module by the baseline run)
-    "sweep/atomic.py": ["tests/sweep/test_atomic.py", "tests/sweep/test_storage.py", "tests/sweep/test_integrity.py"],
-    "sweep/runfile.py": _STORAGE,
-    "sweep/folder.py": [*_STORAGE, "tests/sweep/test_manifest_check.py"],
-    "sweep/index.py": ["tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
-    "sweep/manifest_check.py": ["tests/sweep/test_manifest_check.py"],
-    "sweep/status.py": ["tests/sweep/test_index.py", "tests/sweep/test_integrity.py"],
-    "sweep/locks.py": _RUNNER,
-    "sweep/options.py": [
-        "tests/sweep/test_options.py",
-        "tests/sweep/test_lock_faults.py",
-        "tests/sweep/test_runner.py",
-    ],
-    "sweep/triage.py": ["tests/sweep/test_integrity.py", "tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
-    "sweep/runner.py": _RUNNER,
-    "sweep/runlog.py": ["tests/sweep/test_runner.py", "tests/sweep/test_locks.py"],
-    "sweep/compute.py": ["tests/sweep/test_runner.py", "tests/sweep/test_storage.py", "tests/sweep/test_progress.py"],
-    "sweep/backends.py": ["tests/sweep/test_runner.py", "tests/sweep/test_lock_faults.py"],
-    "sweep/progress.py": ["tests/sweep/test_progress.py", "tests/sweep/test_estimate.py"],
-    "sweep/estimate.py": ["tests/sweep/test_estimate_known.py", "tests/sweep/test_estimate.py"],
-    "sweep/plan.py": ["tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
-    "sweep/designs.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_sensitivity.py"],
-    "sweep/experiment.py": [
-        "tests/sweep/test_plan.py",
-        "tests/config/test_experiment.py",
-        "tests/cli/test_input_faults.py",
-    ],
-    "sweep/measurable.py": ["tests/cli/test_input_faults.py", "tests/analysis/test_sensitivity.py"],
-    "sweep/explore.py": ["tests/analysis/test_sensitivity.py", "tests/cli/test_input_faults.py"],
-    "sweep/provenance.py": ["tests/config/test_experiment.py", "tests/sweep/test_runner.py"],
-    "sweep/study.py": ["tests/analysis/test_studies.py"],
-    # simulation/: one run from a configuration
-    "simulation/inputs.py": ["tests/model/test_cell_terms.py", "tests/model/test_cells.py"],
-    "simulation/simulate.py": [
-        "tests/model/test_cells.py",
-        "tests/model/test_reductions.py",
-        "tests/model/test_scenes.py",
-        "tests/model/test_stability.py",
-    ],
-    "simulation/dataset.py": ["tests/model/test_reductions.py", "tests/sweep/test_storage.py"],
-    "simulation/pypde_trackers.py": ["tests/model/test_pypde_trackers.py"],
-    # analysis/: what is computed from the runs
-    "analysis/workprecision/orders.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
-    "analysis/workprecision/build.py": ["tests/analysis/test_studies.py"],
-    "analysis/workprecision/table.py": ["tests/analysis/test_studies.py"],
-    "analysis/workprecision/suggest.py": ["tests/analysis/test_studies.py"],
-    "analysis/workprecision/__init__.py": ["tests/analysis/test_studies.py"],
-    "analysis/errors.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
-    "analysis/stability.py": ["tests/analysis/test_studies.py"],
-    "analysis/study_tables.py": ["tests/analysis/test_studies.py"],
-    "analysis/labels.py": ["tests/analysis/test_studies.py"],
-    "analysis/sensitivity.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_sensitivity.py"],
-    "analysis/metrics.py": [
-        "tests/analysis/test_known_values.py",
-        "tests/analysis/test_metrics.py",
-        "tests/analysis/test_ensemble.py",
-    ],
-    "analysis/ensemble.py": ["tests/analysis/test_ensemble.py"],
-    "analysis/scalars.py": ["tests/analysis/test_metrics.py", "tests/cli/test_input_faults.py"],
-    "analysis/claims.py": ["tests/analysis/test_claims.py"],
-}
-# the compile-time helpers only make sense compiled
-JIT_ON = {"model/compiled.py", "model/compile_watch.py"}
-# pytest options per module (e.g. leave out tests that only re-prove what a faster one did)
-# The runner tests that start processes (kill -9 and resume, dask clusters, two CLI runners) take minutes
-# each; per mutant they cost more than they add to tests/sweep/test_locks.py, which plays the other runner
-# in-process. They still run in CI.
-_IN_PROCESS = ["-m", "not slow", "-k", "not kill_9 and not dask and not local_workers and not two_runners"]
-PYTEST_EXTRA: dict[str, list[str]] = {
-    key: _IN_PROCESS for key in TESTS if key.startswith("sweep/") or key.startswith("simulation/")
-}
-PYTEST_EXTRA.update({key: ["-m", "not slow"] for key in TESTS if key.startswith("analysis/")})
-GOALS = {
-    "model/": 0.95,
-    "sweep/": 0.90,
-    "simulation/": 0.90,
-    "analysis/": 0.90,
-}  # killed / (mutants - equivalent - incompetent)
-
-_CMP = "core/ReplaceComparisonOperator_"
-_BIN = "core/ReplaceBinaryOperator_"
-OPERATORS = [
-    # a comparison into its boundary neighbour and into its negation
-    *(
-        _CMP + p
-        for p in (
-            "Eq_NotEq",
-            "NotEq_Eq",
-            "Lt_LtE",
-            "Lt_GtE",
-            "LtE_Lt",
-            "LtE_Gt",
-            "Gt_GtE",
-            "Gt_LtE",
-            "GtE_Gt",
-            "GtE_Lt",
-            "Is_IsNot",
-            "IsNot_Is",
-        )
-    ),
-    # an arithmetic operator into its inverse (and // and % into each other)
-    *(
-        _BIN + p
-        for p in (
-            "Add_Sub",
-            "Sub_Add",
-            "Mul_Div",
-            "Div_Mul",
-            "FloorDiv_Div",
-            "Mod_FloorDiv",
-            "Pow_Mul",
-            "BitOr_BitAnd",
-            "BitAnd_BitOr",
-        )
-    ),
-    "core/ReplaceUnaryOperator_USub_UAdd",
-    "core/ReplaceUnaryOperator_Delete_Not",
-    "core/AddNot",
-    "core/ReplaceTrueWithFalse",
-    "core/ReplaceFalseWithTrue",
-    "core/ReplaceAndWithOr",
-    "core/ReplaceOrWithAnd",
-    "core/ReplaceBreakWithContinue",
-    "core/ReplaceContinueWithBreak",
-    "core/NumberReplacer",
-    "core/ZeroIterationForLoop",
-    "core/ExceptionReplacer",
-    # left out: RemoveDecorator (with the JIT off, removing @njit is equivalent by construction),
-    # VariableReplacer / VariableInserter (mostly type errors: incompetent, not informative)
-]
-
-
-def module_key(arg: str) -> str:
-    """'sweep/locks.py', 'angio_sweep/sweep/locks.py', 'sweep.locks' -> 'sweep/locks.py'."""
-    key = arg.removeprefix(f"{PKG}/").removeprefix(f"{PKG}.")
-    if not key.endswith(".py"):
-        key = key.replace(".", "/") + ".py"
-    if key not in TESTS:
-        sys.exit(f"no tests mapped for {arg!r}; known modules: {', '.join(TESTS)}")
-    return key
-
-
-def expand(args: list[str]) -> list[str]:
-    """Module arguments, where a folder ('model/', 'sweep') stands for its mapped modules in map order."""
-    keys: list[str] = []
-    for arg in args:
-        folder = arg.removeprefix(f"{PKG}/").rstrip("/") + "/"
-        inside = [k for k in TESTS if k.startswith(folder)]
-        keys += inside if inside and not arg.endswith(".py") else [module_key(arg)]
-    return list(dict.fromkeys(keys))
-
-
-def unmapped(root: Path) -> list[str]:
-    """Modules of the mapped packages that the map misses (a restructure adds or renames them); an
-    ``__init__.py`` counts only when it defines something."""
-    folders = {k.split("/")[0] for k in TESTS}
-    found = {str(p.relative_to(root / PKG)) for f in folders for p in (root / PKG / f).rglob("*.py")}
-    return sorted(
-        k for k in found - set(TESTS) if not k.endswith("__init__.py") or "def " in (root / PKG / k).read_text()
-    )
 
 
 def tree_commit(root: Path) -> str:
@@ -309,11 +113,6 @@ def scratch_copy(root: Path, dest: Path) -> None:
         target = dest / cached.relative_to(root)
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(cached, target)
-
-
-def load_equivalents() -> list[dict]:
-    path = HERE / "equivalent.toml"
-    return tomllib.loads(path.read_text()).get("equivalent", []) if path.exists() else []
 
 
 def annotation_lines(path: Path) -> set[tuple[int, int, int, int]]:
@@ -399,31 +198,6 @@ def write_config(path: Path, module: str, timeout: float, pytest: list[str]) -> 
     )
 
 
-class Session:
-    """One module's mutation session, kept in ``<sessions>/<module>/``: cosmic-ray's database (``session.sqlite``,
-    one row per mutant and its result, written as each mutant finishes), ``meta.json`` (the selection, the
-    baselines, the timeouts, the CPU time spent) and the scratch copy the mutants are written into (rebuilt
-    at every start). Running the same command again continues with the mutants that have no result."""
-
-    def __init__(self, sessions: Path, key: str):
-        self.key = key
-        self.module = f"{PKG}/{key}"
-        self.dir = sessions / key.replace("/", "-").removesuffix(".py")
-        self.db = self.dir / "session.sqlite"
-        self.meta_path = self.dir / "meta.json"
-        self.scratch = self.dir / "scratch"
-        self.meta: dict = json.loads(self.meta_path.read_text()) if self.meta_path.exists() else {}
-
-    @property
-    def started(self) -> bool:
-        return self.db.exists() and bool(self.meta.get("selected_ids"))
-
-    def save(self) -> None:
-        tmp = self.meta_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.meta, indent=1))
-        tmp.replace(self.meta_path)  # a kill between the two leaves the previous meta, never half of one
-
-
 def select(session: Session, config: Path, env: dict, args) -> None:
     """``cosmic-ray init``, then the operators and the sample kept (once per session)."""
     from cosmic_ray.work_db import WorkDB, use_db
@@ -456,66 +230,30 @@ def select(session: Session, config: Path, env: dict, args) -> None:
     )
 
 
-def timeouts_of(db) -> list[str]:
-    """Job ids whose tests were stopped by the timeout (cosmic-ray records these as killed, output 'timeout')."""
-    return [i.job_id for i, r in db.completed_work_items if r.output == "timeout"]
+@dataclass
+class Prepared:
+    """A module ready to run: its session, the tests' environment and command, the coverage map and the
+    warm pytest."""
+
+    session: Session
+    env: dict
+    pytest: list[str]
+    selection: Selection
+    client: Client
+
+    @property
+    def base_args(self) -> list[str]:
+        """pytest's options without the python, ``-m pytest`` and the test files."""
+        return self.pytest[3 : len(self.pytest) - len(self.session.meta["tests"])]
 
 
-def forget(db, job_ids: list[str]) -> None:
-    """Drop these results, so that ``cosmic-ray exec`` runs the mutants again (WorkDB has no public call)."""
-    from cosmic_ray.work_db import WorkResultStorage
-
-    with db._session_maker.begin() as s:  # noqa: SLF001
-        s.query(WorkResultStorage).filter(WorkResultStorage.job_id.in_(job_ids)).delete(synchronize_session=False)
+def source_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def execute(
-    session: Session, env: dict, pytest: list[str], timeout: float, job_ids: list[str], deadline: float
-) -> None:
-    """Run these mutants in turn (as cosmic-ray's local distributor does), each result stored as it comes,
-    until ``deadline`` (``time.monotonic()``; 0: none)."""
-    from cosmic_ray.mutating import mutate_and_test
-    from cosmic_ray.work_db import WorkDB, use_db
-
-    saved_env, saved_cwd = dict(os.environ), os.getcwd()
-    os.environ.clear()
-    os.environ.update(env)  # cosmic-ray passes its own environment on to the tests
-    os.chdir(session.scratch)
-    durations = session.meta.setdefault("durations", {})
-    try:
-        with use_db(str(session.db), WorkDB.Mode.open) as db:
-            items = {w.job_id: w for w in db.work_items}
-            for job_id in job_ids:
-                if deadline and time.monotonic() > deadline:
-                    break
-                t0, cpu0 = time.monotonic(), _children_cpu()
-                result = mutate_and_test(items[job_id].mutations, shlex.join(pytest), timeout)
-                db.set_result(job_id, result)
-                wall, cpu = time.monotonic() - t0, _children_cpu() - cpu0  # CPU time: what a loaded machine hides
-                durations[job_id] = [round(wall, 1), round(cpu, 1), round(timeout)]
-                session.meta["wall_s"] += wall
-                session.meta["cpu_s"] += cpu
-                session.save()
-    finally:
-        os.chdir(saved_cwd)
-        os.environ.clear()
-        os.environ.update(saved_env)
-
-
-def pending_ids(session: Session, seed: int) -> list[str]:
-    """The mutants without a result, in one seeded order that every resumption follows: the mutants done
-    at any moment are a random sample of the module's, so a partial score estimates the whole one."""
-    from cosmic_ray.work_db import WorkDB, use_db
-
-    with use_db(str(session.db), WorkDB.Mode.open) as db:
-        done = {job_id for job_id, _ in db.results}
-    order = sorted(session.meta["selected_ids"])
-    random.Random(seed).shuffle(order)
-    return [j for j in order if j not in done]
-
-
-def prepare(key: str, root: Path, args) -> tuple[Session, dict, list[str]]:
-    """A fresh scratch copy, the baseline (the unmutated tests, timed) and, the first time, the selection."""
+def prepare(key: str, root: Path, args) -> Prepared:
+    """A fresh scratch copy, the baseline (the unmutated tests under coverage, timed: the map of which test
+    executes which line), the selection the first time, and the warm pytest."""
     session = Session(args.sessions, key)
     session.dir.mkdir(parents=True, exist_ok=True)
     scratch_copy(root, session.scratch)
@@ -525,20 +263,78 @@ def prepare(key: str, root: Path, args) -> tuple[Session, dict, list[str]]:
     sample = {"max_mutants": args.max_mutants, "seed": args.seed}
     if session.started and any(session.meta.get(k) != v for k, v in sample.items()):
         raise SystemExit(f"{session.dir} holds another sample ({sample}); give another --sessions folder")
-    t0 = time.monotonic()
-    baseline = subprocess.run(pytest, cwd=session.scratch, env=env, capture_output=True, text=True)
-    baseline_s = time.monotonic() - t0
+    digest = source_digest(session.scratch / session.module)
+    if session.started and session.meta.setdefault("source_sha256", digest) != digest:
+        raise SystemExit(
+            f"{session.module} differs from the source {session.dir} was made from; its results do not apply. "
+            "Give another --sessions folder (--reuse-from takes over the modules that did not change)."
+        )
+    coverage_map = session.dir / "coverage.json"
+    t0, cpu0 = time.monotonic(), _children_cpu()
+    baseline = subprocess.run(
+        [sys.executable, str(HERE / "selection.py"), session.module, str(coverage_map), *pytest[3:]],
+        cwd=session.scratch,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    baseline_s, baseline_cpu = time.monotonic() - t0, _children_cpu() - cpu0
     if baseline.returncode != 0:
         raise SystemExit(f"{session.module}: the unmutated tests fail; fix them first:\n{baseline.stdout[-3000:]}")
     if not session.started:
         config = session.dir / "cosmic-ray.toml"
         write_config(config, session.module, 60.0, pytest)
         select(session, config, env, args)
+        session.meta["source_sha256"] = digest
     session.meta.setdefault("baselines_s", []).append(round(baseline_s, 1))
+    session.meta.setdefault("baselines_cpu_s", []).append(round(baseline_cpu, 1))
     session.meta["tests"] = tests
     session.meta["command"] = shlex.join(pytest)
     session.save()
-    return session, env, pytest
+    jit = env.get("NUMBA_DISABLE_JIT") != "1"
+    selection = Selection(json.loads(coverage_map.read_text()), (session.scratch / session.module).read_text(), jit)
+    return Prepared(session, env, pytest, selection, Client(session.scratch, env))
+
+
+def mutant_timeout(prep: Prepared, tests: list[str], args) -> float:
+    """``--timeout-factor`` x the chosen tests' time in the baseline (under coverage, so on the safe side), at
+    least ``--timeout-floor``."""
+    seconds = sum(prep.selection.durations.get(t, 0.0) for t in tests)
+    return max(args.timeout_floor, args.timeout_factor * seconds)
+
+
+def execute(prep: Prepared, job_ids: list[str], deadline: float, args, factor: float = 1.0) -> None:
+    """Run these mutants in turn, each result stored as it comes, until ``deadline`` (``time.monotonic()``;
+    0: none). ``factor`` lengthens the timeout (the retry of the timeouts)."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    session = prep.session
+    saved_cwd = os.getcwd()
+    os.chdir(session.scratch)  # the work items name the module relative to the scratch copy
+    durations = session.meta.setdefault("durations", {})
+    every = set(session.meta.get("recheck", []))
+    log = session.dir / "last-mutant.log"
+    try:
+        with use_db(str(session.db), WorkDB.Mode.open) as db:
+            items = {w.job_id: w for w in db.work_items}
+            for job_id in job_ids:
+                if deadline and time.monotonic() > deadline:
+                    break
+                item = items[job_id]
+                _, chosen = tests_to_run(item, prep.selection, job_id in every)
+                timeout = factor * mutant_timeout(prep, chosen, args)
+                t0 = time.monotonic()
+                result, cpu, kind, ran = test_mutant(
+                    item, prep.client, prep.selection, prep.base_args, timeout, log, every=job_id in every
+                )
+                db.set_result(job_id, result)
+                wall = time.monotonic() - t0  # CPU time (from the warm pytest): what a loaded machine hides
+                durations[job_id] = [round(wall, 2), round(cpu, 2), round(timeout), kind, ran]
+                session.meta["wall_s"] += wall
+                session.meta["cpu_s"] += cpu
+                session.save()
+    finally:
+        os.chdir(saved_cwd)
 
 
 def run_module(key: str, root: Path, args, prepared: dict) -> bool:
@@ -548,108 +344,139 @@ def run_module(key: str, root: Path, args, prepared: dict) -> bool:
 
     if key not in prepared:
         prepared[key] = prepare(key, root, args)
-    session, env, pytest = prepared[key]
+    prep = prepared[key]
+    session = prep.session
     deadline = time.monotonic() + 60 * args.slice_minutes if args.slice_minutes else 0.0  # the baseline apart
-    # the slowest baseline seen: a mutant's tests under the same load take about as long, -x stops them earlier
-    timeout = max(args.timeout_floor, args.timeout_factor * max(session.meta["baselines_s"]))
-    session.meta["timeout_s"] = round(timeout)
     pending = pending_ids(session, args.seed)
     total = len(session.meta["selected_ids"])
     print(
-        f"   baseline {session.meta['baselines_s'][-1]:.0f} s, timeout {timeout:.0f} s; {len(pending)} of {total} to run",
+        f"   baseline {session.meta['baselines_s'][-1]:.0f} s ({session.meta['baselines_cpu_s'][-1]:.0f} CPU s) "
+        f"under coverage; {len(pending)} of {total} to run",
         flush=True,
     )
-    execute(session, env, pytest, timeout, pending, deadline)
+    execute(prep, pending, deadline, args)
     if pending_ids(session, args.seed):
         return False
     with use_db(str(session.db), WorkDB.Mode.open) as db:
         retried = set(session.meta.setdefault("retried", []))
         again = [j for j in timeouts_of(db) if j not in retried]
         if again and args.retry_factor > 1:
-            print(
-                f"   {len(again)} timeout(s): once more with a timeout of {args.retry_factor * timeout:.0f} s",
-                flush=True,
-            )
+            print(f"   {len(again)} timeout(s): once more with {args.retry_factor} x the timeout", flush=True)
             forget(db, again)
     if again and args.retry_factor > 1:
         session.meta["retried"] += again
-        session.meta["retry_timeout_s"] = round(args.retry_factor * timeout)
         session.save()
-        execute(session, env, pytest, args.retry_factor * timeout, again, 0.0)
+        execute(prep, again, 0.0, args, factor=args.retry_factor)
     return True
 
 
-def classify(item, result, source: list[str], module: str, equivalents: list[dict]) -> tuple[str, dict]:
-    spec = item.mutations[0]
-    line = spec.start_pos[0]
-    text = source[line - 1].strip() if 0 < line <= len(source) else ""
-    entry = {
-        "line": line,
-        "operator": spec.operator_name,
-        "occurrence": spec.occurrence,
-        "col": spec.start_pos[1],
-        "source": text,
-        "diff": result.diff or "",
-        "job_id": item.job_id,
-    }
-    outcome = result.test_outcome.value if result.test_outcome else "incompetent"  # the worker failed
-    if outcome == "killed" and result.output == "timeout":  # stopped by the timeout: not a kill
-        return "timeout", entry
-    if outcome == "killed":
-        return "killed", entry
-    if outcome == "incompetent" or result.worker_outcome.value != "normal":
-        return "incompetent", entry
-    reason = next(
-        (
-            e["reason"]
-            for e in equivalents
-            if e["module"] == module and e["operator"] == spec.operator_name and e["source"].strip() == text
-        ),
-        None,
-    )
-    return ("equivalent", {**entry, "reason": reason}) if reason else ("survived", entry)
-
-
-def summarise(session: Session, equivalents: list[dict]) -> dict:
-    """The module's counts so far, read from its session (safe while ``cosmic-ray exec`` writes to it)."""
+def recheck(keys: list[str], args) -> None:
+    """``--recheck``: the survivors (not listed as equivalent) and timeouts of these modules lose their result,
+    so that the run tests them again, each against every focused test of the tree now (new tests kill old
+    survivors); killed mutants keep theirs."""
     from cosmic_ray.work_db import WorkDB, use_db
 
-    source = (session.scratch / session.module).read_text().splitlines()
-    counts = dict.fromkeys(("killed", "timeout", "survived", "equivalent", "incompetent"), 0)
-    listed: dict[str, list[dict]] = {"survived": [], "equivalent": [], "timeout": []}
-    with use_db(str(session.db), WorkDB.Mode.open) as db:
-        total = db.num_work_items
-        for item, result in db.completed_work_items:
-            kind, entry = classify(item, result, source, session.module, equivalents)
-            counts[kind] += 1
-            if kind in listed:
-                listed[kind].append(entry)
-    done = sum(counts.values())
-    scored = counts["killed"] + counts["survived"]  # timeouts, equivalents and incompetents left out
-    meta = session.meta
-    return {
-        "module": session.module,
-        "tests": meta.get("tests", []),
-        "generated": meta.get("generated", 0),
-        "selected": meta.get("selected", 0),
-        "annotations": meta.get("annotations", 0),
-        "run": total,
-        "done": done,
-        "pending": total - done,
-        **counts,
-        "score": counts["killed"] / scored if scored else 1.0,
-        "baseline_s": max(meta.get("baselines_s", [0.0])),
-        "timeout_s": meta.get("timeout_s"),
-        "retry_timeout_s": meta.get("retry_timeout_s"),
-        "exec_s": round(meta.get("wall_s", 0.0), 1),
-        "cpu_s": round(meta.get("cpu_s", 0.0), 1),
-        "s_per_mutant": round(meta.get("wall_s", 0.0) / done, 2) if done else 0.0,
-        "cpu_s_per_mutant": round(meta.get("cpu_s", 0.0) / done, 2) if done else 0.0,
-        "survivors": listed["survived"],
-        "equivalents": listed["equivalent"],
-        "timeouts": listed["timeout"],
-        "sampled": bool(meta.get("max_mutants") and meta.get("selected", 0) > total),
-    }
+    equivalents = load_equivalents()
+    for key in keys:
+        session = Session(args.sessions, key)
+        if not session.started:
+            continue
+        source = (args.root / session.module).read_text().splitlines()
+        with use_db(str(session.db), WorkDB.Mode.open) as db:
+            again = [
+                item.job_id
+                for item, result in db.completed_work_items
+                if classify(item, result, source, session.module, equivalents)[0] in ("survived", "timeout")
+            ]
+            forget(db, again)
+        session.meta["recheck"] = sorted(set(session.meta.get("recheck", [])) | set(again))
+        session.meta["retried"] = [j for j in session.meta.get("retried", []) if j not in again]
+        session.save()
+        print(f"{session.module}: {len(again)} survivor(s) and timeout(s) to test again", flush=True)
+
+
+def reuse(keys: list[str], args) -> None:
+    """``--reuse-from DIR --reuse-root ROOT``: a module without a session here takes over DIR's session of it
+    when its source is byte for byte ROOT's (the same mutants, the same lines); its survivors and timeouts are
+    then tested again against this tree's tests (``recheck``)."""
+    taken = []
+    for key in keys:
+        old, new = Session(args.reuse_from, key), Session(args.sessions, key)
+        if new.started or not old.started:
+            continue
+        if source_digest(args.reuse_root / old.module) != source_digest(args.root / new.module):
+            continue
+        new.dir.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(old.db, new.db)
+        meta = {k: v for k, v in old.meta.items() if k not in ("durations", "baselines_s", "timeout_s")}
+        new.meta = {**meta, "reused_from": str(args.reuse_from), "cpu_s": 0.0, "wall_s": 0.0, "durations": {}}
+        new.meta["source_sha256"] = source_digest(args.root / new.module)
+        new.save()
+        taken.append(key)
+        print(f"{new.module}: session taken over from {args.reuse_from}", flush=True)
+    recheck(taken, args)
+
+
+def compare(keys: list[str], root: Path, args) -> None:
+    """``--compare N``: N mutants of each module (the first of its seeded order), each tested both ways in
+    turn, under the same load: as cosmic-ray does it (a cold ``pytest -x`` of every focused test) and as this
+    driver does it (the tests that execute the mutant, fastest first, in the warm pytest). Prints the CPU
+    seconds of both and whether the outcomes agree; nothing is stored in the sessions."""
+    from cosmic_ray.mutating import mutate_and_test
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    rows = []
+    for key in keys:
+        prep = prepare(key, root, args)
+        session = prep.session
+        order = sorted(session.meta["selected_ids"])
+        random.Random(args.seed).shuffle(order)
+        with use_db(str(session.db), WorkDB.Mode.open) as db:
+            items = {w.job_id: w for w in db.work_items}
+        saved_env, saved_cwd = dict(os.environ), os.getcwd()
+        os.environ.clear()
+        os.environ.update(prep.env)  # cosmic-ray passes its own environment on to the tests
+        os.chdir(session.scratch)
+        try:
+            for job_id in order[: args.compare]:
+                item = items[job_id]
+                timeout = mutant_timeout(prep, prep.selection.tests, args)
+                cpu0 = _children_cpu()
+                old = mutate_and_test(item.mutations, shlex.join(prep.pytest), timeout)
+                old_cpu = _children_cpu() - cpu0
+                new, new_cpu, kind, ran = test_mutant(
+                    item, prep.client, prep.selection, prep.base_args, timeout, session.dir / "last-mutant.log"
+                )
+                row = {
+                    "module": session.module,
+                    "line": item.mutations[0].start_pos[0],
+                    "operator": item.mutations[0].operator_name,
+                    "old": old.test_outcome.value if old.test_outcome else "incompetent",
+                    "old_cpu_s": round(old_cpu, 2),
+                    "new": new.test_outcome.value if new.test_outcome else "incompetent",
+                    "new_cpu_s": round(new_cpu, 2),
+                    "selection": kind,
+                    "tests": ran,
+                }
+                rows.append(row)
+                print(
+                    f"{row['module']}:{row['line']} {row['operator']}: {row['old']} {row['old_cpu_s']} CPU s -> "
+                    f"{row['new']} {row['new_cpu_s']} CPU s ({kind}, {ran} tests)",
+                    flush=True,
+                )
+        finally:
+            os.chdir(saved_cwd)
+            os.environ.clear()
+            os.environ.update(saved_env)
+            prep.client.close()
+    old_total, new_total = sum(r["old_cpu_s"] for r in rows), sum(r["new_cpu_s"] for r in rows)
+    agree = sum(r["old"] == r["new"] for r in rows)
+    (args.sessions / "compare.json").write_text(json.dumps(rows, indent=1))
+    print(
+        f"{len(rows)} mutants: {old_total / len(rows):.2f} CPU s per mutant cold and whole, "
+        f"{new_total / len(rows):.2f} warm and selected: {old_total / max(new_total, 1e-9):.1f}x less CPU; "
+        f"outcomes agree for {agree} of {len(rows)}"
+    )
 
 
 def count_module(key: str, root: Path, scratch: Path) -> dict:
@@ -674,48 +501,6 @@ def count_module(key: str, root: Path, scratch: Path) -> dict:
         "selected": len(items) - in_annotations,
         "annotations": in_annotations,
     }
-
-
-def markdown(results: list[dict], commit: str) -> str:
-    lines = [
-        f"Commit {commit}. Score: killed / (killed + survived); timeouts, equivalents and incompetents apart.",
-        "",
-        "| module | done / mutants | killed | survived | timeout | equivalent | incompetent | score | timeout s | CPU s | CPU s/mutant |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for r in results:
-        state = "" if not r["pending"] else " (partial)"
-        lines.append(
-            f"| {r['module']}{' (sample)' if r['sampled'] else ''}{state} | {r['done']} / {r['run']} | {r['killed']} | "
-            f"{r['survived']} | {r['timeout']} | {r['equivalent']} | {r['incompetent']} | {r['score']:.1%} | "
-            f"{r['timeout_s']} | {r['cpu_s']:.0f} | {r['cpu_s_per_mutant']} |"
-        )
-    for r in results:
-        for s in r["survivors"]:
-            lines.append(f"- SURVIVED {r['module']}:{s['line']} {s['operator']} #{s['occurrence']}: `{s['source']}`")
-        for s in r["timeouts"]:
-            lines.append(f"- timeout {r['module']}:{s['line']} {s['operator']} #{s['occurrence']}: `{s['source']}`")
-        for s in r["equivalents"]:
-            lines.append(f"- equivalent {r['module']}:{s['line']} {s['operator']}: `{s['source']}` - {s['reason']}")
-    return "\n".join(lines) + "\n"
-
-
-def report(keys: list[str], args, commit: str) -> list[dict]:
-    """Every started session among ``keys``, summarised (``--report``: runs nothing)."""
-    equivalents = load_equivalents()
-    results = []
-    for key in keys:
-        session = Session(args.sessions, key)
-        if session.started and (session.scratch / session.module).exists():
-            results.append(summarise(session, equivalents))
-    write_reports(results, args.sessions, commit)
-    return results
-
-
-def write_reports(results: list[dict], out: Path, commit: str) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(results, indent=1))
-    (out / "report.md").write_text(markdown(results, commit))
 
 
 def _stop(signum, _frame) -> None:
@@ -743,9 +528,12 @@ def main(argv=None) -> int:
     parser.add_argument("--max-mutants", type=int, default=0, help="a seeded random sample of at most N per module")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--timeout-factor", type=float, default=4.0, help="timeout per mutant = this x the slowest baseline (4)"
+        "--timeout-factor",
+        type=float,
+        default=4.0,
+        help="timeout per mutant = this x its tests' time in the baseline (4)",
     )
-    parser.add_argument("--timeout-floor", type=float, default=60.0, help="the least timeout, in seconds (60)")
+    parser.add_argument("--timeout-floor", type=float, default=30.0, help="the least timeout, in seconds (30)")
     parser.add_argument(
         "--retry-factor", type=float, default=3.0, help="timeouts run once more with this x the timeout (3; 1: never)"
     )
@@ -754,6 +542,16 @@ def main(argv=None) -> int:
         type=float,
         default=0.0,
         help="at most this long per module and pass (0: each module to the end)",
+    )
+    parser.add_argument(
+        "--recheck",
+        action="store_true",
+        help="test the survivors and timeouts so far again, against every focused test of the tree now",
+    )
+    parser.add_argument("--reuse-from", type=Path, help="take over this sessions folder's unchanged modules")
+    parser.add_argument("--reuse-root", type=Path, help="the tree --reuse-from's sessions were made from")
+    parser.add_argument(
+        "--compare", type=int, default=0, help="test N mutants per module both cold and warm; print the CPU ratio"
     )
     parser.add_argument("--list", action="store_true", help="print the module -> tests map and exit")
     parser.add_argument("--count", action="store_true", help="count each module's mutants, run none")
@@ -783,17 +581,30 @@ def main(argv=None) -> int:
         results = report(keys, args, commit)
         print((args.sessions / "report.md").read_text(), end="")
         return 0
+    args.root = root
+    if args.compare:
+        compare(keys, root, args)
+        return 0
+    if args.reuse_from:
+        if not args.reuse_root:
+            raise SystemExit("--reuse-from needs --reuse-root, the tree its sessions were made from")
+        args.reuse_from, args.reuse_root = args.reuse_from.resolve(), args.reuse_root.resolve()
+        reuse(keys, args)
+    if args.recheck:
+        recheck(keys, args)
     equivalents = load_equivalents()
     signal.signal(signal.SIGTERM, _stop)
     print(f"tree {root} at {commit}; sessions in {args.sessions}", flush=True)
-    prepared: dict = {}
+    prepared: dict[str, Prepared] = {}
+    results: list[dict] = []
     left = list(keys)
     while left:  # passes over the modules, each module for at most --slice-minutes per pass
         for key in list(left):
             print(f"== {PKG}/{key}: tests {' '.join(TESTS[key])}", flush=True)
             if run_module(key, root, args, prepared):
                 left.remove(key)
-            r = summarise(prepared[key][0], equivalents)
+                prepared[key].client.close()
+            r = summarise(prepared[key].session, equivalents)
             print(
                 f"   {r['done']} of {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated): "
                 f"killed {r['killed']}, SURVIVED {r['survived']}, timeout {r['timeout']}, equivalent "
