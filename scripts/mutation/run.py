@@ -239,7 +239,19 @@ class Prepared:
     env: dict
     pytest: list[str]
     selection: Selection
-    client: Client
+    _client: Client | None = None
+
+    @property
+    def client(self) -> Client:
+        """The module's warm pytest, started when first needed (one at a time: each holds the libraries)."""
+        if self._client is None:
+            self._client = Client(self.session.scratch, self.env)
+        return self._client
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
 
     @property
     def base_args(self) -> list[str]:
@@ -293,7 +305,7 @@ def prepare(key: str, root: Path, args) -> Prepared:
     session.save()
     jit = env.get("NUMBA_DISABLE_JIT") != "1"
     selection = Selection(json.loads(coverage_map.read_text()), (session.scratch / session.module).read_text(), jit)
-    return Prepared(session, env, pytest, selection, Client(session.scratch, env))
+    return Prepared(session, env, pytest, selection)
 
 
 def mutant_timeout(prep: Prepared, tests: list[str], args) -> float:
@@ -354,7 +366,10 @@ def run_module(key: str, root: Path, args, prepared: dict) -> bool:
         f"under coverage; {len(pending)} of {total} to run",
         flush=True,
     )
-    execute(prep, pending, deadline, args)
+    try:
+        execute(prep, pending, deadline, args)
+    finally:
+        prep.close()
     if pending_ids(session, args.seed):
         return False
     with use_db(str(session.db), WorkDB.Mode.open) as db:
@@ -366,7 +381,10 @@ def run_module(key: str, root: Path, args, prepared: dict) -> bool:
     if again and args.retry_factor > 1:
         session.meta["retried"] += again
         session.save()
-        execute(prep, again, 0.0, args, factor=args.retry_factor)
+        try:
+            execute(prep, again, 0.0, args, factor=args.retry_factor)
+        finally:
+            prep.close()
     return True
 
 
@@ -468,7 +486,7 @@ def compare(keys: list[str], root: Path, args) -> None:
             os.chdir(saved_cwd)
             os.environ.clear()
             os.environ.update(saved_env)
-            prep.client.close()
+            prep.close()
     old_total, new_total = sum(r["old_cpu_s"] for r in rows), sum(r["new_cpu_s"] for r in rows)
     agree = sum(r["old"] == r["new"] for r in rows)
     (args.sessions / "compare.json").write_text(json.dumps(rows, indent=1))
@@ -603,7 +621,6 @@ def main(argv=None) -> int:
             print(f"== {PKG}/{key}: tests {' '.join(TESTS[key])}", flush=True)
             if run_module(key, root, args, prepared):
                 left.remove(key)
-                prepared[key].client.close()
             r = summarise(prepared[key].session, equivalents)
             print(
                 f"   {r['done']} of {r['run']} mutants (of {r['selected']} selected, {r['generated']} generated): "
