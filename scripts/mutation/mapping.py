@@ -75,7 +75,7 @@ TESTS: dict[str, list[str]] = {
     ],
     "sweep/triage.py": ["tests/sweep/test_integrity.py", "tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
     "sweep/runner.py": _RUNNER,
-    "sweep/runlog.py": ["tests/sweep/test_runner.py", "tests/sweep/test_locks.py"],
+    "sweep/runlog.py": ["tests/sweep/test_runlog.py", "tests/sweep/test_runner.py", "tests/sweep/test_locks.py"],
     "sweep/compute.py": ["tests/sweep/test_runner.py", "tests/sweep/test_storage.py", "tests/sweep/test_progress.py"],
     "sweep/backends.py": ["tests/sweep/test_runner.py", "tests/sweep/test_lock_faults.py"],
     "sweep/progress.py": ["tests/sweep/test_progress.py", "tests/sweep/test_estimate.py"],
