@@ -81,7 +81,11 @@ TESTS: dict[str, list[str]] = {
     "sweep/progress.py": ["tests/sweep/test_progress.py", "tests/sweep/test_estimate.py"],
     "sweep/estimate.py": ["tests/sweep/test_estimate_known.py", "tests/sweep/test_estimate.py"],
     "sweep/plan.py": ["tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
-    "sweep/designs.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_sensitivity.py"],
+    "sweep/designs.py": [
+        "tests/sweep/test_designs.py",
+        "tests/analysis/test_known_values.py",
+        "tests/analysis/test_sensitivity.py",
+    ],
     "sweep/experiment.py": [
         "tests/sweep/test_plan.py",
         "tests/config/test_experiment.py",
