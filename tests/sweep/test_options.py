@@ -43,3 +43,9 @@ def test_the_documented_defaults():
     assert options.progress_every == 10.0
     assert options.lost_after == 60.0
     assert options.estimate is True and options.mode == "auto" and options.dashboard is True
+
+
+def test_the_runner_looks_at_its_runs_twice_a_second():
+    """``poll``: how long the runner waits for a result (or sleeps while another runner holds the runs left)
+    before it looks at its workers, locks and progress again; a finished run is taken within half a second."""
+    assert SweepOptions().poll == 0.5
