@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import atexit
 import contextlib
 import hashlib
 import json
@@ -521,6 +522,30 @@ def count_module(key: str, root: Path, scratch: Path) -> dict:
     }
 
 
+def claim(session_dir: Path) -> bool:
+    """One run per module: a run given a module that another live run of the same sessions folder is
+    testing skips it (both would write the same scratch copy). The claim is a pid file, released at exit."""
+    import psutil  # a dependency of dask's distributed
+
+    path = session_dir / "running.pid"
+    session_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        other = int(path.read_text())
+    except (OSError, ValueError):
+        other = 0
+    if other and other != os.getpid() and psutil.pid_exists(other):
+        return False
+    path.write_text(str(os.getpid()))
+    atexit.register(_release, path)
+    return True
+
+
+def _release(path: Path) -> None:
+    with contextlib.suppress(OSError, ValueError):
+        if int(path.read_text()) == os.getpid():
+            path.unlink()
+
+
 def _stop(signum, _frame) -> None:
     """SIGTERM (``kill PID``): the tests of the mutant being run go too (cosmic-ray starts them in a session of
     their own, out of reach of a signal to this process's group); the mutant gets no result, so the next run
@@ -618,6 +643,10 @@ def main(argv=None) -> int:
     left = list(keys)
     while left:  # passes over the modules, each module for at most --slice-minutes per pass
         for key in list(left):
+            if not claim(Session(args.sessions, key).dir):
+                print(f"== {PKG}/{key}: another run of this sessions folder is testing it; skipped", flush=True)
+                left.remove(key)
+                continue
             print(f"== {PKG}/{key}: tests {' '.join(TESTS[key])}", flush=True)
             if run_module(key, root, args, prepared):
                 left.remove(key)
