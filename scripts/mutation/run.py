@@ -47,10 +47,8 @@ to the sessions folder after every module.
 from __future__ import annotations
 
 import argparse
-import ast
 import atexit
 import contextlib
-import hashlib
 import json
 import os
 import random
@@ -66,15 +64,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from forkserver import Client
-from mapping import GOALS, JIT_ON, OPERATORS, PKG, PYTEST_EXTRA, TESTS, expand, unmapped
+from mapping import GOALS, JIT_ON, PKG, PYTEST_EXTRA, TESTS, expand, unmapped
+from mutants import count_module, select, write_config
 from selection import Selection
 from sessions import (
     Session,
-    classify,
     forget,
     load_equivalents,
     pending_ids,
+    recheck,
     report,
+    reuse,
+    source_digest,
     summarise,
     timeouts_of,
 )
@@ -116,31 +117,6 @@ def scratch_copy(root: Path, dest: Path) -> None:
         shutil.copy2(cached, target)
 
 
-def annotation_lines(path: Path) -> set[tuple[int, int, int, int]]:
-    """Spans of the module's annotations: with ``from __future__ import annotations`` they are never
-    evaluated, so a mutant there (``str | None`` into ``str & None``) is equivalent by construction."""
-    tree = ast.parse(path.read_text())
-    if not any(
-        isinstance(n, ast.ImportFrom) and n.module == "__future__" and any(a.name == "annotations" for a in n.names)
-        for n in tree.body
-    ):
-        return set()
-    spans: list[ast.expr] = []
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.returns is not None:
-            spans.append(node.returns)
-        elif isinstance(node, ast.arg) and node.annotation is not None:
-            spans.append(node.annotation)
-        elif isinstance(node, ast.AnnAssign):
-            spans.append(node.annotation)
-    return {(n.lineno, n.col_offset, n.end_lineno or n.lineno, n.end_col_offset or 0) for n in spans}
-
-
-def in_annotation(spec, spans: set) -> bool:
-    (l0, c0), (l1, c1) = spec.start_pos, spec.end_pos
-    return any((a, b) <= (l0, c0) and (l1, c1) <= (c, d) for a, b, c, d in spans)
-
-
 def environ(scratch: Path, key: str) -> dict:
     """The tests' environment: the scratch copy first; the JIT off when the kernels themselves are mutated
     (elsewhere the kernels are compiled once, by the baseline run, into the scratch copy's numba cache)."""
@@ -165,11 +141,6 @@ def _children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def cosmic_ray(*args, cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("cosmic-ray")
-    return subprocess.run([str(exe), *args], cwd=cwd, env=env, capture_output=True, text=True)
-
-
 def pytest_command(key: str, tests: list[str]) -> list[str]:
     return [
         sys.executable,
@@ -186,49 +157,6 @@ def pytest_command(key: str, tests: list[str]) -> list[str]:
         *PYTEST_EXTRA.get(key, []),
         *tests,
     ]
-
-
-def write_config(path: Path, module: str, timeout: float, pytest: list[str]) -> None:
-    path.write_text(
-        "[cosmic-ray]\n"
-        f"module-path = {json.dumps(module)}\n"
-        f"timeout = {timeout:.0f}\n"
-        "excluded-modules = []\n"
-        f"test-command = {json.dumps(shlex.join(pytest))}\n"
-        '[cosmic-ray.distributor]\nname = "local"\n'
-    )
-
-
-def select(session: Session, config: Path, env: dict, args) -> None:
-    """``cosmic-ray init``, then the operators and the sample kept (once per session)."""
-    from cosmic_ray.work_db import WorkDB, use_db
-
-    session.db.unlink(missing_ok=True)
-    done = cosmic_ray("init", str(config), str(session.db), cwd=session.scratch, env=env)
-    if done.returncode != 0:
-        raise SystemExit(f"cosmic-ray init failed for {session.module}:\n{done.stderr[-3000:]}")
-    with use_db(str(session.db), WorkDB.Mode.open) as db:
-        generated = db.num_work_items
-        items = [w for w in db.work_items if w.mutations[0].operator_name in OPERATORS]
-        spans = annotation_lines(session.scratch / session.module)
-        in_annotations = sum(in_annotation(w.mutations[0], spans) for w in items)
-        items = [w for w in items if not in_annotation(w.mutations[0], spans)]
-        selected = len(items)
-        if args.max_mutants and len(items) > args.max_mutants:
-            items = sorted(random.Random(args.seed).sample(items, args.max_mutants), key=lambda w: w.job_id)
-        db.clear()
-        db.add_work_items(items)
-    session.meta.update(
-        module=session.module,
-        generated=generated,
-        selected=selected,
-        annotations=in_annotations,
-        max_mutants=args.max_mutants,
-        seed=args.seed,
-        selected_ids=[w.job_id for w in items],
-        cpu_s=0.0,
-        wall_s=0.0,
-    )
 
 
 @dataclass
@@ -258,10 +186,6 @@ class Prepared:
     def base_args(self) -> list[str]:
         """pytest's options without the python, ``-m pytest`` and the test files."""
         return self.pytest[3 : len(self.pytest) - len(self.session.meta["tests"])]
-
-
-def source_digest(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def prepare(key: str, root: Path, args) -> Prepared:
@@ -389,53 +313,6 @@ def run_module(key: str, root: Path, args, prepared: dict) -> bool:
     return True
 
 
-def recheck(keys: list[str], args) -> None:
-    """``--recheck``: the survivors (not listed as equivalent) and timeouts of these modules lose their result,
-    so that the run tests them again, each against every focused test of the tree now (new tests kill old
-    survivors); killed mutants keep theirs."""
-    from cosmic_ray.work_db import WorkDB, use_db
-
-    equivalents = load_equivalents()
-    for key in keys:
-        session = Session(args.sessions, key)
-        if not session.started:
-            continue
-        source = (args.root / session.module).read_text().splitlines()
-        with use_db(str(session.db), WorkDB.Mode.open) as db:
-            again = [
-                item.job_id
-                for item, result in db.completed_work_items
-                if classify(item, result, source, session.module, equivalents)[0] in ("survived", "timeout")
-            ]
-            forget(db, again)
-        session.meta["recheck"] = sorted(set(session.meta.get("recheck", [])) | set(again))
-        session.meta["retried"] = [j for j in session.meta.get("retried", []) if j not in again]
-        session.save()
-        print(f"{session.module}: {len(again)} survivor(s) and timeout(s) to test again", flush=True)
-
-
-def reuse(keys: list[str], args) -> None:
-    """``--reuse-from DIR --reuse-root ROOT``: a module without a session here takes over DIR's session of it
-    when its source is byte for byte ROOT's (the same mutants, the same lines); its survivors and timeouts are
-    then tested again against this tree's tests (``recheck``)."""
-    taken = []
-    for key in keys:
-        old, new = Session(args.reuse_from, key), Session(args.sessions, key)
-        if new.started or not old.started:
-            continue
-        if source_digest(args.reuse_root / old.module) != source_digest(args.root / new.module):
-            continue
-        new.dir.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(old.db, new.db)
-        meta = {k: v for k, v in old.meta.items() if k not in ("durations", "baselines_s", "timeout_s")}
-        new.meta = {**meta, "reused_from": str(args.reuse_from), "cpu_s": 0.0, "wall_s": 0.0, "durations": {}}
-        new.meta["source_sha256"] = source_digest(args.root / new.module)
-        new.save()
-        taken.append(key)
-        print(f"{new.module}: session taken over from {args.reuse_from}", flush=True)
-    recheck(taken, args)
-
-
 def compare(keys: list[str], root: Path, args) -> None:
     """``--compare N``: N mutants of each module (the first of its seeded order), each tested both ways in
     turn, under the same load: as cosmic-ray does it (a cold ``pytest -x`` of every focused test) and as this
@@ -496,30 +373,6 @@ def compare(keys: list[str], root: Path, args) -> None:
         f"{new_total / len(rows):.2f} warm and selected: {old_total / max(new_total, 1e-9):.1f}x less CPU; "
         f"outcomes agree for {agree} of {len(rows)}"
     )
-
-
-def count_module(key: str, root: Path, scratch: Path) -> dict:
-    """``--count``: the module's mutants of the selected operators, in a throwaway session."""
-    from cosmic_ray.work_db import WorkDB, use_db
-
-    module = f"{PKG}/{key}"
-    config, db_path = scratch / "count.toml", scratch / "count.sqlite"
-    db_path.unlink(missing_ok=True)
-    write_config(config, module, 60.0, ["true"])
-    done = cosmic_ray("init", str(config), str(db_path), cwd=root, env=dict(os.environ))
-    if done.returncode != 0:
-        raise SystemExit(f"cosmic-ray init failed for {module}:\n{done.stderr[-3000:]}")
-    with use_db(str(db_path), WorkDB.Mode.open) as db:
-        items = [w for w in db.work_items if w.mutations[0].operator_name in OPERATORS]
-        spans = annotation_lines(root / module)
-        in_annotations = sum(in_annotation(w.mutations[0], spans) for w in items)
-        generated = db.num_work_items
-    return {
-        "module": module,
-        "generated": generated,
-        "selected": len(items) - in_annotations,
-        "annotations": in_annotations,
-    }
 
 
 def claim(session_dir: Path) -> bool:

@@ -4,9 +4,11 @@ the reports (``report.md``, ``report.json``) written from them."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import random
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -194,3 +196,54 @@ def write_reports(results: list[dict], out: Path, commit: str) -> None:
         tmp = out / f".{name}.tmp-{os.getpid()}"
         tmp.write_text(text)
         tmp.replace(out / name)  # a reader (or the other run) never sees half a report
+
+
+def source_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def recheck(keys: list[str], args) -> None:
+    """``--recheck``: the survivors (not listed as equivalent) and timeouts of these modules lose their result,
+    so that the run tests them again, each against every focused test of the tree now (new tests kill old
+    survivors); killed mutants keep theirs."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    equivalents = load_equivalents()
+    for key in keys:
+        session = Session(args.sessions, key)
+        if not session.started:
+            continue
+        source = (args.root / session.module).read_text().splitlines()
+        with use_db(str(session.db), WorkDB.Mode.open) as db:
+            again = [
+                item.job_id
+                for item, result in db.completed_work_items
+                if classify(item, result, source, session.module, equivalents)[0] in ("survived", "timeout")
+            ]
+            forget(db, again)
+        session.meta["recheck"] = sorted(set(session.meta.get("recheck", [])) | set(again))
+        session.meta["retried"] = [j for j in session.meta.get("retried", []) if j not in again]
+        session.save()
+        print(f"{session.module}: {len(again)} survivor(s) and timeout(s) to test again", flush=True)
+
+
+def reuse(keys: list[str], args) -> None:
+    """``--reuse-from DIR --reuse-root ROOT``: a module without a session here takes over DIR's session of it
+    when its source is byte for byte ROOT's (the same mutants, the same lines); its survivors and timeouts are
+    then tested again against this tree's tests (``recheck``)."""
+    taken = []
+    for key in keys:
+        old, new = Session(args.reuse_from, key), Session(args.sessions, key)
+        if new.started or not old.started:
+            continue
+        if source_digest(args.reuse_root / old.module) != source_digest(args.root / new.module):
+            continue
+        new.dir.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(old.db, new.db)
+        meta = {k: v for k, v in old.meta.items() if k not in ("durations", "baselines_s", "timeout_s")}
+        new.meta = {**meta, "reused_from": str(args.reuse_from), "cpu_s": 0.0, "wall_s": 0.0, "durations": {}}
+        new.meta["source_sha256"] = source_digest(args.root / new.module)
+        new.save()
+        taken.append(key)
+        print(f"{new.module}: session taken over from {args.reuse_from}", flush=True)
+    recheck(taken, args)
