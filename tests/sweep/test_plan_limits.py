@@ -9,7 +9,7 @@ import pytest
 
 from angio_sweep.config.errors import ConfigError
 from angio_sweep.config.schema import SEED_LIMIT
-from angio_sweep.sweep.plan import ZIP_HINT, Axis, Sweep, parse_sweep, sweep_axes
+from angio_sweep.sweep.plan import UNSWEEPABLE, ZIP_HINT, Axis, Sweep, key_problem, parse_sweep, sweep_axes
 
 
 def problems(section: dict, base_seed: int = 0) -> list[str]:
@@ -96,3 +96,9 @@ def test_parse_sweep_raises_every_problem():
     with pytest.raises(ConfigError) as err:
         parse_sweep({"seeds": [-1]})
     assert "'sweep.seeds'" in str(err.value)
+
+
+@pytest.mark.parametrize("key", ["seed", "seed.value", "name", "scene.kind"])
+def test_a_key_under_an_unsweepable_setting_names_the_setting_and_why(key):
+    head = key.split(".")[0]
+    assert key_problem(key) == f"'{head}' cannot be swept: {UNSWEEPABLE[head]}"
