@@ -177,6 +177,7 @@ TESTS: dict[str, list[str]] = {
     "analysis/ensemble.py": ["tests/analysis/test_ensemble.py"],
     "analysis/scalars.py": ["tests/analysis/test_metrics.py", "tests/cli/test_input_faults.py"],
     "analysis/claims.py": ["tests/analysis/test_claims.py"],
+    "analysis/costs.py": ["tests/analysis/test_costs_thresholds.py"],
 }
 # the compile-time helpers only make sense compiled
 JIT_ON = {"model/compiled.py", "model/compile_watch.py"}

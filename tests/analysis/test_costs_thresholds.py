@@ -2,15 +2,103 @@
 
 from __future__ import annotations
 
+import json
 import math
+from datetime import UTC, datetime
 
+import numpy as np
 import pytest
 import xarray as xr
 from test_sensitivity import EXPLORE, fake_model, write
 
 from angio_sweep.analysis import costs, thresholds
 from angio_sweep.cli import main as cli
-from angio_sweep.sweep.runfile import read_run
+from angio_sweep.sweep.runfile import read_run, write_run
+
+# --- costs from a crafted run log and run files, to the value -------------------------------------------
+
+
+def _log(folder, events):
+    """A run log of (seconds, event, fields) lines; the times in seconds after 2026-01-01 00:00 UTC."""
+    lines = []
+    for seconds, event, fields in events:
+        time = datetime.fromtimestamp(1767225600 + seconds, UTC).isoformat(timespec="milliseconds")
+        lines.append(json.dumps({"time": time, "event": event, **fields}))
+    (folder / "runlog.jsonl").write_text("\n".join(lines) + "\n")
+
+
+def _runs(folder, runs):
+    """Run files of (status, elapsed per snapshot, wall_time, cpu_time or None)."""
+    for i, (status, elapsed, wall, cpu) in enumerate(runs):
+        attrs = {"status": status, "wall_time": wall, **({} if cpu is None else {"cpu_time": cpu})}
+        write_run(xr.Dataset({"elapsed": ("time", np.asarray(elapsed, float))}, attrs=attrs), folder / f"r{i}.nc")
+
+
+def test_costs_of_two_sweeps_the_second_stopped_before_its_end(tmp_path):
+    """Wall: first sweep-start to the last run's finish (after the last sweep-end); rounds: each sweep's own span;
+    slots: the most any backend-ready event names; compute: the last elapsed of the completed runs only."""
+    _log(
+        tmp_path,
+        [
+            (0, "sweep-start", {}),
+            (1, "backend-ready", {"slots": 2}),
+            (40, "finish", {}),
+            (100, "sweep-end", {}),
+            (200, "sweep-start", {}),
+            (201, "backend-ready", {}),  # a runner that does not say: 1 slot
+            (250, "finish", {}),
+        ],
+    )
+    _runs(
+        tmp_path,
+        [
+            ("completed", [0.0, 4.0, 10.0], 12.0, 9.0),
+            ("completed", [0.0, 20.0], 23.0, 18.0),
+            ("failed", [0.0, 1000.0], 1000.0, 1000.0),
+        ],
+    )
+    c = costs.folder_costs(tmp_path)
+    assert c == {
+        "folder": str(tmp_path),
+        "runs": 2,
+        "slots": 2,
+        "wall": pytest.approx(250.0),
+        "rounds": pytest.approx(100.0 + 50.0),
+        "sum_elapsed": 30.0,
+        "sum_wall_time": 35.0,
+        "sum_cpu": 27.0,
+        "overhead_elapsed": pytest.approx((2 * 250.0 - 30.0) / 2),
+        "overhead_wall_time": pytest.approx((2 * 250.0 - 35.0) / 2),
+        "mean_cpu": 13.5,
+    }
+    assert costs.report(c) == (
+        f"{tmp_path}: 2 completed runs on 2 slot(s); wall 250 s (4.2 min; inside sweeps 150 s)\n"
+        "  compute: sum of elapsed 30 s, of wall_time 35 s; CPU of the computing threads 27 s (13.50 s a run)\n"
+        "  overhead per run: 235.00 s (slots x wall - sum of elapsed), 232.50 s (slots x wall - sum of wall_time)\n"
+        "  on 2 idle core(s) the CPU time alone would take 0.2 min"
+    )
+
+
+def test_costs_of_a_sweep_whose_last_run_ends_with_it_and_a_start_that_ran_nothing(tmp_path):
+    """A finish at the sweep-end's very time adds no end; a sweep-start with no end adds no round; no run file
+    and no backend-ready event: no runs, one slot, the overhead over one run."""
+    _log(tmp_path, [(10, "sweep-start", {}), (50, "finish", {}), (50, "sweep-end", {}), (90, "sweep-start", {})])
+    c = costs.folder_costs(tmp_path)
+    assert (c["runs"], c["slots"], c["wall"], c["rounds"]) == (0, 1, pytest.approx(40.0), pytest.approx(40.0))
+    assert c["overhead_elapsed"] == c["overhead_wall_time"] == pytest.approx(40.0)
+    assert (c["sum_elapsed"], c["sum_cpu"], c["mean_cpu"]) == (0, 0, 0)
+
+
+def test_costs_of_a_folder_without_a_log_or_an_end_and_a_run_without_cpu_time(tmp_path):
+    _runs(tmp_path, [("completed", [0.0, 5.0], 6.0, None)])
+    c = costs.folder_costs(tmp_path)
+    assert math.isnan(c["wall"]) and c["rounds"] == 0 and c["runs"] == 1
+    assert math.isnan(c["sum_cpu"])  # not recorded: unknown, not zero
+    _log(tmp_path, [(0, "sweep-start", {}), (30, "finish", {})])  # killed before its sweep-end
+    c = costs.folder_costs(tmp_path)
+    assert (c["wall"], c["rounds"]) == (pytest.approx(30.0), pytest.approx(30.0))
+    _log(tmp_path, [(30, "finish", {}), (40, "sweep-end", {})])  # no start: no span
+    assert math.isnan(costs.folder_costs(tmp_path)["wall"])
 
 
 def test_costs_add_up_the_runs_of_a_folder(experiment_file, tmp_path, capsys):

@@ -340,3 +340,68 @@ def test_auto_preconditioner_is_jacobi_below_its_threshold_and_multigrid_above(m
     np.testing.assert_array_equal(f_auto, f_mg)
     rtol = SemiImplicitStepper().cg_rtol
     assert np.abs(f_mg - f_jac).max() < 0.1 * rtol  # both solve to cg_rtol (the relative residual) in 10 steps
+
+
+def test_the_hierarchy_is_rebuilt_by_age_orphans_and_operator_and_kept_otherwise(monkeypatch):
+    """The staleness rule alone (the build replaced by a stand-in that records its inputs): a hierarchy is built
+    at the first call, then kept until ``rebuild_every`` calls, more than ``max_orphans`` of the implicit points
+    without a coarse parent, or another operator (coefficients, shape, spacing, order); under ``min_points``
+    implicit points there is none (Jacobi)."""
+    from angio_sweep.model import multigrid
+
+    built = []
+
+    def fake_build(coords, diag, shape, inv_dx2, coef_l2, degree, order):
+        built.append({"coords": coords.copy(), "diag": diag.copy(), "coef_l2": coef_l2, "degree": degree})
+        return multigrid.Hierarchy(len(built), *([None] * 18)), None
+
+    monkeypatch.setattr(multigrid, "build_hierarchy", fake_build)
+    implicit = np.array([4, 2, 0, 1, 3])
+    coords = np.arange(10.0).reshape(5, 2)
+    inv_h = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    mg = MultigridPreconditioner(rebuild_every=3, max_orphans=0.25, degree=2, min_points=4)
+
+    def call(n=4, coef_id=0.5, shape=(8, 8), inv_dx2=(1.0, 4.0), coef_l2=2.0, order=2):
+        return mg.hierarchy(implicit, n, coords, inv_h, coef_id, shape, inv_dx2, coef_l2, order)
+
+    assert call(n=3) is None and mg.builds == 0  # under min_points
+    first = call()
+    assert (mg.builds, first.n_levels, mg.levels) == (1, 1, 2)
+    # the implicit points' coordinates and diagonal (1/h + the identity's coefficient), the options passed on
+    np.testing.assert_array_equal(built[0]["coords"], coords[[4, 2, 0, 1]])
+    np.testing.assert_array_equal(built[0]["diag"], [5.5, 3.5, 1.5, 2.5])
+    assert (built[0]["coef_l2"], built[0]["degree"]) == (2.0, 2)
+    assert call() is first and call() is first and mg.builds == 1  # three calls on one hierarchy
+    assert call() is not first and mg.builds == 2  # the fourth: rebuilt by age
+    mg.observe(4, 1, 10)  # 1 of 4 orphans: not more than 25 %
+    assert call().n_levels == 2
+    mg.observe(8, 3, 10)  # 3 of 8: more than 25 %, rebuilt at the next call
+    assert call().n_levels == 3
+    for change in ({"coef_id": 0.6}, {"coef_l2": 2.5}, {"shape": (8, 9)}, {"inv_dx2": (4.0, 1.0)}, {"order": 4}):
+        before = mg.builds
+        call(**change)
+        assert mg.builds == before + 1, change
+        call(**change)
+        assert mg.builds == before + 1, change  # the same operator again: kept
+
+
+def test_the_preconditioners_defaults_are_a_hundred_steps_one_percent_orphans_and_1024_points(monkeypatch):
+    from angio_sweep.model import multigrid
+
+    monkeypatch.setattr(multigrid, "build_hierarchy", lambda *a, **k: (multigrid.Hierarchy(1, *([None] * 18)), None))
+    mg = MultigridPreconditioner()
+    assert (mg.rebuild_every, mg.max_orphans, mg.degree, mg.min_points) == (100, 0.01, 1, 1024)
+    n = 1024
+    args = (np.arange(n), n, np.zeros((n, 2)), np.ones(n), 0.0, (64, 64), (1.0, 1.0), 1.0)
+    assert mg.hierarchy(np.arange(n), n - 1, *args[2:]) is None
+    mg.hierarchy(*args)
+    mg.observe(1000, 10, 5)  # 1 % of the points orphaned: kept
+    for _ in range(99):
+        mg.hierarchy(*args)
+    assert mg.builds == 1
+    mg.hierarchy(*args)
+    assert mg.builds == 2  # the 101st call: rebuilt by age
+    mg.observe(1000, 11, 5)  # 1.1 %: rebuilt at the next call
+    mg.hierarchy(*args)
+    assert mg.builds == 3
+    assert 0 < mg.build_time < 60  # the builds' own time in seconds (a stand-in here: microseconds)
