@@ -160,6 +160,56 @@ def test_the_reference_error_names_what_it_could_not_measure():
     assert "space (no rate: fewer than two coarser grids)" in reference_error(one, "field_l2", 1.0)[1]
 
 
+def test_the_verdict_on_a_change_against_the_smallest_error_at_its_bounds():
+    """Converged below 0.2 x the smallest charted error, marginal below 0.5, NOT converged from 0.5 on; n/a
+    without two finite numbers or a positive smallest error."""
+    from angio_sweep.analysis.workprecision.orders import _verdict
+
+    words = {c: _verdict(c, 1.0).rsplit(": ", 1)[1] for c in (0.19, 0.2, 0.49, 0.5, 3.0)}
+    assert words == {0.19: "converged", 0.2: "marginal", 0.49: "marginal", 0.5: "NOT converged", 3.0: "NOT converged"}
+    assert _verdict(0.5, 4.0) == "0.5 = 0.12 x the smallest charted error 4: converged"
+    for change, smallest in [(1.0, 0.0), (1.0, -1.0), (np.nan, 1.0), (1.0, np.inf)]:
+        assert _verdict(change, smallest) == "n/a"
+
+
+def test_the_evidence_in_words_for_each_state_of_the_spatial_checks():
+    from angio_sweep.analysis.workprecision.orders import _space_text, evidence_text
+
+    ev = {
+        "measure": "field_l2",
+        "time": 10.0,
+        "dt_change": 1e-4,
+        "min_total": 1e-3,
+        "grid_change": 2e-3,
+        "space_ratio": 3.9,
+        "space_order": 1.96,
+        "space_order_nominal": 2.0,
+        "space_estimate": 6.5e-4,
+        "grids": {"64x64": {"dt_change": 5e-5, "min_time": 1e-3}},
+    }
+    rate = "one grid coarser changes it by 0.002, the refinement before by 3.9 x more (order 1.96; the scheme's 2)"
+    space = f"{rate}; if that rate holds, the reference's own spatial error is about 0.00065 = 0.65 x the smallest "
+    space += "charted error 0.001: NOT converged"
+    assert _space_text(ev) == space
+    assert _space_text({**ev, "space_estimate": np.nan}) == f"{rate}: the spatial error does NOT fall: NOT converged"
+    assert _space_text({**ev, "space_ratio": np.nan}) == (
+        "one grid coarser changes it by 0.002 (one coarser grid only: no rate observed)"
+    )
+    assert _space_text({**ev, "grid_change": np.nan}) == "n/a"
+    dt = "0.0001 = 0.1 x the smallest charted error 0.001: converged"
+    assert (
+        evidence_text(ev, short=True) == f"reference at t = 10: in dt, 2 dt_ref changes it by {dt}\nin space, {space}"
+    )
+    assert evidence_text({**ev, "dt_change": np.nan}).splitlines() == [
+        "field_l2 at t = 10:",
+        "  total error: reference at 2 dt_ref changes it by n/a: no completed dt-check run "
+        "(check_time / check_each_grid = false, or it failed)",
+        f"  total error: in space, {space}",
+        "  time error on 64x64: same-grid reference at 2 dt_ref changes it by 5e-05 = 0.05 x the smallest "
+        "charted error 0.001: converged",
+    ]
+
+
 # --- SALib through the design, against SALib called directly ------------------------------------------
 
 
@@ -305,6 +355,69 @@ def test_field_errors_interpolate_per_axis_onto_the_coarser_grid():
     rms, mx, degraded = field_errors(fine + 0.01, coarse)
     assert rms == pytest.approx(0.01, rel=1e-9) and mx == pytest.approx(0.01, rel=1e-9)
     assert degraded == pytest.approx(0.01, rel=1e-9)  # f < 0.99 everywhere here
+
+
+def test_cubic_weights_are_lagranges_on_the_two_points_each_side_shifted_inwards_at_the_ends():
+    from angio_sweep.analysis.errors import cubic_weights
+
+    first, w = cubic_weights(np.array([2.5, 0.25, 6.75, 3.0]), 8)
+    np.testing.assert_array_equal(first, [1, 0, 4, 2])  # midway: points 1..4; near either end: the end four
+    np.testing.assert_allclose(w[0], [-1 / 16, 9 / 16, 9 / 16, -1 / 16], rtol=1e-15)
+    t = 0.25  # s = 0.25 among points 0..3
+    lagrange = [-(t - 1) * (t - 2) * (t - 3) / 6, t * (t - 2) * (t - 3) / 2, -t * (t - 1) * (t - 3) / 2]
+    np.testing.assert_allclose(w[1], [*lagrange, t * (t - 1) * (t - 2) / 6], rtol=1e-15)
+    np.testing.assert_allclose(w[2], w[1][::-1], rtol=1e-15)  # s = 6.75 of 8: the mirror image
+    np.testing.assert_allclose(w[3], [0.0, 1.0, 0.0, 0.0], atol=1e-15)  # on a point: that point
+
+
+@pytest.mark.parametrize(("fine", "coarse"), [((24, 6), (8, 6)), ((8, 12), (8, 6)), ((16, 18), (8, 6))])
+def test_a_cubic_is_interpolated_exactly_per_axis_onto_the_coarser_grid(fine, coarse):
+    """A cubic in x and y (dx != dy, the finer grid finer by another factor per axis) is reproduced exactly on the
+    coarser grid's centres; a linear interpolant would miss it by O(dx^2)."""
+
+    def grid(nx, ny):
+        x, y = (np.arange(nx) + 0.5) * 4.0 / nx, (np.arange(ny) + 0.5) * 3.0 / ny
+        x, y = x[:, None], y[None]
+        f = 0.3 + 0.02 * x**3 - 0.1 * x * y**2 + 0.05 * y**3
+        x, y = x[:, 0], y[0]
+        return xr.DataArray(f, dims=("x", "y"), coords={"x": x, "y": y})
+
+    a, b = common_grid(grid(*fine), grid(*coarse))
+    assert a.sizes == b.sizes == {"x": 8, "y": 6}
+    np.testing.assert_allclose(a.values, b.values, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(a["x"].values, b["x"].values)
+
+
+def test_interpolation_is_cubic_from_four_even_points_else_linear():
+    from angio_sweep.analysis.errors import cubic_along
+
+    def line(x):
+        return xr.DataArray(x**3, dims="x", coords={"x": x})
+
+    at = np.array([0.5, 1.25, 2.5])
+    np.testing.assert_allclose(cubic_along(line(np.arange(4.0)), "x", at).values, at**3, rtol=1e-14)
+    inside = at[:2]
+    three = cubic_along(line(np.arange(3.0)), "x", inside).values  # three points: linear between them
+    np.testing.assert_allclose(three, np.interp(inside, np.arange(3.0), np.arange(3.0) ** 3), rtol=1e-14)
+    uneven = np.array([0.0, 1.0, 2.0, 3.001])  # 4 points, not evenly spaced (to 1e-9): linear
+    got = cubic_along(line(uneven), "x", at).values
+    np.testing.assert_allclose(got, np.interp(at, uneven, uneven**3), rtol=1e-14)
+
+
+def test_the_degraded_region_is_where_the_reference_is_below_0_99():
+    x = (np.arange(4) + 0.5) * 0.25
+
+    def f(values):
+        return xr.DataArray(np.asarray(values, float)[:, None], dims=("x", "y"), coords={"x": x, "y": [0.5]})
+
+    ref = f([0.5, 0.99, 0.989, 1.0])  # degraded: 0.5 and 0.989 (0.99 itself is not)
+    rms, mx, degraded = field_errors(ref + np.array([0.1, 0.2, 0.3, 0.4])[:, None], ref)
+    assert rms == pytest.approx(np.sqrt((0.01 + 0.04 + 0.09 + 0.16) / 4), rel=1e-12)
+    assert mx == pytest.approx(0.4, rel=1e-12)
+    assert degraded == pytest.approx(np.sqrt((0.01 + 0.09) / 2), rel=1e-12)
+    assert np.isnan(field_errors(ref, f([1.0, 0.995, 0.99, 1.0]))[2])  # no degraded node: NaN
+    assert all(np.isnan(field_errors(None, ref))) and all(np.isnan(field_errors(ref, None)))
+    assert all(np.isnan(field_errors(ref * np.nan, ref)))
 
 
 def test_d_1_metrics_and_errors():
