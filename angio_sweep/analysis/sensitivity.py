@@ -152,8 +152,15 @@ def indices(
             ("morris_mu" if k == "mu" else k): np.asarray(si[k], float)
             for k in ("mu_star", "mu_star_conf", "sigma", "mu")
         }
+    # SALib's Sobol estimator seeds its resampling only with a truthy seed: seed 0 would draw from numpy's global
+    # generator (other intervals at every call). A Generator is truthy, and draws as the integer seed does.
     si = sobol.analyze(
-        problem, y, calc_second_order=False, conf_level=conf_level, num_resamples=num_resamples, seed=seed
+        problem,
+        y,
+        calc_second_order=False,
+        conf_level=conf_level,
+        num_resamples=num_resamples,
+        seed=np.random.default_rng(seed),
     )
     return {k: np.asarray(si[k], float) for k in ("S1", "S1_conf", "ST", "ST_conf")}
 

@@ -286,6 +286,40 @@ def test_sobol_indices_are_salibs_with_the_options_passed_through():
     assert not np.array_equal(indices(design, y, conf_level=0.9, num_resamples=41, seed=4)["ST_conf"], got["ST_conf"])
 
 
+def test_the_indices_defaults_are_a_95_percent_level_1000_resamples_and_seed_0():
+    """Without options, indices are SALib's at conf_level 0.95, 1000 bootstrap resamples and seed 0."""
+    from SALib.analyze import morris, sobol
+
+    from angio_sweep.analysis.sensitivity import indices
+
+    design = _design("morris", 10, levels=4, seed=2)
+    rows = np.asarray(design["rows"])
+    y = _model(rows)
+    direct = morris.analyze(PROBLEM, rows, y, num_levels=4, conf_level=0.95, num_resamples=1000, seed=0)
+    np.testing.assert_array_equal(indices(design, y)["mu_star_conf"], np.asarray(direct["mu_star_conf"]))
+    design = _design("sobol", 32, seed=4)
+    y = _model(np.asarray(design["rows"]))
+    # SALib's Sobol estimator seeds only a truthy seed (0: numpy's global generator, other intervals at every
+    # call); seed 0 here draws as every other seed does, from numpy's default_rng(seed)
+    zero = np.random.default_rng(0)
+    direct = sobol.analyze(PROBLEM, y, calc_second_order=False, conf_level=0.95, num_resamples=1000, seed=zero)
+    got = indices(design, y)
+    for key in ("S1_conf", "ST_conf"):
+        np.testing.assert_array_equal(got[key], np.asarray(direct[key]))
+        np.testing.assert_array_equal(indices(design, y)[key], got[key])  # reproducible
+
+
+def test_a_count_of_resamples_is_an_integer_of_two_or_more():
+    from angio_sweep.analysis.sensitivity import resamples_problem
+
+    assert resamples_problem(2) is None and resamples_problem(1000) is None
+    for bad in (1, 0, -5, 2.0, True, "10"):
+        assert resamples_problem(bad) == (
+            "--resamples (num_resamples): expected an integer >= 2 (bootstrap resamples of the confidence "
+            f"intervals; default 1000), got {bad!r}"
+        )
+
+
 def test_a_partial_morris_design_is_salib_on_the_complete_trajectories():
     from SALib.analyze import morris
 
