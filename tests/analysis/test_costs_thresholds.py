@@ -46,15 +46,15 @@ def test_costs_of_two_sweeps_the_second_stopped_before_its_end(tmp_path):
             (100, "sweep-end", {}),
             (200, "sweep-start", {}),
             (201, "backend-ready", {}),  # a runner that does not say: 1 slot
-            (250, "finish", {}),
+            (300, "finish", {}),
         ],
     )
     _runs(
         tmp_path,
         [
-            ("completed", [0.0, 4.0, 10.0], 12.0, 9.0),
-            ("completed", [0.0, 20.0], 23.0, 18.0),
-            ("failed", [0.0, 1000.0], 1000.0, 1000.0),
+            ("completed", [0.0, 4.0, 10.0], 12.0, 500.0),
+            ("failed", [0.0, 1000.0], 1000.0, 1000.0),  # between completed ones: left out, the others counted
+            ("completed", [0.0, 20.0], 23.0, 700.0),
         ],
     )
     c = costs.folder_costs(tmp_path)
@@ -62,27 +62,28 @@ def test_costs_of_two_sweeps_the_second_stopped_before_its_end(tmp_path):
         "folder": str(tmp_path),
         "runs": 2,
         "slots": 2,
-        "wall": pytest.approx(250.0),
-        "rounds": pytest.approx(100.0 + 50.0),
+        "wall": pytest.approx(300.0),
+        "rounds": pytest.approx(100.0 + 100.0),
         "sum_elapsed": 30.0,
         "sum_wall_time": 35.0,
-        "sum_cpu": 27.0,
-        "overhead_elapsed": pytest.approx((2 * 250.0 - 30.0) / 2),
-        "overhead_wall_time": pytest.approx((2 * 250.0 - 35.0) / 2),
-        "mean_cpu": 13.5,
+        "sum_cpu": 1200.0,
+        "overhead_elapsed": pytest.approx((2 * 300.0 - 30.0) / 2),
+        "overhead_wall_time": pytest.approx((2 * 300.0 - 35.0) / 2),
+        "mean_cpu": 600.0,
     }
     assert costs.report(c) == (
-        f"{tmp_path}: 2 completed runs on 2 slot(s); wall 250 s (4.2 min; inside sweeps 150 s)\n"
-        "  compute: sum of elapsed 30 s, of wall_time 35 s; CPU of the computing threads 27 s (13.50 s a run)\n"
-        "  overhead per run: 235.00 s (slots x wall - sum of elapsed), 232.50 s (slots x wall - sum of wall_time)\n"
-        "  on 2 idle core(s) the CPU time alone would take 0.2 min"
+        f"{tmp_path}: 2 completed runs on 2 slot(s); wall 300 s (5.0 min; inside sweeps 200 s)\n"
+        "  compute: sum of elapsed 30 s, of wall_time 35 s; CPU of the computing threads 1200 s (600.00 s a run)\n"
+        "  overhead per run: 285.00 s (slots x wall - sum of elapsed), 282.50 s (slots x wall - sum of wall_time)\n"
+        "  on 2 idle core(s) the CPU time alone would take 10.0 min"
     )
 
 
 def test_costs_of_a_sweep_whose_last_run_ends_with_it_and_a_start_that_ran_nothing(tmp_path):
     """A finish at the sweep-end's very time adds no end; a sweep-start with no end adds no round; no run file
-    and no backend-ready event: no runs, one slot, the overhead over one run."""
-    _log(tmp_path, [(10, "sweep-start", {}), (50, "finish", {}), (50, "sweep-end", {}), (90, "sweep-start", {})])
+    and a backend-ready event that names no slots: no runs, one slot, the overhead over one run."""
+    events = [(10, "sweep-start", {}), (11, "backend-ready", {}), (50, "finish", {}), (50, "sweep-end", {})]
+    _log(tmp_path, [*events, (90, "sweep-start", {})])
     c = costs.folder_costs(tmp_path)
     assert (c["runs"], c["slots"], c["wall"], c["rounds"]) == (0, 1, pytest.approx(40.0), pytest.approx(40.0))
     assert c["overhead_elapsed"] == c["overhead_wall_time"] == pytest.approx(40.0)
@@ -92,13 +93,18 @@ def test_costs_of_a_sweep_whose_last_run_ends_with_it_and_a_start_that_ran_nothi
 def test_costs_of_a_folder_without_a_log_or_an_end_and_a_run_without_cpu_time(tmp_path):
     _runs(tmp_path, [("completed", [0.0, 5.0], 6.0, None)])
     c = costs.folder_costs(tmp_path)
-    assert math.isnan(c["wall"]) and c["rounds"] == 0 and c["runs"] == 1
+    assert math.isnan(c["wall"]) and c["rounds"] == 0 and (c["runs"], c["slots"]) == (1, 1)
     assert math.isnan(c["sum_cpu"])  # not recorded: unknown, not zero
     _log(tmp_path, [(0, "sweep-start", {}), (30, "finish", {})])  # killed before its sweep-end
     c = costs.folder_costs(tmp_path)
     assert (c["wall"], c["rounds"]) == (pytest.approx(30.0), pytest.approx(30.0))
     _log(tmp_path, [(30, "finish", {}), (40, "sweep-end", {})])  # no start: no span
     assert math.isnan(costs.folder_costs(tmp_path)["wall"])
+
+
+def test_costs_of_folders_that_do_not_exist_name_the_first(tmp_path, capsys):
+    assert cli.main(["costs", str(tmp_path), str(tmp_path / "first"), str(tmp_path / "second")]) == 2
+    assert capsys.readouterr().err == f"error: {tmp_path / 'first'}: not a results folder (no such directory)\n"
 
 
 def test_costs_add_up_the_runs_of_a_folder(experiment_file, tmp_path, capsys):

@@ -160,6 +160,17 @@ def test_the_reference_error_names_what_it_could_not_measure():
     assert "space (no rate: fewer than two coarser grids)" in reference_error(one, "field_l2", 1.0)[1]
 
 
+def test_a_grid_check_that_agrees_exactly_gives_no_rate():
+    """A zero error on the grid check one coarser than the reference: no ratio of errors (NaN, not inf), so no
+    order and no spatial estimate; the text says no positive order fits."""
+    table, _ = _study_table(2.0, c=3.0, dt_change=1e-5)
+    table["field_l2"].values[2] = 0.0  # the reference-grid-check row
+    ev = convergence_evidence(table, "field_l2", 1.0)
+    assert ev["space_error"][0] == 0.0
+    assert np.isnan(ev["space_ratio"]) and np.isnan(ev["space_order"]) and np.isnan(ev["space_estimate"])
+    assert "space (no positive order fits the coarser grids' errors)" in reference_error(table, "field_l2", 1.0)[1]
+
+
 def test_the_verdict_on_a_change_against_the_smallest_error_at_its_bounds():
     """Converged below 0.2 x the smallest charted error, marginal below 0.5, NOT converged from 0.5 on; n/a
     without two finite numbers or a positive smallest error."""

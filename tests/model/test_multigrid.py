@@ -352,10 +352,14 @@ def test_the_hierarchy_is_rebuilt_by_age_orphans_and_operator_and_kept_otherwise
     built = []
 
     def fake_build(coords, diag, shape, inv_dx2, coef_l2, degree, order):
-        built.append({"coords": coords.copy(), "diag": diag.copy(), "coef_l2": coef_l2, "degree": degree})
+        built.append(
+            {"coords": coords.copy(), "diag": diag.copy(), "coef_l2": coef_l2, "degree": degree, "order": order}
+        )
         return multigrid.Hierarchy(len(built), *([None] * 18)), None
 
+    clock = iter(np.arange(1000) * 0.25)  # each build takes a quarter of a second on this clock
     monkeypatch.setattr(multigrid, "build_hierarchy", fake_build)
+    monkeypatch.setattr(multigrid, "time", type("clock", (), {"perf_counter": staticmethod(lambda: next(clock))}))
     implicit = np.array([4, 2, 0, 1, 3])
     coords = np.arange(10.0).reshape(5, 2)
     inv_h = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
@@ -364,9 +368,11 @@ def test_the_hierarchy_is_rebuilt_by_age_orphans_and_operator_and_kept_otherwise
     def call(n=4, coef_id=0.5, shape=(8, 8), inv_dx2=(1.0, 4.0), coef_l2=2.0, order=2):
         return mg.hierarchy(implicit, n, coords, inv_h, coef_id, shape, inv_dx2, coef_l2, order)
 
-    assert call(n=3) is None and mg.builds == 0  # under min_points
+    assert call(n=3) is None  # under min_points: nothing built, nothing counted
+    assert (mg.builds, mg.levels, mg.build_time) == (0, 0, 0.0)
     first = call()
-    assert (mg.builds, first.n_levels, mg.levels) == (1, 1, 2)
+    assert (mg.builds, first.n_levels, mg.levels, mg.build_time) == (1, 1, 2, 0.25)
+    assert built[0]["order"] == 2  # of the call's operator
     # the implicit points' coordinates and diagonal (1/h + the identity's coefficient), the options passed on
     np.testing.assert_array_equal(built[0]["coords"], coords[[4, 2, 0, 1]])
     np.testing.assert_array_equal(built[0]["diag"], [5.5, 3.5, 1.5, 2.5])
@@ -377,6 +383,9 @@ def test_the_hierarchy_is_rebuilt_by_age_orphans_and_operator_and_kept_otherwise
     assert call().n_levels == 2
     mg.observe(8, 3, 10)  # 3 of 8: more than 25 %, rebuilt at the next call
     assert call().n_levels == 3
+    assert mg.build_time == 3 * 0.25
+    mg.hierarchy(implicit, 4, coords, inv_h, 0.5, (8, 8), (1.0, 4.0), 2.0)  # no order given: 2, the same operator
+    assert mg.builds == 3
     for change in ({"coef_id": 0.6}, {"coef_l2": 2.5}, {"shape": (8, 9)}, {"inv_dx2": (4.0, 1.0)}, {"order": 4}):
         before = mg.builds
         call(**change)
@@ -405,3 +414,13 @@ def test_the_preconditioners_defaults_are_a_hundred_steps_one_percent_orphans_an
     mg.hierarchy(*args)
     assert mg.builds == 3
     assert 0 < mg.build_time < 60  # the builds' own time in seconds (a stand-in here: microseconds)
+
+
+def test_a_build_that_finds_no_coarse_level_counts_none(monkeypatch):
+    """build_hierarchy gives None when the implicit set has no coarser level worth a V-cycle: Jacobi, 0 levels."""
+    from angio_sweep.model import multigrid
+
+    monkeypatch.setattr(multigrid, "build_hierarchy", lambda *a, **k: (None, None))
+    mg = MultigridPreconditioner(min_points=1)
+    assert mg.hierarchy(np.arange(2), 2, np.zeros((2, 2)), np.ones(2), 0.0, (4, 4), (1.0, 1.0), 1.0) is None
+    assert (mg.builds, mg.levels) == (1, 0)
