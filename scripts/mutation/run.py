@@ -161,11 +161,11 @@ TESTS: dict[str, list[str]] = {
     # analysis/: what is computed from the runs
     "analysis/workprecision/orders.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/build.py": ["tests/analysis/test_studies.py"],
-    "analysis/workprecision/table.py": ["tests/analysis/test_studies.py"],
+    "analysis/workprecision/table.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/suggest.py": ["tests/analysis/test_studies.py"],
     "analysis/workprecision/__init__.py": ["tests/analysis/test_studies.py"],
     "analysis/errors.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
-    "analysis/stability.py": ["tests/analysis/test_studies.py"],
+    "analysis/stability.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/study_tables.py": ["tests/analysis/test_studies.py"],
     "analysis/labels.py": ["tests/analysis/test_studies.py"],
     "analysis/sensitivity.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_sensitivity.py"],

@@ -520,3 +520,79 @@ def test_the_design_in_words():
     assert designs.design_text(_design("sobol", 4)).endswith(
         "4 base samples over mu (log 1..100), a1 (5..20), slope (-1..3): 20 runs"
     )
+
+
+# --- the work-precision table's selections and failure kinds -------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("status", "reason", "kind"),
+    [
+        ("completed", "anything", ""),
+        ("failed", "BudgetExceeded: budget of 5 s exceeded at step 3 (non-finite)", "budget"),
+        ("failed", "non-finite f", "non-finite"),
+        ("failed", "f = 1.2 outside [-0.1, 1.1]", "band"),
+        ("failed", "energy 3.1 grew past 2", "energy"),
+        ("failed", "energy 3.1", "error"),
+        ("failed", "it grew past 2", "error"),
+        ("failed", "conjugate gradients did not reach rtol 1e-08 in 500 iterations", "no convergence"),
+        ("failed", "Newton did not converge", "no convergence"),
+        ("failed", "", "error"),
+        ("missing", None, "error"),
+    ],
+)
+def test_a_failure_kind_is_read_from_the_detectors_wording(status, reason, kind):
+    from angio_sweep.analysis.workprecision.table import failure_kind
+
+    assert failure_kind(status, reason) == kind
+
+
+def test_rows_charted_and_values_at_the_nearest_saved_time():
+    from angio_sweep.analysis.workprecision.table import charted_total, rows_where, value_at
+
+    table, _ = _study_table(2.0, c=3.0, dt_change=1e-5)
+    table["points"].values[5] = 1000  # a method on the reference's own grid: no total error charted
+    np.testing.assert_array_equal(rows_where(table, role="method"), [4, 5])
+    np.testing.assert_array_equal(rows_where(table, role="method", grid="g1"), [4])
+    np.testing.assert_array_equal(rows_where(table, grid="nowhere"), [])
+    np.testing.assert_array_equal(charted_total(table), [4])
+    values = table["field_l2"].values
+    np.testing.assert_array_equal(value_at(table, "field_l2", [2, 3], 1.4), values[[2, 3], 0])  # 1.4: nearer 1
+    np.testing.assert_array_equal(value_at(table, "field_l2", [2, 3], 1.6), values[[2, 3], 1])
+
+
+# --- the stability map's explicit Euler limit, in closed form -------------------------------------------
+
+
+def _euler(spacing, D, M, mu):
+    """2 / (M D rho^2 + 2 M rho + mu), rho = 4 sum 1/dx_a^2: explicit Euler's field dt limit at H = 1."""
+    rho = 4.0 * sum(1.0 / h**2 for h in spacing)
+    return 2.0 / (M * D * rho**2 + 2.0 * M * rho + mu)
+
+
+@pytest.mark.parametrize("spacing", [[0.1, 0.25], [0.25, 0.1], [0.1]])
+def test_the_euler_limit_of_a_grid_with_dx_ne_dy_and_in_d_1(spacing):
+    from types import SimpleNamespace
+
+    from angio_sweep.analysis.stability import euler_limit
+
+    config = SimpleNamespace(
+        params=SimpleNamespace(D=1.5, M=2.0, mu=10.0), grid=SimpleNamespace(spacing=spacing), dim=len(spacing)
+    )
+    assert euler_limit(config) == pytest.approx(_euler(spacing, 1.5, 2.0, 10.0), rel=1e-12)
+    # at another spacing, the same on every axis of the config's dimension
+    assert euler_limit(config, dx=0.2) == pytest.approx(_euler([0.2] * len(spacing), 1.5, 2.0, 10.0), rel=1e-12)
+
+
+def test_the_limit_curve_is_the_euler_limit_per_spacing_in_2_d_unless_told():
+    from angio_sweep.analysis.stability import limit_curve
+
+    dx = [0.05, 0.1, 0.2]
+    np.testing.assert_allclose(
+        limit_curve(dx, 1.0, 2.0, 10.0), [_euler([h, h], 1.0, 2.0, 10.0) for h in dx], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        limit_curve(dx, 1.0, 2.0, 10.0, dim=1), [_euler([h], 1.0, 2.0, 10.0) for h in dx], rtol=1e-12
+    )
+    rk = limit_curve(dx, 1.0, 2.0, 10.0, solver="runge-kutta") / limit_curve(dx, 1.0, 2.0, 10.0)
+    np.testing.assert_allclose(rk, 2.785 / 2.0, rtol=1e-12)  # RK4 reaches 2.785 on the negative real axis
