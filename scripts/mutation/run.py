@@ -175,7 +175,11 @@ TESTS: dict[str, list[str]] = {
         "tests/analysis/test_ensemble.py",
     ],
     "analysis/ensemble.py": ["tests/analysis/test_ensemble.py"],
-    "analysis/scalars.py": ["tests/analysis/test_metrics.py", "tests/cli/test_input_faults.py"],
+    "analysis/scalars.py": [
+        "tests/analysis/test_known_values.py",
+        "tests/analysis/test_metrics.py",
+        "tests/cli/test_input_faults.py",
+    ],
     "analysis/claims.py": ["tests/analysis/test_claims.py"],
     "analysis/costs.py": ["tests/analysis/test_costs_thresholds.py"],
 }

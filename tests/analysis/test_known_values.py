@@ -596,3 +596,15 @@ def test_the_limit_curve_is_the_euler_limit_per_spacing_in_2_d_unless_told():
     )
     rk = limit_curve(dx, 1.0, 2.0, 10.0, solver="runge-kutta") / limit_curve(dx, 1.0, 2.0, 10.0)
     np.testing.assert_allclose(rk, 2.785 / 2.0, rtol=1e-12)  # RK4 reaches 2.785 on the negative real axis
+
+
+def test_a_scalar_is_read_at_a_saved_time_to_a_relative_1e_6_and_refused_elsewhere():
+    from angio_sweep.analysis.scalars import value_at
+
+    da = xr.DataArray([1.0, 2.0, 3.0], dims="cell_time", coords={"cell_time": [0.0, 0.002, 4.0]})
+    assert value_at(da, 0.002 + 0.9e-6) == 2.0  # within 1e-6 (absolute below t = 1)
+    assert value_at(da, 4.0 * (1 + 0.9e-6)) == 3.0  # within 1e-6 x t above it
+    assert value_at(da, 0.0) == 1.0
+    for t in (0.002 + 1.1e-6, 4.0 * (1 + 1.1e-6), 1.0):
+        with pytest.raises(ValueError, match=rf"^no snapshot at t = {t:g} \(saved times from 0 to 4\)$"):
+            value_at(da, t)
