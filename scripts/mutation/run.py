@@ -160,7 +160,7 @@ TESTS: dict[str, list[str]] = {
     "simulation/pypde_trackers.py": ["tests/model/test_pypde_trackers.py"],
     # analysis/: what is computed from the runs
     "analysis/workprecision/orders.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
-    "analysis/workprecision/build.py": ["tests/analysis/test_studies.py"],
+    "analysis/workprecision/build.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/table.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/suggest.py": ["tests/analysis/test_studies.py"],
     "analysis/workprecision/__init__.py": ["tests/analysis/test_studies.py"],

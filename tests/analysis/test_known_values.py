@@ -608,3 +608,28 @@ def test_a_scalar_is_read_at_a_saved_time_to_a_relative_1e_6_and_refused_elsewhe
     for t in (0.002 + 1.1e-6, 4.0 * (1 + 1.1e-6), 1.0):
         with pytest.raises(ValueError, match=rf"^no snapshot at t = {t:g} \(saved times from 0 to 4\)$"):
             value_at(da, t)
+
+
+def test_compute_times_are_the_elapsed_at_each_saved_time_and_grid_references_pair_with_their_checks():
+    from types import SimpleNamespace
+
+    from angio_sweep.analysis.workprecision.build import _compute_times, _grid_references
+
+    ds = xr.Dataset({"elapsed": ("time", [0.0, 2.0, 5.0])}, coords={"time": [0.0, 0.5, 3.0]})
+    got = _compute_times(ds, [0.5, 3.0 * (1 + 0.9e-9), 3.0 * (1 + 1.1e-9), 0.7, 0.0])
+    np.testing.assert_array_equal(got, [2.0, 5.0, np.nan, np.nan, 0.0])  # to a relative 1e-9 of the time
+    assert np.isnan(_compute_times(None, [0.5])).all() and np.isnan(_compute_times(ds[["time"]], [0.5])).all()
+
+    def run(role, shape):
+        return SimpleNamespace(role=role, shape=shape)
+
+    runs = [
+        run("reference", (8,)),
+        run("reference-dt-check", (8,)),
+        run("method", (4,)),
+        run("grid-reference", (4,)),
+        run("grid-reference-dt-check", (2,)),  # a check without its reference: left out
+        run("grid-reference", (6,)),
+    ]
+    refs = _grid_references(runs)
+    assert refs == {(8,): (runs[0], runs[1]), (4,): (runs[3], None), (6,): (runs[5], None)}
