@@ -162,7 +162,7 @@ TESTS: dict[str, list[str]] = {
     "analysis/workprecision/orders.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/build.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/table.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
-    "analysis/workprecision/suggest.py": ["tests/analysis/test_studies.py"],
+    "analysis/workprecision/suggest.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/workprecision/__init__.py": ["tests/analysis/test_studies.py"],
     "analysis/errors.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/stability.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],

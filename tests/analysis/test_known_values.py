@@ -633,3 +633,34 @@ def test_compute_times_are_the_elapsed_at_each_saved_time_and_grid_references_pa
     ]
     refs = _grid_references(runs)
     assert refs == {(8,): (runs[0], runs[1]), (4,): (runs[3], None), (6,): (runs[5], None)}
+
+
+# --- the work-precision front and the cost at an error, in closed form ----------------------------------
+
+
+def test_the_front_keeps_the_points_that_no_cheaper_point_beats():
+    from angio_sweep.analysis.workprecision.suggest import pareto_front
+
+    cost = [3.0, 1.0, 2.0, 4.0, 5.0, np.nan, 6.0, 2.0, 0.0, 7.0]
+    error = [0.5, 1.0, 0.8, 0.5, 0.1, 0.01, 0.0, 0.9, 0.001, np.inf]
+    # left out: NaN cost, zero error, zero cost, infinite error; (2, 0.9) and (4, 0.5) are beaten by cheaper points
+    np.testing.assert_array_equal(pareto_front(cost, error), [1, 2, 0, 4])
+    assert pareto_front([], []).size == 0
+
+
+def test_the_cost_at_an_error_interpolates_the_front_in_log_log():
+    from angio_sweep.analysis.workprecision.suggest import has_time, time_at_error
+
+    cost, error = [1.0, 100.0, 1000.0], [1e-1, 1e-3, 1e-4]
+    assert time_at_error(cost, error, 1e-2) == (pytest.approx(10.0, rel=1e-12), "")  # halfway in log: sqrt(1 x 100)
+    assert time_at_error(cost, error, 10**-3.5) == (pytest.approx(10**2.5, rel=1e-12), "")
+    assert time_at_error(cost, error, 1e-3) == (pytest.approx(100.0, rel=1e-12), "")  # on a point
+    assert time_at_error(cost, error, 1e-1) == (1.0, "<=")  # the cheapest point already reaches it
+    assert time_at_error(cost, error, 0.5) == (1.0, "<=")
+    reached, flag = time_at_error(cost, error, 1e-5)
+    assert np.isnan(reached) and flag == "not reached"
+    reached, flag = time_at_error([np.nan], [1.0], 1.0)
+    assert np.isnan(reached) and flag == "not reached"
+    table = xr.Dataset(coords={"time": [0.5, 10.0]})
+    assert has_time(table, 10.0 * (1 + 0.9e-9)) and has_time(table, 0.5 + 0.9e-9)
+    assert not has_time(table, 10.0 * (1 + 1.1e-9)) and not has_time(table, 0.5 + 1.1e-9)
