@@ -664,3 +664,31 @@ def test_the_cost_at_an_error_interpolates_the_front_in_log_log():
     table = xr.Dataset(coords={"time": [0.5, 10.0]})
     assert has_time(table, 10.0 * (1 + 0.9e-9)) and has_time(table, 0.5 + 0.9e-9)
     assert not has_time(table, 10.0 * (1 + 1.1e-9)) and not has_time(table, 0.5 + 1.1e-9)
+
+
+def test_a_table_as_one_line_per_row_and_time_written_and_read_back_by_its_format(tmp_path):
+    from angio_sweep.analysis.workprecision.table import read_table_file, to_frame, write_table_files
+
+    table = xr.Dataset(
+        {
+            "grid": ("row", np.array(["8x8", "16x16"], dtype=object)),
+            "dx": ("row", [0.5, 0.25]),
+            "field_l2": (("row", "time"), [[1.0, 2.0], [3.0, 4.0]]),
+        },
+        coords={"row": [0, 1], "time": [0.5, 1.0]},
+        attrs={"format": "a table 1"},
+    )
+    frame = to_frame(table)
+    assert list(frame.columns) == ["row", "grid", "dx", "time", "field_l2"]
+    assert frame.values.tolist() == [
+        [0, "8x8", 0.5, 0.5, 1.0],
+        [0, "8x8", 0.5, 1.0, 2.0],
+        [1, "16x16", 0.25, 0.5, 3.0],
+        [1, "16x16", 0.25, 1.0, 4.0],
+    ]
+    nc, csv = write_table_files(table, tmp_path, "t.nc", "t.csv", to_frame)
+    assert (nc, csv) == (tmp_path / "t.nc", tmp_path / "t.csv")
+    assert csv.read_text().splitlines()[:2] == ["row,grid,dx,time,field_l2", "0,8x8,0.5,0.5,1.0"]
+    np.testing.assert_array_equal(read_table_file(nc, "a table 1", "test")["field_l2"].values, [[1, 2], [3, 4]])
+    with pytest.raises(ValueError, match=r"t.nc: not a test table of this version \(format 'a table 1'\)$"):
+        read_table_file(nc, "a table 2", "test")
