@@ -106,6 +106,7 @@ TESTS: dict[str, list[str]] = {
     ],
     "model/cell_reference.py": ["tests/model/test_cell_reference.py"],
     "model/cells.py": [
+        "tests/model/test_grid_geometry.py",
         "tests/model/test_cell_terms.py",
         "tests/model/test_noise.py",
         "tests/model/test_walls.py",
