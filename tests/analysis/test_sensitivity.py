@@ -215,6 +215,22 @@ def test_a_partial_morris_design_uses_its_complete_trajectories(tmp_path, monkey
         in capsys.readouterr().out
     )
 
+    # two complete trajectories are the fewest that give indices; one gives none
+    def complete_now():
+        return [t for t in range(6) if all(run_path(out, rid).is_file() for rid in ids[4 * t : 4 * t + 4])]
+
+    for keep in (2, 1):
+        kept_trajectories = complete_now()[:keep]
+        kept = {rid for t in kept_trajectories for rid in ids[4 * t : 4 * t + 4]}
+        for t in set(range(6)) - set(kept_trajectories):
+            gone = next((rid for rid in ids[4 * t : 4 * t + 4] if rid not in kept), None)
+            if gone is not None and run_path(out, gone).is_file():
+                run_path(out, gone).unlink()
+        assert complete_now() == kept_trajectories and len(kept_trajectories) == keep
+        table = sensitivity.analyse(out, metrics=["mass"], partial=True).sel(metric="mass").isel(time=0)
+        assert int(table["n_trajectories"]) == (keep if keep >= 2 else 0)
+        assert np.isfinite(table["mu_star"]).all() == (keep >= 2)
+
 
 def test_a_run_written_after_the_metrics_cache_gets_its_own_metrics(tmp_path, monkeypatch):
     """A design still running: the folder's metrics cache predates the last runs; they are measured alone,
