@@ -168,7 +168,7 @@ TESTS: dict[str, list[str]] = {
     "analysis/errors.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/stability.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/study_tables.py": ["tests/analysis/test_studies.py"],
-    "analysis/labels.py": ["tests/analysis/test_studies.py"],
+    "analysis/labels.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_studies.py"],
     "analysis/sensitivity.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_sensitivity.py"],
     "analysis/metrics.py": [
         "tests/analysis/test_known_values.py",

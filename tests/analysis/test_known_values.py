@@ -692,3 +692,35 @@ def test_a_table_as_one_line_per_row_and_time_written_and_read_back_by_its_forma
     np.testing.assert_array_equal(read_table_file(nc, "a table 1", "test")["field_l2"].values, [[1, 2], [3, 4]])
     with pytest.raises(ValueError, match=r"t.nc: not a test table of this version \(format 'a table 1'\)$"):
         read_table_file(nc, "a table 2", "test")
+
+
+def test_table_columns_are_labelled_in_the_run_files_scheme():
+    """A model unit goes into the long_name and model_units (no CF units: the model is nondimensional); seconds
+    keep units = "s"; "1" is no unit; an unknown column is named by its name; a given long_name is kept."""
+    from angio_sweep.analysis.labels import label_table
+
+    table = xr.Dataset(
+        {
+            "dt": ("row", [1.0]),
+            "wall_time": ("row", [2.0]),
+            "my_col": ("row", [3.0]),
+            "points": ("row", [4]),
+            "err": ("row", [1.0], {"units": "1", "long_name": "an error"}),
+            "len": ("row", [1.0], {"units": "length unit"}),
+            "given": ("row", [1.0], {"long_name": "given [time unit]", "units": "time unit"}),
+            "cpu": ("row", [1.0], {"units": "s", "long_name": "own"}),
+        },
+        coords={"row": [0]},
+    )
+    assert label_table(table) is table
+    assert {k: v.attrs for k, v in table.variables.items()} == {
+        "dt": {"long_name": "time step [time unit]", "model_units": "time unit"},
+        "wall_time": {"units": "s", "long_name": "wall-clock time of the run, set-up and compilation included"},
+        "my_col": {"long_name": "my col"},
+        "points": {"long_name": "grid points"},
+        "err": {"long_name": "an error"},
+        "len": {"long_name": "len [length unit]", "model_units": "length unit"},
+        "given": {"long_name": "given [time unit]", "model_units": "time unit"},
+        "cpu": {"long_name": "own", "units": "s"},
+        "row": {"long_name": "row of the table (a run of the study)"},
+    }
