@@ -308,6 +308,14 @@ def test_sobol_indices_of_the_ishigami_function_through_the_pipeline(tmp_path, m
     for name, exact in (("S1", s1), ("ST", st)):
         error = np.abs(table[name].values - exact)
         assert np.all(error <= 3 * table[f"{name}_conf"].values + 1e-3), (name, table[name].values, exact)
+    # the defaults passed on: a 95 % level and seed 0, with the resamples asked for
+    from angio_sweep.sweep.folder import read_manifest
+
+    assert (table.attrs["conf_level"], table.attrs["num_resamples"]) == (0.95, 500)
+    design = read_manifest(tmp_path / "out")["design"]
+    direct = sensitivity.indices(design, table["value"].values, conf_level=0.95, num_resamples=500, seed=0)
+    for name in ("S1", "S1_conf", "ST", "ST_conf"):
+        np.testing.assert_array_equal(table[name].values, direct[name])
 
 
 def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_path, monkeypatch, capsys):
