@@ -318,6 +318,53 @@ def test_sobol_indices_of_the_ishigami_function_through_the_pipeline(tmp_path, m
         np.testing.assert_array_equal(table[name].values, direct[name])
 
 
+def test_a_small_sobol_design_is_analysed_at_its_last_time_with_the_default_options(tmp_path, monkeypatch):
+    """Three snapshots per run (mass y / 4, y / 2, y): without times, the last one; the defaults passed to SALib
+    (95 %, 1000 resamples, seed 0); no Morris trajectory count; partial analysis refused for Sobol."""
+    from angio_sweep.sweep.folder import read_manifest
+
+    def three_snapshots(config, progress=None):
+        ds = fake_model(lambda a1, a2, a3: 3 * a1 - a2 + a1 * a3)(config, progress)
+        y, t_end = float(ds["mass"].values[-1]), config.time.t_end
+        out = xr.Dataset(
+            {"mass": ("time", [y / 4, y / 2, y]), "step": ("time", [0, 1, config.time.steps])},
+            coords={"time": [0.0, t_end / 2, t_end]},
+        )
+        return out.assign_attrs(ds.attrs)
+
+    out = tmp_path / "out"
+    monkeypatch.setattr("angio_sweep.simulation.simulate.run", three_snapshots)
+    sobol = MORRIS.replace('design = "morris"', 'design = "sobol"').replace("samples = 6", "samples = 4")  # 20 runs
+    run_sweep(load_experiment(write(tmp_path, sobol)), SweepOptions(out_dir=out, mode="serial", quiet=True))
+    table = sensitivity.analyse(out, metrics=["mass"])
+    assert table["time"].values.tolist() == [0.004]
+    assert (table.attrs["conf_level"], table.attrs["num_resamples"]) == (0.95, 1000)
+    assert "n_trajectories" not in table
+    design = read_manifest(out)["design"]
+    y = table["value"].sel(metric="mass").isel(time=0).values
+    rows = np.asarray(design["rows"])
+    np.testing.assert_allclose(y, 3 * rows[:, 0] - rows[:, 1] + rows[:, 0] * rows[:, 2], rtol=1e-12)
+    direct = sensitivity.indices(design, y, conf_level=0.95, num_resamples=1000, seed=0)
+    for name in ("S1", "S1_conf", "ST", "ST_conf"):
+        np.testing.assert_array_equal(table[name].sel(metric="mass").isel(time=0).values, direct[name])
+    with pytest.raises(ValueError, match="partial analysis is for Morris designs"):
+        sensitivity.analyse(out, metrics=["mass"], partial=True)
+
+
+def test_a_metric_with_dims_left_names_them():
+    position = xr.DataArray(
+        np.zeros((2, 3, 2)),
+        dims=("cell_time", "cell", "axis"),
+        coords={"cell_time": [0.0, 1.0], "cell": [0, 1, 2], "axis": ["x", "y"]},
+        name="position",
+    )
+    with pytest.raises(ValueError, match=r"^--metric position: has the dims cell, axis besides time; select one "):
+        sensitivity._selected(position, [])
+    with pytest.raises(ValueError, match=r"^--metric position: has the dim axis besides time; select one "):
+        sensitivity._selected(position, [("cell", "0")])
+    assert sensitivity._selected(position, [("cell", "1"), ("axis", "y")]).dims == ("cell_time",)
+
+
 def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_path, monkeypatch, capsys):
     from angio_sweep.cli import main as cli
 
