@@ -724,3 +724,17 @@ def test_table_columns_are_labelled_in_the_run_files_scheme():
         "cpu": {"long_name": "own", "units": "s"},
         "row": {"long_name": "row of the table (a run of the study)"},
     }
+
+
+def test_a_snapshot_is_taken_within_1e_9_of_its_time_and_only_if_finite():
+    from angio_sweep.analysis.errors import snapshot_f
+
+    f = np.arange(6.0).reshape(3, 2)
+    ds = xr.Dataset({"f": (("time", "x"), f)}, coords={"time": [1e-9, 2.0, 5.0], "x": [0.25, 0.75]})
+    np.testing.assert_array_equal(snapshot_f(ds, 0.0).values, [0.0, 1.0])  # 1e-9 away: the bound itself, taken
+    assert snapshot_f(ds, -1e-10) is None  # 1.1e-9 away
+    np.testing.assert_array_equal(snapshot_f(ds, 5.0 * (1 + 0.9e-9)).values, [4.0, 5.0])  # relative above t = 1
+    assert snapshot_f(ds, 5.0 * (1 + 1.1e-9)) is None and snapshot_f(ds, 3.0) is None
+    ds["f"].values[1, 0] = np.nan
+    assert snapshot_f(ds, 2.0) is None  # a frame with a NaN: not a snapshot to measure
+    assert snapshot_f(ds.isel(time=slice(0, 0)), 2.0) is None
