@@ -146,6 +146,13 @@ def test_the_reference_error_estimate_takes_the_lower_order_and_names_a_lower_ob
     assert (named in text) == (p < scheme - 1)
 
 
+def test_a_stepper_that_does_not_record_its_order_is_second_order():
+    table, _ = _study_table(2.0, c=3.0, dt_change=1e-5, scheme=4)
+    assert convergence_evidence(table, "field_l2", 1.0)["space_order_nominal"] == 4
+    table["stepper_json"] = ("row", [json.dumps({"name": "semi-implicit"})] * table.sizes["row"])
+    assert convergence_evidence(table, "field_l2", 1.0)["space_order_nominal"] == 2
+
+
 def test_the_reference_error_names_what_it_could_not_measure():
     table, own = _study_table(2.0, c=3.0, dt_change=np.nan)
     total, text = reference_error(table, "field_l2", 1.0)

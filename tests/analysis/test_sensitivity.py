@@ -340,6 +340,7 @@ def test_a_small_sobol_design_is_analysed_at_its_last_time_with_the_default_opti
     assert table["time"].values.tolist() == [0.004]
     assert (table.attrs["conf_level"], table.attrs["num_resamples"]) == (0.95, 1000)
     assert "n_trajectories" not in table
+    assert table["sample"].attrs["long_name"] == "sample of the design"
     design = read_manifest(out)["design"]
     y = table["value"].sel(metric="mass").isel(time=0).values
     rows = np.asarray(design["rows"])
