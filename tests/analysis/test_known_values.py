@@ -146,6 +146,13 @@ def test_the_reference_error_estimate_takes_the_lower_order_and_names_a_lower_ob
     assert (named in text) == (p < scheme - 1)
 
 
+def test_a_stepper_that_does_not_record_its_order_is_second_order():
+    table, _ = _study_table(2.0, c=3.0, dt_change=1e-5, scheme=4)
+    assert convergence_evidence(table, "field_l2", 1.0)["space_order_nominal"] == 4
+    table["stepper_json"] = ("row", [json.dumps({"name": "semi-implicit"})] * table.sizes["row"])
+    assert convergence_evidence(table, "field_l2", 1.0)["space_order_nominal"] == 2
+
+
 def test_the_reference_error_names_what_it_could_not_measure():
     table, own = _study_table(2.0, c=3.0, dt_change=np.nan)
     total, text = reference_error(table, "field_l2", 1.0)
@@ -158,6 +165,67 @@ def test_the_reference_error_names_what_it_could_not_measure():
     assert "space (no positive order fits the coarser grids' errors)" in text
     one = table.isel(row=[0, 1, 2, 4])  # one coarser grid: no rate
     assert "space (no rate: fewer than two coarser grids)" in reference_error(one, "field_l2", 1.0)[1]
+
+
+def test_a_grid_check_that_agrees_exactly_gives_no_rate():
+    """A zero error on the grid check one coarser than the reference: no ratio of errors (NaN, not inf), so no
+    order and no spatial estimate; the text says no positive order fits."""
+    table, _ = _study_table(2.0, c=3.0, dt_change=1e-5)
+    table["field_l2"].values[2] = 0.0  # the reference-grid-check row
+    ev = convergence_evidence(table, "field_l2", 1.0)
+    assert ev["space_error"][0] == 0.0
+    assert np.isnan(ev["space_ratio"]) and np.isnan(ev["space_order"]) and np.isnan(ev["space_estimate"])
+    assert "space (no positive order fits the coarser grids' errors)" in reference_error(table, "field_l2", 1.0)[1]
+
+
+def test_the_verdict_on_a_change_against_the_smallest_error_at_its_bounds():
+    """Converged below 0.2 x the smallest charted error, marginal below 0.5, NOT converged from 0.5 on; n/a
+    without two finite numbers or a positive smallest error."""
+    from angio_sweep.analysis.workprecision.orders import _verdict
+
+    words = {c: _verdict(c, 1.0).rsplit(": ", 1)[1] for c in (0.19, 0.2, 0.49, 0.5, 3.0)}
+    assert words == {0.19: "converged", 0.2: "marginal", 0.49: "marginal", 0.5: "NOT converged", 3.0: "NOT converged"}
+    assert _verdict(0.5, 4.0) == "0.5 = 0.12 x the smallest charted error 4: converged"
+    for change, smallest in [(1.0, 0.0), (1.0, -1.0), (np.nan, 1.0), (1.0, np.inf)]:
+        assert _verdict(change, smallest) == "n/a"
+
+
+def test_the_evidence_in_words_for_each_state_of_the_spatial_checks():
+    from angio_sweep.analysis.workprecision.orders import _space_text, evidence_text
+
+    ev = {
+        "measure": "field_l2",
+        "time": 10.0,
+        "dt_change": 1e-4,
+        "min_total": 1e-3,
+        "grid_change": 2e-3,
+        "space_ratio": 3.9,
+        "space_order": 1.96,
+        "space_order_nominal": 2.0,
+        "space_estimate": 6.5e-4,
+        "grids": {"64x64": {"dt_change": 5e-5, "min_time": 1e-3}},
+    }
+    rate = "one grid coarser changes it by 0.002, the refinement before by 3.9 x more (order 1.96; the scheme's 2)"
+    space = f"{rate}; if that rate holds, the reference's own spatial error is about 0.00065 = 0.65 x the smallest "
+    space += "charted error 0.001: NOT converged"
+    assert _space_text(ev) == space
+    assert _space_text({**ev, "space_estimate": np.nan}) == f"{rate}: the spatial error does NOT fall: NOT converged"
+    assert _space_text({**ev, "space_ratio": np.nan}) == (
+        "one grid coarser changes it by 0.002 (one coarser grid only: no rate observed)"
+    )
+    assert _space_text({**ev, "grid_change": np.nan}) == "n/a"
+    dt = "0.0001 = 0.1 x the smallest charted error 0.001: converged"
+    assert (
+        evidence_text(ev, short=True) == f"reference at t = 10: in dt, 2 dt_ref changes it by {dt}\nin space, {space}"
+    )
+    assert evidence_text({**ev, "dt_change": np.nan}).splitlines() == [
+        "field_l2 at t = 10:",
+        "  total error: reference at 2 dt_ref changes it by n/a: no completed dt-check run "
+        "(check_time / check_each_grid = false, or it failed)",
+        f"  total error: in space, {space}",
+        "  time error on 64x64: same-grid reference at 2 dt_ref changes it by 5e-05 = 0.05 x the smallest "
+        "charted error 0.001: converged",
+    ]
 
 
 # --- SALib through the design, against SALib called directly ------------------------------------------
@@ -236,6 +304,40 @@ def test_sobol_indices_are_salibs_with_the_options_passed_through():
     assert not np.array_equal(indices(design, y, conf_level=0.9, num_resamples=41, seed=4)["ST_conf"], got["ST_conf"])
 
 
+def test_the_indices_defaults_are_a_95_percent_level_1000_resamples_and_seed_0():
+    """Without options, indices are SALib's at conf_level 0.95, 1000 bootstrap resamples and seed 0."""
+    from SALib.analyze import morris, sobol
+
+    from angio_sweep.analysis.sensitivity import indices
+
+    design = _design("morris", 10, levels=4, seed=2)
+    rows = np.asarray(design["rows"])
+    y = _model(rows)
+    direct = morris.analyze(PROBLEM, rows, y, num_levels=4, conf_level=0.95, num_resamples=1000, seed=0)
+    np.testing.assert_array_equal(indices(design, y)["mu_star_conf"], np.asarray(direct["mu_star_conf"]))
+    design = _design("sobol", 32, seed=4)
+    y = _model(np.asarray(design["rows"]))
+    # SALib's Sobol estimator seeds only a truthy seed (0: numpy's global generator, other intervals at every
+    # call); seed 0 here draws as every other seed does, from numpy's default_rng(seed)
+    zero = np.random.default_rng(0)
+    direct = sobol.analyze(PROBLEM, y, calc_second_order=False, conf_level=0.95, num_resamples=1000, seed=zero)
+    got = indices(design, y)
+    for key in ("S1_conf", "ST_conf"):
+        np.testing.assert_array_equal(got[key], np.asarray(direct[key]))
+        np.testing.assert_array_equal(indices(design, y)[key], got[key])  # reproducible
+
+
+def test_a_count_of_resamples_is_an_integer_of_two_or_more():
+    from angio_sweep.analysis.sensitivity import resamples_problem
+
+    assert resamples_problem(2) is None and resamples_problem(1000) is None
+    for bad in (1, 0, -5, 2.0, True, "10"):
+        assert resamples_problem(bad) == (
+            "--resamples (num_resamples): expected an integer >= 2 (bootstrap resamples of the confidence "
+            f"intervals; default 1000), got {bad!r}"
+        )
+
+
 def test_a_partial_morris_design_is_salib_on_the_complete_trajectories():
     from SALib.analyze import morris
 
@@ -307,6 +409,69 @@ def test_field_errors_interpolate_per_axis_onto_the_coarser_grid():
     assert degraded == pytest.approx(0.01, rel=1e-9)  # f < 0.99 everywhere here
 
 
+def test_cubic_weights_are_lagranges_on_the_two_points_each_side_shifted_inwards_at_the_ends():
+    from angio_sweep.analysis.errors import cubic_weights
+
+    first, w = cubic_weights(np.array([2.5, 0.25, 6.75, 3.0]), 8)
+    np.testing.assert_array_equal(first, [1, 0, 4, 2])  # midway: points 1..4; near either end: the end four
+    np.testing.assert_allclose(w[0], [-1 / 16, 9 / 16, 9 / 16, -1 / 16], rtol=1e-15)
+    t = 0.25  # s = 0.25 among points 0..3
+    lagrange = [-(t - 1) * (t - 2) * (t - 3) / 6, t * (t - 2) * (t - 3) / 2, -t * (t - 1) * (t - 3) / 2]
+    np.testing.assert_allclose(w[1], [*lagrange, t * (t - 1) * (t - 2) / 6], rtol=1e-15)
+    np.testing.assert_allclose(w[2], w[1][::-1], rtol=1e-15)  # s = 6.75 of 8: the mirror image
+    np.testing.assert_allclose(w[3], [0.0, 1.0, 0.0, 0.0], atol=1e-15)  # on a point: that point
+
+
+@pytest.mark.parametrize(("fine", "coarse"), [((24, 6), (8, 6)), ((8, 12), (8, 6)), ((16, 18), (8, 6))])
+def test_a_cubic_is_interpolated_exactly_per_axis_onto_the_coarser_grid(fine, coarse):
+    """A cubic in x and y (dx != dy, the finer grid finer by another factor per axis) is reproduced exactly on the
+    coarser grid's centres; a linear interpolant would miss it by O(dx^2)."""
+
+    def grid(nx, ny):
+        x, y = (np.arange(nx) + 0.5) * 4.0 / nx, (np.arange(ny) + 0.5) * 3.0 / ny
+        x, y = x[:, None], y[None]
+        f = 0.3 + 0.02 * x**3 - 0.1 * x * y**2 + 0.05 * y**3
+        x, y = x[:, 0], y[0]
+        return xr.DataArray(f, dims=("x", "y"), coords={"x": x, "y": y})
+
+    a, b = common_grid(grid(*fine), grid(*coarse))
+    assert a.sizes == b.sizes == {"x": 8, "y": 6}
+    np.testing.assert_allclose(a.values, b.values, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(a["x"].values, b["x"].values)
+
+
+def test_interpolation_is_cubic_from_four_even_points_else_linear():
+    from angio_sweep.analysis.errors import cubic_along
+
+    def line(x):
+        return xr.DataArray(x**3, dims="x", coords={"x": x})
+
+    at = np.array([0.5, 1.25, 2.5])
+    np.testing.assert_allclose(cubic_along(line(np.arange(4.0)), "x", at).values, at**3, rtol=1e-14)
+    inside = at[:2]
+    three = cubic_along(line(np.arange(3.0)), "x", inside).values  # three points: linear between them
+    np.testing.assert_allclose(three, np.interp(inside, np.arange(3.0), np.arange(3.0) ** 3), rtol=1e-14)
+    uneven = np.array([0.0, 1.0, 2.0, 3.001])  # 4 points, not evenly spaced (to 1e-9): linear
+    got = cubic_along(line(uneven), "x", at).values
+    np.testing.assert_allclose(got, np.interp(at, uneven, uneven**3), rtol=1e-14)
+
+
+def test_the_degraded_region_is_where_the_reference_is_below_0_99():
+    x = (np.arange(4) + 0.5) * 0.25
+
+    def f(values):
+        return xr.DataArray(np.asarray(values, float)[:, None], dims=("x", "y"), coords={"x": x, "y": [0.5]})
+
+    ref = f([0.5, 0.99, 0.989, 1.0])  # degraded: 0.5 and 0.989 (0.99 itself is not)
+    rms, mx, degraded = field_errors(ref + np.array([0.1, 0.2, 0.3, 0.4])[:, None], ref)
+    assert rms == pytest.approx(np.sqrt((0.01 + 0.04 + 0.09 + 0.16) / 4), rel=1e-12)
+    assert mx == pytest.approx(0.4, rel=1e-12)
+    assert degraded == pytest.approx(np.sqrt((0.01 + 0.09) / 2), rel=1e-12)
+    assert np.isnan(field_errors(ref, f([1.0, 0.995, 0.99, 1.0]))[2])  # no degraded node: NaN
+    assert all(np.isnan(field_errors(None, ref))) and all(np.isnan(field_errors(ref, None)))
+    assert all(np.isnan(field_errors(ref * np.nan, ref)))
+
+
 def test_d_1_metrics_and_errors():
     mask = np.zeros(30, bool)
     mask[4:11] = True
@@ -362,3 +527,221 @@ def test_the_design_in_words():
     assert designs.design_text(_design("sobol", 4)).endswith(
         "4 base samples over mu (log 1..100), a1 (5..20), slope (-1..3): 20 runs"
     )
+
+
+# --- the work-precision table's selections and failure kinds -------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("status", "reason", "kind"),
+    [
+        ("completed", "anything", ""),
+        ("failed", "BudgetExceeded: budget of 5 s exceeded at step 3 (non-finite)", "budget"),
+        ("failed", "non-finite f", "non-finite"),
+        ("failed", "f = 1.2 outside [-0.1, 1.1]", "band"),
+        ("failed", "energy 3.1 grew past 2", "energy"),
+        ("failed", "energy 3.1", "error"),
+        ("failed", "it grew past 2", "error"),
+        ("failed", "conjugate gradients did not reach rtol 1e-08 in 500 iterations", "no convergence"),
+        ("failed", "Newton did not converge", "no convergence"),
+        ("failed", "", "error"),
+        ("missing", None, "error"),
+    ],
+)
+def test_a_failure_kind_is_read_from_the_detectors_wording(status, reason, kind):
+    from angio_sweep.analysis.workprecision.table import failure_kind
+
+    assert failure_kind(status, reason) == kind
+
+
+def test_rows_charted_and_values_at_the_nearest_saved_time():
+    from angio_sweep.analysis.workprecision.table import charted_total, rows_where, value_at
+
+    table, _ = _study_table(2.0, c=3.0, dt_change=1e-5)
+    table["points"].values[5] = 1000  # a method on the reference's own grid: no total error charted
+    np.testing.assert_array_equal(rows_where(table, role="method"), [4, 5])
+    np.testing.assert_array_equal(rows_where(table, role="method", grid="g1"), [4])
+    np.testing.assert_array_equal(rows_where(table, grid="nowhere"), [])
+    np.testing.assert_array_equal(charted_total(table), [4])
+    values = table["field_l2"].values
+    np.testing.assert_array_equal(value_at(table, "field_l2", [2, 3], 1.4), values[[2, 3], 0])  # 1.4: nearer 1
+    np.testing.assert_array_equal(value_at(table, "field_l2", [2, 3], 1.6), values[[2, 3], 1])
+
+
+# --- the stability map's explicit Euler limit, in closed form -------------------------------------------
+
+
+def _euler(spacing, D, M, mu):
+    """2 / (M D rho^2 + 2 M rho + mu), rho = 4 sum 1/dx_a^2: explicit Euler's field dt limit at H = 1."""
+    rho = 4.0 * sum(1.0 / h**2 for h in spacing)
+    return 2.0 / (M * D * rho**2 + 2.0 * M * rho + mu)
+
+
+@pytest.mark.parametrize("spacing", [[0.1, 0.25], [0.25, 0.1], [0.1]])
+def test_the_euler_limit_of_a_grid_with_dx_ne_dy_and_in_d_1(spacing):
+    from types import SimpleNamespace
+
+    from angio_sweep.analysis.stability import euler_limit
+
+    config = SimpleNamespace(
+        params=SimpleNamespace(D=1.5, M=2.0, mu=10.0), grid=SimpleNamespace(spacing=spacing), dim=len(spacing)
+    )
+    assert euler_limit(config) == pytest.approx(_euler(spacing, 1.5, 2.0, 10.0), rel=1e-12)
+    # at another spacing, the same on every axis of the config's dimension
+    assert euler_limit(config, dx=0.2) == pytest.approx(_euler([0.2] * len(spacing), 1.5, 2.0, 10.0), rel=1e-12)
+
+
+def test_the_limit_curve_is_the_euler_limit_per_spacing_in_2_d_unless_told():
+    from angio_sweep.analysis.stability import limit_curve
+
+    dx = [0.05, 0.1, 0.2]
+    np.testing.assert_allclose(
+        limit_curve(dx, 1.0, 2.0, 10.0), [_euler([h, h], 1.0, 2.0, 10.0) for h in dx], rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        limit_curve(dx, 1.0, 2.0, 10.0, dim=1), [_euler([h], 1.0, 2.0, 10.0) for h in dx], rtol=1e-12
+    )
+    rk = limit_curve(dx, 1.0, 2.0, 10.0, solver="runge-kutta") / limit_curve(dx, 1.0, 2.0, 10.0)
+    np.testing.assert_allclose(rk, 2.785 / 2.0, rtol=1e-12)  # RK4 reaches 2.785 on the negative real axis
+
+
+def test_a_scalar_is_read_at_a_saved_time_to_a_relative_1e_6_and_refused_elsewhere():
+    from angio_sweep.analysis.scalars import value_at
+
+    da = xr.DataArray([1.0, 2.0, 3.0], dims="cell_time", coords={"cell_time": [0.0, 0.002, 4.0]})
+    assert value_at(da, 0.002 + 0.9e-6) == 2.0  # within 1e-6 (absolute below t = 1)
+    assert value_at(da, 4.0 * (1 + 0.9e-6)) == 3.0  # within 1e-6 x t above it
+    assert value_at(da, 0.0) == 1.0
+    for t in (0.002 + 1.1e-6, 4.0 * (1 + 1.1e-6), 1.0):
+        with pytest.raises(ValueError, match=rf"^no snapshot at t = {t:g} \(saved times from 0 to 4\)$"):
+            value_at(da, t)
+
+
+def test_compute_times_are_the_elapsed_at_each_saved_time_and_grid_references_pair_with_their_checks():
+    from types import SimpleNamespace
+
+    from angio_sweep.analysis.workprecision.build import _compute_times, _grid_references
+
+    ds = xr.Dataset({"elapsed": ("time", [0.0, 2.0, 5.0])}, coords={"time": [0.0, 0.5, 3.0]})
+    got = _compute_times(ds, [0.5, 3.0 * (1 + 0.9e-9), 3.0 * (1 + 1.1e-9), 0.7, 0.0])
+    np.testing.assert_array_equal(got, [2.0, 5.0, np.nan, np.nan, 0.0])  # to a relative 1e-9 of the time
+    assert np.isnan(_compute_times(None, [0.5])).all() and np.isnan(_compute_times(ds[["time"]], [0.5])).all()
+
+    def run(role, shape):
+        return SimpleNamespace(role=role, shape=shape)
+
+    runs = [
+        run("reference", (8,)),
+        run("reference-dt-check", (8,)),
+        run("method", (4,)),
+        run("grid-reference", (4,)),
+        run("grid-reference-dt-check", (2,)),  # a check without its reference: left out
+        run("grid-reference", (6,)),
+    ]
+    refs = _grid_references(runs)
+    assert refs == {(8,): (runs[0], runs[1]), (4,): (runs[3], None), (6,): (runs[5], None)}
+
+
+# --- the work-precision front and the cost at an error, in closed form ----------------------------------
+
+
+def test_the_front_keeps_the_points_that_no_cheaper_point_beats():
+    from angio_sweep.analysis.workprecision.suggest import pareto_front
+
+    cost = [3.0, 1.0, 2.0, 4.0, 5.0, np.nan, 6.0, 2.0, 0.0, 7.0]
+    error = [0.5, 1.0, 0.8, 0.5, 0.1, 0.01, 0.0, 0.9, 0.001, np.inf]
+    # left out: NaN cost, zero error, zero cost, infinite error; (2, 0.9) and (4, 0.5) are beaten by cheaper points
+    np.testing.assert_array_equal(pareto_front(cost, error), [1, 2, 0, 4])
+    assert pareto_front([], []).size == 0
+
+
+def test_the_cost_at_an_error_interpolates_the_front_in_log_log():
+    from angio_sweep.analysis.workprecision.suggest import has_time, time_at_error
+
+    cost, error = [1.0, 100.0, 1000.0], [1e-1, 1e-3, 1e-4]
+    assert time_at_error(cost, error, 1e-2) == (pytest.approx(10.0, rel=1e-12), "")  # halfway in log: sqrt(1 x 100)
+    assert time_at_error(cost, error, 10**-3.5) == (pytest.approx(10**2.5, rel=1e-12), "")
+    assert time_at_error(cost, error, 1e-3) == (pytest.approx(100.0, rel=1e-12), "")  # on a point
+    assert time_at_error(cost, error, 1e-1) == (1.0, "<=")  # the cheapest point already reaches it
+    assert time_at_error(cost, error, 0.5) == (1.0, "<=")
+    reached, flag = time_at_error(cost, error, 1e-5)
+    assert np.isnan(reached) and flag == "not reached"
+    reached, flag = time_at_error([np.nan], [1.0], 1.0)
+    assert np.isnan(reached) and flag == "not reached"
+    table = xr.Dataset(coords={"time": [0.5, 10.0]})
+    assert has_time(table, 10.0 * (1 + 0.9e-9)) and has_time(table, 0.5 + 0.9e-9)
+    assert not has_time(table, 10.0 * (1 + 1.1e-9)) and not has_time(table, 0.5 + 1.1e-9)
+
+
+def test_a_table_as_one_line_per_row_and_time_written_and_read_back_by_its_format(tmp_path):
+    from angio_sweep.analysis.workprecision.table import read_table_file, to_frame, write_table_files
+
+    table = xr.Dataset(
+        {
+            "grid": ("row", np.array(["8x8", "16x16"], dtype=object)),
+            "dx": ("row", [0.5, 0.25]),
+            "field_l2": (("row", "time"), [[1.0, 2.0], [3.0, 4.0]]),
+        },
+        coords={"row": [0, 1], "time": [0.5, 1.0]},
+        attrs={"format": "a table 1"},
+    )
+    frame = to_frame(table)
+    assert list(frame.columns) == ["row", "grid", "dx", "time", "field_l2"]
+    assert frame.values.tolist() == [
+        [0, "8x8", 0.5, 0.5, 1.0],
+        [0, "8x8", 0.5, 1.0, 2.0],
+        [1, "16x16", 0.25, 0.5, 3.0],
+        [1, "16x16", 0.25, 1.0, 4.0],
+    ]
+    nc, csv = write_table_files(table, tmp_path, "t.nc", "t.csv", to_frame)
+    assert (nc, csv) == (tmp_path / "t.nc", tmp_path / "t.csv")
+    assert csv.read_text().splitlines()[:2] == ["row,grid,dx,time,field_l2", "0,8x8,0.5,0.5,1.0"]
+    np.testing.assert_array_equal(read_table_file(nc, "a table 1", "test")["field_l2"].values, [[1, 2], [3, 4]])
+    with pytest.raises(ValueError, match=r"t.nc: not a test table of this version \(format 'a table 1'\)$"):
+        read_table_file(nc, "a table 2", "test")
+
+
+def test_table_columns_are_labelled_in_the_run_files_scheme():
+    """A model unit goes into the long_name and model_units (no CF units: the model is nondimensional); seconds
+    keep units = "s"; "1" is no unit; an unknown column is named by its name; a given long_name is kept."""
+    from angio_sweep.analysis.labels import label_table
+
+    table = xr.Dataset(
+        {
+            "dt": ("row", [1.0]),
+            "wall_time": ("row", [2.0]),
+            "my_col": ("row", [3.0]),
+            "points": ("row", [4]),
+            "err": ("row", [1.0], {"units": "1", "long_name": "an error"}),
+            "len": ("row", [1.0], {"units": "length unit"}),
+            "given": ("row", [1.0], {"long_name": "given [time unit]", "units": "time unit"}),
+            "cpu": ("row", [1.0], {"units": "s", "long_name": "own"}),
+        },
+        coords={"row": [0]},
+    )
+    assert label_table(table) is table
+    assert {k: v.attrs for k, v in table.variables.items()} == {
+        "dt": {"long_name": "time step [time unit]", "model_units": "time unit"},
+        "wall_time": {"units": "s", "long_name": "wall-clock time of the run, set-up and compilation included"},
+        "my_col": {"long_name": "my col"},
+        "points": {"long_name": "grid points"},
+        "err": {"long_name": "an error"},
+        "len": {"long_name": "len [length unit]", "model_units": "length unit"},
+        "given": {"long_name": "given [time unit]", "model_units": "time unit"},
+        "cpu": {"long_name": "own", "units": "s"},
+        "row": {"long_name": "row of the table (a run of the study)"},
+    }
+
+
+def test_a_snapshot_is_taken_within_1e_9_of_its_time_and_only_if_finite():
+    from angio_sweep.analysis.errors import snapshot_f
+
+    f = np.arange(6.0).reshape(3, 2)
+    ds = xr.Dataset({"f": (("time", "x"), f)}, coords={"time": [1e-9, 2.0, 5.0], "x": [0.25, 0.75]})
+    np.testing.assert_array_equal(snapshot_f(ds, 0.0).values, [0.0, 1.0])  # 1e-9 away: the bound itself, taken
+    assert snapshot_f(ds, -1e-10) is None  # 1.1e-9 away
+    np.testing.assert_array_equal(snapshot_f(ds, 5.0 * (1 + 0.9e-9)).values, [4.0, 5.0])  # relative above t = 1
+    assert snapshot_f(ds, 5.0 * (1 + 1.1e-9)) is None and snapshot_f(ds, 3.0) is None
+    ds["f"].values[1, 0] = np.nan
+    assert snapshot_f(ds, 2.0) is None  # a frame with a NaN: not a snapshot to measure
+    assert snapshot_f(ds.isel(time=slice(0, 0)), 2.0) is None
