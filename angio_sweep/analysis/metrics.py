@@ -13,10 +13,15 @@ vectorised over the other dimensions and dask-parallel when the input is chunked
 * length: links between 8-neighbouring skeleton pixels, dx or dy per orthogonal link and
   hypot(dx, dy) per diagonal link (a diagonal link between two pixels that also share an
   orthogonal skeleton neighbour is skipped: that path is already counted by the two
-  orthogonal links), plus at each skeleton end the distance from the end pixel to the vessel
-  boundary (Euclidean distance transform minus half a grid spacing), which thinning cuts
-  off; twice that for an isolated skeleton pixel (a round blob reads its diameter). The
-  domain edge is not a boundary: an end there extends to the edge. Measured on a 200 x 200
+  orthogonal links), plus at each skeleton end what thinning cut off: the distance from the
+  end pixel to the vessel boundary in pixels (Euclidean distance transform minus half a
+  pixel; thinning works in pixels, so on a grid with dx != dy it cuts as many pixels off the
+  coarser axis as off the finer), times the length of a pixel along the skeleton's direction
+  over its last 4 links: dx along x, dy along y, sqrt((dx^2 + dy^2) / 2) along a diagonal
+  (h in every direction on a square grid). An
+  isolated skeleton pixel gets twice its distance to the boundary in length units (a
+  round blob reads its diameter). The domain edge is not a boundary: an end there extends
+  to the edge. Measured on a 200 x 200
   grid (spacing h = 0.25), true length 30: strips along x 1 to 6 wide read 30.10 / 29.96,
   one 0.5 wide (2 grid cells) 29.50, along the diagonal 29.64; a T of arms 40 + 20 reads
   60.08; a disc of diameter 4 reads 3.75. The {1, sqrt 2} chain code is exact along the
@@ -38,20 +43,17 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
-from scipy import ndimage
-from skimage.measure import label
-from skimage.morphology import skeletonize
 
 from ..sweep.derived import read_table
 from ..sweep.folder import analysis_path
 from ..sweep.folder_errors import CorruptRunWarning, FolderFileError
 from ..sweep.runfile import RUN_SUFFIX, read_run, write_run
+from .skeleton import component_count, junction_count, skeleton, skeleton_length
 
 SPACE = ("x", "y")  # the skeleton metrics are 2-D
 AXES = ("x", "y", "z")
 CACHE_NAME = "metrics.nc"
 TUMOUR = (50.0, 0.0)  # the VEGF source of the tumour scene
-_NEIGHBOURS = np.array([[1, 1, 1], [1, 0, 1], [1, 1, 1]])
 
 
 def _with_attrs(da: xr.DataArray, name: str, long_name: str, units: str) -> xr.DataArray:
@@ -118,41 +120,6 @@ def vessel_area_growth(f: xr.DataArray, threshold: float = 0.5) -> xr.DataArray:
     )
 
 
-# --- skeleton metrics of one 2-D frame (numpy) -------------------------------------------
-
-
-def _skeleton(mask: np.ndarray) -> np.ndarray:
-    """``skeletonize`` of a copy: np.vectorize hands over read-only views, which it refuses."""
-    return skeletonize(np.array(mask, dtype=bool))
-
-
-def _neighbour_count(skel: np.ndarray) -> np.ndarray:
-    """Skeleton pixels among the 8 neighbours of each skeleton pixel (0 off the skeleton)."""
-    return ndimage.convolve(skel.astype(np.int8), _NEIGHBOURS, mode="constant") * skel
-
-
-def _skeleton_length(skel: np.ndarray, mask: np.ndarray, dx: float, dy: float) -> float:
-    """Length (length unit) of the skeleton ``skel`` of ``mask``; the estimator is in the module doc."""
-    along_x = np.count_nonzero(skel[1:, :] & skel[:-1, :]) * dx
-    along_y = np.count_nonzero(skel[:, 1:] & skel[:, :-1]) * dy
-    a, b, c, d = skel[:-1, :-1], skel[1:, 1:], skel[1:, :-1], skel[:-1, 1:]
-    diagonal = (np.count_nonzero(a & b & ~c & ~d) + np.count_nonzero(c & d & ~a & ~b)) * np.hypot(dx, dy)
-    n = _neighbour_count(skel)
-    ends = skel & (n < 2)
-    to_boundary = ndimage.distance_transform_edt(mask, sampling=(dx, dy)) - 0.5 * min(dx, dy)
-    return along_x + along_y + diagonal + float(((2 - n) * to_boundary)[ends].sum())
-
-
-def _junction_count(skel: np.ndarray) -> int:
-    """8-connected clusters of skeleton pixels with >= 3 skeleton neighbours."""
-    return label(skel & (_neighbour_count(skel) >= 3), connectivity=2, return_num=True)[1]
-
-
-def _component_count(mask: np.ndarray) -> int:
-    """8-connected components of a boolean 2-D array."""
-    return label(mask, connectivity=2, return_num=True)[1]
-
-
 def _per_frame(func, *arrays: xr.DataArray, dtype, frame_output: bool = False, **kwargs) -> xr.DataArray:
     """Apply ``func`` to every (x, y) frame of ``arrays``: a scalar per frame, or a frame."""
     return xr.apply_ufunc(
@@ -172,26 +139,26 @@ def _per_frame(func, *arrays: xr.DataArray, dtype, frame_output: bool = False, *
 
 def vessel_skeleton(f: xr.DataArray, threshold: float = 0.5) -> xr.DataArray:
     """Vessel skeleton (unit 1, boolean, dims of f): ``skeletonize`` of the mask f < threshold."""
-    skel = _per_frame(_skeleton, vessel_mask(f, threshold), dtype=bool, frame_output=True)
+    skel = _per_frame(skeleton, vessel_mask(f, threshold), dtype=bool, frame_output=True)
     return _with_attrs(skel.transpose(*f.dims), "vessel_skeleton", f"skeleton of the vessel mask f < {threshold}", "1")
 
 
 def _length(f, mask, skel) -> xr.DataArray:
-    values = _per_frame(_skeleton_length, skel, mask, dtype=float, dx=_spacing(f, "x"), dy=_spacing(f, "y"))
+    values = _per_frame(skeleton_length, skel, mask, dtype=float, dx=_spacing(f, "x"), dy=_spacing(f, "y"))
     return _frame_metric(
         values, f, "vessel_length", "vessel length (skeleton length, ends extended to the boundary)", "length unit"
     )
 
 
 def _branches(f, skel) -> xr.DataArray:
-    values = _per_frame(_junction_count, skel, dtype=int)
+    values = _per_frame(junction_count, skel, dtype=int)
     return _frame_metric(
         values, f, "branch_points", "branch points (clusters of skeleton pixels with >= 3 neighbours)", "1"
     )
 
 
 def _segments(f, mask) -> xr.DataArray:
-    values = _per_frame(_component_count, mask, dtype=int)
+    values = _per_frame(component_count, mask, dtype=int)
     return _frame_metric(values, f, "vessel_segments", "vessel segments (8-connected components of the mask)", "1")
 
 

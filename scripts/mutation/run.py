@@ -174,6 +174,7 @@ TESTS: dict[str, list[str]] = {
         "tests/analysis/test_metrics.py",
         "tests/analysis/test_ensemble.py",
     ],
+    "analysis/skeleton.py": ["tests/analysis/test_known_values.py", "tests/analysis/test_metrics.py"],
     "analysis/ensemble.py": ["tests/analysis/test_ensemble.py"],
     "analysis/scalars.py": ["tests/analysis/test_metrics.py", "tests/cli/test_input_faults.py"],
     "analysis/claims.py": ["tests/analysis/test_claims.py"],

@@ -274,20 +274,36 @@ def test_vessel_area_is_cells_times_dx_dy(dx, dy):
 
 
 @pytest.mark.parametrize(("dx", "dy"), [(0.25, 0.5), (0.5, 0.25)])
-def test_vessel_length_of_one_cell_wide_strips_on_an_anisotropic_grid(dx, dy):
-    """A strip along the finer axis, one cell wide, m cells long, reads m x that spacing (the ends extend half a
-    cell to the boundary); a diagonal chain of m cells reads (m - 1) hypot(dx, dy) plus its two end extensions."""
-    m, fine = 10, min(dx, dy)
+@pytest.mark.parametrize("along", ["x", "y"])
+def test_vessel_length_of_one_cell_wide_strips_on_an_anisotropic_grid(dx, dy, along):
+    """A strip one cell wide and m cells long, along either axis, reads m x that axis' spacing (each end extends
+    half a cell to the boundary); a diagonal chain of m cells reads (m - 1) hypot(dx, dy) plus half a pixel at
+    each end along its diagonal links, sqrt((dx^2 + dy^2) / 2) a pixel."""
+    m = 10
     mask = np.zeros((24, 24), bool)
-    if dx < dy:
+    if along == "x":
         mask[5 : 5 + m, 8] = True
     else:
         mask[8, 5 : 5 + m] = True
-    assert float(vessel_length(_field(24, 24, dx, dy, mask)).item()) == pytest.approx(m * fine, rel=1e-12)
+    spacing = dx if along == "x" else dy
+    assert float(vessel_length(_field(24, 24, dx, dy, mask)).item()) == pytest.approx(m * spacing, rel=1e-12)
     diag = np.zeros((24, 24), bool)
     diag[np.arange(4, 4 + m), np.arange(6, 6 + m)] = True
-    expected = (m - 1) * np.hypot(dx, dy) + 2 * (0.5 * fine)
+    expected = (m - 1) * np.hypot(dx, dy) + 2 * 0.5 * np.hypot(dx, dy) / np.sqrt(2)
     assert float(vessel_length(_field(24, 24, dx, dy, diag)).item()) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize(("dx", "dy"), [(0.25, 0.5), (0.5, 0.25)])
+def test_vessel_length_of_a_wide_strip_along_the_coarser_axis(dx, dy):
+    """A strip 8 fine cells wide and 60 coarse cells long (length 30) reads 30 to within one coarse spacing:
+    thinning cuts its ends in pixels, which are coarse along it, and a thinned end can sit a pixel off the centre
+    line. (Counting the cut in the finer spacing read 28.8 and 29.0.)"""
+    coarse = max(dx, dy)
+    mask = np.zeros((100, 100), bool)
+    across, along = slice(46, 54), slice(20, 80)
+    mask[(across, along) if dx < dy else (along, across)] = True
+    assert 60 * coarse == pytest.approx(30.0)
+    assert float(vessel_length(_field(100, 100, dx, dy, mask)).item()) == pytest.approx(30.0, abs=coarse)
 
 
 def test_field_errors_interpolate_per_axis_onto_the_coarser_grid():
