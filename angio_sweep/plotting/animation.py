@@ -9,7 +9,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import xarray as xr
-from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+from matplotlib.animation import FFMpegWriter, PillowWriter
 
 from ._common import (
     CELL_STYLE,
@@ -92,13 +92,23 @@ def animate_run(ds: xr.Dataset, path, fps: int | None = None, dpi: int = 120) ->
             line.set_data(path_xy[:, k, 0], path_xy[:, k, 1])
         t_field = float(field_times[j])
         ax.set_title(f"t = {t:g}" + (f" (f at t = {t_field:g})" if abs(t_field - t) > 1e-9 * max(1.0, t) else ""))
-        return [image, cells, *trails]
 
-    movie = FuncAnimation(fig, frame, frames=len(times), blit=False)
+    fig.set_dpi(dpi)
+    frame(0)
+    fig.draw_without_rendering()  # the constrained layout, once: the frames share it (and do not jitter)
+    fig.set_layout_engine(None)  # else every saved frame lays the figure out again in a draw of its own
     if path.suffix == ".mp4":
         writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])  # plays everywhere
         with matplotlib.rc_context({"animation.ffmpeg_path": ffmpeg_path()}):
-            movie.save(path, writer=writer, dpi=dpi)
+            _write_frames(fig, writer, path, dpi, frame, len(times))
     else:
-        movie.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
+        _write_frames(fig, PillowWriter(fps=fps), path, dpi, frame, len(times))
     return path
+
+
+def _write_frames(fig, writer, path: Path, dpi: int, frame, n_frames: int) -> None:
+    """Each frame drawn once, by the writer's grab (``FuncAnimation.save`` draws it once more before)."""
+    with writer.saving(fig, path, dpi):
+        for i in range(n_frames):
+            frame(i)
+            writer.grab_frame()

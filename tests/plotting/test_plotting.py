@@ -307,6 +307,24 @@ def test_animation_is_an_mp4_with_a_frame_per_cell_snapshot(run_h, tmp_path):
         assert 4.0 <= n / movie_fps(n) <= 20.0 or movie_fps(n) in (1, 24), n
 
 
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_animation_draws_each_frame_once(run_h, tmp_path, monkeypatch, suffix):
+    """One draw a frame, plus the one that lays the figure out (matplotlib's own save loop drew each frame three
+    times: once after the frame, once to lay out again, once to render)."""
+    from matplotlib.figure import Figure
+
+    from angio_sweep.plotting import animation
+    from angio_sweep.plotting.animation import frame_times
+
+    draws = []
+    draw = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda fig, renderer: draws.append(1) or draw(fig, renderer))
+    monkeypatch.setattr(animation, "animation_suffix", lambda: suffix)
+    path = animate_run(run_h, tmp_path / "movie", dpi=40)
+    assert path.suffix == suffix and path.stat().st_size > 0
+    assert len(draws) == len(frame_times(run_h)) + 1
+
+
 def test_no_pyplot_figures_are_left_behind(run_h):
     field_snapshots(run_h)
     if "matplotlib.pyplot" in sys.modules:
