@@ -37,6 +37,17 @@ def test_no_page_narrates_machines_or_sessions(page):
     assert not hits, "\n".join(hits)
 
 
+def test_no_message_or_docstring_of_the_package_speaks_of_this_machine():
+    """The computer a user runs on is not the one the text was written on (benchmarks' own figures aside)."""
+    hits = [
+        f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
+        for path in sorted((ROOT / "angio_sweep").rglob("*.py"))
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if re.search(r"this machine|measured here|later session", line, re.I)
+    ]
+    assert not hits, "\n".join(hits)
+
+
 @pytest.mark.parametrize("path", example_files(), ids=lambda p: p.name)
 def test_every_example_experiment_file_validates(path):
     experiment = load_experiment(path)

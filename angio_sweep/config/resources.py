@@ -1,4 +1,4 @@
-"""How much memory a run needs, and whether this machine has it: checked before anything runs.
+"""How much memory a run needs, and whether that much is available: checked before anything runs.
 
 A run holds its grid in memory for its whole life: the state ``[f, H]``, the
 solver's work arrays and the support/neighbour index arrays of the cells (all
@@ -69,7 +69,7 @@ def _cgroup_limit() -> int | None:
 
 
 def machine_bytes() -> tuple[int | None, str]:
-    """(memory available to a run here in bytes, where that figure comes from); None when unknown."""
+    """(memory available to a run in bytes, or None when unknown; where that figure comes from)."""
     override = os.environ.get(MEMORY_ENV)
     if override:
         try:
@@ -85,8 +85,8 @@ def machine_bytes() -> tuple[int | None, str]:
         physical = None
     limit = _cgroup_limit()
     if limit is not None and (physical is None or limit < physical):
-        return limit, "this machine's memory limit (cgroup)"
-    return physical, "this machine"
+        return limit, "the memory limit of the control group"
+    return physical, "the physical memory"
 
 
 def gib(n: int) -> str:
@@ -102,7 +102,7 @@ def run_class(config) -> str:
 def memory_lines(runs) -> list[str]:
     """One line per distinct estimate among ``runs`` (configs), for ``angio-sweep validate``."""
     total, where = machine_bytes()
-    have = f"{where} has {gib(total)}" if total else "this machine's memory is unknown"
+    have = f"{gib(total)} of memory is available ({where})" if total else "the memory available is unknown"
     classes: dict[str, int] = {}
     for config in runs:
         classes.setdefault(run_class(config), run_bytes(config))
@@ -110,7 +110,7 @@ def memory_lines(runs) -> list[str]:
 
 
 def memory_problems(runs) -> list[str]:
-    """A problem per distinct run class that needs more memory than this machine has (none if unknown)."""
+    """A problem per distinct run class that needs more memory than is available (none if unknown)."""
     total, where = machine_bytes()
     if not total:
         return []
@@ -122,9 +122,9 @@ def memory_problems(runs) -> list[str]:
         need = run_bytes(config)
         if need > total:
             problems[label] = (
-                f"'grid.shape': a run on a {label} needs about {gib(need)} of memory, {where} has {gib(total)} "
-                f"(about {BYTES_PER_POINT} bytes per grid point, plus {BYTES_PER_SNAPSHOT_POINT} per point per "
-                f"kept field snapshot); use a smaller grid, a longer output.field_interval, or set {MEMORY_ENV} "
-                f"if the runs execute on machines with more memory"
+                f"'grid.shape': a run on a {label} needs about {gib(need)} of memory (about {BYTES_PER_POINT} "
+                f"bytes per grid point, plus {BYTES_PER_SNAPSHOT_POINT} per point per kept field snapshot), and "
+                f"{gib(total)} is available ({where}); use a smaller grid, a longer output.field_interval, or "
+                f"set {MEMORY_ENV} if the runs execute on computers with more memory"
             )
     return list(problems.values())

@@ -301,7 +301,7 @@ def load_experiment(path, overrides=(), sweeps=()) -> Experiment:
     document before validation (``config.overrides``); problems they cause name them.
     ``sweeps``: ``["params.mu=1,10,100", ...]``, axes added to the file's sweep
     (``multirun``), validated with the file's own; problems they cause name them.
-    Also refuses runs that need more memory than this machine has (``resources``):
+    Also refuses runs that need more memory than is available (``resources``):
     a check of where the file is loaded, so not part of ``experiment_from_document``,
     which also reads back the experiments of results made elsewhere.
     """

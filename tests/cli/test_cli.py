@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -80,7 +81,11 @@ def test_validate_prints_the_memory_estimate_of_each_run_class(tmp_path, capsys)
     assert cli.main(["validate", str(path)]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  memory")]
     assert len(lines) == 2  # one per grid, not one per run
-    assert lines[0].startswith("  memory   about 0.345 GiB per run (64 x 64 grid, 31 snapshots of f); this machine has")
+    assert re.fullmatch(
+        r"  memory   about 0\.345 GiB per run \(64 x 64 grid, 31 snapshots of f\); [0-9.]+ [GT]iB of memory is "
+        r"available \((the physical memory|the memory limit of the control group|ANGIO_SWEEP_MEMORY_GIB = .*)\)",
+        lines[0],
+    ), lines[0]
     assert lines[1].startswith("  memory   about 0.551 GiB per run (512 x 512 grid, 31 snapshots of f)")
 
 
@@ -352,9 +357,9 @@ MALFORMED = [
         "grid-beyond-memory",
         HEADER + "[grid]\nshape = [100000, 100000]\n",
         [
-            "'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 7.79 TiB of memory, "
-            "this machine has ",
-            "GiB",
+            "'grid.shape': a run on a 100000 x 100000 grid, 31 snapshots of f needs about 7.79 TiB of memory "
+            "(about 360 bytes per grid point, plus 16 per point per kept field snapshot), and ",
+            "GiB is available (",
         ],
     ),
     (

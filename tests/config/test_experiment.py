@@ -412,9 +412,9 @@ def test_runs_beyond_the_memory_are_refused_with_the_numbers(tmp_path, monkeypat
     message = _problems(tmp_path, text)
     assert message == (
         f"{tmp_path / 'exp.toml'}: 'grid.shape': a run on a 2048 x 2048 grid, 3 snapshots of f needs "
-        f"about 1.94 GiB of memory, ANGIO_SWEEP_MEMORY_GIB = 1 has 1 GiB (about 360 bytes per grid "
-        f"point, plus 16 per point per kept field snapshot); use a smaller grid, a longer "
-        f"output.field_interval, or set ANGIO_SWEEP_MEMORY_GIB if the runs execute on machines with "
+        f"about 1.94 GiB of memory (about 360 bytes per grid point, plus 16 per point per kept field "
+        f"snapshot), and 1 GiB is available (ANGIO_SWEEP_MEMORY_GIB = 1); use a smaller grid, a longer "
+        f"output.field_interval, or set ANGIO_SWEEP_MEMORY_GIB if the runs execute on computers with "
         f"more memory"
     )
     monkeypatch.setenv(MEMORY_ENV, "4")
@@ -433,9 +433,9 @@ def test_machine_memory_is_the_physical_memory_or_a_smaller_cgroup_limit(monkeyp
     monkeypatch.delenv(resources.MEMORY_ENV, raising=False)
     physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     monkeypatch.setattr(resources, "_cgroup_limit", lambda: None)
-    assert resources.machine_bytes() == (physical, "this machine")
+    assert resources.machine_bytes() == (physical, "the physical memory")
     monkeypatch.setattr(resources, "_cgroup_limit", lambda: physical // 4)
-    assert resources.machine_bytes() == (physical // 4, "this machine's memory limit (cgroup)")
+    assert resources.machine_bytes() == (physical // 4, "the memory limit of the control group")
 
 
 def test_a_device_that_never_ends_is_refused_without_reading_it():
