@@ -12,6 +12,8 @@ from ._common import new_figure, save
 
 
 def _title(table: xr.Dataset, metric: str, t: float) -> str:
+    """'<metric> at t = <t> - <experiment>: <design> design, <size>' and the intervals' line; the design is
+    left out when the experiment's name says it."""
     n = table.sizes.get("sample", 0)
     size = f"{n} samples"
     if "n_trajectories" in table:
@@ -21,8 +23,10 @@ def _title(table: xr.Dataset, metric: str, t: float) -> str:
             if used == table.attrs["samples"]
             else f"{used} of {table.attrs['samples']} trajectories (complete ones only)"
         )
+    experiment, design = str(table.attrs["experiment"]), str(table.attrs["design"])
+    named = "" if design.lower() in experiment.lower() else f"{design.capitalize()} design, "  # else said twice
     return (
-        f"{metric} at t = {t:g}: {table.attrs['design']} design, {size}, {table.attrs['experiment']}\n"
+        f"{metric} at t = {t:g} - {experiment}: {named}{size}\n"
         f"bars: {100 * table.attrs['conf_level']:g} % bootstrap intervals ({table.attrs['num_resamples']} "
         f"resamples)"
     )

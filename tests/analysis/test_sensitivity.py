@@ -307,6 +307,23 @@ def test_the_sensitivity_command_ranks_the_parameters_and_draws_the_chart(tmp_pa
     assert "unknown metric 'vessel_areaa'" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("experiment", "first_line"),
+    [
+        ("screen", "mass at t = 0.004 - screen: Morris design, 6 trajectories, 24 samples"),
+        ("morris-small", "mass at t = 0.004 - morris-small: 6 trajectories, 24 samples"),  # "morris" once
+    ],
+)
+def test_the_sensitivity_chart_title_names_the_design_once(tmp_path, monkeypatch, experiment, first_line):
+    from angio_sweep.plotting.sensitivity import morris_figure
+
+    run_design(write(tmp_path, MORRIS), tmp_path / "out", monkeypatch, lambda a1, a2, a3: 3 * a1 - a2)
+    table = sensitivity.analyse(tmp_path / "out", metrics=["mass"], num_resamples=20)
+    table.attrs["experiment"] = experiment
+    title = morris_figure(table, "mass", 0.004).get_suptitle()
+    assert title == f"{first_line}\nbars: 95 % bootstrap intervals (20 resamples)"
+
+
 def test_plot_kind_sensitivity_redraws_the_charts_from_the_table(tmp_path, monkeypatch, capsys):
     from angio_sweep.cli import main as cli
 
