@@ -19,6 +19,7 @@ from ..plotting.job import DEFAULT_METRICS, NotApplicable
 from ..sweep import derived, explore
 from ..sweep.folder import analysis_path
 from ..sweep.folder_errors import CorruptFileError
+from ..sweep.status import state_reason
 from . import html
 from .figures import Figures
 
@@ -76,16 +77,6 @@ def runs(manifest: dict, states: dict[str, dict]) -> Section:
     rows, classes = [], []
     for run in manifest["runs"]:
         state = states[run["run_id"]]
-        reason = ""
-        if state["state"] == "failed":
-            reason = " ".join(str(state.get("failure_reason", "")).split())
-        elif state["state"] == "corrupt":
-            reason = str(state.get("corrupt_reason", ""))
-        elif state["state"] == "running":
-            holder = state.get("holder") or {}
-            reason = (
-                f"claimed by pid {holder.get('pid', '?')} on {holder.get('host', '?')} since {holder.get('time', '?')}"
-            )
         step = state.get("failure_step") if state["state"] == "failed" else None
         rows.append(
             [
@@ -95,7 +86,7 @@ def runs(manifest: dict, states: dict[str, dict]) -> Section:
                 state["state"],
                 float(state.get("wall_time", np.nan)),
                 "" if step is None else step,
-                reason,
+                state_reason(state),
             ]
         )
         classes.append(state["state"])

@@ -56,6 +56,21 @@ def sweep_states(
     return out
 
 
+def state_reason(state: dict) -> str:
+    """Why a run of ``sweep_states`` is in its state, in words: a failure's reason (on one line), a corrupt
+    file's, or who holds a running one; '' for the others. ``status`` and the report both say it so."""
+    if state["state"] == "failed":
+        return " ".join(str(state.get("failure_reason", "")).split())
+    if state["state"] == CORRUPT:
+        return str(state.get("corrupt_reason", ""))
+    if state["state"] == "running":
+        holder = state.get("holder") or {}
+        if "pid" in holder or "host" in holder:
+            return f"claimed by pid {holder.get('pid')} on {holder.get('host')} since {holder.get('time')}"
+        return "an unreadable lock file: being written, or garbage taken over once unchanged for a minute"
+    return ""
+
+
 def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str]:
     """The report of ``angio-sweep status`` on a results folder: counts, the failed, running and corrupt runs,
     files of no run, derived files, the last event. ``reread``: ignore the run index (``sweep_states``)."""
@@ -79,19 +94,13 @@ def status_lines(folder: Path, manifest: dict, reread: bool = False) -> list[str
     for run in manifest["runs"]:
         state = states[run["run_id"]]
         coords = " ".join(f"{k}={v}" for k, v in run["coords"].items()) or "-"
+        reason = state_reason(state)
         if state["state"] == "corrupt":
-            out.append(f"  corrupt  {run['run_id']}  {coords}  {state.get('corrupt_reason', '')}")
+            out.append(f"  corrupt  {run['run_id']}  {coords}  {reason}")
         elif state["state"] == "failed":
-            reason = " ".join(str(state.get("failure_reason", "")).split())
             out.append(f"  failed   {run['run_id']}  {coords}  at step {state.get('failure_step', '?')}: {reason}")
         elif state["state"] == "running":
-            holder = state["holder"] or {}
-            claim = (
-                f"claimed by pid {holder.get('pid')} on {holder.get('host')} since {holder.get('time')}"
-                if "pid" in holder or "host" in holder
-                else "an unreadable lock file: being written, or garbage taken over once unchanged for a minute"
-            )
-            out.append(f"  running  {run['run_id']}  {coords}  ({claim})")
+            out.append(f"  running  {run['run_id']}  {coords}  ({reason})")
     unverified = sum(1 for state in states.values() if state.get(INTEGRITY_KEY) == UNVERIFIED)
     if unverified:
         out.append(

@@ -370,3 +370,32 @@ def test_a_read_only_folder_and_a_full_disk_are_clean_errors(folders, capsys):
         err = capsys.readouterr().err
         assert f"in the results folder {folder}/: No space left on device; nothing was written" in err
         assert "Traceback" not in err and not (folder / REPORT_NAME).exists() and hidden(folder) == []
+
+
+def test_the_runs_table_gives_each_reason_in_the_words_of_status():
+    """One wording for why a run is failed, corrupt or running: the report's reason cell is ``state_reason``,
+    which ``status`` prints too (an unreadable lock read "claimed by pid ? on ? since ?" here)."""
+    from angio_sweep.report import html
+    from angio_sweep.report.sections import runs
+    from angio_sweep.sweep.status import state_reason
+
+    states = {
+        "failed": {"state": "failed", "failure_reason": "f left\n[-0.5, 1.5]", "failure_step": 12},
+        "corrupt": {"state": "corrupt", "corrupt_reason": "not a readable netCDF file"},
+        "claimed": {"state": "running", "holder": {"pid": 42, "host": "node-1", "time": "2026-01-01T00:00:00"}},
+        "garbage": {"state": "running", "holder": {}},
+        "done": {"state": "completed"},
+    }
+    manifest = {"dims": ["case"], "runs": [{"run_id": rid, "coords": {"case": rid}} for rid in states]}
+    _, _, body = runs(manifest, states)
+    rows = {row.split("</td>")[0].rsplit(">", 1)[-1]: row for row in body.split("<tr")[2:]}
+    expected = {
+        "failed": "f left [-0.5, 1.5]",
+        "corrupt": "not a readable netCDF file",
+        "claimed": "claimed by pid 42 on node-1 since 2026-01-01T00:00:00",
+        "garbage": "an unreadable lock file: being written, or garbage taken over once unchanged for a minute",
+        "done": "",
+    }
+    for rid, reason in expected.items():
+        assert state_reason(states[rid]) == reason
+        assert rows[rid].split("</tr>")[0].endswith(html.cell(reason)), rows[rid]
