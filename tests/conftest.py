@@ -3,11 +3,18 @@
 ``experiment_text(...)`` is the small tumour experiment most tests run (16 x 16, a few steps), with its
 variations as keywords; the ``experiment_file`` fixture writes it (or any text) into the test's folder.
 Test modules import the text builder as ``from conftest import experiment_text`` (pytest puts this folder
-on the path) where a module-level constant needs it.
+on the path) where a module-level constant needs it; ``tmpfs(size)`` likewise, a small disk to fill, and
+``ONE_D`` and ``three_d(shape)``, the sections that set the scenes in d = 1 and d = 3, and
+``flip_byte_in(path, variable)``, damage where only a data check finds it.
 """
 
+import contextlib
+import os
+import subprocess
+import uuid
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 
@@ -44,6 +51,35 @@ def experiment_text(
     return "\n".join(lines) + "\n" + extra
 
 
+# the sections that move a 2-D scene to d = 1 (cells near x = 0, a linear VEGF) or d = 3 (a Gaussian VEGF at +x)
+ONE_D = {
+    "grid": {"domain": [[0.0, 50.0]], "shape": [200]},
+    "cells": {
+        "count": 5,
+        "position_mean": [0.05],
+        "position_std": [1.0],
+        "polarity_mean": [1.0],
+        "polarity_std": [0.0],
+    },
+    "vegf": {"kind": "linear", "slope": [100.0]},
+}
+
+
+def three_d(shape: list[int]) -> dict:
+    """The d = 3 sections on a 20 x 20 x 20 box of ``shape`` points."""
+    return {
+        "grid": {"domain": [[0.0, 20.0], [-10.0, 10.0], [-10.0, 10.0]], "shape": list(shape)},
+        "cells": {
+            "count": 6,
+            "position_mean": [0.05, 0.0, 0.0],
+            "position_std": [1.0, 3.0, 3.0],
+            "polarity_mean": [1.0, 0.0, 0.0],
+            "polarity_std": [0.0, 0.0, 0.0],
+        },
+        "vegf": {"kind": "gaussian", "amplitude": 1000.0, "rate": 0.001, "centre": [20.0, 0.0, 0.0]},
+    }
+
+
 @pytest.fixture
 def experiment_file(tmp_path):
     """Write an experiment file into the test's folder: ``experiment_file(text=None, filename=..., **keywords)``;
@@ -55,6 +91,34 @@ def experiment_file(tmp_path):
         return path
 
     return write
+
+
+def flip_byte_in(path: Path, variable: str) -> None:
+    """Flip one byte in the middle of ``variable``'s first stored chunk (its data, not the file's metadata)."""
+    with h5py.File(path, "r") as h5:
+        info = h5[variable].id.get_chunk_info(0)
+    with open(path, "r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 2)
+        byte = fh.read(1)[0]
+        fh.seek(-1, os.SEEK_CUR)
+        fh.write(bytes([byte ^ 0xFF]))
+
+
+@contextlib.contextmanager
+def tmpfs(size: str):
+    """A fresh tmpfs of ``size`` (e.g. "4m"; root only); skips the test where it cannot be mounted."""
+    mount = Path(f"/tmp/angio-sweep-test-{uuid.uuid4().hex[:8]}")
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode:
+        mount.rmdir()
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], check=False)  # -l: HDF5 may hold a handle after ENOSPC
+        with contextlib.suppress(OSError):
+            mount.rmdir()
 
 
 def pytest_collection_modifyitems(config, items):

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import os
 
-import h5py
 import pytest
+from conftest import flip_byte_in
 from test_sensitivity import EXPLORE, MORRIS, fake_model, run_design, write
 
 from angio_sweep.cli import main as cli
@@ -22,16 +22,6 @@ def analysed(tmp_path, monkeypatch):
     return out
 
 
-def flip_in_chunk(path, variable: str) -> None:
-    with h5py.File(path, "r") as h5:
-        info = h5[variable].id.get_chunk_info(0)
-    with open(path, "r+b") as fh:
-        fh.seek(info.byte_offset + info.size // 2)
-        byte = fh.read(1)[0]
-        fh.seek(-1, os.SEEK_CUR)
-        fh.write(bytes([byte ^ 0xFF]))
-
-
 def test_a_metric_name_that_is_a_path_writes_no_file_outside_the_folder(analysed, tmp_path, capsys):
     table_path = analysed / "analysis" / "sensitivity.nc"
     table = read_table(table_path)
@@ -45,7 +35,7 @@ def test_a_metric_name_that_is_a_path_writes_no_file_outside_the_folder(analysed
 
 def test_a_damaged_sensitivity_table_is_an_error_naming_it(analysed, capsys):
     table_path = analysed / "analysis" / "sensitivity.nc"
-    flip_in_chunk(table_path, "mu_star")
+    flip_byte_in(table_path, "mu_star")
     assert cli.main(["plot", str(analysed), "--kind", "sensitivity"]) == 2
     err = capsys.readouterr().err
     assert f"{table_path}: its data does not read back" in err and "angio-sweep sensitivity" in err
@@ -60,7 +50,7 @@ def test_a_damaged_explore_table_is_an_error_naming_it(tmp_path, monkeypatch, ca
     out = tmp_path / "out"
     assert cli.main(["run", str(path), "--out", str(out), "--serial", "--quiet"]) == 0
     table_path = out / "analysis" / "explore.nc"
-    flip_in_chunk(table_path, "probe_value")
+    flip_byte_in(table_path, "probe_value")
     capsys.readouterr()
     assert cli.main(["plot", str(out), "--kind", "explore"]) == 2
     err = capsys.readouterr().err

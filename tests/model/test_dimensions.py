@@ -2,32 +2,12 @@
 
 import numpy as np
 import pytest
+from conftest import ONE_D, three_d
 
 from angio_sweep.api import resolve_scene
 from angio_sweep.simulation.simulate import run
 
-ONE_D = {
-    "grid": {"domain": [[0.0, 50.0]], "shape": [200]},
-    "cells": {
-        "count": 5,
-        "position_mean": [0.05],
-        "position_std": [1.0],
-        "polarity_mean": [1.0],
-        "polarity_std": [0.0],
-    },
-    "vegf": {"kind": "linear", "slope": [100.0]},
-}
-THREE_D = {
-    "grid": {"domain": [[0.0, 20.0], [-10.0, 10.0], [-10.0, 10.0]], "shape": [32, 32, 32]},
-    "cells": {
-        "count": 6,
-        "position_mean": [0.05, 0.0, 0.0],
-        "position_std": [1.0, 3.0, 3.0],
-        "polarity_mean": [1.0, 0.0, 0.0],
-        "polarity_std": [0.0, 0.0, 0.0],
-    },
-    "vegf": {"kind": "gaussian", "amplitude": 1000.0, "rate": 0.001, "centre": [20.0, 0.0, 0.0]},
-}
+THREE_D = three_d([32, 32, 32])
 
 
 @pytest.mark.parametrize(("layout", "dims"), [(ONE_D, ("time", "x")), (THREE_D, ("time", "z", "y", "x"))])

@@ -175,6 +175,15 @@ def test_explicit_region_is_explicit_euler(rng, order):
     np.testing.assert_allclose(f.reshape(shape), expected, rtol=0, atol=1e-13)
 
 
+def _still_cells(x, params, g, domain, rng, h_tol, **options) -> CellSystem:
+    """Cells at ``x`` with polarity 1 in every component, reflecting walls, dt = 0.002, no VEGF: for H alone."""
+    n, dim = x.shape
+    noise = NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim))
+    return CellSystem(
+        x, np.ones((n, dim)), params, g, domain, 0, np.zeros(1), "reflect", 0.002, noise, h_tol, **options
+    )
+
+
 @pytest.mark.parametrize("dim", [1, 2, 3])
 def test_truncated_h_within_its_bound(rng, dim):
     domain, shape = GRIDS[dim]
@@ -185,19 +194,7 @@ def test_truncated_h_within_its_bound(rng, dim):
     hi = np.array([a[1] for a in domain])
     x = lo + (hi - lo) * rng.uniform(0.2, 0.8, (n, dim))
     h_tol = 1e-6
-    cells = CellSystem(
-        x,
-        np.ones((n, dim)),
-        params,
-        g,
-        domain,
-        0,
-        np.zeros(1),
-        "reflect",
-        0.002,
-        NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)),
-        h_tol,
-    )
+    cells = _still_cells(x, params, g, domain, rng, h_tol)
     h = np.zeros(tuple(g.shape))
     cells.update_h(h)
     axes = [lo[a] + (np.arange(shape[a]) + 0.5) * g.dx[a] for a in range(dim)]
@@ -224,20 +221,7 @@ def test_threaded_h_matches_serial_and_the_full_sum(rng, dim):
     lo, hi = np.array([a[0] for a in domain]), np.array([a[1] for a in domain])
     n, a5, h_tol = 12, 0.3, 1e-6
     x = lo + (hi - lo) * rng.uniform(0.1, 0.9, (n, dim))
-    cells = CellSystem(
-        x,
-        np.ones((n, dim)),
-        default_params() | {"a5": a5},
-        g,
-        domain,
-        0,
-        np.zeros(1),
-        "reflect",
-        0.002,
-        NoiseSource("paper", 0.0, 0.1, 0.002, rng, (n, dim)),
-        h_tol,
-        support_margin=0.3,
-    )
+    cells = _still_cells(x, default_params() | {"a5": a5}, g, domain, rng, h_tol, support_margin=0.3)
     built = np.zeros(tuple(g.shape))
     cells.update_h(built)
     assert cells.n_support >= THREADED_MIN_POINTS  # large enough for the threaded pass

@@ -6,34 +6,14 @@ from __future__ import annotations
 import math
 
 import pytest
+from conftest import ONE_D, three_d
 
 from angio_sweep.api import resolve_scene
 from angio_sweep.config.steppers import DEFAULT_H_TOL
 from angio_sweep.sweep import estimate as est
 from angio_sweep.sweep.plan import PlannedRun
 
-ONE_D = {
-    "grid": {"domain": [[0.0, 50.0]], "shape": [200]},
-    "cells": {
-        "count": 5,
-        "position_mean": [0.05],
-        "position_std": [1.0],
-        "polarity_mean": [1.0],
-        "polarity_std": [0.0],
-    },
-    "vegf": {"kind": "linear", "slope": [100.0]},
-}
-THREE_D = {
-    "grid": {"domain": [[0.0, 20.0], [-10.0, 10.0], [-10.0, 10.0]], "shape": [16, 20, 10]},
-    "cells": {
-        "count": 6,
-        "position_mean": [0.05, 0.0, 0.0],
-        "position_std": [1.0, 3.0, 3.0],
-        "polarity_mean": [1.0, 0.0, 0.0],
-        "polarity_std": [0.0, 0.0, 0.0],
-    },
-    "vegf": {"kind": "gaussian", "amplitude": 1000.0, "rate": 0.001, "centre": [20.0, 0.0, 0.0]},
-}
+THREE_D = three_d([16, 20, 10])
 
 
 def _radius(config) -> float:

@@ -3,20 +3,18 @@ the run log reconciled, a full disk and an unreachable scheduler stop cleanly, a
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import json
 import os
 import re
 import shutil
 import subprocess
-import uuid
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import experiment_text
+from conftest import experiment_text, flip_byte_in, tmpfs
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep import runner as runner_module
@@ -53,17 +51,6 @@ def tree(folder: Path) -> dict[str, tuple]:
 
 def rids(folder: Path) -> list[str]:
     return [r["run_id"] for r in read_manifest(folder)["runs"]]
-
-
-def flip_byte_in(path: Path, variable: str) -> None:
-    """Flip one byte in the middle of ``variable``'s first stored chunk (its data, not the file's metadata)."""
-    with h5py.File(path, "r") as h5:
-        info = h5[variable].id.get_chunk_info(0)
-    with open(path, "r+b") as fh:
-        fh.seek(info.byte_offset + info.size // 2)
-        byte = fh.read(1)[0]
-        fh.seek(-1, os.SEEK_CUR)
-        fh.write(bytes([byte ^ 0xFF]))
 
 
 @pytest.fixture(scope="module")
@@ -216,23 +203,6 @@ def test_a_changed_manifest_is_still_written(complete, tmp_path):
     (folder / MANIFEST).write_text(json.dumps({**manifest, "experiment_text": "edited"}))
     run_sweep(load_experiment(path), SweepOptions(out_dir=folder, mode="serial", quiet=True))
     assert read_manifest(folder)["experiment_text"] == path.read_text()
-
-
-@contextlib.contextmanager
-def tmpfs(size: str):
-    """A fresh tmpfs (root only); skips the test where it cannot be mounted."""
-    mount = Path(f"/tmp/angio-sweep-test-{uuid.uuid4().hex[:8]}")
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode:
-        mount.rmdir()
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    try:
-        yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], check=False)  # -l: HDF5 may hold a handle after ENOSPC
-        with contextlib.suppress(OSError):
-            mount.rmdir()
 
 
 def test_run_on_a_complete_read_only_folder_succeeds(complete, tmp_path, capsys):
