@@ -177,7 +177,7 @@ def run_sweep(path: str | Path, out_dir: str | Path | None = None, **options: An
         ``mode`` (``"auto"``, ``"serial"``, ``"local"`` for local dask processes,
         ``"scheduler"``), ``workers`` (local dask workers), ``scheduler`` (a dask
         scheduler address), ``threads`` (numba threads a run), ``retry_failed``,
-        ``overwrite``, ``quiet``, ``dashboard``.
+        ``overwrite``, ``verify`` (read every existing result back whole first), ``quiet``, ``dashboard``.
 
     Returns
     -------

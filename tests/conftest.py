@@ -3,9 +3,13 @@
 ``experiment_text(...)`` is the small tumour experiment most tests run (16 x 16, a few steps), with its
 variations as keywords; the ``experiment_file`` fixture writes it (or any text) into the test's folder.
 Test modules import the text builder as ``from conftest import experiment_text`` (pytest puts this folder
-on the path) where a module-level constant needs it.
+on the path) where a module-level constant needs it; ``tmpfs(size)`` mounts a small file system (a real full
+disk, a real read-only folder) the same way.
 """
 
+import contextlib
+import subprocess
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +46,24 @@ def experiment_text(
     for axis_name, key, values in axes:
         lines += ["[[sweep.axes]]", f'name = "{axis_name}"', f'key = "{key}"', f"values = {values!r}"]
     return "\n".join(lines) + "\n" + extra
+
+
+@contextlib.contextmanager
+def tmpfs(size: str, where: Path | None = None):
+    """A fresh tmpfs of ``size`` ("4m", "300k") at ``where`` (default: a new folder in /tmp), unmounted on exit;
+    the test is skipped where it cannot be mounted (mounting needs root)."""
+    mount = Path(where) if where is not None else Path(f"/tmp/angio-sweep-test-{uuid.uuid4().hex[:8]}")
+    mount.mkdir(exist_ok=where is not None)
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True)
+    if done.returncode:
+        mount.rmdir()
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)  # -l: HDF5 may hold a handle after ENOSPC
+        with contextlib.suppress(OSError):
+            mount.rmdir()
 
 
 @pytest.fixture

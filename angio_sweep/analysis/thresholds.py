@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from ..sweep.runfile import open_run
+from ..sweep.runfile import open_netcdf, open_run
 from . import metrics as metric_defs
 from .scalars import value_at
 
@@ -101,7 +101,7 @@ def report(folder: Path) -> str:
                 f"{below:.4g}..{above:.4g}; means " + ", ".join(f"{v:.4g}: {m:.3g}" for v, m in sorted(means.items()))
             )
         return "\n".join(lines)
-    with xr.open_dataset(folder / EXPLORE_TABLE) as table:
+    with open_netcdf(folder / EXPLORE_TABLE) as table:
         table = table.load()
     bands = replicate_band(folder, table)
     lines = []

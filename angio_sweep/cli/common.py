@@ -94,6 +94,12 @@ def run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--overwrite", action="store_true", help="run everything again, even completed results")
     parser.add_argument(
+        "--verify",
+        action="store_true",
+        help="read every existing result back whole before deciding what to run, as 'status --verify' does: "
+        "a file damaged since it was indexed (its size and mtime unchanged) is computed again",
+    )
+    parser.add_argument(
         "--claim-timeout",
         type=float,
         default=600.0,

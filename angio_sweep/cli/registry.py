@@ -110,6 +110,13 @@ COMMANDS: dict[str, Command] = {
             "and beside the code path without the run index.",
         ),
         Command(
+            "bench-probe",
+            "angio_sweep.bench.probe",
+            "Benchmark opening files first in a separate process: status, run resume and run --verify of a sweep "
+            "of tiny runs (--runs, default 12), with its index and without, the probe on and off in the same run, "
+            "and the ratio; the probe process's start and its cost per file.",
+        ),
+        Command(
             "bench-estimate",
             "angio_sweep.bench.estimates",
             "Benchmark the cost estimates: for each experiment file (default: the quick study, and the paper sweep "

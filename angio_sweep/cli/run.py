@@ -44,6 +44,7 @@ def command(args: argparse.Namespace) -> int:
         threads=args.threads,
         retry_failed=args.retry_failed,
         overwrite=args.overwrite,
+        verify=args.verify,
         stale_after=args.claim_timeout,
         quiet=args.quiet,
         dashboard=not getattr(args, "no_dashboard", False),

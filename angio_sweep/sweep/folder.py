@@ -21,7 +21,7 @@ from .index import RunIndex
 from .integrity import ATTRS_DIGEST, MANIFEST_DIGEST, inside_folder, manifest_digest
 from .invocation import INVOCATION_KEY, invocation_record
 from .manifest_check import parse_manifest
-from .runfile import CORRUPT, CORRUPT_KEY, ENGINE, UNREADABLE, run_path
+from .runfile import CORRUPT, CORRUPT_KEY, UNREADABLE, open_netcdf, run_path
 
 MANIFEST = "sweep.json"
 MANIFEST_FORMAT = "angio-sweep sweep manifest 1"
@@ -346,7 +346,7 @@ _READ_LOCK = threading.Lock()  # HDF5 is not thread-safe: dask's threads open an
 def _read_block(path: str, name: str, region: tuple) -> np.ndarray:
     """A region (a netCDF chunk, as dask asks for it) of one variable of one run file, as open_dataset decodes it."""
     try:
-        with _READ_LOCK, xr.open_dataset(path, engine=ENGINE, cache=False) as ds:
+        with _READ_LOCK, open_netcdf(path, cache=False) as ds:
             return np.asarray(ds.variables[name][region].values)
     except UNREADABLE as err:  # damaged since it was indexed: the file named, not HDF5's bare error
         raise _damaged(
@@ -357,7 +357,7 @@ def _read_block(path: str, name: str, region: tuple) -> np.ndarray:
 def _open_lazily(path) -> xr.Dataset:
     """A completed run file opened lazily (dask chunks); a damaged one is a ``CorruptFileError`` naming it."""
     try:
-        return xr.open_dataset(path, engine=ENGINE, chunks={})
+        return open_netcdf(path, chunks={})
     except UNREADABLE as err:
         raise _damaged(path, "not a readable netCDF file (truncated or damaged)", err) from None
 

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import probe
 from .atomic import write_atomic
 from .integrity import ATTRS_DIGEST, NOFOLLOW, UNVERIFIED, inside_folder, plain
 from .runfile import CORRUPT, INTEGRITY_KEY, STATUS_ATTRS, check_run, file_signature, inspect_run, read_status, run_path
@@ -142,6 +143,7 @@ class RunIndex:
         self._names: dict[tuple, dict[str, int]] = {}  # the attribute names of entries: one mapping per set of names
         self.enabled = ENABLED
         self.rejected = 0  # lines whose check fails (edited or damaged): ignored, and the index is rebuilt
+        self.reread = False  # entries forgotten (``forget``): the next flush rewrites the index from what stands
         if self.enabled:
             self._read()
 
@@ -165,6 +167,9 @@ class RunIndex:
                         self.entries[entry["run_id"]] = self._compact(entry)  # the last line of a run wins
             except OSError:  # unreadable part-way: what was read stands, the files answer for the rest
                 pass
+        for rid, entry in self.entries.items():  # what the index describes needs no probe to be opened
+            if "/" not in rid and not rid.startswith("."):
+                probe.trust(run_path(self.folder, rid), entry["sig"], data=entry["verified"])
 
     def _compact(self, entry: dict) -> dict:
         """An entry with its names shared and its attribute digests as a ``Digests`` (no per-run key strings)."""
@@ -205,6 +210,15 @@ class RunIndex:
             self.entries.pop(rid, None)
         return status
 
+    def forget(self, rids) -> None:
+        """Believe no entry of ``rids``: each file is read back whole (in a separate process, ``probe``) when
+        next asked for with ``verify``, and the next ``flush`` rewrites the index without what was corrupt."""
+        rids = list(rids)
+        for rid in rids:
+            self.entries.pop(rid, None)
+        probe.forget(run_path(self.folder, rid) for rid in rids)
+        self.reread = True
+
     def verify_against_files(self, rids) -> tuple[dict[str, dict | None], list[str]]:
         """Read every run's file back whole (``runfile.check_run``), then rebuild the index from the files.
 
@@ -215,6 +229,7 @@ class RunIndex:
         again. Raises the OSError of a failed rewrite (a read-only folder: the caller decides).
         """
         before, self.entries = self.entries, {}
+        probe.forget(run_path(self.folder, rid) for rid in rids)  # read back whole again, in a separate process
         findings = []
         if self.rejected:
             findings.append(f"{self.path.name}: {self.rejected} edited or damaged line(s) ignored (their check failed)")
@@ -254,7 +269,7 @@ class RunIndex:
 
         Raises the OSError of a failed write (the caller decides whether that matters). Lines that failed
         their check when read are dropped by compacting (the index rebuilt from the entries that stand)."""
-        if self.rejected and self.enabled:
+        if (self.rejected or self.reread) and self.enabled:
             self.compact()
             return
         if not self.pending or not self.enabled:
@@ -290,7 +305,7 @@ class RunIndex:
 
         write_atomic(self.path, dump, durable=False)  # a cache: a crash loses at most work, never truth
         self.lines = len(live)
-        self.rejected = 0
+        self.rejected, self.reread = 0, False
         self.pending.clear()
 
 

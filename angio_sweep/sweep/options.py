@@ -37,6 +37,7 @@ class SweepOptions:
     threads: int | None = None
     retry_failed: bool = False
     overwrite: bool = False
+    verify: bool = False  # read every result back whole first, as ``status --verify`` does (damage the index hides)
     stale_after: float = STALE_AFTER
     heartbeat: float | None = None
     poll: float = 0.5

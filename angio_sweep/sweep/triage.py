@@ -43,6 +43,8 @@ def triage(
     found = Triage()
     logged = {e.get("run_id") for e in read_log(folder) if e.get("event") in ("finish", "fail", "reconciled")}
     found.strays = temporaries(folder)
+    if options.verify:  # damage that kept a file's size and mtime: the index's entries are not believed
+        index.forget(planned.run_id for planned in runs)
     has_locks = (folder / LOCKS_DIR).is_dir()
     for planned in runs:
         path = run_path(folder, planned.run_id)

@@ -10,6 +10,7 @@ folder), which runs everywhere. Runs come from a test-only fake model, or a few 
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import os
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import tmpfs
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep import atomic
@@ -265,20 +267,15 @@ def test_rerun_on_a_refused_write_exits_2_naming_the_folder(real_folder, tmp_pat
 def small_disk(tmp_path):
     """``mount(kib)``: a tmpfs of that size at a fresh folder (skipped where mounting is not permitted);
     ``fill()`` takes the rest of its space, ``free()`` gives it back, ``read_only()`` remounts it read-only."""
-    mounts: list[Path] = []
+    mounts = contextlib.ExitStack()
 
     class Disk:
+        count = 0
+
         def mount(self, kib: int) -> Path:
-            where = tmp_path / f"disk{len(mounts)}"
-            where.mkdir()
-            done = subprocess.run(
-                ["mount", "-t", "tmpfs", "-o", f"size={kib}k", "tmpfs", str(where)], capture_output=True, text=True
-            )
-            if done.returncode != 0:
-                pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-            mounts.append(where)
-            self.where = where
-            return where
+            self.count += 1
+            self.where = mounts.enter_context(tmpfs(f"{kib}k", tmp_path / f"disk{self.count}"))
+            return self.where
 
         def fill(self) -> None:
             try:
@@ -295,9 +292,8 @@ def small_disk(tmp_path):
         def read_only(self) -> None:
             subprocess.run(["mount", "-o", "remount,ro", str(self.where)], check=True)
 
-    yield Disk()
-    for where in mounts:
-        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+    with mounts:
+        yield Disk()
 
 
 def _onto(disk, folder: Path, spare_kib: int = 512) -> Path:

@@ -31,6 +31,7 @@ import pytest
 import xarray as xr
 
 from angio_sweep.cli import main as cli
+from angio_sweep.sweep import probe
 from angio_sweep.sweep.experiment import load_experiment
 from angio_sweep.sweep.folder_errors import CorruptRunWarning
 from angio_sweep.sweep.integrity import ATTRS_DIGEST
@@ -336,15 +337,16 @@ def test_flips_in_the_index_are_detected_or_harmless(two, tmp_path, capsys):
     assert sum(counts.values()) == 8
 
 
-@pytest.mark.skip(
-    reason="some flipped bytes of a run file make HDF5 crash the process (a segmentation fault, not an error) "
-    "now and then; until run files are opened first in a separate process, this trial would end the session"
-)
 def test_flips_in_a_run_file_are_detected_or_harmless(two, tmp_path, capsys):
+    """Each flipped file is new to the folder's index: it is opened first in a separate process (``probe``),
+    so that a flip that crashes the netCDF library makes the file corrupt, not the command crash."""
     _, pristine, _ = two
     target = sorted(p.name for p in pristine.glob("*.nc"))[0]
+    spawned = probe.spawned
     counts = _flip_trials(two, tmp_path, target, capsys, flips=12)
     assert sum(counts.values()) == 12
+    assert counts["harmless or repaired"] + counts["refused, file named"] == 12
+    assert probe.spawned - spawned >= 12  # every flipped version of the file was looked at in a child first
 
 
 # --- crafted folders -----------------------------------------------------------------------------------

@@ -14,11 +14,11 @@ import os
 import shutil
 import subprocess
 import textwrap
-import uuid
 from pathlib import Path
 
 import pytest
 import xarray as xr
+from conftest import tmpfs
 
 from angio_sweep.cli import main as cli
 from angio_sweep.report import REPORT_NAME
@@ -330,23 +330,6 @@ def test_bad_folders_are_clean_errors(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.startswith(f"error: {target}") and why in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
-
-
-@contextlib.contextmanager
-def tmpfs(size: str):
-    """A fresh tmpfs (root only); skips where it cannot be mounted."""
-    mount = Path(f"/tmp/angio-sweep-report-test-{uuid.uuid4().hex[:8]}")
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode:
-        mount.rmdir()
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    try:
-        yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], check=False)
-        with contextlib.suppress(OSError):
-            mount.rmdir()
 
 
 def hidden(folder: Path) -> list[str]:

@@ -3,20 +3,18 @@ the run log reconciled, a full disk and an unreachable scheduler stop cleanly, a
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import json
 import os
 import re
 import shutil
 import subprocess
-import uuid
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import experiment_text
+from conftest import experiment_text, tmpfs
 
 from angio_sweep.cli import main as cli
 from angio_sweep.sweep import runner as runner_module
@@ -139,6 +137,33 @@ def test_status_says_corrupt_and_run_recomputes_only_that_file(complete, tmp_pat
     assert "3 completed, 0 failed, 0 running, 0 missing\n" in capsys.readouterr().out
 
 
+def test_run_verify_recomputes_a_file_damaged_behind_its_index_entry(complete, tmp_path, capsys):
+    """Bit rot that keeps the size and the mtime: the index still describes the file. ``run`` believes it (the
+    files are not opened: the cost of a resume stays that of reading the index); ``run --verify`` reads every
+    file back whole first, as ``status --verify`` does, and computes the damaged one again."""
+    path, folder = copy_of(complete, tmp_path)
+    bad, *good = (run_path(folder, rid) for rid in rids(folder))
+    st = bad.stat()
+    flip_byte_in(bad, "f")
+    os.utime(bad, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert bad.stat().st_size == st.st_size
+    kept = {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in good}
+
+    assert run_cli(path, "--out", folder) == 0
+    assert "nothing to run" in capsys.readouterr().out
+    assert check_run(bad)["status"] == "corrupt"  # the limit of a resume without --verify
+
+    assert run_cli(path, "--out", folder, "--verify") == 0
+    out = capsys.readouterr().out
+    assert f"corrupt result {bad.name} (variable 'f' does not read back" in out
+    assert "2 already there; 1 to run serially" in out
+    assert check_run(bad)["status"] == "completed"
+    assert {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in good} == kept  # sound results untouched
+    assert [e["run_id"] for e in read_log(folder) if e["event"] == "corrupt"] == [bad.stem]
+    assert run_cli(path, "--out", folder, "--verify") == 0
+    assert "nothing to run" in capsys.readouterr().out
+
+
 def test_a_killed_writers_temporary_is_removed_when_its_run_is_computed(complete, tmp_path):
     """Temporaries are found by one listing of the folder at triage (not one per run), and also when a run's
     lock is taken over from a writer killed after this sweep's triage."""
@@ -216,23 +241,6 @@ def test_a_changed_manifest_is_still_written(complete, tmp_path):
     (folder / MANIFEST).write_text(json.dumps({**manifest, "experiment_text": "edited"}))
     run_sweep(load_experiment(path), SweepOptions(out_dir=folder, mode="serial", quiet=True))
     assert read_manifest(folder)["experiment_text"] == path.read_text()
-
-
-@contextlib.contextmanager
-def tmpfs(size: str):
-    """A fresh tmpfs (root only); skips the test where it cannot be mounted."""
-    mount = Path(f"/tmp/angio-sweep-test-{uuid.uuid4().hex[:8]}")
-    mount.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True)
-    if done.returncode:
-        mount.rmdir()
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    try:
-        yield mount
-    finally:
-        subprocess.run(["umount", "-l", str(mount)], check=False)  # -l: HDF5 may hold a handle after ENOSPC
-        with contextlib.suppress(OSError):
-            mount.rmdir()
 
 
 def test_run_on_a_complete_read_only_folder_succeeds(complete, tmp_path, capsys):

@@ -30,7 +30,7 @@ import pandas as pd
 import xarray as xr
 
 from ...sweep.atomic import write_atomic, write_json_atomic
-from ...sweep.runfile import read_status, run_path
+from ...sweep.runfile import open_netcdf, read_status, run_path
 from ..labels import label_table
 from .table import FORMAT, rows_where, to_frame
 
@@ -167,7 +167,7 @@ def _run_attrs(path: Path) -> dict | None:
     if not path.is_file():
         return None
     status = read_status(path) or {}
-    with xr.open_dataset(path, engine="netcdf4", decode_cf=False) as ds:
+    with open_netcdf(path, decode_cf=False) as ds:
         keys = ("git_commit", "git_dirty", "angio_sweep_version")
         return {**status, **{k: ds.attrs[k] for k in keys if k in ds.attrs}}
 
