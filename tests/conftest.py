@@ -105,10 +105,11 @@ def flip_byte_in(path: Path, variable: str) -> None:
 
 
 @contextlib.contextmanager
-def tmpfs(size: str):
-    """A fresh tmpfs of ``size`` (e.g. "4m"; root only); skips the test where it cannot be mounted."""
-    mount = Path(f"/tmp/angio-sweep-test-{uuid.uuid4().hex[:8]}")
-    mount.mkdir()
+def tmpfs(size: str, where: Path | None = None):
+    """A fresh tmpfs of ``size`` ("4m", "300k") at ``where`` (default: a new folder in /tmp), unmounted on exit;
+    the test is skipped where it cannot be mounted (mounting needs root)."""
+    mount = Path(where) if where is not None else Path(f"/tmp/angio-sweep-test-{uuid.uuid4().hex[:8]}")
+    mount.mkdir(exist_ok=where is not None)
     done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mount)], capture_output=True)
     if done.returncode:
         mount.rmdir()
@@ -116,7 +117,7 @@ def tmpfs(size: str):
     try:
         yield mount
     finally:
-        subprocess.run(["umount", "-l", str(mount)], check=False)  # -l: HDF5 may hold a handle after ENOSPC
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)  # -l: HDF5 may hold a handle after ENOSPC
         with contextlib.suppress(OSError):
             mount.rmdir()
 

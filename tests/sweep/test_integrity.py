@@ -126,6 +126,33 @@ def test_status_says_corrupt_and_run_recomputes_only_that_file(complete, tmp_pat
     assert "3 completed, 0 failed, 0 running, 0 missing\n" in capsys.readouterr().out
 
 
+def test_run_verify_recomputes_a_file_damaged_behind_its_index_entry(complete, tmp_path, capsys):
+    """Bit rot that keeps the size and the mtime: the index still describes the file. ``run`` believes it (the
+    files are not opened: the cost of a resume stays that of reading the index); ``run --verify`` reads every
+    file back whole first, as ``status --verify`` does, and computes the damaged one again."""
+    path, folder = copy_of(complete, tmp_path)
+    bad, *good = (run_path(folder, rid) for rid in rids(folder))
+    st = bad.stat()
+    flip_byte_in(bad, "f")
+    os.utime(bad, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert bad.stat().st_size == st.st_size
+    kept = {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in good}
+
+    assert run_cli(path, "--out", folder) == 0
+    assert "nothing to run" in capsys.readouterr().out
+    assert check_run(bad)["status"] == "corrupt"  # the limit of a resume without --verify
+
+    assert run_cli(path, "--out", folder, "--verify") == 0
+    out = capsys.readouterr().out
+    assert f"corrupt result {bad.name} (variable 'f' does not read back" in out
+    assert "2 already there; 1 to run serially" in out
+    assert check_run(bad)["status"] == "completed"
+    assert {p: (p.stat().st_ino, p.stat().st_mtime_ns) for p in good} == kept  # sound results untouched
+    assert [e["run_id"] for e in read_log(folder) if e["event"] == "corrupt"] == [bad.stem]
+    assert run_cli(path, "--out", folder, "--verify") == 0
+    assert "nothing to run" in capsys.readouterr().out
+
+
 def test_a_killed_writers_temporary_is_removed_when_its_run_is_computed(complete, tmp_path):
     """Temporaries are found by one listing of the folder at triage (not one per run), and also when a run's
     lock is taken over from a writer killed after this sweep's triage."""
