@@ -20,6 +20,12 @@ that sum is within the bound and the run's cost (its compute time to t = 30; a s
 that ends earlier has its cost scaled by 30 / its end) within the cost goal ("missed in
 cost" when only runs over the cost goal meet the bound); a goal whose
 reference's own error exceeds a third of the bound is marked as not checkable.
+
+A study's compute times are taken with whatever else shares the cores. A **costs file**
+(``read_costs``: the JSON of ``angio-sweep bench --goal-costs``, the runs timed one after
+the other in one process) replaces them: each run of a table whose case (mu), space order,
+time order, grid and dt the file timed gets the file's wall time, and the text says where
+each cost came from.
 """
 
 from __future__ import annotations
@@ -33,11 +39,14 @@ import numpy as np
 import xarray as xr
 
 from .errors import measure_text
-from .workprecision import TABLE_NAME, read_table, reference_error, rows_where, value_at
+from .goal_costs import COST_TIME, cost_key
+from .goal_costs import COSTS_FORMAT as COSTS_FORMAT  # re-exported with read_costs: what goals --costs reads
+from .goal_costs import read_costs as read_costs
+from .workprecision import TABLE_NAME, read_table, reference_error, reference_space_error, rows_where, value_at
 
 TIMES = (10.0, 30.0)
-COST_TIME = 30.0  # the cost goals are for the run to this time
 OWN_ERROR_SHARE = 1.0 / 3.0  # a reference checks a bound when its own error is at most this share of it
+STUDY_COST = "study compute time"
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,8 @@ class RunError:
     time: float = np.nan  # from a time table, when one measured this stepper and dt
     time_own: float = 0.0
     cost: float = np.nan
+    cost_source: str = STUDY_COST
+    composite: bool = False  # no study ran it: its space error at the reference's dt plus another dt's time error
 
     @property
     def total(self) -> float:
@@ -101,6 +112,25 @@ def _stepper_key(text: str) -> str:
     return json.dumps(stepper, sort_keys=True)
 
 
+def _run_cost_key(mu: float, run: RunError) -> tuple:
+    stepper = json.loads(run.key[0])
+    return cost_key(mu, stepper.get("space_order", 2), stepper.get("time_order", 1), run.key[1], run.key[2])
+
+
+def apply_costs(verdicts: list[Verdict], costs: dict, cases=None) -> None:
+    """Each run's cost from ``costs`` (``read_costs``) where it timed that run; the verdicts judged again."""
+    by_name = {c.name: c for c in (cases or CASES)}
+    for v in verdicts:
+        case = by_name[v.case]
+        for run in v.runs:
+            found = costs.get(_run_cost_key(case.mu, run))
+            if found is not None:
+                run.cost, run.cost_source = found
+            elif run.cost_source == STUDY_COST:
+                run.cost_source = f"{STUDY_COST}, not benchmarked"
+        _decide(v)
+
+
 def case_of(table: xr.Dataset) -> Case | None:
     """The case whose parameters the table's study ran (M = 1, noise off, mu of the case), else None."""
     params = json.loads(table.attrs.get("params_json", "{}"))
@@ -116,14 +146,60 @@ def is_time_table(table: xr.Dataset) -> bool:
 
 
 def _own(table, measure, t) -> float:
-    own, _ = reference_error(table, measure, t)
+    """The reference's own error that a table's differences leave out.
+
+    A space table's runs share its reference's dt, so they share its time error, which
+    the time tables measure on their own: only the reference's spatial error is left
+    out (counting its dt check too would count the time error twice). A time table's
+    runs share its grid: its own error is the reference's (its dt check).
+    """
+    if is_time_table(table):
+        own, _ = reference_error(table, measure, t)
+    else:
+        own = reference_space_error(table, measure, t)
     return abs(own) if np.isfinite(own) else 0.0
 
 
+ORDER_WORDS = {2: "second order", 4: "fourth order"}
+SPACE_ROLES = ("grid-reference", "reference-grid-check")  # the reference's stepper on a coarser grid at its dt
+
+
+def _rows(table) -> np.ndarray:
+    """The method rows, then the reference stepper's runs on coarser grids at its dt that no method row repeats.
+
+    The latter (the grid check, and each method grid's same-grid reference) differ from the
+    reference by their spatial error alone, like a space table's method runs.
+    """
+    methods = rows_where(table, role="method")
+    seen = {_row_key(table, r) for r in methods}
+    extra = []
+    if not is_time_table(table):
+        for r in np.concatenate([rows_where(table, role=role) for role in SPACE_ROLES]):
+            if _row_key(table, r) not in seen:
+                seen.add(_row_key(table, r))
+                extra.append(r)
+    rows = np.concatenate([methods, np.asarray(extra, dtype=methods.dtype)])
+    return rows[table["status"].values[rows] == "completed"]
+
+
+def _row_key(table, r) -> tuple:
+    return (
+        _stepper_key(str(table["stepper_json"].values[r])),
+        str(table["grid"].values[r]),
+        float(table["dt"].values[r]),
+    )
+
+
+def _row_label(table, r, key) -> str:
+    method = str(table["method"].values[r])
+    if str(table["role"].values[r]) != "method":
+        method = ORDER_WORDS.get(json.loads(key[0]).get("space_order", 2), method)
+    return f"{method}, {key[1]}, dt {key[2]:g}"
+
+
 def _runs(table, measure, t) -> list[RunError]:
-    """The method runs of a table with their errors at ``measure`` and ``t`` (completed runs only)."""
-    rows = rows_where(table, role="method")
-    rows = rows[table["status"].values[rows] == "completed"]
+    """The runs of a table (``_rows``) with their errors at ``measure`` and ``t`` (completed runs only)."""
+    rows = _rows(table)
     err = np.abs(value_at(table, measure, rows, t))
     last = float(table["time"].values[-1])
     # the cost goal is for the run to COST_TIME: a shorter study's cost is scaled (the step's cost is steady)
@@ -131,12 +207,8 @@ def _runs(table, measure, t) -> list[RunError]:
     own = _own(table, measure, t)
     out = []
     for r, e, c in zip(rows, err, cost):
-        key = (
-            _stepper_key(str(table["stepper_json"].values[r])),
-            str(table["grid"].values[r]),
-            float(table["dt"].values[r]),
-        )
-        label = f"{table['method'].values[r]}, {key[1]}, dt {key[2]:g}"
+        key = _row_key(table, r)
+        label = _row_label(table, r, key)
         out.append(RunError(label, key, float(e), own, cost=float(c)))
     return out
 
@@ -161,19 +233,60 @@ def judge(case: Case, tables: list[xr.Dataset], t: float, measure: str) -> Verdi
         for run in _runs(table, measure, t):
             run.time, run.time_own = times.get((run.key[0], run.key[2]), (np.nan, 0.0))
             runs.append(run)
+    ran = {r.key for r in runs}
+    runs += [c for r in list(runs) for c in _composites(r, times) if c.key not in ran]
     own = max((r.space_own for r in runs), default=0.0)
     threshold = float(tables[0].attrs.get("vessel_threshold", 0.5)) if tables else 0.5
     verdict = Verdict(case.name, t, measure, bound, case.cost, "missed", own=own, runs=runs, threshold=threshold)
+    return _decide(verdict)
+
+
+def _without_time_order(stepper: str) -> str:
+    return json.dumps({k: v for k, v in json.loads(stepper).items() if k != "time_order"}, sort_keys=True)
+
+
+def _composites(run: RunError, times: dict) -> list[RunError]:
+    """``run``'s grid at each other time order and dt that a time table measured with its space order.
+
+    Its error is the run's spatial error plus that time error (the two parts of the additive
+    model the goals use anyway); no study ran it, so it counts only once a costs file timed it.
+    """
+    out = []
+    for (stepper, dt), (err, own) in times.items():
+        if _without_time_order(stepper) != _without_time_order(run.key[0]) or (stepper, dt) == run.key[::2]:
+            continue
+        order = json.loads(stepper).get("time_order", 1)
+        label = f"{run.label.split(',')[0]}, {run.key[1]}, dt {dt:g}, time_order {order}"
+        out.append(
+            RunError(
+                label,
+                (stepper, run.key[1], dt),
+                run.space,
+                run.space_own,
+                err,
+                own,
+                cost_source="not timed",
+                composite=True,
+            )
+        )
+    return out
+
+
+def _decide(verdict: Verdict) -> Verdict:
+    """The verdict's status and deciding run, from its runs' errors and costs (a composite only once timed)."""
+    runs = [r for r in verdict.runs if not r.composite or np.isfinite(r.cost)]
+    bound = verdict.bound
     if not runs:
         verdict.status = "not measured"
         return verdict
     accurate = [r for r in runs if r.total <= bound]
     if accurate:
         verdict.best = min(accurate, key=lambda r: r.cost)
-        verdict.status = "met" if verdict.best.cost <= case.cost else "missed in cost"
+        verdict.status = "met" if verdict.best.cost <= verdict.cost_bound else "missed in cost"
     else:
         verdict.best = min(runs, key=lambda r: r.total)
-    if own > OWN_ERROR_SHARE * bound and verdict.status != "met":
+        verdict.status = "missed"
+    if verdict.own > OWN_ERROR_SHARE * bound and verdict.status != "met":
         verdict.status = "not checkable"
     return verdict
 
@@ -232,7 +345,7 @@ def verdict_lines(verdicts: list[Verdict]) -> list[str]:
         run = v.best
         which = "cheapest meeting the bound" if v.status in ("met", "missed in cost") else "nearest"
         ratio = f" ({run.total / v.bound:.2g} x the bound)" if v.bound > 0 else ""
-        lines.append(f"    {which}: {run.label}: {_parts_text(run)}{ratio}, {run.cost:.3g} s")
+        lines.append(f"    {which}: {run.label}: {_parts_text(run)}{ratio}, {run.cost:.3g} s ({run.cost_source})")
     return lines
 
 

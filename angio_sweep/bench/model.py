@@ -31,6 +31,7 @@ import time
 
 from ..api import resolve_scene
 from ..simulation.simulate import run
+from .goal_costs import command as goal_costs
 from .kernel_args import bench_cell_step, bench_step_records
 from .kernel_args import report as args_report
 from .orders import bench_orders, report, time_order
@@ -252,6 +253,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "first of --grids (default 256) to --t-end, in one process: whole run, time per step, CG iterations",
     )
     parser.add_argument(
+        "--goal-costs",
+        action="store_true",
+        help="instead: the cost goals' runs to --t-end at --mu, timed one after the other in one process after the "
+        "second-order 256 x 256 baseline, with ratios (default candidates: fourth order on 256, 384, 512 at "
+        "dt = 0.002); --json writes the file that `angio-sweep goals --costs` reads",
+    )
+    parser.add_argument(
+        "--candidate",
+        action="append",
+        metavar="SPEC",
+        help="with --goal-costs: a run to time, grid=N,order=2|4,dt=DT,time_order=1|2 with optional "
+        "preconditioner=auto|jacobi|multigrid, threads=N, guess=zero|previous|extrapolated|three-step (repeatable)",
+    )
+    parser.add_argument("--mu", type=float, default=10.0, help="with --goal-costs: the goal case's mu (default 10)")
+    parser.add_argument(
         "--kernel-args",
         action="store_true",
         help="instead: the cost of the kernels' argument forms (cell_step packed against "
@@ -332,6 +348,8 @@ def command(args: argparse.Namespace) -> int:
             with open(args.json, "w") as fh:
                 json.dump(rows, fh, indent=2)
         return 0
+    if args.goal_costs:
+        return goal_costs(args.candidate, args.mu, args.t_end, args.json)
     if args.kernel_args:
         step = time_order(256, 2.0, 2)
         print(args_report(bench_cell_step(), bench_step_records(), step["ms_per_step"]))

@@ -18,9 +18,12 @@ from ..simulation.simulate import run
 GRIDS = (256, 384, 512)
 
 
-def goal_config(n: int, t_end: float, order: int, dt: float = 0.002, mu: float = 10.0, in_time: int = 1):
-    """The accuracy goals' run: tumour, M = 1, noise off, on n x n at ``order`` (and ``in_time``: time_order)."""
-    stepper = {"name": "semi-implicit", "space_order": order}
+def goal_config(
+    n: int, t_end: float, order: int, dt: float = 0.002, mu: float = 10.0, in_time: int = 1, extra: dict | None = None
+):
+    """The accuracy goals' run: tumour, M = 1, noise off, on n x n at ``order`` (and ``in_time``: time_order;
+    ``extra``: more stepper keys, e.g. the preconditioner)."""
+    stepper = {"name": "semi-implicit", "space_order": order, **(extra or {})}
     if in_time != 1:
         stepper["time_order"] = in_time
     return resolve_scene(
@@ -33,12 +36,14 @@ def goal_config(n: int, t_end: float, order: int, dt: float = 0.002, mu: float =
     )
 
 
-def time_order(n: int, t_end: float, order: int, dt: float = 0.002, in_time: int = 1) -> dict:
+def time_order(
+    n: int, t_end: float, order: int, dt: float = 0.002, in_time: int = 1, mu: float = 10.0, extra: dict | None = None
+) -> dict:
     """One timed run of the goal scene (after a two-step run that loads the compiled kernels)."""
-    run(goal_config(n, 2 * dt, order, dt, in_time=in_time))
-    t0 = time.perf_counter()
-    ds = run(goal_config(n, t_end, order, dt, in_time=in_time))
-    wall = time.perf_counter() - t0
+    run(goal_config(n, 2 * dt, order, dt, mu, in_time, extra))
+    t0, c0 = time.perf_counter(), time.process_time()
+    ds = run(goal_config(n, t_end, order, dt, mu, in_time, extra))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     info = json.loads(ds.attrs["solver_info"])
     steps = int(ds.attrs["steps_taken"])
     return {
@@ -48,6 +53,7 @@ def time_order(n: int, t_end: float, order: int, dt: float = 0.002, in_time: int
         "dt": dt,
         "status": ds.attrs["status"],
         "wall": wall,
+        "cpu": cpu,  # the process's CPU time: on one thread, the run's wall time on a core of its own
         "steps": steps,
         "ms_per_step": 1e3 * wall / max(steps, 1),
         "cg_per_step": float(info.get("cg_iterations_mean", 0.0)),

@@ -78,7 +78,7 @@ def _space_table(stepper_256=FOURTH):
     )
 
 
-def _time_table():
+def _time_table(extra=()):
     return _table(
         [
             {"role": "reference", "grid": 256, "dt": 0.00025, "stepper": SECOND_IN_TIME},
@@ -97,6 +97,7 @@ def _time_table():
                 "cost": 12.0,
                 **_errors(field_max=2.5e-3, cells_rms=0.004),
             },
+            *extra,
         ],
         reference_grid=256,
         name="time",
@@ -195,3 +196,77 @@ def test_the_references_spatial_error_uses_the_lower_of_its_schemes_and_the_obse
     own, text = reference_error(table, "field_max", 10.0)
     assert own == pytest.approx(check / (b ** min(observed, 4.0) - 1), rel=1e-6)
     assert ("observed order in space (2) is below the scheme's (4)" in text) == (observed == 2.0)
+
+
+# --- costs from a benchmark (angio-sweep bench --goal-costs --json) -------------------------------------------
+
+
+def _costs_file(path, runs, *, mu=10.0, t_end=30.0):
+    base = {"grid": 256, "order": 2, "time_order": 1, "dt": 0.002, "wall": 8.0, "status": "completed"}
+    data = {"format": goals.COSTS_FORMAT, "mu": mu, "t_end": t_end, "baseline": base, "runs": runs}
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _row(grid, wall, *, order=4, time_order=1, dt=0.002, **levers):
+    return {
+        "grid": grid,
+        "order": order,
+        "time_order": time_order,
+        "dt": dt,
+        "wall": wall,
+        "status": "completed",
+        "ratio_to_baseline": wall / 8.0,
+        **levers,
+    }
+
+
+def test_a_costs_file_replaces_the_study_times_of_the_runs_it_timed(tmp_path):
+    # the study says 40 s for 384^2 (taken under load); the benchmark timed it at 14 s, and 256^2 not at all
+    costs = goals.read_costs(_costs_file(tmp_path / "c.json", [_row(384, 14.0)]))
+    verdicts = goals.judge_all([_space_table(), _time_table()])
+    goals.apply_costs(verdicts, costs)
+    fmax = next(v for v in verdicts if v.measure == "field_max" and v.time == 10.0)
+    assert fmax.status == "met" and fmax.best.label == "fourth order, 384x384, dt 0.002"
+    assert fmax.best.cost == pytest.approx(14.0) and fmax.best.cost_source.startswith("benchmark c.json")
+    area = next(v for v in verdicts if v.measure == "vessel_area" and v.time == 10.0)
+    assert area.best.label.startswith("fourth order, 256x256") and area.best.cost == pytest.approx(12.0)
+    assert area.best.cost_source == "study compute time, not benchmarked"
+
+
+def test_the_cheapest_setting_of_a_timed_run_counts_and_is_named(tmp_path):
+    rows = [_row(384, 20.0), _row(384, 11.0, preconditioner="multigrid", threads=2), _row(384, 5.0, dt=0.004)]
+    costs = goals.read_costs(_costs_file(tmp_path / "c.json", rows, t_end=10.0))
+    wall, source = costs[goals.cost_key(10.0, 4, 1, "384x384", 0.002)]
+    assert wall == pytest.approx(33.0)  # 11 s to t = 10, scaled to the goal's t = 30
+    assert "preconditioner multigrid, threads 2" in source and "scaled from t = 10" in source
+
+
+def test_a_grid_is_judged_at_another_time_order_once_a_benchmark_timed_it(tmp_path):
+    # the time table holds time_order 2 at dt 0.002 (time error 1e-3 in f max); no study ran 256^2 with it
+    second = {"role": "method", "method": "second order in time", "grid": 256, "dt": 0.002, "cost": 12.0}
+    time = _time_table(extra=[{**second, "stepper": SECOND_IN_TIME, **_errors(field_max=1e-3)}])
+    untimed = goals.judge_all([_space_table(), time])
+    fmax = next(v for v in untimed if v.measure == "field_max" and v.time == 10.0)
+    assert fmax.status == "missed in cost"  # the composite is not judged before it is timed
+    verdicts = goals.judge_all([_space_table(), time])
+    goals.apply_costs(verdicts, goals.read_costs(_costs_file(tmp_path / "c.json", [_row(256, 13.0, time_order=2)])))
+    fmax = next(v for v in verdicts if v.measure == "field_max" and v.time == 10.0)
+    assert fmax.status == "met" and fmax.best.label == "fourth order, 256x256, dt 0.002, time_order 2"
+    assert fmax.best.total == pytest.approx(3e-3 + 1e-3 + 1e-4)  # space + time_order 2's time + its reference's own
+
+
+def test_the_cli_names_where_each_cost_came_from_and_refuses_a_bad_costs_file(tmp_path, capsys):
+    for name, table in (("space", _space_table()), ("time", _time_table())):
+        write_table(table, tmp_path / name / "analysis")
+    folders = [str(tmp_path / "space"), str(tmp_path / "time")]
+    path = _costs_file(tmp_path / "costs.json", [_row(384, 14.0)])
+    assert main(["goals", *folders, "--costs", str(path)]) == 0  # every goal met once 384^2 costs 14 s
+    out = capsys.readouterr().out
+    assert "mu = 10, t = 10, f, max norm <= 0.005 in <= 15 s: MET" in out
+    assert "14 s (benchmark costs.json, 1.75x its baseline)" in out
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "something else"}))
+    assert main(["goals", *folders, "--costs", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.json" in err and "'format'" in err

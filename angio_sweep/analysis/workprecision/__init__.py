@@ -50,6 +50,7 @@ from .orders import (
     fit_order,
     reference_error,
     reference_relative_order,
+    reference_space_error,
     spatial_sequence,
 )
 from .suggest import has_time, pareto_front, suggest, time_at_error, total_error_text, write_total_error
@@ -91,6 +92,7 @@ __all__ = [
     "read_table_file",
     "reference_error",
     "reference_relative_order",
+    "reference_space_error",
     "rows_where",
     "spatial_sequence",
     "suggest",

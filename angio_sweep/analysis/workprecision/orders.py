@@ -99,6 +99,11 @@ def reference_space_order(table: xr.Dataset) -> float:
     return float(json.loads(str(table["stepper_json"].values[rows[0]])).get("space_order", 2))
 
 
+def reference_space_error(table: xr.Dataset, measure: str, t: float) -> float:
+    """The spatial part of ``reference_error`` alone (NaN where the study could not estimate it)."""
+    return float(_reference_evidence(table, measure, t)["space_estimate"])
+
+
 def reference_error(table: xr.Dataset, measure: str, t: float) -> tuple[float, str]:
     """The reference's own error in ``measure`` at ``t``, as far as the study measured it; (estimate, what it holds).
 
