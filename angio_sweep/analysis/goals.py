@@ -333,8 +333,9 @@ def _parts_text(run: RunError) -> str:
     return text
 
 
-def verdict_lines(verdicts: list[Verdict]) -> list[str]:
-    """The verdicts as text, a goal a line (and the run deciding it on the next)."""
+def verdict_lines(verdicts: list[Verdict], every_run: bool = False) -> list[str]:
+    """The verdicts as text, a goal a line (and the run deciding it on the next; ``every_run``: then each
+    run judged, cheapest first, once per label)."""
     lines = []
     for v in verdicts:
         words = measure_text(v.measure, v.threshold)
@@ -346,6 +347,10 @@ def verdict_lines(verdicts: list[Verdict]) -> list[str]:
         which = "cheapest meeting the bound" if v.status in ("met", "missed in cost") else "nearest"
         ratio = f" ({run.total / v.bound:.2g} x the bound)" if v.bound > 0 else ""
         lines.append(f"    {which}: {run.label}: {_parts_text(run)}{ratio}, {run.cost:.3g} s ({run.cost_source})")
+        if every_run:
+            judged = {r.label: r for r in reversed(v.runs) if not r.composite or np.isfinite(r.cost)}
+            for r in sorted(judged.values(), key=lambda r: r.cost if np.isfinite(r.cost) else np.inf):
+                lines.append(f"      run: {r.label}: {_parts_text(r)} ({r.total / v.bound:.2g} x), {r.cost:.3g} s")
     return lines
 
 

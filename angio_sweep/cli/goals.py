@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(repeatable: one file per mu)",
     )
     p.add_argument(
+        "--every-run", action="store_true", help="under each goal, also list every run judged, cheapest first"
+    )
+    p.add_argument(
         "--chart",
         metavar="DIR",
         help="also draw each case and time's error against cost (a panel per measure, the bounds dashed) "
@@ -70,7 +73,7 @@ def command(args: argparse.Namespace) -> int:
     verdicts = judge_all(tables)
     if args.costs:
         apply_costs(verdicts, costs)
-    for line in verdict_lines(verdicts):
+    for line in verdict_lines(verdicts, every_run=args.every_run):
         print(line)
     if args.chart:
         for path in draw_charts(verdicts, args.chart):

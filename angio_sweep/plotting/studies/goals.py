@@ -32,13 +32,16 @@ def _grid_size(grid: str) -> int:
 def goals_figure(verdicts, case: str, t: float) -> Figure:
     """The chart of ``case`` at ``t`` from its verdicts (``analysis.goals.judge_all``, costs applied)."""
     mine = [v for v in verdicts if v.case == case and v.time == t and v.runs]
-    fig = _new_figure(4.2 * max(len(mine), 1), 4.4)
-    families = sorted({_family(r) for v in mine for r in v.runs})
-    grids = sorted({r.key[1] for v in mine for r in v.runs}, key=_grid_size)
+    ncols = 2 if len(mine) > 2 else max(len(mine), 1)
+    nrows = -(-max(len(mine), 1) // ncols)
+    fig = _new_figure(4.6 * ncols, 3.6 * nrows + 1.0)
+    drawn = [r for v in mine for r in v.runs if np.isfinite(r.cost) and r.total > 0]
+    families = sorted({_family(r) for r in drawn})
+    grids = sorted({r.key[1] for r in drawn}, key=_grid_size)
     colour = {f: COLOURS[i % len(COLOURS)] for i, f in enumerate(families)}
     marker = {g: MARKERS[i % len(MARKERS)] for i, g in enumerate(grids)}
     for k, v in enumerate(mine):
-        ax = fig.add_subplot(1, max(len(mine), 1), k + 1)
+        ax = fig.add_subplot(nrows, ncols, k + 1)
         runs = {}
         for r in v.runs:  # one point per run: a run judged from two tables keeps the first
             if np.isfinite(r.cost) and r.total > 0:
@@ -57,15 +60,10 @@ def goals_figure(verdicts, case: str, t: float) -> Figure:
     handles = [fig.axes[0].plot([], [], "-", color=colour[f], label=f)[0] for f in families if fig.axes] + [
         fig.axes[0].plot([], [], marker[g], color="0.3", linestyle="none", label=_grid_label(g))[0] for g in grids
     ]
+    rows_of_legend = -(-len(handles) // 3)
+    legend_share = min(0.3, 0.035 * rows_of_legend * 4.6 / fig.get_figheight() * 1.6)
     if handles:
-        fig.legend(
-            handles=handles,
-            loc="lower center",
-            ncol=min(len(handles), 4),
-            fontsize=7.5,
-            frameon=False,
-            bbox_to_anchor=(0.5, -0.02 - 0.035 * (len(handles) // 4)),
-        )
+        fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=7.5, frameon=False, bbox_to_anchor=(0.5, 0.0))
     fig.suptitle(f"tumour scene, {case}, at t = {t:g}: error against cost (dashed: the goal's bounds)", fontsize=10)
-    fig.tight_layout(rect=(0, 0.08 + 0.035 * (len(handles) // 4), 1, 0.95))
+    fig.tight_layout(rect=(0, legend_share, 1, 0.96))
     return fig
