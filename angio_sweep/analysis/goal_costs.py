@@ -37,13 +37,16 @@ def read_costs(path) -> dict:
             f"{path}: 'format' is not {COSTS_FORMAT!r} (write it with angio-sweep bench --goal-costs --json)"
         )
     out: dict = {}
-    for i, row in enumerate(data.get("runs", [])):
+    rows = ([data["baseline"]] if isinstance(data.get("baseline"), dict) else []) + list(data.get("runs", []))
+    for i, row in enumerate(rows):
         try:
             key = cost_key(data["mu"], row["order"], row["time_order"], f"{row['grid']}x{row['grid']}", row["dt"])
             wall = float(row.get("cost", row["wall"])) * max(COST_TIME / float(data["t_end"]), 1.0)
             ok = row.get("status", "completed") == "completed"
         except (KeyError, TypeError, ValueError) as err:
-            raise ValueError(f"{path}: runs[{i}]: expected grid, order, time_order, dt and wall ({err})") from None
+            raise ValueError(
+                f"{path}: run {i} (0: the baseline): expected grid, order, time_order, dt and wall ({err})"
+            ) from None
         if not ok or (key in out and out[key][0] <= wall):
             continue
         levers = [f"{k} {row[k]}" for k in ("preconditioner", "threads", "guess") if row.get(k) is not None]

@@ -46,6 +46,6 @@ def test_the_json_holds_the_baseline_and_each_candidate_in_the_format_goals_read
     assert all(r["threads_used"] == 1 and r["cost_basis"] == "cpu" and r["cost"] == r["cpu"] for r in data["runs"])
     assert all(r["ratio_to_baseline"] > 0 and r["status"] == "completed" for r in data["runs"])
     costs = goals.read_costs(path)
-    assert set(costs) == {goals.cost_key(10.0, 4, 1, "16x16", 0.01)}
+    assert set(costs) == {goals.cost_key(10.0, 4, 1, "16x16", 0.01), goals.cost_key(10.0, 2, 1, "16x16", 0.002)}
     out = capsys.readouterr().out
     assert "16 x 16, order 4, dt 0.01, time_order 1: " in out and "x the baseline" in out
