@@ -270,3 +270,13 @@ def test_the_cli_names_where_each_cost_came_from_and_refuses_a_bad_costs_file(tm
     assert main(["goals", *folders, "--costs", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "bad.json" in err and "'format'" in err
+
+
+def test_the_chart_draws_a_figure_per_case_and_time_and_every_run_lists_each_run(tmp_path, capsys):
+    for name, table in (("space", _space_table()), ("time", _time_table())):
+        write_table(table, tmp_path / name / "analysis")
+    folders = [str(tmp_path / "space"), str(tmp_path / "time")]
+    main(["goals", *folders, "--every-run", "--chart", str(tmp_path / "charts")])
+    out = capsys.readouterr().out
+    assert sorted(p.name for p in (tmp_path / "charts").iterdir()) == ["goals-mu10-t10.png", "goals-mu10-t30.png"]
+    assert "      run: fourth order, 256x256, dt 0.002: 0.0056 = space 0.003" in out
