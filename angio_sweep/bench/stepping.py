@@ -105,7 +105,8 @@ def hand_stepped(
         **solver_options,
     }
     p = config.params
-    solver = SemiImplicitSolver(FibronectinPDE(D=p.D, M=p.M, mu=p.mu), cells=cells, **options)
+    eq = FibronectinPDE(D=p.D, M=p.M, mu=p.mu, space_order=st.space_order)
+    solver = SemiImplicitSolver(eq, cells=cells, **options)
     solver.info["dt"] = config.time.dt
     step = solver.field_step(geometry, config.time.dt)
     return HandStepped(config, geometry, cells, solver, step, f3, h3)

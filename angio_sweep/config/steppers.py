@@ -26,16 +26,25 @@ def h_tol_of(stepper) -> float:
 
 
 SPACE_ORDER_TEXT = (
-    "order of the field's Laplacian and of how the cells sense f and grad f: 2 (the 5-point Laplacian, "
-    "multilinear interpolation of central differences) or 4 ((-1, 16, -30, 16, -1) / 12 dx^2 per axis, "
-    "cubic interpolation of fourth-order differences); both with mirror ghosts at the walls"
+    "order of the field's Laplacian and of how the cells sense f and grad f: 4 ((-1, 16, -30, 16, -1) / "
+    "12 dx^2 per axis, cubic interpolation of fourth-order differences) or 2 (the 5-point Laplacian, "
+    "multilinear interpolation of central differences); both with mirror ghosts at the walls"
 )
+
+# the semi-implicit stepper's default order: on the tumour scene at 256^2, dt = 0.002, t = 10, mu = 10 the
+# fourth-order field and sensing are 9-24 times closer to the resolved run than the 5-point ones, for
+# 1.3-2 times the cost (docs/notebook/2026-12-23-fourth-order.md)
+DEFAULT_SPACE_ORDER = 4
+# py-pde's solvers stay at 2: they are there to compare time integrators and stability limits, and the
+# studies that use them are second order; at 4 explicit Euler's limit is 0.57 times as large and a
+# field step costs 1.3 times as much (128^2), 2.3 times the cost per unit of time at the limit
+PYPDE_SPACE_ORDER = 2
 
 STEPPER_NAME_TEXT = "the field solver: auto, semi-implicit, pointwise-exact (M = 0 only) or pypde (py-pde's solvers)"
 
 
-def space_order_field():
-    return Field(2, description=SPACE_ORDER_TEXT)
+def space_order_field(default: int = DEFAULT_SPACE_ORDER):
+    return Field(default, description=f"{SPACE_ORDER_TEXT}; default {default}")
 
 
 class SemiImplicitStepper(StrictModel):
@@ -141,7 +150,7 @@ class PyPdeStepper(StrictModel):
         description="implicit, crank-nicolson: the iteration stops when one iteration changes the state "
         "(f and H, every grid point) by less than this, RMS (py-pde's default)",
     )
-    space_order: Literal[2, 4] = space_order_field()
+    space_order: Literal[2, 4] = space_order_field(PYPDE_SPACE_ORDER)
 
     @model_validator(mode="after")
     def _fixed_point_options(self):

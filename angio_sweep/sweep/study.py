@@ -75,7 +75,7 @@ from ..config.errors import ConfigError
 from ..config.messages import format_validation_error, validate_run_config
 from ..config.scenes import merge_overrides
 from ..config.schema import RunConfig
-from ..config.steppers import LIMITED_SOLVERS, field_dt_limit
+from ..config.steppers import LIMITED_SOLVERS, PyPdeStepper, field_dt_limit
 from ..config.study import MethodSpec, StudyDocument, StudySection
 from ..model.params import PARAMS
 from .plan import Sweep, points_sweep, run_id
@@ -291,7 +291,8 @@ class _Builder:
         params = self.base.get("params") or {}
         get = lambda k: float(params.get(k, PARAMS[k].default))  # noqa: E731
         spacing = [(hi - lo) / n for (lo, hi), n in zip(self.base["grid"]["domain"], shape)]
-        dt_max = field_dt_limit(solver, spacing, get("D"), get("M"), get("mu"), int(stepper.get("space_order", 2)))
+        order = int(stepper.get("space_order", PyPdeStepper.model_fields["space_order"].default))
+        dt_max = field_dt_limit(solver, spacing, get("D"), get("M"), get("mu"), order)
         return 1 if not math.isfinite(dt_max) else max(1, math.ceil(dt / dt_max * (1 + 1e-12)))
 
 

@@ -70,8 +70,8 @@ def test_reference_equals_pypde_explicit_euler():
 
 def test_second_order_in_space_on_a_smooth_scene():
     """With a5 = 1 the kernel H is resolved on every grid here (dx <= 1.6 = a5 / 0.6),
-    so the coupled model converges at the scheme's second order in space: f (RMS,
-    after linear interpolation of the reference onto each grid) and the cells (RMS).
+    so the coupled model converges at the scheme's second order in space (``space_order = 2``, pinned: the
+    default is 4): f (RMS, after linear interpolation of the reference onto each grid) and the cells (RMS).
     The same dt everywhere: only the spatial error differs between the runs."""
 
     def smooth(n):
@@ -81,6 +81,7 @@ def test_second_order_in_space_on_a_smooth_scene():
                 grid={"shape": [n, n]},
                 time={"t_end": 0.5},
                 params={"noise": 0.0, "a5": 1.0},
+                stepper={"name": "auto", "space_order": 2},
                 output={"field_interval": 0.5, "cell_interval": 0.5},
             )
         )

@@ -91,22 +91,23 @@ def test_the_tumour_scene_stays_far_below_the_bound():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", ["collision", "chemotaxis", "sprouting", "tumour"])
-def test_fourth_order_is_stable_at_the_papers_dt_on_every_scene(scene):
-    """space_order = 4, dt = 0.002, 256 x 256 (the default grid), noise on, to t = 6: every paper scene completes,
-    with f within 5e-3 of [0, 1] for M = 1 (the semi-implicit step keeps no maximum principle: the fourth-order
-    term may overshoot beside a sharp trail) and exactly in [0, 1] for M = 0 (the pointwise update)."""
+def test_the_default_is_stable_at_the_papers_dt_on_every_scene(scene):
+    """The shipped default (fourth order in space for M = 1), dt = 0.002, 256 x 256 (the default grid), noise on, to t = 6:
+    every paper scene completes, with f within 5e-3 of [0, 1] for M = 1 (the semi-implicit step keeps no maximum
+    principle: the fourth-order term may overshoot beside a sharp trail) and exactly in [0, 1] for M = 0 (the
+    pointwise update)."""
     for m in [0.0, 1.0] if scene == "sprouting" else [1.0]:
-        ds = run(
-            resolve_scene(
-                scene,
-                grid={"shape": [256, 256]},
-                time={"t_end": 6.0},
-                params={"M": m},
-                stepper={"name": "auto", "space_order": 4},
-                output={"field_interval": 0.5, "cell_interval": 0.5},
-            )
+        config = resolve_scene(
+            scene,
+            grid={"shape": [256, 256]},
+            time={"t_end": 6.0, "dt": 0.002},
+            params={"M": m},
+            output={"field_interval": 0.5, "cell_interval": 0.5},
         )
+        assert m == 0 or config.stepper.space_order == 4
+        ds = run(config)
         assert ds.attrs["status"] == "completed", ds.attrs["failure_reason"]
+        assert ds.attrs["stepper_space_order"] == config.stepper.space_order
         slack = 0.0 if m == 0 else 5e-3
         assert float(ds.f_max.max()) <= 1.0 + slack and float(ds.f_min.min()) >= -slack, (
             scene,
