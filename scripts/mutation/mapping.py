@@ -79,7 +79,11 @@ TESTS: dict[str, list[str]] = {
     "sweep/compute.py": ["tests/sweep/test_runner.py", "tests/sweep/test_storage.py", "tests/sweep/test_progress.py"],
     "sweep/backends.py": ["tests/sweep/test_runner.py", "tests/sweep/test_lock_faults.py"],
     "sweep/progress.py": ["tests/sweep/test_progress.py", "tests/sweep/test_estimate.py"],
-    "sweep/estimate.py": ["tests/sweep/test_estimate_known.py", "tests/sweep/test_estimate.py"],
+    "sweep/estimate.py": [
+        "tests/sweep/test_estimate_values.py",
+        "tests/sweep/test_estimate_known.py",
+        "tests/sweep/test_estimate.py",
+    ],
     "sweep/plan.py": ["tests/sweep/test_plan_limits.py", "tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
     "sweep/designs.py": [
         "tests/sweep/test_designs.py",

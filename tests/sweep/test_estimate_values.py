@@ -1,0 +1,58 @@
+"""The cost model's arithmetic, on made-up probes: the move from the clustered start's cost to the spread
+state's (the mean of min(1, sqrt(t / T)) over the run), and the upper figure that follows the support of H
+from a probe that saw little or none."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from angio_sweep.sweep import estimate as est
+from angio_sweep.sweep.estimate import T_SPREAD, Probe
+
+
+def test_the_spread_takes_the_paper_time():
+    assert T_SPREAD == 30.0
+
+
+@pytest.mark.parametrize(
+    ("t_end", "mean_g"),
+    [(T_SPREAD / 4, (2 / 3) * 0.5), (T_SPREAD, 2 / 3), (2 * T_SPREAD, 1 - 1 / 6), (4 * T_SPREAD, 1 - 1 / 12)],
+)
+def test_a_run_moves_to_the_spread_cost_by_the_mean_of_sqrt_t(t_end, mean_g):
+    timed = Probe(per_step=1.0, steps=10, n_support_start=1, n_support_end=1, bound=1, spread_per_step=3.0)
+    n_steps, dt = 100, t_end / 100
+    assert timed.seconds(n_steps, dt) == pytest.approx((1.0 + 2.0 * mean_g) * n_steps, rel=1e-12)
+
+
+def test_without_a_spread_probe_or_a_time_step_every_step_costs_the_probes():
+    timed = Probe(per_step=2.0, steps=10, n_support_start=1, n_support_end=1, bound=1)
+    assert timed.seconds(50, 0.1) == 100.0
+    spread = Probe(per_step=2.0, steps=10, n_support_start=1, n_support_end=1, bound=1, spread_per_step=5.0)
+    assert spread.seconds(50) == 100.0
+    assert spread.upper(50) == 250.0 and Probe(2.0, 1, 1, 1, 1, spread_per_step=1.0).upper(50) == 100.0
+
+
+@pytest.mark.parametrize(
+    ("start", "end", "steps", "bound", "expected"),
+    [
+        # support 1 (at least one point) -> 5 over 4 steps: 1 more point a step, [5, 6, 7] / mean(1, 5) = 18 / 3
+        (0.0, 5.0, 4, 100.0, 6.0),
+        # no support seen at either end: one point each, no growth: the probe's cost per step
+        (0.0, 0.5, 1, 10.0, 3.0),
+        # growth capped by the bound: [5, 6, 6] / 3
+        (1.0, 5.0, 4, 6.0, 17 / 3),
+        # a bound below the probe's end support: the end support is the cap
+        (1.0, 5.0, 4, 2.0, 15 / 3),
+    ],
+)
+def test_the_upper_figure_follows_the_support_from_at_least_one_point(start, end, steps, bound, expected):
+    timed = Probe(per_step=1.0, steps=steps, n_support_start=start, n_support_end=end, bound=bound)
+    assert timed.upper(3) == pytest.approx(expected, rel=1e-12)
+
+
+def test_the_probes_defaults():
+    """The timing run: 5 untimed warm-up steps, then at least 100 steps and 0.3 CPU s, at most 2000 steps."""
+    assert (est.WARMUP_STEPS, est.PROBE_STEPS, est.PROBE_SECONDS, est.PROBE_MAX_STEPS) == (5, 100, 0.3, 2000)
+    assert math.isnan(Probe(1.0, 1, 1, 1, 1).spread_per_step)
