@@ -453,7 +453,7 @@ def main(argv=None) -> int:
     parser.add_argument("--count", action="store_true", help="count each module's mutants, run none")
     parser.add_argument("--report", action="store_true", help="summarise the sessions so far, run nothing")
     args = parser.parse_args(argv)
-    root = args.root.resolve()
+    root = args.root = args.root.resolve()
     if args.list:
         for key, tests in TESTS.items():
             print(f"{PKG}/{key}: {' '.join(tests)}")
@@ -477,7 +477,6 @@ def main(argv=None) -> int:
         results = report(keys, args, commit)
         print((args.sessions / "report.md").read_text(), end="")
         return 0
-    args.root = root
     if args.compare:
         compare(keys, root, args)
         return 0

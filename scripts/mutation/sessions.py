@@ -105,11 +105,13 @@ def classify(item, result, source: list[str], module: str, equivalents: list[dic
     return ("equivalent", {**entry, "reason": reason}) if reason else ("survived", entry)
 
 
-def summarise(session: Session, equivalents: list[dict]) -> dict:
+def summarise(session: Session, equivalents: list[dict], root: Path | None = None) -> dict:
     """The module's counts so far, read from its session (safe while ``cosmic-ray exec`` writes to it)."""
     from cosmic_ray.work_db import WorkDB, use_db
 
-    source = (session.scratch / session.module).read_text().splitlines()
+    # the module's source (the scratch copy's, else the tree's: a session taken over has no scratch copy yet)
+    path = session.scratch / session.module
+    source = (path if path.exists() or root is None else root / session.module).read_text().splitlines()
     counts = dict.fromkeys(("killed", "timeout", "survived", "equivalent", "incompetent"), 0)
     listed: dict[str, list[dict]] = {"survived": [], "equivalent": [], "timeout": []}
     with use_db(str(session.db), WorkDB.Mode.open) as db:
@@ -184,8 +186,8 @@ def report(keys: list[str], args, commit: str) -> list[dict]:
     results = []
     for key in [*keys, *(k for k in TESTS if k not in keys)]:
         session = Session(args.sessions, key)
-        if session.started and (session.scratch / session.module).exists():
-            results.append(summarise(session, equivalents))
+        if session.started and ((session.scratch / session.module).exists() or (args.root / session.module).exists()):
+            results.append(summarise(session, equivalents, args.root))
     write_reports(results, args.sessions, commit)
     return [r for r in results if r["module"].removeprefix(f"{PKG}/") in keys]
 
