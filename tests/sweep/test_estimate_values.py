@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from angio_sweep.api import resolve_scene
 from angio_sweep.sweep import estimate as est
 from angio_sweep.sweep.estimate import T_SPREAD, Probe
 
@@ -56,3 +57,9 @@ def test_the_probes_defaults():
     """The timing run: 5 untimed warm-up steps, then at least 100 steps and 0.3 CPU s, at most 2000 steps."""
     assert (est.WARMUP_STEPS, est.PROBE_STEPS, est.PROBE_SECONDS, est.PROBE_MAX_STEPS) == (5, 100, 0.3, 2000)
     assert math.isnan(Probe(1.0, 1, 1, 1, 1).spread_per_step)
+
+
+@pytest.mark.parametrize(("t_end", "spread"), [(2.9, False), (3.0, True)])
+def test_a_run_of_a_tenth_of_the_spread_time_or_longer_is_probed_spread_too(t_end, spread):
+    config = resolve_scene("tumour", time={"t_end": t_end}, output={"field_interval": 0.1, "cell_interval": 0.1})
+    assert est.needs_spread_probe(config) is spread
