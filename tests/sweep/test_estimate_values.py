@@ -46,6 +46,12 @@ def test_without_a_spread_probe_or_a_time_step_every_step_costs_the_probes():
         (1.0, 5.0, 4, 6.0, 17 / 3),
         # a bound below the probe's end support: the end support is the cap
         (1.0, 5.0, 4, 2.0, 15 / 3),
+        # growth over a one-step probe: [3, 5, 7] / mean(1, 3)
+        (1.0, 3.0, 1, 100.0, 15 / 2),
+        # a probe of no steps: no growth (and no division by zero)
+        (1.0, 1.0, 0, 10.0, 3.0),
+        # a support that shrank: no growth, never a negative one: [3, 3, 3] / mean(5, 3)
+        (5.0, 3.0, 2, 100.0, 9 / 4),
     ],
 )
 def test_the_upper_figure_follows_the_support_from_at_least_one_point(start, end, steps, bound, expected):
