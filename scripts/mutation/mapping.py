@@ -67,7 +67,7 @@ TESTS: dict[str, list[str]] = {
     "sweep/index.py": ["tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
     "sweep/manifest_check.py": ["tests/sweep/test_manifest_check.py"],
     "sweep/status.py": ["tests/sweep/test_status.py", "tests/sweep/test_index.py", "tests/sweep/test_integrity.py"],
-    "sweep/locks.py": _RUNNER,
+    "sweep/locks.py": ["tests/sweep/test_lock_times.py", *_RUNNER],
     "sweep/options.py": [
         "tests/sweep/test_options.py",
         "tests/sweep/test_lock_faults.py",
