@@ -69,3 +69,36 @@ def test_the_probes_defaults():
 def test_a_run_of_a_tenth_of_the_spread_time_or_longer_is_probed_spread_too(t_end, spread):
     config = resolve_scene("tumour", time={"t_end": t_end}, output={"field_interval": 0.1, "cell_interval": 0.1})
     assert est.needs_spread_probe(config) is spread
+
+
+def test_the_estimates_table_and_total():
+    from angio_sweep.sweep.progress import format_duration
+
+    assert est.Estimate().lines() == ["  cost: nothing to run"] and est.Estimate().seconds == 0
+    table = est.Estimate(rows=[("a", 2, 3.0, "src"), ("b", 1, 10.0, "src2")], upper={1: 20.0})
+    assert table.seconds == 16.0
+    assert table.lines() == [
+        f"  cost: about {format_duration(16.0)} of compute for 3 runs (divide by the number of workers)",
+        f"        2 x {format_duration(3.0):>7}  a  (src)",
+        f"        1 x {format_duration(10.0):>7}  b  (src2; at most {format_duration(20.0)})",
+    ]
+    # runs not timed count as the mean of those timed
+    assert est.Estimate(per_run={"a": 2.0, "b": math.nan, "c": 4.0}).seconds == 9.0
+    assert math.isnan(est.Estimate(per_run={"a": math.nan}).seconds)
+
+
+@pytest.mark.parametrize(("max_probes", "timed"), [(0, False), (1, True), (None, True)])
+def test_no_class_is_timed_when_more_than_max_probes_would_be(tmp_path, monkeypatch, max_probes, timed):
+    from angio_sweep.sweep.plan import PlannedRun
+
+    config = resolve_scene("tumour", time={"t_end": 0.1}, output={"field_interval": 0.05, "cell_interval": 0.05})
+    calls = []
+    probe = Probe(per_step=1e-3, steps=100, n_support_start=1, n_support_end=1, bound=1)
+    monkeypatch.setattr(est, "_probe", lambda config: (calls.append(config), probe)[1])
+    run = PlannedRun((0,), {}, config, "r0")
+    estimate = est.estimate_sweep(tmp_path, [run], [run], max_probes=max_probes)
+    assert bool(calls) is timed
+    if timed:
+        assert estimate.per_run == {"r0": pytest.approx(1e-3 * config.time.steps)}
+    else:
+        assert math.isnan(estimate.per_run["r0"])
