@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from angio_sweep.api import resolve_scene
@@ -102,3 +103,53 @@ def test_no_class_is_timed_when_more_than_max_probes_would_be(tmp_path, monkeypa
         assert estimate.per_run == {"r0": pytest.approx(1e-3 * config.time.steps)}
     else:
         assert math.isnan(estimate.per_run["r0"])
+
+
+def test_a_timing_run_is_timed_after_its_warm_up_until_it_has_timed_enough(monkeypatch):
+    """A made-up run whose steps cost 1/16 CPU s each, with the support of H at 100 + step, recorded every
+    5 steps: after 4 warm-up steps, the timing stops at the first step past both 10 steps and 1 CPU s
+    (step 21), and the window is the recorded steps inside it (5 .. 20)."""
+    import xarray as xr
+
+    from angio_sweep.model import compile_watch
+    from angio_sweep.simulation import simulate
+
+    config = resolve_scene("tumour", time={"t_end": 1.0}, output={"field_interval": 0.1, "cell_interval": 0.1})
+    now = [0.0]
+    seen = {}
+
+    class Watch:
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def compute_cpu(self):
+            return now[0]
+
+    def run(short, progress):
+        seen["short"] = short
+        every = round(short.output.field_interval / short.time.dt)
+        recorded = []
+        for step in range(short.time.steps + 1):
+            now[0] = step / 16
+            if step % every == 0:
+                recorded.append(step)
+            try:
+                progress(step, short.time.steps)
+            except est._ProbeStop:
+                break
+        steps = np.array(recorded)
+        return xr.Dataset({"n_support": ("time", 100.0 + steps)}, coords={"step": ("time", steps)})
+
+    monkeypatch.setattr(compile_watch, "CompileWatch", Watch)
+    monkeypatch.setattr(simulate, "run", run)
+    timed = est.probe(config, steps=10, warmup=4, seconds=1.0, max_steps=100, spread=False)
+    total = 4 + 100  # warm-up and the most steps, within the run's 500
+    dt = config.time.dt
+    short = seen["short"]
+    assert short.time.t_end == pytest.approx(total * dt) and short.output.field_interval == pytest.approx(5 * dt)
+    assert short.output.cell_interval == pytest.approx(total * dt)
+    assert timed.per_step == 1 / 16
+    assert (timed.steps, timed.n_support_start, timed.n_support_end) == (15, 105.0, 120.0)
