@@ -153,3 +153,38 @@ def test_a_timing_run_is_timed_after_its_warm_up_until_it_has_timed_enough(monke
     assert short.output.cell_interval == pytest.approx(total * dt)
     assert timed.per_step == 1 / 16
     assert (timed.steps, timed.n_support_start, timed.n_support_end) == (15, 105.0, 120.0)
+
+
+def _tumour(**kw):
+    return resolve_scene("tumour", time={"t_end": 0.1}, output={"field_interval": 0.05, "cell_interval": 0.05}, **kw)
+
+
+def test_a_cost_class_tells_m_0_from_any_other_m():
+    """M = 0 skips the fibronectin's Cahn-Hilliard part: its own class; M = 1 and M = 2 cost the same."""
+    zero, one, two = (est.cost_class(_tumour(params={"M": m})) for m in (0.0, 1.0, 2.0))
+    assert zero != two and one == two
+
+
+def test_every_class_left_untimed_is_listed(tmp_path):
+    from angio_sweep.sweep.plan import PlannedRun
+
+    runs = [PlannedRun((i,), {}, _tumour(grid={"shape": [n, n]}), f"r{i}") for i, n in enumerate((16, 24))]
+    estimate = est.estimate_sweep(tmp_path, runs, runs, probe=False)
+    assert [row[1] for row in estimate.rows] == [1, 1] and set(estimate.per_run) == {"r0", "r1"}
+    assert all(row[3] == "no earlier runs; timing skipped" for row in estimate.rows)
+
+
+@pytest.mark.parametrize("spread", [math.nan, 2e-3])
+def test_a_probe_of_the_spread_state_gives_an_upper_figure_and_says_so(tmp_path, monkeypatch, spread):
+    from angio_sweep.sweep.plan import PlannedRun
+
+    timed = Probe(per_step=1e-3, steps=100, n_support_start=1, n_support_end=1, bound=1, spread_per_step=spread)
+    monkeypatch.setattr(est, "_probe", lambda config: timed)
+    config = _tumour()
+    run = PlannedRun((0,), {}, config, "r0")
+    estimate = est.estimate_sweep(tmp_path, [run], [run])
+    if math.isnan(spread):
+        assert estimate.upper == {} and estimate.rows[0][3] == f"timing runs of {est.PROBE_STEPS}+ steps"
+    else:
+        assert estimate.upper == {0: timed.upper(config.time.steps)}
+        assert estimate.rows[0][3] == f"timing runs of {est.PROBE_STEPS}+ steps, cells as drawn and spread apart"
