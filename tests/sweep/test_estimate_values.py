@@ -106,9 +106,9 @@ def test_no_class_is_timed_when_more_than_max_probes_would_be(tmp_path, monkeypa
 
 
 def test_a_timing_run_is_timed_after_its_warm_up_until_it_has_timed_enough(monkeypatch):
-    """A made-up run whose steps cost 1/16 CPU s each, with the support of H at 100 + step, recorded every
-    5 steps: after 4 warm-up steps, the timing stops at the first step past both 10 steps and 1 CPU s
-    (step 21), and the window is the recorded steps inside it (5 .. 20)."""
+    """A made-up run whose steps cost 1/16 CPU s each, with the support of H at 100 + step, recorded at
+    every step: after 4 warm-up steps, the timing stops at the first step past both 10 steps and more than
+    1 CPU s (step 21, not 20, where it is exactly 1 s), and the window is the steps inside it (4 .. 21)."""
     import xarray as xr
 
     from angio_sweep.model import compile_watch
@@ -130,12 +130,10 @@ def test_a_timing_run_is_timed_after_its_warm_up_until_it_has_timed_enough(monke
 
     def run(short, progress):
         seen["short"] = short
-        every = round(short.output.field_interval / short.time.dt)
         recorded = []
         for step in range(short.time.steps + 1):
             now[0] = step / 16
-            if step % every == 0:
-                recorded.append(step)
+            recorded.append(step)
             try:
                 progress(step, short.time.steps)
             except est._ProbeStop:
@@ -152,7 +150,7 @@ def test_a_timing_run_is_timed_after_its_warm_up_until_it_has_timed_enough(monke
     assert short.time.t_end == pytest.approx(total * dt) and short.output.field_interval == pytest.approx(5 * dt)
     assert short.output.cell_interval == pytest.approx(total * dt)
     assert timed.per_step == 1 / 16
-    assert (timed.steps, timed.n_support_start, timed.n_support_end) == (15, 105.0, 120.0)
+    assert (timed.steps, timed.n_support_start, timed.n_support_end) == (17, 104.0, 121.0)
 
 
 def _tumour(**kw):
