@@ -68,7 +68,7 @@ TESTS: dict[str, list[str]] = {
     "sweep/index.py": ["tests/sweep/test_index.py", "tests/sweep/test_runner.py"],
     "sweep/manifest_check.py": ["tests/sweep/test_manifest_check.py"],
     "sweep/status.py": ["tests/sweep/test_status.py", "tests/sweep/test_index.py", "tests/sweep/test_integrity.py"],
-    "sweep/locks.py": _RUNNER,
+    "sweep/locks.py": ["tests/sweep/test_lock_times.py", *_RUNNER],
     "sweep/options.py": [
         "tests/sweep/test_options.py",
         "tests/sweep/test_lock_faults.py",
@@ -80,7 +80,11 @@ TESTS: dict[str, list[str]] = {
     "sweep/compute.py": ["tests/sweep/test_runner.py", "tests/sweep/test_storage.py", "tests/sweep/test_progress.py"],
     "sweep/backends.py": ["tests/sweep/test_runner.py", "tests/sweep/test_lock_faults.py"],
     "sweep/progress.py": ["tests/sweep/test_progress.py", "tests/sweep/test_estimate.py"],
-    "sweep/estimate.py": ["tests/sweep/test_estimate_known.py", "tests/sweep/test_estimate.py"],
+    "sweep/estimate.py": [
+        "tests/sweep/test_estimate_values.py",
+        "tests/sweep/test_estimate_known.py",
+        "tests/sweep/test_estimate.py",
+    ],
     "sweep/plan.py": ["tests/sweep/test_plan_limits.py", "tests/sweep/test_plan.py", "tests/config/test_experiment.py"],
     "sweep/designs.py": [
         "tests/sweep/test_designs.py",
