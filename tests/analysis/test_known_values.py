@@ -1,6 +1,8 @@
 """The numbers the analysis reports, against values known in closed form: fitted orders of series of known
 slope, the reference's Richardson-type error estimate on a known error sequence, SALib's samplers and
-estimators called through the design against a direct SALib call, metrics on grids with dx != dy, d = 1."""
+estimators called through the design against a direct SALib call, metrics, interpolation and the stability
+limit on grids with dx != dy and in d = 1, and the work-precision tables' verdicts, fronts, selections,
+tolerances and labels to the value (each kills mutants the mutation run found alive)."""
 
 from __future__ import annotations
 
