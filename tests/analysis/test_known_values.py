@@ -442,6 +442,25 @@ def test_a_cubic_is_interpolated_exactly_per_axis_onto_the_coarser_grid(fine, co
     np.testing.assert_array_equal(a["x"].values, b["x"].values)
 
 
+def test_grids_of_one_size_but_other_centres_are_interpolated_not_taken_as_one():
+    """Two grids of 8 points whose centres differ by a quarter cell: b is interpolated onto a's centres (a linear
+    f exactly, the ends extrapolated by the end stencils), so the error of f against itself is zero."""
+    x = np.arange(8) + 0.5
+
+    def line(centres):
+        return xr.DataArray(
+            2.0 * centres[:, None] + 0.0 * np.arange(3)[None],
+            dims=("x", "y"),
+            coords={"x": centres, "y": [0.5, 1.5, 2.5]},
+        )
+
+    rms, mx, _ = field_errors(line(x), line(x + 0.25))
+    assert rms == pytest.approx(0.0, abs=1e-12) and mx == pytest.approx(0.0, abs=1e-12)
+    same = common_grid(line(x), line(x + 1e-13))[1]  # within 1e-12: the same grid, its coordinates a's
+    np.testing.assert_array_equal(same["x"].values, x)
+    np.testing.assert_array_equal(same.values, line(x + 1e-13).values)
+
+
 def test_interpolation_is_cubic_from_four_even_points_else_linear():
     from angio_sweep.analysis.errors import cubic_along
 

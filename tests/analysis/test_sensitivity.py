@@ -350,6 +350,19 @@ def test_a_small_sobol_design_is_analysed_at_its_last_time_with_the_default_opti
         np.testing.assert_array_equal(table[name].sel(metric="mass").isel(time=0).values, direct[name])
     with pytest.raises(ValueError, match="partial analysis is for Morris designs"):
         sensitivity.analyse(out, metrics=["mass"], partial=True)
+    # a metric of the field is read from the folder's metrics cache, at the vessel threshold 0.5 unless told
+    ids = [r["run_id"] for r in sorted(read_manifest(out)["runs"], key=lambda r: r["index"])]
+    asked = []
+
+    def cache(folder, threshold):
+        asked.append(threshold)
+        area = np.arange(3.0 * len(ids)).reshape(len(ids), 3)
+        return xr.Dataset({"vessel_area": (("run", "time"), area)}, coords={"run": ids, "time": [0.0, 0.002, 0.004]})
+
+    monkeypatch.setattr(sensitivity.metric_defs, "cached_metrics", cache)
+    values = sensitivity.sample_values(out, ["vessel_area"], [0.004]).sel(metric="vessel_area").isel(time=0)
+    np.testing.assert_array_equal(values.values, 3.0 * np.arange(len(ids)) + 2.0)
+    assert asked == [0.5]
 
 
 def test_a_metric_with_dims_left_names_them():
