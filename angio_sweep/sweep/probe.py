@@ -11,8 +11,10 @@ damaged file, naming it, and which ``run`` computes again.
 
 One child looks at every file of the folder not yet known (a run folder's
 runs, an analysis folder's tables), so that a folder costs one child's start
-(about half a second) however many files it holds; the child that died is
-replaced, and the files after the one that killed it go to the new one.
+(a Python process importing netCDF4) however many files it holds, and per
+file about what opening it here costs (``angio-sweep bench-probe``); the
+child that died is replaced, and the files after the one that killed it go
+to the new one.
 
 What is known is kept per file version (size and mtime, as the run index
 keeps them): a file this process wrote (``trust``), a file the run index
