@@ -106,6 +106,9 @@ TESTS: dict[str, list[str]] = {
     "sweep/integrity.py": ["tests/sweep/test_integrity.py", "tests/sweep/test_trust.py"],
     "sweep/invocation.py": ["tests/cli/test_multirun.py"],
     "sweep/multirun.py": ["tests/cli/test_multirun.py"],
+    "sweep/probe.py": ["tests/sweep/test_probe.py", "tests/sweep/test_integrity.py"],
+    "sweep/probe_child.py": ["tests/sweep/test_probe.py", "tests/sweep/test_integrity.py"],
+    "sweep/netcdf_write.py": _STORAGE,
     # simulation/: one run from a configuration
     "simulation/inputs.py": ["tests/model/test_cell_terms.py", "tests/model/test_cells.py"],
     "simulation/simulate.py": [
@@ -145,6 +148,7 @@ TESTS: dict[str, list[str]] = {
     "analysis/thresholds.py": ["tests/analysis/test_costs_thresholds.py"],
     "analysis/divergence.py": ["tests/analysis/test_divergence.py"],
     "analysis/goals.py": ["tests/analysis/test_goals.py"],
+    "analysis/goal_costs.py": ["tests/analysis/test_goals.py", "tests/bench/test_goal_costs.py"],
     "analysis/selection.py": ["tests/cli/test_sel.py"],
 }
 # the compile-time helpers only make sense compiled
