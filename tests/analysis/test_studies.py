@@ -788,7 +788,7 @@ def test_ship_table_writes_a_study_table_that_suggest_reads_as_the_study(tiny_st
     prov = json.loads(shipped.attrs["provenance_json"])
     ref = rows_where(table, role="reference")[0]
     assert prov["study"] == "tiny" and prov["reference"]["grid"] == table["grid"].values[ref] == "128x128"
-    assert prov["reference"]["dt"] == table["dt"].values[ref] and prov["reference"]["space_order"] == 2
+    assert prov["reference"]["dt"] == table["dt"].values[ref] and prov["reference"]["space_order"] == 4  # the default
     assert prov["methods"] == ["semi-implicit", "semi-implicit, explicit_safety = 0", "starved"]
     assert prov["dates"][:4].isdigit() and prov["angio_sweep_version"] and prov["commit"]
     for t in (0.2, 0.4):

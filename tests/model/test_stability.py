@@ -30,7 +30,10 @@ def test_explicit_euler_beyond_its_limit_fails_with_step_and_reason():
 def test_semi_implicit_is_stable_where_explicit_euler_is_not():
     dx = 50 / 256
     assert 0.002 * explicit_h_limit([dx, dx], 1.0, 1.0, 1.0, 10.0) < 1.0  # H = 1 is past the explicit limit
-    ds = run(resolve_scene("tumour", grid={"shape": [256, 256]}, time={"t_end": 0.2}))
+    # second order pinned: its f stays in [0, 1] to 1e-9; the fourth-order term may overshoot by up to 5e-3
+    # beside a sharp trail (test_the_default_is_stable_at_the_papers_dt_on_every_scene)
+    second = {"name": "semi-implicit", "space_order": 2}
+    ds = run(resolve_scene("tumour", grid={"shape": [256, 256]}, time={"t_end": 0.2}, stepper=second))
     assert ds.attrs["status"] == "completed"
     assert float(ds.f_max.max()) <= 1.0 + 1e-9 and float(ds.f_min.min()) >= 0.0
 
