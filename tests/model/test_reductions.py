@@ -54,7 +54,9 @@ def test_noise_and_vegf_skipping_changes_nothing():
 
 
 def test_exact_ode_update_against_backward_euler():
-    reduced, full = _pair("sprouting", params={"M": 0.0})
+    # one sensing order for both (pointwise-exact defaults to 2, the semi-implicit stepper to 4): only the
+    # field update differs
+    reduced, full = _pair("sprouting", params={"M": 0.0}, stepper={"name": "auto", "space_order": 2})
     assert reduced.attrs["stepper_name"] == "pointwise-exact" and full.attrs["stepper_name"] == "semi-implicit"
     steps = int(round(T / 0.002))
     x = 0.002 * reduced.attrs["param_mu"] * float(reduced.h_max.max())
