@@ -133,8 +133,9 @@ def test_same_seed_same_numbers_and_pairing_across_models():
     c = run(resolve_scene("sprouting", seed=4, **base))
     assert not np.array_equal(a.position.values[0], c.position.values[0])
     # M = 0 and M = 1 share the draw and the noise: step 1 uses only f^0 = 1, so it is identical;
-    # later steps see different fields and part ways
-    ode = run(resolve_scene("sprouting", seed=3, params={"M": 0.0}, **base))
+    # later steps see different fields and part ways (at one sensing order: pointwise-exact defaults to 2)
+    same_order = {"name": "auto", "space_order": a.attrs["stepper_space_order"]}
+    ode = run(resolve_scene("sprouting", seed=3, params={"M": 0.0}, stepper=same_order, **base))
     for k in (0, 1):
         np.testing.assert_array_equal(ode.position.values[k], a.position.values[k])
         np.testing.assert_array_equal(ode.polarity.values[k], a.polarity.values[k])
