@@ -18,10 +18,9 @@ vectorised over the other dimensions and dask-parallel when the input is chunked
   pixel; thinning works in pixels, so on a grid with dx != dy it cuts as many pixels off the
   coarser axis as off the finer), times the length of a pixel along the skeleton's direction
   over its last 4 links: dx along x, dy along y, sqrt((dx^2 + dy^2) / 2) along a diagonal
-  (h in every direction on a square grid). An
-  isolated skeleton pixel gets twice its distance to the boundary in length units (a
-  round blob reads its diameter). The domain edge is not a boundary: an end there extends
-  to the edge. Measured on a 200 x 200
+  (h in every direction on a square grid). An isolated skeleton pixel gets twice its
+  distance to the boundary in length units (a round blob reads its diameter). The domain
+  edge is not a boundary: an end there extends to the edge. Measured on a 200 x 200
   grid (spacing h = 0.25), true length 30: strips along x 1 to 6 wide read 30.10 / 29.96,
   one 0.5 wide (2 grid cells) 29.50, along the diagonal 29.64; a T of arms 40 + 20 reads
   60.08; a disc of diameter 4 reads 3.75. The {1, sqrt 2} chain code is exact along the

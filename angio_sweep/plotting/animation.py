@@ -95,7 +95,7 @@ def animate_run(ds: xr.Dataset, path, fps: int | None = None, dpi: int = 120) ->
 
     fig.set_dpi(dpi)
     frame(0)
-    fig.draw_without_rendering()  # the constrained layout, once: the frames share it (and do not jitter)
+    fig.draw_without_rendering()  # the constrained layout, once: the frames share it
     fig.set_layout_engine(None)  # else every saved frame lays the figure out again in a draw of its own
     if path.suffix == ".mp4":
         writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])  # plays everywhere
