@@ -48,7 +48,13 @@ SECOND_ORDER = {
     "wp-sprouting",
     "wp-tumour",
 }
-BOTH_ORDERS = {"ensemble-tumour-ode-orders"}  # compares the two
+# compare the two: the ODE ensembles, and the fourth-order studies' second-order method rows
+BOTH_ORDERS = {
+    "ensemble-tumour-ode-orders",
+    "wp-resolved-tumour-order4",
+    "wp-resolved-tumour-order4-t10",
+    "wp-resolved-tumour-mu100-order4-t10",
+}
 SCENE_FILES = {p.stem for p in SHIPPED if not p.stem.startswith(("wp-", "resolved-", "stability-", "ensemble-"))}
 
 
