@@ -20,7 +20,9 @@ DT_REF = 0.002 / 32
 
 
 def _tumour(dt, n=128, t_end=T, **stepper):
-    overrides = {"stepper": stepper} if stepper else {}
+    # second order in space, pinned: the reference is checked against py-pde's explicit Euler, whose operator is
+    # the 5-point one; at order 4 the explicit limit is 0.57x as large and dt = 0.004 is not yet asymptotic
+    overrides = {"stepper": {"space_order": 2, **stepper}}
     ds = run(
         resolve_scene(
             "tumour",

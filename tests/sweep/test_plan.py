@@ -193,7 +193,9 @@ def test_deterministic_variants_share_initial_cells_and_noise(tmp_path):
         np.testing.assert_array_equal(draw, draws[0])
     # and in whole runs: the initial cells are identical, the first step (taken on f = 1 everywhere, so
     # with the same drift and the same noise) agrees to round-off; later the field models differ
-    ode, pde = (run(c) for c in (configs[0], configs[2]))  # mu = 1, M = 0 and M = 1
+    # at one sensing order (pointwise-exact defaults to 2, the semi-implicit stepper to 4)
+    same_order = configs[2].model_copy(update={"stepper": configs[2].stepper.model_copy(update={"space_order": 2})})
+    ode, pde = run(configs[0]), run(same_order)  # mu = 1, M = 0 and M = 1
     np.testing.assert_array_equal(ode.position.isel(cell_time=0).values, pde.position.isel(cell_time=0).values)
     np.testing.assert_allclose(
         ode.position.isel(cell_time=1).values, pde.position.isel(cell_time=1).values, rtol=1e-12, atol=1e-12
