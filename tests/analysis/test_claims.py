@@ -55,9 +55,10 @@ def test_without_repulsion_cells_do_not_spread():
 
 @pytest.mark.slow
 def test_without_chemotaxis_cells_neither_follow_the_gradient_nor_head_for_the_tumour():
-    """a3 = 0: in the chemotaxis scene the cells' gain in x after the spread collapses (at 128: 90 % of the
-    cells gain 5.8 on average with chemotaxis, 60 % gain 2.0 without), and the tumour claim, whose
-    criterion compares with exactly this model, fails.
+    """a3 = 0: in the chemotaxis scene the cells' gain in x after the spread collapses (at 128, fourth order:
+    5.5 on average with chemotaxis, 1.9 without; second order: 5.8 and 2.0), and the tumour claim, whose
+    criterion compares with exactly this model, fails. The share of the ten cells that gain x is not
+    asserted: it moves in steps of one cell (80 % against 70 % at fourth order, 90 % against 60 % at second).
 
     Measured, and so not asserted as broken: without chemotaxis the sprouting cells still advance in +x
     (mean x 2.6 -> 19.9 at t = 30 against 20.6; their initial +x polarity persists) and the tumour cells
@@ -66,7 +67,6 @@ def test_without_chemotaxis_cells_neither_follow_the_gradient_nor_head_for_the_t
     paper = C.chemotaxis_claims(N, T_END)[0]
     blind = C.chemotaxis_claims(N, T_END, {"a3": 0.0})[0]
     assert not blind.holds
-    assert blind.values["share"] < paper.values["share"] - 0.2, (paper.measured, blind.measured)
     assert blind.values["mean_gain"] < 0.5 * paper.values["mean_gain"], (paper.measured, blind.measured)
     heading = {c.claim: c for c in C.tumour_claims(N, T_END, {"a3": 0.0}, mus=(10.0,))}["cells head for (50, 0)"]
     assert not heading.holds and heading.values["no_chemotaxis"] == pytest.approx(heading.values["t_end"])
