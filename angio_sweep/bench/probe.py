@@ -24,21 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-TINY = """\
-[experiment]
-name = "probe"
-description = "bench-probe: tiny runs, so that opening the files is what costs"
-scene = "tumour"
-[grid]
-shape = [16, 16]
-[time]
-t_end = 0.02
-[output]
-field_interval = 0.01
-cell_interval = 0.01
-[sweep]
-replicates = {runs}
-"""
+from .scale import tiny_experiment
+
 # the console script's entry point, with the probe on or off
 ENTRY = (
     "import sys; from angio_sweep.sweep import probe; probe.ENABLED = {on}; "
@@ -93,7 +80,7 @@ def main(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="angio-probe-") as tmp:
         root = Path(tmp)
         exp = root / "probe.toml"
-        exp.write_text(TINY.format(runs=args.runs))
+        exp.write_text(tiny_experiment("probe", "opening the files", args.runs))
         folder = root / "out"
         run_sweep(load_experiment(exp), SweepOptions(out_dir=folder, mode="serial", quiet=True))
         copy = root / "copy"

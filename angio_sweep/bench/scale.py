@@ -40,8 +40,8 @@ from .sweep import _load
 
 TINY = """\
 [experiment]
-name = "scale"
-description = "bench-scale: tiny runs, so that the orchestration is what costs"
+name = "{name}"
+description = "bench-{name}: tiny runs, so that {what} is what costs"
 scene = "tumour"
 [grid]
 shape = [16, 16]
@@ -54,6 +54,12 @@ cell_interval = 0.01
 [sweep]
 replicates = {runs}
 """
+
+
+def tiny_experiment(name: str, what: str, runs: int) -> str:
+    """The benchmarks' experiment of ``runs`` runs of a few milliseconds each, where ``what`` is measured."""
+    return TINY.format(name=name, what=what, runs=runs)
+
 
 GOALS = {"overhead": 5e-3, "status": 2.0, "open": 5.0}
 # measured before the run index (0.3.0 added it): 500 tiny runs on 2 cores
@@ -73,7 +79,7 @@ def _experiment(root: Path, runs: int):
     from ..sweep.experiment import load_experiment
 
     path = root / f"scale-{runs}.toml"
-    path.write_text(TINY.format(runs=runs))
+    path.write_text(tiny_experiment("scale", "the orchestration", runs))
     return load_experiment(path)
 
 
